@@ -296,6 +296,22 @@ fn jacobian_matches_central_differences_for_every_block() {
     let residuals_at = |p: &FitParams| flat(&problem.evaluate(&lay, p, Some(ev.z), false).expect("evaluate").residuals);
 
     let blocks = [("p0", lay.p0()), ("theta", lay.theta()), ("c_x", lay.cx()), ("c_y", lay.cy()), ("beta", lay.beta())];
+    // ∂z/∂globals of the solved base wrench (implicit function theorem) against central
+    // differences of the shooting solution.
+    let dz = ev.dz_dglobals.as_ref().expect("requested with the jacobian");
+    let z_at = |p: &FitParams| problem.evaluate(&lay, p, Some(ev.z), false).expect("evaluate").z;
+    let mut worst_dz: f64 = 0.0;
+    for j in 0..lay.globals_len() {
+        let h = 1e-6 * (1.0 + g[j].abs());
+        let (mut plus, mut minus) = (params.clone(), params.clone());
+        plus.globals[j] += h;
+        minus.globals[j] -= h;
+        let fd = (z_at(&plus) - z_at(&minus)) / (2.0 * h);
+        let col = dz.column(j).into_owned();
+        worst_dz = worst_dz.max((col - fd).norm() / (fd.norm() + 1e-6 * ev.z.norm()));
+    }
+    println!("dz/dglobals: worst column relative error {worst_dz:.2e}");
+    assert!(worst_dz < 1e-6, "dz/dglobals: relative error {worst_dz:e} against central differences");
     for (name, range) in blocks {
         let mut worst: f64 = 0.0;
         for j in range {

@@ -90,6 +90,9 @@ pub struct Evaluation {
     pub d_alpha: Vec<Vector3<f64>>,
     /// ∂r/∂globals, 3 N_p × (5 + q) (absent when not requested).
     pub jacobian: Option<DMatrix<f64>>,
+    /// ∂z/∂globals of the solved base wrench z = (n0, m0), 6 × (5 + q), by the implicit
+    /// function theorem (absent when the Jacobian was not requested).
+    pub dz_dglobals: Option<DMatrix<f64>>,
     /// The solved base wrench.
     pub z: Vec6,
     /// |c| of eq. (5) at this point [N] (moments / L).
@@ -225,17 +228,20 @@ impl FitProblem {
         let mut ev = self.evaluate(layout, params, z_guess, false)?;
         let np = ev.residuals.len();
         let mut jac = DMatrix::zeros(3 * np, layout.globals_len());
+        let mut dz = DMatrix::zeros(6, layout.globals_len());
         for j in 0..layout.globals_len() {
             let h = 1e-7 * (1.0 + params.globals[j].abs());
             let mut p = params.clone();
             p.globals[j] += h;
             let e = self.evaluate(layout, &p, Some(ev.z), false)?;
+            dz.column_mut(j).copy_from(&((e.z - ev.z) / h));
             for i in 0..np {
                 let d = (e.residuals[i] - ev.residuals[i]) / h;
                 jac.fixed_view_mut::<3, 1>(3 * i, j).copy_from(&d);
             }
         }
         ev.jacobian = Some(jac);
+        ev.dz_dglobals = Some(dz);
         Ok(ev)
     }
 
@@ -329,19 +335,25 @@ impl FitProblem {
         let residuals: Vec<Vector3<f64>> =
             model_points.iter().zip(&self.observed.points_m).map(|(p, d)| p - d).collect();
         let d_alpha = rates.iter().zip(&ds).map(|(r, d)| r * *d).collect();
-        let jacobian = p_rows.map(|rows| self.fold_jacobian(layout, g, &rows, &c_rows));
-        Ok(Evaluation { residuals, d_alpha, jacobian, z, constraint_n: tip_c.norm(), model_points })
+        let (jacobian, dz_dglobals) = match p_rows {
+            Some(rows) => {
+                let (j, dz) = self.fold_jacobian(layout, g, &rows, &c_rows);
+                (Some(j), Some(dz))
+            }
+            None => (None, None),
+        };
+        Ok(Evaluation { residuals, d_alpha, jacobian, dz_dglobals, z, constraint_n: tip_c.norm(), model_points })
     }
 
-    /// ∂r/∂globals from the tangent rows: identity for p0, the implicit z for the rest, and
-    /// the chain rule σ(β).
+    /// (∂r/∂globals, ∂z/∂globals) from the tangent rows: identity for p0, the implicit z for
+    /// the rest, and the chain rule σ(β).
     fn fold_jacobian(
         &self,
         layout: &ParamLayout,
         g: &DVector<f64>,
         p_rows: &DMatrix<f64>,
         c_rows: &OMatrix<f64, nalgebra::Const<6>, nalgebra::Dyn>,
-    ) -> DMatrix<f64> {
+    ) -> (DMatrix<f64>, DMatrix<f64>) {
         let np = self.observed.len();
         let ncol = p_rows.ncols();
         // Columns w (everything but z): θx, θy, model columns.
@@ -362,9 +374,12 @@ impl FitProblem {
             }
         }
         jac.columns_mut(layout.theta().start, 2).copy_from(&jw.columns(0, 2));
+        let mut dzg = DMatrix::zeros(6, layout.globals_len());
+        dzg.columns_mut(layout.theta().start, 2).copy_from(&dz.columns(0, 2));
         if let ModelKind::Fourier { .. } = layout.model {
             jac.columns_mut(layout.model().start, layout.model_len()).copy_from(&jw.columns(2, layout.model_len()));
-            return jac;
+            dzg.columns_mut(layout.model().start, layout.model_len()).copy_from(&dz.columns(2, layout.model_len()));
+            return (jac, dzg);
         }
         // Model columns are ordered (c_x, c_y, σ) per force in the tangent; map to the layout.
         let forces = layout.forces();
@@ -374,7 +389,10 @@ impl FitProblem {
             jac.column_mut(layout.cx().start + k).copy_from(&jw.column(2 + 3 * k));
             jac.column_mut(layout.cy().start + k).copy_from(&jw.column(2 + 3 * k + 1));
             jac.column_mut(layout.beta().start + k).copy_from(&(jw.column(2 + 3 * k + 2) * dsig));
+            dzg.column_mut(layout.cx().start + k).copy_from(&dz.column(2 + 3 * k));
+            dzg.column_mut(layout.cy().start + k).copy_from(&dz.column(2 + 3 * k + 1));
+            dzg.column_mut(layout.beta().start + k).copy_from(&(dz.column(2 + 3 * k + 2) * dsig));
         }
-        jac
+        (jac, dzg)
     }
 }
