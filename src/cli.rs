@@ -4,6 +4,8 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+use crate::sweep::grid::{Shard, SweepModel};
+
 /// Load models of `estimate`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ModelArg {
@@ -97,6 +99,84 @@ pub enum Command {
         /// Output directory.
         #[arg(long, default_value = "results/paper")]
         out: PathBuf,
+    },
+    /// Sweep a grid (model × Fourier order × tolerance × noise × points × seeds) over scenarios:
+    /// DIR/rows.csv (one row per trial, appended as it finishes; rerun to resume),
+    /// DIR/summary.csv (per cell: mean, median, p05, p95), DIR/choose_n.csv, DIR/sweep.json.
+    Sweep {
+        /// Scenario files or directories (added to the config file's `scenarios`).
+        paths: Vec<PathBuf>,
+        /// A TOML file with a `[sweep]` table (keys as the flags: model, terms, tol_factor,
+        /// tol_m, noise_m, points, seeds, fourier_tau, max_forces, scenarios); flags override it.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Models: fourier, dirac or both.
+        #[arg(long, value_enum)]
+        model: Option<SweepModel>,
+        /// Fourier orders N: a list and/or inclusive ranges, e.g. `1..40` or `5,21`.
+        #[arg(long)]
+        terms: Option<String>,
+        /// Sequential tolerances as multiples of the data's noise estimate, e.g. `1,1.3,2`
+        /// (default 1.3).
+        #[arg(long)]
+        tol_factor: Option<String>,
+        /// Sequential tolerances in metres, e.g. `1e-4,2e-4`.
+        #[arg(long)]
+        tol_m: Option<String>,
+        /// Observation noise sd [m], e.g. `4e-5,8e-5,1.6e-4` (default: each scenario's).
+        #[arg(long)]
+        noise_m: Option<String>,
+        /// Numbers of observed points, e.g. `50,134` (default: each scenario's).
+        #[arg(long)]
+        points: Option<String>,
+        /// Noise draws: seeds 1..=K.
+        #[arg(long)]
+        seeds: Option<u64>,
+        /// Fourier roughness penalty τ.
+        #[arg(long)]
+        fourier_tau: Option<f64>,
+        /// Run only every M-th work item starting at the K-th (K/M, 1 ≤ K ≤ M); join the shard
+        /// directories with `rodload merge`.
+        #[arg(long)]
+        shard: Option<Shard>,
+        /// Worker threads (default: one per core).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Also draw the plots (PNG and SVG) into DIR/plots.
+        #[arg(long)]
+        plot: bool,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Join the directories of a sharded sweep into one (rows.csv, summary.csv, choose_n.csv).
+    Merge {
+        /// Shard directories.
+        dirs: Vec<PathBuf>,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Redraw a sweep's plots from its summary.csv (PNG and SVG), without refitting.
+    Plot {
+        /// A sweep's summary.csv (or its directory).
+        csv: PathBuf,
+        /// Output directory (default: plots/ next to the CSV).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Compare a sweep summary with a baseline, per metric and cell; exit 1 on a regression.
+    Regress {
+        /// Baseline summary.csv (e.g. results/baseline/summary.csv).
+        #[arg(long)]
+        baseline: PathBuf,
+        /// Current summary.csv (default: results/sweep/ci/summary.csv).
+        #[arg(long, default_value = "results/sweep/ci/summary.csv")]
+        current: PathBuf,
+        /// Tolerances (TOML); default: results/baseline/tolerances.toml next to the baseline
+        /// if present, else built-in defaults.
+        #[arg(long)]
+        tolerances: Option<PathBuf>,
     },
     /// Regenerate the paper's cases (Tables I and II, Fig. 5) as scenario files with pegs,
     /// and check that the contact solver reproduces each intended contact.

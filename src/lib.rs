@@ -5,7 +5,8 @@
 //! ```text
 //! scenario (TOML) ─→ rod (Cosserat model, shooting) + contact (pegs) ─→ truth
 //!                 ─→ observe (seeded noise) ─→ estimate (Dirac, Fourier; never sees truth)
-//!                 ─→ metrics (the only place truth meets estimate) ─→ run / output / report
+//!                 ─→ metrics (the only place truth meets estimate) ─→ trial ─→ run / sweep
+//!                 ─→ output / report (CSV, JSON, plots) ─→ regress
 //! ```
 //!
 //! Units: SI everywhere (m, N, N·m, Pa, kg/m³, rad); names that reach files carry a unit suffix.
@@ -26,8 +27,11 @@ pub mod metrics;
 pub mod observe;
 pub mod output;
 pub mod paper;
+pub mod regress;
 pub mod report;
 pub mod rod;
 pub mod run;
 pub mod scenario;
+pub mod sweep;
+pub mod trial;
 pub mod truth;

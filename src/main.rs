@@ -1,12 +1,15 @@
 //! rodload command-line entry: parse → dispatch → report errors with a non-zero exit.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
 use rodload::cli::{Cli, Command, ModelArg};
+use rodload::estimate::conditioning::FitUncertainty;
 use rodload::estimate::{dirac, observed::ObservedPoints, problem::FitProblem, solver::LmOptions};
+use rodload::sweep::SweepOptions;
+use rodload::sweep::grid::{self, SweepModel, SweepSpec};
 use rodload::{output, paper, report::plot, scenario::Scenario, truth};
 
 fn simulate(scenario_path: &Path, out: &Path, seed: Option<u64>, gravity: bool, plot: bool) -> anyhow::Result<()> {
@@ -169,8 +172,11 @@ fn estimate(
         let fit = rodload::estimate::fourier::fit(&problem, terms.unwrap_or(21), &opts)?;
         let scale = fit.resultant_n.norm() + problem.rod.force_scale_n();
         let converged = fit.report.termination.converged() && fit.report.evaluation.constraint_n <= 1e-8 * scale;
-        let json =
-            output::fourier_json(&fit, &problem, roughness_tau, noise_rms_m, converged, t0.elapsed().as_secs_f64())?;
+        let json = {
+            let elapsed_s = t0.elapsed().as_secs_f64();
+            let unc = FitUncertainty::fourier(&problem, &fit, fit.peaks.len().min(3))?;
+            output::fourier_json(&fit, &problem, roughness_tau, noise_rms_m, converged, elapsed_s, unc.as_ref())?
+        };
         if let Some(p) = plot_path {
             let forces: Vec<(f64, nalgebra::Vector3<f64>)> =
                 fit.peaks.iter().take(3).map(|pk| (pk.s_m, pk.force_n)).collect();
@@ -216,6 +222,8 @@ fn estimate(
     };
     let load_scale = fit.forces.iter().map(|f| f.force_n.norm()).sum::<f64>() + problem.rod.force_scale_n();
     let converged = dirac::converged(&fit.report, load_scale) && reached;
+    let elapsed_s = t0.elapsed().as_secs_f64();
+    let uncertainty = FitUncertainty::dirac(&problem, &fit);
     let summary = output::EstimateSummary {
         fit: &fit,
         problem: &problem,
@@ -223,7 +231,8 @@ fn estimate(
         rms_by_terms_m,
         noise_rms_m,
         converged,
-        elapsed_s: t0.elapsed().as_secs_f64(),
+        elapsed_s,
+        uncertainty: uncertainty.as_ref(),
     };
     let json = output::estimate_json(&summary)?;
     if let Some(p) = plot_path {
@@ -302,6 +311,89 @@ fn run_main(paths: &[std::path::PathBuf], seeds: u64, out: &Path) -> anyhow::Res
     Ok(())
 }
 
+/// Apply the sweep flags over the `[sweep]` file's values (or the defaults).
+#[allow(clippy::too_many_arguments)]
+fn sweep_spec(
+    paths: &[PathBuf],
+    config: Option<&Path>,
+    model: Option<SweepModel>,
+    terms: Option<&str>,
+    tol_factor: Option<&str>,
+    tol_m: Option<&str>,
+    noise_m: Option<&str>,
+    points: Option<&str>,
+    seeds: Option<u64>,
+    fourier_tau: Option<f64>,
+) -> anyhow::Result<SweepSpec> {
+    let mut spec = match config {
+        Some(p) => SweepSpec::from_toml(p)?,
+        None => SweepSpec::default(),
+    };
+    spec.scenarios.extend(paths.iter().cloned());
+    let bad = |flag: &str, e: String| anyhow::anyhow!("invalid `--{flag}`: {e}");
+    if let Some(m) = model {
+        spec.model = m;
+    }
+    if let Some(t) = terms {
+        spec.terms = grid::parse_usize_list(t).map_err(|e| bad("terms", e))?;
+    }
+    if let Some(t) = tol_factor {
+        spec.tol_factor = grid::parse_f64_list(t).map_err(|e| bad("tol-factor", e))?;
+    }
+    if let Some(t) = tol_m {
+        spec.tol_m = grid::parse_f64_list(t).map_err(|e| bad("tol-m", e))?;
+    }
+    if let Some(t) = noise_m {
+        spec.noise_m = grid::parse_f64_list(t).map_err(|e| bad("noise-m", e))?;
+    }
+    if let Some(t) = points {
+        spec.points = grid::parse_usize_list(t).map_err(|e| bad("points", e))?;
+    }
+    if let Some(k) = seeds {
+        spec.seeds = k;
+    }
+    if let Some(t) = fourier_tau {
+        spec.fourier_tau = t;
+    }
+    if spec.scenarios.is_empty() {
+        spec.scenarios.push(PathBuf::from("scenarios/paper"));
+    }
+    Ok(spec)
+}
+
+fn sweep_main(spec: &SweepSpec, opts: &SweepOptions, plot_too: bool) -> anyhow::Result<()> {
+    let t0 = std::time::Instant::now();
+    let r = rodload::sweep::run(spec, opts)?;
+    eprintln!(
+        "sweep: {} trials in this shard, {} resumed from {}, {} run now ({} failed rows) in {:.1} s",
+        r.items,
+        r.resumed,
+        opts.out.join("rows.csv").display(),
+        r.ran,
+        r.failed,
+        t0.elapsed().as_secs_f64()
+    );
+    eprint!("{}", r.recommendation);
+    if plot_too {
+        plot_main(&opts.out.join("summary.csv"), None)?;
+    }
+    eprintln!("wrote {}/rows.csv, summary.csv", opts.out.display());
+    Ok(())
+}
+
+fn plot_main(csv: &Path, out: Option<&Path>) -> anyhow::Result<()> {
+    let csv = if csv.is_dir() { csv.join("summary.csv") } else { csv.to_path_buf() };
+    let rows = rodload::sweep::summary::read(&csv)?;
+    let dir = out.map(Path::to_path_buf).unwrap_or_else(|| csv.parent().unwrap_or(Path::new(".")).join("plots"));
+    let files = rodload::report::sweep_plots::draw_all(&rows, &dir)?;
+    if files.is_empty() {
+        eprintln!("{}: no parameter varies over two or more values, so there is nothing to plot", csv.display());
+    } else {
+        eprintln!("wrote {} plots (PNG and SVG) to {}", files.len() / 2, dir.display());
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
@@ -309,6 +401,57 @@ fn main() -> ExitCode {
             simulate(scenario, out, *seed, *gravity, !no_plot)
         }
         Command::PaperScenarios { out } => paper_scenarios(out),
+        Command::Sweep {
+            paths,
+            config,
+            model,
+            terms,
+            tol_factor,
+            tol_m,
+            noise_m,
+            points,
+            seeds,
+            fourier_tau,
+            shard,
+            jobs,
+            plot,
+            out,
+        } => sweep_spec(
+            paths,
+            config.as_deref(),
+            *model,
+            terms.as_deref(),
+            tol_factor.as_deref(),
+            tol_m.as_deref(),
+            noise_m.as_deref(),
+            points.as_deref(),
+            *seeds,
+            *fourier_tau,
+        )
+        .and_then(|spec| {
+            let opts = SweepOptions { out: out.clone(), shard: *shard, jobs: *jobs, progress: true };
+            sweep_main(&spec, &opts, *plot)
+        }),
+        Command::Merge { dirs, out } => rodload::sweep::merge(dirs, out).map(|(rows, missing, dup)| {
+            eprintln!("merged {rows} rows into {}/rows.csv ({dup} duplicates dropped)", out.display());
+            if missing > 0 {
+                eprintln!("warning: {missing} work items of the grid have no row yet (a shard is unfinished)");
+            }
+        }),
+        Command::Plot { csv, out } => plot_main(csv, out.as_deref()),
+        Command::Regress { baseline, current, tolerances } => {
+            match rodload::regress::run(baseline, current, tolerances.as_deref()) {
+                Ok((passed, text)) => {
+                    print!("{text}");
+                    if !passed {
+                        eprintln!("error: accuracy regressed against {} (see the table above)", baseline.display());
+                        return ExitCode::FAILURE;
+                    }
+                    Ok(())
+                }
+                Err(e) => Err(e),
+            }
+        }
         Command::Run { paths, seeds, out } => run_main(paths, *seeds, out),
         Command::Estimate {
             rod,

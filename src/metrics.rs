@@ -89,6 +89,44 @@ pub fn score_point_forces(truth: &[PointForce], estimate: &[PointForce]) -> Scor
     }
 }
 
+/// Score a Fourier estimate as the paper does: `peaks` are the highest peaks of |f| (as many
+/// as true loads) with their lobe integrals, matched by arc length; a single load's magnitude
+/// is compared with the integral of f over the whole rod, `resultant_n`, and the resultant error
+/// always uses it.
+pub fn score_fourier(truth: &[PointForce], peaks: &[PointForce], resultant_n: &Vector3<f64>) -> Score {
+    let mut score = score_point_forces(truth, peaks);
+    if let [only] = truth {
+        let dm = (resultant_n.norm() - only.force_n.norm()).abs();
+        score.magnitude_err_n[0] = Some(dm);
+        score.magnitude_rel[0] = Some(dm / only.force_n.norm().max(1e-300));
+    }
+    let total_true = truth.iter().map(|f| f.force_n).sum::<Vector3<f64>>().norm();
+    score.resultant_err_n = (resultant_n.norm() - total_true).abs();
+    score.resultant_rel = score.resultant_err_n / total_true.max(1e-300);
+    score
+}
+
+/// RMS curve-to-curve distance of the fitted points from the noise-free (registered) truth:
+/// the part of (fitted − true) normal to the fitted rod at each point, since a point sliding
+/// along the curve is not a shape error [m].
+pub fn shape_err_m(fitted_m: &[Vector3<f64>], clean_m: &[Vector3<f64>]) -> f64 {
+    if fitted_m.len() < 2 {
+        return f64::NAN;
+    }
+    let tangents: Vec<Vector3<f64>> = fitted_m.windows(2).map(|w| (w[1] - w[0]).normalize()).collect();
+    let sum: f64 = fitted_m
+        .iter()
+        .zip(clean_m)
+        .enumerate()
+        .map(|(i, (a, b))| {
+            let t = tangents[i.min(tangents.len() - 1)];
+            let d = a - b;
+            (d - t * t.dot(&d)).norm_squared()
+        })
+        .sum();
+    (sum / fitted_m.len() as f64).sqrt()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

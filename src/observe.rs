@@ -106,6 +106,15 @@ fn jittered_arc_lengths(spec: &ObservationSpec, length_m: f64, rng: &mut ChaCha8
     (nominal, true_s)
 }
 
+impl Observation {
+    /// The noise-free points carried through the observation's misregistration (base offset
+    /// and rotation about p(0) = `base_m`): what a perfect fit would reproduce [m].
+    pub fn clean_registered_m(&self, base_m: &Vector3<f64>) -> Vec<Vector3<f64>> {
+        let rot = so3::euler_xyz_to_matrix(&self.spec.base_rotation_rad);
+        self.clean_m.iter().map(|p| rot * (p - base_m) + base_m + self.spec.base_offset_m).collect()
+    }
+}
+
 /// Observe a rod: `shape_at(s)` returns the true centreline positions at the ascending arc
 /// lengths `s` (the solved rod), `base_m` is p(0).
 pub fn observe<E>(

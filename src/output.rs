@@ -469,6 +469,66 @@ impl FitHeaderJson {
 }
 
 #[derive(Serialize)]
+struct LoadUncertaintyJson {
+    s_m: f64,
+    /// 1-σ of the location [m] (null where first-order propagation does not apply).
+    s_sd_m: Option<f64>,
+    magnitude_n: f64,
+    magnitude_sd_n: f64,
+}
+
+/// `conditioning` of an estimate's JSON (see `estimate::conditioning`).
+#[derive(Serialize)]
+struct ConditioningJson {
+    /// Singular values of the reduced Jacobian with unit-norm columns, largest first.
+    singular_values: Vec<f64>,
+    /// s_max / s_min, capped at 1/ε (numerically singular).
+    condition_number: f64,
+    /// The same with the Fourier penalty rows.
+    condition_number_regularized: f64,
+    rank: usize,
+    rank_tolerance: f64,
+    parameters: usize,
+    /// Trace of the hat matrix.
+    effective_parameters: f64,
+    /// Noise sd per coordinate estimated from the residuals [m].
+    noise_sd_m: f64,
+    /// Generalised cross-validation score [m²].
+    gcv_m2: f64,
+    /// Gauss–Newton 1-σ uncertainties of the reported loads, by arc length.
+    loads: Vec<LoadUncertaintyJson>,
+    /// 1-σ of the resultant (base force) magnitude [N].
+    resultant_sd_n: Option<f64>,
+}
+
+fn conditioning_json(u: Option<&crate::estimate::conditioning::FitUncertainty>) -> Option<ConditioningJson> {
+    let u = u?;
+    let c = &u.conditioning;
+    Some(ConditioningJson {
+        singular_values: c.singular_values.clone(),
+        condition_number: c.condition_number,
+        condition_number_regularized: c.condition_number_regularized,
+        rank: c.rank,
+        rank_tolerance: c.rank_tolerance,
+        parameters: c.parameters,
+        effective_parameters: c.effective_parameters,
+        noise_sd_m: c.noise_sd_m,
+        gcv_m2: c.gcv_m2,
+        loads: u
+            .loads
+            .iter()
+            .map(|l| LoadUncertaintyJson {
+                s_m: l.s_m,
+                s_sd_m: l.s_sd_m,
+                magnitude_n: l.magnitude_n,
+                magnitude_sd_n: l.magnitude_sd_n,
+            })
+            .collect(),
+        resultant_sd_n: u.resultant_sd_n,
+    })
+}
+
+#[derive(Serialize)]
 struct EstimateJson {
     #[serde(flatten)]
     header: FitHeaderJson,
@@ -482,6 +542,7 @@ struct EstimateJson {
     base: EstimateBaseJson,
     /// Fitted arc length of every observed point [m].
     point_s_m: Vec<f64>,
+    conditioning: Option<ConditioningJson>,
 }
 
 /// The fitted base pose and the base wrench of an estimate.
@@ -516,6 +577,8 @@ pub struct EstimateSummary<'a> {
     pub converged: bool,
     /// Wall time [s].
     pub elapsed_s: f64,
+    /// Conditioning and uncertainties.
+    pub uncertainty: Option<&'a crate::estimate::conditioning::FitUncertainty>,
 }
 
 /// The JSON text of an estimate.
@@ -546,6 +609,7 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
         point_s_m: (0..nominal.len())
             .map(|i| crate::estimate::layout::s_of_alpha(nominal[i], fit.params.alpha[i], h, l).0)
             .collect(),
+        conditioning: conditioning_json(e.uncertainty),
     };
     serde_json::to_string_pretty(&doc)
 }
@@ -585,6 +649,7 @@ struct FourierJson {
     distribution: Vec<SampleJson>,
     /// The 4N + 2 coefficients in the order of eq. (9) [N/m].
     coefficients: Vec<f64>,
+    conditioning: Option<ConditioningJson>,
 }
 
 /// The JSON text of a Fourier estimate.
@@ -595,6 +660,7 @@ pub fn fourier_json(
     noise_rms_m: f64,
     converged: bool,
     elapsed_s: f64,
+    uncertainty: Option<&crate::estimate::conditioning::FitUncertainty>,
 ) -> Result<String, serde_json::Error> {
     let ev = &fit.report.evaluation;
     let doc = FourierJson {
@@ -625,6 +691,7 @@ pub fn fourier_json(
             .iter()
             .copied()
             .collect(),
+        conditioning: conditioning_json(uncertainty),
     };
     serde_json::to_string_pretty(&doc)
 }

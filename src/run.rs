@@ -1,18 +1,16 @@
 //! The main job: simulate each scenario, estimate its loads, score the estimate, and tabulate
-//! the paper's Tables I and II (`rodload run`). Only the sliding-Dirac model is implemented
-//! so far; the Fourier columns stay empty (an empty cell means missing, never 0).
-
-use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
-use std::time::Instant;
+//! the paper's Tables I and II (`rodload run`), with both load models. An empty cell means
+//! missing, never 0.
 
 use anyhow::Context;
 use nalgebra::Vector3;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
 
-use crate::estimate::{dirac, observed::ObservedPoints, problem::FitProblem, solver::LmOptions};
 use crate::metrics::{self, PointForce};
 use crate::paper;
 use crate::scenario::Scenario;
+use crate::trial::{self, Fitted, TrialModel};
 use crate::truth;
 
 /// One scored estimate.
@@ -91,59 +89,18 @@ pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result
     let mut sc = Scenario::from_path(path)?;
     sc.observation.seed = seed;
     let gt = truth::solve(&sc).with_context(|| format!("simulating {}", path.display()))?;
-    let mut truth_forces: Vec<PointForce> = gt
-        .applied
-        .contacts
-        .iter()
-        .chain(&gt.applied.points)
-        .map(|a| PointForce { s_m: a.s_m, force_n: a.force_n })
-        .collect();
-    if truth_forces.is_empty() {
+    if trial::truth_forces(&gt).is_empty() {
         return Ok(None); // no point loads to score (e.g. the distributed gravity case)
     }
-    truth_forces.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
-    let l = sc.rod.length_m;
-    let t0 = Instant::now();
-    let observed = ObservedPoints::new(gt.observation.points_m.clone(), l, &sc.name)?;
-    let mut problem = FitProblem::from_scenario(&sc, observed, 100, 0.05 * l, false)?;
-    let tol = dirac::default_tolerance_m(&problem.observed.points_m);
-    let seq = dirac::sequential(&problem, tol, 6, &LmOptions::default())?;
-    let elapsed_s = t0.elapsed().as_secs_f64();
-    let estimate: Vec<PointForce> =
-        seq.fit.forces.iter().map(|f| PointForce { s_m: f.s_m, force_n: f.force_n }).collect();
-    let score = metrics::score_point_forces(&truth_forces, &estimate);
-    let scale = estimate.iter().map(|f| f.force_n.norm()).sum::<f64>() + sc.rod.force_scale_n();
-    let converged = dirac::converged(&seq.fit.report, scale) && seq.reached;
-    // The Fourier model on the same points.
-    let t1 = Instant::now();
-    problem.clamp_weight = crate::estimate::problem::clamp_weight(
-        &problem.rod,
-        problem.observed.len(),
-        dirac::noise_rms_m(&problem.observed.points_m),
-    );
-    problem.roughness_weight = crate::estimate::problem::roughness_weight(
-        &problem.rod,
-        problem.observed.len(),
-        dirac::noise_rms_m(&problem.observed.points_m),
-        FOURIER_TAU,
-    );
-    let ff = crate::estimate::fourier::fit(&problem, FOURIER_ORDER, &LmOptions::default())?;
-    let mut peaks: Vec<PointForce> =
-        ff.peaks.iter().take(truth_forces.len()).map(|p| PointForce { s_m: p.s_m, force_n: p.force_n }).collect();
-    peaks.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
-    let mut fscore = metrics::score_point_forces(&truth_forces, &peaks);
-    // The paper's magnitude for a single load: the integral over the whole rod.
-    if truth_forces.len() == 1 {
-        let dm = (ff.resultant_n.norm() - truth_forces[0].force_n.norm()).abs();
-        fscore.magnitude_err_n[0] = Some(dm);
-        fscore.magnitude_rel[0] = Some(dm / truth_forces[0].force_n.norm());
-    }
-    let total_true = truth_forces.iter().map(|f| f.force_n).sum::<Vector3<f64>>().norm();
-    fscore.resultant_err_n = (ff.resultant_n.norm() - total_true).abs();
-    fscore.resultant_rel = fscore.resultant_err_n / total_true;
+    let obs = &gt.observation;
+    let d = trial::run(&sc, &gt, obs, &TrialModel::Dirac { tolerance_m: None, max_forces: 6 })?;
+    let f = trial::run(&sc, &gt, obs, &TrialModel::Fourier { order: FOURIER_ORDER, tau: FOURIER_TAU })?;
+    let (Fitted::Dirac(seq), Fitted::Fourier(ff)) = (&d.fitted, &f.fitted) else {
+        unreachable!("trial::run returns the model it was asked for")
+    };
     if let Some(fig) = figure {
         let forces: Vec<(f64, Vector3<f64>)> = seq.fit.forces.iter().map(|f| (f.s_m, f.force_n)).collect();
-        let mut shape = crate::output::fitted_picture(&problem, &seq.fit.params, &seq.fit.report.evaluation, &forces);
+        let mut shape = crate::output::fitted_picture(&d.problem, &seq.fit.params, &seq.fit.report.evaluation, &forces);
         shape.curve_label = Some("fitted shape (Dirac)".into());
         let pic = crate::report::plot::EstimatePicture {
             title: format!(
@@ -153,60 +110,31 @@ pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result
             shape,
             dirac: seq.fit.forces.iter().map(|f| (f.s_m, f.force_n.norm())).collect(),
             fourier: ff.distribution.iter().map(|(s, f)| (*s, f.norm())).collect(),
-            truth: truth_forces.iter().map(|f| (f.s_m, f.force_n.norm())).collect(),
-            length_m: l,
+            truth: d.truth.iter().map(|f| (f.s_m, f.force_n.norm())).collect(),
+            length_m: sc.rod.length_m,
         };
         crate::report::plot::estimate_png(fig, &pic)?;
     }
     let fourier = FourierResult {
-        rms_m: ff.rms_m(),
-        peaks,
-        resultant_n: ff.resultant_n,
-        score: fscore,
-        elapsed_s: t1.elapsed().as_secs_f64(),
+        rms_m: f.rms_m,
+        peaks: f.estimate.clone(),
+        resultant_n: f.resultant_n,
+        score: f.score.clone(),
+        elapsed_s: f.elapsed_s,
     };
-    // What the paper could not measure: the base registration and the shape against the
-    // noise-free truth (the true points carry the observation's misregistration).
-    let fitted_base = problem.base_pose(&seq.fit.layout, &seq.fit.params.globals);
-    let true_base = sc.base.position_m + sc.observation.base_offset_m;
-    let base_position_err_m = (fitted_base.position_m - true_base).norm();
-    let rot = crate::math::so3::euler_xyz_to_matrix(&sc.observation.base_rotation_rad);
-    let clean: Vec<Vector3<f64>> = gt
-        .observation
-        .clean_m
-        .iter()
-        .map(|p| rot * (p - sc.base.position_m) + sc.base.position_m + sc.observation.base_offset_m)
-        .collect();
-    // Curve-to-curve distance: the part of (fitted − true) normal to the rod at each point
-    // (a point sliding along the curve is not a shape error).
-    let ev = &seq.fit.report.evaluation;
-    let tangents = ev.model_points.windows(2).map(|w| (w[1] - w[0]).normalize()).collect::<Vec<_>>();
-    let shape_err_m = (ev
-        .model_points
-        .iter()
-        .zip(&clean)
-        .enumerate()
-        .map(|(i, (a, b))| {
-            let t = tangents[i.min(tangents.len() - 1)];
-            let d = a - b;
-            (d - t * t.dot(&d)).norm_squared()
-        })
-        .sum::<f64>()
-        / ev.model_points.len().max(1) as f64)
-        .sqrt();
     Ok(Some(CaseResult {
         name: sc.name.clone(),
-        length_m: l,
+        length_m: sc.rod.length_m,
         seed,
-        truth: truth_forces,
-        estimate,
-        rms_m: seq.fit.rms_m(),
-        score,
-        converged,
-        elapsed_s,
+        truth: d.truth.clone(),
+        estimate: d.estimate.clone(),
+        rms_m: d.rms_m,
+        score: d.score.clone(),
+        converged: d.converged,
+        elapsed_s: d.elapsed_s,
         fourier,
-        base_position_err_m,
-        shape_err_m,
+        base_position_err_m: d.base_position_err_m,
+        shape_err_m: d.shape_err_m,
     }))
 }
 

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use crate::contact::{self, ContactOptions, SolvedContact};
 use crate::error::{ContactError, SolveError};
-use crate::observe::{self, Observation};
+use crate::observe::{self, Observation, ObservationSpec};
 use crate::rod::resultant::{self, AppliedLoads};
 use crate::rod::{self, CantileverSolution, LoadSet, RodState};
 use crate::scenario::Scenario;
@@ -56,10 +56,7 @@ pub fn solve(scenario: &Scenario) -> Result<GroundTruth, ContactError> {
     let y0 = solution.initial_state(base);
     let shape = rod::shooting::sample(rod_, &loads, st.method, &y0, &scenario.output_arc_lengths())?;
     let applied = resultant::applied_loads(rod_, &loads, st.method, &y0)?;
-    let observation = observe::observe(&scenario.observation, rod_.length_m, &base.position_m, |s| {
-        rod::shooting::sample(rod_, &loads, st.method, &y0, s).map(|v| v.iter().map(|x| x.p_m).collect())
-    })
-    .map_err(|e: SolveError| ContactError::Solve(e))?;
+    let observation = observe_solved(scenario, &solution, &loads, &scenario.observation)?;
     Ok(GroundTruth {
         solution,
         loads,
@@ -69,5 +66,24 @@ pub fn solve(scenario: &Scenario) -> Result<GroundTruth, ContactError> {
         applied,
         observation,
         elapsed_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Observe the solved rod of a scenario again with another observation spec (seed, noise,
+/// point count), without solving it again.
+pub fn observe(scenario: &Scenario, truth: &GroundTruth, spec: &ObservationSpec) -> Result<Observation, SolveError> {
+    observe_solved(scenario, &truth.solution, &truth.loads, spec)
+}
+
+fn observe_solved(
+    scenario: &Scenario,
+    solution: &CantileverSolution,
+    loads: &LoadSet,
+    spec: &ObservationSpec,
+) -> Result<Observation, SolveError> {
+    let (rod_, base, method) = (&scenario.rod, &scenario.base, scenario.solver.method);
+    let y0 = solution.initial_state(base);
+    observe::observe(spec, rod_.length_m, &base.position_m, |s| {
+        rod::shooting::sample(rod_, loads, method, &y0, s).map(|v| v.iter().map(|x| x.p_m).collect())
     })
 }

@@ -1,2 +1,4 @@
 //! Figures and tables drawn from computed results (never recomputing physics).
 pub mod plot;
+/// The sweep's plots, from its summary CSV.
+pub mod sweep_plots;

@@ -14,7 +14,7 @@ use crate::error::OutputError;
 static FONT: &[u8] = include_bytes!("fonts/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
-fn ensure_font() {
+pub(crate) fn ensure_font() {
     REGISTER.call_once(|| {
         // The bundled font is valid; a failure would only lose text, never the plot.
         let _ = register_font("sans-serif", FontStyle::Normal, FONT);

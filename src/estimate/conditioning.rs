@@ -1,0 +1,345 @@
+//! Ill-conditioning and uncertainty of a fit, from its exact Jacobian at the solution.
+//!
+//! The fit's unknowns after gauge fixing are the globals g (p0, θx, θy, load parameters q;
+//! n0, m0 are eliminated by the tip constraints, eq. 5) and the arc-length offsets α. Each free
+//! α_i moves point i along a_i = ∂r_i/∂α_i only, so eliminating it (the Schur complement) projects
+//! point i's rows normal to a_i:
+//!
+//! ```text
+//! J̃_i = (I − â_i â_iᵀ) J_i,     r̃_i = (I − â_i â_iᵀ) r_i        (J: ∂r/∂g on the constraint manifold)
+//! ```
+//! The singular values of J̃ with unit-norm columns measure the conditioning in units-free form;
+//! the condition number is their ratio and the numerical rank counts those above
+//! `max(m, n) ε s_max`. With D = diag(column norms of [J̃; W]) (W: the Fourier penalty rows, if
+//! any) the same for [J̃; W] D⁻¹ gives the conditioning of the regularised problem.
+//!
+//! Uncertainty: the Gauss–Newton (sandwich) covariance of the penalised linearised estimator,
+//! with A = [J̃; W] D⁻¹ = U S Vᵀ and U_d the data rows of U,
+//!
+//! ```text
+//! Cov(g) = σ̂² D⁻¹ V S⁻¹ (U_dᵀ U_d) S⁻¹ Vᵀ D⁻¹,   edf = ‖U_d‖²_F (the hat matrix's trace),
+//! σ̂² = RSS / (n_eff − edf),   n_eff = 3 N_p − #free α,   GCV = n_eff RSS / (n_eff − edf)²
+//! ```
+//! (without a penalty U_dᵀU_d = I and Cov = σ̂² (J̃ᵀJ̃)⁻¹). Directions with s < rank tolerance are
+//! dropped (pseudo-inverse). Derived quantities get 1-σ uncertainties by first-order propagation
+//! sd(h) = √(∇hᵀ Cov ∇h): for point forces σ_k(β_k) and |c_k|; for the resultant |n0| via
+//! ∂z/∂g (implicit function theorem); for Fourier peaks the implicit derivative of the peak
+//! condition d|f|²/ds = 0 and the lobe integral with the frames R(s) held at the estimate.
+
+use nalgebra::{DMatrix, DVector, Vector3};
+
+use super::fourier::FourierFit;
+use super::layout::{self, ParamLayout};
+use super::problem::{Evaluation, FitParams, FitProblem};
+use crate::error::SolveError;
+use crate::rod::{self, ShootingOptions};
+
+/// The largest reported condition number, 1/ε: a matrix at it is numerically singular.
+pub const MAX_CONDITION: f64 = 1.0 / f64::EPSILON;
+
+/// The conditioning of one fit and the covariance of its globals.
+#[derive(Debug, Clone)]
+pub struct Conditioning {
+    /// Singular values of the reduced data Jacobian J̃ with unit-norm columns, largest first.
+    pub singular_values: Vec<f64>,
+    /// s_max / s_min of the column-normalised J̃, capped at [`MAX_CONDITION`].
+    pub condition_number: f64,
+    /// The same for the penalised system [J̃; W] D⁻¹ (equal to `condition_number` without a
+    /// penalty, up to the column scaling).
+    pub condition_number_regularized: f64,
+    /// Singular values of the column-normalised J̃ above `rank_tolerance`.
+    pub rank: usize,
+    /// max(m, n) ε s_max.
+    pub rank_tolerance: f64,
+    /// Number of global unknowns (columns).
+    pub parameters: usize,
+    /// Effective number of parameters: trace of the hat matrix.
+    pub effective_parameters: f64,
+    /// σ̂: noise sd per coordinate estimated from the residuals [m].
+    pub noise_sd_m: f64,
+    /// Generalised cross-validation score n_eff RSS / (n_eff − edf)² [m²].
+    pub gcv_m2: f64,
+    /// Covariance of the globals (layout order).
+    pub covariance: DMatrix<f64>,
+}
+
+impl Conditioning {
+    /// 1-σ uncertainty of a quantity with gradient `grad` with respect to the globals.
+    pub fn sd(&self, grad: &DVector<f64>) -> f64 {
+        grad.dot(&(&self.covariance * grad)).max(0.0).sqrt()
+    }
+}
+
+/// An estimated load with its 1-σ uncertainties.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoadUncertainty {
+    /// Location [m].
+    pub s_m: f64,
+    /// 1-σ of the location [m] (None where first-order propagation does not apply, e.g. a
+    /// Fourier peak at an end of the rod).
+    pub s_sd_m: Option<f64>,
+    /// Magnitude [N].
+    pub magnitude_n: f64,
+    /// 1-σ of the magnitude [N].
+    pub magnitude_sd_n: f64,
+}
+
+/// Conditioning and covariance at an evaluation that carries its Jacobian.
+pub fn analyse(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &FitParams,
+    ev: &Evaluation,
+) -> Option<Conditioning> {
+    let jac = ev.jacobian.as_ref()?;
+    let np = ev.residuals.len();
+    let ng = jac.ncols();
+    let mut jr = jac.clone();
+    let mut rss = 0.0;
+    let mut free = 0;
+    for i in 0..np {
+        let a = ev.d_alpha[i];
+        let ahat = if layout.free_alpha().contains(&i) && a.norm_squared() > 0.0 {
+            free += 1;
+            a.normalize()
+        } else {
+            Vector3::zeros()
+        };
+        let r = ev.residuals[i] - ahat * ahat.dot(&ev.residuals[i]);
+        rss += r.norm_squared();
+        for j in 0..ng {
+            let col = jac.fixed_view::<3, 1>(3 * i, j).into_owned();
+            jr.fixed_view_mut::<3, 1>(3 * i, j).copy_from(&(col - ahat * ahat.dot(&col)));
+        }
+    }
+    let penalty = problem.penalty_rows(layout, &params.globals).map(|(_, w)| w);
+    let npen = penalty.as_ref().map_or(0, |w| w.nrows());
+    let mut a = DMatrix::zeros(3 * np + npen, ng);
+    a.rows_mut(0, 3 * np).copy_from(&jr);
+    if let Some(w) = &penalty {
+        a.rows_mut(3 * np, npen).copy_from(w);
+    }
+    let d: Vec<f64> = (0..ng).map(|j| a.column(j).norm().max(1e-300)).collect();
+    for (j, dj) in d.iter().enumerate() {
+        a.column_mut(j).scale_mut(1.0 / dj);
+    }
+    // The data-only conditioning uses its own column norms (a column that only the penalty
+    // sees must not look rank-deficient because of the penalty's scale).
+    let mut data = jr.clone();
+    for j in 0..ng {
+        let nrm = data.column(j).norm();
+        if nrm > 0.0 {
+            data.column_mut(j).scale_mut(1.0 / nrm);
+        }
+    }
+    let mut sv: Vec<f64> = data.clone().singular_values().iter().copied().collect();
+    sv.sort_by(|x, y| y.total_cmp(x));
+    let smax = sv.first().copied().unwrap_or(0.0);
+    let rank_tolerance = (3 * np).max(ng) as f64 * f64::EPSILON * smax;
+    let rank = sv.iter().filter(|&&s| s > rank_tolerance).count();
+    // Capped at 1/ε: beyond it the matrix is singular in double precision.
+    let ratio = |v: &[f64]| {
+        let lo = v.last().copied().unwrap_or(0.0);
+        let hi = v.first().copied().unwrap_or(0.0);
+        if lo * MAX_CONDITION > hi { hi / lo } else { MAX_CONDITION }
+    };
+    let condition_number = ratio(&sv);
+    let svd = a.svd(true, true);
+    let (u, vt) = (svd.u.as_ref()?, svd.v_t.as_ref()?);
+    let s = &svd.singular_values;
+    let s_top = s.iter().copied().fold(0.0, f64::max);
+    let mut s_all: Vec<f64> = s.iter().copied().collect();
+    s_all.sort_by(|x, y| y.total_cmp(x));
+    let condition_number_regularized = ratio(&s_all);
+    let cut = (3 * np + npen).max(ng) as f64 * f64::EPSILON * s_top;
+    let keep: Vec<usize> = (0..s.len()).filter(|&k| s[k] > cut).collect();
+    // M = U_d[:, keep] S⁻¹ (data rows only), then Cov_scaled = V M ᵀ M Vᵀ.
+    let ud = u.rows(0, 3 * np);
+    let mut m = DMatrix::zeros(3 * np, keep.len());
+    let mut edf = 0.0;
+    for (c, &k) in keep.iter().enumerate() {
+        let col = ud.column(k);
+        edf += col.norm_squared();
+        m.column_mut(c).copy_from(&(col / s[k]));
+    }
+    let mtm = m.transpose() * &m;
+    let vk = DMatrix::from_fn(ng, keep.len(), |i, c| vt[(keep[c], i)] / d[i]);
+    let n_eff = (3 * np - free) as f64;
+    let dof = (n_eff - edf).max(1.0);
+    let noise_var = rss / dof;
+    let covariance = &vk * mtm * vk.transpose() * noise_var;
+    Some(Conditioning {
+        singular_values: sv,
+        condition_number,
+        condition_number_regularized,
+        rank,
+        rank_tolerance,
+        parameters: ng,
+        effective_parameters: edf,
+        noise_sd_m: noise_var.sqrt(),
+        gcv_m2: n_eff * rss / (dof * dof),
+        covariance,
+    })
+}
+
+/// The gradient of |n0| (the base force, = the resultant for a free tip) and its value.
+fn resultant_gradient(ev: &Evaluation) -> Option<(f64, DVector<f64>)> {
+    let dz = ev.dz_dglobals.as_ref()?;
+    let n0 = ev.z.fixed_rows::<3>(0).into_owned();
+    let mag = n0.norm();
+    let u = if mag > 0.0 { n0 / mag } else { Vector3::zeros() };
+    Some((mag, dz.rows(0, 3).transpose() * u))
+}
+
+/// 1-σ of the resultant |n0| [N].
+pub fn resultant_sd_n(c: &Conditioning, ev: &Evaluation) -> Option<f64> {
+    resultant_gradient(ev).map(|(_, g)| c.sd(&g))
+}
+
+/// Uncertainties of the sliding point forces (in layout order, not sorted).
+pub fn dirac_loads(
+    c: &Conditioning,
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &FitParams,
+) -> Vec<LoadUncertainty> {
+    let l = problem.rod.length_m;
+    let g = &params.globals;
+    (0..layout.forces())
+        .map(|k| {
+            let (jx, jy, jb) = (layout.cx().start + k, layout.cy().start + k, layout.beta().start + k);
+            let (s, dsig) = layout::sigma_of_beta(g[jb], problem.keep_out_m, l);
+            let mut gs = DVector::zeros(g.len());
+            gs[jb] = dsig;
+            let (cx, cy) = (g[jx], g[jy]);
+            let mag = cx.hypot(cy);
+            let mut gm = DVector::zeros(g.len());
+            if mag > 0.0 {
+                gm[jx] = cx / mag;
+                gm[jy] = cy / mag;
+            }
+            LoadUncertainty { s_m: s, s_sd_m: Some(c.sd(&gs)), magnitude_n: mag, magnitude_sd_n: c.sd(&gm) }
+        })
+        .collect()
+}
+
+/// Basis values and their first two derivatives in s at `s` (order of
+/// [`crate::rod::FourierSeries::basis`]).
+fn basis_with_derivatives(order: usize, length_m: f64, s: f64) -> [Vec<f64>; 3] {
+    let w = std::f64::consts::PI / length_m;
+    let mut out = [vec![0.0; 2 * order + 1], vec![0.0; 2 * order + 1], vec![0.0; 2 * order + 1]];
+    out[0][0] = 1.0;
+    for k in 1..=order {
+        let kw = k as f64 * w;
+        let (sn, cs) = (kw * s).sin_cos();
+        out[0][k] = sn;
+        out[1][k] = kw * cs;
+        out[2][k] = -kw * kw * sn;
+        out[0][order + k] = cs;
+        out[1][order + k] = -kw * sn;
+        out[2][order + k] = -kw * kw * cs;
+    }
+    out
+}
+
+/// Uncertainties of the reported Fourier peaks (the first `count`, highest first).
+pub fn fourier_peaks(
+    c: &Conditioning,
+    problem: &FitProblem,
+    fit: &FourierFit,
+    count: usize,
+) -> Result<Vec<LoadUncertainty>, SolveError> {
+    let layout = &fit.layout;
+    let order = layout.order();
+    let l = problem.rod.length_m;
+    let g = &fit.params.globals;
+    let series = crate::rod::FourierSeries {
+        order,
+        length_m: l,
+        coefficients: g.rows(layout.model().start, layout.model_len()).iter().copied().collect(),
+    };
+    let col = |dir: usize, b: usize| layout.model().start + series.coefficient_index(dir, b);
+    let value = |phi: &[f64], dir: usize| (0..phi.len()).map(|b| g[col(dir, b)] * phi[b]).sum::<f64>();
+    // Frames along the fitted shape, for the lobe integrals.
+    let base = problem.base_pose(layout, g);
+    let loads = problem.loads(layout, g)?;
+    let mut shoot = ShootingOptions::new(&problem.rod);
+    shoot.method = problem.method;
+    let sol = rod::solve_cantilever(&problem.rod, &base, &loads, &shoot)?;
+    let mut out = Vec::new();
+    for peak in fit.peaks.iter().take(count) {
+        let [phi, d1, d2] = basis_with_derivatives(order, l, peak.s_m);
+        let (fx, fy) = (value(&phi, 0), value(&phi, 1));
+        let (fx1, fy1) = (value(&d1, 0), value(&d1, 1));
+        let (fx2, fy2) = (value(&d2, 0), value(&d2, 1));
+        // h(s) = f·f' = 0 at an interior peak; ds* = −(∂h/∂q · dq) / (∂h/∂s).
+        let dh_ds = fx1 * fx1 + fx * fx2 + fy1 * fy1 + fy * fy2;
+        let interior = peak.s_m > 0.0 && peak.s_m < l && dh_ds < 0.0;
+        let s_sd_m = interior.then(|| {
+            let mut grad = DVector::zeros(g.len());
+            for b in 0..phi.len() {
+                grad[col(0, b)] = -(phi[b] * fx1 + fx * d1[b]) / dh_ds;
+                grad[col(1, b)] = -(phi[b] * fy1 + fy * d1[b]) / dh_ds;
+            }
+            c.sd(&grad)
+        });
+        // |F|, F = ∫_lobe R(s) f(s) ds, trapezoidal on a grid over the lobe, R(s) held.
+        let (a, b) = peak.lobe_m;
+        let n = 200;
+        let s: Vec<f64> = (0..=n).map(|i| a + (b - a) * i as f64 / n as f64).collect();
+        let states = rod::shooting::sample(&problem.rod, &loads, problem.method, &sol.initial_state(&base), &s)?;
+        let u = if peak.force_n.norm() > 0.0 { peak.force_n.normalize() } else { Vector3::zeros() };
+        let mut grad = DVector::zeros(g.len());
+        for (i, st) in states.iter().enumerate() {
+            let wgt = if i == 0 || i == n { 0.5 } else { 1.0 } * (b - a) / n as f64;
+            let [phi, _, _] = basis_with_derivatives(order, l, st.s_m);
+            // uᵀ R e_dir
+            let ux = u.dot(&st.r.column(0));
+            let uy = u.dot(&st.r.column(1));
+            for (bb, p) in phi.iter().enumerate() {
+                grad[col(0, bb)] += wgt * ux * p;
+                grad[col(1, bb)] += wgt * uy * p;
+            }
+        }
+        out.push(LoadUncertainty {
+            s_m: peak.s_m,
+            s_sd_m,
+            magnitude_n: peak.force_n.norm(),
+            magnitude_sd_n: c.sd(&grad),
+        });
+    }
+    Ok(out)
+}
+
+/// Conditioning plus the 1-σ uncertainties of the reported loads and the resultant.
+#[derive(Debug, Clone)]
+pub struct FitUncertainty {
+    /// Conditioning and covariance.
+    pub conditioning: Conditioning,
+    /// Per reported load, ordered by arc length.
+    pub loads: Vec<LoadUncertainty>,
+    /// 1-σ of the resultant |n0| [N].
+    pub resultant_sd_n: Option<f64>,
+}
+
+impl FitUncertainty {
+    /// For a sliding-Dirac fit (None when its evaluation has no Jacobian).
+    pub fn dirac(problem: &FitProblem, fit: &super::dirac::DiracFit) -> Option<Self> {
+        let ev = &fit.report.evaluation;
+        let c = analyse(problem, &fit.layout, &fit.params, ev)?;
+        let mut loads = dirac_loads(&c, problem, &fit.layout, &fit.params);
+        loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
+        let resultant_sd_n = resultant_sd_n(&c, ev);
+        Some(Self { conditioning: c, loads, resultant_sd_n })
+    }
+
+    /// For a Fourier fit, with the first `peaks` peaks (highest first) reported.
+    pub fn fourier(problem: &FitProblem, fit: &FourierFit, peaks: usize) -> Result<Option<Self>, SolveError> {
+        let ev = &fit.report.evaluation;
+        let Some(c) = analyse(problem, &fit.layout, &fit.params, ev) else { return Ok(None) };
+        let mut loads = fourier_peaks(&c, problem, fit, peaks)?;
+        loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
+        let resultant_sd_n = resultant_sd_n(&c, ev);
+        Ok(Some(Self { conditioning: c, loads, resultant_sd_n }))
+    }
+}

@@ -1,0 +1,338 @@
+//! The sweep's plots, drawn from `summary.csv` alone (so `rodload plot` redraws them without
+//! refitting), as PNG and SVG: error vs Fourier order, condition number vs order, GCV vs order,
+//! error vs noise, and the sequential procedure against its tolerance. Each line is the mean
+//! over seeds and scenarios; the band spans the 5th to 95th percentile.
+
+use std::path::{Path, PathBuf};
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::sweep::summary::SummaryRow;
+
+/// One line with its band: (x, mean, p05, p95).
+#[derive(Debug, Clone)]
+struct Series {
+    label: String,
+    points: Vec<(f64, f64, f64, f64)>,
+}
+
+/// A chart.
+#[derive(Debug, Clone)]
+struct Chart {
+    file: String,
+    title: String,
+    x_label: String,
+    y_label: String,
+    log_y: bool,
+    series: Vec<Series>,
+}
+
+const COLORS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
+fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, c: &Chart) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("drawing {}: {x:?}", c.file);
+    root.fill(&WHITE).map_err(e)?;
+    let all: Vec<&(f64, f64, f64, f64)> = c.series.iter().flat_map(|s| &s.points).collect();
+    let xs = all.iter().map(|p| p.0);
+    let (x0, x1) = (xs.clone().fold(f64::INFINITY, f64::min), xs.fold(f64::NEG_INFINITY, f64::max));
+    let ys = all.iter().flat_map(|p| [p.1, p.2, p.3]).filter(|y| y.is_finite() && (!c.log_y || *y > 0.0));
+    let (mut y0, mut y1) = (ys.clone().fold(f64::INFINITY, f64::min), ys.fold(f64::NEG_INFINITY, f64::max));
+    if !(y0.is_finite() && y1.is_finite()) {
+        (y0, y1) = (if c.log_y { 1.0 } else { 0.0 }, 1.0);
+    }
+    let pad = if x1 > x0 { 0.02 * (x1 - x0) } else { 1.0 };
+    let mut builder = ChartBuilder::on(root);
+    builder.caption(&c.title, ("sans-serif", 22)).margin(14).x_label_area_size(48).y_label_area_size(78);
+    macro_rules! body {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .x_desc(c.x_label.as_str())
+                .y_desc(c.y_label.as_str())
+                .label_style(("sans-serif", 15))
+                .axis_desc_style(("sans-serif", 17))
+                .draw()
+                .map_err(e)?;
+            for (k, s) in c.series.iter().enumerate() {
+                let col = COLORS[k % COLORS.len()];
+                let ok = |y: f64| y.is_finite() && (!c.log_y || y > 0.0);
+                let band: Vec<(f64, f64)> = s
+                    .points
+                    .iter()
+                    .filter(|p| ok(p.3))
+                    .map(|p| (p.0, p.3))
+                    .chain(s.points.iter().rev().filter(|p| ok(p.2)).map(|p| (p.0, p.2)))
+                    .collect();
+                if band.len() >= 3 {
+                    chart.draw_series(std::iter::once(Polygon::new(band, col.mix(0.18)))).map_err(e)?;
+                }
+                let line: Vec<(f64, f64)> = s.points.iter().filter(|p| ok(p.1)).map(|p| (p.0, p.1)).collect();
+                chart
+                    .draw_series(LineSeries::new(line.clone(), col.stroke_width(2)))
+                    .map_err(e)?
+                    .label(s.label.as_str())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], col.stroke_width(2)));
+                chart.draw_series(line.iter().map(|&p| Circle::new(p, 3, col.filled()))).map_err(e)?;
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 15))
+                .position(SeriesLabelPosition::UpperRight)
+                .draw()
+                .map_err(e)?;
+        }};
+    }
+    if c.log_y {
+        let (lo, hi) = (y0 / 1.5, y1 * 1.5);
+        body!(builder.build_cartesian_2d(x0 - pad..x1 + pad, (lo..hi).log_scale()).map_err(e)?);
+    } else {
+        let span = (y1 - y0).max(1e-12 * y1.abs().max(1e-300));
+        body!(
+            builder.build_cartesian_2d(x0 - pad..x1 + pad, (y0 - 0.05 * span).min(0.0)..y1 + 0.08 * span).map_err(e)?
+        );
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+fn find<'a>(rows: &'a [SummaryRow], cell: &str, loads: &str, metric: &str) -> Option<&'a SummaryRow> {
+    rows.iter().find(|r| r.cell == cell && r.loads == loads && r.metric == metric)
+}
+
+/// (x, mean, p05, p95) of `metric` scaled by `scale`.
+fn point(r: &SummaryRow, x: f64, scale: f64) -> Option<(f64, f64, f64, f64)> {
+    Some((x, r.mean? * scale, r.p05.unwrap_or(f64::NAN) * scale, r.p95.unwrap_or(f64::NAN) * scale))
+}
+
+fn loads_label(l: &str) -> String {
+    match l {
+        "all" => "all cases".into(),
+        "1" => "single loads".into(),
+        n => format!("{n} loads"),
+    }
+}
+
+/// Cells sharing everything but one parameter, keyed for grouping.
+fn bits(x: Option<f64>) -> Option<u64> {
+    x.map(f64::to_bits)
+}
+
+/// Everything of a cell but its noise: model, order, tolerance factor, tolerance, points.
+type ModelSetting = (String, Option<usize>, Option<u64>, Option<u64>, Option<u64>);
+
+/// The charts a summary supports (those with at least two x values).
+fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
+    let mut out = Vec::new();
+    let cells = |pred: &dyn Fn(&SummaryRow) -> bool| {
+        let mut v: Vec<&SummaryRow> = Vec::new();
+        for r in rows.iter().filter(|r| r.loads == "all" && r.metric == "rms_m" && pred(r)) {
+            if !v.iter().any(|x| x.cell == r.cell) {
+                v.push(r);
+            }
+        }
+        v
+    };
+    let groups: Vec<String> = {
+        let mut g: Vec<String> = rows.iter().map(|r| r.loads.clone()).collect();
+        g.sort();
+        g.dedup();
+        g.retain(|x| x != "all");
+        if g.len() != 1 { std::iter::once("all".to_string()).chain(g).collect() } else { g }
+    };
+    // Fourier order: per (noise, points).
+    let fourier = cells(&|r| r.model == "fourier");
+    let mut settings: Vec<(Option<u64>, Option<u64>)> = Vec::new();
+    for c in &fourier {
+        if !settings.contains(&(bits(c.noise_m), bits(c.points))) {
+            settings.push((bits(c.noise_m), bits(c.points)));
+        }
+    }
+    for (k, set) in settings.iter().enumerate() {
+        let mut these: Vec<&&SummaryRow> =
+            fourier.iter().filter(|c| (bits(c.noise_m), bits(c.points)) == *set && c.terms.is_some()).collect();
+        these.sort_by_key(|c| c.terms);
+        if these.len() < 2 {
+            continue;
+        }
+        let first = these[0];
+        let suffix = if settings.len() > 1 { format!("_{}", k + 1) } else { String::new() };
+        let what = format!(
+            "noise {} mm, {} points",
+            first.noise_m.map_or("?".into(), |x| format!("{:.3}", x * 1e3)),
+            first.points.map_or("?".into(), |x| format!("{x:.0}"))
+        );
+        let per_group = |metric: &str, scale: f64| -> Vec<Series> {
+            groups
+                .iter()
+                .map(|g| Series {
+                    label: loads_label(g),
+                    points: these
+                        .iter()
+                        .filter_map(|c| point(find(rows, &c.cell, g, metric)?, c.terms? as f64, scale))
+                        .collect(),
+                })
+                .filter(|s| !s.points.is_empty())
+                .collect()
+        };
+        out.push(Chart {
+            file: format!("location_error_vs_terms{suffix}"),
+            title: format!("Fourier: peak location error vs order N ({what})"),
+            x_label: "Fourier order N".into(),
+            y_label: "location error [mm]".into(),
+            log_y: false,
+            series: per_group("location_err_m", 1e3),
+        });
+        out.push(Chart {
+            file: format!("magnitude_error_vs_terms{suffix}"),
+            title: format!("Fourier: relative magnitude error vs order N ({what})"),
+            x_label: "Fourier order N".into(),
+            y_label: "magnitude error [%]".into(),
+            log_y: false,
+            series: per_group("magnitude_rel", 100.0),
+        });
+        let cond = |metric: &str, label: &str| Series {
+            label: label.into(),
+            points: these
+                .iter()
+                .filter_map(|c| point(find(rows, &c.cell, "all", metric)?, c.terms? as f64, 1.0))
+                .collect(),
+        };
+        out.push(Chart {
+            file: format!("condition_vs_terms{suffix}"),
+            title: format!("Fourier: condition number vs order N ({what})"),
+            x_label: "Fourier order N".into(),
+            y_label: "condition number (column-scaled)".into(),
+            log_y: true,
+            series: vec![
+                cond("condition_number", "data Jacobian"),
+                cond("condition_number_regularized", "with the roughness and clamp penalty"),
+            ],
+        });
+        out.push(Chart {
+            file: format!("gcv_vs_terms{suffix}"),
+            title: format!("Fourier: generalised cross-validation vs order N ({what})"),
+            x_label: "Fourier order N".into(),
+            y_label: "GCV [mm²]".into(),
+            log_y: true,
+            series: vec![Series {
+                label: "GCV (mean over scenarios and seeds)".into(),
+                points: these
+                    .iter()
+                    .filter_map(|c| point(find(rows, &c.cell, "all", "gcv_m2")?, c.terms? as f64, 1e6))
+                    .collect(),
+            }],
+        });
+    }
+    // Noise: per model setting (everything but the noise).
+    let all_cells = cells(&|_| true);
+    let mut model_settings: Vec<ModelSetting> = Vec::new();
+    for c in &all_cells {
+        let k = (c.model.clone(), c.terms, bits(c.tol_factor), bits(c.tol_m), bits(c.points));
+        if !model_settings.contains(&k) {
+            model_settings.push(k);
+        }
+    }
+    let mut noise_series = Vec::new();
+    for k in &model_settings {
+        let mut these: Vec<&&SummaryRow> = all_cells
+            .iter()
+            .filter(|c| (c.model.clone(), c.terms, bits(c.tol_factor), bits(c.tol_m), bits(c.points)) == *k)
+            .collect();
+        these.sort_by(|a, b| a.noise_m.unwrap_or(0.0).total_cmp(&b.noise_m.unwrap_or(0.0)));
+        let xs: Vec<f64> = these.iter().filter_map(|c| c.noise_m).collect();
+        if xs.len() < 2 || xs.windows(2).all(|w| (w[1] - w[0]).abs() < 1e-15) {
+            continue;
+        }
+        let label = match (k.0.as_str(), k.1) {
+            ("fourier", Some(n)) => format!("Fourier N = {n}"),
+            _ => "sliding Dirac (sequential)".into(),
+        };
+        noise_series.push(Series {
+            label,
+            points: these
+                .iter()
+                .filter_map(|c| point(find(rows, &c.cell, "all", "location_err_m")?, c.noise_m? * 1e3, 1e3))
+                .collect(),
+        });
+    }
+    if !noise_series.is_empty() {
+        out.push(Chart {
+            file: "location_error_vs_noise".into(),
+            title: "Location error vs observation noise".into(),
+            x_label: "noise sd [mm]".into(),
+            y_label: "location error [mm]".into(),
+            log_y: false,
+            series: noise_series,
+        });
+    }
+    // Sequential tolerance (factor cells only).
+    let mut dirac: Vec<&SummaryRow> =
+        all_cells.iter().copied().filter(|c| c.model == "dirac" && c.tol_factor.is_some()).collect();
+    dirac.sort_by(|a, b| a.tol_factor.unwrap_or(0.0).total_cmp(&b.tol_factor.unwrap_or(0.0)));
+    let base_noise = dirac.first().and_then(|c| c.noise_m);
+    dirac.retain(|c| bits(c.noise_m) == bits(base_noise));
+    if dirac.len() >= 2 {
+        let by = |metric: &str, scale: f64| -> Vec<Series> {
+            groups
+                .iter()
+                .map(|g| Series {
+                    label: loads_label(g),
+                    points: dirac
+                        .iter()
+                        .filter_map(|c| point(find(rows, &c.cell, g, metric)?, c.tol_factor?, scale))
+                        .collect(),
+                })
+                .filter(|s| !s.points.is_empty())
+                .collect()
+        };
+        out.push(Chart {
+            file: "loads_vs_tolerance".into(),
+            title: "Sequential procedure: number of forces chosen vs tolerance".into(),
+            x_label: "tolerance / estimated noise RMS".into(),
+            y_label: "forces chosen".into(),
+            log_y: false,
+            series: by("loads_est", 1.0),
+        });
+        out.push(Chart {
+            file: "location_error_vs_tolerance".into(),
+            title: "Sequential procedure: location error vs tolerance".into(),
+            x_label: "tolerance / estimated noise RMS".into(),
+            y_label: "location error [mm]".into(),
+            log_y: false,
+            series: by("location_err_m", 1e3),
+        });
+    }
+    out.retain(|c| c.series.iter().any(|s| s.points.len() >= 2));
+    out
+}
+
+/// Draw every chart the summary supports into `dir` as `<name>.png` and `<name>.svg`;
+/// returns the files written.
+pub fn draw_all(rows: &[SummaryRow], dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    super::plot::ensure_font();
+    std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("cannot create {}: {e}", dir.display()))?;
+    let mut files = Vec::new();
+    for c in charts(rows) {
+        let png = dir.join(format!("{}.png", c.file));
+        draw(&BitMapBackend::new(&png, (1000, 640)).into_drawing_area(), &c)?;
+        let svg = dir.join(format!("{}.svg", c.file));
+        draw(&SVGBackend::new(&svg, (1000, 640)).into_drawing_area(), &c)?;
+        files.push(png);
+        files.push(svg);
+    }
+    Ok(files)
+}

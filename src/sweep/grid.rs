@@ -1,0 +1,348 @@
+//! The sweep grid: which models, Fourier orders, tolerances, noise levels, point counts and
+//! seeds a sweep covers, from flags or a `[sweep]` TOML table, expanded into cells.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::trial::TrialModel;
+
+/// Models a sweep runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum SweepModel {
+    /// The Fourier series only.
+    Fourier,
+    /// The sequential sliding-Dirac procedure only.
+    Dirac,
+    /// Both.
+    Both,
+}
+
+/// Everything that defines a sweep's rows (the manifest stored next to them).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepSpec {
+    /// Scenario files or directories.
+    #[serde(default)]
+    pub scenarios: Vec<PathBuf>,
+    /// Models.
+    #[serde(default = "default_model")]
+    pub model: SweepModel,
+    /// Fourier orders N.
+    #[serde(default = "default_terms")]
+    pub terms: Vec<usize>,
+    /// Sequential tolerances as multiples of the noise RMS estimated from the data.
+    #[serde(default)]
+    pub tol_factor: Vec<f64>,
+    /// Sequential tolerances in metres (in addition to `tol_factor`).
+    #[serde(default)]
+    pub tol_m: Vec<f64>,
+    /// Observation noise sd [m]; empty: each scenario's own.
+    #[serde(default)]
+    pub noise_m: Vec<f64>,
+    /// Numbers of observed points; empty: each scenario's own.
+    #[serde(default)]
+    pub points: Vec<usize>,
+    /// Seeds 1..=seeds.
+    #[serde(default = "default_seeds")]
+    pub seeds: u64,
+    /// Fourier roughness τ.
+    #[serde(default = "default_tau")]
+    pub fourier_tau: f64,
+    /// Most point forces the sequential procedure tries.
+    #[serde(default = "default_max_forces")]
+    pub max_forces: usize,
+}
+
+fn default_model() -> SweepModel {
+    SweepModel::Both
+}
+fn default_terms() -> Vec<usize> {
+    vec![crate::run::FOURIER_ORDER]
+}
+fn default_seeds() -> u64 {
+    1
+}
+fn default_tau() -> f64 {
+    crate::run::FOURIER_TAU
+}
+fn default_max_forces() -> usize {
+    6
+}
+
+/// The default sequential tolerance factor (see `estimate::dirac::default_tolerance_m`).
+pub const DEFAULT_TOL_FACTOR: f64 = 1.3;
+
+impl Default for SweepSpec {
+    fn default() -> Self {
+        Self {
+            scenarios: Vec::new(),
+            model: default_model(),
+            terms: default_terms(),
+            tol_factor: Vec::new(),
+            tol_m: Vec::new(),
+            noise_m: Vec::new(),
+            points: Vec::new(),
+            seeds: default_seeds(),
+            fourier_tau: default_tau(),
+            max_forces: default_max_forces(),
+        }
+    }
+}
+
+/// A `[sweep]` TOML file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SweepFile {
+    sweep: SweepSpec,
+}
+
+/// The sequential tolerance of a Dirac cell.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Tolerance {
+    /// A multiple of the noise RMS estimated from the data.
+    Factor(f64),
+    /// Metres.
+    Metres(f64),
+}
+
+/// One cell of the grid: everything but the scenario and the seed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cell {
+    /// The model and its settings.
+    pub model: CellModel,
+    /// Noise sd [m] (None: the scenario's own).
+    pub noise_m: Option<f64>,
+    /// Observed points (None: the scenario's own).
+    pub points: Option<usize>,
+}
+
+/// The model of a cell.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CellModel {
+    /// Fourier series of order N.
+    Fourier {
+        /// Order N.
+        order: usize,
+    },
+    /// Sequential sliding Dirac deltas with a tolerance.
+    Dirac {
+        /// The tolerance.
+        tolerance: Tolerance,
+    },
+}
+
+fn num(x: f64) -> String {
+    format!("{x:e}")
+}
+
+impl Cell {
+    /// Stable text id of the cell, used as its key in `rows.csv`, `summary.csv` and `regress`.
+    pub fn id(&self) -> String {
+        let model = match self.model {
+            CellModel::Fourier { order } => format!("fourier;terms={order}"),
+            CellModel::Dirac { tolerance: Tolerance::Factor(f) } => format!("dirac;tol_factor={}", num(f)),
+            CellModel::Dirac { tolerance: Tolerance::Metres(t) } => format!("dirac;tol_m={}", num(t)),
+        };
+        let noise = self.noise_m.map_or("scenario".into(), num);
+        let points = self.points.map_or("scenario".into(), |p| p.to_string());
+        format!("{model};noise_m={noise};points={points}")
+    }
+
+    /// The trial model of the cell.
+    pub fn trial_model(&self, spec: &SweepSpec, noise_estimate_m: impl FnOnce() -> f64) -> TrialModel {
+        match self.model {
+            CellModel::Fourier { order } => TrialModel::Fourier { order, tau: spec.fourier_tau },
+            CellModel::Dirac { tolerance } => TrialModel::Dirac {
+                tolerance_m: Some(match tolerance {
+                    Tolerance::Factor(f) => f * noise_estimate_m(),
+                    Tolerance::Metres(t) => t,
+                }),
+                max_forces: spec.max_forces,
+            },
+        }
+    }
+}
+
+impl SweepSpec {
+    /// Read a `[sweep]` table.
+    pub fn from_toml(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
+        let f: SweepFile =
+            toml::from_str(&text).map_err(|e| anyhow::anyhow!("invalid sweep file {}: {e}", path.display()))?;
+        Ok(f.sweep)
+    }
+
+    /// Check the values; a clear message for each bad one.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        let max = crate::rod::loads::MAX_FOURIER_ORDER;
+        if matches!(self.model, SweepModel::Fourier | SweepModel::Both) {
+            anyhow::ensure!(!self.terms.is_empty(), "the sweep needs at least one Fourier order (`--terms`)");
+            if let Some(n) = self.terms.iter().find(|&&n| n == 0 || n > max) {
+                anyhow::bail!("invalid Fourier order {n} in `terms`: must lie in 1..={max}");
+            }
+        }
+        for (name, v) in [("tol_factor", &self.tol_factor), ("tol_m", &self.tol_m), ("noise_m", &self.noise_m)] {
+            if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+                anyhow::bail!("invalid `{name}` value {x}: must be finite and ≥ 0");
+            }
+        }
+        if let Some(x) = self.tol_factor.iter().chain(&self.tol_m).find(|x| **x <= 0.0) {
+            anyhow::bail!("invalid tolerance {x}: must be > 0");
+        }
+        if let Some(t) = self.noise_m.iter().find(|&&x| x > 0.01) {
+            anyhow::bail!("noise sd {t} m is over 10 mm: give `noise_m` in metres (e.g. 0.00008 for 0.08 mm)");
+        }
+        if let Some(p) = self.points.iter().find(|&&p| p < 10) {
+            anyhow::bail!("invalid point count {p}: the fit needs at least 10 points");
+        }
+        anyhow::ensure!(self.seeds >= 1, "`seeds` must be at least 1");
+        anyhow::ensure!(
+            self.fourier_tau.is_finite() && self.fourier_tau >= 0.0,
+            "invalid `fourier_tau` {}: must be ≥ 0",
+            self.fourier_tau
+        );
+        anyhow::ensure!(self.max_forces >= 1, "`max_forces` must be at least 1");
+        Ok(())
+    }
+
+    /// The cells in grid order: models (Fourier orders, then Dirac tolerances) × noise ×
+    /// points.
+    pub fn cells(&self) -> Vec<Cell> {
+        let mut models = Vec::new();
+        if matches!(self.model, SweepModel::Fourier | SweepModel::Both) {
+            models.extend(self.terms.iter().map(|&order| CellModel::Fourier { order }));
+        }
+        if matches!(self.model, SweepModel::Dirac | SweepModel::Both) {
+            let mut tols: Vec<Tolerance> = self.tol_factor.iter().map(|&f| Tolerance::Factor(f)).collect();
+            tols.extend(self.tol_m.iter().map(|&t| Tolerance::Metres(t)));
+            if tols.is_empty() {
+                tols.push(Tolerance::Factor(DEFAULT_TOL_FACTOR));
+            }
+            models.extend(tols.into_iter().map(|tolerance| CellModel::Dirac { tolerance }));
+        }
+        let noises: Vec<Option<f64>> =
+            if self.noise_m.is_empty() { vec![None] } else { self.noise_m.iter().map(|&x| Some(x)).collect() };
+        let points: Vec<Option<usize>> =
+            if self.points.is_empty() { vec![None] } else { self.points.iter().map(|&x| Some(x)).collect() };
+        let mut cells = Vec::new();
+        for &model in &models {
+            for &noise_m in &noises {
+                for &p in &points {
+                    cells.push(Cell { model, noise_m, points: p });
+                }
+            }
+        }
+        cells
+    }
+}
+
+/// Parse a list of integers: comma-separated items, each `a` or an inclusive range `a..b`.
+pub fn parse_usize_list(text: &str) -> Result<Vec<usize>, String> {
+    let mut out = Vec::new();
+    for item in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        if let Some((a, b)) = item.split_once("..") {
+            let b = b.trim_start_matches('=');
+            let (a, b): (usize, usize) = (
+                a.trim().parse().map_err(|_| format!("`{item}`: `{a}` is not a whole number"))?,
+                b.trim().parse().map_err(|_| format!("`{item}`: `{b}` is not a whole number"))?,
+            );
+            if a > b {
+                return Err(format!("`{item}`: the range is empty"));
+            }
+            out.extend(a..=b);
+        } else {
+            out.push(item.parse().map_err(|_| format!("`{item}` is not a whole number"))?);
+        }
+    }
+    if out.is_empty() {
+        return Err("the list is empty".into());
+    }
+    Ok(out)
+}
+
+/// Parse a comma-separated list of numbers.
+pub fn parse_f64_list(text: &str) -> Result<Vec<f64>, String> {
+    let v: Result<Vec<f64>, String> = text
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse::<f64>().map_err(|_| format!("`{s}` is not a number")))
+        .collect();
+    let v = v?;
+    if v.is_empty() {
+        return Err("the list is empty".into());
+    }
+    Ok(v)
+}
+
+/// `--shard K/M`: this process runs the work items with index ≡ K (mod M), K in 1..=M.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    /// K (1-based).
+    pub index: usize,
+    /// M.
+    pub count: usize,
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (k, m) = s.split_once('/').ok_or_else(|| format!("`{s}`: expected K/M, e.g. 2/8"))?;
+        let k: usize = k.trim().parse().map_err(|_| format!("`{s}`: K is not a whole number"))?;
+        let m: usize = m.trim().parse().map_err(|_| format!("`{s}`: M is not a whole number"))?;
+        if m == 0 || k == 0 || k > m {
+            return Err(format!("`{s}`: need 1 ≤ K ≤ M"));
+        }
+        Ok(Self { index: k, count: m })
+    }
+}
+
+impl Shard {
+    /// Whether work item `i` (0-based, in grid order) belongs to this shard.
+    pub fn owns(&self, i: usize) -> bool {
+        i % self.count == self.index - 1
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lists_and_ranges_parse() {
+        assert_eq!(parse_usize_list("1..4").unwrap(), vec![1, 2, 3, 4]);
+        assert_eq!(parse_usize_list("5,21").unwrap(), vec![5, 21]);
+        assert_eq!(parse_usize_list("1..=2, 9").unwrap(), vec![1, 2, 9]);
+        assert!(parse_usize_list("4..1").is_err());
+        assert!(parse_usize_list("a").is_err());
+        assert_eq!(parse_f64_list("8e-5, 1e-4").unwrap(), vec![8e-5, 1e-4]);
+        assert!(parse_f64_list("x").is_err());
+    }
+
+    #[test]
+    fn shards_partition_the_items() {
+        let shards: Vec<Shard> = (1..=3).map(|k| format!("{k}/3").parse().unwrap()).collect();
+        for i in 0..20 {
+            assert_eq!(shards.iter().filter(|s| s.owns(i)).count(), 1);
+        }
+        assert!("0/3".parse::<Shard>().is_err());
+        assert!("4/3".parse::<Shard>().is_err());
+    }
+
+    #[test]
+    fn cells_cover_the_grid() {
+        let spec = SweepSpec {
+            model: SweepModel::Both,
+            terms: vec![5, 21],
+            tol_factor: vec![1.0, 2.0],
+            noise_m: vec![4e-5, 8e-5],
+            ..Default::default()
+        };
+        let cells = spec.cells();
+        assert_eq!(cells.len(), (2 + 2) * 2);
+        let ids: std::collections::BTreeSet<String> = cells.iter().map(Cell::id).collect();
+        assert_eq!(ids.len(), cells.len(), "ids are unique");
+    }
+}

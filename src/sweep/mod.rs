@@ -1,0 +1,270 @@
+//! `rodload sweep` and `rodload merge`: trials over a grid of cells × scenarios × seeds, run in
+//! parallel (rayon), appended to `rows.csv` as each finishes, resumable, shardable, and
+//! summarised into `summary.csv` and `choose_n.csv`.
+//!
+//! A work item is (scenario, cell, seed), numbered in grid order (scenario, then cell, then
+//! seed). `--shard K/M` runs the items with number ≡ K − 1 (mod M). After the last item the
+//! rows are rewritten in grid order, so a finished sweep's `rows.csv` does not depend on
+//! thread timing or on interruptions (apart from the `elapsed_s` column).
+
+pub mod grid;
+pub mod rows;
+pub mod summary;
+
+use std::collections::{HashMap, HashSet};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use anyhow::Context;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::scenario::Scenario;
+use crate::trial;
+use crate::truth::{self, GroundTruth};
+use grid::{Cell, Shard, SweepSpec};
+use rows::Row;
+
+/// `DIR/sweep.json`: what produced the rows, checked on resume and by `merge`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// The grid.
+    pub spec: SweepSpec,
+    /// Scenario names, in grid order.
+    pub scenarios: Vec<String>,
+    /// The shard of this directory (None: all items).
+    pub shard: Option<Shard>,
+}
+
+/// How to run a sweep.
+#[derive(Debug, Clone)]
+pub struct SweepOptions {
+    /// Output directory.
+    pub out: PathBuf,
+    /// Run only this shard.
+    pub shard: Option<Shard>,
+    /// Worker threads (None: one per core).
+    pub jobs: Option<usize>,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+}
+
+/// What a sweep did.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SweepReport {
+    /// Items of this shard.
+    pub items: usize,
+    /// Items found finished in `rows.csv` and skipped.
+    pub resumed: usize,
+    /// Items run now.
+    pub ran: usize,
+    /// Rows with status `failed`.
+    pub failed: usize,
+    /// The Fourier order recommendations (text).
+    pub recommendation: String,
+}
+
+/// The scenarios of a spec, loaded.
+fn load_scenarios(spec: &SweepSpec) -> anyhow::Result<Vec<(PathBuf, Scenario)>> {
+    let files = crate::run::scenario_files(&spec.scenarios)?;
+    anyhow::ensure!(!files.is_empty(), "no scenario files given (pass files or directories of *.toml)");
+    let mut out = Vec::new();
+    let mut names = HashSet::new();
+    for f in files {
+        let sc = Scenario::from_path(&f)?;
+        anyhow::ensure!(
+            names.insert(sc.name.clone()),
+            "two scenarios are named `{}`; rows are keyed by scenario name",
+            sc.name
+        );
+        out.push((f, sc));
+    }
+    Ok(out)
+}
+
+/// The grid-order number of every (scenario, cell, seed).
+fn grid_order(manifest: &Manifest) -> HashMap<(String, String, u64), usize> {
+    let cells = manifest.spec.cells();
+    let mut m = HashMap::new();
+    for s in &manifest.scenarios {
+        for c in &cells {
+            for seed in 1..=manifest.spec.seeds {
+                let n = m.len();
+                m.insert((s.clone(), c.id(), seed), n);
+            }
+        }
+    }
+    m
+}
+
+/// Sort rows into grid order (rows outside the grid last, by key).
+fn sort_rows(manifest: &Manifest, rows: &mut [Row]) {
+    let order = grid_order(manifest);
+    rows.sort_by_key(|r| (order.get(&r.key()).copied().unwrap_or(usize::MAX), r.key()));
+}
+
+/// Write `summary.csv` and `choose_n.csv` next to `rows.csv`; returns the recommendation text.
+pub fn write_summaries(dir: &Path, rows: &[Row]) -> anyhow::Result<String> {
+    let s = summary::summarise(rows);
+    summary::write(&dir.join("summary.csv"), &s)?;
+    let lines = summary::choose_order(&s);
+    if lines.is_empty() {
+        return Ok(String::new());
+    }
+    summary::write_choose_order(&dir.join("choose_n.csv"), &lines)
+}
+
+fn read_manifest(dir: &Path) -> anyhow::Result<Option<Manifest>> {
+    let p = dir.join("sweep.json");
+    if !p.exists() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+    Ok(Some(serde_json::from_str(&text).with_context(|| format!("{} is not a sweep manifest", p.display()))?))
+}
+
+fn write_manifest(dir: &Path, m: &Manifest) -> anyhow::Result<()> {
+    let p = dir.join("sweep.json");
+    std::fs::write(&p, serde_json::to_string_pretty(m)? + "\n").with_context(|| format!("writing {}", p.display()))
+}
+
+/// One work item's row.
+fn run_item(sc: &Scenario, gt: &Result<GroundTruth, String>, cell: &Cell, spec: &SweepSpec, seed: u64) -> Row {
+    let mut obs_spec = sc.observation;
+    obs_spec.seed = seed;
+    if let Some(n) = cell.noise_m {
+        obs_spec.noise_sd_m = n;
+    }
+    if let Some(p) = cell.points {
+        obs_spec.points = p;
+    }
+    let row = Row::start(&sc.name, cell, seed, obs_spec.noise_sd_m, obs_spec.points);
+    let gt = match gt {
+        Ok(gt) => gt,
+        Err(e) => return row.failed(format!("simulating the scenario failed: {e}")),
+    };
+    let mut row = row;
+    row.loads_true = Some(trial::truth_forces(gt).len());
+    let outcome = (|| -> anyhow::Result<trial::Trial> {
+        let obs = truth::observe(sc, gt, &obs_spec)?;
+        let model = cell.trial_model(spec, || crate::estimate::dirac::noise_rms_m(&obs.points_m));
+        trial::run(sc, gt, &obs, &model)
+    })();
+    match outcome {
+        Ok(t) => row.with_trial(&t),
+        Err(e) => row.failed(trial::failure_reason(&e)),
+    }
+}
+
+/// Run (or resume) a sweep.
+pub fn run(spec: &SweepSpec, opts: &SweepOptions) -> anyhow::Result<SweepReport> {
+    spec.validate()?;
+    let scenarios = load_scenarios(spec)?;
+    let manifest = Manifest {
+        spec: spec.clone(),
+        scenarios: scenarios.iter().map(|(_, s)| s.name.clone()).collect(),
+        shard: opts.shard,
+    };
+    std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
+    if let Some(old) = read_manifest(&opts.out)? {
+        anyhow::ensure!(
+            old == manifest,
+            "{} holds a sweep with other arguments (see its sweep.json); rerun with the same arguments to \
+             resume, or choose another --out",
+            opts.out.display()
+        );
+    }
+    let rows_path = opts.out.join("rows.csv");
+    let mut done = if rows_path.exists() { rows::read(&rows_path)? } else { Vec::new() };
+    // Rewrite what was complete (drops a partial last line), then append.
+    rows::write_all(&rows_path, &done)?;
+    write_manifest(&opts.out, &manifest)?;
+    let finished: HashSet<(String, String, u64)> = done.iter().map(Row::key).collect();
+    let cells = spec.cells();
+    let mut items = Vec::new();
+    let mut n = 0;
+    for (si, (_, sc)) in scenarios.iter().enumerate() {
+        for (ci, cell) in cells.iter().enumerate() {
+            for seed in 1..=spec.seeds {
+                if opts.shard.is_none_or(|s| s.owns(n)) {
+                    items.push((si, ci, seed, finished.contains(&(sc.name.clone(), cell.id(), seed))));
+                }
+                n += 1;
+            }
+        }
+    }
+    let total = items.len();
+    let todo: Vec<(usize, usize, u64)> = items.iter().filter(|i| !i.3).map(|&(s, c, seed, _)| (s, c, seed)).collect();
+    let resumed = total - todo.len();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(opts.jobs.unwrap_or(0)).build()?;
+    let needed: HashSet<usize> = todo.iter().map(|t| t.0).collect();
+    let truths: Vec<Option<Result<GroundTruth, String>>> = pool.install(|| {
+        scenarios
+            .par_iter()
+            .enumerate()
+            .map(|(i, (_, sc))| needed.contains(&i).then(|| truth::solve(sc).map_err(|e| e.to_string())))
+            .collect()
+    });
+    let bar =
+        if opts.progress { indicatif::ProgressBar::new(todo.len() as u64) } else { indicatif::ProgressBar::hidden() };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} trials, {per_sec}, ETA {eta} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let appender = Mutex::new(rows::Appender::open(&rows_path)?);
+    let written: anyhow::Result<()> = pool.install(|| {
+        todo.par_iter().try_for_each(|&(si, ci, seed)| {
+            let sc = &scenarios[si].1;
+            let gt = truths[si].as_ref().expect("solved for every scenario with work");
+            let row = run_item(sc, gt, &cells[ci], spec, seed);
+            appender.lock().map_err(|_| anyhow::anyhow!("a worker panicked while writing"))?.append(&row)?;
+            bar.inc(1);
+            Ok(())
+        })
+    });
+    bar.finish_and_clear();
+    written?;
+    drop(appender);
+    done = rows::read(&rows_path)?;
+    sort_rows(&manifest, &mut done);
+    rows::write_all(&rows_path, &done)?;
+    let recommendation = write_summaries(&opts.out, &done)?;
+    let failed = done.iter().filter(|r| r.status != "ok").count();
+    Ok(SweepReport { items: total, resumed, ran: todo.len(), failed, recommendation })
+}
+
+/// `rodload merge`: join shard directories (same grid) into `out`. Returns (rows, missing items,
+/// duplicates dropped).
+pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<(usize, usize, usize)> {
+    anyhow::ensure!(!dirs.is_empty(), "no shard directories given");
+    let mut manifest: Option<Manifest> = None;
+    let mut all: Vec<Row> = Vec::new();
+    for d in dirs {
+        let m = read_manifest(d)?
+            .ok_or_else(|| anyhow::anyhow!("{} has no sweep.json: not a sweep directory", d.display()))?;
+        let m = Manifest { shard: None, ..m };
+        if let Some(first) = &manifest {
+            anyhow::ensure!(
+                *first == m,
+                "{} was produced by a sweep with other arguments than {}",
+                d.display(),
+                dirs[0].display()
+            );
+        } else {
+            manifest = Some(m);
+        }
+        all.extend(rows::read(&d.join("rows.csv"))?);
+    }
+    let manifest = manifest.expect("at least one directory");
+    let mut seen = HashSet::new();
+    let before = all.len();
+    all.retain(|r| seen.insert(r.key()));
+    let duplicates = before - all.len();
+    sort_rows(&manifest, &mut all);
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    rows::write_all(&out.join("rows.csv"), &all)?;
+    write_manifest(out, &manifest)?;
+    write_summaries(out, &all)?;
+    let expected = grid_order(&manifest).len();
+    Ok((all.len(), expected.saturating_sub(all.len()), duplicates))
+}

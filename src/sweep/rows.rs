@@ -1,0 +1,297 @@
+//! `rows.csv`: one row per (scenario, cell, seed), appended as each finishes, read back to
+//! resume. Headers carry units; an empty field means missing, never 0.
+
+use std::fs::{File, OpenOptions};
+use std::io::Write;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::grid::{Cell, CellModel, Tolerance};
+use crate::trial::Trial;
+
+/// One finished (or failed) trial of a sweep.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Row {
+    /// Scenario name.
+    pub scenario: String,
+    /// Cell id (see `Cell::id`).
+    pub cell: String,
+    /// `fourier` or `dirac`.
+    pub model: String,
+    /// Fourier order N.
+    pub terms: Option<usize>,
+    /// Sequential tolerance as a multiple of the estimated noise.
+    pub tol_factor: Option<f64>,
+    /// Sequential tolerance given in metres.
+    pub tol_m: Option<f64>,
+    /// Noise sd of the observation [m].
+    pub noise_m: Option<f64>,
+    /// Observed points.
+    pub points: Option<usize>,
+    /// Observation seed.
+    pub seed: u64,
+    /// `ok` or `failed`.
+    pub status: String,
+    /// Why it failed (empty when ok).
+    pub reason: String,
+    /// Converged (and reached the tolerance, Dirac).
+    pub converged: Option<bool>,
+    /// Solver termination.
+    pub termination: String,
+    /// True number of point loads.
+    pub loads_true: Option<usize>,
+    /// Estimated number of point forces (Dirac).
+    pub loads_est: Option<usize>,
+    /// 1 when the estimated count equals the true count (Dirac), else 0.
+    pub count_correct: Option<f64>,
+    /// RMS shape error of the fit [m].
+    pub rms_m: Option<f64>,
+    /// The sequential tolerance used [m].
+    pub tolerance_used_m: Option<f64>,
+    /// Mean location error over matched loads [m].
+    pub location_err_m: Option<f64>,
+    /// Largest location error [m].
+    pub location_err_max_m: Option<f64>,
+    /// Mean magnitude error over matched loads [N].
+    pub magnitude_err_n: Option<f64>,
+    /// Mean relative magnitude error.
+    pub magnitude_rel: Option<f64>,
+    /// Resultant (base force) magnitude error [N].
+    pub resultant_err_n: Option<f64>,
+    /// Resultant error relative to the true resultant.
+    pub resultant_rel: Option<f64>,
+    /// Base position error [m].
+    pub base_position_err_m: Option<f64>,
+    /// Shape error against the noise-free truth [m].
+    pub shape_err_m: Option<f64>,
+    /// Condition number of the column-scaled reduced Jacobian.
+    pub condition_number: Option<f64>,
+    /// Condition number with the Fourier penalty rows.
+    pub condition_number_regularized: Option<f64>,
+    /// Numerical rank.
+    pub rank: Option<usize>,
+    /// Number of global unknowns.
+    pub parameters: Option<usize>,
+    /// Effective number of parameters (hat-matrix trace).
+    pub effective_parameters: Option<f64>,
+    /// Generalised cross-validation score [m²].
+    pub gcv_m2: Option<f64>,
+    /// Noise sd estimated from the fit's residuals [m].
+    pub noise_sd_est_m: Option<f64>,
+    /// Mean predicted 1-σ location uncertainty [m].
+    pub location_sd_m: Option<f64>,
+    /// Mean predicted 1-σ magnitude uncertainty [N].
+    pub magnitude_sd_n: Option<f64>,
+    /// Predicted 1-σ of the resultant [N].
+    pub resultant_sd_n: Option<f64>,
+    /// Solver iterations.
+    pub iterations: Option<usize>,
+    /// Wall time of the estimate [s] (a timing column: varies run to run).
+    pub elapsed_s: Option<f64>,
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    (n > 0).then(|| s / n as f64)
+}
+
+impl Row {
+    /// The identifying part of a row for `cell`.
+    pub fn start(scenario: &str, cell: &Cell, seed: u64, noise_m: f64, points: usize) -> Self {
+        let mut r = Row {
+            scenario: scenario.into(),
+            cell: cell.id(),
+            seed,
+            noise_m: Some(noise_m),
+            points: Some(points),
+            ..Default::default()
+        };
+        match cell.model {
+            CellModel::Fourier { order } => {
+                r.model = "fourier".into();
+                r.terms = Some(order);
+            }
+            CellModel::Dirac { tolerance } => {
+                r.model = "dirac".into();
+                match tolerance {
+                    Tolerance::Factor(f) => r.tol_factor = Some(f),
+                    Tolerance::Metres(t) => r.tol_m = Some(t),
+                }
+            }
+        }
+        r
+    }
+
+    /// Fill the results of a trial.
+    pub fn with_trial(mut self, t: &Trial) -> Self {
+        let s = &t.score;
+        self.status = "ok".into();
+        self.converged = Some(t.converged);
+        self.termination = format!("{:?}", t.termination);
+        self.loads_true = Some(t.truth.len());
+        let dirac = self.model == "dirac";
+        if dirac {
+            self.loads_est = Some(t.estimate.len());
+            self.count_correct = Some(if s.count_correct { 1.0 } else { 0.0 });
+        }
+        self.rms_m = Some(t.rms_m);
+        self.tolerance_used_m = t.tolerance_m;
+        self.location_err_m = mean(s.location_err_m.iter().flatten().copied());
+        self.location_err_max_m = s.location_err_m.iter().flatten().copied().reduce(f64::max);
+        self.magnitude_err_n = mean(s.magnitude_err_n.iter().flatten().copied());
+        self.magnitude_rel = mean(s.magnitude_rel.iter().flatten().copied());
+        if !t.truth.is_empty() {
+            self.resultant_err_n = Some(s.resultant_err_n);
+            self.resultant_rel = Some(s.resultant_rel);
+        }
+        self.base_position_err_m = Some(t.base_position_err_m);
+        self.shape_err_m = Some(t.shape_err_m).filter(|x| x.is_finite());
+        if let Some(c) = &t.conditioning {
+            let finite = |x: f64| Some(x).filter(|x| x.is_finite());
+            self.condition_number = finite(c.condition_number);
+            self.condition_number_regularized = finite(c.condition_number_regularized);
+            self.rank = Some(c.rank);
+            self.parameters = Some(c.parameters);
+            self.effective_parameters = Some(c.effective_parameters);
+            self.gcv_m2 = Some(c.gcv_m2);
+            self.noise_sd_est_m = Some(c.noise_sd_m);
+        }
+        self.location_sd_m = mean(t.uncertainties.iter().filter_map(|u| u.s_sd_m));
+        self.magnitude_sd_n = mean(t.uncertainties.iter().map(|u| u.magnitude_sd_n));
+        self.resultant_sd_n = t.resultant_sd_n;
+        self.iterations = Some(t.iterations);
+        self.elapsed_s = Some(t.elapsed_s);
+        self
+    }
+
+    /// A failed trial.
+    pub fn failed(mut self, reason: String) -> Self {
+        self.status = "failed".into();
+        self.reason = reason;
+        self
+    }
+
+    /// The resume key.
+    pub fn key(&self) -> (String, String, u64) {
+        (self.scenario.clone(), self.cell.clone(), self.seed)
+    }
+}
+
+/// The CSV header line of `rows.csv`.
+pub fn header() -> anyhow::Result<String> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.serialize(Row::default())?;
+    let bytes = w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let text = String::from_utf8(bytes)?;
+    Ok(text.lines().next().unwrap_or_default().to_string())
+}
+
+/// Read the complete rows of a `rows.csv` (a file cut short by a kill ends in a partial line,
+/// which is dropped). Errors on a file that is not a rows file.
+pub fn read(path: &Path) -> anyhow::Result<Vec<Row>> {
+    let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
+    parse(&text, path)
+}
+
+fn parse(text: &str, path: &Path) -> anyhow::Result<Vec<Row>> {
+    let expected = header()?;
+    let mut lines = text.split_inclusive('\n');
+    let head = lines.next().unwrap_or_default().trim_end();
+    if head.is_empty() {
+        return Ok(Vec::new());
+    }
+    anyhow::ensure!(
+        head == expected,
+        "{} is not a rows.csv of this rodload version (its header differs); use another --out",
+        path.display()
+    );
+    let mut rows = Vec::new();
+    for (n, line) in lines.enumerate() {
+        if !line.ends_with('\n') {
+            break; // the partial last line of an interrupted sweep
+        }
+        let mut r = csv::ReaderBuilder::new().has_headers(false).from_reader(line.as_bytes());
+        let row: Row = match r.deserialize().next() {
+            Some(Ok(row)) => row,
+            Some(Err(e)) => anyhow::bail!("{} line {}: {e}", path.display(), n + 2),
+            None => continue,
+        };
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+/// Write `rows` (header first) to `path` atomically (temporary file, then rename).
+pub fn write_all(path: &Path, rows: &[Row]) -> anyhow::Result<()> {
+    let tmp = path.with_extension("csv.tmp");
+    {
+        let mut w = csv::Writer::from_path(&tmp).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", tmp.display()))?;
+        if rows.is_empty() {
+            w.write_record(header()?.split(','))?;
+        }
+        for r in rows {
+            w.serialize(r)?;
+        }
+        w.flush()?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    Ok(())
+}
+
+/// Appends rows to `rows.csv`, one flushed line each.
+pub struct Appender {
+    file: File,
+}
+
+impl Appender {
+    /// Open `path` for appending (it must exist with its header).
+    pub fn open(path: &Path) -> anyhow::Result<Self> {
+        let file = OpenOptions::new()
+            .append(true)
+            .open(path)
+            .map_err(|e| anyhow::anyhow!("cannot append to {}: {e}", path.display()))?;
+        Ok(Self { file })
+    }
+
+    /// Append one row as one write of one complete line.
+    pub fn append(&mut self, row: &Row) -> anyhow::Result<()> {
+        let mut w = csv::WriterBuilder::new().has_headers(false).from_writer(Vec::new());
+        w.serialize(row)?;
+        let line = w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?;
+        self.file.write_all(&line)?;
+        self.file.flush()?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_round_trip_and_partial_lines_are_dropped() {
+        let row = Row {
+            scenario: "a".into(),
+            cell: "fourier;terms=5;noise_m=scenario;points=scenario".into(),
+            model: "fourier".into(),
+            terms: Some(5),
+            seed: 3,
+            status: "failed".into(),
+            reason: "did not converge, twice".into(),
+            rms_m: Some(1.5e-4),
+            ..Default::default()
+        };
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.serialize(&row).unwrap();
+        w.serialize(&row).unwrap();
+        let mut text = String::from_utf8(w.into_inner().unwrap()).unwrap();
+        let full = text.clone();
+        text.truncate(text.len() - 10);
+        let p = Path::new("rows.csv");
+        assert_eq!(parse(&full, p).unwrap(), vec![row.clone(), row.clone()]);
+        assert_eq!(parse(&text, p).unwrap(), vec![row.clone()]);
+        // Empty fields stay missing, not zero.
+        assert_eq!(parse(&full, p).unwrap()[0].location_err_m, None);
+    }
+}

@@ -1,0 +1,284 @@
+//! `summary.csv` (per cell and load count: count, mean, median, p05, p95 of each metric over
+//! seeds and scenarios) and `choose_n.csv` (the Fourier order recommended by generalised
+//! cross-validation), both computed from `rows.csv` alone.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::rows::Row;
+
+/// One line of `summary.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SummaryRow {
+    /// Cell id.
+    pub cell: String,
+    /// Model.
+    pub model: String,
+    /// Fourier order.
+    pub terms: Option<usize>,
+    /// Tolerance factor.
+    pub tol_factor: Option<f64>,
+    /// Tolerance [m].
+    pub tol_m: Option<f64>,
+    /// Noise sd [m] (mean over the rows: scenarios may differ when the cell uses their own).
+    pub noise_m: Option<f64>,
+    /// Observed points (mean over the rows).
+    pub points: Option<f64>,
+    /// `all`, or the true number of point loads.
+    pub loads: String,
+    /// Metric (a `rows.csv` column, or `converged` / `failed` as fractions).
+    pub metric: String,
+    /// Rows with a value.
+    pub count: usize,
+    /// Mean.
+    pub mean: Option<f64>,
+    /// Median.
+    pub median: Option<f64>,
+    /// 5th percentile.
+    pub p05: Option<f64>,
+    /// 95th percentile.
+    pub p95: Option<f64>,
+}
+
+/// The metrics summarised, with their value in a row.
+type Metric = (&'static str, fn(&Row) -> Option<f64>);
+
+/// Every summarised metric (timing columns are left out: they are not reproducible).
+pub const METRICS: &[Metric] = &[
+    ("rms_m", |r| r.rms_m),
+    ("location_err_m", |r| r.location_err_m),
+    ("location_err_max_m", |r| r.location_err_max_m),
+    ("magnitude_err_n", |r| r.magnitude_err_n),
+    ("magnitude_rel", |r| r.magnitude_rel),
+    ("resultant_err_n", |r| r.resultant_err_n),
+    ("resultant_rel", |r| r.resultant_rel),
+    ("base_position_err_m", |r| r.base_position_err_m),
+    ("shape_err_m", |r| r.shape_err_m),
+    ("loads_est", |r| r.loads_est.map(|x| x as f64)),
+    ("count_correct", |r| r.count_correct),
+    ("condition_number", |r| r.condition_number),
+    ("condition_number_regularized", |r| r.condition_number_regularized),
+    ("rank", |r| r.rank.map(|x| x as f64)),
+    ("effective_parameters", |r| r.effective_parameters),
+    ("gcv_m2", |r| r.gcv_m2),
+    ("noise_sd_est_m", |r| r.noise_sd_est_m),
+    ("location_sd_m", |r| r.location_sd_m),
+    ("magnitude_sd_n", |r| r.magnitude_sd_n),
+    ("resultant_sd_n", |r| r.resultant_sd_n),
+    ("iterations", |r| r.iterations.map(|x| x as f64)),
+    ("converged", |r| (r.status == "ok").then(|| if r.converged == Some(true) { 1.0 } else { 0.0 })),
+    ("failed", |r| Some(if r.status == "ok" { 0.0 } else { 1.0 })),
+];
+
+/// Quantile by linear interpolation between order statistics (`sorted` ascending).
+pub fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
+    if sorted.is_empty() {
+        return None;
+    }
+    let x = q * (sorted.len() - 1) as f64;
+    let (i, f) = (x.floor() as usize, x - x.floor());
+    let hi = sorted[(i + 1).min(sorted.len() - 1)];
+    Some(sorted[i] + f * (hi - sorted[i]))
+}
+
+fn stats(mut v: Vec<f64>) -> (usize, Option<f64>, Option<f64>, Option<f64>, Option<f64>) {
+    v.sort_by(f64::total_cmp);
+    let mean = (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    (v.len(), mean, quantile(&v, 0.5), quantile(&v, 0.05), quantile(&v, 0.95))
+}
+
+/// Summaries of `rows` (in the given row order: cells keep their first appearance).
+pub fn summarise(rows: &[Row]) -> Vec<SummaryRow> {
+    let mut order: Vec<String> = Vec::new();
+    let mut by_cell: BTreeMap<String, Vec<&Row>> = BTreeMap::new();
+    for r in rows {
+        if !by_cell.contains_key(&r.cell) {
+            order.push(r.cell.clone());
+        }
+        by_cell.entry(r.cell.clone()).or_default().push(r);
+    }
+    let mut out = Vec::new();
+    for cell in order {
+        let rs = &by_cell[&cell];
+        let mut groups: Vec<String> = vec!["all".into()];
+        let mut counts: Vec<usize> = rs.iter().filter_map(|r| r.loads_true).collect();
+        counts.sort_unstable();
+        counts.dedup();
+        groups.extend(counts.iter().map(|c| c.to_string()));
+        let first = rs[0];
+        let avg = |f: &dyn Fn(&Row) -> Option<f64>| stats(rs.iter().filter_map(|r| f(r)).collect()).1;
+        for g in &groups {
+            let members: Vec<&Row> = rs
+                .iter()
+                .copied()
+                .filter(|r| g == "all" || r.loads_true.map(|c| c.to_string()).as_ref() == Some(g))
+                .collect();
+            for (name, f) in METRICS {
+                let (count, mean, median, p05, p95) = stats(members.iter().filter_map(|r| f(r)).collect());
+                out.push(SummaryRow {
+                    cell: cell.clone(),
+                    model: first.model.clone(),
+                    terms: first.terms,
+                    tol_factor: first.tol_factor,
+                    tol_m: first.tol_m,
+                    noise_m: avg(&|r| r.noise_m),
+                    points: avg(&|r| r.points.map(|p| p as f64)),
+                    loads: g.clone(),
+                    metric: (*name).into(),
+                    count,
+                    mean,
+                    median,
+                    p05,
+                    p95,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// Write a summary CSV.
+pub fn write(path: &Path, summary: &[SummaryRow]) -> anyhow::Result<()> {
+    let mut w = csv::Writer::from_path(path).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    for s in summary {
+        w.serialize(s)?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// Read a summary CSV.
+pub fn read(path: &Path) -> anyhow::Result<Vec<SummaryRow>> {
+    let mut r = csv::Reader::from_path(path).map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
+    let mut out = Vec::new();
+    for (i, row) in r.deserialize().enumerate() {
+        out.push(row.map_err(|e| anyhow::anyhow!("{} line {}: {e}", path.display(), i + 2))?);
+    }
+    Ok(out)
+}
+
+/// One Fourier order's line of `choose_n.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OrderRow {
+    /// Noise sd [m].
+    pub noise_m: Option<f64>,
+    /// Observed points.
+    pub points: Option<f64>,
+    /// Fourier order N.
+    pub terms: usize,
+    /// Mean GCV score over scenarios and seeds [m²].
+    pub gcv_mean_m2: Option<f64>,
+    /// Mean location error [m] (against the truth; not used by the criterion).
+    pub location_err_mean_m: Option<f64>,
+    /// Mean relative magnitude error (against the truth).
+    pub magnitude_rel_mean: Option<f64>,
+    /// Median condition number.
+    pub condition_number_median: Option<f64>,
+    /// `gcv` on the recommended order's line.
+    pub recommended: String,
+}
+
+/// The Fourier-order curve and the order recommended by generalised cross-validation (the
+/// smallest mean GCV over the sweep's scenarios and seeds), per noise level and point count.
+pub fn choose_order(summary: &[SummaryRow]) -> Vec<OrderRow> {
+    let get = |cell: &str, metric: &str, pick: fn(&SummaryRow) -> Option<f64>| {
+        summary.iter().find(|s| s.cell == cell && s.loads == "all" && s.metric == metric).and_then(pick)
+    };
+    let mut groups: Vec<(Option<u64>, Option<u64>)> = Vec::new();
+    let key = |s: &SummaryRow| (s.noise_m.map(f64::to_bits), s.points.map(f64::to_bits));
+    let mut out: Vec<OrderRow> = Vec::new();
+    let fourier: Vec<&SummaryRow> =
+        summary.iter().filter(|s| s.model == "fourier" && s.loads == "all" && s.metric == "gcv_m2").collect();
+    for s in &fourier {
+        if !groups.contains(&key(s)) {
+            groups.push(key(s));
+        }
+    }
+    for g in groups {
+        let mut lines: Vec<OrderRow> = fourier
+            .iter()
+            .filter(|s| key(s) == g)
+            .filter_map(|s| {
+                Some(OrderRow {
+                    noise_m: s.noise_m,
+                    points: s.points,
+                    terms: s.terms?,
+                    gcv_mean_m2: s.mean,
+                    location_err_mean_m: get(&s.cell, "location_err_m", |x| x.mean),
+                    magnitude_rel_mean: get(&s.cell, "magnitude_rel", |x| x.mean),
+                    condition_number_median: get(&s.cell, "condition_number", |x| x.median),
+                    recommended: String::new(),
+                })
+            })
+            .collect();
+        lines.sort_by_key(|l| l.terms);
+        if let Some(best) = lines
+            .iter_mut()
+            .filter(|l| l.gcv_mean_m2.is_some())
+            .min_by(|a, b| a.gcv_mean_m2.unwrap_or(f64::INFINITY).total_cmp(&b.gcv_mean_m2.unwrap_or(f64::INFINITY)))
+        {
+            best.recommended = "gcv".into();
+        }
+        out.extend(lines);
+    }
+    out
+}
+
+/// Write `choose_n.csv`; returns a one-line-per-group text of the recommendations.
+pub fn write_choose_order(path: &Path, lines: &[OrderRow]) -> anyhow::Result<String> {
+    let mut w = csv::Writer::from_path(path).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    let mut text = String::new();
+    for l in lines {
+        w.serialize(l)?;
+        if !l.recommended.is_empty() {
+            let _ = writeln!(
+                text,
+                "recommended Fourier order (smallest mean GCV): N = {} (noise {} mm, {} points; mean location error {} mm)",
+                l.terms,
+                l.noise_m.map_or("–".into(), |x| format!("{:.3}", x * 1e3)),
+                l.points.map_or("–".into(), |x| format!("{x:.0}")),
+                l.location_err_mean_m.map_or("–".into(), |x| format!("{:.2}", x * 1e3)),
+            );
+        }
+    }
+    w.flush()?;
+    Ok(text)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_interpolate() {
+        let v = [1.0, 2.0, 3.0, 4.0, 5.0];
+        assert_eq!(quantile(&v, 0.5), Some(3.0));
+        assert!((quantile(&v, 0.95).unwrap() - 4.8).abs() < 1e-12);
+        assert_eq!(quantile(&[], 0.5), None);
+    }
+
+    #[test]
+    fn summary_groups_by_cell_and_load_count() {
+        let row = |cell: &str, loads: usize, loc: f64| Row {
+            scenario: "s".into(),
+            cell: cell.into(),
+            model: "dirac".into(),
+            status: "ok".into(),
+            loads_true: Some(loads),
+            location_err_m: Some(loc),
+            ..Default::default()
+        };
+        let rows = vec![row("a", 1, 1.0), row("a", 2, 3.0), row("b", 1, 5.0)];
+        let s = summarise(&rows);
+        let find = |cell: &str, loads: &str| {
+            s.iter().find(|x| x.cell == cell && x.loads == loads && x.metric == "location_err_m").unwrap().mean
+        };
+        assert_eq!(find("a", "all"), Some(2.0));
+        assert_eq!(find("a", "2"), Some(3.0));
+        assert_eq!(find("b", "all"), Some(5.0));
+        assert!(!s.iter().any(|x| x.cell == "b" && x.loads == "2"));
+    }
+}

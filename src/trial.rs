@@ -1,0 +1,202 @@
+//! One trial: fit one load model to one observation of a solved scenario and score it against
+//! the truth. `rodload run` and `rodload sweep` are both built from trials.
+
+use std::time::Instant;
+
+use nalgebra::Vector3;
+
+use crate::estimate::conditioning::{Conditioning, FitUncertainty, LoadUncertainty};
+use crate::estimate::dirac::{self, Sequential};
+use crate::estimate::fourier::{self, FourierFit};
+use crate::estimate::observed::ObservedPoints;
+use crate::estimate::problem::{self, FitProblem};
+use crate::estimate::solver::{LmOptions, Termination};
+use crate::metrics::{self, PointForce, Score};
+use crate::observe::Observation;
+use crate::scenario::Scenario;
+use crate::truth::GroundTruth;
+
+/// Fraction of the rod length kept clear of point forces near the clamp (the Fourier clamp
+/// prior acts there too).
+pub const KEEP_OUT_FRACTION: f64 = 0.05;
+/// RK4 steps of the fit's forward model.
+pub const FIT_STEPS: usize = 100;
+
+/// The load model of a trial.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TrialModel {
+    /// Sliding Dirac deltas by the sequential procedure (§II-D).
+    Dirac {
+        /// RMS tolerance [m]; None: 1.3 × the noise estimated from the data.
+        tolerance_m: Option<f64>,
+        /// Most forces tried.
+        max_forces: usize,
+    },
+    /// Fourier series of order `order` with roughness penalty `tau` (and the clamp prior).
+    Fourier {
+        /// Order N.
+        order: usize,
+        /// Roughness τ (see [`problem::roughness_weight`]).
+        tau: f64,
+    },
+}
+
+/// The fit behind a trial.
+#[derive(Debug, Clone)]
+pub enum Fitted {
+    /// The sequential sliding-Dirac result.
+    Dirac(Box<Sequential>),
+    /// The Fourier fit.
+    Fourier(Box<FourierFit>),
+}
+
+/// A scored estimate.
+#[derive(Debug, Clone)]
+pub struct Trial {
+    /// The problem that was fitted (what the estimator saw).
+    pub problem: FitProblem,
+    /// The fit.
+    pub fitted: Fitted,
+    /// True point loads (contacts and point loads), by arc length.
+    pub truth: Vec<PointForce>,
+    /// Estimated forces by arc length: the point forces, or the highest Fourier peaks (as many
+    /// as true loads) with their lobe integrals.
+    pub estimate: Vec<PointForce>,
+    /// Σ F (Dirac) or ∫ f ds (Fourier) [N].
+    pub resultant_n: Vector3<f64>,
+    /// RMS shape error of the fit [m].
+    pub rms_m: f64,
+    /// The sequential tolerance used [m] (Dirac).
+    pub tolerance_m: Option<f64>,
+    /// Converged, constraints hold, and (Dirac) the tolerance was reached.
+    pub converged: bool,
+    /// Why the last solve stopped.
+    pub termination: Termination,
+    /// Solver iterations of the accepted fit.
+    pub iterations: usize,
+    /// Wall time of the estimate [s].
+    pub elapsed_s: f64,
+    /// Errors against the truth.
+    pub score: Score,
+    /// Fitted base position against the true (misregistered) one [m].
+    pub base_position_err_m: f64,
+    /// RMS distance of the fitted shape from the noise-free truth, normal to the rod [m].
+    pub shape_err_m: f64,
+    /// Conditioning and covariance at the solution.
+    pub conditioning: Option<Conditioning>,
+    /// 1-σ uncertainties of `estimate` (same order).
+    pub uncertainties: Vec<LoadUncertainty>,
+    /// 1-σ of the resultant |n0| [N].
+    pub resultant_sd_n: Option<f64>,
+}
+
+/// The true point loads of a solved scenario (contacts and point loads), by arc length.
+pub fn truth_forces(gt: &GroundTruth) -> Vec<PointForce> {
+    let mut v: Vec<PointForce> = gt
+        .applied
+        .contacts
+        .iter()
+        .chain(&gt.applied.points)
+        .map(|a| PointForce { s_m: a.s_m, force_n: a.force_n })
+        .collect();
+    v.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
+    v
+}
+
+/// The fit problem a trial solves for `observation` (Fourier weights set for the Fourier model).
+pub fn fit_problem(scenario: &Scenario, observation: &Observation, model: &TrialModel) -> anyhow::Result<FitProblem> {
+    let l = scenario.rod.length_m;
+    let observed = ObservedPoints::new(observation.points_m.clone(), l, &scenario.name)?;
+    let mut p = FitProblem::from_scenario(scenario, observed, FIT_STEPS, KEEP_OUT_FRACTION * l, false)?;
+    if let TrialModel::Fourier { tau, .. } = model {
+        let noise = dirac::noise_rms_m(&p.observed.points_m);
+        p.clamp_weight = problem::clamp_weight(&p.rod, p.observed.len(), noise);
+        p.roughness_weight = problem::roughness_weight(&p.rod, p.observed.len(), noise, *tau);
+    }
+    Ok(p)
+}
+
+/// Fit `model` to `observation` of the solved `scenario` and score it. Errors are fits that
+/// failed outright (a solve that did not converge is a trial with `converged = false`).
+pub fn run(
+    scenario: &Scenario,
+    gt: &GroundTruth,
+    observation: &Observation,
+    model: &TrialModel,
+) -> anyhow::Result<Trial> {
+    let truth = truth_forces(gt);
+    let t0 = Instant::now();
+    let problem = fit_problem(scenario, observation, model)?;
+    let opts = LmOptions::default();
+    let (fitted, estimate, resultant_n, tolerance_m) = match *model {
+        TrialModel::Dirac { tolerance_m, max_forces } => {
+            let tol = tolerance_m.unwrap_or_else(|| dirac::default_tolerance_m(&problem.observed.points_m));
+            let seq = dirac::sequential(&problem, tol, max_forces, &opts)?;
+            let est: Vec<PointForce> =
+                seq.fit.forces.iter().map(|f| PointForce { s_m: f.s_m, force_n: f.force_n }).collect();
+            let total = est.iter().map(|f| f.force_n).sum();
+            (Fitted::Dirac(Box::new(seq)), est, total, Some(tol))
+        }
+        TrialModel::Fourier { order, .. } => {
+            let ff = fourier::fit(&problem, order, &opts)?;
+            let mut peaks: Vec<PointForce> =
+                ff.peaks.iter().take(truth.len()).map(|p| PointForce { s_m: p.s_m, force_n: p.force_n }).collect();
+            peaks.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
+            let r = ff.resultant_n;
+            (Fitted::Fourier(Box::new(ff)), peaks, r, None)
+        }
+    };
+    let elapsed_s = t0.elapsed().as_secs_f64();
+    let (layout, params, report) = match &fitted {
+        Fitted::Dirac(s) => (s.fit.layout, &s.fit.params, &s.fit.report),
+        Fitted::Fourier(f) => (f.layout, &f.params, &f.report),
+    };
+    let ev = &report.evaluation;
+    let scale =
+        estimate.iter().map(|f| f.force_n.norm()).sum::<f64>() + resultant_n.norm() + scenario.rod.force_scale_n();
+    let mut converged = dirac::converged(report, scale);
+    if let Fitted::Dirac(s) = &fitted {
+        converged &= s.reached;
+    }
+    let score = match &fitted {
+        Fitted::Dirac(_) => metrics::score_point_forces(&truth, &estimate),
+        Fitted::Fourier(_) => metrics::score_fourier(&truth, &estimate, &resultant_n),
+    };
+    let fitted_base = problem.base_pose(&layout, &params.globals);
+    let true_base = scenario.base.position_m + observation.spec.base_offset_m;
+    let base_position_err_m = (fitted_base.position_m - true_base).norm();
+    let shape_err_m =
+        metrics::shape_err_m(&ev.model_points, &observation.clean_registered_m(&scenario.base.position_m));
+    let unc = match &fitted {
+        Fitted::Dirac(s) => FitUncertainty::dirac(&problem, &s.fit),
+        Fitted::Fourier(f) => FitUncertainty::fourier(&problem, f, truth.len())?,
+    };
+    let (conditioning, uncertainties, resultant_sd_n) = match unc {
+        Some(u) => (Some(u.conditioning), u.loads, u.resultant_sd_n),
+        None => (None, Vec::new(), None),
+    };
+    Ok(Trial {
+        rms_m: ev.rms_m(),
+        termination: report.termination,
+        iterations: report.iterations,
+        problem,
+        fitted,
+        truth,
+        estimate,
+        resultant_n,
+        tolerance_m,
+        converged,
+        elapsed_s,
+        score,
+        base_position_err_m,
+        shape_err_m,
+        conditioning,
+        uncertainties,
+        resultant_sd_n,
+    })
+}
+
+/// A one-line reason for a failed trial (for the sweep's failure rows).
+pub fn failure_reason(e: &anyhow::Error) -> String {
+    format!("{e:#}").replace(['\n', '\r'], " ")
+}
