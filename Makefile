@@ -3,7 +3,7 @@ CARGO ?= cargo
 BIN := target/release/rodload
 SCENARIOS := $(wildcard scenarios/*.toml) $(wildcard scenarios/paper/*.toml)
 
-.PHONY: all build run test bench lint fmt clean paper-scenarios
+.PHONY: all build run test bench lint fmt clean paper-scenarios sweep regress baseline
 
 all: build
 
@@ -39,3 +39,25 @@ clean:
 # Regenerate scenarios/paper/ from the paper's tables (src/paper.rs) and verify each case.
 paper-scenarios: build
 	$(BIN) paper-scenarios --out scenarios/paper
+
+# The default study (about 18,000 trials): the paper's cases x Fourier N = 1..40 x 10 seeds,
+# the sequential tolerance and the noise sweeps. Resumable: rerun after an interruption.
+# Leaves rows.csv, summary.csv, choose_n.csv and plots/ (PNG, SVG) in results/sweep/*/.
+sweep: build
+	$(BIN) sweep --config scenarios/sweeps/order.toml --out results/sweep/order --plot
+	$(BIN) sweep --config scenarios/sweeps/tolerance.toml --out results/sweep/tolerance --plot
+	$(BIN) sweep --config scenarios/sweeps/noise.toml --out results/sweep/noise --plot
+
+# The accuracy gate: a small sweep compared with the committed baseline (exit 1 on a regression).
+regress: regress-sweep
+	$(BIN) regress --baseline results/baseline/summary.csv --current results/sweep/ci/summary.csv
+
+# Re-baseline on purpose (after an intended change of accuracy); commit results/baseline/.
+baseline: regress-sweep
+	mkdir -p results/baseline
+	cp results/sweep/ci/summary.csv results/baseline/summary.csv
+
+.PHONY: regress-sweep
+regress-sweep: build
+	rm -rf results/sweep/ci
+	$(BIN) sweep --config scenarios/sweeps/ci.toml --out results/sweep/ci

@@ -1,0 +1,90 @@
+//! Conditioning and uncertainty of the fits (`estimate::conditioning`) against independent
+//! references: the Monte-Carlo spread of the estimates over noise draws, the true noise level,
+//! and the growth of the condition number with the Fourier order.
+
+use std::path::Path;
+
+use rodload::estimate::conditioning::FitUncertainty;
+use rodload::estimate::dirac;
+use rodload::estimate::solver::LmOptions;
+use rodload::metrics::PointForce;
+use rodload::scenario::Scenario;
+use rodload::trial::{self, TrialModel};
+use rodload::truth;
+
+fn paper(name: &str) -> Scenario {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("scenarios/paper/{name}.toml"));
+    Scenario::from_path(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn sd(v: &[f64]) -> f64 {
+    let m = v.iter().sum::<f64>() / v.len() as f64;
+    (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+}
+
+/// One point force fitted to 40 noise draws of a single-contact case: the spread of the
+/// estimated location, magnitude and resultant over the draws against the mean Gauss–Newton
+/// 1-σ prediction. With 40 draws the sample sd itself is uncertain by about ±11 % (1σ), so the
+/// stated factor is 1.35 (about 3σ of the sampling error, plus the linearisation).
+#[test]
+fn covariance_matches_the_monte_carlo_spread() {
+    let sc = paper("table1_test10");
+    let gt = truth::solve(&sc).expect("solves");
+    let truth_forces = trial::truth_forces(&gt);
+    assert_eq!(truth_forces.len(), 1);
+    let model = TrialModel::Dirac { tolerance_m: None, max_forces: 1 };
+    let (mut loc, mut mag, mut res) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut loc_sd, mut mag_sd, mut res_sd, mut noise) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for seed in 1..=40 {
+        let mut spec = sc.observation;
+        spec.seed = seed;
+        let obs = truth::observe(&sc, &gt, &spec).expect("observes");
+        let problem = trial::fit_problem(&sc, &obs, &model).expect("problem");
+        let fit = dirac::fit_n(&problem, 1, 0.0, &LmOptions::default()).expect("fits");
+        let u = FitUncertainty::dirac(&problem, &fit).expect("jacobian at the solution");
+        let f: PointForce = PointForce { s_m: fit.forces[0].s_m, force_n: fit.forces[0].force_n };
+        loc.push(f.s_m);
+        mag.push(f.force_n.norm());
+        res.push(fit.report.evaluation.z.fixed_rows::<3>(0).norm());
+        loc_sd.push(u.loads[0].s_sd_m.expect("interior force"));
+        mag_sd.push(u.loads[0].magnitude_sd_n);
+        res_sd.push(u.resultant_sd_n.expect("dz/dg at the solution"));
+        noise.push(u.conditioning.noise_sd_m);
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    for (name, values, predicted) in
+        [("location", &loc, &loc_sd), ("magnitude", &mag, &mag_sd), ("resultant", &res, &res_sd)]
+    {
+        let ratio = sd(values) / mean(predicted);
+        println!("{name}: Monte-Carlo sd {:.3e}, predicted {:.3e}, ratio {ratio:.3}", sd(values), mean(predicted));
+        assert!((1.0 / 1.35..1.35).contains(&ratio), "{name}: Monte-Carlo / predicted sd = {ratio}");
+    }
+    // The noise estimate from the residuals against the true sd per coordinate.
+    let n = mean(&noise) / sc.observation.noise_sd_m;
+    println!("estimated noise sd / true: {n:.3}");
+    assert!((0.9..1.1).contains(&n), "noise sd estimate / true = {n}");
+}
+
+/// The data Jacobian of the Fourier model loses conditioning as the order grows: each higher
+/// harmonic's effect on the shape is smoothed by four integrations (eq. 3) into directions
+/// already spanned. Strictly increasing on one case, from a well-posed N = 1.
+#[test]
+fn condition_number_grows_with_the_fourier_order() {
+    let sc = paper("table1_test05");
+    let gt = truth::solve(&sc).expect("solves");
+    let mut last = 0.0;
+    for order in 1..=6 {
+        let model = TrialModel::Fourier { order, tau: 0.003 };
+        let t = trial::run(&sc, &gt, &gt.observation, &model).expect("fits");
+        let c = t.conditioning.expect("conditioning");
+        println!(
+            "N = {order}: condition number {:.3e} (regularised {:.3e}), rank {}/{}",
+            c.condition_number, c.condition_number_regularized, c.rank, c.parameters
+        );
+        assert!(c.condition_number > 1.5 * last, "N = {order}: {} after {last}", c.condition_number);
+        assert!(c.condition_number < rodload::estimate::conditioning::MAX_CONDITION);
+        // The penalty regularises: the penalised system is better conditioned.
+        assert!(c.condition_number_regularized < c.condition_number);
+        last = c.condition_number;
+    }
+}
