@@ -1,11 +1,12 @@
 //! Estimator speed on simulated paper cases (default noise, seed 1): the sequential sliding-
-//! Dirac procedure up to the true number of loads, and a fixed single-force fit.
+//! Dirac procedure up to the true number of loads, a fixed single-force fit, and the Fourier
+//! fit of order 21 with the main job's penalties.
 
 use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rodload::estimate::{dirac, observed::ObservedPoints, problem::FitProblem, solver::LmOptions};
+use rodload::estimate::{dirac, fourier, observed::ObservedPoints, problem, problem::FitProblem, solver::LmOptions};
 use rodload::rod::{LoadSet, Method};
 use rodload::scenario::Scenario;
 
@@ -53,9 +54,30 @@ fn estimate(c: &mut Criterion) {
     group.finish();
 }
 
+/// The Fourier fit of order 21 on table1_test10 (0.3 m, 134 points) with the default weights of
+/// `rodload run` (clamp prior, roughness τ = FOURIER_TAU), exact Jacobian against forward finite
+/// differences.
+fn fourier_fit(c: &mut Criterion) {
+    let mut group = c.benchmark_group("fourier");
+    let mut p = problem("table1_test10");
+    let noise = dirac::noise_rms_m(&p.observed.points_m);
+    p.clamp_weight = problem::clamp_weight(&p.rod, p.observed.len(), noise);
+    p.roughness_weight = problem::roughness_weight(&p.rod, p.observed.len(), noise, rodload::run::FOURIER_TAU);
+    let order = rodload::run::FOURIER_ORDER;
+    let opts = LmOptions::default();
+    group.bench_function("order21_0.3m_134pts_table1_test10_exact_jacobian", |b| {
+        b.iter(|| fourier::fit(black_box(&p), order, &opts).expect("fits"))
+    });
+    let fd = LmOptions { finite_differences: true, ..opts };
+    group.bench_function("order21_0.3m_134pts_table1_test10_finite_differences", |b| {
+        b.iter(|| fourier::fit(black_box(&p), order, &fd).expect("fits"))
+    });
+    group.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(10).measurement_time(std::time::Duration::from_secs(5));
-    targets = estimate
+    targets = estimate, fourier_fit
 }
 criterion_main!(benches);

@@ -587,3 +587,46 @@ fn finite_difference_fit_agrees_with_exact_fit() {
     assert!((a.s_m - b.s_m).abs() < 1e-5);
     assert!((a.force_n - b.force_n).norm() < 1e-4 * a.force_n.norm());
 }
+
+/// The Fourier fit with the main job's weights on default noise: few iterations, a stationary
+/// point of the penalised cost, and the tip conditions |c| ≤ 1e-8 of the load scale on the
+/// discretisation the residuals use (the flag the CLI reports).
+#[test]
+fn fourier_on_default_noise_converges_fast_and_honestly() {
+    use rodload::estimate::{fourier, problem};
+    for (name, order) in [("table1_test05", 5), ("table1_test05", 21), ("table1_test10", 21), ("table1_test10", 40)] {
+        let scenario = paper(name);
+        let gt = truth::solve(&scenario).expect("solve");
+        let l = scenario.rod.length_m;
+        let observed = ObservedPoints::new(gt.observation.points_m.clone(), l, name).unwrap();
+        let mut p = FitProblem::from_scenario(&scenario, observed, 100, 0.05 * l, false).unwrap();
+        let noise = dirac::noise_rms_m(&p.observed.points_m);
+        p.clamp_weight = problem::clamp_weight(&p.rod, p.observed.len(), noise);
+        p.roughness_weight = problem::roughness_weight(&p.rod, p.observed.len(), noise, rodload::run::FOURIER_TAU);
+        let fit = fourier::fit(&p, order, &LmOptions::default()).unwrap();
+        let ev = &fit.report.evaluation;
+        let scale = fit.resultant_n.norm() + p.rod.force_scale_n();
+        // Gradient of the penalised cost in the globals, relative to ‖J‖‖r‖.
+        let jac = ev.jacobian.as_ref().unwrap();
+        let r = DVector::from_iterator(3 * ev.residuals.len(), ev.residuals.iter().flat_map(|v| v.iter().copied()));
+        let mut g = jac.transpose() * &r;
+        if let Some((pen, w)) = p.penalty_rows(&fit.layout, &fit.params.globals) {
+            g += w.transpose() * pen;
+        }
+        let grad = g.amax() / (jac.amax() * r.norm());
+        println!(
+            "{name} N = {order}: {:?}, {} iterations, |c| {:.2e} N (scale {scale:.2} N), gradient {grad:.1e}, rms {:.4} mm",
+            fit.report.termination,
+            fit.report.iterations,
+            ev.constraint_n,
+            fit.rms_m() * 1e3
+        );
+        assert!(fit.report.termination.converged());
+        assert!(ev.constraint_n <= 1e-8 * scale, "|c| = {:e} N", ev.constraint_n);
+        assert!(fit.report.iterations <= 15, "{} iterations", fit.report.iterations);
+        assert!(grad < 1e-4, "not stationary: relative gradient {grad:e}");
+        // The tip conditions on the residuals' own discretisation, recomputed independently.
+        let again = p.evaluate(&fit.layout, &fit.params, Some(ev.z), false).unwrap();
+        assert!(again.constraint_n <= 1e-8 * scale);
+    }
+}

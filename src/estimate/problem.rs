@@ -88,6 +88,9 @@ pub struct Evaluation {
     pub residuals: Vec<Vector3<f64>>,
     /// ∂r_i/∂α_i [m/rad].
     pub d_alpha: Vec<Vector3<f64>>,
+    /// p'(s_i), the rod tangent at the comparison arc lengths (= ∂r_i/∂s_i, nonzero even where
+    /// ds_i/dα_i vanishes).
+    pub rates: Vec<Vector3<f64>>,
     /// ∂r/∂globals, 3 N_p × (5 + q) (absent when not requested).
     pub jacobian: Option<DMatrix<f64>>,
     /// ∂z/∂globals of the solved base wrench z = (n0, m0), 6 × (5 + q), by the implicit
@@ -260,7 +263,14 @@ impl FitProblem {
         let loads = self.loads(layout, g)?;
         let mut shoot = ShootingOptions::new(&self.rod);
         shoot.method = self.method;
-        let sol = shooting::solve_cantilever_from(&self.rod, &base, &loads, &shoot, z_guess)?;
+        let np = self.observed.len();
+        let h = self.observed.spacing_m(l);
+        let nominal = self.observed.nominal_s_m(l);
+        let (s, ds): (Vec<f64>, Vec<f64>) =
+            (0..np).map(|i| layout::s_of_alpha(nominal[i], params.alpha[i], h, l)).unzip();
+        // Shoot on the step partition of the integration below (it stops at every s_i), so that
+        // the tip conditions hold to the shooting tolerance for the residuals' discretisation.
+        let sol = shooting::solve_cantilever_with_stops(&self.rod, &base, &loads, &shoot, z_guess, &s)?;
         let z = Vec6::new(
             sol.base_force_n.x,
             sol.base_force_n.y,
@@ -269,11 +279,6 @@ impl FitProblem {
             sol.base_moment_nm.y,
             sol.base_moment_nm.z,
         );
-        let np = self.observed.len();
-        let h = self.observed.spacing_m(l);
-        let nominal = self.observed.nominal_s_m(l);
-        let (s, ds): (Vec<f64>, Vec<f64>) =
-            (0..np).map(|i| layout::s_of_alpha(nominal[i], params.alpha[i], h, l)).unzip();
         let y0 = sol.initial_state(&base);
         let n_known = self.known.point_loads().len();
         let forces = layout.forces();
@@ -342,7 +347,7 @@ impl FitProblem {
             }
             None => (None, None),
         };
-        Ok(Evaluation { residuals, d_alpha, jacobian, dz_dglobals, z, constraint_n: tip_c.norm(), model_points })
+        Ok(Evaluation { residuals, d_alpha, rates, jacobian, dz_dglobals, z, constraint_n: tip_c.norm(), model_points })
     }
 
     /// (∂r/∂globals, ∂z/∂globals) from the tangent rows: identity for p0, the implicit z for

@@ -1,12 +1,12 @@
 //! Levenberg–Marquardt for the fit, with the arc-length offsets α eliminated exactly.
 //!
-//! Each α_i moves only point i, along a_i = ∂r_i/∂α_i, so the damped Gauss–Newton system
-//! separates: with Marquardt scaling (damping μ · diag JᵀJ), the α_i step is
-//! `δα_i = −a_iᵀ(r_i + J_i δg) / (|a_i|²(1 + μ))`, and the global step δg solves the least
-//! squares problem
+//! Each α_i moves only point i, along t_i = p'(s_i); the solver steps s_i = s_i* + (h/2) sin α_i
+//! itself (see `bounded_step`), so the damped Gauss–Newton system separates: with Marquardt
+//! scaling (damping μ · diag JᵀJ), the s_i step is `δs_i = −t_iᵀ(r_i + J_i δg) / (|t_i|²(1 + μ))`,
+//! and the global step δg solves the least squares problem
 //!
 //! ```text
-//! min ‖ W_i^½ (r_i + J_i δg) ‖² + μ ‖D δg‖²,    W_i^½ = I − (1 − √(μ/(1+μ))) â_i â_iᵀ
+//! min ‖ W_i^½ (r_i + J_i δg) ‖² + μ ‖D δg‖²,    W_i^½ = I − (1 − √(μ/(1+μ))) t̂_i t̂_iᵀ
 //! ```
 //! by Householder QR of the stacked (3N_p + n_g) × n_g matrix, never forming JᵀJ. With μ → 0 it
 //! is the exact Gauss–Newton step of the full problem.
@@ -73,6 +73,12 @@ pub struct FitReport {
     pub evaluation: Evaluation,
 }
 
+/// Smallest factor by which one accepted step lowers μ (Nielsen's rule uses 1/3). A gain ratio
+/// ρ ≈ 1 says the linear model predicts the decrease exactly; the fits are close to linear
+/// there (the Fourier model is linear in its coefficients), and with 1/3 the damping needed
+/// about ten such steps to fall from μ₀ = 1e-3 to where the step is Gauss–Newton's.
+const MIN_DAMPING_FACTOR: f64 = 1.0 / 30.0;
+
 /// Penalty rows at the current parameters, if the problem has them.
 type Penalty = Option<(DVector<f64>, DMatrix<f64>)>;
 
@@ -81,8 +87,8 @@ fn objective(ev: &Evaluation, penalty: &Penalty) -> f64 {
     ev.sum_squares() + penalty.as_ref().map_or(0.0, |(p, _)| p.norm_squared())
 }
 
-/// One damped step (δg, δα) for damping μ.
-fn step(layout: &ParamLayout, ev: &Evaluation, penalty: &Penalty, mu: f64) -> Option<(DVector<f64>, DVector<f64>)> {
+/// One damped step (δg, δs) for damping μ; only the points marked in `free` move.
+fn step(ev: &Evaluation, penalty: &Penalty, mu: f64, free: &[bool]) -> Option<(DVector<f64>, DVector<f64>)> {
     let jac = ev.jacobian.as_ref()?;
     let np = ev.residuals.len();
     let ng = jac.ncols();
@@ -98,9 +104,8 @@ fn step(layout: &ParamLayout, ev: &Evaluation, penalty: &Penalty, mu: f64) -> Op
     let mut a = DMatrix::zeros(3 * np + npen + ng, ng);
     let mut b = DVector::zeros(3 * np + npen + ng);
     for i in 0..np {
-        let ai = ev.d_alpha[i];
-        let free = layout.free_alpha().contains(&i) && ai.norm_squared() > 0.0;
-        let ahat = if free { ai.normalize() } else { ai * 0.0 };
+        let ti = ev.rates[i];
+        let ahat = if free[i] && ti.norm_squared() > 0.0 { ti.normalize() } else { ti * 0.0 };
         let block = jac.rows(3 * i, 3);
         // W^½ x = x − keep · â (âᵀ x)
         let proj_j = ahat.transpose() * block;
@@ -125,16 +130,77 @@ fn step(layout: &ParamLayout, ev: &Evaluation, penalty: &Penalty, mu: f64) -> Op
     let r = qr.r();
     let dg = r.solve_upper_triangular(&rhs.rows(0, ng).into_owned())?;
     let jdg = jac * &dg;
-    let mut da = DVector::zeros(np);
-    for i in layout.free_alpha() {
-        let ai = ev.d_alpha[i];
-        let s2 = ai.norm_squared();
-        if s2 > 0.0 {
+    let mut ds = DVector::zeros(np);
+    for i in (0..np).filter(|&i| free[i]) {
+        let ti = ev.rates[i];
+        let t2 = ti.norm_squared();
+        if t2 > 0.0 {
             let ri = ev.residuals[i] + jdg.fixed_rows::<3>(3 * i);
-            da[i] = -ai.dot(&ri) / (s2 * (1.0 + mu));
+            ds[i] = -ti.dot(&ri) / (t2 * (1.0 + mu));
         }
     }
-    Some((dg, da))
+    Some((dg, ds))
+}
+
+/// A trial step: δg, the projected arc-length steps δs_i and the new offsets α_i.
+struct Step {
+    dg: DVector<f64>,
+    ds: DVector<f64>,
+    alpha: DVector<f64>,
+}
+
+/// The damped step with the offsets moved in s rather than α, inside the box
+/// s_i ∈ [max(0, s_i* − h/2), min(L, s_i* + h/2)] (the range of s_i* + (h/2) sin α_i within the
+/// rod), treated as an active set: a point on a bound whose step points outwards is held there
+/// and the step recomputed; a point that crosses a bound from inside stops on it. The new α_i =
+/// asin((s_i − s_i*)/(h/2)).
+///
+/// Stepping in s is the same Gauss–Newton step (δs_i = (ds_i/dα_i) δα_i to first order) without
+/// the blow-up of δα_i where ds_i/dα_i → 0, and the active set keeps the linear model honest:
+/// without it the model keeps promising the decrease of pushing the last point past L, the gain
+/// ratio stalls and the damping climbs.
+fn bounded_step(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &FitParams,
+    ev: &Evaluation,
+    penalty: &Penalty,
+    mu: f64,
+) -> Option<Step> {
+    let l = problem.rod.length_m;
+    let h = problem.observed.spacing_m(l);
+    let nominal = problem.observed.nominal_s_m(l);
+    let np = layout.points;
+    let s_now: Vec<f64> = (0..np).map(|i| super::layout::s_of_alpha(nominal[i], params.alpha[i], h, l).0).collect();
+    let bounds: Vec<(f64, f64)> = nominal.iter().map(|&s| ((s - 0.5 * h).max(0.0), (s + 0.5 * h).min(l))).collect();
+    let mut free: Vec<bool> = (0..np).map(|i| layout.free_alpha().contains(&i)).collect();
+    let eps = 1e-12 * h;
+    loop {
+        let (dg, mut ds) = step(ev, penalty, mu, &free)?;
+        let mut changed = false;
+        for i in 0..np {
+            if !free[i] {
+                continue;
+            }
+            let (lo, hi) = bounds[i];
+            if (ds[i] > 0.0 && s_now[i] >= hi - eps) || (ds[i] < 0.0 && s_now[i] <= lo + eps) {
+                free[i] = false;
+                changed = true;
+            }
+            ds[i] = (s_now[i] + ds[i]).clamp(lo, hi) - s_now[i];
+        }
+        if changed {
+            continue;
+        }
+        let mut alpha = params.alpha.clone();
+        for i in (0..np).filter(|&i| free[i]) {
+            alpha[i] = ((s_now[i] + ds[i] - nominal[i]) / (0.5 * h)).clamp(-1.0, 1.0).asin();
+        }
+        for i in (0..np).filter(|&i| !free[i]) {
+            ds[i] = 0.0;
+        }
+        return Some(Step { dg, ds, alpha });
+    }
 }
 
 /// An evaluation with the Jacobian, exact or by finite differences as `opts` says.
@@ -169,20 +235,16 @@ pub fn solve(
     while iterations < opts.max_iterations {
         iterations += 1;
         let penalty = problem.penalty_rows(layout, &params.globals);
-        let Some((dg, da)) = step(layout, &ev, &penalty, mu) else {
+        let Some(Step { dg, ds, alpha }) = bounded_step(problem, layout, params, &ev, &penalty, mu) else {
             termination = Termination::NoProgress;
             break;
         };
-        let mut trial = FitParams { globals: &params.globals + &dg, alpha: &params.alpha + &da };
-        let (l, h) = (problem.rod.length_m, problem.observed.spacing_m(problem.rod.length_m));
-        for (i, s_star) in problem.observed.nominal_s_m(l).iter().enumerate() {
-            trial.alpha[i] = super::layout::clamp_alpha(*s_star, trial.alpha[i], h, l);
-        }
+        let trial = FitParams { globals: &params.globals + &dg, alpha };
         let cost = objective(&ev, &penalty);
         // Decrease predicted by the linearised model, for the gain ratio ρ.
         let jdg = ev.jacobian.as_ref().map(|j| j * &dg).unwrap_or_else(|| DVector::zeros(3 * ev.residuals.len()));
         let linear: f64 = (0..ev.residuals.len())
-            .map(|i| (ev.residuals[i] + jdg.fixed_rows::<3>(3 * i) + ev.d_alpha[i] * da[i]).norm_squared())
+            .map(|i| (ev.residuals[i] + jdg.fixed_rows::<3>(3 * i) + ev.rates[i] * ds[i]).norm_squared())
             .sum();
         let linear_penalty = penalty.as_ref().map_or(0.0, |(p, w)| (p + w * &dg).norm_squared());
         let predicted = (cost - linear - linear_penalty).max(1e-300);
@@ -197,16 +259,17 @@ pub fn solve(
                 *params = trial;
                 ev = with_jacobian(problem, layout, params, Some(new.z), opts)?;
                 evaluations += 1;
-                // Nielsen's damping update (Madsen, Nielsen & Tingleff 2004, §3.2).
+                // Nielsen's damping update (Madsen, Nielsen & Tingleff 2004, §3.2), with the
+                // decrease per step bounded by MIN_DAMPING_FACTOR instead of 1/3.
                 let rho = (cost - new_cost) / predicted;
-                mu = (mu * (1.0_f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3))).max(1e-12);
+                mu = (mu * MIN_DAMPING_FACTOR.max(1.0 - (2.0 * rho - 1.0).powi(3))).max(1e-12);
                 nu = 2.0;
                 rejected_in_a_row = 0;
                 if decrease < opts.cost_tolerance {
                     termination = Termination::CostConverged;
                     break;
                 }
-                if step_size < 1e-12 && da.amax() < 1e-12 {
+                if step_size < 1e-12 && ds.amax() < 1e-12 * problem.observed.spacing_m(problem.rod.length_m) {
                     termination = Termination::StepConverged;
                     break;
                 }

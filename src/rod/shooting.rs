@@ -111,6 +111,9 @@ struct Newton<'a> {
     base: BasePose,
     method: Method,
     length_m: f64,
+    /// Extra stops of the integration (sorted arc lengths), so that c is computed on the same
+    /// step partition as an integration that reports there.
+    stops: &'a [f64],
 }
 
 impl Newton<'_> {
@@ -131,7 +134,7 @@ impl Newton<'_> {
     /// c(z) alone, from one plain integration.
     fn residual(&self, z: &Vec6) -> Result<Vec6, SolveError> {
         let mut y = self.start(z);
-        integrate::integrate(&self.ode, self.method, &mut y, 0.0, self.length_m, &[], |_, _, _| {})?;
+        integrate::integrate(&self.ode, self.method, &mut y, 0.0, self.length_m, self.stops, |_, _, _| {})?;
         Self::finite(&y, self.length_m)?;
         Ok(tip_conditions(&self.ode, &y))
     }
@@ -144,7 +147,7 @@ impl Newton<'_> {
             d[(Block::M.row() + j, 3 + j)] = 1.0; // δm0
         }
         let mut t = Tangent { y: self.start(z), d };
-        integrate::integrate(&self.ode, self.method, &mut t, 0.0, self.length_m, &[], |_, _, _| {})?;
+        integrate::integrate(&self.ode, self.method, &mut t, 0.0, self.length_m, self.stops, |_, _, _| {})?;
         Self::finite(&t.y, self.length_m)?;
         let mut jac = Mat6::zeros();
         tip_condition_rows(&self.ode, &t.y, &t.d, &mut jac);
@@ -246,9 +249,25 @@ pub fn solve_cantilever_from(
     opts: &ShootingOptions,
     guess: Option<Vec6>,
 ) -> Result<CantileverSolution, SolveError> {
+    solve_cantilever_with_stops(rod, base, loads, opts, guess, &[])
+}
+
+/// [`solve_cantilever_from`] with the integration also stopping at the sorted arc lengths
+/// `stops` (in [0, L]): the tip conditions then hold to the tolerance on the same RK step
+/// partition as an integration that reports the state there (the fit's residuals), not only on
+/// the plain one (the two differ by their truncation errors).
+pub fn solve_cantilever_with_stops(
+    rod: &Rod,
+    base: &BasePose,
+    loads: &LoadSet,
+    opts: &ShootingOptions,
+    guess: Option<Vec6>,
+    stops: &[f64],
+) -> Result<CantileverSolution, SolveError> {
     let scale = rod.force_scale_n().max(load_size_n(rod, loads));
     let tol = opts.tolerance * scale;
     let mut newton = newton(rod, base, loads, opts.method);
+    newton.stops = stops;
     newton.ode.force_scale_n = scale;
     if let Some(g) = guess
         && let Ok((z, it, res)) = newton.solve(g, tol, opts.max_iterations, f64::INFINITY)
@@ -483,7 +502,7 @@ pub fn tip_condition_rows<C: Dim, S1, S2>(
 }
 
 fn newton<'a>(rod: &Rod, base: &BasePose, loads: &'a LoadSet, method: Method) -> Newton<'a> {
-    Newton { ode: RodOde::new(rod, loads), base: *base, method, length_m: rod.length_m }
+    Newton { ode: RodOde::new(rod, loads), base: *base, method, length_m: rod.length_m, stops: &[] }
 }
 
 /// The tip residual c(z) of eq. (5) for base wrench `z = (n0, m0)` (moment rows divided by L).
