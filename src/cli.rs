@@ -87,6 +87,10 @@ pub enum Command {
         /// Draw the data, the fitted shape and the estimated loads (the paper's Fig. 4) here.
         #[arg(long)]
         plot: Option<PathBuf>,
+        /// Dirac: probe non-uniqueness (refit from 2N + 2 perturbed starts; JSON key `probe`:
+        /// the spread of the solutions within the tolerance).
+        #[arg(long)]
+        probe: bool,
     },
     /// The main job: simulate each scenario, estimate its loads (sliding Dirac, sequential),
     /// score against the truth, and write table1.csv, table2.csv and summary.md.

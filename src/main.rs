@@ -136,6 +136,7 @@ fn estimate(
     roughness_tau: f64,
     out: Option<&Path>,
     plot_path: Option<&Path>,
+    probe: bool,
 ) -> anyhow::Result<bool> {
     let t0 = std::time::Instant::now();
     let scenario = Scenario::from_path(rod_path)?;
@@ -224,6 +225,10 @@ fn estimate(
     let converged = dirac::converged(&fit.report, load_scale) && reached;
     let elapsed_s = t0.elapsed().as_secs_f64();
     let uncertainty = FitUncertainty::dirac(&problem, &fit);
+    let probe = probe.then(|| {
+        let tol = tolerance_m.unwrap_or_else(|| dirac::default_tolerance_m(&problem.observed.points_m));
+        dirac::probe(&problem, &fit, tol, &opts)
+    });
     let summary = output::EstimateSummary {
         fit: &fit,
         problem: &problem,
@@ -233,6 +238,7 @@ fn estimate(
         converged,
         elapsed_s,
         uncertainty: uncertainty.as_ref(),
+        probe: probe.as_ref(),
     };
     let json = output::estimate_json(&summary)?;
     if let Some(p) = plot_path {
@@ -466,6 +472,7 @@ fn main() -> ExitCode {
             roughness_tau,
             out,
             plot: plot_path,
+            probe,
         } => {
             match estimate(
                 rod,
@@ -480,6 +487,7 @@ fn main() -> ExitCode {
                 *roughness_tau,
                 out.as_deref(),
                 plot_path.as_deref(),
+                *probe,
             ) {
                 Ok(true) => Ok(()),
                 Ok(false) => return ExitCode::FAILURE,

@@ -543,6 +543,19 @@ struct EstimateJson {
     /// Fitted arc length of every observed point [m].
     point_s_m: Vec<f64>,
     conditioning: Option<ConditioningJson>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    probe: Option<ProbeJson>,
+}
+
+/// `probe` of an estimate's JSON (see `estimate::dirac::probe`).
+#[derive(Serialize)]
+struct ProbeJson {
+    starts: usize,
+    within_tolerance: usize,
+    /// Per force by arc length: max − min location of the solutions within the tolerance [m].
+    location_spread_m: Vec<f64>,
+    magnitude_spread_n: Vec<f64>,
+    resultant_spread_n: Option<f64>,
 }
 
 /// The fitted base pose and the base wrench of an estimate.
@@ -579,6 +592,8 @@ pub struct EstimateSummary<'a> {
     pub elapsed_s: f64,
     /// Conditioning and uncertainties.
     pub uncertainty: Option<&'a crate::estimate::conditioning::FitUncertainty>,
+    /// The non-uniqueness probe, if run.
+    pub probe: Option<&'a crate::estimate::dirac::Probe>,
 }
 
 /// The JSON text of an estimate.
@@ -610,6 +625,13 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
             .map(|i| crate::estimate::layout::s_of_alpha(nominal[i], fit.params.alpha[i], h, l).0)
             .collect(),
         conditioning: conditioning_json(e.uncertainty),
+        probe: e.probe.map(|p| ProbeJson {
+            starts: p.starts,
+            within_tolerance: p.within_tolerance,
+            location_spread_m: p.location_spread_m.clone(),
+            magnitude_spread_n: p.magnitude_spread_n.clone(),
+            resultant_spread_n: Some(p.resultant_spread_n).filter(|x| x.is_finite()),
+        }),
     };
     serde_json::to_string_pretty(&doc)
 }

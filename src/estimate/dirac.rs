@@ -426,3 +426,79 @@ pub fn default_tolerance_m(points: &[Vector3<f64>]) -> f64 {
 pub fn converged(report: &FitReport, load_scale_n: f64) -> bool {
     report.termination.converged() && report.evaluation.constraint_n <= 1e-8 * load_scale_n.max(1e-12)
 }
+
+/// The non-uniqueness probe of a fit: refits from perturbed starts and the spread of the
+/// solutions that fit the data as well as the tolerance allows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Probe {
+    /// Starts tried (besides the fit itself).
+    pub starts: usize,
+    /// Solutions (the fit included) with RMS ≤ the tolerance and converged.
+    pub within_tolerance: usize,
+    /// Per force (by arc length): max − min location over those solutions [m].
+    pub location_spread_m: Vec<f64>,
+    /// Per force: max − min magnitude [N].
+    pub magnitude_spread_n: Vec<f64>,
+    /// max − min of the resultant |Σ F| [N].
+    pub resultant_spread_n: f64,
+}
+
+/// Probe `fit` (N forces): each force's start moved by ±10% of L with the others kept, and all
+/// moved together by ±5% of L (2N + 2 starts, from the fit's registration), refitted with N
+/// forces. Locations are compared force by force in arc-length order.
+pub fn probe(problem: &FitProblem, fit: &DiracFit, tolerance_m: f64, opts: &LmOptions) -> Probe {
+    let l = problem.rod.length_m;
+    let (lo, n) = (problem.keep_out_m, fit.forces.len());
+    let base: Vec<ForceGuess> = fit.forces.iter().map(|f| (f.s_m, f.local_n.x, f.local_n.y)).collect();
+    let mut starts: Vec<Vec<ForceGuess>> = Vec::new();
+    let shift = |v: &mut ForceGuess, d: f64| v.0 = (v.0 + d).clamp(lo, l);
+    for k in 0..n {
+        for d in [-0.1 * l, 0.1 * l] {
+            let mut s = base.clone();
+            shift(&mut s[k], d);
+            starts.push(s);
+        }
+    }
+    for d in [-0.05 * l, 0.05 * l] {
+        let mut s = base.clone();
+        s.iter_mut().for_each(|v| shift(v, d));
+        starts.push(s);
+    }
+    let scale = |f: &DiracFit| f.forces.iter().map(|x| x.force_n.norm()).sum::<f64>() + problem.rod.force_scale_n();
+    let mut good: Vec<Vec<EstimatedForce>> = Vec::new();
+    if fit.rms_m() <= tolerance_m {
+        good.push(fit.forces.clone());
+    }
+    for s in &starts {
+        let mut params = start_params(problem, &fit.layout, s);
+        params.globals.rows_mut(0, 5).copy_from(&fit.params.globals.rows(0, 5));
+        params.alpha.copy_from(&fit.params.alpha);
+        let Ok(report) = solver::solve(problem, &fit.layout, &mut params, opts) else { continue };
+        if report.evaluation.rms_m() > tolerance_m {
+            continue;
+        }
+        let Ok(forces) = forces_of(problem, &fit.layout, &params) else { continue };
+        let candidate = DiracFit { layout: fit.layout, params, report, forces };
+        if converged(&candidate.report, scale(&candidate)) {
+            good.push(candidate.forces);
+        }
+    }
+    let spread = |f: &dyn Fn(&[EstimatedForce]) -> f64| {
+        let v: Vec<f64> = good.iter().map(|g| f(g)).collect();
+        v.iter().copied().fold(f64::NEG_INFINITY, f64::max) - v.iter().copied().fold(f64::INFINITY, f64::min)
+    };
+    let (location_spread_m, magnitude_spread_n) = if good.is_empty() {
+        (Vec::new(), Vec::new())
+    } else {
+        ((0..n).map(|k| spread(&|g| g[k].s_m)).collect(), (0..n).map(|k| spread(&|g| g[k].force_n.norm())).collect())
+    };
+    let resultant_spread_n =
+        if good.is_empty() { f64::NAN } else { spread(&|g| g.iter().map(|x| x.force_n).sum::<Vector3<f64>>().norm()) };
+    Probe {
+        starts: starts.len(),
+        within_tolerance: good.len(),
+        location_spread_m,
+        magnitude_spread_n,
+        resultant_spread_n,
+    }
+}
