@@ -46,7 +46,7 @@ fn lower() -> Better {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Tolerances {
-    /// Statistics compared (of count, mean, median, p05, p95).
+    /// Statistics compared (of count, mean, sd, median, p05, p95).
     #[serde(default = "default_stats")]
     pub stats: Vec<String>,
     /// Metrics compared and their tolerances; metrics not listed are not compared.
@@ -87,8 +87,8 @@ impl Tolerances {
             toml::from_str(&text).map_err(|e| anyhow::anyhow!("invalid tolerances file {}: {e}", path.display()))?;
         for s in &t.stats {
             anyhow::ensure!(
-                ["count", "mean", "median", "p05", "p95"].contains(&s.as_str()),
-                "invalid statistic `{s}` in {}: use count, mean, median, p05 or p95",
+                ["count", "mean", "sd", "median", "p05", "p95"].contains(&s.as_str()),
+                "invalid statistic `{s}` in {}: use count, mean, sd, median, p05 or p95",
                 path.display()
             );
         }
@@ -143,6 +143,7 @@ fn stat(s: &SummaryRow, name: &str) -> Option<f64> {
     match name {
         "count" => Some(s.count as f64),
         "mean" => s.mean,
+        "sd" => s.sd,
         "median" => s.median,
         "p05" => s.p05,
         "p95" => s.p95,
@@ -305,6 +306,7 @@ mod tests {
             metric: metric.into(),
             count: 3,
             mean: Some(mean),
+            sd: None,
             median: Some(mean),
             p05: Some(mean),
             p95: Some(mean),

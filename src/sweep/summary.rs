@@ -35,6 +35,8 @@ pub struct SummaryRow {
     pub count: usize,
     /// Mean.
     pub mean: Option<f64>,
+    /// Sample standard deviation.
+    pub sd: Option<f64>,
     /// Median.
     pub median: Option<f64>,
     /// 5th percentile.
@@ -84,10 +86,15 @@ pub fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
     Some(sorted[i] + f * (hi - sorted[i]))
 }
 
-fn stats(mut v: Vec<f64>) -> (usize, Option<f64>, Option<f64>, Option<f64>, Option<f64>) {
+/// count, mean, sd, median, p05, p95.
+type Stats = (usize, Option<f64>, Option<f64>, Option<f64>, Option<f64>, Option<f64>);
+
+fn stats(mut v: Vec<f64>) -> Stats {
     v.sort_by(f64::total_cmp);
-    let mean = (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
-    (v.len(), mean, quantile(&v, 0.5), quantile(&v, 0.05), quantile(&v, 0.95))
+    let n = v.len();
+    let mean = (n > 0).then(|| v.iter().sum::<f64>() / n as f64);
+    let sd = mean.filter(|_| n > 1).map(|m| (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt());
+    (n, mean, sd, quantile(&v, 0.5), quantile(&v, 0.05), quantile(&v, 0.95))
 }
 
 /// Summaries of `rows` (in the given row order: cells keep their first appearance).
@@ -109,7 +116,14 @@ pub fn summarise(rows: &[Row]) -> Vec<SummaryRow> {
         counts.dedup();
         groups.extend(counts.iter().map(|c| c.to_string()));
         let first = rs[0];
-        let avg = |f: &dyn Fn(&Row) -> Option<f64>| stats(rs.iter().filter_map(|r| f(r)).collect()).1;
+        // The cell's setting: the common value of its rows, else their mean.
+        let avg = |f: &dyn Fn(&Row) -> Option<f64>| {
+            let v: Vec<f64> = rs.iter().filter_map(|r| f(r)).collect();
+            match v.first() {
+                Some(&x) if v.iter().all(|y| y.to_bits() == x.to_bits()) => Some(x),
+                _ => stats(v).1,
+            }
+        };
         for g in &groups {
             let members: Vec<&Row> = rs
                 .iter()
@@ -117,7 +131,7 @@ pub fn summarise(rows: &[Row]) -> Vec<SummaryRow> {
                 .filter(|r| g == "all" || r.loads_true.map(|c| c.to_string()).as_ref() == Some(g))
                 .collect();
             for (name, f) in METRICS {
-                let (count, mean, median, p05, p95) = stats(members.iter().filter_map(|r| f(r)).collect());
+                let (count, mean, sd, median, p05, p95) = stats(members.iter().filter_map(|r| f(r)).collect());
                 out.push(SummaryRow {
                     cell: cell.clone(),
                     model: first.model.clone(),
@@ -130,6 +144,7 @@ pub fn summarise(rows: &[Row]) -> Vec<SummaryRow> {
                     metric: (*name).into(),
                     count,
                     mean,
+                    sd,
                     median,
                     p05,
                     p95,
@@ -171,18 +186,24 @@ pub struct OrderRow {
     pub terms: usize,
     /// Mean GCV score over scenarios and seeds [m²].
     pub gcv_mean_m2: Option<f64>,
+    /// Standard error of that mean [m²].
+    pub gcv_se_m2: Option<f64>,
     /// Mean location error [m] (against the truth; not used by the criterion).
     pub location_err_mean_m: Option<f64>,
     /// Mean relative magnitude error (against the truth).
     pub magnitude_rel_mean: Option<f64>,
     /// Median condition number.
     pub condition_number_median: Option<f64>,
-    /// `gcv` on the recommended order's line.
+    /// On the recommended order's line: `gcv_1se` (the rule of [`choose_order`]); `gcv_min` on
+    /// the order with the smallest mean GCV when that differs.
     pub recommended: String,
 }
 
-/// The Fourier-order curve and the order recommended by generalised cross-validation (the
-/// smallest mean GCV over the sweep's scenarios and seeds), per noise level and point count.
+/// The Fourier-order curve and the order recommended by generalised cross-validation with the
+/// one-standard-error rule (Breiman et al. 1984): the smallest N whose mean GCV over the sweep's
+/// scenarios and seeds lies within one standard error of the smallest mean GCV. Per noise level
+/// and point count. (The GCV curve of the penalised fit flattens as N grows, so its minimum
+/// alone drifts to the largest N swept while buying nothing.)
 pub fn choose_order(summary: &[SummaryRow]) -> Vec<OrderRow> {
     let get = |cell: &str, metric: &str, pick: fn(&SummaryRow) -> Option<f64>| {
         summary.iter().find(|s| s.cell == cell && s.loads == "all" && s.metric == metric).and_then(pick)
@@ -207,6 +228,7 @@ pub fn choose_order(summary: &[SummaryRow]) -> Vec<OrderRow> {
                     points: s.points,
                     terms: s.terms?,
                     gcv_mean_m2: s.mean,
+                    gcv_se_m2: s.sd.map(|sd| sd / (s.count as f64).sqrt()),
                     location_err_mean_m: get(&s.cell, "location_err_m", |x| x.mean),
                     magnitude_rel_mean: get(&s.cell, "magnitude_rel", |x| x.mean),
                     condition_number_median: get(&s.cell, "condition_number", |x| x.median),
@@ -215,12 +237,16 @@ pub fn choose_order(summary: &[SummaryRow]) -> Vec<OrderRow> {
             })
             .collect();
         lines.sort_by_key(|l| l.terms);
-        if let Some(best) = lines
-            .iter_mut()
-            .filter(|l| l.gcv_mean_m2.is_some())
-            .min_by(|a, b| a.gcv_mean_m2.unwrap_or(f64::INFINITY).total_cmp(&b.gcv_mean_m2.unwrap_or(f64::INFINITY)))
-        {
-            best.recommended = "gcv".into();
+        let best = (0..lines.len()).filter(|&i| lines[i].gcv_mean_m2.is_some()).min_by(|&a, &b| {
+            lines[a].gcv_mean_m2.unwrap_or(f64::INFINITY).total_cmp(&lines[b].gcv_mean_m2.unwrap_or(f64::INFINITY))
+        });
+        if let Some(b) = best {
+            let limit = lines[b].gcv_mean_m2.unwrap_or(f64::INFINITY) + lines[b].gcv_se_m2.unwrap_or(0.0);
+            let pick = (0..lines.len()).find(|&i| lines[i].gcv_mean_m2.is_some_and(|g| g <= limit)).unwrap_or(b);
+            if pick != b {
+                lines[b].recommended = "gcv_min".into();
+            }
+            lines[pick].recommended = "gcv_1se".into();
         }
         out.extend(lines);
     }
@@ -233,10 +259,11 @@ pub fn write_choose_order(path: &Path, lines: &[OrderRow]) -> anyhow::Result<Str
     let mut text = String::new();
     for l in lines {
         w.serialize(l)?;
-        if !l.recommended.is_empty() {
+        if l.recommended == "gcv_1se" {
             let _ = writeln!(
                 text,
-                "recommended Fourier order (smallest mean GCV): N = {} (noise {} mm, {} points; mean location error {} mm)",
+                "recommended Fourier order (GCV, one-standard-error rule): N = {} (noise {} mm, {} points; mean \
+                 location error {} mm)",
                 l.terms,
                 l.noise_m.map_or("–".into(), |x| format!("{:.3}", x * 1e3)),
                 l.points.map_or("–".into(), |x| format!("{x:.0}")),
@@ -258,6 +285,33 @@ mod tests {
         assert_eq!(quantile(&v, 0.5), Some(3.0));
         assert!((quantile(&v, 0.95).unwrap() - 4.8).abs() < 1e-12);
         assert_eq!(quantile(&[], 0.5), None);
+    }
+
+    #[test]
+    fn one_standard_error_rule_picks_the_smallest_order_near_the_minimum() {
+        // Mean GCV 10, 5, 4.9, 4.8 with standard error 0.3 (sd 3 over 100 rows): N = 2 is
+        // within one standard error of the minimum at N = 4.
+        let line = |n: usize, gcv: f64| SummaryRow {
+            cell: format!("fourier;terms={n}"),
+            model: "fourier".into(),
+            terms: Some(n),
+            tol_factor: None,
+            tol_m: None,
+            noise_m: Some(8e-5),
+            points: Some(98.0),
+            loads: "all".into(),
+            metric: "gcv_m2".into(),
+            count: 100,
+            mean: Some(gcv),
+            sd: Some(3.0),
+            median: None,
+            p05: None,
+            p95: None,
+        };
+        let s: Vec<SummaryRow> = [(1, 10.0), (2, 5.0), (3, 4.9), (4, 4.8)].iter().map(|&(n, g)| line(n, g)).collect();
+        let lines = choose_order(&s);
+        let pick: Vec<(usize, &str)> = lines.iter().map(|l| (l.terms, l.recommended.as_str())).collect();
+        assert_eq!(pick, vec![(1, ""), (2, "gcv_1se"), (3, ""), (4, "gcv_min")]);
     }
 
     #[test]
