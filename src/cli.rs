@@ -136,9 +136,9 @@ pub enum Command {
         /// Noise draws: seeds 1..=K.
         #[arg(long)]
         seeds: Option<u64>,
-        /// Fourier roughness penalty τ.
+        /// Fourier roughness penalties τ, e.g. `0,0.001,0.003,0.01` (default 0.003; 0: off).
         #[arg(long)]
-        fourier_tau: Option<f64>,
+        fourier_tau: Option<String>,
         /// Run only every M-th work item starting at the K-th (K/M, 1 ≤ K ≤ M); join the shard
         /// directories with `rodload merge`.
         #[arg(long)]

@@ -329,7 +329,7 @@ fn sweep_spec(
     noise_m: Option<&str>,
     points: Option<&str>,
     seeds: Option<u64>,
-    fourier_tau: Option<f64>,
+    fourier_tau: Option<&str>,
 ) -> anyhow::Result<SweepSpec> {
     let mut spec = match config {
         Some(p) => SweepSpec::from_toml(p)?,
@@ -359,7 +359,7 @@ fn sweep_spec(
         spec.seeds = k;
     }
     if let Some(t) = fourier_tau {
-        spec.fourier_tau = t;
+        spec.fourier_tau = grid::parse_f64_list(t).map_err(|e| bad("fourier-tau", e))?;
     }
     if spec.scenarios.is_empty() {
         spec.scenarios.push(PathBuf::from("scenarios/paper"));
@@ -432,7 +432,7 @@ fn main() -> ExitCode {
             noise_m.as_deref(),
             points.as_deref(),
             *seeds,
-            *fourier_tau,
+            fourier_tau.as_deref(),
         )
         .and_then(|spec| {
             let opts = SweepOptions { out: out.clone(), shard: *shard, jobs: *jobs, progress: true };

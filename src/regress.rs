@@ -298,6 +298,7 @@ mod tests {
             cell: cell.into(),
             model: "dirac".into(),
             terms: None,
+            fourier_tau: None,
             tol_factor: None,
             tol_m: None,
             noise_m: None,

@@ -32,7 +32,7 @@ use super::fourier::FourierFit;
 use super::layout::{self, ParamLayout};
 use super::problem::{Evaluation, FitParams, FitProblem};
 use crate::error::SolveError;
-use crate::rod::{self, ShootingOptions};
+use crate::rod;
 
 /// The largest reported condition number, 1/ε: a matrix at it is numerically singular.
 pub const MAX_CONDITION: f64 = 1.0 / f64::EPSILON;
@@ -261,11 +261,8 @@ pub fn fourier_peaks(
     let col = |dir: usize, b: usize| layout.model().start + series.coefficient_index(dir, b);
     let value = |phi: &[f64], dir: usize| (0..phi.len()).map(|b| g[col(dir, b)] * phi[b]).sum::<f64>();
     // Frames along the fitted shape, for the lobe integrals.
-    let base = problem.base_pose(layout, g);
     let loads = problem.loads(layout, g)?;
-    let mut shoot = ShootingOptions::new(&problem.rod);
-    shoot.method = problem.method;
-    let sol = rod::solve_cantilever(&problem.rod, &base, &loads, &shoot)?;
+    let y0 = problem.initial_state(layout, g, &fit.report.evaluation.z);
     let mut out = Vec::new();
     for peak in fit.peaks.iter().take(count) {
         let [phi, d1, d2] = basis_with_derivatives(order, l, peak.s_m);
@@ -287,7 +284,7 @@ pub fn fourier_peaks(
         let (a, b) = peak.lobe_m;
         let n = 200;
         let s: Vec<f64> = (0..=n).map(|i| a + (b - a) * i as f64 / n as f64).collect();
-        let states = rod::shooting::sample(&problem.rod, &loads, problem.method, &sol.initial_state(&base), &s)?;
+        let states = rod::shooting::sample(&problem.rod, &loads, problem.method, &y0, &s)?;
         let u = if peak.force_n.norm() > 0.0 { peak.force_n.normalize() } else { Vector3::zeros() };
         let mut grad = DVector::zeros(g.len());
         for (i, st) in states.iter().enumerate() {

@@ -74,10 +74,10 @@ fn forces_of(
     problem: &FitProblem,
     layout: &ParamLayout,
     params: &FitParams,
+    z: &crate::rod::shooting::Vec6,
 ) -> Result<Vec<EstimatedForce>, SolveError> {
     let l = problem.rod.length_m;
     let forces = layout.forces();
-    let base = problem.base_pose(layout, &params.globals);
     let loads = problem.loads(layout, &params.globals)?;
     let mut out: Vec<EstimatedForce> = (0..forces)
         .map(|k| {
@@ -88,11 +88,9 @@ fn forces_of(
         .collect();
     out.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
     if !out.is_empty() {
-        let mut shoot = crate::rod::ShootingOptions::new(&problem.rod);
-        shoot.method = problem.method;
-        let sol = crate::rod::shooting::solve_cantilever(&problem.rod, &base, &loads, &shoot)?;
+        let y0 = problem.initial_state(layout, &params.globals, z);
         let s: Vec<f64> = out.iter().map(|f| f.s_m).collect();
-        let states = crate::rod::shooting::sample(&problem.rod, &loads, problem.method, &sol.initial_state(&base), &s)?;
+        let states = crate::rod::shooting::sample(&problem.rod, &loads, problem.method, &y0, &s)?;
         for (f, st) in out.iter_mut().zip(&states) {
             f.force_n = st.r * f.local_n;
         }
@@ -122,7 +120,7 @@ fn best_of(
         match solver::solve(problem, &layout, &mut params, opts) {
             Ok(report) => {
                 if best.as_ref().is_none_or(|b| report.evaluation.rms_m() < b.rms_m()) {
-                    let forces = forces_of(problem, &layout, &params)?;
+                    let forces = forces_of(problem, &layout, &params, &report.evaluation.z)?;
                     best = Some(DiracFit { layout, params, report, forces });
                 }
             }
@@ -477,7 +475,7 @@ pub fn probe(problem: &FitProblem, fit: &DiracFit, tolerance_m: f64, opts: &LmOp
         if report.evaluation.rms_m() > tolerance_m {
             continue;
         }
-        let Ok(forces) = forces_of(problem, &fit.layout, &params) else { continue };
+        let Ok(forces) = forces_of(problem, &fit.layout, &params, &report.evaluation.z) else { continue };
         let candidate = DiracFit { layout: fit.layout, params, report, forces };
         if converged(&candidate.report, scale(&candidate)) {
             good.push(candidate.forces);

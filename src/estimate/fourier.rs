@@ -11,7 +11,7 @@ use super::layout::{ModelKind, ParamLayout};
 use super::problem::{FitParams, FitProblem};
 use super::solver::{self, FitReport, LmOptions};
 use crate::error::EstimateError;
-use crate::rod::{self, ShootingOptions};
+use crate::rod;
 
 /// A peak of the estimated distribution.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -69,22 +69,24 @@ pub fn fit(problem: &FitProblem, order: usize, opts: &LmOptions) -> Result<Fouri
     g[layout.theta().start + 1] = problem.base_euler_xyz_rad.y;
     let mut params = FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) };
     let report = solver::solve(problem, &layout, &mut params, opts)?;
-    let (distribution, peaks, resultant_n) = describe(problem, &layout, &params)?;
+    let (distribution, peaks, resultant_n) = describe(problem, &layout, &params, &report.evaluation.z)?;
     Ok(FourierFit { layout, params, report, distribution, peaks, resultant_n })
 }
 
 type Described = (Vec<(f64, Vector3<f64>)>, Vec<Peak>, Vector3<f64>);
 
 /// Sample f(s) = R(s) (f_x, f_y, 0) on the fitted shape; find peaks and lobes.
-fn describe(problem: &FitProblem, layout: &ParamLayout, params: &FitParams) -> Result<Described, EstimateError> {
+fn describe(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &FitParams,
+    z: &rod::shooting::Vec6,
+) -> Result<Described, EstimateError> {
     let l = problem.rod.length_m;
-    let base = problem.base_pose(layout, &params.globals);
     let loads = problem.loads(layout, &params.globals)?;
-    let mut shoot = ShootingOptions::new(&problem.rod);
-    shoot.method = problem.method;
-    let sol = rod::solve_cantilever(&problem.rod, &base, &loads, &shoot)?;
+    let y0 = problem.initial_state(layout, &params.globals, z);
     let s: Vec<f64> = (0..SAMPLES).map(|i| l * i as f64 / (SAMPLES - 1) as f64).collect();
-    let states = rod::shooting::sample(&problem.rod, &loads, problem.method, &sol.initial_state(&base), &s)?;
+    let states = rod::shooting::sample(&problem.rod, &loads, problem.method, &y0, &s)?;
     let series = loads.series().expect("the Fourier model carries a series");
     let distribution: Vec<(f64, Vector3<f64>)> = states
         .iter()

@@ -194,6 +194,12 @@ impl FitProblem {
         BasePose { position_m: Vector3::new(p0[0], p0[1], p0[2]), rotation: so3::euler_xyz_to_matrix(&euler) }
     }
 
+    /// The rod state at s = 0 of the parameters with the solved base wrench `z` of their
+    /// evaluation (to sample the fitted rod without solving it again).
+    pub fn initial_state(&self, layout: &ParamLayout, g: &DVector<f64>, z: &Vec6) -> state::Y {
+        self.base_pose(layout, g).initial_state(&z.fixed_rows::<3>(0).into_owned(), &z.fixed_rows::<3>(3).into_owned())
+    }
+
     /// The model's point forces (local frame, the paper's eq. 8) plus the known loads.
     pub fn loads(&self, layout: &ParamLayout, g: &DVector<f64>) -> Result<LoadSet, SolveError> {
         let l = self.rod.length_m;

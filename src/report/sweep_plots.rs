@@ -25,7 +25,18 @@ struct Chart {
     x_label: String,
     y_label: String,
     log_y: bool,
+    legend: SeriesLabelPosition,
     series: Vec<Series>,
+}
+
+/// Tick label: integers plainly, else up to three decimals without trailing zeros.
+fn tick(v: f64) -> String {
+    if (v - v.round()).abs() < 1e-9 * v.abs().max(1.0) {
+        format!("{v:.0}")
+    } else {
+        let t = format!("{v:.3}");
+        t.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
 }
 
 const COLORS: [RGBColor; 6] = [
@@ -57,10 +68,13 @@ where
     macro_rules! body {
         ($chart:expr) => {{
             let mut chart = $chart;
+            let y_fmt = |y: &f64| if c.log_y { format!("{y:.0e}") } else { tick(*y) };
             chart
                 .configure_mesh()
                 .x_desc(c.x_label.as_str())
                 .y_desc(c.y_label.as_str())
+                .x_label_formatter(&|x| tick(*x))
+                .y_label_formatter(&y_fmt)
                 .label_style(("sans-serif", 15))
                 .axis_desc_style(("sans-serif", 17))
                 .draw()
@@ -91,7 +105,7 @@ where
                 .background_style(WHITE.mix(0.85))
                 .border_style(BLACK)
                 .label_font(("sans-serif", 15))
-                .position(SeriesLabelPosition::UpperRight)
+                .position(c.legend.clone())
                 .draw()
                 .map_err(e)?;
         }};
@@ -131,8 +145,8 @@ fn bits(x: Option<f64>) -> Option<u64> {
     x.map(f64::to_bits)
 }
 
-/// Everything of a cell but its noise: model, order, tolerance factor, tolerance, points.
-type ModelSetting = (String, Option<usize>, Option<u64>, Option<u64>, Option<u64>);
+/// Everything of a cell but its noise: model, order, τ, tolerance factor, tolerance, points.
+type ModelSetting = (String, Option<usize>, Option<u64>, Option<u64>, Option<u64>, Option<u64>);
 
 /// The charts a summary supports (those with at least two x values).
 fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
@@ -155,15 +169,15 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
     };
     // Fourier order: per (noise, points).
     let fourier = cells(&|r| r.model == "fourier");
-    let mut settings: Vec<(Option<u64>, Option<u64>)> = Vec::new();
+    let setting = |c: &SummaryRow| (bits(c.noise_m), bits(c.points), bits(c.fourier_tau));
+    let mut settings: Vec<(Option<u64>, Option<u64>, Option<u64>)> = Vec::new();
     for c in &fourier {
-        if !settings.contains(&(bits(c.noise_m), bits(c.points))) {
-            settings.push((bits(c.noise_m), bits(c.points)));
+        if !settings.contains(&setting(c)) {
+            settings.push(setting(c));
         }
     }
     for (k, set) in settings.iter().enumerate() {
-        let mut these: Vec<&&SummaryRow> =
-            fourier.iter().filter(|c| (bits(c.noise_m), bits(c.points)) == *set && c.terms.is_some()).collect();
+        let mut these: Vec<&&SummaryRow> = fourier.iter().filter(|c| setting(c) == *set && c.terms.is_some()).collect();
         these.sort_by_key(|c| c.terms);
         if these.len() < 2 {
             continue;
@@ -171,7 +185,8 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
         let first = these[0];
         let suffix = if settings.len() > 1 { format!("_{}", k + 1) } else { String::new() };
         let what = format!(
-            "noise {} mm, {} points",
+            "τ = {}, noise {} mm, {} points",
+            first.fourier_tau.map_or("?".into(), tick),
             first.noise_m.map_or("?".into(), |x| format!("{:.3}", x * 1e3)),
             first.points.map_or("?".into(), |x| format!("{x:.0}"))
         );
@@ -194,6 +209,7 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             x_label: "Fourier order N".into(),
             y_label: "location error [mm]".into(),
             log_y: false,
+            legend: SeriesLabelPosition::UpperRight,
             series: per_group("location_err_m", 1e3),
         });
         out.push(Chart {
@@ -202,6 +218,7 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             x_label: "Fourier order N".into(),
             y_label: "magnitude error [%]".into(),
             log_y: false,
+            legend: SeriesLabelPosition::UpperRight,
             series: per_group("magnitude_rel", 100.0),
         });
         let cond = |metric: &str, label: &str| Series {
@@ -217,6 +234,7 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             x_label: "Fourier order N".into(),
             y_label: "condition number (column-scaled)".into(),
             log_y: true,
+            legend: SeriesLabelPosition::MiddleRight,
             series: vec![
                 cond("condition_number", "data Jacobian"),
                 cond("condition_number_regularized", "with the roughness and clamp penalty"),
@@ -228,6 +246,7 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             x_label: "Fourier order N".into(),
             y_label: "GCV [mm²]".into(),
             log_y: true,
+            legend: SeriesLabelPosition::MiddleRight,
             series: vec![Series {
                 label: "GCV (mean over scenarios and seeds)".into(),
                 points: these
@@ -241,7 +260,7 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
     let all_cells = cells(&|_| true);
     let mut model_settings: Vec<ModelSetting> = Vec::new();
     for c in &all_cells {
-        let k = (c.model.clone(), c.terms, bits(c.tol_factor), bits(c.tol_m), bits(c.points));
+        let k = (c.model.clone(), c.terms, bits(c.fourier_tau), bits(c.tol_factor), bits(c.tol_m), bits(c.points));
         if !model_settings.contains(&k) {
             model_settings.push(k);
         }
@@ -250,7 +269,9 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
     for k in &model_settings {
         let mut these: Vec<&&SummaryRow> = all_cells
             .iter()
-            .filter(|c| (c.model.clone(), c.terms, bits(c.tol_factor), bits(c.tol_m), bits(c.points)) == *k)
+            .filter(|c| {
+                (c.model.clone(), c.terms, bits(c.fourier_tau), bits(c.tol_factor), bits(c.tol_m), bits(c.points)) == *k
+            })
             .collect();
         these.sort_by(|a, b| a.noise_m.unwrap_or(0.0).total_cmp(&b.noise_m.unwrap_or(0.0)));
         let xs: Vec<f64> = these.iter().filter_map(|c| c.noise_m).collect();
@@ -258,7 +279,7 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             continue;
         }
         let label = match (k.0.as_str(), k.1) {
-            ("fourier", Some(n)) => format!("Fourier N = {n}"),
+            ("fourier", Some(n)) => format!("Fourier N = {n}, τ = {}", these[0].fourier_tau.map_or("?".into(), tick)),
             _ => "sliding Dirac (sequential)".into(),
         };
         noise_series.push(Series {
@@ -276,7 +297,56 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             x_label: "noise sd [mm]".into(),
             y_label: "location error [mm]".into(),
             log_y: false,
+            legend: SeriesLabelPosition::UpperRight,
             series: noise_series,
+        });
+    }
+    // Fourier roughness τ: per (order, noise, points).
+    let mut by_order: Vec<(Option<usize>, Option<u64>, Option<u64>)> = Vec::new();
+    for c in &fourier {
+        let k = (c.terms, bits(c.noise_m), bits(c.points));
+        if !by_order.contains(&k) {
+            by_order.push(k);
+        }
+    }
+    let mut tau_loc = Vec::new();
+    let mut tau_mag = Vec::new();
+    for k in &by_order {
+        let mut these: Vec<&&SummaryRow> =
+            fourier.iter().filter(|c| (c.terms, bits(c.noise_m), bits(c.points)) == *k).collect();
+        these.sort_by(|a, b| a.fourier_tau.unwrap_or(0.0).total_cmp(&b.fourier_tau.unwrap_or(0.0)));
+        if these.len() < 2 {
+            continue;
+        }
+        let label = format!("N = {}", k.0.unwrap_or(0));
+        let curve = |metric: &str, scale: f64| Series {
+            label: label.clone(),
+            points: these
+                .iter()
+                .filter_map(|c| point(find(rows, &c.cell, "all", metric)?, c.fourier_tau?, scale))
+                .collect(),
+        };
+        tau_loc.push(curve("location_err_m", 1e3));
+        tau_mag.push(curve("magnitude_rel", 100.0));
+    }
+    if !tau_loc.is_empty() && tau_loc.len() <= COLORS.len() {
+        out.push(Chart {
+            file: "location_error_vs_tau".into(),
+            title: "Fourier: peak location error vs roughness penalty τ".into(),
+            x_label: "roughness penalty τ".into(),
+            y_label: "location error [mm]".into(),
+            log_y: false,
+            legend: SeriesLabelPosition::UpperRight,
+            series: tau_loc,
+        });
+        out.push(Chart {
+            file: "magnitude_error_vs_tau".into(),
+            title: "Fourier: relative magnitude error vs roughness penalty τ".into(),
+            x_label: "roughness penalty τ".into(),
+            y_label: "magnitude error [%]".into(),
+            log_y: false,
+            legend: SeriesLabelPosition::UpperRight,
+            series: tau_mag,
         });
     }
     // Sequential tolerance (factor cells only).
@@ -305,6 +375,7 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             x_label: "tolerance / estimated noise RMS".into(),
             y_label: "forces chosen".into(),
             log_y: false,
+            legend: SeriesLabelPosition::UpperRight,
             series: by("loads_est", 1.0),
         });
         out.push(Chart {
@@ -313,6 +384,7 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             x_label: "tolerance / estimated noise RMS".into(),
             y_label: "location error [mm]".into(),
             log_y: false,
+            legend: SeriesLabelPosition::UpperRight,
             series: by("location_err_m", 1e3),
         });
     }

@@ -47,9 +47,9 @@ pub struct SweepSpec {
     /// Seeds 1..=seeds.
     #[serde(default = "default_seeds")]
     pub seeds: u64,
-    /// Fourier roughness τ.
+    /// Fourier roughness penalties τ (see `estimate::problem::roughness_weight`).
     #[serde(default = "default_tau")]
-    pub fourier_tau: f64,
+    pub fourier_tau: Vec<f64>,
     /// Most point forces the sequential procedure tries.
     #[serde(default = "default_max_forces")]
     pub max_forces: usize,
@@ -64,8 +64,8 @@ fn default_terms() -> Vec<usize> {
 fn default_seeds() -> u64 {
     1
 }
-fn default_tau() -> f64 {
-    crate::run::FOURIER_TAU
+fn default_tau() -> Vec<f64> {
+    vec![crate::run::FOURIER_TAU]
 }
 fn default_max_forces() -> usize {
     6
@@ -125,6 +125,8 @@ pub enum CellModel {
     Fourier {
         /// Order N.
         order: usize,
+        /// Roughness τ.
+        tau: f64,
     },
     /// Sequential sliding Dirac deltas with a tolerance.
     Dirac {
@@ -141,7 +143,7 @@ impl Cell {
     /// Stable text id of the cell, used as its key in `rows.csv`, `summary.csv` and `regress`.
     pub fn id(&self) -> String {
         let model = match self.model {
-            CellModel::Fourier { order } => format!("fourier;terms={order}"),
+            CellModel::Fourier { order, tau } => format!("fourier;terms={order};tau={}", num(tau)),
             CellModel::Dirac { tolerance: Tolerance::Factor(f) } => format!("dirac;tol_factor={}", num(f)),
             CellModel::Dirac { tolerance: Tolerance::Metres(t) } => format!("dirac;tol_m={}", num(t)),
         };
@@ -153,7 +155,7 @@ impl Cell {
     /// The trial model of the cell.
     pub fn trial_model(&self, spec: &SweepSpec, noise_estimate_m: impl FnOnce() -> f64) -> TrialModel {
         match self.model {
-            CellModel::Fourier { order } => TrialModel::Fourier { order, tau: spec.fourier_tau },
+            CellModel::Fourier { order, tau } => TrialModel::Fourier { order, tau },
             CellModel::Dirac { tolerance } => TrialModel::Dirac {
                 tolerance_m: Some(match tolerance {
                     Tolerance::Factor(f) => f * noise_estimate_m(),
@@ -198,21 +200,24 @@ impl SweepSpec {
             anyhow::bail!("invalid point count {p}: the fit needs at least 10 points");
         }
         anyhow::ensure!(self.seeds >= 1, "`seeds` must be at least 1");
-        anyhow::ensure!(
-            self.fourier_tau.is_finite() && self.fourier_tau >= 0.0,
-            "invalid `fourier_tau` {}: must be ≥ 0",
-            self.fourier_tau
-        );
+        if let Some(t) = self.fourier_tau.iter().find(|t| !(t.is_finite() && **t >= 0.0)) {
+            anyhow::bail!("invalid `fourier_tau` {t}: must be finite and ≥ 0 (0 switches the penalty off)");
+        }
+        if matches!(self.model, SweepModel::Fourier | SweepModel::Both) {
+            anyhow::ensure!(!self.fourier_tau.is_empty(), "the sweep needs at least one `fourier_tau`");
+        }
         anyhow::ensure!(self.max_forces >= 1, "`max_forces` must be at least 1");
         Ok(())
     }
 
-    /// The cells in grid order: models (Fourier orders, then Dirac tolerances) × noise ×
-    /// points.
+    /// The cells in grid order: models (Fourier roughness × orders, then Dirac tolerances) ×
+    /// noise × points.
     pub fn cells(&self) -> Vec<Cell> {
         let mut models = Vec::new();
         if matches!(self.model, SweepModel::Fourier | SweepModel::Both) {
-            models.extend(self.terms.iter().map(|&order| CellModel::Fourier { order }));
+            for &tau in &self.fourier_tau {
+                models.extend(self.terms.iter().map(|&order| CellModel::Fourier { order, tau }));
+            }
         }
         if matches!(self.model, SweepModel::Dirac | SweepModel::Both) {
             let mut tols: Vec<Tolerance> = self.tol_factor.iter().map(|&f| Tolerance::Factor(f)).collect();

@@ -21,6 +21,8 @@ pub struct Row {
     pub model: String,
     /// Fourier order N.
     pub terms: Option<usize>,
+    /// Fourier roughness τ.
+    pub fourier_tau: Option<f64>,
     /// Sequential tolerance as a multiple of the estimated noise.
     pub tol_factor: Option<f64>,
     /// Sequential tolerance given in metres.
@@ -108,9 +110,10 @@ impl Row {
             ..Default::default()
         };
         match cell.model {
-            CellModel::Fourier { order } => {
+            CellModel::Fourier { order, tau } => {
                 r.model = "fourier".into();
                 r.terms = Some(order);
+                r.fourier_tau = Some(tau);
             }
             CellModel::Dirac { tolerance } => {
                 r.model = "dirac".into();

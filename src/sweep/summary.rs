@@ -19,6 +19,8 @@ pub struct SummaryRow {
     pub model: String,
     /// Fourier order.
     pub terms: Option<usize>,
+    /// Fourier roughness τ.
+    pub fourier_tau: Option<f64>,
     /// Tolerance factor.
     pub tol_factor: Option<f64>,
     /// Tolerance [m].
@@ -136,6 +138,7 @@ pub fn summarise(rows: &[Row]) -> Vec<SummaryRow> {
                     cell: cell.clone(),
                     model: first.model.clone(),
                     terms: first.terms,
+                    fourier_tau: first.fourier_tau,
                     tol_factor: first.tol_factor,
                     tol_m: first.tol_m,
                     noise_m: avg(&|r| r.noise_m),
@@ -182,6 +185,8 @@ pub struct OrderRow {
     pub noise_m: Option<f64>,
     /// Observed points.
     pub points: Option<f64>,
+    /// Fourier roughness τ.
+    pub fourier_tau: Option<f64>,
     /// Fourier order N.
     pub terms: usize,
     /// Mean GCV score over scenarios and seeds [m²].
@@ -208,8 +213,9 @@ pub fn choose_order(summary: &[SummaryRow]) -> Vec<OrderRow> {
     let get = |cell: &str, metric: &str, pick: fn(&SummaryRow) -> Option<f64>| {
         summary.iter().find(|s| s.cell == cell && s.loads == "all" && s.metric == metric).and_then(pick)
     };
-    let mut groups: Vec<(Option<u64>, Option<u64>)> = Vec::new();
-    let key = |s: &SummaryRow| (s.noise_m.map(f64::to_bits), s.points.map(f64::to_bits));
+    let mut groups: Vec<(Option<u64>, Option<u64>, Option<u64>)> = Vec::new();
+    let key =
+        |s: &SummaryRow| (s.noise_m.map(f64::to_bits), s.points.map(f64::to_bits), s.fourier_tau.map(f64::to_bits));
     let mut out: Vec<OrderRow> = Vec::new();
     let fourier: Vec<&SummaryRow> =
         summary.iter().filter(|s| s.model == "fourier" && s.loads == "all" && s.metric == "gcv_m2").collect();
@@ -226,6 +232,7 @@ pub fn choose_order(summary: &[SummaryRow]) -> Vec<OrderRow> {
                 Some(OrderRow {
                     noise_m: s.noise_m,
                     points: s.points,
+                    fourier_tau: s.fourier_tau,
                     terms: s.terms?,
                     gcv_mean_m2: s.mean,
                     gcv_se_m2: s.sd.map(|sd| sd / (s.count as f64).sqrt()),
@@ -262,9 +269,10 @@ pub fn write_choose_order(path: &Path, lines: &[OrderRow]) -> anyhow::Result<Str
         if l.recommended == "gcv_1se" {
             let _ = writeln!(
                 text,
-                "recommended Fourier order (GCV, one-standard-error rule): N = {} (noise {} mm, {} points; mean \
-                 location error {} mm)",
+                "recommended Fourier order (GCV, one-standard-error rule): N = {} (τ = {}, noise {} mm, {} points; \
+                 mean location error {} mm)",
                 l.terms,
+                l.fourier_tau.map_or("–".into(), |t| t.to_string()),
                 l.noise_m.map_or("–".into(), |x| format!("{:.3}", x * 1e3)),
                 l.points.map_or("–".into(), |x| format!("{x:.0}")),
                 l.location_err_mean_m.map_or("–".into(), |x| format!("{:.2}", x * 1e3)),
@@ -295,6 +303,7 @@ mod tests {
             cell: format!("fourier;terms={n}"),
             model: "fourier".into(),
             terms: Some(n),
+            fourier_tau: Some(0.003),
             tol_factor: None,
             tol_m: None,
             noise_m: Some(8e-5),
