@@ -40,13 +40,14 @@ clean:
 paper-scenarios: build
 	$(BIN) paper-scenarios --out scenarios/paper
 
-# The default study (about 18,000 trials): the paper's cases x Fourier N = 1..40 x 10 seeds,
-# the sequential tolerance and the noise sweeps. Resumable: rerun after an interruption.
+# The default study (about 15,500 trials): the paper's cases x Fourier N = 1..40 x 10 seeds,
+# the sequential tolerance, noise and Fourier roughness sweeps. Resumable: rerun after an interruption.
 # Leaves rows.csv, summary.csv, choose_n.csv and plots/ (PNG, SVG) in results/sweep/*/.
 sweep: build
 	$(BIN) sweep --config scenarios/sweeps/order.toml --out results/sweep/order --plot
 	$(BIN) sweep --config scenarios/sweeps/tolerance.toml --out results/sweep/tolerance --plot
 	$(BIN) sweep --config scenarios/sweeps/noise.toml --out results/sweep/noise --plot
+	$(BIN) sweep --config scenarios/sweeps/roughness.toml --out results/sweep/roughness --plot
 
 # The accuracy gate: a small sweep compared with the committed baseline (exit 1 on a regression).
 regress: regress-sweep
