@@ -87,6 +87,147 @@ fn objective(ev: &Evaluation, penalty: &Penalty) -> f64 {
     ev.sum_squares() + penalty.as_ref().map_or(0.0, |(p, _)| p.norm_squared())
 }
 
+/// Householder QR of a stacked least squares matrix `[A; D]`, A dense (m × n) and D diagonal
+/// (n × n, below A), with the right-hand side carried as column n, so that Qᵀb comes out of
+/// the factorisation and Q is never formed.
+///
+/// Below its diagonal, column j is nonzero only in rows j..m of A and in rows 0..=j of D (the
+/// reflectors of earlier columns fill the D rows in from the left), so reflector j spans the
+/// contiguous rows j..m + j + 1. Reflectors are applied to the trailing columns four at a
+/// time, with each column staying in cache.
+struct StackedQr {
+    /// Rows of A.
+    dense: usize,
+    /// Columns n (plus the right-hand side).
+    cols: usize,
+    /// Column-major, (dense + cols) × (cols + 1).
+    data: Vec<f64>,
+}
+
+impl StackedQr {
+    fn zeros(dense: usize, cols: usize) -> Self {
+        Self { dense, cols, data: vec![0.0; (dense + cols) * (cols + 1)] }
+    }
+
+    fn rows(&self) -> usize {
+        self.dense + self.cols
+    }
+
+    #[inline]
+    fn at(&mut self, i: usize, j: usize) -> &mut f64 {
+        let m = self.rows();
+        &mut self.data[j * m + i]
+    }
+
+    /// Rows spanned by reflector j.
+    #[inline]
+    fn span(&self, j: usize) -> std::ops::Range<usize> {
+        j..self.dense + j + 1
+    }
+
+    /// Make column j's reflector: overwrite rows span(j) of column j with v (v₀ = 1) and
+    /// return (τ, β) with H = I − τ v vᵀ and H x = β e₀.
+    fn reflector(&mut self, j: usize) -> (f64, f64) {
+        let m = self.rows();
+        let range = self.span(j);
+        let col = &mut self.data[j * m..(j + 1) * m][range];
+        let alpha = col[0];
+        let sigma = dot(&col[1..], &col[1..]);
+        if sigma == 0.0 {
+            col[0] = 1.0;
+            return (0.0, alpha);
+        }
+        let norm = (alpha * alpha + sigma).sqrt();
+        let beta = if alpha > 0.0 { -norm } else { norm };
+        let tau = (beta - alpha) / beta;
+        let inv = 1.0 / (alpha - beta);
+        for x in &mut col[1..] {
+            *x *= inv;
+        }
+        col[0] = 1.0;
+        (tau, beta)
+    }
+
+    /// Apply reflectors `first..first + taus.len()` to column k.
+    #[inline]
+    fn apply(&mut self, first: usize, taus: &[f64], k: usize) {
+        let m = self.rows();
+        let (left, right) = self.data.split_at_mut(k * m);
+        let target = &mut right[..m];
+        for (r, &tau) in taus.iter().enumerate() {
+            if tau == 0.0 {
+                continue;
+            }
+            let j = first + r;
+            let range = j..self.dense + j + 1;
+            let v = &left[j * m..(j + 1) * m][range.clone()];
+            let a = &mut target[range];
+            let w = tau * dot(v, a);
+            for (x, vi) in a.iter_mut().zip(v) {
+                *x -= w * vi;
+            }
+        }
+    }
+
+    /// Least squares solution of `[A; D] x ≈ b`, or `None` if R is singular.
+    fn solve(mut self) -> Option<DVector<f64>> {
+        const BLOCK: usize = 4;
+        let n = self.cols;
+        let mut diag = vec![0.0; n];
+        let mut first = 0;
+        while first < n {
+            let width = BLOCK.min(n - first);
+            let mut taus = [0.0; BLOCK];
+            for r in 0..width {
+                let j = first + r;
+                let (tau, beta) = self.reflector(j);
+                taus[r] = tau;
+                diag[j] = beta;
+                for k in j + 1..first + width {
+                    self.apply(j, &taus[r..r + 1], k);
+                }
+            }
+            for k in first + width..=n {
+                self.apply(first, &taus[..width], k);
+            }
+            first += width;
+        }
+        // Back substitution R x = (Qᵀ b)[0..n].
+        let m = self.rows();
+        let mut x = DVector::from_fn(n, |i, _| self.data[n * m + i]);
+        for i in (0..n).rev() {
+            if diag[i] == 0.0 {
+                return None;
+            }
+            let xi = x[i] / diag[i];
+            x[i] = xi;
+            let col = &self.data[i * m..i * m + i];
+            for (xk, r) in x.as_mut_slice()[..i].iter_mut().zip(col) {
+                *xk -= r * xi;
+            }
+        }
+        Some(x)
+    }
+}
+
+/// Dot product with four partial sums.
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
+}
+
 /// One damped step (δg, δs) for damping μ; only the points marked in `free` move.
 fn step(ev: &Evaluation, penalty: &Penalty, mu: f64, free: &[bool]) -> Option<(DVector<f64>, DVector<f64>)> {
     let jac = ev.jacobian.as_ref()?;
@@ -101,34 +242,53 @@ fn step(ev: &Evaluation, penalty: &Penalty, mu: f64, free: &[bool]) -> Option<(D
         .collect();
     let smax = scale.iter().copied().fold(0.0, f64::max).max(1e-300);
     let keep = 1.0 - (mu / (1.0 + mu)).sqrt();
-    let mut a = DMatrix::zeros(3 * np + npen + ng, ng);
-    let mut b = DVector::zeros(3 * np + npen + ng);
-    for i in 0..np {
-        let ti = ev.rates[i];
-        let ahat = if free[i] && ti.norm_squared() > 0.0 { ti.normalize() } else { ti * 0.0 };
+    // Penalty rows with a single nonzero (the roughness rows) merge with that column's damping
+    // row: ‖ρ δ_j + p‖² + μ s_j² δ_j² = (d δ_j + ρ p / d)² + const with d² = ρ² + μ s_j².
+    let mut diag_sq: Vec<f64> = (0..ng).map(|j| mu * scale[j].max(1e-9 * smax).powi(2)).collect();
+    let mut diag_rhs = vec![0.0; ng];
+    let mut dense_penalty = Vec::new();
+    if let Some((p, w)) = penalty {
+        for r in 0..npen {
+            let row = w.row(r);
+            let mut nonzero = (0..ng).filter(|&j| row[j] != 0.0);
+            match (nonzero.next(), nonzero.next()) {
+                (Some(j), None) => {
+                    diag_sq[j] += row[j] * row[j];
+                    diag_rhs[j] -= row[j] * p[r];
+                }
+                _ => dense_penalty.push(r),
+            }
+        }
+    }
+    let dense = 3 * np + dense_penalty.len();
+    let mut qr = StackedQr::zeros(dense, ng);
+    for (i, (&is_free, (ti, ri))) in free.iter().zip(ev.rates.iter().zip(&ev.residuals)).enumerate() {
+        let ahat = if is_free && ti.norm_squared() > 0.0 { ti.normalize() } else { ti * 0.0 };
         let block = jac.rows(3 * i, 3);
         // W^½ x = x − keep · â (âᵀ x)
         let proj_j = ahat.transpose() * block;
-        let proj_r = ahat.dot(&ev.residuals[i]);
+        let proj_r = ahat.dot(ri);
         for c in 0..3 {
             for j in 0..ng {
-                a[(3 * i + c, j)] = block[(c, j)] - keep * ahat[c] * proj_j[j];
+                *qr.at(3 * i + c, j) = block[(c, j)] - keep * ahat[c] * proj_j[j];
             }
-            b[3 * i + c] = -(ev.residuals[i][c] - keep * ahat[c] * proj_r);
+            *qr.at(3 * i + c, ng) = -(ri[c] - keep * ahat[c] * proj_r);
         }
     }
     if let Some((p, w)) = penalty {
-        a.rows_mut(3 * np, npen).copy_from(w);
-        b.rows_mut(3 * np, npen).copy_from(&(-p));
+        for (k, &r) in dense_penalty.iter().enumerate() {
+            for j in 0..ng {
+                *qr.at(3 * np + k, j) = w[(r, j)];
+            }
+            *qr.at(3 * np + k, ng) = -p[r];
+        }
     }
     for j in 0..ng {
-        a[(3 * np + npen + j, j)] = mu.sqrt() * scale[j].max(1e-9 * smax);
+        let d = diag_sq[j].sqrt();
+        *qr.at(dense + j, j) = d;
+        *qr.at(dense + j, ng) = diag_rhs[j] / d;
     }
-    let qr = a.qr();
-    let mut rhs = b;
-    qr.q_tr_mul(&mut rhs);
-    let r = qr.r();
-    let dg = r.solve_upper_triangular(&rhs.rows(0, ng).into_owned())?;
+    let dg = qr.solve()?;
     let jdg = jac * &dg;
     let mut ds = DVector::zeros(np);
     for i in (0..np).filter(|&i| free[i]) {

@@ -9,7 +9,8 @@
 
 use nalgebra::{Const, Dyn, OMatrix, SMatrix};
 
-use super::equations::RodOde;
+use super::equations::{RodOde, StageLoads};
+use super::loads::LineForce;
 use super::state::{self, Y};
 use crate::error::SolveError;
 
@@ -117,7 +118,7 @@ pub struct DynTangent {
 
 /// The shared implementation of [`OdeState`] and [`OdeSystem`] for the two tangent types.
 macro_rules! tangent_impls {
-    ($ty:ty $(, $k:ident)?) => {
+    ($ty:ty, $point:ty, $make:expr, $rhs:expr $(, $k:ident)?) => {
         impl<$(const $k: usize)?> OdeState for $ty {
             #[inline]
             fn set_lincomb(&mut self, base: &Self, terms: &[(f64, &Self)]) {
@@ -134,10 +135,14 @@ macro_rules! tangent_impls {
         }
 
         impl<$(const $k: usize)?> OdeSystem<$ty> for RodOde<'_> {
+            type Point = $point;
             #[inline]
-            fn rhs(&self, s: f64, s_mid: f64, y: &$ty, dy: &mut $ty) {
-                let kin = self.derivative(s, s_mid, &y.y, &mut dy.y);
-                self.tangent_derivative(s, &y.y, &kin, &y.d, &mut dy.d);
+            fn point(&self, s: f64, s_mid: f64) -> $point {
+                $make(self, s, s_mid)
+            }
+            #[inline]
+            fn rhs_at(&self, s: f64, point: &$point, y: &$ty, dy: &mut $ty) {
+                $rhs(self, s, point, y, dy)
             }
             fn breakpoints(&self) -> &[f64] {
                 self.loads.breakpoints()
@@ -156,8 +161,27 @@ macro_rules! tangent_impls {
     };
 }
 
-tangent_impls!(Tangent<K>, K);
-tangent_impls!(DynTangent);
+// Few fixed columns (the shooting Jacobian): the basis, if needed, is evaluated per stage.
+tangent_impls!(
+    Tangent<K>,
+    LineForce,
+    |ode: &RodOde, s, s_mid| ode.loads.line_force(s, s_mid),
+    |ode: &RodOde, s, lf: &LineForce, y: &Tangent<K>, dy: &mut Tangent<K>| {
+        let kin = ode.derivative_with(lf, &y.y, &mut dy.y);
+        ode.tangent_derivative(s, &y.y, &kin, &y.d, &mut dy.d);
+    },
+    K
+);
+// Many columns (the fit's Jacobian): the loads and the Fourier basis once per arc length.
+tangent_impls!(
+    DynTangent,
+    StageLoads,
+    |ode: &RodOde, s, s_mid| ode.stage_loads(s, s_mid),
+    |ode: &RodOde, _s, point: &StageLoads, y: &DynTangent, dy: &mut DynTangent| {
+        let kin = ode.derivative_with(&point.line, &y.y, &mut dy.y);
+        ode.tangent_derivative_with(&point.phi, &y.y, &kin, &y.d, &mut dy.d);
+    }
+);
 
 type Terms<'a> = [(f64, &'a [f64]); 7];
 
@@ -179,8 +203,19 @@ fn split_terms<'a, T>(
 
 /// What the integrators need from an ODE: its right-hand side, jumps and projection.
 pub trait OdeSystem<S: OdeState> {
+    /// What the right-hand side needs at one arc length apart from the state (here: the loads
+    /// there), so that stages at the same arc length evaluate it once.
+    type Point;
+    /// The [`OdeSystem::Point`] at `s` for a step whose midpoint is `s_mid`.
+    fn point(&self, s: f64, s_mid: f64) -> Self::Point;
+    /// `dy = y'(s)` given the point data at `s`.
+    fn rhs_at(&self, s: f64, point: &Self::Point, y: &S, dy: &mut S);
     /// `dy = y'(s)` for a step whose midpoint is `s_mid`.
-    fn rhs(&self, s: f64, s_mid: f64, y: &S, dy: &mut S);
+    #[inline]
+    fn rhs(&self, s: f64, s_mid: f64, y: &S, dy: &mut S) {
+        let point = self.point(s, s_mid);
+        self.rhs_at(s, &point, y, dy);
+    }
     /// Sorted arc lengths where the integration must stop and [`OdeSystem::jump`] applies.
     fn breakpoints(&self) -> &[f64];
     /// Apply the discontinuity at breakpoint `k`.
@@ -192,9 +227,14 @@ pub trait OdeSystem<S: OdeState> {
 }
 
 impl OdeSystem<Y> for RodOde<'_> {
+    type Point = LineForce;
     #[inline]
-    fn rhs(&self, s: f64, s_mid: f64, y: &Y, dy: &mut Y) {
-        self.derivative(s, s_mid, y, dy);
+    fn point(&self, s: f64, s_mid: f64) -> LineForce {
+        self.loads.line_force(s, s_mid)
+    }
+    #[inline]
+    fn rhs_at(&self, _s: f64, point: &LineForce, y: &Y, dy: &mut Y) {
+        self.derivative_with(point, y, dy);
     }
     fn breakpoints(&self) -> &[f64] {
         self.loads.breakpoints()
@@ -235,6 +275,9 @@ where
     let mut s = s0;
     let mut dp = DopriState::new(method, s1 - s0, y);
     let mut rk = Rk4Work::new(y);
+    // The RK4 point data at the current s, carried over from the last stage of the previous
+    // segment; dropped at a jump (the loads there may differ on the two sides).
+    let mut start: Option<Sys::Point> = None;
     loop {
         while io < outputs.len() && outputs[io] <= s {
             observe(io, outputs[io], y);
@@ -242,6 +285,7 @@ where
         }
         while ib < bps.len() && bps[ib] <= s {
             sys.jump(ib, y);
+            start = None;
             ib += 1;
         }
         if s >= s1 {
@@ -255,7 +299,7 @@ where
             target = outputs[io];
         }
         match method {
-            Method::Rk4 { max_step_m } => rk.advance(sys, y, s, target, max_step_m, &mut stats)?,
+            Method::Rk4 { max_step_m } => rk.advance(sys, y, s, target, max_step_m, &mut start, &mut stats)?,
             Method::Dopri5 { rtol, atol, max_step_m } => {
                 dp.advance(sys, y, s, target, rtol, atol, max_step_m, &mut stats)?
             }
@@ -296,6 +340,10 @@ impl<S: OdeState> Rk4Work<S> {
     /// k3 = f(s + h/2, y + h/2 k2)   k4 = f(s + h, y + h k3)
     /// y ← y + h/6 (k1 + 2 k2 + 2 k3 + k4)
     /// ```
+    /// The state-independent part of f ([`OdeSystem::point`]) is evaluated once per arc length:
+    /// k2 and k3 share it, and k4 hands it to the next step's k1. `start` holds it at `s` if
+    /// known (a segment ending where no jump follows passes it on) and at `target` on return.
+    #[allow(clippy::too_many_arguments)]
     fn advance<Sys: OdeSystem<S>>(
         &mut self,
         sys: &Sys,
@@ -303,6 +351,7 @@ impl<S: OdeState> Rk4Work<S> {
         s: f64,
         target: f64,
         max_step: f64,
+        start: &mut Option<Sys::Point>,
         stats: &mut IntegrationStats,
     ) -> Result<(), SolveError> {
         let span = target - s;
@@ -315,20 +364,25 @@ impl<S: OdeState> Rk4Work<S> {
         let n = ((span / max_step) * (1.0 - 1e-12)).ceil().max(1.0) as usize;
         let h = span / n as f64;
         let mid = 0.5 * (s + target);
+        let mut p0 = start.take().unwrap_or_else(|| sys.point(s, mid));
         for i in 0..n {
             let si = s + i as f64 * h;
-            sys.rhs(si, mid, y, &mut self.k1);
+            let end = if i + 1 == n { target } else { si + h };
+            sys.rhs_at(si, &p0, y, &mut self.k1);
+            let ph = sys.point(si + 0.5 * h, mid);
             self.tmp.set_lincomb(y, &[(0.5 * h, &self.k1)]);
-            sys.rhs(si + 0.5 * h, mid, &self.tmp, &mut self.k2);
+            sys.rhs_at(si + 0.5 * h, &ph, &self.tmp, &mut self.k2);
             self.tmp.set_lincomb(y, &[(0.5 * h, &self.k2)]);
-            sys.rhs(si + 0.5 * h, mid, &self.tmp, &mut self.k3);
+            sys.rhs_at(si + 0.5 * h, &ph, &self.tmp, &mut self.k3);
+            p0 = sys.point(end, mid);
             self.tmp.set_lincomb(y, &[(h, &self.k3)]);
-            sys.rhs(si + h, mid, &self.tmp, &mut self.k4);
+            sys.rhs_at(end, &p0, &self.tmp, &mut self.k4);
             self.tmp
                 .set_lincomb(y, &[(h / 6.0, &self.k1), (h / 3.0, &self.k2), (h / 3.0, &self.k3), (h / 6.0, &self.k4)]);
             std::mem::swap(y, &mut self.tmp);
             sys.project(y);
         }
+        *start = Some(p0);
         stats.steps += n;
         stats.evaluations += 4 * n;
         Ok(())

@@ -146,17 +146,13 @@ impl FourierSeries {
     #[inline]
     pub fn basis(&self, s: f64, out: &mut [f64]) {
         let n = self.order;
-        let x = std::f64::consts::PI * s / self.length_m;
-        let (s1, c1) = x.sin_cos();
-        let (mut sk, mut ck) = (0.0, 1.0);
-        out[0] = 1.0;
-        for k in 1..=n {
-            let (sn, cn) = (sk * c1 + ck * s1, ck * c1 - sk * s1);
-            sk = sn;
-            ck = cn;
-            out[k] = sk;
-            out[n + k] = ck;
-        }
+        let (head, rest) = out[..2 * n + 1].split_at_mut(1);
+        head[0] = 1.0;
+        let (sines, cosines) = rest.split_at_mut(n);
+        harmonics(std::f64::consts::PI * s / self.length_m, n, |k, sk, ck| {
+            sines[k - 1] = sk;
+            cosines[k - 1] = ck;
+        });
     }
 
     /// Index of the coefficient multiplying basis function `b` (0..=2N) in direction `dir`
@@ -170,15 +166,72 @@ impl FourierSeries {
     /// (f_x, f_y) at s [N/m].
     #[inline]
     pub fn value(&self, s: f64) -> (f64, f64) {
-        let mut buf = [0.0; 2 * MAX_FOURIER_ORDER + 1];
-        let m = 2 * self.order + 1;
-        self.basis(s, &mut buf[..m]);
-        let (mut fx, mut fy) = (0.0, 0.0);
-        for (b, phi) in buf[..m].iter().enumerate() {
-            fx += self.coefficients[self.coefficient_index(0, b)] * phi;
-            fy += self.coefficients[self.coefficient_index(1, b)] * phi;
-        }
+        let n = self.order;
+        let c = &self.coefficients[..4 * n + 2];
+        let (ax, rest) = c.split_at(n + 1);
+        let (ay, rest) = rest.split_at(n + 1);
+        let (bx, by) = rest.split_at(n);
+        // Four partial sums (one per residue of k mod 4) keep the additions independent.
+        let mut acc = [[0.0; 2]; 4];
+        harmonics(std::f64::consts::PI * s / self.length_m, n, |k, sk, ck| {
+            let a = &mut acc[k % 4];
+            a[0] += ax[k] * sk + bx[k - 1] * ck;
+            a[1] += ay[k] * sk + by[k - 1] * ck;
+        });
+        let fx = ax[0] + ((acc[0][0] + acc[1][0]) + (acc[2][0] + acc[3][0]));
+        let fy = ay[0] + ((acc[0][1] + acc[1][1]) + (acc[2][1] + acc[3][1]));
         (fx, fy)
+    }
+
+    /// (f_x, f_y) at s from the basis values `phi` there (as written by [`FourierSeries::basis`]).
+    #[inline]
+    pub fn value_from_basis(&self, phi: &[f64]) -> (f64, f64) {
+        let n = self.order;
+        let c = &self.coefficients[..4 * n + 2];
+        let (ax, rest) = c.split_at(n + 1);
+        let (ay, rest) = rest.split_at(n + 1);
+        let (bx, by) = rest.split_at(n);
+        let phi = &phi[..2 * n + 1];
+        let (sines, cosines) = phi[1..].split_at(n);
+        let mut acc = [[0.0; 2]; 4];
+        for k in 0..n {
+            let a = &mut acc[k % 4];
+            a[0] += ax[k + 1] * sines[k] + bx[k] * cosines[k];
+            a[1] += ay[k + 1] * sines[k] + by[k] * cosines[k];
+        }
+        let fx = ax[0] + ((acc[0][0] + acc[1][0]) + (acc[2][0] + acc[3][0]));
+        let fy = ay[0] + ((acc[0][1] + acc[1][1]) + (acc[2][1] + acc[3][1]));
+        (fx, fy)
+    }
+}
+
+/// Calls `f(k, sin kx, cos kx)` for k = 1..=n, in increasing k. Four interleaved recurrences
+/// (each stepping k by 4 through the angle addition formulas) keep the dependency chains short.
+#[inline(always)]
+fn harmonics(x: f64, n: usize, mut f: impl FnMut(usize, f64, f64)) {
+    if n == 0 {
+        return;
+    }
+    let (s1, c1) = x.sin_cos();
+    let (s2, c2) = (2.0 * s1 * c1, (c1 - s1) * (c1 + s1));
+    let (s3, c3) = (s2 * c1 + c2 * s1, c2 * c1 - s2 * s1);
+    let (s4, c4) = (2.0 * s2 * c2, (c2 - s2) * (c2 + s2));
+    let mut sk = [s1, s2, s3, s4];
+    let mut ck = [c1, c2, c3, c4];
+    let mut k = 1;
+    while k + 3 <= n {
+        for l in 0..4 {
+            f(k + l, sk[l], ck[l]);
+        }
+        for l in 0..4 {
+            let (sn, cn) = (sk[l] * c4 + ck[l] * s4, ck[l] * c4 - sk[l] * s4);
+            sk[l] = sn;
+            ck[l] = cn;
+        }
+        k += 4;
+    }
+    for l in 0..(n + 1 - k) {
+        f(k + l, sk[l], ck[l]);
     }
 }
 
@@ -382,6 +435,27 @@ impl LoadSet {
             out.local_n_per_m.x += fx;
             out.local_n_per_m.y += fy;
         }
+        self.add_distributed(s, s_mid, &mut out);
+        out
+    }
+
+    /// [`LoadSet::line_force`], also writing the Fourier basis at `s` into `phi` (length at
+    /// least 2N + 1; untouched without a series) so that callers can reuse it.
+    #[inline]
+    pub fn line_force_with_basis(&self, s: f64, s_mid: f64, phi: &mut [f64]) -> LineForce {
+        let mut out = LineForce::default();
+        if let Some(f) = &self.series {
+            f.basis(s, phi);
+            let (fx, fy) = f.value_from_basis(phi);
+            out.local_n_per_m.x += fx;
+            out.local_n_per_m.y += fy;
+        }
+        self.add_distributed(s, s_mid, &mut out);
+        out
+    }
+
+    #[inline]
+    fn add_distributed(&self, s: f64, s_mid: f64, out: &mut LineForce) {
         for d in &self.distributed {
             if d.start_m <= s_mid && s_mid < d.end_m {
                 let f = d.force_at(s);
@@ -391,12 +465,55 @@ impl LoadSet {
                 }
             }
         }
-        out
     }
 
     /// A copy with gravity added as a uniform dead load `ρ A g` over the whole rod.
     pub fn with_gravity(mut self, length_m: f64, weight_n_per_m: Vector3<f64>) -> Result<Self, RodError> {
         self.distributed.push(DistributedLoad::uniform(0.0, length_m, weight_n_per_m, Frame::Global));
         Self::assemble(self.point, self.distributed, self.contacts, self.tip)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fourier_basis_and_value_match_direct_sums() {
+        for order in [1usize, 2, 3, 4, 5, 7, 21, 64] {
+            let coefficients: Vec<f64> = (0..FourierSeries::len_for(order)).map(|i| (i as f64 * 0.37).sin()).collect();
+            let series = FourierSeries { order, length_m: 0.3, coefficients };
+            let mut phi = vec![0.0; 2 * order + 1];
+            for j in 0..=50 {
+                let s = 0.3 * j as f64 / 50.0;
+                series.basis(s, &mut phi);
+                let (mut fx, mut fy) = (0.0, 0.0);
+                for (b, p) in phi.iter().enumerate() {
+                    let k = if b == 0 {
+                        0
+                    } else if b <= order {
+                        b
+                    } else {
+                        b - order
+                    } as f64;
+                    let x = k * std::f64::consts::PI * s / 0.3;
+                    let exact = if b == 0 {
+                        1.0
+                    } else if b <= order {
+                        x.sin()
+                    } else {
+                        x.cos()
+                    };
+                    assert!((p - exact).abs() < 1e-13, "order {order}, s {s}, b {b}: {p} vs {exact}");
+                    fx += series.coefficients[series.coefficient_index(0, b)] * exact;
+                    fy += series.coefficients[series.coefficient_index(1, b)] * exact;
+                }
+                let (vx, vy) = series.value(s);
+                let (wx, wy) = series.value_from_basis(&phi);
+                for v in [vx - fx, vy - fy, wx - fx, wy - fy] {
+                    assert!(v.abs() < 1e-12, "order {order}, s {s}: {v}");
+                }
+            }
+        }
     }
 }
