@@ -338,6 +338,12 @@ pub struct Sequential {
     pub reached: bool,
 }
 
+/// Iterations after which an exploratory stage still above [`ABANDON_FACTOR`] × the tolerance
+/// is given up.
+const ABANDON_AFTER: usize = 15;
+/// See [`ABANDON_AFTER`].
+const ABANDON_FACTOR: f64 = 4.0;
+
 /// §II-D: N = 1, 2, … point forces until the RMS shape error is at most `tolerance_m`.
 pub fn sequential(
     problem: &FitProblem,
@@ -346,7 +352,17 @@ pub fn sequential(
     opts: &LmOptions,
 ) -> Result<Sequential, EstimateError> {
     let mut rms_by_terms_m = Vec::new();
-    let mut fit = best_of(problem, 1, &starts_after(problem, None)?, None, tolerance_m, opts)?;
+    // A stage with fewer than `max_forces` forces whose fit is still far above the tolerance
+    // after a few iterations is abandoned: it cannot be accepted, and it only seeds the next
+    // stage (converging such a mis-specified fit fully takes up to 100 iterations).
+    let stage = |n: usize| {
+        if n < max_forces {
+            LmOptions { abandon: Some((ABANDON_AFTER, ABANDON_FACTOR * tolerance_m)), ..*opts }
+        } else {
+            *opts
+        }
+    };
+    let mut fit = best_of(problem, 1, &starts_after(problem, None)?, None, tolerance_m, &stage(1))?;
     rms_by_terms_m.push(fit.rms_m());
     while fit.rms_m() > tolerance_m && fit.forces.len() < max_forces {
         let n = fit.forces.len() + 1;
@@ -354,14 +370,15 @@ pub fn sequential(
         // loads that only explain the shape together, a double bend), then greedy growth
         // from the one-force fit unless a pair already reached the tolerance.
         let pairs = if n == 2 {
-            best_of(problem, 2, &pair_starts(problem, STARTS)?, None, tolerance_m, opts).ok()
+            best_of(problem, 2, &pair_starts(problem, STARTS)?, None, tolerance_m, &stage(2)).ok()
         } else {
             None
         };
         let next = match pairs {
             Some(p) if p.rms_m() <= tolerance_m => p,
             pairs => {
-                let greedy = best_of(problem, n, &starts_after(problem, Some(&fit))?, Some(&fit), tolerance_m, opts)?;
+                let greedy =
+                    best_of(problem, n, &starts_after(problem, Some(&fit))?, Some(&fit), tolerance_m, &stage(n))?;
                 match pairs {
                     Some(p) if p.rms_m() < greedy.rms_m() => p,
                     _ => greedy,

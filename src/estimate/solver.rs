@@ -31,6 +31,9 @@ pub enum Termination {
     MaxIterations,
     /// No step reduced the cost even with heavy damping.
     NoProgress,
+    /// Given up: still above [`LmOptions::abandon`]'s RMS after its iterations (an exploratory
+    /// fit that cannot be accepted). Not converged.
+    Abandoned,
 }
 
 impl Termination {
@@ -52,11 +55,19 @@ pub struct LmOptions {
     pub initial_damping: f64,
     /// Use forward finite differences instead of the exact Jacobian (for comparison only).
     pub finite_differences: bool,
+    /// `(k, rms_m)`: stop after k iterations if the RMS is still above rms_m.
+    pub abandon: Option<(usize, f64)>,
 }
 
 impl Default for LmOptions {
     fn default() -> Self {
-        Self { max_iterations: 100, cost_tolerance: 1e-9, initial_damping: 1e-3, finite_differences: false }
+        Self {
+            max_iterations: 100,
+            cost_tolerance: 1e-9,
+            initial_damping: 1e-3,
+            finite_differences: false,
+            abandon: None,
+        }
     }
 }
 
@@ -393,6 +404,13 @@ pub fn solve(
     let mut termination = Termination::MaxIterations;
     let mut rejected_in_a_row = 0;
     while iterations < opts.max_iterations {
+        if let Some((k, rms)) = opts.abandon
+            && iterations >= k
+            && ev.rms_m() > rms
+        {
+            termination = Termination::Abandoned;
+            break;
+        }
         iterations += 1;
         let penalty = problem.penalty_rows(layout, &params.globals);
         let Some(Step { dg, ds, alpha }) = bounded_step(problem, layout, params, &ev, &penalty, mu) else {
