@@ -283,7 +283,7 @@ pub fn fourier_peaks(
         // |F|, F = ∫_lobe R(s) f(s) ds, trapezoidal on a grid over the lobe, R(s) held.
         let (a, b) = peak.lobe_m;
         let n = 200;
-        let s: Vec<f64> = (0..=n).map(|i| a + (b - a) * i as f64 / n as f64).collect();
+        let s: Vec<f64> = (0..=n).map(|i| (a + (b - a) * i as f64 / n as f64).clamp(0.0, l)).collect();
         let states = rod::shooting::sample(&problem.rod, &loads, problem.method, &y0, &s)?;
         let u = if peak.force_n.norm() > 0.0 { peak.force_n.normalize() } else { Vector3::zeros() };
         let mut grad = DVector::zeros(g.len());

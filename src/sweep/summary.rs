@@ -244,6 +244,10 @@ pub fn choose_order(summary: &[SummaryRow]) -> Vec<OrderRow> {
             })
             .collect();
         lines.sort_by_key(|l| l.terms);
+        if lines.len() < 2 {
+            out.extend(lines);
+            continue; // one order: nothing to choose
+        }
         let best = (0..lines.len()).filter(|&i| lines[i].gcv_mean_m2.is_some()).min_by(|&a, &b| {
             lines[a].gcv_mean_m2.unwrap_or(f64::INFINITY).total_cmp(&lines[b].gcv_mean_m2.unwrap_or(f64::INFINITY))
         });
