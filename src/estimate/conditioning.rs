@@ -132,7 +132,9 @@ pub fn analyse(
             data.column_mut(j).scale_mut(1.0 / nrm);
         }
     }
-    let mut sv: Vec<f64> = data.clone().singular_values().iter().copied().collect();
+    // Tall matrices: QR first, then the SVD of the small triangular factor (same singular
+    // values; A = Q R, R = U_r S Vᵀ gives A = (Q U_r) S Vᵀ).
+    let mut sv: Vec<f64> = data.qr().r().singular_values().iter().copied().collect();
     sv.sort_by(|x, y| y.total_cmp(x));
     let smax = sv.first().copied().unwrap_or(0.0);
     let rank_tolerance = (3 * np).max(ng) as f64 * f64::EPSILON * smax;
@@ -144,8 +146,10 @@ pub fn analyse(
         if lo * MAX_CONDITION > hi { hi / lo } else { MAX_CONDITION }
     };
     let condition_number = ratio(&sv);
-    let svd = a.svd(true, true);
-    let (u, vt) = (svd.u.as_ref()?, svd.v_t.as_ref()?);
+    let qr = a.qr();
+    let q = qr.q();
+    let svd = qr.r().svd(true, true);
+    let (ur, vt) = (svd.u.as_ref()?, svd.v_t.as_ref()?);
     let s = &svd.singular_values;
     let s_top = s.iter().copied().fold(0.0, f64::max);
     let mut s_all: Vec<f64> = s.iter().copied().collect();
@@ -154,7 +158,7 @@ pub fn analyse(
     let cut = (3 * np + npen).max(ng) as f64 * f64::EPSILON * s_top;
     let keep: Vec<usize> = (0..s.len()).filter(|&k| s[k] > cut).collect();
     // M = U_d[:, keep] S⁻¹ (data rows only), then Cov_scaled = V M ᵀ M Vᵀ.
-    let ud = u.rows(0, 3 * np);
+    let ud = q.rows(0, 3 * np) * ur;
     let mut m = DMatrix::zeros(3 * np, keep.len());
     let mut edf = 0.0;
     for (c, &k) in keep.iter().enumerate() {
