@@ -148,30 +148,45 @@ pub fn analyse(
     let condition_number = ratio(&sv);
     let qr = a.qr();
     let q = qr.q();
-    let svd = qr.r().svd(true, true);
-    let (ur, vt) = (svd.u.as_ref()?, svd.v_t.as_ref()?);
-    let s = &svd.singular_values;
-    let s_top = s.iter().copied().fold(0.0, f64::max);
-    let mut s_all: Vec<f64> = s.iter().copied().collect();
+    let r = qr.r();
+    let mut s_all: Vec<f64> = r.clone().singular_values().iter().copied().collect();
     s_all.sort_by(|x, y| y.total_cmp(x));
     let condition_number_regularized = ratio(&s_all);
+    let s_top = s_all.first().copied().unwrap_or(0.0);
     let cut = (3 * np + npen).max(ng) as f64 * f64::EPSILON * s_top;
-    let keep: Vec<usize> = (0..s.len()).filter(|&k| s[k] > cut).collect();
-    // M = U_d[:, keep] S⁻¹ (data rows only), then Cov_scaled = V M ᵀ M Vᵀ.
-    let ud = q.rows(0, 3 * np) * ur;
-    let mut m = DMatrix::zeros(3 * np, keep.len());
-    let mut edf = 0.0;
-    for (c, &k) in keep.iter().enumerate() {
-        let col = ud.column(k);
-        edf += col.norm_squared();
-        m.column_mut(c).copy_from(&(col / s[k]));
-    }
-    let mtm = m.transpose() * &m;
-    let vk = DMatrix::from_fn(ng, keep.len(), |i, c| vt[(keep[c], i)] / d[i]);
+    let qd = q.rows(0, 3 * np);
+    let edf;
+    // Cov_scaled = (AᵀA)⁺ J_dᵀ J_d (AᵀA)⁺ with J_d = Q_d R.
+    let cov_scaled = if s_all.last().is_some_and(|&lo| lo > cut) {
+        // Full rank: R⁻¹ Q_dᵀ Q_d R⁻ᵀ by a triangular solve; edf = ‖Q_d‖²_F.
+        edf = qd.norm_squared();
+        let z = r.solve_upper_triangular(&qd.transpose())?;
+        &z * z.transpose()
+    } else {
+        // Rank-deficient: pseudo-inverse through R = U_r S Vᵀ (A = (Q U_r) S Vᵀ), dropping
+        // directions with s ≤ cut.
+        let svd = r.svd(true, true);
+        let (ur, vt) = (svd.u.as_ref()?, svd.v_t.as_ref()?);
+        let s = &svd.singular_values;
+        let keep: Vec<usize> = (0..s.len()).filter(|&k| s[k] > cut).collect();
+        let ud = qd * ur;
+        let mut m = DMatrix::zeros(3 * np, keep.len());
+        let mut e = 0.0;
+        for (c, &k) in keep.iter().enumerate() {
+            let col = ud.column(k);
+            e += col.norm_squared();
+            m.column_mut(c).copy_from(&(col / s[k]));
+        }
+        edf = e;
+        let v = DMatrix::from_fn(ng, keep.len(), |i, c| vt[(keep[c], i)]);
+        &v * (m.transpose() * &m) * v.transpose()
+    };
+    // Undo the column scaling: Cov = D⁻¹ Cov_scaled D⁻¹.
+    let cov_unscaled = DMatrix::from_fn(ng, ng, |i, j| cov_scaled[(i, j)] / (d[i] * d[j]));
     let n_eff = (3 * np - free) as f64;
     let dof = (n_eff - edf).max(1.0);
     let noise_var = rss / dof;
-    let covariance = &vk * mtm * vk.transpose() * noise_var;
+    let covariance = cov_unscaled * noise_var;
     Some(Conditioning {
         singular_values: sv,
         condition_number,
