@@ -88,3 +88,29 @@ fn condition_number_grows_with_the_fourier_order() {
         last = c.condition_number;
     }
 }
+
+/// Without the penalty the Fourier problem at N = 14 is numerically singular: the covariance
+/// comes from the rank-truncated pseudo-inverse, and the effective number of parameters equals
+/// the number of directions kept (each kept direction of an unpenalised fit counts fully).
+#[test]
+fn rank_deficient_fit_uses_the_truncated_pseudo_inverse() {
+    let sc = paper("table1_test05");
+    let gt = truth::solve(&sc).expect("solves");
+    let model = TrialModel::Fourier { order: 14, tau: 0.0 };
+    let mut problem = trial::fit_problem(&sc, &gt.observation, &model).expect("problem");
+    problem.clamp_weight = 0.0;
+    let fit = rodload::estimate::fourier::fit(&problem, 14, &LmOptions::default()).expect("fits");
+    let u = FitUncertainty::fourier(&problem, &fit, 1).expect("samples").expect("jacobian");
+    let c = &u.conditioning;
+    println!(
+        "rank {}/{}, edf {:.3}, condition {:.3e}",
+        c.rank, c.parameters, c.effective_parameters, c.condition_number
+    );
+    assert!(c.rank < c.parameters, "expected a numerically rank-deficient problem");
+    assert!((c.condition_number_regularized - rodload::estimate::conditioning::MAX_CONDITION).abs() < 1.0);
+    assert!(c.effective_parameters < c.parameters as f64 && c.effective_parameters > 0.5 * c.rank as f64);
+    let cov = &c.covariance;
+    assert!(cov.iter().all(|x| x.is_finite()));
+    assert!((cov - cov.transpose()).amax() <= 1e-9 * cov.amax());
+    assert!((0..cov.nrows()).all(|i| cov[(i, i)] >= 0.0));
+}
