@@ -10,7 +10,8 @@ use serde::{Deserialize, Serialize};
 
 use super::rows::Row;
 
-/// One line of `summary.csv`.
+/// One line of `summary.csv`. The cell columns repeat those of [`Row`] field by field: the csv
+/// crate cannot serialise a `#[serde(flatten)]` struct.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SummaryRow {
     /// Cell id.
