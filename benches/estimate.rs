@@ -6,7 +6,7 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rodload::estimate::{dirac, fourier, observed::ObservedPoints, problem, problem::FitProblem, solver::LmOptions};
+use rodload::estimate::{dirac, fourier, observed::ObservedPoints, problem::FitProblem, solver::LmOptions};
 use rodload::rod::{LoadSet, Method};
 use rodload::scenario::Scenario;
 
@@ -60,9 +60,7 @@ fn estimate(c: &mut Criterion) {
 fn fourier_fit(c: &mut Criterion) {
     let mut group = c.benchmark_group("fourier");
     let mut p = problem("table1_test10");
-    let noise = dirac::noise_rms_m(&p.observed.points_m);
-    p.clamp_weight = problem::clamp_weight(&p.rod, p.observed.len(), noise);
-    p.roughness_weight = problem::roughness_weight(&p.rod, p.observed.len(), noise, rodload::run::FOURIER_TAU);
+    p.set_fourier_weights(rodload::run::FOURIER_TAU);
     let order = rodload::run::FOURIER_ORDER;
     let opts = LmOptions::default();
     group.bench_function("order21_0.3m_134pts_table1_test10_exact_jacobian", |b| {

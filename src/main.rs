@@ -162,17 +162,9 @@ fn estimate(
             anyhow::bail!("invalid `--roughness-tau` = {roughness_tau}: must be ≥ 0 (0 switches the penalty off)");
         }
         let mut problem = problem;
-        problem.clamp_weight =
-            rodload::estimate::problem::clamp_weight(&problem.rod, problem.observed.len(), noise_rms_m);
-        problem.roughness_weight = rodload::estimate::problem::roughness_weight(
-            &problem.rod,
-            problem.observed.len(),
-            noise_rms_m,
-            roughness_tau,
-        );
-        let fit = rodload::estimate::fourier::fit(&problem, terms.unwrap_or(21), &opts)?;
-        let scale = fit.resultant_n.norm() + problem.rod.force_scale_n();
-        let converged = fit.report.termination.converged() && fit.report.evaluation.constraint_n <= 1e-8 * scale;
+        problem.set_fourier_weights(roughness_tau);
+        let fit = rodload::estimate::fourier::fit(&problem, terms.unwrap_or(rodload::run::FOURIER_ORDER), &opts)?;
+        let converged = dirac::converged(&fit.report, fit.resultant_n.norm() + problem.rod.force_scale_n());
         let json = {
             let elapsed_s = t0.elapsed().as_secs_f64();
             let unc = FitUncertainty::fourier(&problem, &fit, fit.peaks.len().min(3))?;

@@ -9,7 +9,7 @@ use crate::estimate::conditioning::{Conditioning, FitUncertainty, LoadUncertaint
 use crate::estimate::dirac::{self, Sequential};
 use crate::estimate::fourier::{self, FourierFit};
 use crate::estimate::observed::ObservedPoints;
-use crate::estimate::problem::{self, FitProblem};
+use crate::estimate::problem::FitProblem;
 use crate::estimate::solver::{LmOptions, Termination};
 use crate::metrics::{self, PointForce, Score};
 use crate::observe::Observation;
@@ -109,9 +109,7 @@ pub fn fit_problem(scenario: &Scenario, observation: &Observation, model: &Trial
     let observed = ObservedPoints::new(observation.points_m.clone(), l, &scenario.name)?;
     let mut p = FitProblem::from_scenario(scenario, observed, FIT_STEPS, KEEP_OUT_FRACTION * l, false)?;
     if let TrialModel::Fourier { tau, .. } = model {
-        let noise = dirac::noise_rms_m(&p.observed.points_m);
-        p.clamp_weight = problem::clamp_weight(&p.rod, p.observed.len(), noise);
-        p.roughness_weight = problem::roughness_weight(&p.rod, p.observed.len(), noise, *tau);
+        p.set_fourier_weights(*tau);
     }
     Ok(p)
 }

@@ -593,16 +593,14 @@ fn finite_difference_fit_agrees_with_exact_fit() {
 /// discretisation the residuals use (the flag the CLI reports).
 #[test]
 fn fourier_on_default_noise_converges_fast_and_honestly() {
-    use rodload::estimate::{fourier, problem};
+    use rodload::estimate::fourier;
     for (name, order) in [("table1_test05", 5), ("table1_test05", 21), ("table1_test10", 21), ("table1_test10", 40)] {
         let scenario = paper(name);
         let gt = truth::solve(&scenario).expect("solve");
         let l = scenario.rod.length_m;
         let observed = ObservedPoints::new(gt.observation.points_m.clone(), l, name).unwrap();
         let mut p = FitProblem::from_scenario(&scenario, observed, 100, 0.05 * l, false).unwrap();
-        let noise = dirac::noise_rms_m(&p.observed.points_m);
-        p.clamp_weight = problem::clamp_weight(&p.rod, p.observed.len(), noise);
-        p.roughness_weight = problem::roughness_weight(&p.rod, p.observed.len(), noise, rodload::run::FOURIER_TAU);
+        p.set_fourier_weights(rodload::run::FOURIER_TAU);
         let fit = fourier::fit(&p, order, &LmOptions::default()).unwrap();
         let ev = &fit.report.evaluation;
         let scale = fit.resultant_n.norm() + p.rod.force_scale_n();

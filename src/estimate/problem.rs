@@ -147,6 +147,16 @@ impl FitProblem {
         })
     }
 
+    /// Set the Fourier model's penalty weights by their named rules ([`clamp_weight`] and
+    /// [`roughness_weight`] with `tau`), from the noise RMS estimated from the points
+    /// ([`super::dirac::noise_rms_m`]), which is returned [m].
+    pub fn set_fourier_weights(&mut self, tau: f64) -> f64 {
+        let noise = super::dirac::noise_rms_m(&self.observed.points_m);
+        self.clamp_weight = clamp_weight(&self.rod, self.observed.len(), noise);
+        self.roughness_weight = roughness_weight(&self.rod, self.observed.len(), noise, tau);
+        noise
+    }
+
     /// Penalty rows p = W q (linear in the coefficients) with |p|² = w² ∫|f'|² ds for the
     /// Fourier model, using the orthogonality of sin(kπs/L) (and of cos) on [0, L]:
     /// ∫ (d/ds a_k sin(kπs/L))² ds = (kπ/L)² a_k² L/2. Rows: one per sine and cosine
