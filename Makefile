@@ -3,7 +3,7 @@ CARGO ?= cargo
 BIN := target/release/rodload
 SCENARIOS := $(wildcard scenarios/*.toml) $(wildcard scenarios/paper/*.toml)
 
-.PHONY: all build run test bench lint fmt clean paper-scenarios sweep regress baseline
+.PHONY: all build run test bench lint fmt clean paper-scenarios sweep regress baseline tune
 
 all: build
 
@@ -48,6 +48,12 @@ sweep: build
 	$(BIN) sweep --config scenarios/sweeps/tolerance.toml --out results/sweep/tolerance --plot
 	$(BIN) sweep --config scenarios/sweeps/noise.toml --out results/sweep/noise --plot
 	$(BIN) sweep --config scenarios/sweeps/roughness.toml --out results/sweep/roughness --plot
+	$(BIN) sweep --config scenarios/sweeps/order_sparse.toml --out results/sweep/order_sparse --plot
+
+# How the default Fourier penalties were chosen: sparsity x roughness on scenarios/tuning/
+# (disjoint from the paper's cases). Leaves results/sweep/tune/ (summary.csv, plots/).
+tune: build
+	$(BIN) sweep --config scenarios/sweeps/sparsity.toml --out results/sweep/tune --plot
 
 # The accuracy gate: a small sweep compared with the committed baseline (exit 1 on a regression).
 regress: regress-sweep

@@ -6,7 +6,8 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rodload::estimate::{dirac, fourier, observed::ObservedPoints, problem::FitProblem, solver::LmOptions};
+use rodload::estimate::problem::{FitProblem, FourierPenalty};
+use rodload::estimate::{dirac, fourier, observed::ObservedPoints, solver::LmOptions};
 use rodload::rod::{LoadSet, Method};
 use rodload::scenario::Scenario;
 
@@ -25,6 +26,8 @@ fn problem(file: &str) -> FitProblem {
         keep_out_m: 0.05 * l,
         roughness_weight: 0.0,
         clamp_weight: 0.0,
+        sparsity_weight: 0.0,
+        sparsity_epsilon_n_per_m: 0.0,
     }
 }
 
@@ -54,13 +57,13 @@ fn estimate(c: &mut Criterion) {
     group.finish();
 }
 
-/// The Fourier fit of order 21 on table1_test10 (0.3 m, 134 points) with the default weights of
-/// `rodload run` (clamp prior, roughness τ = FOURIER_TAU), exact Jacobian against forward finite
-/// differences.
+/// The Fourier fit of order 21 on table1_test10 (0.3 m, 134 points) with the roughness-only
+/// weights (clamp prior, τ = 0.003), exact Jacobian against forward finite differences, and with
+/// the default (sparse) weights of `rodload run`.
 fn fourier_fit(c: &mut Criterion) {
     let mut group = c.benchmark_group("fourier");
     let mut p = problem("table1_test10");
-    p.set_fourier_weights(rodload::run::FOURIER_TAU);
+    p.set_fourier_weights(FourierPenalty::ROUGHNESS_ONLY);
     let order = rodload::run::FOURIER_ORDER;
     let opts = LmOptions::default();
     group.bench_function("order21_0.3m_134pts_table1_test10_exact_jacobian", |b| {
@@ -69,6 +72,11 @@ fn fourier_fit(c: &mut Criterion) {
     let fd = LmOptions { finite_differences: true, ..opts };
     group.bench_function("order21_0.3m_134pts_table1_test10_finite_differences", |b| {
         b.iter(|| fourier::fit(black_box(&p), order, &fd).expect("fits"))
+    });
+    let mut sparse = problem("table1_test10");
+    sparse.set_fourier_weights(FourierPenalty::DEFAULT);
+    group.bench_function("order21_0.3m_134pts_table1_test10_sparse_default", |b| {
+        b.iter(|| fourier::fit(black_box(&sparse), order, &opts).expect("fits"))
     });
     group.finish();
 }

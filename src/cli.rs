@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+use crate::estimate::problem::FourierPenalty;
 use crate::sweep::grid::{Shard, SweepModel};
 
 /// Load models of `estimate`.
@@ -79,8 +80,12 @@ pub enum Command {
         known_tip: bool,
         /// Fourier: roughness penalty τ (a load derivative of E I/L³ costs τ² × the noise
         /// budget); 0 switches it off.
-        #[arg(long, default_value_t = 0.003, allow_negative_numbers = true)]
+        #[arg(long, default_value_t = FourierPenalty::DEFAULT.tau, allow_negative_numbers = true)]
         roughness_tau: f64,
+        /// Fourier: sparsity penalty ρ (a smoothed L1 norm of the load: a total load of E I/L²
+        /// costs ρ × the noise budget); 0 switches it off.
+        #[arg(long, default_value_t = FourierPenalty::DEFAULT.rho, allow_negative_numbers = true)]
+        sparsity: f64,
         /// Write the JSON here instead of standard output.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -139,6 +144,9 @@ pub enum Command {
         /// Fourier roughness penalties τ, e.g. `0,0.001,0.003,0.01` (default 0.003; 0: off).
         #[arg(long)]
         fourier_tau: Option<String>,
+        /// Fourier sparsity penalties ρ, a list (default 0.03).
+        #[arg(long)]
+        fourier_sparsity: Option<String>,
         /// Run only every M-th work item starting at the K-th (K/M, 1 ≤ K ≤ M); join the shard
         /// directories with `rodload merge`.
         #[arg(long)]

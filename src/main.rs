@@ -7,7 +7,8 @@ use anyhow::Context;
 use clap::Parser;
 use rodload::cli::{Cli, Command, ModelArg};
 use rodload::estimate::conditioning::FitUncertainty;
-use rodload::estimate::{dirac, observed::ObservedPoints, problem::FitProblem, solver::LmOptions};
+use rodload::estimate::problem::{FitProblem, FourierPenalty};
+use rodload::estimate::{dirac, observed::ObservedPoints, solver::LmOptions};
 use rodload::sweep::SweepOptions;
 use rodload::sweep::grid::{self, SweepModel, SweepSpec};
 use rodload::{output, paper, report::plot, scenario::Scenario, truth};
@@ -133,7 +134,7 @@ fn estimate(
     keep_out_m: Option<f64>,
     steps: usize,
     known_tip: bool,
-    roughness_tau: f64,
+    penalty: FourierPenalty,
     out: Option<&Path>,
     plot_path: Option<&Path>,
     probe: bool,
@@ -158,17 +159,19 @@ fn estimate(
         if tol_m.is_some() {
             anyhow::bail!("`--tol-m` applies to the sequential Dirac procedure only");
         }
-        if !(roughness_tau.is_finite() && roughness_tau >= 0.0) {
-            anyhow::bail!("invalid `--roughness-tau` = {roughness_tau}: must be ≥ 0 (0 switches the penalty off)");
+        for (flag, v) in [("roughness-tau", penalty.tau), ("sparsity", penalty.rho)] {
+            if !(v.is_finite() && v >= 0.0) {
+                anyhow::bail!("invalid `--{flag}` = {v}: must be ≥ 0 (0 switches the penalty off)");
+            }
         }
         let mut problem = problem;
-        problem.set_fourier_weights(roughness_tau);
+        problem.set_fourier_weights(penalty);
         let fit = rodload::estimate::fourier::fit(&problem, terms.unwrap_or(rodload::run::FOURIER_ORDER), &opts)?;
         let converged = dirac::converged(&fit.report, fit.resultant_n.norm() + problem.rod.force_scale_n());
         let json = {
             let elapsed_s = t0.elapsed().as_secs_f64();
             let unc = FitUncertainty::fourier(&problem, &fit, fit.peaks.len().min(3))?;
-            output::fourier_json(&fit, &problem, roughness_tau, noise_rms_m, converged, elapsed_s, unc.as_ref())?
+            output::fourier_json(&fit, &problem, penalty, noise_rms_m, converged, elapsed_s, unc.as_ref())?
         };
         if let Some(p) = plot_path {
             let forces: Vec<(f64, nalgebra::Vector3<f64>)> =
@@ -322,6 +325,7 @@ fn sweep_spec(
     points: Option<&str>,
     seeds: Option<u64>,
     fourier_tau: Option<&str>,
+    fourier_sparsity: Option<&str>,
 ) -> anyhow::Result<SweepSpec> {
     let mut spec = match config {
         Some(p) => SweepSpec::from_toml(p)?,
@@ -352,6 +356,9 @@ fn sweep_spec(
     }
     if let Some(t) = fourier_tau {
         spec.fourier_tau = grid::parse_f64_list(t).map_err(|e| bad("fourier-tau", e))?;
+    }
+    if let Some(t) = fourier_sparsity {
+        spec.fourier_sparsity = grid::parse_f64_list(t).map_err(|e| bad("fourier-sparsity", e))?;
     }
     if spec.scenarios.is_empty() {
         spec.scenarios.push(PathBuf::from("scenarios/paper"));
@@ -410,6 +417,7 @@ fn main() -> ExitCode {
             points,
             seeds,
             fourier_tau,
+            fourier_sparsity,
             shard,
             jobs,
             plot,
@@ -425,6 +433,7 @@ fn main() -> ExitCode {
             points.as_deref(),
             *seeds,
             fourier_tau.as_deref(),
+            fourier_sparsity.as_deref(),
         )
         .and_then(|spec| {
             let opts = SweepOptions { out: out.clone(), shard: *shard, jobs: *jobs, progress: true };
@@ -462,6 +471,7 @@ fn main() -> ExitCode {
             steps,
             known_tip,
             roughness_tau,
+            sparsity,
             out,
             plot: plot_path,
             probe,
@@ -476,7 +486,7 @@ fn main() -> ExitCode {
                 *keep_out_m,
                 *steps,
                 *known_tip,
-                *roughness_tau,
+                FourierPenalty { tau: *roughness_tau, rho: *sparsity },
                 out.as_deref(),
                 plot_path.as_deref(),
                 *probe,

@@ -662,6 +662,9 @@ struct FourierJson {
     header: FitHeaderJson,
     roughness_tau: f64,
     roughness_weight: f64,
+    sparsity_rho: f64,
+    sparsity_weight: f64,
+    sparsity_epsilon_n_per_m: f64,
     clamp_weight: f64,
     keep_out_m: f64,
     /// Peaks of |f|, highest first, with their lobe integrals.
@@ -678,7 +681,7 @@ struct FourierJson {
 pub fn fourier_json(
     fit: &crate::estimate::fourier::FourierFit,
     problem: &crate::estimate::problem::FitProblem,
-    roughness_tau: f64,
+    penalty: crate::estimate::problem::FourierPenalty,
     noise_rms_m: f64,
     converged: bool,
     elapsed_s: f64,
@@ -687,8 +690,11 @@ pub fn fourier_json(
     let ev = &fit.report.evaluation;
     let doc = FourierJson {
         header: FitHeaderJson::new("fourier", fit.layout.order(), &fit.report, converged, elapsed_s, noise_rms_m),
-        roughness_tau,
+        roughness_tau: penalty.tau,
         roughness_weight: problem.roughness_weight,
+        sparsity_rho: penalty.rho,
+        sparsity_weight: problem.sparsity_weight,
+        sparsity_epsilon_n_per_m: problem.sparsity_epsilon_n_per_m,
         clamp_weight: problem.clamp_weight,
         keep_out_m: problem.keep_out_m,
         loads: fit

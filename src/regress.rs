@@ -299,6 +299,7 @@ mod tests {
             model: "dirac".into(),
             terms: None,
             fourier_tau: None,
+            fourier_rho: None,
             tol_factor: None,
             tol_m: None,
             noise_m: None,

@@ -7,6 +7,7 @@ use nalgebra::Vector3;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use crate::estimate::problem::FourierPenalty;
 use crate::metrics::{self, PointForce};
 use crate::paper;
 use crate::scenario::Scenario;
@@ -61,8 +62,6 @@ pub struct FourierResult {
 
 /// Fourier order of the main job (the paper's choice).
 pub const FOURIER_ORDER: usize = 21;
-/// Roughness penalty τ of the main job (see `estimate::problem::roughness_weight`).
-pub const FOURIER_TAU: f64 = 0.003;
 
 /// Scenario files named by `paths` (files, or directories of `*.toml`), sorted.
 pub fn scenario_files(paths: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
@@ -94,7 +93,7 @@ pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result
     }
     let obs = &gt.observation;
     let d = trial::run(&sc, &gt, obs, &TrialModel::Dirac { tolerance_m: None, max_forces: 6 })?;
-    let f = trial::run(&sc, &gt, obs, &TrialModel::Fourier { order: FOURIER_ORDER, tau: FOURIER_TAU })?;
+    let f = trial::run(&sc, &gt, obs, &TrialModel::Fourier { order: FOURIER_ORDER, penalty: FourierPenalty::DEFAULT })?;
     let (Fitted::Dirac(seq), Fitted::Fourier(ff)) = (&d.fitted, &f.fitted) else {
         unreachable!("trial::run returns the model it was asked for")
     };
@@ -238,9 +237,11 @@ pub fn summary(results: &[CaseResult]) -> String {
     let _ = writeln!(
         s,
         "Sliding Dirac deltas (D): sequential procedure, tolerance 1.3 × the noise RMS estimated from \
-         fourth differences of the points. Fourier series (F): order {FOURIER_ORDER}, roughness penalty \
-         τ = {FOURIER_TAU}; locations are the highest peaks of |f|, magnitudes the integral of f over the \
-         rod. Location errors are for loads matched by arc length. {} estimates.\n",
+         fourth differences of the points. Fourier series (F): order {FOURIER_ORDER}, sparsity penalty \
+         ρ = {} and roughness penalty τ = {}; locations are the highest peaks of |f|, magnitudes the \
+         integral of f over the rod. Location errors are for loads matched by arc length. {} estimates.\n",
+        FourierPenalty::DEFAULT.rho,
+        FourierPenalty::DEFAULT.tau,
         results.len()
     );
     s.push_str(

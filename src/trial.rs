@@ -9,7 +9,7 @@ use crate::estimate::conditioning::{Conditioning, FitUncertainty, LoadUncertaint
 use crate::estimate::dirac::{self, Sequential};
 use crate::estimate::fourier::{self, FourierFit};
 use crate::estimate::observed::ObservedPoints;
-use crate::estimate::problem::FitProblem;
+use crate::estimate::problem::{FitProblem, FourierPenalty};
 use crate::estimate::solver::{LmOptions, Termination};
 use crate::metrics::{self, PointForce, Score};
 use crate::observe::Observation;
@@ -32,12 +32,12 @@ pub enum TrialModel {
         /// Most forces tried.
         max_forces: usize,
     },
-    /// Fourier series of order `order` with roughness penalty `tau` (and the clamp prior).
+    /// Fourier series of order `order` with its penalties (and the clamp prior).
     Fourier {
         /// Order N.
         order: usize,
-        /// Roughness τ (see [`problem::roughness_weight`]).
-        tau: f64,
+        /// Roughness τ and sparsity ρ.
+        penalty: FourierPenalty,
     },
 }
 
@@ -108,8 +108,8 @@ pub fn fit_problem(scenario: &Scenario, observation: &Observation, model: &Trial
     let l = scenario.rod.length_m;
     let observed = ObservedPoints::new(observation.points_m.clone(), l, &scenario.name)?;
     let mut p = FitProblem::from_scenario(scenario, observed, FIT_STEPS, KEEP_OUT_FRACTION * l, false)?;
-    if let TrialModel::Fourier { tau, .. } = model {
-        p.set_fourier_weights(*tau);
+    if let TrialModel::Fourier { penalty, .. } = model {
+        p.set_fourier_weights(*penalty);
     }
     Ok(p)
 }

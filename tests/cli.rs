@@ -593,6 +593,20 @@ fn estimate_rejects_negative_roughness() {
     );
 }
 
+#[test]
+fn estimate_rejects_negative_sparsity() {
+    let tmp = Scratch::in_suite("cli", "estimate_rejects_negative_sparsity-fixture");
+    let (header, rows) = observed_rows(&tmp);
+    reject_estimate(
+        "estimate_rejects_negative_sparsity",
+        &csv_text(&header, &rows),
+        None,
+        &["--model", "fourier", "--sparsity", "-0.5"],
+        1,
+        &["`--sparsity` = -0.5"],
+    );
+}
+
 /// The Fourier JSON: peaks as `loads`, a sampled `distribution`, and static balance between
 /// two independent computations: the base force from shooting and the quadrature of f(s).
 #[test]
@@ -619,6 +633,10 @@ fn estimate_fourier_reports_distribution_and_balances() {
     assert_eq!(j["model"], "fourier");
     assert_eq!(j["terms"], 12);
     assert_eq!(j["coefficients"].as_array().unwrap().len(), 4 * 12 + 2);
+    // The default penalties, reported with their weights.
+    assert_eq!(j["sparsity_rho"], 0.03);
+    assert_eq!(j["roughness_tau"], 1e-4);
+    assert!(j["sparsity_weight"].as_f64().unwrap() > 0.0 && j["sparsity_epsilon_n_per_m"].as_f64().unwrap() > 0.0);
     let dist = j["distribution"].as_array().unwrap();
     assert!(dist.len() >= 100);
     assert!(!j["loads"].as_array().unwrap().is_empty());

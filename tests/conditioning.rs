@@ -6,6 +6,7 @@ use std::path::Path;
 
 use rodload::estimate::conditioning::FitUncertainty;
 use rodload::estimate::dirac;
+use rodload::estimate::problem::FourierPenalty;
 use rodload::estimate::solver::LmOptions;
 use rodload::metrics::PointForce;
 use rodload::scenario::Scenario;
@@ -74,7 +75,7 @@ fn condition_number_grows_with_the_fourier_order() {
     let gt = truth::solve(&sc).expect("solves");
     let mut last = 0.0;
     for order in 1..=6 {
-        let model = TrialModel::Fourier { order, tau: 0.003 };
+        let model = TrialModel::Fourier { order, penalty: FourierPenalty::ROUGHNESS_ONLY };
         let t = trial::run(&sc, &gt, &gt.observation, &model).expect("fits");
         let c = t.conditioning.expect("conditioning");
         println!(
@@ -96,7 +97,7 @@ fn condition_number_grows_with_the_fourier_order() {
 fn rank_deficient_fit_uses_the_truncated_pseudo_inverse() {
     let sc = paper("table1_test05");
     let gt = truth::solve(&sc).expect("solves");
-    let model = TrialModel::Fourier { order: 14, tau: 0.0 };
+    let model = TrialModel::Fourier { order: 14, penalty: FourierPenalty { tau: 0.0, rho: 0.0 } };
     let mut problem = trial::fit_problem(&sc, &gt.observation, &model).expect("problem");
     problem.clamp_weight = 0.0;
     let fit = rodload::estimate::fourier::fit(&problem, 14, &LmOptions::default()).expect("fits");

@@ -16,7 +16,7 @@ use nalgebra::{DVector, Matrix3, Vector3};
 use rodload::estimate::dirac::{self, DiracFit};
 use rodload::estimate::layout::{self, ModelKind, ParamLayout};
 use rodload::estimate::observed::ObservedPoints;
-use rodload::estimate::problem::{FitParams, FitProblem};
+use rodload::estimate::problem::{FitParams, FitProblem, FourierPenalty};
 use rodload::estimate::solver::LmOptions;
 use rodload::math::so3;
 use rodload::metrics::{self, PointForce};
@@ -83,6 +83,8 @@ fn fit_problem(scenario: &Scenario, points: &[Vector3<f64>]) -> FitProblem {
         keep_out_m: 0.01,
         roughness_weight: 0.0,
         clamp_weight: 0.0,
+        sparsity_weight: 0.0,
+        sparsity_epsilon_n_per_m: 0.0,
     }
 }
 
@@ -504,6 +506,8 @@ fn fourier_recovers_a_smooth_distributed_load_and_the_registration() {
         keep_out_m: 0.0,
         roughness_weight: 0.0,
         clamp_weight: 0.0,
+        sparsity_weight: 0.0,
+        sparsity_epsilon_n_per_m: 0.0,
     };
     let fit = fourier::fit(&problem, order, &LmOptions::default()).unwrap();
     let got = fit.params.globals.rows(fit.layout.model().start, fit.layout.model_len()).into_owned();
@@ -588,11 +592,21 @@ fn finite_difference_fit_agrees_with_exact_fit() {
     assert!((a.force_n - b.force_n).norm() < 1e-4 * a.force_n.norm());
 }
 
-/// The Fourier fit with the main job's weights on default noise: few iterations, a stationary
-/// point of the penalised cost, and the tip conditions |c| ≤ 1e-8 of the load scale on the
-/// discretisation the residuals use (the flag the CLI reports).
+/// The Fourier fit with roughness only (the fast setting) on default noise: few iterations,
+/// a stationary point of the penalised cost, and the tip conditions |c| ≤ 1e-8 of the load scale
+/// on the discretisation the residuals use (the flag the CLI reports).
 #[test]
 fn fourier_on_default_noise_converges_fast_and_honestly() {
+    fourier_converges(FourierPenalty::ROUGHNESS_ONLY, 15);
+}
+
+/// The same for the default (sparse) penalty, whose smoothed L1 term takes more iterations.
+#[test]
+fn sparse_fourier_on_default_noise_converges_honestly() {
+    fourier_converges(FourierPenalty::DEFAULT, 60);
+}
+
+fn fourier_converges(penalty: FourierPenalty, max_iterations: usize) {
     use rodload::estimate::fourier;
     for (name, order) in [("table1_test05", 5), ("table1_test05", 21), ("table1_test10", 21), ("table1_test10", 40)] {
         let scenario = paper(name);
@@ -600,7 +614,7 @@ fn fourier_on_default_noise_converges_fast_and_honestly() {
         let l = scenario.rod.length_m;
         let observed = ObservedPoints::new(gt.observation.points_m.clone(), l, name).unwrap();
         let mut p = FitProblem::from_scenario(&scenario, observed, 100, 0.05 * l, false).unwrap();
-        p.set_fourier_weights(rodload::run::FOURIER_TAU);
+        p.set_fourier_weights(penalty);
         let fit = fourier::fit(&p, order, &LmOptions::default()).unwrap();
         let ev = &fit.report.evaluation;
         let scale = fit.resultant_n.norm() + p.rod.force_scale_n();
@@ -621,10 +635,87 @@ fn fourier_on_default_noise_converges_fast_and_honestly() {
         );
         assert!(fit.report.termination.converged());
         assert!(ev.constraint_n <= 1e-8 * scale, "|c| = {:e} N", ev.constraint_n);
-        assert!(fit.report.iterations <= 15, "{} iterations", fit.report.iterations);
+        assert!(fit.report.iterations <= max_iterations, "{} iterations", fit.report.iterations);
         assert!(grad < 1e-4, "not stationary: relative gradient {grad:e}");
         // The tip conditions on the residuals' own discretisation, recomputed independently.
         let again = p.evaluate(&fit.layout, &fit.params, Some(ev.z), false).unwrap();
         assert!(again.constraint_n <= 1e-8 * scale);
     }
+}
+
+/// The sparsity rows of the Fourier penalty: for a constant load |p|² = λ L ψ(|f|) exactly
+/// (the closed form of λ ∫ ψ(|f|) ds; trapezoid weights sum to L), and their Jacobian W = ∂p/∂g
+/// matches central differences at a load whose magnitude passes through zero.
+#[test]
+fn sparsity_penalty_value_and_jacobian() {
+    use rodload::estimate::problem::sparsity_psi;
+    use rodload::rod::FourierSeries;
+    let scenario = paper("table1_test05");
+    let gt = truth::solve(&scenario).expect("solve");
+    let l = scenario.rod.length_m;
+    let observed = ObservedPoints::new(gt.observation.points_m.clone(), l, "t").unwrap();
+    // No keep-out: no clamp rows; no roughness: its rows are zero.
+    let mut p = FitProblem::from_scenario(&scenario, observed, 100, 0.0, false).unwrap();
+    let (lambda, eps) = (2.5e-9, 0.3);
+    p.sparsity_weight = lambda;
+    p.sparsity_epsilon_n_per_m = eps;
+    let order = 7;
+    let layout = ParamLayout { points: p.observed.len(), model: ModelKind::Fourier { order } };
+    let series = FourierSeries { order, length_m: l, coefficients: vec![0.0; 4 * order + 2] };
+    let at = |dir: usize, b: usize| layout.model().start + series.coefficient_index(dir, b);
+    let mut g = DVector::zeros(layout.globals_len());
+    g[at(0, 0)] = 3.0;
+    g[at(1, 0)] = -4.0;
+    let (pen, _) = p.penalty_rows(&layout, &g).expect("rows");
+    let closed = lambda * l * sparsity_psi(5.0, eps);
+    assert!((pen.norm_squared() - closed).abs() < 1e-12 * closed, "{} vs {closed}", pen.norm_squared());
+    // A load crossing zero: f_x = 2 sin(πs/L) − 1 + 0.5 cos(3πs/L), f_y = 0.2 sin(2πs/L).
+    g[at(0, 0)] = -1.0;
+    g[at(1, 0)] = 0.0;
+    g[at(0, 1)] = 2.0;
+    g[at(0, order + 3)] = 0.5;
+    g[at(1, 2)] = 0.2;
+    let (_, w) = p.penalty_rows(&layout, &g).expect("rows");
+    let mut worst: f64 = 0.0;
+    for j in 0..layout.globals_len() {
+        let h = 1e-6;
+        let (mut gp, mut gm) = (g.clone(), g.clone());
+        gp[j] += h;
+        gm[j] -= h;
+        let d = (p.penalty_rows(&layout, &gp).unwrap().0 - p.penalty_rows(&layout, &gm).unwrap().0) / (2.0 * h);
+        worst = worst.max((d - w.column(j)).amax() / w.amax());
+    }
+    println!("sparsity rows: worst relative Jacobian error {worst:.2e}");
+    assert!(worst < 1e-7, "{worst:e}");
+}
+
+/// The default (sparse) Fourier model against the roughness-only setting (a second estimator)
+/// on the paper's 18 single loads with default noise (seed 1): its mean peak location error is
+/// under the 5 mm and below the roughness-only one, and so is its mean magnitude error.
+#[test]
+fn sparse_fourier_beats_roughness_only_on_point_loads() {
+    use rodload::trial::{self, TrialModel};
+    let order = rodload::run::FOURIER_ORDER;
+    let (mut loc, mut mag) = ([0.0; 2], [0.0; 2]);
+    let cases = 18;
+    for k in 1..=cases {
+        let scenario = paper(&format!("table1_test{k:02}"));
+        let gt = truth::solve(&scenario).expect("solve");
+        for (i, penalty) in [FourierPenalty::DEFAULT, FourierPenalty::ROUGHNESS_ONLY].into_iter().enumerate() {
+            let model = TrialModel::Fourier { order, penalty };
+            let t = trial::run(&scenario, &gt, &gt.observation, &model).expect("fits");
+            assert!(t.converged, "test {k} {penalty:?}: not converged");
+            loc[i] += t.score.location_err_m[0].expect("matched") / cases as f64;
+            mag[i] += t.score.magnitude_rel[0].expect("matched") / cases as f64;
+        }
+    }
+    println!(
+        "mean location error: sparse {:.2} mm, roughness only {:.2} mm; magnitude {:.2}% vs {:.2}%",
+        loc[0] * 1e3,
+        loc[1] * 1e3,
+        mag[0] * 100.0,
+        mag[1] * 100.0
+    );
+    assert!(loc[0] < 5e-3 && loc[0] < loc[1]);
+    assert!(mag[0] < mag[1]);
 }

@@ -212,7 +212,7 @@ fn grid_keys(scenarios: &[&str], cells: &[String], seeds: u64) -> HashSet<(Strin
 }
 
 fn fourier_cell(n: usize) -> String {
-    format!("fourier;terms={n};tau=3e-3;noise_m=scenario;points=scenario")
+    format!("fourier;terms={n};tau=1e-4;rho=3e-2;noise_m=scenario;points=scenario")
 }
 
 const FOURIER_GRID: [&str; 8] = ["--model", "fourier", "--terms", "2..7", "--seeds", "3", "--jobs", "1"];

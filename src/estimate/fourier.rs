@@ -50,6 +50,12 @@ impl FourierFit {
     }
 }
 
+/// The relative cost decrease below which a fit with the sparsity penalty stops. The smoothed
+/// L1 term leaves a long tail of steps that lower the cost by ~1e-5 relative each; 1e-6 of a
+/// cost of about 3 N_p σ̂² is 4e-4 of one χ² unit at 134 points, and stopping there instead of
+/// at 1e-9 moved the mean location error on the paper's cases by 0.06 mm.
+pub const SPARSE_COST_TOLERANCE: f64 = 1e-6;
+
 /// Samples of the distribution.
 const SAMPLES: usize = 401;
 
@@ -67,8 +73,22 @@ pub fn fit(problem: &FitProblem, order: usize, opts: &LmOptions) -> Result<Fouri
     g.rows_mut(layout.p0().start, 3).copy_from(&problem.base.position_m);
     g[layout.theta().start] = problem.base_euler_xyz_rad.x;
     g[layout.theta().start + 1] = problem.base_euler_xyz_rad.y;
-    let mut params = FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) };
-    let report = solver::solve(problem, &layout, &mut params, opts)?;
+    let params = FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) };
+    fit_from(problem, layout, params, opts)
+}
+
+/// Fit from the starting point `params` (of a Fourier `layout`).
+pub fn fit_from(
+    problem: &FitProblem,
+    layout: ParamLayout,
+    mut params: FitParams,
+    opts: &LmOptions,
+) -> Result<FourierFit, EstimateError> {
+    let mut opts = *opts;
+    if problem.sparsity_weight > 0.0 {
+        opts.cost_tolerance = opts.cost_tolerance.max(SPARSE_COST_TOLERANCE);
+    }
+    let report = solver::solve(problem, &layout, &mut params, &opts)?;
     let (distribution, peaks, resultant_n) = describe(problem, &layout, &params, &report.evaluation.z)?;
     Ok(FourierFit { layout, params, report, distribution, peaks, resultant_n })
 }

@@ -47,6 +47,36 @@ pub struct FitProblem {
     /// Fourier model: weight of the clamp prior, which pulls f(s) towards 0 on [0, keep_out_m]
     /// (rows w_c f(s_j) at 8 points there) [m²/N]; 0 switches it off. See [`clamp_weight`].
     pub clamp_weight: f64,
+    /// Fourier model: weight λ of the sparsity penalty λ ∫ ψ(|f(s)|) ds, a smoothed L1 norm
+    /// of the load [m²/N]; 0 switches it off. See [`sparsity_weight`] and [`sparsity_psi`].
+    pub sparsity_weight: f64,
+    /// Fourier model: the smoothing ε of the sparsity penalty [N/m] (|f| ≫ ε: ψ ≈ |f|).
+    pub sparsity_epsilon_n_per_m: f64,
+}
+
+/// The smoothed L1 norm of the sparsity penalty, ψ(f) = |f|² / (|f|² + ε²)^{1/2}: |f| − O(ε²/|f|)
+/// for |f| ≫ ε, |f|²/ε near 0. Written as a squared residual |w(f) f|² with
+/// w(f) = (|f|² + ε²)^{-1/4}, so that Gauss–Newton sees its exact Jacobian.
+pub fn sparsity_psi(f: f64, eps: f64) -> f64 {
+    f * f / f.hypot(eps)
+}
+
+/// The dimensionless settings of the Fourier model's penalties: roughness τ
+/// ([`roughness_weight`]) and sparsity ρ ([`sparsity_weight`]); 0 switches either off.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FourierPenalty {
+    /// Roughness τ.
+    pub tau: f64,
+    /// Sparsity ρ.
+    pub rho: f64,
+}
+
+impl FourierPenalty {
+    /// The default (`estimate`, `run`, `sweep`): sparse with a light roughness penalty,
+    /// chosen on the tuning set `scenarios/tuning/` (README, "The Fourier estimator").
+    pub const DEFAULT: Self = Self { tau: 1e-4, rho: 0.03 };
+    /// Roughness only (the earlier default): about 4× faster, much less accurate on point loads.
+    pub const ROUGHNESS_ONLY: Self = Self { tau: 0.003, rho: 0.0 };
 }
 
 /// The named rule for the clamp prior of the Fourier model: a load of E I/L³ (the force scale
@@ -60,6 +90,21 @@ pub fn clamp_weight(rod: &Rod, points: usize, noise_rms_m: f64) -> f64 {
 
 /// Points of the clamp prior.
 const CLAMP_SAMPLES: usize = 8;
+/// Samples of the sparsity penalty per Fourier order (uniform on [0, L]; 4 per half period of
+/// the highest term).
+const SPARSITY_SAMPLES_PER_ORDER: usize = 4;
+
+/// The named rule for the sparsity weight: a total load of E I / L² (the rod's force scale,
+/// [`Rod::force_scale_n`]) costs `rho` times the data's noise budget N_p σ̂²:
+/// λ = ρ N_p σ̂² / (E I / L²) [m²/N].
+pub fn sparsity_weight(rod: &Rod, points: usize, noise_rms_m: f64, rho: f64) -> f64 {
+    rho * points as f64 * noise_rms_m * noise_rms_m / rod.force_scale_n()
+}
+
+/// The smoothing ε of the sparsity penalty: 1% of the force-per-length scale E I / L³ [N/m].
+pub fn sparsity_epsilon_n_per_m(rod: &Rod) -> f64 {
+    0.01 * rod.force_scale_n() / rod.length_m
+}
 
 /// The named rule for the Fourier roughness weight: a load whose derivative has RMS
 /// `E I / L³` per metre along the rod (it changes by the force scale E I/L² per length L)
@@ -144,36 +189,46 @@ impl FitProblem {
             keep_out_m,
             roughness_weight: 0.0,
             clamp_weight: 0.0,
+            sparsity_weight: 0.0,
+            sparsity_epsilon_n_per_m: 0.0,
         })
     }
 
-    /// Set the Fourier model's penalty weights by their named rules ([`clamp_weight`] and
-    /// [`roughness_weight`] with `tau`), from the noise RMS estimated from the points
-    /// ([`super::dirac::noise_rms_m`]), which is returned [m].
-    pub fn set_fourier_weights(&mut self, tau: f64) -> f64 {
+    /// Set the Fourier model's penalty weights by their named rules ([`clamp_weight`],
+    /// [`roughness_weight`] with τ, [`sparsity_weight`] with ρ, [`sparsity_epsilon_n_per_m`]),
+    /// from the noise RMS estimated from the points ([`super::dirac::noise_rms_m`]), which is
+    /// returned [m].
+    pub fn set_fourier_weights(&mut self, penalty: FourierPenalty) -> f64 {
         let noise = super::dirac::noise_rms_m(&self.observed.points_m);
-        self.clamp_weight = clamp_weight(&self.rod, self.observed.len(), noise);
-        self.roughness_weight = roughness_weight(&self.rod, self.observed.len(), noise, tau);
+        let n = self.observed.len();
+        self.clamp_weight = clamp_weight(&self.rod, n, noise);
+        self.roughness_weight = roughness_weight(&self.rod, n, noise, penalty.tau);
+        self.sparsity_weight = sparsity_weight(&self.rod, n, noise, penalty.rho);
+        self.sparsity_epsilon_n_per_m = sparsity_epsilon_n_per_m(&self.rod);
         noise
     }
 
-    /// Penalty rows p = W q (linear in the coefficients) with |p|² = w² ∫|f'|² ds for the
+    /// Penalty rows p and their Jacobian W = ∂p/∂g. The roughness rows are linear in the
+    /// coefficients q (p = W q) with |p|² = w² ∫|f'|² ds for the
     /// Fourier model, using the orthogonality of sin(kπs/L) (and of cos) on [0, L]:
     /// ∫ (d/ds a_k sin(kπs/L))² ds = (kπ/L)² a_k² L/2. Rows: one per sine and cosine
     /// coefficient; `None` without a penalty.
     pub fn penalty_rows(&self, layout: &ParamLayout, g: &DVector<f64>) -> Option<(DVector<f64>, DMatrix<f64>)> {
         let ModelKind::Fourier { order } = layout.model else { return None };
         let clamp = self.clamp_weight > 0.0 && self.keep_out_m > 0.0;
-        if self.roughness_weight <= 0.0 && !clamp {
+        let sparse = self.sparsity_weight > 0.0;
+        if self.roughness_weight <= 0.0 && !clamp && !sparse {
             return None;
         }
         let l = self.rod.length_m;
         let series = FourierSeries { order, length_m: l, coefficients: vec![0.0; 4 * order + 2] };
         let clamp_rows = if clamp { 2 * CLAMP_SAMPLES } else { 0 };
-        let mut w = DMatrix::zeros(4 * order + clamp_rows, layout.globals_len());
+        let linear_rows = 4 * order + clamp_rows;
+        let sparse_samples = if sparse { SPARSITY_SAMPLES_PER_ORDER * order + 1 } else { 0 };
+        let mut w = DMatrix::zeros(linear_rows + 2 * sparse_samples, layout.globals_len());
         let mut row = 0;
+        let mut phi = vec![0.0; 2 * order + 1];
         if clamp {
-            let mut phi = vec![0.0; 2 * order + 1];
             for j in 0..CLAMP_SAMPLES {
                 let s = self.keep_out_m * j as f64 / (CLAMP_SAMPLES - 1) as f64;
                 series.basis(s, &mut phi);
@@ -193,7 +248,34 @@ impl FitProblem {
                 row += 1;
             }
         }
-        Some((&w * g, w))
+        let mut p = &w * g;
+        if sparse {
+            // Rows w(f_j) f_j √(λ Δs_j) at uniform samples (trapezoid weights), Jacobian
+            // √(λ Δs_j) w (I − ½ f fᵀ/(|f|² + ε²)) ∂f_j/∂q.
+            let coefficients: Vec<f64> = g.rows(layout.model().start, layout.model_len()).iter().copied().collect();
+            let series = FourierSeries { order, length_m: l, coefficients };
+            let eps = self.sparsity_epsilon_n_per_m;
+            let ds = l / (sparse_samples - 1) as f64;
+            for j in 0..sparse_samples {
+                series.basis(ds * j as f64, &mut phi);
+                let (fx, fy) = series.value_from_basis(&phi);
+                let trap = if j == 0 || j + 1 == sparse_samples { 0.5 } else { 1.0 };
+                let r2 = fx * fx + fy * fy + eps * eps;
+                let wj = (self.sparsity_weight * ds * trap).sqrt() * r2.powf(-0.25);
+                let f = [fx, fy];
+                for a in 0..2 {
+                    p[row + a] = wj * f[a];
+                    for dir in 0..2 {
+                        let m = wj * (if a == dir { 1.0 } else { 0.0 } - 0.5 * f[a] * f[dir] / r2);
+                        for (b, ph) in phi.iter().enumerate() {
+                            w[(row + a, layout.model().start + series.coefficient_index(dir, b))] = m * ph;
+                        }
+                    }
+                }
+                row += 2;
+            }
+        }
+        Some((p, w))
     }
 
     /// Base pose of the parameters (θz held at its nominal value).

@@ -146,7 +146,17 @@ fn bits(x: Option<f64>) -> Option<u64> {
 }
 
 /// Everything of a cell but its noise: model, order, τ, tolerance factor, tolerance, points.
-type ModelSetting = (String, Option<usize>, Option<u64>, Option<u64>, Option<u64>, Option<u64>);
+type ModelSetting = (String, Option<usize>, Option<u64>, Option<u64>, Option<u64>, Option<u64>, Option<u64>);
+
+/// Bit patterns of optional settings (exact keys for grouping cells).
+type Bits3 = (Option<u64>, Option<u64>, Option<u64>);
+type Bits4 = (Option<u64>, Option<u64>, Option<u64>, Option<u64>);
+
+/// Everything that identifies a cell's model but the noise.
+fn model_setting(c: &SummaryRow) -> ModelSetting {
+    let b = |x: Option<f64>| x.map(f64::to_bits);
+    (c.model.clone(), c.terms, b(c.fourier_tau), b(c.fourier_rho), b(c.tol_factor), b(c.tol_m), b(c.points))
+}
 
 /// The charts a summary supports (those with at least two x values).
 fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
@@ -169,8 +179,8 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
     };
     // Fourier order: per (noise, points).
     let fourier = cells(&|r| r.model == "fourier");
-    let setting = |c: &SummaryRow| (bits(c.noise_m), bits(c.points), bits(c.fourier_tau));
-    let mut settings: Vec<(Option<u64>, Option<u64>, Option<u64>)> = Vec::new();
+    let setting = |c: &SummaryRow| (bits(c.noise_m), bits(c.points), bits(c.fourier_tau), bits(c.fourier_rho));
+    let mut settings: Vec<Bits4> = Vec::new();
     for c in &fourier {
         if !settings.contains(&setting(c)) {
             settings.push(setting(c));
@@ -185,8 +195,9 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
         let first = these[0];
         let suffix = if settings.len() > 1 { format!("_{}", k + 1) } else { String::new() };
         let what = format!(
-            "τ = {}, noise {} mm, {} points",
+            "τ = {}, ρ = {}, noise {} mm, {} points",
             first.fourier_tau.map_or("?".into(), tick),
+            first.fourier_rho.map_or("?".into(), tick),
             first.noise_m.map_or("?".into(), |x| format!("{:.3}", x * 1e3)),
             first.points.map_or("?".into(), |x| format!("{x:.0}"))
         );
@@ -260,26 +271,25 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
     let all_cells = cells(&|_| true);
     let mut model_settings: Vec<ModelSetting> = Vec::new();
     for c in &all_cells {
-        let k = (c.model.clone(), c.terms, bits(c.fourier_tau), bits(c.tol_factor), bits(c.tol_m), bits(c.points));
+        let k = model_setting(c);
         if !model_settings.contains(&k) {
             model_settings.push(k);
         }
     }
     let mut noise_series = Vec::new();
     for k in &model_settings {
-        let mut these: Vec<&&SummaryRow> = all_cells
-            .iter()
-            .filter(|c| {
-                (c.model.clone(), c.terms, bits(c.fourier_tau), bits(c.tol_factor), bits(c.tol_m), bits(c.points)) == *k
-            })
-            .collect();
+        let mut these: Vec<&&SummaryRow> = all_cells.iter().filter(|c| model_setting(c) == *k).collect();
         these.sort_by(|a, b| a.noise_m.unwrap_or(0.0).total_cmp(&b.noise_m.unwrap_or(0.0)));
         let xs: Vec<f64> = these.iter().filter_map(|c| c.noise_m).collect();
         if xs.len() < 2 || xs.windows(2).all(|w| (w[1] - w[0]).abs() < 1e-15) {
             continue;
         }
         let label = match (k.0.as_str(), k.1) {
-            ("fourier", Some(n)) => format!("Fourier N = {n}, τ = {}", these[0].fourier_tau.map_or("?".into(), tick)),
+            ("fourier", Some(n)) => format!(
+                "Fourier N = {n}, τ = {}, ρ = {}",
+                these[0].fourier_tau.map_or("?".into(), tick),
+                these[0].fourier_rho.map_or("?".into(), tick)
+            ),
             _ => "sliding Dirac (sequential)".into(),
         };
         noise_series.push(Series {
@@ -301,53 +311,57 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             series: noise_series,
         });
     }
-    // Fourier roughness τ: per (order, noise, points).
-    let mut by_order: Vec<(Option<usize>, Option<u64>, Option<u64>)> = Vec::new();
-    for c in &fourier {
-        let k = (c.terms, bits(c.noise_m), bits(c.points));
-        if !by_order.contains(&k) {
-            by_order.push(k);
+    // Fourier penalties: error vs τ per (order, noise, points, ρ), and vs ρ per (…, τ).
+    for (name, symbol, file, x_of, other) in [
+        ("roughness", "τ", "tau", (|c: &SummaryRow| c.fourier_tau) as fn(&SummaryRow) -> Option<f64>, "ρ"),
+        ("sparsity", "ρ", "rho", |c: &SummaryRow| c.fourier_rho, "τ"),
+    ] {
+        let other_of = |c: &SummaryRow| if symbol == "τ" { c.fourier_rho } else { c.fourier_tau };
+        let key = |c: &SummaryRow| (c.terms, (bits(c.noise_m), bits(c.points), bits(other_of(c))));
+        let mut lines: Vec<(Option<usize>, Bits3)> = Vec::new();
+        for c in &fourier {
+            if !lines.contains(&key(c)) {
+                lines.push(key(c));
+            }
         }
-    }
-    let mut tau_loc = Vec::new();
-    let mut tau_mag = Vec::new();
-    for k in &by_order {
-        let mut these: Vec<&&SummaryRow> =
-            fourier.iter().filter(|c| (c.terms, bits(c.noise_m), bits(c.points)) == *k).collect();
-        these.sort_by(|a, b| a.fourier_tau.unwrap_or(0.0).total_cmp(&b.fourier_tau.unwrap_or(0.0)));
-        if these.len() < 2 {
-            continue;
+        let (mut loc, mut mag) = (Vec::new(), Vec::new());
+        for k in &lines {
+            let mut these: Vec<&&SummaryRow> = fourier.iter().filter(|c| key(c) == *k).collect();
+            these.sort_by(|a, b| x_of(a).unwrap_or(0.0).total_cmp(&x_of(b).unwrap_or(0.0)));
+            if these.len() < 2 {
+                continue;
+            }
+            let label = format!("N = {}, {other} = {}", k.0.unwrap_or(0), other_of(these[0]).map_or("?".into(), tick));
+            let curve = |metric: &str, scale: f64| Series {
+                label: label.clone(),
+                points: these
+                    .iter()
+                    .filter_map(|c| point(find(rows, &c.cell, "all", metric)?, x_of(c)?, scale))
+                    .collect(),
+            };
+            loc.push(curve("location_err_m", 1e3));
+            mag.push(curve("magnitude_rel", 100.0));
         }
-        let label = format!("N = {}", k.0.unwrap_or(0));
-        let curve = |metric: &str, scale: f64| Series {
-            label: label.clone(),
-            points: these
-                .iter()
-                .filter_map(|c| point(find(rows, &c.cell, "all", metric)?, c.fourier_tau?, scale))
-                .collect(),
-        };
-        tau_loc.push(curve("location_err_m", 1e3));
-        tau_mag.push(curve("magnitude_rel", 100.0));
-    }
-    if !tau_loc.is_empty() && tau_loc.len() <= COLORS.len() {
-        out.push(Chart {
-            file: "location_error_vs_tau".into(),
-            title: "Fourier: peak location error vs roughness penalty τ".into(),
-            x_label: "roughness penalty τ".into(),
-            y_label: "location error [mm]".into(),
-            log_y: false,
-            legend: SeriesLabelPosition::UpperRight,
-            series: tau_loc,
-        });
-        out.push(Chart {
-            file: "magnitude_error_vs_tau".into(),
-            title: "Fourier: relative magnitude error vs roughness penalty τ".into(),
-            x_label: "roughness penalty τ".into(),
-            y_label: "magnitude error [%]".into(),
-            log_y: false,
-            legend: SeriesLabelPosition::UpperRight,
-            series: tau_mag,
-        });
+        if !loc.is_empty() && loc.len() <= COLORS.len() {
+            out.push(Chart {
+                file: format!("location_error_vs_{file}"),
+                title: format!("Fourier: peak location error vs {name} penalty {symbol}"),
+                x_label: format!("{name} penalty {symbol}"),
+                y_label: "location error [mm]".into(),
+                log_y: false,
+                legend: SeriesLabelPosition::UpperRight,
+                series: loc,
+            });
+            out.push(Chart {
+                file: format!("magnitude_error_vs_{file}"),
+                title: format!("Fourier: relative magnitude error vs {name} penalty {symbol}"),
+                x_label: format!("{name} penalty {symbol}"),
+                y_label: "magnitude error [%]".into(),
+                log_y: false,
+                legend: SeriesLabelPosition::UpperRight,
+                series: mag,
+            });
+        }
     }
     // Sequential tolerance (factor cells only).
     let mut dirac: Vec<&SummaryRow> =

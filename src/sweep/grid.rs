@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::estimate::problem::FourierPenalty;
 use crate::trial::TrialModel;
 
 /// Models a sweep runs.
@@ -50,6 +51,9 @@ pub struct SweepSpec {
     /// Fourier roughness penalties τ (see `estimate::problem::roughness_weight`).
     #[serde(default = "default_tau")]
     pub fourier_tau: Vec<f64>,
+    /// Fourier sparsity penalties ρ (see `estimate::problem::sparsity_weight`).
+    #[serde(default = "default_rho")]
+    pub fourier_sparsity: Vec<f64>,
     /// Most point forces the sequential procedure tries.
     #[serde(default = "default_max_forces")]
     pub max_forces: usize,
@@ -65,7 +69,10 @@ fn default_seeds() -> u64 {
     1
 }
 fn default_tau() -> Vec<f64> {
-    vec![crate::run::FOURIER_TAU]
+    vec![FourierPenalty::DEFAULT.tau]
+}
+fn default_rho() -> Vec<f64> {
+    vec![FourierPenalty::DEFAULT.rho]
 }
 fn default_max_forces() -> usize {
     6
@@ -86,6 +93,7 @@ impl Default for SweepSpec {
             points: Vec::new(),
             seeds: default_seeds(),
             fourier_tau: default_tau(),
+            fourier_sparsity: default_rho(),
             max_forces: default_max_forces(),
         }
     }
@@ -125,8 +133,8 @@ pub enum CellModel {
     Fourier {
         /// Order N.
         order: usize,
-        /// Roughness τ.
-        tau: f64,
+        /// Roughness τ and sparsity ρ.
+        penalty: FourierPenalty,
     },
     /// Sequential sliding Dirac deltas with a tolerance.
     Dirac {
@@ -143,7 +151,9 @@ impl Cell {
     /// Stable text id of the cell, used as its key in `rows.csv`, `summary.csv` and `regress`.
     pub fn id(&self) -> String {
         let model = match self.model {
-            CellModel::Fourier { order, tau } => format!("fourier;terms={order};tau={}", num(tau)),
+            CellModel::Fourier { order, penalty } => {
+                format!("fourier;terms={order};tau={};rho={}", num(penalty.tau), num(penalty.rho))
+            }
             CellModel::Dirac { tolerance: Tolerance::Factor(f) } => format!("dirac;tol_factor={}", num(f)),
             CellModel::Dirac { tolerance: Tolerance::Metres(t) } => format!("dirac;tol_m={}", num(t)),
         };
@@ -155,7 +165,7 @@ impl Cell {
     /// The trial model of the cell.
     pub fn trial_model(&self, spec: &SweepSpec, noise_estimate_m: impl FnOnce() -> f64) -> TrialModel {
         match self.model {
-            CellModel::Fourier { order, tau } => TrialModel::Fourier { order, tau },
+            CellModel::Fourier { order, penalty } => TrialModel::Fourier { order, penalty },
             CellModel::Dirac { tolerance } => TrialModel::Dirac {
                 tolerance_m: Some(match tolerance {
                     Tolerance::Factor(f) => f * noise_estimate_m(),
@@ -203,8 +213,12 @@ impl SweepSpec {
         if let Some(t) = self.fourier_tau.iter().find(|t| !(t.is_finite() && **t >= 0.0)) {
             anyhow::bail!("invalid `fourier_tau` {t}: must be finite and ≥ 0 (0 switches the penalty off)");
         }
+        if let Some(t) = self.fourier_sparsity.iter().find(|t| !(t.is_finite() && **t >= 0.0)) {
+            anyhow::bail!("invalid `fourier_sparsity` {t}: must be finite and ≥ 0 (0 switches the penalty off)");
+        }
         if matches!(self.model, SweepModel::Fourier | SweepModel::Both) {
             anyhow::ensure!(!self.fourier_tau.is_empty(), "the sweep needs at least one `fourier_tau`");
+            anyhow::ensure!(!self.fourier_sparsity.is_empty(), "the sweep needs at least one `fourier_sparsity`");
         }
         anyhow::ensure!(self.max_forces >= 1, "`max_forces` must be at least 1");
         Ok(())
@@ -215,8 +229,11 @@ impl SweepSpec {
     pub fn cells(&self) -> Vec<Cell> {
         let mut models = Vec::new();
         if matches!(self.model, SweepModel::Fourier | SweepModel::Both) {
-            for &tau in &self.fourier_tau {
-                models.extend(self.terms.iter().map(|&order| CellModel::Fourier { order, tau }));
+            for &rho in &self.fourier_sparsity {
+                for &tau in &self.fourier_tau {
+                    let penalty = FourierPenalty { tau, rho };
+                    models.extend(self.terms.iter().map(|&order| CellModel::Fourier { order, penalty }));
+                }
             }
         }
         if matches!(self.model, SweepModel::Dirac | SweepModel::Both) {

@@ -23,6 +23,8 @@ pub struct Row {
     pub terms: Option<usize>,
     /// Fourier roughness τ.
     pub fourier_tau: Option<f64>,
+    /// Fourier sparsity ρ.
+    pub fourier_rho: Option<f64>,
     /// Sequential tolerance as a multiple of the estimated noise.
     pub tol_factor: Option<f64>,
     /// Sequential tolerance given in metres.
@@ -110,10 +112,11 @@ impl Row {
             ..Default::default()
         };
         match cell.model {
-            CellModel::Fourier { order, tau } => {
+            CellModel::Fourier { order, penalty } => {
                 r.model = "fourier".into();
                 r.terms = Some(order);
-                r.fourier_tau = Some(tau);
+                r.fourier_tau = Some(penalty.tau);
+                r.fourier_rho = Some(penalty.rho);
             }
             CellModel::Dirac { tolerance } => {
                 r.model = "dirac".into();

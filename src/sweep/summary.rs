@@ -22,6 +22,8 @@ pub struct SummaryRow {
     pub terms: Option<usize>,
     /// Fourier roughness τ.
     pub fourier_tau: Option<f64>,
+    /// Fourier sparsity ρ.
+    pub fourier_rho: Option<f64>,
     /// Tolerance factor.
     pub tol_factor: Option<f64>,
     /// Tolerance [m].
@@ -140,6 +142,7 @@ pub fn summarise(rows: &[Row]) -> Vec<SummaryRow> {
                     model: first.model.clone(),
                     terms: first.terms,
                     fourier_tau: first.fourier_tau,
+                    fourier_rho: first.fourier_rho,
                     tol_factor: first.tol_factor,
                     tol_m: first.tol_m,
                     noise_m: avg(&|r| r.noise_m),
@@ -188,6 +191,8 @@ pub struct OrderRow {
     pub points: Option<f64>,
     /// Fourier roughness τ.
     pub fourier_tau: Option<f64>,
+    /// Fourier sparsity ρ.
+    pub fourier_rho: Option<f64>,
     /// Fourier order N.
     pub terms: usize,
     /// Mean GCV score over scenarios and seeds [m²].
@@ -214,9 +219,12 @@ pub fn choose_order(summary: &[SummaryRow]) -> Vec<OrderRow> {
     let get = |cell: &str, metric: &str, pick: fn(&SummaryRow) -> Option<f64>| {
         summary.iter().find(|s| s.cell == cell && s.loads == "all" && s.metric == metric).and_then(pick)
     };
-    let mut groups: Vec<(Option<u64>, Option<u64>, Option<u64>)> = Vec::new();
-    let key =
-        |s: &SummaryRow| (s.noise_m.map(f64::to_bits), s.points.map(f64::to_bits), s.fourier_tau.map(f64::to_bits));
+    type Key = (Option<u64>, Option<u64>, Option<u64>, Option<u64>);
+    let mut groups: Vec<Key> = Vec::new();
+    let key = |s: &SummaryRow| -> Key {
+        let b = |x: Option<f64>| x.map(f64::to_bits);
+        (b(s.noise_m), b(s.points), b(s.fourier_tau), b(s.fourier_rho))
+    };
     let mut out: Vec<OrderRow> = Vec::new();
     let fourier: Vec<&SummaryRow> =
         summary.iter().filter(|s| s.model == "fourier" && s.loads == "all" && s.metric == "gcv_m2").collect();
@@ -234,6 +242,7 @@ pub fn choose_order(summary: &[SummaryRow]) -> Vec<OrderRow> {
                     noise_m: s.noise_m,
                     points: s.points,
                     fourier_tau: s.fourier_tau,
+                    fourier_rho: s.fourier_rho,
                     terms: s.terms?,
                     gcv_mean_m2: s.mean,
                     gcv_se_m2: s.sd.map(|sd| sd / (s.count as f64).sqrt()),
@@ -274,10 +283,11 @@ pub fn write_choose_order(path: &Path, lines: &[OrderRow]) -> anyhow::Result<Str
         if l.recommended == "gcv_1se" {
             let _ = writeln!(
                 text,
-                "recommended Fourier order (GCV, one-standard-error rule): N = {} (τ = {}, noise {} mm, {} points; \
-                 mean location error {} mm)",
+                "recommended Fourier order (GCV, one-standard-error rule): N = {} (τ = {}, ρ = {}, noise {} mm, {} \
+                 points; mean location error {} mm)",
                 l.terms,
                 l.fourier_tau.map_or("–".into(), |t| t.to_string()),
+                l.fourier_rho.map_or("–".into(), |t| t.to_string()),
                 l.noise_m.map_or("–".into(), |x| format!("{:.3}", x * 1e3)),
                 l.points.map_or("–".into(), |x| format!("{x:.0}")),
                 l.location_err_mean_m.map_or("–".into(), |x| format!("{:.2}", x * 1e3)),
@@ -309,6 +319,7 @@ mod tests {
             model: "fourier".into(),
             terms: Some(n),
             fourier_tau: Some(0.003),
+            fourier_rho: Some(0.0),
             tol_factor: None,
             tol_m: None,
             noise_m: Some(8e-5),
