@@ -289,13 +289,16 @@ pub fn estimate_png(path: &Path, pic: &EstimatePicture) -> Result<(), OutputErro
             .set_secondary_coord(0.0..l_mm, 0.0..qmax);
         let left = if forces_shown { "point force |F| [N]" } else { "distributed |f(s)| [N/m]" };
         chart.configure_mesh().x_desc("arc length s [mm]").y_desc(left).light_line_style(WHITE.mix(0.0)).draw()?;
-        if !pic.fourier.is_empty() && forces_shown {
-            chart.configure_secondary_axes().y_desc("distributed |f(s)| [N/m]").draw()?;
-            chart
-                .draw_secondary_series(LineSeries::new(
-                    pic.fourier.iter().map(|(s, f)| (1e3 * s, *f)),
-                    RGBColor(200, 120, 0).stroke_width(2),
-                ))?
+        if !pic.fourier.is_empty() {
+            let curve =
+                LineSeries::new(pic.fourier.iter().map(|(s, f)| (1e3 * s, *f)), RGBColor(200, 120, 0).stroke_width(2));
+            let drawn = if forces_shown {
+                chart.configure_secondary_axes().y_desc("distributed |f(s)| [N/m]").draw()?;
+                chart.draw_secondary_series(curve)?
+            } else {
+                chart.draw_series(curve)?
+            };
+            drawn
                 .label("Fourier |f(s)|")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], RGBColor(200, 120, 0).stroke_width(2)));
         }
