@@ -13,11 +13,11 @@
 //! sequential procedure the same scan runs on the residual deflection of the fit with k − 1
 //! forces, and the earlier forces start where they were.
 
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix2, Vector3};
 
 use super::layout::{self, ModelKind, ParamLayout};
 use super::problem::{FitParams, FitProblem};
-use super::solver::{self, FitReport, LmOptions};
+use super::solver::{self, FitReport, LmOptions, Termination};
 use crate::error::{EstimateError, SolveError};
 
 /// An estimated point force.
@@ -98,46 +98,80 @@ fn forces_of(
     Ok(out)
 }
 
-/// Fit exactly `starts.len()`-force models from each start set; keep the best.
+/// The best fit found so far over some start sets, and the last solver error.
+#[derive(Default)]
+struct Best {
+    fit: Option<DiracFit>,
+    err: Option<SolveError>,
+}
+
+impl Best {
+    /// Fit `n`-force models from each start set in turn, keeping the lowest RMS; stops once the
+    /// best reaches `good_enough_m` (a start at the noise level is as good as the global optimum).
+    fn run(
+        &mut self,
+        problem: &FitProblem,
+        n: usize,
+        starts: &[Vec<ForceGuess>],
+        previous: Option<&DiracFit>,
+        good_enough_m: f64,
+        opts: &LmOptions,
+    ) -> Result<(), EstimateError> {
+        let layout = ParamLayout { points: problem.observed.len(), model: ModelKind::Dirac { forces: n } };
+        for forces in starts {
+            if self.reached(good_enough_m) {
+                break;
+            }
+            let mut params = start_params(problem, &layout, forces);
+            // Start from the previous fit's registration and offsets.
+            if let Some(prev) = previous {
+                params.globals.rows_mut(0, 5).copy_from(&prev.params.globals.rows(0, 5));
+                params.alpha.copy_from(&prev.params.alpha);
+            }
+            match solver::solve(problem, &layout, &mut params, opts) {
+                Ok(report) => {
+                    if self.fit.as_ref().is_none_or(|b| report.evaluation.rms_m() < b.rms_m()) {
+                        let forces = forces_of(problem, &layout, &params, &report.evaluation.z)?;
+                        self.fit = Some(DiracFit { layout, params, report, forces });
+                    }
+                }
+                Err(e) => self.err = Some(e),
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether the best fit is at most `rms_m`.
+    fn reached(&self, rms_m: f64) -> bool {
+        self.fit.as_ref().is_some_and(|b| b.rms_m() <= rms_m)
+    }
+
+    /// The best fit, or the last error (`n`: forces, for the message when nothing was tried).
+    fn result(&self, n: usize) -> Result<DiracFit, EstimateError> {
+        match (&self.fit, &self.err) {
+            (Some(b), _) => Ok(b.clone()),
+            (None, Some(e)) => Err(e.clone().into()),
+            (None, None) => Err(EstimateError::BadOption {
+                name: "terms",
+                value: n.to_string(),
+                reason: "no start to fit from".into(),
+            }),
+        }
+    }
+}
+
+/// Fit exactly `n`-force models from each start set; keep the best (see [`Best::run`]).
 fn best_of(
     problem: &FitProblem,
     n: usize,
-    starts: &[Vec<(f64, f64, f64)>],
+    starts: &[Vec<ForceGuess>],
     previous: Option<&DiracFit>,
     good_enough_m: f64,
     opts: &LmOptions,
 ) -> Result<DiracFit, EstimateError> {
-    let layout = ParamLayout { points: problem.observed.len(), model: ModelKind::Dirac { forces: n } };
-    let mut best: Option<DiracFit> = None;
-    let mut last_err = None;
-    for forces in starts {
-        let mut params = start_params(problem, &layout, forces);
-        // Start from the previous fit's registration and offsets.
-        if let Some(prev) = previous {
-            params.globals.rows_mut(0, 5).copy_from(&prev.params.globals.rows(0, 5));
-            params.alpha.copy_from(&prev.params.alpha);
-        }
-        match solver::solve(problem, &layout, &mut params, opts) {
-            Ok(report) => {
-                if best.as_ref().is_none_or(|b| report.evaluation.rms_m() < b.rms_m()) {
-                    let forces = forces_of(problem, &layout, &params, &report.evaluation.z)?;
-                    best = Some(DiracFit { layout, params, report, forces });
-                }
-            }
-            Err(e) => last_err = Some(e),
-        }
-        // A start that reaches the noise level is as good as the global optimum can be.
-        if best.as_ref().is_some_and(|b| b.rms_m() <= good_enough_m) {
-            break;
-        }
-    }
-    match (best, last_err) {
-        (Some(b), _) => Ok(b),
-        (None, Some(e)) => Err(e.into()),
-        (None, None) => {
-            Err(EstimateError::BadOption { name: "terms", value: n.to_string(), reason: "no start to fit from".into() })
-        }
-    }
+    let mut best = Best::default();
+    best.run(problem, n, starts, previous, good_enough_m, opts)?;
+    best.result(n)
 }
 
 /// A force to start from: (σ [m], c_x [N], c_y [N]).
@@ -153,10 +187,9 @@ const CANDIDATES: usize = 60;
 /// candidate's two components (residuals projected normal to the rod, since the arc-length
 /// offsets absorb the tangential part), and ranks candidates by the cost that remains.
 fn starts_after(problem: &FitProblem, previous: Option<&DiracFit>) -> Result<Vec<Vec<ForceGuess>>, EstimateError> {
-    starts_after_n(problem, previous, STARTS)
+    Ok(linear_scan(problem, previous)?.single_starts(problem.rod.length_m, previous.is_some(), STARTS))
 }
 
-/// [`starts_after`] keeping the best `count` distinct candidate locations.
 /// The linearised candidate scan: candidate locations, each candidate's two force columns
 /// and the residual, all projected normal to the rod and orthogonal to the base pose and the
 /// existing forces.
@@ -177,6 +210,108 @@ impl Scan {
         let coef = qr.r().solve_upper_triangular(&rhs.rows(0, 2 * which.len()).into_owned())?;
         let cost = (&c * &coef + &self.r_perp).norm_squared();
         Some((cost, (0..which.len()).map(|k| (coef[2 * k], coef[2 * k + 1])).collect()))
+    }
+
+    /// The kept forces plus each of the best `count` candidates (at least 8% of L apart and 2%
+    /// from a kept force) with its linearised magnitude; with `zero_start`, the best one also
+    /// at zero magnitude (that start is exactly the previous optimum, so the fit can only
+    /// improve on it).
+    fn single_starts(&self, l: f64, zero_start: bool, count: usize) -> Vec<Vec<ForceGuess>> {
+        let mut scored: Vec<(f64, f64, f64, f64)> = Vec::with_capacity(self.cand.len());
+        for (j, &a) in self.cand.iter().enumerate() {
+            if let Some((cost, m)) = self.fit(&[j]) {
+                scored.push((cost, a, m[0].0, m[0].1));
+            }
+        }
+        scored.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let mut picks: Vec<ForceGuess> = Vec::new();
+        for &(_, a, px, py) in &scored {
+            if picks.iter().all(|p| (p.0 - a).abs() > 0.08 * l) && self.kept.iter().all(|p| (p.0 - a).abs() > 0.02 * l)
+            {
+                picks.push((a, px, py));
+            }
+            if picks.len() == count {
+                break;
+            }
+        }
+        let with = |new: ForceGuess| {
+            let mut f = self.kept.clone();
+            f.push(new);
+            f
+        };
+        let mut starts: Vec<Vec<ForceGuess>> = picks.iter().map(|&new| with(new)).collect();
+        if zero_start && let Some(&(a, _, _)) = picks.first() {
+            starts.push(with((a, 0.0, 0.0)));
+        }
+        starts
+    }
+
+    /// Starts from the best `count` pairs of candidate locations (of the unloaded-model scan),
+    /// fitted jointly: what a double bend needs, where neither load alone explains the shape.
+    /// Pairs are at least 5% of L apart, and each differs from the earlier picks by as much in
+    /// one of its locations.
+    fn pair_starts(&self, l: f64, count: usize) -> Vec<Vec<ForceGuess>> {
+        let mut scored = self.pair_costs(0.05 * l);
+        scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut picks: Vec<Vec<ForceGuess>> = Vec::new();
+        for &(_, j, k) in &scored {
+            let (a, b) = (self.cand[j], self.cand[k]);
+            if picks.iter().all(|p| (p[0].0 - a).abs() > 0.05 * l || (p[1].0 - b).abs() > 0.05 * l)
+                && let Some((_, m)) = self.fit(&[j, k])
+            {
+                picks.push(vec![(a, m[0].0, m[0].1), (b, m[1].0, m[1].1)]);
+            }
+            if picks.len() == count {
+                break;
+            }
+        }
+        picks
+    }
+
+    /// The cost [`Scan::fit`] leaves for every pair j < k of candidates at least `min_gap_m`
+    /// apart, in that order, without a QR per pair: with an orthonormal basis Q_j of each
+    /// candidate's two columns, a_j = Q_jᵀ r and M = Q_jᵀ Q_k, the residual's projection on
+    /// span[Q_j Q_k] has squared norm |a_j|² + wᵀ (I − MᵀM)⁻¹ w with w = a_k − Mᵀ a_j. Pairs whose
+    /// planes nearly share a direction (smallest eigenvalue of I − MᵀM, sin² of the smallest
+    /// principal angle, below 1e-4, where this loses digits) take [`Scan::fit`] itself.
+    fn pair_costs(&self, min_gap_m: f64) -> Vec<(f64, usize, usize)> {
+        let n = self.cand.len();
+        let mut q = DMatrix::zeros(self.r_perp.len(), 2 * n);
+        let mut full_rank = vec![true; n];
+        for (j, c) in self.cols.iter().enumerate() {
+            let qr = c.clone().qr();
+            let r = qr.r();
+            full_rank[j] = r[(0, 0)] != 0.0 && r[(1, 1)] != 0.0;
+            q.columns_mut(2 * j, 2).copy_from(&qr.q());
+        }
+        let gram = q.tr_mul(&q);
+        let a = q.tr_mul(&self.r_perp);
+        let r2 = self.r_perp.norm_squared();
+        let mut out = Vec::with_capacity(n * (n - 1) / 2);
+        for j in 0..n {
+            let aj = a.fixed_rows::<2>(2 * j);
+            for k in j + 1..n {
+                if self.cand[k] - self.cand[j] < min_gap_m {
+                    continue;
+                }
+                let m: Matrix2<f64> = gram.fixed_view::<2, 2>(2 * j, 2 * k).into_owned();
+                let s = Matrix2::identity() - m.transpose() * m;
+                let half_trace = 0.5 * s.trace();
+                let smallest = half_trace - (half_trace * half_trace - s.determinant()).max(0.0).sqrt();
+                let cost = match s.try_inverse() {
+                    Some(inv) if full_rank[j] && full_rank[k] && smallest >= 1e-4 => {
+                        let w = a.fixed_rows::<2>(2 * k) - m.transpose() * aj;
+                        r2 - aj.norm_squared() - w.dot(&(inv * w))
+                    }
+                    _ => match self.fit(&[j, k]) {
+                        Some((cost, _)) => cost,
+                        None => continue,
+                    },
+                };
+                out.push((cost, j, k));
+            }
+        }
+        out
     }
 }
 
@@ -232,81 +367,6 @@ fn linear_scan(problem: &FitProblem, previous: Option<&DiracFit>) -> Result<Scan
     Ok(Scan { cand, cols, r_perp, kept })
 }
 
-/// Starts from the best pairs of candidate locations of the unloaded-model scan, fitted
-/// jointly: what a double bend needs, where neither load alone explains the shape.
-fn pair_starts(problem: &FitProblem, count: usize) -> Result<Vec<Vec<ForceGuess>>, EstimateError> {
-    let l = problem.rod.length_m;
-    let scan = linear_scan(problem, None)?;
-    let n = scan.cand.len();
-    let mut scored: Vec<(f64, Vec<ForceGuess>)> = Vec::new();
-    for j in 0..n {
-        for k in j + 1..n {
-            if scan.cand[k] - scan.cand[j] < 0.05 * l {
-                continue;
-            }
-            if let Some((cost, mags)) = scan.fit(&[j, k]) {
-                scored.push((cost, vec![(scan.cand[j], mags[0].0, mags[0].1), (scan.cand[k], mags[1].0, mags[1].1)]));
-            }
-        }
-    }
-    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut picks: Vec<Vec<ForceGuess>> = Vec::new();
-    for (_, pair) in scored {
-        let distinct = picks.iter().all(|p| p.iter().zip(&pair).any(|(a, b)| (a.0 - b.0).abs() > 0.05 * l));
-        if distinct {
-            picks.push(pair);
-        }
-        if picks.len() == count {
-            break;
-        }
-    }
-    Ok(picks)
-}
-
-fn starts_after_n(
-    problem: &FitProblem,
-    previous: Option<&DiracFit>,
-    count: usize,
-) -> Result<Vec<Vec<ForceGuess>>, EstimateError> {
-    let l = problem.rod.length_m;
-    let scan = linear_scan(problem, previous)?;
-    let kept = scan.kept.clone();
-    let mut scored: Vec<(f64, f64, f64, f64)> = Vec::with_capacity(scan.cand.len());
-    for (j, &a) in scan.cand.iter().enumerate() {
-        if let Some((cost, m)) = scan.fit(&[j]) {
-            scored.push((cost, a, m[0].0, m[0].1));
-        }
-    }
-    scored.sort_by(|x, y| x.0.total_cmp(&y.0));
-    let mut picks: Vec<(f64, f64, f64)> = Vec::new();
-    for &(_, a, px, py) in &scored {
-        if picks.iter().all(|p| (p.0 - a).abs() > 0.08 * l) && kept.iter().all(|p| (p.0 - a).abs() > 0.02 * l) {
-            picks.push((a, px, py));
-        }
-        if picks.len() == count {
-            break;
-        }
-    }
-    // Each pick with its linearised magnitude, and the best one also at zero magnitude (that
-    // start is exactly the previous optimum, so the fit can only improve on it).
-    let mut starts: Vec<Vec<(f64, f64, f64)>> = picks
-        .iter()
-        .map(|&new| {
-            let mut f = kept.clone();
-            f.push(new);
-            f
-        })
-        .collect();
-    if previous.is_some()
-        && let Some(&(a, _, _)) = picks.first()
-    {
-        let mut f = kept;
-        f.push((a, 0.0, 0.0));
-        starts.push(f);
-    }
-    Ok(starts)
-}
-
 /// Fit exactly `n` point forces (multi-start built up one force at a time; the remaining
 /// starts of a stage are skipped once one reaches `good_enough_m`, e.g. the noise level).
 pub fn fit_n(problem: &FitProblem, n: usize, good_enough_m: f64, opts: &LmOptions) -> Result<DiracFit, EstimateError> {
@@ -345,12 +405,19 @@ const ABANDON_AFTER: usize = 15;
 const ABANDON_FACTOR: f64 = 4.0;
 
 /// §II-D: N = 1, 2, … point forces until the RMS shape error is at most `tolerance_m`.
+///
+/// When the best-ranked one-force start is abandoned (still above [`ABANDON_FACTOR`] × the
+/// tolerance after [`ABANDON_AFTER`] iterations), the other one-force starts are deferred: the
+/// joint pairs go first, and the remaining one-force starts run (and may still accept N = 1,
+/// or seed greedy growth exactly as before) only if no pair reaches the tolerance. If a pair
+/// does, `rms_by_terms_m[0]` is the abandoned first start's RMS.
 pub fn sequential(
     problem: &FitProblem,
     tolerance_m: f64,
     max_forces: usize,
     opts: &LmOptions,
 ) -> Result<Sequential, EstimateError> {
+    let l = problem.rod.length_m;
     let mut rms_by_terms_m = Vec::new();
     // A stage with fewer than `max_forces` forces whose fit is still far above the tolerance
     // after a few iterations is abandoned: it cannot be accepted, and it only seeds the next
@@ -362,7 +429,18 @@ pub fn sequential(
             *opts
         }
     };
-    let mut fit = best_of(problem, 1, &starts_after(problem, None)?, None, tolerance_m, &stage(1))?;
+    // One scan of the unloaded model ranks both the one-force starts and the pairs.
+    let scan = linear_scan(problem, None)?;
+    let singles = scan.single_starts(l, false, STARTS);
+    let (first, mut deferred) = singles.split_at(singles.len().min(1));
+    let mut one = Best::default();
+    one.run(problem, 1, first, None, tolerance_m, &stage(1))?;
+    let abandoned = one.fit.as_ref().is_some_and(|f| f.report.termination == Termination::Abandoned);
+    if !abandoned {
+        one.run(problem, 1, deferred, None, tolerance_m, &stage(1))?;
+        deferred = &[];
+    }
+    let mut fit = one.result(1)?;
     rms_by_terms_m.push(fit.rms_m());
     while fit.rms_m() > tolerance_m && fit.forces.len() < max_forces {
         let n = fit.forces.len() + 1;
@@ -370,13 +448,23 @@ pub fn sequential(
         // loads that only explain the shape together, a double bend), then greedy growth
         // from the one-force fit unless a pair already reached the tolerance.
         let pairs = if n == 2 {
-            best_of(problem, 2, &pair_starts(problem, STARTS)?, None, tolerance_m, &stage(2)).ok()
+            best_of(problem, 2, &scan.pair_starts(l, STARTS), None, tolerance_m, &stage(2)).ok()
         } else {
             None
         };
         let next = match pairs {
             Some(p) if p.rms_m() <= tolerance_m => p,
             pairs => {
+                if !deferred.is_empty() {
+                    // No pair reached the tolerance: finish the one-force stage first.
+                    one.run(problem, 1, deferred, None, tolerance_m, &stage(1))?;
+                    deferred = &[];
+                    fit = one.result(1)?;
+                    rms_by_terms_m[0] = fit.rms_m();
+                    if fit.rms_m() <= tolerance_m {
+                        break;
+                    }
+                }
                 let greedy =
                     best_of(problem, n, &starts_after(problem, Some(&fit))?, Some(&fit), tolerance_m, &stage(n))?;
                 match pairs {
