@@ -166,6 +166,13 @@ impl Newton<'_> {
         radius: f64,
     ) -> Result<(Vec6, usize, f64), (usize, f64)> {
         const REFRESH: f64 = 0.1;
+        // A start that already meets the tolerance (the warm start of a re-evaluation at a
+        // solved point) needs no Jacobian: one plain integration instead of a tangent one.
+        if let Ok(c0) = self.residual(&z)
+            && c0.norm() <= tol
+        {
+            return Ok((z, 0, c0.norm()));
+        }
         let Ok((mut c, jac)) = self.residual_and_jacobian(&z) else {
             return Err((0, f64::INFINITY));
         };
