@@ -167,7 +167,7 @@ fn estimate(
         let mut problem = problem;
         problem.set_fourier_weights(penalty);
         let fit = rodload::estimate::fourier::fit(&problem, terms.unwrap_or(rodload::run::FOURIER_ORDER), &opts)?;
-        let converged = dirac::converged(&fit.report, fit.resultant_n.norm() + problem.rod.force_scale_n());
+        let converged = fit.report.converged(fit.resultant_n.norm() + problem.rod.force_scale_n());
         let json = {
             let elapsed_s = t0.elapsed().as_secs_f64();
             let unc = FitUncertainty::fourier(&problem, &fit, fit.peaks.len().min(3))?;
@@ -217,7 +217,7 @@ fn estimate(
         }
     };
     let load_scale = fit.forces.iter().map(|f| f.force_n.norm()).sum::<f64>() + problem.rod.force_scale_n();
-    let converged = dirac::converged(&fit.report, load_scale) && reached;
+    let converged = fit.report.converged(load_scale) && reached;
     let elapsed_s = t0.elapsed().as_secs_f64();
     let uncertainty = FitUncertainty::dirac(&problem, &fit);
     let probe = probe.then(|| {

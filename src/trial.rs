@@ -152,7 +152,7 @@ pub fn run(
     let ev = &report.evaluation;
     let scale =
         estimate.iter().map(|f| f.force_n.norm()).sum::<f64>() + resultant_n.norm() + scenario.rod.force_scale_n();
-    let mut converged = dirac::converged(report, scale);
+    let mut converged = report.converged(scale);
     if let Fitted::Dirac(s) = &fitted {
         converged &= s.reached;
     }

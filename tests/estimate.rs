@@ -184,7 +184,7 @@ fn check_noise_free(name: &str, scenario: &Scenario, gt: &GroundTruth, problem: 
     assert!(dn < 1e-8, "{name}: base force {n0:?} N vs sum of the forces {total:?} N");
     assert!(dm < 1e-7, "{name}: base moment {m0:?} N·m vs moment of the forces {moment:?} N·m");
     assert!(fit.report.termination.converged(), "{name}: {:?}", fit.report.termination);
-    assert!(dirac::converged(&fit.report, scale), "{name}: not converged by the estimator's own test");
+    assert!(fit.report.converged(scale), "{name}: not converged by the estimator's own test");
 }
 
 #[test]

@@ -525,11 +525,6 @@ pub fn default_tolerance_m(points: &[Vector3<f64>]) -> f64 {
     1.3 * noise_rms_m(points)
 }
 
-/// True when the report's termination counts as converged and the constraints hold.
-pub fn converged(report: &FitReport, load_scale_n: f64) -> bool {
-    report.termination.converged() && report.evaluation.constraint_n <= 1e-8 * load_scale_n.max(1e-12)
-}
-
 /// The non-uniqueness probe of a fit: refits from perturbed starts and the spread of the
 /// solutions that fit the data as well as the tolerance allows.
 #[derive(Debug, Clone, PartialEq)]
@@ -582,7 +577,7 @@ pub fn probe(problem: &FitProblem, fit: &DiracFit, tolerance_m: f64, opts: &LmOp
         }
         let Ok(forces) = forces_of(problem, &fit.layout, &params, &report.evaluation.z) else { continue };
         let candidate = DiracFit { layout: fit.layout, params, report, forces };
-        if converged(&candidate.report, scale(&candidate)) {
+        if candidate.report.converged(scale(&candidate)) {
             good.push(candidate.forces);
         }
     }

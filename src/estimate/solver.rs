@@ -84,6 +84,14 @@ pub struct FitReport {
     pub evaluation: Evaluation,
 }
 
+impl FitReport {
+    /// True when the termination counts as converged and the tip conditions hold to 1e-8 of
+    /// `load_scale_n` [N] (the criterion for the constraint residual).
+    pub fn converged(&self, load_scale_n: f64) -> bool {
+        self.termination.converged() && self.evaluation.constraint_n <= 1e-8 * load_scale_n.max(1e-12)
+    }
+}
+
 /// Smallest factor by which one accepted step lowers μ (Nielsen's rule uses 1/3). A gain ratio
 /// ρ ≈ 1 says the linear model predicts the decrease exactly; the fits are close to linear
 /// there (the Fourier model is linear in its coefficients), and with 1/3 the damping needed
