@@ -616,6 +616,8 @@ fn bad_sweep_arguments_are_refused() {
     refuse("terms_empty_range", &sc, &["--terms", "5..2"], &["5..2", "empty"]);
     refuse("terms_garbage", &sc, &["--terms", "five"], &["five"]);
     refuse("noise_in_metres", &sc, &["--noise-m", "8"], &["metres"]);
+    refuse("negative_sparsity", &sc, &["--fourier-sparsity", "0.03,-1"], &["fourier_sparsity", "-1"]);
+    refuse("sparsity_garbage", &sc, &["--fourier-sparsity", "lots"], &["fourier-sparsity", "lots"]);
     refuse("shard_past_count", &sc, &["--shard", "3/2"], &["3/2"]);
     refuse("missing_scenario", &missing, &[], &["no_such_scenario.toml"]);
     refuse("malformed_config", &sc, &["--config", &bad_path], &["bad.toml"]);
