@@ -1,5 +1,5 @@
-//! The Fourier-series estimator (paper eq. 7): a smooth follower load of order N, with an
-//! optional roughness penalty (see [`super::problem::roughness_weight`]).
+//! The Fourier-series estimator (paper eq. 7): a smooth follower load of order N, with
+//! optional sparsity and roughness penalties (see [`super::problem::FourierPenalty`]).
 //!
 //! Reporting as in the paper: load locations are the highest peaks of |f(s)|; each peak's
 //! magnitude is the integral of f over its lobe (from the minimum of |f| before it to the one
@@ -73,17 +73,7 @@ pub fn fit(problem: &FitProblem, order: usize, opts: &LmOptions) -> Result<Fouri
     g.rows_mut(layout.p0().start, 3).copy_from(&problem.base.position_m);
     g[layout.theta().start] = problem.base_euler_xyz_rad.x;
     g[layout.theta().start + 1] = problem.base_euler_xyz_rad.y;
-    let params = FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) };
-    fit_from(problem, layout, params, opts)
-}
-
-/// Fit from the starting point `params` (of a Fourier `layout`).
-pub fn fit_from(
-    problem: &FitProblem,
-    layout: ParamLayout,
-    mut params: FitParams,
-    opts: &LmOptions,
-) -> Result<FourierFit, EstimateError> {
+    let mut params = FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) };
     let mut opts = *opts;
     if problem.sparsity_weight > 0.0 {
         opts.cost_tolerance = opts.cost_tolerance.max(SPARSE_COST_TOLERANCE);
