@@ -221,7 +221,8 @@ impl FitProblem {
             return None;
         }
         let l = self.rod.length_m;
-        let series = FourierSeries { order, length_m: l, coefficients: vec![0.0; 4 * order + 2] };
+        let coefficients: Vec<f64> = g.rows(layout.model().start, layout.model_len()).iter().copied().collect();
+        let series = FourierSeries { order, length_m: l, coefficients };
         let clamp_rows = if clamp { 2 * CLAMP_SAMPLES } else { 0 };
         let linear_rows = 4 * order + clamp_rows;
         let sparse_samples = if sparse { SPARSITY_SAMPLES_PER_ORDER * order + 1 } else { 0 };
@@ -252,8 +253,6 @@ impl FitProblem {
         if sparse {
             // Rows w(f_j) f_j √(λ Δs_j) at uniform samples (trapezoid weights), Jacobian
             // √(λ Δs_j) w (I − ½ f fᵀ/(|f|² + ε²)) ∂f_j/∂q.
-            let coefficients: Vec<f64> = g.rows(layout.model().start, layout.model_len()).iter().copied().collect();
-            let series = FourierSeries { order, length_m: l, coefficients };
             let eps = self.sparsity_epsilon_n_per_m;
             let ds = l / (sparse_samples - 1) as f64;
             for j in 0..sparse_samples {

@@ -312,11 +312,11 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
         });
     }
     // Fourier penalties: error vs τ per (order, noise, points, ρ), and vs ρ per (…, τ).
-    for (name, symbol, file, x_of, other) in [
-        ("roughness", "τ", "tau", (|c: &SummaryRow| c.fourier_tau) as fn(&SummaryRow) -> Option<f64>, "ρ"),
-        ("sparsity", "ρ", "rho", |c: &SummaryRow| c.fourier_rho, "τ"),
-    ] {
-        let other_of = |c: &SummaryRow| if symbol == "τ" { c.fourier_rho } else { c.fourier_tau };
+    type Setting = fn(&SummaryRow) -> Option<f64>;
+    let (tau, rho): (Setting, Setting) = (|c| c.fourier_tau, |c| c.fourier_rho);
+    for (name, symbol, file, x_of, other, other_of) in
+        [("roughness", "τ", "tau", tau, "ρ", rho), ("sparsity", "ρ", "rho", rho, "τ", tau)]
+    {
         let key = |c: &SummaryRow| (c.terms, (bits(c.noise_m), bits(c.points), bits(other_of(c))));
         let mut lines: Vec<(Option<usize>, Bits3)> = Vec::new();
         for c in &fourier {
