@@ -603,7 +603,7 @@ fn fourier_on_default_noise_converges_fast_and_honestly() {
 /// The same for the default (sparse) penalty, whose smoothed L1 term takes more iterations.
 #[test]
 fn sparse_fourier_on_default_noise_converges_honestly() {
-    fourier_converges(FourierPenalty::DEFAULT, 60);
+    fourier_converges(FourierPenalty::DEFAULT, 30);
 }
 
 fn fourier_converges(penalty: FourierPenalty, max_iterations: usize) {

@@ -50,11 +50,22 @@ impl FourierFit {
     }
 }
 
-/// The relative cost decrease below which a fit with the sparsity penalty stops. The smoothed
-/// L1 term leaves a long tail of steps that lower the cost by ~1e-5 relative each; 1e-6 of a
-/// cost of about 3 N_p σ̂² is 4e-4 of one χ² unit at 134 points, and stopping there instead of
-/// at 1e-9 moved the mean location error on the paper's cases by 0.06 mm.
-pub const SPARSE_COST_TOLERANCE: f64 = 1e-6;
+/// A fit with the sparsity penalty stops when an accepted step lowers the penalised cost by
+/// less than this many χ² units σ̂² (σ̂ the noise RMS): a relative decrease of
+/// κ / (3 N_p) of a cost at its expected 3 N_p σ̂² (1.2e-4 at 134 points).
+///
+/// The smoothed L1 term leaves a long tail of steps that each lower the cost by about 0.01
+/// χ² units: on Table I test 6 the last 23 of 33 iterations lowered it by 0.23 units in all,
+/// so the estimate stopped here is well inside its own standard error (Δχ² = 1). Against the
+/// earlier relative tolerance of 1e-6 (0.0004 units), on the paper's single loads (5 seeds)
+/// the mean location error moved from 3.06 to 3.58 mm and the magnitude error from 7.5% to
+/// 7.0%, on the tuning set's from 8.7 to 5.2 mm and 14.1% to 14.0%; the iterations halved.
+pub const SPARSE_CHI2_TOLERANCE: f64 = 0.05;
+
+/// The relative cost tolerance of [`SPARSE_CHI2_TOLERANCE`] for `points` observed points.
+pub fn sparse_cost_tolerance(points: usize) -> f64 {
+    SPARSE_CHI2_TOLERANCE / (3.0 * points.max(1) as f64)
+}
 
 /// Samples of the distribution.
 const SAMPLES: usize = 401;
@@ -76,7 +87,7 @@ pub fn fit(problem: &FitProblem, order: usize, opts: &LmOptions) -> Result<Fouri
     let mut params = FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) };
     let mut opts = *opts;
     if problem.sparsity_weight > 0.0 {
-        opts.cost_tolerance = opts.cost_tolerance.max(SPARSE_COST_TOLERANCE);
+        opts.cost_tolerance = opts.cost_tolerance.max(sparse_cost_tolerance(problem.observed.len()));
     }
     let report = solver::solve(problem, &layout, &mut params, &opts)?;
     let (distribution, peaks, resultant_n) = describe(problem, &layout, &params, &report.evaluation.z)?;
