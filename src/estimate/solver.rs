@@ -411,6 +411,7 @@ pub fn solve(
     let mut iterations = 0;
     let mut termination = Termination::MaxIterations;
     let mut rejected_in_a_row = 0;
+    let mut penalty = problem.penalty_rows(layout, &params.globals);
     while iterations < opts.max_iterations {
         if let Some((k, rms)) = opts.abandon
             && iterations >= k
@@ -420,7 +421,6 @@ pub fn solve(
             break;
         }
         iterations += 1;
-        let penalty = problem.penalty_rows(layout, &params.globals);
         let Some(Step { dg, ds, alpha }) = bounded_step(problem, layout, params, &ev, &penalty, mu) else {
             termination = Termination::NoProgress;
             break;
@@ -437,9 +437,11 @@ pub fn solve(
         // Trial without the Jacobian: rejected trials cost one plain integration.
         let outcome = problem.evaluate(layout, &trial, Some(ev.z), false);
         evaluations += 1;
+        let trial_penalty = problem.penalty_rows(layout, &trial.globals);
         match outcome {
-            Ok(new) if objective(&new, &problem.penalty_rows(layout, &trial.globals)) < cost => {
-                let new_cost = objective(&new, &problem.penalty_rows(layout, &trial.globals));
+            Ok(new) if objective(&new, &trial_penalty) < cost => {
+                let new_cost = objective(&new, &trial_penalty);
+                penalty = trial_penalty;
                 let decrease = (cost - new_cost) / cost.max(1e-300);
                 let step_size = dg.norm() / (params.globals.norm() + 1e-12);
                 *params = trial;
@@ -475,7 +477,7 @@ pub fn solve(
         if let Some(j) = ev.jacobian.as_ref() {
             let r = DVector::from_iterator(3 * ev.residuals.len(), ev.residuals.iter().flat_map(|v| v.iter().copied()));
             let mut g = j.transpose() * &r;
-            if let Some((p, w)) = problem.penalty_rows(layout, &params.globals) {
+            if let Some((p, w)) = &penalty {
                 g += w.transpose() * p;
             }
             if g.amax() <= 1e-12 * j.amax() * r.norm().max(1e-300) {
