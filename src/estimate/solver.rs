@@ -438,9 +438,11 @@ pub fn solve(
         let outcome = problem.evaluate(layout, &trial, Some(ev.z), false);
         evaluations += 1;
         let trial_penalty = problem.penalty_rows(layout, &trial.globals);
-        match outcome {
-            Ok(new) if objective(&new, &trial_penalty) < cost => {
-                let new_cost = objective(&new, &trial_penalty);
+        match outcome.map(|new| {
+            let new_cost = objective(&new, &trial_penalty);
+            (new, new_cost)
+        }) {
+            Ok((new, new_cost)) if new_cost < cost => {
                 penalty = trial_penalty;
                 let decrease = (cost - new_cost) / cost.max(1e-300);
                 let step_size = dg.norm() / (params.globals.norm() + 1e-12);
