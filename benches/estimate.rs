@@ -28,6 +28,7 @@ fn problem(file: &str) -> FitProblem {
         clamp_weight: 0.0,
         sparsity_weight: 0.0,
         sparsity_epsilon_n_per_m: 0.0,
+        sparsity_sample_weights: Vec::new(),
     }
 }
 
@@ -59,7 +60,7 @@ fn estimate(c: &mut Criterion) {
 
 /// The Fourier fit of order 21 on table1_test10 (0.3 m, 134 points) with the roughness-only
 /// weights (clamp prior, τ = 0.003), exact Jacobian against forward finite differences, and with
-/// the default (sparse) weights of `rodload run`.
+/// the default (sparse) weights of `rodload run`, without and with the lobe pruning (the default).
 fn fourier_fit(c: &mut Criterion) {
     let mut group = c.benchmark_group("fourier");
     let mut p = problem("table1_test10");
@@ -75,8 +76,12 @@ fn fourier_fit(c: &mut Criterion) {
     });
     let mut sparse = problem("table1_test10");
     sparse.set_fourier_weights(FourierPenalty::DEFAULT);
-    group.bench_function("order21_0.3m_134pts_table1_test10_sparse_default", |b| {
+    group.bench_function("order21_0.3m_134pts_table1_test10_sparse_unpruned", |b| {
         b.iter(|| fourier::fit(black_box(&sparse), order, &opts).expect("fits"))
+    });
+    let z = FourierPenalty::DEFAULT.prune_z;
+    group.bench_function("order21_0.3m_134pts_table1_test10_default_pruned", |b| {
+        b.iter(|| fourier::fit_pruned(&mut black_box(sparse.clone()), order, &opts, z).expect("fits"))
     });
     group.finish();
 }

@@ -86,6 +86,11 @@ pub enum Command {
         /// costs ρ × the noise budget); 0 switches it off.
         #[arg(long, default_value_t = FourierPenalty::DEFAULT.rho, allow_negative_numbers = true)]
         sparsity: f64,
+        /// Fourier: refit with the lobes whose integral is below Z times its own 1-σ
+        /// uncertainty pruned (their sparsity weight × 10); 0 switches pruning off. Only with
+        /// `--sparsity` > 0.
+        #[arg(long, default_value_t = FourierPenalty::DEFAULT.prune_z, allow_negative_numbers = true)]
+        prune_z: f64,
         /// Write the JSON here instead of standard output.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -141,12 +146,15 @@ pub enum Command {
         /// Noise draws: seeds 1..=K.
         #[arg(long)]
         seeds: Option<u64>,
-        /// Fourier roughness penalties τ, e.g. `0,0.001,0.003,0.01` (default 0.003; 0: off).
+        /// Fourier roughness penalties τ, e.g. `0,0.001,0.003,0.01` (default 0.0001; 0: off).
         #[arg(long)]
         fourier_tau: Option<String>,
         /// Fourier sparsity penalties ρ, a list (default 0.03).
         #[arg(long)]
         fourier_sparsity: Option<String>,
+        /// Fourier lobe-pruning significances z, a list (default 3; 0: off).
+        #[arg(long)]
+        fourier_prune_z: Option<String>,
         /// Run only every M-th work item starting at the K-th (K/M, 1 ≤ K ≤ M); join the shard
         /// directories with `rodload merge`.
         #[arg(long)]

@@ -159,18 +159,19 @@ fn estimate(
         if tol_m.is_some() {
             anyhow::bail!("`--tol-m` applies to the sequential Dirac procedure only");
         }
-        for (flag, v) in [("roughness-tau", penalty.tau), ("sparsity", penalty.rho)] {
+        for (flag, v) in [("roughness-tau", penalty.tau), ("sparsity", penalty.rho), ("prune-z", penalty.prune_z)] {
             if !(v.is_finite() && v >= 0.0) {
                 anyhow::bail!("invalid `--{flag}` = {v}: must be ≥ 0 (0 switches the penalty off)");
             }
         }
         let mut problem = problem;
         problem.set_fourier_weights(penalty);
-        let fit = rodload::estimate::fourier::fit(&problem, terms.unwrap_or(rodload::run::FOURIER_ORDER), &opts)?;
+        let order = terms.unwrap_or(rodload::run::FOURIER_ORDER);
+        let fit = rodload::estimate::fourier::fit_pruned(&mut problem, order, &opts, penalty.prune_z)?;
         let converged = fit.report.converged(fit.resultant_n.norm() + problem.rod.force_scale_n());
         let json = {
             let elapsed_s = t0.elapsed().as_secs_f64();
-            let unc = FitUncertainty::fourier(&problem, &fit, fit.peaks.len().min(3))?;
+            let unc = FitUncertainty::fourier(&problem, &fit, fit.peaks.len().min(8))?;
             output::fourier_json(&fit, &problem, penalty, noise_rms_m, converged, elapsed_s, unc.as_ref())?
         };
         if let Some(p) = plot_path {
@@ -326,6 +327,7 @@ fn sweep_spec(
     seeds: Option<u64>,
     fourier_tau: Option<&str>,
     fourier_sparsity: Option<&str>,
+    fourier_prune_z: Option<&str>,
 ) -> anyhow::Result<SweepSpec> {
     let mut spec = match config {
         Some(p) => SweepSpec::from_toml(p)?,
@@ -359,6 +361,9 @@ fn sweep_spec(
     }
     if let Some(t) = fourier_sparsity {
         spec.fourier_sparsity = grid::parse_f64_list(t).map_err(|e| bad("fourier-sparsity", e))?;
+    }
+    if let Some(t) = fourier_prune_z {
+        spec.fourier_prune_z = grid::parse_f64_list(t).map_err(|e| bad("fourier-prune-z", e))?;
     }
     if spec.scenarios.is_empty() {
         spec.scenarios.push(PathBuf::from("scenarios/paper"));
@@ -418,6 +423,7 @@ fn main() -> ExitCode {
             seeds,
             fourier_tau,
             fourier_sparsity,
+            fourier_prune_z,
             shard,
             jobs,
             plot,
@@ -434,6 +440,7 @@ fn main() -> ExitCode {
             *seeds,
             fourier_tau.as_deref(),
             fourier_sparsity.as_deref(),
+            fourier_prune_z.as_deref(),
         )
         .and_then(|spec| {
             let opts = SweepOptions { out: out.clone(), shard: *shard, jobs: *jobs, progress: true };
@@ -472,6 +479,7 @@ fn main() -> ExitCode {
             known_tip,
             roughness_tau,
             sparsity,
+            prune_z,
             out,
             plot: plot_path,
             probe,
@@ -486,7 +494,7 @@ fn main() -> ExitCode {
                 *keep_out_m,
                 *steps,
                 *known_tip,
-                FourierPenalty { tau: *roughness_tau, rho: *sparsity },
+                FourierPenalty { tau: *roughness_tau, rho: *sparsity, prune_z: *prune_z },
                 out.as_deref(),
                 plot_path.as_deref(),
                 *probe,

@@ -665,6 +665,10 @@ struct FourierJson {
     sparsity_rho: f64,
     sparsity_weight: f64,
     sparsity_epsilon_n_per_m: f64,
+    /// Lobes below this significance (integral / its 1-σ) were pruned and the fit repeated.
+    prune_z: f64,
+    /// How many.
+    pruned_lobes: usize,
     clamp_weight: f64,
     keep_out_m: f64,
     /// Peaks of |f|, highest first, with their lobe integrals.
@@ -695,6 +699,8 @@ pub fn fourier_json(
         sparsity_rho: penalty.rho,
         sparsity_weight: problem.sparsity_weight,
         sparsity_epsilon_n_per_m: problem.sparsity_epsilon_n_per_m,
+        prune_z: penalty.prune_z,
+        pruned_lobes: fit.pruned_lobes,
         clamp_weight: problem.clamp_weight,
         keep_out_m: problem.keep_out_m,
         loads: fit

@@ -300,6 +300,7 @@ mod tests {
             terms: None,
             fourier_tau: None,
             fourier_rho: None,
+            fourier_prune_z: None,
             tol_factor: None,
             tol_m: None,
             noise_m: None,

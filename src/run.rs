@@ -238,10 +238,12 @@ pub fn summary(results: &[CaseResult]) -> String {
         s,
         "Sliding Dirac deltas (D): sequential procedure, tolerance 1.3 × the noise RMS estimated from \
          fourth differences of the points. Fourier series (F): order {FOURIER_ORDER}, sparsity penalty \
-         ρ = {} and roughness penalty τ = {}; locations are the highest peaks of |f|, magnitudes the \
-         integral of f over the rod. Location errors are for loads matched by arc length. {} estimates.\n",
+         ρ = {} and roughness penalty τ = {}, refitted with the lobes below {} σ pruned; locations are \
+         the highest peaks of |f|, magnitudes the integral of f over the rod. Location errors are for \
+         loads matched by arc length. {} estimates.\n",
         FourierPenalty::DEFAULT.rho,
         FourierPenalty::DEFAULT.tau,
+        FourierPenalty::DEFAULT.prune_z,
         results.len()
     );
     s.push_str(

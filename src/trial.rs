@@ -124,7 +124,7 @@ pub fn run(
 ) -> anyhow::Result<Trial> {
     let truth = truth_forces(gt);
     let t0 = Instant::now();
-    let problem = fit_problem(scenario, observation, model)?;
+    let mut problem = fit_problem(scenario, observation, model)?;
     let opts = LmOptions::default();
     let (fitted, estimate, resultant_n, tolerance_m) = match *model {
         TrialModel::Dirac { tolerance_m, max_forces } => {
@@ -135,8 +135,8 @@ pub fn run(
             let total = est.iter().map(|f| f.force_n).sum();
             (Fitted::Dirac(Box::new(seq)), est, total, Some(tol))
         }
-        TrialModel::Fourier { order, .. } => {
-            let ff = fourier::fit(&problem, order, &opts)?;
+        TrialModel::Fourier { order, penalty } => {
+            let ff = fourier::fit_pruned(&mut problem, order, &opts, penalty.prune_z)?;
             let mut peaks: Vec<PointForce> =
                 ff.peaks.iter().take(truth.len()).map(|p| PointForce { s_m: p.s_m, force_n: p.force_n }).collect();
             peaks.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));

@@ -607,6 +607,20 @@ fn estimate_rejects_negative_sparsity() {
     );
 }
 
+#[test]
+fn estimate_rejects_negative_prune_z() {
+    let tmp = Scratch::in_suite("cli", "estimate_rejects_negative_prune_z-fixture");
+    let (header, rows) = observed_rows(&tmp);
+    reject_estimate(
+        "estimate_rejects_negative_prune_z",
+        &csv_text(&header, &rows),
+        None,
+        &["--model", "fourier", "--prune-z", "-1"],
+        1,
+        &["`--prune-z` = -1"],
+    );
+}
+
 /// The Fourier JSON: peaks as `loads`, a sampled `distribution`, and static balance between
 /// two independent computations: the base force from shooting and the quadrature of f(s).
 #[test]
@@ -637,6 +651,8 @@ fn estimate_fourier_reports_distribution_and_balances() {
     assert_eq!(j["sparsity_rho"], 0.03);
     assert_eq!(j["roughness_tau"], 1e-4);
     assert!(j["sparsity_weight"].as_f64().unwrap() > 0.0 && j["sparsity_epsilon_n_per_m"].as_f64().unwrap() > 0.0);
+    assert_eq!(j["prune_z"], 3.0);
+    assert!(j["pruned_lobes"].is_u64());
     let dist = j["distribution"].as_array().unwrap();
     assert!(dist.len() >= 100);
     assert!(!j["loads"].as_array().unwrap().is_empty());

@@ -97,7 +97,7 @@ fn condition_number_grows_with_the_fourier_order() {
 fn rank_deficient_fit_uses_the_truncated_pseudo_inverse() {
     let sc = paper("table1_test05");
     let gt = truth::solve(&sc).expect("solves");
-    let model = TrialModel::Fourier { order: 14, penalty: FourierPenalty { tau: 0.0, rho: 0.0 } };
+    let model = TrialModel::Fourier { order: 14, penalty: FourierPenalty { tau: 0.0, rho: 0.0, prune_z: 0.0 } };
     let mut problem = trial::fit_problem(&sc, &gt.observation, &model).expect("problem");
     problem.clamp_weight = 0.0;
     let fit = rodload::estimate::fourier::fit(&problem, 14, &LmOptions::default()).expect("fits");

@@ -85,6 +85,7 @@ fn fit_problem(scenario: &Scenario, points: &[Vector3<f64>]) -> FitProblem {
         clamp_weight: 0.0,
         sparsity_weight: 0.0,
         sparsity_epsilon_n_per_m: 0.0,
+        sparsity_sample_weights: Vec::new(),
     }
 }
 
@@ -508,6 +509,7 @@ fn fourier_recovers_a_smooth_distributed_load_and_the_registration() {
         clamp_weight: 0.0,
         sparsity_weight: 0.0,
         sparsity_epsilon_n_per_m: 0.0,
+        sparsity_sample_weights: Vec::new(),
     };
     let fit = fourier::fit(&problem, order, &LmOptions::default()).unwrap();
     let got = fit.params.globals.rows(fit.layout.model().start, fit.layout.model_len()).into_owned();
@@ -669,6 +671,20 @@ fn sparsity_penalty_value_and_jacobian() {
     let (pen, _) = p.penalty_rows(&layout, &g).expect("rows");
     let closed = lambda * l * sparsity_psi(5.0, eps);
     assert!((pen.norm_squared() - closed).abs() < 1e-12 * closed, "{} vs {closed}", pen.norm_squared());
+    // Per-sample multipliers (the pruning's): all 2 doubles the value; 2 on the first half of
+    // the samples only multiplies it by (2 · half + rest) / all in trapezoid weights.
+    let samples = rodload::estimate::problem::sparsity_samples_s_m(order, l);
+    p.sparsity_sample_weights = vec![2.0; samples.len()];
+    let (pen2, _) = p.penalty_rows(&layout, &g).expect("rows");
+    assert!((pen2.norm_squared() - 2.0 * closed).abs() < 1e-12 * closed);
+    let n = samples.len();
+    p.sparsity_sample_weights = (0..n).map(|j| if j < n / 2 { 2.0 } else { 1.0 }).collect();
+    let (pen3, _) = p.penalty_rows(&layout, &g).expect("rows");
+    let trap = |j: usize| if j == 0 || j + 1 == n { 0.5 } else { 1.0 };
+    let total: f64 = (0..n).map(trap).sum();
+    let weighted: f64 = (0..n).map(|j| trap(j) * p.sparsity_sample_weights[j]).sum();
+    assert!((pen3.norm_squared() - closed * weighted / total).abs() < 1e-12 * closed);
+    p.sparsity_sample_weights.clear();
     // A load crossing zero: f_x = 2 sin(πs/L) − 1 + 0.5 cos(3πs/L), f_y = 0.2 sin(2πs/L).
     g[at(0, 0)] = -1.0;
     g[at(1, 0)] = 0.0;
@@ -689,19 +705,23 @@ fn sparsity_penalty_value_and_jacobian() {
     assert!(worst < 1e-7, "{worst:e}");
 }
 
-/// The default (sparse) Fourier model against the roughness-only setting (a second estimator)
-/// on the paper's 18 single loads with default noise (seed 1): its mean peak location error is
-/// under the issue's 5 mm and below the roughness-only one, and so is its mean magnitude error.
+/// The default Fourier model (sparse, lobes below 3 σ pruned) against the same without pruning
+/// and the roughness-only setting (second estimators) on the paper's 18 single loads with
+/// default noise (seed 1): the default's mean peak location error is under the issue's 5 mm
+/// and its mean magnitude error under the issue's 5% and below the unpruned one's; the
+/// unpruned sparse fit beats roughness only on both.
 #[test]
-fn sparse_fourier_beats_roughness_only_on_point_loads() {
+fn pruned_and_sparse_fourier_beat_roughness_only_on_point_loads() {
     use rodload::trial::{self, TrialModel};
     let order = rodload::run::FOURIER_ORDER;
-    let (mut loc, mut mag) = ([0.0; 2], [0.0; 2]);
+    let unpruned = FourierPenalty { prune_z: 0.0, ..FourierPenalty::DEFAULT };
+    let settings = [FourierPenalty::DEFAULT, unpruned, FourierPenalty::ROUGHNESS_ONLY];
+    let (mut loc, mut mag) = ([0.0; 3], [0.0; 3]);
     let cases = 18;
     for k in 1..=cases {
         let scenario = paper(&format!("table1_test{k:02}"));
         let gt = truth::solve(&scenario).expect("solve");
-        for (i, penalty) in [FourierPenalty::DEFAULT, FourierPenalty::ROUGHNESS_ONLY].into_iter().enumerate() {
+        for (i, penalty) in settings.into_iter().enumerate() {
             let model = TrialModel::Fourier { order, penalty };
             let t = trial::run(&scenario, &gt, &gt.observation, &model).expect("fits");
             assert!(t.converged, "test {k} {penalty:?}: not converged");
@@ -710,12 +730,16 @@ fn sparse_fourier_beats_roughness_only_on_point_loads() {
         }
     }
     println!(
-        "mean location error: sparse {:.2} mm, roughness only {:.2} mm; magnitude {:.2}% vs {:.2}%",
+        "mean location error: pruned {:.2} mm, sparse {:.2} mm, roughness only {:.2} mm; magnitude {:.2}%, {:.2}%, \
+         {:.2}%",
         loc[0] * 1e3,
         loc[1] * 1e3,
+        loc[2] * 1e3,
         mag[0] * 100.0,
-        mag[1] * 100.0
+        mag[1] * 100.0,
+        mag[2] * 100.0
     );
-    assert!(loc[0] < 5e-3 && loc[0] < loc[1]);
-    assert!(mag[0] < mag[1]);
+    assert!(loc[0] < 5e-3, "pruned location {:.2} mm", loc[0] * 1e3);
+    assert!(mag[0] < 0.05 && mag[0] < mag[1], "pruned magnitude {:.2}%", mag[0] * 100.0);
+    assert!(loc[1] < loc[2] && mag[1] < mag[2]);
 }

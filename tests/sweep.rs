@@ -212,7 +212,7 @@ fn grid_keys(scenarios: &[&str], cells: &[String], seeds: u64) -> HashSet<(Strin
 }
 
 fn fourier_cell(n: usize) -> String {
-    format!("fourier;terms={n};tau=1e-4;rho=3e-2;noise_m=scenario;points=scenario")
+    format!("fourier;terms={n};tau=1e-4;rho=3e-2;prune=3e0;noise_m=scenario;points=scenario")
 }
 
 const FOURIER_GRID: [&str; 8] = ["--model", "fourier", "--terms", "2..7", "--seeds", "3", "--jobs", "1"];
@@ -618,6 +618,7 @@ fn bad_sweep_arguments_are_refused() {
     refuse("noise_in_metres", &sc, &["--noise-m", "8"], &["metres"]);
     refuse("negative_sparsity", &sc, &["--fourier-sparsity", "0.03,-1"], &["fourier_sparsity", "-1"]);
     refuse("sparsity_garbage", &sc, &["--fourier-sparsity", "lots"], &["fourier-sparsity", "lots"]);
+    refuse("negative_prune_z", &sc, &["--fourier-prune-z", "3,-3"], &["fourier_prune_z", "-3"]);
     refuse("shard_past_count", &sc, &["--shard", "3/2"], &["3/2"]);
     refuse("missing_scenario", &missing, &[], &["no_such_scenario.toml"]);
     refuse("malformed_config", &sc, &["--config", &bad_path], &["bad.toml"]);

@@ -41,6 +41,8 @@ pub struct FourierFit {
     pub peaks: Vec<Peak>,
     /// ∫ f ds over the rod [N].
     pub resultant_n: Vector3<f64>,
+    /// Lobes pruned by [`fit_pruned`] before this fit (0: none, or a plain fit).
+    pub pruned_lobes: usize,
 }
 
 impl FourierFit {
@@ -84,14 +86,79 @@ pub fn fit(problem: &FitProblem, order: usize, opts: &LmOptions) -> Result<Fouri
     g.rows_mut(layout.p0().start, 3).copy_from(&problem.base.position_m);
     g[layout.theta().start] = problem.base_euler_xyz_rad.x;
     g[layout.theta().start + 1] = problem.base_euler_xyz_rad.y;
-    let mut params = FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) };
+    let params = FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) };
+    fit_from(problem, layout, params, opts)
+}
+
+/// Fit from `params`.
+fn fit_from(
+    problem: &FitProblem,
+    layout: ParamLayout,
+    mut params: FitParams,
+    opts: &LmOptions,
+) -> Result<FourierFit, EstimateError> {
     let mut opts = *opts;
     if problem.sparsity_weight > 0.0 {
         opts.cost_tolerance = opts.cost_tolerance.max(sparse_cost_tolerance(problem.observed.len()));
     }
     let report = solver::solve(problem, &layout, &mut params, &opts)?;
     let (distribution, peaks, resultant_n) = describe(problem, &layout, &params, &report.evaluation.z)?;
-    Ok(FourierFit { layout, params, report, distribution, peaks, resultant_n })
+    Ok(FourierFit { layout, params, report, distribution, peaks, resultant_n, pruned_lobes: 0 })
+}
+
+/// Multiplier of the sparsity weight inside a pruned lobe ([`fit_pruned`]). Chosen on the
+/// tuning set with z = 3 (README, "The Fourier estimator"): 10, 30, 100, 1000 scored 1.19,
+/// 1.18, 1.23, 1.34 by the tuning criterion, and 10 converges fastest (18 iterations in all
+/// for a single load, against 27 at 100).
+pub const PRUNE_WEIGHT: f64 = 10.0;
+
+/// The sparse fit, then its lobes pruned by significance: a lobe whose integral |F| is below
+/// `z` times its own 1-σ uncertainty (the fit's covariance, [`super::conditioning`]) has the
+/// sparsity weight multiplied by [`PRUNE_WEIGHT`] on its samples, and the fit is repeated from
+/// the first one. The highest peak is never pruned. Leaves the multipliers in
+/// `problem.sparsity_sample_weights` (so that the caller's conditioning describes the final
+/// fit) and returns the final fit with both fits' iterations and evaluations counted and the
+/// number of lobes pruned. `z ≤ 0`, or no sparsity penalty: the sparse fit alone.
+///
+/// Why: noise-level lobes elsewhere on the rod add to the integral of f, so that the magnitude
+/// of a small load came out biased upwards (README, "Accuracy of the estimators").
+pub fn fit_pruned(
+    problem: &mut FitProblem,
+    order: usize,
+    opts: &LmOptions,
+    z: f64,
+) -> Result<FourierFit, EstimateError> {
+    problem.sparsity_sample_weights.clear();
+    let first = fit(problem, order, opts)?;
+    if z <= 0.0 || problem.sparsity_weight <= 0.0 || first.peaks.len() < 2 {
+        return Ok(first);
+    }
+    let ev = &first.report.evaluation;
+    let Some(c) = super::conditioning::analyse(problem, &first.layout, &first.params, ev) else {
+        return Ok(first);
+    };
+    let unc = super::conditioning::fourier_peaks(&c, problem, &first, first.peaks.len())?;
+    let pruned: Vec<(f64, f64)> = first
+        .peaks
+        .iter()
+        .zip(&unc)
+        .skip(1)
+        .filter(|(_, u)| u.magnitude_n < z * u.magnitude_sd_n)
+        .map(|(p, _)| p.lobe_m)
+        .collect();
+    if pruned.is_empty() {
+        return Ok(first);
+    }
+    let samples = super::problem::sparsity_samples_s_m(order, problem.rod.length_m);
+    problem.sparsity_sample_weights = samples
+        .iter()
+        .map(|&s| if pruned.iter().any(|&(a, b)| s >= a && s <= b) { PRUNE_WEIGHT } else { 1.0 })
+        .collect();
+    let mut second = fit_from(problem, first.layout, first.params.clone(), opts)?;
+    second.report.iterations += first.report.iterations;
+    second.report.evaluations += first.report.evaluations;
+    second.pruned_lobes = pruned.len();
+    Ok(second)
 }
 
 type Described = (Vec<(f64, Vector3<f64>)>, Vec<Peak>, Vector3<f64>);

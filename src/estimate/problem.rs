@@ -52,6 +52,9 @@ pub struct FitProblem {
     pub sparsity_weight: f64,
     /// Fourier model: the smoothing ε of the sparsity penalty [N/m] (|f| ≫ ε: ψ ≈ |f|).
     pub sparsity_epsilon_n_per_m: f64,
+    /// Fourier model: multipliers of the sparsity weight at its 4N + 1 samples (see
+    /// [`super::fourier::fit_pruned`]); empty: all 1.
+    pub sparsity_sample_weights: Vec<f64>,
 }
 
 /// The smoothed L1 norm of the sparsity penalty, ψ(f) = |f|² / (|f|² + ε²)^{1/2}: |f| − O(ε²/|f|)
@@ -62,21 +65,26 @@ pub fn sparsity_psi(f: f64, eps: f64) -> f64 {
 }
 
 /// The dimensionless settings of the Fourier model's penalties: roughness τ
-/// ([`roughness_weight`]) and sparsity ρ ([`sparsity_weight`]); 0 switches either off.
+/// ([`roughness_weight`]), sparsity ρ ([`sparsity_weight`]) and the significance z below which
+/// a lobe is pruned ([`super::fourier::fit_pruned`], only with ρ > 0); 0 switches any off.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FourierPenalty {
     /// Roughness τ.
     pub tau: f64,
     /// Sparsity ρ.
     pub rho: f64,
+    /// Pruning significance z (lobe integral / its 1-σ).
+    pub prune_z: f64,
 }
 
 impl FourierPenalty {
-    /// The default (`estimate`, `run`, `sweep`): sparse with a light roughness penalty,
-    /// chosen on the tuning set `scenarios/tuning/` (README, "The Fourier estimator").
-    pub const DEFAULT: Self = Self { tau: 1e-4, rho: 0.03 };
+    /// The default (`estimate`, `run`, `sweep`): sparse with a light roughness penalty, chosen
+    /// on the tuning set `scenarios/tuning/` (README, "The Fourier estimator"), and lobes
+    /// below 3 σ pruned (the conventional significance; on the tuning set the criterion is flat
+    /// from z = 3 to 5, and at 6 real second loads start to go).
+    pub const DEFAULT: Self = Self { tau: 1e-4, rho: 0.03, prune_z: 3.0 };
     /// Roughness only (the earlier default): about 4× faster, much less accurate on point loads.
-    pub const ROUGHNESS_ONLY: Self = Self { tau: 0.003, rho: 0.0 };
+    pub const ROUGHNESS_ONLY: Self = Self { tau: 0.003, rho: 0.0, prune_z: 0.0 };
 }
 
 /// The named rule for the clamp prior of the Fourier model: a load of E I/L³ (the force scale
@@ -93,6 +101,13 @@ const CLAMP_SAMPLES: usize = 8;
 /// Samples of the sparsity penalty per Fourier order (uniform on [0, L]; 4 per half period of
 /// the highest term).
 const SPARSITY_SAMPLES_PER_ORDER: usize = 4;
+
+/// Arc lengths of the sparsity penalty's samples for a Fourier model of order `order` [m].
+pub fn sparsity_samples_s_m(order: usize, length_m: f64) -> Vec<f64> {
+    let n = SPARSITY_SAMPLES_PER_ORDER * order + 1;
+    let ds = length_m / (n - 1) as f64;
+    (0..n).map(|j| ds * j as f64).collect()
+}
 
 /// The named rule for the sparsity weight: a total load of E I / L² (the rod's force scale,
 /// [`Rod::force_scale_n`]) costs `rho` times the data's noise budget N_p σ̂²:
@@ -191,6 +206,7 @@ impl FitProblem {
             clamp_weight: 0.0,
             sparsity_weight: 0.0,
             sparsity_epsilon_n_per_m: 0.0,
+            sparsity_sample_weights: Vec::new(),
         })
     }
 
@@ -258,7 +274,8 @@ impl FitProblem {
             for j in 0..sparse_samples {
                 series.basis(ds * j as f64, &mut phi);
                 let (fx, fy) = series.value_from_basis(&phi);
-                let trap = if j == 0 || j + 1 == sparse_samples { 0.5 } else { 1.0 };
+                let trap = if j == 0 || j + 1 == sparse_samples { 0.5 } else { 1.0 }
+                    * self.sparsity_sample_weights.get(j).copied().unwrap_or(1.0);
                 let r2 = fx * fx + fy * fy + eps * eps;
                 let wj = (self.sparsity_weight * ds * trap).sqrt() * r2.powf(-0.25);
                 let f = [fx, fy];

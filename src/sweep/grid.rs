@@ -54,6 +54,10 @@ pub struct SweepSpec {
     /// Fourier sparsity penalties ρ (see `estimate::problem::sparsity_weight`).
     #[serde(default = "default_rho")]
     pub fourier_sparsity: Vec<f64>,
+    /// Fourier lobe-pruning significances z (see `estimate::fourier::fit_pruned`; with ρ = 0
+    /// a cell has z = 0).
+    #[serde(default = "default_prune_z")]
+    pub fourier_prune_z: Vec<f64>,
     /// Most point forces the sequential procedure tries.
     #[serde(default = "default_max_forces")]
     pub max_forces: usize,
@@ -73,6 +77,9 @@ fn default_tau() -> Vec<f64> {
 }
 fn default_rho() -> Vec<f64> {
     vec![FourierPenalty::DEFAULT.rho]
+}
+fn default_prune_z() -> Vec<f64> {
+    vec![FourierPenalty::DEFAULT.prune_z]
 }
 fn default_max_forces() -> usize {
     6
@@ -94,6 +101,7 @@ impl Default for SweepSpec {
             seeds: default_seeds(),
             fourier_tau: default_tau(),
             fourier_sparsity: default_rho(),
+            fourier_prune_z: default_prune_z(),
             max_forces: default_max_forces(),
         }
     }
@@ -152,7 +160,12 @@ impl Cell {
     pub fn id(&self) -> String {
         let model = match self.model {
             CellModel::Fourier { order, penalty } => {
-                format!("fourier;terms={order};tau={};rho={}", num(penalty.tau), num(penalty.rho))
+                format!(
+                    "fourier;terms={order};tau={};rho={};prune={}",
+                    num(penalty.tau),
+                    num(penalty.rho),
+                    num(penalty.prune_z)
+                )
             }
             CellModel::Dirac { tolerance: Tolerance::Factor(f) } => format!("dirac;tol_factor={}", num(f)),
             CellModel::Dirac { tolerance: Tolerance::Metres(t) } => format!("dirac;tol_m={}", num(t)),
@@ -216,9 +229,13 @@ impl SweepSpec {
         if let Some(t) = self.fourier_sparsity.iter().find(|t| !(t.is_finite() && **t >= 0.0)) {
             anyhow::bail!("invalid `fourier_sparsity` {t}: must be finite and ≥ 0 (0 switches the penalty off)");
         }
+        if let Some(t) = self.fourier_prune_z.iter().find(|t| !(t.is_finite() && **t >= 0.0)) {
+            anyhow::bail!("invalid `fourier_prune_z` {t}: must be finite and ≥ 0 (0 switches pruning off)");
+        }
         if matches!(self.model, SweepModel::Fourier | SweepModel::Both) {
             anyhow::ensure!(!self.fourier_tau.is_empty(), "the sweep needs at least one `fourier_tau`");
             anyhow::ensure!(!self.fourier_sparsity.is_empty(), "the sweep needs at least one `fourier_sparsity`");
+            anyhow::ensure!(!self.fourier_prune_z.is_empty(), "the sweep needs at least one `fourier_prune_z`");
         }
         anyhow::ensure!(self.max_forces >= 1, "`max_forces` must be at least 1");
         Ok(())
@@ -230,9 +247,14 @@ impl SweepSpec {
         let mut models = Vec::new();
         if matches!(self.model, SweepModel::Fourier | SweepModel::Both) {
             for &rho in &self.fourier_sparsity {
-                for &tau in &self.fourier_tau {
-                    let penalty = FourierPenalty { tau, rho };
-                    models.extend(self.terms.iter().map(|&order| CellModel::Fourier { order, penalty }));
+                // Pruning acts on the sparsity weight: without it every z is the same cell.
+                let mut zs: Vec<f64> = self.fourier_prune_z.iter().map(|&z| if rho > 0.0 { z } else { 0.0 }).collect();
+                zs.dedup_by(|a, b| a.to_bits() == b.to_bits());
+                for &prune_z in &zs {
+                    for &tau in &self.fourier_tau {
+                        let penalty = FourierPenalty { tau, rho, prune_z };
+                        models.extend(self.terms.iter().map(|&order| CellModel::Fourier { order, penalty }));
+                    }
                 }
             }
         }

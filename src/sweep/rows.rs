@@ -25,6 +25,8 @@ pub struct Row {
     pub fourier_tau: Option<f64>,
     /// Fourier sparsity ρ.
     pub fourier_rho: Option<f64>,
+    /// Fourier lobe-pruning significance z.
+    pub fourier_prune_z: Option<f64>,
     /// Sequential tolerance as a multiple of the estimated noise.
     pub tol_factor: Option<f64>,
     /// Sequential tolerance given in metres.
@@ -117,6 +119,7 @@ impl Row {
                 r.terms = Some(order);
                 r.fourier_tau = Some(penalty.tau);
                 r.fourier_rho = Some(penalty.rho);
+                r.fourier_prune_z = Some(penalty.prune_z);
             }
             CellModel::Dirac { tolerance } => {
                 r.model = "dirac".into();

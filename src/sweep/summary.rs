@@ -24,6 +24,8 @@ pub struct SummaryRow {
     pub fourier_tau: Option<f64>,
     /// Fourier sparsity ρ.
     pub fourier_rho: Option<f64>,
+    /// Fourier lobe-pruning significance z.
+    pub fourier_prune_z: Option<f64>,
     /// Tolerance factor.
     pub tol_factor: Option<f64>,
     /// Tolerance [m].
@@ -143,6 +145,7 @@ pub fn summarise(rows: &[Row]) -> Vec<SummaryRow> {
                     terms: first.terms,
                     fourier_tau: first.fourier_tau,
                     fourier_rho: first.fourier_rho,
+                    fourier_prune_z: first.fourier_prune_z,
                     tol_factor: first.tol_factor,
                     tol_m: first.tol_m,
                     noise_m: avg(&|r| r.noise_m),
@@ -193,6 +196,8 @@ pub struct OrderRow {
     pub fourier_tau: Option<f64>,
     /// Fourier sparsity ρ.
     pub fourier_rho: Option<f64>,
+    /// Fourier lobe-pruning significance z.
+    pub fourier_prune_z: Option<f64>,
     /// Fourier order N.
     pub terms: usize,
     /// Mean GCV score over scenarios and seeds [m²].
@@ -219,11 +224,11 @@ pub fn choose_order(summary: &[SummaryRow]) -> Vec<OrderRow> {
     let get = |cell: &str, metric: &str, pick: fn(&SummaryRow) -> Option<f64>| {
         summary.iter().find(|s| s.cell == cell && s.loads == "all" && s.metric == metric).and_then(pick)
     };
-    type Key = (Option<u64>, Option<u64>, Option<u64>, Option<u64>);
+    type Key = (Option<u64>, Option<u64>, Option<u64>, Option<u64>, Option<u64>);
     let mut groups: Vec<Key> = Vec::new();
     let key = |s: &SummaryRow| -> Key {
         let b = |x: Option<f64>| x.map(f64::to_bits);
-        (b(s.noise_m), b(s.points), b(s.fourier_tau), b(s.fourier_rho))
+        (b(s.noise_m), b(s.points), b(s.fourier_tau), b(s.fourier_rho), b(s.fourier_prune_z))
     };
     let mut out: Vec<OrderRow> = Vec::new();
     let fourier: Vec<&SummaryRow> =
@@ -243,6 +248,7 @@ pub fn choose_order(summary: &[SummaryRow]) -> Vec<OrderRow> {
                     points: s.points,
                     fourier_tau: s.fourier_tau,
                     fourier_rho: s.fourier_rho,
+                    fourier_prune_z: s.fourier_prune_z,
                     terms: s.terms?,
                     gcv_mean_m2: s.mean,
                     gcv_se_m2: s.sd.map(|sd| sd / (s.count as f64).sqrt()),
@@ -320,6 +326,7 @@ mod tests {
             terms: Some(n),
             fourier_tau: Some(0.003),
             fourier_rho: Some(0.0),
+            fourier_prune_z: Some(0.0),
             tol_factor: None,
             tol_m: None,
             noise_m: Some(8e-5),
