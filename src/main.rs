@@ -176,7 +176,13 @@ fn estimate(
         };
         if let Some(p) = plot_path {
             let forces: Vec<(f64, nalgebra::Vector3<f64>)> =
-                fit.peaks.iter().take(3).map(|pk| (pk.s_m, pk.force_n)).collect();
+                // Up to three peaks, leaving out lobes under 5% of the highest (noise-level ripple).
+                fit.peaks
+                    .iter()
+                    .take(3)
+                    .filter(|pk| pk.force_n.norm() >= 0.05 * fit.peaks[0].force_n.norm())
+                    .map(|pk| (pk.s_m, pk.force_n))
+                    .collect();
             let pic = plot::EstimatePicture {
                 title: format!("Fourier N = {}: {}", fit.layout.order(), points_path.display()),
                 shape: output::fitted_picture(&problem, &fit.params, &fit.report.evaluation, &forces),
