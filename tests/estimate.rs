@@ -743,3 +743,75 @@ fn pruned_and_sparse_fourier_beat_roughness_only_on_point_loads() {
     assert!(mag[0] < 0.05 && mag[0] < mag[1], "pruned magnitude {:.2}%", mag[0] * 100.0);
     assert!(loc[1] < loc[2] && mag[1] < mag[2]);
 }
+
+/// Holding the Jacobian over the tail of a sparse Fourier fit (`LmOptions::reuse_jacobian`)
+/// reaches the optimum of the same fit relinearised at every step: the penalised cost within
+/// 0.2 χ² units σ̂² (each fit stops once a step gains less than 0.05), the highest peak of |f|
+/// within 1 mm and the resultant |n0| within 1%, with fewer evaluations.
+#[test]
+fn held_jacobian_reaches_the_optimum_of_fresh_linearisations() {
+    use rodload::estimate::{fourier, solver};
+    let order = rodload::run::FOURIER_ORDER;
+    for name in ["table1_test03", "table1_test10", "table1_test16", "table2_test4"] {
+        let scenario = paper(name);
+        let gt = truth::solve(&scenario).expect("solve");
+        let l = scenario.rod.length_m;
+        let observed = ObservedPoints::new(gt.observation.points_m.clone(), l, name).expect("valid points");
+        let mut problem = FitProblem::from_scenario(
+            &scenario,
+            observed,
+            rodload::trial::FIT_STEPS,
+            rodload::trial::KEEP_OUT_FRACTION * l,
+            false,
+        )
+        .expect("problem");
+        let noise = problem.set_fourier_weights(FourierPenalty::DEFAULT);
+        let layout = ParamLayout { points: problem.observed.len(), model: ModelKind::Fourier { order } };
+        let mut start =
+            FitParams { globals: DVector::zeros(layout.globals_len()), alpha: DVector::zeros(layout.points) };
+        start.globals.rows_mut(layout.p0().start, 3).copy_from(&problem.base.position_m);
+        start.globals[layout.theta().start] = problem.base_euler_xyz_rad.x;
+        start.globals[layout.theta().start + 1] = problem.base_euler_xyz_rad.y;
+        let tolerance = fourier::sparse_cost_tolerance(problem.observed.len());
+        let outcome = |reuse: bool| {
+            let opts = LmOptions { cost_tolerance: tolerance, reuse_jacobian: reuse, ..LmOptions::default() };
+            let mut params = start.clone();
+            let report = solver::solve(&problem, &layout, &mut params, &opts).expect("fits");
+            assert!(report.termination.converged(), "{name}: {:?}", report.termination);
+            assert!(report.evaluation.jacobian.is_some(), "{name}: the report carries the final Jacobian");
+            let ev = &report.evaluation;
+            let penalty = problem.penalty_rows(&layout, &params.globals).map_or(0.0, |(p, _)| p.norm_squared());
+            let series = rodload::rod::FourierSeries {
+                order,
+                length_m: l,
+                coefficients: params.globals.rows(layout.model().start, layout.model_len()).iter().copied().collect(),
+            };
+            let peak_s = (0..=600)
+                .map(|i| l * i as f64 / 600.0)
+                .max_by(|&a, &b| {
+                    let m = |s: f64| {
+                        let (fx, fy) = series.value(s);
+                        fx.hypot(fy)
+                    };
+                    m(a).total_cmp(&m(b))
+                })
+                .expect("samples");
+            (ev.sum_squares() + penalty, peak_s, ev.z.fixed_rows::<3>(0).norm(), report.evaluations)
+        };
+        let (fresh, held) = (outcome(false), outcome(true));
+        let chi2 = (held.0 - fresh.0) / (noise * noise);
+        println!(
+            "{name}: cost difference {chi2:.3} χ² units, peak {:.2} / {:.2} mm, |n0| {:.5} / {:.5} N, evaluations {} / {}",
+            fresh.1 * 1e3,
+            held.1 * 1e3,
+            fresh.2,
+            held.2,
+            fresh.3,
+            held.3
+        );
+        assert!(chi2.abs() < 0.2, "{name}: held cost differs by {chi2} χ² units");
+        assert!((held.1 - fresh.1).abs() < 1e-3, "{name}: peaks {} and {} m", fresh.1, held.1);
+        assert!((held.2 - fresh.2).abs() < 0.01 * fresh.2, "{name}: resultants {} and {} N", fresh.2, held.2);
+        assert!(held.3 < fresh.3, "{name}: {} evaluations held against {} fresh", held.3, fresh.3);
+    }
+}

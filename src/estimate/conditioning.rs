@@ -66,8 +66,13 @@ pub struct Conditioning {
 impl Conditioning {
     /// 1-σ uncertainty of a quantity with gradient `grad` with respect to the globals.
     pub fn sd(&self, grad: &DVector<f64>) -> f64 {
-        grad.dot(&(&self.covariance * grad)).max(0.0).sqrt()
+        sd(&self.covariance, grad)
     }
+}
+
+/// √(gᵀ C g), the 1-σ of a quantity with gradient g under the covariance C.
+fn sd(covariance: &DMatrix<f64>, grad: &DVector<f64>) -> f64 {
+    grad.dot(&(covariance * grad)).max(0.0).sqrt()
 }
 
 /// An estimated load with its 1-σ uncertainties.
@@ -84,13 +89,43 @@ pub struct LoadUncertainty {
     pub magnitude_sd_n: f64,
 }
 
-/// Conditioning and covariance at an evaluation that carries its Jacobian.
-pub fn analyse(
-    problem: &FitProblem,
-    layout: &ParamLayout,
-    params: &FitParams,
-    ev: &Evaluation,
-) -> Option<Conditioning> {
+/// The covariance of the globals alone, without the conditioning numbers (what
+/// [`super::fourier::fit_pruned`] needs; [`analyse`] adds the rest).
+#[derive(Debug, Clone)]
+pub struct Covariance {
+    /// Covariance of the globals (layout order).
+    pub matrix: DMatrix<f64>,
+    /// Effective number of parameters: trace of the hat matrix.
+    pub effective_parameters: f64,
+    /// σ̂: noise sd per coordinate estimated from the residuals [m].
+    pub noise_sd_m: f64,
+    /// Generalised cross-validation score n_eff RSS / (n_eff − edf)² [m²].
+    pub gcv_m2: f64,
+}
+
+impl Covariance {
+    /// 1-σ uncertainty of a quantity with gradient `grad` with respect to the globals.
+    pub fn sd(&self, grad: &DVector<f64>) -> f64 {
+        sd(&self.matrix, grad)
+    }
+}
+
+/// The reduced, penalised system of a fit: J̃ (offsets eliminated), A = [J̃; W] D⁻¹ and what
+/// the covariance needs besides.
+struct Reduced {
+    /// J̃, 3 N_p × n_g.
+    jr: DMatrix<f64>,
+    /// [J̃; W] D⁻¹.
+    a: DMatrix<f64>,
+    /// The column norms D.
+    d: Vec<f64>,
+    /// |r̃|² [m²].
+    rss: f64,
+    /// Free offsets.
+    free: usize,
+}
+
+fn reduce(problem: &FitProblem, layout: &ParamLayout, params: &FitParams, ev: &Evaluation) -> Option<Reduced> {
     let jac = ev.jacobian.as_ref()?;
     let np = ev.residuals.len();
     let ng = jac.ncols();
@@ -123,9 +158,103 @@ pub fn analyse(
     for (j, dj) in d.iter().enumerate() {
         a.column_mut(j).scale_mut(1.0 / dj);
     }
+    Some(Reduced { jr, a, d, rss, free })
+}
+
+/// Singular values, largest first.
+fn sorted_singular_values(m: DMatrix<f64>) -> Vec<f64> {
+    let mut sv: Vec<f64> = m.singular_values().iter().copied().collect();
+    sv.sort_by(|x, y| y.total_cmp(x));
+    sv
+}
+
+/// The covariance from the QR of A, with `s_all` the singular values of its R.
+fn covariance_of(
+    red: &Reduced,
+    qr: nalgebra::linalg::QR<f64, nalgebra::Dyn, nalgebra::Dyn>,
+    s_all: &[f64],
+) -> Option<Covariance> {
+    let (m, ng) = red.a.shape();
+    let rows_d = red.jr.nrows();
+    let s_top = s_all.first().copied().unwrap_or(0.0);
+    let cut = m.max(ng) as f64 * f64::EPSILON * s_top;
+    let r = qr.r();
+    let edf;
+    // Cov_scaled = (AᵀA)⁺ J_dᵀ J_d (AᵀA)⁺ with J_d = Q_d R.
+    let cov_scaled = if s_all.last().is_some_and(|&lo| lo > cut) {
+        // Full rank: R⁻¹ Q_dᵀ Q_d R⁻ᵀ with Q_dᵀ Q_d = I − Q_pᵀ Q_p, Q_p = A_p R⁻¹ the penalty
+        // rows of Q (none without a penalty); edf = ‖Q_d‖²_F = n − ‖Q_p‖²_F.
+        let rinv = r.solve_upper_triangular(&DMatrix::identity(ng, ng))?;
+        let mut inner = DMatrix::identity(ng, ng);
+        edf = if m > rows_d {
+            let qp = red.a.rows(rows_d, m - rows_d) * &rinv;
+            inner -= qp.transpose() * &qp;
+            ng as f64 - qp.norm_squared()
+        } else {
+            ng as f64
+        };
+        &rinv * inner * rinv.transpose()
+    } else {
+        // Rank-deficient: pseudo-inverse through R = U_r S Vᵀ (A = (Q U_r) S Vᵀ), dropping
+        // directions with s ≤ cut.
+        let q = qr.q();
+        let qd = q.rows(0, rows_d);
+        let svd = r.svd(true, true);
+        let (ur, vt) = (svd.u.as_ref()?, svd.v_t.as_ref()?);
+        let s = &svd.singular_values;
+        let keep: Vec<usize> = (0..s.len()).filter(|&k| s[k] > cut).collect();
+        let ud = qd * ur;
+        let mut mm = DMatrix::zeros(rows_d, keep.len());
+        let mut e = 0.0;
+        for (c, &k) in keep.iter().enumerate() {
+            let col = ud.column(k);
+            e += col.norm_squared();
+            mm.column_mut(c).copy_from(&(col / s[k]));
+        }
+        edf = e;
+        let v = DMatrix::from_fn(ng, keep.len(), |i, c| vt[(keep[c], i)]);
+        &v * (mm.transpose() * &mm) * v.transpose()
+    };
+    // Undo the column scaling: Cov = D⁻¹ Cov_scaled D⁻¹.
+    let d = &red.d;
+    let cov_unscaled = DMatrix::from_fn(ng, ng, |i, j| cov_scaled[(i, j)] / (d[i] * d[j]));
+    let n_eff = (rows_d - red.free) as f64;
+    let dof = (n_eff - edf).max(1.0);
+    let noise_var = red.rss / dof;
+    Some(Covariance {
+        matrix: cov_unscaled * noise_var,
+        effective_parameters: edf,
+        noise_sd_m: noise_var.sqrt(),
+        gcv_m2: n_eff * red.rss / (dof * dof),
+    })
+}
+
+/// The covariance of the globals at an evaluation that carries its Jacobian (as in [`analyse`],
+/// without the conditioning numbers).
+pub fn covariance(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &FitParams,
+    ev: &Evaluation,
+) -> Option<Covariance> {
+    let red = reduce(problem, layout, params, ev)?;
+    let qr = red.a.clone().qr();
+    let s_all = sorted_singular_values(qr.r());
+    covariance_of(&red, qr, &s_all)
+}
+
+/// Conditioning and covariance at an evaluation that carries its Jacobian.
+pub fn analyse(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &FitParams,
+    ev: &Evaluation,
+) -> Option<Conditioning> {
+    let red = reduce(problem, layout, params, ev)?;
+    let (rows_d, ng) = red.jr.shape();
     // The data-only conditioning uses its own column norms (a column that only the penalty
     // sees must not look rank-deficient because of the penalty's scale).
-    let mut data = jr.clone();
+    let mut data = red.jr.clone();
     for j in 0..ng {
         let nrm = data.column(j).norm();
         if nrm > 0.0 {
@@ -134,10 +263,9 @@ pub fn analyse(
     }
     // Tall matrices: QR first, then the SVD of the small triangular factor (same singular
     // values; A = Q R, R = U_r S Vᵀ gives A = (Q U_r) S Vᵀ).
-    let mut sv: Vec<f64> = data.qr().r().singular_values().iter().copied().collect();
-    sv.sort_by(|x, y| y.total_cmp(x));
+    let sv = sorted_singular_values(data.qr().r());
     let smax = sv.first().copied().unwrap_or(0.0);
-    let rank_tolerance = (3 * np).max(ng) as f64 * f64::EPSILON * smax;
+    let rank_tolerance = rows_d.max(ng) as f64 * f64::EPSILON * smax;
     let rank = sv.iter().filter(|&&s| s > rank_tolerance).count();
     // Capped at 1/ε: beyond it the matrix is singular in double precision.
     let ratio = |v: &[f64]| {
@@ -146,47 +274,10 @@ pub fn analyse(
         if lo * MAX_CONDITION > hi { hi / lo } else { MAX_CONDITION }
     };
     let condition_number = ratio(&sv);
-    let qr = a.qr();
-    let q = qr.q();
-    let r = qr.r();
-    let mut s_all: Vec<f64> = r.clone().singular_values().iter().copied().collect();
-    s_all.sort_by(|x, y| y.total_cmp(x));
+    let qr = red.a.clone().qr();
+    let s_all = sorted_singular_values(qr.r());
     let condition_number_regularized = ratio(&s_all);
-    let s_top = s_all.first().copied().unwrap_or(0.0);
-    let cut = (3 * np + npen).max(ng) as f64 * f64::EPSILON * s_top;
-    let qd = q.rows(0, 3 * np);
-    let edf;
-    // Cov_scaled = (AᵀA)⁺ J_dᵀ J_d (AᵀA)⁺ with J_d = Q_d R.
-    let cov_scaled = if s_all.last().is_some_and(|&lo| lo > cut) {
-        // Full rank: R⁻¹ Q_dᵀ Q_d R⁻ᵀ by a triangular solve; edf = ‖Q_d‖²_F.
-        edf = qd.norm_squared();
-        let z = r.solve_upper_triangular(&qd.transpose())?;
-        &z * z.transpose()
-    } else {
-        // Rank-deficient: pseudo-inverse through R = U_r S Vᵀ (A = (Q U_r) S Vᵀ), dropping
-        // directions with s ≤ cut.
-        let svd = r.svd(true, true);
-        let (ur, vt) = (svd.u.as_ref()?, svd.v_t.as_ref()?);
-        let s = &svd.singular_values;
-        let keep: Vec<usize> = (0..s.len()).filter(|&k| s[k] > cut).collect();
-        let ud = qd * ur;
-        let mut m = DMatrix::zeros(3 * np, keep.len());
-        let mut e = 0.0;
-        for (c, &k) in keep.iter().enumerate() {
-            let col = ud.column(k);
-            e += col.norm_squared();
-            m.column_mut(c).copy_from(&(col / s[k]));
-        }
-        edf = e;
-        let v = DMatrix::from_fn(ng, keep.len(), |i, c| vt[(keep[c], i)]);
-        &v * (m.transpose() * &m) * v.transpose()
-    };
-    // Undo the column scaling: Cov = D⁻¹ Cov_scaled D⁻¹.
-    let cov_unscaled = DMatrix::from_fn(ng, ng, |i, j| cov_scaled[(i, j)] / (d[i] * d[j]));
-    let n_eff = (3 * np - free) as f64;
-    let dof = (n_eff - edf).max(1.0);
-    let noise_var = rss / dof;
-    let covariance = cov_unscaled * noise_var;
+    let cov = covariance_of(&red, qr, &s_all)?;
     Some(Conditioning {
         singular_values: sv,
         condition_number,
@@ -194,10 +285,10 @@ pub fn analyse(
         rank,
         rank_tolerance,
         parameters: ng,
-        effective_parameters: edf,
-        noise_sd_m: noise_var.sqrt(),
-        gcv_m2: n_eff * rss / (dof * dof),
-        covariance,
+        effective_parameters: cov.effective_parameters,
+        noise_sd_m: cov.noise_sd_m,
+        gcv_m2: cov.gcv_m2,
+        covariance: cov.matrix,
     })
 }
 
@@ -263,7 +354,7 @@ fn basis_with_derivatives(order: usize, length_m: f64, s: f64) -> [Vec<f64>; 3] 
 
 /// Uncertainties of the reported Fourier peaks (the first `count`, highest first).
 pub fn fourier_peaks(
-    c: &Conditioning,
+    covariance: &DMatrix<f64>,
     problem: &FitProblem,
     fit: &FourierFit,
     count: usize,
@@ -297,7 +388,7 @@ pub fn fourier_peaks(
                 grad[col(0, b)] = -(phi[b] * fx1 + fx * d1[b]) / dh_ds;
                 grad[col(1, b)] = -(phi[b] * fy1 + fy * d1[b]) / dh_ds;
             }
-            c.sd(&grad)
+            sd(covariance, &grad)
         });
         // |F|, F = ∫_lobe R(s) f(s) ds, trapezoidal on a grid over the lobe, R(s) held.
         let (a, b) = peak.lobe_m;
@@ -321,7 +412,7 @@ pub fn fourier_peaks(
             s_m: peak.s_m,
             s_sd_m,
             magnitude_n: peak.force_n.norm(),
-            magnitude_sd_n: c.sd(&grad),
+            magnitude_sd_n: sd(covariance, &grad),
         });
     }
     Ok(out)
@@ -353,9 +444,48 @@ impl FitUncertainty {
     pub fn fourier(problem: &FitProblem, fit: &FourierFit, peaks: usize) -> Result<Option<Self>, SolveError> {
         let ev = &fit.report.evaluation;
         let Some(c) = analyse(problem, &fit.layout, &fit.params, ev) else { return Ok(None) };
-        let mut loads = fourier_peaks(&c, problem, fit, peaks)?;
+        let mut loads = fourier_peaks(&c.covariance, problem, fit, peaks)?;
         loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
         let resultant_sd_n = resultant_sd_n(&c, ev);
         Ok(Some(Self { conditioning: c, loads, resultant_sd_n }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The full-rank covariance R⁻¹ (I − Q_pᵀ Q_p) R⁻ᵀ against R⁻¹ Q_dᵀ Q_d R⁻ᵀ with Q formed
+    /// explicitly, and edf = n − ‖Q_p‖²_F against ‖Q_d‖²_F, on a random penalised system.
+    #[test]
+    fn covariance_without_q_matches_the_explicit_q_formula() {
+        let (rows_d, npen, ng) = (40, 12, 9);
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let jr = DMatrix::from_fn(rows_d, ng, |_, _| rnd());
+        let mut a = DMatrix::zeros(rows_d + npen, ng);
+        a.rows_mut(0, rows_d).copy_from(&jr);
+        a.rows_mut(rows_d, npen).copy_from(&DMatrix::from_fn(npen, ng, |_, _| 3.0 * rnd()));
+        let red = Reduced { jr, a: a.clone(), d: vec![1.0; ng], rss: 2.0, free: 4 };
+        let qr = a.clone().qr();
+        let s_all = sorted_singular_values(qr.r());
+        let cov = covariance_of(&red, qr, &s_all).expect("full rank");
+        let qr = a.qr();
+        let (q, r) = (qr.q(), qr.r());
+        let qd = q.rows(0, rows_d).into_owned();
+        let z = r.solve_upper_triangular(&qd.transpose()).expect("invertible");
+        let edf = qd.norm_squared();
+        let noise_var = 2.0 / ((rows_d - 4) as f64 - edf);
+        let reference = &z * z.transpose() * noise_var;
+        assert!(
+            (cov.effective_parameters - edf).abs() < 1e-12 * ng as f64,
+            "edf {} vs {edf}",
+            cov.effective_parameters
+        );
+        let err = (&cov.matrix - &reference).amax() / reference.amax();
+        assert!(err < 1e-12, "relative difference {err:e}");
     }
 }

@@ -97,13 +97,30 @@ fn fit_from(
     mut params: FitParams,
     opts: &LmOptions,
 ) -> Result<FourierFit, EstimateError> {
-    let mut opts = *opts;
-    if problem.sparsity_weight > 0.0 {
-        opts.cost_tolerance = opts.cost_tolerance.max(sparse_cost_tolerance(problem.observed.len()));
-    }
+    let opts = fourier_options(problem, opts);
     let report = solver::solve(problem, &layout, &mut params, &opts)?;
     let (distribution, peaks, resultant_n) = describe(problem, &layout, &params, &report.evaluation.z)?;
     Ok(FourierFit { layout, params, report, distribution, peaks, resultant_n, pruned_lobes: 0 })
+}
+
+/// Fit again from `first`'s solution and its last evaluation (same points, changed penalty).
+fn refit(problem: &FitProblem, first: &FourierFit, opts: &LmOptions) -> Result<FourierFit, EstimateError> {
+    let opts = fourier_options(problem, opts);
+    let mut params = first.params.clone();
+    let report = solver::solve_from(problem, &first.layout, &mut params, first.report.evaluation.clone(), &opts)?;
+    let (distribution, peaks, resultant_n) = describe(problem, &first.layout, &params, &report.evaluation.z)?;
+    Ok(FourierFit { layout: first.layout, params, report, distribution, peaks, resultant_n, pruned_lobes: 0 })
+}
+
+/// The solver options of a Fourier fit: the Jacobian held in the tail, and the χ² stopping
+/// rule with the sparsity penalty.
+fn fourier_options(problem: &FitProblem, opts: &LmOptions) -> LmOptions {
+    let mut opts = *opts;
+    opts.reuse_jacobian = true;
+    if problem.sparsity_weight > 0.0 {
+        opts.cost_tolerance = opts.cost_tolerance.max(sparse_cost_tolerance(problem.observed.len()));
+    }
+    opts
 }
 
 /// Multiplier of the sparsity weight inside a pruned lobe ([`fit_pruned`]). Chosen on the
@@ -134,10 +151,10 @@ pub fn fit_pruned(
         return Ok(first);
     }
     let ev = &first.report.evaluation;
-    let Some(c) = super::conditioning::analyse(problem, &first.layout, &first.params, ev) else {
+    let Some(c) = super::conditioning::covariance(problem, &first.layout, &first.params, ev) else {
         return Ok(first);
     };
-    let unc = super::conditioning::fourier_peaks(&c, problem, &first, first.peaks.len())?;
+    let unc = super::conditioning::fourier_peaks(&c.matrix, problem, &first, first.peaks.len())?;
     let pruned: Vec<(f64, f64)> = first
         .peaks
         .iter()
@@ -154,7 +171,7 @@ pub fn fit_pruned(
         .iter()
         .map(|&s| if pruned.iter().any(|&(a, b)| s >= a && s <= b) { PRUNE_WEIGHT } else { 1.0 })
         .collect();
-    let mut second = fit_from(problem, first.layout, first.params.clone(), opts)?;
+    let mut second = refit(problem, &first, opts)?;
     second.report.iterations += first.report.iterations;
     second.report.evaluations += first.report.evaluations;
     second.pruned_lobes = pruned.len();

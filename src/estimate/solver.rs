@@ -11,7 +11,7 @@
 //! by Householder QR of the stacked (3N_p + n_g) × n_g matrix, never forming JᵀJ. With μ → 0 it
 //! is the exact Gauss–Newton step of the full problem.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Vector3};
 
 use super::layout::ParamLayout;
 use super::problem::{Evaluation, FitParams, FitProblem};
@@ -57,6 +57,11 @@ pub struct LmOptions {
     pub finite_differences: bool,
     /// `(k, rms_m)`: stop after k iterations if the RMS is still above rms_m.
     pub abandon: Option<(usize, f64)>,
+    /// Hold the Jacobian over accepted steps while it still predicts the decrease of Σ|r_i|²
+    /// to [`HOLD_DATA_GAIN`] (a held step costs one plain integration and a small QR instead of
+    /// the tangent integration and the full QR); relinearise before stopping, so that the
+    /// stopping rule is always met with a fresh Jacobian.
+    pub reuse_jacobian: bool,
 }
 
 impl Default for LmOptions {
@@ -67,6 +72,7 @@ impl Default for LmOptions {
             initial_damping: 1e-3,
             finite_differences: false,
             abandon: None,
+            reuse_jacobian: false,
         }
     }
 }
@@ -98,6 +104,14 @@ impl FitReport {
 /// about ten such steps to fall from μ₀ = 1e-3 to where the step is Gauss–Newton's.
 const MIN_DAMPING_FACTOR: f64 = 1.0 / 30.0;
 
+/// A held Jacobian is kept while the gain ratio of Σ|r_i|² alone (actual over predicted
+/// decrease) stays within this of 1.
+pub const HOLD_DATA_GAIN: f64 = 0.1;
+
+/// The Jacobian is held only over steps that lower the cost by less than this fraction (the
+/// tail of the fit, where the iterate no longer moves far from where it was linearised).
+pub const HOLD_BELOW_DECREASE: f64 = 0.05;
+
 /// Penalty rows at the current parameters, if the problem has them.
 type Penalty = Option<(DVector<f64>, DMatrix<f64>)>;
 
@@ -106,30 +120,37 @@ fn objective(ev: &Evaluation, penalty: &Penalty) -> f64 {
     ev.sum_squares() + penalty.as_ref().map_or(0.0, |(p, _)| p.norm_squared())
 }
 
-/// Householder QR of a stacked least squares matrix `[A; D]`, A dense (m × n) and D diagonal
-/// (n × n, below A), with the right-hand side carried as column n, so that Qᵀb comes out of
-/// the factorisation and Q is never formed.
+/// Householder QR of a least squares matrix `[A; D]`, A dense (m × n) and D diagonal (n × n,
+/// below A; absent for a plain dense A), with the right-hand side carried as column n, so that
+/// Qᵀb comes out of the factorisation and Q is never formed.
 ///
 /// Below its diagonal, column j is nonzero only in rows j..m of A and in rows 0..=j of D (the
 /// reflectors of earlier columns fill the D rows in from the left), so reflector j spans the
-/// contiguous rows j..m + j + 1. Reflectors are applied to the trailing columns four at a
-/// time, with each column staying in cache.
+/// contiguous rows j..m + j + 1 (j..m without D). Reflectors are applied to the trailing
+/// columns four at a time, with each column staying in cache.
 struct StackedQr {
     /// Rows of A.
     dense: usize,
     /// Columns n (plus the right-hand side).
     cols: usize,
-    /// Column-major, (dense + cols) × (cols + 1).
+    /// Whether the diagonal block D sits below A.
+    stacked: bool,
+    /// Column-major, rows() × (cols + 1).
     data: Vec<f64>,
+    /// τ of each reflector (after [`StackedQr::factor`]).
+    taus: Vec<f64>,
+    /// The diagonal of R (after [`StackedQr::factor`]).
+    diag: Vec<f64>,
 }
 
 impl StackedQr {
-    fn zeros(dense: usize, cols: usize) -> Self {
-        Self { dense, cols, data: vec![0.0; (dense + cols) * (cols + 1)] }
+    fn zeros(dense: usize, cols: usize, stacked: bool) -> Self {
+        let rows = dense + if stacked { cols } else { 0 };
+        Self { dense, cols, stacked, data: vec![0.0; rows * (cols + 1)], taus: Vec::new(), diag: Vec::new() }
     }
 
     fn rows(&self) -> usize {
-        self.dense + self.cols
+        self.dense + if self.stacked { self.cols } else { 0 }
     }
 
     #[inline]
@@ -141,7 +162,7 @@ impl StackedQr {
     /// Rows spanned by reflector j.
     #[inline]
     fn span(&self, j: usize) -> std::ops::Range<usize> {
-        j..self.dense + j + 1
+        j..self.dense + if self.stacked { j + 1 } else { 0 }
     }
 
     /// Make column j's reflector: overwrite rows span(j) of column j with v (v₀ = 1) and
@@ -178,7 +199,7 @@ impl StackedQr {
                 continue;
             }
             let j = first + r;
-            let range = j..self.dense + j + 1;
+            let range = j..self.dense + if self.stacked { j + 1 } else { 0 };
             let v = &left[j * m..(j + 1) * m][range.clone()];
             let a = &mut target[range];
             let w = tau * dot(v, a);
@@ -188,11 +209,12 @@ impl StackedQr {
         }
     }
 
-    /// Least squares solution of `[A; D] x ≈ b`, or `None` if R is singular.
-    fn solve(mut self) -> Option<DVector<f64>> {
+    /// Factorise in place (the right-hand side column along).
+    fn factor(&mut self) {
         const BLOCK: usize = 4;
         let n = self.cols;
-        let mut diag = vec![0.0; n];
+        self.diag = vec![0.0; n];
+        self.taus = vec![0.0; n];
         let mut first = 0;
         while first < n {
             let width = BLOCK.min(n - first);
@@ -201,7 +223,7 @@ impl StackedQr {
                 let j = first + r;
                 let (tau, beta) = self.reflector(j);
                 taus[r] = tau;
-                diag[j] = beta;
+                self.diag[j] = beta;
                 for k in j + 1..first + width {
                     self.apply(j, &taus[r..r + 1], k);
                 }
@@ -209,16 +231,46 @@ impl StackedQr {
             for k in first + width..=n {
                 self.apply(first, &taus[..width], k);
             }
+            self.taus[first..first + width].copy_from_slice(&taus[..width]);
             first += width;
         }
+    }
+
+    /// Qᵀ b for a vector of rows() entries (after [`StackedQr::factor`]).
+    fn apply_qt(&self, b: &mut [f64]) {
+        let m = self.rows();
+        for (j, &tau) in self.taus.iter().enumerate() {
+            if tau == 0.0 {
+                continue;
+            }
+            let range = self.span(j);
+            let v = &self.data[j * m..(j + 1) * m][range.clone()];
+            let a = &mut b[range];
+            let w = tau * dot(v, a);
+            for (x, vi) in a.iter_mut().zip(v) {
+                *x -= w * vi;
+            }
+        }
+    }
+
+    /// R[i, j] for i ≤ j (after [`StackedQr::factor`]).
+    #[inline]
+    fn r(&self, i: usize, j: usize) -> f64 {
+        if i == j { self.diag[j] } else { self.data[j * self.rows() + i] }
+    }
+
+    /// Least squares solution of `[A; D] x ≈ b`, or `None` if R is singular.
+    fn solve(mut self) -> Option<DVector<f64>> {
+        self.factor();
+        let n = self.cols;
         // Back substitution R x = (Qᵀ b)[0..n].
         let m = self.rows();
         let mut x = DVector::from_fn(n, |i, _| self.data[n * m + i]);
         for i in (0..n).rev() {
-            if diag[i] == 0.0 {
+            if self.diag[i] == 0.0 {
                 return None;
             }
-            let xi = x[i] / diag[i];
+            let xi = x[i] / self.diag[i];
             x[i] = xi;
             let col = &self.data[i * m..i * m + i];
             for (xk, r) in x.as_mut_slice()[..i].iter_mut().zip(col) {
@@ -247,10 +299,113 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
 }
 
-/// One damped step (δg, δs) for damping μ; only the points marked in `free` move.
-fn step(ev: &Evaluation, penalty: &Penalty, mu: f64, free: &[bool]) -> Option<(DVector<f64>, DVector<f64>)> {
-    let jac = ev.jacobian.as_ref()?;
-    let np = ev.residuals.len();
+/// The linearisation a step is computed from: ∂r/∂g and the tangents p'(s_i) of the last
+/// evaluation with the Jacobian (an earlier iterate's when [`LmOptions::reuse_jacobian`] holds
+/// it), numbered so that [`DataFactor`] knows when it is stale.
+struct Linearisation<'a> {
+    jac: &'a DMatrix<f64>,
+    rates: &'a [Vector3<f64>],
+    generation: usize,
+}
+
+/// The offsets' projections of a step at damping μ: t̂_i (0 for a held point) and
+/// keep = 1 − √(μ/(1+μ)), so that W_i^½ x = x − keep · t̂_i (t̂_iᵀ x).
+fn projections(rates: &[Vector3<f64>], free: &[bool], mu: f64) -> (Vec<Vector3<f64>>, f64) {
+    let ahat = free
+        .iter()
+        .zip(rates)
+        .map(|(&is_free, t)| if is_free && t.norm_squared() > 0.0 { t.normalize() } else { Vector3::zeros() })
+        .collect();
+    (ahat, 1.0 - (mu / (1.0 + mu)).sqrt())
+}
+
+/// Write the data rows W^½ J into rows 0..3 N_p of `qr` and, with `res`, the right-hand side
+/// −W^½ r into its last column.
+fn fill_data_rows(
+    qr: &mut StackedQr,
+    jac: &DMatrix<f64>,
+    ahat: &[Vector3<f64>],
+    keep: f64,
+    res: Option<&[Vector3<f64>]>,
+) {
+    let ng = jac.ncols();
+    for (i, a) in ahat.iter().enumerate() {
+        let block = jac.rows(3 * i, 3);
+        let proj_j = a.transpose() * block;
+        let proj_r = res.map(|r| a.dot(&r[i]));
+        for c in 0..3 {
+            for j in 0..ng {
+                *qr.at(3 * i + c, j) = block[(c, j)] - keep * a[c] * proj_j[j];
+            }
+            if let (Some(r), Some(pr)) = (res, proj_r) {
+                *qr.at(3 * i + c, ng) = -(r[i][c] - keep * a[c] * pr);
+            }
+        }
+    }
+}
+
+/// The data block W^½ J of the step's least squares problem, factorised (Householder QR), with
+/// what it was built from. While the Jacobian is held ([`LmOptions::reuse_jacobian`]), a step
+/// reuses it as long as the linearisation and the free points stay the same and μ has not
+/// risen, so that the step costs only the small QR of R, the penalty rows and the damping.
+struct DataFactor {
+    generation: usize,
+    mu: f64,
+    free: Vec<bool>,
+    ahat: Vec<Vector3<f64>>,
+    keep: f64,
+    qr: StackedQr,
+}
+
+impl DataFactor {
+    fn new(lin: &Linearisation, mu: f64, free: &[bool]) -> Self {
+        let (ahat, keep) = projections(lin.rates, free, mu);
+        let mut qr = StackedQr::zeros(lin.jac.nrows(), lin.jac.ncols(), false);
+        fill_data_rows(&mut qr, lin.jac, &ahat, keep, None);
+        qr.factor();
+        Self { generation: lin.generation, mu, free: free.to_vec(), ahat, keep, qr }
+    }
+
+    /// Whether this factor serves a step at damping `mu`: same linearisation and free points,
+    /// and μ not above the factor's (the offsets keep the damping they were eliminated with,
+    /// so that a falling μ reuses the factor and a rising one rebuilds it).
+    fn fits(&self, lin: &Linearisation, mu: f64, free: &[bool]) -> bool {
+        self.generation == lin.generation && mu <= self.mu && self.free == free
+    }
+
+    /// The factor of `factors` that fits, built (and kept, two at most: all points free, and
+    /// the free set after the active-set pass) if none does.
+    fn find<'f>(factors: &'f mut Vec<Self>, lin: &Linearisation, mu: f64, free: &[bool]) -> &'f Self {
+        if let Some(k) = factors.iter().position(|f| f.fits(lin, mu, free)) {
+            return &factors[k];
+        }
+        factors.retain(|f| f.generation == lin.generation && mu <= f.mu);
+        if factors.len() >= FACTORS_KEPT {
+            factors.remove(0);
+        }
+        factors.push(Self::new(lin, mu, free));
+        &factors[factors.len() - 1]
+    }
+}
+
+/// Data factors kept by [`DataFactor::find`].
+const FACTORS_KEPT: usize = 2;
+
+/// One damped step (δg, δs) for damping μ from the linearisation `lin` at the residuals `res`;
+/// only the points marked in `free` move. Without `factors` one QR of the stacked data rows,
+/// dense penalty rows and damping; with them (a held Jacobian) the data rows come as R of
+/// their [`DataFactor`] with Qᵀ applied to the right-hand side, and the QR is the small one of
+/// R, the penalty rows and the damping (the same least squares problem).
+fn step(
+    lin: &Linearisation,
+    res: &[Vector3<f64>],
+    penalty: &Penalty,
+    mu: f64,
+    free: &[bool],
+    factors: Option<&mut Vec<DataFactor>>,
+) -> Option<(DVector<f64>, DVector<f64>)> {
+    let jac = lin.jac;
+    let np = res.len();
     let ng = jac.ncols();
     let npen = penalty.as_ref().map_or(0, |(p, _)| p.len());
     let scale: Vec<f64> = (0..ng)
@@ -260,7 +415,6 @@ fn step(ev: &Evaluation, penalty: &Penalty, mu: f64, free: &[bool]) -> Option<(D
         })
         .collect();
     let smax = scale.iter().copied().fold(0.0, f64::max).max(1e-300);
-    let keep = 1.0 - (mu / (1.0 + mu)).sqrt();
     // Penalty rows with a single nonzero (the roughness rows) merge with that column's damping
     // row: ‖ρ δ_j + p‖² + μ s_j² δ_j² = (d δ_j + ρ p / d)² + const with d² = ρ² + μ s_j².
     let mut diag_sq: Vec<f64> = (0..ng).map(|j| mu * scale[j].max(1e-9 * smax).powi(2)).collect();
@@ -279,27 +433,41 @@ fn step(ev: &Evaluation, penalty: &Penalty, mu: f64, free: &[bool]) -> Option<(D
             }
         }
     }
-    let dense = 3 * np + dense_penalty.len();
-    let mut qr = StackedQr::zeros(dense, ng);
-    for (i, (&is_free, (ti, ri))) in free.iter().zip(ev.rates.iter().zip(&ev.residuals)).enumerate() {
-        let ahat = if is_free && ti.norm_squared() > 0.0 { ti.normalize() } else { ti * 0.0 };
-        let block = jac.rows(3 * i, 3);
-        // W^½ x = x − keep · â (âᵀ x)
-        let proj_j = ahat.transpose() * block;
-        let proj_r = ahat.dot(ri);
-        for c in 0..3 {
-            for j in 0..ng {
-                *qr.at(3 * i + c, j) = block[(c, j)] - keep * ahat[c] * proj_j[j];
+    // The rows above the penalty: W^½ J (3 N_p), or R of its factor (n_g); μ of the offsets.
+    let factor = factors.map(|f| DataFactor::find(f, lin, mu, free));
+    let top = if factor.is_some() { ng } else { 3 * np };
+    let dense = top + dense_penalty.len();
+    let mut qr = StackedQr::zeros(dense, ng, true);
+    let mu_alpha = match factor {
+        Some(f) => {
+            let mut qtb = vec![0.0; 3 * np];
+            for (i, (a, r)) in f.ahat.iter().zip(res).enumerate() {
+                let proj = a.dot(r);
+                for c in 0..3 {
+                    qtb[3 * i + c] = -(r[c] - f.keep * a[c] * proj);
+                }
             }
-            *qr.at(3 * i + c, ng) = -(ri[c] - keep * ahat[c] * proj_r);
+            f.qr.apply_qt(&mut qtb);
+            for (j, &b) in qtb[..ng].iter().enumerate() {
+                for i in 0..=j {
+                    *qr.at(i, j) = f.qr.r(i, j);
+                }
+                *qr.at(j, ng) = b;
+            }
+            f.mu
         }
-    }
+        None => {
+            let (ahat, keep) = projections(lin.rates, free, mu);
+            fill_data_rows(&mut qr, jac, &ahat, keep, Some(res));
+            mu
+        }
+    };
     if let Some((p, w)) = penalty {
         for (k, &r) in dense_penalty.iter().enumerate() {
             for j in 0..ng {
-                *qr.at(3 * np + k, j) = w[(r, j)];
+                *qr.at(top + k, j) = w[(r, j)];
             }
-            *qr.at(3 * np + k, ng) = -p[r];
+            *qr.at(top + k, ng) = -p[r];
         }
     }
     for j in 0..ng {
@@ -311,11 +479,11 @@ fn step(ev: &Evaluation, penalty: &Penalty, mu: f64, free: &[bool]) -> Option<(D
     let jdg = jac * &dg;
     let mut ds = DVector::zeros(np);
     for i in (0..np).filter(|&i| free[i]) {
-        let ti = ev.rates[i];
+        let ti = lin.rates[i];
         let t2 = ti.norm_squared();
         if t2 > 0.0 {
-            let ri = ev.residuals[i] + jdg.fixed_rows::<3>(3 * i);
-            ds[i] = -ti.dot(&ri) / (t2 * (1.0 + mu));
+            let ri = res[i] + jdg.fixed_rows::<3>(3 * i);
+            ds[i] = -ti.dot(&ri) / (t2 * (1.0 + mu_alpha));
         }
     }
     Some((dg, ds))
@@ -338,13 +506,16 @@ struct Step {
 /// the blow-up of δα_i where ds_i/dα_i → 0, and the active set keeps the linear model honest:
 /// without it the model keeps promising the decrease of pushing the last point past L, the gain
 /// ratio stalls and the damping climbs.
+#[allow(clippy::too_many_arguments)]
 fn bounded_step(
     problem: &FitProblem,
     layout: &ParamLayout,
     params: &FitParams,
-    ev: &Evaluation,
+    lin: &Linearisation,
+    res: &[Vector3<f64>],
     penalty: &Penalty,
     mu: f64,
+    mut factors: Option<&mut Vec<DataFactor>>,
 ) -> Option<Step> {
     let l = problem.rod.length_m;
     let h = problem.observed.spacing_m(l);
@@ -355,7 +526,7 @@ fn bounded_step(
     let mut free: Vec<bool> = (0..np).map(|i| layout.free_alpha().contains(&i)).collect();
     let eps = 1e-12 * h;
     loop {
-        let (dg, mut ds) = step(ev, penalty, mu, &free)?;
+        let (dg, mut ds) = step(lin, res, penalty, mu, &free, factors.as_deref_mut())?;
         let mut changed = false;
         for i in 0..np {
             if !free[i] {
@@ -404,14 +575,33 @@ pub fn solve(
     params: &mut FitParams,
     opts: &LmOptions,
 ) -> Result<FitReport, SolveError> {
-    let mut ev = with_jacobian(problem, layout, params, None, opts)?;
-    let mut evaluations = 1;
+    let ev = with_jacobian(problem, layout, params, None, opts)?;
+    let mut report = solve_from(problem, layout, params, ev, opts)?;
+    report.evaluations += 1;
+    Ok(report)
+}
+
+/// [`solve`] from `ev`, an evaluation with the Jacobian at `params` (for example the last one
+/// of an earlier fit to the same points); `ev` is not counted among the evaluations.
+pub fn solve_from(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &mut FitParams,
+    mut ev: Evaluation,
+    opts: &LmOptions,
+) -> Result<FitReport, SolveError> {
+    let np = ev.residuals.len();
+    let mut evaluations = 0;
     let mut mu = opts.initial_damping;
     let mut nu = 2.0;
     let mut iterations = 0;
     let mut termination = Termination::MaxIterations;
     let mut rejected_in_a_row = 0;
     let mut penalty = problem.penalty_rows(layout, &params.globals);
+    // The held linearisation while `ev` has no Jacobian (LmOptions::reuse_jacobian).
+    let mut held: Option<Evaluation> = None;
+    let mut generation = 0;
+    let mut factors = Vec::new();
     while iterations < opts.max_iterations {
         if let Some((k, rms)) = opts.abandon
             && iterations >= k
@@ -421,19 +611,31 @@ pub fn solve(
             break;
         }
         iterations += 1;
-        let Some(Step { dg, ds, alpha }) = bounded_step(problem, layout, params, &ev, &penalty, mu) else {
-            termination = Termination::NoProgress;
-            break;
-        };
-        let trial = FitParams { globals: &params.globals + &dg, alpha };
         let cost = objective(&ev, &penalty);
-        // Decrease predicted by the linearised model, for the gain ratio ρ.
-        let jdg = ev.jacobian.as_ref().map(|j| j * &dg).unwrap_or_else(|| DVector::zeros(3 * ev.residuals.len()));
-        let linear: f64 = (0..ev.residuals.len())
-            .map(|i| (ev.residuals[i] + jdg.fixed_rows::<3>(3 * i) + ev.rates[i] * ds[i]).norm_squared())
-            .sum();
-        let linear_penalty = penalty.as_ref().map_or(0.0, |(p, w)| (p + w * &dg).norm_squared());
-        let predicted = (cost - linear - linear_penalty).max(1e-300);
+        // The step, and the decrease of Σ|r_i|² and of the penalty that the linearised model
+        // predicts, for the gain ratios.
+        let (step, predicted_data, predicted) = {
+            let src = held.as_ref().unwrap_or(&ev);
+            let Some(jac) = src.jacobian.as_ref() else {
+                termination = Termination::NoProgress;
+                break;
+            };
+            let lin = Linearisation { jac, rates: &src.rates, generation };
+            let factors = opts.reuse_jacobian.then_some(&mut factors);
+            let Some(st) = bounded_step(problem, layout, params, &lin, &ev.residuals, &penalty, mu, factors) else {
+                termination = Termination::NoProgress;
+                break;
+            };
+            let jdg = jac * &st.dg;
+            let linear: f64 = (0..np)
+                .map(|i| (ev.residuals[i] + jdg.fixed_rows::<3>(3 * i) + src.rates[i] * st.ds[i]).norm_squared())
+                .sum();
+            let linear_penalty = penalty.as_ref().map_or(0.0, |(p, w)| (p + w * &st.dg).norm_squared());
+            let sse = ev.sum_squares();
+            (st, sse - linear, (cost - linear - linear_penalty).max(1e-300))
+        };
+        let Step { dg, ds, alpha } = step;
+        let trial = FitParams { globals: &params.globals + &dg, alpha };
         // Trial without the Jacobian: rejected trials cost one plain integration.
         let outcome = problem.evaluate(layout, &trial, Some(ev.z), false);
         evaluations += 1;
@@ -446,23 +648,48 @@ pub fn solve(
                 penalty = trial_penalty;
                 let decrease = (cost - new_cost) / cost.max(1e-300);
                 let step_size = dg.norm() / (params.globals.norm() + 1e-12);
+                let data_rho = (ev.sum_squares() - new.sum_squares()) / predicted_data;
                 *params = trial;
-                ev = with_jacobian(problem, layout, params, Some(new.z), opts)?;
-                evaluations += 1;
                 // Nielsen's damping update (Madsen, Nielsen & Tingleff 2004, §3.2), with the
                 // decrease per step bounded by MIN_DAMPING_FACTOR instead of 1/3.
                 let rho = (cost - new_cost) / predicted;
                 mu = (mu * MIN_DAMPING_FACTOR.max(1.0 - (2.0 * rho - 1.0).powi(3))).max(1e-12);
                 nu = 2.0;
                 rejected_in_a_row = 0;
-                if decrease < opts.cost_tolerance {
-                    termination = Termination::CostConverged;
+                let small = decrease < opts.cost_tolerance
+                    || (step_size < 1e-12 && ds.amax() < 1e-12 * problem.observed.spacing_m(problem.rod.length_m));
+                let keep = opts.reuse_jacobian
+                    && !small
+                    && decrease < HOLD_BELOW_DECREASE
+                    && (data_rho - 1.0).abs() < HOLD_DATA_GAIN;
+                if keep {
+                    if held.is_none() {
+                        held = Some(std::mem::replace(&mut ev, new));
+                    } else {
+                        ev = new;
+                    }
+                    continue;
+                }
+                let was_held = held.take().is_some();
+                ev = with_jacobian(problem, layout, params, Some(new.z), opts)?;
+                evaluations += 1;
+                generation += 1;
+                if small && !was_held {
+                    termination = if decrease < opts.cost_tolerance {
+                        Termination::CostConverged
+                    } else {
+                        Termination::StepConverged
+                    };
                     break;
                 }
-                if step_size < 1e-12 && ds.amax() < 1e-12 * problem.observed.spacing_m(problem.rod.length_m) {
-                    termination = Termination::StepConverged;
-                    break;
-                }
+            }
+            _ if held.is_some() => {
+                // A held linearisation gone stale: linearise here and try again, μ unchanged.
+                held = None;
+                ev = with_jacobian(problem, layout, params, Some(ev.z), opts)?;
+                evaluations += 1;
+                generation += 1;
+                continue;
             }
             _ => {
                 mu *= nu;
@@ -477,7 +704,7 @@ pub fn solve(
         }
         // Gradient test: the global gradient Jᵀr relative to ‖J‖‖r‖.
         if let Some(j) = ev.jacobian.as_ref() {
-            let r = DVector::from_iterator(3 * ev.residuals.len(), ev.residuals.iter().flat_map(|v| v.iter().copied()));
+            let r = DVector::from_iterator(3 * np, ev.residuals.iter().flat_map(|v| v.iter().copied()));
             let mut g = j.transpose() * &r;
             if let Some((p, w)) = &penalty {
                 g += w.transpose() * p;
@@ -487,6 +714,10 @@ pub fn solve(
                 break;
             }
         }
+    }
+    if ev.jacobian.is_none() {
+        ev = with_jacobian(problem, layout, params, Some(ev.z), opts)?;
+        evaluations += 1;
     }
     Ok(FitReport { termination, iterations, evaluations, evaluation: ev })
 }
