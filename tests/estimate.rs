@@ -747,7 +747,8 @@ fn pruned_and_sparse_fourier_beat_roughness_only_on_point_loads() {
 /// Holding the Jacobian over the tail of a sparse Fourier fit (`LmOptions::reuse_jacobian`)
 /// reaches the optimum of the same fit relinearised at every step: the penalised cost within
 /// 0.2 χ² units σ̂² (each fit stops once a step gains less than 0.05), the highest peak of |f|
-/// within 1 mm and the resultant |n0| within 1%, with fewer evaluations.
+/// within 1 mm and the resultant |n0| within its own 1-σ (the penalised cost is flat along it:
+/// on table1_test03 0.5 σ for 0.004 χ² units), with fewer evaluations.
 #[test]
 fn held_jacobian_reaches_the_optimum_of_fresh_linearisations() {
     use rodload::estimate::{fourier, solver};
@@ -796,22 +797,26 @@ fn held_jacobian_reaches_the_optimum_of_fresh_linearisations() {
                     m(a).total_cmp(&m(b))
                 })
                 .expect("samples");
-            (ev.sum_squares() + penalty, peak_s, ev.z.fixed_rows::<3>(0).norm(), report.evaluations)
+            let c = rodload::estimate::conditioning::analyse(&problem, &layout, &params, ev).expect("conditioning");
+            let sd = rodload::estimate::conditioning::resultant_sd_n(&c, ev).expect("sd");
+            (ev.sum_squares() + penalty, peak_s, ev.z.fixed_rows::<3>(0).norm(), report.evaluations, sd)
         };
         let (fresh, held) = (outcome(false), outcome(true));
         let chi2 = (held.0 - fresh.0) / (noise * noise);
         println!(
-            "{name}: cost difference {chi2:.3} χ² units, peak {:.2} / {:.2} mm, |n0| {:.5} / {:.5} N, evaluations {} / {}",
+            "{name}: cost difference {chi2:.3} χ² units, peak {:.2} / {:.2} mm, |n0| {:.5} / {:.5} N (1-σ {:.4} N), \
+             evaluations {} / {}",
             fresh.1 * 1e3,
             held.1 * 1e3,
             fresh.2,
             held.2,
+            fresh.4,
             fresh.3,
             held.3
         );
         assert!(chi2.abs() < 0.2, "{name}: held cost differs by {chi2} χ² units");
         assert!((held.1 - fresh.1).abs() < 1e-3, "{name}: peaks {} and {} m", fresh.1, held.1);
-        assert!((held.2 - fresh.2).abs() < 0.01 * fresh.2, "{name}: resultants {} and {} N", fresh.2, held.2);
+        assert!((held.2 - fresh.2).abs() < fresh.4, "{name}: resultants {} and {} N", fresh.2, held.2);
         assert!(held.3 < fresh.3, "{name}: {} evaluations held against {} fresh", held.3, fresh.3);
     }
 }

@@ -126,8 +126,10 @@ fn objective(ev: &Evaluation, penalty: &Penalty) -> f64 {
 ///
 /// Below its diagonal, column j is nonzero only in rows j..m of A and in rows 0..=j of D (the
 /// reflectors of earlier columns fill the D rows in from the left), so reflector j spans the
-/// contiguous rows j..m + j + 1 (j..m without D). Reflectors are applied to the trailing
-/// columns four at a time, with each column staying in cache.
+/// contiguous rows j..m + j + 1 (j..m without D). When the first n rows of A are already upper
+/// triangular (`triangular_top`: R of an earlier factor, with rows appended below), reflector j
+/// spans row j and rows n..m + j + 1 only: rows j + 1..n stay zero in column j. Reflectors are
+/// applied to the trailing columns four at a time, with each column staying in cache.
 struct StackedQr {
     /// Rows of A.
     dense: usize,
@@ -135,6 +137,8 @@ struct StackedQr {
     cols: usize,
     /// Whether the diagonal block D sits below A.
     stacked: bool,
+    /// Whether rows 0..n of A are upper triangular.
+    triangular_top: bool,
     /// Column-major, rows() × (cols + 1).
     data: Vec<f64>,
     /// τ of each reflector (after [`StackedQr::factor`]).
@@ -143,10 +147,45 @@ struct StackedQr {
     diag: Vec<f64>,
 }
 
+/// The rows of reflector j below its head row j, for a matrix with `dense` rows of A, n
+/// columns, and the options of [`StackedQr`].
+#[inline]
+fn reflector_tail(j: usize, dense: usize, cols: usize, stacked: bool, triangular_top: bool) -> std::ops::Range<usize> {
+    let start = if triangular_top { cols.max(j + 1) } else { j + 1 };
+    start..dense + if stacked { j + 1 } else { 0 }
+}
+
+/// a ← (I − τ v vᵀ) a over reflector j's rows: its head row j (v = 1 there) and `tail`,
+/// summed together when they are contiguous.
+#[inline]
+fn reflect(j: usize, tail: std::ops::Range<usize>, tau: f64, v: &[f64], a: &mut [f64]) {
+    if tail.start == j + 1 {
+        let (v, a) = (&v[j..tail.end], &mut a[j..tail.end]);
+        let w = tau * dot(v, a);
+        for (x, vi) in a.iter_mut().zip(v) {
+            *x -= w * vi;
+        }
+    } else {
+        let w = tau * (a[j] + dot(&v[tail.clone()], &a[tail.clone()]));
+        a[j] -= w;
+        for (x, vi) in a[tail.clone()].iter_mut().zip(&v[tail]) {
+            *x -= w * vi;
+        }
+    }
+}
+
 impl StackedQr {
     fn zeros(dense: usize, cols: usize, stacked: bool) -> Self {
         let rows = dense + if stacked { cols } else { 0 };
-        Self { dense, cols, stacked, data: vec![0.0; rows * (cols + 1)], taus: Vec::new(), diag: Vec::new() }
+        Self {
+            dense,
+            cols,
+            stacked,
+            triangular_top: false,
+            data: vec![0.0; rows * (cols + 1)],
+            taus: Vec::new(),
+            diag: Vec::new(),
+        }
     }
 
     fn rows(&self) -> usize {
@@ -159,32 +198,32 @@ impl StackedQr {
         &mut self.data[j * m + i]
     }
 
-    /// Rows spanned by reflector j.
+    /// Rows of reflector j below its head row j.
     #[inline]
-    fn span(&self, j: usize) -> std::ops::Range<usize> {
-        j..self.dense + if self.stacked { j + 1 } else { 0 }
+    fn tail(&self, j: usize) -> std::ops::Range<usize> {
+        reflector_tail(j, self.dense, self.cols, self.stacked, self.triangular_top)
     }
 
-    /// Make column j's reflector: overwrite rows span(j) of column j with v (v₀ = 1) and
-    /// return (τ, β) with H = I − τ v vᵀ and H x = β e₀.
+    /// Make column j's reflector: overwrite its tail rows of column j with v (v = 1 in the head
+    /// row j) and return (τ, β) with H = I − τ v vᵀ and H x = β e_j.
     fn reflector(&mut self, j: usize) -> (f64, f64) {
         let m = self.rows();
-        let range = self.span(j);
-        let col = &mut self.data[j * m..(j + 1) * m][range];
-        let alpha = col[0];
-        let sigma = dot(&col[1..], &col[1..]);
+        let tail = self.tail(j);
+        let col = &mut self.data[j * m..(j + 1) * m];
+        let alpha = col[j];
+        let sigma = dot(&col[tail.clone()], &col[tail.clone()]);
         if sigma == 0.0 {
-            col[0] = 1.0;
+            col[j] = 1.0;
             return (0.0, alpha);
         }
         let norm = (alpha * alpha + sigma).sqrt();
         let beta = if alpha > 0.0 { -norm } else { norm };
         let tau = (beta - alpha) / beta;
         let inv = 1.0 / (alpha - beta);
-        for x in &mut col[1..] {
+        for x in &mut col[tail] {
             *x *= inv;
         }
-        col[0] = 1.0;
+        col[j] = 1.0;
         (tau, beta)
     }
 
@@ -192,6 +231,7 @@ impl StackedQr {
     #[inline]
     fn apply(&mut self, first: usize, taus: &[f64], k: usize) {
         let m = self.rows();
+        let (dense, cols, stacked, tri) = (self.dense, self.cols, self.stacked, self.triangular_top);
         let (left, right) = self.data.split_at_mut(k * m);
         let target = &mut right[..m];
         for (r, &tau) in taus.iter().enumerate() {
@@ -199,16 +239,10 @@ impl StackedQr {
                 continue;
             }
             let j = first + r;
-            let range = j..self.dense + if self.stacked { j + 1 } else { 0 };
-            let v = &left[j * m..(j + 1) * m][range.clone()];
-            let a = &mut target[range];
-            let w = tau * dot(v, a);
-            for (x, vi) in a.iter_mut().zip(v) {
-                *x -= w * vi;
-            }
+            let tail = reflector_tail(j, dense, cols, stacked, tri);
+            reflect(j, tail, tau, &left[j * m..(j + 1) * m], target);
         }
     }
-
     /// Factorise in place (the right-hand side column along).
     fn factor(&mut self) {
         const BLOCK: usize = 4;
@@ -240,15 +274,8 @@ impl StackedQr {
     fn apply_qt(&self, b: &mut [f64]) {
         let m = self.rows();
         for (j, &tau) in self.taus.iter().enumerate() {
-            if tau == 0.0 {
-                continue;
-            }
-            let range = self.span(j);
-            let v = &self.data[j * m..(j + 1) * m][range.clone()];
-            let a = &mut b[range];
-            let w = tau * dot(v, a);
-            for (x, vi) in a.iter_mut().zip(v) {
-                *x -= w * vi;
+            if tau != 0.0 {
+                reflect(j, self.tail(j), tau, &self.data[j * m..(j + 1) * m], b);
             }
         }
     }
@@ -344,46 +371,61 @@ fn fill_data_rows(
     }
 }
 
-/// The data block W^½ J of the step's least squares problem, factorised (Householder QR), with
-/// what it was built from. While the Jacobian is held ([`LmOptions::reuse_jacobian`]), a step
-/// reuses it as long as the linearisation and the free points stay the same and μ has not
-/// risen, so that the step costs only the small QR of R, the penalty rows and the damping.
+/// The data block of the step's least squares problem, factorised (Householder QR), for a held
+/// Jacobian ([`LmOptions::reuse_jacobian`]). Its offsets are undamped (μ_α = 0), so that their
+/// exact elimination projects point i's rows normal to t_i: each free point gives the two rows
+/// n_kᵀ J_i (n_1, n_2 ⊥ t̂_i), a held point its three. The factor then depends on neither the
+/// residuals nor μ, and a step reuses it while the linearisation and the free points stay the
+/// same, at the cost of the small QR of R, the penalty rows and the damping.
 struct DataFactor {
     generation: usize,
-    mu: f64,
     free: Vec<bool>,
-    ahat: Vec<Vector3<f64>>,
-    keep: f64,
+    /// The direction each row measures, with its point.
+    rows: Vec<(usize, Vector3<f64>)>,
     qr: StackedQr,
 }
 
+/// Two unit vectors completing the unit t to an orthonormal basis.
+fn normals(t: &Vector3<f64>) -> [Vector3<f64>; 2] {
+    let a = if t.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let n1 = t.cross(&a).normalize();
+    [n1, t.cross(&n1)]
+}
+
 impl DataFactor {
-    fn new(lin: &Linearisation, mu: f64, free: &[bool]) -> Self {
-        let (ahat, keep) = projections(lin.rates, free, mu);
-        let mut qr = StackedQr::zeros(lin.jac.nrows(), lin.jac.ncols(), false);
-        fill_data_rows(&mut qr, lin.jac, &ahat, keep, None);
+    fn new(lin: &Linearisation, free: &[bool]) -> Self {
+        let jac = lin.jac;
+        let ng = jac.ncols();
+        let mut rows = Vec::with_capacity(3 * free.len());
+        for (i, (&is_free, t)) in free.iter().zip(lin.rates).enumerate() {
+            if is_free && t.norm_squared() > 0.0 {
+                rows.extend(normals(&t.normalize()).map(|n| (i, n)));
+            } else {
+                rows.extend([Vector3::x(), Vector3::y(), Vector3::z()].map(|n| (i, n)));
+            }
+        }
+        let mut qr = StackedQr::zeros(rows.len(), ng, false);
+        for (k, (i, n)) in rows.iter().enumerate() {
+            let proj = n.transpose() * jac.rows(3 * i, 3);
+            for j in 0..ng {
+                *qr.at(k, j) = proj[j];
+            }
+        }
         qr.factor();
-        Self { generation: lin.generation, mu, free: free.to_vec(), ahat, keep, qr }
+        Self { generation: lin.generation, free: free.to_vec(), rows, qr }
     }
 
-    /// Whether this factor serves a step at damping `mu`: same linearisation and free points,
-    /// and μ not above the factor's (the offsets keep the damping they were eliminated with,
-    /// so that a falling μ reuses the factor and a rising one rebuilds it).
-    fn fits(&self, lin: &Linearisation, mu: f64, free: &[bool]) -> bool {
-        self.generation == lin.generation && mu <= self.mu && self.free == free
-    }
-
-    /// The factor of `factors` that fits, built (and kept, two at most: all points free, and
-    /// the free set after the active-set pass) if none does.
-    fn find<'f>(factors: &'f mut Vec<Self>, lin: &Linearisation, mu: f64, free: &[bool]) -> &'f Self {
-        if let Some(k) = factors.iter().position(|f| f.fits(lin, mu, free)) {
+    /// The factor of `factors` for this linearisation and free set, built (and kept, two at
+    /// most: all points free, and the free set after the active-set pass) if there is none.
+    fn find<'f>(factors: &'f mut Vec<Self>, lin: &Linearisation, free: &[bool]) -> &'f Self {
+        if let Some(k) = factors.iter().position(|f| f.generation == lin.generation && f.free == free) {
             return &factors[k];
         }
-        factors.retain(|f| f.generation == lin.generation && mu <= f.mu);
+        factors.retain(|f| f.generation == lin.generation);
         if factors.len() >= FACTORS_KEPT {
             factors.remove(0);
         }
-        factors.push(Self::new(lin, mu, free));
+        factors.push(Self::new(lin, free));
         &factors[factors.len() - 1]
     }
 }
@@ -392,10 +434,10 @@ impl DataFactor {
 const FACTORS_KEPT: usize = 2;
 
 /// One damped step (δg, δs) for damping μ from the linearisation `lin` at the residuals `res`;
-/// only the points marked in `free` move. Without `factors` one QR of the stacked data rows,
-/// dense penalty rows and damping; with them (a held Jacobian) the data rows come as R of
-/// their [`DataFactor`] with Qᵀ applied to the right-hand side, and the QR is the small one of
-/// R, the penalty rows and the damping (the same least squares problem).
+/// only the points marked in `free` move. Without `factors` one QR of the stacked data rows
+/// (offsets damped with μ), dense penalty rows and damping; with them (a held Jacobian) the
+/// data rows come as R of their [`DataFactor`] (undamped offsets) with Qᵀ applied to the
+/// right-hand side, and the QR is the small one of R, the penalty rows and the damping.
 fn step(
     lin: &Linearisation,
     res: &[Vector3<f64>],
@@ -434,19 +476,13 @@ fn step(
         }
     }
     // The rows above the penalty: W^½ J (3 N_p), or R of its factor (n_g); μ of the offsets.
-    let factor = factors.map(|f| DataFactor::find(f, lin, mu, free));
+    let factor = factors.map(|f| DataFactor::find(f, lin, free));
     let top = if factor.is_some() { ng } else { 3 * np };
     let dense = top + dense_penalty.len();
     let mut qr = StackedQr::zeros(dense, ng, true);
     let mu_alpha = match factor {
         Some(f) => {
-            let mut qtb = vec![0.0; 3 * np];
-            for (i, (a, r)) in f.ahat.iter().zip(res).enumerate() {
-                let proj = a.dot(r);
-                for c in 0..3 {
-                    qtb[3 * i + c] = -(r[c] - f.keep * a[c] * proj);
-                }
-            }
+            let mut qtb: Vec<f64> = f.rows.iter().map(|(i, n)| -n.dot(&res[*i])).collect();
             f.qr.apply_qt(&mut qtb);
             for (j, &b) in qtb[..ng].iter().enumerate() {
                 for i in 0..=j {
@@ -454,7 +490,8 @@ fn step(
                 }
                 *qr.at(j, ng) = b;
             }
-            f.mu
+            qr.triangular_top = true;
+            0.0
         }
         None => {
             let (ahat, keep) = projections(lin.rates, free, mu);
