@@ -156,6 +156,9 @@ pub struct Evaluation {
     /// ∂z/∂globals of the solved base wrench z = (n0, m0), 6 × (5 + q), by the implicit
     /// function theorem (absent when the Jacobian was not requested).
     pub dz_dglobals: Option<DMatrix<f64>>,
+    /// ∂c/∂z of the tip conditions at the solved base wrench (absent when the Jacobian was
+    /// not requested): the start of the next shooting solve nearby.
+    pub dc_dz: Option<shooting::Mat6>,
     /// The solved base wrench.
     pub z: Vec6,
     /// |c| of eq. (5) at this point [N] (moments / L).
@@ -371,6 +374,19 @@ impl FitProblem {
         z_guess: Option<Vec6>,
         want_jacobian: bool,
     ) -> Result<Evaluation, SolveError> {
+        self.evaluate_from(layout, params, z_guess, None, want_jacobian)
+    }
+
+    /// [`FitProblem::evaluate`] with ∂c/∂z near `z_guess` known (an earlier evaluation's
+    /// [`Evaluation::dc_dz`]), which saves the shooting solve its first tangent integration.
+    pub fn evaluate_from(
+        &self,
+        layout: &ParamLayout,
+        params: &FitParams,
+        z_guess: Option<Vec6>,
+        dc_dz: Option<&shooting::Mat6>,
+        want_jacobian: bool,
+    ) -> Result<Evaluation, SolveError> {
         let l = self.rod.length_m;
         let g = &params.globals;
         let base = self.base_pose(layout, g);
@@ -384,7 +400,7 @@ impl FitProblem {
             (0..np).map(|i| layout::s_of_alpha(nominal[i], params.alpha[i], h, l)).unzip();
         // Shoot on the step partition of the integration below (it stops at every s_i), so that
         // the tip conditions hold to the shooting tolerance for the residuals' discretisation.
-        let sol = shooting::solve_cantilever_with_stops(&self.rod, &base, &loads, &shoot, z_guess, &s)?;
+        let sol = shooting::solve_cantilever_with_stops(&self.rod, &base, &loads, &shoot, z_guess, dc_dz, &s)?;
         let z = Vec6::new(
             sol.base_force_n.x,
             sol.base_force_n.y,
@@ -454,14 +470,24 @@ impl FitProblem {
         let residuals: Vec<Vector3<f64>> =
             model_points.iter().zip(&self.observed.points_m).map(|(p, d)| p - d).collect();
         let d_alpha = rates.iter().zip(&ds).map(|(r, d)| r * *d).collect();
-        let (jacobian, dz_dglobals) = match p_rows {
+        let (jacobian, dz_dglobals, dc_dz) = match p_rows {
             Some(rows) => {
                 let (j, dz) = self.fold_jacobian(layout, g, &rows, &c_rows);
-                (Some(j), Some(dz))
+                (Some(j), Some(dz), Some(c_rows.fixed_columns::<6>(2).into_owned()))
             }
-            None => (None, None),
+            None => (None, None, None),
         };
-        Ok(Evaluation { residuals, d_alpha, rates, jacobian, dz_dglobals, z, constraint_n: tip_c.norm(), model_points })
+        Ok(Evaluation {
+            residuals,
+            d_alpha,
+            rates,
+            jacobian,
+            dz_dglobals,
+            dc_dz,
+            z,
+            constraint_n: tip_c.norm(),
+            model_points,
+        })
     }
 
     /// (∂r/∂globals, ∂z/∂globals) from the tangent rows: identity for p0, the implicit z for

@@ -651,7 +651,7 @@ pub fn solve_from(
         let cost = objective(&ev, &penalty);
         // The step, and the decrease of Σ|r_i|² and of the penalty that the linearised model
         // predicts, for the gain ratios.
-        let (step, predicted_data, predicted) = {
+        let (step, predicted_data, predicted, (z_guess, dc_dz)) = {
             let src = held.as_ref().unwrap_or(&ev);
             let Some(jac) = src.jacobian.as_ref() else {
                 termination = Termination::NoProgress;
@@ -669,12 +669,18 @@ pub fn solve_from(
                 .sum();
             let linear_penalty = penalty.as_ref().map_or(0.0, |(p, w)| (p + w * &st.dg).norm_squared());
             let sse = ev.sum_squares();
-            (st, sse - linear, (cost - linear - linear_penalty).max(1e-300))
+            // The base wrench to first order, z + (∂z/∂g) δg, to start the trial's shooting.
+            let z_guess = match &src.dz_dglobals {
+                Some(dz) if opts.reuse_jacobian => ev.z + dz * &st.dg,
+                _ => ev.z,
+            };
+            let dc_dz = if opts.reuse_jacobian { src.dc_dz } else { None };
+            (st, sse - linear, (cost - linear - linear_penalty).max(1e-300), (z_guess, dc_dz))
         };
         let Step { dg, ds, alpha } = step;
         let trial = FitParams { globals: &params.globals + &dg, alpha };
         // Trial without the Jacobian: rejected trials cost one plain integration.
-        let outcome = problem.evaluate(layout, &trial, Some(ev.z), false);
+        let outcome = problem.evaluate_from(layout, &trial, Some(z_guess), dc_dz.as_ref(), false);
         evaluations += 1;
         let trial_penalty = problem.penalty_rows(layout, &trial.globals);
         match outcome.map(|new| {

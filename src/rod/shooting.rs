@@ -158,9 +158,12 @@ impl Newton<'_> {
     /// recomputed only when a step reduces |c| by less than a factor `REFRESH`, or when a
     /// stale Jacobian gives no descent. Steps longer than `radius` (in the scaled norm
     /// [`Newton::dist`]) are shortened to it. `Ok((z, iterations, |c|))` when |c| ≤ tol.
+    /// `jacobian`: ∂c/∂z known near `z` (a start for the simplified Newton, refreshed like a
+    /// stale one).
     fn solve(
         &self,
         mut z: Vec6,
+        jacobian: Option<&Mat6>,
         tol: f64,
         max_iterations: usize,
         radius: f64,
@@ -168,16 +171,20 @@ impl Newton<'_> {
         const REFRESH: f64 = 0.1;
         // A start that already meets the tolerance (the warm start of a re-evaluation at a
         // solved point) needs no Jacobian: one plain integration instead of a tangent one.
-        if let Ok(c0) = self.residual(&z)
+        let c0 = self.residual(&z);
+        if let Ok(c0) = c0
             && c0.norm() <= tol
         {
             return Ok((z, 0, c0.norm()));
         }
-        let Ok((mut c, jac)) = self.residual_and_jacobian(&z) else {
-            return Err((0, f64::INFINITY));
+        let (mut c, jac, mut fresh) = match (jacobian, c0) {
+            (Some(j), Ok(c0)) => (c0, *j, false),
+            _ => match self.residual_and_jacobian(&z) {
+                Ok((c, j)) => (c, j, true),
+                Err(_) => return Err((0, f64::INFINITY)),
+            },
         };
         let mut lu = jac.lu();
-        let mut fresh = true;
         let mut norm = c.norm();
         let mut it = 0;
         while it < max_iterations {
@@ -256,19 +263,21 @@ pub fn solve_cantilever_from(
     opts: &ShootingOptions,
     guess: Option<Vec6>,
 ) -> Result<CantileverSolution, SolveError> {
-    solve_cantilever_with_stops(rod, base, loads, opts, guess, &[])
+    solve_cantilever_with_stops(rod, base, loads, opts, guess, None, &[])
 }
 
 /// [`solve_cantilever_from`] with the integration also stopping at the sorted arc lengths
 /// `stops` (in [0, L]): the tip conditions then hold to the tolerance on the same RK step
 /// partition as an integration that reports the state there (the fit's residuals), not only on
-/// the plain one (the two differ by their truncation errors).
+/// the plain one (the two differ by their truncation errors). `guess_jacobian`: ∂c/∂z near
+/// `guess` (saves the tangent integration of Newton's first step).
 pub fn solve_cantilever_with_stops(
     rod: &Rod,
     base: &BasePose,
     loads: &LoadSet,
     opts: &ShootingOptions,
     guess: Option<Vec6>,
+    guess_jacobian: Option<&Mat6>,
     stops: &[f64],
 ) -> Result<CantileverSolution, SolveError> {
     let scale = rod.force_scale_n().max(load_size_n(rod, loads));
@@ -277,7 +286,7 @@ pub fn solve_cantilever_with_stops(
     newton.stops = stops;
     newton.ode.force_scale_n = scale;
     if let Some(g) = guess
-        && let Ok((z, it, res)) = newton.solve(g, tol, opts.max_iterations, f64::INFINITY)
+        && let Ok((z, it, res)) = newton.solve(g, guess_jacobian, tol, opts.max_iterations, f64::INFINITY)
     {
         return Ok(solution(z, it, 1, res));
     }
@@ -291,7 +300,7 @@ pub fn solve_cantilever_with_stops(
         return Err(SolveError::LoadTooLarge { beta, limit });
     }
     if beta <= DIRECT_MAX_BETA
-        && let Ok((z, it, res)) = newton.solve(guess, tol, opts.max_iterations, f64::INFINITY)
+        && let Ok((z, it, res)) = newton.solve(guess, None, tol, opts.max_iterations, f64::INFINITY)
     {
         return Ok(solution(z, it, 1, res));
     }
@@ -317,7 +326,7 @@ pub fn solve_cantilever_with_stops(
         newton.ode.load_factor = lam_try;
         // The corrector may move at most half as far as the predictor did.
         let radius = 0.5 * newton.dist(&(z_pred - z)) + tol;
-        let outcome = newton.solve(z_pred, tol * lam_try, opts.max_iterations, radius);
+        let outcome = newton.solve(z_pred, None, tol * lam_try, opts.max_iterations, radius);
         let accepted = match outcome {
             Ok((z_new, it, res)) => {
                 total_it += it;
