@@ -87,29 +87,24 @@ pub fn fit(problem: &FitProblem, order: usize, opts: &LmOptions) -> Result<Fouri
     g[layout.theta().start] = problem.base_euler_xyz_rad.x;
     g[layout.theta().start + 1] = problem.base_euler_xyz_rad.y;
     let params = FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) };
-    fit_from(problem, layout, params, opts)
+    fit_from(problem, layout, params, None, opts)
 }
 
-/// Fit from `params`.
+/// Fit from `params`, with `start` its evaluation (with the Jacobian) when known.
 fn fit_from(
     problem: &FitProblem,
     layout: ParamLayout,
     mut params: FitParams,
+    start: Option<super::problem::Evaluation>,
     opts: &LmOptions,
 ) -> Result<FourierFit, EstimateError> {
     let opts = fourier_options(problem, opts);
-    let report = solver::solve(problem, &layout, &mut params, &opts)?;
+    let report = match start {
+        Some(ev) => solver::solve_from(problem, &layout, &mut params, ev, &opts)?,
+        None => solver::solve(problem, &layout, &mut params, &opts)?,
+    };
     let (distribution, peaks, resultant_n) = describe(problem, &layout, &params, &report.evaluation.z)?;
     Ok(FourierFit { layout, params, report, distribution, peaks, resultant_n, pruned_lobes: 0 })
-}
-
-/// Fit again from `first`'s solution and its last evaluation (same points, changed penalty).
-fn refit(problem: &FitProblem, first: &FourierFit, opts: &LmOptions) -> Result<FourierFit, EstimateError> {
-    let opts = fourier_options(problem, opts);
-    let mut params = first.params.clone();
-    let report = solver::solve_from(problem, &first.layout, &mut params, first.report.evaluation.clone(), &opts)?;
-    let (distribution, peaks, resultant_n) = describe(problem, &first.layout, &params, &report.evaluation.z)?;
-    Ok(FourierFit { layout: first.layout, params, report, distribution, peaks, resultant_n, pruned_lobes: 0 })
 }
 
 /// The solver options of a Fourier fit: the Jacobian held in the tail, and the χ² stopping
@@ -171,7 +166,9 @@ pub fn fit_pruned(
         .iter()
         .map(|&s| if pruned.iter().any(|&(a, b)| s >= a && s <= b) { PRUNE_WEIGHT } else { 1.0 })
         .collect();
-    let mut second = refit(problem, &first, opts)?;
+    // Again from the first fit's solution and its last evaluation (same points, new weights).
+    let mut second =
+        fit_from(problem, first.layout, first.params.clone(), Some(first.report.evaluation.clone()), opts)?;
     second.report.iterations += first.report.iterations;
     second.report.evaluations += first.report.evaluations;
     second.pruned_lobes = pruned.len();

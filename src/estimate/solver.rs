@@ -57,10 +57,11 @@ pub struct LmOptions {
     pub finite_differences: bool,
     /// `(k, rms_m)`: stop after k iterations if the RMS is still above rms_m.
     pub abandon: Option<(usize, f64)>,
-    /// Hold the Jacobian over accepted steps while it still predicts the decrease of Σ|r_i|²
-    /// to [`HOLD_DATA_GAIN`] (a held step costs one plain integration and a small QR instead of
-    /// the tangent integration and the full QR); relinearise before stopping, so that the
-    /// stopping rule is always met with a fresh Jacobian.
+    /// Hold the Jacobian over accepted steps that lower the cost by less than
+    /// [`HOLD_BELOW_DECREASE`] while it still predicts the decrease of Σ|r_i|² to
+    /// [`HOLD_DATA_GAIN`] (a held step costs one plain integration and a small QR instead of
+    /// the tangent integration and the full QR); relinearise after a rejected held step and
+    /// before stopping, so that the stopping rule is always met with a fresh Jacobian.
     pub reuse_jacobian: bool,
 }
 
@@ -346,27 +347,19 @@ fn projections(rates: &[Vector3<f64>], free: &[bool], mu: f64) -> (Vec<Vector3<f
     (ahat, 1.0 - (mu / (1.0 + mu)).sqrt())
 }
 
-/// Write the data rows W^½ J into rows 0..3 N_p of `qr` and, with `res`, the right-hand side
-/// −W^½ r into its last column.
-fn fill_data_rows(
-    qr: &mut StackedQr,
-    jac: &DMatrix<f64>,
-    ahat: &[Vector3<f64>],
-    keep: f64,
-    res: Option<&[Vector3<f64>]>,
-) {
+/// Write the data rows W^½ J into rows 0..3 N_p of `qr` and the right-hand side −W^½ r into
+/// its last column.
+fn fill_data_rows(qr: &mut StackedQr, jac: &DMatrix<f64>, ahat: &[Vector3<f64>], keep: f64, res: &[Vector3<f64>]) {
     let ng = jac.ncols();
-    for (i, a) in ahat.iter().enumerate() {
+    for (i, (a, r)) in ahat.iter().zip(res).enumerate() {
         let block = jac.rows(3 * i, 3);
         let proj_j = a.transpose() * block;
-        let proj_r = res.map(|r| a.dot(&r[i]));
+        let proj_r = a.dot(r);
         for c in 0..3 {
             for j in 0..ng {
                 *qr.at(3 * i + c, j) = block[(c, j)] - keep * a[c] * proj_j[j];
             }
-            if let (Some(r), Some(pr)) = (res, proj_r) {
-                *qr.at(3 * i + c, ng) = -(r[i][c] - keep * a[c] * pr);
-            }
+            *qr.at(3 * i + c, ng) = -(r[c] - keep * a[c] * proj_r);
         }
     }
 }
@@ -495,7 +488,7 @@ fn step(
         }
         None => {
             let (ahat, keep) = projections(lin.rates, free, mu);
-            fill_data_rows(&mut qr, jac, &ahat, keep, Some(res));
+            fill_data_rows(&mut qr, jac, &ahat, keep, res);
             mu
         }
     };
