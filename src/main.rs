@@ -171,7 +171,7 @@ fn estimate(
         let converged = fit.report.converged(fit.resultant_n.norm() + problem.rod.force_scale_n());
         let json = {
             let elapsed_s = t0.elapsed().as_secs_f64();
-            let unc = FitUncertainty::fourier(&problem, &fit, fit.peaks.len().min(8))?;
+            let unc = FitUncertainty::fourier(&problem, &fit, fit.peaks.len().min(8));
             output::fourier_json(&fit, &problem, penalty, noise_rms_m, converged, elapsed_s, unc.as_ref())?
         };
         if let Some(p) = plot_path {

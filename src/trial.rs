@@ -167,7 +167,7 @@ pub fn run(
         metrics::shape_err_m(&ev.model_points, &observation.clean_registered_m(&scenario.base.position_m));
     let unc = match &fitted {
         Fitted::Dirac(s) => FitUncertainty::dirac(&problem, &s.fit),
-        Fitted::Fourier(f) => FitUncertainty::fourier(&problem, f, truth.len())?,
+        Fitted::Fourier(f) => FitUncertainty::fourier(&problem, f, truth.len()),
     };
     let (conditioning, uncertainties, resultant_sd_n) = match unc {
         Some(u) => (Some(u.conditioning), u.loads, u.resultant_sd_n),

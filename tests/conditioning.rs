@@ -101,7 +101,7 @@ fn rank_deficient_fit_uses_the_truncated_pseudo_inverse() {
     let mut problem = trial::fit_problem(&sc, &gt.observation, &model).expect("problem");
     problem.clamp_weight = 0.0;
     let fit = rodload::estimate::fourier::fit(&problem, 14, &LmOptions::default()).expect("fits");
-    let u = FitUncertainty::fourier(&problem, &fit, 1).expect("samples").expect("jacobian");
+    let u = FitUncertainty::fourier(&problem, &fit, 1).expect("jacobian");
     let c = &u.conditioning;
     println!(
         "rank {}/{}, edf {:.3}, condition {:.3e}",

@@ -31,8 +31,6 @@ use nalgebra::{DMatrix, DVector, Vector3};
 use super::fourier::FourierFit;
 use super::layout::{self, ParamLayout};
 use super::problem::{Evaluation, FitParams, FitProblem};
-use crate::error::SolveError;
-use crate::rod;
 
 /// The largest reported condition number, 1/ε: a matrix at it is numerically singular.
 pub const MAX_CONDITION: f64 = 1.0 / f64::EPSILON;
@@ -353,16 +351,18 @@ fn basis_with_derivatives(order: usize, length_m: f64, s: f64) -> [Vec<f64>; 3] 
 }
 
 /// Uncertainties of the reported Fourier peaks (the first `count`, highest first).
-pub fn fourier_peaks(
-    covariance: &DMatrix<f64>,
-    problem: &FitProblem,
-    fit: &FourierFit,
-    count: usize,
-) -> Result<Vec<LoadUncertainty>, SolveError> {
+///
+/// The location's gradient follows the peak condition f·f' = 0; the magnitude's is that of
+/// |F|, F = Σ_i w_i R(s_i) f(s_i) the lobe's trapezoid sum on the samples of the fit's
+/// distribution (the quadrature of [`super::fourier::Peak::force_n`]), with the frames R(s_i) held.
+pub fn fourier_peaks(covariance: &DMatrix<f64>, fit: &FourierFit, count: usize) -> Vec<LoadUncertainty> {
     let layout = &fit.layout;
     let order = layout.order();
-    let l = problem.rod.length_m;
     let g = &fit.params.globals;
+    let samples = &fit.distribution;
+    let (Some(first), Some(last)) = (samples.first(), samples.last()) else { return Vec::new() };
+    let l = last.0;
+    let h = (last.0 - first.0) / (samples.len().max(2) - 1) as f64;
     let series = crate::rod::FourierSeries {
         order,
         length_m: l,
@@ -370,13 +370,11 @@ pub fn fourier_peaks(
     };
     let col = |dir: usize, b: usize| layout.model().start + series.coefficient_index(dir, b);
     let value = |phi: &[f64], dir: usize| (0..phi.len()).map(|b| g[col(dir, b)] * phi[b]).sum::<f64>();
-    // Frames along the fitted shape, for the lobe integrals.
-    let loads = problem.loads(layout, g)?;
-    let y0 = problem.initial_state(layout, g, &fit.report.evaluation.z);
+    let mut phi = vec![0.0; 2 * order + 1];
     let mut out = Vec::new();
     for peak in fit.peaks.iter().take(count) {
-        let [phi, d1, d2] = basis_with_derivatives(order, l, peak.s_m);
-        let (fx, fy) = (value(&phi, 0), value(&phi, 1));
+        let [p0, d1, d2] = basis_with_derivatives(order, l, peak.s_m);
+        let (fx, fy) = (value(&p0, 0), value(&p0, 1));
         let (fx1, fy1) = (value(&d1, 0), value(&d1, 1));
         let (fx2, fy2) = (value(&d2, 0), value(&d2, 1));
         // h(s) = f·f' = 0 at an interior peak; ds* = −(∂h/∂q · dq) / (∂h/∂s).
@@ -384,28 +382,23 @@ pub fn fourier_peaks(
         let interior = peak.s_m > 0.0 && peak.s_m < l && dh_ds < 0.0;
         let s_sd_m = interior.then(|| {
             let mut grad = DVector::zeros(g.len());
-            for b in 0..phi.len() {
-                grad[col(0, b)] = -(phi[b] * fx1 + fx * d1[b]) / dh_ds;
-                grad[col(1, b)] = -(phi[b] * fy1 + fy * d1[b]) / dh_ds;
+            for b in 0..p0.len() {
+                grad[col(0, b)] = -(p0[b] * fx1 + fx * d1[b]) / dh_ds;
+                grad[col(1, b)] = -(p0[b] * fy1 + fy * d1[b]) / dh_ds;
             }
             sd(covariance, &grad)
         });
-        // |F|, F = ∫_lobe R(s) f(s) ds, trapezoidal on a grid over the lobe, R(s) held.
-        let (a, b) = peak.lobe_m;
-        let n = 200;
-        let s: Vec<f64> = (0..=n).map(|i| (a + (b - a) * i as f64 / n as f64).clamp(0.0, l)).collect();
-        let states = rod::shooting::sample(&problem.rod, &loads, problem.method, &y0, &s)?;
         let u = if peak.force_n.norm() > 0.0 { peak.force_n.normalize() } else { Vector3::zeros() };
         let mut grad = DVector::zeros(g.len());
-        for (i, st) in states.iter().enumerate() {
-            let wgt = if i == 0 || i == n { 0.5 } else { 1.0 } * (b - a) / n as f64;
-            let [phi, _, _] = basis_with_derivatives(order, l, st.s_m);
+        let (a, b) = peak.lobe_samples;
+        for (i, w) in super::fourier::lobe_weights(a, b, h) {
+            series.basis(samples[i].0, &mut phi);
             // uᵀ R e_dir
-            let ux = u.dot(&st.r.column(0));
-            let uy = u.dot(&st.r.column(1));
+            let r = &fit.frames[i];
+            let (ux, uy) = (w * u.dot(&r.column(0)), w * u.dot(&r.column(1)));
             for (bb, p) in phi.iter().enumerate() {
-                grad[col(0, bb)] += wgt * ux * p;
-                grad[col(1, bb)] += wgt * uy * p;
+                grad[col(0, bb)] += ux * p;
+                grad[col(1, bb)] += uy * p;
             }
         }
         out.push(LoadUncertainty {
@@ -415,7 +408,7 @@ pub fn fourier_peaks(
             magnitude_sd_n: sd(covariance, &grad),
         });
     }
-    Ok(out)
+    out
 }
 
 /// Conditioning plus the 1-σ uncertainties of the reported loads and the resultant.
@@ -441,13 +434,13 @@ impl FitUncertainty {
     }
 
     /// For a Fourier fit, with the first `peaks` peaks (highest first) reported.
-    pub fn fourier(problem: &FitProblem, fit: &FourierFit, peaks: usize) -> Result<Option<Self>, SolveError> {
+    pub fn fourier(problem: &FitProblem, fit: &FourierFit, peaks: usize) -> Option<Self> {
         let ev = &fit.report.evaluation;
-        let Some(c) = analyse(problem, &fit.layout, &fit.params, ev) else { return Ok(None) };
-        let mut loads = fourier_peaks(&c.covariance, problem, fit, peaks)?;
+        let c = analyse(problem, &fit.layout, &fit.params, ev)?;
+        let mut loads = fourier_peaks(&c.covariance, fit, peaks);
         loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
         let resultant_sd_n = resultant_sd_n(&c, ev);
-        Ok(Some(Self { conditioning: c, loads, resultant_sd_n }))
+        Some(Self { conditioning: c, loads, resultant_sd_n })
     }
 }
 

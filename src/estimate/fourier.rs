@@ -5,7 +5,7 @@
 //! magnitude is the integral of f over its lobe (from the minimum of |f| before it to the one
 //! after it); the integral over the whole rod is the resultant (= the base force for a free tip).
 
-use nalgebra::{DVector, Vector3};
+use nalgebra::{DVector, Matrix3, Vector3};
 
 use super::layout::{ModelKind, ParamLayout};
 use super::problem::{FitParams, FitProblem};
@@ -22,6 +22,8 @@ pub struct Peak {
     pub peak_n_per_m: f64,
     /// The lobe around it [m].
     pub lobe_m: (f64, f64),
+    /// The lobe's first and last samples in [`FourierFit::distribution`].
+    pub lobe_samples: (usize, usize),
     /// ∫ f ds over the lobe, global frame [N].
     pub force_n: Vector3<f64>,
 }
@@ -37,6 +39,8 @@ pub struct FourierFit {
     pub report: FitReport,
     /// f(s) in the global frame on a uniform grid: (s [m], f [N/m]).
     pub distribution: Vec<(f64, Vector3<f64>)>,
+    /// The material frames R(s) of the fitted rod at the samples of `distribution`.
+    pub frames: Vec<Matrix3<f64>>,
     /// Peaks, highest first.
     pub peaks: Vec<Peak>,
     /// ∫ f ds over the rod [N].
@@ -103,8 +107,9 @@ fn fit_from(
         Some(ev) => solver::solve_from(problem, &layout, &mut params, ev, &opts)?,
         None => solver::solve(problem, &layout, &mut params, &opts)?,
     };
-    let (distribution, peaks, resultant_n) = describe(problem, &layout, &params, &report.evaluation.z)?;
-    Ok(FourierFit { layout, params, report, distribution, peaks, resultant_n, pruned_lobes: 0 })
+    let Described { distribution, frames, peaks, resultant_n } =
+        describe(problem, &layout, &params, &report.evaluation.z)?;
+    Ok(FourierFit { layout, params, report, distribution, frames, peaks, resultant_n, pruned_lobes: 0 })
 }
 
 /// The solver options of a Fourier fit: the Jacobian held in the tail, and the χ² stopping
@@ -149,7 +154,7 @@ pub fn fit_pruned(
     let Some(c) = super::conditioning::covariance(problem, &first.layout, &first.params, ev) else {
         return Ok(first);
     };
-    let unc = super::conditioning::fourier_peaks(&c.matrix, problem, &first, first.peaks.len())?;
+    let unc = super::conditioning::fourier_peaks(&c.matrix, &first, first.peaks.len());
     let pruned: Vec<(f64, f64)> = first
         .peaks
         .iter()
@@ -175,7 +180,19 @@ pub fn fit_pruned(
     Ok(second)
 }
 
-type Described = (Vec<(f64, Vector3<f64>)>, Vec<Peak>, Vector3<f64>);
+/// What [`describe`] finds.
+struct Described {
+    distribution: Vec<(f64, Vector3<f64>)>,
+    frames: Vec<Matrix3<f64>>,
+    peaks: Vec<Peak>,
+    resultant_n: Vector3<f64>,
+}
+
+/// The trapezoid weights [m] of the uniform samples `a..=b` of spacing `h` [m]: ∫_{s_a}^{s_b} g ds
+/// ≈ Σ w_i g(s_i), as used for the lobe integrals of [`Peak::force_n`] (empty for a = b).
+pub fn lobe_weights(a: usize, b: usize, h: f64) -> impl Iterator<Item = (usize, f64)> {
+    (a..=b).filter(move |_| b > a).map(move |i| (i, if i == a || i == b { 0.5 * h } else { h }))
+}
 
 /// Sample f(s) = R(s) (f_x, f_y, 0) on the fitted shape; find peaks and lobes.
 fn describe(
@@ -200,7 +217,7 @@ fn describe(
     let mag: Vec<f64> = distribution.iter().map(|(_, f)| f.norm()).collect();
     let h = l / (SAMPLES - 1) as f64;
     let integrate = |a: usize, b: usize| -> Vector3<f64> {
-        (a..b).map(|i| 0.5 * h * (distribution[i].1 + distribution[i + 1].1)).sum::<Vector3<f64>>()
+        lobe_weights(a, b, h).map(|(i, w)| w * distribution[i].1).sum::<Vector3<f64>>()
     };
     let resultant_n = integrate(0, SAMPLES - 1);
     let mut peaks = Vec::new();
@@ -218,8 +235,15 @@ fn describe(
         while b + 1 < SAMPLES && mag[b + 1] <= mag[b] {
             b += 1;
         }
-        peaks.push(Peak { s_m: s[i], peak_n_per_m: mag[i], lobe_m: (s[a], s[b]), force_n: integrate(a, b) });
+        peaks.push(Peak {
+            s_m: s[i],
+            peak_n_per_m: mag[i],
+            lobe_m: (s[a], s[b]),
+            lobe_samples: (a, b),
+            force_n: integrate(a, b),
+        });
     }
     peaks.sort_by(|x, y| y.peak_n_per_m.total_cmp(&x.peak_n_per_m));
-    Ok((distribution, peaks, resultant_n))
+    let frames = states.iter().map(|st| st.r).collect();
+    Ok(Described { distribution, frames, peaks, resultant_n })
 }
