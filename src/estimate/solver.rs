@@ -244,9 +244,88 @@ impl StackedQr {
             reflect(j, tail, tau, &left[j * m..(j + 1) * m], target);
         }
     }
+    /// The rows below their head rows `first..first + BLOCK` that a full block of reflectors
+    /// spans: from the first tail row common to all (rows between a reflector's head and that
+    /// row are zero in its column, see [`StackedQr`]) to the last row of any.
+    fn block_rows(&self, first: usize) -> std::ops::Range<usize> {
+        let start = if self.triangular_top { self.cols.max(first + BLOCK) } else { first + BLOCK };
+        start..self.tail(first + BLOCK - 1).end
+    }
+
+    /// v_r[i] of reflector first + r at a head row i of the block (0 above its own head row).
+    #[inline]
+    fn head_v(&self, first: usize, r: usize, i: usize) -> f64 {
+        let j = first + r;
+        match i.cmp(&j) {
+            std::cmp::Ordering::Less => 0.0,
+            std::cmp::Ordering::Equal => 1.0,
+            std::cmp::Ordering::Greater => self.data[j * self.rows() + i],
+        }
+    }
+
+    /// Apply the full block of reflectors `first..first + BLOCK` (factors `taus`) to columns
+    /// `k0..=cols`, two at a time, in the compact form of H_3 H_2 H_1 H_0 a = a − Σ_r y_r v_r with
+    ///
+    /// ```text
+    /// y_r = τ_r (v_rᵀ a − Σ_{s<r} (v_rᵀ v_s) y_s)
+    /// ```
+    /// (the same as applying them in turn, since v_rᵀ (H_{r−1}···H_0 a) = v_rᵀ a − Σ_{s<r} y_s v_rᵀ v_s):
+    /// one pass over each column for the four products and one for the update, instead of four
+    /// of each.
+    fn apply_block(&mut self, first: usize, taus: &[f64; BLOCK], k0: usize) {
+        let m = self.rows();
+        let rows = self.block_rows(first);
+        let head = first..first + BLOCK;
+        let mut gram = [[0.0; BLOCK]; BLOCK];
+        {
+            let v: [&[f64]; BLOCK] =
+                std::array::from_fn(|r| &self.data[(first + r) * m + rows.start..(first + r) * m + rows.end]);
+            for r in 1..BLOCK {
+                for s in 0..r {
+                    gram[r][s] = dot(v[r], v[s])
+                        + head.clone().map(|i| self.head_v(first, r, i) * self.head_v(first, s, i)).sum::<f64>();
+                }
+            }
+        }
+        let hv: [[f64; BLOCK]; BLOCK] =
+            std::array::from_fn(|r| std::array::from_fn(|l| self.head_v(first, r, first + l)));
+        let n = self.cols;
+        let (left, right) = self.data.split_at_mut(k0 * m);
+        let v: [&[f64]; BLOCK] =
+            std::array::from_fn(|r| &left[(first + r) * m + rows.start..(first + r) * m + rows.end]);
+        let apply = |a: &mut [f64], w: [f64; BLOCK]| {
+            let mut y = [0.0; BLOCK];
+            for r in 0..BLOCK {
+                let head_dot: f64 = (0..BLOCK).map(|l| hv[r][l] * a[first + l]).sum();
+                let carried: f64 = (0..r).map(|s| gram[r][s] * y[s]).sum();
+                y[r] = taus[r] * (w[r] + head_dot - carried);
+            }
+            for l in 0..BLOCK {
+                a[first + l] -= (0..BLOCK).map(|r| y[r] * hv[r][l]).sum::<f64>();
+            }
+            let body = &mut a[rows.clone()];
+            let len = body.len();
+            let (v0, v1, v2, v3) = (&v[0][..len], &v[1][..len], &v[2][..len], &v[3][..len]);
+            for ((((x, p0), p1), p2), p3) in body.iter_mut().zip(v0).zip(v1).zip(v2).zip(v3) {
+                *x -= y[0] * p0 + y[1] * p1 + y[2] * p2 + y[3] * p3;
+            }
+        };
+        let mut pairs = right[..(n + 1 - k0) * m].chunks_exact_mut(2 * m);
+        for pair in &mut pairs {
+            let (a0, a1) = pair.split_at_mut(m);
+            let [w0, w1] = dots4x2(&v, &a0[rows.clone()], &a1[rows.clone()]);
+            apply(a0, w0);
+            apply(a1, w1);
+        }
+        let last = pairs.into_remainder();
+        if !last.is_empty() {
+            let w = dots4(&v, &last[rows.clone()]);
+            apply(last, w);
+        }
+    }
+
     /// Factorise in place (the right-hand side column along).
     fn factor(&mut self) {
-        const BLOCK: usize = 4;
         let n = self.cols;
         self.diag = vec![0.0; n];
         self.taus = vec![0.0; n];
@@ -263,8 +342,12 @@ impl StackedQr {
                     self.apply(j, &taus[r..r + 1], k);
                 }
             }
-            for k in first + width..=n {
-                self.apply(first, &taus[..width], k);
+            if width == BLOCK {
+                self.apply_block(first, &taus, first + width);
+            } else {
+                for k in first + width..=n {
+                    self.apply(first, &taus[..width], k);
+                }
             }
             self.taus[first..first + width].copy_from_slice(&taus[..width]);
             first += width;
@@ -307,6 +390,58 @@ impl StackedQr {
         }
         Some(x)
     }
+}
+
+/// Reflectors per block of [`StackedQr::factor`].
+const BLOCK: usize = 4;
+
+/// The four dot products v_r · a, with four partial sums each.
+#[inline]
+fn dots4(v: &[&[f64]; BLOCK], a: &[f64]) -> [f64; BLOCK] {
+    let len = a.len();
+    let mut acc = [[0.0; 4]; BLOCK];
+    let chunks = len / 4;
+    for q in 0..chunks {
+        let i = 4 * q;
+        let av: [f64; 4] = a[i..i + 4].try_into().expect("chunk of 4");
+        for r in 0..BLOCK {
+            let vr: [f64; 4] = v[r][i..i + 4].try_into().expect("chunk of 4");
+            for l in 0..4 {
+                acc[r][l] += vr[l] * av[l];
+            }
+        }
+    }
+    std::array::from_fn(|r| {
+        let tail: f64 = (4 * chunks..len).map(|i| v[r][i] * a[i]).sum();
+        (acc[r][0] + acc[r][2]) + (acc[r][1] + acc[r][3]) + tail
+    })
+}
+
+/// [`dots4`] for two columns at once (each v_r loaded once for both).
+#[inline]
+fn dots4x2(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) -> [[f64; BLOCK]; 2] {
+    let len = a.len();
+    let mut acc = [[[0.0; 4]; BLOCK]; 2];
+    let chunks = len / 4;
+    for q in 0..chunks {
+        let i = 4 * q;
+        let av: [f64; 4] = a[i..i + 4].try_into().expect("chunk of 4");
+        let bv: [f64; 4] = b[i..i + 4].try_into().expect("chunk of 4");
+        for r in 0..BLOCK {
+            let vr: [f64; 4] = v[r][i..i + 4].try_into().expect("chunk of 4");
+            for l in 0..4 {
+                acc[0][r][l] += vr[l] * av[l];
+                acc[1][r][l] += vr[l] * bv[l];
+            }
+        }
+    }
+    let col = |c: usize, x: &[f64]| -> [f64; BLOCK] {
+        std::array::from_fn(|r| {
+            let tail: f64 = (4 * chunks..len).map(|i| v[r][i] * x[i]).sum();
+            (acc[c][r][0] + acc[c][r][2]) + (acc[c][r][1] + acc[c][r][3]) + tail
+        })
+    };
+    [col(0, a), col(1, b)]
 }
 
 /// Dot product with four partial sums.
@@ -756,4 +891,59 @@ pub fn solve_from(
         evaluations += 1;
     }
     Ok(FitReport { termination, iterations, evaluations, evaluation: ev })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lcg(seed: &mut u64) -> f64 {
+        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (*seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    }
+
+    /// [`StackedQr::solve`] against the least squares solution of the explicitly stacked
+    /// matrix by nalgebra's SVD, for plain, stacked and triangular-top layouts, with column
+    /// counts that do and do not fill the reflector blocks.
+    #[test]
+    fn stacked_qr_solves_the_least_squares_problem_of_the_stacked_matrix() {
+        let mut seed = 11u64;
+        for (dense, cols, stacked, tri) in [
+            (40, 8, false, false),
+            (40, 11, false, false),
+            (37, 9, true, false),
+            (30, 13, true, true),
+            (12, 12, true, true),
+        ] {
+            let mut qr = StackedQr::zeros(dense, cols, stacked);
+            qr.triangular_top = tri;
+            let rows = qr.rows();
+            let mut full = DMatrix::zeros(rows, cols);
+            let mut b = DVector::zeros(rows);
+            for i in 0..dense {
+                for j in 0..cols {
+                    if !(tri && i < cols && i > j) {
+                        full[(i, j)] = lcg(&mut seed);
+                    }
+                }
+                b[i] = lcg(&mut seed);
+            }
+            if stacked {
+                for j in 0..cols {
+                    full[(dense + j, j)] = 0.5 + lcg(&mut seed);
+                    b[dense + j] = lcg(&mut seed);
+                }
+            }
+            for i in 0..rows {
+                for j in 0..cols {
+                    *qr.at(i, j) = full[(i, j)];
+                }
+                *qr.at(i, cols) = b[i];
+            }
+            let x = qr.solve().expect("full rank");
+            let reference = full.clone().svd(true, true).solve(&b, 1e-14).expect("solves");
+            let err = (&x - &reference).amax() / reference.amax();
+            assert!(err < 1e-12, "{dense} × {cols} stacked {stacked} triangular {tri}: relative error {err:e}");
+        }
+    }
 }
