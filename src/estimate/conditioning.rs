@@ -110,9 +110,16 @@ impl Covariance {
 
 /// The reduced, penalised system of a fit: J̃ (offsets eliminated), A = [J̃; W] D⁻¹ and what
 /// the covariance needs besides.
+///
+/// The offset of a free point i moves it along t_i, so eliminating it leaves the residual's
+/// components normal to t_i: J̃ has the two rows n_kᵀ J_i (n_1, n_2 ⊥ t̂_i) for such a point
+/// (the same J̃ᵀJ̃ as the projected three rows (I − t̂_i t̂_iᵀ) J_i) and the three rows J_i for a
+/// held one.
 struct Reduced {
-    /// J̃, 3 N_p × n_g.
+    /// J̃, (3 N_p − free) × n_g.
     jr: DMatrix<f64>,
+    /// The observed coordinates 3 N_p.
+    observations: usize,
     /// [J̃; W] D⁻¹.
     a: DMatrix<f64>,
     /// The column norms D.
@@ -127,36 +134,38 @@ fn reduce(problem: &FitProblem, layout: &ParamLayout, params: &FitParams, ev: &E
     let jac = ev.jacobian.as_ref()?;
     let np = ev.residuals.len();
     let ng = jac.ncols();
-    let mut jr = jac.clone();
     let mut rss = 0.0;
-    let mut free = 0;
+    let mut directions = Vec::with_capacity(3 * np);
     for i in 0..np {
         let a = ev.d_alpha[i];
         let ahat = if layout.free_alpha().contains(&i) && a.norm_squared() > 0.0 {
-            free += 1;
-            a.normalize()
+            let t = a.normalize();
+            directions.extend(super::solver::normals(&t).map(|n| (i, n)));
+            t
         } else {
+            directions.extend([Vector3::x(), Vector3::y(), Vector3::z()].map(|n| (i, n)));
             Vector3::zeros()
         };
         let r = ev.residuals[i] - ahat * ahat.dot(&ev.residuals[i]);
         rss += r.norm_squared();
-        for j in 0..ng {
-            let col = jac.fixed_view::<3, 1>(3 * i, j).into_owned();
-            jr.fixed_view_mut::<3, 1>(3 * i, j).copy_from(&(col - ahat * ahat.dot(&col)));
-        }
     }
+    let rows_d = directions.len();
+    let free = 3 * np - rows_d;
     let penalty = problem.penalty_rows(layout, &params.globals).map(|(_, w)| w);
     let npen = penalty.as_ref().map_or(0, |w| w.nrows());
-    let mut a = DMatrix::zeros(3 * np + npen, ng);
-    a.rows_mut(0, 3 * np).copy_from(&jr);
+    let mut a = DMatrix::zeros(rows_d + npen, ng);
+    for (k, (i, n)) in directions.iter().enumerate() {
+        a.row_mut(k).copy_from(&(n.transpose() * jac.rows(3 * i, 3)));
+    }
+    let jr = a.rows(0, rows_d).into_owned();
     if let Some(w) = &penalty {
-        a.rows_mut(3 * np, npen).copy_from(w);
+        a.rows_mut(rows_d, npen).copy_from(w);
     }
     let d: Vec<f64> = (0..ng).map(|j| a.column(j).norm().max(1e-300)).collect();
     for (j, dj) in d.iter().enumerate() {
         a.column_mut(j).scale_mut(1.0 / dj);
     }
-    Some(Reduced { jr, a, d, rss, free })
+    Some(Reduced { jr, observations: 3 * np, a, d, rss, free })
 }
 
 /// Singular values, largest first.
@@ -175,7 +184,7 @@ fn covariance_of(
     let (m, ng) = red.a.shape();
     let rows_d = red.jr.nrows();
     let s_top = s_all.first().copied().unwrap_or(0.0);
-    let cut = m.max(ng) as f64 * f64::EPSILON * s_top;
+    let cut = (red.observations + m - rows_d).max(ng) as f64 * f64::EPSILON * s_top;
     let r = qr.r();
     let edf;
     // Cov_scaled = (AᵀA)⁺ J_dᵀ J_d (AᵀA)⁺ with J_d = Q_d R.
@@ -216,7 +225,7 @@ fn covariance_of(
     // Undo the column scaling: Cov = D⁻¹ Cov_scaled D⁻¹.
     let d = &red.d;
     let cov_unscaled = DMatrix::from_fn(ng, ng, |i, j| cov_scaled[(i, j)] / (d[i] * d[j]));
-    let n_eff = (rows_d - red.free) as f64;
+    let n_eff = (red.observations - red.free) as f64;
     let dof = (n_eff - edf).max(1.0);
     let noise_var = red.rss / dof;
     Some(Covariance {
@@ -249,7 +258,7 @@ pub fn analyse(
     ev: &Evaluation,
 ) -> Option<Conditioning> {
     let red = reduce(problem, layout, params, ev)?;
-    let (rows_d, ng) = red.jr.shape();
+    let ng = red.jr.ncols();
     // The data-only conditioning uses its own column norms (a column that only the penalty
     // sees must not look rank-deficient because of the penalty's scale).
     let mut data = red.jr.clone();
@@ -263,7 +272,7 @@ pub fn analyse(
     // values; A = Q R, R = U_r S Vᵀ gives A = (Q U_r) S Vᵀ).
     let sv = sorted_singular_values(data.qr().r());
     let smax = sv.first().copied().unwrap_or(0.0);
-    let rank_tolerance = rows_d.max(ng) as f64 * f64::EPSILON * smax;
+    let rank_tolerance = red.observations.max(ng) as f64 * f64::EPSILON * smax;
     let rank = sv.iter().filter(|&&s| s > rank_tolerance).count();
     // Capped at 1/ε: beyond it the matrix is singular in double precision.
     let ratio = |v: &[f64]| {
@@ -462,7 +471,7 @@ mod tests {
         let mut a = DMatrix::zeros(rows_d + npen, ng);
         a.rows_mut(0, rows_d).copy_from(&jr);
         a.rows_mut(rows_d, npen).copy_from(&DMatrix::from_fn(npen, ng, |_, _| 3.0 * rnd()));
-        let red = Reduced { jr, a: a.clone(), d: vec![1.0; ng], rss: 2.0, free: 4 };
+        let red = Reduced { jr, observations: rows_d, a: a.clone(), d: vec![1.0; ng], rss: 2.0, free: 4 };
         let qr = a.clone().qr();
         let s_all = sorted_singular_values(qr.r());
         let cov = covariance_of(&red, qr, &s_all).expect("full rank");

@@ -131,6 +131,7 @@ fn objective(ev: &Evaluation, penalty: &Penalty) -> f64 {
 /// triangular (`triangular_top`: R of an earlier factor, with rows appended below), reflector j
 /// spans row j and rows n..m + j + 1 only: rows j + 1..n stay zero in column j. Reflectors are
 /// applied to the trailing columns four at a time, with each column staying in cache.
+#[derive(Debug, Clone)]
 struct StackedQr {
     /// Rows of A.
     dense: usize,
@@ -150,7 +151,7 @@ struct StackedQr {
 
 /// The rows of reflector j below its head row j, for a matrix with `dense` rows of A, n
 /// columns, and the options of [`StackedQr`].
-#[inline]
+#[inline(always)]
 fn reflector_tail(j: usize, dense: usize, cols: usize, stacked: bool, triangular_top: bool) -> std::ops::Range<usize> {
     let start = if triangular_top { cols.max(j + 1) } else { j + 1 };
     start..dense + if stacked { j + 1 } else { 0 }
@@ -158,19 +159,19 @@ fn reflector_tail(j: usize, dense: usize, cols: usize, stacked: bool, triangular
 
 /// a ← (I − τ v vᵀ) a over reflector j's rows: its head row j (v = 1 there) and `tail`,
 /// summed together when they are contiguous.
-#[inline]
+#[inline(always)]
 fn reflect(j: usize, tail: std::ops::Range<usize>, tau: f64, v: &[f64], a: &mut [f64]) {
     if tail.start == j + 1 {
         let (v, a) = (&v[j..tail.end], &mut a[j..tail.end]);
         let w = tau * dot(v, a);
         for (x, vi) in a.iter_mut().zip(v) {
-            *x -= w * vi;
+            *x = (-w).mul_add(*vi, *x);
         }
     } else {
         let w = tau * (a[j] + dot(&v[tail.clone()], &a[tail.clone()]));
         a[j] -= w;
         for (x, vi) in a[tail.clone()].iter_mut().zip(&v[tail]) {
-            *x -= w * vi;
+            *x = (-w).mul_add(*vi, *x);
         }
     }
 }
@@ -189,6 +190,7 @@ impl StackedQr {
         }
     }
 
+    #[inline(always)]
     fn rows(&self) -> usize {
         self.dense + if self.stacked { self.cols } else { 0 }
     }
@@ -200,13 +202,14 @@ impl StackedQr {
     }
 
     /// Rows of reflector j below its head row j.
-    #[inline]
+    #[inline(always)]
     fn tail(&self, j: usize) -> std::ops::Range<usize> {
         reflector_tail(j, self.dense, self.cols, self.stacked, self.triangular_top)
     }
 
     /// Make column j's reflector: overwrite its tail rows of column j with v (v = 1 in the head
     /// row j) and return (τ, β) with H = I − τ v vᵀ and H x = β e_j.
+    #[inline(always)]
     fn reflector(&mut self, j: usize) -> (f64, f64) {
         let m = self.rows();
         let tail = self.tail(j);
@@ -229,7 +232,7 @@ impl StackedQr {
     }
 
     /// Apply reflectors `first..first + taus.len()` to column k.
-    #[inline]
+    #[inline(always)]
     fn apply(&mut self, first: usize, taus: &[f64], k: usize) {
         let m = self.rows();
         let (dense, cols, stacked, tri) = (self.dense, self.cols, self.stacked, self.triangular_top);
@@ -247,13 +250,14 @@ impl StackedQr {
     /// The rows below their head rows `first..first + BLOCK` that a full block of reflectors
     /// spans: from the first tail row common to all (rows between a reflector's head and that
     /// row are zero in its column, see [`StackedQr`]) to the last row of any.
+    #[inline(always)]
     fn block_rows(&self, first: usize) -> std::ops::Range<usize> {
         let start = if self.triangular_top { self.cols.max(first + BLOCK) } else { first + BLOCK };
         start..self.tail(first + BLOCK - 1).end
     }
 
     /// v_r[i] of reflector first + r at a head row i of the block (0 above its own head row).
-    #[inline]
+    #[inline(always)]
     fn head_v(&self, first: usize, r: usize, i: usize) -> f64 {
         let j = first + r;
         match i.cmp(&j) {
@@ -272,6 +276,7 @@ impl StackedQr {
     /// (the same as applying them in turn, since v_rᵀ (H_{r−1}···H_0 a) = v_rᵀ a − Σ_{s<r} y_s v_rᵀ v_s):
     /// one pass over each column for the four products and one for the update, instead of four
     /// of each.
+    #[inline(always)]
     fn apply_block(&mut self, first: usize, taus: &[f64; BLOCK], k0: usize) {
         let m = self.rows();
         let rows = self.block_rows(first);
@@ -293,39 +298,41 @@ impl StackedQr {
         let (left, right) = self.data.split_at_mut(k0 * m);
         let v: [&[f64]; BLOCK] =
             std::array::from_fn(|r| &left[(first + r) * m + rows.start..(first + r) * m + rows.end]);
-        let apply = |a: &mut [f64], w: [f64; BLOCK]| {
-            let mut y = [0.0; BLOCK];
-            for r in 0..BLOCK {
-                let head_dot: f64 = (0..BLOCK).map(|l| hv[r][l] * a[first + l]).sum();
-                let carried: f64 = (0..r).map(|s| gram[r][s] * y[s]).sum();
-                y[r] = taus[r] * (w[r] + head_dot - carried);
-            }
-            for l in 0..BLOCK {
-                a[first + l] -= (0..BLOCK).map(|r| y[r] * hv[r][l]).sum::<f64>();
-            }
-            let body = &mut a[rows.clone()];
-            let len = body.len();
-            let (v0, v1, v2, v3) = (&v[0][..len], &v[1][..len], &v[2][..len], &v[3][..len]);
-            for ((((x, p0), p1), p2), p3) in body.iter_mut().zip(v0).zip(v1).zip(v2).zip(v3) {
-                *x -= y[0] * p0 + y[1] * p1 + y[2] * p2 + y[3] * p3;
-            }
-        };
+        let block = CompactBlock { first, rows: rows.clone(), taus, gram, hv };
         let mut pairs = right[..(n + 1 - k0) * m].chunks_exact_mut(2 * m);
         for pair in &mut pairs {
             let (a0, a1) = pair.split_at_mut(m);
             let [w0, w1] = dots4x2(&v, &a0[rows.clone()], &a1[rows.clone()]);
-            apply(a0, w0);
-            apply(a1, w1);
+            block.apply(&v, a0, w0);
+            block.apply(&v, a1, w1);
         }
         let last = pairs.into_remainder();
         if !last.is_empty() {
             let w = dots4(&v, &last[rows.clone()]);
-            apply(last, w);
+            block.apply(&v, last, w);
         }
     }
 
     /// Factorise in place (the right-hand side column along).
     fn factor(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        if crate::math::simd::has_avx2_fma() {
+            // SAFETY: the CPU has the features `factor_fma` is compiled for.
+            unsafe { self.factor_fma() };
+            return;
+        }
+        self.factor_kernel();
+    }
+
+    /// [`StackedQr::factor`] compiled for AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn factor_fma(&mut self) {
+        self.factor_kernel();
+    }
+
+    #[inline(always)]
+    fn factor_kernel(&mut self) {
         let n = self.cols;
         self.diag = vec![0.0; n];
         self.taus = vec![0.0; n];
@@ -356,6 +363,24 @@ impl StackedQr {
 
     /// Qᵀ b for a vector of rows() entries (after [`StackedQr::factor`]).
     fn apply_qt(&self, b: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if crate::math::simd::has_avx2_fma() {
+            // SAFETY: the CPU has the features `apply_qt_fma` is compiled for.
+            unsafe { self.apply_qt_fma(b) };
+            return;
+        }
+        self.apply_qt_kernel(b);
+    }
+
+    /// [`StackedQr::apply_qt`] compiled for AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn apply_qt_fma(&self, b: &mut [f64]) {
+        self.apply_qt_kernel(b);
+    }
+
+    #[inline(always)]
+    fn apply_qt_kernel(&self, b: &mut [f64]) {
         let m = self.rows();
         for (j, &tau) in self.taus.iter().enumerate() {
             if tau != 0.0 {
@@ -395,8 +420,44 @@ impl StackedQr {
 /// Reflectors per block of [`StackedQr::factor`].
 const BLOCK: usize = 4;
 
+/// What [`StackedQr::apply_block`] needs besides the reflectors' common rows.
+struct CompactBlock<'t> {
+    first: usize,
+    rows: std::ops::Range<usize>,
+    taus: &'t [f64; BLOCK],
+    /// v_rᵀ v_s for s < r.
+    gram: [[f64; BLOCK]; BLOCK],
+    /// v_r at the head rows first..first + BLOCK.
+    hv: [[f64; BLOCK]; BLOCK],
+}
+
+impl CompactBlock<'_> {
+    /// a ← H_3 H_2 H_1 H_0 a, given w_r = v_rᵀ a over the common rows `v` (`v` of the block's
+    /// reflectors, restricted to those rows).
+    #[inline(always)]
+    fn apply(&self, v: &[&[f64]; BLOCK], a: &mut [f64], w: [f64; BLOCK]) {
+        let (first, hv) = (self.first, &self.hv);
+        let mut y = [0.0; BLOCK];
+        for r in 0..BLOCK {
+            let head_dot: f64 = (0..BLOCK).map(|l| hv[r][l] * a[first + l]).sum();
+            let carried: f64 = (0..r).map(|s| self.gram[r][s] * y[s]).sum();
+            y[r] = self.taus[r] * (w[r] + head_dot - carried);
+        }
+        for l in 0..BLOCK {
+            a[first + l] -= (0..BLOCK).map(|r| y[r] * hv[r][l]).sum::<f64>();
+        }
+        let body = &mut a[self.rows.clone()];
+        let len = body.len();
+        let (v0, v1, v2, v3) = (&v[0][..len], &v[1][..len], &v[2][..len], &v[3][..len]);
+        let ny = y.map(|yr| -yr);
+        for ((((x, p0), p1), p2), p3) in body.iter_mut().zip(v0).zip(v1).zip(v2).zip(v3) {
+            *x = ny[3].mul_add(*p3, ny[2].mul_add(*p2, ny[1].mul_add(*p1, ny[0].mul_add(*p0, *x))));
+        }
+    }
+}
+
 /// The four dot products v_r · a, with four partial sums each.
-#[inline]
+#[inline(always)]
 fn dots4(v: &[&[f64]; BLOCK], a: &[f64]) -> [f64; BLOCK] {
     let len = a.len();
     let mut acc = [[0.0; 4]; BLOCK];
@@ -407,7 +468,7 @@ fn dots4(v: &[&[f64]; BLOCK], a: &[f64]) -> [f64; BLOCK] {
         for r in 0..BLOCK {
             let vr: [f64; 4] = v[r][i..i + 4].try_into().expect("chunk of 4");
             for l in 0..4 {
-                acc[r][l] += vr[l] * av[l];
+                acc[r][l] = vr[l].mul_add(av[l], acc[r][l]);
             }
         }
     }
@@ -418,7 +479,7 @@ fn dots4(v: &[&[f64]; BLOCK], a: &[f64]) -> [f64; BLOCK] {
 }
 
 /// [`dots4`] for two columns at once (each v_r loaded once for both).
-#[inline]
+#[inline(always)]
 fn dots4x2(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) -> [[f64; BLOCK]; 2] {
     let len = a.len();
     let mut acc = [[[0.0; 4]; BLOCK]; 2];
@@ -430,8 +491,8 @@ fn dots4x2(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) -> [[f64; BLOCK]; 2] {
         for r in 0..BLOCK {
             let vr: [f64; 4] = v[r][i..i + 4].try_into().expect("chunk of 4");
             for l in 0..4 {
-                acc[0][r][l] += vr[l] * av[l];
-                acc[1][r][l] += vr[l] * bv[l];
+                acc[0][r][l] = vr[l].mul_add(av[l], acc[0][r][l]);
+                acc[1][r][l] = vr[l].mul_add(bv[l], acc[1][r][l]);
             }
         }
     }
@@ -445,14 +506,14 @@ fn dots4x2(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) -> [[f64; BLOCK]; 2] {
 }
 
 /// Dot product with four partial sums.
-#[inline]
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let mut acc = [0.0; 4];
     let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
     let (ra, rb) = (ca.remainder(), cb.remainder());
     for (x, y) in ca.zip(cb) {
         for l in 0..4 {
-            acc[l] += x[l] * y[l];
+            acc[l] = x[l].mul_add(y[l], acc[l]);
         }
     }
     let mut tail = 0.0;
@@ -514,7 +575,7 @@ struct DataFactor {
 }
 
 /// Two unit vectors completing the unit t to an orthonormal basis.
-fn normals(t: &Vector3<f64>) -> [Vector3<f64>; 2] {
+pub(crate) fn normals(t: &Vector3<f64>) -> [Vector3<f64>; 2] {
     let a = if t.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
     let n1 = t.cross(&a).normalize();
     [n1, t.cross(&n1)]
@@ -940,6 +1001,12 @@ mod tests {
                 }
                 *qr.at(i, cols) = b[i];
             }
+            // The AVX2/FMA build and the portable one give the same bits.
+            let mut portable = qr.clone();
+            portable.factor_kernel();
+            let mut dispatched = qr.clone();
+            dispatched.factor();
+            assert!(portable.data.iter().zip(&dispatched.data).all(|(a, b)| a.to_bits() == b.to_bits()));
             let x = qr.solve().expect("full rank");
             let reference = full.clone().svd(true, true).solve(&b, 1e-14).expect("solves");
             let err = (&x - &reference).amax() / reference.amax();
