@@ -175,17 +175,12 @@ fn sorted_singular_values(m: DMatrix<f64>) -> Vec<f64> {
     sv
 }
 
-/// The covariance from the QR of A, with `s_all` the singular values of its R.
-fn covariance_of(
-    red: &Reduced,
-    qr: nalgebra::linalg::QR<f64, nalgebra::Dyn, nalgebra::Dyn>,
-    s_all: &[f64],
-) -> Option<Covariance> {
+/// The covariance from R of the QR of A, with `s_all` its singular values.
+fn covariance_of(red: &Reduced, r: DMatrix<f64>, s_all: &[f64]) -> Option<Covariance> {
     let (m, ng) = red.a.shape();
     let rows_d = red.jr.nrows();
     let s_top = s_all.first().copied().unwrap_or(0.0);
     let cut = (red.observations + m - rows_d).max(ng) as f64 * f64::EPSILON * s_top;
-    let r = qr.r();
     let edf;
     // Cov_scaled = (AᵀA)⁺ J_dᵀ J_d (AᵀA)⁺ with J_d = Q_d R.
     let cov_scaled = if s_all.last().is_some_and(|&lo| lo > cut) {
@@ -203,8 +198,9 @@ fn covariance_of(
         &rinv * inner * rinv.transpose()
     } else {
         // Rank-deficient: pseudo-inverse through R = U_r S Vᵀ (A = (Q U_r) S Vᵀ), dropping
-        // directions with s ≤ cut.
-        let q = qr.q();
+        // directions with s ≤ cut; Q and R of one factorisation.
+        let qr = red.a.clone().qr();
+        let (q, r) = (qr.q(), qr.r());
         let qd = q.rows(0, rows_d);
         let svd = r.svd(true, true);
         let (ur, vt) = (svd.u.as_ref()?, svd.v_t.as_ref()?);
@@ -245,9 +241,9 @@ pub fn covariance(
     ev: &Evaluation,
 ) -> Option<Covariance> {
     let red = reduce(problem, layout, params, ev)?;
-    let qr = red.a.clone().qr();
-    let s_all = sorted_singular_values(qr.r());
-    covariance_of(&red, qr, &s_all)
+    let r = super::solver::upper_factor(&red.a);
+    let s_all = sorted_singular_values(r.clone());
+    covariance_of(&red, r, &s_all)
 }
 
 /// Conditioning and covariance at an evaluation that carries its Jacobian.
@@ -270,7 +266,7 @@ pub fn analyse(
     }
     // Tall matrices: QR first, then the SVD of the small triangular factor (same singular
     // values; A = Q R, R = U_r S Vᵀ gives A = (Q U_r) S Vᵀ).
-    let sv = sorted_singular_values(data.qr().r());
+    let sv = sorted_singular_values(super::solver::upper_factor(&data));
     let smax = sv.first().copied().unwrap_or(0.0);
     let rank_tolerance = red.observations.max(ng) as f64 * f64::EPSILON * smax;
     let rank = sv.iter().filter(|&&s| s > rank_tolerance).count();
@@ -281,10 +277,10 @@ pub fn analyse(
         if lo * MAX_CONDITION > hi { hi / lo } else { MAX_CONDITION }
     };
     let condition_number = ratio(&sv);
-    let qr = red.a.clone().qr();
-    let s_all = sorted_singular_values(qr.r());
+    let r = super::solver::upper_factor(&red.a);
+    let s_all = sorted_singular_values(r.clone());
     let condition_number_regularized = ratio(&s_all);
-    let cov = covariance_of(&red, qr, &s_all)?;
+    let cov = covariance_of(&red, r, &s_all)?;
     Some(Conditioning {
         singular_values: sv,
         condition_number,
@@ -472,9 +468,9 @@ mod tests {
         a.rows_mut(0, rows_d).copy_from(&jr);
         a.rows_mut(rows_d, npen).copy_from(&DMatrix::from_fn(npen, ng, |_, _| 3.0 * rnd()));
         let red = Reduced { jr, observations: rows_d, a: a.clone(), d: vec![1.0; ng], rss: 2.0, free: 4 };
-        let qr = a.clone().qr();
-        let s_all = sorted_singular_values(qr.r());
-        let cov = covariance_of(&red, qr, &s_all).expect("full rank");
+        let r = crate::estimate::solver::upper_factor(&a);
+        let s_all = sorted_singular_values(r.clone());
+        let cov = covariance_of(&red, r, &s_all).expect("full rank");
         let qr = a.qr();
         let (q, r) = (qr.q(), qr.r());
         let qd = q.rows(0, rows_d).into_owned();

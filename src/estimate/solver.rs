@@ -303,8 +303,7 @@ impl StackedQr {
         for pair in &mut pairs {
             let (a0, a1) = pair.split_at_mut(m);
             let [w0, w1] = dots4x2(&v, &a0[rows.clone()], &a1[rows.clone()]);
-            block.apply(&v, a0, w0);
-            block.apply(&v, a1, w1);
+            block.apply2(&v, a0, w0, a1, w1);
         }
         let last = pairs.into_remainder();
         if !last.is_empty() {
@@ -417,6 +416,16 @@ impl StackedQr {
     }
 }
 
+/// R (n × n, upper triangular) of the Householder QR of the m × n matrix `a` (m ≥ n), with the
+/// solver's factorisation (R's rows may differ from another QR's in sign).
+pub(crate) fn upper_factor(a: &DMatrix<f64>) -> DMatrix<f64> {
+    let (m, n) = a.shape();
+    let mut qr = StackedQr::zeros(m, n, false);
+    qr.data[..m * n].copy_from_slice(a.as_slice());
+    qr.factor();
+    DMatrix::from_fn(n, n, |i, j| if i <= j { qr.r(i, j) } else { 0.0 })
+}
+
 /// Reflectors per block of [`StackedQr::factor`].
 const BLOCK: usize = 4;
 
@@ -436,6 +445,36 @@ impl CompactBlock<'_> {
     /// reflectors, restricted to those rows).
     #[inline(always)]
     fn apply(&self, v: &[&[f64]; BLOCK], a: &mut [f64], w: [f64; BLOCK]) {
+        let y = self.head(a, w);
+        let body = &mut a[self.rows.clone()];
+        let len = body.len();
+        let (v0, v1, v2, v3) = (&v[0][..len], &v[1][..len], &v[2][..len], &v[3][..len]);
+        let ny = y.map(|yr| -yr);
+        for ((((x, p0), p1), p2), p3) in body.iter_mut().zip(v0).zip(v1).zip(v2).zip(v3) {
+            *x = ny[3].mul_add(*p3, ny[2].mul_add(*p2, ny[1].mul_add(*p1, ny[0].mul_add(*p0, *x))));
+        }
+    }
+
+    /// [`CompactBlock::apply`] to two columns at once (each v_r loaded once for both).
+    #[inline(always)]
+    fn apply2(&self, v: &[&[f64]; BLOCK], a: &mut [f64], wa: [f64; BLOCK], b: &mut [f64], wb: [f64; BLOCK]) {
+        let (ya, yb) = (self.head(a, wa), self.head(b, wb));
+        let (a, b) = (&mut a[self.rows.clone()], &mut b[self.rows.clone()]);
+        let len = a.len();
+        let b = &mut b[..len];
+        let (v0, v1, v2, v3) = (&v[0][..len], &v[1][..len], &v[2][..len], &v[3][..len]);
+        let (na, nb) = (ya.map(|y| -y), yb.map(|y| -y));
+        for i in 0..len {
+            let (p0, p1, p2, p3) = (v0[i], v1[i], v2[i], v3[i]);
+            a[i] = na[3].mul_add(p3, na[2].mul_add(p2, na[1].mul_add(p1, na[0].mul_add(p0, a[i]))));
+            b[i] = nb[3].mul_add(p3, nb[2].mul_add(p2, nb[1].mul_add(p1, nb[0].mul_add(p0, b[i]))));
+        }
+    }
+
+    /// The coefficients y_r of column `a` from its products `w` over the common rows, with the
+    /// block's head rows of `a` updated.
+    #[inline(always)]
+    fn head(&self, a: &mut [f64], w: [f64; BLOCK]) -> [f64; BLOCK] {
         let (first, hv) = (self.first, &self.hv);
         let mut y = [0.0; BLOCK];
         for r in 0..BLOCK {
@@ -446,13 +485,7 @@ impl CompactBlock<'_> {
         for l in 0..BLOCK {
             a[first + l] -= (0..BLOCK).map(|r| y[r] * hv[r][l]).sum::<f64>();
         }
-        let body = &mut a[self.rows.clone()];
-        let len = body.len();
-        let (v0, v1, v2, v3) = (&v[0][..len], &v[1][..len], &v[2][..len], &v[3][..len]);
-        let ny = y.map(|yr| -yr);
-        for ((((x, p0), p1), p2), p3) in body.iter_mut().zip(v0).zip(v1).zip(v2).zip(v3) {
-            *x = ny[3].mul_add(*p3, ny[2].mul_add(*p2, ny[1].mul_add(*p1, ny[0].mul_add(*p0, *x))));
-        }
+        y
     }
 }
 
