@@ -268,7 +268,7 @@ impl StackedQr {
     }
 
     /// Apply the full block of reflectors `first..first + BLOCK` (factors `taus`) to columns
-    /// `k0..=cols`, two at a time, in the compact form of H_3 H_2 H_1 H_0 a = a − Σ_r y_r v_r with
+    /// `k0..=cols` (their products two columns at a time), in the compact form of H_3 H_2 H_1 H_0 a = a − Σ_r y_r v_r with
     ///
     /// ```text
     /// y_r = τ_r (v_rᵀ a − Σ_{s<r} (v_rᵀ v_s) y_s)
@@ -307,7 +307,7 @@ impl StackedQr {
         }
         let last = pairs.into_remainder();
         if !last.is_empty() {
-            let w = dots4(&v, &last[rows.clone()]);
+            let [w, _] = dots4x2(&v, &last[rows.clone()], &last[rows.clone()]);
             block.apply(&v, last, w);
         }
     }
@@ -489,29 +489,8 @@ impl CompactBlock<'_> {
     }
 }
 
-/// The four dot products v_r · a, with four partial sums each.
-#[inline(always)]
-fn dots4(v: &[&[f64]; BLOCK], a: &[f64]) -> [f64; BLOCK] {
-    let len = a.len();
-    let mut acc = [[0.0; 4]; BLOCK];
-    let chunks = len / 4;
-    for q in 0..chunks {
-        let i = 4 * q;
-        let av: [f64; 4] = a[i..i + 4].try_into().expect("chunk of 4");
-        for r in 0..BLOCK {
-            let vr: [f64; 4] = v[r][i..i + 4].try_into().expect("chunk of 4");
-            for l in 0..4 {
-                acc[r][l] = vr[l].mul_add(av[l], acc[r][l]);
-            }
-        }
-    }
-    std::array::from_fn(|r| {
-        let tail: f64 = (4 * chunks..len).map(|i| v[r][i] * a[i]).sum();
-        (acc[r][0] + acc[r][2]) + (acc[r][1] + acc[r][3]) + tail
-    })
-}
-
-/// [`dots4`] for two columns at once (each v_r loaded once for both).
+/// The four dot products v_r · a and v_r · b, with four partial sums each (each v_r loaded
+/// once for both columns).
 #[inline(always)]
 fn dots4x2(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) -> [[f64; BLOCK]; 2] {
     let len = a.len();
