@@ -123,3 +123,63 @@ fn full_tangent_at_tip_matches_central_differences() {
         }
     }
 }
+
+/// The fit's Jacobian integration by step propagators (one 12 × 12 map per RK4 step for all
+/// columns, the Fourier sources folded in) against taking every column through the RK4
+/// stages: the same discrete map, so the same state bit for bit and the same tangent to
+/// rounding, at every output and at the tip; on a precurved rod under a Fourier follower load
+/// of order 6 and the loads of `setup` (point loads with jumps, a distributed follower load, a
+/// follower tip wrench), with eight generic start columns.
+#[test]
+fn fourier_propagator_matches_the_stagewise_tangent_integration() {
+    use nalgebra::{Const, Dyn, OMatrix};
+    use rodload::rod::integrate::DynTangent;
+    use rodload::rod::{FourierSeries, propagate};
+    let (mut rod, base, loads) = setup();
+    rod.precurvature_rad_per_m = Vector3::new(3.0, -1.0, 0.5);
+    let l = rod.length_m;
+    let order = 6;
+    let coefficients: Vec<f64> = (0..FourierSeries::len_for(order)).map(|i| 4.0 * ((i as f64) * 1.7).sin()).collect();
+    let loads = loads.with_series(FourierSeries { order, length_m: l, coefficients }).unwrap();
+    assert!(!loads.breakpoints().is_empty());
+    let mut ode = RodOde::new(&rod, &loads);
+    ode.series_columns = Some(8);
+    assert!(propagate::applies(&ode));
+    let ncol = 8 + FourierSeries::len_for(order);
+    let mut d0 = OMatrix::<f64, Const<{ state::TDIM }>, Dyn>::zeros(ncol);
+    for j in 0..8 {
+        for r in 0..state::TDIM {
+            d0[(r, j)] = ((r * 7 + j * 3) as f64 * 0.37).cos();
+        }
+    }
+    let y0 = base.initial_state(&z0().fixed_rows::<3>(0).into_owned(), &z0().fixed_rows::<3>(3).into_owned());
+    let outputs: Vec<f64> = (0..=37).map(|i| l * (i as f64 / 37.0).powf(1.3)).collect();
+    let max_step_m = l / 50.0;
+    type Cols = OMatrix<f64, Const<{ state::TDIM }>, Dyn>;
+    let mut seen_stagewise: Vec<(state::Y, Cols)> = Vec::new();
+    let mut t = DynTangent { y: y0, d: d0.clone() };
+    integrate::integrate(&ode, Method::Rk4 { max_step_m }, &mut t, 0.0, l, &outputs, |_, _, st| {
+        seen_stagewise.push((st.y, st.d.clone()))
+    })
+    .unwrap();
+    let mut seen: Vec<(state::Y, Cols)> = Vec::new();
+    let (mut y, mut d) = (y0, d0);
+    propagate::integrate(&ode, max_step_m, &mut y, &mut d, 0.0, l, &outputs, |_, _, ys, ds| {
+        seen.push((*ys, ds.clone()))
+    })
+    .unwrap();
+    assert_eq!(seen.len(), outputs.len());
+    seen.push((y, d));
+    seen_stagewise.push((t.y, t.d));
+    let mut worst = 0.0_f64;
+    for ((ya, da), (yb, db)) in seen.iter().zip(&seen_stagewise) {
+        assert_eq!(ya, yb, "the state must be the same bits");
+        for j in 0..ncol {
+            let scale = db.column(j).amax().max(1e-300);
+            worst = worst.max((da.column(j) - db.column(j)).amax() / scale);
+        }
+    }
+    assert!(worst < 1e-12, "tangent columns differ by {worst:e} relative");
+    // Not a vacuous comparison: the Fourier columns carry their sources.
+    assert!(seen_stagewise.last().unwrap().1.column(8 + 3).amax() > 1e-9);
+}

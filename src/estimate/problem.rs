@@ -12,7 +12,7 @@
 //! The fit never sees a scenario's pegs or true loads: only the rod, its nominal base pose,
 //! the known loads and the observed points.
 
-use nalgebra::{DMatrix, DVector, Matrix3, OMatrix, Vector3};
+use nalgebra::{Const, DMatrix, DVector, Dyn, Matrix3, OMatrix, Vector3};
 
 use super::layout::{self, ModelKind, ParamLayout};
 use super::observed::ObservedPoints;
@@ -20,6 +20,7 @@ use crate::error::SolveError;
 use crate::math::so3;
 use crate::rod::equations::{PointColumns, RodOde};
 use crate::rod::integrate::{self, DynTangent, Method};
+use crate::rod::propagate;
 use crate::rod::shooting::{self, BasePose, ShootingOptions, Vec6};
 use crate::rod::state::{self, Block};
 use crate::rod::{FourierSeries, Frame, LoadSet, PointLoad, Rod};
@@ -447,16 +448,27 @@ impl FitProblem {
             }
             let mut t = DynTangent { y: y0, d: d0 };
             let rows = p_rows.as_mut().expect("requested");
-            integrate::integrate(&ode, self.method, &mut t, 0.0, l, &s, |i, si, st| {
-                model_points.push(state::p(&st.y));
-                rates.push(state::tangent_block(&ode.tangent_rate(si, si - 1e-9 * l, &st.y), Block::P));
+            let mut observe = |i: usize, si: f64, y: &state::Y, d: &OMatrix<f64, Const<{ state::TDIM }>, Dyn>| {
+                model_points.push(state::p(y));
+                rates.push(state::tangent_block(&ode.tangent_rate(si, si - 1e-9 * l, y), Block::P));
                 for j in 0..ncol {
-                    let dp = state::tangent_block(&st.d.column(j), Block::P);
+                    let dp = state::tangent_block(&d.column(j), Block::P);
                     for c in 0..3 {
                         rows[(3 * i + c, j)] = dp[c];
                     }
                 }
-            })?;
+            };
+            match self.method {
+                // The Fourier model without jumps: one propagator per step for all columns.
+                Method::Rk4 { max_step_m } if propagate::applies(&ode) => {
+                    propagate::integrate(&ode, max_step_m, &mut t.y, &mut t.d, 0.0, l, &s, observe)?
+                }
+                _ => {
+                    integrate::integrate(&ode, self.method, &mut t, 0.0, l, &s, |i, si, st| {
+                        observe(i, si, &st.y, &st.d)
+                    })?;
+                }
+            }
             tip_c = shooting::tip_conditions(&ode, &t.y);
             shooting::tip_condition_rows(&ode, &t.y, &t.d, &mut c_rows);
         } else {

@@ -93,7 +93,7 @@ const BLOCKS_MIN_COLUMNS: usize = 12;
 
 /// The nonzero blocks of the tangent equations' matrix (δp does not enter).
 #[derive(Debug, Clone, Copy)]
-struct TangentBlocks {
+pub(crate) struct TangentBlocks {
     p_theta: Matrix3<f64>,
     p_n: Matrix3<f64>,
     theta_theta: Matrix3<f64>,
@@ -101,6 +101,26 @@ struct TangentBlocks {
     n_theta: Matrix3<f64>,
     m_theta: Matrix3<f64>,
     m_n: Matrix3<f64>,
+}
+
+impl TangentBlocks {
+    /// The whole 12 × 12 matrix of the tangent equations, δy' = A δy (zero columns for δp).
+    pub(crate) fn dense(&self) -> nalgebra::SMatrix<f64, { state::TDIM }, { state::TDIM }> {
+        let mut a = nalgebra::SMatrix::<f64, { state::TDIM }, { state::TDIM }>::zeros();
+        let (th, n, m) = (Block::Theta.row(), Block::N.row(), Block::M.row());
+        for (row, col, block) in [
+            (Block::P.row(), th, &self.p_theta),
+            (Block::P.row(), n, &self.p_n),
+            (th, th, &self.theta_theta),
+            (th, m, &self.theta_m),
+            (n, th, &self.n_theta),
+            (m, th, &self.m_theta),
+            (m, n, &self.m_n),
+        ] {
+            a.fixed_view_mut::<3, 3>(row, col).copy_from(block);
+        }
+        a
+    }
 }
 
 /// Quantities of one right-hand-side evaluation that the tangent equations reuse.
@@ -312,7 +332,7 @@ impl<'a> RodOde<'a> {
 
     /// The nonzero 3 × 3 blocks of ∂δy'/∂(δθ, δn, δm) (see [`RodOde::tangent_derivative_with`]).
     #[inline]
-    fn tangent_blocks(&self, y: &Y, kin: &Kinematics) -> TangentBlocks {
+    pub(crate) fn tangent_blocks(&self, y: &Y, kin: &Kinematics) -> TangentBlocks {
         let n = state::n(y);
         let n_b = kin.r.tr_mul(&n);
         let m_b = kin.r.tr_mul(&state::m(y));

@@ -308,7 +308,7 @@ where
     }
 }
 
-fn check_outputs(outputs: &[f64], s0: f64, s1: f64) -> Result<(), SolveError> {
+pub(crate) fn check_outputs(outputs: &[f64], s0: f64, s1: f64) -> Result<(), SolveError> {
     for (i, &o) in outputs.iter().enumerate() {
         if o.is_nan() || o < s0 || o > s1 {
             return Err(SolveError::OutputOutsideRod { s_m: o, start_m: s0, end_m: s1 });
@@ -318,6 +318,18 @@ fn check_outputs(outputs: &[f64], s0: f64, s1: f64) -> Result<(), SolveError> {
         }
     }
     Ok(())
+}
+
+/// The equal RK4 steps from `s` to `target` (> s) of at most `max_step`: (start, end, h) of
+/// each, the last ending exactly at `target`.
+pub(crate) fn rk4_steps(s: f64, target: f64, max_step: f64) -> impl Iterator<Item = (f64, f64, f64)> {
+    let span = target - s;
+    let n = ((span / max_step) * (1.0 - 1e-12)).ceil().max(1.0) as usize;
+    let h = span / n as f64;
+    (0..n).map(move |i| {
+        let si = s + i as f64 * h;
+        (si, if i + 1 == n { target } else { si + h }, h)
+    })
 }
 
 struct Rk4Work<S> {
@@ -361,13 +373,11 @@ impl<S: OdeState> Rk4Work<S> {
         if max_step.is_nan() || max_step <= 0.0 {
             return Err(SolveError::BadStep { step_m: max_step });
         }
-        let n = ((span / max_step) * (1.0 - 1e-12)).ceil().max(1.0) as usize;
-        let h = span / n as f64;
         let mid = 0.5 * (s + target);
         let mut p0 = start.take().unwrap_or_else(|| sys.point(s, mid));
-        for i in 0..n {
-            let si = s + i as f64 * h;
-            let end = if i + 1 == n { target } else { si + h };
+        let mut n = 0;
+        for (si, end, h) in rk4_steps(s, target, max_step) {
+            n += 1;
             sys.rhs_at(si, &p0, y, &mut self.k1);
             let ph = sys.point(si + 0.5 * h, mid);
             self.tmp.set_lincomb(y, &[(0.5 * h, &self.k1)]);

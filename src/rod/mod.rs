@@ -4,6 +4,7 @@
 pub mod equations;
 pub mod integrate;
 pub mod loads;
+pub mod propagate;
 pub mod resultant;
 pub mod section;
 pub mod shooting;
