@@ -406,14 +406,7 @@ pub fn solve_contact(
     let mut shoot = shooting::ShootingOptions::new(rod);
     shoot.method = opts.coarse;
     let sol0 = shooting::solve_cantilever(rod, base, loads, &shoot)?;
-    let mut z = [
-        sol0.base_force_n.x,
-        sol0.base_force_n.y,
-        sol0.base_force_n.z,
-        sol0.base_moment_nm.x,
-        sol0.base_moment_nm.y,
-        sol0.base_moment_nm.z,
-    ];
+    let mut z: [f64; 6] = sol0.z().into();
     let mut active: Vec<Active> = Vec::new();
     let mut t = 0.0_f64;
     let mut iterations = sol0.iterations;

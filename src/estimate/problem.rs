@@ -401,15 +401,13 @@ impl FitProblem {
             (0..np).map(|i| layout::s_of_alpha(nominal[i], params.alpha[i], h, l)).unzip();
         // Shoot on the step partition of the integration below (it stops at every s_i), so that
         // the tip conditions hold to the shooting tolerance for the residuals' discretisation.
-        let sol = shooting::solve_cantilever_with_stops(&self.rod, &base, &loads, &shoot, z_guess, dc_dz, &s)?;
-        let z = Vec6::new(
-            sol.base_force_n.x,
-            sol.base_force_n.y,
-            sol.base_force_n.z,
-            sol.base_moment_nm.x,
-            sol.base_moment_nm.y,
-            sol.base_moment_nm.z,
-        );
+        // Without the Jacobian, the shape at the s_i is that of the shooting's last integration
+        // (the same RK4 steps from the same state; Dormand–Prince's steps there follow the
+        // shooting's error scale, so those integrate again).
+        let (sol, at_stops) =
+            shooting::solve_cantilever_with_stops(&self.rod, &base, &loads, &shoot, z_guess, dc_dz, &s)?;
+        let at_stops = at_stops.filter(|_| matches!(self.method, Method::Rk4 { .. }));
+        let z = sol.z();
         let y0 = sol.initial_state(&base);
         let n_known = self.known.point_loads().len();
         let forces = layout.forces();
@@ -471,6 +469,12 @@ impl FitProblem {
             }
             tip_c = shooting::tip_conditions(&ode, &t.y);
             shooting::tip_condition_rows(&ode, &t.y, &t.d, &mut c_rows);
+        } else if let Some(st) = at_stops {
+            for (si, y) in s.iter().zip(&st.at_stops) {
+                model_points.push(state::p(y));
+                rates.push(state::tangent_block(&ode.tangent_rate(*si, si - 1e-9 * l, y), Block::P));
+            }
+            tip_c = shooting::tip_conditions(&ode, &st.tip);
         } else {
             let mut y = y0;
             integrate::integrate(&ode, self.method, &mut y, 0.0, l, &s, |_, si, st| {

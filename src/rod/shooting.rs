@@ -13,6 +13,8 @@
 //! secant predictor, a corrector-size check that keeps the path on one branch). Moments are
 //! divided by L so that both halves of `c` are in newtons.
 
+use std::cell::RefCell;
+
 use nalgebra::{Const, Dim, Matrix, Matrix3, SMatrix, SVector, Storage, StorageMut, Vector3};
 
 use super::equations::RodOde;
@@ -91,6 +93,12 @@ impl CantileverSolution {
     pub fn initial_state(&self, base: &BasePose) -> Y {
         base.initial_state(&self.base_force_n, &self.base_moment_nm)
     }
+
+    /// The base wrench z = (n0, m0).
+    pub fn z(&self) -> Vec6 {
+        let (n, m) = (&self.base_force_n, &self.base_moment_nm);
+        Vec6::new(n.x, n.y, n.z, m.x, m.y, m.z)
+    }
 }
 
 /// Six-vector: the unknown base wrench z = (n0, m0) or the tip residual c.
@@ -114,6 +122,19 @@ struct Newton<'a> {
     /// Extra stops of the integration (sorted arc lengths), so that c is computed on the same
     /// step partition as an integration that reports there.
     stops: &'a [f64],
+    /// Where [`Newton::residual`] keeps the states of its last integration, if wanted.
+    recorder: Option<&'a RefCell<Option<StopStates>>>,
+}
+
+/// The states of one integration of c(z) at the stops and at the tip, for base wrench `z`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StopStates {
+    /// The base wrench integrated from.
+    pub z: Vec6,
+    /// The state at each stop, in order.
+    pub at_stops: Vec<Y>,
+    /// The state at the tip (after any jump there).
+    pub tip: Y,
 }
 
 impl Newton<'_> {
@@ -134,7 +155,18 @@ impl Newton<'_> {
     /// c(z) alone, from one plain integration.
     fn residual(&self, z: &Vec6) -> Result<Vec6, SolveError> {
         let mut y = self.start(z);
-        integrate::integrate(&self.ode, self.method, &mut y, 0.0, self.length_m, self.stops, |_, _, _| {})?;
+        match self.recorder {
+            Some(cell) => {
+                let mut at_stops = Vec::with_capacity(self.stops.len());
+                integrate::integrate(&self.ode, self.method, &mut y, 0.0, self.length_m, self.stops, |_, _, st| {
+                    at_stops.push(*st)
+                })?;
+                *cell.borrow_mut() = Some(StopStates { z: *z, at_stops, tip: y });
+            }
+            None => {
+                integrate::integrate(&self.ode, self.method, &mut y, 0.0, self.length_m, self.stops, |_, _, _| {})?;
+            }
+        }
         Self::finite(&y, self.length_m)?;
         Ok(tip_conditions(&self.ode, &y))
     }
@@ -263,14 +295,17 @@ pub fn solve_cantilever_from(
     opts: &ShootingOptions,
     guess: Option<Vec6>,
 ) -> Result<CantileverSolution, SolveError> {
-    solve_cantilever_with_stops(rod, base, loads, opts, guess, None, &[])
+    solve_with_stops(rod, base, loads, opts, guess, None, &[], None)
 }
 
 /// [`solve_cantilever_from`] with the integration also stopping at the sorted arc lengths
 /// `stops` (in [0, L]): the tip conditions then hold to the tolerance on the same RK step
 /// partition as an integration that reports the state there (the fit's residuals), not only on
 /// the plain one (the two differ by their truncation errors). `guess_jacobian`: ∂c/∂z near
-/// `guess` (saves the tangent integration of Newton's first step).
+/// `guess` (saves the tangent integration of Newton's first step). Also returns the states at
+/// the stops and at the tip of the integration from the solution (the one whose tip
+/// conditions met the tolerance), when the solve ended on one: the shape at the stops without
+/// integrating again.
 pub fn solve_cantilever_with_stops(
     rod: &Rod,
     base: &BasePose,
@@ -279,11 +314,30 @@ pub fn solve_cantilever_with_stops(
     guess: Option<Vec6>,
     guess_jacobian: Option<&Mat6>,
     stops: &[f64],
+) -> Result<(CantileverSolution, Option<StopStates>), SolveError> {
+    let recorded = RefCell::new(None);
+    let sol = solve_with_stops(rod, base, loads, opts, guess, guess_jacobian, stops, Some(&recorded))?;
+    let z = sol.z();
+    let same = |st: &StopStates| st.z.iter().zip(z.iter()).all(|(a, b)| a.to_bits() == b.to_bits());
+    Ok((sol, recorded.into_inner().filter(same)))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn solve_with_stops(
+    rod: &Rod,
+    base: &BasePose,
+    loads: &LoadSet,
+    opts: &ShootingOptions,
+    guess: Option<Vec6>,
+    guess_jacobian: Option<&Mat6>,
+    stops: &[f64],
+    recorder: Option<&RefCell<Option<StopStates>>>,
 ) -> Result<CantileverSolution, SolveError> {
     let scale = rod.force_scale_n().max(load_size_n(rod, loads));
     let tol = opts.tolerance * scale;
     let mut newton = newton(rod, base, loads, opts.method);
     newton.stops = stops;
+    newton.recorder = recorder;
     newton.ode.force_scale_n = scale;
     if let Some(g) = guess
         && let Ok((z, it, res)) = newton.solve(g, guess_jacobian, tol, opts.max_iterations, f64::INFINITY)
@@ -518,7 +572,7 @@ pub fn tip_condition_rows<C: Dim, S1, S2>(
 }
 
 fn newton<'a>(rod: &Rod, base: &BasePose, loads: &'a LoadSet, method: Method) -> Newton<'a> {
-    Newton { ode: RodOde::new(rod, loads), base: *base, method, length_m: rod.length_m, stops: &[] }
+    Newton { ode: RodOde::new(rod, loads), base: *base, method, length_m: rod.length_m, stops: &[], recorder: None }
 }
 
 /// The tip residual c(z) of eq. (5) for base wrench `z = (n0, m0)` (moment rows divided by L).
