@@ -401,12 +401,9 @@ impl FitProblem {
             (0..np).map(|i| layout::s_of_alpha(nominal[i], params.alpha[i], h, l)).unzip();
         // Shoot on the step partition of the integration below (it stops at every s_i), so that
         // the tip conditions hold to the shooting tolerance for the residuals' discretisation.
-        // Without the Jacobian, the shape at the s_i is that of the shooting's last integration
-        // (the same RK4 steps from the same state; Dormand–Prince's steps there follow the
-        // shooting's error scale, so those integrate again).
+        // Without the Jacobian, the shape at the s_i is that of the shooting's last integration.
         let (sol, at_stops) =
             shooting::solve_cantilever_with_stops(&self.rod, &base, &loads, &shoot, z_guess, dc_dz, &s)?;
-        let at_stops = at_stops.filter(|_| matches!(self.method, Method::Rk4 { .. }));
         let z = sol.z();
         let y0 = sol.initial_state(&base);
         let n_known = self.known.point_loads().len();
@@ -457,7 +454,7 @@ impl FitProblem {
                 }
             };
             match self.method {
-                // The Fourier model without jumps: one propagator per step for all columns.
+                // The Fourier model: one propagator per step for all columns.
                 Method::Rk4 { max_step_m } if propagate::applies(&ode) => {
                     propagate::integrate(&ode, max_step_m, &mut t.y, &mut t.d, 0.0, l, &s, observe)?
                 }

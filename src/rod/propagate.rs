@@ -155,7 +155,7 @@ fn source_response(a: &[Cols9; 4], h: f64, st: usize, b: &[f64; TDIM]) -> [f64; 
 }
 
 /// Which Fourier source (direction, basis function) each tangent column carries, if any.
-pub(crate) fn column_sources(ode: &RodOde, columns: usize) -> Vec<Option<(usize, usize)>> {
+fn column_sources(ode: &RodOde, columns: usize) -> Vec<Option<(usize, usize)>> {
     let mut out = vec![None; columns];
     if let (Some(first), Some(series)) = (ode.series_columns, ode.loads.series()) {
         for dir in 0..2 {

@@ -155,17 +155,14 @@ impl Newton<'_> {
     /// c(z) alone, from one plain integration.
     fn residual(&self, z: &Vec6) -> Result<Vec6, SolveError> {
         let mut y = self.start(z);
-        match self.recorder {
-            Some(cell) => {
-                let mut at_stops = Vec::with_capacity(self.stops.len());
-                integrate::integrate(&self.ode, self.method, &mut y, 0.0, self.length_m, self.stops, |_, _, st| {
-                    at_stops.push(*st)
-                })?;
-                *cell.borrow_mut() = Some(StopStates { z: *z, at_stops, tip: y });
+        let mut at_stops = self.recorder.map(|_| Vec::with_capacity(self.stops.len()));
+        integrate::integrate(&self.ode, self.method, &mut y, 0.0, self.length_m, self.stops, |_, _, st| {
+            if let Some(v) = at_stops.as_mut() {
+                v.push(*st);
             }
-            None => {
-                integrate::integrate(&self.ode, self.method, &mut y, 0.0, self.length_m, self.stops, |_, _, _| {})?;
-            }
+        })?;
+        if let (Some(cell), Some(at_stops)) = (self.recorder, at_stops) {
+            *cell.borrow_mut() = Some(StopStates { z: *z, at_stops, tip: y });
         }
         Self::finite(&y, self.length_m)?;
         Ok(tip_conditions(&self.ode, &y))
@@ -304,8 +301,9 @@ pub fn solve_cantilever_from(
 /// the plain one (the two differ by their truncation errors). `guess_jacobian`: ∂c/∂z near
 /// `guess` (saves the tangent integration of Newton's first step). Also returns the states at
 /// the stops and at the tip of the integration from the solution (the one whose tip
-/// conditions met the tolerance), when the solve ended on one: the shape at the stops without
-/// integrating again.
+/// conditions met the tolerance), when the solve ended on one and the method is RK4: the
+/// shape at the stops without integrating again. (Dormand–Prince's steps follow the shooting's
+/// own error scale, so another integration with them would not take the same steps.)
 pub fn solve_cantilever_with_stops(
     rod: &Rod,
     base: &BasePose,
@@ -316,7 +314,8 @@ pub fn solve_cantilever_with_stops(
     stops: &[f64],
 ) -> Result<(CantileverSolution, Option<StopStates>), SolveError> {
     let recorded = RefCell::new(None);
-    let sol = solve_with_stops(rod, base, loads, opts, guess, guess_jacobian, stops, Some(&recorded))?;
+    let record = matches!(opts.method, Method::Rk4 { .. }).then_some(&recorded);
+    let sol = solve_with_stops(rod, base, loads, opts, guess, guess_jacobian, stops, record)?;
     let z = sol.z();
     let same = |st: &StopStates| st.z.iter().zip(z.iter()).all(|(a, b)| a.to_bits() == b.to_bits());
     Ok((sol, recorded.into_inner().filter(same)))
