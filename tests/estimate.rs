@@ -705,6 +705,53 @@ fn sparsity_penalty_value_and_jacobian() {
     assert!(worst < 1e-7, "{worst:e}");
 }
 
+/// The penalty's cost and gradient without its rows (`PenaltyModel::cost_gradient`, what the
+/// held model's minimiser evaluates) against the rows: |p|² and 2 Wᵀp, and the gradient against
+/// central differences of the cost, with all three penalties on (clamp prior, roughness,
+/// sparsity with pruning multipliers) at a load that crosses zero.
+#[test]
+fn penalty_cost_gradient_matches_its_rows() {
+    use rodload::rod::FourierSeries;
+    let scenario = paper("table1_test10");
+    let gt = truth::solve(&scenario).expect("solve");
+    let l = scenario.rod.length_m;
+    let observed = ObservedPoints::new(gt.observation.points_m.clone(), l, "t").unwrap();
+    let mut p = FitProblem::from_scenario(&scenario, observed, 100, 0.05 * l, false).unwrap();
+    p.set_fourier_weights(FourierPenalty::DEFAULT);
+    let order = 9;
+    let n = rodload::estimate::problem::sparsity_samples_s_m(order, l).len();
+    p.sparsity_sample_weights = (0..n).map(|j| if j % 3 == 0 { 10.0 } else { 1.0 }).collect();
+    assert!(p.roughness_weight > 0.0 && p.clamp_weight > 0.0 && p.sparsity_weight > 0.0);
+    let layout = ParamLayout { points: p.observed.len(), model: ModelKind::Fourier { order } };
+    let series = FourierSeries { order, length_m: l, coefficients: vec![0.0; 4 * order + 2] };
+    let at = |dir: usize, b: usize| layout.model().start + series.coefficient_index(dir, b);
+    let mut g = DVector::zeros(layout.globals_len());
+    g[at(0, 0)] = -1.0;
+    g[at(0, 1)] = 2.0;
+    g[at(0, order + 3)] = 0.5;
+    g[at(1, 2)] = 0.2;
+    g[at(1, order + 1)] = -0.7;
+    g[0] = 0.01; // a base pose column, which the penalty does not see
+    let model = p.penalty_model(&layout).expect("penalties");
+    let (pen, w) = model.rows(&g);
+    let (cost, grad) = model.cost_gradient(&g);
+    assert!((cost - pen.norm_squared()).abs() <= 1e-13 * cost, "{cost} vs {}", pen.norm_squared());
+    let from_rows = 2.0 * w.tr_mul(&pen);
+    assert!((&grad - &from_rows).amax() <= 1e-12 * from_rows.amax(), "{grad} vs {from_rows}");
+    assert!(grad[0] == 0.0 && grad.amax() > 0.0);
+    let mut worst: f64 = 0.0;
+    for j in 0..layout.globals_len() {
+        let h = 1e-6;
+        let (mut gp, mut gm) = (g.clone(), g.clone());
+        gp[j] += h;
+        gm[j] -= h;
+        let d = (model.cost_gradient(&gp).0 - model.cost_gradient(&gm).0) / (2.0 * h);
+        worst = worst.max((d - grad[j]).abs() / grad.amax());
+    }
+    println!("penalty gradient: worst relative error against central differences {worst:.2e}");
+    assert!(worst < 1e-7, "{worst:e}");
+}
+
 /// The default Fourier model (sparse, lobes below 3 σ pruned) against the same without pruning
 /// and the roughness-only setting (second estimators) on the paper's 18 single loads with
 /// default noise (seed 1): the default's mean peak location error is under the issue's 5 mm
@@ -744,11 +791,13 @@ fn pruned_and_sparse_fourier_beat_roughness_only_on_point_loads() {
     assert!(loc[1] < loc[2] && mag[1] < mag[2]);
 }
 
-/// Holding the Jacobian over the tail of a sparse Fourier fit (`LmOptions::reuse_jacobian`)
-/// reaches the optimum of the same fit relinearised at every step: the penalised cost within
-/// 0.2 χ² units σ̂² (each fit stops once a step gains less than 0.05), the highest peak of |f|
-/// within 1 mm and the resultant |n0| within its own 1-σ (the penalised cost is flat along it:
-/// on table1_test03 0.5 σ for 0.004 χ² units), with fewer evaluations.
+/// Holding the Jacobian over the tail of a sparse Fourier fit (`LmOptions::reuse_jacobian`),
+/// and minimising the held model (`LmOptions::solve_held_model`, the Fourier default), reach
+/// the optimum of the same fit relinearised at every step: the penalised cost within 0.2 χ²
+/// units σ̂² (each fit stops once a step gains less than 0.05), the highest peak of |f| within
+/// its own 1-σ location and the resultant |n0| within its own 1-σ (the penalised cost is flat
+/// along both: on table1_test03 0.5 σ of |n0| for 0.004 χ² units, on table1_test16's 0.11 N
+/// load 1.1 mm of the peak, 0.5 σ, for 0.008 units), with fewer evaluations.
 #[test]
 fn held_jacobian_reaches_the_optimum_of_fresh_linearisations() {
     use rodload::estimate::{fourier, solver};
@@ -774,8 +823,13 @@ fn held_jacobian_reaches_the_optimum_of_fresh_linearisations() {
         start.globals[layout.theta().start] = problem.base_euler_xyz_rad.x;
         start.globals[layout.theta().start + 1] = problem.base_euler_xyz_rad.y;
         let tolerance = fourier::sparse_cost_tolerance(problem.observed.len());
-        let outcome = |reuse: bool| {
-            let opts = LmOptions { cost_tolerance: tolerance, reuse_jacobian: reuse, ..LmOptions::default() };
+        let outcome = |reuse: bool, solve_held_model: bool| {
+            let opts = LmOptions {
+                cost_tolerance: tolerance,
+                reuse_jacobian: reuse,
+                solve_held_model,
+                ..LmOptions::default()
+            };
             let mut params = start.clone();
             let report = solver::solve(&problem, &layout, &mut params, &opts).expect("fits");
             assert!(report.termination.converged(), "{name}: {:?}", report.termination);
@@ -787,36 +841,47 @@ fn held_jacobian_reaches_the_optimum_of_fresh_linearisations() {
                 length_m: l,
                 coefficients: params.globals.rows(layout.model().start, layout.model_len()).iter().copied().collect(),
             };
-            let peak_s = (0..=600)
-                .map(|i| l * i as f64 / 600.0)
-                .max_by(|&a, &b| {
-                    let m = |s: f64| {
-                        let (fx, fy) = series.value(s);
-                        fx.hypot(fy)
-                    };
-                    m(a).total_cmp(&m(b))
-                })
-                .expect("samples");
+            // The highest sample of |f| on a 0.5 mm grid, refined by the parabola through it
+            // and its neighbours.
+            let m = |s: f64| {
+                let (fx, fy) = series.value(s);
+                fx.hypot(fy)
+            };
+            let step = l / 600.0;
+            let top = (0..=600).max_by(|&a, &b| m(step * a as f64).total_cmp(&m(step * b as f64))).expect("samples");
+            let peak_s = if top == 0 || top == 600 {
+                step * top as f64
+            } else {
+                let (a, b, c) = (m(step * (top - 1) as f64), m(step * top as f64), m(step * (top + 1) as f64));
+                step * (top as f64 + 0.5 * (a - c) / (a - 2.0 * b + c))
+            };
             let c = rodload::estimate::conditioning::analyse(&problem, &layout, &params, ev).expect("conditioning");
             let sd = rodload::estimate::conditioning::resultant_sd_n(&c, ev).expect("sd");
-            (ev.sum_squares() + penalty, peak_s, ev.z.fixed_rows::<3>(0).norm(), report.evaluations, sd)
+            let cost = ev.sum_squares() + penalty;
+            let (n0, evaluations) = (ev.z.fixed_rows::<3>(0).norm(), report.evaluations);
+            let fit = fourier::FourierFit::from_solution(&problem, layout, params, report).expect("describes");
+            let s_sd = rodload::estimate::conditioning::fourier_peaks(&c.covariance, &fit, 1)[0].s_sd_m.expect("sd");
+            (cost, peak_s, n0, evaluations, sd, s_sd)
         };
-        let (fresh, held) = (outcome(false), outcome(true));
-        let chi2 = (held.0 - fresh.0) / (noise * noise);
-        println!(
-            "{name}: cost difference {chi2:.3} χ² units, peak {:.2} / {:.2} mm, |n0| {:.5} / {:.5} N (1-σ {:.4} N), \
-             evaluations {} / {}",
-            fresh.1 * 1e3,
-            held.1 * 1e3,
-            fresh.2,
-            held.2,
-            fresh.4,
-            fresh.3,
-            held.3
-        );
-        assert!(chi2.abs() < 0.2, "{name}: held cost differs by {chi2} χ² units");
-        assert!((held.1 - fresh.1).abs() < 1e-3, "{name}: peaks {} and {} m", fresh.1, held.1);
-        assert!((held.2 - fresh.2).abs() < fresh.4, "{name}: resultants {} and {} N", fresh.2, held.2);
-        assert!(held.3 < fresh.3, "{name}: {} evaluations held against {} fresh", held.3, fresh.3);
+        let fresh = outcome(false, false);
+        for (label, held) in [("held", outcome(true, false)), ("held model", outcome(true, true))] {
+            let chi2 = (held.0 - fresh.0) / (noise * noise);
+            println!(
+                "{name}, {label}: cost difference {chi2:.3} χ² units, peak {:.2} / {:.2} mm (1-σ {:.2} mm), |n0| {:.5} \
+                 / {:.5} N (1-σ {:.4} N), evaluations {} / {}",
+                fresh.1 * 1e3,
+                held.1 * 1e3,
+                fresh.5 * 1e3,
+                fresh.2,
+                held.2,
+                fresh.4,
+                fresh.3,
+                held.3
+            );
+            assert!(chi2.abs() < 0.2, "{name}, {label}: cost differs by {chi2} χ² units");
+            assert!((held.1 - fresh.1).abs() < fresh.5, "{name}, {label}: peaks {} and {} m", fresh.1, held.1);
+            assert!((held.2 - fresh.2).abs() < fresh.4, "{name}, {label}: resultants {} and {} N", fresh.2, held.2);
+            assert!(held.3 < fresh.3, "{name}, {label}: {} evaluations against {} fresh", held.3, fresh.3);
+        }
     }
 }

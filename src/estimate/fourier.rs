@@ -107,16 +107,30 @@ fn fit_from(
         Some(ev) => solver::solve_from(problem, &layout, &mut params, ev, &opts)?,
         None => solver::solve(problem, &layout, &mut params, &opts)?,
     };
-    let Described { distribution, frames, peaks, resultant_n } =
-        describe(problem, &layout, &params, &report.evaluation.z)?;
-    Ok(FourierFit { layout, params, report, distribution, frames, peaks, resultant_n, pruned_lobes: 0 })
+    FourierFit::from_solution(problem, layout, params, report)
 }
 
-/// The solver options of a Fourier fit: the Jacobian held in the tail, and the χ² stopping
-/// rule with the sparsity penalty.
+impl FourierFit {
+    /// The fit of a solved Fourier problem: its distribution, peaks and resultant at `params`
+    /// (the solution `report` reached).
+    pub fn from_solution(
+        problem: &FitProblem,
+        layout: ParamLayout,
+        params: FitParams,
+        report: FitReport,
+    ) -> Result<Self, EstimateError> {
+        let Described { distribution, frames, peaks, resultant_n } =
+            describe(problem, &layout, &params, &report.evaluation.z)?;
+        Ok(Self { layout, params, report, distribution, frames, peaks, resultant_n, pruned_lobes: 0 })
+    }
+}
+
+/// The solver options of a Fourier fit: the Jacobian held and the held model minimised
+/// ([`LmOptions::solve_held_model`]), and the χ² stopping rule with the sparsity penalty.
 fn fourier_options(problem: &FitProblem, opts: &LmOptions) -> LmOptions {
     let mut opts = *opts;
     opts.reuse_jacobian = true;
+    opts.solve_held_model = true;
     if problem.sparsity_weight > 0.0 {
         opts.cost_tolerance = opts.cost_tolerance.max(sparse_cost_tolerance(problem.observed.len()));
     }

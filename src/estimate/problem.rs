@@ -179,6 +179,169 @@ impl Evaluation {
     }
 }
 
+/// The Fourier basis (1, sin kπs/L, cos kπs/L) at a set of samples, stored basis function by
+/// basis function (each a contiguous column over the samples), with the coefficients' places
+/// in the parameters g (the layout of eq. 9: a_0..a_N multiply 1 and the sines, b_1..b_N the
+/// cosines, per direction).
+#[derive(Debug, Clone)]
+struct SampledBasis {
+    order: usize,
+    samples: usize,
+    /// Column b (0..=2N) over the samples.
+    columns: Vec<f64>,
+    /// Where a_0 of direction x sits in g.
+    first: usize,
+}
+
+impl SampledBasis {
+    fn new(order: usize, length_m: f64, first: usize, s_m: &[f64]) -> Self {
+        let series = FourierSeries { order, length_m, coefficients: Vec::new() };
+        let mut columns = vec![0.0; s_m.len() * (2 * order + 1)];
+        let mut phi = vec![0.0; 2 * order + 1];
+        for (j, &s) in s_m.iter().enumerate() {
+            series.basis(s, &mut phi);
+            for (b, v) in phi.iter().enumerate() {
+                columns[b * s_m.len() + j] = *v;
+            }
+        }
+        Self { order, samples: s_m.len(), columns, first }
+    }
+
+    /// The column of g that basis function b multiplies in direction dir.
+    fn coefficient(&self, dir: usize, b: usize) -> usize {
+        let n = self.order;
+        self.first + if b <= n { dir * (n + 1) + b } else { 2 * (n + 1) + dir * n + (b - n - 1) }
+    }
+
+    fn column(&self, b: usize) -> &[f64] {
+        &self.columns[b * self.samples..(b + 1) * self.samples]
+    }
+
+    /// f_dir at the samples for the coefficients in g [N/m].
+    fn values(&self, dir: usize, g: &[f64]) -> Vec<f64> {
+        let mut f = vec![0.0; self.samples];
+        for b in 0..=2 * self.order {
+            let c = g[self.coefficient(dir, b)];
+            for (x, v) in f.iter_mut().zip(self.column(b)) {
+                *x += c * v;
+            }
+        }
+        f
+    }
+
+    /// grad[col(dir, b)] += Σ_j u_j φ_b(s_j): the transpose of [`SampledBasis::values`].
+    fn add_transpose(&self, dir: usize, u: &[f64], grad: &mut [f64]) {
+        for b in 0..=2 * self.order {
+            grad[self.coefficient(dir, b)] += crate::math::dot(self.column(b), u);
+        }
+    }
+}
+
+/// The Fourier model's penalty rows, with the series basis at their samples evaluated once
+/// ([`FitProblem::penalty_model`]):
+/// - the clamp prior, rows w_c f_x(s_j), w_c f_y(s_j) at 8 points on [0, s_lo];
+/// - the roughness, linear in the coefficients q with |p|² = w² ∫|f'|² ds, by the orthogonality
+///   of sin(kπs/L) (and of cos) on [0, L]: ∫ (d/ds a_k sin(kπs/L))² ds = (kπ/L)² a_k² L/2, one
+///   row per sine and cosine coefficient;
+/// - the sparsity, rows w(f_j) f_j √(λ Δs_j) at uniform samples (trapezoid weights, times the
+///   pruning multipliers), Jacobian √(λ Δs_j) w (I − ½ f fᵀ/(|f|² + ε²)) ∂f_j/∂q
+///   ([`sparsity_psi`]).
+#[derive(Debug, Clone)]
+pub struct PenaltyModel {
+    globals: usize,
+    clamp_weight: f64,
+    clamp: SampledBasis,
+    /// (column, weight) of each roughness row.
+    roughness: Vec<(usize, f64)>,
+    epsilon: f64,
+    sparse: SampledBasis,
+    /// √(λ Δs_j) at each sparsity sample.
+    sparse_scale: Vec<f64>,
+}
+
+/// The sparsity rows of one sample: w(f) f and the 2 × 2 factor M of their Jacobian M ∂f/∂q.
+fn sparse_rows(f: [f64; 2], scale: f64, eps: f64) -> ([f64; 2], [[f64; 2]; 2]) {
+    let r2 = f[0] * f[0] + f[1] * f[1] + eps * eps;
+    let wj = scale / r2.sqrt().sqrt();
+    let m = std::array::from_fn(|a| {
+        std::array::from_fn(|dir| wj * (if a == dir { 1.0 } else { 0.0 } - 0.5 * f[a] * f[dir] / r2))
+    });
+    ([wj * f[0], wj * f[1]], m)
+}
+
+impl PenaltyModel {
+    /// Rows: the clamp prior's 2 per sample, the roughness's, the sparsity's 2 per sample.
+    fn len(&self) -> usize {
+        2 * self.clamp.samples + self.roughness.len() + 2 * self.sparse.samples
+    }
+
+    /// The rows p and their Jacobian W = ∂p/∂g at the parameters g.
+    pub fn rows(&self, g: &DVector<f64>) -> (DVector<f64>, DMatrix<f64>) {
+        let mut w = DMatrix::zeros(self.len(), self.globals);
+        let mut p = DVector::zeros(self.len());
+        let clamp: [Vec<f64>; 2] = std::array::from_fn(|dir| self.clamp.values(dir, g.as_slice()));
+        for j in 0..self.clamp.samples {
+            for (dir, values) in clamp.iter().enumerate() {
+                let row = 2 * j + dir;
+                p[row] = self.clamp_weight * values[j];
+                for b in 0..=2 * self.clamp.order {
+                    w[(row, self.clamp.coefficient(dir, b))] = self.clamp_weight * self.clamp.column(b)[j];
+                }
+            }
+        }
+        let mut row = 2 * self.clamp.samples;
+        for &(col, weight) in &self.roughness {
+            w[(row, col)] = weight;
+            p[row] = weight * g[col];
+            row += 1;
+        }
+        let f: [Vec<f64>; 2] = std::array::from_fn(|dir| self.sparse.values(dir, g.as_slice()));
+        for (j, (&fx, &fy)) in f[0].iter().zip(&f[1]).enumerate() {
+            let (value, m) = sparse_rows([fx, fy], self.sparse_scale[j], self.epsilon);
+            for a in 0..2 {
+                p[row + a] = value[a];
+                for dir in 0..2 {
+                    for b in 0..=2 * self.sparse.order {
+                        w[(row + a, self.sparse.coefficient(dir, b))] = m[a][dir] * self.sparse.column(b)[j];
+                    }
+                }
+            }
+            row += 2;
+        }
+        (p, w)
+    }
+
+    /// |p|² at g and its gradient 2 Wᵀp, without forming W.
+    pub fn cost_gradient(&self, g: &DVector<f64>) -> (f64, DVector<f64>) {
+        let mut grad = DVector::zeros(self.globals);
+        let mut cost = 0.0;
+        for dir in 0..2 {
+            let u: Vec<f64> = self.clamp.values(dir, g.as_slice()).iter().map(|f| self.clamp_weight * f).collect();
+            cost += crate::math::dot(&u, &u);
+            let u2: Vec<f64> = u.iter().map(|v| 2.0 * self.clamp_weight * v).collect();
+            self.clamp.add_transpose(dir, &u2, grad.as_mut_slice());
+        }
+        for &(col, weight) in &self.roughness {
+            let v = weight * g[col];
+            cost += v * v;
+            grad[col] += 2.0 * weight * v;
+        }
+        let f: [Vec<f64>; 2] = std::array::from_fn(|dir| self.sparse.values(dir, g.as_slice()));
+        let mut u = [vec![0.0; self.sparse.samples], vec![0.0; self.sparse.samples]];
+        for (j, (&fx, &fy)) in f[0].iter().zip(&f[1]).enumerate() {
+            let (value, m) = sparse_rows([fx, fy], self.sparse_scale[j], self.epsilon);
+            cost += value[0] * value[0] + value[1] * value[1];
+            for dir in 0..2 {
+                u[dir][j] = 2.0 * (m[0][dir] * value[0] + m[1][dir] * value[1]);
+            }
+        }
+        for (dir, u) in u.iter().enumerate() {
+            self.sparse.add_transpose(dir, u, grad.as_mut_slice());
+        }
+        (cost, grad)
+    }
+}
+
 impl FitProblem {
     /// The fit problem of a scenario file: its rod, nominal base and known loads only (gravity
     /// when the file enables it, the tip wrench when `known_tip`), never its pegs or other
@@ -228,12 +391,15 @@ impl FitProblem {
         noise
     }
 
-    /// Penalty rows p and their Jacobian W = ∂p/∂g. The roughness rows are linear in the
-    /// coefficients q (p = W q) with |p|² = w² ∫|f'|² ds for the
-    /// Fourier model, using the orthogonality of sin(kπs/L) (and of cos) on [0, L]:
-    /// ∫ (d/ds a_k sin(kπs/L))² ds = (kπ/L)² a_k² L/2. Rows: one per sine and cosine
-    /// coefficient; `None` without a penalty.
+    /// Penalty rows p and their Jacobian W = ∂p/∂g ([`PenaltyModel::rows`]); `None` without a
+    /// penalty.
     pub fn penalty_rows(&self, layout: &ParamLayout, g: &DVector<f64>) -> Option<(DVector<f64>, DMatrix<f64>)> {
+        self.penalty_model(layout).map(|m| m.rows(g))
+    }
+
+    /// The Fourier model's penalties with their basis evaluated at their samples once; `None`
+    /// without a penalty (or for the Dirac model).
+    pub fn penalty_model(&self, layout: &ParamLayout) -> Option<PenaltyModel> {
         let ModelKind::Fourier { order } = layout.model else { return None };
         let clamp = self.clamp_weight > 0.0 && self.keep_out_m > 0.0;
         let sparse = self.sparsity_weight > 0.0;
@@ -241,61 +407,41 @@ impl FitProblem {
             return None;
         }
         let l = self.rod.length_m;
-        let coefficients: Vec<f64> = g.rows(layout.model().start, layout.model_len()).iter().copied().collect();
-        let series = FourierSeries { order, length_m: l, coefficients };
-        let clamp_rows = if clamp { 2 * CLAMP_SAMPLES } else { 0 };
-        let linear_rows = 4 * order + clamp_rows;
-        let sparse_samples = if sparse { SPARSITY_SAMPLES_PER_ORDER * order + 1 } else { 0 };
-        let mut w = DMatrix::zeros(linear_rows + 2 * sparse_samples, layout.globals_len());
-        let mut row = 0;
-        let mut phi = vec![0.0; 2 * order + 1];
-        if clamp {
-            for j in 0..CLAMP_SAMPLES {
-                let s = self.keep_out_m * j as f64 / (CLAMP_SAMPLES - 1) as f64;
-                series.basis(s, &mut phi);
-                for dir in 0..2 {
-                    for (b, p) in phi.iter().enumerate() {
-                        w[(row, layout.model().start + series.coefficient_index(dir, b))] = self.clamp_weight * p;
-                    }
-                    row += 1;
-                }
-            }
-        }
-        for dir in 0..2 {
-            for b in 1..=2 * order {
+        let first = layout.model().start;
+        let clamp_s: Vec<f64> = if clamp {
+            (0..CLAMP_SAMPLES).map(|j| self.keep_out_m * j as f64 / (CLAMP_SAMPLES - 1) as f64).collect()
+        } else {
+            Vec::new()
+        };
+        let series = FourierSeries { order, length_m: l, coefficients: Vec::new() };
+        let roughness = (0..2)
+            .flat_map(|dir| (1..=2 * order).map(move |b| (dir, b)))
+            .map(|(dir, b)| {
                 let k = if b <= order { b } else { b - order } as f64;
-                let col = layout.model().start + series.coefficient_index(dir, b);
-                w[(row, col)] = self.roughness_weight * k * std::f64::consts::PI / l * (0.5 * l).sqrt();
-                row += 1;
-            }
-        }
-        let mut p = &w * g;
-        if sparse {
-            // Rows w(f_j) f_j √(λ Δs_j) at uniform samples (trapezoid weights), Jacobian
-            // √(λ Δs_j) w (I − ½ f fᵀ/(|f|² + ε²)) ∂f_j/∂q.
-            let eps = self.sparsity_epsilon_n_per_m;
-            let ds = l / (sparse_samples - 1) as f64;
-            for j in 0..sparse_samples {
-                series.basis(ds * j as f64, &mut phi);
-                let (fx, fy) = series.value_from_basis(&phi);
-                let trap = if j == 0 || j + 1 == sparse_samples { 0.5 } else { 1.0 }
+                (
+                    first + series.coefficient_index(dir, b),
+                    self.roughness_weight * k * std::f64::consts::PI / l * (0.5 * l).sqrt(),
+                )
+            })
+            .collect();
+        let sparse_s = if sparse { sparsity_samples_s_m(order, l) } else { Vec::new() };
+        let ds = l / (sparse_s.len().max(2) - 1) as f64;
+        let sparse_scale = (0..sparse_s.len())
+            .map(|j| {
+                let trap = if j == 0 || j + 1 == sparse_s.len() { 0.5 } else { 1.0 }
                     * self.sparsity_sample_weights.get(j).copied().unwrap_or(1.0);
-                let r2 = fx * fx + fy * fy + eps * eps;
-                let wj = (self.sparsity_weight * ds * trap).sqrt() * r2.powf(-0.25);
-                let f = [fx, fy];
-                for a in 0..2 {
-                    p[row + a] = wj * f[a];
-                    for dir in 0..2 {
-                        let m = wj * (if a == dir { 1.0 } else { 0.0 } - 0.5 * f[a] * f[dir] / r2);
-                        for (b, ph) in phi.iter().enumerate() {
-                            w[(row + a, layout.model().start + series.coefficient_index(dir, b))] = m * ph;
-                        }
-                    }
-                }
-                row += 2;
-            }
-        }
-        Some((p, w))
+                (self.sparsity_weight * ds * trap).sqrt()
+            })
+            .collect();
+        Some(PenaltyModel {
+            globals: layout.globals_len(),
+            clamp_weight: self.clamp_weight,
+            clamp: SampledBasis::new(order, l, first, &clamp_s),
+            roughness,
+            epsilon: self.sparsity_epsilon_n_per_m,
+            sparse: SampledBasis::new(order, l, first, &sparse_s),
+            sparse_scale,
+        })
     }
 
     /// Base pose of the parameters (θz held at its nominal value).

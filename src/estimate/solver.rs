@@ -14,7 +14,7 @@
 use nalgebra::{DMatrix, DVector, Vector3};
 
 use super::layout::ParamLayout;
-use super::problem::{Evaluation, FitParams, FitProblem};
+use super::problem::{Evaluation, FitParams, FitProblem, PenaltyModel};
 use crate::error::SolveError;
 
 /// Why the solver stopped.
@@ -63,6 +63,15 @@ pub struct LmOptions {
     /// the tangent integration and the full QR); relinearise after a rejected held step and
     /// before stopping, so that the stopping rule is always met with a fresh Jacobian.
     pub reuse_jacobian: bool,
+    /// With [`LmOptions::reuse_jacobian`] and penalty rows: the first step, and the step after
+    /// an accepted one whose decrease of Σ|r_i|² the linear model predicted to within
+    /// [`HELD_MODEL_DATA_GAIN`], goes to the minimum of the model (the data rows linearised, the
+    /// penalty exact; [`minimise_held_model`]) instead of taking one Gauss–Newton step of it;
+    /// the Jacobian is recomputed at the point it reaches (or, if that point is worse, a plain
+    /// step follows from a fresh linearisation). The penalty is the nonlinear part of the
+    /// Fourier fits (its Gauss–Newton model is too curved, so plain steps converge linearly),
+    /// while the data rows are close to linear there.
+    pub solve_held_model: bool,
 }
 
 impl Default for LmOptions {
@@ -74,6 +83,7 @@ impl Default for LmOptions {
             finite_differences: false,
             abandon: None,
             reuse_jacobian: false,
+            solve_held_model: false,
         }
     }
 }
@@ -394,8 +404,8 @@ impl StackedQr {
         if i == j { self.diag[j] } else { self.data[j * self.rows() + i] }
     }
 
-    /// Least squares solution of `[A; D] x ≈ b`, or `None` if R is singular.
-    fn solve(mut self) -> Option<DVector<f64>> {
+    /// Least squares solution of `[A; D] x ≈ b`, or `None` if R is singular (the factor is kept).
+    fn solve(&mut self) -> Option<DVector<f64>> {
         self.factor();
         let n = self.cols;
         // Back substitution R x = (Qᵀ b)[0..n].
@@ -413,6 +423,28 @@ impl StackedQr {
             }
         }
         Some(x)
+    }
+
+    /// z = (RᵀR)⁻¹ q (after [`StackedQr::factor`], R nonsingular): the Gauss–Newton metric's
+    /// inverse applied to q, by two triangular solves.
+    fn solve_normal(&self, q: &DVector<f64>) -> DVector<f64> {
+        let n = self.cols;
+        let m = self.rows();
+        let mut z = q.clone();
+        for i in 0..n {
+            let col = &self.data[i * m..i * m + i];
+            let dot_prev: f64 = col.iter().zip(z.as_slice()).map(|(r, zk)| r * zk).sum();
+            z[i] = (z[i] - dot_prev) / self.diag[i];
+        }
+        for i in (0..n).rev() {
+            let zi = z[i] / self.diag[i];
+            z[i] = zi;
+            let col = &self.data[i * m..i * m + i];
+            for (zk, r) in z.as_mut_slice()[..i].iter_mut().zip(col) {
+                *zk -= r * zi;
+            }
+        }
+        z
     }
 }
 
@@ -646,7 +678,7 @@ fn step(
     mu: f64,
     free: &[bool],
     factors: Option<&mut Vec<DataFactor>>,
-) -> Option<(DVector<f64>, DVector<f64>)> {
+) -> Option<(DVector<f64>, DVector<f64>, StackedQr)> {
     let jac = lin.jac;
     let np = res.len();
     let ng = jac.ncols();
@@ -714,9 +746,22 @@ fn step(
         *qr.at(dense + j, ng) = diag_rhs[j] / d;
     }
     let dg = qr.solve()?;
-    let jdg = jac * &dg;
-    let mut ds = DVector::zeros(np);
-    for i in (0..np).filter(|&i| free[i]) {
+    let ds = offsets_step(lin, res, &dg, free, mu_alpha);
+    Some((dg, ds, qr))
+}
+
+/// The offsets' steps that go with δg: δs_i = −t_iᵀ(r_i + J_i δg) / (|t_i|² (1 + μ_α)) for the
+/// free points, 0 for the others.
+fn offsets_step(
+    lin: &Linearisation,
+    res: &[Vector3<f64>],
+    dg: &DVector<f64>,
+    free: &[bool],
+    mu_alpha: f64,
+) -> DVector<f64> {
+    let jdg = lin.jac * dg;
+    let mut ds = DVector::zeros(res.len());
+    for i in (0..res.len()).filter(|&i| free[i]) {
         let ti = lin.rates[i];
         let t2 = ti.norm_squared();
         if t2 > 0.0 {
@@ -724,7 +769,7 @@ fn step(
             ds[i] = -ti.dot(&ri) / (t2 * (1.0 + mu_alpha));
         }
     }
-    Some((dg, ds))
+    ds
 }
 
 /// A trial step: δg, the projected arc-length steps δs_i and the new offsets α_i.
@@ -732,6 +777,10 @@ struct Step {
     dg: DVector<f64>,
     ds: DVector<f64>,
     alpha: DVector<f64>,
+    /// The points whose offsets moved (off their bounds or stepping inwards).
+    free: Vec<bool>,
+    /// The factorised least squares system of the step (R of its Gauss–Newton metric).
+    factor: StackedQr,
 }
 
 /// The damped step with the offsets moved in s rather than α, inside the box
@@ -755,40 +804,212 @@ fn bounded_step(
     mu: f64,
     mut factors: Option<&mut Vec<DataFactor>>,
 ) -> Option<Step> {
-    let l = problem.rod.length_m;
-    let h = problem.observed.spacing_m(l);
-    let nominal = problem.observed.nominal_s_m(l);
+    let bx = OffsetBox::new(problem, layout, params);
     let np = layout.points;
-    let s_now: Vec<f64> = (0..np).map(|i| super::layout::s_of_alpha(nominal[i], params.alpha[i], h, l).0).collect();
-    let bounds: Vec<(f64, f64)> = nominal.iter().map(|&s| ((s - 0.5 * h).max(0.0), (s + 0.5 * h).min(l))).collect();
     let mut free: Vec<bool> = (0..np).map(|i| layout.free_alpha().contains(&i)).collect();
-    let eps = 1e-12 * h;
     loop {
-        let (dg, mut ds) = step(lin, res, penalty, mu, &free, factors.as_deref_mut())?;
+        let (dg, mut ds, factor) = step(lin, res, penalty, mu, &free, factors.as_deref_mut())?;
         let mut changed = false;
         for i in 0..np {
-            if !free[i] {
-                continue;
-            }
-            let (lo, hi) = bounds[i];
-            if (ds[i] > 0.0 && s_now[i] >= hi - eps) || (ds[i] < 0.0 && s_now[i] <= lo + eps) {
+            if free[i] && bx.pushes_out(i, ds[i]) {
                 free[i] = false;
                 changed = true;
             }
-            ds[i] = (s_now[i] + ds[i]).clamp(lo, hi) - s_now[i];
         }
         if changed {
             continue;
         }
-        let mut alpha = params.alpha.clone();
-        for i in (0..np).filter(|&i| free[i]) {
-            alpha[i] = ((s_now[i] + ds[i] - nominal[i]) / (0.5 * h)).clamp(-1.0, 1.0).asin();
-        }
-        for i in (0..np).filter(|&i| !free[i]) {
-            ds[i] = 0.0;
-        }
-        return Some(Step { dg, ds, alpha });
+        let alpha = bx.clamp_all(&free, &mut ds, &params.alpha);
+        return Some(Step { dg, ds, alpha, free, factor });
     }
+}
+
+/// The offsets' box s_i ∈ [max(0, s_i* − h/2), min(L, s_i* + h/2)] at the current s_i.
+struct OffsetBox {
+    nominal: Vec<f64>,
+    h: f64,
+    s_now: Vec<f64>,
+    bounds: Vec<(f64, f64)>,
+}
+
+impl OffsetBox {
+    fn new(problem: &FitProblem, layout: &ParamLayout, params: &FitParams) -> Self {
+        let l = problem.rod.length_m;
+        let h = problem.observed.spacing_m(l);
+        let nominal = problem.observed.nominal_s_m(l);
+        let s_now =
+            (0..layout.points).map(|i| super::layout::s_of_alpha(nominal[i], params.alpha[i], h, l).0).collect();
+        let bounds = nominal.iter().map(|&s| ((s - 0.5 * h).max(0.0), (s + 0.5 * h).min(l))).collect();
+        Self { nominal, h, s_now, bounds }
+    }
+
+    /// Whether point i sits on a bound and `ds` points outwards.
+    fn pushes_out(&self, i: usize, ds: f64) -> bool {
+        let eps = 1e-12 * self.h;
+        let (lo, hi) = self.bounds[i];
+        (ds > 0.0 && self.s_now[i] >= hi - eps) || (ds < 0.0 && self.s_now[i] <= lo + eps)
+    }
+
+    /// Stop the free points' steps `ds` on their bounds (zero the others') and return the new
+    /// offsets α_i = asin((s_i − s_i*)/(h/2)).
+    fn clamp_all(&self, free: &[bool], ds: &mut DVector<f64>, alpha: &DVector<f64>) -> DVector<f64> {
+        let mut alpha = alpha.clone();
+        for i in 0..free.len() {
+            if !free[i] {
+                ds[i] = 0.0;
+                continue;
+            }
+            let (lo, hi) = self.bounds[i];
+            ds[i] = (self.s_now[i] + ds[i]).clamp(lo, hi) - self.s_now[i];
+            alpha[i] = ((self.s_now[i] + ds[i] - self.nominal[i]) / (0.5 * self.h)).clamp(-1.0, 1.0).asin();
+        }
+        alpha
+    }
+}
+
+/// Iteration limit of [`minimise_held_model`].
+const HELD_MODEL_ITERATIONS: usize = 100;
+
+/// Correction pairs kept by [`minimise_held_model`]'s quasi-Newton updates.
+const HELD_MODEL_MEMORY: usize = 30;
+
+/// [`minimise_held_model`] refreshes its preconditioner (the Gauss–Newton metric at its
+/// iterate) after this many iterations.
+const HELD_MODEL_REFRESH: usize = 20;
+
+/// With [`LmOptions::solve_held_model`], the Jacobian is held (and the next step minimises the
+/// held model) after an accepted step whose decrease of Σ|r_i|² the linear model predicted to
+/// within this fraction.
+pub const HELD_MODEL_DATA_GAIN: f64 = 0.02;
+
+/// [`minimise_held_model`] stops when its predicted decrease falls below this fraction of
+/// the outer iteration's stopping decrease.
+const HELD_MODEL_TOLERANCE: f64 = 0.1;
+
+/// The data part of the held model, ‖R δ − β‖², R upper triangular (column-major, n × n).
+struct HeldData {
+    n: usize,
+    r: Vec<f64>,
+    beta: Vec<f64>,
+}
+
+impl HeldData {
+    /// ‖R δ − β‖² and its gradient 2 Rᵀ(R δ − β).
+    fn cost_gradient(&self, d: &DVector<f64>) -> (f64, DVector<f64>) {
+        let n = self.n;
+        let mut e: Vec<f64> = self.beta.iter().map(|b| -b).collect();
+        for j in 0..n {
+            let dj = d[j];
+            for (ei, rij) in e[..=j].iter_mut().zip(&self.r[j * n..j * n + j + 1]) {
+                *ei += rij * dj;
+            }
+        }
+        let grad = DVector::from_fn(n, |j, _| 2.0 * crate::math::dot(&self.r[j * n..j * n + j + 1], &e[..=j]));
+        (crate::math::dot(&e, &e), grad)
+    }
+}
+
+/// The minimiser of the held model (a held Jacobian, [`LmOptions::solve_held_model`]), from
+/// the first step `first` of that model at damping μ: the data rows linearised, with the
+/// offsets eliminated (R of the [`DataFactor`] for `first`'s free points, undamped), and the
+/// penalty rows exact,
+///
+/// ```text
+/// Φ(δ) = ‖R δ − β‖² + ‖p(g + δ)‖²,    β = (Qᵀ b)[..n_g],  b = −n_kᵀ r_i
+/// ```
+/// by limited-memory BFGS preconditioned with the Gauss–Newton metric of the model (`first`'s
+/// at the start, so that the first direction is `first`'s step; refreshed at the iterate every
+/// [`HELD_MODEL_REFRESH`] iterations, since the metric of the smoothed L1 term changes by
+/// orders of magnitude as a lobe shrinks), with a backtracking line search, until the
+/// predicted decrease −½ ∇Φᵀd falls below `tolerance`. The model costs a few microseconds to
+/// evaluate, against a trial evaluation and a QR for an iteration of the outer solver; the
+/// offsets follow δ as in [`offsets_step`], stopping on their bounds.
+#[allow(clippy::too_many_arguments)]
+fn minimise_held_model(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &FitParams,
+    lin: &Linearisation,
+    res: &[Vector3<f64>],
+    mu: f64,
+    first: Step,
+    factors: &mut Vec<DataFactor>,
+    penalty: &PenaltyModel,
+    tolerance: f64,
+) -> Step {
+    let ng = layout.globals_len();
+    let data = {
+        let f = DataFactor::find(factors, lin, &first.free);
+        let mut qtb: Vec<f64> = f.rows.iter().map(|(i, n)| -n.dot(&res[*i])).collect();
+        f.qr.apply_qt(&mut qtb);
+        qtb.truncate(ng);
+        let r =
+            (0..ng).flat_map(|j| (0..ng).map(move |i| (i, j))).map(|(i, j)| if i <= j { f.qr.r(i, j) } else { 0.0 });
+        HeldData { n: ng, r: r.collect(), beta: qtb }
+    };
+    let model = |d: &DVector<f64>| {
+        let (data_cost, data_grad) = data.cost_gradient(d);
+        let (cost, grad) = penalty.cost_gradient(&(&params.globals + d));
+        (data_cost + cost, data_grad + grad)
+    };
+    let (mut phi, mut grad) = model(&DVector::zeros(ng));
+    let mut d = DVector::zeros(ng);
+    let mut metric = None;
+    let mut pairs: Vec<(DVector<f64>, DVector<f64>, f64)> = Vec::with_capacity(HELD_MODEL_MEMORY);
+    for it in 0..HELD_MODEL_ITERATIONS {
+        if it > 0 && it % HELD_MODEL_REFRESH == 0 {
+            let rows = Some(penalty.rows(&(&params.globals + &d)));
+            if let Some((_, _, qr)) = step(lin, res, &rows, mu, &first.free, Some(factors)) {
+                metric = Some(qr);
+                pairs.clear();
+            }
+        }
+        // Two-loop recursion, H₀ = (2 RₛᵀRₛ)⁻¹.
+        let mut q = -&grad;
+        let mut coef = vec![0.0; pairs.len()];
+        for (k, (sk, yk, rho)) in pairs.iter().enumerate().rev() {
+            coef[k] = rho * sk.dot(&q);
+            q.axpy(-coef[k], yk, 1.0);
+        }
+        let mut dir = metric.as_ref().unwrap_or(&first.factor).solve_normal(&q) * 0.5;
+        for (k, (sk, yk, rho)) in pairs.iter().enumerate() {
+            let b = rho * yk.dot(&dir);
+            dir.axpy(coef[k] - b, sk, 1.0);
+        }
+        let slope = grad.dot(&dir);
+        // Also stops on a NaN slope.
+        if slope.is_nan() || slope >= 0.0 || -0.5 * slope < tolerance {
+            break;
+        }
+        let mut t = 1.0;
+        let accepted = loop {
+            let trial = &d + &dir * t;
+            let (v, g) = model(&trial);
+            if v <= phi + 1e-4 * t * slope {
+                break Some((trial, v, g));
+            }
+            if t < 1e-6 {
+                break None;
+            }
+            t *= 0.5;
+        };
+        let Some((next, v, g)) = accepted else { break };
+        let sk = &next - &d;
+        let yk = &g - &grad;
+        let sy = sk.dot(&yk);
+        if sy > 1e-12 * sk.norm() * yk.norm() {
+            if pairs.len() == HELD_MODEL_MEMORY {
+                pairs.remove(0);
+            }
+            pairs.push((sk, yk, 1.0 / sy));
+        }
+        d = next;
+        phi = v;
+        grad = g;
+    }
+    let mut ds = offsets_step(lin, res, &d, &first.free, 0.0);
+    let alpha = OffsetBox::new(problem, layout, params).clamp_all(&first.free, &mut ds, &params.alpha);
+    Step { dg: d, ds, alpha, ..first }
 }
 
 /// An evaluation with the Jacobian, exact or by finite differences as `opts` says.
@@ -835,9 +1056,14 @@ pub fn solve_from(
     let mut iterations = 0;
     let mut termination = Termination::MaxIterations;
     let mut rejected_in_a_row = 0;
-    let mut penalty = problem.penalty_rows(layout, &params.globals);
+    let penalty_model = problem.penalty_model(layout);
+    let mut penalty = penalty_model.as_ref().map(|m| m.rows(&params.globals));
     // The held linearisation while `ev` has no Jacobian (LmOptions::reuse_jacobian).
     let mut held: Option<Evaluation> = None;
+    // LmOptions::solve_held_model: whether the next step minimises the model of the current
+    // linearisation (the first one does; see the hold rule below).
+    let held_model = opts.reuse_jacobian && opts.solve_held_model && penalty_model.is_some();
+    let mut model_next = held_model;
     let mut generation = 0;
     let mut factors = Vec::new();
     while iterations < opts.max_iterations {
@@ -852,6 +1078,7 @@ pub fn solve_from(
         let cost = objective(&ev, &penalty);
         // The step, and the decrease of Σ|r_i|² and of the penalty that the linearised model
         // predicts, for the gain ratios.
+        let inner = model_next;
         let (step, predicted_data, predicted, (z_guess, dc_dz)) = {
             let src = held.as_ref().unwrap_or(&ev);
             let Some(jac) = src.jacobian.as_ref() else {
@@ -859,16 +1086,48 @@ pub fn solve_from(
                 break;
             };
             let lin = Linearisation { jac, rates: &src.rates, generation };
-            let factors = opts.reuse_jacobian.then_some(&mut factors);
-            let Some(st) = bounded_step(problem, layout, params, &lin, &ev.residuals, &penalty, mu, factors) else {
+            let Some(mut st) = bounded_step(
+                problem,
+                layout,
+                params,
+                &lin,
+                &ev.residuals,
+                &penalty,
+                mu,
+                opts.reuse_jacobian.then_some(&mut factors),
+            ) else {
                 termination = Termination::NoProgress;
                 break;
+            };
+            let inner = match (&penalty_model, inner) {
+                (Some(model), true) => {
+                    let tolerance = HELD_MODEL_TOLERANCE * opts.cost_tolerance * cost;
+                    st = minimise_held_model(
+                        problem,
+                        layout,
+                        params,
+                        &lin,
+                        &ev.residuals,
+                        mu,
+                        st,
+                        &mut factors,
+                        model,
+                        tolerance,
+                    );
+                    true
+                }
+                _ => false,
             };
             let jdg = jac * &st.dg;
             let linear: f64 = (0..np)
                 .map(|i| (ev.residuals[i] + jdg.fixed_rows::<3>(3 * i) + src.rates[i] * st.ds[i]).norm_squared())
                 .sum();
-            let linear_penalty = penalty.as_ref().map_or(0.0, |(p, w)| (p + w * &st.dg).norm_squared());
+            // The held model's penalty is exact; a Gauss–Newton step's is linearised.
+            let linear_penalty = if let (true, Some(model)) = (inner, &penalty_model) {
+                model.cost_gradient(&(&params.globals + &st.dg)).0
+            } else {
+                penalty.as_ref().map_or(0.0, |(p, w)| (p + w * &st.dg).norm_squared())
+            };
             let sse = ev.sum_squares();
             // The base wrench to first order, z + (∂z/∂g) δg, to start the trial's shooting.
             let z_guess = match &src.dz_dglobals {
@@ -878,12 +1137,12 @@ pub fn solve_from(
             let dc_dz = if opts.reuse_jacobian { src.dc_dz } else { None };
             (st, sse - linear, (cost - linear - linear_penalty).max(1e-300), (z_guess, dc_dz))
         };
-        let Step { dg, ds, alpha } = step;
+        let Step { dg, ds, alpha, .. } = step;
         let trial = FitParams { globals: &params.globals + &dg, alpha };
         // Trial without the Jacobian: rejected trials cost one plain integration.
         let outcome = problem.evaluate_from(layout, &trial, Some(z_guess), dc_dz.as_ref(), false);
         evaluations += 1;
-        let trial_penalty = problem.penalty_rows(layout, &trial.globals);
+        let trial_penalty = penalty_model.as_ref().map(|m| m.rows(&trial.globals));
         match outcome.map(|new| {
             let new_cost = objective(&new, &trial_penalty);
             (new, new_cost)
@@ -903,9 +1162,14 @@ pub fn solve_from(
                 let small = decrease < opts.cost_tolerance
                     || (step_size < 1e-12 && ds.amax() < 1e-12 * problem.observed.spacing_m(problem.rod.length_m));
                 let keep = opts.reuse_jacobian
+                    && !inner
                     && !small
-                    && decrease < HOLD_BELOW_DECREASE
-                    && (data_rho - 1.0).abs() < HOLD_DATA_GAIN;
+                    && if held_model {
+                        (data_rho - 1.0).abs() < HELD_MODEL_DATA_GAIN
+                    } else {
+                        decrease < HOLD_BELOW_DECREASE && (data_rho - 1.0).abs() < HOLD_DATA_GAIN
+                    };
+                model_next = keep && held_model;
                 if keep {
                     if held.is_none() {
                         held = Some(std::mem::replace(&mut ev, new));
@@ -926,6 +1190,17 @@ pub fn solve_from(
                     };
                     break;
                 }
+            }
+            _ if inner => {
+                // The model's minimum lies too far for its linearisation: a plain step next,
+                // from a fresh linearisation.
+                model_next = false;
+                if held.take().is_some() {
+                    ev = with_jacobian(problem, layout, params, Some(ev.z), opts)?;
+                    evaluations += 1;
+                    generation += 1;
+                }
+                continue;
             }
             _ if held.is_some() => {
                 // A held linearisation gone stale: linearise here and try again, μ unchanged.
@@ -949,9 +1224,9 @@ pub fn solve_from(
         // Gradient test: the global gradient Jᵀr relative to ‖J‖‖r‖.
         if let Some(j) = ev.jacobian.as_ref() {
             let r = DVector::from_iterator(3 * np, ev.residuals.iter().flat_map(|v| v.iter().copied()));
-            let mut g = j.transpose() * &r;
+            let mut g = j.tr_mul(&r);
             if let Some((p, w)) = &penalty {
-                g += w.transpose() * p;
+                g += w.tr_mul(p);
             }
             if g.amax() <= 1e-12 * j.amax() * r.norm().max(1e-300) {
                 termination = Termination::GradientConverged;
@@ -1023,6 +1298,12 @@ mod tests {
             let reference = full.clone().svd(true, true).solve(&b, 1e-14).expect("solves");
             let err = (&x - &reference).amax() / reference.amax();
             assert!(err < 1e-12, "{dense} × {cols} stacked {stacked} triangular {tri}: relative error {err:e}");
+            // The kept factor solves the normal equations AᵀA z = q.
+            let q = DVector::from_fn(cols, |_, _| lcg(&mut seed));
+            let z = qr.solve_normal(&q);
+            let normal = full.tr_mul(&full);
+            let err = (&normal * &z - &q).amax() / (normal.amax() * z.amax());
+            assert!(err < 1e-13, "{dense} × {cols}: normal equations residual {err:e}");
         }
     }
 }
