@@ -175,18 +175,40 @@ fn sorted_singular_values(m: DMatrix<f64>) -> Vec<f64> {
     sv
 }
 
-/// The covariance from R of the QR of A, with `s_all` its singular values.
-fn covariance_of(red: &Reduced, r: DMatrix<f64>, s_all: &[f64]) -> Option<Covariance> {
+/// The singular values of R below which [`covariance_of`] treats A as rank-deficient, for the
+/// largest one `s_top` (or an upper bound of it).
+fn rank_cut(red: &Reduced, s_top: f64) -> f64 {
+    let (m, ng) = red.a.shape();
+    (red.observations + m - red.jr.nrows()).max(ng) as f64 * f64::EPSILON * s_top
+}
+
+/// R of the QR of A, and R⁻¹ when A has full rank (its singular values all above
+/// [`rank_cut`]): decided from ‖R‖_F ≥ s_max and 1/‖R⁻¹‖_F ≤ s_min when that suffices, from
+/// the singular values `s_all` (computed if not given) otherwise.
+fn full_rank_inverse(red: &Reduced, r: &DMatrix<f64>, s_all: Option<&[f64]>) -> Option<DMatrix<f64>> {
+    let ng = r.ncols();
+    let rinv = r.solve_upper_triangular(&DMatrix::identity(ng, ng));
+    let full = match (s_all, &rinv) {
+        (Some(s), _) => s.last().is_some_and(|&lo| lo > rank_cut(red, s[0])),
+        (None, Some(inv)) if inv.iter().all(|x| x.is_finite()) && 1.0 / inv.norm() > rank_cut(red, r.norm()) => true,
+        (None, _) => {
+            let s = sorted_singular_values(r.clone());
+            s.last().is_some_and(|&lo| lo > rank_cut(red, s[0]))
+        }
+    };
+    if full { rinv } else { None }
+}
+
+/// The covariance of the reduced system, from R⁻¹ (R of the QR of A) when A has full rank
+/// ([`full_rank_inverse`]), by a pseudo-inverse otherwise.
+fn covariance_of(red: &Reduced, rinv: Option<DMatrix<f64>>) -> Option<Covariance> {
     let (m, ng) = red.a.shape();
     let rows_d = red.jr.nrows();
-    let s_top = s_all.first().copied().unwrap_or(0.0);
-    let cut = (red.observations + m - rows_d).max(ng) as f64 * f64::EPSILON * s_top;
     let edf;
     // Cov_scaled = (AᵀA)⁺ J_dᵀ J_d (AᵀA)⁺ with J_d = Q_d R.
-    let cov_scaled = if s_all.last().is_some_and(|&lo| lo > cut) {
+    let cov_scaled = if let Some(rinv) = rinv {
         // Full rank: R⁻¹ Q_dᵀ Q_d R⁻ᵀ with Q_dᵀ Q_d = I − Q_pᵀ Q_p, Q_p = A_p R⁻¹ the penalty
         // rows of Q (none without a penalty); edf = ‖Q_d‖²_F = n − ‖Q_p‖²_F.
-        let rinv = r.solve_upper_triangular(&DMatrix::identity(ng, ng))?;
         let mut inner = DMatrix::identity(ng, ng);
         edf = if m > rows_d {
             let qp = red.a.rows(rows_d, m - rows_d) * &rinv;
@@ -203,6 +225,7 @@ fn covariance_of(red: &Reduced, r: DMatrix<f64>, s_all: &[f64]) -> Option<Covari
         let (q, r) = (qr.q(), qr.r());
         let qd = q.rows(0, rows_d);
         let svd = r.svd(true, true);
+        let cut = rank_cut(red, svd.singular_values.max());
         let (ur, vt) = (svd.u.as_ref()?, svd.v_t.as_ref()?);
         let s = &svd.singular_values;
         let keep: Vec<usize> = (0..s.len()).filter(|&k| s[k] > cut).collect();
@@ -242,8 +265,8 @@ pub fn covariance(
 ) -> Option<Covariance> {
     let red = reduce(problem, layout, params, ev)?;
     let r = super::solver::upper_factor(&red.a);
-    let s_all = sorted_singular_values(r.clone());
-    covariance_of(&red, r, &s_all)
+    let rinv = full_rank_inverse(&red, &r, None);
+    covariance_of(&red, rinv)
 }
 
 /// Conditioning and covariance at an evaluation that carries its Jacobian.
@@ -280,7 +303,8 @@ pub fn analyse(
     let r = super::solver::upper_factor(&red.a);
     let s_all = sorted_singular_values(r.clone());
     let condition_number_regularized = ratio(&s_all);
-    let cov = covariance_of(&red, r, &s_all)?;
+    let rinv = full_rank_inverse(&red, &r, Some(&s_all));
+    let cov = covariance_of(&red, rinv)?;
     Some(Conditioning {
         singular_values: sv,
         condition_number,
@@ -470,8 +494,11 @@ mod tests {
         let red = Reduced { jr, observations: rows_d, a: a.clone(), d: vec![1.0; ng], rss: 2.0, free: 4 };
         let r = crate::estimate::solver::upper_factor(&a);
         let s_all = sorted_singular_values(r.clone());
-        let cov = covariance_of(&red, r, &s_all).expect("full rank");
-        let qr = a.qr();
+        // The norm bounds decide full rank here, and agree with the singular values.
+        let rinv = full_rank_inverse(&red, &r, None).expect("full rank by the bounds");
+        assert_eq!(Some(&rinv), full_rank_inverse(&red, &r, Some(&s_all)).as_ref());
+        let cov = covariance_of(&red, Some(rinv)).expect("full rank");
+        let qr = a.clone().qr();
         let (q, r) = (qr.q(), qr.r());
         let qd = q.rows(0, rows_d).into_owned();
         let z = r.solve_upper_triangular(&qd.transpose()).expect("invertible");
@@ -485,5 +512,13 @@ mod tests {
         );
         let err = (&cov.matrix - &reference).amax() / reference.amax();
         assert!(err < 1e-12, "relative difference {err:e}");
+        // A repeated column: rank-deficient however R's diagonal rounds.
+        let mut b = a.clone();
+        let c0 = b.column(0).into_owned();
+        b.column_mut(3).copy_from(&c0);
+        let red_b = Reduced { a: b.clone(), ..red };
+        let rb = crate::estimate::solver::upper_factor(&b);
+        assert!(full_rank_inverse(&red_b, &rb, None).is_none());
+        assert!(covariance_of(&red_b, None).is_some());
     }
 }
