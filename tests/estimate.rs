@@ -860,7 +860,7 @@ fn held_jacobian_reaches_the_optimum_of_fresh_linearisations() {
             let cost = ev.sum_squares() + penalty;
             let (n0, evaluations) = (ev.z.fixed_rows::<3>(0).norm(), report.evaluations);
             let fit = fourier::FourierFit::from_solution(&problem, layout, params, report).expect("describes");
-            let s_sd = rodload::estimate::conditioning::fourier_peaks(&c.covariance, &fit, 1)[0].s_sd_m.expect("sd");
+            let s_sd = rodload::estimate::conditioning::fourier_peaks(|g| c.sd(g), &fit, 1)[0].s_sd_m.expect("sd");
             (cost, peak_s, n0, evaluations, sd, s_sd)
         };
         let fresh = outcome(false, false);

@@ -91,8 +91,9 @@ pub struct LoadUncertainty {
 /// [`super::fourier::fit_pruned`] needs; [`analyse`] adds the rest).
 #[derive(Debug, Clone)]
 pub struct Covariance {
-    /// Covariance of the globals (layout order).
-    pub matrix: DMatrix<f64>,
+    form: CovarianceForm,
+    /// σ̂² [m²].
+    noise_var: f64,
     /// Effective number of parameters: trace of the hat matrix.
     pub effective_parameters: f64,
     /// σ̂: noise sd per coordinate estimated from the residuals [m].
@@ -101,10 +102,45 @@ pub struct Covariance {
     pub gcv_m2: f64,
 }
 
+/// How [`Covariance`] holds the covariance of the globals, C = σ̂² D⁻¹ C_s D⁻¹.
+#[derive(Debug, Clone)]
+enum CovarianceForm {
+    /// Full rank: C_s = R⁻¹ (I − Q_pᵀ Q_p) R⁻ᵀ, with Q_p = A_p R⁻¹ the penalty rows of Q
+    /// (absent without a penalty) and the column norms D.
+    Full { rinv: DMatrix<f64>, qp: Option<DMatrix<f64>>, d: Vec<f64> },
+    /// The matrix C itself (rank-deficient systems).
+    Dense(DMatrix<f64>),
+}
+
 impl Covariance {
-    /// 1-σ uncertainty of a quantity with gradient `grad` with respect to the globals.
+    /// 1-σ uncertainty of a quantity with gradient `grad` with respect to the globals: for a
+    /// full-rank system σ̂ (|w|² − |Q_p w|²)^½ with w = R⁻ᵀ D⁻¹ grad, without forming C.
     pub fn sd(&self, grad: &DVector<f64>) -> f64 {
-        sd(&self.matrix, grad)
+        match &self.form {
+            CovarianceForm::Full { rinv, qp, d } => {
+                let u = DVector::from_fn(grad.len(), |i, _| grad[i] / d[i]);
+                let w = rinv.tr_mul(&u);
+                let pen = qp.as_ref().map_or(0.0, |q| (q * &w).norm_squared());
+                (self.noise_var * (w.norm_squared() - pen)).max(0.0).sqrt()
+            }
+            CovarianceForm::Dense(c) => sd(c, grad),
+        }
+    }
+
+    /// Covariance of the globals (layout order).
+    pub fn matrix(&self) -> DMatrix<f64> {
+        match &self.form {
+            CovarianceForm::Full { rinv, qp, d } => {
+                let ng = rinv.nrows();
+                let mut inner = DMatrix::identity(ng, ng);
+                if let Some(q) = qp {
+                    inner -= q.transpose() * q;
+                }
+                let cov_scaled = rinv * inner * rinv.transpose();
+                DMatrix::from_fn(ng, ng, |i, j| cov_scaled[(i, j)] / (d[i] * d[j])) * self.noise_var
+            }
+            CovarianceForm::Dense(c) => c.clone(),
+        }
     }
 }
 
@@ -154,8 +190,10 @@ fn reduce(problem: &FitProblem, layout: &ParamLayout, params: &FitParams, ev: &E
     let penalty = problem.penalty_rows(layout, &params.globals).map(|(_, w)| w);
     let npen = penalty.as_ref().map_or(0, |w| w.nrows());
     let mut a = DMatrix::zeros(rows_d + npen, ng);
-    for (k, (i, n)) in directions.iter().enumerate() {
-        a.row_mut(k).copy_from(&(n.transpose() * jac.rows(3 * i, 3)));
+    for (j, col) in jac.column_iter().enumerate() {
+        for (k, (i, n)) in directions.iter().enumerate() {
+            a[(k, j)] = n.x * col[3 * i] + n.y * col[3 * i + 1] + n.z * col[3 * i + 2];
+        }
     }
     let jr = a.rows(0, rows_d).into_owned();
     if let Some(w) = &penalty {
@@ -206,18 +244,12 @@ fn covariance_of(red: &Reduced, rinv: Option<DMatrix<f64>>) -> Option<Covariance
     let rows_d = red.jr.nrows();
     let edf;
     // Cov_scaled = (AᵀA)⁺ J_dᵀ J_d (AᵀA)⁺ with J_d = Q_d R.
-    let cov_scaled = if let Some(rinv) = rinv {
+    let form = if let Some(rinv) = rinv {
         // Full rank: R⁻¹ Q_dᵀ Q_d R⁻ᵀ with Q_dᵀ Q_d = I − Q_pᵀ Q_p, Q_p = A_p R⁻¹ the penalty
         // rows of Q (none without a penalty); edf = ‖Q_d‖²_F = n − ‖Q_p‖²_F.
-        let mut inner = DMatrix::identity(ng, ng);
-        edf = if m > rows_d {
-            let qp = red.a.rows(rows_d, m - rows_d) * &rinv;
-            inner -= qp.transpose() * &qp;
-            ng as f64 - qp.norm_squared()
-        } else {
-            ng as f64
-        };
-        &rinv * inner * rinv.transpose()
+        let qp = (m > rows_d).then(|| red.a.rows(rows_d, m - rows_d) * &rinv);
+        edf = ng as f64 - qp.as_ref().map_or(0.0, |q| q.norm_squared());
+        CovarianceForm::Full { rinv, qp, d: red.d.clone() }
     } else {
         // Rank-deficient: pseudo-inverse through R = U_r S Vᵀ (A = (Q U_r) S Vᵀ), dropping
         // directions with s ≤ cut; Q and R of one factorisation.
@@ -239,16 +271,21 @@ fn covariance_of(red: &Reduced, rinv: Option<DMatrix<f64>>) -> Option<Covariance
         }
         edf = e;
         let v = DMatrix::from_fn(ng, keep.len(), |i, c| vt[(keep[c], i)]);
-        &v * (mm.transpose() * &mm) * v.transpose()
+        let cov_scaled = &v * (mm.transpose() * &mm) * v.transpose();
+        // Undo the column scaling: Cov = D⁻¹ Cov_scaled D⁻¹ (times σ̂² below).
+        let d = &red.d;
+        CovarianceForm::Dense(DMatrix::from_fn(ng, ng, |i, j| cov_scaled[(i, j)] / (d[i] * d[j])))
     };
-    // Undo the column scaling: Cov = D⁻¹ Cov_scaled D⁻¹.
-    let d = &red.d;
-    let cov_unscaled = DMatrix::from_fn(ng, ng, |i, j| cov_scaled[(i, j)] / (d[i] * d[j]));
     let n_eff = (red.observations - red.free) as f64;
     let dof = (n_eff - edf).max(1.0);
     let noise_var = red.rss / dof;
+    let form = match form {
+        CovarianceForm::Dense(c) => CovarianceForm::Dense(c * noise_var),
+        full => full,
+    };
     Some(Covariance {
-        matrix: cov_unscaled * noise_var,
+        form,
+        noise_var,
         effective_parameters: edf,
         noise_sd_m: noise_var.sqrt(),
         gcv_m2: n_eff * red.rss / (dof * dof),
@@ -315,7 +352,7 @@ pub fn analyse(
         effective_parameters: cov.effective_parameters,
         noise_sd_m: cov.noise_sd_m,
         gcv_m2: cov.gcv_m2,
-        covariance: cov.matrix,
+        covariance: cov.matrix(),
     })
 }
 
@@ -384,7 +421,9 @@ fn basis_with_derivatives(order: usize, length_m: f64, s: f64) -> [Vec<f64>; 3] 
 /// The location's gradient follows the peak condition f·f' = 0; the magnitude's is that of
 /// |F|, F = Σ_i w_i R(s_i) f(s_i) the lobe's trapezoid sum on the samples of the fit's
 /// distribution (the quadrature of [`super::fourier::Peak::force_n`]), with the frames R(s_i) held.
-pub fn fourier_peaks(covariance: &DMatrix<f64>, fit: &FourierFit, count: usize) -> Vec<LoadUncertainty> {
+/// `sd` gives the 1-σ of a quantity from its gradient with respect to the globals
+/// ([`Conditioning::sd`], [`Covariance::sd`]).
+pub fn fourier_peaks(sd: impl Fn(&DVector<f64>) -> f64, fit: &FourierFit, count: usize) -> Vec<LoadUncertainty> {
     let layout = &fit.layout;
     let order = layout.order();
     let g = &fit.params.globals;
@@ -415,7 +454,7 @@ pub fn fourier_peaks(covariance: &DMatrix<f64>, fit: &FourierFit, count: usize) 
                 grad[col(0, b)] = -(p0[b] * fx1 + fx * d1[b]) / dh_ds;
                 grad[col(1, b)] = -(p0[b] * fy1 + fy * d1[b]) / dh_ds;
             }
-            sd(covariance, &grad)
+            sd(&grad)
         });
         let u = if peak.force_n.norm() > 0.0 { peak.force_n.normalize() } else { Vector3::zeros() };
         let mut grad = DVector::zeros(g.len());
@@ -434,7 +473,7 @@ pub fn fourier_peaks(covariance: &DMatrix<f64>, fit: &FourierFit, count: usize) 
             s_m: peak.s_m,
             s_sd_m,
             magnitude_n: peak.force_n.norm(),
-            magnitude_sd_n: sd(covariance, &grad),
+            magnitude_sd_n: sd(&grad),
         });
     }
     out
@@ -466,7 +505,7 @@ impl FitUncertainty {
     pub fn fourier(problem: &FitProblem, fit: &FourierFit, peaks: usize) -> Option<Self> {
         let ev = &fit.report.evaluation;
         let c = analyse(problem, &fit.layout, &fit.params, ev)?;
-        let mut loads = fourier_peaks(&c.covariance, fit, peaks);
+        let mut loads = fourier_peaks(|g| c.sd(g), fit, peaks);
         loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
         let resultant_sd_n = resultant_sd_n(&c, ev);
         Some(Self { conditioning: c, loads, resultant_sd_n })
@@ -498,6 +537,11 @@ mod tests {
         let rinv = full_rank_inverse(&red, &r, None).expect("full rank by the bounds");
         assert_eq!(Some(&rinv), full_rank_inverse(&red, &r, Some(&s_all)).as_ref());
         let cov = covariance_of(&red, Some(rinv)).expect("full rank");
+        // Its 1-σ of a gradient without forming C agrees with gᵀ C g.
+        let c = cov.matrix();
+        let g = DVector::from_fn(ng, |_, _| rnd());
+        let dense = sd(&c, &g);
+        assert!((cov.sd(&g) - dense).abs() < 1e-12 * dense, "{} vs {dense}", cov.sd(&g));
         let qr = a.clone().qr();
         let (q, r) = (qr.q(), qr.r());
         let qd = q.rows(0, rows_d).into_owned();
@@ -510,7 +554,7 @@ mod tests {
             "edf {} vs {edf}",
             cov.effective_parameters
         );
-        let err = (&cov.matrix - &reference).amax() / reference.amax();
+        let err = (&c - &reference).amax() / reference.amax();
         assert!(err < 1e-12, "relative difference {err:e}");
         // A repeated column: rank-deficient however R's diagonal rounds.
         let mut b = a.clone();

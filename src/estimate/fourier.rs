@@ -168,7 +168,7 @@ pub fn fit_pruned(
     let Some(c) = super::conditioning::covariance(problem, &first.layout, &first.params, ev) else {
         return Ok(first);
     };
-    let unc = super::conditioning::fourier_peaks(&c.matrix, &first, first.peaks.len());
+    let unc = super::conditioning::fourier_peaks(|g| c.sd(g), &first, first.peaks.len());
     let pruned: Vec<(f64, f64)> = first
         .peaks
         .iter()

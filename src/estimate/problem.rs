@@ -668,9 +668,15 @@ impl FitProblem {
         let dz = DMatrix::from_fn(6, w_cols.len(), |i, j| {
             lu.solve(&cw.column(j).into_owned()).map(|v| -v[i]).unwrap_or(0.0)
         });
-        let pz = p_rows.columns(2, 6);
-        let mut jw = DMatrix::from_fn(3 * np, w_cols.len(), |i, j| p_rows[(i, w_cols[j])]);
-        jw += pz * &dz;
+        // jw = P_w + P_z dz, column by column (six axpys each, in a fixed order on every CPU).
+        let mut jw = DMatrix::zeros(3 * np, w_cols.len());
+        for (j, &w) in w_cols.iter().enumerate() {
+            let mut col = jw.column_mut(j);
+            col.copy_from(&p_rows.column(w));
+            for c in 0..6 {
+                col.axpy(dz[(c, j)], &p_rows.column(2 + c), 1.0);
+            }
+        }
         let mut jac = DMatrix::zeros(3 * np, layout.globals_len());
         for i in 0..np {
             for c in 0..3 {

@@ -638,10 +638,10 @@ impl DataFactor {
             }
         }
         let mut qr = StackedQr::zeros(rows.len(), ng, false);
-        for (k, (i, n)) in rows.iter().enumerate() {
-            let proj = n.transpose() * jac.rows(3 * i, 3);
-            for j in 0..ng {
-                *qr.at(k, j) = proj[j];
+        let m = qr.rows();
+        for (out, col) in qr.data.chunks_exact_mut(m).zip(jac.column_iter()) {
+            for (x, (i, n)) in out.iter_mut().zip(&rows) {
+                *x = n.x * col[3 * i] + n.y * col[3 * i + 1] + n.z * col[3 * i + 2];
             }
         }
         qr.factor();
