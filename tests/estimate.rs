@@ -645,6 +645,38 @@ fn fourier_converges(penalty: FourierPenalty, max_iterations: usize) {
     }
 }
 
+/// The fit problem of a paper case's default noisy points, RK4 with 100 steps, the keep-out
+/// `keep_out_fraction` of the rod.
+fn penalty_problem(name: &str, keep_out_fraction: f64) -> FitProblem {
+    let scenario = paper(name);
+    let gt = truth::solve(&scenario).expect("solve");
+    let l = scenario.rod.length_m;
+    let observed = ObservedPoints::new(gt.observation.points_m.clone(), l, "t").unwrap();
+    FitProblem::from_scenario(&scenario, observed, 100, keep_out_fraction * l, false).unwrap()
+}
+
+/// Globals with the Fourier load f_x = 2 sin(πs/L) − 1 + 0.5 cos(3πs/L), f_y = 0.2 sin(2πs/L),
+/// whose magnitude passes through zero.
+fn crossing_load(layout: &ParamLayout, order: usize, l: f64) -> DVector<f64> {
+    let series = rodload::rod::FourierSeries { order, length_m: l, coefficients: vec![0.0; 4 * order + 2] };
+    let at = |dir: usize, b: usize| layout.model().start + series.coefficient_index(dir, b);
+    let mut g = DVector::zeros(layout.globals_len());
+    g[at(0, 0)] = -1.0;
+    g[at(0, 1)] = 2.0;
+    g[at(0, order + 3)] = 0.5;
+    g[at(1, 2)] = 0.2;
+    g
+}
+
+/// (f(g + h e_j) − f(g − h e_j)) / 2h with h = 1e-6.
+fn central_difference(g: &DVector<f64>, j: usize, f: impl Fn(&DVector<f64>) -> DVector<f64>) -> DVector<f64> {
+    let h = 1e-6;
+    let (mut gp, mut gm) = (g.clone(), g.clone());
+    gp[j] += h;
+    gm[j] -= h;
+    (f(&gp) - f(&gm)) / (2.0 * h)
+}
+
 /// The sparsity rows of the Fourier penalty: for a constant load |p|² = λ L ψ(|f|) exactly
 /// (the closed form of λ ∫ ψ(|f|) ds; trapezoid weights sum to L), and their Jacobian W = ∂p/∂g
 /// matches central differences at a load whose magnitude passes through zero.
@@ -652,12 +684,9 @@ fn fourier_converges(penalty: FourierPenalty, max_iterations: usize) {
 fn sparsity_penalty_value_and_jacobian() {
     use rodload::estimate::problem::sparsity_psi;
     use rodload::rod::FourierSeries;
-    let scenario = paper("table1_test05");
-    let gt = truth::solve(&scenario).expect("solve");
-    let l = scenario.rod.length_m;
-    let observed = ObservedPoints::new(gt.observation.points_m.clone(), l, "t").unwrap();
     // No keep-out: no clamp rows; no roughness: its rows are zero.
-    let mut p = FitProblem::from_scenario(&scenario, observed, 100, 0.0, false).unwrap();
+    let mut p = penalty_problem("table1_test05", 0.0);
+    let l = p.rod.length_m;
     let (lambda, eps) = (2.5e-9, 0.3);
     p.sparsity_weight = lambda;
     p.sparsity_epsilon_n_per_m = eps;
@@ -685,20 +714,11 @@ fn sparsity_penalty_value_and_jacobian() {
     let weighted: f64 = (0..n).map(|j| trap(j) * p.sparsity_sample_weights[j]).sum();
     assert!((pen3.norm_squared() - closed * weighted / total).abs() < 1e-12 * closed);
     p.sparsity_sample_weights.clear();
-    // A load crossing zero: f_x = 2 sin(πs/L) − 1 + 0.5 cos(3πs/L), f_y = 0.2 sin(2πs/L).
-    g[at(0, 0)] = -1.0;
-    g[at(1, 0)] = 0.0;
-    g[at(0, 1)] = 2.0;
-    g[at(0, order + 3)] = 0.5;
-    g[at(1, 2)] = 0.2;
+    let g = crossing_load(&layout, order, l);
     let (_, w) = p.penalty_rows(&layout, &g).expect("rows");
     let mut worst: f64 = 0.0;
     for j in 0..layout.globals_len() {
-        let h = 1e-6;
-        let (mut gp, mut gm) = (g.clone(), g.clone());
-        gp[j] += h;
-        gm[j] -= h;
-        let d = (p.penalty_rows(&layout, &gp).unwrap().0 - p.penalty_rows(&layout, &gm).unwrap().0) / (2.0 * h);
+        let d = central_difference(&g, j, |x| p.penalty_rows(&layout, x).unwrap().0);
         worst = worst.max((d - w.column(j)).amax() / w.amax());
     }
     println!("sparsity rows: worst relative Jacobian error {worst:.2e}");
@@ -712,11 +732,8 @@ fn sparsity_penalty_value_and_jacobian() {
 #[test]
 fn penalty_cost_gradient_matches_its_rows() {
     use rodload::rod::FourierSeries;
-    let scenario = paper("table1_test10");
-    let gt = truth::solve(&scenario).expect("solve");
-    let l = scenario.rod.length_m;
-    let observed = ObservedPoints::new(gt.observation.points_m.clone(), l, "t").unwrap();
-    let mut p = FitProblem::from_scenario(&scenario, observed, 100, 0.05 * l, false).unwrap();
+    let mut p = penalty_problem("table1_test10", 0.05);
+    let l = p.rod.length_m;
     p.set_fourier_weights(FourierPenalty::DEFAULT);
     let order = 9;
     let n = rodload::estimate::problem::sparsity_samples_s_m(order, l).len();
@@ -725,11 +742,7 @@ fn penalty_cost_gradient_matches_its_rows() {
     let layout = ParamLayout { points: p.observed.len(), model: ModelKind::Fourier { order } };
     let series = FourierSeries { order, length_m: l, coefficients: vec![0.0; 4 * order + 2] };
     let at = |dir: usize, b: usize| layout.model().start + series.coefficient_index(dir, b);
-    let mut g = DVector::zeros(layout.globals_len());
-    g[at(0, 0)] = -1.0;
-    g[at(0, 1)] = 2.0;
-    g[at(0, order + 3)] = 0.5;
-    g[at(1, 2)] = 0.2;
+    let mut g = crossing_load(&layout, order, l);
     g[at(1, order + 1)] = -0.7;
     g[0] = 0.01; // a base pose column, which the penalty does not see
     let model = p.penalty_model(&layout).expect("penalties");
@@ -741,11 +754,7 @@ fn penalty_cost_gradient_matches_its_rows() {
     assert!(grad[0] == 0.0 && grad.amax() > 0.0);
     let mut worst: f64 = 0.0;
     for j in 0..layout.globals_len() {
-        let h = 1e-6;
-        let (mut gp, mut gm) = (g.clone(), g.clone());
-        gp[j] += h;
-        gm[j] -= h;
-        let d = (model.cost_gradient(&gp).0 - model.cost_gradient(&gm).0) / (2.0 * h);
+        let d = central_difference(&g, j, |x| DVector::from_element(1, model.cost_gradient(x).0))[0];
         worst = worst.max((d - grad[j]).abs() / grad.amax());
     }
     println!("penalty gradient: worst relative error against central differences {worst:.2e}");
