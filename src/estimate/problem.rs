@@ -185,7 +185,8 @@ impl Evaluation {
 /// cosines, per direction).
 #[derive(Debug, Clone)]
 struct SampledBasis {
-    order: usize,
+    /// The series (without coefficients), for its order and coefficient layout.
+    series: FourierSeries,
     samples: usize,
     /// Column b (0..=2N) over the samples.
     columns: Vec<f64>,
@@ -204,13 +205,16 @@ impl SampledBasis {
                 columns[b * s_m.len() + j] = *v;
             }
         }
-        Self { order, samples: s_m.len(), columns, first }
+        Self { series, samples: s_m.len(), columns, first }
+    }
+
+    fn order(&self) -> usize {
+        self.series.order
     }
 
     /// The column of g that basis function b multiplies in direction dir.
     fn coefficient(&self, dir: usize, b: usize) -> usize {
-        let n = self.order;
-        self.first + if b <= n { dir * (n + 1) + b } else { 2 * (n + 1) + dir * n + (b - n - 1) }
+        self.first + self.series.coefficient_index(dir, b)
     }
 
     fn column(&self, b: usize) -> &[f64] {
@@ -220,7 +224,7 @@ impl SampledBasis {
     /// f_dir at the samples for the coefficients in g [N/m].
     fn values(&self, dir: usize, g: &[f64]) -> Vec<f64> {
         let mut f = vec![0.0; self.samples];
-        for b in 0..=2 * self.order {
+        for b in 0..=2 * self.order() {
             let c = g[self.coefficient(dir, b)];
             for (x, v) in f.iter_mut().zip(self.column(b)) {
                 *x += c * v;
@@ -231,7 +235,7 @@ impl SampledBasis {
 
     /// grad[col(dir, b)] += Σ_j u_j φ_b(s_j): the transpose of [`SampledBasis::values`].
     fn add_transpose(&self, dir: usize, u: &[f64], grad: &mut [f64]) {
-        for b in 0..=2 * self.order {
+        for b in 0..=2 * self.order() {
             grad[self.coefficient(dir, b)] += crate::math::dot(self.column(b), u);
         }
     }
@@ -284,7 +288,7 @@ impl PenaltyModel {
             for (dir, values) in clamp.iter().enumerate() {
                 let row = 2 * j + dir;
                 p[row] = self.clamp_weight * values[j];
-                for b in 0..=2 * self.clamp.order {
+                for b in 0..=2 * self.clamp.order() {
                     w[(row, self.clamp.coefficient(dir, b))] = self.clamp_weight * self.clamp.column(b)[j];
                 }
             }
@@ -301,7 +305,7 @@ impl PenaltyModel {
             for a in 0..2 {
                 p[row + a] = value[a];
                 for dir in 0..2 {
-                    for b in 0..=2 * self.sparse.order {
+                    for b in 0..=2 * self.sparse.order() {
                         w[(row + a, self.sparse.coefficient(dir, b))] = m[a][dir] * self.sparse.column(b)[j];
                     }
                 }

@@ -1078,7 +1078,8 @@ pub fn solve_from(
         let cost = objective(&ev, &penalty);
         // The step, and the decrease of Σ|r_i|² and of the penalty that the linearised model
         // predicts, for the gain ratios.
-        let inner = model_next;
+        // The penalty model when this step minimises the held model.
+        let inner = if model_next { penalty_model.as_ref() } else { None };
         let (step, predicted_data, predicted, (z_guess, dc_dz)) = {
             let src = held.as_ref().unwrap_or(&ev);
             let Some(jac) = src.jacobian.as_ref() else {
@@ -1099,34 +1100,29 @@ pub fn solve_from(
                 termination = Termination::NoProgress;
                 break;
             };
-            let inner = match (&penalty_model, inner) {
-                (Some(model), true) => {
-                    let tolerance = HELD_MODEL_TOLERANCE * opts.cost_tolerance * cost;
-                    st = minimise_held_model(
-                        problem,
-                        layout,
-                        params,
-                        &lin,
-                        &ev.residuals,
-                        mu,
-                        st,
-                        &mut factors,
-                        model,
-                        tolerance,
-                    );
-                    true
-                }
-                _ => false,
-            };
+            if let Some(model) = inner {
+                let tolerance = HELD_MODEL_TOLERANCE * opts.cost_tolerance * cost;
+                st = minimise_held_model(
+                    problem,
+                    layout,
+                    params,
+                    &lin,
+                    &ev.residuals,
+                    mu,
+                    st,
+                    &mut factors,
+                    model,
+                    tolerance,
+                );
+            }
             let jdg = jac * &st.dg;
             let linear: f64 = (0..np)
                 .map(|i| (ev.residuals[i] + jdg.fixed_rows::<3>(3 * i) + src.rates[i] * st.ds[i]).norm_squared())
                 .sum();
             // The held model's penalty is exact; a Gauss–Newton step's is linearised.
-            let linear_penalty = if let (true, Some(model)) = (inner, &penalty_model) {
-                model.cost_gradient(&(&params.globals + &st.dg)).0
-            } else {
-                penalty.as_ref().map_or(0.0, |(p, w)| (p + w * &st.dg).norm_squared())
+            let linear_penalty = match inner {
+                Some(model) => model.cost_gradient(&(&params.globals + &st.dg)).0,
+                None => penalty.as_ref().map_or(0.0, |(p, w)| (p + w * &st.dg).norm_squared()),
             };
             let sse = ev.sum_squares();
             // The base wrench to first order, z + (∂z/∂g) δg, to start the trial's shooting.
@@ -1162,7 +1158,7 @@ pub fn solve_from(
                 let small = decrease < opts.cost_tolerance
                     || (step_size < 1e-12 && ds.amax() < 1e-12 * problem.observed.spacing_m(problem.rod.length_m));
                 let keep = opts.reuse_jacobian
-                    && !inner
+                    && inner.is_none()
                     && !small
                     && if held_model {
                         (data_rho - 1.0).abs() < HELD_MODEL_DATA_GAIN
@@ -1191,7 +1187,7 @@ pub fn solve_from(
                     break;
                 }
             }
-            _ if inner => {
+            _ if inner.is_some() => {
                 // The model's minimum lies too far for its linearisation: a plain step next,
                 // from a fresh linearisation.
                 model_next = false;
