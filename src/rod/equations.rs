@@ -56,6 +56,45 @@ pub struct RodOde<'a> {
     /// First tangent column of the Fourier coefficients (4N + 2 consecutive, in the order of
     /// [`super::loads::FourierSeries`]); `None` when not differentiated.
     pub series_columns: Option<usize>,
+    /// Line forces recorded by an earlier integration over the same step partition
+    /// ([`LineCache`]); `None`: evaluated at every stage.
+    pub line_cache: Option<&'a LineCache>,
+}
+
+/// The line forces of one integration, in the order the integrator asked for them, replayed by
+/// later integrations over the same step partition (a shooting solve integrates the same
+/// loads at the same arc lengths in every Newton iteration; a Fourier load costs a series
+/// evaluation per stage). An entry is replayed only if its arc lengths match bit for bit, so
+/// the forces are exactly those [`LoadSet::line_force`] gives; [`LineCache::rewind`] before each
+/// integration.
+#[derive(Debug, Default)]
+pub struct LineCache {
+    entries: std::cell::RefCell<Vec<(f64, f64, LineForce)>>,
+    cursor: std::cell::Cell<usize>,
+}
+
+impl LineCache {
+    /// Start replaying from the first stage.
+    pub fn rewind(&self) {
+        self.cursor.set(0);
+    }
+
+    /// The recorded force of the next stage if it is at (s, s_mid), else `force()` recorded.
+    fn next(&self, s: f64, s_mid: f64, force: impl FnOnce() -> LineForce) -> LineForce {
+        let k = self.cursor.get();
+        self.cursor.set(k + 1);
+        let mut entries = self.entries.borrow_mut();
+        if let Some(&(a, b, lf)) = entries.get(k)
+            && a.to_bits() == s.to_bits()
+            && b.to_bits() == s_mid.to_bits()
+        {
+            return lf;
+        }
+        let lf = force();
+        entries.truncate(k);
+        entries.push((s, s_mid, lf));
+        lf
+    }
 }
 
 /// Which tangent columns carry the derivatives with respect to one point load's arc length
@@ -153,6 +192,16 @@ impl<'a> RodOde<'a> {
             contact_columns: &[],
             point_columns: &[],
             series_columns: None,
+            line_cache: None,
+        }
+    }
+
+    /// The distributed force at `s` ([`LoadSet::line_force`]), from the [`LineCache`] if set.
+    #[inline]
+    pub fn line_force(&self, s: f64, s_mid: f64) -> LineForce {
+        match self.line_cache {
+            Some(cache) => cache.next(s, s_mid, || self.loads.line_force(s, s_mid)),
+            None => self.loads.line_force(s, s_mid),
         }
     }
 
@@ -466,5 +515,38 @@ impl<'a> RodOde<'a> {
             sum += e * e;
         }
         (sum / state::DIM as f64).sqrt()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A rewound cache replays the recorded forces without evaluating them, and evaluates
+    /// (and records anew) from the first stage whose arc lengths differ.
+    #[test]
+    fn line_cache_replays_matching_stages_only() {
+        let cache = LineCache::default();
+        let calls = std::cell::Cell::new(0);
+        let force = |x: f64| {
+            calls.set(calls.get() + 1);
+            LineForce { local_n_per_m: Vector3::new(x, 0.0, 0.0), global_n_per_m: Vector3::zeros() }
+        };
+        let stages = [(0.0, 0.05), (0.05, 0.05), (0.1, 0.15)];
+        for &(s, m) in &stages {
+            cache.next(s, m, || force(s));
+        }
+        assert_eq!(calls.get(), 3);
+        cache.rewind();
+        for &(s, m) in &stages {
+            assert_eq!(cache.next(s, m, || force(-1.0)).local_n_per_m.x.to_bits(), s.to_bits());
+        }
+        assert_eq!(calls.get(), 3);
+        // A different second stage: evaluated, and the third is evaluated again too.
+        cache.rewind();
+        cache.next(0.0, 0.05, || force(-1.0));
+        assert_eq!(cache.next(0.06, 0.05, || force(0.06)).local_n_per_m.x.to_bits(), 0.06f64.to_bits());
+        assert_eq!(cache.next(0.1, 0.15, || force(0.1)).local_n_per_m.x.to_bits(), 0.1f64.to_bits());
+        assert_eq!(calls.get(), 5);
     }
 }

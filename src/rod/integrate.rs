@@ -165,7 +165,7 @@ macro_rules! tangent_impls {
 tangent_impls!(
     Tangent<K>,
     LineForce,
-    |ode: &RodOde, s, s_mid| ode.loads.line_force(s, s_mid),
+    |ode: &RodOde, s, s_mid| ode.line_force(s, s_mid),
     |ode: &RodOde, s, lf: &LineForce, y: &Tangent<K>, dy: &mut Tangent<K>| {
         let kin = ode.derivative_with(lf, &y.y, &mut dy.y);
         ode.tangent_derivative(s, &y.y, &kin, &y.d, &mut dy.d);
@@ -230,7 +230,7 @@ impl OdeSystem<Y> for RodOde<'_> {
     type Point = LineForce;
     #[inline]
     fn point(&self, s: f64, s_mid: f64) -> LineForce {
-        self.loads.line_force(s, s_mid)
+        self.line_force(s, s_mid)
     }
     #[inline]
     fn rhs_at(&self, _s: f64, point: &LineForce, y: &Y, dy: &mut Y) {

@@ -17,7 +17,7 @@ use std::cell::RefCell;
 
 use nalgebra::{Const, Dim, Matrix, Matrix3, SMatrix, SVector, Storage, StorageMut, Vector3};
 
-use super::equations::RodOde;
+use super::equations::{LineCache, RodOde};
 use super::integrate::{self, Method, Tangent};
 use super::loads::{Frame, LoadSet};
 use super::section::Rod;
@@ -154,6 +154,9 @@ impl Newton<'_> {
 
     /// c(z) alone, from one plain integration.
     fn residual(&self, z: &Vec6) -> Result<Vec6, SolveError> {
+        if let Some(cache) = self.ode.line_cache {
+            cache.rewind();
+        }
         let mut y = self.start(z);
         let mut at_stops = self.recorder.map(|_| Vec::with_capacity(self.stops.len()));
         integrate::integrate(&self.ode, self.method, &mut y, 0.0, self.length_m, self.stops, |_, _, st| {
@@ -176,6 +179,9 @@ impl Newton<'_> {
             d[(Block::M.row() + j, 3 + j)] = 1.0; // δm0
         }
         let mut t = Tangent { y: self.start(z), d };
+        if let Some(cache) = self.ode.line_cache {
+            cache.rewind();
+        }
         integrate::integrate(&self.ode, self.method, &mut t, 0.0, self.length_m, self.stops, |_, _, _| {})?;
         Self::finite(&t.y, self.length_m)?;
         let mut jac = Mat6::zeros();
@@ -334,10 +340,14 @@ fn solve_with_stops(
 ) -> Result<CantileverSolution, SolveError> {
     let scale = rod.force_scale_n().max(load_size_n(rod, loads));
     let tol = opts.tolerance * scale;
+    let cache = LineCache::default();
     let mut newton = newton(rod, base, loads, opts.method);
     newton.stops = stops;
     newton.recorder = recorder;
     newton.ode.force_scale_n = scale;
+    if loads.series().is_some() {
+        newton.ode.line_cache = Some(&cache);
+    }
     if let Some(g) = guess
         && let Ok((z, it, res)) = newton.solve(g, guess_jacobian, tol, opts.max_iterations, f64::INFINITY)
     {
