@@ -66,7 +66,7 @@ pub struct LmOptions {
     /// With [`LmOptions::reuse_jacobian`] and penalty rows: the first step, and the step after
     /// an accepted one whose decrease of Σ|r_i|² the linear model predicted to within
     /// [`HELD_MODEL_DATA_GAIN`], goes to the minimum of the model (the data rows linearised, the
-    /// penalty exact; [`minimise_held_model`]) instead of taking one Gauss–Newton step of it;
+    /// penalty exact; `minimise_held_model` in this module) instead of taking one Gauss–Newton step of it;
     /// the Jacobian is recomputed at the point it reaches (or, if that point is worse, a plain
     /// step follows from a fresh linearisation). The penalty is the nonlinear part of the
     /// Fourier fits (its Gauss–Newton model is too curved, so plain steps converge linearly),
