@@ -298,7 +298,7 @@ pub fn solve_cantilever_from(
     opts: &ShootingOptions,
     guess: Option<Vec6>,
 ) -> Result<CantileverSolution, SolveError> {
-    solve_with_stops(rod, base, loads, opts, guess, None, &[], None)
+    solve_cantilever_with_stops(rod, base, loads, opts, guess, None, &[]).map(|(sol, _)| sol)
 }
 
 /// [`solve_cantilever_from`] with the integration also stopping at the sorted arc lengths
@@ -320,114 +320,102 @@ pub fn solve_cantilever_with_stops(
     stops: &[f64],
 ) -> Result<(CantileverSolution, Option<StopStates>), SolveError> {
     let recorded = RefCell::new(None);
-    let record = matches!(opts.method, Method::Rk4 { .. }).then_some(&recorded);
-    let sol = solve_with_stops(rod, base, loads, opts, guess, guess_jacobian, stops, record)?;
-    let z = sol.z();
-    let same = |st: &StopStates| st.z.iter().zip(z.iter()).all(|(a, b)| a.to_bits() == b.to_bits());
-    Ok((sol, recorded.into_inner().filter(same)))
-}
-
-#[allow(clippy::too_many_arguments)]
-fn solve_with_stops(
-    rod: &Rod,
-    base: &BasePose,
-    loads: &LoadSet,
-    opts: &ShootingOptions,
-    guess: Option<Vec6>,
-    guess_jacobian: Option<&Mat6>,
-    stops: &[f64],
-    recorder: Option<&RefCell<Option<StopStates>>>,
-) -> Result<CantileverSolution, SolveError> {
     let scale = rod.force_scale_n().max(load_size_n(rod, loads));
     let tol = opts.tolerance * scale;
     let cache = LineCache::default();
     let mut newton = newton(rod, base, loads, opts.method);
     newton.stops = stops;
-    newton.recorder = recorder;
+    newton.recorder = matches!(opts.method, Method::Rk4 { .. }).then_some(&recorded);
     newton.ode.force_scale_n = scale;
     if loads.series().is_some() {
         newton.ode.line_cache = Some(&cache);
     }
-    if let Some(g) = guess
-        && let Ok((z, it, res)) = newton.solve(g, guess_jacobian, tol, opts.max_iterations, f64::INFINITY)
-    {
-        return Ok(solution(z, it, 1, res));
-    }
-    let guess = balance_guess(rod, base, loads)?;
+    let mut solve = || -> Result<CantileverSolution, SolveError> {
+        if let Some(g) = guess
+            && let Ok((z, it, res)) = newton.solve(g, guess_jacobian, tol, opts.max_iterations, f64::INFINITY)
+        {
+            return Ok(solution(z, it, 1, res));
+        }
+        let guess = balance_guess(rod, base, loads)?;
 
-    // Moderate loads: Newton straight from the small-deflection guess. Beyond that the rod
-    // has other equilibria (loops) that Newton could land on, so follow the loading path.
-    let beta = bending_load_parameter(rod, loads);
-    let limit = MAX_BETA_STEP * opts.max_load_steps as f64;
-    if beta > limit {
-        return Err(SolveError::LoadTooLarge { beta, limit });
-    }
-    if beta <= DIRECT_MAX_BETA
-        && let Ok((z, it, res)) = newton.solve(guess, None, tol, opts.max_iterations, f64::INFINITY)
-    {
-        return Ok(solution(z, it, 1, res));
-    }
-    // Load continuation: λ = 0 is the unloaded rod with z = 0 exactly. Each level changes the
-    // load parameter β by at most MAX_BETA_STEP; a level is rejected (and Δλ halved) when
-    // Newton fails or its correction exceeds half the predicted change, which keeps the path
-    // on one branch.
-    let max_dlam = (MAX_BETA_STEP / beta.max(1e-300)).min(0.5);
-    let mut dlam = (0.5 * MAX_BETA_STEP / beta.max(1e-300)).min(0.25);
-    let mut lam: f64 = 0.0;
-    let mut z = Vec6::zeros();
-    let mut prev: Option<(f64, Vec6)> = None;
-    let mut total_it = 0;
-    let mut steps = 0;
-    let mut last_res = f64::INFINITY;
-    for _ in 0..opts.max_load_steps {
-        let lam_try = (lam + dlam).min(1.0);
-        // Secant predictor from the last two levels; the linear guess from the unloaded rod first.
-        let z_pred = match prev {
-            Some((lp, zp)) => z + (z - zp) * ((lam_try - lam) / (lam - lp)),
-            None => guess * lam_try,
-        };
-        newton.ode.load_factor = lam_try;
-        // The corrector may move at most half as far as the predictor did.
-        let radius = 0.5 * newton.dist(&(z_pred - z)) + tol;
-        let outcome = newton.solve(z_pred, None, tol * lam_try, opts.max_iterations, radius);
-        let accepted = match outcome {
-            Ok((z_new, it, res)) => {
-                total_it += it;
-                last_res = res;
-                (newton.dist(&(z_new - z_pred)) <= radius).then_some(z_new)
-            }
-            Err((it, res)) => {
-                total_it += it;
-                last_res = res;
-                None
-            }
-        };
-        match accepted {
-            Some(z_new) => {
-                steps += 1;
-                prev = Some((lam, z));
-                lam = lam_try;
-                z = z_new;
-                if lam >= 1.0 {
-                    return Ok(solution(z, total_it, steps, last_res));
+        // Moderate loads: Newton straight from the small-deflection guess. Beyond that the rod
+        // has other equilibria (loops) that Newton could land on, so follow the loading path.
+        let beta = bending_load_parameter(rod, loads);
+        let limit = MAX_BETA_STEP * opts.max_load_steps as f64;
+        if beta > limit {
+            return Err(SolveError::LoadTooLarge { beta, limit });
+        }
+        if beta <= DIRECT_MAX_BETA
+            && let Ok((z, it, res)) = newton.solve(guess, None, tol, opts.max_iterations, f64::INFINITY)
+        {
+            return Ok(solution(z, it, 1, res));
+        }
+        // Load continuation: λ = 0 is the unloaded rod with z = 0 exactly. Each level changes the
+        // load parameter β by at most MAX_BETA_STEP; a level is rejected (and Δλ halved) when
+        // Newton fails or its correction exceeds half the predicted change, which keeps the path
+        // on one branch.
+        let max_dlam = (MAX_BETA_STEP / beta.max(1e-300)).min(0.5);
+        let mut dlam = (0.5 * MAX_BETA_STEP / beta.max(1e-300)).min(0.25);
+        let mut lam: f64 = 0.0;
+        let mut z = Vec6::zeros();
+        let mut prev: Option<(f64, Vec6)> = None;
+        let mut total_it = 0;
+        let mut steps = 0;
+        let mut last_res = f64::INFINITY;
+        for _ in 0..opts.max_load_steps {
+            let lam_try = (lam + dlam).min(1.0);
+            // Secant predictor from the last two levels; the linear guess from the unloaded rod first.
+            let z_pred = match prev {
+                Some((lp, zp)) => z + (z - zp) * ((lam_try - lam) / (lam - lp)),
+                None => guess * lam_try,
+            };
+            newton.ode.load_factor = lam_try;
+            // The corrector may move at most half as far as the predictor did.
+            let radius = 0.5 * newton.dist(&(z_pred - z)) + tol;
+            let outcome = newton.solve(z_pred, None, tol * lam_try, opts.max_iterations, radius);
+            let accepted = match outcome {
+                Ok((z_new, it, res)) => {
+                    total_it += it;
+                    last_res = res;
+                    (newton.dist(&(z_new - z_pred)) <= radius).then_some(z_new)
                 }
-                dlam = (dlam * 1.5).min(max_dlam);
-            }
-            None => {
-                dlam *= 0.5;
-                if dlam < 1e-6 || total_it > MAX_TOTAL_ITERATIONS {
-                    break;
+                Err((it, res)) => {
+                    total_it += it;
+                    last_res = res;
+                    None
+                }
+            };
+            match accepted {
+                Some(z_new) => {
+                    steps += 1;
+                    prev = Some((lam, z));
+                    lam = lam_try;
+                    z = z_new;
+                    if lam >= 1.0 {
+                        return Ok(solution(z, total_it, steps, last_res));
+                    }
+                    dlam = (dlam * 1.5).min(max_dlam);
+                }
+                None => {
+                    dlam *= 0.5;
+                    if dlam < 1e-6 || total_it > MAX_TOTAL_ITERATIONS {
+                        break;
+                    }
                 }
             }
         }
-    }
-    Err(SolveError::NotConverged {
-        iterations: total_it,
-        residual_n: last_res,
-        load_factor: lam,
-        load_size_n: load_size_n(rod, loads),
-        force_scale_n: rod.force_scale_n(),
-    })
+        Err(SolveError::NotConverged {
+            iterations: total_it,
+            residual_n: last_res,
+            load_factor: lam,
+            load_size_n: load_size_n(rod, loads),
+            force_scale_n: rod.force_scale_n(),
+        })
+    };
+    let sol = solve()?;
+    let z = sol.z();
+    let same = |st: &StopStates| st.z.iter().zip(z.iter()).all(|(a, b)| a.to_bits() == b.to_bits());
+    Ok((sol, recorded.into_inner().filter(same)))
 }
 
 /// The bending load parameter β = Σ |F_k| σ_k² / EI + Σ |M_k| σ_k / EI + ∫ |f| s² ds / EI
