@@ -287,7 +287,7 @@ impl StackedQr {
     /// one pass over each column for the four products and one for the update, instead of four
     /// of each.
     #[inline(always)]
-    fn apply_block(&mut self, first: usize, taus: &[f64; BLOCK], k0: usize) {
+    fn apply_block<const AVX: bool>(&mut self, first: usize, taus: &[f64; BLOCK], k0: usize) {
         let m = self.rows();
         let rows = self.block_rows(first);
         let head = first..first + BLOCK;
@@ -312,12 +312,12 @@ impl StackedQr {
         let mut pairs = right[..(n + 1 - k0) * m].chunks_exact_mut(2 * m);
         for pair in &mut pairs {
             let (a0, a1) = pair.split_at_mut(m);
-            let [w0, w1] = dots4x2(&v, &a0[rows.clone()], &a1[rows.clone()]);
-            block.apply2(&v, a0, w0, a1, w1);
+            let [w0, w1] = dots4x2::<AVX>(&v, &a0[rows.clone()], &a1[rows.clone()]);
+            block.apply2::<AVX>(&v, a0, w0, a1, w1);
         }
         let last = pairs.into_remainder();
         if !last.is_empty() {
-            let [w, _] = dots4x2(&v, &last[rows.clone()], &last[rows.clone()]);
+            let [w, _] = dots4x2::<AVX>(&v, &last[rows.clone()], &last[rows.clone()]);
             block.apply(&v, last, w);
         }
     }
@@ -330,18 +330,20 @@ impl StackedQr {
             unsafe { self.factor_fma() };
             return;
         }
-        self.factor_kernel();
+        self.factor_kernel::<false>();
     }
 
     /// [`StackedQr::factor`] compiled for AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     fn factor_fma(&mut self) {
-        self.factor_kernel();
+        self.factor_kernel::<true>();
     }
 
+    /// The factorisation; `AVX` (only from [`StackedQr::factor_fma`]) takes the dot products with
+    /// AVX2 and FMA intrinsics, with the same operations and bits as the portable code.
     #[inline(always)]
-    fn factor_kernel(&mut self) {
+    fn factor_kernel<const AVX: bool>(&mut self) {
         let n = self.cols;
         self.diag = vec![0.0; n];
         self.taus = vec![0.0; n];
@@ -359,7 +361,7 @@ impl StackedQr {
                 }
             }
             if width == BLOCK {
-                self.apply_block(first, &taus, first + width);
+                self.apply_block::<AVX>(first, &taus, first + width);
             } else {
                 for k in first + width..=n {
                     self.apply(first, &taus[..width], k);
@@ -487,15 +489,29 @@ impl CompactBlock<'_> {
         }
     }
 
-    /// [`CompactBlock::apply`] to two columns at once (each v_r loaded once for both).
+    /// [`CompactBlock::apply`] to two columns at once (each v_r loaded once for both); with
+    /// `AVX` as in [`dots4x2`], by [`update2_avx`].
     #[inline(always)]
-    fn apply2(&self, v: &[&[f64]; BLOCK], a: &mut [f64], wa: [f64; BLOCK], b: &mut [f64], wb: [f64; BLOCK]) {
+    fn apply2<const AVX: bool>(
+        &self,
+        v: &[&[f64]; BLOCK],
+        a: &mut [f64],
+        wa: [f64; BLOCK],
+        b: &mut [f64],
+        wb: [f64; BLOCK],
+    ) {
         let (ya, yb) = (self.head(a, wa), self.head(b, wb));
         let (a, b) = (&mut a[self.rows.clone()], &mut b[self.rows.clone()]);
         let len = a.len();
         let b = &mut b[..len];
         let (v0, v1, v2, v3) = (&v[0][..len], &v[1][..len], &v[2][..len], &v[3][..len]);
         let (na, nb) = (ya.map(|y| -y), yb.map(|y| -y));
+        #[cfg(target_arch = "x86_64")]
+        if AVX {
+            // SAFETY: as in dots4x2.
+            unsafe { update2_avx([v0, v1, v2, v3], a, na, b, nb) };
+            return;
+        }
         for i in 0..len {
             let (p0, p1, p2, p3) = (v0[i], v1[i], v2[i], v3[i]);
             a[i] = na[3].mul_add(p3, na[2].mul_add(p2, na[1].mul_add(p1, na[0].mul_add(p0, a[i]))));
@@ -522,9 +538,15 @@ impl CompactBlock<'_> {
 }
 
 /// The four dot products v_r · a and v_r · b, with four partial sums each (each v_r loaded
-/// once for both columns).
+/// once for both columns); with `AVX` (the CPU has AVX2 and FMA: only inside
+/// [`StackedQr::factor_fma`]) by [`dots4x2_avx`].
 #[inline(always)]
-fn dots4x2(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) -> [[f64; BLOCK]; 2] {
+fn dots4x2<const AVX: bool>(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) -> [[f64; BLOCK]; 2] {
+    #[cfg(target_arch = "x86_64")]
+    if AVX {
+        // SAFETY: AVX is set only by StackedQr::factor_fma, called after the features were detected.
+        return unsafe { dots4x2_avx(v, a, b) };
+    }
     let len = a.len();
     let mut acc = [[[0.0; 4]; BLOCK]; 2];
     let chunks = len / 4;
@@ -547,6 +569,81 @@ fn dots4x2(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) -> [[f64; BLOCK]; 2] {
         })
     };
     [col(0, a), col(1, b)]
+}
+
+/// [`dots4x2`] with its partial sums in four-lane registers: the same fused products in the
+/// same order (lane l of an accumulator is partial sum l), so the same bits. The portable loop
+/// compiles to the same vector products but stores every accumulator on each pass.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn dots4x2_avx(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) -> [[f64; BLOCK]; 2] {
+    use std::arch::x86_64::{__m256d, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_setzero_pd, _mm256_storeu_pd};
+    let len = a.len();
+    let chunks = len / 4;
+    let b = &b[..len];
+    let v: [&[f64]; BLOCK] = std::array::from_fn(|r| &v[r][..len]);
+    let zero = _mm256_setzero_pd();
+    let mut acc: [[__m256d; BLOCK]; 2] = [[zero; BLOCK]; 2];
+    for q in 0..chunks {
+        let i = 4 * q;
+        // SAFETY: i + 4 ≤ len, the length of a, b and every v_r.
+        unsafe {
+            let av = _mm256_loadu_pd(a.as_ptr().add(i));
+            let bv = _mm256_loadu_pd(b.as_ptr().add(i));
+            for r in 0..BLOCK {
+                let vr = _mm256_loadu_pd(v[r].as_ptr().add(i));
+                acc[0][r] = _mm256_fmadd_pd(vr, av, acc[0][r]);
+                acc[1][r] = _mm256_fmadd_pd(vr, bv, acc[1][r]);
+            }
+        }
+    }
+    let col = |c: usize, x: &[f64]| -> [f64; BLOCK] {
+        std::array::from_fn(|r| {
+            let mut lanes = [0.0; 4];
+            // SAFETY: lanes holds four f64.
+            unsafe { _mm256_storeu_pd(lanes.as_mut_ptr(), acc[c][r]) };
+            let tail: f64 = (4 * chunks..len).map(|i| v[r][i] * x[i]).sum();
+            (lanes[0] + lanes[2]) + (lanes[1] + lanes[3]) + tail
+        })
+    };
+    [col(0, a), col(1, b)]
+}
+
+/// The update loop of [`CompactBlock::apply2`] in four-lane registers (a ← a + Σ_r na_r v_r,
+/// b likewise, fused in the order r = 0..3 as there: the same bits), with the eight
+/// coefficients held in registers; the portable loop reloads them on every pass. All slices
+/// have the length of `a`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn update2_avx(v: [&[f64]; BLOCK], a: &mut [f64], na: [f64; BLOCK], b: &mut [f64], nb: [f64; BLOCK]) {
+    use std::arch::x86_64::{_mm256_fmadd_pd, _mm256_loadu_pd, _mm256_set1_pd, _mm256_storeu_pd};
+    let len = a.len();
+    assert!(b.len() == len && v.iter().all(|vr| vr.len() == len), "update2_avx: slices of unequal length");
+    let ca = na.map(|c| _mm256_set1_pd(c));
+    let cb = nb.map(|c| _mm256_set1_pd(c));
+    let chunks = len / 4;
+    for q in 0..chunks {
+        let i = 4 * q;
+        // SAFETY: i + 4 ≤ len, the length of every slice (asserted above).
+        unsafe {
+            let p = v.map(|vr| _mm256_loadu_pd(vr.as_ptr().add(i)));
+            let mut x = _mm256_loadu_pd(a.as_ptr().add(i));
+            let mut y = _mm256_loadu_pd(b.as_ptr().add(i));
+            for r in 0..BLOCK {
+                x = _mm256_fmadd_pd(ca[r], p[r], x);
+                y = _mm256_fmadd_pd(cb[r], p[r], y);
+            }
+            _mm256_storeu_pd(a.as_mut_ptr().add(i), x);
+            _mm256_storeu_pd(b.as_mut_ptr().add(i), y);
+        }
+    }
+    for i in 4 * chunks..len {
+        let (p0, p1, p2, p3) = (v[0][i], v[1][i], v[2][i], v[3][i]);
+        a[i] = na[3].mul_add(p3, na[2].mul_add(p2, na[1].mul_add(p1, na[0].mul_add(p0, a[i]))));
+        b[i] = nb[3].mul_add(p3, nb[2].mul_add(p2, nb[1].mul_add(p1, nb[0].mul_add(p0, b[i]))));
+    }
 }
 
 /// Dot product with four partial sums.
@@ -1286,7 +1383,7 @@ mod tests {
             }
             // The AVX2/FMA build and the portable one give the same bits.
             let mut portable = qr.clone();
-            portable.factor_kernel();
+            portable.factor_kernel::<false>();
             let mut dispatched = qr.clone();
             dispatched.factor();
             assert!(portable.data.iter().zip(&dispatched.data).all(|(a, b)| a.to_bits() == b.to_bits()));
