@@ -800,6 +800,83 @@ fn pruned_and_sparse_fourier_beat_roughness_only_on_point_loads() {
     assert!(loc[1] < loc[2] && mag[1] < mag[2]);
 }
 
+/// A paper case's default noisy points with the default (sparse) Fourier penalty of order
+/// [`rodload::run::FOURIER_ORDER`], as the pipeline fits them: the problem, the noise level σ̂
+/// [m], the layout and the start (zero load, the nominal base pose).
+fn sparse_fourier_start(name: &str) -> (FitProblem, f64, ParamLayout, FitParams) {
+    let scenario = paper(name);
+    let gt = truth::solve(&scenario).expect("solve");
+    let l = scenario.rod.length_m;
+    let observed = ObservedPoints::new(gt.observation.points_m.clone(), l, name).expect("valid points");
+    let mut problem = FitProblem::from_scenario(
+        &scenario,
+        observed,
+        rodload::trial::FIT_STEPS,
+        rodload::trial::KEEP_OUT_FRACTION * l,
+        false,
+    )
+    .expect("problem");
+    let noise = problem.set_fourier_weights(FourierPenalty::DEFAULT);
+    let order = rodload::run::FOURIER_ORDER;
+    let layout = ParamLayout { points: problem.observed.len(), model: ModelKind::Fourier { order } };
+    let mut start = FitParams { globals: DVector::zeros(layout.globals_len()), alpha: DVector::zeros(layout.points) };
+    start.globals.rows_mut(layout.p0().start, 3).copy_from(&problem.base.position_m);
+    start.globals[layout.theta().start] = problem.base_euler_xyz_rad.x;
+    start.globals[layout.theta().start + 1] = problem.base_euler_xyz_rad.y;
+    (problem, noise, layout, start)
+}
+
+/// `LmOptions::defer_last_step` stops at the point of the last Jacobian with its converged
+/// step left over, and `solver::take_last_step` then ends the solve exactly (the same bits) as
+/// the solve without the option: the deferred report's evaluation is that of its own
+/// parameters with their Jacobian (checked against a fresh evaluation), and the step left over
+/// lowers the penalised cost by less than the stopping tolerance.
+#[test]
+fn deferred_last_step_completes_to_the_same_solve() {
+    use rodload::estimate::{fourier, solver};
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    for name in ["table1_test10", "table2_test4"] {
+        let (problem, _, layout, start) = sparse_fourier_start(name);
+        let tolerance = fourier::sparse_cost_tolerance(problem.observed.len());
+        let opts = LmOptions {
+            cost_tolerance: tolerance,
+            reuse_jacobian: true,
+            solve_held_model: true,
+            ..LmOptions::default()
+        };
+        let mut plain = start.clone();
+        let whole = solver::solve(&problem, &layout, &mut plain, &opts).expect("fits");
+        let deferring = LmOptions { defer_last_step: true, ..opts };
+        let mut params = start.clone();
+        let mut report = solver::solve(&problem, &layout, &mut params, &deferring).expect("fits");
+        assert!(report.termination.converged(), "{name}: {:?}", report.termination);
+        assert!(whole.last_step.is_none());
+        let (next, next_ev) = report.last_step.clone().expect("a step left over");
+        // The evaluation belongs to the parameters returned, Jacobian included.
+        let ev = &report.evaluation;
+        let fresh = problem.evaluate(&layout, &params, Some(ev.z), true).expect("evaluates");
+        let (j, jf) = (ev.jacobian.as_ref().expect("Jacobian"), fresh.jacobian.as_ref().expect("Jacobian"));
+        assert!((j - jf).amax() <= 1e-9 * jf.amax(), "{name}: Jacobian of another point");
+        let cost = |ev: &rodload::estimate::problem::Evaluation, p: &FitParams| {
+            ev.sum_squares() + problem.penalty_rows(&layout, &p.globals).map_or(0.0, |(r, _)| r.norm_squared())
+        };
+        let (here, there) = (cost(ev, &params), cost(&next_ev, &next));
+        println!(
+            "{name}: the step left over lowers the cost by {:.2e} (tolerance {tolerance:.2e})",
+            (here - there) / here
+        );
+        assert!(there < here && (here - there) / here < tolerance, "{name}: {here} → {there}");
+        solver::take_last_step(&problem, &layout, &mut params, &mut report, &opts).expect("evaluates");
+        assert!(report.last_step.is_none());
+        assert_eq!(bits(params.globals.as_slice()), bits(plain.globals.as_slice()), "{name}: globals");
+        assert_eq!(bits(params.alpha.as_slice()), bits(plain.alpha.as_slice()), "{name}: offsets");
+        let (a, b) = (&report.evaluation, &whole.evaluation);
+        assert_eq!(bits(a.jacobian.as_ref().expect("J").as_slice()), bits(b.jacobian.as_ref().expect("J").as_slice()));
+        assert_eq!(bits(a.z.as_slice()), bits(b.z.as_slice()), "{name}: base wrench");
+        assert_eq!((report.iterations, report.evaluations), (whole.iterations, whole.evaluations), "{name}: counts");
+    }
+}
+
 /// Holding the Jacobian over the tail of a sparse Fourier fit (`LmOptions::reuse_jacobian`),
 /// and minimising the held model (`LmOptions::solve_held_model`, the Fourier default), reach
 /// the optimum of the same fit relinearised at every step: the penalised cost within 0.2 χ²
@@ -812,25 +889,8 @@ fn held_jacobian_reaches_the_optimum_of_fresh_linearisations() {
     use rodload::estimate::{fourier, solver};
     let order = rodload::run::FOURIER_ORDER;
     for name in ["table1_test03", "table1_test10", "table1_test16", "table2_test4"] {
-        let scenario = paper(name);
-        let gt = truth::solve(&scenario).expect("solve");
-        let l = scenario.rod.length_m;
-        let observed = ObservedPoints::new(gt.observation.points_m.clone(), l, name).expect("valid points");
-        let mut problem = FitProblem::from_scenario(
-            &scenario,
-            observed,
-            rodload::trial::FIT_STEPS,
-            rodload::trial::KEEP_OUT_FRACTION * l,
-            false,
-        )
-        .expect("problem");
-        let noise = problem.set_fourier_weights(FourierPenalty::DEFAULT);
-        let layout = ParamLayout { points: problem.observed.len(), model: ModelKind::Fourier { order } };
-        let mut start =
-            FitParams { globals: DVector::zeros(layout.globals_len()), alpha: DVector::zeros(layout.points) };
-        start.globals.rows_mut(layout.p0().start, 3).copy_from(&problem.base.position_m);
-        start.globals[layout.theta().start] = problem.base_euler_xyz_rad.x;
-        start.globals[layout.theta().start + 1] = problem.base_euler_xyz_rad.y;
+        let (problem, noise, layout, start) = sparse_fourier_start(name);
+        let l = problem.rod.length_m;
         let tolerance = fourier::sparse_cost_tolerance(problem.observed.len());
         let outcome = |reuse: bool, solve_held_model: bool| {
             let opts = LmOptions {

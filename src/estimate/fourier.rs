@@ -78,6 +78,12 @@ const SAMPLES: usize = 401;
 
 /// Fit a Fourier series of order `order` from zero load and the nominal base pose.
 pub fn fit(problem: &FitProblem, order: usize, opts: &LmOptions) -> Result<FourierFit, EstimateError> {
+    let (layout, params) = start(problem, order)?;
+    fit_from(problem, layout, params, None, opts)
+}
+
+/// The layout of order `order` and the start of a fit: zero load, the nominal base pose.
+fn start(problem: &FitProblem, order: usize) -> Result<(ParamLayout, FitParams), EstimateError> {
     if order == 0 || order > crate::rod::loads::MAX_FOURIER_ORDER {
         return Err(EstimateError::BadOption {
             name: "terms",
@@ -90,8 +96,7 @@ pub fn fit(problem: &FitProblem, order: usize, opts: &LmOptions) -> Result<Fouri
     g.rows_mut(layout.p0().start, 3).copy_from(&problem.base.position_m);
     g[layout.theta().start] = problem.base_euler_xyz_rad.x;
     g[layout.theta().start + 1] = problem.base_euler_xyz_rad.y;
-    let params = FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) };
-    fit_from(problem, layout, params, None, opts)
+    Ok((layout, FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) }))
 }
 
 /// Fit from `params`, with `start` its evaluation (with the Jacobian) when known.
@@ -146,7 +151,9 @@ pub const PRUNE_WEIGHT: f64 = 10.0;
 /// The sparse fit, then its lobes pruned by significance: a lobe whose integral |F| is below
 /// `z` times its own 1-σ uncertainty (the fit's covariance, [`super::conditioning`]) has the
 /// sparsity weight multiplied by [`PRUNE_WEIGHT`] on its samples, and the fit is repeated from
-/// the first one. The highest peak is never pruned. Leaves the multipliers in
+/// the first one (from the point of its last linearisation: its converged step is not taken,
+/// [`LmOptions::defer_last_step`], unless it is the result). The highest peak is never pruned.
+/// Leaves the multipliers in
 /// `problem.sparsity_sample_weights` (so that the caller's conditioning describes the final
 /// fit) and returns the final fit with both fits' iterations and evaluations counted and the
 /// number of lobes pruned. `z ≤ 0`, or no sparsity penalty: the sparse fit alone.
@@ -160,13 +167,17 @@ pub fn fit_pruned(
     z: f64,
 ) -> Result<FourierFit, EstimateError> {
     problem.sparsity_sample_weights.clear();
-    let first = fit(problem, order, opts)?;
-    if z <= 0.0 || problem.sparsity_weight <= 0.0 || first.peaks.len() < 2 {
-        return Ok(first);
+    if z <= 0.0 || problem.sparsity_weight <= 0.0 {
+        return fit(problem, order, opts);
+    }
+    let (layout, params) = start(problem, order)?;
+    let first = fit_from(problem, layout, params, None, &LmOptions { defer_last_step: true, ..*opts })?;
+    if first.peaks.len() < 2 {
+        return finished(problem, first, opts);
     }
     let ev = &first.report.evaluation;
     let Some(c) = super::conditioning::covariance(problem, &first.layout, &first.params, ev) else {
-        return Ok(first);
+        return finished(problem, first, opts);
     };
     let unc = super::conditioning::fourier_peaks(|g| c.sd(g), &first, first.peaks.len());
     let pruned: Vec<(f64, f64)> = first
@@ -178,7 +189,7 @@ pub fn fit_pruned(
         .map(|(p, _)| p.lobe_m)
         .collect();
     if pruned.is_empty() {
-        return Ok(first);
+        return finished(problem, first, opts);
     }
     let samples = super::problem::sparsity_samples_s_m(order, problem.rod.length_m);
     problem.sparsity_sample_weights = samples
@@ -192,6 +203,17 @@ pub fn fit_pruned(
     second.report.evaluations += first.report.evaluations;
     second.pruned_lobes = pruned.len();
     Ok(second)
+}
+
+/// `fit` with the step [`LmOptions::defer_last_step`] left in its report taken: the fit as it
+/// would have ended without that option.
+fn finished(problem: &FitProblem, fit: FourierFit, opts: &LmOptions) -> Result<FourierFit, EstimateError> {
+    if fit.report.last_step.is_none() {
+        return Ok(fit);
+    }
+    let FourierFit { layout, mut params, mut report, .. } = fit;
+    solver::take_last_step(problem, &layout, &mut params, &mut report, &fourier_options(problem, opts))?;
+    FourierFit::from_solution(problem, layout, params, report)
 }
 
 /// What [`describe`] finds.

@@ -72,6 +72,13 @@ pub struct LmOptions {
     /// Fourier fits (its Gauss–Newton model is too curved, so plain steps converge linearly),
     /// while the data rows are close to linear there.
     pub solve_held_model: bool,
+    /// On convergence, stop at the point of the last linearisation instead of taking the
+    /// converged step and linearising after it: the step (evaluated, without the Jacobian) is
+    /// left in [`FitReport::last_step`], and [`take_last_step`] completes the solve exactly as
+    /// without this option. For a fit that is only a start for another one from its solution
+    /// (the stopping rule then holds at a point that has its Jacobian, and one Jacobian
+    /// evaluation is saved).
+    pub defer_last_step: bool,
 }
 
 impl Default for LmOptions {
@@ -84,6 +91,7 @@ impl Default for LmOptions {
             abandon: None,
             reuse_jacobian: false,
             solve_held_model: false,
+            defer_last_step: false,
         }
     }
 }
@@ -99,6 +107,9 @@ pub struct FitReport {
     pub evaluations: usize,
     /// The last accepted evaluation.
     pub evaluation: Evaluation,
+    /// With [`LmOptions::defer_last_step`]: the converged step not taken (its parameters and
+    /// evaluation, without the Jacobian).
+    pub last_step: Option<(FitParams, Evaluation)>,
 }
 
 impl FitReport {
@@ -1163,6 +1174,7 @@ pub fn solve_from(
     let mut model_next = held_model;
     let mut generation = 0;
     let mut factors = Vec::new();
+    let mut last_step = None;
     while iterations < opts.max_iterations {
         if let Some((k, rms)) = opts.abandon
             && iterations >= k
@@ -1245,7 +1257,7 @@ pub fn solve_from(
                 let decrease = (cost - new_cost) / cost.max(1e-300);
                 let step_size = dg.norm() / (params.globals.norm() + 1e-12);
                 let data_rho = (ev.sum_squares() - new.sum_squares()) / predicted_data;
-                *params = trial;
+                let previous = std::mem::replace(params, trial);
                 // Nielsen's damping update (Madsen, Nielsen & Tingleff 2004, §3.2), with the
                 // decrease per step bounded by MIN_DAMPING_FACTOR instead of 1/3.
                 let rho = (cost - new_cost) / predicted;
@@ -1272,6 +1284,15 @@ pub fn solve_from(
                     continue;
                 }
                 let was_held = held.take().is_some();
+                if small && !was_held && opts.defer_last_step {
+                    last_step = Some((std::mem::replace(params, previous), new));
+                    termination = if decrease < opts.cost_tolerance {
+                        Termination::CostConverged
+                    } else {
+                        Termination::StepConverged
+                    };
+                    break;
+                }
                 ev = with_jacobian(problem, layout, params, Some(new.z), opts)?;
                 evaluations += 1;
                 generation += 1;
@@ -1331,7 +1352,25 @@ pub fn solve_from(
         ev = with_jacobian(problem, layout, params, Some(ev.z), opts)?;
         evaluations += 1;
     }
-    Ok(FitReport { termination, iterations, evaluations, evaluation: ev })
+    Ok(FitReport { termination, iterations, evaluations, evaluation: ev, last_step })
+}
+
+/// Take the step [`LmOptions::defer_last_step`] left in `report` (if any): `params` become its
+/// parameters and `report.evaluation` their evaluation with the Jacobian, as the solve would
+/// have ended without the option.
+pub fn take_last_step(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &mut FitParams,
+    report: &mut FitReport,
+    opts: &LmOptions,
+) -> Result<(), SolveError> {
+    if let Some((next, new)) = report.last_step.take() {
+        *params = next;
+        report.evaluation = with_jacobian(problem, layout, params, Some(new.z), opts)?;
+        report.evaluations += 1;
+    }
+    Ok(())
 }
 
 #[cfg(test)]
