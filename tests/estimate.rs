@@ -830,7 +830,9 @@ fn sparse_fourier_start(name: &str) -> (FitProblem, f64, ParamLayout, FitParams)
 /// step left over, and `solver::take_last_step` then ends the solve exactly (the same bits) as
 /// the solve without the option: the deferred report's evaluation is that of its own
 /// parameters with their Jacobian (checked against a fresh evaluation), and the step left over
-/// lowers the penalised cost by less than the stopping tolerance.
+/// lowers the penalised cost by less than the stopping tolerance. A solve with other penalty
+/// weights resumed from that report (`solver::resume`, reusing its factors of the data rows)
+/// ends as one started afresh from its evaluation, bit for bit.
 #[test]
 fn deferred_last_step_completes_to_the_same_solve() {
     use rodload::estimate::{fourier, solver};
@@ -866,6 +868,19 @@ fn deferred_last_step_completes_to_the_same_solve() {
             (here - there) / here
         );
         assert!(there < here && (here - there) / here < tolerance, "{name}: {here} → {there}");
+        // Heavier sparsity on the second half of the rod, resumed and afresh.
+        let mut heavier = problem.clone();
+        let samples =
+            rodload::estimate::problem::sparsity_samples_s_m(rodload::run::FOURIER_ORDER, problem.rod.length_m);
+        heavier.sparsity_sample_weights =
+            samples.iter().map(|&s| if s > 0.5 * problem.rod.length_m { 10.0 } else { 1.0 }).collect();
+        let (mut resumed, mut afresh) = (params.clone(), params.clone());
+        let a = solver::resume(&heavier, &layout, &mut resumed, report.clone(), &opts).expect("fits");
+        let b = solver::solve_from(&heavier, &layout, &mut afresh, report.evaluation.clone(), &opts).expect("fits");
+        assert_eq!(bits(resumed.globals.as_slice()), bits(afresh.globals.as_slice()), "{name}: resumed globals");
+        assert_eq!(bits(resumed.alpha.as_slice()), bits(afresh.alpha.as_slice()), "{name}: resumed offsets");
+        assert_eq!((a.iterations, a.evaluations), (b.iterations, b.evaluations), "{name}: resumed counts");
+        assert!(bits(resumed.globals.as_slice()) != bits(params.globals.as_slice()), "{name}: the weights matter");
         solver::take_last_step(&problem, &layout, &mut params, &mut report, &opts).expect("evaluates");
         assert!(report.last_step.is_none());
         assert_eq!(bits(params.globals.as_slice()), bits(plain.globals.as_slice()), "{name}: globals");

@@ -99,17 +99,18 @@ fn start(problem: &FitProblem, order: usize) -> Result<(ParamLayout, FitParams),
     Ok((layout, FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) }))
 }
 
-/// Fit from `params`, with `start` its evaluation (with the Jacobian) when known.
+/// Fit from `params`, with `start` the report of an earlier solve that ended there when known
+/// ([`solver::resume`]).
 fn fit_from(
     problem: &FitProblem,
     layout: ParamLayout,
     mut params: FitParams,
-    start: Option<super::problem::Evaluation>,
+    start: Option<FitReport>,
     opts: &LmOptions,
 ) -> Result<FourierFit, EstimateError> {
     let opts = fourier_options(problem, opts);
     let report = match start {
-        Some(ev) => solver::solve_from(problem, &layout, &mut params, ev, &opts)?,
+        Some(report) => solver::resume(problem, &layout, &mut params, report, &opts)?,
         None => solver::solve(problem, &layout, &mut params, &opts)?,
     };
     FourierFit::from_solution(problem, layout, params, report)
@@ -197,10 +198,10 @@ pub fn fit_pruned(
         .map(|&s| if pruned.iter().any(|&(a, b)| s >= a && s <= b) { PRUNE_WEIGHT } else { 1.0 })
         .collect();
     // Again from the first fit's solution and its last evaluation (same points, new weights).
-    let mut second =
-        fit_from(problem, first.layout, first.params.clone(), Some(first.report.evaluation.clone()), opts)?;
-    second.report.iterations += first.report.iterations;
-    second.report.evaluations += first.report.evaluations;
+    let (iterations, evaluations) = (first.report.iterations, first.report.evaluations);
+    let mut second = fit_from(problem, first.layout, first.params, Some(first.report), opts)?;
+    second.report.iterations += iterations;
+    second.report.evaluations += evaluations;
     second.pruned_lobes = pruned.len();
     Ok(second)
 }

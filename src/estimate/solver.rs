@@ -110,6 +110,9 @@ pub struct FitReport {
     /// With [`LmOptions::defer_last_step`]: the converged step not taken (its parameters and
     /// evaluation, without the Jacobian).
     pub last_step: Option<(FitParams, Evaluation)>,
+    /// The factors of the data rows at `evaluation`'s Jacobian that the solve computed (for a
+    /// solve that continues from it, [`resume`]).
+    factors: Vec<DataFactor>,
 }
 
 impl FitReport {
@@ -718,6 +721,7 @@ fn fill_data_rows(qr: &mut StackedQr, jac: &DMatrix<f64>, ahat: &[Vector3<f64>],
 /// n_kᵀ J_i (n_1, n_2 ⊥ t̂_i), a held point its three. The factor then depends on neither the
 /// residuals nor μ, and a step reuses it while the linearisation and the free points stay the
 /// same, at the cost of the small QR of R, the penalty rows and the damping.
+#[derive(Debug, Clone)]
 struct DataFactor {
     generation: usize,
     free: Vec<bool>,
@@ -1154,7 +1158,37 @@ pub fn solve_from(
     problem: &FitProblem,
     layout: &ParamLayout,
     params: &mut FitParams,
+    ev: Evaluation,
+    opts: &LmOptions,
+) -> Result<FitReport, SolveError> {
+    solve_factored(problem, layout, params, ev, Vec::new(), opts)
+}
+
+/// [`solve_from`] the solution of an earlier solve (`params` and `report`, for example with
+/// other penalty weights over the same points), reusing the factors of the data rows it
+/// computed at that evaluation's Jacobian (they depend on neither the residuals nor the
+/// penalty). The same result as [`solve_from`] from `report.evaluation`, bit for bit.
+pub fn resume(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &mut FitParams,
+    report: FitReport,
+    opts: &LmOptions,
+) -> Result<FitReport, SolveError> {
+    let mut factors = report.factors;
+    for f in &mut factors {
+        f.generation = 0;
+    }
+    solve_factored(problem, layout, params, report.evaluation, factors, opts)
+}
+
+/// [`solve_from`] with `factors` of `ev`'s linearisation (generation 0) already computed.
+fn solve_factored(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &mut FitParams,
     mut ev: Evaluation,
+    mut factors: Vec<DataFactor>,
     opts: &LmOptions,
 ) -> Result<FitReport, SolveError> {
     let np = ev.residuals.len();
@@ -1173,7 +1207,6 @@ pub fn solve_from(
     let held_model = opts.reuse_jacobian && opts.solve_held_model && penalty_model.is_some();
     let mut model_next = held_model;
     let mut generation = 0;
-    let mut factors = Vec::new();
     let mut last_step = None;
     while iterations < opts.max_iterations {
         if let Some((k, rms)) = opts.abandon
@@ -1351,8 +1384,14 @@ pub fn solve_from(
     if ev.jacobian.is_none() {
         ev = with_jacobian(problem, layout, params, Some(ev.z), opts)?;
         evaluations += 1;
+        factors.clear();
     }
-    Ok(FitReport { termination, iterations, evaluations, evaluation: ev, last_step })
+    // Only factors of the linearisation at `ev` (if `ev` is one) are of use after the solve.
+    if held.is_some() {
+        factors.clear();
+    }
+    factors.retain(|f| f.generation == generation);
+    Ok(FitReport { termination, iterations, evaluations, evaluation: ev, last_step, factors })
 }
 
 /// Take the step [`LmOptions::defer_last_step`] left in `report` (if any): `params` become its
@@ -1366,6 +1405,7 @@ pub fn take_last_step(
     opts: &LmOptions,
 ) -> Result<(), SolveError> {
     if let Some((next, new)) = report.last_step.take() {
+        report.factors.clear();
         *params = next;
         report.evaluation = with_jacobian(problem, layout, params, Some(new.z), opts)?;
         report.evaluations += 1;
