@@ -224,8 +224,7 @@ fn rank_cut(red: &Reduced, s_top: f64) -> f64 {
 /// [`rank_cut`]): decided from ‖R‖_F ≥ s_max and 1/‖R⁻¹‖_F ≤ s_min when that suffices, from
 /// the singular values `s_all` (computed if not given) otherwise.
 fn full_rank_inverse(red: &Reduced, r: &DMatrix<f64>, s_all: Option<&[f64]>) -> Option<DMatrix<f64>> {
-    let ng = r.ncols();
-    let rinv = r.solve_upper_triangular(&DMatrix::identity(ng, ng));
+    let rinv = upper_inverse(r);
     let full = match (s_all, &rinv) {
         (Some(s), _) => s.last().is_some_and(|&lo| lo > rank_cut(red, s[0])),
         (None, Some(inv)) if inv.iter().all(|x| x.is_finite()) && 1.0 / inv.norm() > rank_cut(red, r.norm()) => true,
@@ -235,6 +234,28 @@ fn full_rank_inverse(red: &Reduced, r: &DMatrix<f64>, s_all: Option<&[f64]>) -> 
         }
     };
     if full { rinv } else { None }
+}
+
+/// R⁻¹ of an upper triangular R (upper triangular itself), column by column by back
+/// substitution over its nonzero rows only; `None` if a diagonal entry is zero.
+fn upper_inverse(r: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let n = r.ncols();
+    if (0..n).any(|i| r[(i, i)] == 0.0) {
+        return None;
+    }
+    let mut inv = DMatrix::zeros(n, n);
+    for j in 0..n {
+        let x = &mut inv.as_mut_slice()[j * n..j * n + j + 1];
+        x[j] = 1.0;
+        for k in (0..=j).rev() {
+            let xk = x[k] / r[(k, k)];
+            x[k] = xk;
+            for (xi, rik) in x[..k].iter_mut().zip(&r.as_slice()[k * n..k * n + k]) {
+                *xi -= rik * xk;
+            }
+        }
+    }
+    Some(inv)
 }
 
 /// The covariance of the reduced system, from R⁻¹ (R of the QR of A) when A has full rank
@@ -536,6 +557,10 @@ mod tests {
         // The norm bounds decide full rank here, and agree with the singular values.
         let rinv = full_rank_inverse(&red, &r, None).expect("full rank by the bounds");
         assert_eq!(Some(&rinv), full_rank_inverse(&red, &r, Some(&s_all)).as_ref());
+        // R⁻¹ is R's inverse, upper triangular.
+        let eye = DMatrix::<f64>::identity(ng, ng);
+        assert!((&r * &rinv - &eye).amax() < 1e-12 && (&rinv * &r - &eye).amax() < 1e-12);
+        assert!((0..ng).all(|j| (j + 1..ng).all(|i| rinv[(i, j)] == 0.0)));
         let cov = covariance_of(&red, Some(rinv)).expect("full rank");
         // Its 1-σ of a gradient without forming C agrees with gᵀ C g.
         let c = cov.matrix();
