@@ -728,7 +728,8 @@ fn sparsity_penalty_value_and_jacobian() {
 /// The penalty's cost and gradient without its rows (`PenaltyModel::cost_gradient`, what the
 /// held model's minimiser evaluates) against the rows: |p|² and 2 Wᵀp, and the gradient against
 /// central differences of the cost, with all three penalties on (clamp prior, roughness,
-/// sparsity with pruning multipliers) at a load that crosses zero.
+/// sparsity with pruning multipliers) at a load that crosses zero; and the rows alone
+/// (`PenaltyModel::values`, for the solver's trials) bit for bit.
 #[test]
 fn penalty_cost_gradient_matches_its_rows() {
     use rodload::rod::FourierSeries;
@@ -747,6 +748,9 @@ fn penalty_cost_gradient_matches_its_rows() {
     g[0] = 0.01; // a base pose column, which the penalty does not see
     let model = p.penalty_model(&layout).expect("penalties");
     let (pen, w) = model.rows(&g);
+    // The rows without their Jacobian are the same values.
+    let bits = |v: &DVector<f64>| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&model.values(&g)), bits(&pen));
     let (cost, grad) = model.cost_gradient(&g);
     assert!((cost - pen.norm_squared()).abs() <= 1e-13 * cost, "{cost} vs {}", pen.norm_squared());
     let from_rows = 2.0 * w.tr_mul(&pen);

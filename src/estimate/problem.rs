@@ -282,20 +282,35 @@ impl PenaltyModel {
     /// The rows p and their Jacobian W = ∂p/∂g at the parameters g.
     pub fn rows(&self, g: &DVector<f64>) -> (DVector<f64>, DMatrix<f64>) {
         let mut w = DMatrix::zeros(self.len(), self.globals);
+        let p = self.fill(g, Some(&mut w));
+        (p, w)
+    }
+
+    /// The rows p at g alone (the same values as [`PenaltyModel::rows`]'s).
+    pub fn values(&self, g: &DVector<f64>) -> DVector<f64> {
+        self.fill(g, None)
+    }
+
+    /// The rows p at g, and their Jacobian into `w` if given.
+    fn fill(&self, g: &DVector<f64>, mut w: Option<&mut DMatrix<f64>>) -> DVector<f64> {
         let mut p = DVector::zeros(self.len());
         let clamp: [Vec<f64>; 2] = std::array::from_fn(|dir| self.clamp.values(dir, g.as_slice()));
         for j in 0..self.clamp.samples {
             for (dir, values) in clamp.iter().enumerate() {
                 let row = 2 * j + dir;
                 p[row] = self.clamp_weight * values[j];
-                for b in 0..=2 * self.clamp.order() {
-                    w[(row, self.clamp.coefficient(dir, b))] = self.clamp_weight * self.clamp.column(b)[j];
+                if let Some(w) = w.as_deref_mut() {
+                    for b in 0..=2 * self.clamp.order() {
+                        w[(row, self.clamp.coefficient(dir, b))] = self.clamp_weight * self.clamp.column(b)[j];
+                    }
                 }
             }
         }
         let mut row = 2 * self.clamp.samples;
         for &(col, weight) in &self.roughness {
-            w[(row, col)] = weight;
+            if let Some(w) = w.as_deref_mut() {
+                w[(row, col)] = weight;
+            }
             p[row] = weight * g[col];
             row += 1;
         }
@@ -304,15 +319,17 @@ impl PenaltyModel {
             let (value, m) = sparse_rows([fx, fy], self.sparse_scale[j], self.epsilon);
             for a in 0..2 {
                 p[row + a] = value[a];
-                for dir in 0..2 {
-                    for b in 0..=2 * self.sparse.order() {
-                        w[(row + a, self.sparse.coefficient(dir, b))] = m[a][dir] * self.sparse.column(b)[j];
+                if let Some(w) = w.as_deref_mut() {
+                    for dir in 0..2 {
+                        for b in 0..=2 * self.sparse.order() {
+                            w[(row + a, self.sparse.coefficient(dir, b))] = m[a][dir] * self.sparse.column(b)[j];
+                        }
                     }
                 }
             }
             row += 2;
         }
-        (p, w)
+        p
     }
 
     /// |p|² at g and its gradient 2 Wᵀp, without forming W.

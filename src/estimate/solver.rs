@@ -1280,13 +1280,14 @@ fn solve_factored(
         // Trial without the Jacobian: rejected trials cost one plain integration.
         let outcome = problem.evaluate_from(layout, &trial, Some(z_guess), dc_dz.as_ref(), false);
         evaluations += 1;
-        let trial_penalty = penalty_model.as_ref().map(|m| m.rows(&trial.globals));
+        // The trial's penalty rows, their Jacobian only once the step is taken.
+        let trial_penalty = penalty_model.as_ref().map(|m| m.values(&trial.globals));
         match outcome.map(|new| {
-            let new_cost = objective(&new, &trial_penalty);
+            let new_cost = new.sum_squares() + trial_penalty.as_ref().map_or(0.0, |p| p.norm_squared());
             (new, new_cost)
         }) {
             Ok((new, new_cost)) if new_cost < cost => {
-                penalty = trial_penalty;
+                penalty = penalty_model.as_ref().map(|m| m.rows(&trial.globals));
                 let decrease = (cost - new_cost) / cost.max(1e-300);
                 let step_size = dg.norm() / (params.globals.norm() + 1e-12);
                 let data_rho = (ev.sum_squares() - new.sum_squares()) / predicted_data;
