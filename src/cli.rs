@@ -1,4 +1,7 @@
 //! Command-line definitions (clap). No logic here.
+// The field docs are clap's help text, where `[m]` is the unit notation and `[rod]` a TOML
+// table, not links.
+#![allow(rustdoc::broken_intra_doc_links)]
 
 use std::path::PathBuf;
 

@@ -24,23 +24,23 @@ pub enum RodError {
     OutsideRod {
         /// Key name.
         name: &'static str,
-        /// Offending arc length [m].
+        /// Offending arc length \[m\].
         value: f64,
-        /// Rod length [m].
+        /// Rod length \[m\].
         length_m: f64,
     },
     /// A distributed load with `end_m <= start_m`.
     #[error("distributed load interval is empty: start_m = {start_m} m, end_m = {end_m} m (need start_m < end_m)")]
     EmptyInterval {
-        /// Start [m].
+        /// Start \[m\].
         start_m: f64,
-        /// End [m].
+        /// End \[m\].
         end_m: f64,
     },
     /// Two contact loads at the same arc length.
     #[error("two contacts at the same arc length s = {s_m} m")]
     CoincidentContacts {
-        /// Arc length [m].
+        /// Arc length \[m\].
         s_m: f64,
     },
     /// Gravity requested for a rod without density.
@@ -54,11 +54,11 @@ pub enum SolveError {
     /// An output arc length outside the integration interval.
     #[error("requested output s = {s_m} m lies outside [{start_m}, {end_m}] m")]
     OutputOutsideRod {
-        /// Requested arc length [m].
+        /// Requested arc length \[m\].
         s_m: f64,
-        /// Interval start [m].
+        /// Interval start \[m\].
         start_m: f64,
-        /// Interval end [m].
+        /// Interval end \[m\].
         end_m: f64,
     },
     /// Output arc lengths must be ascending.
@@ -68,27 +68,27 @@ pub enum SolveError {
     OutputsNotSorted {
         /// Index of the first out-of-order entry.
         index: usize,
-        /// Its value [m].
+        /// Its value \[m\].
         s_m: f64,
     },
     /// A non-positive or NaN step.
     #[error("integration step must be positive, got {step_m} m")]
     BadStep {
-        /// Step [m].
+        /// Step \[m\].
         step_m: f64,
     },
     /// The adaptive step fell below the resolution of f64.
     #[error("adaptive step fell to {step_m:e} m at s = {s_m} m: the rod equations are too stiff or singular there")]
     StepTooSmall {
-        /// Arc length [m].
+        /// Arc length \[m\].
         s_m: f64,
-        /// Step [m].
+        /// Step \[m\].
         step_m: f64,
     },
     /// Too many adaptive steps.
     #[error("more than {steps} adaptive steps (reached s = {s_m} m): loosen the tolerance")]
     TooManySteps {
-        /// Arc length reached [m].
+        /// Arc length reached \[m\].
         s_m: f64,
         /// Step limit.
         steps: usize,
@@ -96,7 +96,7 @@ pub enum SolveError {
     /// The state became NaN or infinite.
     #[error("the rod state became NaN or infinite near s = {s_m} m (loads far too large for the rod?)")]
     NonFinite {
-        /// Arc length [m].
+        /// Arc length \[m\].
         s_m: f64,
     },
     /// The loads are too large for load continuation to reach in its allowed levels.
@@ -124,13 +124,13 @@ pub enum SolveError {
     NotConverged {
         /// Newton iterations in total.
         iterations: usize,
-        /// Norm of the last tip residual (forces and moments / L) [N].
+        /// Norm of the last tip residual (forces and moments / L) \[N\].
         residual_n: f64,
         /// Largest load factor λ solved.
         load_factor: f64,
-        /// Sum of load magnitudes [N] (moments divided by L).
+        /// Sum of load magnitudes \[N\] (moments divided by L).
         load_size_n: f64,
-        /// E I / L² [N].
+        /// E I / L² \[N\].
         force_scale_n: f64,
     },
 }
@@ -143,7 +143,7 @@ pub enum ContactError {
     IntersectsClamp {
         /// Peg index.
         peg: usize,
-        /// Signed gap to the base cross-section [m].
+        /// Signed gap to the base cross-section \[m\].
         gap_m: f64,
     },
     /// Two pegs overlap.
@@ -153,7 +153,7 @@ pub enum ContactError {
         a: usize,
         /// Second peg.
         b: usize,
-        /// Signed gap [m].
+        /// Signed gap \[m\].
         gap_m: f64,
     },
     /// A geometrically impossible peg.

@@ -9,22 +9,22 @@ use nalgebra::Vector3;
 /// A true or estimated point load: arc length and global force.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PointForce {
-    /// Arc length [m].
+    /// Arc length \[m\].
     pub s_m: f64,
-    /// Global force [N].
+    /// Global force \[N\].
     pub force_n: Vector3<f64>,
 }
 
 /// Errors of one estimate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Score {
-    /// Per true load (in the truth's order): |σ_est − σ_true| [m], None when unmatched.
+    /// Per true load (in the truth's order): |σ_est − σ_true| \[m\], None when unmatched.
     pub location_err_m: Vec<Option<f64>>,
-    /// Per true load: | |F_est| − |F_true| | [N].
+    /// Per true load: | |F_est| − |F_true| | \[N\].
     pub magnitude_err_n: Vec<Option<f64>>,
     /// Per true load: magnitude error relative to |F_true|.
     pub magnitude_rel: Vec<Option<f64>>,
-    /// | |Σ F_est| − |Σ F_true| | [N]: the paper's base-force comparison.
+    /// | |Σ F_est| − |Σ F_true| | \[N\]: the paper's base-force comparison.
     pub resultant_err_n: f64,
     /// Resultant error relative to |Σ F_true|.
     pub resultant_rel: f64,
@@ -108,7 +108,7 @@ pub fn score_fourier(truth: &[PointForce], peaks: &[PointForce], resultant_n: &V
 
 /// RMS curve-to-curve distance of the fitted points from the noise-free (registered) truth:
 /// the part of (fitted − true) normal to the fitted rod at each point, since a point sliding
-/// along the curve is not a shape error [m].
+/// along the curve is not a shape error \[m\].
 pub fn shape_err_m(fitted_m: &[Vector3<f64>], clean_m: &[Vector3<f64>]) -> f64 {
     if fitted_m.len() < 2 {
         return f64::NAN;

@@ -27,19 +27,19 @@ pub struct ObservationSpec {
     pub seed: u64,
     /// Number of points N_p.
     pub points: usize,
-    /// Noise standard deviation per coordinate σ [m] (default 0.08 mm).
+    /// Noise standard deviation per coordinate σ \[m\] (default 0.08 mm).
     pub noise_sd_m: f64,
     /// Arc-length jitter half-width as a fraction j of the spacing h (default 0.25).
     pub arc_jitter_fraction: f64,
     /// Normal of the camera plane: noise is confined to the plane when set.
     pub in_plane_normal: Option<Vector3<f64>>,
-    /// Base misregistration: translation Δ [m].
+    /// Base misregistration: translation Δ \[m\].
     pub base_offset_m: Vector3<f64>,
-    /// Base misregistration: XYZ Euler angles θ of a rotation about the base point [rad].
+    /// Base misregistration: XYZ Euler angles θ of a rotation about the base point \[rad\].
     pub base_rotation_rad: Vector3<f64>,
     /// Probability that a point is an outlier.
     pub outlier_fraction: f64,
-    /// Standard deviation of the extra outlier displacement per coordinate [m].
+    /// Standard deviation of the extra outlier displacement per coordinate \[m\].
     pub outlier_sd_m: f64,
 }
 
@@ -77,13 +77,13 @@ pub fn default_points(length_m: f64) -> usize {
 pub struct Observation {
     /// The settings used (seed included).
     pub spec: ObservationSpec,
-    /// Observed points d_i [m], ordered base to tip.
+    /// Observed points d_i \[m\], ordered base to tip.
     pub points_m: Vec<Vector3<f64>>,
-    /// Nominal arc lengths s_i* [m].
+    /// Nominal arc lengths s_i* \[m\].
     pub nominal_s_m: Vec<f64>,
-    /// True (jittered) arc lengths s_i [m].
+    /// True (jittered) arc lengths s_i \[m\].
     pub true_s_m: Vec<f64>,
-    /// Noise-free positions p(s_i) [m] (before misregistration).
+    /// Noise-free positions p(s_i) \[m\] (before misregistration).
     pub clean_m: Vec<Vector3<f64>>,
     /// Which points are outliers.
     pub outlier: Vec<bool>,
@@ -108,7 +108,7 @@ fn jittered_arc_lengths(spec: &ObservationSpec, length_m: f64, rng: &mut ChaCha8
 
 impl Observation {
     /// The noise-free points carried through the observation's misregistration (base offset
-    /// and rotation about p(0) = `base_m`): what a perfect fit would reproduce [m].
+    /// and rotation about p(0) = `base_m`): what a perfect fit would reproduce \[m\].
     pub fn clean_registered_m(&self, base_m: &Vector3<f64>) -> Vec<Vector3<f64>> {
         let rot = so3::euler_xyz_to_matrix(&self.spec.base_rotation_rad);
         self.clean_m.iter().map(|p| rot * (p - base_m) + base_m + self.spec.base_offset_m).collect()

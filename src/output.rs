@@ -69,9 +69,9 @@ struct RodJson {
     bending_stiffness_nm2: [f64; 2],
     /// G J [N·m²].
     torsional_stiffness_nm2: f64,
-    /// G A [N].
+    /// G A \[N\].
     shear_stiffness_n: f64,
-    /// E A [N].
+    /// E A \[N\].
     axial_stiffness_n: f64,
 }
 
@@ -101,7 +101,7 @@ struct ContactJson {
     position_m: V3,
     force_n: V3,
     magnitude_n: f64,
-    /// Signed rod–peg gap at the contact from parry (> 0 separated, < 0 penetrating) [m].
+    /// Signed rod–peg gap at the contact from parry (> 0 separated, < 0 penetrating) \[m\].
     gap_m: f64,
     at_tip: bool,
 }
@@ -134,7 +134,7 @@ struct DistributedJson {
     kind: &'static str,
     start_m: f64,
     end_m: f64,
-    /// ∫ f ds [N], world frame.
+    /// ∫ f ds \[N\], world frame.
     force_n: V3,
     magnitude_n: f64,
     frame: Frame,
@@ -150,7 +150,7 @@ struct ForceJson {
 struct BaseJson {
     position_m: V3,
     euler_xyz_rad: V3,
-    /// n(0): internal force at the clamp [N].
+    /// n(0): internal force at the clamp \[N\].
     force_n: V3,
     /// m(0): internal moment at the clamp [N·m].
     moment_nm: V3,
@@ -171,7 +171,7 @@ struct SolverJson {
     tolerance: Option<f64>,
     newton_iterations: usize,
     load_steps: usize,
-    /// |c| of eq. (5) at the solution, moments divided by L [N].
+    /// |c| of eq. (5) at the solution, moments divided by L \[N\].
     tip_residual_n: f64,
     elapsed_s: f64,
 }
@@ -185,7 +185,7 @@ struct TruthJson {
     distributed_loads: Vec<DistributedJson>,
     contacts: Vec<ContactJson>,
     pegs: Vec<PegJson>,
-    /// Smallest rod–peg gap anywhere along the rod [m] (null without pegs).
+    /// Smallest rod–peg gap anywhere along the rod \[m\] (null without pegs).
     min_gap_m: Option<f64>,
     gravity: bool,
     resultant: ForceJson,
@@ -412,7 +412,7 @@ struct EstimatedLoadJson {
     s_m: f64,
     force_n: V3,
     magnitude_n: f64,
-    /// (c_x, c_y, 0) in the material frame R(σ) [N].
+    /// (c_x, c_y, 0) in the material frame R(σ) \[N\].
     local_force_n: V3,
 }
 
@@ -435,9 +435,9 @@ struct FitHeaderJson {
     iterations: usize,
     evaluations: usize,
     elapsed_s: f64,
-    /// |c| of eq. (5) at the solution (moments / L) [N].
+    /// |c| of eq. (5) at the solution (moments / L) \[N\].
     constraint_residual_n: f64,
-    /// Noise level estimated from the data: expected RMS of a correct model [m].
+    /// Noise level estimated from the data: expected RMS of a correct model \[m\].
     noise_rms_m: f64,
     points: usize,
 }
@@ -471,7 +471,7 @@ impl FitHeaderJson {
 #[derive(Serialize)]
 struct LoadUncertaintyJson {
     s_m: f64,
-    /// 1-σ of the location [m] (null where first-order propagation does not apply).
+    /// 1-σ of the location \[m\] (null where first-order propagation does not apply).
     s_sd_m: Option<f64>,
     magnitude_n: f64,
     magnitude_sd_n: f64,
@@ -491,13 +491,13 @@ struct ConditioningJson {
     parameters: usize,
     /// Trace of the hat matrix.
     effective_parameters: f64,
-    /// Noise sd per coordinate estimated from the residuals [m].
+    /// Noise sd per coordinate estimated from the residuals \[m\].
     noise_sd_m: f64,
-    /// Generalised cross-validation score [m²].
+    /// Generalised cross-validation score \[m²\].
     gcv_m2: f64,
     /// Gauss–Newton 1-σ uncertainties of the reported loads, by arc length.
     loads: Vec<LoadUncertaintyJson>,
-    /// 1-σ of the resultant (base force) magnitude [N].
+    /// 1-σ of the resultant (base force) magnitude \[N\].
     resultant_sd_n: Option<f64>,
 }
 
@@ -532,15 +532,15 @@ fn conditioning_json(u: Option<&crate::estimate::conditioning::FitUncertainty>) 
 struct EstimateJson {
     #[serde(flatten)]
     header: FitHeaderJson,
-    /// Tolerance of the sequential procedure [m] (null for a fixed number of terms).
+    /// Tolerance of the sequential procedure \[m\] (null for a fixed number of terms).
     tolerance_m: Option<f64>,
-    /// RMS for each number of forces tried by the sequential procedure [m].
+    /// RMS for each number of forces tried by the sequential procedure \[m\].
     rms_by_terms_m: Vec<f64>,
     keep_out_m: f64,
     loads: Vec<EstimatedLoadJson>,
     resultant: ForceJson,
     base: EstimateBaseJson,
-    /// Fitted arc length of every observed point [m].
+    /// Fitted arc length of every observed point \[m\].
     point_s_m: Vec<f64>,
     conditioning: Option<ConditioningJson>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -552,7 +552,7 @@ struct EstimateJson {
 struct ProbeJson {
     starts: usize,
     within_tolerance: usize,
-    /// Per force by arc length: max − min location of the solutions within the tolerance [m].
+    /// Per force by arc length: max − min location of the solutions within the tolerance \[m\].
     location_spread_m: Vec<f64>,
     magnitude_spread_n: Vec<f64>,
     resultant_spread_n: Option<f64>,
@@ -584,11 +584,11 @@ pub struct EstimateSummary<'a> {
     pub tolerance_m: Option<f64>,
     /// RMS per number of forces.
     pub rms_by_terms_m: Vec<f64>,
-    /// Estimated noise RMS [m].
+    /// Estimated noise RMS \[m\].
     pub noise_rms_m: f64,
     /// Whether the fit counts as converged (and, if sequential, reached its tolerance).
     pub converged: bool,
-    /// Wall time [s].
+    /// Wall time \[s\].
     pub elapsed_s: f64,
     /// Conditioning and uncertainties.
     pub uncertainty: Option<&'a crate::estimate::conditioning::FitUncertainty>,
@@ -638,9 +638,9 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
 
 #[derive(Serialize)]
 struct PeakJson {
-    /// Location of the peak of |f| [m].
+    /// Location of the peak of |f| \[m\].
     s_m: f64,
-    /// ∫ f ds over the peak's lobe, global [N].
+    /// ∫ f ds over the peak's lobe, global \[N\].
     force_n: V3,
     magnitude_n: f64,
     /// |f| at the peak [N/m].

@@ -10,7 +10,8 @@
 //! c_k = p(σ_k) − (r_peg + r_rod) ν_k,   ν_k = ± R(σ_k) e1,   axis_k = R(σ_k) e2,   approach_k = ν_k
 //! ```
 //! so that this configuration is a frictionless contact equilibrium. The contact solver must
-//! then reproduce it from pegs pressed in from outside; [`verify`] checks that it does.
+//! then reproduce it from pegs pressed in from outside; [`solved_contacts`] solves the built
+//! scenario for the check (`rodload paper-scenarios` compares it with the table).
 
 use nalgebra::Vector3;
 
@@ -21,30 +22,30 @@ use crate::rod::{self, BasePose, Frame, LoadSet, Method, PointLoad, Rod, Shootin
 /// One row of Table I (single load). Lengths in mm as printed, forces in N.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SingleLoadRow {
-    /// Rod length [mm].
+    /// Rod length \[mm\].
     pub rod_mm: f64,
     /// Test number.
     pub test: usize,
-    /// RMS shape error [mm]: Fourier, sliding Dirac.
+    /// RMS shape error \[mm\]: Fourier, sliding Dirac.
     pub rms_mm: [f64; 2],
-    /// Arc length [mm]: ground truth, Fourier, Dirac.
+    /// Arc length \[mm\]: ground truth, Fourier, Dirac.
     pub location_mm: [f64; 3],
-    /// Magnitude [N]: ground truth, Fourier, Dirac.
+    /// Magnitude \[N\]: ground truth, Fourier, Dirac.
     pub magnitude_n: [f64; 3],
 }
 
 /// One row of Table II (double load).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DoubleLoadRow {
-    /// Rod length [mm].
+    /// Rod length \[mm\].
     pub rod_mm: f64,
     /// Test number.
     pub test: usize,
-    /// RMS shape error [mm]: Fourier, sliding Dirac.
+    /// RMS shape error \[mm\]: Fourier, sliding Dirac.
     pub rms_mm: [f64; 2],
-    /// Arc lengths [mm]: ground truth, Fourier, Dirac (two each).
+    /// Arc lengths \[mm\]: ground truth, Fourier, Dirac (two each).
     pub locations_mm: [[f64; 2]; 3],
-    /// Base force magnitude [N]: ground truth, Fourier, Dirac.
+    /// Base force magnitude \[N\]: ground truth, Fourier, Dirac.
     pub base_force_n: [f64; 3],
 }
 
@@ -89,27 +90,27 @@ pub const TABLE_II: [DoubleLoadRow; 6] = [
 ];
 
 /// Averages the paper reports for its Table I (single) and Table II (double) cases:
-/// (location error [mm], magnitude error [N]) for Fourier and sliding Dirac.
+/// (location error \[mm\], magnitude error \[N\]) for Fourier and sliding Dirac.
 pub const PAPER_AVERAGES: [(&str, [f64; 2], [f64; 2]); 2] =
     [("single", [6.0, 5.0], [0.30, 0.16]), ("double", [9.0, 4.0], [0.51, 0.29])];
 
-/// A case to build: contacts (σ [m], μ [N], side ±1 along the local x axis).
+/// A case to build: contacts (σ \[m\], μ \[N\], side ±1 along the local x axis).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CaseSpec {
     /// File stem.
     pub name: String,
     /// One-line description.
     pub description: String,
-    /// Rod length [m].
+    /// Rod length \[m\].
     pub length_m: f64,
-    /// Candidate contact sets (σ_k [m], μ_k [N], side_k), tried in order: the first one that the
+    /// Candidate contact sets (σ_k \[m\], μ_k \[N\], side_k), tried in order: the first one that the
     /// contact solver reproduces from pegs pressed in from outside is kept.
     pub variants: Vec<Vec<(f64, f64, f64)>>,
-    /// Target base-force magnitude [N], if the magnitudes are to be scaled to it.
+    /// Target base-force magnitude \[N\], if the magnitudes are to be scaled to it.
     pub base_force_n: Option<f64>,
 }
 
-/// Peg radius used for the paper's cases [m] (the small plastic cylinders).
+/// Peg radius used for the paper's cases \[m\] (the small plastic cylinders).
 pub const PEG_RADIUS_M: f64 = 3e-3;
 
 /// Sides of the second load of the double-load cases relative to the first (our choice; the
@@ -205,9 +206,9 @@ fn loaded_geometry(rod: &Rod, contacts: &[(f64, f64, f64)], scale: f64) -> Resul
 pub struct BuiltCase {
     /// The scenario file (TOML).
     pub text: String,
-    /// Intended contacts, in peg order: (σ [m], μ [N]).
+    /// Intended contacts, in peg order: (σ \[m\], μ \[N\]).
     pub intended: Vec<(f64, f64)>,
-    /// Intended base-force magnitude [N].
+    /// Intended base-force magnitude \[N\].
     pub base_force_n: f64,
 }
 

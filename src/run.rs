@@ -19,7 +19,7 @@ use crate::truth;
 pub struct CaseResult {
     /// Scenario name.
     pub name: String,
-    /// Rod length [m].
+    /// Rod length \[m\].
     pub length_m: f64,
     /// Observation seed.
     pub seed: u64,
@@ -27,20 +27,20 @@ pub struct CaseResult {
     pub truth: Vec<PointForce>,
     /// Estimated forces, by arc length.
     pub estimate: Vec<PointForce>,
-    /// RMS shape error of the fit [m].
+    /// RMS shape error of the fit \[m\].
     pub rms_m: f64,
     /// The score.
     pub score: metrics::Score,
     /// Whether the fit converged and reached its tolerance.
     pub converged: bool,
-    /// Wall time of the estimate [s].
+    /// Wall time of the estimate \[s\].
     pub elapsed_s: f64,
     /// The Fourier estimate (order 21, default roughness penalty).
     pub fourier: FourierResult,
-    /// Dirac fit: distance of the fitted base position from the true (registered) one [m].
+    /// Dirac fit: distance of the fitted base position from the true (registered) one \[m\].
     pub base_position_err_m: f64,
     /// Dirac fit: RMS distance of the fitted shape from the noise-free truth at the observed
-    /// points, normal to the rod [m] (the paper could only report the distance to the noisy
+    /// points, normal to the rod \[m\] (the paper could only report the distance to the noisy
     /// data).
     pub shape_err_m: f64,
 }
@@ -48,15 +48,15 @@ pub struct CaseResult {
 /// The Fourier model's estimate, reported as the paper does.
 #[derive(Debug, Clone)]
 pub struct FourierResult {
-    /// RMS shape error [m].
+    /// RMS shape error \[m\].
     pub rms_m: f64,
     /// The highest peaks of |f| (as many as true loads), with their lobe integrals.
     pub peaks: Vec<PointForce>,
-    /// ∫ f ds over the rod [N].
+    /// ∫ f ds over the rod \[N\].
     pub resultant_n: Vector3<f64>,
     /// Location errors of the matched peaks and the resultant error.
     pub score: metrics::Score,
-    /// Wall time [s].
+    /// Wall time \[s\].
     pub elapsed_s: f64,
 }
 

@@ -211,7 +211,7 @@ pub struct Scenario {
     pub rod: Rod,
     /// The clamped base pose.
     pub base: BasePose,
-    /// Base Euler angles as given [rad].
+    /// Base Euler angles as given \[rad\].
     pub base_euler_xyz_rad: Vector3<f64>,
     /// Gravity acceleration from `[gravity]`, if given [m/s²].
     pub gravity_m_s2: Option<Vector3<f64>>,

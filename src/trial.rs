@@ -27,7 +27,7 @@ pub const FIT_STEPS: usize = 100;
 pub enum TrialModel {
     /// Sliding Dirac deltas by the sequential procedure (§II-D).
     Dirac {
-        /// RMS tolerance [m]; None: 1.3 × the noise estimated from the data.
+        /// RMS tolerance \[m\]; None: 1.3 × the noise estimated from the data.
         tolerance_m: Option<f64>,
         /// Most forces tried.
         max_forces: usize,
@@ -62,11 +62,11 @@ pub struct Trial {
     /// Estimated forces by arc length: the point forces, or the highest Fourier peaks (as many
     /// as true loads) with their lobe integrals.
     pub estimate: Vec<PointForce>,
-    /// Σ F (Dirac) or ∫ f ds (Fourier) [N].
+    /// Σ F (Dirac) or ∫ f ds (Fourier) \[N\].
     pub resultant_n: Vector3<f64>,
-    /// RMS shape error of the fit [m].
+    /// RMS shape error of the fit \[m\].
     pub rms_m: f64,
-    /// The sequential tolerance used [m] (Dirac).
+    /// The sequential tolerance used \[m\] (Dirac).
     pub tolerance_m: Option<f64>,
     /// Converged, constraints hold, and (Dirac) the tolerance was reached.
     pub converged: bool,
@@ -74,19 +74,19 @@ pub struct Trial {
     pub termination: Termination,
     /// Solver iterations of the accepted fit.
     pub iterations: usize,
-    /// Wall time of the estimate [s].
+    /// Wall time of the estimate \[s\].
     pub elapsed_s: f64,
     /// Errors against the truth.
     pub score: Score,
-    /// Fitted base position against the true (misregistered) one [m].
+    /// Fitted base position against the true (misregistered) one \[m\].
     pub base_position_err_m: f64,
-    /// RMS distance of the fitted shape from the noise-free truth, normal to the rod [m].
+    /// RMS distance of the fitted shape from the noise-free truth, normal to the rod \[m\].
     pub shape_err_m: f64,
     /// Conditioning and covariance at the solution.
     pub conditioning: Option<Conditioning>,
     /// 1-σ uncertainties of `estimate` (same order).
     pub uncertainties: Vec<LoadUncertainty>,
-    /// 1-σ of the resultant |n0| [N].
+    /// 1-σ of the resultant |n0| \[N\].
     pub resultant_sd_n: Option<f64>,
 }
 

@@ -21,7 +21,7 @@ pub struct GroundTruth {
     pub loads: LoadSet,
     /// Peg contacts (empty without pegs).
     pub contacts: Vec<SolvedContact>,
-    /// Smallest rod–peg gap anywhere [m] (∞ without pegs).
+    /// Smallest rod–peg gap anywhere \[m\] (∞ without pegs).
     pub min_gap_m: f64,
     /// States at the scenario's output arc lengths (s = 0 … L).
     pub shape: Vec<RodState>,
@@ -29,7 +29,7 @@ pub struct GroundTruth {
     pub applied: AppliedLoads,
     /// The synthetic observation.
     pub observation: Observation,
-    /// Wall time of the solve [s].
+    /// Wall time of the solve \[s\].
     pub elapsed_s: f64,
 }
 

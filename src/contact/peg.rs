@@ -16,13 +16,13 @@ use crate::rod::RodState;
 /// A rigid cylinder: the peg of a pegboard.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Peg {
-    /// Centre of the cylinder [m].
+    /// Centre of the cylinder \[m\].
     pub center_m: Vector3<f64>,
     /// Unit axis direction.
     pub axis: Vector3<f64>,
-    /// Radius [m] (default 3 mm).
+    /// Radius \[m\] (default 3 mm).
     pub radius_m: f64,
-    /// Half of the cylinder's length along its axis [m].
+    /// Half of the cylinder's length along its axis \[m\].
     pub half_length_m: f64,
     /// Unit direction in which the peg moves while being pressed into the rod (the direction
     /// it pushes), perpendicular to the axis. `None`: from the peg centre towards the straight rod.
@@ -49,7 +49,7 @@ impl Peg {
     }
 
     /// Signed gap between the peg (centred at `center_m`) and the rod segment from `a` to `b` of
-    /// radius `rod_radius_m` [m], from parry's capsule–cylinder contact query. `None` when the
+    /// radius `rod_radius_m` \[m\], from parry's capsule–cylinder contact query. `None` when the
     /// gap exceeds `horizon_m`.
     pub fn segment_gap_m(
         &self,

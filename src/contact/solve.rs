@@ -47,7 +47,7 @@ pub struct ContactOptions {
     pub max_levels: usize,
     /// Largest increment of the travel fraction t per level (the step control may take less).
     pub max_step: f64,
-    /// Largest penetration accepted anywhere along the final rod [m].
+    /// Largest penetration accepted anywhere along the final rod \[m\].
     pub max_penetration_m: f64,
 }
 
@@ -72,13 +72,13 @@ impl ContactOptions {
 pub struct SolvedContact {
     /// Index of the peg.
     pub peg: usize,
-    /// Arc length of the contact [m].
+    /// Arc length of the contact \[m\].
     pub s_m: f64,
-    /// Force on the rod, global frame [N].
+    /// Force on the rod, global frame \[N\].
     pub force_n: Vector3<f64>,
-    /// |force| [N].
+    /// |force| \[N\].
     pub magnitude_n: f64,
-    /// Signed rod–peg gap near the contact from parry's capsule–cylinder query [m]
+    /// Signed rod–peg gap near the contact from parry's capsule–cylinder query \[m\]
     /// (≈ 0: touching; see [`peg`] for the sign).
     pub gap_m: f64,
     /// True when the contact is at the free end (s = L).
@@ -88,7 +88,7 @@ pub struct SolvedContact {
 /// The solved contact equilibrium.
 #[derive(Debug, Clone)]
 pub struct ContactSolution {
-    /// n(0) [N].
+    /// n(0) \[N\].
     pub base_force_n: Vector3<f64>,
     /// m(0) [N·m].
     pub base_moment_nm: Vector3<f64>,
@@ -96,7 +96,7 @@ pub struct ContactSolution {
     pub contacts: Vec<SolvedContact>,
     /// User loads plus the contact loads (for sampling the shape).
     pub loads: LoadSet,
-    /// Smallest rod–peg gap over all pegs and the whole rod [m] (≥ −max_penetration).
+    /// Smallest rod–peg gap over all pegs and the whole rod \[m\] (≥ −max_penetration).
     pub min_gap_m: f64,
     /// Continuation levels taken.
     pub levels: usize,
@@ -161,7 +161,7 @@ impl Problem<'_> {
     }
 
     /// Analytic clearance of peg k from a sampled rod: smallest axis distance minus the
-    /// contact distance (the infinite-cylinder gap, used for step control only) [m].
+    /// contact distance (the infinite-cylinder gap, used for step control only) \[m\].
     fn clearance_of(&self, k: usize, t: f64, shape: &[RodState]) -> f64 {
         let c = self.center(k, t);
         shape.iter().map(|st| self.pegs[k].axis_offset(&c, &st.p_m).0).fold(f64::INFINITY, f64::min) - self.r_sum(k)
@@ -527,7 +527,7 @@ struct Accuracy {
     method: Method,
     /// Newton tolerance (relative to the force scale).
     tolerance: f64,
-    /// Spacing of the shape samples for the penetration check [m].
+    /// Spacing of the shape samples for the penetration check \[m\].
     check_ds: f64,
 }
 
@@ -536,7 +536,7 @@ struct Settled {
     z: [f64; 6],
     active: Vec<Active>,
     iterations: usize,
-    /// Analytic clearance of every peg [m].
+    /// Analytic clearance of every peg \[m\].
     clearance: Vec<f64>,
 }
 
@@ -570,7 +570,7 @@ fn settle(
 
 /// Outcome of the complementarity checks at one level.
 enum Check {
-    /// The active set is consistent; the analytic clearance of every peg [m].
+    /// The active set is consistent; the analytic clearance of every peg \[m\].
     Consistent(Vec<f64>),
     /// The active set changed: solve again.
     Changed,

@@ -53,9 +53,9 @@ pub struct Conditioning {
     pub parameters: usize,
     /// Effective number of parameters: trace of the hat matrix.
     pub effective_parameters: f64,
-    /// σ̂: noise sd per coordinate estimated from the residuals [m].
+    /// σ̂: noise sd per coordinate estimated from the residuals \[m\].
     pub noise_sd_m: f64,
-    /// Generalised cross-validation score n_eff RSS / (n_eff − edf)² [m²].
+    /// Generalised cross-validation score n_eff RSS / (n_eff − edf)² \[m²\].
     pub gcv_m2: f64,
     /// Covariance of the globals (layout order).
     pub covariance: DMatrix<f64>,
@@ -76,14 +76,14 @@ fn sd(covariance: &DMatrix<f64>, grad: &DVector<f64>) -> f64 {
 /// An estimated load with its 1-σ uncertainties.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LoadUncertainty {
-    /// Location [m].
+    /// Location \[m\].
     pub s_m: f64,
-    /// 1-σ of the location [m] (None where first-order propagation does not apply, e.g. a
+    /// 1-σ of the location \[m\] (None where first-order propagation does not apply, e.g. a
     /// Fourier peak at an end of the rod).
     pub s_sd_m: Option<f64>,
-    /// Magnitude [N].
+    /// Magnitude \[N\].
     pub magnitude_n: f64,
-    /// 1-σ of the magnitude [N].
+    /// 1-σ of the magnitude \[N\].
     pub magnitude_sd_n: f64,
 }
 
@@ -92,13 +92,13 @@ pub struct LoadUncertainty {
 #[derive(Debug, Clone)]
 pub struct Covariance {
     form: CovarianceForm,
-    /// σ̂² [m²].
+    /// σ̂² \[m²\].
     noise_var: f64,
     /// Effective number of parameters: trace of the hat matrix.
     pub effective_parameters: f64,
-    /// σ̂: noise sd per coordinate estimated from the residuals [m].
+    /// σ̂: noise sd per coordinate estimated from the residuals \[m\].
     pub noise_sd_m: f64,
-    /// Generalised cross-validation score n_eff RSS / (n_eff − edf)² [m²].
+    /// Generalised cross-validation score n_eff RSS / (n_eff − edf)² \[m²\].
     pub gcv_m2: f64,
 }
 
@@ -160,7 +160,7 @@ struct Reduced {
     a: DMatrix<f64>,
     /// The column norms D.
     d: Vec<f64>,
-    /// |r̃|² [m²].
+    /// |r̃|² \[m²\].
     rss: f64,
     /// Free offsets.
     free: usize,
@@ -386,7 +386,7 @@ fn resultant_gradient(ev: &Evaluation) -> Option<(f64, DVector<f64>)> {
     Some((mag, dz.rows(0, 3).transpose() * u))
 }
 
-/// 1-σ of the resultant |n0| [N].
+/// 1-σ of the resultant |n0| \[N\].
 pub fn resultant_sd_n(c: &Conditioning, ev: &Evaluation) -> Option<f64> {
     resultant_gradient(ev).map(|(_, g)| c.sd(&g))
 }
@@ -507,7 +507,7 @@ pub struct FitUncertainty {
     pub conditioning: Conditioning,
     /// Per reported load, ordered by arc length.
     pub loads: Vec<LoadUncertainty>,
-    /// 1-σ of the resultant |n0| [N].
+    /// 1-σ of the resultant |n0| \[N\].
     pub resultant_sd_n: Option<f64>,
 }
 

@@ -23,11 +23,11 @@ use crate::error::{EstimateError, SolveError};
 /// An estimated point force.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EstimatedForce {
-    /// Arc length σ [m].
+    /// Arc length σ \[m\].
     pub s_m: f64,
-    /// Force in the local frame R(σ): (c_x, c_y, 0) [N].
+    /// Force in the local frame R(σ): (c_x, c_y, 0) \[N\].
     pub local_n: Vector3<f64>,
-    /// Force in the global frame R(σ) c [N].
+    /// Force in the global frame R(σ) c \[N\].
     pub force_n: Vector3<f64>,
 }
 
@@ -45,7 +45,7 @@ pub struct DiracFit {
 }
 
 impl DiracFit {
-    /// RMS shape error [m].
+    /// RMS shape error \[m\].
     pub fn rms_m(&self) -> f64 {
         self.report.evaluation.rms_m()
     }
@@ -174,7 +174,7 @@ fn best_of(
     best.result(n)
 }
 
-/// A force to start from: (σ [m], c_x [N], c_y [N]).
+/// A force to start from: (σ \[m\], c_x \[N\], c_y \[N\]).
 type ForceGuess = (f64, f64, f64);
 
 /// Candidate locations scanned for a new force.
@@ -390,9 +390,9 @@ pub fn fit_n(problem: &FitProblem, n: usize, good_enough_m: f64, opts: &LmOption
 pub struct Sequential {
     /// The accepted fit (the first below tolerance, or the last tried).
     pub fit: DiracFit,
-    /// RMS of each N tried [m].
+    /// RMS of each N tried \[m\].
     pub rms_by_terms_m: Vec<f64>,
-    /// The tolerance used [m].
+    /// The tolerance used \[m\].
     pub tolerance_m: f64,
     /// Whether some N reached the tolerance.
     pub reached: bool,
@@ -406,8 +406,8 @@ const ABANDON_FACTOR: f64 = 4.0;
 
 /// §II-D: N = 1, 2, … point forces until the RMS shape error is at most `tolerance_m`.
 ///
-/// When the best-ranked one-force start is abandoned (still above [`ABANDON_FACTOR`] × the
-/// tolerance after [`ABANDON_AFTER`] iterations), the other one-force starts are deferred: the
+/// When the best-ranked one-force start is abandoned (still above `ABANDON_FACTOR` × the
+/// tolerance after `ABANDON_AFTER` iterations), the other one-force starts are deferred: the
 /// joint pairs go first, and the remaining one-force starts run (and may still accept N = 1,
 /// or seed greedy growth exactly as before) only if no pair reaches the tolerance. If a pair
 /// does, `rms_by_terms_m[0]` is the abandoned first start's RMS.
@@ -486,7 +486,7 @@ pub fn sequential(
 /// Each normal component of Δ⁴d has variance 70 σ_c² for independent noise. The estimate is
 /// the mean square of the smallest 95% (the few largest sit at the kinks of point loads),
 /// divided by 0.759, the mean square of a standard normal truncated at its 95% quantile.
-/// Returns the expected RMS residual of a correct model, √(σ_1² + σ_2²) [m].
+/// Returns the expected RMS residual of a correct model, √(σ_1² + σ_2²) \[m\].
 pub fn noise_rms_m(points: &[Vector3<f64>]) -> f64 {
     if points.len() < 7 {
         return 0.0;
@@ -533,11 +533,11 @@ pub struct Probe {
     pub starts: usize,
     /// Solutions (the fit included) with RMS ≤ the tolerance and converged.
     pub within_tolerance: usize,
-    /// Per force (by arc length): max − min location over those solutions [m].
+    /// Per force (by arc length): max − min location over those solutions \[m\].
     pub location_spread_m: Vec<f64>,
-    /// Per force: max − min magnitude [N].
+    /// Per force: max − min magnitude \[N\].
     pub magnitude_spread_n: Vec<f64>,
-    /// max − min of the resultant |Σ F| [N].
+    /// max − min of the resultant |Σ F| \[N\].
     pub resultant_spread_n: f64,
 }
 

@@ -1,5 +1,5 @@
 //! The Fourier-series estimator (paper eq. 7): a smooth follower load of order N, with
-//! optional sparsity and roughness penalties (see [`super::problem::FourierPenalty`]).
+//! optional sparsity and roughness penalties (see [`crate::estimate::problem::FourierPenalty`]).
 //!
 //! Reporting as in the paper: load locations are the highest peaks of |f(s)|; each peak's
 //! magnitude is the integral of f over its lobe (from the minimum of |f| before it to the one
@@ -16,15 +16,15 @@ use crate::rod;
 /// A peak of the estimated distribution.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Peak {
-    /// Arc length of the maximum of |f| [m].
+    /// Arc length of the maximum of |f| \[m\].
     pub s_m: f64,
     /// |f| there [N/m].
     pub peak_n_per_m: f64,
-    /// The lobe around it [m].
+    /// The lobe around it \[m\].
     pub lobe_m: (f64, f64),
     /// The lobe's first and last samples in [`FourierFit::distribution`].
     pub lobe_samples: (usize, usize),
-    /// ∫ f ds over the lobe, global frame [N].
+    /// ∫ f ds over the lobe, global frame \[N\].
     pub force_n: Vector3<f64>,
 }
 
@@ -37,20 +37,20 @@ pub struct FourierFit {
     pub params: FitParams,
     /// Solver report.
     pub report: FitReport,
-    /// f(s) in the global frame on a uniform grid: (s [m], f [N/m]).
+    /// f(s) in the global frame on a uniform grid: (s \[m\], f [N/m]).
     pub distribution: Vec<(f64, Vector3<f64>)>,
     /// The material frames R(s) of the fitted rod at the samples of `distribution`.
     pub frames: Vec<Matrix3<f64>>,
     /// Peaks, highest first.
     pub peaks: Vec<Peak>,
-    /// ∫ f ds over the rod [N].
+    /// ∫ f ds over the rod \[N\].
     pub resultant_n: Vector3<f64>,
     /// Lobes pruned by [`fit_pruned`] before this fit (0: none, or a plain fit).
     pub pruned_lobes: usize,
 }
 
 impl FourierFit {
-    /// RMS shape error [m].
+    /// RMS shape error \[m\].
     pub fn rms_m(&self) -> f64 {
         self.report.evaluation.rms_m()
     }
@@ -225,7 +225,7 @@ struct Described {
     resultant_n: Vector3<f64>,
 }
 
-/// The trapezoid weights [m] of the uniform samples `a..=b` of spacing `h` [m]: ∫_{s_a}^{s_b} g ds
+/// The trapezoid weights \[m\] of the uniform samples `a..=b` of spacing `h` \[m\]: ∫_{s_a}^{s_b} g ds
 /// ≈ Σ w_i g(s_i), as used for the lobe integrals of [`Peak::force_n`] (empty for a = b).
 pub fn lobe_weights(a: usize, b: usize, h: f64) -> impl Iterator<Item = (usize, f64)> {
     (a..=b).filter(move |_| b > a).map(move |i| (i, if i == a || i == b { 0.5 * h } else { h }))

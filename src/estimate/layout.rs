@@ -41,11 +41,11 @@ pub struct ParamLayout {
 }
 
 impl ParamLayout {
-    /// Base position p0 [m].
+    /// Base position p0 \[m\].
     pub fn p0(&self) -> Range<usize> {
         0..3
     }
-    /// Base tilt θx, θy [rad] (θz, the roll, is held).
+    /// Base tilt θx, θy \[rad\] (θz, the roll, is held).
     pub fn theta(&self) -> Range<usize> {
         3..5
     }
@@ -71,15 +71,15 @@ impl ParamLayout {
             ModelKind::Fourier { .. } => 0,
         }
     }
-    /// Dirac: local x components c_x [N].
+    /// Dirac: local x components c_x \[N\].
     pub fn cx(&self) -> Range<usize> {
         5..5 + self.forces()
     }
-    /// Dirac: local y components c_y [N].
+    /// Dirac: local y components c_y \[N\].
     pub fn cy(&self) -> Range<usize> {
         5 + self.forces()..5 + 2 * self.forces()
     }
-    /// Dirac: location parameters β [rad].
+    /// Dirac: location parameters β \[rad\].
     pub fn beta(&self) -> Range<usize> {
         5 + 2 * self.forces()..5 + 3 * self.forces()
     }

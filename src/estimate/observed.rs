@@ -9,7 +9,7 @@ use crate::error::EstimateError;
 /// The data d_i of eq. (1) and the nominal arc lengths s_i* = i h, h = L/(N_p − 1).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObservedPoints {
-    /// Points d_i [m].
+    /// Points d_i \[m\].
     pub points_m: Vec<Vector3<f64>>,
 }
 
@@ -99,12 +99,12 @@ impl ObservedPoints {
         self.points_m.is_empty()
     }
 
-    /// Nominal spacing h = L/(N_p − 1) [m].
+    /// Nominal spacing h = L/(N_p − 1) \[m\].
     pub fn spacing_m(&self, length_m: f64) -> f64 {
         length_m / (self.len() - 1) as f64
     }
 
-    /// Nominal arc lengths s_i* [m].
+    /// Nominal arc lengths s_i* \[m\].
     pub fn nominal_s_m(&self, length_m: f64) -> Vec<f64> {
         let n = self.len();
         (0..n).map(|i| if i + 1 == n { length_m } else { i as f64 * self.spacing_m(length_m) }).collect()

@@ -32,7 +32,7 @@ pub struct FitProblem {
     pub rod: Rod,
     /// Nominal base pose (the starting point of the registration).
     pub base: BasePose,
-    /// Nominal base Euler angles [rad]; θz stays fixed (roll gauge).
+    /// Nominal base Euler angles \[rad\]; θz stays fixed (roll gauge).
     pub base_euler_xyz_rad: Vector3<f64>,
     /// Known loads (gravity, a known tip wrench, …), added to the model's.
     pub known: LoadSet,
@@ -40,7 +40,7 @@ pub struct FitProblem {
     pub observed: ObservedPoints,
     /// Integrator of the fit.
     pub method: Method,
-    /// Keep-out near the clamp: point forces lie in [keep_out_m, L] [m].
+    /// Keep-out near the clamp: point forces lie in [keep_out_m, L] \[m\].
     pub keep_out_m: f64,
     /// Fourier model: weight w of the roughness penalty w² ∫ |f'(s)|² ds added to Σ|r_i|²
     /// [m^2.5/N]; 0 switches it off. See [`roughness_weight`].
@@ -103,7 +103,7 @@ const CLAMP_SAMPLES: usize = 8;
 /// the highest term).
 const SPARSITY_SAMPLES_PER_ORDER: usize = 4;
 
-/// Arc lengths of the sparsity penalty's samples for a Fourier model of order `order` [m].
+/// Arc lengths of the sparsity penalty's samples for a Fourier model of order `order` \[m\].
 pub fn sparsity_samples_s_m(order: usize, length_m: f64) -> Vec<f64> {
     let n = SPARSITY_SAMPLES_PER_ORDER * order + 1;
     let ds = length_m / (n - 1) as f64;
@@ -145,7 +145,7 @@ pub struct FitParams {
 /// One evaluation of the fit at some parameters.
 #[derive(Debug, Clone)]
 pub struct Evaluation {
-    /// r_i = p(s_i) − d_i [m].
+    /// r_i = p(s_i) − d_i \[m\].
     pub residuals: Vec<Vector3<f64>>,
     /// ∂r_i/∂α_i [m/rad].
     pub d_alpha: Vec<Vector3<f64>>,
@@ -162,18 +162,18 @@ pub struct Evaluation {
     pub dc_dz: Option<shooting::Mat6>,
     /// The solved base wrench.
     pub z: Vec6,
-    /// |c| of eq. (5) at this point [N] (moments / L).
+    /// |c| of eq. (5) at this point \[N\] (moments / L).
     pub constraint_n: f64,
-    /// Model point positions p(s_i) [m].
+    /// Model point positions p(s_i) \[m\].
     pub model_points: Vec<Vector3<f64>>,
 }
 
 impl Evaluation {
-    /// Σ |r_i|² [m²].
+    /// Σ |r_i|² \[m²\].
     pub fn sum_squares(&self) -> f64 {
         self.residuals.iter().map(|r| r.norm_squared()).sum()
     }
-    /// RMS shape error √(Σ|r_i|²/N_p) [m] (the objective of eq. 1).
+    /// RMS shape error √(Σ|r_i|²/N_p) \[m\] (the objective of eq. 1).
     pub fn rms_m(&self) -> f64 {
         (self.sum_squares() / self.residuals.len() as f64).sqrt()
     }
@@ -401,7 +401,7 @@ impl FitProblem {
     /// Set the Fourier model's penalty weights by their named rules ([`clamp_weight`],
     /// [`roughness_weight`] with τ, [`sparsity_weight`] with ρ, [`sparsity_epsilon_n_per_m`]),
     /// from the noise RMS estimated from the points ([`super::dirac::noise_rms_m`]), which is
-    /// returned [m].
+    /// returned \[m\].
     pub fn set_fourier_weights(&mut self, penalty: FourierPenalty) -> f64 {
         let noise = super::dirac::noise_rms_m(&self.observed.points_m);
         let n = self.observed.len();

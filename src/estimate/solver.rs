@@ -117,7 +117,7 @@ pub struct FitReport {
 
 impl FitReport {
     /// True when the termination counts as converged and the tip conditions hold to 1e-8 of
-    /// `load_scale_n` [N] (the criterion for the constraint residual).
+    /// `load_scale_n` \[N\] (the criterion for the constraint residual).
     pub fn converged(&self, load_scale_n: f64) -> bool {
         self.termination.converged() && self.evaluation.constraint_n <= 1e-8 * load_scale_n.max(1e-12)
     }

@@ -10,7 +10,7 @@ pub fn hat(u: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -u.z, u.y, u.z, 0.0, -u.x, -u.y, u.x, 0.0)
 }
 
-/// Rotation from XYZ Euler angles [rad]: `R = R_x(θx) R_y(θy) R_z(θz)` (intrinsic x, then y', then z'').
+/// Rotation from XYZ Euler angles \[rad\]: `R = R_x(θx) R_y(θy) R_z(θz)` (intrinsic x, then y', then z'').
 ///
 /// This is the θ0 parameterisation of the base orientation R0 in the paper's eq. (9).
 pub fn euler_xyz_to_matrix(theta_rad: &Vector3<f64>) -> Matrix3<f64> {

@@ -24,20 +24,20 @@ pub(crate) fn ensure_font() {
 /// A peg in the picture.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PegMark {
-    /// Centre [m].
+    /// Centre \[m\].
     pub center_m: Vector3<f64>,
     /// Unit axis.
     pub axis: Vector3<f64>,
-    /// Radius [m].
+    /// Radius \[m\].
     pub radius_m: f64,
 }
 
-/// A force arrow: where it acts and the force vector [N].
+/// A force arrow: where it acts and the force vector \[N\].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ForceMark {
-    /// Point of application [m].
+    /// Point of application \[m\].
     pub at_m: Vector3<f64>,
-    /// Force [N].
+    /// Force \[N\].
     pub force_n: Vector3<f64>,
 }
 
@@ -46,13 +46,13 @@ pub struct ForceMark {
 pub struct ShapePicture {
     /// Title line.
     pub title: String,
-    /// Rod centreline [m].
+    /// Rod centreline \[m\].
     pub centreline_m: Vec<Vector3<f64>>,
     /// Pegs.
     pub pegs: Vec<PegMark>,
     /// Contact (or point-load) force arrows.
     pub forces: Vec<ForceMark>,
-    /// Observed points [m].
+    /// Observed points \[m\].
     pub points_m: Vec<Vector3<f64>>,
     /// Legend of the centreline (default "rod (truth)").
     pub curve_label: Option<String>,
@@ -68,7 +68,7 @@ struct Axis {
 /// View axes of the centreline: e1 along the clamp tangent (base to tip); e2 the direction of
 /// the largest deflection away from that line, e3 = e1 × e2. When the clamp tangent is a world
 /// axis, e2 and e3 are world axes too (labelled x, y, z); otherwise principal directions.
-/// Also returns the spread of the deflection along e3 (zero for a planar rod) [m].
+/// Also returns the spread of the deflection along e3 (zero for a planar rod) \[m\].
 fn view_axes(pts: &[Vector3<f64>]) -> (Axis, Axis, Axis, f64) {
     let world = [("x", Vector3::x()), ("y", Vector3::y()), ("z", Vector3::z())];
     let (Some(p0), Some(p1)) = (pts.first(), pts.get(1)) else {
@@ -243,18 +243,18 @@ pub struct EstimatePicture {
     pub title: String,
     /// The fitted shape and the data, as in `shape.png` (forces: the estimated point forces).
     pub shape: ShapePicture,
-    /// Estimated point forces: (σ [m], |F| [N]).
+    /// Estimated point forces: (σ \[m\], |F| \[N\]).
     pub dirac: Vec<(f64, f64)>,
-    /// Estimated distribution: (s [m], |f(s)| [N/m]).
+    /// Estimated distribution: (s \[m\], |f(s)| [N/m]).
     pub fourier: Vec<(f64, f64)>,
-    /// True load locations and magnitudes, when known: (s [m], |F| [N]).
+    /// True load locations and magnitudes, when known: (s \[m\], |F| \[N\]).
     pub truth: Vec<(f64, f64)>,
-    /// Rod length [m].
+    /// Rod length \[m\].
     pub length_m: f64,
 }
 
 /// The estimate picture: the data points and fitted shape above, the estimated loads along
-/// the rod below (point forces as stems [N], the Fourier distribution as a curve [N/m] on
+/// the rod below (point forces as stems \[N\], the Fourier distribution as a curve [N/m] on
 /// the right axis, true locations as dashed lines).
 pub fn estimate_png(path: &Path, pic: &EstimatePicture) -> Result<(), OutputError> {
     ensure_font();

@@ -43,9 +43,9 @@ pub struct RodOde<'a> {
     pub loads: &'a LoadSet,
     /// Load factor λ ∈ [0, 1] used by load continuation (1 = the full loads).
     pub load_factor: f64,
-    /// Rod length [m], the scale of positions in the error norm.
+    /// Rod length \[m\], the scale of positions in the error norm.
     pub length_m: f64,
-    /// Force scale [N] (E I / L² or the load size) for the error norm.
+    /// Force scale \[N\] (E I / L² or the load size) for the error norm.
     pub force_scale_n: f64,
     /// Tangent columns of the contact parameters (σ, μ), indexed like [`LoadSet::contacts`];
     /// empty when the contacts are not differentiated.

@@ -19,7 +19,7 @@ use crate::error::SolveError;
 pub enum Method {
     /// Classic fourth-order Runge–Kutta with equal steps no longer than `max_step_m` between stops.
     Rk4 {
-        /// Largest step [m].
+        /// Largest step \[m\].
         max_step_m: f64,
     },
     /// Dormand–Prince 5(4) with local error control (`rtol`, `atol` relative to the rod's length and
@@ -30,7 +30,7 @@ pub enum Method {
         rtol: f64,
         /// Absolute tolerance (in units of L, E I/L², E I/L).
         atol: f64,
-        /// Largest step [m].
+        /// Largest step \[m\].
         max_step_m: f64,
     },
 }

@@ -26,9 +26,9 @@ pub enum Frame {
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PointLoad {
-    /// Arc length σ [m], in [0, L].
+    /// Arc length σ \[m\], in [0, L].
     pub s_m: f64,
-    /// Force [N] in `frame`.
+    /// Force \[N\] in `frame`.
     pub force_n: Vector3<f64>,
     /// Moment [N·m] in `frame`.
     pub moment_nm: Vector3<f64>,
@@ -43,9 +43,9 @@ pub struct PointLoad {
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DistributedLoad {
-    /// Start of the loaded interval [m].
+    /// Start of the loaded interval \[m\].
     pub start_m: f64,
-    /// End of the loaded interval [m].
+    /// End of the loaded interval \[m\].
     pub end_m: f64,
     /// Force per length at `start_m` [N/m] in `frame`.
     pub force_start_n_per_m: Vector3<f64>,
@@ -72,7 +72,7 @@ impl DistributedLoad {
 /// Known force and moment applied at the tip, s = L (paper eq. 5: `n(L) = F`, `m(L) = M`).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct TipWrench {
-    /// Force [N] in `frame`.
+    /// Force \[N\] in `frame`.
     pub force_n: Vector3<f64>,
     /// Moment [N·m] in `frame`.
     pub moment_nm: Vector3<f64>,
@@ -90,11 +90,11 @@ pub struct TipWrench {
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ContactLoad {
-    /// Arc length σ of the contact [m].
+    /// Arc length σ of the contact \[m\].
     pub s_m: f64,
-    /// Force magnitude λ [N].
+    /// Force magnitude λ \[N\].
     pub magnitude_n: f64,
-    /// A point on the peg axis [m].
+    /// A point on the peg axis \[m\].
     pub axis_point_m: Vector3<f64>,
     /// Unit direction of the peg axis.
     pub axis: Vector3<f64>,
@@ -129,7 +129,7 @@ impl ContactLoad {
 pub struct FourierSeries {
     /// Order N.
     pub order: usize,
-    /// Rod length L [m].
+    /// Rod length L \[m\].
     pub length_m: f64,
     /// The 4N + 2 coefficients [N/m].
     pub coefficients: Vec<f64>,
@@ -241,9 +241,9 @@ pub const MAX_FOURIER_ORDER: usize = 64;
 /// The sum of all point loads at one breakpoint, split by frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Jump {
-    /// Dead force [N].
+    /// Dead force \[N\].
     pub force_global_n: Vector3<f64>,
-    /// Follower force [N], material frame.
+    /// Follower force \[N\], material frame.
     pub force_local_n: Vector3<f64>,
     /// Dead moment [N·m].
     pub moment_global_nm: Vector3<f64>,
@@ -410,7 +410,7 @@ impl LoadSet {
     pub fn tip(&self) -> &TipWrench {
         &self.tip
     }
-    /// Sorted arc lengths at which the integrators stop [m].
+    /// Sorted arc lengths at which the integrators stop \[m\].
     pub fn breakpoints(&self) -> &[f64] {
         &self.breakpoints
     }

@@ -23,11 +23,11 @@ use crate::error::SolveError;
 /// A point load (or the tip wrench) on the solved shape.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AppliedPoint {
-    /// Arc length [m].
+    /// Arc length \[m\].
     pub s_m: f64,
-    /// Where it acts [m].
+    /// Where it acts \[m\].
     pub position_m: Vector3<f64>,
-    /// World-frame force [N].
+    /// World-frame force \[N\].
     pub force_n: Vector3<f64>,
     /// World-frame moment [N·m].
     pub moment_nm: Vector3<f64>,
@@ -36,11 +36,11 @@ pub struct AppliedPoint {
 /// A distributed load on the solved shape, reduced to its resultant.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AppliedDistributed {
-    /// Start of the loaded interval [m].
+    /// Start of the loaded interval \[m\].
     pub start_m: f64,
-    /// End [m].
+    /// End \[m\].
     pub end_m: f64,
-    /// ∫ f ds, world frame [N].
+    /// ∫ f ds, world frame \[N\].
     pub force_n: Vector3<f64>,
     /// ∫ (p − p0) × f ds [N·m].
     pub moment_about_base_nm: Vector3<f64>,
@@ -60,7 +60,7 @@ pub struct AppliedLoads {
 }
 
 impl AppliedLoads {
-    /// Σ of all external forces [N].
+    /// Σ of all external forces \[N\].
     pub fn total_force_n(&self) -> Vector3<f64> {
         self.points.iter().chain(&self.contacts).map(|p| p.force_n).sum::<Vector3<f64>>()
             + self.distributed.iter().map(|d| d.force_n).sum::<Vector3<f64>>()

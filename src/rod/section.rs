@@ -14,22 +14,22 @@ use crate::error::RodError;
 /// Cross-section of the rod, constant along its length.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Section {
-    /// Solid circle of the given diameter [m].
+    /// Solid circle of the given diameter \[m\].
     Circle {
-        /// Diameter [m].
+        /// Diameter \[m\].
         diameter_m: f64,
     },
-    /// Solid rectangle: `width_m` along the local x axis, `height_m` along the local y axis [m].
+    /// Solid rectangle: `width_m` along the local x axis, `height_m` along the local y axis \[m\].
     Rectangle {
-        /// Extent along the local x axis [m].
+        /// Extent along the local x axis \[m\].
         width_m: f64,
-        /// Extent along the local y axis [m].
+        /// Extent along the local y axis \[m\].
         height_m: f64,
     },
 }
 
 impl Section {
-    /// Area A [m²].
+    /// Area A \[m²\].
     pub fn area_m2(&self) -> f64 {
         match *self {
             Section::Circle { diameter_m: d } => PI * d * d / 4.0,
@@ -37,7 +37,7 @@ impl Section {
         }
     }
 
-    /// Second moments of area about the local x and y axes [m⁴].
+    /// Second moments of area about the local x and y axes \[m⁴\].
     ///
     /// ```text
     /// circle:    I_x = I_y = π d⁴ / 64
@@ -53,7 +53,7 @@ impl Section {
         }
     }
 
-    /// Torsion constant J [m⁴] (the "polar moment" of the paper's K_bt).
+    /// Torsion constant J \[m⁴\] (the "polar moment" of the paper's K_bt).
     ///
     /// ```text
     /// circle:    J = π d⁴ / 32 = I_x + I_y
@@ -72,7 +72,7 @@ impl Section {
         }
     }
 
-    /// Radius of the smallest circle around the section [m] (for contact geometry).
+    /// Radius of the smallest circle around the section \[m\] (for contact geometry).
     pub fn outer_radius_m(&self) -> f64 {
         match *self {
             Section::Circle { diameter_m: d } => d / 2.0,
@@ -84,9 +84,9 @@ impl Section {
 /// Linear-elastic, isotropic material.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Material {
-    /// Young's modulus E [Pa].
+    /// Young's modulus E \[Pa\].
     pub youngs_modulus_pa: f64,
-    /// Shear modulus G [Pa].
+    /// Shear modulus G \[Pa\].
     pub shear_modulus_pa: f64,
     /// Density ρ [kg/m³]; needed only for gravity.
     pub density_kg_m3: Option<f64>,
@@ -95,7 +95,7 @@ pub struct Material {
 /// A straight or uniformly precurved rod: length, section, material, stress-free curvature.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rod {
-    /// Arc length L of the undeformed rod [m].
+    /// Arc length L of the undeformed rod \[m\].
     pub length_m: f64,
     /// Cross-section.
     pub section: Section,
@@ -108,15 +108,15 @@ pub struct Rod {
 /// Derived quantities of eq. (4), computed once from a [`Rod`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Stiffness {
-    /// Area A [m²].
+    /// Area A \[m²\].
     pub area_m2: f64,
-    /// Second moments about local x, y [m⁴].
+    /// Second moments about local x, y \[m⁴\].
     pub i_x_m4: f64,
     /// See `i_x_m4`.
     pub i_y_m4: f64,
-    /// Torsion constant J [m⁴].
+    /// Torsion constant J \[m⁴\].
     pub j_m4: f64,
-    /// diag(GA, GA, EA) [N].
+    /// diag(GA, GA, EA) \[N\].
     pub k_se: Vector3<f64>,
     /// diag(E I_x, E I_y, G J) [N·m²].
     pub k_bt: Vector3<f64>,
@@ -183,7 +183,7 @@ impl Rod {
         self.material.density_kg_m3.map(|rho| rho * self.section.area_m2())
     }
 
-    /// Characteristic force E I / L² [N]: the scale of loads that bend the rod by order one.
+    /// Characteristic force E I / L² \[N\]: the scale of loads that bend the rod by order one.
     pub fn force_scale_n(&self) -> f64 {
         let k = self.stiffness();
         k.k_bt.x.min(k.k_bt.y) / (self.length_m * self.length_m)

@@ -28,7 +28,7 @@ use crate::math::so3;
 /// Pose of the clamped base: position and orientation (third column = rod tangent at s = 0).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BasePose {
-    /// p(0) [m].
+    /// p(0) \[m\].
     pub position_m: Vector3<f64>,
     /// R(0).
     pub rotation: Matrix3<f64>,
@@ -76,7 +76,7 @@ impl ShootingOptions {
 /// A converged cantilever solve.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CantileverSolution {
-    /// Base reaction n(0) [N] (internal force just inside the clamp).
+    /// Base reaction n(0) \[N\] (internal force just inside the clamp).
     pub base_force_n: Vector3<f64>,
     /// Base reaction m(0) [N·m].
     pub base_moment_nm: Vector3<f64>,
@@ -84,7 +84,7 @@ pub struct CantileverSolution {
     pub iterations: usize,
     /// Load levels solved (1 when no continuation was needed).
     pub load_steps: usize,
-    /// |c| at the solution [N] (moment part divided by L).
+    /// |c| at the solution \[N\] (moment part divided by L).
     pub residual_n: f64,
 }
 
@@ -450,7 +450,7 @@ fn solution(z: Vec6, iterations: usize, load_steps: usize, residual_n: f64) -> C
     }
 }
 
-/// Sum of load magnitudes [N] (moments divided by L): the natural scale of the residual.
+/// Sum of load magnitudes \[N\] (moments divided by L): the natural scale of the residual.
 fn load_size_n(rod: &Rod, loads: &LoadSet) -> f64 {
     let l = rod.length_m;
     let pts: f64 = loads.point_loads().iter().map(|p| p.force_n.norm() + p.moment_nm.norm() / l).sum();

@@ -22,7 +22,7 @@ const Q: usize = 3;
 const N: usize = 7;
 const M: usize = 10;
 
-/// Position p [m] (global frame).
+/// Position p \[m\] (global frame).
 #[inline]
 pub fn p(y: &Y) -> Vector3<f64> {
     y.fixed_rows::<3>(P).into_owned()
@@ -32,7 +32,7 @@ pub fn p(y: &Y) -> Vector3<f64> {
 pub fn q(y: &Y) -> Vector4<f64> {
     y.fixed_rows::<4>(Q).into_owned()
 }
-/// Internal force n [N] (global frame).
+/// Internal force n \[N\] (global frame).
 #[inline]
 pub fn n(y: &Y) -> Vector3<f64> {
     y.fixed_rows::<3>(N).into_owned()
@@ -54,11 +54,11 @@ pub const TDIM: usize = 12;
 /// The three-vector blocks of a tangent vector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Block {
-    /// Position perturbation δp [m].
+    /// Position perturbation δp \[m\].
     P,
-    /// Body-frame rotation perturbation δθ [rad].
+    /// Body-frame rotation perturbation δθ \[rad\].
     Theta,
-    /// Internal force perturbation δn [N].
+    /// Internal force perturbation δn \[N\].
     N,
     /// Internal moment perturbation δm [N·m].
     M,
@@ -158,13 +158,13 @@ pub fn normalize(y: &mut Y) {
 /// The unpacked state at one arc length, for output and for users of the solver.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RodState {
-    /// Arc length s [m].
+    /// Arc length s \[m\].
     pub s_m: f64,
-    /// Centreline position p [m], global frame.
+    /// Centreline position p \[m\], global frame.
     pub p_m: Vector3<f64>,
     /// Material frame R (columns: local x, y, z axes in the global frame).
     pub r: Matrix3<f64>,
-    /// Internal force n [N], global frame.
+    /// Internal force n \[N\], global frame.
     pub n_n: Vector3<f64>,
     /// Internal moment m [N·m], global frame.
     pub m_nm: Vector3<f64>,

@@ -39,7 +39,7 @@ pub struct SweepSpec {
     /// Sequential tolerances in metres (in addition to `tol_factor`).
     #[serde(default)]
     pub tol_m: Vec<f64>,
-    /// Observation noise sd [m]; empty: each scenario's own.
+    /// Observation noise sd \[m\]; empty: each scenario's own.
     #[serde(default)]
     pub noise_m: Vec<f64>,
     /// Numbers of observed points; empty: each scenario's own.
@@ -128,7 +128,7 @@ pub enum Tolerance {
 pub struct Cell {
     /// The model and its settings.
     pub model: CellModel,
-    /// Noise sd [m] (None: the scenario's own).
+    /// Noise sd \[m\] (None: the scenario's own).
     pub noise_m: Option<f64>,
     /// Observed points (None: the scenario's own).
     pub points: Option<usize>,

@@ -31,7 +31,7 @@ pub struct Row {
     pub tol_factor: Option<f64>,
     /// Sequential tolerance given in metres.
     pub tol_m: Option<f64>,
-    /// Noise sd of the observation [m].
+    /// Noise sd of the observation \[m\].
     pub noise_m: Option<f64>,
     /// Observed points.
     pub points: Option<usize>,
@@ -51,25 +51,25 @@ pub struct Row {
     pub loads_est: Option<usize>,
     /// 1 when the estimated count equals the true count (Dirac), else 0.
     pub count_correct: Option<f64>,
-    /// RMS shape error of the fit [m].
+    /// RMS shape error of the fit \[m\].
     pub rms_m: Option<f64>,
-    /// The sequential tolerance used [m].
+    /// The sequential tolerance used \[m\].
     pub tolerance_used_m: Option<f64>,
-    /// Mean location error over matched loads [m].
+    /// Mean location error over matched loads \[m\].
     pub location_err_m: Option<f64>,
-    /// Largest location error [m].
+    /// Largest location error \[m\].
     pub location_err_max_m: Option<f64>,
-    /// Mean magnitude error over matched loads [N].
+    /// Mean magnitude error over matched loads \[N\].
     pub magnitude_err_n: Option<f64>,
     /// Mean relative magnitude error.
     pub magnitude_rel: Option<f64>,
-    /// Resultant (base force) magnitude error [N].
+    /// Resultant (base force) magnitude error \[N\].
     pub resultant_err_n: Option<f64>,
     /// Resultant error relative to the true resultant.
     pub resultant_rel: Option<f64>,
-    /// Base position error [m].
+    /// Base position error \[m\].
     pub base_position_err_m: Option<f64>,
-    /// Shape error against the noise-free truth [m].
+    /// Shape error against the noise-free truth \[m\].
     pub shape_err_m: Option<f64>,
     /// Condition number of the column-scaled reduced Jacobian.
     pub condition_number: Option<f64>,
@@ -81,19 +81,19 @@ pub struct Row {
     pub parameters: Option<usize>,
     /// Effective number of parameters (hat-matrix trace).
     pub effective_parameters: Option<f64>,
-    /// Generalised cross-validation score [m²].
+    /// Generalised cross-validation score \[m²\].
     pub gcv_m2: Option<f64>,
-    /// Noise sd estimated from the fit's residuals [m].
+    /// Noise sd estimated from the fit's residuals \[m\].
     pub noise_sd_est_m: Option<f64>,
-    /// Mean predicted 1-σ location uncertainty [m].
+    /// Mean predicted 1-σ location uncertainty \[m\].
     pub location_sd_m: Option<f64>,
-    /// Mean predicted 1-σ magnitude uncertainty [N].
+    /// Mean predicted 1-σ magnitude uncertainty \[N\].
     pub magnitude_sd_n: Option<f64>,
-    /// Predicted 1-σ of the resultant [N].
+    /// Predicted 1-σ of the resultant \[N\].
     pub resultant_sd_n: Option<f64>,
     /// Solver iterations.
     pub iterations: Option<usize>,
-    /// Wall time of the estimate [s] (a timing column: varies run to run).
+    /// Wall time of the estimate \[s\] (a timing column: varies run to run).
     pub elapsed_s: Option<f64>,
 }
 

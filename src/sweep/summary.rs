@@ -28,9 +28,9 @@ pub struct SummaryRow {
     pub fourier_prune_z: Option<f64>,
     /// Tolerance factor.
     pub tol_factor: Option<f64>,
-    /// Tolerance [m].
+    /// Tolerance \[m\].
     pub tol_m: Option<f64>,
-    /// Noise sd [m] (mean over the rows: scenarios may differ when the cell uses their own).
+    /// Noise sd \[m\] (mean over the rows: scenarios may differ when the cell uses their own).
     pub noise_m: Option<f64>,
     /// Observed points (mean over the rows).
     pub points: Option<f64>,
@@ -188,7 +188,7 @@ pub fn read(path: &Path) -> anyhow::Result<Vec<SummaryRow>> {
 /// One Fourier order's line of `choose_n.csv`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OrderRow {
-    /// Noise sd [m].
+    /// Noise sd \[m\].
     pub noise_m: Option<f64>,
     /// Observed points.
     pub points: Option<f64>,
@@ -200,11 +200,11 @@ pub struct OrderRow {
     pub fourier_prune_z: Option<f64>,
     /// Fourier order N.
     pub terms: usize,
-    /// Mean GCV score over scenarios and seeds [m²].
+    /// Mean GCV score over scenarios and seeds \[m²\].
     pub gcv_mean_m2: Option<f64>,
-    /// Standard error of that mean [m²].
+    /// Standard error of that mean \[m²\].
     pub gcv_se_m2: Option<f64>,
-    /// Mean location error [m] (against the truth; not used by the criterion).
+    /// Mean location error \[m\] (against the truth; not used by the criterion).
     pub location_err_mean_m: Option<f64>,
     /// Mean relative magnitude error (against the truth).
     pub magnitude_rel_mean: Option<f64>,
