@@ -887,12 +887,51 @@ fn deferred_last_step_completes_to_the_same_solve() {
         assert!(bits(resumed.globals.as_slice()) != bits(params.globals.as_slice()), "{name}: the weights matter");
         solver::take_last_step(&problem, &layout, &mut params, &mut report, &opts).expect("evaluates");
         assert!(report.last_step.is_none());
+        assert_eq!(report.termination, whole.termination, "{name}: termination");
         assert_eq!(bits(params.globals.as_slice()), bits(plain.globals.as_slice()), "{name}: globals");
         assert_eq!(bits(params.alpha.as_slice()), bits(plain.alpha.as_slice()), "{name}: offsets");
         let (a, b) = (&report.evaluation, &whole.evaluation);
         assert_eq!(bits(a.jacobian.as_ref().expect("J").as_slice()), bits(b.jacobian.as_ref().expect("J").as_slice()));
         assert_eq!(bits(a.z.as_slice()), bits(b.z.as_slice()), "{name}: base wrench");
         assert_eq!((report.iterations, report.evaluations), (whole.iterations, whole.evaluations), "{name}: counts");
+        // Resumed from the completed report: its factors (of the Jacobian before the step) must
+        // not be reused for the Jacobian after it.
+        let (mut resumed, mut afresh) = (params.clone(), params.clone());
+        let a = solver::resume(&heavier, &layout, &mut resumed, report.clone(), &opts).expect("fits");
+        let b = solver::solve_from(&heavier, &layout, &mut afresh, report.evaluation.clone(), &opts).expect("fits");
+        assert_eq!(bits(resumed.globals.as_slice()), bits(afresh.globals.as_slice()), "{name}: resumed after the step");
+        assert_eq!(
+            (a.iterations, a.evaluations),
+            (b.iterations, b.evaluations),
+            "{name}: resumed counts after the step"
+        );
+    }
+}
+
+/// `fourier::fit_pruned` when it prunes nothing (z → 0: no lobe is that insignificant) is the
+/// plain sparse fit, bit for bit, counts and termination included: its first fit's deferred
+/// step is taken as the plain fit takes it.
+#[test]
+fn pruned_fit_without_pruning_is_the_plain_fit() {
+    use rodload::estimate::fourier;
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    for name in ["table1_test10", "table1_test16", "table2_test4"] {
+        let (problem, _, _, _) = sparse_fourier_start(name);
+        let order = rodload::run::FOURIER_ORDER;
+        let plain = fourier::fit(&problem, order, &LmOptions::default()).expect("fits");
+        let mut q = problem.clone();
+        let pruned = fourier::fit_pruned(&mut q, order, &LmOptions::default(), 1e-12).expect("fits");
+        assert_eq!(pruned.pruned_lobes, 0, "{name}");
+        assert_eq!(bits(pruned.params.globals.as_slice()), bits(plain.params.globals.as_slice()), "{name}: globals");
+        assert_eq!(bits(pruned.params.alpha.as_slice()), bits(plain.params.alpha.as_slice()), "{name}: offsets");
+        let (a, b) = (&pruned.report, &plain.report);
+        assert_eq!(
+            (a.termination, a.iterations, a.evaluations),
+            (b.termination, b.iterations, b.evaluations),
+            "{name}"
+        );
+        assert!(a.last_step.is_none() && a.evaluation.jacobian.is_some(), "{name}: a finished fit");
+        assert_eq!(bits(pruned.resultant_n.as_slice()), bits(plain.resultant_n.as_slice()), "{name}: resultant");
     }
 }
 

@@ -239,6 +239,7 @@ fn full_rank_inverse(red: &Reduced, r: &DMatrix<f64>, s_all: Option<&[f64]>) -> 
 /// R⁻¹ of an upper triangular R (upper triangular itself), column by column by back
 /// substitution over its nonzero rows only; `None` if a diagonal entry is zero.
 fn upper_inverse(r: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    debug_assert!(r.is_square(), "upper_inverse of a {} × {} matrix", r.nrows(), r.ncols());
     let n = r.ncols();
     if (0..n).any(|i| r[(i, i)] == 0.0) {
         return None;

@@ -152,9 +152,12 @@ pub const PRUNE_WEIGHT: f64 = 10.0;
 /// The sparse fit, then its lobes pruned by significance: a lobe whose integral |F| is below
 /// `z` times its own 1-σ uncertainty (the fit's covariance, [`super::conditioning`]) has the
 /// sparsity weight multiplied by [`PRUNE_WEIGHT`] on its samples, and the fit is repeated from
-/// the first one (from the point of its last linearisation: its converged step is not taken,
-/// [`LmOptions::defer_last_step`], unless it is the result). The highest peak is never pruned.
-/// Leaves the multipliers in
+/// the first one. The first fit stops at the point of its last linearisation (its converged
+/// step, a last decrease below the stopping tolerance, is not taken:
+/// [`LmOptions::defer_last_step`]), and the peaks, their significance and the refit's start
+/// are all taken there; when nothing is pruned, the step is taken and the first fit returned as
+/// [`fit`] returns it. The highest peak is never pruned. `opts.defer_last_step` is ignored (the
+/// result is always a finished fit). Leaves the multipliers in
 /// `problem.sparsity_sample_weights` (so that the caller's conditioning describes the final
 /// fit) and returns the final fit with both fits' iterations and evaluations counted and the
 /// number of lobes pruned. `z ≤ 0`, or no sparsity penalty: the sparse fit alone.
@@ -168,6 +171,7 @@ pub fn fit_pruned(
     z: f64,
 ) -> Result<FourierFit, EstimateError> {
     problem.sparsity_sample_weights.clear();
+    let opts = &LmOptions { defer_last_step: false, ..*opts };
     if z <= 0.0 || problem.sparsity_weight <= 0.0 {
         return fit(problem, order, opts);
     }

@@ -105,7 +105,8 @@ pub struct FitReport {
     pub iterations: usize,
     /// Model evaluations (each one shooting solve and integration).
     pub evaluations: usize,
-    /// The last accepted evaluation.
+    /// The evaluation at the returned parameters, with its Jacobian (the last accepted one;
+    /// with [`LmOptions::defer_last_step`], the one before the converged step).
     pub evaluation: Evaluation,
     /// With [`LmOptions::defer_last_step`]: the converged step not taken (its parameters and
     /// evaluation, without the Jacobian).
@@ -300,8 +301,11 @@ impl StackedQr {
     /// (the same as applying them in turn, since v_rᵀ (H_{r−1}···H_0 a) = v_rᵀ a − Σ_{s<r} y_s v_rᵀ v_s):
     /// one pass over each column for the four products and one for the update, instead of four
     /// of each.
+    ///
+    /// # Safety
+    /// With `AVX` the CPU must have AVX2 and FMA.
     #[inline(always)]
-    fn apply_block<const AVX: bool>(&mut self, first: usize, taus: &[f64; BLOCK], k0: usize) {
+    unsafe fn apply_block<const AVX: bool>(&mut self, first: usize, taus: &[f64; BLOCK], k0: usize) {
         let m = self.rows();
         let rows = self.block_rows(first);
         let head = first..first + BLOCK;
@@ -326,12 +330,15 @@ impl StackedQr {
         let mut pairs = right[..(n + 1 - k0) * m].chunks_exact_mut(2 * m);
         for pair in &mut pairs {
             let (a0, a1) = pair.split_at_mut(m);
-            let [w0, w1] = dots4x2::<AVX>(&v, &a0[rows.clone()], &a1[rows.clone()]);
-            block.apply2::<AVX>(&v, a0, w0, a1, w1);
+            // SAFETY: the caller's.
+            let [w0, w1] = unsafe { dots4x2::<AVX>(&v, &a0[rows.clone()], &a1[rows.clone()]) };
+            // SAFETY: the caller's.
+            unsafe { block.apply2::<AVX>(&v, a0, w0, a1, w1) };
         }
         let last = pairs.into_remainder();
         if !last.is_empty() {
-            let [w, _] = dots4x2::<AVX>(&v, &last[rows.clone()], &last[rows.clone()]);
+            // SAFETY: the caller's.
+            let [w, _] = unsafe { dots4x2::<AVX>(&v, &last[rows.clone()], &last[rows.clone()]) };
             block.apply(&v, last, w);
         }
     }
@@ -344,20 +351,25 @@ impl StackedQr {
             unsafe { self.factor_fma() };
             return;
         }
-        self.factor_kernel::<false>();
+        // SAFETY: without AVX the kernel is portable.
+        unsafe { self.factor_kernel::<false>() };
     }
 
     /// [`StackedQr::factor`] compiled for AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     fn factor_fma(&mut self) {
-        self.factor_kernel::<true>();
+        // SAFETY: this function runs only where the CPU has AVX2 and FMA (its own precondition).
+        unsafe { self.factor_kernel::<true>() };
     }
 
     /// The factorisation; `AVX` (only from [`StackedQr::factor_fma`]) takes the dot products with
     /// AVX2 and FMA intrinsics, with the same operations and bits as the portable code.
+    ///
+    /// # Safety
+    /// With `AVX` the CPU must have AVX2 and FMA.
     #[inline(always)]
-    fn factor_kernel<const AVX: bool>(&mut self) {
+    unsafe fn factor_kernel<const AVX: bool>(&mut self) {
         let n = self.cols;
         self.diag = vec![0.0; n];
         self.taus = vec![0.0; n];
@@ -375,7 +387,8 @@ impl StackedQr {
                 }
             }
             if width == BLOCK {
-                self.apply_block::<AVX>(first, &taus, first + width);
+                // SAFETY: the caller's.
+                unsafe { self.apply_block::<AVX>(first, &taus, first + width) };
             } else {
                 for k in first + width..=n {
                     self.apply(first, &taus[..width], k);
@@ -505,8 +518,11 @@ impl CompactBlock<'_> {
 
     /// [`CompactBlock::apply`] to two columns at once (each v_r loaded once for both); with
     /// `AVX` as in [`dots4x2`], by [`update2_avx`].
+    ///
+    /// # Safety
+    /// With `AVX` the CPU must have AVX2 and FMA.
     #[inline(always)]
-    fn apply2<const AVX: bool>(
+    unsafe fn apply2<const AVX: bool>(
         &self,
         v: &[&[f64]; BLOCK],
         a: &mut [f64],
@@ -522,7 +538,7 @@ impl CompactBlock<'_> {
         let (na, nb) = (ya.map(|y| -y), yb.map(|y| -y));
         #[cfg(target_arch = "x86_64")]
         if AVX {
-            // SAFETY: as in dots4x2.
+            // SAFETY: the caller's (the CPU has the features).
             unsafe { update2_avx([v0, v1, v2, v3], a, na, b, nb) };
             return;
         }
@@ -552,13 +568,16 @@ impl CompactBlock<'_> {
 }
 
 /// The four dot products v_r · a and v_r · b, with four partial sums each (each v_r loaded
-/// once for both columns); with `AVX` (the CPU has AVX2 and FMA: only inside
-/// [`StackedQr::factor_fma`]) by [`dots4x2_avx`].
+/// once for both columns); with `AVX` (only inside [`StackedQr::factor_fma`]) by
+/// [`dots4x2_avx`].
+///
+/// # Safety
+/// With `AVX` the CPU must have AVX2 and FMA.
 #[inline(always)]
-fn dots4x2<const AVX: bool>(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) -> [[f64; BLOCK]; 2] {
+unsafe fn dots4x2<const AVX: bool>(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) -> [[f64; BLOCK]; 2] {
     #[cfg(target_arch = "x86_64")]
     if AVX {
-        // SAFETY: AVX is set only by StackedQr::factor_fma, called after the features were detected.
+        // SAFETY: the caller's (the CPU has the features).
         return unsafe { dots4x2_avx(v, a, b) };
     }
     let len = a.len();
@@ -1164,10 +1183,11 @@ pub fn solve_from(
     solve_factored(problem, layout, params, ev, Vec::new(), opts)
 }
 
-/// [`solve_from`] the solution of an earlier solve (`params` and `report`, for example with
-/// other penalty weights over the same points), reusing the factors of the data rows it
-/// computed at that evaluation's Jacobian (they depend on neither the residuals nor the
-/// penalty). The same result as [`solve_from`] from `report.evaluation`, bit for bit.
+/// [`solve_from`] the solution of an earlier solve (`params`, the parameters it returned, and
+/// its `report`, for example with other penalty weights over the same points), reusing the
+/// factors of the data rows it computed at that evaluation's Jacobian (they depend on neither
+/// the residuals nor the penalty). The same result as [`solve_from`] from `report.evaluation`,
+/// bit for bit; a step `report` left over ([`LmOptions::defer_last_step`]) is dropped.
 pub fn resume(
     problem: &FitProblem,
     layout: &ParamLayout,
@@ -1429,11 +1449,16 @@ mod tests {
     #[test]
     fn stacked_qr_solves_the_least_squares_problem_of_the_stacked_matrix() {
         let mut seed = 11u64;
+        // The blocks' common rows have lengths ≡ 0, 1, 2, 3 (mod 4) among these (the vector
+        // loops' tails).
         for (dense, cols, stacked, tri) in [
             (40, 8, false, false),
             (40, 11, false, false),
+            (42, 10, false, false),
             (37, 9, true, false),
+            (39, 9, true, false),
             (30, 13, true, true),
+            (33, 10, true, true),
             (12, 12, true, true),
         ] {
             let mut qr = StackedQr::zeros(dense, cols, stacked);
@@ -1463,10 +1488,14 @@ mod tests {
             }
             // The AVX2/FMA build and the portable one give the same bits.
             let mut portable = qr.clone();
-            portable.factor_kernel::<false>();
+            // SAFETY: the portable kernel.
+            unsafe { portable.factor_kernel::<false>() };
             let mut dispatched = qr.clone();
             dispatched.factor();
-            assert!(portable.data.iter().zip(&dispatched.data).all(|(a, b)| a.to_bits() == b.to_bits()));
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&portable.data), bits(&dispatched.data), "{dense} × {cols}: factor");
+            assert_eq!(bits(&portable.diag), bits(&dispatched.diag), "{dense} × {cols}: diagonal");
+            assert_eq!(bits(&portable.taus), bits(&dispatched.taus), "{dense} × {cols}: τ");
             let x = qr.solve().expect("full rank");
             let reference = full.clone().svd(true, true).solve(&b, 1e-14).expect("solves");
             let err = (&x - &reference).amax() / reference.amax();
