@@ -536,13 +536,12 @@ impl CompactBlock<'_> {
         let b = &mut b[..len];
         let (v0, v1, v2, v3) = (&v[0][..len], &v[1][..len], &v[2][..len], &v[3][..len]);
         let (na, nb) = (ya.map(|y| -y), yb.map(|y| -y));
+        // SAFETY: the caller's (with AVX the CPU has the features).
         #[cfg(target_arch = "x86_64")]
-        if AVX {
-            // SAFETY: the caller's (the CPU has the features).
-            unsafe { update2_avx([v0, v1, v2, v3], a, na, b, nb) };
-            return;
-        }
-        for i in 0..len {
+        let done = if AVX { unsafe { update2_avx([v0, v1, v2, v3], a, na, b, nb) } } else { 0 };
+        #[cfg(not(target_arch = "x86_64"))]
+        let done = 0;
+        for i in done..len {
             let (p0, p1, p2, p3) = (v0[i], v1[i], v2[i], v3[i]);
             a[i] = na[3].mul_add(p3, na[2].mul_add(p2, na[1].mul_add(p1, na[0].mul_add(p0, a[i]))));
             b[i] = nb[3].mul_add(p3, nb[2].mul_add(p2, nb[1].mul_add(p1, nb[0].mul_add(p0, b[i]))));
@@ -569,21 +568,34 @@ impl CompactBlock<'_> {
 
 /// The four dot products v_r · a and v_r · b, with four partial sums each (each v_r loaded
 /// once for both columns); with `AVX` (only inside [`StackedQr::factor_fma`]) by
-/// [`dots4x2_avx`].
+/// [`partial_sums_avx`].
 ///
 /// # Safety
 /// With `AVX` the CPU must have AVX2 and FMA.
 #[inline(always)]
 unsafe fn dots4x2<const AVX: bool>(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) -> [[f64; BLOCK]; 2] {
-    #[cfg(target_arch = "x86_64")]
-    if AVX {
-        // SAFETY: the caller's (the CPU has the features).
-        return unsafe { dots4x2_avx(v, a, b) };
-    }
     let len = a.len();
-    let mut acc = [[[0.0; 4]; BLOCK]; 2];
     let chunks = len / 4;
-    for q in 0..chunks {
+    // SAFETY: the caller's (with AVX the CPU has the features).
+    #[cfg(target_arch = "x86_64")]
+    let acc = if AVX { unsafe { partial_sums_avx(v, a, b) } } else { partial_sums(v, a, b) };
+    #[cfg(not(target_arch = "x86_64"))]
+    let acc = partial_sums(v, a, b);
+    let col = |c: usize, x: &[f64]| -> [f64; BLOCK] {
+        std::array::from_fn(|r| {
+            let tail: f64 = (4 * chunks..len).map(|i| v[r][i] * x[i]).sum();
+            (acc[c][r][0] + acc[c][r][2]) + (acc[c][r][1] + acc[c][r][3]) + tail
+        })
+    };
+    [col(0, a), col(1, b)]
+}
+
+/// The partial sums of [`dots4x2`] over the rows' whole chunks of four: lane l of
+/// `[column][r]` sums v_r[i] x[i] over i ≡ l (mod 4), fused in row order.
+#[inline(always)]
+fn partial_sums(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) -> [[[f64; 4]; BLOCK]; 2] {
+    let mut acc = [[[0.0; 4]; BLOCK]; 2];
+    for q in 0..a.len() / 4 {
         let i = 4 * q;
         let av: [f64; 4] = a[i..i + 4].try_into().expect("chunk of 4");
         let bv: [f64; 4] = b[i..i + 4].try_into().expect("chunk of 4");
@@ -595,30 +607,23 @@ unsafe fn dots4x2<const AVX: bool>(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) ->
             }
         }
     }
-    let col = |c: usize, x: &[f64]| -> [f64; BLOCK] {
-        std::array::from_fn(|r| {
-            let tail: f64 = (4 * chunks..len).map(|i| v[r][i] * x[i]).sum();
-            (acc[c][r][0] + acc[c][r][2]) + (acc[c][r][1] + acc[c][r][3]) + tail
-        })
-    };
-    [col(0, a), col(1, b)]
+    acc
 }
 
-/// [`dots4x2`] with its partial sums in four-lane registers: the same fused products in the
-/// same order (lane l of an accumulator is partial sum l), so the same bits. The portable loop
-/// compiles to the same vector products but stores every accumulator on each pass.
+/// [`partial_sums`] in four-lane registers: the same fused products in the same order, so the
+/// same bits. The portable loop compiles to the same vector products but stores every
+/// accumulator on each pass; so does this one if the accumulators are read back through
+/// references (an iterator over them) instead of by index (6% on the whole fit).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[inline]
-fn dots4x2_avx(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) -> [[f64; BLOCK]; 2] {
+fn partial_sums_avx(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) -> [[[f64; 4]; BLOCK]; 2] {
     use std::arch::x86_64::{__m256d, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_setzero_pd, _mm256_storeu_pd};
     let len = a.len();
-    let chunks = len / 4;
     let b = &b[..len];
     let v: [&[f64]; BLOCK] = std::array::from_fn(|r| &v[r][..len]);
-    let zero = _mm256_setzero_pd();
-    let mut acc: [[__m256d; BLOCK]; 2] = [[zero; BLOCK]; 2];
-    for q in 0..chunks {
+    let mut acc: [[__m256d; BLOCK]; 2] = [[_mm256_setzero_pd(); BLOCK]; 2];
+    for q in 0..len / 4 {
         let i = 4 * q;
         // SAFETY: i + 4 ≤ len, the length of a, b and every v_r.
         unsafe {
@@ -631,26 +636,25 @@ fn dots4x2_avx(v: &[&[f64]; BLOCK], a: &[f64], b: &[f64]) -> [[f64; BLOCK]; 2] {
             }
         }
     }
-    let col = |c: usize, x: &[f64]| -> [f64; BLOCK] {
+    std::array::from_fn(|c| {
         std::array::from_fn(|r| {
             let mut lanes = [0.0; 4];
             // SAFETY: lanes holds four f64.
             unsafe { _mm256_storeu_pd(lanes.as_mut_ptr(), acc[c][r]) };
-            let tail: f64 = (4 * chunks..len).map(|i| v[r][i] * x[i]).sum();
-            (lanes[0] + lanes[2]) + (lanes[1] + lanes[3]) + tail
+            lanes
         })
-    };
-    [col(0, a), col(1, b)]
+    })
 }
 
-/// The update loop of [`CompactBlock::apply2`] in four-lane registers (a ← a + Σ_r na_r v_r,
-/// b likewise, fused in the order r = 0..3 as there: the same bits), with the eight
-/// coefficients held in registers; the portable loop reloads them on every pass. All slices
-/// have the length of `a`.
+/// The update loop of [`CompactBlock::apply2`] over the rows' whole chunks of four, in
+/// four-lane registers (a ← a + Σ_r na_r v_r, b likewise, fused in the order r = 0..3 as
+/// there: the same bits), with the eight coefficients held in registers; the portable loop
+/// reloads them on every pass. All slices have the length of `a`; returns the first row not
+/// updated.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[inline]
-fn update2_avx(v: [&[f64]; BLOCK], a: &mut [f64], na: [f64; BLOCK], b: &mut [f64], nb: [f64; BLOCK]) {
+fn update2_avx(v: [&[f64]; BLOCK], a: &mut [f64], na: [f64; BLOCK], b: &mut [f64], nb: [f64; BLOCK]) -> usize {
     use std::arch::x86_64::{_mm256_fmadd_pd, _mm256_loadu_pd, _mm256_set1_pd, _mm256_storeu_pd};
     let len = a.len();
     assert!(b.len() == len && v.iter().all(|vr| vr.len() == len), "update2_avx: slices of unequal length");
@@ -672,11 +676,7 @@ fn update2_avx(v: [&[f64]; BLOCK], a: &mut [f64], na: [f64; BLOCK], b: &mut [f64
             _mm256_storeu_pd(b.as_mut_ptr().add(i), y);
         }
     }
-    for i in 4 * chunks..len {
-        let (p0, p1, p2, p3) = (v[0][i], v[1][i], v[2][i], v[3][i]);
-        a[i] = na[3].mul_add(p3, na[2].mul_add(p2, na[1].mul_add(p1, na[0].mul_add(p0, a[i]))));
-        b[i] = nb[3].mul_add(p3, nb[2].mul_add(p2, nb[1].mul_add(p1, nb[0].mul_add(p0, b[i]))));
-    }
+    4 * chunks
 }
 
 /// Dot product with four partial sums.
