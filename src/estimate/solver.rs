@@ -1402,13 +1402,11 @@ fn solve_factored(
             }
         }
     }
+    // Only factors of the linearisation at `ev` are of use after the solve: none if `ev` is
+    // evaluated anew here (a held linearisation leaves `ev` without its Jacobian).
     if ev.jacobian.is_none() {
         ev = with_jacobian(problem, layout, params, Some(ev.z), opts)?;
         evaluations += 1;
-        factors.clear();
-    }
-    // Only factors of the linearisation at `ev` (if `ev` is one) are of use after the solve.
-    if held.is_some() {
         factors.clear();
     }
     factors.retain(|f| f.generation == generation);
