@@ -29,6 +29,7 @@ fn problem(file: &str) -> FitProblem {
         sparsity_weight: 0.0,
         sparsity_epsilon_n_per_m: 0.0,
         sparsity_sample_weights: Vec::new(),
+        base_known: false,
     }
 }
 

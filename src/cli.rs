@@ -65,9 +65,18 @@ pub enum Command {
         /// runs the sequential procedure.
         #[arg(long)]
         terms: Option<usize>,
-        /// RMS tolerance of the sequential procedure [m]; default: estimated from the data.
+        /// The paper's rule for the sequential procedure: stop at the first count whose RMS is at
+        /// most this [m]. Default: the F-test of each added force at `--alpha`.
         #[arg(long, allow_negative_numbers = true)]
         tol_m: Option<f64>,
+        /// False-alarm rate of the sequential procedure's F-test: a force is added only if noise
+        /// alone lowers the residual this much with probability below alpha.
+        #[arg(long, default_value_t = crate::estimate::selection::DEFAULT_ALPHA, allow_negative_numbers = true)]
+        alpha: f64,
+        /// The clamp's pose is known: take it from the rod file's [base] (default: origin, rod
+        /// along +z) instead of fitting it (also `[base] known = true` in the file).
+        #[arg(long)]
+        known_base: bool,
         /// Most point forces the sequential procedure tries.
         #[arg(long, default_value_t = 6)]
         max_terms: usize,

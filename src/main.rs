@@ -8,6 +8,7 @@ use clap::Parser;
 use rodload::cli::{Cli, Command, ModelArg};
 use rodload::estimate::conditioning::FitUncertainty;
 use rodload::estimate::problem::{FitProblem, FourierPenalty};
+use rodload::estimate::selection::{self, Adequacy};
 use rodload::estimate::{dirac, observed::ObservedPoints, solver::LmOptions};
 use rodload::sweep::SweepOptions;
 use rodload::sweep::grid::{self, SweepModel, SweepSpec};
@@ -123,22 +124,58 @@ fn emit_json(json: String, out: Option<&Path>) -> anyhow::Result<()> {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn estimate(
-    rod_path: &Path,
-    points_path: &Path,
+/// The options of `rodload estimate` (see `cli::Command::Estimate`).
+struct EstimateRequest<'a> {
+    rod_path: &'a Path,
+    points_path: &'a Path,
     model: ModelArg,
     terms: Option<usize>,
     tol_m: Option<f64>,
+    alpha: f64,
+    known_base: bool,
     max_terms: usize,
     keep_out_m: Option<f64>,
     steps: usize,
     known_tip: bool,
     penalty: FourierPenalty,
-    out: Option<&Path>,
-    plot_path: Option<&Path>,
+    out: Option<&'a Path>,
+    plot_path: Option<&'a Path>,
     probe: bool,
-) -> anyhow::Result<bool> {
+}
+
+/// Print the adequacy warning when the fit does not explain the data.
+fn warn_if_inadequate(adequacy: &Option<Adequacy>) {
+    if let Some(a) = adequacy
+        && !a.consistent
+    {
+        eprintln!(
+            "{} (RMS {:.2} x the noise, chi2 p = {:.1e}, runs p = {:.1e})",
+            selection::INADEQUATE_WARNING,
+            a.rms_over_noise,
+            a.p_value,
+            a.runs_p_value
+        );
+    }
+}
+
+fn estimate(req: &EstimateRequest) -> anyhow::Result<bool> {
+    let EstimateRequest {
+        rod_path,
+        points_path,
+        model,
+        terms,
+        tol_m,
+        alpha,
+        known_base,
+        max_terms,
+        keep_out_m,
+        steps,
+        known_tip,
+        penalty,
+        out,
+        plot_path,
+        probe,
+    } = *req;
     let t0 = std::time::Instant::now();
     let scenario = Scenario::from_path(rod_path)?;
     let l = scenario.rod.length_m;
@@ -152,7 +189,8 @@ fn estimate(
     }
     // Known loads: gravity when the file enables it, the tip wrench on request; never the
     // file's point loads, distributed loads or pegs (those are what is being estimated).
-    let problem = FitProblem::from_scenario(&scenario, observed, steps, keep_out_m, known_tip)?;
+    let mut problem = FitProblem::from_scenario(&scenario, observed, steps, keep_out_m, known_tip)?;
+    problem.base_known |= known_base;
     let opts = LmOptions::default();
     let noise_rms_m = dirac::noise_rms_m(&problem.observed.points_m);
     if model == ModelArg::Fourier {
@@ -169,10 +207,13 @@ fn estimate(
         let order = terms.unwrap_or(rodload::run::FOURIER_ORDER);
         let fit = rodload::estimate::fourier::fit_pruned(&mut problem, order, &opts, penalty.prune_z)?;
         let converged = fit.report.converged(fit.resultant_n.norm() + problem.rod.force_scale_n());
+        let adequacy;
         let json = {
             let elapsed_s = t0.elapsed().as_secs_f64();
             let unc = FitUncertainty::fourier(&problem, &fit, fit.peaks.len().min(8));
-            output::fourier_json(&fit, &problem, penalty, noise_rms_m, converged, elapsed_s, unc.as_ref())?
+            let edf = unc.as_ref().map_or(fit.layout.globals_len() as f64, |u| u.conditioning.effective_parameters);
+            adequacy = Some(selection::fit_adequacy(&problem.observed.points_m, &fit.report.evaluation, edf));
+            output::fourier_json(&fit, &problem, penalty, noise_rms_m, converged, elapsed_s, unc.as_ref(), adequacy)?
         };
         if let Some(p) = plot_path {
             let forces: Vec<(f64, nalgebra::Vector3<f64>)> =
@@ -193,6 +234,7 @@ fn estimate(
             plot::estimate_png(p, &pic)?;
         }
         emit_json(json, out)?;
+        warn_if_inadequate(&adequacy);
         if !converged {
             eprintln!(
                 "error: the Fourier fit did not converge ({:?}); the JSON has \"converged\": false",
@@ -207,26 +249,34 @@ fn estimate(
     if max_terms == 0 {
         anyhow::bail!("invalid `--max-terms` = 0: the sequential procedure needs at least one force");
     }
-    let (fit, tolerance_m, rms_by_terms_m, reached) = match terms {
+    if !(alpha.is_finite() && alpha > 0.0 && alpha < 0.5) {
+        anyhow::bail!("invalid `--alpha` = {alpha}: a false-alarm rate in (0, 0.5), e.g. 0.01");
+    }
+    let (fit, tolerance_m, rms_by_terms_m, stages, rule, reached) = match terms {
         Some(n) => {
             let fit = dirac::fit_n(&problem, n, dirac::default_tolerance_m(&problem.observed.points_m), &opts)?;
             let rms = vec![fit.rms_m()];
-            (fit, None, rms, true)
+            (fit, None, rms, Vec::new(), None, true)
         }
         None => {
-            let tol = match tol_m {
-                Some(t) if t.is_finite() && t > 0.0 => t,
+            let rule = match tol_m {
+                Some(t) if t.is_finite() && t > 0.0 => dirac::CountRule::Tolerance { rms_m: t },
                 Some(t) => anyhow::bail!("invalid `--tol-m` = {t}: must be a positive RMS in metres"),
-                None => dirac::default_tolerance_m(&problem.observed.points_m),
+                None => dirac::CountRule::FTest { alpha },
             };
-            let seq = dirac::sequential(&problem, tol, max_terms, &opts)?;
-            (seq.fit, Some(tol), seq.rms_by_terms_m, seq.reached)
+            let seq = dirac::select(&problem, rule, max_terms, &opts)?;
+            (seq.fit, seq.tolerance_m, seq.rms_by_terms_m, seq.stages, Some(rule), seq.reached)
         }
     };
     let load_scale = fit.forces.iter().map(|f| f.force_n.norm()).sum::<f64>() + problem.rod.force_scale_n();
     let converged = fit.report.converged(load_scale) && reached;
     let elapsed_s = t0.elapsed().as_secs_f64();
     let uncertainty = FitUncertainty::dirac(&problem, &fit);
+    let adequacy = Some(selection::fit_adequacy(
+        &problem.observed.points_m,
+        &fit.report.evaluation,
+        fit.layout.globals_len() as f64,
+    ));
     let probe = probe.then(|| {
         let tol = tolerance_m.unwrap_or_else(|| dirac::default_tolerance_m(&problem.observed.points_m));
         dirac::probe(&problem, &fit, tol, &opts)
@@ -236,6 +286,9 @@ fn estimate(
         problem: &problem,
         tolerance_m,
         rms_by_terms_m,
+        stages: &stages,
+        rule,
+        adequacy,
         noise_rms_m,
         converged,
         elapsed_s,
@@ -255,11 +308,16 @@ fn estimate(
         plot::estimate_png(p, &pic)?;
     }
     emit_json(json, out)?;
+    warn_if_inadequate(&adequacy);
     if !converged {
         eprintln!(
             "error: the fit did not converge ({:?}{}); the JSON above has \"converged\": false",
             fit.report.termination,
-            if reached { "" } else { ", the sequential procedure did not reach its tolerance" }
+            if reached {
+                ""
+            } else {
+                ", the sequential procedure reached --max-terms with the last force still significant, or did not reach its tolerance"
+            }
         );
     }
     Ok(converged)
@@ -479,6 +537,8 @@ fn main() -> ExitCode {
             model,
             terms,
             tol_m,
+            alpha,
+            known_base,
             max_terms,
             keep_out_m,
             steps,
@@ -490,21 +550,24 @@ fn main() -> ExitCode {
             plot: plot_path,
             probe,
         } => {
-            match estimate(
-                rod,
-                points,
-                *model,
-                *terms,
-                *tol_m,
-                *max_terms,
-                *keep_out_m,
-                *steps,
-                *known_tip,
-                FourierPenalty { tau: *roughness_tau, rho: *sparsity, prune_z: *prune_z },
-                out.as_deref(),
-                plot_path.as_deref(),
-                *probe,
-            ) {
+            let request = EstimateRequest {
+                rod_path: rod,
+                points_path: points,
+                model: *model,
+                terms: *terms,
+                tol_m: *tol_m,
+                alpha: *alpha,
+                known_base: *known_base,
+                max_terms: *max_terms,
+                keep_out_m: *keep_out_m,
+                steps: *steps,
+                known_tip: *known_tip,
+                penalty: FourierPenalty { tau: *roughness_tau, rho: *sparsity, prune_z: *prune_z },
+                out: out.as_deref(),
+                plot_path: plot_path.as_deref(),
+                probe: *probe,
+            };
+            match estimate(&request) {
                 Ok(true) => Ok(()),
                 Ok(false) => return ExitCode::FAILURE,
                 Err(e) => Err(e),

@@ -440,6 +440,8 @@ struct FitHeaderJson {
     /// Noise level estimated from the data: expected RMS of a correct model \[m\].
     noise_rms_m: f64,
     points: usize,
+    /// Whether the fit explains the data (`estimate::selection::Adequacy`).
+    adequacy: Option<crate::estimate::selection::Adequacy>,
 }
 
 impl FitHeaderJson {
@@ -450,6 +452,7 @@ impl FitHeaderJson {
         converged: bool,
         elapsed_s: f64,
         noise_rms_m: f64,
+        adequacy: Option<crate::estimate::selection::Adequacy>,
     ) -> Self {
         let ev = &report.evaluation;
         Self {
@@ -464,6 +467,7 @@ impl FitHeaderJson {
             constraint_residual_n: ev.constraint_n,
             noise_rms_m,
             points: ev.residuals.len(),
+            adequacy,
         }
     }
 }
@@ -536,6 +540,12 @@ struct EstimateJson {
     tolerance_m: Option<f64>,
     /// RMS for each number of forces tried by the sequential procedure \[m\].
     rms_by_terms_m: Vec<f64>,
+    /// How the number of forces was chosen: `{kind: "f_test", alpha}` or `{kind: "tolerance",
+    /// tolerance_m}` (absent for a fixed number of terms).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    selection_rule: Option<SelectionRuleJson>,
+    /// Every count tried by the sequential procedure, with its test against the count before.
+    stages: Vec<crate::estimate::dirac::Stage>,
     keep_out_m: f64,
     loads: Vec<EstimatedLoadJson>,
     resultant: ForceJson,
@@ -545,6 +555,26 @@ struct EstimateJson {
     conditioning: Option<ConditioningJson>,
     #[serde(skip_serializing_if = "Option::is_none")]
     probe: Option<ProbeJson>,
+}
+
+/// `selection_rule` of an estimate's JSON.
+#[derive(Serialize)]
+struct SelectionRuleJson {
+    kind: &'static str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    alpha: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    tolerance_m: Option<f64>,
+}
+
+impl From<crate::estimate::dirac::CountRule> for SelectionRuleJson {
+    fn from(r: crate::estimate::dirac::CountRule) -> Self {
+        use crate::estimate::dirac::CountRule;
+        match r {
+            CountRule::FTest { alpha } => Self { kind: "f_test", alpha: Some(alpha), tolerance_m: None },
+            CountRule::Tolerance { rms_m } => Self { kind: "tolerance", alpha: None, tolerance_m: Some(rms_m) },
+        }
+    }
 }
 
 /// `probe` of an estimate's JSON (see `estimate::dirac::probe`).
@@ -584,6 +614,12 @@ pub struct EstimateSummary<'a> {
     pub tolerance_m: Option<f64>,
     /// RMS per number of forces.
     pub rms_by_terms_m: Vec<f64>,
+    /// The sequential procedure's stages (empty for a fixed number of terms).
+    pub stages: &'a [crate::estimate::dirac::Stage],
+    /// The rule that chose the count (None for a fixed number of terms).
+    pub rule: Option<crate::estimate::dirac::CountRule>,
+    /// Whether the fit explains the data.
+    pub adequacy: Option<crate::estimate::selection::Adequacy>,
     /// Estimated noise RMS \[m\].
     pub noise_rms_m: f64,
     /// Whether the fit counts as converged (and, if sequential, reached its tolerance).
@@ -605,9 +641,19 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
     let h = e.problem.observed.spacing_m(l);
     let nominal = e.problem.observed.nominal_s_m(l);
     let doc = EstimateJson {
-        header: FitHeaderJson::new("dirac", fit.forces.len(), &fit.report, e.converged, e.elapsed_s, e.noise_rms_m),
+        header: FitHeaderJson::new(
+            "dirac",
+            fit.forces.len(),
+            &fit.report,
+            e.converged,
+            e.elapsed_s,
+            e.noise_rms_m,
+            e.adequacy,
+        ),
         tolerance_m: e.tolerance_m,
         rms_by_terms_m: e.rms_by_terms_m.clone(),
+        selection_rule: e.rule.map(Into::into),
+        stages: e.stages.to_vec(),
         keep_out_m: e.problem.keep_out_m,
         loads: fit
             .forces
@@ -682,6 +728,7 @@ struct FourierJson {
 }
 
 /// The JSON text of a Fourier estimate.
+#[allow(clippy::too_many_arguments)]
 pub fn fourier_json(
     fit: &crate::estimate::fourier::FourierFit,
     problem: &crate::estimate::problem::FitProblem,
@@ -690,10 +737,19 @@ pub fn fourier_json(
     converged: bool,
     elapsed_s: f64,
     uncertainty: Option<&crate::estimate::conditioning::FitUncertainty>,
+    adequacy: Option<crate::estimate::selection::Adequacy>,
 ) -> Result<String, serde_json::Error> {
     let ev = &fit.report.evaluation;
     let doc = FourierJson {
-        header: FitHeaderJson::new("fourier", fit.layout.order(), &fit.report, converged, elapsed_s, noise_rms_m),
+        header: FitHeaderJson::new(
+            "fourier",
+            fit.layout.order(),
+            &fit.report,
+            converged,
+            elapsed_s,
+            noise_rms_m,
+            adequacy,
+        ),
         roughness_tau: penalty.tau,
         roughness_weight: problem.roughness_weight,
         sparsity_rho: penalty.rho,

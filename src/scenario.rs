@@ -15,6 +15,7 @@
 //! [base]                                 # optional: default origin, identity, rod along +z
 //! position_m = [0, 0, 0]
 //! euler_xyz_rad = [0, 0, 0]              # R0 = Rx Ry Rz
+//! known = false                          # true: `estimate` takes this pose as exact (a calibrated fixture)
 //! [gravity]                              # optional: uniform dead load ρ A g
 //! acceleration_m_s2 = [0, -9.81, 0]
 //! enabled = true                         # optional; false keeps it for `simulate --gravity`
@@ -135,6 +136,7 @@ struct RodTable {
 struct BaseTable {
     position_m: Option<[f64; 3]>,
     euler_xyz_rad: Option<[f64; 3]>,
+    known: Option<bool>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -213,6 +215,9 @@ pub struct Scenario {
     pub base: BasePose,
     /// Base Euler angles as given \[rad\].
     pub base_euler_xyz_rad: Vector3<f64>,
+    /// `[base] known = true`: the estimator takes this pose as exact instead of fitting it
+    /// (a calibrated fixture; default false).
+    pub base_known: bool,
     /// Gravity acceleration from `[gravity]`, if given [m/s²].
     pub gravity_m_s2: Option<Vector3<f64>>,
     /// Whether gravity acts (`[gravity] enabled`, or `simulate --gravity`).
@@ -435,6 +440,7 @@ impl Scenario {
             rod,
             base,
             base_euler_xyz_rad: euler,
+            base_known: file.base.as_ref().and_then(|b| b.known).unwrap_or(false),
             gravity_m_s2,
             gravity_enabled: false,
             loads: loads_without_gravity.clone(),

@@ -10,6 +10,7 @@ use crate::estimate::dirac::{self, Sequential};
 use crate::estimate::fourier::{self, FourierFit};
 use crate::estimate::observed::ObservedPoints;
 use crate::estimate::problem::{FitProblem, FourierPenalty};
+use crate::estimate::selection::{self, Adequacy};
 use crate::estimate::solver::{LmOptions, Termination};
 use crate::metrics::{self, PointForce, Score};
 use crate::observe::Observation;
@@ -27,7 +28,8 @@ pub const FIT_STEPS: usize = 100;
 pub enum TrialModel {
     /// Sliding Dirac deltas by the sequential procedure (§II-D).
     Dirac {
-        /// RMS tolerance \[m\]; None: 1.3 × the noise estimated from the data.
+        /// RMS tolerance \[m\] (the paper's rule); None: the F-test of each added force at
+        /// the default false-alarm rate ([`crate::estimate::selection::DEFAULT_ALPHA`]).
         tolerance_m: Option<f64>,
         /// Most forces tried.
         max_forces: usize,
@@ -88,6 +90,8 @@ pub struct Trial {
     pub uncertainties: Vec<LoadUncertainty>,
     /// 1-σ of the resultant |n0| \[N\].
     pub resultant_sd_n: Option<f64>,
+    /// Whether the fit explains the data.
+    pub adequacy: Adequacy,
 }
 
 /// The true point loads of a solved scenario (contacts and point loads), by arc length.
@@ -128,12 +132,16 @@ pub fn run(
     let opts = LmOptions::default();
     let (fitted, estimate, resultant_n, tolerance_m) = match *model {
         TrialModel::Dirac { tolerance_m, max_forces } => {
-            let tol = tolerance_m.unwrap_or_else(|| dirac::default_tolerance_m(&problem.observed.points_m));
-            let seq = dirac::sequential(&problem, tol, max_forces, &opts)?;
+            let rule = match tolerance_m {
+                Some(rms_m) => dirac::CountRule::Tolerance { rms_m },
+                None => dirac::CountRule::FTest { alpha: selection::DEFAULT_ALPHA },
+            };
+            let seq = dirac::select(&problem, rule, max_forces, &opts)?;
             let est: Vec<PointForce> =
                 seq.fit.forces.iter().map(|f| PointForce { s_m: f.s_m, force_n: f.force_n }).collect();
             let total = est.iter().map(|f| f.force_n).sum();
-            (Fitted::Dirac(Box::new(seq)), est, total, Some(tol))
+            let tol = seq.tolerance_m;
+            (Fitted::Dirac(Box::new(seq)), est, total, tol)
         }
         TrialModel::Fourier { order, penalty } => {
             let ff = fourier::fit_pruned(&mut problem, order, &opts, penalty.prune_z)?;
@@ -169,6 +177,11 @@ pub fn run(
         Fitted::Dirac(s) => FitUncertainty::dirac(&problem, &s.fit),
         Fitted::Fourier(f) => FitUncertainty::fourier(&problem, f, truth.len()),
     };
+    let parameters = match (&fitted, &unc) {
+        (Fitted::Fourier(_), Some(u)) => u.conditioning.effective_parameters,
+        _ => layout.globals_len() as f64,
+    };
+    let adequacy = selection::fit_adequacy(&problem.observed.points_m, ev, parameters);
     let (conditioning, uncertainties, resultant_sd_n) = match unc {
         Some(u) => (Some(u.conditioning), u.loads, u.resultant_sd_n),
         None => (None, Vec::new(), None),
@@ -191,6 +204,7 @@ pub fn run(
         conditioning,
         uncertainties,
         resultant_sd_n,
+        adequacy,
     })
 }
 

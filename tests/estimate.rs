@@ -86,6 +86,7 @@ fn fit_problem(scenario: &Scenario, points: &[Vector3<f64>]) -> FitProblem {
         sparsity_weight: 0.0,
         sparsity_epsilon_n_per_m: 0.0,
         sparsity_sample_weights: Vec::new(),
+        base_known: false,
     }
 }
 
@@ -272,7 +273,7 @@ fn jacobian_matches_central_differences_for_every_block() {
     problem.base.rotation = so3::euler_xyz_to_matrix(&problem.base_euler_xyz_rad);
     let np = problem.observed.len();
     let l = problem.rod.length_m;
-    let lay = ParamLayout { points: np, model: ModelKind::Dirac { forces: 2 } };
+    let lay = ParamLayout::fitted_base(np, ModelKind::Dirac { forces: 2 });
     let mut g = DVector::zeros(lay.globals_len());
     g.rows_mut(lay.p0().start, 3).copy_from(&Vector3::new(1.5e-3, -2e-3, 0.7e-3));
     g[lay.theta().start] = 0.12;
@@ -510,6 +511,7 @@ fn fourier_recovers_a_smooth_distributed_load_and_the_registration() {
         sparsity_weight: 0.0,
         sparsity_epsilon_n_per_m: 0.0,
         sparsity_sample_weights: Vec::new(),
+        base_known: false,
     };
     let fit = fourier::fit(&problem, order, &LmOptions::default()).unwrap();
     let got = fit.params.globals.rows(fit.layout.model().start, fit.layout.model_len()).into_owned();
@@ -539,7 +541,7 @@ fn fourier_jacobian_matches_central_differences() {
     let (scenario, gt) = noise_free(scenario, [0.0; 3], [0.0; 3]);
     let mut problem = fit_problem(&scenario, &gt.observation.points_m);
     problem.roughness_weight = 0.0;
-    let lay = ParamLayout { points: problem.observed.len(), model: ModelKind::Fourier { order: 3 } };
+    let lay = ParamLayout::fitted_base(problem.observed.len(), ModelKind::Fourier { order: 3 });
     let mut g = DVector::zeros(lay.globals_len());
     g[lay.theta().start] = 0.05;
     for (i, j) in lay.model().enumerate() {
@@ -691,7 +693,7 @@ fn sparsity_penalty_value_and_jacobian() {
     p.sparsity_weight = lambda;
     p.sparsity_epsilon_n_per_m = eps;
     let order = 7;
-    let layout = ParamLayout { points: p.observed.len(), model: ModelKind::Fourier { order } };
+    let layout = ParamLayout::fitted_base(p.observed.len(), ModelKind::Fourier { order });
     let series = FourierSeries { order, length_m: l, coefficients: vec![0.0; 4 * order + 2] };
     let at = |dir: usize, b: usize| layout.model().start + series.coefficient_index(dir, b);
     let mut g = DVector::zeros(layout.globals_len());
@@ -740,7 +742,7 @@ fn penalty_cost_gradient_matches_its_rows() {
     let n = rodload::estimate::problem::sparsity_samples_s_m(order, l).len();
     p.sparsity_sample_weights = (0..n).map(|j| if j % 3 == 0 { 10.0 } else { 1.0 }).collect();
     assert!(p.roughness_weight > 0.0 && p.clamp_weight > 0.0 && p.sparsity_weight > 0.0);
-    let layout = ParamLayout { points: p.observed.len(), model: ModelKind::Fourier { order } };
+    let layout = ParamLayout::fitted_base(p.observed.len(), ModelKind::Fourier { order });
     let series = FourierSeries { order, length_m: l, coefficients: vec![0.0; 4 * order + 2] };
     let at = |dir: usize, b: usize| layout.model().start + series.coefficient_index(dir, b);
     let mut g = crossing_load(&layout, order, l);
@@ -822,7 +824,7 @@ fn sparse_fourier_start(name: &str) -> (FitProblem, f64, ParamLayout, FitParams)
     .expect("problem");
     let noise = problem.set_fourier_weights(FourierPenalty::DEFAULT);
     let order = rodload::run::FOURIER_ORDER;
-    let layout = ParamLayout { points: problem.observed.len(), model: ModelKind::Fourier { order } };
+    let layout = ParamLayout::fitted_base(problem.observed.len(), ModelKind::Fourier { order });
     let mut start = FitParams { globals: DVector::zeros(layout.globals_len()), alpha: DVector::zeros(layout.points) };
     start.globals.rows_mut(layout.p0().start, 3).copy_from(&problem.base.position_m);
     start.globals[layout.theta().start] = problem.base_euler_xyz_rad.x;

@@ -17,6 +17,7 @@ use nalgebra::{DMatrix, DVector, Matrix2, Vector3};
 
 use super::layout::{self, ModelKind, ParamLayout};
 use super::problem::{FitParams, FitProblem};
+use super::selection::{self, NoiseEstimate};
 use super::solver::{self, FitReport, LmOptions, Termination};
 use crate::error::{EstimateError, SolveError};
 
@@ -58,9 +59,7 @@ const STARTS: usize = 3;
 fn start_params(problem: &FitProblem, layout: &ParamLayout, forces: &[(f64, f64, f64)]) -> FitParams {
     let l = problem.rod.length_m;
     let mut g = DVector::zeros(layout.globals_len());
-    g.rows_mut(layout.p0().start, 3).copy_from(&problem.base.position_m);
-    g[layout.theta().start] = problem.base_euler_xyz_rad.x;
-    g[layout.theta().start + 1] = problem.base_euler_xyz_rad.y;
+    problem.set_base_start(layout, &mut g);
     for (k, &(s, cx, cy)) in forces.iter().enumerate() {
         g[layout.cx().start + k] = cx;
         g[layout.cy().start + k] = cy;
@@ -117,7 +116,7 @@ impl Best {
         good_enough_m: f64,
         opts: &LmOptions,
     ) -> Result<(), EstimateError> {
-        let layout = ParamLayout { points: problem.observed.len(), model: ModelKind::Dirac { forces: n } };
+        let layout = problem.layout(ModelKind::Dirac { forces: n });
         for forces in starts {
             if self.reached(good_enough_m) {
                 break;
@@ -125,7 +124,8 @@ impl Best {
             let mut params = start_params(problem, &layout, forces);
             // Start from the previous fit's registration and offsets.
             if let Some(prev) = previous {
-                params.globals.rows_mut(0, 5).copy_from(&prev.params.globals.rows(0, 5));
+                let nb = layout.base_len();
+                params.globals.rows_mut(0, nb).copy_from(&prev.params.globals.rows(0, nb));
                 params.alpha.copy_from(&prev.params.alpha);
             }
             match solver::solve(problem, &layout, &mut params, opts) {
@@ -210,6 +210,18 @@ impl Scan {
         let coef = qr.r().solve_upper_triangular(&rhs.rows(0, 2 * which.len()).into_owned())?;
         let cost = (&c * &coef + &self.r_perp).norm_squared();
         Some((cost, (0..which.len()).map(|k| (coef[2 * k], coef[2 * k + 1])).collect()))
+    }
+
+    /// The largest decrease of the residual's squared norm one candidate achieves (linearised).
+    fn best_single_gain_m2(&self) -> f64 {
+        let r2 = self.r_perp.norm_squared();
+        (0..self.cand.len()).filter_map(|j| self.fit(&[j])).map(|(c, _)| r2 - c).fold(0.0, f64::max)
+    }
+
+    /// The largest decrease a pair of candidates at least 5% of L apart achieves (linearised).
+    fn best_pair_gain_m2(&self, l: f64) -> f64 {
+        let r2 = self.r_perp.norm_squared();
+        self.pair_costs(0.05 * l).iter().map(|(c, _, _)| r2 - c).fold(0.0, f64::max)
     }
 
     /// The kept forces plus each of the best `count` candidates (at least 8% of L apart and 2%
@@ -324,10 +336,11 @@ fn linear_scan(problem: &FitProblem, previous: Option<&DiracFit>) -> Result<Scan
     let mut all = kept.clone();
     let cand: Vec<f64> = (0..CANDIDATES).map(|j| lo + (l - lo) * (j as f64 + 0.5) / CANDIDATES as f64).collect();
     all.extend(cand.iter().map(|&a| (a, 0.0, 0.0)));
-    let layout = ParamLayout { points: problem.observed.len(), model: ModelKind::Dirac { forces: all.len() } };
+    let layout = problem.layout(ModelKind::Dirac { forces: all.len() });
     let mut params = start_params(problem, &layout, &all);
     if let Some(fit) = previous {
-        params.globals.rows_mut(0, 5).copy_from(&fit.params.globals.rows(0, 5));
+        let nb = layout.base_len();
+        params.globals.rows_mut(0, nb).copy_from(&fit.params.globals.rows(0, nb));
         params.alpha.copy_from(&fit.params.alpha);
     }
     let ev = problem.evaluate(&layout, &params, previous.map(|f| f.report.evaluation.z), true)?;
@@ -348,7 +361,7 @@ fn linear_scan(problem: &FitProblem, previous: Option<&DiracFit>) -> Result<Scan
         }
     }
     // Columns always in the model: p0, θ and every component of the existing forces.
-    let mut base_cols: Vec<usize> = (0..5).collect();
+    let mut base_cols: Vec<usize> = (0..layout.base_len()).collect();
     for k in 0..n_prev {
         base_cols.extend([layout.cx().start + k, layout.cy().start + k, layout.beta().start + k]);
     }
@@ -367,8 +380,9 @@ fn linear_scan(problem: &FitProblem, previous: Option<&DiracFit>) -> Result<Scan
     Ok(Scan { cand, cols, r_perp, kept })
 }
 
-/// Fit exactly `n` point forces (multi-start built up one force at a time; the remaining
-/// starts of a stage are skipped once one reaches `good_enough_m`, e.g. the noise level).
+/// Fit exactly `n` point forces, built up one force at a time with the starts of
+/// [`fit_count`] (the remaining starts of the last count are skipped once one reaches
+/// `good_enough_m`, e.g. the noise level).
 pub fn fit_n(problem: &FitProblem, n: usize, good_enough_m: f64, opts: &LmOptions) -> Result<DiracFit, EstimateError> {
     if n == 0 {
         return Err(EstimateError::BadOption {
@@ -378,24 +392,108 @@ pub fn fit_n(problem: &FitProblem, n: usize, good_enough_m: f64, opts: &LmOption
         });
     }
     let stage = |k: usize| if k == n { good_enough_m } else { 0.0 };
-    let mut fit = best_of(problem, 1, &starts_after(problem, None)?, None, stage(1), opts)?;
-    for k in 2..=n {
-        fit = best_of(problem, k, &starts_after(problem, Some(&fit))?, Some(&fit), stage(k), opts)?;
+    let scan0 = linear_scan(problem, None)?;
+    let mut fit = fit_unloaded(problem, opts)?;
+    for k in 1..=n {
+        let scan = if k == 1 { None } else { Some(linear_scan(problem, Some(&fit))?) };
+        fit = fit_count(problem, k, &fit, scan.as_ref().unwrap_or(&scan0), &scan0, None, stage(k), opts)?;
     }
     Ok(fit)
+}
+
+/// How the sequential procedure decides the number of point forces.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CountRule {
+    /// Add forces while each added one lowers the RSS by more than noise explains: the F-test
+    /// of [`selection::added_force_test`] at false-alarm rate `alpha` (default
+    /// [`selection::DEFAULT_ALPHA`]).
+    FTest {
+        /// False-alarm rate of each test.
+        alpha: f64,
+    },
+    /// The paper's rule (§II-D): the first count whose RMS is at most `rms_m` \[m\].
+    Tolerance {
+        /// RMS tolerance \[m\].
+        rms_m: f64,
+    },
+}
+
+/// One tried count of the sequential procedure.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Stage {
+    /// Number of point forces.
+    pub terms: usize,
+    /// RMS shape error \[m\].
+    pub rms_m: f64,
+    /// Residual sum of squares Σ|r_i|² \[m²\].
+    pub rss_m2: f64,
+    /// F statistic of this count against the one before (None for the first tried).
+    pub statistic: Option<f64>,
+    /// Its p-value: the chance that noise alone lowers the RSS this much.
+    pub p_value: Option<f64>,
+    /// Whether this count was chosen.
+    pub selected: bool,
+    /// Not fitted: the RSS is the linearised scan's (the score test showed the count cannot be
+    /// significant; [`sequential_test`]).
+    pub screened: bool,
 }
 
 /// Result of the sequential procedure.
 #[derive(Debug, Clone)]
 pub struct Sequential {
-    /// The accepted fit (the first below tolerance, or the last tried).
+    /// The accepted fit.
     pub fit: DiracFit,
-    /// RMS of each N tried \[m\].
+    /// RMS of each N ≥ 1 tried \[m\].
     pub rms_by_terms_m: Vec<f64>,
-    /// The tolerance used \[m\].
-    pub tolerance_m: f64,
-    /// Whether some N reached the tolerance.
+    /// Every tried count (0 forces included under the F-test rule).
+    pub stages: Vec<Stage>,
+    /// The rule that chose the count.
+    pub rule: CountRule,
+    /// The tolerance used (the paper's rule only) \[m\].
+    pub tolerance_m: Option<f64>,
+    /// Whether the rule finished: the tolerance was reached, or (F-test) a further force was
+    /// not significant before `max_forces`.
     pub reached: bool,
+}
+
+/// The stages of a list of fits (counts in order), each tested against the one before, with
+/// `selected` the chosen count.
+fn stages_of(noise: &NoiseEstimate, floor: f64, fits: &[(usize, f64)], np: usize, selected: usize) -> Vec<Stage> {
+    let mut out: Vec<Stage> = Vec::with_capacity(fits.len());
+    for (j, &(terms, rms_m)) in fits.iter().enumerate() {
+        let rss_m2 = rms_m * rms_m * np as f64;
+        let (statistic, p_value) = match j.checked_sub(1).map(|i| fits[i]) {
+            Some((before, rms_b)) => {
+                let (f, p) = added_force_test(noise, floor, rms_b * rms_b * np as f64, rss_m2, terms - before);
+                (Some(f), Some(p))
+            }
+            None => (None, None),
+        };
+        out.push(Stage { terms, rms_m, rss_m2, statistic, p_value, selected: terms == selected, screened: false });
+    }
+    out
+}
+
+/// The smallest per-component noise variance a test uses, (10⁻⁶ L)² for a rod of length L
+/// [m²]: below any camera's resolution and above the forward model's discretisation, so that
+/// exact synthetic data do not make every change of the RSS significant.
+fn noise_floor_var_m2(length_m: f64) -> f64 {
+    (1e-6 * length_m).powi(2)
+}
+
+/// [`selection::added_force_test`] for `added_forces` more forces, with the noise floored.
+fn added_force_test(
+    noise: &NoiseEstimate,
+    floor_m2: f64,
+    rss_before_m2: f64,
+    rss_after_m2: f64,
+    added_forces: usize,
+) -> (f64, f64) {
+    let mut n = *noise;
+    for v in &mut n.var_m2 {
+        *v = v.max(floor_m2);
+    }
+    selection::added_force_test(&n, rss_before_m2, rss_after_m2, selection::PARAMS_PER_FORCE * added_forces)
 }
 
 /// Iterations after which an exploratory stage still above [`ABANDON_FACTOR`] × the tolerance
@@ -477,43 +575,231 @@ pub fn sequential(
         fit = next;
     }
     let reached = fit.rms_m() <= tolerance_m;
-    Ok(Sequential { fit, rms_by_terms_m, tolerance_m, reached })
+    let noise = NoiseEstimate::from_points(&problem.observed.points_m);
+    let tried: Vec<(usize, f64)> = rms_by_terms_m.iter().enumerate().map(|(k, &r)| (k + 1, r)).collect();
+    let stages = stages_of(&noise, noise_floor_var_m2(l), &tried, problem.observed.len(), fit.forces.len());
+    Ok(Sequential {
+        fit,
+        rms_by_terms_m,
+        stages,
+        rule: CountRule::Tolerance { rms_m: tolerance_m },
+        tolerance_m: Some(tolerance_m),
+        reached,
+    })
 }
 
-/// Noise level of the data from its fourth differences across the rod, which remove the smooth
-/// shape (the curve's fourth derivative times h⁴ is far below the noise), projected onto the
-/// two normal directions (tangential offsets are arc-length jitter, absorbed by the α_i).
-/// Each normal component of Δ⁴d has variance 70 σ_c² for independent noise. The estimate is
-/// the mean square of the smallest 95% (the few largest sit at the kinks of point loads),
-/// divided by 0.759, the mean square of a standard normal truncated at its 95% quantile.
-/// Returns the expected RMS residual of a correct model, √(σ_1² + σ_2²) \[m\].
-pub fn noise_rms_m(points: &[Vector3<f64>]) -> f64 {
-    if points.len() < 7 {
-        return 0.0;
+/// The sequential procedure under `rule`: the paper's tolerance ([`sequential`]) or the
+/// F-test ([`sequential_test`]).
+pub fn select(
+    problem: &FitProblem,
+    rule: CountRule,
+    max_forces: usize,
+    opts: &LmOptions,
+) -> Result<Sequential, EstimateError> {
+    match rule {
+        CountRule::Tolerance { rms_m } => sequential(problem, rms_m, max_forces, opts),
+        CountRule::FTest { alpha } => sequential_test(problem, alpha, max_forces, opts),
     }
-    let mut comps: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
-    // A fixed normal frame from the overall bending plane keeps in-plane and out-of-plane noise apart.
-    let chord = (points[points.len() - 1] - points[0]).normalize();
-    let mut plane_n = Vector3::zeros();
-    for p in &points[1..points.len() - 1] {
-        let w = (p - points[0]).cross(&chord);
-        plane_n += if w.dot(&plane_n) < 0.0 { -w } else { w };
+}
+
+/// The registration-only fit (no forces): the null model of the first test.
+fn fit_unloaded(problem: &FitProblem, opts: &LmOptions) -> Result<DiracFit, EstimateError> {
+    best_of(problem, 0, &[Vec::new()], None, 0.0, opts)
+}
+
+/// Starts that split each force of `fit` in two, ±3% of L about it with half its components
+/// each: where one fitted force stands for two close loads.
+fn split_starts(problem: &FitProblem, fit: &DiracFit) -> Vec<Vec<ForceGuess>> {
+    let l = problem.rod.length_m;
+    let (lo, d) = (problem.keep_out_m, 0.03 * l);
+    let base: Vec<ForceGuess> = fit.forces.iter().map(|f| (f.s_m, f.local_n.x, f.local_n.y)).collect();
+    (0..base.len())
+        .map(|j| {
+            let mut s = base.clone();
+            let (a, cx, cy) = base[j];
+            s[j] = ((a - d).clamp(lo, l), 0.5 * cx, 0.5 * cy);
+            s.push(((a + d).clamp(lo, l), 0.5 * cx, 0.5 * cy));
+            s
+        })
+        .collect()
+}
+
+/// The best fit with `k` forces found from the fit `from` (j < k forces, its linearised scan
+/// `scan`; `scan0` is the unloaded model's): for two forces the jointly fitted pairs of the
+/// unloaded scan first (a double bend that neither load explains alone); for one more force the
+/// previous optimum with a zero force, the scan's best new locations, and splits of each force;
+/// for two more, the scan's best pairs added to `from`; and greedy growth from `extra` (a fit
+/// with k − 1 forces, if one exists). Remaining starts are skipped once one reaches
+/// `good_enough_m`.
+#[allow(clippy::too_many_arguments)]
+fn fit_count(
+    problem: &FitProblem,
+    k: usize,
+    from: &DiracFit,
+    scan: &Scan,
+    scan0: &Scan,
+    extra: Option<&DiracFit>,
+    good_enough_m: f64,
+    opts: &LmOptions,
+) -> Result<DiracFit, EstimateError> {
+    let l = problem.rod.length_m;
+    let j = from.forces.len();
+    let mut best = Best::default();
+    if k == 2 {
+        best.run(problem, 2, &scan0.pair_starts(l, STARTS), None, good_enough_m, opts)?;
     }
-    let plane_n = plane_n.try_normalize(1e-300).unwrap_or_else(|| chord.cross(&Vector3::y()).normalize());
-    for i in 2..points.len() - 2 {
-        let d4 = points[i - 2] - 4.0 * points[i - 1] + 6.0 * points[i] - 4.0 * points[i + 1] + points[i + 2];
-        let t = (points[i + 1] - points[i - 1]).normalize();
-        let e1 = (plane_n - t * t.dot(&plane_n)).try_normalize(1e-300).unwrap_or(plane_n);
-        let e2 = t.cross(&e1);
-        comps[0].push(d4.dot(&e1).powi(2));
-        comps[1].push(d4.dot(&e2).powi(2));
+    let mut starts: Vec<Vec<ForceGuess>> = Vec::new();
+    if k == j + 2 && j > 0 {
+        starts.extend(scan.pair_starts(l, STARTS).into_iter().map(|pair| {
+            let mut f = scan.kept.clone();
+            f.extend(pair);
+            f
+        }));
+    } else if k == j + 1 {
+        let mut singles = scan.single_starts(l, j > 0, STARTS);
+        if j > 0 {
+            // The previous optimum (with a zero force) first: it is often already the answer.
+            singles.rotate_right(1);
+        }
+        starts.extend(singles);
+        starts.extend(split_starts(problem, from));
     }
-    let trimmed = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        let keep = ((v.len() as f64) * 0.95).round().max(1.0) as usize;
-        v[..keep].iter().sum::<f64>() / keep as f64 / 0.759 / 70.0
+    best.run(problem, k, &starts, (j > 0).then_some(from), good_enough_m, opts)?;
+    if let Some(p) = extra {
+        best.run(problem, k, &starts_after(problem, Some(p))?, Some(p), good_enough_m, opts)?;
+    }
+    best.result(k)
+}
+
+/// The sequential procedure by statistics: fit 0, 1, 2, … forces, each from several starts
+/// (the linearised scan on the previous fit's residual with the previous optimum first, jointly
+/// fitted pairs for two forces, and splits of each previous force), and keep adding while the
+/// F-test of the added force is significant at `alpha` ([`selection::added_force_test`]). When
+/// a force is not significant, two together are tried against the same count (a look-ahead:
+/// two loads may only explain the shape together); if they are significant the procedure goes
+/// on from there, else it stops. The selected count is the last significant one.
+///
+/// Screening: before a count is fitted, the linearised scan of the fit it extends (if that fit
+/// converged and passes the adequacy test) gives the
+/// decrease of the RSS that the best new force (or pair) achieves to first order (a score
+/// test). When that statistic is below [`SCREEN_FRACTION`] of the test's critical value the
+/// count cannot be significant and is not fitted; its stage is reported from the scan. Within a
+/// count, the remaining starts are skipped once one reaches the RSS expected of a correct model
+/// (c ν, [`selection`]): no other optimum can then be significantly better. Exploratory fits
+/// still above `ABANDON_FACTOR` × the default tolerance after `ABANDON_AFTER` iterations are
+/// given up (the next force is then significant by far), and a selected fit that was given up
+/// is finished.
+pub fn sequential_test(
+    problem: &FitProblem,
+    alpha: f64,
+    max_forces: usize,
+    opts: &LmOptions,
+) -> Result<Sequential, EstimateError> {
+    let l = problem.rod.length_m;
+    let np = problem.observed.len();
+    let noise = NoiseEstimate::from_points(&problem.observed.points_m);
+    let floor = noise_floor_var_m2(l);
+    let mut floored = noise;
+    for v in &mut floored.var_m2 {
+        *v = v.max(floor);
+    }
+    let far_m = ABANDON_FACTOR * default_tolerance_m(&problem.observed.points_m).max(floor.sqrt());
+    let stage_opts = LmOptions { abandon: Some((ABANDON_AFTER, far_m)), ..*opts };
+    // The RMS a correct model with k forces leaves on average: c ν / N_p.
+    let good_enough_m = |k: usize| {
+        let p = (5 + selection::PARAMS_PER_FORCE * k) as f64;
+        (floored.scale_m2() * floored.residual_dof(p) / np as f64).sqrt()
     };
-    (trimmed(&mut comps[0]) + trimmed(&mut comps[1])).sqrt()
+    let critical = |q: usize| selection::f_critical(alpha, q as f64, floored.dof.max(1.0));
+    let scan0 = linear_scan(problem, None)?;
+    let mut fits: Vec<Option<DiracFit>> = vec![Some(fit_unloaded(problem, opts)?)];
+    let mut screened_rss: Vec<Option<f64>> = vec![None];
+    let mut selected = 0;
+    let mut reached = false;
+    let mut k = 1;
+    while k <= max_forces {
+        let Some(from) = fits[selected].as_ref() else { break };
+        let look_ahead = k == selected + 2;
+        let added = k - selected;
+        let scan = if selected == 0 { None } else { Some(linear_scan(problem, Some(from))?) };
+        let scan_ref = scan.as_ref().unwrap_or(&scan0);
+        let gain = if look_ahead { scan_ref.best_pair_gain_m2(l) } else { scan_ref.best_single_gain_m2() };
+        let rss_from = from.report.evaluation.sum_squares();
+        let q = selection::PARAMS_PER_FORCE * added;
+        let stat_lin = gain / (q as f64 * floored.max_var_m2());
+        // Only a fit that explains the data is screened: the scan linearises about it.
+        let adequate = from.report.termination.converged()
+            && selection::adequacy(
+                &floored,
+                &from.report.evaluation.residuals,
+                &from.report.evaluation.model_points,
+                from.layout.globals_len() as f64,
+            )
+            .consistent;
+        if adequate && stat_lin < SCREEN_FRACTION * critical(q) {
+            fits.push(None);
+            screened_rss.push(Some((rss_from - gain).max(0.0)));
+            if look_ahead {
+                reached = true;
+                break;
+            }
+            k += 1;
+            continue;
+        }
+        let extra = fits.get(k - 1).and_then(|f| f.as_ref()).filter(|_| !look_ahead && k - 1 > selected);
+        let fit = fit_count(problem, k, from, scan_ref, &scan0, extra, good_enough_m(k), &stage_opts)?;
+        let significant =
+            added_force_test(&noise, floor, rss_from, fit.report.evaluation.sum_squares(), added).1 < alpha;
+        fits.push(Some(fit));
+        screened_rss.push(None);
+        if significant {
+            selected = k;
+        } else if look_ahead {
+            reached = true;
+            break;
+        }
+        k += 1;
+    }
+    if !reached && selected + 1 < fits.len() {
+        // The last count tried was not significant at max_forces: the rule finished.
+        reached = true;
+    }
+    let mut fit = fits[selected].clone().ok_or_else(|| EstimateError::BadOption {
+        name: "max-terms",
+        value: max_forces.to_string(),
+        reason: "no fit was selected".into(),
+    })?;
+    if fit.report.termination == Termination::Abandoned {
+        let mut params = fit.params.clone();
+        let report = solver::solve(problem, &fit.layout, &mut params, opts)?;
+        let forces = forces_of(problem, &fit.layout, &params, &report.evaluation.z)?;
+        fit = DiracFit { layout: fit.layout, params, report, forces };
+    }
+    let rms_of = |j: usize| match (&fits[j], screened_rss[j]) {
+        (Some(f), _) => f.rms_m(),
+        (None, Some(rss)) => (rss / np as f64).sqrt(),
+        (None, None) => f64::NAN,
+    };
+    let rms_of_selected = |j: usize| if j == selected { fit.rms_m() } else { rms_of(j) };
+    let tried: Vec<(usize, f64)> = (0..fits.len()).map(|j| (j, rms_of_selected(j))).collect();
+    let mut stages = stages_of(&noise, floor, &tried, np, selected);
+    for (st, r) in stages.iter_mut().zip(&screened_rss) {
+        st.screened = r.is_some();
+    }
+    let rms_by_terms_m = (1..fits.len()).map(rms_of_selected).collect();
+    Ok(Sequential { fit, rms_by_terms_m, stages, rule: CountRule::FTest { alpha }, tolerance_m: None, reached })
+}
+
+/// A count is not fitted when the score test's statistic (the linearised decrease of the RSS)
+/// is below this fraction of the critical value ([`sequential_test`]). Near the previous
+/// optimum the new forces are small and the linearisation accurate, so the margin of 2 covers
+/// its error.
+pub const SCREEN_FRACTION: f64 = 0.5;
+
+/// Noise level of the data: the expected RMS residual of a correct model, √(v_1 + v_2) \[m\],
+/// from the fourth differences of the points ([`NoiseEstimate::from_points`]).
+pub fn noise_rms_m(points: &[Vector3<f64>]) -> f64 {
+    NoiseEstimate::from_points(points).rms_m()
 }
 
 /// The default tolerance of the sequential procedure: 1.3 × the expected RMS residual of a
@@ -569,7 +855,8 @@ pub fn probe(problem: &FitProblem, fit: &DiracFit, tolerance_m: f64, opts: &LmOp
     }
     for s in &starts {
         let mut params = start_params(problem, &fit.layout, s);
-        params.globals.rows_mut(0, 5).copy_from(&fit.params.globals.rows(0, 5));
+        let nb = fit.layout.base_len();
+        params.globals.rows_mut(0, nb).copy_from(&fit.params.globals.rows(0, nb));
         params.alpha.copy_from(&fit.params.alpha);
         let Ok(report) = solver::solve(problem, &fit.layout, &mut params, opts) else { continue };
         if report.evaluation.rms_m() > tolerance_m {

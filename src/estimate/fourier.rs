@@ -91,11 +91,9 @@ fn start(problem: &FitProblem, order: usize) -> Result<(ParamLayout, FitParams),
             reason: format!("the Fourier order must lie in 1..={}", crate::rod::loads::MAX_FOURIER_ORDER),
         });
     }
-    let layout = ParamLayout { points: problem.observed.len(), model: ModelKind::Fourier { order } };
+    let layout = problem.layout(ModelKind::Fourier { order });
     let mut g = DVector::zeros(layout.globals_len());
-    g.rows_mut(layout.p0().start, 3).copy_from(&problem.base.position_m);
-    g[layout.theta().start] = problem.base_euler_xyz_rad.x;
-    g[layout.theta().start + 1] = problem.base_euler_xyz_rad.y;
+    problem.set_base_start(&layout, &mut g);
     Ok((layout, FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) }))
 }
 

@@ -2,7 +2,7 @@
 //! lengths in range. No other code indexes the parameter vectors by hand.
 //!
 //! ```text
-//! globals g = [ p0 (3) | θx θy (2) | model parameters q ]
+//! globals g = [ p0 (3) | θx θy (2) | model parameters q ]     (g = q when the base is known)
 //!     Dirac (eq. 10):   q = [ c_x (N) | c_y (N) | β (N) ]      σ_k = s_lo + (L − s_lo)(1 + sin β_k)/2
 //!     Fourier (eq. 9):  q = [ a_x0..a_xN | a_y0..a_yN | b_x1..b_xN | b_y1..b_yN ]   (4N + 2)
 //! offsets α = [ α_1 … α_Np ],  s_i = s_i* + (h/2) sin α_i,  clamped to [0, L]
@@ -31,6 +31,15 @@ pub enum ModelKind {
     },
 }
 
+/// Whether the base pose is an unknown of the fit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BaseParams {
+    /// p0 and θx, θy are fitted (the paper's registration).
+    Fitted,
+    /// The clamp's pose is known (a calibrated fixture): no base parameters, g = q.
+    Known,
+}
+
 /// Named slices of the global parameter vector and of the offsets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ParamLayout {
@@ -38,20 +47,38 @@ pub struct ParamLayout {
     pub points: usize,
     /// The load model.
     pub model: ModelKind,
+    /// Whether the base pose is fitted.
+    pub base: BaseParams,
 }
 
 impl ParamLayout {
-    /// Base position p0 \[m\].
-    pub fn p0(&self) -> Range<usize> {
-        0..3
+    /// A layout with the base pose fitted.
+    pub fn fitted_base(points: usize, model: ModelKind) -> Self {
+        Self { points, model, base: BaseParams::Fitted }
     }
-    /// Base tilt θx, θy \[rad\] (θz, the roll, is held).
+    /// Number of base parameters: 5 (p0, θx, θy) when fitted, else 0.
+    pub fn base_len(&self) -> usize {
+        match self.base {
+            BaseParams::Fitted => 5,
+            BaseParams::Known => 0,
+        }
+    }
+    /// Whether the base pose is fitted.
+    pub fn fits_base(&self) -> bool {
+        self.base == BaseParams::Fitted
+    }
+    /// Base position p0 \[m\] (empty when the base is known).
+    pub fn p0(&self) -> Range<usize> {
+        if self.fits_base() { 0..3 } else { 0..0 }
+    }
+    /// Base tilt θx, θy \[rad\] (θz, the roll, is held; empty when the base is known).
     pub fn theta(&self) -> Range<usize> {
-        3..5
+        if self.fits_base() { 3..5 } else { 0..0 }
     }
     /// All model parameters q.
     pub fn model(&self) -> Range<usize> {
-        5..5 + self.model_len()
+        let b = self.base_len();
+        b..b + self.model_len()
     }
     /// Number of model parameters.
     pub fn model_len(&self) -> usize {
@@ -62,7 +89,7 @@ impl ParamLayout {
     }
     /// Length of the global vector.
     pub fn globals_len(&self) -> usize {
-        5 + self.model_len()
+        self.base_len() + self.model_len()
     }
     /// Number of point forces (0 for the Fourier model).
     pub fn forces(&self) -> usize {
@@ -73,25 +100,28 @@ impl ParamLayout {
     }
     /// Dirac: local x components c_x \[N\].
     pub fn cx(&self) -> Range<usize> {
-        5..5 + self.forces()
+        let b = self.base_len();
+        b..b + self.forces()
     }
     /// Dirac: local y components c_y \[N\].
     pub fn cy(&self) -> Range<usize> {
-        5 + self.forces()..5 + 2 * self.forces()
+        let b = self.base_len();
+        b + self.forces()..b + 2 * self.forces()
     }
     /// Dirac: location parameters β \[rad\].
     pub fn beta(&self) -> Range<usize> {
-        5 + 2 * self.forces()..5 + 3 * self.forces()
+        let b = self.base_len();
+        b + 2 * self.forces()..b + 3 * self.forces()
     }
     /// Fourier: the constant and sine coefficients a (2N + 2) [N/m].
     pub fn a(&self) -> Range<usize> {
-        let n = self.order();
-        5..5 + 2 * n + 2
+        let (n, b) = (self.order(), self.base_len());
+        b..b + 2 * n + 2
     }
     /// Fourier: the cosine coefficients b (2N) [N/m].
     pub fn b(&self) -> Range<usize> {
-        let n = self.order();
-        5 + 2 * n + 2..5 + 4 * n + 2
+        let (n, b) = (self.order(), self.base_len());
+        b + 2 * n + 2..b + 4 * n + 2
     }
     /// Fourier order (0 for the Dirac model).
     pub fn order(&self) -> usize {

@@ -10,4 +10,6 @@ pub mod fourier;
 pub mod layout;
 pub mod observed;
 pub mod problem;
+/// Noise, the force-count test and the adequacy test.
+pub mod selection;
 pub mod solver;

@@ -56,6 +56,8 @@ pub struct FitProblem {
     /// Fourier model: multipliers of the sparsity weight at its 4N + 1 samples (see
     /// [`super::fourier::fit_pruned`]); empty: all 1.
     pub sparsity_sample_weights: Vec<f64>,
+    /// The clamp's pose is known (`base` exactly): the fit has no base parameters.
+    pub base_known: bool,
 }
 
 /// The smoothed L1 norm of the sparsity penalty, ψ(f) = |f|² / (|f|² + ε²)^{1/2}: |f| − O(ε²/|f|)
@@ -395,7 +397,14 @@ impl FitProblem {
             sparsity_weight: 0.0,
             sparsity_epsilon_n_per_m: 0.0,
             sparsity_sample_weights: Vec::new(),
+            base_known: scenario.base_known,
         })
+    }
+
+    /// The parameter layout of `model` for this problem (base fitted unless known).
+    pub fn layout(&self, model: ModelKind) -> ParamLayout {
+        let base = if self.base_known { layout::BaseParams::Known } else { layout::BaseParams::Fitted };
+        ParamLayout { points: self.observed.len(), model, base }
     }
 
     /// Set the Fourier model's penalty weights by their named rules ([`clamp_weight`],
@@ -465,12 +474,65 @@ impl FitProblem {
         })
     }
 
-    /// Base pose of the parameters (θz held at its nominal value).
-    pub fn base_pose(&self, layout: &ParamLayout, g: &DVector<f64>) -> BasePose {
+    /// Write the start of the base parameters into `g` (nothing when the base is known): the
+    /// nominal pose of the rod file, unless the data contradict it — the first point more than
+    /// 10% of L from the nominal base position, or the chord from it to the point at about 5% of
+    /// the points more than 0.5 rad from the nominal base tangent R0 e_z — in which case the
+    /// start is the first point and the tilt that turns e_z onto that chord (R0 e_z =
+    /// (sin θy, −sin θx cos θy, cos θx cos θy), the roll kept), so that any rigid frame of the
+    /// points gives the same loads.
+    pub fn set_base_start(&self, layout: &ParamLayout, g: &mut DVector<f64>) {
+        if !layout.fits_base() {
+            return;
+        }
+        let (p0, euler) = self.base_start();
+        g.rows_mut(layout.p0().start, 3).copy_from(&p0);
+        g[layout.theta().start] = euler.x;
+        g[layout.theta().start + 1] = euler.y;
+    }
+
+    /// The start of the base pose (see [`FitProblem::set_base_start`]): position \[m\] and Euler
+    /// angles \[rad\].
+    pub fn base_start(&self) -> (Vector3<f64>, Vector3<f64>) {
+        let nominal = (self.base.position_m, self.base_euler_xyz_rad);
+        let pts = &self.observed.points_m;
+        let n = pts.len();
+        if n < 3 {
+            return nominal;
+        }
+        let k = ((0.05 * (n - 1) as f64).round() as usize).clamp(2, n - 1);
+        let Some(t) = (pts[k] - pts[0]).try_normalize(1e-300) else { return nominal };
+        let t_nominal = self.base.rotation * Vector3::z();
+        let off = (pts[0] - self.base.position_m).norm();
+        if t.dot(&t_nominal) >= 0.5f64.cos() && off <= 0.1 * self.rod.length_m {
+            return nominal;
+        }
+        let theta_y = t.x.clamp(-1.0, 1.0).asin();
+        let theta_x = (-t.y).atan2(t.z);
+        (pts[0], Vector3::new(theta_x, theta_y, self.base_euler_xyz_rad.z))
+    }
+
+    /// Base Euler angles of the parameters \[rad\] (θz held at its nominal value; all nominal
+    /// when the base is known).
+    pub fn base_euler(&self, layout: &ParamLayout, g: &DVector<f64>) -> Vector3<f64> {
+        if !layout.fits_base() {
+            return self.base_euler_xyz_rad;
+        }
         let th = g.rows(layout.theta().start, 2);
-        let euler = Vector3::new(th[0], th[1], self.base_euler_xyz_rad.z);
+        Vector3::new(th[0], th[1], self.base_euler_xyz_rad.z)
+    }
+
+    /// Base pose of the parameters (θz held at its nominal value; the nominal pose when the
+    /// base is known).
+    pub fn base_pose(&self, layout: &ParamLayout, g: &DVector<f64>) -> BasePose {
+        if !layout.fits_base() {
+            return self.base;
+        }
         let p0 = g.rows(layout.p0().start, 3);
-        BasePose { position_m: Vector3::new(p0[0], p0[1], p0[2]), rotation: so3::euler_xyz_to_matrix(&euler) }
+        BasePose {
+            position_m: Vector3::new(p0[0], p0[1], p0[2]),
+            rotation: so3::euler_xyz_to_matrix(&self.base_euler(layout, g)),
+        }
     }
 
     /// The rod state at s = 0 of the parameters with the solved base wrench `z` of their
@@ -595,8 +657,8 @@ impl FitProblem {
         if want_jacobian {
             let mut d0 = OMatrix::<f64, nalgebra::Const<{ state::TDIM }>, nalgebra::Dyn>::zeros(ncol);
             // δR0 = hat(ω) R0 = R0 hat(R0ᵀ ω): ω = e_x for θx, Rx e_y for θy.
-            let th = g.rows(layout.theta().start, 2);
-            let rx = so3::euler_xyz_to_matrix(&Vector3::new(th[0], 0.0, 0.0));
+            let th = self.base_euler(layout, g);
+            let rx = so3::euler_xyz_to_matrix(&Vector3::new(th.x, 0.0, 0.0));
             let r0t: Matrix3<f64> = base.rotation.transpose();
             for (j, w) in [Vector3::x(), rx * Vector3::y()].iter().enumerate() {
                 let b = r0t * w;
@@ -699,14 +761,16 @@ impl FitProblem {
             }
         }
         let mut jac = DMatrix::zeros(3 * np, layout.globals_len());
-        for i in 0..np {
-            for c in 0..3 {
-                jac[(3 * i + c, layout.p0().start + c)] = 1.0;
-            }
-        }
-        jac.columns_mut(layout.theta().start, 2).copy_from(&jw.columns(0, 2));
         let mut dzg = DMatrix::zeros(6, layout.globals_len());
-        dzg.columns_mut(layout.theta().start, 2).copy_from(&dz.columns(0, 2));
+        if layout.fits_base() {
+            for i in 0..np {
+                for c in 0..3 {
+                    jac[(3 * i + c, layout.p0().start + c)] = 1.0;
+                }
+            }
+            jac.columns_mut(layout.theta().start, 2).copy_from(&jw.columns(0, 2));
+            dzg.columns_mut(layout.theta().start, 2).copy_from(&dz.columns(0, 2));
+        }
         if let ModelKind::Fourier { .. } = layout.model {
             jac.columns_mut(layout.model().start, layout.model_len()).copy_from(&jw.columns(2, layout.model_len()));
             dzg.columns_mut(layout.model().start, layout.model_len()).copy_from(&dz.columns(2, layout.model_len()));

@@ -1,0 +1,326 @@
+//! Statistics of a fit: the noise of the data, the test that decides how many point forces
+//! the data support, and the adequacy test of a finished fit.
+//!
+//! Noise model. The observed points are d_i = p(s_i) + ε_i with independent noise. The
+//! arc-length offsets α_i absorb each point's tangential component, so a point carries two
+//! residual components, along two normals e_1 (in the overall bending plane) and e_2 = t × e_1,
+//! with variances v_1, v_2. They are estimated from fourth differences of the data
+//! ([`NoiseEstimate::from_points`]), independently of any fit. A correct model with p
+//! (effective) parameters leaves, by Satterthwaite's approximation,
+//!
+//! ```text
+//! RSS ≈ c χ²_ν,   c = (v_1² + v_2²)/(v_1 + v_2),   ν = k N_p − p,   k = (v_1 + v_2)²/(v_1² + v_2²)
+//! ```
+//! (k = 2 for isotropic noise, 1 for noise confined to the bending plane).
+//!
+//! Adding a force (q = 3 parameters: c_x, c_y, σ) to a model that already explains the data
+//! lowers RSS by about v χ²_q; the test statistic is
+//!
+//! ```text
+//! F = (RSS_{K−1} − RSS_K) / (q v̂_max)  ~  F(q, ν̂)      under "K − 1 forces suffice"
+//! ```
+//! with v̂_max = max(v̂_1, v̂_2) (exact for isotropic noise, conservative otherwise) and ν̂ the
+//! degrees of freedom of the noise estimate. The denominator comes from the data, not from
+//! the larger fit's residual, so a fit still short of forces (whose residual holds misfit) does
+//! not dilute the test. The force's location is searched over, which makes the true
+//! false-alarm rate higher than the nominal α (the look-elsewhere effect); it is measured in
+//! `docs/method.md` on single-load cases.
+
+use nalgebra::Vector3;
+use serde::Serialize;
+use statrs::distribution::{ContinuousCDF, FisherSnedecor, Normal};
+
+/// Parameters of one point force: c_x, c_y and its location σ.
+pub const PARAMS_PER_FORCE: usize = 3;
+
+/// Default false-alarm rate of the force-count test (`estimate --alpha`).
+pub const DEFAULT_ALPHA: f64 = 0.01;
+
+/// False-alarm rate of the adequacy test (the χ² and runs tests at half of it each).
+pub const ADEQUACY_ALPHA: f64 = 0.01;
+
+/// Efficiency of the mean of squared fourth differences as a variance estimate: N values carry
+/// the information of 0.38 N independent squares (Σ_k γ_k² of the MA(4) weights
+/// (1, −4, 6, −4, 1): γ_0² / Σ γ_k² = 4900 / 12870), times 0.95 for the trimming.
+const FOURTH_DIFFERENCE_EFFICIENCY: f64 = 0.38 * 0.95;
+
+/// The noise of the observed points, estimated from their fourth differences.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseEstimate {
+    /// Variances of the two normal components: along the bending plane's normal (out of the
+    /// plane), and in the plane \[m²\].
+    pub var_m2: [f64; 2],
+    /// Degrees of freedom of the estimate of v_1 + v_2.
+    pub dof: f64,
+    /// Number of points N_p.
+    pub points: usize,
+}
+
+/// A fixed normal frame along a curve: e_1 the projection of the overall bending-plane normal
+/// normal to the local tangent (out of the plane), e_2 = t × e_1 (in the plane). The plane normal comes from the chord and the
+/// points' offsets from it, so in-plane and out-of-plane components stay apart.
+pub fn normal_frames(points: &[Vector3<f64>]) -> Vec<[Vector3<f64>; 2]> {
+    let n = points.len();
+    if n < 3 {
+        return Vec::new();
+    }
+    let chord = (points[n - 1] - points[0]).try_normalize(1e-300).unwrap_or_else(Vector3::z);
+    let mut plane_n = Vector3::zeros();
+    for p in &points[1..n - 1] {
+        let w = (p - points[0]).cross(&chord);
+        plane_n += if w.dot(&plane_n) < 0.0 { -w } else { w };
+    }
+    let fallback = chord.cross(&Vector3::y()).try_normalize(1e-300).unwrap_or_else(|| chord.cross(&Vector3::x()));
+    let plane_n = plane_n.try_normalize(1e-300).unwrap_or(fallback);
+    (0..n)
+        .map(|i| {
+            let (a, b) = (points[i.saturating_sub(1)], points[(i + 1).min(n - 1)]);
+            let t = (b - a).try_normalize(1e-300).unwrap_or(chord);
+            let e1 = (plane_n - t * t.dot(&plane_n)).try_normalize(1e-300).unwrap_or(plane_n);
+            [e1, t.cross(&e1)]
+        })
+        .collect()
+}
+
+impl NoiseEstimate {
+    /// Each normal component of Δ⁴d has variance 70 v for independent noise. The estimate per
+    /// component is the mean square of the smallest 95% (the largest sit at outliers), divided
+    /// by 0.759, the mean square of a standard normal truncated at its 95% quantile. A point
+    /// load's kink adds only h³ P/(E I) to one difference (about 1 µm for 4 N on the paper's
+    /// wire at h = 2.3 mm, against the noise's √70 × 80 µm), so the estimate is unaffected by
+    /// the loads. Fewer than 7 points: zero variance and dof.
+    pub fn from_points(points: &[Vector3<f64>]) -> Self {
+        let n = points.len();
+        if n < 7 {
+            return Self { var_m2: [0.0; 2], dof: 0.0, points: n };
+        }
+        let frames = normal_frames(points);
+        let mut comps: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+        for i in 2..n - 2 {
+            let d4 = points[i - 2] - 4.0 * points[i - 1] + 6.0 * points[i] - 4.0 * points[i + 1] + points[i + 2];
+            for (c, e) in comps.iter_mut().zip(&frames[i]) {
+                c.push(d4.dot(e).powi(2));
+            }
+        }
+        let count = comps[0].len();
+        let trimmed = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            let keep = ((v.len() as f64) * 0.95).round().max(1.0) as usize;
+            v[..keep].iter().sum::<f64>() / keep as f64 / 0.759 / 70.0
+        };
+        let var_m2 = [trimmed(&mut comps[0]), trimmed(&mut comps[1])];
+        // Satterthwaite: each component's estimate has ν_c = efficiency × count dof.
+        let nu_c = FOURTH_DIFFERENCE_EFFICIENCY * count as f64;
+        let (a, b) = (var_m2[0], var_m2[1]);
+        let dof = if a + b > 0.0 { (a + b).powi(2) / ((a * a + b * b) / nu_c) } else { 0.0 };
+        Self { var_m2, dof, points: n }
+    }
+
+    /// Expected RMS residual of a correct model, √(v_1 + v_2) \[m\].
+    pub fn rms_m(&self) -> f64 {
+        (self.var_m2[0] + self.var_m2[1]).sqrt()
+    }
+
+    /// The larger component variance \[m²\].
+    pub fn max_var_m2(&self) -> f64 {
+        self.var_m2[0].max(self.var_m2[1])
+    }
+
+    /// Satterthwaite scale c of RSS ≈ c χ²_ν \[m²\].
+    pub fn scale_m2(&self) -> f64 {
+        let (a, b) = (self.var_m2[0], self.var_m2[1]);
+        if a + b > 0.0 { (a * a + b * b) / (a + b) } else { 0.0 }
+    }
+
+    /// Noisy residual components per point, k (2 isotropic, 1 planar).
+    pub fn components_per_point(&self) -> f64 {
+        let (a, b) = (self.var_m2[0], self.var_m2[1]);
+        if a + b > 0.0 { (a + b).powi(2) / (a * a + b * b) } else { 2.0 }
+    }
+
+    /// Residual degrees of freedom ν = k N_p − p of a fit with `parameters` (effective)
+    /// parameters (at least 1).
+    pub fn residual_dof(&self, parameters: f64) -> f64 {
+        (self.components_per_point() * self.points as f64 - parameters).max(1.0)
+    }
+
+    /// Whether the estimate can carry a test (positive variance and dof).
+    pub fn usable(&self) -> bool {
+        self.scale_m2() > 0.0 && self.dof >= 1.0
+    }
+}
+
+/// Upper tail P(F(d1, d2) > x); NaN when a dof is not positive.
+pub fn f_upper_tail(x: f64, d1: f64, d2: f64) -> f64 {
+    if !(x.is_finite() && d1 > 0.0 && d2 > 0.0) {
+        return if x == f64::INFINITY { 0.0 } else { f64::NAN };
+    }
+    match FisherSnedecor::new(d1, d2) {
+        Ok(f) => f.sf(x.max(0.0)),
+        Err(_) => f64::NAN,
+    }
+}
+
+/// The critical value of F(d1, d2) at upper-tail probability `alpha`.
+pub fn f_critical(alpha: f64, d1: f64, d2: f64) -> f64 {
+    match FisherSnedecor::new(d1, d2) {
+        Ok(f) => f.inverse_cdf(1.0 - alpha),
+        Err(_) => f64::INFINITY,
+    }
+}
+
+/// The test of one more force: F statistic and p-value of lowering the RSS from `rss_before`
+/// to `rss_after` with `added` more parameters (module doc).
+pub fn added_force_test(noise: &NoiseEstimate, rss_before_m2: f64, rss_after_m2: f64, added: usize) -> (f64, f64) {
+    let v = noise.max_var_m2();
+    if v <= 0.0 {
+        return (f64::INFINITY, 0.0);
+    }
+    let stat = (rss_before_m2 - rss_after_m2).max(0.0) / (added as f64 * v);
+    (stat, f_upper_tail(stat, added as f64, noise.dof.max(1.0)))
+}
+
+/// Whether a fit explains the data: its residual against the noise, and the order of the
+/// residuals' signs along the rod.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Adequacy {
+    /// RSS / c (module doc) — a χ² with `dof` degrees of freedom for a correct model.
+    pub chi2: f64,
+    /// ν = k N_p − p_eff.
+    pub dof: f64,
+    /// P(F(ν, ν̂) > χ²/ν): the residual is this likely or larger under a correct model (ν̂: the
+    /// noise estimate's dof).
+    pub p_value: f64,
+    /// The smaller p-value of the two runs tests (in-plane and out-of-plane normal residual
+    /// signs along s; too few runs = systematic misfit), times 2 (Bonferroni).
+    pub runs_p_value: f64,
+    /// RMS of the fit over the noise RMS.
+    pub rms_over_noise: f64,
+    /// Both p-values at least [`ADEQUACY_ALPHA`] / 2.
+    pub consistent: bool,
+}
+
+/// One-sided Wald–Wolfowitz runs test: P(runs ≤ observed) for the signs of `v` (zeros skipped),
+/// normal approximation with continuity correction. 1 when there are too few signs.
+pub fn runs_test_p_value(v: &[f64]) -> f64 {
+    let signs: Vec<bool> = v.iter().filter(|x| **x != 0.0 && x.is_finite()).map(|x| *x > 0.0).collect();
+    let n1 = signs.iter().filter(|s| **s).count() as f64;
+    let n2 = signs.len() as f64 - n1;
+    let n = n1 + n2;
+    if n1 < 2.0 || n2 < 2.0 {
+        return 1.0;
+    }
+    let runs = 1.0 + signs.windows(2).filter(|w| w[0] != w[1]).count() as f64;
+    let mean = 2.0 * n1 * n2 / n + 1.0;
+    let var = 2.0 * n1 * n2 * (2.0 * n1 * n2 - n) / (n * n * (n - 1.0));
+    if var <= 0.0 {
+        return 1.0;
+    }
+    let z = (runs + 0.5 - mean) / var.sqrt();
+    Normal::standard().cdf(z)
+}
+
+/// The adequacy of a fit with residuals `residuals` at model points `model_points`, and
+/// `parameters` effective parameters, against the noise estimate.
+pub fn adequacy(
+    noise: &NoiseEstimate,
+    residuals: &[Vector3<f64>],
+    model_points: &[Vector3<f64>],
+    parameters: f64,
+) -> Adequacy {
+    let rss: f64 = residuals.iter().map(|r| r.norm_squared()).sum();
+    let rms = (rss / residuals.len().max(1) as f64).sqrt();
+    let dof = noise.residual_dof(parameters);
+    let c = noise.scale_m2();
+    let chi2 = if c > 0.0 { rss / c } else { f64::INFINITY };
+    let p_value = if noise.usable() { f_upper_tail(chi2 / dof, dof, noise.dof) } else { f64::NAN };
+    let frames = normal_frames(model_points);
+    let runs_p_value = if frames.len() == residuals.len() {
+        let comp = |k: usize| residuals.iter().zip(&frames).map(|(r, e)| r.dot(&e[k])).collect::<Vec<f64>>();
+        (2.0 * runs_test_p_value(&comp(0)).min(runs_test_p_value(&comp(1)))).min(1.0)
+    } else {
+        1.0
+    };
+    let half = 0.5 * ADEQUACY_ALPHA;
+    Adequacy {
+        chi2,
+        dof,
+        p_value,
+        runs_p_value,
+        rms_over_noise: if noise.rms_m() > 0.0 { rms / noise.rms_m() } else { f64::INFINITY },
+        consistent: p_value >= half && runs_p_value >= half,
+    }
+}
+
+/// The adequacy of a finished fit: its evaluation's residuals against the noise of its data,
+/// with `parameters` effective parameters (the globals of a Dirac fit; the hat matrix's trace
+/// of a penalised Fourier fit).
+pub fn fit_adequacy(points_m: &[Vector3<f64>], ev: &super::problem::Evaluation, parameters: f64) -> Adequacy {
+    adequacy(&NoiseEstimate::from_points(points_m), &ev.residuals, &ev.model_points, parameters)
+}
+
+/// The warning printed when a fit is not consistent with the data.
+pub const INADEQUATE_WARNING: &str = "warning: the model does not explain the data: more loads, an unmodelled load \
+     (gravity?), a wrong stiffness or frame";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_distr::StandardNormal;
+
+    fn noisy_arc(n: usize, sd: [f64; 2], seed: u64) -> Vec<Vector3<f64>> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        (0..n)
+            .map(|i| {
+                let s = 0.3 * i as f64 / (n - 1) as f64;
+                let (x, z) = (0.2 * (1.0 - (s / 0.2).cos()), 0.2 * (s / 0.2).sin());
+                let t = Vector3::new((s / 0.2).sin(), 0.0, (s / 0.2).cos());
+                let e1 = Vector3::new(t.z, 0.0, -t.x);
+                let a: f64 = rng.sample(StandardNormal);
+                let b: f64 = rng.sample(StandardNormal);
+                Vector3::new(x, 0.0, z) + e1 * (sd[0] * a) + Vector3::y() * (sd[1] * b)
+            })
+            .collect()
+    }
+
+    /// The fourth-difference estimate recovers the two component variances of a noisy circular
+    /// arc (within its own sampling error, from 20 draws of 134 points).
+    #[test]
+    fn noise_estimate_recovers_component_variances() {
+        for sd in [[8e-5, 8e-5], [8e-5, 0.0]] {
+            let mut sums = [0.0; 2];
+            for seed in 0..80 {
+                let e = NoiseEstimate::from_points(&noisy_arc(134, sd, seed));
+                sums[0] += e.var_m2[0] / 80.0;
+                sums[1] += e.var_m2[1] / 80.0;
+            }
+            for k in 0..2 {
+                // Component 0 lies along the bending-plane normal (y here), 1 in the plane.
+                let v = sd[1 - k] * sd[1 - k];
+                // 10%: about 4 × the sampling sd the estimate's dof predict for 80 × 134 points.
+                assert!((sums[k] - v).abs() <= 0.10 * (sd[0] * sd[0]), "component {k}: {} vs {v}", sums[k]);
+            }
+        }
+        let e = NoiseEstimate::from_points(&noisy_arc(134, [8e-5, 0.0], 1));
+        assert!((e.components_per_point() - 1.0).abs() < 0.1, "{}", e.components_per_point());
+    }
+
+    /// The F tail against a closed form: F(2, d2) has P(F > x) = (1 + 2x/d2)^(−d2/2).
+    #[test]
+    fn f_tail_matches_closed_form() {
+        for (x, d2) in [(0.5f64, 10.0f64), (3.0, 50.0), (7.0, 120.0)] {
+            let exact = (1.0 + 2.0 * x / d2).powf(-d2 / 2.0);
+            assert!((f_upper_tail(x, 2.0, d2) - exact).abs() < 1e-10);
+        }
+    }
+
+    /// Runs test: alternating signs are not flagged, two long runs are.
+    #[test]
+    fn runs_test_flags_long_runs_only() {
+        let alternating: Vec<f64> = (0..60).map(|i| if i % 2 == 0 { 1.0 } else { -1.0 }).collect();
+        assert!(runs_test_p_value(&alternating) > 0.99);
+        let blocks: Vec<f64> = (0..60).map(|i| if i < 30 { 1.0 } else { -1.0 }).collect();
+        assert!(runs_test_p_value(&blocks) < 1e-6);
+    }
+}
