@@ -175,7 +175,18 @@ fn best_of(
 }
 
 /// A force to start from: (σ \[m\], c_x \[N\], c_y \[N\]).
-type ForceGuess = (f64, f64, f64);
+pub type ForceGuess = (f64, f64, f64);
+
+/// Fit `n` forces from each of the given start sets (nominal registration) and keep the lowest
+/// RMS: the plain multi-start, e.g. from random starts as a reference for the global optimum.
+pub fn fit_from_starts(
+    problem: &FitProblem,
+    n: usize,
+    starts: &[Vec<ForceGuess>],
+    opts: &LmOptions,
+) -> Result<DiracFit, EstimateError> {
+    best_of(problem, n, starts, None, 0.0, opts)
+}
 
 /// Candidate locations scanned for a new force.
 const CANDIDATES: usize = 60;
@@ -626,10 +637,10 @@ fn split_starts(problem: &FitProblem, fit: &DiracFit) -> Vec<Vec<ForceGuess>> {
 
 /// The best fit with `k` forces found from the fit `from` (j < k forces, its linearised scan
 /// `scan`; `scan0` is the unloaded model's): for two forces the jointly fitted pairs of the
-/// unloaded scan first (a double bend that neither load explains alone); for one more force the
+/// unloaded scan (a double bend that neither load explains alone); for one more force the
 /// previous optimum with a zero force, the scan's best new locations, and splits of each force;
-/// for two more, the scan's best pairs added to `from`; and greedy growth from `extra` (a fit
-/// with k − 1 forces, if one exists). Remaining starts are skipped once one reaches
+/// for two more, the scan's best pairs added to `from`; greedy growth from `extra` (a fit with
+/// k − 1 forces, if one exists) goes first. Remaining starts are skipped once one reaches
 /// `good_enough_m`.
 #[allow(clippy::too_many_arguments)]
 fn fit_count(
@@ -645,12 +656,19 @@ fn fit_count(
     let l = problem.rod.length_m;
     let j = from.forces.len();
     let mut best = Best::default();
+    if let Some(p) = extra {
+        best.run(problem, k, &starts_after(problem, Some(p))?, Some(p), good_enough_m, opts)?;
+    }
     if k == 2 {
         best.run(problem, 2, &scan0.pair_starts(l, STARTS), None, good_enough_m, opts)?;
     }
     let mut starts: Vec<Vec<ForceGuess>> = Vec::new();
     if k == j + 2 && j > 0 {
-        starts.extend(scan.pair_starts(l, STARTS).into_iter().map(|pair| {
+        // Pairs clear of the kept forces (2% of L, as for single candidates): a candidate on a
+        // kept force makes its columns nearly collinear and the linearised magnitudes huge.
+        let clear =
+            |pair: &Vec<ForceGuess>| pair.iter().all(|p| scan.kept.iter().all(|q| (p.0 - q.0).abs() > 0.02 * l));
+        starts.extend(scan.pair_starts(l, 4 * STARTS).into_iter().filter(clear).take(STARTS).map(|pair| {
             let mut f = scan.kept.clone();
             f.extend(pair);
             f
@@ -665,30 +683,29 @@ fn fit_count(
         starts.extend(split_starts(problem, from));
     }
     best.run(problem, k, &starts, (j > 0).then_some(from), good_enough_m, opts)?;
-    if let Some(p) = extra {
-        best.run(problem, k, &starts_after(problem, Some(p))?, Some(p), good_enough_m, opts)?;
-    }
     best.result(k)
 }
 
 /// The sequential procedure by statistics: fit 0, 1, 2, … forces, each from several starts
-/// (the linearised scan on the previous fit's residual with the previous optimum first, jointly
-/// fitted pairs for two forces, and splits of each previous force), and keep adding while the
-/// F-test of the added force is significant at `alpha` ([`selection::added_force_test`]). When
-/// a force is not significant, two together are tried against the same count (a look-ahead:
-/// two loads may only explain the shape together); if they are significant the procedure goes
-/// on from there, else it stops. The selected count is the last significant one.
+/// ([`fit_count`]), and keep adding while the F-test of the added force is significant at
+/// `alpha` ([`selection::added_force_test`]). When one more force is not significant, two more
+/// are tried against the same count (a look-ahead: two loads may only explain the shape
+/// together); if neither is significant the procedure stops. The selected count is the last
+/// significant one.
 ///
-/// Screening: before a count is fitted, the linearised scan of the fit it extends (if that fit
-/// converged and passes the adequacy test) gives the
-/// decrease of the RSS that the best new force (or pair) achieves to first order (a score
-/// test). When that statistic is below [`SCREEN_FRACTION`] of the test's critical value the
-/// count cannot be significant and is not fitted; its stage is reported from the scan. Within a
-/// count, the remaining starts are skipped once one reaches the RSS expected of a correct model
-/// (c ν, [`selection`]): no other optimum can then be significantly better. Exploratory fits
-/// still above `ABANDON_FACTOR` × the default tolerance after `ABANDON_AFTER` iterations are
-/// given up (the next force is then significant by far), and a selected fit that was given up
-/// is finished.
+/// The global optimum at every count: after a significant step from j to k forces, the j-force
+/// fit is refitted from the k-force fit with each choice of k − j forces removed; if that finds
+/// a better j-force optimum the test is repeated against it (a local optimum at j makes any k
+/// look significant).
+///
+/// Speed: before a count is fitted, the linearised scan of the fit it extends (if that fit
+/// converged and passes the adequacy test) gives the decrease of the RSS that the best new
+/// force (or pair) achieves to first order (a score test); below [`SCREEN_FRACTION`] of the
+/// critical value the count cannot be significant and is not fitted (its stage is reported
+/// from the scan). Within a count, the remaining starts are skipped once one reaches the RSS
+/// expected of a correct model (c ν, [`selection`]). Exploratory fits stop after
+/// [`EXPLORE_ITERATIONS`], or when still above `ABANDON_FACTOR` × the default tolerance after
+/// `ABANDON_AFTER` iterations; the selected fit is then finished.
 pub fn sequential_test(
     problem: &FitProblem,
     alpha: f64,
@@ -704,91 +721,129 @@ pub fn sequential_test(
         *v = v.max(floor);
     }
     let far_m = ABANDON_FACTOR * default_tolerance_m(&problem.observed.points_m).max(floor.sqrt());
-    let stage_opts = LmOptions { abandon: Some((ABANDON_AFTER, far_m)), ..*opts };
+    let stage_opts = LmOptions {
+        abandon: Some((ABANDON_AFTER, far_m)),
+        max_iterations: EXPLORE_ITERATIONS.min(opts.max_iterations),
+        ..*opts
+    };
     // The RMS a correct model with k forces leaves on average: c ν / N_p.
     let good_enough_m = |k: usize| {
         let p = (5 + selection::PARAMS_PER_FORCE * k) as f64;
         (floored.scale_m2() * floored.residual_dof(p) / np as f64).sqrt()
     };
     let critical = |q: usize| selection::f_critical(alpha, q as f64, floored.dof.max(1.0));
+    let rss = |f: &DiracFit| f.report.evaluation.sum_squares();
+    let significant = |from: &DiracFit, to: &DiracFit| {
+        added_force_test(&noise, floor, rss(from), rss(to), to.forces.len() - from.forces.len()).1 < alpha
+    };
     let scan0 = linear_scan(problem, None)?;
-    let mut fits: Vec<Option<DiracFit>> = vec![Some(fit_unloaded(problem, opts)?)];
-    let mut screened_rss: Vec<Option<f64>> = vec![None];
+    // Per count: the best fit found, or the scan's RSS when the count was screened.
+    let mut fits: Vec<Option<DiracFit>> = vec![None; max_forces + 1];
+    let mut screened_rss: Vec<Option<f64>> = vec![None; max_forces + 1];
+    fits[0] = Some(fit_unloaded(problem, opts)?);
+    let mut tried = 0;
     let mut selected = 0;
     let mut reached = false;
-    let mut k = 1;
-    while k <= max_forces {
-        let Some(from) = fits[selected].as_ref() else { break };
-        let look_ahead = k == selected + 2;
-        let added = k - selected;
-        let scan = if selected == 0 { None } else { Some(linear_scan(problem, Some(from))?) };
-        let scan_ref = scan.as_ref().unwrap_or(&scan0);
-        let gain = if look_ahead { scan_ref.best_pair_gain_m2(l) } else { scan_ref.best_single_gain_m2() };
-        let rss_from = from.report.evaluation.sum_squares();
-        let q = selection::PARAMS_PER_FORCE * added;
-        let stat_lin = gain / (q as f64 * floored.max_var_m2());
-        // Only a fit that explains the data is screened: the scan linearises about it.
-        let adequate = from.report.termination.converged()
-            && selection::adequacy(
-                &floored,
-                &from.report.evaluation.residuals,
-                &from.report.evaluation.model_points,
-                from.layout.globals_len() as f64,
-            )
-            .consistent;
-        if adequate && stat_lin < SCREEN_FRACTION * critical(q) {
-            fits.push(None);
-            screened_rss.push(Some((rss_from - gain).max(0.0)));
-            if look_ahead {
-                reached = true;
-                break;
+    'grow: loop {
+        for added in 1..=2 {
+            let k = selected + added;
+            if k > max_forces {
+                break 'grow;
             }
-            k += 1;
-            continue;
-        }
-        let extra = fits.get(k - 1).and_then(|f| f.as_ref()).filter(|_| !look_ahead && k - 1 > selected);
-        let fit = fit_count(problem, k, from, scan_ref, &scan0, extra, good_enough_m(k), &stage_opts)?;
-        let significant =
-            added_force_test(&noise, floor, rss_from, fit.report.evaluation.sum_squares(), added).1 < alpha;
-        fits.push(Some(fit));
-        screened_rss.push(None);
-        if significant {
+            tried = tried.max(k);
+            let from = fits[selected].clone().expect("the selected count was fitted");
+            let scan = if selected == 0 { None } else { Some(linear_scan(problem, Some(&from))?) };
+            let scan_ref = scan.as_ref().unwrap_or(&scan0);
+            let adequate = from.report.termination.converged()
+                && selection::adequacy(
+                    &floored,
+                    &from.report.evaluation.residuals,
+                    &from.report.evaluation.model_points,
+                    from.layout.globals_len() as f64,
+                )
+                .consistent;
+            if adequate && fits[k].is_none() {
+                let gain = if added == 2 { scan_ref.best_pair_gain_m2(l) } else { scan_ref.best_single_gain_m2() };
+                let q = selection::PARAMS_PER_FORCE * added;
+                if gain / (q as f64 * floored.max_var_m2()) < SCREEN_FRACTION * critical(q) {
+                    screened_rss[k] = Some((rss(&from) - gain).max(0.0));
+                    continue;
+                }
+            }
+            let extra = fits[k - 1].as_ref().filter(|_| k - 1 > selected);
+            let fit = fit_count(problem, k, &from, scan_ref, &scan0, extra, good_enough_m(k), &stage_opts)?;
+            keep_better(&mut fits[k], fit);
+            screened_rss[k] = None;
+            let to = fits[k].clone().expect("just fitted");
+            if !significant(&from, &to) {
+                continue;
+            }
+            // Significant: make sure the count it is tested against is at its optimum.
+            if selected > 0 {
+                let starts = removal_starts(&to, added);
+                let refit = best_of(problem, selected, &starts, Some(&to), 0.0, &stage_opts)?;
+                if refit.rms_m() < from.rms_m() {
+                    fits[selected] = Some(refit);
+                    let from = fits[selected].as_ref().expect("just set");
+                    if !significant(from, &to) {
+                        continue;
+                    }
+                }
+            }
             selected = k;
-        } else if look_ahead {
-            reached = true;
-            break;
+            continue 'grow;
         }
-        k += 1;
+        reached = true;
+        break;
     }
-    if !reached && selected + 1 < fits.len() {
-        // The last count tried was not significant at max_forces: the rule finished.
+    if !reached && selected < max_forces {
         reached = true;
     }
-    let mut fit = fits[selected].clone().ok_or_else(|| EstimateError::BadOption {
-        name: "max-terms",
-        value: max_forces.to_string(),
-        reason: "no fit was selected".into(),
-    })?;
-    if fit.report.termination == Termination::Abandoned {
+    let mut fit = fits[selected].clone().expect("the selected count was fitted");
+    if !fit.report.termination.converged() {
         let mut params = fit.params.clone();
         let report = solver::solve(problem, &fit.layout, &mut params, opts)?;
         let forces = forces_of(problem, &fit.layout, &params, &report.evaluation.z)?;
         fit = DiracFit { layout: fit.layout, params, report, forces };
+        fits[selected] = Some(fit.clone());
     }
     let rms_of = |j: usize| match (&fits[j], screened_rss[j]) {
         (Some(f), _) => f.rms_m(),
-        (None, Some(rss)) => (rss / np as f64).sqrt(),
+        (None, Some(r)) => (r / np as f64).sqrt(),
         (None, None) => f64::NAN,
     };
-    let rms_of_selected = |j: usize| if j == selected { fit.rms_m() } else { rms_of(j) };
-    let tried: Vec<(usize, f64)> = (0..fits.len()).map(|j| (j, rms_of_selected(j))).collect();
-    let mut stages = stages_of(&noise, floor, &tried, np, selected);
-    for (st, r) in stages.iter_mut().zip(&screened_rss) {
-        st.screened = r.is_some();
+    let counts: Vec<usize> = (0..=tried).filter(|&j| fits[j].is_some() || screened_rss[j].is_some()).collect();
+    let listed: Vec<(usize, f64)> = counts.iter().map(|&j| (j, rms_of(j))).collect();
+    let mut stages = stages_of(&noise, floor, &listed, np, selected);
+    for st in &mut stages {
+        st.screened = fits[st.terms].is_none();
     }
-    let rms_by_terms_m = (1..fits.len()).map(rms_of_selected).collect();
+    let rms_by_terms_m = counts.iter().filter(|&&j| j > 0).map(|&j| rms_of(j)).collect();
     Ok(Sequential { fit, rms_by_terms_m, stages, rule: CountRule::FTest { alpha }, tolerance_m: None, reached })
 }
+
+/// Keep the better (lower RMS) of `slot` and `fit`.
+fn keep_better(slot: &mut Option<DiracFit>, fit: DiracFit) {
+    if slot.as_ref().is_none_or(|f| fit.rms_m() < f.rms_m()) {
+        *slot = Some(fit);
+    }
+}
+
+/// Starts for `fit.forces.len() − removed` forces: `fit` with each choice of `removed` (1 or 2)
+/// of its forces left out.
+fn removal_starts(fit: &DiracFit, removed: usize) -> Vec<Vec<ForceGuess>> {
+    let all: Vec<ForceGuess> = fit.forces.iter().map(|f| (f.s_m, f.local_n.x, f.local_n.y)).collect();
+    let n = all.len();
+    let keep = |skip: &[usize]| all.iter().enumerate().filter(|(i, _)| !skip.contains(i)).map(|(_, f)| *f).collect();
+    match removed {
+        1 => (0..n).map(|i| keep(&[i])).collect(),
+        _ => (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j))).map(|(i, j)| keep(&[i, j])).collect(),
+    }
+}
+
+/// Iteration limit of the exploratory fits of [`sequential_test`] (a count that may be
+/// rejected); the selected fit is finished with the caller's limit.
+pub const EXPLORE_ITERATIONS: usize = 40;
 
 /// A count is not fitted when the score test's statistic (the linearised decrease of the RSS)
 /// is below this fraction of the critical value ([`sequential_test`]). Near the previous
