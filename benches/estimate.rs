@@ -12,7 +12,8 @@ use rodload::rod::{LoadSet, Method};
 use rodload::scenario::Scenario;
 
 fn problem(file: &str) -> FitProblem {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("scenarios/paper/{file}.toml"));
+    let rel = if file.contains('/') { file.to_string() } else { format!("paper/{file}") };
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("scenarios/{rel}.toml"));
     let sc = Scenario::from_path(&path).expect("bundled scenario");
     let gt = rodload::truth::solve(&sc).expect("simulates");
     let l = sc.rod.length_m;
@@ -21,7 +22,7 @@ fn problem(file: &str) -> FitProblem {
         base: sc.base,
         base_euler_xyz_rad: sc.base_euler_xyz_rad,
         known: LoadSet::none(),
-        observed: ObservedPoints::new(gt.observation.points_m.clone(), l, file).expect("valid points"),
+        observed: ObservedPoints::new(gt.observation.points_m.clone(), l, &rel).expect("valid points"),
         method: Method::rk4_steps(l, 100),
         keep_out_m: 0.05 * l,
         roughness_weight: 0.0,
@@ -45,6 +46,25 @@ fn estimate(c: &mut Criterion) {
         let tol = dirac::default_tolerance_m(&p.observed.points_m);
         group.bench_function(label, |b| b.iter(|| dirac::sequential(black_box(&p), tol, 6, &opts).expect("fits")));
     }
+    // The statistical default (F-test at α = 1%, issue 15) on the same cases and on stress
+    // cases with 3 and 4 loads, and with the clamp's pose known.
+    for (label, file) in [
+        ("ftest_single_0.3m_134pts_table1_test10", "paper/table1_test10"),
+        ("ftest_single_0.2m_98pts_table1_test01", "paper/table1_test01"),
+        ("ftest_double_0.3m_134pts_table2_test6", "paper/table2_test6"),
+        ("ftest_triple_0.3m_134pts_stress02", "stress/stress02_triple"),
+        ("ftest_quad_0.3m_134pts_stress05", "stress/stress05_quad"),
+    ] {
+        let p = problem(file);
+        let rule = dirac::CountRule::FTest { alpha: rodload::estimate::selection::DEFAULT_ALPHA };
+        group.bench_function(label, |b| b.iter(|| dirac::select(black_box(&p), rule, 6, &opts).expect("fits")));
+    }
+    let mut known = problem("paper/table1_test10");
+    known.base_known = true;
+    group.bench_function("ftest_single_known_base_table1_test10", |b| {
+        let rule = dirac::CountRule::FTest { alpha: rodload::estimate::selection::DEFAULT_ALPHA };
+        b.iter(|| dirac::select(black_box(&known), rule, 6, &opts).expect("fits"))
+    });
     // The same single-force fit with the exact Jacobian and with forward finite differences
     // (stops at the noise level, so both do the same work apart from the derivatives).
     let p = problem("table1_test10");

@@ -204,7 +204,20 @@ fn estimate(req: &EstimateRequest) -> anyhow::Result<bool> {
         }
         let mut problem = problem;
         problem.set_fourier_weights(penalty);
-        let order = terms.unwrap_or(rodload::run::FOURIER_ORDER);
+        let order = match terms {
+            Some(n) => n,
+            None => {
+                let n = rodload::estimate::fourier::default_order(&problem);
+                if (1..rodload::run::FOURIER_ORDER).contains(&n) {
+                    eprintln!(
+                        "note: {} points support Fourier order {n} at most (of the default {}): fitting N = {n}",
+                        problem.observed.len(),
+                        rodload::run::FOURIER_ORDER
+                    );
+                }
+                n
+            }
+        };
         let fit = rodload::estimate::fourier::fit_pruned(&mut problem, order, &opts, penalty.prune_z)?;
         let converged = fit.report.converged(fit.resultant_n.norm() + problem.rod.force_scale_n());
         let adequacy;

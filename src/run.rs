@@ -93,7 +93,9 @@ pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result
     }
     let obs = &gt.observation;
     let d = trial::run(&sc, &gt, obs, &TrialModel::Dirac { tolerance_m: None, max_forces: 6 })?;
-    let f = trial::run(&sc, &gt, obs, &TrialModel::Fourier { order: FOURIER_ORDER, penalty: FourierPenalty::DEFAULT })?;
+    // The paper's order, lowered to what the observed points support (estimate::layout::max_globals).
+    let order = FOURIER_ORDER.min(crate::estimate::layout::max_fourier_order(obs.points_m.len(), 5)).max(1);
+    let f = trial::run(&sc, &gt, obs, &TrialModel::Fourier { order, penalty: FourierPenalty::DEFAULT })?;
     let (Fitted::Dirac(seq), Fitted::Fourier(ff)) = (&d.fitted, &f.fitted) else {
         unreachable!("trial::run returns the model it was asked for")
     };
@@ -102,10 +104,7 @@ pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result
         let mut shape = crate::output::fitted_picture(&d.problem, &seq.fit.params, &seq.fit.report.evaluation, &forces);
         shape.curve_label = Some("fitted shape (Dirac)".into());
         let pic = crate::report::plot::EstimatePicture {
-            title: format!(
-                "{} (seed {seed}): truth ×, sliding Dirac (blue), Fourier N = {FOURIER_ORDER} (orange)",
-                sc.name
-            ),
+            title: format!("{} (seed {seed}): truth ×, sliding Dirac (blue), Fourier N = {order} (orange)", sc.name),
             shape,
             dirac: seq.fit.forces.iter().map(|f| (f.s_m, f.force_n.norm())).collect(),
             fourier: ff.distribution.iter().map(|(s, f)| (*s, f.norm())).collect(),

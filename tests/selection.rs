@@ -188,3 +188,25 @@ fn issue_15_uncertainties_cover_at_the_optimum() {
         assert!((0.90..=0.98).contains(&frac), "{name}: {:.1}%", 100.0 * frac);
     }
 }
+
+/// Issue 15/17: fewer points than unknowns is a clear error, never a panic (it was an index out
+/// of bounds in the solver below 45 points at N = 21); the default order is lowered to what the
+/// points support, and that fit explains the data.
+#[test]
+fn issue_15_few_points_lower_the_order_or_refuse() {
+    use rodload::estimate::fourier;
+    let sc = scenario("stress/stress19_30points.toml");
+    let gt = truth::solve(&sc).expect("solves");
+    let p = problem(&sc, &gt, 1);
+    assert_eq!(p.observed.len(), 30);
+    let opts = LmOptions::default();
+    let err = fourier::fit(&p, 21, &opts).expect_err("21 needs 91 unknowns");
+    assert!(err.to_string().contains("use --terms 11"), "{err}");
+    let n = fourier::default_order(&p);
+    assert_eq!(n, 11, "N ≤ (0.9 × 60 − 7) / 4");
+    let fit = fourier::fit(&p, n, &opts).expect("fits");
+    let a = selection::fit_adequacy(&p.observed.points_m, &fit.report.evaluation, fit.layout.globals_len() as f64);
+    assert!(a.consistent, "{a:?}");
+    let err = dirac::fit_n(&p, 17, 0.0, &opts).expect_err("17 forces need 56 unknowns");
+    assert!(err.to_string().contains("use --terms 16"), "{err}");
+}

@@ -392,7 +392,7 @@ fn linear_scan(problem: &FitProblem, previous: Option<&DiracFit>) -> Result<Scan
 }
 
 /// Fit exactly `n` point forces, built up one force at a time with the starts of
-/// [`fit_count`] (the remaining starts of the last count are skipped once one reaches
+/// `fit_count` (the remaining starts of the last count are skipped once one reaches
 /// `good_enough_m`, e.g. the noise level).
 pub fn fit_n(problem: &FitProblem, n: usize, good_enough_m: f64, opts: &LmOptions) -> Result<DiracFit, EstimateError> {
     if n == 0 {
@@ -400,6 +400,19 @@ pub fn fit_n(problem: &FitProblem, n: usize, good_enough_m: f64, opts: &LmOption
             name: "terms",
             value: "0".into(),
             reason: "need at least one force".into(),
+        });
+    }
+    let np = problem.observed.len();
+    let max = layout::max_forces(np, problem.layout(ModelKind::Dirac { forces: n }).base_len());
+    if n > max {
+        return Err(EstimateError::BadOption {
+            name: "terms",
+            value: n.to_string(),
+            reason: format!(
+                "{n} point forces need {} unknowns but {np} observed points support at most {} ({max} forces): use --terms {max} or fewer, or more points",
+                problem.layout(ModelKind::Dirac { forces: n }).globals_len(),
+                layout::max_globals(np)
+            ),
         });
     }
     let stage = |k: usize| if k == n { good_enough_m } else { 0.0 };
@@ -447,6 +460,8 @@ pub struct Stage {
     /// Not fitted: the RSS is the linearised scan's (the score test showed the count cannot be
     /// significant; [`sequential_test`]).
     pub screened: bool,
+    /// Wall time spent on this count (its fits and scans) \[s\].
+    pub elapsed_s: f64,
 }
 
 /// Result of the sequential procedure.
@@ -480,7 +495,16 @@ fn stages_of(noise: &NoiseEstimate, floor: f64, fits: &[(usize, f64)], np: usize
             }
             None => (None, None),
         };
-        out.push(Stage { terms, rms_m, rss_m2, statistic, p_value, selected: terms == selected, screened: false });
+        out.push(Stage {
+            terms,
+            rms_m,
+            rss_m2,
+            statistic,
+            p_value,
+            selected: terms == selected,
+            screened: false,
+            elapsed_s: 0.0,
+        });
     }
     out
 }
@@ -607,6 +631,16 @@ pub fn select(
     max_forces: usize,
     opts: &LmOptions,
 ) -> Result<Sequential, EstimateError> {
+    // No more forces than the points support (layout::max_forces).
+    let base = problem.layout(ModelKind::Dirac { forces: 0 }).base_len();
+    let max_forces = max_forces.min(layout::max_forces(problem.observed.len(), base));
+    if max_forces == 0 {
+        return Err(EstimateError::BadOption {
+            name: "points",
+            value: problem.observed.len().to_string(),
+            reason: format!("too few observed points for one point force ({} unknowns)", base + 3),
+        });
+    }
     match rule {
         CountRule::Tolerance { rms_m } => sequential(problem, rms_m, max_forces, opts),
         CountRule::FTest { alpha } => sequential_test(problem, alpha, max_forces, opts),
@@ -653,13 +687,32 @@ fn fit_count(
     good_enough_m: f64,
     opts: &LmOptions,
 ) -> Result<DiracFit, EstimateError> {
+    fit_count_with(problem, k, from, scan, scan0, extra, good_enough_m, opts, STARTS)
+}
+
+/// [`fit_count`] with `starts` locations (or pairs) from the scan, and, below [`STARTS`], only
+/// those and the previous optimum (no splits, no unloaded pairs, no greedy growth from `extra`):
+/// the probe of whether an adequate fit's best extension can be significant at all.
+#[allow(clippy::too_many_arguments)]
+fn fit_count_with(
+    problem: &FitProblem,
+    k: usize,
+    from: &DiracFit,
+    scan: &Scan,
+    scan0: &Scan,
+    extra: Option<&DiracFit>,
+    good_enough_m: f64,
+    opts: &LmOptions,
+    count: usize,
+) -> Result<DiracFit, EstimateError> {
     let l = problem.rod.length_m;
     let j = from.forces.len();
+    let thorough = count >= STARTS;
     let mut best = Best::default();
-    if let Some(p) = extra {
+    if thorough && let Some(p) = extra {
         best.run(problem, k, &starts_after(problem, Some(p))?, Some(p), good_enough_m, opts)?;
     }
-    if k == 2 {
+    if thorough && k == 2 {
         best.run(problem, 2, &scan0.pair_starts(l, STARTS), None, good_enough_m, opts)?;
     }
     let mut starts: Vec<Vec<ForceGuess>> = Vec::new();
@@ -668,26 +721,28 @@ fn fit_count(
         // kept force makes its columns nearly collinear and the linearised magnitudes huge.
         let clear =
             |pair: &Vec<ForceGuess>| pair.iter().all(|p| scan.kept.iter().all(|q| (p.0 - q.0).abs() > 0.02 * l));
-        starts.extend(scan.pair_starts(l, 4 * STARTS).into_iter().filter(clear).take(STARTS).map(|pair| {
+        starts.extend(scan.pair_starts(l, 4 * STARTS).into_iter().filter(clear).take(count).map(|pair| {
             let mut f = scan.kept.clone();
             f.extend(pair);
             f
         }));
     } else if k == j + 1 {
-        let mut singles = scan.single_starts(l, j > 0, STARTS);
+        let mut singles = scan.single_starts(l, j > 0, count);
         if j > 0 {
             // The previous optimum (with a zero force) first: it is often already the answer.
             singles.rotate_right(1);
         }
         starts.extend(singles);
-        starts.extend(split_starts(problem, from));
+        if thorough {
+            starts.extend(split_starts(problem, from));
+        }
     }
     best.run(problem, k, &starts, (j > 0).then_some(from), good_enough_m, opts)?;
     best.result(k)
 }
 
 /// The sequential procedure by statistics: fit 0, 1, 2, … forces, each from several starts
-/// ([`fit_count`]), and keep adding while the F-test of the added force is significant at
+/// (`fit_count`), and keep adding while the F-test of the added force is significant at
 /// `alpha` ([`selection::added_force_test`]). When one more force is not significant, two more
 /// are tried against the same count (a look-ahead: two loads may only explain the shape
 /// together); if neither is significant the procedure stops. The selected count is the last
@@ -702,10 +757,11 @@ fn fit_count(
 /// converged and passes the adequacy test) gives the decrease of the RSS that the best new
 /// force (or pair) achieves to first order (a score test); below [`SCREEN_FRACTION`] of the
 /// critical value the count cannot be significant and is not fitted (its stage is reported
-/// from the scan). Within a count, the remaining starts are skipped once one reaches the RSS
-/// expected of a correct model (c ν, [`selection`]). Exploratory fits stop after
-/// [`EXPLORE_ITERATIONS`], or when still above `ABANDON_FACTOR` × the default tolerance after
-/// `ABANDON_AFTER` iterations; the selected fit is then finished.
+/// from the scan); below the critical value itself only the scan's best location (or pair) and
+/// the previous optimum are tried. Within a count, the remaining starts are skipped once one reaches the RSS
+/// expected of a correct model (c ν, [`selection`]). Fits that extend an adequate fit stop
+/// after [`EXPLORE_ITERATIONS`]; any exploratory fit stops when still above `ABANDON_FACTOR` ×
+/// the default tolerance after `ABANDON_AFTER` iterations; the selected fit is then finished.
 pub fn sequential_test(
     problem: &FitProblem,
     alpha: f64,
@@ -740,7 +796,10 @@ pub fn sequential_test(
     // Per count: the best fit found, or the scan's RSS when the count was screened.
     let mut fits: Vec<Option<DiracFit>> = vec![None; max_forces + 1];
     let mut screened_rss: Vec<Option<f64>> = vec![None; max_forces + 1];
+    let mut elapsed = vec![0.0; max_forces + 1];
+    let t0 = std::time::Instant::now();
     fits[0] = Some(fit_unloaded(problem, opts)?);
+    elapsed[0] = t0.elapsed().as_secs_f64();
     let mut tried = 0;
     let mut selected = 0;
     let mut reached = false;
@@ -751,6 +810,7 @@ pub fn sequential_test(
                 break 'grow;
             }
             tried = tried.max(k);
+            let t_count = std::time::Instant::now();
             let from = fits[selected].clone().expect("the selected count was fitted");
             let scan = if selected == 0 { None } else { Some(linear_scan(problem, Some(&from))?) };
             let scan_ref = scan.as_ref().unwrap_or(&scan0);
@@ -762,26 +822,41 @@ pub fn sequential_test(
                     from.layout.globals_len() as f64,
                 )
                 .consistent;
+            let mut lin_significant = true;
             if adequate && fits[k].is_none() {
                 let gain = if added == 2 { scan_ref.best_pair_gain_m2(l) } else { scan_ref.best_single_gain_m2() };
                 let q = selection::PARAMS_PER_FORCE * added;
-                if gain / (q as f64 * floored.max_var_m2()) < SCREEN_FRACTION * critical(q) {
+                let stat = gain / (q as f64 * floored.max_var_m2());
+                lin_significant = stat >= critical(q);
+                if stat < SCREEN_FRACTION * critical(q) {
                     screened_rss[k] = Some((rss(&from) - gain).max(0.0));
+                    elapsed[k] += t_count.elapsed().as_secs_f64();
                     continue;
                 }
             }
             let extra = fits[k - 1].as_ref().filter(|_| k - 1 > selected);
-            let fit = fit_count(problem, k, &from, scan_ref, &scan0, extra, good_enough_m(k), &stage_opts)?;
+            // An adequate fit's extension is probably spurious: probe it with the cap, from the
+            // scan's best location (or pair) only unless the score test is already significant.
+            // One that does not explain the data needs more forces: search and fit them fully.
+            let (count_opts, count) = if adequate {
+                (stage_opts, if lin_significant { STARTS } else { 1 })
+            } else {
+                (LmOptions { max_iterations: opts.max_iterations, ..stage_opts }, STARTS)
+            };
+            let fit = fit_count_with(problem, k, &from, scan_ref, &scan0, extra, good_enough_m(k), &count_opts, count)?;
             keep_better(&mut fits[k], fit);
             screened_rss[k] = None;
+            elapsed[k] += t_count.elapsed().as_secs_f64();
             let to = fits[k].clone().expect("just fitted");
             if !significant(&from, &to) {
                 continue;
             }
             // Significant: make sure the count it is tested against is at its optimum.
             if selected > 0 {
+                let t_refit = std::time::Instant::now();
                 let starts = removal_starts(&to, added);
                 let refit = best_of(problem, selected, &starts, Some(&to), 0.0, &stage_opts)?;
+                elapsed[selected] += t_refit.elapsed().as_secs_f64();
                 if refit.rms_m() < from.rms_m() {
                     fits[selected] = Some(refit);
                     let from = fits[selected].as_ref().expect("just set");
@@ -800,6 +875,7 @@ pub fn sequential_test(
         reached = true;
     }
     let mut fit = fits[selected].clone().expect("the selected count was fitted");
+    let t_finish = std::time::Instant::now();
     if !fit.report.termination.converged() {
         let mut params = fit.params.clone();
         let report = solver::solve(problem, &fit.layout, &mut params, opts)?;
@@ -807,6 +883,7 @@ pub fn sequential_test(
         fit = DiracFit { layout: fit.layout, params, report, forces };
         fits[selected] = Some(fit.clone());
     }
+    elapsed[selected] += t_finish.elapsed().as_secs_f64();
     let rms_of = |j: usize| match (&fits[j], screened_rss[j]) {
         (Some(f), _) => f.rms_m(),
         (None, Some(r)) => (r / np as f64).sqrt(),
@@ -817,6 +894,7 @@ pub fn sequential_test(
     let mut stages = stages_of(&noise, floor, &listed, np, selected);
     for st in &mut stages {
         st.screened = fits[st.terms].is_none();
+        st.elapsed_s = elapsed[st.terms];
     }
     let rms_by_terms_m = counts.iter().filter(|&&j| j > 0).map(|&j| rms_of(j)).collect();
     Ok(Sequential { fit, rms_by_terms_m, stages, rule: CountRule::FTest { alpha }, tolerance_m: None, reached })

@@ -76,6 +76,14 @@ pub fn sparse_cost_tolerance(points: usize) -> f64 {
 /// Samples of the distribution.
 const SAMPLES: usize = 401;
 
+/// The default Fourier order for a problem: [`crate::run::FOURIER_ORDER`] (the paper's 21), lowered
+/// to the highest order the observed points support ([`crate::estimate::layout::max_fourier_order`];
+/// 0 when they support none, which the fit refuses with its reason).
+pub fn default_order(problem: &FitProblem) -> usize {
+    let base = problem.layout(ModelKind::Fourier { order: 1 }).base_len();
+    crate::run::FOURIER_ORDER.min(crate::estimate::layout::max_fourier_order(problem.observed.len(), base))
+}
+
 /// Fit a Fourier series of order `order` from zero load and the nominal base pose.
 pub fn fit(problem: &FitProblem, order: usize, opts: &LmOptions) -> Result<FourierFit, EstimateError> {
     let (layout, params) = start(problem, order)?;
@@ -84,14 +92,27 @@ pub fn fit(problem: &FitProblem, order: usize, opts: &LmOptions) -> Result<Fouri
 
 /// The layout of order `order` and the start of a fit: zero load, the nominal base pose.
 fn start(problem: &FitProblem, order: usize) -> Result<(ParamLayout, FitParams), EstimateError> {
+    let np = problem.observed.len();
+    let base = problem.layout(ModelKind::Fourier { order: 1 }).base_len();
+    let max = crate::estimate::layout::max_fourier_order(np, base);
+    let bad = |reason: String| EstimateError::BadOption { name: "terms", value: order.to_string(), reason };
+    if max == 0 {
+        return Err(bad(format!(
+            "{np} observed points are too few for any Fourier fit ({} unknowns at N = 1)",
+            base + 6
+        )));
+    }
     if order == 0 || order > crate::rod::loads::MAX_FOURIER_ORDER {
-        return Err(EstimateError::BadOption {
-            name: "terms",
-            value: order.to_string(),
-            reason: format!("the Fourier order must lie in 1..={}", crate::rod::loads::MAX_FOURIER_ORDER),
-        });
+        return Err(bad(format!("the Fourier order must lie in 1..={}", crate::rod::loads::MAX_FOURIER_ORDER)));
     }
     let layout = problem.layout(ModelKind::Fourier { order });
+    if order > max {
+        return Err(bad(format!(
+            "order {order} has {} unknowns but {np} observed points support at most {} (N ≤ {max}): use --terms {max} or fewer, or more points",
+            layout.globals_len(),
+            crate::estimate::layout::max_globals(np)
+        )));
+    }
     let mut g = DVector::zeros(layout.globals_len());
     problem.set_base_start(&layout, &mut g);
     Ok((layout, FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) }))

@@ -136,6 +136,25 @@ impl ParamLayout {
     }
 }
 
+/// The most global unknowns a fit of `points` observed points may have: 90% of its 2 N_p normal
+/// residual components (the tangential ones go to the offsets α_i), so that at least a tenth
+/// remain degrees of freedom. Beyond 2 N_p the fit is not a least-squares problem at all; the
+/// margin keeps the penalised high orders of the order study (N = 40 on 98 points) possible.
+pub fn max_globals(points: usize) -> usize {
+    (2 * points * 9) / 10
+}
+
+/// The highest Fourier order whose 4N + 2 coefficients, with `base_len` base parameters, stay
+/// within [`max_globals`] (0 when even N = 1 does not).
+pub fn max_fourier_order(points: usize, base_len: usize) -> usize {
+    max_globals(points).saturating_sub(base_len + 2) / 4
+}
+
+/// The most point forces (3 unknowns each) within [`max_globals`].
+pub fn max_forces(points: usize, base_len: usize) -> usize {
+    max_globals(points).saturating_sub(base_len) / 3
+}
+
 /// σ(β) on [s_lo, L] and dσ/dβ (paper §II-C2 with a keep-out s_lo near the clamp).
 pub fn sigma_of_beta(beta: f64, s_lo: f64, length_m: f64) -> (f64, f64) {
     let half = 0.5 * (length_m - s_lo);

@@ -5,7 +5,7 @@
 //! arc-length offsets α_i absorb each point's tangential component, so a point carries two
 //! residual components, along two normals e_1 (in the overall bending plane) and e_2 = t × e_1,
 //! with variances v_1, v_2. They are estimated from fourth differences of the data
-//! ([`NoiseEstimate::from_points`]), independently of any fit. A correct model with p
+//! (`NoiseEstimate::from_points`), independently of any fit. A correct model with p
 //! (effective) parameters leaves, by Satterthwaite's approximation,
 //!
 //! ```text
