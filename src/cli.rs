@@ -104,6 +104,9 @@ pub enum Command {
         /// the spread of the solutions within the tolerance).
         #[arg(long)]
         probe: bool,
+        /// Do not print the human summary (loads ± 1σ, RMS against the noise, verdict) on stderr.
+        #[arg(long)]
+        quiet: bool,
     },
     /// The main job: simulate each scenario, estimate its loads (sliding Dirac, sequential),
     /// score against the truth, and write table1.csv, table2.csv and summary.md.

@@ -22,6 +22,7 @@ pub mod cli;
 pub mod contact;
 pub mod error;
 pub mod estimate;
+pub mod limits;
 pub mod math;
 pub mod metrics;
 pub mod observe;

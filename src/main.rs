@@ -11,7 +11,7 @@ use rodload::estimate::problem::{FitProblem, FourierPenalty};
 use rodload::estimate::{dirac, observed::ObservedPoints, solver::LmOptions};
 use rodload::sweep::SweepOptions;
 use rodload::sweep::grid::{self, SweepModel, SweepSpec};
-use rodload::{output, paper, report::plot, scenario::Scenario, truth};
+use rodload::{output, paper, report::plot, report::summary_text, scenario::Scenario, truth};
 
 fn simulate(scenario_path: &Path, out: &Path, seed: Option<u64>, gravity: bool, plot: bool) -> anyhow::Result<()> {
     let mut scenario = Scenario::from_path(scenario_path)?;
@@ -138,11 +138,16 @@ fn estimate(
     out: Option<&Path>,
     plot_path: Option<&Path>,
     probe: bool,
+    quiet: bool,
 ) -> anyhow::Result<bool> {
     let t0 = std::time::Instant::now();
+    rodload::limits::check_estimate(model == ModelArg::Fourier, terms, max_terms, steps)?;
     let scenario = Scenario::from_path(rod_path)?;
     let l = scenario.rod.length_m;
     let observed = ObservedPoints::from_csv(points_path, l)?;
+    let free_straight_rod = scenario.rod.precurvature_rad_per_m.norm() == 0.0
+        && !(known_tip && scenario.loads.tip().moment_nm.norm() > 0.0);
+    observed.check_shape(&points_path.display().to_string(), l, free_straight_rod, tol_m.is_some())?;
     if steps < 10 {
         anyhow::bail!("invalid `--steps` = {steps}: the fit's forward model needs at least 10 RK4 steps");
     }
@@ -169,9 +174,9 @@ fn estimate(
         let order = terms.unwrap_or(rodload::run::FOURIER_ORDER);
         let fit = rodload::estimate::fourier::fit_pruned(&mut problem, order, &opts, penalty.prune_z)?;
         let converged = fit.report.converged(fit.resultant_n.norm() + problem.rod.force_scale_n());
+        let unc = FitUncertainty::fourier(&problem, &fit, fit.peaks.len().min(8));
         let json = {
             let elapsed_s = t0.elapsed().as_secs_f64();
-            let unc = FitUncertainty::fourier(&problem, &fit, fit.peaks.len().min(8));
             output::fourier_json(&fit, &problem, penalty, noise_rms_m, converged, elapsed_s, unc.as_ref())?
         };
         if let Some(p) = plot_path {
@@ -193,6 +198,19 @@ fn estimate(
             plot::estimate_png(p, &pic)?;
         }
         emit_json(json, out)?;
+        if !quiet {
+            eprint!(
+                "{}",
+                summary_text::estimate_text(&summary_text::EstimateText {
+                    model: &format!("Fourier N = {}", fit.layout.order()),
+                    loads: &output::fourier_load_lines(&fit, unc.as_ref()),
+                    rms_m: fit.report.evaluation.rms_m(),
+                    noise_rms_m,
+                    converged,
+                    adequate: None,
+                })
+            );
+        }
         if !converged {
             eprintln!(
                 "error: the Fourier fit did not converge ({:?}); the JSON has \"converged\": false",
@@ -255,6 +273,19 @@ fn estimate(
         plot::estimate_png(p, &pic)?;
     }
     emit_json(json, out)?;
+    if !quiet {
+        eprint!(
+            "{}",
+            summary_text::estimate_text(&summary_text::EstimateText {
+                model: "sliding Dirac",
+                loads: &output::dirac_load_lines(&fit, uncertainty.as_ref()),
+                rms_m: fit.rms_m(),
+                noise_rms_m,
+                converged,
+                adequate: None,
+            })
+        );
+    }
     if !converged {
         eprintln!(
             "error: the fit did not converge ({:?}{}); the JSON above has \"converged\": false",
@@ -268,7 +299,13 @@ fn estimate(
 fn run_main(paths: &[std::path::PathBuf], seeds: u64, out: &Path) -> anyhow::Result<()> {
     let paths = if paths.is_empty() { vec![std::path::PathBuf::from("scenarios/paper")] } else { paths.to_vec() };
     let files = rodload::run::scenario_files(&paths)?;
+    anyhow::ensure!(
+        !files.is_empty(),
+        "no scenario files in {}: pass scenario files, or directories holding *.toml",
+        paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+    );
     anyhow::ensure!(seeds >= 1, "invalid `--seeds` = 0: need at least one noise draw");
+    rodload::limits::check_seeds("--seeds", seeds)?;
     let total = files.len() as u64 * seeds;
     let mut results = Vec::new();
     let bar = indicatif::ProgressBar::new(total);
@@ -489,6 +526,7 @@ fn main() -> ExitCode {
             out,
             plot: plot_path,
             probe,
+            quiet,
         } => {
             match estimate(
                 rod,
@@ -504,6 +542,7 @@ fn main() -> ExitCode {
                 out.as_deref(),
                 plot_path.as_deref(),
                 *probe,
+                *quiet,
             ) {
                 Ok(true) => Ok(()),
                 Ok(false) => return ExitCode::FAILURE,

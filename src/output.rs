@@ -501,8 +501,13 @@ struct ConditioningJson {
     resultant_sd_n: Option<f64>,
 }
 
-fn conditioning_json(u: Option<&crate::estimate::conditioning::FitUncertainty>) -> Option<ConditioningJson> {
+/// `conditioning` of the JSON; with `keep`, only the loads at those arc lengths.
+fn conditioning_json(
+    u: Option<&crate::estimate::conditioning::FitUncertainty>,
+    keep: Option<&[f64]>,
+) -> Option<ConditioningJson> {
     let u = u?;
+    let kept = |s: f64| keep.is_none_or(|k| k.iter().any(|&x| (x - s).abs() <= 1e-12 * (1.0 + s.abs())));
     let c = &u.conditioning;
     Some(ConditioningJson {
         singular_values: c.singular_values.clone(),
@@ -517,6 +522,7 @@ fn conditioning_json(u: Option<&crate::estimate::conditioning::FitUncertainty>) 
         loads: u
             .loads
             .iter()
+            .filter(|l| kept(l.s_m))
             .map(|l| LoadUncertaintyJson {
                 s_m: l.s_m,
                 s_sd_m: l.s_sd_m,
@@ -624,7 +630,7 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
         point_s_m: (0..nominal.len())
             .map(|i| crate::estimate::layout::s_of_alpha(nominal[i], fit.params.alpha[i], h, l).0)
             .collect(),
-        conditioning: conditioning_json(e.uncertainty),
+        conditioning: conditioning_json(e.uncertainty, None),
         probe: e.probe.map(|p| ProbeJson {
             starts: p.starts,
             within_tolerance: p.within_tolerance,
@@ -647,6 +653,8 @@ struct PeakJson {
     peak_n_per_m: f64,
     lobe_start_m: f64,
     lobe_end_m: f64,
+    /// 1-σ of the lobe integral \[N\] (null where not computed).
+    magnitude_sd_n: Option<f64>,
 }
 
 #[derive(Serialize)]
@@ -671,8 +679,12 @@ struct FourierJson {
     pruned_lobes: usize,
     clamp_weight: f64,
     keep_out_m: f64,
-    /// Peaks of |f|, highest first, with their lobe integrals.
+    /// The significant lobes (see [`significant_lobes`]), highest peak first.
     loads: Vec<PeakJson>,
+    /// The rule that selects `loads` from `lobes`.
+    loads_rule: String,
+    /// Every lobe of |f|, highest peak first, with its integral.
+    lobes: Vec<PeakJson>,
     resultant: ForceJson,
     base: EstimateBaseJson,
     distribution: Vec<SampleJson>,
@@ -692,6 +704,21 @@ pub fn fourier_json(
     uncertainty: Option<&crate::estimate::conditioning::FitUncertainty>,
 ) -> Result<String, serde_json::Error> {
     let ev = &fit.report.evaluation;
+    let significant = significant_lobes(fit, uncertainty);
+    let sd_of = |i: usize| lobe_sd_n(fit, uncertainty, i);
+    let peak_json = |i: usize| {
+        let p = &fit.peaks[i];
+        PeakJson {
+            s_m: p.s_m,
+            force_n: arr(&p.force_n),
+            magnitude_n: p.force_n.norm(),
+            peak_n_per_m: p.peak_n_per_m,
+            lobe_start_m: p.lobe_m.0,
+            lobe_end_m: p.lobe_m.1,
+            magnitude_sd_n: sd_of(i),
+        }
+    };
+    let keep: Vec<f64> = significant.iter().map(|&i| fit.peaks[i].s_m).collect();
     let doc = FourierJson {
         header: FitHeaderJson::new("fourier", fit.layout.order(), &fit.report, converged, elapsed_s, noise_rms_m),
         roughness_tau: penalty.tau,
@@ -703,18 +730,13 @@ pub fn fourier_json(
         pruned_lobes: fit.pruned_lobes,
         clamp_weight: problem.clamp_weight,
         keep_out_m: problem.keep_out_m,
-        loads: fit
-            .peaks
-            .iter()
-            .map(|p| PeakJson {
-                s_m: p.s_m,
-                force_n: arr(&p.force_n),
-                magnitude_n: p.force_n.norm(),
-                peak_n_per_m: p.peak_n_per_m,
-                lobe_start_m: p.lobe_m.0,
-                lobe_end_m: p.lobe_m.1,
-            })
-            .collect(),
+        loads: significant.iter().map(|&i| peak_json(i)).collect(),
+        loads_rule: format!(
+            "the lobes whose integral |∫f ds| is at least {SIGNIFICANT_Z} times its 1-σ (where computed) and at least \
+             {:.0}% of the largest lobe's; every lobe is under `lobes`",
+            100.0 * SIGNIFICANT_FRACTION
+        ),
+        lobes: (0..fit.peaks.len()).map(peak_json).collect(),
         resultant: ForceJson { force_n: arr(&fit.resultant_n), magnitude_n: fit.resultant_n.norm() },
         base: fitted_base_json(problem, &fit.layout, &fit.params.globals, ev),
         distribution: fit.distribution.iter().map(|(s, f)| SampleJson { s_m: *s, f_n_per_m: arr(f) }).collect(),
@@ -725,9 +747,101 @@ pub fn fourier_json(
             .iter()
             .copied()
             .collect(),
-        conditioning: conditioning_json(uncertainty),
+        conditioning: conditioning_json(uncertainty, Some(&keep)),
     };
     serde_json::to_string_pretty(&doc)
+}
+
+/// A Fourier lobe is significant when its integral is at least this many times its 1-σ.
+pub const SIGNIFICANT_Z: f64 = 3.0;
+/// A Fourier lobe is significant when its integral is at least this fraction of the largest.
+pub const SIGNIFICANT_FRACTION: f64 = 0.05;
+
+/// The uncertainty entry of Fourier lobe `i` (matched by its peak's arc length).
+fn lobe_uncertainty<'a>(
+    fit: &crate::estimate::fourier::FourierFit,
+    uncertainty: Option<&'a crate::estimate::conditioning::FitUncertainty>,
+    i: usize,
+) -> Option<&'a crate::estimate::conditioning::LoadUncertainty> {
+    let s = fit.peaks.get(i)?.s_m;
+    uncertainty?.loads.iter().find(|l| (l.s_m - s).abs() <= 1e-12 * (1.0 + s.abs()))
+}
+
+/// 1-σ of the integral of Fourier lobe `i` \[N\], where computed.
+pub fn lobe_sd_n(
+    fit: &crate::estimate::fourier::FourierFit,
+    uncertainty: Option<&crate::estimate::conditioning::FitUncertainty>,
+    i: usize,
+) -> Option<f64> {
+    lobe_uncertainty(fit, uncertainty, i).map(|l| l.magnitude_sd_n).filter(|x| x.is_finite())
+}
+
+/// 1-σ of the location of Fourier lobe `i`'s peak \[m\], where computed.
+pub fn lobe_s_sd_m(
+    fit: &crate::estimate::fourier::FourierFit,
+    uncertainty: Option<&crate::estimate::conditioning::FitUncertainty>,
+    i: usize,
+) -> Option<f64> {
+    lobe_uncertainty(fit, uncertainty, i).and_then(|l| l.s_sd_m).filter(|x| x.is_finite())
+}
+
+/// The significant lobes of a Fourier fit, as indices into `fit.peaks` (highest peak first):
+/// |∫f ds| ≥ [`SIGNIFICANT_Z`] × its 1-σ where that is known, and ≥ [`SIGNIFICANT_FRACTION`]
+/// of the largest lobe integral. The others are noise-level ripple of the truncated series.
+pub fn significant_lobes(
+    fit: &crate::estimate::fourier::FourierFit,
+    uncertainty: Option<&crate::estimate::conditioning::FitUncertainty>,
+) -> Vec<usize> {
+    let largest = fit.peaks.iter().map(|p| p.force_n.norm()).fold(0.0, f64::max);
+    (0..fit.peaks.len())
+        .filter(|&i| {
+            let m = fit.peaks[i].force_n.norm();
+            let big = m > 0.0 && m >= SIGNIFICANT_FRACTION * largest;
+            let sure = lobe_sd_n(fit, uncertainty, i).is_none_or(|sd| m >= SIGNIFICANT_Z * sd);
+            big && sure
+        })
+        .collect()
+}
+
+/// The summary lines of a Fourier fit's significant lobes, by arc length.
+pub fn fourier_load_lines(
+    fit: &crate::estimate::fourier::FourierFit,
+    uncertainty: Option<&crate::estimate::conditioning::FitUncertainty>,
+) -> Vec<crate::report::summary_text::LoadLine> {
+    let mut lines: Vec<_> = significant_lobes(fit, uncertainty)
+        .into_iter()
+        .map(|i| crate::report::summary_text::LoadLine {
+            s_m: fit.peaks[i].s_m,
+            s_sd_m: lobe_s_sd_m(fit, uncertainty, i),
+            magnitude_n: fit.peaks[i].force_n.norm(),
+            magnitude_sd_n: lobe_sd_n(fit, uncertainty, i),
+        })
+        .collect();
+    lines.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
+    lines
+}
+
+/// The summary lines of a sliding-Dirac fit's forces, by arc length.
+pub fn dirac_load_lines(
+    fit: &crate::estimate::dirac::DiracFit,
+    uncertainty: Option<&crate::estimate::conditioning::FitUncertainty>,
+) -> Vec<crate::report::summary_text::LoadLine> {
+    let mut lines: Vec<_> = fit
+        .forces
+        .iter()
+        .map(|f| {
+            let u =
+                uncertainty.and_then(|u| u.loads.iter().find(|l| (l.s_m - f.s_m).abs() <= 1e-12 * (1.0 + f.s_m.abs())));
+            crate::report::summary_text::LoadLine {
+                s_m: f.s_m,
+                s_sd_m: u.and_then(|u| u.s_sd_m).filter(|x| x.is_finite()),
+                magnitude_n: f.force_n.norm(),
+                magnitude_sd_n: u.map(|u| u.magnitude_sd_n).filter(|x| x.is_finite()),
+            }
+        })
+        .collect();
+    lines.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
+    lines
 }
 
 /// The fitted shape, data and forces of an evaluation, for `shape.png`-style panels: `forces`

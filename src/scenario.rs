@@ -506,6 +506,10 @@ impl Scenario {
             if n < 3 {
                 return Err(ck.invalid("observation.points", n, "need at least 3 points"));
             }
+            if n > crate::limits::MAX_POINTS {
+                let limit = crate::limits::MAX_POINTS;
+                return Err(ck.invalid("observation.points", n, format!("over the limit of {limit}: a fit's Jacobian holds 3 rows of up to 264 numbers per point (20 000 points: 127 MB)")));
+            }
             spec.points = n;
         }
         if let Some(sd) = t.noise_sd_m {

@@ -792,3 +792,219 @@ fn run_and_plot_write_their_files() {
     assert!(o.status.success(), "stderr:\n{}", String::from_utf8_lossy(&o.stderr));
     assert!(std::fs::read(&plot).unwrap().starts_with(b"\x89PNG"));
 }
+
+// ---------------------------------------------------------------------------------------------
+// Issue 17: a user's own rod and points. Wrong inputs are refused before the fit, in well
+// under a second, with what is wrong and the fix; absurd sizes are refused with the limit.
+
+/// `reject_estimate`, and the refusal took well under a second.
+fn reject_estimate_fast(test: &str, points: &str, rod: Option<&str>, extra: &[&str], needles: &[&str]) -> String {
+    let t0 = std::time::Instant::now();
+    let stderr = reject_estimate(test, points, rod, extra, 1, needles);
+    let s = t0.elapsed().as_secs_f64();
+    assert!(s < 1.0, "{test}: took {s:.2} s to refuse");
+    stderr
+}
+
+/// The paper scenario's rod, with `length_m` replaced.
+fn rod_of_length(length: &str) -> String {
+    std::fs::read_to_string(scenario("paper/table1_test01.toml"))
+        .expect("read scenario")
+        .replace("length_m = 0.2\n", &format!("length_m = {length}\n"))
+}
+
+#[test]
+fn issue_17_estimate_refuses_tip_first_points() {
+    let tmp = Scratch::in_suite("cli", "issue_17_estimate_refuses_tip_first_points-fixture");
+    let (header, mut rows) = observed_rows(&tmp);
+    rows.reverse();
+    for model in ["dirac", "fourier"] {
+        reject_estimate_fast(
+            &format!("issue_17_estimate_refuses_tip_first_points-{model}"),
+            &csv_text(&header, &rows),
+            None,
+            &["--model", model],
+            &["the points look tip-first: reverse them", "points.csv"],
+        );
+    }
+}
+
+#[test]
+fn issue_17_estimate_refuses_a_rod_length_that_does_not_match_the_points() {
+    let tmp = Scratch::in_suite("cli", "issue_17_length-fixture");
+    let (header, rows) = observed_rows(&tmp);
+    let points = csv_text(&header, &rows);
+    for (length, needles) in [
+        ("1.0", &["0.2000 m of arc", "the rod is 1 m long", "check `length_m`"][..]),
+        ("0.25", &["0.2000 m of arc", "the rod is 0.25 m long", "check `length_m`"][..]),
+        ("0.15", &["longer than the rod", "check `length_m`"][..]),
+        ("150", &["is `length_m` in millimetres", "length_m = 0.1500"][..]),
+    ] {
+        reject_estimate_fast(&format!("issue_17_length-{length}"), &points, Some(&rod_of_length(length)), &[], needles);
+    }
+    // Points covering a tenth of the rod.
+    reject_estimate_fast(
+        "issue_17_length-tenth",
+        &csv_text(&header, &rows[..10]),
+        None,
+        &[],
+        &["the rod is 0.2 m long (9% of it)", "cover the whole rod, from the clamp to the tip"],
+    );
+}
+
+#[test]
+fn issue_17_estimate_refuses_an_exactly_straight_noiseless_rod() {
+    let rows: Vec<String> = (0..98).map(|i| format!("0,0,{:e}", 0.2 * i as f64 / 97.0)).collect();
+    reject_estimate_fast(
+        "issue_17_straight",
+        &csv_text("x_m,y_m,z_m", &rows),
+        None,
+        &[],
+        &["straight line", "no transverse load to estimate", "--tol-m"],
+    );
+}
+
+#[test]
+fn issue_17_estimate_refuses_absurd_sizes_with_the_limit() {
+    let tmp = Scratch::in_suite("cli", "issue_17_sizes-fixture");
+    let (header, rows) = observed_rows(&tmp);
+    let points = csv_text(&header, &rows);
+    for (extra, needles) in [
+        (&["--terms", "200"][..], &["`--terms` = 200", "limit of 16"][..]),
+        (&["--model", "fourier", "--terms", "200"][..], &["`--terms` = 200", "1..=64"][..]),
+        (&["--steps", "10000000"][..], &["`--steps` = 10000000", "limit of 100000"][..]),
+        (&["--max-terms", "1000000"][..], &["`--max-terms` = 1000000", "limit of 16"][..]),
+    ] {
+        reject_estimate_fast(&format!("issue_17_sizes-{}", extra.join("_")), &points, None, extra, needles);
+    }
+    // A points file over the row limit stops being read at the limit.
+    let many: Vec<String> =
+        (0..20_001).map(|i| format!("0,{:e},{:e}", 1e-3 * (i as f64 * 1e-3).sin(), 1e-5 * i as f64)).collect();
+    reject_estimate_fast(
+        "issue_17_sizes-points",
+        &csv_text("x_m,y_m,z_m", &many),
+        None,
+        &[],
+        &["20001", "limit of 20000"],
+    );
+}
+
+/// Run `rodload ARGS`, expect exit 1 with every needle in stderr and no panic; returns stderr.
+fn reject_cli(test: &str, args: &[OsString], needles: &[&str]) -> String {
+    let t0 = std::time::Instant::now();
+    let o = Command::new(env!("CARGO_BIN_EXE_rodload")).args(args).output().expect("run rodload");
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(1), "{test}: exit status; stderr:\n{stderr}");
+    assert!(!stderr.contains("panicked"), "{test}: panicked:\n{stderr}");
+    for needle in needles {
+        assert!(stderr.contains(needle), "{test}: stderr lacks {needle:?}:\n{stderr}");
+    }
+    assert!(t0.elapsed().as_secs_f64() < 2.0, "{test}: slow refusal");
+    stderr
+}
+
+fn os(args: &[&str]) -> Vec<OsString> {
+    args.iter().map(OsString::from).collect()
+}
+
+#[test]
+fn issue_17_run_and_sweep_refuse_absurd_sizes_and_empty_inputs() {
+    let tmp = Scratch::in_suite("cli", "issue_17_run_and_sweep_sizes");
+    let case = scenario("paper/table1_test01.toml");
+    let case = case.to_str().expect("utf-8 path");
+    let out = tmp.path("out");
+    let out = out.to_str().expect("utf-8 path");
+    reject_cli(
+        "run-seeds",
+        &os(&["run", case, "--seeds", "18446744073709551615", "--out", out]),
+        &["`--seeds`", "limit of 100000"],
+    );
+    let empty = tmp.path("empty");
+    std::fs::create_dir_all(&empty).expect("mkdir");
+    let empty = empty.to_str().expect("utf-8 path");
+    reject_cli("run-empty", &os(&["run", empty, "--out", out]), &["no scenario files in", "empty"]);
+    reject_cli(
+        "sweep-jobs",
+        &os(&["sweep", case, "--jobs", "100000", "--out", out]),
+        &["`--jobs` = 100000", "limit of 256"],
+    );
+    reject_cli(
+        "sweep-seeds",
+        &os(&["sweep", case, "--seeds", "18446744073709551615", "--out", out]),
+        &["`seeds`", "limit of 100000"],
+    );
+    reject_cli(
+        "sweep-terms",
+        &os(&["sweep", case, "--terms", "1..1000000", "--out", out]),
+        &["Fourier order", "1..=64"],
+    );
+    // points = 1e9 in a scenario's [observation].
+    let big = tmp.write("big.toml", &format!("{GOOD_ROD}\n[observation]\npoints = 1000000000\n"));
+    let big = big.to_str().expect("utf-8 path");
+    reject_cli("simulate-points", &os(&["simulate", big, "--out", out]), &["observation.points", "limit of 20000"]);
+}
+
+/// The stderr summary: one line per load in mm and N with 1-σ, the RMS against the noise and
+/// the verdict, with or without `--out`; `--quiet` turns it off.
+#[test]
+fn issue_17_estimate_prints_a_summary_unless_quiet() {
+    let tmp = Scratch::in_suite("cli", "issue_17_estimate_prints_a_summary_unless_quiet");
+    let (header, rows) = observed_rows(&tmp);
+    let points = tmp.write("points.csv", &csv_text(&header, &rows));
+    let rod = scenario("paper/table1_test01.toml");
+    let base: Vec<OsString> =
+        vec!["--rod".into(), rod.into(), "--points".into(), points.into(), "--model".into(), "dirac".into()];
+    for with_out in [false, true] {
+        let mut args = base.clone();
+        if with_out {
+            args.extend(["--out".into(), tmp.path("e.json").into()]);
+        }
+        let o = estimate(&args);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "stderr:\n{stderr}");
+        assert!(stderr.contains("sliding Dirac: 1 load\n"), "{stderr}");
+        let line = stderr.lines().find(|l| l.trim_start().starts_with("load 1 at")).expect("a load line");
+        // "load 1 at 67.21 ± 0.35 mm: 4.162 ± 0.021 N"
+        assert!(line.contains(" mm: ") && line.ends_with(" N") && line.matches('±').count() == 2, "{line}");
+        assert!(stderr.contains("× the noise estimated from the data"), "{stderr}");
+        assert!(stderr.contains("verdict: converged"), "{stderr}");
+    }
+    let mut args = base.clone();
+    args.push("--quiet".into());
+    let o = estimate(&args);
+    assert!(o.status.success());
+    assert!(o.stderr.is_empty(), "--quiet printed: {}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Fourier: `loads` holds the significant lobes only, `lobes` all of them, and
+/// `conditioning.loads` the uncertainties of exactly the listed loads.
+#[test]
+fn issue_17_fourier_loads_are_the_significant_lobes() {
+    let tmp = Scratch::in_suite("cli", "issue_17_fourier_loads_are_the_significant_lobes");
+    let (header, rows) = observed_rows(&tmp);
+    let points = tmp.write("points.csv", &csv_text(&header, &rows));
+    let out = tmp.path("f.json");
+    let o = estimate(&[
+        "--rod".into(),
+        scenario("paper/table1_test01.toml").into(),
+        "--points".into(),
+        points.into(),
+        "--model".into(),
+        "fourier".into(),
+        "--out".into(),
+        out.clone().into(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "stderr:\n{stderr}");
+    let j: Value = serde_json::from_str(&std::fs::read_to_string(&out).expect("read")).expect("JSON");
+    let loads = j["loads"].as_array().expect("loads");
+    let lobes = j["lobes"].as_array().expect("lobes");
+    // One contact (4.17 N at 67 mm): one significant lobe, many noise-level ones.
+    assert_eq!(loads.len(), 1, "loads: {loads:?}");
+    assert!(lobes.len() > loads.len(), "{} lobes", lobes.len());
+    assert!((num(&loads[0]["s_m"], "s_m") - 0.067).abs() < 3e-3);
+    assert!(j["loads_rule"].as_str().is_some_and(|r| r.contains("3 times its 1-σ")));
+    let cond = j["conditioning"]["loads"].as_array().expect("conditioning.loads");
+    assert_eq!(cond.len(), loads.len());
+    assert!(stderr.contains("Fourier N = 21: 1 load\n"), "{stderr}");
+}

@@ -16,6 +16,25 @@ pub struct ObservedPoints {
 /// The fewest points a fit accepts.
 pub const MIN_POINTS: usize = 8;
 
+/// The shortest arc span of the points accepted, as a fraction of the rod length.
+pub const MIN_SPAN_FRACTION: f64 = 0.9;
+/// The longest arc span of the points accepted, as a fraction of the rod length.
+pub const MAX_SPAN_FRACTION: f64 = 1.1;
+
+/// Arc length spanned by the points \[m\]: the sum of the chords through about 20 of them,
+/// evenly spaced by index. Unlike the polyline through all points, it is not inflated by
+/// noise when the points are dense (each chord is many noise sd long), and it is short of the
+/// arc by only κ²c²/24 (c the chord; 0.5% for a U of 0.2 m).
+pub fn arc_span_m(points_m: &[Vector3<f64>]) -> f64 {
+    let n = points_m.len();
+    if n < 2 {
+        return 0.0;
+    }
+    let chords = (n - 1).min(20);
+    let idx = |k: usize| (k * (n - 1) + chords / 2) / chords;
+    (0..chords).map(|k| (points_m[idx(k + 1)] - points_m[idx(k)]).norm()).sum()
+}
+
 impl ObservedPoints {
     /// Validated points for a rod of length `length_m`: enough of them, finite, distinct and
     /// ordered along the rod, and in metres.
@@ -32,13 +51,15 @@ impl ObservedPoints {
             return Err(bad(format!("rows {} and {} are the same point (duplicated)", i + 1, i + 2)));
         }
         let polyline: f64 = gaps.iter().sum();
-        if polyline > 20.0 * length_m {
+        let span = arc_span_m(&points_m);
+        if span > 20.0 * length_m {
             return Err(bad(format!(
-                "the points span a path of {polyline:.4} m but the rod is {length_m} m long: \
+                "the points span a path of {span:.4} m but the rod is {length_m} m long: \
                  are they in millimetres? Coordinates must be in metres"
             )));
         }
-        if polyline > 3.0 * length_m {
+        // Out of order: the polyline zig-zags far beyond the smoothed arc span.
+        if polyline > 3.0 * span.max(length_m) {
             return Err(bad(format!(
                 "the polyline through the points is {polyline:.4} m long, {:.1} times the rod length: \
                  the points are not ordered base to tip, or belong to another rod",
@@ -46,7 +67,7 @@ impl ObservedPoints {
             )));
         }
         // Ordered along the rod: no step may be much longer than the nominal spacing.
-        let h = length_m / (points_m.len() - 1) as f64;
+        let h = span.max(length_m) / (points_m.len() - 1) as f64;
         if let Some(i) = gaps.iter().position(|&g| g > 6.0 * h) {
             return Err(bad(format!(
                 "rows {} and {} are {:.3e} m apart, {:.1} times the nominal spacing {h:.3e} m: \
@@ -55,6 +76,32 @@ impl ObservedPoints {
                 i + 2,
                 gaps[i],
                 gaps[i] / h
+            )));
+        }
+        // The points must run from the clamp to the tip: the fit places point i at the nominal
+        // arc length i L/(N_p − 1), and the sliding arc lengths absorb only ± h/2 per point.
+        let ratio = span / length_m;
+        if ratio < 0.02 {
+            return Err(bad(format!(
+                "the points span {span:.4} m of arc but the rod is {length_m} m long ({:.2}%): is `length_m` in \
+                 millimetres? Lengths are in metres (e.g. length_m = {:.4} for a rod of {} mm)",
+                100.0 * ratio,
+                length_m / 1000.0,
+                length_m
+            )));
+        }
+        if !(MIN_SPAN_FRACTION..=MAX_SPAN_FRACTION).contains(&ratio) {
+            let fix = if ratio > 1.0 {
+                "the points are longer than the rod"
+            } else {
+                "the points must cover the whole rod, from the clamp to the tip"
+            };
+            return Err(bad(format!(
+                "the points span {span:.4} m of arc but the rod is {length_m} m long ({:.0}% of it): check \
+                 `length_m` ({fix}; a span within {:.0}–{:.0}% of the length is accepted)",
+                100.0 * ratio,
+                100.0 * MIN_SPAN_FRACTION,
+                100.0 * MAX_SPAN_FRACTION
             )));
         }
         Ok(Self { points_m })
@@ -85,8 +132,63 @@ impl ObservedPoints {
                     .map_err(|_| bad(format!("row {}: `{field}` in column {} is not a number", i + 1, expected[c])))?;
             }
             points.push(Vector3::from(v));
+            if points.len() > crate::limits::MAX_POINTS {
+                let e = crate::limits::check_points("the number of points", points.len());
+                return Err(bad(e.err().map(|e| e.to_string()).unwrap_or_default()));
+            }
         }
         Self::new(points, length_m, &source)
+    }
+
+    /// Checks of the shape before a fit, each in O(N_p): an exactly straight (unbent,
+    /// noise-free) rod, which carries no transverse load to estimate (skipped with
+    /// `straight_ok`), and, for a rod that is straight at rest with a free tip
+    /// (`free_straight_rod`), points given tip first.
+    ///
+    /// Tip first: a clamped rod with a free tip has m(L) = 0, and the moment at s is that of
+    /// the loads beyond s, whose lever arms are at most L − s, so the rod bends least near the
+    /// tip: over the bundled cases the last two joints of [`end_turns_rad`] turn by at most
+    /// 0.07 rad, the first two by up to 0.56. A single load at the tip (curvature ∝ L − s)
+    /// gives T = 5.7 T'. The check refuses T' > 1.5 T + margin, so it errs towards accepting:
+    /// it misses reversed points whose clamp end barely bends (e.g. the paper's Fig. 5, whose
+    /// three loads nearly cancel at the clamp).
+    pub fn check_shape(
+        &self,
+        origin: &str,
+        length_m: f64,
+        free_straight_rod: bool,
+        straight_ok: bool,
+    ) -> Result<(), EstimateError> {
+        let p = &self.points_m;
+        let n = p.len();
+        let bad = |reason: String| EstimateError::BadPoints { origin: origin.to_string(), reason };
+        let (first, last) = (p[0], p[n - 1]);
+        let axis = last - first;
+        let deviation = if axis.norm() > 0.0 {
+            let u = axis.normalize();
+            p.iter().map(|q| (q - first - u * (q - first).dot(&u)).norm()).fold(0.0, f64::max)
+        } else {
+            f64::INFINITY
+        };
+        if !straight_ok && deviation <= 1e-9 * length_m {
+            return Err(bad(format!(
+                "the points lie on a straight line (largest deviation {deviation:.1e} m): the rod is unbent and the \
+                 data noise-free, so there is no transverse load to estimate (the loads are zero); with synthetic \
+                 noise-free data pass a tolerance, e.g. `--tol-m 1e-6` (Dirac)"
+            )));
+        }
+        if !free_straight_rod || n < 2 * TURN_CHORDS + 1 {
+            return Ok(());
+        }
+        let (base_turn, tip_turn, margin) = end_turns_rad(p);
+        if tip_turn > 1.5 * base_turn + margin {
+            return Err(bad(format!(
+                "the points look tip-first: reverse them. The rod turns by {tip_turn:.3} rad near the last points \
+                 but {base_turn:.3} rad near the first, and a clamped rod with a free tip bends most \
+                 near the clamp; the first row must be the point at the clamp"
+            )));
+        }
+        Ok(())
     }
 
     /// Number of points N_p.
@@ -108,5 +210,84 @@ impl ObservedPoints {
     pub fn nominal_s_m(&self, length_m: f64) -> Vec<f64> {
         let n = self.len();
         (0..n).map(|i| if i + 1 == n { length_m } else { i as f64 * self.spacing_m(length_m) }).collect()
+    }
+}
+
+/// Chords of the turning test of [`ObservedPoints::check_shape`].
+const TURN_CHORDS: usize = 10;
+
+/// The turning of the rod at its two ends: the points are cut by index into 10 chords
+/// (c ≈ L/10 each), and T sums the angles between consecutive chords at the two joints
+/// nearest the first point (s ≈ 0.1 L and 0.2 L), T' at the two nearest the last (0.8 L,
+/// 0.9 L). Returns (T, T', margin): a joint's angle has a noise floor of about 2.5 σ/c (σ
+/// from [`noise_sd_m`]), so T' − 1.5 T of pure noise is about −2.5 ± 3 σ/c; the margin is
+/// 8 σ/c.
+pub fn end_turns_rad(p: &[Vector3<f64>]) -> (f64, f64, f64) {
+    let j = joint_angles_rad(p);
+    let Some(&c) = chord_lengths_m(p).iter().min_by(|a, b| a.total_cmp(b)) else { return (0.0, 0.0, 0.0) };
+    let k = j.len();
+    (j[0] + j[1], j[k - 2] + j[k - 1], 8.0 * noise_sd_m(p) / c)
+}
+
+/// The angles between consecutive chords of the turning test, base to tip \[rad\] (empty
+/// under 21 points).
+pub fn joint_angles_rad(p: &[Vector3<f64>]) -> Vec<f64> {
+    let n = p.len();
+    if n < 2 * TURN_CHORDS + 1 {
+        return Vec::new();
+    }
+    let idx = |k: usize| (k * (n - 1) + TURN_CHORDS / 2) / TURN_CHORDS;
+    let chord = |k: usize| p[idx(k + 1)] - p[idx(k)];
+    (0..TURN_CHORDS - 1).map(|j| chord(j).angle(&chord(j + 1))).collect()
+}
+
+/// The chord lengths of the turning test \[m\].
+fn chord_lengths_m(p: &[Vector3<f64>]) -> Vec<f64> {
+    let n = p.len();
+    if n < 2 * TURN_CHORDS + 1 {
+        return Vec::new();
+    }
+    let idx = |k: usize| (k * (n - 1) + TURN_CHORDS / 2) / TURN_CHORDS;
+    (0..TURN_CHORDS).map(|k| (p[idx(k + 1)] - p[idx(k)]).norm()).collect()
+}
+
+/// The noise sd per coordinate \[m\] from the fourth differences
+/// Δ⁴p_i = p_{i−2} − 4 p_{i−1} + 6 p_i − 4 p_{i+1} + p_{i+2}, whose variance is 70 σ² per
+/// coordinate for white noise; a smooth rod adds only h⁴ times the fourth derivative (at a
+/// point load's kink, h³ times the jump of κ'). Only the part normal to the local chord
+/// counts: the points' jitter along the rod (their unknown arc lengths) is not noise here.
+pub fn noise_sd_m(p: &[Vector3<f64>]) -> f64 {
+    let d4: Vec<f64> = p
+        .windows(5)
+        .map(|w| {
+            let d = w[0] - w[1] * 4.0 + w[2] * 6.0 - w[3] * 4.0 + w[4];
+            let t = (w[4] - w[0]).try_normalize(0.0).unwrap_or_else(Vector3::zeros);
+            (d - t * t.dot(&d)).norm_squared()
+        })
+        .collect();
+    if d4.is_empty() {
+        return 0.0;
+    }
+    // Two coordinates normal to the rod: 70 σ² each.
+    (d4.iter().sum::<f64>() / d4.len() as f64 / 140.0).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A quarter circle of radius 0.2/(π/2) sampled at 98 points: the span is the arc.
+    #[test]
+    fn arc_span_is_the_arc_length() {
+        let l = 0.2;
+        let r = l / std::f64::consts::FRAC_PI_2;
+        let pts: Vec<Vector3<f64>> = (0..98)
+            .map(|i| {
+                let t = i as f64 / 97.0 * std::f64::consts::FRAC_PI_2;
+                Vector3::new(r * (1.0 - t.cos()), 0.0, r * t.sin())
+            })
+            .collect();
+        let span = arc_span_m(&pts);
+        assert!((span - l).abs() < 2e-3 * l, "span {span}");
     }
 }

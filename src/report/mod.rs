@@ -1,4 +1,5 @@
 //! Figures and tables drawn from computed results (never recomputing physics).
 pub mod plot;
+pub mod summary_text;
 /// The sweep's plots, from its summary CSV.
 pub mod sweep_plots;

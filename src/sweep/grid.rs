@@ -222,7 +222,12 @@ impl SweepSpec {
         if let Some(p) = self.points.iter().find(|&&p| p < 10) {
             anyhow::bail!("invalid point count {p}: the fit needs at least 10 points");
         }
+        if let Some(&p) = self.points.iter().find(|&&p| p > crate::limits::MAX_POINTS) {
+            crate::limits::check_points("points", p)?;
+        }
         anyhow::ensure!(self.seeds >= 1, "`seeds` must be at least 1");
+        crate::limits::check_seeds("seeds", self.seeds)?;
+        crate::limits::check_point_forces("max_forces", self.max_forces)?;
         if let Some(t) = self.fourier_tau.iter().find(|t| !(t.is_finite() && **t >= 0.0)) {
             anyhow::bail!("invalid `fourier_tau` {t}: must be finite and ≥ 0 (0 switches the penalty off)");
         }

@@ -159,7 +159,11 @@ fn run_item(sc: &Scenario, gt: &Result<GroundTruth, String>, cell: &Cell, spec: 
 /// Run (or resume) a sweep.
 pub fn run(spec: &SweepSpec, opts: &SweepOptions) -> anyhow::Result<SweepReport> {
     spec.validate()?;
+    if let Some(j) = opts.jobs {
+        crate::limits::check_jobs("--jobs", j)?;
+    }
     let scenarios = load_scenarios(spec)?;
+    crate::limits::check_sweep_items(scenarios.len(), spec.cells().len(), spec.seeds)?;
     let manifest = Manifest {
         spec: spec.clone(),
         scenarios: scenarios.iter().map(|(_, s)| s.name.clone()).collect(),

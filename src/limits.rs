@@ -1,0 +1,170 @@
+//! Budget guards: sizes past which a run would take hours or exhaust memory, refused up front
+//! with the limit and its reason, before any work starts.
+//!
+//! Each limit is set by what it costs, measured on the paper's Table I test 1 (98 points,
+//! one load; release build, one core of a 2-core VM, 2026-12-18):
+//!
+//! ```text
+//! limit               value      reason
+//! MAX_POINT_FORCES    16         time: a fixed-N sliding-Dirac fit costs about N⁴
+//!                                (N = 1: 0.02 s, 4: 1 s, 8: 15 s, so 16: about 4 min)
+//! MAX_STEPS           100 000    time: RK4 cost is linear in the steps (10 000 steps: 0.4 s
+//!                                for one force), and 100 steps already put the model error
+//!                                far below any camera's noise
+//! MAX_POINTS          20 000     memory: the Jacobian has 3 rows per point and up to
+//!                                4·64 + 2 + 6 columns (Fourier order 64), 8 bytes each:
+//!                                20 000 points → 127 MB
+//! MAX_SEEDS           100 000    time: a seed is one simulation and two fits per scenario
+//!                                (0.1–1 s), so 100 000 seeds of one scenario are hours
+//! MAX_SWEEP_ITEMS     1 000 000  memory and time: the sweep keys every item in memory
+//!                                (~100 B) and writes a ~300 B row per item; 10⁶ items at
+//!                                0.1 s are a day on one core
+//! MAX_JOBS            256        memory: every worker thread holds a fit's workspace, and
+//!                                threads beyond the core count add nothing
+//! ```
+//!
+//! The Fourier order has its own limit, [`crate::rod::loads::MAX_FOURIER_ORDER`] (the size of
+//! the fixed basis arrays of the rod equations).
+
+/// Most point forces of a sliding-Dirac fit (`--terms`, `--max-terms`, sweep `max_forces`).
+pub const MAX_POINT_FORCES: usize = 16;
+/// Most RK4 steps of the fit's forward model (`--steps`).
+pub const MAX_STEPS: usize = 100_000;
+/// Most observed points (rows of a points CSV, `[observation] points`, sweep `points`).
+pub const MAX_POINTS: usize = 20_000;
+/// Most noise draws (`run --seeds`, `sweep --seeds`).
+pub const MAX_SEEDS: u64 = 100_000;
+/// Most work items (scenarios × cells × seeds) of one sweep.
+pub const MAX_SWEEP_ITEMS: usize = 1_000_000;
+/// Most worker threads (`sweep --jobs`).
+pub const MAX_JOBS: usize = 256;
+
+/// Why a size is refused: the flag, the value, the limit and its reason.
+fn refuse(flag: &str, value: impl std::fmt::Display, limit: impl std::fmt::Display, reason: &str) -> anyhow::Error {
+    anyhow::anyhow!("`{flag}` = {value} exceeds the limit of {limit}: {reason}")
+}
+
+/// The point-force count of a sliding-Dirac fit.
+pub fn check_point_forces(flag: &str, n: usize) -> anyhow::Result<()> {
+    if n > MAX_POINT_FORCES {
+        return Err(refuse(
+            flag,
+            n,
+            MAX_POINT_FORCES,
+            "a fit's cost grows as about N⁴ (8 forces take 15 s, 16 about 4 min); the paper's cases have at most 3 loads",
+        ));
+    }
+    Ok(())
+}
+
+/// The Fourier order.
+pub fn check_fourier_order(flag: &str, n: usize) -> anyhow::Result<()> {
+    let max = crate::rod::loads::MAX_FOURIER_ORDER;
+    if n == 0 || n > max {
+        return Err(anyhow::anyhow!(
+            "`{flag}` = {n} is outside 1..={max}: the Fourier order is limited to {max} (the size of the rod \
+             equations' basis arrays); the paper uses 21"
+        ));
+    }
+    Ok(())
+}
+
+/// The RK4 steps of the forward model.
+pub fn check_steps(flag: &str, n: usize) -> anyhow::Result<()> {
+    if n > MAX_STEPS {
+        return Err(refuse(
+            flag,
+            n,
+            MAX_STEPS,
+            "the fit's time is linear in the steps (10 000 steps: 0.4 s for one force), and the default 100 already \
+             puts the model error far below the noise",
+        ));
+    }
+    Ok(())
+}
+
+/// The number of observed points.
+pub fn check_points(what: &str, n: usize) -> anyhow::Result<()> {
+    if n > MAX_POINTS {
+        return Err(refuse(
+            what,
+            n,
+            MAX_POINTS,
+            "the fit's Jacobian needs 3 rows of up to 264 numbers per point (20 000 points: 127 MB); subsample the \
+             points evenly along the rod",
+        ));
+    }
+    Ok(())
+}
+
+/// The number of noise draws.
+pub fn check_seeds(flag: &str, n: u64) -> anyhow::Result<()> {
+    if n > MAX_SEEDS {
+        return Err(refuse(
+            flag,
+            n,
+            MAX_SEEDS,
+            "each seed is a simulation and a fit per scenario (0.1–1 s), so this would run for days",
+        ));
+    }
+    Ok(())
+}
+
+/// The work items of a sweep: `scenarios × cells × seeds`, without overflow.
+pub fn check_sweep_items(scenarios: usize, cells: usize, seeds: u64) -> anyhow::Result<usize> {
+    let items = (scenarios as u128) * (cells as u128) * u128::from(seeds);
+    if items > MAX_SWEEP_ITEMS as u128 {
+        return Err(anyhow::anyhow!(
+            "the sweep has {scenarios} scenarios × {cells} cells × {seeds} seeds = {items} work items, over the limit \
+             of {MAX_SWEEP_ITEMS}: each item keeps a key in memory and a row in rows.csv, and at 0.1 s an item 10⁶ \
+             items are a day on one core; split the grid or use fewer seeds"
+        ));
+    }
+    Ok(items as usize)
+}
+
+/// The worker threads of a sweep.
+pub fn check_jobs(flag: &str, n: usize) -> anyhow::Result<()> {
+    if n > MAX_JOBS {
+        return Err(refuse(
+            flag,
+            n,
+            MAX_JOBS,
+            "each worker holds a fit's workspace, and threads beyond the core count only add memory",
+        ));
+    }
+    Ok(())
+}
+
+/// The size flags of `rodload estimate`, checked before anything is read.
+pub fn check_estimate(fourier: bool, terms: Option<usize>, max_terms: usize, steps: usize) -> anyhow::Result<()> {
+    match (fourier, terms) {
+        (true, Some(n)) => check_fourier_order("--terms", n)?,
+        (false, Some(n)) => check_point_forces("--terms", n)?,
+        _ => {}
+    }
+    if !fourier {
+        check_point_forces("--max-terms", max_terms)?;
+    }
+    check_steps("--steps", steps)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn limits_refuse_with_the_limit_stated() {
+        let e = check_point_forces("--terms", 200).unwrap_err().to_string();
+        assert!(e.contains("--terms") && e.contains("200") && e.contains("16"), "{e}");
+        assert!(check_point_forces("--terms", 16).is_ok());
+        assert!(check_steps("--steps", 10_000_000).unwrap_err().to_string().contains("100000"));
+        assert!(check_sweep_items(usize::MAX, usize::MAX, u64::MAX).is_err());
+        assert_eq!(check_sweep_items(26, 40, 10).unwrap(), 10_400);
+        assert!(check_fourier_order("--terms", 0).is_err());
+        assert!(check_fourier_order("--terms", 65).is_err());
+        assert!(check_jobs("--jobs", 100_000).is_err());
+        assert!(check_seeds("--seeds", u64::MAX).is_err());
+        assert!(check_points("points", 1_000_000_000).is_err());
+    }
+}
