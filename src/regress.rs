@@ -85,6 +85,17 @@ impl Tolerances {
         let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
         let t: Self =
             toml::from_str(&text).map_err(|e| anyhow::anyhow!("invalid tolerances file {}: {e}", path.display()))?;
+        anyhow::ensure!(
+            !t.stats.is_empty(),
+            "`stats = []` in {}: the gate would compare nothing; list some of count, mean, sd, median, p05, p95 \
+             (default: mean and p95)",
+            path.display()
+        );
+        anyhow::ensure!(
+            !t.metric.is_empty(),
+            "no `[metric.NAME]` table in {}: the gate would compare nothing",
+            path.display()
+        );
         for s in &t.stats {
             anyhow::ensure!(
                 ["count", "mean", "sd", "median", "p05", "p95"].contains(&s.as_str()),
@@ -272,6 +283,24 @@ pub fn passes(comparisons: &[Comparison]) -> bool {
     !comparisons.iter().any(|c| matches!(c.verdict, Verdict::Regressed | Verdict::Missing))
 }
 
+/// Read a summary for the gate: a file (not a directory) with at least one row.
+fn read_summary(role: &str, path: &Path) -> anyhow::Result<Vec<SummaryRow>> {
+    anyhow::ensure!(
+        !path.is_dir(),
+        "the {role} summary {} is a directory: pass its summary.csv (e.g. {})",
+        path.display(),
+        path.join("summary.csv").display()
+    );
+    anyhow::ensure!(path.exists(), "the {role} summary {} does not exist", path.display());
+    let rows = summary::read(path)?;
+    anyhow::ensure!(
+        !rows.is_empty(),
+        "the {role} summary {} has no rows: the gate would check nothing (did the sweep run?)",
+        path.display()
+    );
+    Ok(rows)
+}
+
 /// `rodload regress`: returns (passed, report text).
 pub fn run(baseline: &Path, current: &Path, tolerances: Option<&Path>) -> anyhow::Result<(bool, String)> {
     let tol_path = tolerances.map(Path::to_path_buf).or_else(|| {
@@ -282,10 +311,28 @@ pub fn run(baseline: &Path, current: &Path, tolerances: Option<&Path>) -> anyhow
         Some(p) => Tolerances::from_toml(p)?,
         None => Tolerances::default(),
     };
-    let b = summary::read(baseline)?;
-    let c = summary::read(current)?;
-    anyhow::ensure!(!b.is_empty(), "the baseline {} has no rows", baseline.display());
+    let b = read_summary("baseline", baseline)?;
+    let c = read_summary("current", current)?;
+    // A tolerance for a metric the baseline lacks (a misspelling such as `rms_mm`) checks nothing.
+    let known: std::collections::BTreeSet<&str> = b.iter().map(|r| r.metric.as_str()).collect();
+    let tol_name = tol_path.as_ref().map_or("the built-in tolerances".to_string(), |p| p.display().to_string());
+    if tol_path.is_some() {
+        if let Some(bad) = tol.metric.keys().find(|m| !known.contains(m.as_str())) {
+            anyhow::bail!(
+                "`[metric.{bad}]` in {tol_name} names no metric of the baseline {}: the gate would not check it. \
+                 Known metrics: {}",
+                baseline.display(),
+                known.iter().copied().collect::<Vec<_>>().join(", ")
+            );
+        }
+    }
     let cmp = compare(&b, &c, &tol);
+    anyhow::ensure!(
+        !cmp.is_empty(),
+        "nothing compared: no metric of {tol_name} ({}) is in the baseline {}",
+        tol.metric.keys().cloned().collect::<Vec<_>>().join(", "),
+        baseline.display()
+    );
     Ok((passes(&cmp), report(&cmp)))
 }
 

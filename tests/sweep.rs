@@ -574,6 +574,32 @@ fn regress_flags_worse_and_missing_cells() {
     let (_, o) = regress(&tmp.path("nonexistent.csv"), &base, None);
     assert!(!o.status.success(), "a missing baseline passes");
     assert!(stderr(&o).contains("nonexistent.csv"), "{}", stderr(&o));
+
+    // (g) issue 17: the gate fails when it would check nothing, and says which metric or file.
+    let misspelt = tmp.write("misspelt.toml", "[metric.rms_mm]\nrel = 0.1\n");
+    let no_stats = tmp.write("no_stats.toml", "stats = []\n[metric.location_err_m]\nrel = 0.1\n");
+    let header = std::fs::read_to_string(&base).expect("read").lines().next().expect("header").to_owned();
+    let empty = tmp.write("empty.csv", &format!("{header}\n"));
+    let blank = tmp.write("blank.csv", "");
+    for (what, current, tolerances, needles) in [
+        (
+            "misspelt metric",
+            base.clone(),
+            Some(misspelt),
+            &["`[metric.rms_mm]`", "misspelt.toml", "location_err_m"][..],
+        ),
+        ("stats = []", base.clone(), Some(no_stats), &["`stats = []`", "no_stats.toml"][..]),
+        ("current has no rows", empty, None, &["empty.csv", "no rows"][..]),
+        ("current is an empty file", blank, None, &["blank.csv"][..]),
+        ("current is a directory", tmp.path("base"), None, &["is a directory", "summary.csv"][..]),
+    ] {
+        let (args, o) = regress(&base, &current, tolerances.as_deref());
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{what}: rodload {} should exit 1:\n{err}", describe(&args));
+        for needle in needles {
+            assert!(err.contains(needle), "{what}: stderr lacks {needle:?}:\n{err}");
+        }
+    }
 }
 
 #[test]
