@@ -650,3 +650,53 @@ fn bad_sweep_arguments_are_refused() {
     refuse("malformed_config", &sc, &["--config", &bad_path], &["bad.toml"]);
     refuse("unknown_config_key", &sc, &["--config", &unknown_path], &["term"]);
 }
+
+/// Issue 17: a second sweep into a directory is refused while the first runs; the lock a
+/// killed (kill -9) sweep leaves behind does not block the next one.
+#[test]
+fn issue_17_a_sweep_locks_its_directory() {
+    let tmp = Scratch::in_suite(SUITE, "issue_17_lock");
+    let out = tmp.path("sweep");
+    let flags = ["--model", "fourier", "--terms", "1..40", "--seeds", "20", "--jobs", "1"];
+    let args = sweep_args(&[scenario("table1_test05.toml")], &flags, &out);
+    let mut first = rodload().args(&args).stderr(std::process::Stdio::null()).spawn().expect("spawn a sweep");
+    let lock = out.join("sweep.lock");
+    let t0 = std::time::Instant::now();
+    while !lock.exists() && t0.elapsed().as_secs() < 20 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(lock.exists(), "the running sweep made no {}", lock.display());
+    let err = run_err(&args, &["another sweep", &format!("process {}", first.id()), "sweep.lock"]);
+    assert!(!err.contains("taking it over"), "{err}");
+    first.kill().expect("kill -9 the first sweep");
+    first.wait().expect("reap it");
+    assert!(lock.exists(), "kill -9 left no stale lock (the test proves nothing)");
+    // The next sweep takes the stale lock over (here it then stops at the manifest check,
+    // since its grid differs from the killed one's).
+    let mut other = flags.to_vec();
+    other[3] = "1..2";
+    let err = run_err(&sweep_args(&[scenario("table1_test05.toml")], &other, &out), &["other arguments"]);
+    assert!(err.contains("taking it over"), "{err}");
+    assert!(!lock.exists(), "the lock outlived its sweep");
+}
+
+/// Issue 17: `--terms 5,5` is one cell, run and counted once; a line break in a scenario
+/// name is refused (it would break the keys of rows.csv).
+#[test]
+fn issue_17_repeated_values_and_control_characters() {
+    let tmp = Scratch::in_suite(SUITE, "issue_17_repeats");
+    let out = tmp.path("sweep");
+    let flags = ["--model", "fourier", "--terms", "3,3", "--seeds", "1", "--jobs", "1"];
+    let o = run_ok(&sweep_args(&[scenario("table1_test05.toml")], &flags, &out));
+    assert!(stderr(&o).contains("1 trials in this shard"), "{}", stderr(&o));
+    let rows = std::fs::read_to_string(out.join("rows.csv")).expect("rows.csv");
+    assert_eq!(rows.lines().count(), 2, "header and one row:\n{rows}");
+    let text = std::fs::read_to_string(scenario("table1_test05.toml")).expect("read");
+    let text = match text.lines().find(|l| l.starts_with("name =")) {
+        Some(line) => text.replace(line, "name = \"two\\nlines\""),
+        None => format!("name = \"two\\nlines\"\n{text}"),
+    };
+    let bad = tmp.write("newline.toml", &text);
+    let out2 = tmp.path("sweep2");
+    run_err(&sweep_args(&[bad], &flags, &out2), &["line break", "newline.toml"]);
+}

@@ -283,6 +283,9 @@ impl SweepSpec {
                 }
             }
         }
+        // A value listed twice (`--terms 5,5`) is one cell, run and counted once.
+        let mut seen = std::collections::HashSet::new();
+        cells.retain(|c| seen.insert(c.id()));
         cells
     }
 }
@@ -393,5 +396,8 @@ mod tests {
         assert_eq!(cells.len(), (2 + 2) * 2);
         let ids: std::collections::BTreeSet<String> = cells.iter().map(Cell::id).collect();
         assert_eq!(ids.len(), cells.len(), "ids are unique");
+        // Issue 17: repeated values are one cell.
+        let twice = SweepSpec { model: SweepModel::Fourier, terms: vec![5, 5, 21, 5], ..Default::default() };
+        assert_eq!(twice.cells().len(), 2);
     }
 }

@@ -8,6 +8,7 @@
 //! thread timing or on interruptions (apart from the `elapsed_s` column).
 
 pub mod grid;
+pub mod lock;
 pub mod rows;
 pub mod summary;
 
@@ -72,6 +73,13 @@ fn load_scenarios(spec: &SweepSpec) -> anyhow::Result<Vec<(PathBuf, Scenario)>> 
     let mut names = HashSet::new();
     for f in files {
         let sc = Scenario::from_path(&f)?;
+        anyhow::ensure!(
+            !sc.name.chars().any(char::is_control),
+            "the scenario name {:?} of {} holds a line break or another control character; rows.csv keys its rows \
+             by name: give the file a `name = \"...\"` on one line",
+            sc.name,
+            f.display()
+        );
         anyhow::ensure!(
             names.insert(sc.name.clone()),
             "two scenarios are named `{}`; rows are keyed by scenario name",
@@ -170,6 +178,7 @@ pub fn run(spec: &SweepSpec, opts: &SweepOptions) -> anyhow::Result<SweepReport>
         shard: opts.shard,
     };
     std::fs::create_dir_all(&opts.out).with_context(|| format!("creating {}", opts.out.display()))?;
+    let _lock = lock::DirLock::acquire(&opts.out)?;
     if let Some(old) = read_manifest(&opts.out)? {
         anyhow::ensure!(
             old == manifest,

@@ -236,13 +236,14 @@ pub fn write_all(path: &Path, rows: &[Row]) -> anyhow::Result<()> {
     let tmp = path.with_extension("csv.tmp");
     {
         let mut w = csv::Writer::from_path(&tmp).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", tmp.display()))?;
+        let io = |e: &dyn std::fmt::Display| anyhow::anyhow!("cannot write {}: {e}", tmp.display());
         if rows.is_empty() {
-            w.write_record(header()?.split(','))?;
+            w.write_record(header()?.split(',')).map_err(|e| io(&e))?;
         }
         for r in rows {
-            w.serialize(r)?;
+            w.serialize(r).map_err(|e| io(&e))?;
         }
-        w.flush()?;
+        w.flush().map_err(|e| io(&e))?;
     }
     std::fs::rename(&tmp, path).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
     Ok(())
@@ -251,6 +252,7 @@ pub fn write_all(path: &Path, rows: &[Row]) -> anyhow::Result<()> {
 /// Appends rows to `rows.csv`, one flushed line each.
 pub struct Appender {
     file: File,
+    path: std::path::PathBuf,
 }
 
 impl Appender {
@@ -260,7 +262,7 @@ impl Appender {
             .append(true)
             .open(path)
             .map_err(|e| anyhow::anyhow!("cannot append to {}: {e}", path.display()))?;
-        Ok(Self { file })
+        Ok(Self { file, path: path.to_path_buf() })
     }
 
     /// Append one row as one write of one complete line.
@@ -268,8 +270,9 @@ impl Appender {
         let mut w = csv::WriterBuilder::new().has_headers(false).from_writer(Vec::new());
         w.serialize(row)?;
         let line = w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?;
-        self.file.write_all(&line)?;
-        self.file.flush()?;
+        let io = |e: std::io::Error| anyhow::anyhow!("cannot append to {}: {e}", self.path.display());
+        self.file.write_all(&line).map_err(io)?;
+        self.file.flush().map_err(io)?;
         Ok(())
     }
 }

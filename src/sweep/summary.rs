@@ -168,10 +168,11 @@ pub fn summarise(rows: &[Row]) -> Vec<SummaryRow> {
 /// Write a summary CSV.
 pub fn write(path: &Path, summary: &[SummaryRow]) -> anyhow::Result<()> {
     let mut w = csv::Writer::from_path(path).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    let io = |e: &dyn std::fmt::Display| anyhow::anyhow!("cannot write {}: {e}", path.display());
     for s in summary {
-        w.serialize(s)?;
+        w.serialize(s).map_err(|e| io(&e))?;
     }
-    w.flush()?;
+    w.flush().map_err(|e| io(&e))?;
     Ok(())
 }
 
