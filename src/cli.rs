@@ -108,8 +108,10 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
     },
-    /// The main job: simulate each scenario, estimate its loads (sliding Dirac, sequential),
-    /// score against the truth, and write table1.csv, table2.csv and summary.md.
+    /// The main job: simulate each scenario, estimate its loads with both models (sequential
+    /// sliding Dirac and Fourier N = 21), score against the truth, and write loads.csv (every
+    /// load of any scenario: true, estimated, errors, 1-σ), the paper's table1.csv and
+    /// table2.csv, and summary.md.
     Run {
         /// Scenario files or directories (default: scenarios/paper).
         paths: Vec<PathBuf>,

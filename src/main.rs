@@ -352,7 +352,13 @@ fn run_main(paths: &[std::path::PathBuf], seeds: u64, out: &Path) -> anyhow::Res
     bar.finish_and_clear();
     rodload::run::write_tables(out, &results)?;
     print!("{}", rodload::run::summary(&results));
-    eprintln!("wrote {}/table1.csv, table2.csv, summary.md", out.display());
+    if results.is_empty() {
+        eprintln!("warning: no scenario has point loads or contacts to score; the tables are empty");
+    }
+    eprintln!(
+        "wrote {}/loads.csv (every load of every scenario), table1.csv and table2.csv (the paper's cases), summary.md",
+        out.display()
+    );
     Ok(())
 }
 

@@ -39,6 +39,8 @@ pub struct CaseResult {
     pub fourier: FourierResult,
     /// Dirac fit: distance of the fitted base position from the true (registered) one \[m\].
     pub base_position_err_m: f64,
+    /// Dirac fit: 1-σ uncertainties of the estimated forces, by arc length.
+    pub uncertainties: Vec<crate::estimate::conditioning::LoadUncertainty>,
     /// Dirac fit: RMS distance of the fitted shape from the noise-free truth at the observed
     /// points, normal to the rod \[m\] (the paper could only report the distance to the noisy
     /// data).
@@ -58,6 +60,8 @@ pub struct FourierResult {
     pub score: metrics::Score,
     /// Wall time \[s\].
     pub elapsed_s: f64,
+    /// 1-σ uncertainties of the reported peaks, by arc length.
+    pub uncertainties: Vec<crate::estimate::conditioning::LoadUncertainty>,
 }
 
 /// Fourier order of the main job (the paper's choice).
@@ -120,6 +124,7 @@ pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result
         resultant_n: f.resultant_n,
         score: f.score.clone(),
         elapsed_s: f.elapsed_s,
+        uncertainties: f.uncertainties.clone(),
     };
     Ok(Some(CaseResult {
         name: sc.name.clone(),
@@ -133,6 +138,7 @@ pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result
         elapsed_s: d.elapsed_s,
         fourier,
         base_position_err_m: d.base_position_err_m,
+        uncertainties: d.uncertainties.clone(),
         shape_err_m: d.shape_err_m,
     }))
 }
@@ -221,10 +227,79 @@ pub fn write_tables(out: &Path, results: &[CaseResult]) -> anyhow::Result<()> {
             );
         }
     }
-    std::fs::write(out.join("table1.csv"), t1)?;
-    std::fs::write(out.join("table2.csv"), t2)?;
-    std::fs::write(out.join("summary.md"), summary(results))?;
+    let write = |name: &str, text: String| {
+        let p = out.join(name);
+        std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
+    };
+    write("table1.csv", t1)?;
+    write("table2.csv", t2)?;
+    write("loads.csv", loads_table(results))?;
+    write("summary.md", summary(results))?;
     Ok(())
+}
+
+/// The estimate nearest arc length `s` in `v`, with its 1-σ from `sd` (matched by arc length).
+fn nearest<'a>(
+    v: &'a [PointForce],
+    sd: &'a [crate::estimate::conditioning::LoadUncertainty],
+    s: f64,
+) -> Option<(&'a PointForce, Option<&'a crate::estimate::conditioning::LoadUncertainty>)> {
+    let f = v.iter().min_by(|a, b| (a.s_m - s).abs().total_cmp(&(b.s_m - s).abs()))?;
+    let u = sd.iter().min_by(|a, b| (a.s_m - f.s_m).abs().total_cmp(&(b.s_m - f.s_m).abs()));
+    Some((f, u.filter(|u| (u.s_m - f.s_m).abs() <= 1e-9)))
+}
+
+/// `loads.csv`, for any scenario: one row per (scenario, seed, model, true load) with the true
+/// load, the estimate matched to it (nearest in arc length; empty when unmatched), their
+/// errors and the estimate's 1-σ. A CSV writer quotes the names.
+pub fn loads_table(results: &[CaseResult]) -> String {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let _ = w.write_record([
+        "scenario",
+        "seed",
+        "model",
+        "load",
+        "location_truth_m",
+        "magnitude_truth_n",
+        "location_est_m",
+        "location_sd_m",
+        "magnitude_est_n",
+        "magnitude_sd_n",
+        "location_err_m",
+        "magnitude_err_n",
+        "loads_est",
+        "rms_m",
+        "converged",
+    ]);
+    for r in results {
+        let models: [(&str, &[PointForce], &metrics::Score, &[_], f64, String); 2] = [
+            ("dirac", &r.estimate, &r.score, &r.uncertainties, r.rms_m, r.converged.to_string()),
+            ("fourier", &r.fourier.peaks, &r.fourier.score, &r.fourier.uncertainties, r.fourier.rms_m, String::new()),
+        ];
+        for (model, est, score, sd, rms, converged) in models {
+            for (i, t) in r.truth.iter().enumerate() {
+                let m = score.location_err_m.get(i).copied().flatten().and_then(|_| nearest(est, sd, t.s_m));
+                let _ = w.write_record([
+                    r.name.clone(),
+                    r.seed.to_string(),
+                    model.into(),
+                    (i + 1).to_string(),
+                    cell(Some(t.s_m)),
+                    cell(Some(t.force_n.norm())),
+                    cell(m.map(|(f, _)| f.s_m)),
+                    cell(m.and_then(|(_, u)| u.and_then(|u| u.s_sd_m))),
+                    cell(m.map(|(f, _)| f.force_n.norm())),
+                    cell(m.and_then(|(_, u)| u.map(|u| u.magnitude_sd_n))),
+                    cell(score.location_err_m.get(i).copied().flatten()),
+                    cell(score.magnitude_err_n.get(i).copied().flatten()),
+                    est.len().to_string(),
+                    cell(Some(rms)),
+                    converged.clone(),
+                ]);
+            }
+        }
+    }
+    w.into_inner().ok().and_then(|b| String::from_utf8(b).ok()).unwrap_or_default()
 }
 
 fn mean(v: &[f64]) -> Option<f64> {
@@ -233,7 +308,7 @@ fn mean(v: &[f64]) -> Option<f64> {
 
 /// `summary.md`: our averages next to the paper's.
 pub fn summary(results: &[CaseResult]) -> String {
-    let mut s = String::from("# rodload run: estimated loads on the paper's cases\n\n");
+    let mut s = String::from("# rodload run: estimated loads\n\n");
     let _ = writeln!(
         s,
         "Sliding Dirac deltas (D): sequential procedure, tolerance 1.3 × the noise RMS estimated from \
@@ -291,6 +366,33 @@ pub fn summary(results: &[CaseResult]) -> String {
                 paper.2[k],
                 fmt(mean(&rel), 100.0, 2),
             );
+        }
+    }
+    let others: Vec<&CaseResult> =
+        results.iter().filter(|r| !r.name.starts_with("table1_") && !r.name.starts_with("table2_")).collect();
+    if !others.is_empty() {
+        s.push_str(
+            "\nOther scenarios (every load in loads.csv):\n\n| scenario | seed | model | loads true / estimated | \
+             mean location error [mm] | mean magnitude error [N] | RMS [mm] |\n|---|---|---|---|---|---|---|\n",
+        );
+        for r in others {
+            for (model, n, score, rms) in [
+                ("D", r.estimate.len(), &r.score, r.rms_m),
+                ("F", r.fourier.peaks.len(), &r.fourier.score, r.fourier.rms_m),
+            ] {
+                let loc: Vec<f64> = score.location_err_m.iter().flatten().copied().collect();
+                let mag: Vec<f64> = score.magnitude_err_n.iter().flatten().copied().collect();
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {model} | {} / {n} | {} | {} | {:.4} |",
+                    r.name.replace('|', "\\|"),
+                    r.seed,
+                    r.truth.len(),
+                    mean(&loc).map_or("–".into(), |x| format!("{:.2}", x * 1e3)),
+                    mean(&mag).map_or("–".into(), |x| format!("{x:.4}")),
+                    rms * 1e3
+                );
+            }
         }
     }
     let shape: Vec<f64> = results.iter().map(|r| r.shape_err_m).collect();

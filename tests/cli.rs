@@ -1008,3 +1008,34 @@ fn issue_17_fourier_loads_are_the_significant_lobes() {
     assert_eq!(cond.len(), loads.len());
     assert!(stderr.contains("Fourier N = 21: 1 load\n"), "{stderr}");
 }
+
+/// Issue 17: `run` on a user's own scenario (not one of the paper's tables) writes a table of
+/// every load: true and estimated, errors and 1-σ.
+#[test]
+fn issue_17_run_writes_a_table_for_any_scenario() {
+    let tmp = Scratch::in_suite("cli", "issue_17_run_writes_a_table_for_any_scenario");
+    let out = tmp.path("run");
+    let o = Command::new(env!("CARGO_BIN_EXE_rodload"))
+        .arg("run")
+        .arg(scenario("interior_load.toml"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("run rodload");
+    assert!(o.status.success(), "stderr:\n{}", String::from_utf8_lossy(&o.stderr));
+    let mut r = csv::Reader::from_path(out.join("loads.csv")).expect("loads.csv");
+    let h: Vec<String> = r.headers().expect("header").iter().map(str::to_owned).collect();
+    for key in ["location_truth_m", "location_est_m", "location_sd_m", "magnitude_err_n", "magnitude_sd_n"] {
+        assert!(h.iter().any(|x| x == key), "loads.csv lacks {key}: {h:?}");
+    }
+    let rows: Vec<csv::StringRecord> = r.records().map(|x| x.expect("row")).collect();
+    assert_eq!(rows.len(), 2, "one true load, two models");
+    let col = |name: &str| h.iter().position(|x| x == name).expect("column");
+    let dirac = rows.iter().find(|x| &x[col("model")] == "dirac").expect("a dirac row");
+    let (t, e): (f64, f64) =
+        (dirac[col("location_truth_m")].parse().unwrap(), dirac[col("location_est_m")].parse().unwrap());
+    assert!((t - e).abs() < 3e-3, "truth {t}, estimate {e}");
+    assert!(dirac[col("magnitude_sd_n")].parse::<f64>().is_ok_and(|x| x > 0.0));
+    let md = std::fs::read_to_string(out.join("summary.md")).expect("summary.md");
+    assert!(md.contains("| interior_load | 1 | D | 1 / 1 |"), "{md}");
+}
