@@ -128,8 +128,9 @@ pub enum Command {
     Sweep {
         /// Scenario files or directories (added to the config file's `scenarios`).
         paths: Vec<PathBuf>,
-        /// A TOML file with a `[sweep]` table (keys as the flags: model, terms, tol_factor,
-        /// tol_m, noise_m, points, seeds, fourier_tau, max_forces, scenarios); flags override it.
+        /// A TOML file with a `[sweep]` table; its keys: scenarios, model, terms, tol_factor,
+        /// tol_m, noise_m, points, seeds, fourier_tau, fourier_sparsity, fourier_prune_z,
+        /// max_forces (lists where the flag takes a list). Flags override it.
         #[arg(long)]
         config: Option<PathBuf>,
         /// Models: fourier, dirac or both.
@@ -198,7 +199,7 @@ pub enum Command {
         /// Baseline summary.csv (e.g. results/baseline/summary.csv).
         #[arg(long)]
         baseline: PathBuf,
-        /// Current summary.csv (default: results/sweep/ci/summary.csv).
+        /// Current summary.csv.
         #[arg(long, default_value = "results/sweep/ci/summary.csv")]
         current: PathBuf,
         /// Tolerances (TOML); default: results/baseline/tolerances.toml next to the baseline

@@ -397,6 +397,21 @@ pub fn shape_picture(scenario: &Scenario, truth: &GroundTruth) -> ShapePicture {
         Some(d) => format!("{}: {d}", scenario.name),
         None => scenario.name.clone(),
     };
+    // Distributed loads (gravity included) as their resultant, at the middle of their interval.
+    let at =
+        |s: f64| truth.shape.iter().min_by(|a, b| (a.s_m - s).abs().total_cmp(&(b.s_m - s).abs())).map(|st| st.p_m);
+    let distributed = truth
+        .applied
+        .distributed
+        .iter()
+        .enumerate()
+        .filter(|(_, d)| d.force_n.norm() > 0.0)
+        .filter_map(|(i, d)| {
+            let kind = if i < scenario.user_distributed_loads { "distributed load" } else { "gravity" };
+            let mark = ForceMark { at_m: at(0.5 * (d.start_m + d.end_m))?, force_n: d.force_n };
+            Some((mark, format!("{kind} (resultant)")))
+        })
+        .collect();
     ShapePicture {
         title,
         centreline_m: truth.shape.iter().map(|s| s.p_m).collect(),
@@ -404,6 +419,7 @@ pub fn shape_picture(scenario: &Scenario, truth: &GroundTruth) -> ShapePicture {
         forces,
         points_m: truth.observation.points_m.clone(),
         curve_label: None,
+        distributed,
     }
 }
 
@@ -872,5 +888,6 @@ pub fn fitted_picture(
         forces: forces.iter().map(|(sigma, f)| ForceMark { at_m: at(*sigma), force_n: *f }).collect(),
         points_m: problem.observed.points_m.clone(),
         curve_label: Some("fitted shape".into()),
+        distributed: Vec::new(),
     }
 }

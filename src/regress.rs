@@ -316,15 +316,14 @@ pub fn run(baseline: &Path, current: &Path, tolerances: Option<&Path>) -> anyhow
     // A tolerance for a metric the baseline lacks (a misspelling such as `rms_mm`) checks nothing.
     let known: std::collections::BTreeSet<&str> = b.iter().map(|r| r.metric.as_str()).collect();
     let tol_name = tol_path.as_ref().map_or("the built-in tolerances".to_string(), |p| p.display().to_string());
-    if tol_path.is_some() {
-        if let Some(bad) = tol.metric.keys().find(|m| !known.contains(m.as_str())) {
-            anyhow::bail!(
-                "`[metric.{bad}]` in {tol_name} names no metric of the baseline {}: the gate would not check it. \
-                 Known metrics: {}",
-                baseline.display(),
-                known.iter().copied().collect::<Vec<_>>().join(", ")
-            );
-        }
+    let misspelt = tol_path.as_ref().and_then(|_| tol.metric.keys().find(|m| !known.contains(m.as_str())));
+    if let Some(bad) = misspelt {
+        anyhow::bail!(
+            "`[metric.{bad}]` in {tol_name} names no metric of the baseline {}: the gate would not check it. \
+             Known metrics: {}",
+            baseline.display(),
+            known.iter().copied().collect::<Vec<_>>().join(", ")
+        );
     }
     let cmp = compare(&b, &c, &tol);
     anyhow::ensure!(

@@ -106,10 +106,7 @@ pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result
         let mut shape = crate::output::fitted_picture(&d.problem, &seq.fit.params, &seq.fit.report.evaluation, &forces);
         shape.curve_label = Some("fitted shape (Dirac)".into());
         let pic = crate::report::plot::EstimatePicture {
-            title: format!(
-                "{} (seed {seed}): truth ×, sliding Dirac (blue), Fourier N = {FOURIER_ORDER} (orange)",
-                sc.name
-            ),
+            title: format!("{} (seed {seed}): sliding Dirac and Fourier N = {FOURIER_ORDER} estimates", sc.name),
             shape,
             dirac: seq.fit.forces.iter().map(|f| (f.s_m, f.force_n.norm())).collect(),
             fourier: ff.distribution.iter().map(|(s, f)| (*s, f.norm())).collect(),
@@ -249,6 +246,8 @@ fn nearest<'a>(
     Some((f, u.filter(|u| (u.s_m - f.s_m).abs() <= 1e-9)))
 }
 
+type LoadSd = crate::estimate::conditioning::LoadUncertainty;
+
 /// `loads.csv`, for any scenario: one row per (scenario, seed, model, true load) with the true
 /// load, the estimate matched to it (nearest in arc length; empty when unmatched), their
 /// errors and the estimate's 1-σ. A CSV writer quotes the names.
@@ -272,7 +271,8 @@ pub fn loads_table(results: &[CaseResult]) -> String {
         "converged",
     ]);
     for r in results {
-        let models: [(&str, &[PointForce], &metrics::Score, &[_], f64, String); 2] = [
+        type ModelRow<'a> = (&'a str, &'a [PointForce], &'a metrics::Score, &'a [LoadSd], f64, String);
+        let models: [ModelRow; 2] = [
             ("dirac", &r.estimate, &r.score, &r.uncertainties, r.rms_m, r.converged.to_string()),
             ("fourier", &r.fourier.peaks, &r.fourier.score, &r.fourier.uncertainties, r.fourier.rms_m, String::new()),
         ];

@@ -1039,3 +1039,19 @@ fn issue_17_run_writes_a_table_for_any_scenario() {
     let md = std::fs::read_to_string(out.join("summary.md")).expect("summary.md");
     assert!(md.contains("| interior_load | 1 | D | 1 / 1 |"), "{md}");
 }
+
+/// Issue 17: a plot into a missing directory names it (not `ImageError(…)`).
+#[test]
+fn issue_17_plot_into_a_missing_directory_names_it() {
+    let tmp = Scratch::in_suite("cli", "issue_17_plot_missing_dir-fixture");
+    let (header, rows) = observed_rows(&tmp);
+    let stderr = reject_estimate(
+        "issue_17_plot_missing_dir",
+        &csv_text(&header, &rows),
+        None,
+        &["--plot", "/nonexistent-rodload-dir/fit.png"],
+        1,
+        &["/nonexistent-rodload-dir/fit.png", "does not exist"],
+    );
+    assert!(!stderr.contains("ImageError"), "{stderr}");
+}

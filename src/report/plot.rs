@@ -7,6 +7,7 @@ use std::sync::Once;
 
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::{FontStyle, register_font};
 
 use crate::error::OutputError;
@@ -56,6 +57,112 @@ pub struct ShapePicture {
     pub points_m: Vec<Vector3<f64>>,
     /// Legend of the centreline (default "rod (truth)").
     pub curve_label: Option<String>,
+    /// Distributed loads (gravity included), each as its resultant at the middle of its
+    /// interval, with a label such as "gravity (resultant)".
+    pub distributed: Vec<(ForceMark, String)>,
+}
+
+/// A force for a label: three significant digits (a 5 mN force is "0.00500 N", not "0.01 N").
+pub fn force_label(f_n: f64) -> String {
+    if !(f_n.is_finite() && f_n > 0.0) {
+        return "0 N".into();
+    }
+    let d = (2 - f_n.log10().floor() as i32).clamp(0, 12) as usize;
+    format!("{f_n:.d$} N")
+}
+
+/// How many of `pts` lie in the legend box at `corner`, for a legend `box_frac` (width,
+/// height) of the ranges.
+fn corner_count(
+    pts: &[(f64, f64)],
+    x: (f64, f64),
+    y: (f64, f64),
+    box_frac: (f64, f64),
+    corner: &SeriesLabelPosition,
+) -> usize {
+    let (wx, wy) = ((x.1 - x.0) * box_frac.0.clamp(0.1, 0.9), (y.1 - y.0) * box_frac.1.clamp(0.05, 0.9));
+    let (left, upper) = match corner {
+        SeriesLabelPosition::UpperLeft => (true, true),
+        SeriesLabelPosition::UpperRight => (false, true),
+        SeriesLabelPosition::LowerLeft => (true, false),
+        _ => (false, false),
+    };
+    pts.iter()
+        .filter(|p| {
+            let in_x = if left { p.0 <= x.0 + wx } else { p.0 >= x.1 - wx };
+            let in_y = if upper { p.1 >= y.1 - wy } else { p.1 <= y.0 + wy };
+            in_x && in_y
+        })
+        .count()
+}
+
+/// The legend corner holding the fewest of `pts` (the first of the emptiest in the order
+/// upper left, upper right, lower left, lower right).
+fn emptiest_corner(pts: &[(f64, f64)], x: (f64, f64), y: (f64, f64), box_frac: (f64, f64)) -> SeriesLabelPosition {
+    let corners = [
+        SeriesLabelPosition::UpperLeft,
+        SeriesLabelPosition::UpperRight,
+        SeriesLabelPosition::LowerLeft,
+        SeriesLabelPosition::LowerRight,
+    ];
+    let counts: Vec<usize> = corners.iter().map(|c| corner_count(pts, x, y, box_frac, c)).collect();
+    let best = counts.iter().copied().min().unwrap_or(0);
+    let i = counts.iter().position(|&c| c == best).unwrap_or(0);
+    corners.into_iter().nth(i).unwrap_or(SeriesLabelPosition::UpperLeft)
+}
+
+/// The size of a legend with these entries as fractions of a panel's plotting area (14 px
+/// text, about 7 px a character, 40 px for the marker and padding, 19 px a line).
+fn legend_fraction<DB: DrawingBackend>(texts: &[String], area: &DrawingArea<DB, plotters::coord::Shift>) -> (f64, f64) {
+    let (w, h) = area.dim_in_pixel();
+    let chars = texts.iter().map(|t| t.chars().count()).max().unwrap_or(0) as f64;
+    let (lw, lh) = (7.0 * chars + 40.0, 19.0 * texts.len() as f64 + 14.0);
+    (lw / (w as f64 - 90.0).max(1.0), lh / (h as f64 - 90.0).max(1.0))
+}
+
+/// A force arrow ready to draw: the mark, its vector in the view \[mm\], the length it would
+/// have in the view's plane \[mm\], and its label.
+struct Arrow<'a> {
+    mark: &'a ForceMark,
+    d: (f64, f64),
+    full_mm: f64,
+    text: String,
+    distributed: bool,
+}
+
+/// The arrows of a panel: point forces scaled together (the largest 0.18 of the view), the
+/// resultants of distributed loads scaled on their own (the largest 0.12 of the view; they are
+/// of another kind, often far smaller than the contact forces).
+fn arrow_marks<'a>(pic: &'a ShapePicture, h: &Vector3<f64>, v: &Vector3<f64>, span: f64) -> Vec<Arrow<'a>> {
+    let fmax = pic.forces.iter().map(|f| f.force_n.norm()).fold(0.0, f64::max);
+    let dmax = pic.distributed.iter().map(|d| d.0.force_n.norm()).fold(0.0, f64::max);
+    let mut out = Vec::new();
+    let mut push = |mark: &'a ForceMark, scale: f64, text: String, distributed: bool| {
+        let d = (scale * h.dot(&mark.force_n), scale * v.dot(&mark.force_n));
+        out.push(Arrow { mark, d, full_mm: scale * mark.force_n.norm(), text, distributed });
+    };
+    if fmax > 0.0 {
+        for f in &pic.forces {
+            push(f, 0.18 * span / fmax, force_label(f.force_n.norm()), false);
+        }
+    }
+    if dmax > 0.0 {
+        for (f, what) in &pic.distributed {
+            push(f, 0.12 * span / dmax, format!("{what} {}", force_label(f.force_n.norm())), true);
+        }
+    }
+    out
+}
+
+/// A plot file's directory must exist (plotters would report only `ImageError(IoError(…))`).
+fn check_parent(path: &Path) -> Result<(), OutputError> {
+    match path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        Some(dir) if !dir.is_dir() => Err(OutputError::Plot {
+            path: path.to_path_buf(),
+            message: format!("the directory {} does not exist (create it first)", dir.display()),
+        }),
+        _ => Ok(()),
+    }
 }
 
 /// A view direction and its axis label.
@@ -147,12 +254,59 @@ fn draw_panel(
     }
     // Equal scales on both axes (so curvature and peg circles look right): the x range covers
     // the data, the y range is x range × the panel's aspect ratio, whichever is binding.
-    let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
     let (w, hgt) = area.dim_in_pixel();
     let aspect = (hgt as f64 - 60.0).max(1.0) / (w as f64 - 70.0).max(1.0);
-    let xr = (x1 - x0).max((y1 - y0) / aspect).max(1.0) * 1.08;
-    let yr = xr * aspect;
-    let span = xr.max(yr);
+    let span_of = |x0: f64, x1: f64, y0: f64, y1: f64| {
+        let xr = (x1 - x0).max((y1 - y0) / aspect).max(1.0) * 1.08;
+        xr.max(xr * aspect)
+    };
+    // Arrow lengths are set by the data's extent; the view then grows to hold the arrows'
+    // tails and their labels.
+    let span = span_of(x0, x1, y0, y1);
+    let arrows = arrow_marks(pic, h, v, span);
+    for a in &arrows {
+        let (tx, ty) = mm(&a.mark.at_m);
+        for (px, py) in [(tx - a.d.0 * 1.25, ty - a.d.1 * 1.25), (tx, ty)] {
+            (x0, x1, y0, y1) = (x0.min(px), x1.max(px), y0.min(py), y1.max(py));
+        }
+    }
+    let (cx, mut cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+    let mut xr = (x1 - x0).max((y1 - y0) / aspect).max(1.0) * 1.08;
+    let mut yr = xr * aspect;
+    // The legend goes to the emptiest corner; when even that one holds data, the view grows
+    // at that side by the legend's height, so the legend covers nothing.
+    let mut occupied: Vec<(f64, f64)> = all.clone();
+    let mut legend_texts: Vec<String> =
+        vec![pic.curve_label.clone().unwrap_or_else(|| "rod (truth)".into()), "observed points".into()];
+    for a in &arrows {
+        let (tx, ty) = mm(&a.mark.at_m);
+        if (a.d.0 * a.d.0 + a.d.1 * a.d.1).sqrt() < 0.25 * a.full_mm {
+            legend_texts.push(format!("{}, normal to this view", a.text));
+        } else {
+            let tail = (tx - a.d.0, ty - a.d.1);
+            occupied.extend((0..=10).map(|k| (tail.0 + a.d.0 * k as f64 / 10.0, tail.1 + a.d.1 * k as f64 / 10.0)));
+            occupied.extend(std::iter::repeat_n((tail.0 - 0.1 * a.d.0, tail.1 - 0.1 * a.d.1), 40));
+        }
+    }
+    let frac = legend_fraction(&legend_texts, area);
+    let range = |cx: f64, cy: f64, xr: f64, yr: f64| ((cx - 0.5 * xr, cx + 0.5 * xr), (cy - 0.5 * yr, cy + 0.5 * yr));
+    let (xr0, yr0) = range(cx, cy, xr, yr);
+    let corner = emptiest_corner(&occupied, xr0, yr0, frac);
+    if corner_count(&occupied, xr0, yr0, frac, &corner) > 0 {
+        let grow = frac.1.clamp(0.05, 0.9) * yr * 1.15;
+        let (lo, hi) = match corner {
+            SeriesLabelPosition::UpperLeft | SeriesLabelPosition::UpperRight => (yr0.0, yr0.1 + grow),
+            _ => (yr0.0 - grow, yr0.1),
+        };
+        yr = hi - lo;
+        xr = xr.max(yr / aspect);
+        yr = xr * aspect;
+        // Keep the grown side's edge: shift so the data stay clear of the legend.
+        cy = match corner {
+            SeriesLabelPosition::UpperLeft | SeriesLabelPosition::UpperRight => lo + 0.5 * yr,
+            _ => hi - 0.5 * yr,
+        };
+    }
     let mut chart = ChartBuilder::on(area)
         .caption(caption, ("sans-serif", 20))
         .margin(12)
@@ -171,43 +325,58 @@ fn draw_panel(
             .collect();
         chart.draw_series(std::iter::once(Polygon::new(circle, RGBColor(200, 200, 200).filled())))?;
     }
+    // The points first, the curve over them (else a good fit hides under the data).
+    if !pic.points_m.is_empty() {
+        chart
+            .draw_series(pic.points_m.iter().map(|p| Circle::new(mm(p), 2, RGBColor(20, 60, 200).mix(0.6).filled())))?
+            .label("observed points")
+            .legend(|(x, y)| Circle::new((x + 9, y), 3, RGBColor(20, 60, 200).filled()));
+    }
     chart
         .draw_series(LineSeries::new(pic.centreline_m.iter().map(mm), RGBColor(30, 120, 40).stroke_width(2)))?
         .label(pic.curve_label.clone().unwrap_or_else(|| "rod (truth)".into()))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], RGBColor(30, 120, 40).stroke_width(2)));
-    if !pic.points_m.is_empty() {
-        chart
-            .draw_series(pic.points_m.iter().map(|p| Circle::new(mm(p), 2, RGBColor(20, 60, 200).filled())))?
-            .label("observed points")
-            .legend(|(x, y)| Circle::new((x + 9, y), 3, RGBColor(20, 60, 200).filled()));
-    }
-    let fmax = pic.forces.iter().map(|f| f.force_n.norm()).fold(0.0, f64::max);
-    if fmax > 0.0 {
-        let scale = 0.18 * span / fmax; // mm per newton
-        for f in &pic.forces {
-            let (tx, ty) = mm(&f.at_m);
-            let d = (scale * h.dot(&f.force_n), scale * v.dot(&f.force_n));
-            let tail = (tx - d.0, ty - d.1);
-            let style = RED.stroke_width(2);
-            chart.draw_series(std::iter::once(PathElement::new(vec![tail, (tx, ty)], style)))?;
-            let len = (d.0 * d.0 + d.1 * d.1).sqrt().max(1e-12);
-            let (ux, uy) = (d.0 / len, d.1 / len);
-            let head = 0.03 * span;
-            let wing = |s: f64| (tx - head * ux + s * 0.5 * head * uy, ty - head * uy - s * 0.5 * head * ux);
-            chart.draw_series(std::iter::once(Polygon::new(vec![(tx, ty), wing(1.0), wing(-1.0)], RED.filled())))?;
-            chart.draw_series(std::iter::once(Text::new(
-                format!("{:.2} N", f.force_n.norm()),
-                (tail.0, tail.1),
-                ("sans-serif", 14).into_font().color(&RED),
-            )))?;
+    for a in &arrows {
+        let (tx, ty) = mm(&a.mark.at_m);
+        let colour = if a.distributed { MAGENTA } else { RED };
+        let len = (a.d.0 * a.d.0 + a.d.1 * a.d.1).sqrt();
+        if len < 0.25 * a.full_mm {
+            // Nearly normal to this view: named in the legend instead of a stub of an arrow.
+            chart
+                .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+                .label(format!("{}, normal to this view", a.text))
+                .legend(move |(x, y)| Circle::new((x + 9, y), 4, colour.filled()));
+            continue;
         }
+        let tail = (tx - a.d.0, ty - a.d.1);
+        chart.draw_series(std::iter::once(PathElement::new(vec![tail, (tx, ty)], colour.stroke_width(2))))?;
+        let (ux, uy) = (a.d.0 / len.max(1e-12), a.d.1 / len.max(1e-12));
+        let head = 0.03 * span;
+        let wing = |s: f64| (tx - head * ux + s * 0.5 * head * uy, ty - head * uy - s * 0.5 * head * ux);
+        chart.draw_series(std::iter::once(Polygon::new(vec![(tx, ty), wing(1.0), wing(-1.0)], colour.filled())))?;
+        // The label just beyond the tail, on the far side from the shaft, so the text never
+        // crosses it: above or below the tail for a steep shaft (then shifted left or right to
+        // stay inside the panel), beside it for a flat one.
+        let gap = 0.015 * span;
+        let at = (tail.0 - ux * gap, tail.1 - uy * gap);
+        let vpos = if uy > 0.3 {
+            VPos::Top
+        } else if uy < -0.3 {
+            VPos::Bottom
+        } else {
+            VPos::Center
+        };
+        let hpos = match vpos {
+            VPos::Center if ux > 0.0 => HPos::Right,
+            VPos::Center => HPos::Left,
+            _ if at.0 > cx + 0.25 * xr => HPos::Right,
+            _ if at.0 < cx - 0.25 * xr => HPos::Left,
+            _ => HPos::Center,
+        };
+        let style = ("sans-serif", 14).into_font().color(&colour).pos(Pos::new(hpos, vpos));
+        chart.draw_series(std::iter::once(Text::new(a.text.clone(), at, style)))?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()?;
+    chart.configure_series_labels().position(corner).background_style(WHITE.mix(0.85)).border_style(BLACK).draw()?;
     Ok(())
 }
 
@@ -215,6 +384,7 @@ fn draw_panel(
 /// (and a second, out-of-plane view when the shape is not planar).
 pub fn shape_png(path: &Path, pic: &ShapePicture) -> Result<(), OutputError> {
     ensure_font();
+    check_parent(path)?;
     let draw = || -> Result<(), Box<dyn std::error::Error>> {
         let (e1, e2, e3, spread3) = view_axes(&pic.centreline_m);
         let origin = pic.centreline_m.first().copied().unwrap_or_default();
@@ -258,6 +428,7 @@ pub struct EstimatePicture {
 /// the right axis, true locations as dashed lines).
 pub fn estimate_png(path: &Path, pic: &EstimatePicture) -> Result<(), OutputError> {
     ensure_font();
+    check_parent(path)?;
     let draw = || -> Result<(), Box<dyn std::error::Error>> {
         let root = BitMapBackend::new(path, (1000, 900)).into_drawing_area();
         root.fill(&WHITE)?;
@@ -276,7 +447,14 @@ pub fn estimate_png(path: &Path, pic: &EstimatePicture) -> Result<(), OutputErro
             qmax
         };
         let mut chart = ChartBuilder::on(&bottom)
-            .caption("estimated loads along the rod", ("sans-serif", 18))
+            .caption(
+                if pic.truth.is_empty() {
+                    "estimated loads along the rod"
+                } else {
+                    "true and estimated loads along the rod"
+                },
+                ("sans-serif", 18),
+            )
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(60)
@@ -328,9 +506,14 @@ pub fn estimate_png(path: &Path, pic: &EstimatePicture) -> Result<(), OutputErro
                 .label("sliding Dirac |F|")
                 .legend(|(x, y)| Circle::new((x + 9, y), 4, RGBColor(20, 60, 200).filled()));
         }
+        // Everything drawn, in the left axis's units (the distribution rescaled to it).
+        let mut drawn: Vec<(f64, f64)> = pic.fourier.iter().map(|(s, f)| (1e3 * s, f * fmax / qmax)).collect();
+        for (s, f) in pic.dirac.iter().chain(&pic.truth) {
+            drawn.extend((0..=10).map(|k| (1e3 * s, f * k as f64 / 10.0)));
+        }
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
+            .position(emptiest_corner(&drawn, (0.0, l_mm), (0.0, fmax), (0.3, 0.3)))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .draw()?;
@@ -338,4 +521,33 @@ pub fn estimate_png(path: &Path, pic: &EstimatePicture) -> Result<(), OutputErro
         Ok(())
     };
     draw().map_err(|e| OutputError::Plot { path: path.to_path_buf(), message: e.to_string() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn force_labels_keep_three_significant_digits() {
+        assert_eq!(force_label(0.005), "0.00500 N");
+        assert_eq!(force_label(4.17), "4.17 N");
+        assert_eq!(force_label(12.345), "12.3 N");
+        assert_eq!(force_label(0.0), "0 N");
+    }
+
+    #[test]
+    fn the_legend_goes_to_an_empty_corner() {
+        // Data along the top edge and in the lower left: the lower right is free.
+        let mut pts: Vec<(f64, f64)> = (0..=100).map(|i| (i as f64, 100.0)).collect();
+        pts.push((1.0, 1.0));
+        let c = emptiest_corner(&pts, (0.0, 100.0), (0.0, 100.0), (0.3, 0.2));
+        assert!(matches!(c, SeriesLabelPosition::LowerRight), "{c:?}");
+    }
+
+    #[test]
+    fn a_plot_into_a_missing_directory_names_it() {
+        let p = std::env::temp_dir().join("rodload-no-such-dir-17").join("x.png");
+        let e = shape_png(&p, &ShapePicture::default()).unwrap_err().to_string();
+        assert!(e.contains("rodload-no-such-dir-17") && e.contains("does not exist"), "{e}");
+    }
 }

@@ -39,6 +39,41 @@ fn tick(v: f64) -> String {
     }
 }
 
+/// A parameter value for titles and legends: small and large values in scientific notation
+/// (τ = 1e-4, not "0"), others as [`tick`].
+fn param(v: f64) -> String {
+    if v != 0.0 && (v.abs() < 0.01 || v.abs() >= 1e4) {
+        let t = format!("{v:e}");
+        match t.split_once('e') {
+            Some((m, e)) if m.contains('.') => {
+                let m: String = format!("{:.3}", m.parse::<f64>().unwrap_or(0.0));
+                format!("{}e{e}", m.trim_end_matches('0').trim_end_matches('.'))
+            }
+            _ => t,
+        }
+    } else {
+        tick(v)
+    }
+}
+
+/// The cell's noise in mm, or "each scenario's" when the cell uses the scenarios' own (the
+/// summary's `noise_m` is then a mean over scenarios, not a setting).
+fn noise_text(c: &SummaryRow) -> String {
+    if c.cell.contains("noise_m=scenario") {
+        return "each scenario's noise".into();
+    }
+    c.noise_m.map_or("noise ?".into(), |x| format!("noise {} mm", param(x * 1e3)))
+}
+
+/// The cell's point count, or "each scenario's points" (then `points` is a mean, e.g. 116 for
+/// a mix of 98 and 134).
+fn points_text(c: &SummaryRow) -> String {
+    if c.cell.contains("points=scenario") {
+        return "each scenario's points".into();
+    }
+    c.points.map_or("? points".into(), |x| format!("{x:.0} points"))
+}
+
 const COLORS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
@@ -186,20 +221,37 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             settings.push(setting(c));
         }
     }
-    for (k, set) in settings.iter().enumerate() {
+    for set in &settings {
         let mut these: Vec<&&SummaryRow> = fourier.iter().filter(|c| setting(c) == *set && c.terms.is_some()).collect();
         these.sort_by_key(|c| c.terms);
         if these.len() < 2 {
             continue;
         }
         let first = these[0];
-        let suffix = if settings.len() > 1 { format!("_{}", k + 1) } else { String::new() };
+        // Name the file by the settings that vary between the charts (not `_1`, `_2`, ...).
+        let varies = |i: usize| {
+            let pick = |t: &Bits4| [t.0, t.1, t.2, t.3][i];
+            settings.iter().any(|t| pick(t) != pick(set))
+        };
+        let mut suffix = String::new();
+        if varies(0) {
+            suffix += &format!("_noise_{}m", first.noise_m.map_or("scenario".into(), param));
+        }
+        if varies(1) {
+            suffix += &format!("_points_{}", first.points.map_or("scenario".into(), |x| format!("{x:.0}")));
+        }
+        if varies(2) {
+            suffix += &format!("_tau_{}", first.fourier_tau.map_or("none".into(), param));
+        }
+        if varies(3) {
+            suffix += &format!("_rho_{}", first.fourier_rho.map_or("none".into(), param));
+        }
         let what = format!(
-            "τ = {}, ρ = {}, noise {} mm, {} points",
-            first.fourier_tau.map_or("?".into(), tick),
-            first.fourier_rho.map_or("?".into(), tick),
-            first.noise_m.map_or("?".into(), |x| format!("{:.3}", x * 1e3)),
-            first.points.map_or("?".into(), |x| format!("{x:.0}"))
+            "τ = {}, ρ = {}, {}, {}",
+            first.fourier_tau.map_or("?".into(), param),
+            first.fourier_rho.map_or("?".into(), param),
+            noise_text(first),
+            points_text(first)
         );
         let per_group = |metric: &str, scale: f64| -> Vec<Series> {
             groups
@@ -287,8 +339,8 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
         let label = match (k.0.as_str(), k.1) {
             ("fourier", Some(n)) => format!(
                 "Fourier N = {n}, τ = {}, ρ = {}",
-                these[0].fourier_tau.map_or("?".into(), tick),
-                these[0].fourier_rho.map_or("?".into(), tick)
+                these[0].fourier_tau.map_or("?".into(), param),
+                these[0].fourier_rho.map_or("?".into(), param)
             ),
             _ => "sliding Dirac (sequential)".into(),
         };
@@ -331,7 +383,7 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             if these.len() < 2 {
                 continue;
             }
-            let label = format!("N = {}, {other} = {}", k.0.unwrap_or(0), other_of(these[0]).map_or("?".into(), tick));
+            let label = format!("N = {}, {other} = {}", k.0.unwrap_or(0), other_of(these[0]).map_or("?".into(), param));
             let curve = |metric: &str, scale: f64| Series {
                 label: label.clone(),
                 points: these
@@ -414,11 +466,28 @@ pub fn draw_all(rows: &[SummaryRow], dir: &Path) -> anyhow::Result<Vec<PathBuf>>
     let mut files = Vec::new();
     for c in charts(rows) {
         let png = dir.join(format!("{}.png", c.file));
-        draw(&BitMapBackend::new(&png, (1000, 640)).into_drawing_area(), &c)?;
+        draw(&BitMapBackend::new(&png, (1000, 640)).into_drawing_area(), &c)
+            .map_err(|e| anyhow::anyhow!("cannot draw {}: {e}", png.display()))?;
         let svg = dir.join(format!("{}.svg", c.file));
-        draw(&SVGBackend::new(&svg, (1000, 640)).into_drawing_area(), &c)?;
+        draw(&SVGBackend::new(&svg, (1000, 640)).into_drawing_area(), &c)
+            .map_err(|e| anyhow::anyhow!("cannot draw {}: {e}", svg.display()))?;
         files.push(png);
         files.push(svg);
     }
     Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn small_parameters_are_not_rounded_to_zero() {
+        assert_eq!(param(1e-4), "1e-4");
+        assert_eq!(param(3e-3), "3e-3");
+        assert_eq!(param(2.5e-5), "2.5e-5");
+        assert_eq!(param(0.03), "0.03");
+        assert_eq!(param(0.0), "0");
+        assert_eq!(param(21.0), "21");
+    }
 }
