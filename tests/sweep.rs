@@ -700,3 +700,17 @@ fn issue_17_repeated_values_and_control_characters() {
     let out2 = tmp.path("sweep2");
     run_err(&sweep_args(&[bad], &flags, &out2), &["line break", "newline.toml"]);
 }
+
+/// Issue 17: a write error (here a full disk: summary.csv is /dev/full) names the file.
+#[test]
+fn issue_17_a_full_disk_names_the_file() {
+    if !Path::new("/dev/full").exists() {
+        return;
+    }
+    let tmp = Scratch::in_suite(SUITE, "issue_17_full_disk");
+    let out = tmp.path("sweep");
+    std::fs::create_dir_all(&out).expect("mkdir");
+    std::os::unix::fs::symlink("/dev/full", out.join("summary.csv")).expect("symlink");
+    let flags = ["--model", "fourier", "--terms", "3", "--seeds", "1", "--jobs", "1"];
+    run_err(&sweep_args(&[scenario("table1_test05.toml")], &flags, &out), &["summary.csv", "No space left on device"]);
+}

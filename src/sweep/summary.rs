@@ -285,8 +285,9 @@ pub fn choose_order(summary: &[SummaryRow]) -> Vec<OrderRow> {
 pub fn write_choose_order(path: &Path, lines: &[OrderRow]) -> anyhow::Result<String> {
     let mut w = csv::Writer::from_path(path).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
     let mut text = String::new();
+    let io = |e: &dyn std::fmt::Display| anyhow::anyhow!("cannot write {}: {e}", path.display());
     for l in lines {
-        w.serialize(l)?;
+        w.serialize(l).map_err(|e| io(&e))?;
         if l.recommended == "gcv_1se" {
             let _ = writeln!(
                 text,
@@ -301,7 +302,7 @@ pub fn write_choose_order(path: &Path, lines: &[OrderRow]) -> anyhow::Result<Str
             );
         }
     }
-    w.flush()?;
+    w.flush().map_err(|e| io(&e))?;
     Ok(text)
 }
 
