@@ -1055,3 +1055,30 @@ fn issue_17_plot_into_a_missing_directory_names_it() {
     );
     assert!(!stderr.contains("ImageError"), "{stderr}");
 }
+
+/// The README's worked example (examples/nitinol: 8 mN at 100 mm on a 0.15 m nitinol wire)
+/// runs as documented, and its milli-newton load keeps its digits in the summary.
+#[test]
+fn issue_17_readme_example_runs_as_documented() {
+    let ex = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples").join("nitinol");
+    let o = estimate(&[
+        "--rod".into(),
+        ex.join("wire.toml").into(),
+        "--points".into(),
+        ex.join("points.csv").into(),
+        "--model".into(),
+        "dirac".into(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "stderr:\n{stderr}");
+    assert!(stderr.contains("sliding Dirac: 1 load\n"), "{stderr}");
+    // "load 1 at 99.6 ± 1.1 mm: 0.00799 ± 0.00023 N"
+    let line = stderr.lines().find(|l| l.contains("load 1 at")).expect("a load line");
+    let at: f64 = line.split("at ").nth(1).and_then(|t| t.split(' ').next()).and_then(|t| t.parse().ok()).expect("mm");
+    assert!((at - 100.0).abs() < 3.0, "{line}");
+    let n = line.split(": ").nth(1).expect("magnitude");
+    assert!(n.starts_with("0.00") && n.len() > "0.008 N".len(), "{line}");
+    let j: Value = serde_json::from_slice(&o.stdout).expect("JSON on stdout");
+    let f = num(&j["loads"][0]["magnitude_n"], "magnitude_n");
+    assert!((f - 0.008).abs() < 0.0008, "{f}");
+}
