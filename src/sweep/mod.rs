@@ -275,6 +275,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<(usize, usize, usiz
     let duplicates = before - all.len();
     sort_rows(&manifest, &mut all);
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let _lock = lock::DirLock::acquire(out)?;
     rows::write_all(&out.join("rows.csv"), &all)?;
     write_manifest(out, &manifest)?;
     write_summaries(out, &all)?;
