@@ -113,9 +113,14 @@ pub enum Command {
         /// the spread of the solutions within the tolerance).
         #[arg(long)]
         probe: bool,
+        /// Do not print the human summary (loads ± 1σ, RMS against the noise, verdict) on stderr.
+        #[arg(long)]
+        quiet: bool,
     },
-    /// The main job: simulate each scenario, estimate its loads (sliding Dirac, sequential),
-    /// score against the truth, and write table1.csv, table2.csv and summary.md.
+    /// The main job: simulate each scenario, estimate its loads with both models (sequential
+    /// sliding Dirac and Fourier N = 21), score against the truth, and write loads.csv (every
+    /// load of any scenario: true, estimated, errors, 1-σ), the paper's table1.csv and
+    /// table2.csv, and summary.md.
     Run {
         /// Scenario files or directories (default: scenarios/paper).
         paths: Vec<PathBuf>,
@@ -132,8 +137,9 @@ pub enum Command {
     Sweep {
         /// Scenario files or directories (added to the config file's `scenarios`).
         paths: Vec<PathBuf>,
-        /// A TOML file with a `[sweep]` table (keys as the flags: model, terms, tol_factor,
-        /// tol_m, noise_m, points, seeds, fourier_tau, max_forces, scenarios); flags override it.
+        /// A TOML file with a `[sweep]` table; its keys: scenarios, model, terms, tol_factor,
+        /// tol_m, noise_m, points, seeds, fourier_tau, fourier_sparsity, fourier_prune_z,
+        /// max_forces (lists where the flag takes a list). Flags override it.
         #[arg(long)]
         config: Option<PathBuf>,
         /// Models: fourier, dirac or both.
@@ -202,7 +208,7 @@ pub enum Command {
         /// Baseline summary.csv (e.g. results/baseline/summary.csv).
         #[arg(long)]
         baseline: PathBuf,
-        /// Current summary.csv (default: results/sweep/ci/summary.csv).
+        /// Current summary.csv.
         #[arg(long, default_value = "results/sweep/ci/summary.csv")]
         current: PathBuf,
         /// Tolerances (TOML); default: results/baseline/tolerances.toml next to the baseline

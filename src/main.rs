@@ -12,7 +12,7 @@ use rodload::estimate::selection::{self, Adequacy};
 use rodload::estimate::{dirac, observed::ObservedPoints, solver::LmOptions};
 use rodload::sweep::SweepOptions;
 use rodload::sweep::grid::{self, SweepModel, SweepSpec};
-use rodload::{output, paper, report::plot, scenario::Scenario, truth};
+use rodload::{output, paper, report::plot, report::summary_text, scenario::Scenario, truth};
 
 fn simulate(scenario_path: &Path, out: &Path, seed: Option<u64>, gravity: bool, plot: bool) -> anyhow::Result<()> {
     let mut scenario = Scenario::from_path(scenario_path)?;
@@ -141,6 +141,7 @@ struct EstimateRequest<'a> {
     out: Option<&'a Path>,
     plot_path: Option<&'a Path>,
     probe: bool,
+    quiet: bool,
 }
 
 /// Print the adequacy warning when the fit does not explain the data.
@@ -175,11 +176,16 @@ fn estimate(req: &EstimateRequest) -> anyhow::Result<bool> {
         out,
         plot_path,
         probe,
+        quiet,
     } = *req;
     let t0 = std::time::Instant::now();
+    rodload::limits::check_estimate(model == ModelArg::Fourier, terms, max_terms, steps)?;
     let scenario = Scenario::from_path(rod_path)?;
     let l = scenario.rod.length_m;
     let observed = ObservedPoints::from_csv(points_path, l)?;
+    let free_straight_rod = scenario.rod.precurvature_rad_per_m.norm() == 0.0
+        && !(known_tip && scenario.loads.tip().moment_nm.norm() > 0.0);
+    observed.check_shape(&points_path.display().to_string(), l, free_straight_rod, tol_m.is_some())?;
     if steps < 10 {
         anyhow::bail!("invalid `--steps` = {steps}: the fit's forward model needs at least 10 RK4 steps");
     }
@@ -221,9 +227,9 @@ fn estimate(req: &EstimateRequest) -> anyhow::Result<bool> {
         let fit = rodload::estimate::fourier::fit_pruned(&mut problem, order, &opts, penalty.prune_z)?;
         let converged = fit.report.converged(fit.resultant_n.norm() + problem.rod.force_scale_n());
         let adequacy;
+        let unc = FitUncertainty::fourier(&problem, &fit, fit.peaks.len().min(8));
         let json = {
             let elapsed_s = t0.elapsed().as_secs_f64();
-            let unc = FitUncertainty::fourier(&problem, &fit, fit.peaks.len().min(8));
             let edf = unc.as_ref().map_or(fit.layout.globals_len() as f64, |u| u.conditioning.effective_parameters);
             adequacy = Some(selection::fit_adequacy(&problem.observed.points_m, &fit.report.evaluation, edf));
             output::fourier_json(&fit, &problem, penalty, noise_rms_m, converged, elapsed_s, unc.as_ref(), adequacy)?
@@ -247,6 +253,19 @@ fn estimate(req: &EstimateRequest) -> anyhow::Result<bool> {
             plot::estimate_png(p, &pic)?;
         }
         emit_json(json, out)?;
+        if !quiet {
+            eprint!(
+                "{}",
+                summary_text::estimate_text(&summary_text::EstimateText {
+                    model: &format!("Fourier N = {}", fit.layout.order()),
+                    loads: &output::fourier_load_lines(&fit, unc.as_ref()),
+                    rms_m: fit.report.evaluation.rms_m(),
+                    noise_rms_m,
+                    converged,
+                    adequate: adequacy.as_ref().map(|a| a.consistent),
+                })
+            );
+        }
         warn_if_inadequate(&adequacy);
         if !converged {
             eprintln!(
@@ -321,6 +340,19 @@ fn estimate(req: &EstimateRequest) -> anyhow::Result<bool> {
         plot::estimate_png(p, &pic)?;
     }
     emit_json(json, out)?;
+    if !quiet {
+        eprint!(
+            "{}",
+            summary_text::estimate_text(&summary_text::EstimateText {
+                model: "sliding Dirac",
+                loads: &output::dirac_load_lines(&fit, uncertainty.as_ref()),
+                rms_m: fit.rms_m(),
+                noise_rms_m,
+                converged,
+                adequate: adequacy.as_ref().map(|a| a.consistent),
+            })
+        );
+    }
     warn_if_inadequate(&adequacy);
     if !converged {
         eprintln!(
@@ -339,7 +371,13 @@ fn estimate(req: &EstimateRequest) -> anyhow::Result<bool> {
 fn run_main(paths: &[std::path::PathBuf], seeds: u64, out: &Path) -> anyhow::Result<()> {
     let paths = if paths.is_empty() { vec![std::path::PathBuf::from("scenarios/paper")] } else { paths.to_vec() };
     let files = rodload::run::scenario_files(&paths)?;
+    anyhow::ensure!(
+        !files.is_empty(),
+        "no scenario files in {}: pass scenario files, or directories holding *.toml",
+        paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+    );
     anyhow::ensure!(seeds >= 1, "invalid `--seeds` = 0: need at least one noise draw");
+    rodload::limits::check_seeds("--seeds", seeds)?;
     let total = files.len() as u64 * seeds;
     let mut results = Vec::new();
     let bar = indicatif::ProgressBar::new(total);
@@ -386,7 +424,13 @@ fn run_main(paths: &[std::path::PathBuf], seeds: u64, out: &Path) -> anyhow::Res
     bar.finish_and_clear();
     rodload::run::write_tables(out, &results)?;
     print!("{}", rodload::run::summary(&results));
-    eprintln!("wrote {}/table1.csv, table2.csv, summary.md", out.display());
+    if results.is_empty() {
+        eprintln!("warning: no scenario has point loads or contacts to score; the tables are empty");
+    }
+    eprintln!(
+        "wrote {}/loads.csv (every load of every scenario), table1.csv and table2.csv (the paper's cases), summary.md",
+        out.display()
+    );
     Ok(())
 }
 
@@ -562,6 +606,7 @@ fn main() -> ExitCode {
             out,
             plot: plot_path,
             probe,
+            quiet,
         } => {
             let request = EstimateRequest {
                 rod_path: rod,
@@ -579,6 +624,7 @@ fn main() -> ExitCode {
                 out: out.as_deref(),
                 plot_path: plot_path.as_deref(),
                 probe: *probe,
+                quiet: *quiet,
             };
             match estimate(&request) {
                 Ok(true) => Ok(()),
