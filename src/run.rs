@@ -37,6 +37,11 @@ pub struct CaseResult {
     pub elapsed_s: f64,
     /// The Fourier estimate (order 21, default roughness penalty).
     pub fourier: FourierResult,
+    /// True base force |n(0)| \[N\] (every load's resultant for a free tip, distributed ones
+    /// included).
+    pub base_force_true_n: f64,
+    /// Dirac fit: |n(0)| \[N\], its 1-σ, and whether the fit explains the data.
+    pub base_force: BaseForce,
     /// Dirac fit: distance of the fitted base position from the true (registered) one \[m\].
     pub base_position_err_m: f64,
     /// Dirac fit: 1-σ uncertainties of the estimated forces, by arc length.
@@ -45,6 +50,27 @@ pub struct CaseResult {
     /// points, normal to the rod \[m\] (the paper could only report the distance to the noisy
     /// data).
     pub shape_err_m: f64,
+}
+
+/// A fit's base force |n(0)| with its 1-σ, and its adequacy.
+#[derive(Debug, Clone, Copy)]
+pub struct BaseForce {
+    /// |n(0)| \[N\].
+    pub n: f64,
+    /// 1-σ \[N\].
+    pub sd_n: Option<f64>,
+    /// The adequacy test's verdict.
+    pub adequate: bool,
+}
+
+impl BaseForce {
+    fn of(t: &trial::Trial) -> Self {
+        let z = match &t.fitted {
+            Fitted::Dirac(s) => s.fit.report.evaluation.z,
+            Fitted::Fourier(f) => f.report.evaluation.z,
+        };
+        Self { n: z.fixed_rows::<3>(0).norm(), sd_n: t.resultant_sd_n, adequate: t.adequacy.consistent }
+    }
 }
 
 /// The Fourier model's estimate, reported as the paper does.
@@ -62,6 +88,8 @@ pub struct FourierResult {
     pub elapsed_s: f64,
     /// 1-σ uncertainties of the reported peaks, by arc length.
     pub uncertainties: Vec<crate::estimate::conditioning::LoadUncertainty>,
+    /// Its base force and adequacy.
+    pub base_force: BaseForce,
 }
 
 /// Fourier order of the main job (the paper's choice).
@@ -92,9 +120,6 @@ pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result
     let mut sc = Scenario::from_path(path)?;
     sc.observation.seed = seed;
     let gt = truth::solve(&sc).with_context(|| format!("simulating {}", path.display()))?;
-    if trial::truth_forces(&gt).is_empty() {
-        return Ok(None); // no point loads to score (e.g. the distributed gravity case)
-    }
     let obs = &gt.observation;
     let d = trial::run(&sc, &gt, obs, &TrialModel::Dirac { tolerance_m: None, max_forces: 6 })?;
     // The paper's order, lowered to what the observed points support (estimate::layout::max_globals).
@@ -124,6 +149,7 @@ pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result
         score: f.score.clone(),
         elapsed_s: f.elapsed_s,
         uncertainties: f.uncertainties.clone(),
+        base_force: BaseForce::of(&f),
     };
     Ok(Some(CaseResult {
         name: sc.name.clone(),
@@ -136,6 +162,8 @@ pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result
         converged: d.converged,
         elapsed_s: d.elapsed_s,
         fourier,
+        base_force_true_n: gt.solution.base_force_n.norm(),
+        base_force: BaseForce::of(&d),
         base_position_err_m: d.base_position_err_m,
         uncertainties: d.uncertainties.clone(),
         shape_err_m: d.shape_err_m,
@@ -313,8 +341,9 @@ pub fn summary(results: &[CaseResult]) -> String {
     let mut s = String::from("# rodload run: estimated loads\n\n");
     let _ = writeln!(
         s,
-        "Sliding Dirac deltas (D): sequential procedure, tolerance 1.3 × the noise RMS estimated from \
-         fourth differences of the points. Fourier series (F): order {FOURIER_ORDER}, sparsity penalty \
+        "Sliding Dirac deltas (D): sequential procedure, a force added while its F-test against the noise \
+         estimated from fourth differences of the points is significant at 1% (docs/model-selection.md). \
+         Fourier series (F): order {FOURIER_ORDER}, sparsity penalty \
          ρ = {} and roughness penalty τ = {}, refitted with the lobes below {} σ pruned; locations are \
          the highest peaks of |f|, magnitudes the integral of f over the rod. Location errors are for \
          loads matched by arc length. {} estimates.\n",
@@ -374,24 +403,33 @@ pub fn summary(results: &[CaseResult]) -> String {
         results.iter().filter(|r| !r.name.starts_with("table1_") && !r.name.starts_with("table2_")).collect();
     if !others.is_empty() {
         s.push_str(
-            "\nOther scenarios (every load in loads.csv):\n\n| scenario | seed | model | loads true / estimated | \
-             mean location error [mm] | mean magnitude error [N] | RMS [mm] |\n|---|---|---|---|---|---|---|\n",
+            "\nOther scenarios (every load in loads.csv; the base force |n(0)| is the resultant of all loads, \
+             distributed ones included; adequate: the fit explains the data, docs/model-selection.md):\n\n\
+             | scenario | seed | model | loads true / estimated | mean location error [mm] | mean magnitude error [N] \
+             | base force true [N] | estimated ± 1σ [N] | error | adequate | RMS [mm] |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         for r in others {
-            for (model, n, score, rms) in [
-                ("D", r.estimate.len(), &r.score, r.rms_m),
-                ("F", r.fourier.peaks.len(), &r.fourier.score, r.fourier.rms_m),
+            for (model, n, score, rms, bf) in [
+                ("D", r.estimate.len(), &r.score, r.rms_m, r.base_force),
+                ("F", r.fourier.peaks.len(), &r.fourier.score, r.fourier.rms_m, r.fourier.base_force),
             ] {
                 let loc: Vec<f64> = score.location_err_m.iter().flatten().copied().collect();
                 let mag: Vec<f64> = score.magnitude_err_n.iter().flatten().copied().collect();
+                let rel = if r.base_force_true_n > 0.0 { bf.n / r.base_force_true_n - 1.0 } else { f64::NAN };
                 let _ = writeln!(
                     s,
-                    "| {} | {} | {model} | {} / {n} | {} | {} | {:.4} |",
+                    "| {} | {} | {model} | {} / {n} | {} | {} | {:.3} | {:.3} ± {} | {:+.1}% | {} | {:.4} |",
                     r.name.replace('|', "\\|"),
                     r.seed,
                     r.truth.len(),
                     mean(&loc).map_or("–".into(), |x| format!("{:.2}", x * 1e3)),
                     mean(&mag).map_or("–".into(), |x| format!("{x:.4}")),
+                    r.base_force_true_n,
+                    bf.n,
+                    bf.sd_n.map_or("–".into(), |x| format!("{x:.3}")),
+                    100.0 * rel,
+                    if bf.adequate { "yes" } else { "no" },
                     rms * 1e3
                 );
             }

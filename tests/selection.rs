@@ -210,3 +210,17 @@ fn issue_15_few_points_lower_the_order_or_refuse() {
     let err = dirac::fit_n(&p, 17, 0.0, &opts).expect_err("17 forces need 56 unknowns");
     assert!(err.to_string().contains("use --terms 16"), "{err}");
 }
+
+/// Issue 15 regression: on Table I test 3, noise seed 4, the F-test alone accepted a second force
+/// of 20 ± 29 N next to the clamp (the RSS fell from 102.8 to 99.4 µm², p = 0.008), and the
+/// resultant was 17 N off. The Wald condition (every force distinguishable from zero at α)
+/// keeps the single load.
+#[test]
+fn issue_15_no_meaningless_force_next_to_the_clamp() {
+    for (t, seed) in [(3, 4), (4, 4)] {
+        let sc = scenario(&format!("paper/table1_test{t:02}.toml"));
+        let gt = truth::solve(&sc).expect("solves");
+        let seq = select(&problem(&sc, &gt, seed));
+        assert_eq!(seq.fit.forces.len(), 1, "test {t} seed {seed}: {:?}", seq.stages);
+    }
+}

@@ -451,7 +451,9 @@ pub struct Stage {
     pub rms_m: f64,
     /// Residual sum of squares Σ|r_i|² \[m²\].
     pub rss_m2: f64,
-    /// F statistic of this count against the one before (None for the first tried).
+    /// F statistic of this count against the one before (None for the first tried). Under the
+    /// F-test rule a count is selected only if, besides, each of its forces is distinguishable
+    /// from zero (see [`sequential_test`]).
     pub statistic: Option<f64>,
     /// Its p-value: the chance that noise alone lowers the RSS this much.
     pub p_value: Option<f64>,
@@ -743,7 +745,9 @@ fn fit_count_with(
 
 /// The sequential procedure by statistics: fit 0, 1, 2, … forces, each from several starts
 /// (`fit_count`), and keep adding while the F-test of the added force is significant at
-/// `alpha` ([`selection::added_force_test`]). When one more force is not significant, two more
+/// `alpha` ([`selection::added_force_test`]) and every force of the larger fit is
+/// distinguishable from zero at the same α (a Wald test on its magnitude, |F| ≥ z_{α/2} σ_F, from
+/// the fit's covariance). When one more force is not significant, two more
 /// are tried against the same count (a look-ahead: two loads may only explain the shape
 /// together); if neither is significant the procedure stops. The selected count is the last
 /// significant one.
@@ -789,8 +793,18 @@ pub fn sequential_test(
     };
     let critical = |q: usize| selection::f_critical(alpha, q as f64, floored.dof.max(1.0));
     let rss = |f: &DiracFit| f.report.evaluation.sum_squares();
+    // The Wald condition: every force of the larger fit distinguishable from zero at the same
+    // α (|F| ≥ z σ_F): the F-test alone accepts a huge, meaningless force where the shape hardly
+    // sees one (next to the clamp, 20 ± 29 N), which lowers the RSS by a noise-sized amount.
+    let z_alpha =
+        statrs::distribution::ContinuousCDF::inverse_cdf(&statrs::distribution::Normal::standard(), 1.0 - 0.5 * alpha);
+    let distinct = |fit: &DiracFit| {
+        super::conditioning::FitUncertainty::dirac(problem, fit)
+            .is_none_or(|u| u.loads.iter().all(|l| l.magnitude_n >= z_alpha * l.magnitude_sd_n))
+    };
     let significant = |from: &DiracFit, to: &DiracFit| {
         added_force_test(&noise, floor, rss(from), rss(to), to.forces.len() - from.forces.len()).1 < alpha
+            && distinct(to)
     };
     let scan0 = linear_scan(problem, None)?;
     // Per count: the best fit found, or the scan's RSS when the count was screened.
