@@ -710,9 +710,28 @@ fn fit_count_with(
     let l = problem.rod.length_m;
     let j = from.forces.len();
     let thorough = count >= STARTS;
+    // Linearised magnitudes far beyond the loads so far (nearly collinear candidate columns)
+    // make shapes that the shooting solves slowly and the fit cannot use: each start force is
+    // scaled down to at most 3 × (Σ|F| of `from` + E I/L²), its location kept. Starts from the
+    // unloaded model's scan (j = 0) keep their magnitudes: there is nothing to be collinear with.
+    let cap = if j == 0 {
+        f64::INFINITY
+    } else {
+        3.0 * (from.forces.iter().map(|f| f.force_n.norm()).sum::<f64>() + problem.rod.force_scale_n())
+    };
+    let capped = |mut starts: Vec<Vec<ForceGuess>>| {
+        for f in starts.iter_mut().flatten() {
+            let m = f.1.hypot(f.2);
+            if m > cap {
+                f.1 *= cap / m;
+                f.2 *= cap / m;
+            }
+        }
+        starts
+    };
     let mut best = Best::default();
     if thorough && let Some(p) = extra {
-        best.run(problem, k, &starts_after(problem, Some(p))?, Some(p), good_enough_m, opts)?;
+        best.run(problem, k, &capped(starts_after(problem, Some(p))?), Some(p), good_enough_m, opts)?;
     }
     if thorough && k == 2 {
         best.run(problem, 2, &scan0.pair_starts(l, STARTS), None, good_enough_m, opts)?;
@@ -739,6 +758,7 @@ fn fit_count_with(
             starts.extend(split_starts(problem, from));
         }
     }
+    let starts = capped(starts);
     best.run(problem, k, &starts, (j > 0).then_some(from), good_enough_m, opts)?;
     best.result(k)
 }
@@ -747,7 +767,7 @@ fn fit_count_with(
 /// (`fit_count`), and keep adding while the F-test of the added force is significant at
 /// `alpha` ([`selection::added_force_test`]) and every force of the larger fit is
 /// distinguishable from zero at the same α (a Wald test on its magnitude, |F| ≥ z_{α/2} σ_F, from
-/// the fit's covariance). When one more force is not significant, two more
+/// the fit's covariance; required of fits that pass the adequacy test only). When one more force is not significant, two more
 /// are tried against the same count (a look-ahead: two loads may only explain the shape
 /// together); if neither is significant the procedure stops. The selected count is the last
 /// significant one.
@@ -798,9 +818,13 @@ pub fn sequential_test(
     // sees one (next to the clamp, 20 ± 29 N), which lowers the RSS by a noise-sized amount.
     let z_alpha =
         statrs::distribution::ContinuousCDF::inverse_cdf(&statrs::distribution::Normal::standard(), 1.0 - 0.5 * alpha);
+    // It presumes a correct model: a fit that does not explain the data (its covariance scaled
+    // by a residual full of misfit) needs more forces, not fewer, and is not held to it.
     let distinct = |fit: &DiracFit| {
-        super::conditioning::FitUncertainty::dirac(problem, fit)
-            .is_none_or(|u| u.loads.iter().all(|l| l.magnitude_n >= z_alpha * l.magnitude_sd_n))
+        let ev = &fit.report.evaluation;
+        !selection::adequacy(&floored, &ev.residuals, &ev.model_points, fit.layout.globals_len() as f64).consistent
+            || super::conditioning::FitUncertainty::dirac(problem, fit)
+                .is_none_or(|u| u.loads.iter().all(|l| l.magnitude_n >= z_alpha * l.magnitude_sd_n))
     };
     let significant = |from: &DiracFit, to: &DiracFit| {
         added_force_test(&noise, floor, rss(from), rss(to), to.forces.len() - from.forces.len()).1 < alpha
