@@ -19,6 +19,15 @@ pub enum ModelArg {
     Fourier,
 }
 
+/// Physics engines of `simulate` (overrides the scenario's `[engine] kind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum EngineArg {
+    /// Cosserat rod ODE + shooting, frictionless contact (the estimators' own model).
+    Cosserat,
+    /// rapier3d multibody chain of rigid capsules, Coulomb friction at the pegs.
+    Rapier,
+}
+
 /// rodload: estimate the loads along a thin elastic rod from its observed shape.
 #[derive(Debug, Parser)]
 #[command(name = "rodload", version, about)]
@@ -48,6 +57,9 @@ pub enum Command {
         /// Skip shape.png.
         #[arg(long)]
         no_plot: bool,
+        /// Physics engine (overrides the scenario's `[engine] kind`; see docs/engines.md).
+        #[arg(long, value_enum)]
+        engine: Option<EngineArg>,
     },
     /// Estimate the loads along a rod from observed shape points (the paper's §II).
     Estimate {

@@ -177,6 +177,38 @@ pub enum ContactError {
     /// The forward solve failed.
     #[error(transparent)]
     Solve(#[from] SolveError),
+    /// A peg has friction, and the Cosserat engine is frictionless.
+    #[error(
+        "peg[{peg}].friction = {friction}: the cosserat engine is frictionless and never ignores friction; \
+         use `[engine] kind = \"rapier\"` (or `--engine rapier`), or set friction = 0"
+    )]
+    FrictionUnsupported {
+        /// Peg index.
+        peg: usize,
+        /// Its Coulomb coefficient.
+        friction: f64,
+    },
+    /// The engine cannot run (not built in, or refused the model).
+    #[error("engine: {reason}")]
+    Engine {
+        /// Why.
+        reason: String,
+    },
+    /// The rapier chain did not settle within its step budget.
+    #[error(
+        "the rapier chain did not settle in {steps} steps (largest link speed {max_speed_m_s:.3e} m/s, relative \
+         moment imbalance {residual:.3e} > tolerance {tolerance:.1e}): raise `[engine] max_steps` or `tolerance`"
+    )]
+    NotSettled {
+        /// Steps taken.
+        steps: usize,
+        /// Largest link speed at the end \[m/s\].
+        max_speed_m_s: f64,
+        /// Relative moment imbalance at the end.
+        residual: f64,
+        /// The tolerance asked for.
+        tolerance: f64,
+    },
 }
 
 /// Failure of a load estimate.

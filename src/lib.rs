@@ -20,6 +20,7 @@
 
 pub mod cli;
 pub mod contact;
+pub mod engine;
 pub mod error;
 pub mod estimate;
 pub mod math;

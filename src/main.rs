@@ -5,7 +5,8 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
-use rodload::cli::{Cli, Command, ModelArg};
+use rodload::cli::{Cli, Command, EngineArg, ModelArg};
+use rodload::engine::EngineKind;
 use rodload::estimate::conditioning::FitUncertainty;
 use rodload::estimate::problem::{FitProblem, FourierPenalty};
 use rodload::estimate::{dirac, observed::ObservedPoints, solver::LmOptions};
@@ -13,8 +14,20 @@ use rodload::sweep::SweepOptions;
 use rodload::sweep::grid::{self, SweepModel, SweepSpec};
 use rodload::{output, paper, report::plot, scenario::Scenario, truth};
 
-fn simulate(scenario_path: &Path, out: &Path, seed: Option<u64>, gravity: bool, plot: bool) -> anyhow::Result<()> {
+fn simulate(
+    scenario_path: &Path,
+    out: &Path,
+    seed: Option<u64>,
+    gravity: bool,
+    plot: bool,
+    engine: Option<EngineArg>,
+) -> anyhow::Result<()> {
     let mut scenario = Scenario::from_path(scenario_path)?;
+    match engine {
+        Some(EngineArg::Cosserat) => scenario = scenario.with_engine(EngineKind::Cosserat),
+        Some(EngineArg::Rapier) => scenario = scenario.with_engine(EngineKind::Rapier),
+        None => {}
+    }
     if gravity {
         scenario = scenario.with_gravity(true);
     }
@@ -32,14 +45,19 @@ fn simulate(scenario_path: &Path, out: &Path, seed: Option<u64>, gravity: bool, 
     }
     let tip = gt.shape.last().map(|s| s.p_m).unwrap_or_default();
     eprintln!(
-        "{}: base force |n0| = {:.4} N, {} contacts, tip at ({:.2}, {:.2}, {:.2}) mm, {} Newton iterations, {:.1} ms -> {}",
+        "{}: base force |n0| = {:.4} N, {} contacts, tip at ({:.2}, {:.2}, {:.2}) mm, {} engine, {} {}, {:.1} ms -> {}",
         scenario.name,
         gt.solution.base_force_n.norm(),
         gt.contacts.len(),
         tip.x * 1e3,
         tip.y * 1e3,
         tip.z * 1e3,
-        gt.solution.iterations,
+        gt.engine.kind,
+        gt.engine.steps,
+        match gt.engine.kind {
+            EngineKind::Cosserat => "Newton iterations",
+            EngineKind::Rapier => "time steps",
+        },
         gt.elapsed_s * 1e3,
         out.display()
     );
@@ -413,8 +431,8 @@ fn plot_main(csv: &Path, out: Option<&Path>) -> anyhow::Result<()> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
-        Command::Simulate { scenario, out, seed, gravity, no_plot } => {
-            simulate(scenario, out, *seed, *gravity, !no_plot)
+        Command::Simulate { scenario, out, seed, gravity, no_plot, engine } => {
+            simulate(scenario, out, *seed, *gravity, !no_plot, *engine)
         }
         Command::PaperScenarios { out } => paper_scenarios(out),
         Command::Sweep {

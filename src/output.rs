@@ -101,6 +101,10 @@ struct ContactJson {
     position_m: V3,
     force_n: V3,
     magnitude_n: f64,
+    /// Magnitude of the normal part (push away from the peg axis) \[N\].
+    normal_n: f64,
+    /// Magnitude of the tangential (friction) part \[N\] (0 for the frictionless Cosserat engine).
+    tangential_n: f64,
     /// Signed rod–peg gap at the contact from parry (> 0 separated, < 0 penetrating) \[m\].
     gap_m: f64,
     at_tip: bool,
@@ -112,7 +116,23 @@ struct PegJson {
     axis: V3,
     radius_m: f64,
     half_length_m: f64,
+    /// Coulomb friction coefficient μ.
+    friction: f64,
     active: bool,
+}
+
+/// Which engine made the truth (docs/engines.md).
+#[derive(Serialize)]
+struct EngineJson {
+    kind: &'static str,
+    /// Rigid segments (rapier); null for the continuous Cosserat model.
+    segments: Option<usize>,
+    /// Time steps (rapier) or Newton iterations over all pressing levels (Cosserat).
+    steps: usize,
+    /// The stop rule's residual, named by `residual_kind`.
+    residual: f64,
+    residual_kind: &'static str,
+    elapsed_s: f64,
 }
 
 #[derive(Serialize)]
@@ -193,6 +213,7 @@ struct TruthJson {
     tip: TipJson,
     observation: ObservationJson,
     solver: SolverJson,
+    engine: EngineJson,
 }
 
 /// Write `truth.json` for a solved scenario.
@@ -228,6 +249,8 @@ pub fn write_truth_json(path: &Path, scenario: &Scenario, truth: &GroundTruth) -
             position_m: arr(&ap.position_m),
             force_n: arr(&c.force_n),
             magnitude_n: c.magnitude_n,
+            normal_n: c.normal_n,
+            tangential_n: c.tangential_n,
             gap_m: c.gap_m,
             at_tip: c.at_tip,
         })
@@ -250,6 +273,7 @@ pub fn write_truth_json(path: &Path, scenario: &Scenario, truth: &GroundTruth) -
             axis: arr(&p.axis),
             radius_m: p.radius_m,
             half_length_m: p.half_length_m,
+            friction: p.friction,
             active: truth.contacts.iter().any(|c| c.peg == k),
         })
         .collect();
@@ -344,6 +368,14 @@ pub fn write_truth_json(path: &Path, scenario: &Scenario, truth: &GroundTruth) -
             load_steps: truth.solution.load_steps,
             tip_residual_n: truth.solution.residual_n,
             elapsed_s: truth.elapsed_s,
+        },
+        engine: EngineJson {
+            kind: truth.engine.kind.name(),
+            segments: truth.engine.segments,
+            steps: truth.engine.steps,
+            residual: truth.engine.residual,
+            residual_kind: truth.engine.residual_kind,
+            elapsed_s: truth.engine.elapsed_s,
         },
     };
     let io_err = |source| OutputError::Io { path: path.to_path_buf(), source };

@@ -41,6 +41,18 @@
 //! approach = [1, 0, 0]                   # optional: direction the peg moves while pressing
 //!                                        # (= the direction it pushes); default: from the peg
 //!                                        # centre towards the straight rod
+//! friction = 0.0                         # optional Coulomb μ ≥ 0 (rapier engine only; the
+//!                                        # cosserat engine refuses μ > 0)
+//! [engine]                               # optional; which physics engine makes the truth
+//! kind = "cosserat"                      # "cosserat" (default) or "rapier" (docs/engines.md)
+//! segments = 40                          # rapier: rigid segments (≥ 2)
+//! time_step_s = 1e-3                     # rapier: time step
+//! press_steps = 200                      # rapier: steps the pegs take to reach their centres
+//! max_steps = 4000                       # rapier: give up after this many steps
+//! velocity_tolerance_m_s = 1e-5          # rapier: settled when no link moves faster …
+//! tolerance = 1e-3                       # rapier: … and the relative moment imbalance is below
+//! damping_time_s = 5e-3                  # rapier: joint damper d = k × damping_time_s
+//! contact_iterations = 8                 # rapier: contact solver sweeps per step
 //! [observation]                          # optional; all keys optional
 //! seed = 1
 //! points = 98                            # default 98 (0.2 m), 134 (0.3 m), else 2.26 mm spacing
@@ -64,6 +76,7 @@ use nalgebra::Vector3;
 use serde::Deserialize;
 
 use crate::contact::Peg;
+use crate::engine::{EngineKind, EngineSettings, RapierSettings};
 use crate::error::{RodError, ScenarioError};
 use crate::math::so3;
 use crate::observe::ObservationSpec;
@@ -91,6 +104,21 @@ struct File {
     peg: Vec<PegTable>,
     observation: Option<ObservationTable>,
     solver: Option<SolverTable>,
+    engine: Option<EngineTable>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EngineTable {
+    kind: Option<EngineKind>,
+    segments: Option<usize>,
+    time_step_s: Option<f64>,
+    press_steps: Option<usize>,
+    max_steps: Option<usize>,
+    velocity_tolerance_m_s: Option<f64>,
+    tolerance: Option<f64>,
+    damping_time_s: Option<f64>,
+    contact_iterations: Option<usize>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -101,6 +129,7 @@ struct PegTable {
     radius_m: Option<f64>,
     half_length_m: Option<f64>,
     approach: Option<[f64; 3]>,
+    friction: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -229,6 +258,8 @@ pub struct Scenario {
     pub observation: ObservationSpec,
     /// Solver settings.
     pub solver: SolverSettings,
+    /// Which engine makes the truth, and its settings (`[engine]`).
+    pub engine: EngineSettings,
 }
 
 fn v3(a: [f64; 3]) -> Vector3<f64> {
@@ -425,6 +456,7 @@ impl Scenario {
         let observation = Self::observation(&ck, length_m, file.observation.as_ref())?;
 
         let solver = Self::solver_settings(&ck, &rod, file.solver.as_ref())?;
+        let engine = Self::engine_settings(&ck, file.engine.as_ref())?;
         let name = file.name.clone().unwrap_or_else(|| {
             path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into())
         });
@@ -443,6 +475,7 @@ impl Scenario {
             pegs,
             observation,
             solver,
+            engine,
         }
         .with_gravity(gravity_enabled))
     }
@@ -459,6 +492,70 @@ impl Scenario {
             _ => self.loads_without_gravity.clone(),
         };
         self
+    }
+
+    /// The same scenario solved by another engine (`--engine`).
+    pub fn with_engine(mut self, kind: EngineKind) -> Self {
+        self.engine.kind = kind;
+        self
+    }
+
+    fn engine_settings(ck: &Checker, t: Option<&EngineTable>) -> Result<EngineSettings, ScenarioError> {
+        let Some(t) = t else { return Ok(EngineSettings::default()) };
+        let d = RapierSettings::DEFAULT;
+        let kind = t.kind.unwrap_or_default();
+        if !kind.available() {
+            return Err(ck.invalid(
+                "engine.kind",
+                kind,
+                "this build has no rapier engine: rebuild with the default features (cargo feature `rapier`)",
+            ));
+        }
+        let segments = t.segments.unwrap_or(d.segments);
+        if !(2..=2000).contains(&segments) {
+            return Err(ck.invalid("engine.segments", segments, "must lie in [2, 2000]"));
+        }
+        let time_step_s = ck.positive("engine.time_step_s", t.time_step_s.unwrap_or(d.time_step_s))?;
+        if time_step_s > 0.1 {
+            return Err(ck.invalid(
+                "engine.time_step_s",
+                time_step_s,
+                "is above 0.1 s: the step is in seconds (1 ms is 1e-3)",
+            ));
+        }
+        let max_steps = t.max_steps.unwrap_or(d.max_steps);
+        let press_steps = t.press_steps.unwrap_or(d.press_steps);
+        if max_steps <= press_steps {
+            return Err(ck.invalid(
+                "engine.max_steps",
+                max_steps,
+                format!("must exceed engine.press_steps = {press_steps} (the chain settles after the pressing)"),
+            ));
+        }
+        let velocity_tolerance_m_s =
+            ck.positive("engine.velocity_tolerance_m_s", t.velocity_tolerance_m_s.unwrap_or(d.velocity_tolerance_m_s))?;
+        let tolerance = ck.positive("engine.tolerance", t.tolerance.unwrap_or(d.tolerance))?;
+        if tolerance >= 1.0 {
+            return Err(ck.invalid("engine.tolerance", tolerance, "a relative imbalance must lie in (0, 1)"));
+        }
+        let damping_time_s = ck.positive("engine.damping_time_s", t.damping_time_s.unwrap_or(d.damping_time_s))?;
+        let contact_iterations = t.contact_iterations.unwrap_or(d.contact_iterations);
+        if contact_iterations == 0 {
+            return Err(ck.invalid("engine.contact_iterations", contact_iterations, "need at least one sweep"));
+        }
+        Ok(EngineSettings {
+            kind,
+            rapier: RapierSettings {
+                segments,
+                time_step_s,
+                press_steps,
+                max_steps,
+                velocity_tolerance_m_s,
+                tolerance,
+                damping_time_s,
+                contact_iterations,
+            },
+        })
     }
 
     fn peg(ck: &Checker, i: usize, t: &PegTable) -> Result<Peg, ScenarioError> {
@@ -489,7 +586,14 @@ impl Scenario {
             }
             None => None,
         };
-        Ok(Peg { center_m, axis, radius_m, half_length_m, approach })
+        let friction = match t.friction {
+            Some(mu) if !(mu.is_finite() && (0.0..=5.0).contains(&mu)) => {
+                return Err(ck.invalid(key("friction"), mu, "a Coulomb coefficient must lie in [0, 5]"));
+            }
+            Some(mu) => mu,
+            None => 0.0,
+        };
+        Ok(Peg { center_m, axis, radius_m, half_length_m, approach, friction })
     }
 
     fn observation(

@@ -28,6 +28,7 @@ fn peg(x_m: f64, z_m: f64, approach_x: f64) -> Peg {
         radius_m: PEG_RADIUS_M,
         half_length_m: 0.02,
         approach: Some(Vector3::new(approach_x, 0.0, 0.0)),
+        friction: 0.0,
     }
 }
 

@@ -27,6 +27,9 @@ pub struct Peg {
     /// Unit direction in which the peg moves while being pressed into the rod (the direction
     /// it pushes), perpendicular to the axis. `None`: from the peg centre towards the straight rod.
     pub approach: Option<Vector3<f64>>,
+    /// Coulomb friction coefficient μ ≥ 0 between peg and rod (default 0). Only the rapier
+    /// engine models friction; the Cosserat engine refuses μ > 0.
+    pub friction: f64,
 }
 
 fn g(v: &Vector3<f64>) -> GVec {
@@ -146,6 +149,7 @@ mod tests {
             radius_m: 3e-3,
             half_length_m: 0.02,
             approach: None,
+            friction: 0.0,
         }
     }
 

@@ -78,6 +78,10 @@ pub struct SolvedContact {
     pub force_n: Vector3<f64>,
     /// |force| \[N\].
     pub magnitude_n: f64,
+    /// Magnitude of the normal part (along the push direction, away from the peg axis) \[N\].
+    pub normal_n: f64,
+    /// Magnitude of the tangential (friction) part \[N\]; 0 for the frictionless Cosserat engine.
+    pub tangential_n: f64,
     /// Signed rod–peg gap near the contact from parry's capsule–cylinder query \[m\]
     /// (≈ 0: touching; see [`peg`] for the sign).
     pub gap_m: f64,
@@ -397,8 +401,8 @@ pub fn solve_contact(
 ) -> Result<ContactSolution, ContactError> {
     let l = rod.length_m;
     let rod_radius_m = rod.section.outer_radius_m();
-    validate(rod, base, pegs, rod_radius_m)?;
-    let PegPaths { starts, approach } = start_positions(rod, base, pegs, rod_radius_m)?;
+    validate_pegs(rod, base, pegs, rod_radius_m)?;
+    let PegPaths { starts, approach } = peg_paths(rod, base, pegs, rod_radius_m)?;
     let scale = rod.force_scale_n().max(user_load_size(loads));
     let problem = Problem { rod, base, user: loads, pegs, starts, approach, rod_radius_m, force_scale_n: scale };
 
@@ -492,6 +496,8 @@ pub fn solve_contact(
             s_m: a.sigma,
             force_n,
             magnitude_n: force_n.norm(),
+            normal_n: force_n.norm(),
+            tangential_n: 0.0,
             gap_m,
             at_tip: a.at_tip,
         });
@@ -696,7 +702,8 @@ fn user_load_size(loads: &LoadSet) -> f64 {
 }
 
 /// Bad-input checks: peg geometry, pegs intersecting the clamp, overlapping pegs.
-fn validate(rod: &Rod, base: &BasePose, pegs: &[Peg], rod_radius_m: f64) -> Result<(), ContactError> {
+/// Check the pegs: positive sizes, unit axes, clear of the clamp and of each other.
+pub fn validate_pegs(rod: &Rod, base: &BasePose, pegs: &[Peg], rod_radius_m: f64) -> Result<(), ContactError> {
     for (k, p) in pegs.iter().enumerate() {
         let bad = |reason: String| ContactError::BadPeg { peg: k, reason };
         if !(p.radius_m.is_finite() && p.radius_m > 0.0) {
@@ -723,16 +730,18 @@ fn validate(rod: &Rod, base: &BasePose, pegs: &[Peg], rod_radius_m: f64) -> Resu
 }
 
 /// Where each peg starts its travel, and the unit direction it travels in.
-struct PegPaths {
-    starts: Vec<Vector3<f64>>,
-    approach: Vec<Vector3<f64>>,
+pub struct PegPaths {
+    /// Start of each peg's travel \[m\].
+    pub starts: Vec<Vector3<f64>>,
+    /// Unit travel direction of each peg (the direction it pushes).
+    pub approach: Vec<Vector3<f64>>,
 }
 
 /// Start of each peg's travel: behind its final position along the travel direction
 /// (perpendicular to the peg axis and to the unloaded rod, on the side `approach` names), the
 /// first point (in steps of a tenth of the contact distance) from which the peg is clear of
 /// the unloaded rod by `margin` with the rod ahead of it. Also returns the travel directions.
-fn start_positions(rod: &Rod, base: &BasePose, pegs: &[Peg], rod_radius_m: f64) -> Result<PegPaths, ContactError> {
+pub fn peg_paths(rod: &Rod, base: &BasePose, pegs: &[Peg], rod_radius_m: f64) -> Result<PegPaths, ContactError> {
     let l = rod.length_m;
     let n = 400;
     let s: Vec<f64> = (0..=n).map(|i| l * i as f64 / n as f64).collect();
