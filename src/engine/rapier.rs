@@ -328,7 +328,9 @@ impl Chain {
                 let col = &self.world.colliders[rod_collider];
                 let col_pose = *col.position();
                 for m in pair.solver_manifolds() {
-                    // The impulses act on collider 1 along −normal (normal: from 1 towards 2).
+                    // Measured sign conventions (the moment balance closes only with these): the
+                    // normal impulse acts on collider 1 along −normal (normal: from 1 towards 2),
+                    // the friction impulse on collider 1 along +`warmstart_tangent_world`.
                     let sign = if rod_is_first { -1.0 } else { 1.0 };
                     let normal = na(m.data.normal) * sign;
                     for pt in &m.points {
@@ -339,7 +341,7 @@ impl Chain {
                         }
                         let t_dir = na(pt.data.warmstart_tangent_world).try_normalize(1e-300).unwrap_or_default();
                         let f_normal = normal * (imp / dt);
-                        let f_tangent = t_dir * (sign * t_mag / dt);
+                        let f_tangent = t_dir * (-sign * t_mag / dt);
                         let local = if rod_is_first { pt.local_p1 } else { pt.local_p2 };
                         let world_p = na(col_pose * local);
                         let t = pose.frames[seg].column(2).into_owned();
