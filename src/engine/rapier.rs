@@ -325,15 +325,18 @@ impl Chain {
                 let (rod_collider, rod_is_first) =
                     if pair.collider1 == *peg_collider { (pair.collider2, false) } else { (pair.collider1, true) };
                 let Some(seg) = self.link_colliders.iter().position(|c| *c == rod_collider) else { continue };
-                let col = &self.world.colliders[rod_collider];
-                let col_pose = *col.position();
                 for m in pair.solver_manifolds() {
                     // Measured sign conventions (the moment balance closes only with these): the
                     // normal impulse acts on collider 1 along −normal (normal: from 1 towards 2),
                     // the friction impulse on collider 1 along +`warmstart_tangent_world`.
                     let sign = if rod_is_first { -1.0 } else { 1.0 };
                     let normal = na(m.data.normal) * sign;
-                    for pt in &m.points {
+                    // The solver's contacts (anchors as the solver applied them) and their
+                    // manifold points (which hold the impulses).
+                    for sc in m.data.solver_contacts.iter() {
+                        let id = (sc.contact_id[0] & !rapier3d_f64::geometry::NEW_CONTACT_BIT) as usize;
+                        let Some(pt) = m.points.get(id) else { continue };
+                        let (w1, w2) = m.data.solver_contact_world_points(sc, &self.world.bodies);
                         let imp = pt.data.impulse;
                         let t_mag = pt.data.tangent_impulse.norm();
                         if imp <= 0.0 && t_mag <= 0.0 {
@@ -342,8 +345,7 @@ impl Chain {
                         let t_dir = na(pt.data.warmstart_tangent_world).try_normalize(1e-300).unwrap_or_default();
                         let f_normal = normal * (imp / dt);
                         let f_tangent = t_dir * (-sign * t_mag / dt);
-                        let local = if rod_is_first { pt.local_p1 } else { pt.local_p2 };
-                        let world_p = na(col_pose * local);
+                        let world_p = na(if rod_is_first { w1 } else { w2 });
                         let t = pose.frames[seg].column(2).into_owned();
                         let along = (world_p - pose.nodes[seg]).dot(&t).clamp(0.0, self.ds);
                         let s = seg as f64 * self.ds + along;
@@ -516,12 +518,13 @@ pub fn solve(
         // velocities of multibody links are not always written back).
         let max_speed = pose.nodes.iter().zip(&before.nodes).map(|(a, b)| (a - b).norm() / dt).fold(0.0, f64::max);
         let pressed = steps >= settings.press_steps;
-        if pressed && max_speed <= settings.velocity_tolerance_m_s || steps >= settings.max_steps {
+        let at_rest = pressed && max_speed <= settings.velocity_tolerance_m_s;
+        if at_rest || steps >= settings.max_steps {
             let mut all: Vec<ChainLoad> = user_loads(loads, l, &pose).into_iter().map(|(_, c)| c).collect();
             let contacts_now = chain.contact_loads(&pose, dt);
             all.extend(contacts_now.iter().map(|c| c.1));
             let residual = imbalance(&pose, &chain.joint_moments(&pose), &all, floor_nm);
-            if residual <= settings.tolerance {
+            if at_rest && residual <= settings.tolerance {
                 break (residual, max_speed, contacts_now);
             }
             if steps >= settings.max_steps {
