@@ -228,6 +228,7 @@ fn simulate_is_deterministic() {
         let (mut ta, mut tb) = (read_truth(&a.join("truth.json")), read_truth(&b.join("truth.json")));
         for t in [&mut ta, &mut tb] {
             t["solver"].as_object_mut().expect("truth.json solver").remove("elapsed_s");
+            t["engine"].as_object_mut().expect("truth.json engine").remove("elapsed_s");
         }
         assert_eq!(ta, tb, "{name}: truth.json differs between two runs (elapsed_s aside)");
     }
