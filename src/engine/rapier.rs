@@ -22,7 +22,7 @@
 //! measures the order). The springs are rapier's implicit joint springs
 //! (`MultibodyJoint::set_spring`, backward Euler), so the stiff steel springs on light links
 //! stay stable at millisecond steps. Every joint degree of freedom also gets a damper
-//! d_j = k_j · τ_d (Kelvin–Voigt, time constant τ_d = [`DAMPING_TIME_S`]).
+//! d_j = k_j · τ_d (Kelvin–Voigt, time constant τ_d = `RapierSettings::damping_time_s`, 5 ms by default).
 //!
 //! ## Loads
 //! Gravity is not rapier's gravity: like every distributed load it is lumped with two-point
@@ -269,6 +269,16 @@ fn user_loads(loads: &LoadSet, length_m: f64, pose: &Pose0) -> Vec<(LoadOrigin, 
     out
 }
 
+/// One contact point of a peg on the rod, from the step's impulses.
+struct ContactPoint {
+    peg: usize,
+    load: ChainLoad,
+    /// Normal part of the force on the rod \[N\].
+    normal_n: Vector3<f64>,
+    /// Friction part \[N\].
+    tangential_n: Vector3<f64>,
+}
+
 struct Chain {
     world: PhysicsWorld,
     links: Vec<RigidBodyHandle>,
@@ -318,7 +328,7 @@ impl Chain {
     }
 
     /// Contact forces on the rod from the last step's impulses, per peg: (points, total).
-    fn contact_loads(&self, pose: &Pose0, dt: f64) -> Vec<(usize, ChainLoad, f64, Vector3<f64>, Vector3<f64>)> {
+    fn contact_loads(&self, pose: &Pose0, dt: f64) -> Vec<ContactPoint> {
         let mut out = Vec::new();
         for (k, (_, peg_collider)) in self.pegs.iter().enumerate() {
             for pair in self.world.narrow_phase.contact_pairs_with(*peg_collider) {
@@ -349,19 +359,18 @@ impl Chain {
                         let t = pose.frames[seg].column(2).into_owned();
                         let along = (world_p - pose.nodes[seg]).dot(&t).clamp(0.0, self.ds);
                         let s = seg as f64 * self.ds + along;
-                        out.push((
-                            k,
-                            ChainLoad {
+                        out.push(ContactPoint {
+                            peg: k,
+                            load: ChainLoad {
                                 s_m: s,
                                 segment: seg,
                                 point_m: world_p,
                                 force_n: f_normal + f_tangent,
                                 moment_nm: Vector3::zeros(),
                             },
-                            imp / dt,
-                            f_normal,
-                            f_tangent,
-                        ));
+                            normal_n: f_normal,
+                            tangential_n: f_tangent,
+                        });
                     }
                 }
             }
@@ -462,12 +471,12 @@ pub fn solve(
         if let Some((mb, id)) = world.multibody_joints.get_mut(*h) {
             let dof0 = mb.link(id).map(|l| l.assembly_id()).unwrap_or(0);
             if let Some(link) = mb.link_mut(id) {
-                for a in 0..3 {
-                    link.joint.set_spring(3 + a, stiffness[j][a], rest[j][a]);
+                for (a, (k, r)) in stiffness[j].iter().zip(rest[j].iter()).enumerate() {
+                    link.joint.set_spring(3 + a, *k, *r);
                 }
             }
-            for a in 0..3 {
-                mb.damping_mut()[dof0 + a] = stiffness[j][a] * settings.damping_time_s;
+            for (a, k) in stiffness[j].iter().enumerate() {
+                mb.damping_mut()[dof0 + a] = k * settings.damping_time_s;
             }
         }
     }
@@ -522,7 +531,7 @@ pub fn solve(
         if at_rest || steps >= settings.max_steps {
             let mut all: Vec<ChainLoad> = user_loads(loads, l, &pose).into_iter().map(|(_, c)| c).collect();
             let contacts_now = chain.contact_loads(&pose, dt);
-            all.extend(contacts_now.iter().map(|c| c.1));
+            all.extend(contacts_now.iter().map(|c| c.load));
             let residual = imbalance(&pose, &chain.joint_moments(&pose), &all, floor_nm);
             if at_rest && residual <= settings.tolerance {
                 break (residual, max_speed, contacts_now);
@@ -543,16 +552,16 @@ pub fn solve(
     // One contact per peg: the sum of its points.
     let mut contacts = Vec::new();
     for k in 0..pegs.len() {
-        let pts: Vec<_> = contacts_now.iter().filter(|c| c.0 == k).collect();
-        let weight: f64 = pts.iter().map(|c| c.2).sum();
+        let pts: Vec<&ContactPoint> = contacts_now.iter().filter(|c| c.peg == k).collect();
+        let weight: f64 = pts.iter().map(|c| c.normal_n.norm()).sum();
         if pts.is_empty() || weight <= 0.0 {
             continue;
         }
-        let s = pts.iter().map(|c| c.2 * c.1.s_m).sum::<f64>() / weight;
-        let force: Vector3<f64> = pts.iter().map(|c| c.1.force_n).sum();
-        let normal: Vector3<f64> = pts.iter().map(|c| c.3).sum();
-        let tangent: Vector3<f64> = pts.iter().map(|c| c.4).sum();
-        all.extend(pts.iter().map(|c| (LoadOrigin::Contact(k), c.1)));
+        let s = pts.iter().map(|c| c.normal_n.norm() * c.load.s_m).sum::<f64>() / weight;
+        let force: Vector3<f64> = pts.iter().map(|c| c.load.force_n).sum();
+        let normal: Vector3<f64> = pts.iter().map(|c| c.normal_n).sum();
+        let tangent: Vector3<f64> = pts.iter().map(|c| c.tangential_n).sum();
+        all.extend(pts.iter().map(|c| (LoadOrigin::Contact(k), c.load)));
         contacts.push(SolvedContact {
             peg: k,
             s_m: s,
