@@ -260,3 +260,29 @@ fn truth_json_records_the_engine_and_the_force_parts() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn rapier_matches_cosserat_on_a_precurved_rod_in_3d() {
+    // Precurved about local y (an arc of 1 rad in the x-z plane) and pushed out of that plane
+    // at the tip: bending about both axes and torsion.
+    let sc = scenario(
+        r#"
+[rod]
+length_m = 0.2
+diameter_m = 1.4e-3
+youngs_modulus_pa = 207e9
+shear_modulus_pa = 79e9
+density_kg_m3 = 7850
+precurvature_rad_per_m = [0, 5, 0]
+[tip]
+force_n = [0, 0.1, 0]
+"#,
+    );
+    let c = solve(&sc, EngineKind::Cosserat);
+    let r = solve(&sc, EngineKind::Rapier);
+    let shape = shape_error(&c, &r, sc.rod.length_m);
+    let tip = c.shape.last().expect("tip").p_m;
+    eprintln!("precurved: tip {tip:?}, shape error {:.3} % of L, {} steps", 100.0 * shape, r.engine.steps);
+    assert!(tip.y.abs() > 0.01 * sc.rod.length_m, "the load must bend it out of plane: {tip:?}");
+    assert!(shape < 5e-3, "shape error {:.3} % of L", 100.0 * shape);
+}

@@ -12,11 +12,14 @@
 //! its rotation vector θ_j (child relative to parent, parent frame):
 //!
 //! ```text
-//! m_j = R_parent · k_j ⊙ (θ_j − θ*_j)
+//! m_j = R_parent Q_j · k_j ⊙ θ_j
 //! k_j = (E I_x, E I_y, G J) / Δs           j ≥ 1   (the curvature u ≈ θ/Δs over [s_j − Δs/2, s_j + Δs/2])
 //! k_0 = 2 (E I_x, E I_y, G J) / Δs                  (the clamp joint stands for [0, Δs/2] only)
-//! θ*_j = u* Δs  (j ≥ 1),   θ*_0 = u* Δs / 2          (precurvature u*)
+//! Q_j = exp(u* Δs) (j ≥ 1),   Q_0 = exp(u* Δs / 2)  (rest rotation from the precurvature u*)
 //! ```
+//! θ_j is the rotation vector of the child relative to its rest pose R_parent Q_j (rapier's
+//! joint coordinates, with the joint's first frame turned by Q_j). The chain is built in its
+//! stress-free shape, so every θ_j starts at 0.
 //! With k_0 doubled, the tip deflection of a cantilever under a tip force is the trapezoidal
 //! rule applied to ∫ M(s)(L − s) ds / E I, so it converges as Δs² (tests/engine_rapier.rs
 //! measures the order). The springs are rapier's implicit joint springs
@@ -285,7 +288,8 @@ struct Chain {
     link_colliders: Vec<ColliderHandle>,
     joints: Vec<MultibodyJointHandle>,
     stiffness: Vec<Vector3<f64>>,
-    rest: Vec<Vector3<f64>>,
+    /// Rest rotation Q_j of each joint (parent frame).
+    rest: Vec<Matrix3<f64>>,
     pegs: Vec<(RigidBodyHandle, ColliderHandle)>,
     ds: f64,
     base: BasePose,
@@ -322,7 +326,7 @@ impl Chain {
                     .map(|c| Vector3::new(c[3], c[4], c[5]))
                     .unwrap_or_default();
                 let parent = if j == 0 { self.base.rotation } else { pose.frames[j - 1] };
-                parent * self.stiffness[j].component_mul(&(theta - self.rest[j]))
+                parent * self.rest[j] * self.stiffness[j].component_mul(&theta)
             })
             .collect()
     }
@@ -429,7 +433,6 @@ pub fn solve(
 
     let density = rod.material.density_kg_m3.unwrap_or(7850.0);
     let r0 = base.rotation;
-    let t0_dir: Vector3<f64> = r0.column(2).into_owned();
     let clamp = world.insert_body(RigidBodyBuilder::fixed().pose(Pose::from_parts(g(&base.position_m), quat(&r0))));
     let mut links = Vec::with_capacity(n);
     let mut link_colliders = Vec::with_capacity(n);
@@ -437,9 +440,17 @@ pub fn solve(
     let mut stiffness = Vec::with_capacity(n);
     let mut rest = Vec::with_capacity(n);
     let mut parent = clamp;
+    // The chain starts in its stress-free shape: segment k turned by the rest rotations
+    // Q_0 … Q_k, so every joint starts at θ = 0.
+    let (mut frame, mut node) = (r0, base.position_m);
     for k in 0..n {
-        let centre = base.position_m + t0_dir * ((k as f64 + 0.5) * ds);
-        let body = RigidBodyBuilder::dynamic().pose(Pose::from_parts(g(&centre), quat(&r0))).can_sleep(false);
+        let factor = if k == 0 { 2.0 } else { 1.0 };
+        let kj = k_bt * (factor / ds);
+        let q_rest = nalgebra::Rotation3::new(rod.precurvature_rad_per_m * (ds / factor)).into_inner();
+        frame *= q_rest;
+        let centre = node + frame.column(2) * (0.5 * ds);
+        node += frame.column(2) * ds;
+        let body = RigidBodyBuilder::dynamic().pose(Pose::from_parts(g(&centre), quat(&frame))).can_sleep(false);
         let collider = ColliderBuilder::capsule_z(0.5 * ds, radius)
             .collision_groups(ROD_GROUPS)
             .density(density)
@@ -448,14 +459,11 @@ pub fn solve(
             .restitution(0.0);
         let (h, c) = world.insert(body, collider);
         let anchor1 = if k == 0 { Vector::ZERO } else { Vector::new(0.0, 0.0, 0.5 * ds) };
-        let factor = if k == 0 { 2.0 } else { 1.0 };
-        let kj = k_bt * (factor / ds);
-        let rj = rod.precurvature_rad_per_m * (ds / factor);
         let joint = SphericalJointBuilder::new()
-            .local_anchor1(anchor1)
+            .local_frame1(Pose::from_parts(anchor1, quat(&q_rest)))
             .local_anchor2(Vector::new(0.0, 0.0, -0.5 * ds))
             .contacts_enabled(false);
-
+        let rj = q_rest;
         let jh = world
             .insert_multibody_joint(parent, h, joint)
             .ok_or_else(|| ContactError::Engine { reason: "rapier refused a multibody joint of the chain".into() })?;
@@ -471,8 +479,8 @@ pub fn solve(
         if let Some((mb, id)) = world.multibody_joints.get_mut(*h) {
             let dof0 = mb.link(id).map(|l| l.assembly_id()).unwrap_or(0);
             if let Some(link) = mb.link_mut(id) {
-                for (a, (k, r)) in stiffness[j].iter().zip(rest[j].iter()).enumerate() {
-                    link.joint.set_spring(3 + a, *k, *r);
+                for (a, k) in stiffness[j].iter().enumerate() {
+                    link.joint.set_spring(3 + a, *k, 0.0);
                 }
             }
             for (a, k) in stiffness[j].iter().enumerate() {
@@ -495,6 +503,8 @@ pub fn solve(
     let mut chain = Chain { world, links, link_colliders, joints, stiffness, rest, pegs: peg_bodies, ds, base: *base };
 
     let floor_nm = 1e-9 * rod.force_scale_n() * l;
+    // Without pegs there is nothing to press: settle from the first step.
+    let press_steps = if pegs.is_empty() { 0 } else { settings.press_steps };
     let mut steps = 0;
     let (residual, max_speed, contacts_now) = loop {
         // Loads for this step from the current poses.
@@ -511,7 +521,7 @@ pub fn solve(
                 rb.add_torque(g(&cl.moment_nm), false);
             }
         }
-        let travel = ((steps + 1) as f64 / settings.press_steps.max(1) as f64).min(1.0);
+        let travel = ((steps + 1) as f64 / press_steps.max(1) as f64).min(1.0);
         for (k, p) in pegs.iter().enumerate() {
             let c = paths.starts[k] + (p.center_m - paths.starts[k]) * travel;
             chain.world.bodies[chain.pegs[k].0].set_next_kinematic_translation(g(&c));
@@ -526,7 +536,7 @@ pub fn solve(
         // Link speed from the motion of the joint points over the step (rapier's body
         // velocities of multibody links are not always written back).
         let max_speed = pose.nodes.iter().zip(&before.nodes).map(|(a, b)| (a - b).norm() / dt).fold(0.0, f64::max);
-        let pressed = steps >= settings.press_steps;
+        let pressed = steps >= press_steps;
         let at_rest = pressed && max_speed <= settings.velocity_tolerance_m_s;
         if at_rest || steps >= settings.max_steps {
             let mut all: Vec<ChainLoad> = user_loads(loads, l, &pose).into_iter().map(|(_, c)| c).collect();
