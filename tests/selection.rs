@@ -224,3 +224,27 @@ fn issue_15_no_meaningless_force_next_to_the_clamp() {
         assert_eq!(seq.fit.forces.len(), 1, "test {t} seed {seed}: {:?}", seq.stages);
     }
 }
+
+/// Issue 17 item 3: points in another rigid frame (the rod along +x, shifted, while the rod file
+/// puts the clamp at the origin along +z) give the same loads: the fitted base starts from the
+/// data when they contradict the rod file.
+#[test]
+fn issue_17_any_rigid_frame_gives_the_same_loads() {
+    use nalgebra::{Rotation3, Vector3};
+    let sc = scenario("paper/table1_test10.toml");
+    let gt = truth::solve(&sc).expect("solves");
+    let p = problem(&sc, &gt, 1);
+    let rot = Rotation3::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2)
+        * Rotation3::from_axis_angle(&Vector3::z_axis(), 0.7);
+    let shift = Vector3::new(0.05, -0.02, 0.01);
+    let mut q = p.clone();
+    let moved: Vec<Vector3<f64>> = p.observed.points_m.iter().map(|x| rot * x + shift).collect();
+    q.observed = rodload::estimate::observed::ObservedPoints::new(moved, sc.rod.length_m, "moved").expect("points");
+    let (a, b) = (select(&p), select(&q));
+    assert!(b.fit.report.termination.converged(), "{:?}", b.fit.report.termination);
+    assert_eq!(a.fit.forces.len(), b.fit.forces.len());
+    for (fa, fb) in a.fit.forces.iter().zip(&b.fit.forces) {
+        assert!((fa.s_m - fb.s_m).abs() < 1e-6, "{} vs {}", fa.s_m, fb.s_m);
+        assert!((fa.force_n.norm() - fb.force_n.norm()).abs() < 1e-6 * fa.force_n.norm());
+    }
+}
