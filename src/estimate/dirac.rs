@@ -420,7 +420,7 @@ pub fn fit_n(problem: &FitProblem, n: usize, good_enough_m: f64, opts: &LmOption
     let mut fit = fit_unloaded(problem, opts)?;
     for k in 1..=n {
         let scan = if k == 1 { None } else { Some(linear_scan(problem, Some(&fit))?) };
-        fit = fit_count(problem, k, &fit, scan.as_ref().unwrap_or(&scan0), &scan0, None, stage(k), opts)?;
+        fit = fit_count(problem, k, &fit, scan.as_ref().unwrap_or(&scan0), &scan0, None, stage(k), opts, STARTS)?;
     }
     Ok(fit)
 }
@@ -677,26 +677,11 @@ fn split_starts(problem: &FitProblem, fit: &DiracFit) -> Vec<Vec<ForceGuess>> {
 /// previous optimum with a zero force, the scan's best new locations, and splits of each force;
 /// for two more, the scan's best pairs added to `from`; greedy growth from `extra` (a fit with
 /// k − 1 forces, if one exists) goes first. Remaining starts are skipped once one reaches
-/// `good_enough_m`.
-#[allow(clippy::too_many_arguments)]
-fn fit_count(
-    problem: &FitProblem,
-    k: usize,
-    from: &DiracFit,
-    scan: &Scan,
-    scan0: &Scan,
-    extra: Option<&DiracFit>,
-    good_enough_m: f64,
-    opts: &LmOptions,
-) -> Result<DiracFit, EstimateError> {
-    fit_count_with(problem, k, from, scan, scan0, extra, good_enough_m, opts, STARTS)
-}
-
-/// [`fit_count`] with `starts` locations (or pairs) from the scan, and, below [`STARTS`], only
-/// those and the previous optimum (no splits, no unloaded pairs, no greedy growth from `extra`):
+/// `good_enough_m`. With `count` below [`STARTS`], only `count` locations (or pairs) of the scan
+/// and the previous optimum are tried (no splits, no unloaded pairs, no growth from `extra`):
 /// the probe of whether an adequate fit's best extension can be significant at all.
 #[allow(clippy::too_many_arguments)]
-fn fit_count_with(
+fn fit_count(
     problem: &FitProblem,
     k: usize,
     from: &DiracFit,
@@ -767,7 +752,9 @@ fn fit_count_with(
 /// (`fit_count`), and keep adding while the F-test of the added force is significant at
 /// `alpha` ([`selection::added_force_test`]) and every force of the larger fit is
 /// distinguishable from zero at the same α (a Wald test on its magnitude, |F| ≥ z_{α/2} σ_F, from
-/// the fit's covariance; required of fits that pass the adequacy test only). When one more force is not significant, two more
+/// the fit's covariance; required only of a marginal step, α/100 ≤ p < α, between two fits that
+/// both pass the adequacy test: it keeps a fit that explains the data from gaining a
+/// meaningless force). When one more force is not significant, two more
 /// are tried against the same count (a look-ahead: two loads may only explain the shape
 /// together); if neither is significant the procedure stops. The selected count is the last
 /// significant one.
@@ -818,17 +805,22 @@ pub fn sequential_test(
     // sees one (next to the clamp, 20 ± 29 N), which lowers the RSS by a noise-sized amount.
     let z_alpha =
         statrs::distribution::ContinuousCDF::inverse_cdf(&statrs::distribution::Normal::standard(), 1.0 - 0.5 * alpha);
-    // It presumes a correct model: a fit that does not explain the data (its covariance scaled
-    // by a residual full of misfit) needs more forces, not fewer, and is not held to it.
-    let distinct = |fit: &DiracFit| {
+    // It presumes a correct model, and it only keeps a fit that already explains the data from
+    // gaining a meaningless force: a step from a fit that does not explain the data, or to one
+    // that does not (its covariance scaled by a residual full of misfit), is not held to it.
+    let adequate_fit = |fit: &DiracFit| {
         let ev = &fit.report.evaluation;
-        !selection::adequacy(&floored, &ev.residuals, &ev.model_points, fit.layout.globals_len() as f64).consistent
-            || super::conditioning::FitUncertainty::dirac(problem, fit)
-                .is_none_or(|u| u.loads.iter().all(|l| l.magnitude_n >= z_alpha * l.magnitude_sd_n))
+        selection::adequacy(&floored, &ev.residuals, &ev.model_points, fit.layout.globals_len() as f64).consistent
     };
+    let distinct = |fit: &DiracFit| {
+        super::conditioning::FitUncertainty::dirac(problem, fit)
+            .is_none_or(|u| u.loads.iter().all(|l| l.magnitude_n >= z_alpha * l.magnitude_sd_n))
+    };
+    // And it only judges marginal steps (α/100 ≤ p < α), where the location search makes the
+    // F-test's nominal rate least trustworthy; a step far beyond noise stands on the F-test.
     let significant = |from: &DiracFit, to: &DiracFit| {
-        added_force_test(&noise, floor, rss(from), rss(to), to.forces.len() - from.forces.len()).1 < alpha
-            && distinct(to)
+        let p = added_force_test(&noise, floor, rss(from), rss(to), to.forces.len() - from.forces.len()).1;
+        p < alpha && (p < WALD_BAND * alpha || !adequate_fit(from) || !adequate_fit(to) || distinct(to))
     };
     let scan0 = linear_scan(problem, None)?;
     // Per count: the best fit found, or the scan's RSS when the count was screened.
@@ -881,7 +873,7 @@ pub fn sequential_test(
             } else {
                 (LmOptions { max_iterations: opts.max_iterations, ..stage_opts }, STARTS)
             };
-            let fit = fit_count_with(problem, k, &from, scan_ref, &scan0, extra, good_enough_m(k), &count_opts, count)?;
+            let fit = fit_count(problem, k, &from, scan_ref, &scan0, extra, good_enough_m(k), &count_opts, count)?;
             keep_better(&mut fits[k], fit);
             screened_rss[k] = None;
             elapsed[k] += t_count.elapsed().as_secs_f64();
@@ -956,6 +948,9 @@ fn removal_starts(fit: &DiracFit, removed: usize) -> Vec<Vec<ForceGuess>> {
         _ => (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j))).map(|(i, j)| keep(&[i, j])).collect(),
     }
 }
+
+/// The Wald condition of [`sequential_test`] judges steps with α × WALD_BAND ≤ p < α only.
+pub const WALD_BAND: f64 = 0.01;
 
 /// Iteration limit of the exploratory fits of [`sequential_test`] (a count that may be
 /// rejected); the selected fit is finished with the caller's limit.
