@@ -744,6 +744,17 @@ fn fit_count(
         }
     }
     let starts = capped(starts);
+    if k == 1 && j == 0 && !starts.is_empty() {
+        // The best-ranked single location first: if even it is given up (far above the noise,
+        // as on a double bend), more single starts only cost time; the next count (pairs) and
+        // the removal refit after it search the one-force fit again.
+        best.run(problem, 1, &starts[..1], None, good_enough_m, opts)?;
+        if best.fit.as_ref().is_some_and(|f| f.report.termination == Termination::Abandoned) {
+            return best.result(1);
+        }
+        best.run(problem, 1, &starts[1..], None, good_enough_m, opts)?;
+        return best.result(1);
+    }
     best.run(problem, k, &starts, (j > 0).then_some(from), good_enough_m, opts)?;
     best.result(k)
 }
