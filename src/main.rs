@@ -248,7 +248,7 @@ fn estimate(req: &EstimateRequest) -> anyhow::Result<bool> {
         let unc = FitUncertainty::fourier(&problem, &fit, fit.peaks.len().min(8));
         let json = {
             let elapsed_s = t0.elapsed().as_secs_f64();
-            let edf = unc.as_ref().map_or(fit.layout.globals_len() as f64, |u| u.conditioning.effective_parameters);
+            let edf = FitUncertainty::effective_parameters(unc.as_ref(), &fit.layout);
             adequacy = Some(selection::fit_adequacy(&problem.observed.points_m, &fit.report.evaluation, edf));
             output::fourier_json(&fit, &problem, penalty, noise_rms_m, converged, elapsed_s, unc.as_ref(), adequacy)?
         };

@@ -123,7 +123,11 @@ pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result
     let obs = &gt.observation;
     let d = trial::run(&sc, &gt, obs, &TrialModel::Dirac { tolerance_m: None, max_forces: 6 })?;
     // The paper's order, lowered to what the observed points support (estimate::layout::max_globals).
-    let order = FOURIER_ORDER.min(crate::estimate::layout::max_fourier_order(obs.points_m.len(), 5)).max(1);
+    let order = crate::estimate::fourier::default_order_for(
+        obs.points_m.len(),
+        crate::estimate::layout::BaseParams::of(sc.base_known).len(),
+    )
+    .max(1);
     let f = trial::run(&sc, &gt, obs, &TrialModel::Fourier { order, penalty: FourierPenalty::DEFAULT })?;
     let (Fitted::Dirac(seq), Fitted::Fourier(ff)) = (&d.fitted, &f.fitted) else {
         unreachable!("trial::run returns the model it was asked for")

@@ -177,9 +177,9 @@ pub fn run(
         Fitted::Dirac(s) => FitUncertainty::dirac(&problem, &s.fit),
         Fitted::Fourier(f) => FitUncertainty::fourier(&problem, f, truth.len()),
     };
-    let parameters = match (&fitted, &unc) {
-        (Fitted::Fourier(_), Some(u)) => u.conditioning.effective_parameters,
-        _ => layout.globals_len() as f64,
+    let parameters = match &fitted {
+        Fitted::Fourier(_) => FitUncertainty::effective_parameters(unc.as_ref(), &layout),
+        Fitted::Dirac(_) => layout.globals_len() as f64,
     };
     let adequacy = selection::fit_adequacy(&problem.observed.points_m, ev, parameters);
     let (conditioning, uncertainties, resultant_sd_n) = match unc {

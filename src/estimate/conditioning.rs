@@ -513,6 +513,13 @@ pub struct FitUncertainty {
 }
 
 impl FitUncertainty {
+    /// The effective number of parameters of a fit with `layout`: the hat matrix's trace when
+    /// its uncertainty is known (a penalised Fourier fit has fewer than its unknowns), else the
+    /// number of global unknowns.
+    pub fn effective_parameters(unc: Option<&Self>, layout: &ParamLayout) -> f64 {
+        unc.map_or(layout.globals_len() as f64, |u| u.conditioning.effective_parameters)
+    }
+
     /// For a sliding-Dirac fit (None when its evaluation has no Jacobian).
     pub fn dirac(problem: &FitProblem, fit: &super::dirac::DiracFit) -> Option<Self> {
         let ev = &fit.report.evaluation;

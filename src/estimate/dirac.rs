@@ -403,14 +403,15 @@ pub fn fit_n(problem: &FitProblem, n: usize, good_enough_m: f64, opts: &LmOption
         });
     }
     let np = problem.observed.len();
-    let max = layout::max_forces(np, problem.layout(ModelKind::Dirac { forces: n }).base_len());
+    let wanted = problem.layout(ModelKind::Dirac { forces: n });
+    let max = layout::max_forces(np, wanted.base_len());
     if n > max {
         return Err(EstimateError::BadOption {
             name: "terms",
             value: n.to_string(),
             reason: format!(
                 "{n} point forces need {} unknowns but {np} observed points support at most {} ({max} forces): use --terms {max} or fewer, or more points",
-                problem.layout(ModelKind::Dirac { forces: n }).globals_len(),
+                wanted.globals_len(),
                 layout::max_globals(np)
             ),
         });
@@ -484,15 +485,15 @@ pub struct Sequential {
     pub reached: bool,
 }
 
-/// The stages of a list of fits (counts in order), each tested against the one before, with
-/// `selected` the chosen count.
-fn stages_of(noise: &NoiseEstimate, floor: f64, fits: &[(usize, f64)], np: usize, selected: usize) -> Vec<Stage> {
+/// The stages of a list of fits (counts in order), each tested against the one before with the
+/// floored noise estimate ([`NoiseEstimate::floored`]), with `selected` the chosen count.
+fn stages_of(noise: &NoiseEstimate, fits: &[(usize, f64)], np: usize, selected: usize) -> Vec<Stage> {
     let mut out: Vec<Stage> = Vec::with_capacity(fits.len());
     for (j, &(terms, rms_m)) in fits.iter().enumerate() {
         let rss_m2 = rms_m * rms_m * np as f64;
         let (statistic, p_value) = match j.checked_sub(1).map(|i| fits[i]) {
             Some((before, rms_b)) => {
-                let (f, p) = added_force_test(noise, floor, rms_b * rms_b * np as f64, rss_m2, terms - before);
+                let (f, p) = added_force_test(noise, rms_b * rms_b * np as f64, rss_m2, terms - before);
                 (Some(f), Some(p))
             }
             None => (None, None),
@@ -511,26 +512,9 @@ fn stages_of(noise: &NoiseEstimate, floor: f64, fits: &[(usize, f64)], np: usize
     out
 }
 
-/// The smallest per-component noise variance a test uses, (10⁻⁶ L)² for a rod of length L
-/// [m²]: below any camera's resolution and above the forward model's discretisation, so that
-/// exact synthetic data do not make every change of the RSS significant.
-fn noise_floor_var_m2(length_m: f64) -> f64 {
-    (1e-6 * length_m).powi(2)
-}
-
-/// [`selection::added_force_test`] for `added_forces` more forces, with the noise floored.
-fn added_force_test(
-    noise: &NoiseEstimate,
-    floor_m2: f64,
-    rss_before_m2: f64,
-    rss_after_m2: f64,
-    added_forces: usize,
-) -> (f64, f64) {
-    let mut n = *noise;
-    for v in &mut n.var_m2 {
-        *v = v.max(floor_m2);
-    }
-    selection::added_force_test(&n, rss_before_m2, rss_after_m2, selection::PARAMS_PER_FORCE * added_forces)
+/// [`selection::added_force_test`] for `added_forces` more forces.
+fn added_force_test(noise: &NoiseEstimate, rss_before_m2: f64, rss_after_m2: f64, added_forces: usize) -> (f64, f64) {
+    selection::added_force_test(noise, rss_before_m2, rss_after_m2, selection::PARAMS_PER_FORCE * added_forces)
 }
 
 /// Iterations after which an exploratory stage still above [`ABANDON_FACTOR`] × the tolerance
@@ -612,9 +596,9 @@ pub fn sequential(
         fit = next;
     }
     let reached = fit.rms_m() <= tolerance_m;
-    let noise = NoiseEstimate::from_points(&problem.observed.points_m);
+    let noise = NoiseEstimate::from_points(&problem.observed.points_m).floored(l);
     let tried: Vec<(usize, f64)> = rms_by_terms_m.iter().enumerate().map(|(k, &r)| (k + 1, r)).collect();
-    let stages = stages_of(&noise, noise_floor_var_m2(l), &tried, problem.observed.len(), fit.forces.len());
+    let stages = stages_of(&noise, &tried, problem.observed.len(), fit.forces.len());
     Ok(Sequential {
         fit,
         rms_by_terms_m,
@@ -634,7 +618,7 @@ pub fn select(
     opts: &LmOptions,
 ) -> Result<Sequential, EstimateError> {
     // No more forces than the points support (layout::max_forces).
-    let base = problem.layout(ModelKind::Dirac { forces: 0 }).base_len();
+    let base = layout::BaseParams::of(problem.base_known).len();
     let max_forces = max_forces.min(layout::max_forces(problem.observed.len(), base));
     if max_forces == 0 {
         return Err(EstimateError::BadOption {
@@ -792,13 +776,9 @@ pub fn sequential_test(
 ) -> Result<Sequential, EstimateError> {
     let l = problem.rod.length_m;
     let np = problem.observed.len();
-    let noise = NoiseEstimate::from_points(&problem.observed.points_m);
-    let floor = noise_floor_var_m2(l);
-    let mut floored = noise;
-    for v in &mut floored.var_m2 {
-        *v = v.max(floor);
-    }
-    let far_m = ABANDON_FACTOR * default_tolerance_m(&problem.observed.points_m).max(floor.sqrt());
+    let floored = NoiseEstimate::from_points(&problem.observed.points_m).floored(l);
+    let far_m =
+        ABANDON_FACTOR * default_tolerance_m(&problem.observed.points_m).max(selection::noise_floor_var_m2(l).sqrt());
     let stage_opts = LmOptions {
         abandon: Some((ABANDON_AFTER, far_m)),
         max_iterations: EXPLORE_ITERATIONS.min(opts.max_iterations),
@@ -830,7 +810,7 @@ pub fn sequential_test(
     // And it only judges marginal steps (α/100 ≤ p < α), where the location search makes the
     // F-test's nominal rate least trustworthy; a step far beyond noise stands on the F-test.
     let significant = |from: &DiracFit, to: &DiracFit| {
-        let p = added_force_test(&noise, floor, rss(from), rss(to), to.forces.len() - from.forces.len()).1;
+        let p = added_force_test(&floored, rss(from), rss(to), to.forces.len() - from.forces.len()).1;
         p < alpha && (p < WALD_BAND * alpha || !adequate_fit(from) || !adequate_fit(to) || distinct(to))
     };
     let scan0 = linear_scan(problem, None)?;
@@ -855,14 +835,7 @@ pub fn sequential_test(
             let from = fits[selected].clone().expect("the selected count was fitted");
             let scan = if selected == 0 { None } else { Some(linear_scan(problem, Some(&from))?) };
             let scan_ref = scan.as_ref().unwrap_or(&scan0);
-            let adequate = from.report.termination.converged()
-                && selection::adequacy(
-                    &floored,
-                    &from.report.evaluation.residuals,
-                    &from.report.evaluation.model_points,
-                    from.layout.globals_len() as f64,
-                )
-                .consistent;
+            let adequate = from.report.termination.converged() && adequate_fit(&from);
             let mut lin_significant = true;
             if adequate && fits[k].is_none() {
                 let gain = if added == 2 { scan_ref.best_pair_gain_m2(l) } else { scan_ref.best_single_gain_m2() };
@@ -932,7 +905,7 @@ pub fn sequential_test(
     };
     let counts: Vec<usize> = (0..=tried).filter(|&j| fits[j].is_some() || screened_rss[j].is_some()).collect();
     let listed: Vec<(usize, f64)> = counts.iter().map(|&j| (j, rms_of(j))).collect();
-    let mut stages = stages_of(&noise, floor, &listed, np, selected);
+    let mut stages = stages_of(&floored, &listed, np, selected);
     for st in &mut stages {
         st.screened = fits[st.terms].is_none();
         st.elapsed_s = elapsed[st.terms];

@@ -80,8 +80,12 @@ const SAMPLES: usize = 401;
 /// to the highest order the observed points support ([`crate::estimate::layout::max_fourier_order`];
 /// 0 when they support none, which the fit refuses with its reason).
 pub fn default_order(problem: &FitProblem) -> usize {
-    let base = problem.layout(ModelKind::Fourier { order: 1 }).base_len();
-    crate::run::FOURIER_ORDER.min(crate::estimate::layout::max_fourier_order(problem.observed.len(), base))
+    default_order_for(problem.observed.len(), crate::estimate::layout::BaseParams::of(problem.base_known).len())
+}
+
+/// [`default_order`] for `points` observed points and `base_len` base parameters.
+pub fn default_order_for(points: usize, base_len: usize) -> usize {
+    crate::run::FOURIER_ORDER.min(crate::estimate::layout::max_fourier_order(points, base_len))
 }
 
 /// Fit a Fourier series of order `order` from zero load and the nominal base pose.

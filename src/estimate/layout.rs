@@ -40,6 +40,21 @@ pub enum BaseParams {
     Known,
 }
 
+impl BaseParams {
+    /// `Known` when the clamp's pose is known, else `Fitted`.
+    pub fn of(known: bool) -> Self {
+        if known { Self::Known } else { Self::Fitted }
+    }
+    /// Number of base parameters: 5 (p0, θx, θy) when fitted, else 0.
+    #[allow(clippy::len_without_is_empty)]
+    pub fn len(self) -> usize {
+        match self {
+            Self::Fitted => 5,
+            Self::Known => 0,
+        }
+    }
+}
+
 /// Named slices of the global parameter vector and of the offsets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ParamLayout {
@@ -58,10 +73,7 @@ impl ParamLayout {
     }
     /// Number of base parameters: 5 (p0, θx, θy) when fitted, else 0.
     pub fn base_len(&self) -> usize {
-        match self.base {
-            BaseParams::Fitted => 5,
-            BaseParams::Known => 0,
-        }
+        self.base.len()
     }
     /// Whether the base pose is fitted.
     pub fn fits_base(&self) -> bool {

@@ -403,8 +403,7 @@ impl FitProblem {
 
     /// The parameter layout of `model` for this problem (base fitted unless known).
     pub fn layout(&self, model: ModelKind) -> ParamLayout {
-        let base = if self.base_known { layout::BaseParams::Known } else { layout::BaseParams::Fitted };
-        ParamLayout { points: self.observed.len(), model, base }
+        ParamLayout { points: self.observed.len(), model, base: layout::BaseParams::of(self.base_known) }
     }
 
     /// Set the Fourier model's penalty weights by their named rules ([`clamp_weight`],

@@ -144,10 +144,28 @@ impl NoiseEstimate {
         (self.components_per_point() * self.points as f64 - parameters).max(1.0)
     }
 
+    /// The estimate with each component variance at least [`noise_floor_var_m2`] for a rod of
+    /// length `length_m`: what the force-count test uses.
+    pub fn floored(&self, length_m: f64) -> Self {
+        let floor = noise_floor_var_m2(length_m);
+        let mut out = *self;
+        for v in &mut out.var_m2 {
+            *v = v.max(floor);
+        }
+        out
+    }
+
     /// Whether the estimate can carry a test (positive variance and dof).
     pub fn usable(&self) -> bool {
         self.scale_m2() > 0.0 && self.dof >= 1.0
     }
+}
+
+/// The smallest per-component noise variance the force-count test uses, (10⁻⁶ L)² for a rod of
+/// length L \[m²\]: below any camera's resolution and above the forward model's
+/// discretisation, so that exact synthetic data do not make every change of the RSS significant.
+pub fn noise_floor_var_m2(length_m: f64) -> f64 {
+    (1e-6 * length_m).powi(2)
 }
 
 /// Upper tail P(F(d1, d2) > x); NaN when a dof is not positive.
