@@ -213,7 +213,7 @@ fn estimate(req: &EstimateRequest) -> anyhow::Result<bool> {
     }
     // Known loads: gravity when the file enables it, the tip wrench on request; never the
     // file's point loads, distributed loads or pegs (those are what is being estimated).
-    let mut problem = FitProblem::from_scenario(&scenario, observed, steps, keep_out_m, known_tip)?;
+    let mut problem = FitProblem::new(scenario.fit_setup(known_tip)?, observed, steps, keep_out_m);
     problem.base_known |= known_base;
     let opts = LmOptions::default();
     let noise_rms_m = dirac::noise_rms_m(&problem.observed.points_m);

@@ -312,6 +312,27 @@ impl Checker<'_> {
 }
 
 impl Scenario {
+    /// What the estimator may know of this scenario: its rod, nominal base (exact with
+    /// `[base] known`) and known loads — gravity when the file enables it, the tip wrench when
+    /// `known_tip` — never its pegs, other loads or observation settings.
+    pub fn fit_setup(&self, known_tip: bool) -> Result<crate::estimate::problem::FitSetup, crate::error::SolveError> {
+        let l = self.rod.length_m;
+        let mut distributed = Vec::new();
+        if self.gravity_enabled
+            && let (Some(g), Some(mu)) = (self.gravity_m_s2, self.rod.mass_per_length_kg_m())
+        {
+            distributed.push(DistributedLoad::uniform(0.0, l, mu * g, Frame::Global));
+        }
+        let tip = if known_tip { *self.loads.tip() } else { TipWrench::default() };
+        Ok(crate::estimate::problem::FitSetup {
+            rod: self.rod.clone(),
+            base: self.base,
+            base_euler_xyz_rad: self.base_euler_xyz_rad,
+            base_known: self.base_known,
+            known: LoadSet::new(l, vec![], distributed, tip)?,
+        })
+    }
+
     /// Read and validate a scenario file.
     pub fn from_path(path: &Path) -> Result<Self, ScenarioError> {
         let text =

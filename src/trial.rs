@@ -111,7 +111,7 @@ pub fn truth_forces(gt: &GroundTruth) -> Vec<PointForce> {
 pub fn fit_problem(scenario: &Scenario, observation: &Observation, model: &TrialModel) -> anyhow::Result<FitProblem> {
     let l = scenario.rod.length_m;
     let observed = ObservedPoints::new(observation.points_m.clone(), l, &scenario.name)?;
-    let mut p = FitProblem::from_scenario(scenario, observed, FIT_STEPS, KEEP_OUT_FRACTION * l, false)?;
+    let mut p = FitProblem::new(scenario.fit_setup(false)?, observed, FIT_STEPS, KEEP_OUT_FRACTION * l);
     if let TrialModel::Fourier { penalty, .. } = model {
         p.set_fourier_weights(*penalty);
     }

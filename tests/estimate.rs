@@ -617,7 +617,7 @@ fn fourier_converges(penalty: FourierPenalty, max_iterations: usize) {
         let gt = truth::solve(&scenario).expect("solve");
         let l = scenario.rod.length_m;
         let observed = ObservedPoints::new(gt.observation.points_m.clone(), l, name).unwrap();
-        let mut p = FitProblem::from_scenario(&scenario, observed, 100, 0.05 * l, false).unwrap();
+        let mut p = FitProblem::new(scenario.fit_setup(false).unwrap(), observed, 100, 0.05 * l);
         p.set_fourier_weights(penalty);
         let fit = fourier::fit(&p, order, &LmOptions::default()).unwrap();
         let ev = &fit.report.evaluation;
@@ -654,7 +654,7 @@ fn penalty_problem(name: &str, keep_out_fraction: f64) -> FitProblem {
     let gt = truth::solve(&scenario).expect("solve");
     let l = scenario.rod.length_m;
     let observed = ObservedPoints::new(gt.observation.points_m.clone(), l, "t").unwrap();
-    FitProblem::from_scenario(&scenario, observed, 100, keep_out_fraction * l, false).unwrap()
+    FitProblem::new(scenario.fit_setup(false).unwrap(), observed, 100, keep_out_fraction * l)
 }
 
 /// Globals with the Fourier load f_x = 2 sin(πs/L) − 1 + 0.5 cos(3πs/L), f_y = 0.2 sin(2πs/L),
@@ -814,14 +814,12 @@ fn sparse_fourier_start(name: &str) -> (FitProblem, f64, ParamLayout, FitParams)
     let gt = truth::solve(&scenario).expect("solve");
     let l = scenario.rod.length_m;
     let observed = ObservedPoints::new(gt.observation.points_m.clone(), l, name).expect("valid points");
-    let mut problem = FitProblem::from_scenario(
-        &scenario,
+    let mut problem = FitProblem::new(
+        scenario.fit_setup(false).expect("setup"),
         observed,
         rodload::trial::FIT_STEPS,
         rodload::trial::KEEP_OUT_FRACTION * l,
-        false,
-    )
-    .expect("problem");
+    );
     let noise = problem.set_fourier_weights(FourierPenalty::DEFAULT);
     let order = rodload::run::FOURIER_ORDER;
     let layout = ParamLayout::fitted_base(problem.observed.len(), ModelKind::Fourier { order });

@@ -248,3 +248,25 @@ fn issue_17_any_rigid_frame_gives_the_same_loads() {
         assert!((fa.force_n.norm() - fb.force_n.norm()).abs() < 1e-6 * fa.force_n.norm());
     }
 }
+
+/// Issue 18's rule, checked on the source until the workspace makes the compiler check it: the
+/// estimator (`src/estimate/`) takes a `FitSetup` built by the app and never names the
+/// scenario, the truth, the contact solver, the observation model or the trials.
+#[test]
+fn estimator_does_not_see_the_truth() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("src/estimate");
+    let forbidden =
+        ["crate::scenario", "crate::truth", "crate::contact", "crate::observe", "crate::trial", "crate::engine"];
+    let mut checked = 0;
+    for entry in std::fs::read_dir(&dir).expect("src/estimate") {
+        let path = entry.expect("entry").path();
+        if path.extension().is_some_and(|x| x == "rs") {
+            let text = std::fs::read_to_string(&path).expect("source");
+            for f in forbidden {
+                assert!(!text.contains(f), "{} names {f}", path.display());
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked >= 8, "only {checked} files read");
+}

@@ -25,6 +25,23 @@ use crate::rod::shooting::{self, BasePose, ShootingOptions, Vec6};
 use crate::rod::state::{self, Block};
 use crate::rod::{FourierSeries, Frame, LoadSet, PointLoad, Rod};
 
+/// What the estimator may know of a rod besides its observed points: the rod, its clamp and the
+/// known loads. The app builds it (`Scenario::fit_setup`); the estimator never sees a scenario,
+/// its pegs, true loads or observation settings.
+#[derive(Debug, Clone)]
+pub struct FitSetup {
+    /// The rod.
+    pub rod: Rod,
+    /// Nominal base pose.
+    pub base: BasePose,
+    /// Nominal base Euler angles \[rad\].
+    pub base_euler_xyz_rad: Vector3<f64>,
+    /// The clamp's pose is exact (not fitted).
+    pub base_known: bool,
+    /// Known loads (gravity, a known tip wrench).
+    pub known: LoadSet,
+}
+
 /// Everything the estimator knows: the rod, its nominal clamp, known loads, the data.
 #[derive(Debug, Clone)]
 pub struct FitProblem {
@@ -366,29 +383,15 @@ impl PenaltyModel {
 }
 
 impl FitProblem {
-    /// The fit problem of a scenario file: its rod, nominal base and known loads only (gravity
-    /// when the file enables it, the tip wrench when `known_tip`), never its pegs or other
-    /// loads; RK4 with `steps` steps; no Fourier penalties (set them for the Fourier model).
-    pub fn from_scenario(
-        scenario: &crate::scenario::Scenario,
-        observed: ObservedPoints,
-        steps: usize,
-        keep_out_m: f64,
-        known_tip: bool,
-    ) -> Result<Self, SolveError> {
-        let l = scenario.rod.length_m;
-        let mut distributed = Vec::new();
-        if scenario.gravity_enabled
-            && let (Some(g), Some(mu)) = (scenario.gravity_m_s2, scenario.rod.mass_per_length_kg_m())
-        {
-            distributed.push(crate::rod::DistributedLoad::uniform(0.0, l, mu * g, Frame::Global));
-        }
-        let tip = if known_tip { *scenario.loads.tip() } else { Default::default() };
-        Ok(Self {
-            rod: scenario.rod.clone(),
-            base: scenario.base,
-            base_euler_xyz_rad: scenario.base_euler_xyz_rad,
-            known: LoadSet::new(l, vec![], distributed, tip)?,
+    /// The fit problem of `setup` (everything the estimator may know besides the points):
+    /// RK4 with `steps` steps; no Fourier penalties (set them for the Fourier model).
+    pub fn new(setup: FitSetup, observed: ObservedPoints, steps: usize, keep_out_m: f64) -> Self {
+        let l = setup.rod.length_m;
+        Self {
+            rod: setup.rod,
+            base: setup.base,
+            base_euler_xyz_rad: setup.base_euler_xyz_rad,
+            known: setup.known,
             observed,
             method: Method::rk4_steps(l, steps),
             keep_out_m,
@@ -397,8 +400,8 @@ impl FitProblem {
             sparsity_weight: 0.0,
             sparsity_epsilon_n_per_m: 0.0,
             sparsity_sample_weights: Vec::new(),
-            base_known: scenario.base_known,
-        })
+            base_known: setup.base_known,
+        }
     }
 
     /// The parameter layout of `model` for this problem (base fitted unless known).
