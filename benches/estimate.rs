@@ -107,9 +107,37 @@ fn fourier_fit(c: &mut Criterion) {
     group.finish();
 }
 
+/// The automatic choices by BIC (issue 15): `--terms auto` (the Fourier family) and
+/// `--model auto` (the sequential point forces and the family), through the estimate pipeline.
+fn auto(c: &mut Criterion) {
+    use rodload::estimate::pipeline::{self, DiracCount, FourierOrder, ModelRequest};
+    let mut group = c.benchmark_group("auto");
+    let opts = LmOptions::default();
+    let order = rodload::run::FOURIER_ORDER;
+    let penalty = FourierPenalty::DEFAULT;
+    let dirac = DiracCount::Select {
+        rule: dirac::CountRule::FTest { alpha: rodload::estimate::selection::DEFAULT_ALPHA },
+        max_forces: 6,
+    };
+    let terms_auto = ModelRequest::Fourier(FourierOrder::Auto(order), penalty);
+    let model_auto = ModelRequest::Auto { dirac, fourier: FourierOrder::Auto(order), penalty };
+    for (label, file, request) in [
+        ("terms_auto_single_table1_test10", "paper/table1_test10", terms_auto),
+        ("model_auto_single_table1_test10", "paper/table1_test10", model_auto),
+        ("model_auto_single_table1_test01", "paper/table1_test01", model_auto),
+        ("model_auto_double_table2_test6", "paper/table2_test6", model_auto),
+        ("model_auto_ramp_stress11", "stress/stress11_ramp", model_auto),
+    ] {
+        let p = problem(file);
+        group
+            .bench_function(label, |b| b.iter(|| pipeline::estimate(black_box(&p), &request, &opts, 8).expect("fits")));
+    }
+    group.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(10).measurement_time(std::time::Duration::from_secs(5));
-    targets = estimate, fourier_fit
+    targets = estimate, fourier_fit, auto
 }
 criterion_main!(benches);

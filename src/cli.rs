@@ -5,7 +5,7 @@
 
 use std::path::PathBuf;
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use crate::estimate::problem::FourierPenalty;
 use crate::sweep::grid::{Shard, SweepModel};
@@ -17,6 +17,35 @@ pub enum ModelArg {
     Dirac,
     /// Truncated Fourier series (eq. 7).
     Fourier,
+    /// Both, the one with the lower BIC chosen (JSON `selection`; docs/model-selection.md).
+    Auto,
+}
+
+/// `--terms`: a count, or `auto`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Terms {
+    /// Chosen from the data (the sequential procedure; the Fourier order by BIC).
+    Auto,
+    /// Exactly this many point forces, or this Fourier order.
+    Count(usize),
+}
+
+impl Terms {
+    /// The count, None for `auto`.
+    pub fn count(self) -> Option<usize> {
+        match self {
+            Self::Auto => None,
+            Self::Count(n) => Some(n),
+        }
+    }
+}
+
+/// Parse `--terms`: `auto` or a non-negative integer.
+fn parse_terms(s: &str) -> Result<Terms, String> {
+    if s.eq_ignore_ascii_case("auto") {
+        return Ok(Terms::Auto);
+    }
+    s.parse::<usize>().map(Terms::Count).map_err(|e| format!("`{s}` is neither `auto` nor a count ({e})"))
 }
 
 /// Physics engines of `simulate` (overrides the scenario's `[engine] kind`).
@@ -62,73 +91,7 @@ pub enum Command {
         engine: Option<EngineArg>,
     },
     /// Estimate the loads along a rod from observed shape points (the paper's §II).
-    Estimate {
-        /// Rod description: a scenario file; only [rod], [base] and the known loads (gravity;
-        /// the tip wrench with --known-tip) are read, never its pegs or other loads.
-        #[arg(long)]
-        rod: PathBuf,
-        /// Observed points, CSV with header `x_m,y_m,z_m`, ordered base to tip.
-        #[arg(long)]
-        points: PathBuf,
-        /// Load model: `dirac` (sliding point forces) or `fourier`.
-        #[arg(long, value_enum)]
-        model: ModelArg,
-        /// Number of point forces (dirac) or Fourier order N (default 21); dirac without it
-        /// runs the sequential procedure.
-        #[arg(long)]
-        terms: Option<usize>,
-        /// The paper's rule for the sequential procedure: stop at the first count whose RMS is at
-        /// most this [m]. Default: the F-test of each added force at `--alpha`.
-        #[arg(long, allow_negative_numbers = true)]
-        tol_m: Option<f64>,
-        /// False-alarm rate of the sequential procedure's F-test: a force is added only if noise
-        /// alone lowers the residual this much with probability below alpha.
-        #[arg(long, default_value_t = crate::estimate::selection::DEFAULT_ALPHA, allow_negative_numbers = true)]
-        alpha: f64,
-        /// The clamp's pose is known: take it from the rod file's [base] (default: origin, rod
-        /// along +z) instead of fitting it (also `[base] known = true` in the file).
-        #[arg(long)]
-        known_base: bool,
-        /// Most point forces the sequential procedure tries.
-        #[arg(long, default_value_t = 6)]
-        max_terms: usize,
-        /// Point forces are kept at least this far from the clamp, and the Fourier load is pulled
-        /// to zero there [m]; default 5% of L; 0 switches both off.
-        #[arg(long)]
-        keep_out_m: Option<f64>,
-        /// RK4 steps of the fit's forward model.
-        #[arg(long, default_value_t = 100)]
-        steps: usize,
-        /// Treat the file's [tip] wrench as known (default: a free tip).
-        #[arg(long)]
-        known_tip: bool,
-        /// Fourier: roughness penalty τ (a load derivative of E I/L³ costs τ² × the noise
-        /// budget); 0 switches it off.
-        #[arg(long, default_value_t = FourierPenalty::DEFAULT.tau, allow_negative_numbers = true)]
-        roughness_tau: f64,
-        /// Fourier: sparsity penalty ρ (a smoothed L1 norm of the load: a total load of E I/L²
-        /// costs ρ × the noise budget); 0 switches it off.
-        #[arg(long, default_value_t = FourierPenalty::DEFAULT.rho, allow_negative_numbers = true)]
-        sparsity: f64,
-        /// Fourier: refit with the lobes whose integral is below Z times its own 1-σ
-        /// uncertainty pruned (their sparsity weight × 10); 0 switches pruning off. Only with
-        /// `--sparsity` > 0.
-        #[arg(long, default_value_t = FourierPenalty::DEFAULT.prune_z, allow_negative_numbers = true)]
-        prune_z: f64,
-        /// Write the JSON here instead of standard output.
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Draw the data, the fitted shape and the estimated loads (the paper's Fig. 4) here.
-        #[arg(long)]
-        plot: Option<PathBuf>,
-        /// Dirac: probe non-uniqueness (refit from 2N + 2 perturbed starts; JSON key `probe`:
-        /// the spread of the solutions within the tolerance).
-        #[arg(long)]
-        probe: bool,
-        /// Do not print the human summary (loads ± 1σ, RMS against the noise, verdict) on stderr.
-        #[arg(long)]
-        quiet: bool,
-    },
+    Estimate(EstimateArgs),
     /// The main job: simulate each scenario, estimate its loads with both models (sequential
     /// sliding Dirac and Fourier N = 21), score against the truth, and write loads.csv (every
     /// load of any scenario: true, estimated, errors, 1-σ), the paper's table1.csv and
@@ -235,4 +198,75 @@ pub enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+/// The options of `rodload estimate`.
+#[derive(Debug, Clone, Args)]
+pub struct EstimateArgs {
+    /// Rod description: a scenario file; only [rod], [base] and the known loads (gravity;
+    /// the tip wrench with --known-tip) are read, never its pegs or other loads.
+    #[arg(long)]
+    pub rod: PathBuf,
+    /// Observed points, CSV with header `x_m,y_m,z_m`, ordered base to tip.
+    #[arg(long)]
+    pub points: PathBuf,
+    /// Load model: `dirac` (sliding point forces), `fourier`, or `auto` (both, the lower BIC).
+    #[arg(long, value_enum)]
+    pub model: ModelArg,
+    /// Number of point forces (dirac) or Fourier order N; `auto` (the default): dirac runs the
+    /// sequential procedure, fourier chooses the order and penalty by BIC among the sparse
+    /// N = 21 fit and smooth fits of order 1-4.
+    #[arg(long, value_parser = parse_terms)]
+    pub terms: Option<Terms>,
+    /// The paper's rule for the sequential procedure: stop at the first count whose RMS is at
+    /// most this [m]. Default: the F-test of each added force at `--alpha`.
+    #[arg(long, allow_negative_numbers = true)]
+    pub tol_m: Option<f64>,
+    /// False-alarm rate of the sequential procedure's F-test: a force is added only if noise
+    /// alone lowers the residual this much with probability below alpha.
+    #[arg(long, default_value_t = crate::estimate::selection::DEFAULT_ALPHA, allow_negative_numbers = true)]
+    pub alpha: f64,
+    /// The clamp's pose is known: take it from the rod file's [base] (default: origin, rod
+    /// along +z) instead of fitting it (also `[base] known = true` in the file).
+    #[arg(long)]
+    pub known_base: bool,
+    /// Most point forces the sequential procedure tries.
+    #[arg(long, default_value_t = 6)]
+    pub max_terms: usize,
+    /// Point forces are kept at least this far from the clamp, and the Fourier load is pulled
+    /// to zero there [m]; default 5% of L; 0 switches both off.
+    #[arg(long)]
+    pub keep_out_m: Option<f64>,
+    /// RK4 steps of the fit's forward model.
+    #[arg(long, default_value_t = 100)]
+    pub steps: usize,
+    /// Treat the file's [tip] wrench as known (default: a free tip).
+    #[arg(long)]
+    pub known_tip: bool,
+    /// Fourier: roughness penalty τ (a load derivative of E I/L³ costs τ² × the noise
+    /// budget); 0 switches it off.
+    #[arg(long, default_value_t = FourierPenalty::DEFAULT.tau, allow_negative_numbers = true)]
+    pub roughness_tau: f64,
+    /// Fourier: sparsity penalty ρ (a smoothed L1 norm of the load: a total load of E I/L²
+    /// costs ρ × the noise budget); 0 switches it off.
+    #[arg(long, default_value_t = FourierPenalty::DEFAULT.rho, allow_negative_numbers = true)]
+    pub sparsity: f64,
+    /// Fourier: refit with the lobes whose integral is below Z times its own 1-σ
+    /// uncertainty pruned (their sparsity weight × 10); 0 switches pruning off. Only with
+    /// `--sparsity` > 0.
+    #[arg(long, default_value_t = FourierPenalty::DEFAULT.prune_z, allow_negative_numbers = true)]
+    pub prune_z: f64,
+    /// Write the JSON here instead of standard output.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Draw the data, the fitted shape and the estimated loads (the paper's Fig. 4) here.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Dirac: probe non-uniqueness (refit from 2N + 2 perturbed starts; JSON key `probe`:
+    /// the spread of the solutions within the tolerance).
+    #[arg(long)]
+    pub probe: bool,
+    /// Do not print the human summary (loads ± 1σ, RMS against the noise, verdict) on stderr.
+    #[arg(long)]
+    pub quiet: bool,
 }

@@ -19,6 +19,7 @@
 #![deny(clippy::float_cmp)]
 
 pub mod cli;
+pub mod commands;
 pub mod contact;
 pub mod engine;
 pub mod error;

@@ -490,6 +490,9 @@ struct FitHeaderJson {
     points: usize,
     /// Whether the fit explains the data (`estimate::selection::Adequacy`).
     adequacy: Option<crate::estimate::selection::Adequacy>,
+    /// How the model was chosen (`--model auto`, `--terms auto`): `estimate::auto::Selection`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    selection: Option<crate::estimate::auto::Selection>,
 }
 
 impl FitHeaderJson {
@@ -516,6 +519,7 @@ impl FitHeaderJson {
             noise_rms_m,
             points: ev.residuals.len(),
             adequacy,
+            selection: None,
         }
     }
 }
@@ -684,6 +688,8 @@ pub struct EstimateSummary<'a> {
     pub uncertainty: Option<&'a crate::estimate::conditioning::FitUncertainty>,
     /// The non-uniqueness probe, if run.
     pub probe: Option<&'a crate::estimate::dirac::Probe>,
+    /// How the model was chosen, if it was.
+    pub selection: Option<&'a crate::estimate::auto::Selection>,
 }
 
 /// The JSON text of an estimate.
@@ -694,16 +700,11 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
     let l = e.problem.rod.length_m;
     let h = e.problem.observed.spacing_m(l);
     let nominal = e.problem.observed.nominal_s_m(l);
+    let mut header =
+        FitHeaderJson::new("dirac", fit.forces.len(), &fit.report, e.converged, e.elapsed_s, e.noise_rms_m, e.adequacy);
+    header.selection = e.selection.cloned();
     let doc = EstimateJson {
-        header: FitHeaderJson::new(
-            "dirac",
-            fit.forces.len(),
-            &fit.report,
-            e.converged,
-            e.elapsed_s,
-            e.noise_rms_m,
-            e.adequacy,
-        ),
+        header,
         tolerance_m: e.tolerance_m,
         rms_by_terms_m: e.rms_by_terms_m.clone(),
         selection_rule: e.rule.map(Into::into),
@@ -787,18 +788,24 @@ struct FourierJson {
     conditioning: Option<ConditioningJson>,
 }
 
+/// What a Fourier estimate reports, gathered by the caller.
+pub struct FourierSummary<'a> {
+    /// The chosen candidate: its problem (with its weights), penalty, fit, uncertainty, adequacy.
+    pub chosen: &'a crate::estimate::auto::FourierCandidate,
+    /// How it was chosen, if it was.
+    pub selection: Option<&'a crate::estimate::auto::Selection>,
+    /// Estimated noise RMS \[m\].
+    pub noise_rms_m: f64,
+    /// Wall time \[s\].
+    pub elapsed_s: f64,
+}
+
 /// The JSON text of a Fourier estimate.
-#[allow(clippy::too_many_arguments)]
-pub fn fourier_json(
-    fit: &crate::estimate::fourier::FourierFit,
-    problem: &crate::estimate::problem::FitProblem,
-    penalty: crate::estimate::problem::FourierPenalty,
-    noise_rms_m: f64,
-    converged: bool,
-    elapsed_s: f64,
-    uncertainty: Option<&crate::estimate::conditioning::FitUncertainty>,
-    adequacy: Option<crate::estimate::selection::Adequacy>,
-) -> Result<String, serde_json::Error> {
+pub fn fourier_json(e: &FourierSummary) -> Result<String, serde_json::Error> {
+    let c = e.chosen;
+    let (fit, problem, penalty, uncertainty) = (&c.fit, &c.problem, c.penalty, c.uncertainty.as_ref());
+    let (noise_rms_m, converged, elapsed_s, adequacy) =
+        (e.noise_rms_m, c.candidate.converged, e.elapsed_s, Some(c.adequacy));
     let ev = &fit.report.evaluation;
     let significant = significant_lobes(fit, uncertainty);
     let sd_of = |i: usize| lobe_sd_n(fit, uncertainty, i);
@@ -815,16 +822,11 @@ pub fn fourier_json(
         }
     };
     let keep: Vec<f64> = significant.iter().map(|&i| fit.peaks[i].s_m).collect();
+    let mut header =
+        FitHeaderJson::new("fourier", fit.layout.order(), &fit.report, converged, elapsed_s, noise_rms_m, adequacy);
+    header.selection = e.selection.cloned();
     let doc = FourierJson {
-        header: FitHeaderJson::new(
-            "fourier",
-            fit.layout.order(),
-            &fit.report,
-            converged,
-            elapsed_s,
-            noise_rms_m,
-            adequacy,
-        ),
+        header,
         roughness_tau: penalty.tau,
         roughness_weight: problem.roughness_weight,
         sparsity_rho: penalty.rho,

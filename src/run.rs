@@ -7,6 +7,7 @@ use nalgebra::Vector3;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use crate::estimate::auto::{Candidate, Selection};
 use crate::estimate::problem::FourierPenalty;
 use crate::metrics::{self, PointForce};
 use crate::paper;
@@ -50,6 +51,16 @@ pub struct CaseResult {
     /// points, normal to the rod \[m\] (the paper could only report the distance to the noisy
     /// data).
     pub shape_err_m: f64,
+    /// The Dirac fit's BIC score.
+    pub candidate: Candidate,
+}
+
+impl CaseResult {
+    /// What `--model auto` chooses here: `"dirac"` or `"fourier"` by the BIC of the two estimates
+    /// ([`Selection::between`]), as [`crate::estimate::pipeline::estimate`] does.
+    pub fn auto_model(&self) -> &'static str {
+        Selection::of(vec![self.candidate.clone(), self.fourier.candidate.clone()], 0).map_or("dirac", |s| s.chosen)
+    }
 }
 
 /// A fit's base force |n(0)| with its 1-σ, and its adequacy.
@@ -90,6 +101,8 @@ pub struct FourierResult {
     pub uncertainties: Vec<crate::estimate::conditioning::LoadUncertainty>,
     /// Its base force and adequacy.
     pub base_force: BaseForce,
+    /// The chosen Fourier candidate (order, variant) and its BIC.
+    pub candidate: Candidate,
 }
 
 /// Fourier order of the main job (the paper's choice).
@@ -128,7 +141,7 @@ pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result
         crate::estimate::layout::BaseParams::of(sc.base_known).len(),
     )
     .max(1);
-    let f = trial::run(&sc, &gt, obs, &TrialModel::Fourier { order, penalty: FourierPenalty::DEFAULT })?;
+    let f = trial::run(&sc, &gt, obs, &TrialModel::FourierAuto { order, penalty: FourierPenalty::DEFAULT })?;
     let (Fitted::Dirac(seq), Fitted::Fourier(ff)) = (&d.fitted, &f.fitted) else {
         unreachable!("trial::run returns the model it was asked for")
     };
@@ -137,7 +150,7 @@ pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result
         let mut shape = crate::output::fitted_picture(&d.problem, &seq.fit.params, &seq.fit.report.evaluation, &forces);
         shape.curve_label = Some("fitted shape (Dirac)".into());
         let pic = crate::report::plot::EstimatePicture {
-            title: format!("{} (seed {seed}): sliding Dirac and Fourier N = {order} estimates", sc.name),
+            title: format!("{} (seed {seed}): sliding Dirac and Fourier N = {} estimates", sc.name, ff.layout.order()),
             shape,
             dirac: seq.fit.forces.iter().map(|f| (f.s_m, f.force_n.norm())).collect(),
             fourier: ff.distribution.iter().map(|(s, f)| (*s, f.norm())).collect(),
@@ -154,6 +167,7 @@ pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result
         elapsed_s: f.elapsed_s,
         uncertainties: f.uncertainties.clone(),
         base_force: BaseForce::of(&f),
+        candidate: f.candidate.clone(),
     };
     Ok(Some(CaseResult {
         name: sc.name.clone(),
@@ -171,11 +185,19 @@ pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result
         base_position_err_m: d.base_position_err_m,
         uncertainties: d.uncertainties.clone(),
         shape_err_m: d.shape_err_m,
+        candidate: d.candidate.clone(),
     }))
 }
 
 fn cell(v: Option<f64>) -> String {
     v.map(|x| format!("{x:.6e}")).unwrap_or_default()
+}
+
+/// `terms_fourier,variant_fourier,model_auto` of a table row.
+fn fourier_auto_cells(r: &CaseResult) -> String {
+    let c = &r.fourier.candidate;
+    let variant = c.variant.map(crate::estimate::auto::variant_name).unwrap_or_default();
+    format!("{},{variant},{}", c.terms, r.auto_model())
 }
 
 /// The estimated force matched to true load `i` (nearest in arc length), if any.
@@ -192,14 +214,15 @@ pub fn write_tables(out: &Path, results: &[CaseResult]) -> anyhow::Result<()> {
     let mut t1 = String::from(
         "rod_length_m,test,seed,rms_fourier_m,rms_dirac_m,location_truth_m,location_fourier_m,location_dirac_m,\
          magnitude_truth_n,magnitude_fourier_n,magnitude_dirac_n,terms_dirac,location_err_dirac_m,\
-         magnitude_err_dirac_n,base_position_err_dirac_m,shape_err_dirac_m,converged_dirac,elapsed_dirac_s\n",
+         magnitude_err_dirac_n,base_position_err_dirac_m,shape_err_dirac_m,converged_dirac,elapsed_dirac_s,\
+         terms_fourier,variant_fourier,model_auto\n",
     );
     let mut t2 = String::from(
         "rod_length_m,test,seed,rms_fourier_m,rms_dirac_m,location1_truth_m,location2_truth_m,location1_fourier_m,\
          location2_fourier_m,location1_dirac_m,location2_dirac_m,base_force_truth_n,base_force_fourier_n,\
          base_force_dirac_n,terms_dirac,location1_err_dirac_m,location2_err_dirac_m,base_force_err_dirac_n,\
          magnitude1_err_dirac_n,magnitude2_err_dirac_n,base_position_err_dirac_m,shape_err_dirac_m,\
-         converged_dirac,elapsed_dirac_s\n",
+         converged_dirac,elapsed_dirac_s,terms_fourier,variant_fourier,model_auto\n",
     );
     let total = |v: &[PointForce]| v.iter().map(|f| f.force_n).sum::<Vector3<f64>>().norm();
     for r in results {
@@ -207,7 +230,7 @@ pub fn write_tables(out: &Path, results: &[CaseResult]) -> anyhow::Result<()> {
             let m = matched(r, 0);
             let _ = writeln!(
                 t1,
-                "{},{t},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4}",
+                "{},{t},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{}",
                 r.length_m,
                 r.seed,
                 cell(Some(r.fourier.rms_m)),
@@ -224,14 +247,15 @@ pub fn write_tables(out: &Path, results: &[CaseResult]) -> anyhow::Result<()> {
                 cell(Some(r.base_position_err_m)),
                 cell(Some(r.shape_err_m)),
                 r.converged,
-                r.elapsed_s
+                r.elapsed_s,
+                fourier_auto_cells(r)
             );
         } else if let Some(t) = test_no(&r.name, "table2_test") {
             let (m1, m2) = (matched(r, 0), matched(r, 1));
             let fp = &r.fourier.peaks;
             let _ = writeln!(
                 t2,
-                "{},{t},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4}",
+                "{},{t},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{}",
                 r.length_m,
                 r.seed,
                 cell(Some(r.fourier.rms_m)),
@@ -254,7 +278,8 @@ pub fn write_tables(out: &Path, results: &[CaseResult]) -> anyhow::Result<()> {
                 cell(Some(r.base_position_err_m)),
                 cell(Some(r.shape_err_m)),
                 r.converged,
-                r.elapsed_s
+                r.elapsed_s,
+                fourier_auto_cells(r)
             );
         }
     }
@@ -347,13 +372,16 @@ pub fn summary(results: &[CaseResult]) -> String {
         s,
         "Sliding Dirac deltas (D): sequential procedure, a force added while its F-test against the noise \
          estimated from fourth differences of the points is significant at 1% (docs/model-selection.md). \
-         Fourier series (F): order {FOURIER_ORDER}, sparsity penalty \
-         ρ = {} and roughness penalty τ = {}, refitted with the lobes below {} σ pruned; locations are \
-         the highest peaks of |f|, magnitudes the integral of f over the rod. Location errors are for \
-         loads matched by arc length. {} estimates.\n",
+         Fourier series (F): the order and penalty chosen by BIC (docs/model-selection.md) among the sparse \
+         fit of order {FOURIER_ORDER} (sparsity penalty ρ = {}, roughness penalty τ = {}, refitted with \
+         the lobes below {} σ pruned) and unpenalised smooth fits of order 1–{} with and without the \
+         clamp prior; locations are the highest peaks of |f|, magnitudes the integral of f over the rod. \
+         `--model auto` (A) takes the one of D and F with the lower BIC. Location errors are for loads \
+         matched by arc length. {} estimates.\n",
         FourierPenalty::DEFAULT.rho,
         FourierPenalty::DEFAULT.tau,
         FourierPenalty::DEFAULT.prune_z,
+        crate::estimate::auto::SMOOTH_ORDERS,
         results.len()
     );
     s.push_str(
@@ -403,6 +431,13 @@ pub fn summary(results: &[CaseResult]) -> String {
             );
         }
     }
+    for (label, prefix) in [("single (Table I)", "table1_"), ("double (Table II)", "table2_")] {
+        let rows: Vec<&CaseResult> = results.iter().filter(|r| r.name.starts_with(prefix)).collect();
+        if !rows.is_empty() {
+            let d = rows.iter().filter(|r| r.auto_model() == "dirac").count();
+            let _ = writeln!(s, "\n`--model auto` on the {label} cases: point forces {d} of {}.", rows.len());
+        }
+    }
     let others: Vec<&CaseResult> =
         results.iter().filter(|r| !r.name.starts_with("table1_") && !r.name.starts_with("table2_")).collect();
     if !others.is_empty() {
@@ -410,20 +445,27 @@ pub fn summary(results: &[CaseResult]) -> String {
             "\nOther scenarios (every load in loads.csv; the base force |n(0)| is the resultant of all loads, \
              distributed ones included; adequate: the fit explains the data, docs/model-selection.md):\n\n\
              | scenario | seed | model | loads true / estimated | mean location error [mm] | mean magnitude error [N] \
-             | base force true [N] | estimated ± 1σ [N] | error | adequate | RMS [mm] |\n\
-             |---|---|---|---|---|---|---|---|---|---|---|\n",
+             | base force true [N] | estimated ± 1σ [N] | error | adequate | RMS [mm] | BIC | auto |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         for r in others {
-            for (model, n, score, rms, bf) in [
-                ("D", r.estimate.len(), &r.score, r.rms_m, r.base_force),
-                ("F", r.fourier.peaks.len(), &r.fourier.score, r.fourier.rms_m, r.fourier.base_force),
+            let auto = r.auto_model();
+            let fc = &r.fourier.candidate;
+            let f_label = format!(
+                "F (N = {}{})",
+                fc.terms,
+                fc.variant.map(|v| format!(", {}", crate::estimate::auto::variant_name(v))).unwrap_or_default()
+            );
+            for (model, n, score, rms, bf, c) in [
+                ("D".to_string(), r.estimate.len(), &r.score, r.rms_m, r.base_force, &r.candidate),
+                (f_label, r.fourier.peaks.len(), &r.fourier.score, r.fourier.rms_m, r.fourier.base_force, fc),
             ] {
                 let loc: Vec<f64> = score.location_err_m.iter().flatten().copied().collect();
                 let mag: Vec<f64> = score.magnitude_err_n.iter().flatten().copied().collect();
                 let rel = if r.base_force_true_n > 0.0 { bf.n / r.base_force_true_n - 1.0 } else { f64::NAN };
                 let _ = writeln!(
                     s,
-                    "| {} | {} | {model} | {} / {n} | {} | {} | {:.3} | {:.3} ± {} | {:+.1}% | {} | {:.4} |",
+                    "| {} | {} | {model} | {} / {n} | {} | {} | {:.3} | {:.3} ± {} | {:+.1}% | {} | {:.4} | {:.1} | {} |",
                     r.name.replace('|', "\\|"),
                     r.seed,
                     r.truth.len(),
@@ -434,7 +476,9 @@ pub fn summary(results: &[CaseResult]) -> String {
                     bf.sd_n.map_or("–".into(), |x| format!("{x:.3}")),
                     100.0 * rel,
                     if bf.adequate { "yes" } else { "no" },
-                    rms * 1e3
+                    rms * 1e3,
+                    c.score,
+                    if c.model == auto { "chosen" } else { "" }
                 );
             }
         }

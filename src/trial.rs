@@ -5,10 +5,12 @@ use std::time::Instant;
 
 use nalgebra::Vector3;
 
-use crate::estimate::conditioning::{Conditioning, FitUncertainty, LoadUncertainty};
+use crate::estimate::auto::{Candidate, Selection};
+use crate::estimate::conditioning::{Conditioning, LoadUncertainty};
 use crate::estimate::dirac::{self, Sequential};
-use crate::estimate::fourier::{self, FourierFit};
+use crate::estimate::fourier::FourierFit;
 use crate::estimate::observed::ObservedPoints;
+use crate::estimate::pipeline::{self, DiracCount, Estimate, FourierOrder, ModelRequest};
 use crate::estimate::problem::{FitProblem, FourierPenalty};
 use crate::estimate::selection::{self, Adequacy};
 use crate::estimate::solver::{LmOptions, Termination};
@@ -41,6 +43,44 @@ pub enum TrialModel {
         /// Roughness τ and sparsity ρ.
         penalty: FourierPenalty,
     },
+    /// Fourier series with the order and penalty chosen by BIC
+    /// ([`crate::estimate::auto::fourier`]; `order`: the sparse candidate's).
+    FourierAuto {
+        /// Order N of the sparse candidate.
+        order: usize,
+        /// Its roughness τ and sparsity ρ.
+        penalty: FourierPenalty,
+    },
+    /// The model chosen by BIC: the sequential point forces (F-test) or the Fourier family.
+    Auto {
+        /// Most forces tried.
+        max_forces: usize,
+        /// Order N of the sparse Fourier candidate.
+        order: usize,
+        /// Its roughness τ and sparsity ρ.
+        penalty: FourierPenalty,
+    },
+}
+
+impl TrialModel {
+    /// The estimate pipeline's request.
+    pub fn request(&self) -> ModelRequest {
+        let select = |tolerance_m: Option<f64>, max_forces| DiracCount::Select {
+            rule: match tolerance_m {
+                Some(rms_m) => dirac::CountRule::Tolerance { rms_m },
+                None => dirac::CountRule::FTest { alpha: selection::DEFAULT_ALPHA },
+            },
+            max_forces,
+        };
+        match *self {
+            Self::Dirac { tolerance_m, max_forces } => ModelRequest::Dirac(select(tolerance_m, max_forces)),
+            Self::Fourier { order, penalty } => ModelRequest::Fourier(FourierOrder::Fixed(order), penalty),
+            Self::FourierAuto { order, penalty } => ModelRequest::Fourier(FourierOrder::Auto(order), penalty),
+            Self::Auto { max_forces, order, penalty } => {
+                ModelRequest::Auto { dirac: select(None, max_forces), fourier: FourierOrder::Auto(order), penalty }
+            }
+        }
+    }
 }
 
 /// The fit behind a trial.
@@ -92,6 +132,10 @@ pub struct Trial {
     pub resultant_sd_n: Option<f64>,
     /// Whether the fit explains the data.
     pub adequacy: Adequacy,
+    /// How the model was chosen (the automatic models).
+    pub selection: Option<Selection>,
+    /// The fit's own BIC score ([`crate::estimate::auto`]).
+    pub candidate: Candidate,
 }
 
 /// The true point loads of a solved scenario (contacts and point loads), by arc length.
@@ -112,7 +156,7 @@ pub fn fit_problem(scenario: &Scenario, observation: &Observation, model: &Trial
     let l = scenario.rod.length_m;
     let observed = ObservedPoints::new(observation.points_m.clone(), l, &scenario.name)?;
     let mut p = FitProblem::new(scenario.fit_setup(false)?, observed, FIT_STEPS, KEEP_OUT_FRACTION * l);
-    if let TrialModel::Fourier { penalty, .. } = model {
+    if let TrialModel::Fourier { penalty, .. } | TrialModel::FourierAuto { penalty, .. } = model {
         p.set_fourier_weights(*penalty);
     }
     Ok(p)
@@ -128,28 +172,25 @@ pub fn run(
 ) -> anyhow::Result<Trial> {
     let truth = truth_forces(gt);
     let t0 = Instant::now();
-    let mut problem = fit_problem(scenario, observation, model)?;
-    let opts = LmOptions::default();
-    let (fitted, estimate, resultant_n, tolerance_m) = match *model {
-        TrialModel::Dirac { tolerance_m, max_forces } => {
-            let rule = match tolerance_m {
-                Some(rms_m) => dirac::CountRule::Tolerance { rms_m },
-                None => dirac::CountRule::FTest { alpha: selection::DEFAULT_ALPHA },
-            };
-            let seq = dirac::select(&problem, rule, max_forces, &opts)?;
+    let problem = fit_problem(scenario, observation, model)?;
+    let outcome = pipeline::estimate(&problem, &model.request(), &LmOptions::default(), truth.len())?;
+    let selection = outcome.selection;
+    let (problem, fitted, estimate, resultant_n, tolerance_m, unc, adequacy, candidate) = match outcome.estimate {
+        Estimate::Dirac(d) => {
+            let d = *d;
             let est: Vec<PointForce> =
-                seq.fit.forces.iter().map(|f| PointForce { s_m: f.s_m, force_n: f.force_n }).collect();
+                d.seq.fit.forces.iter().map(|f| PointForce { s_m: f.s_m, force_n: f.force_n }).collect();
             let total = est.iter().map(|f| f.force_n).sum();
-            let tol = seq.tolerance_m;
-            (Fitted::Dirac(Box::new(seq)), est, total, tol)
+            let tol = d.seq.tolerance_m;
+            (d.problem, Fitted::Dirac(Box::new(d.seq)), est, total, tol, d.uncertainty, d.adequacy, d.candidate)
         }
-        TrialModel::Fourier { order, penalty } => {
-            let ff = fourier::fit_pruned(&mut problem, order, &opts, penalty.prune_z)?;
+        Estimate::Fourier(f) => {
+            let f = *f;
             let mut peaks: Vec<PointForce> =
-                ff.peaks.iter().take(truth.len()).map(|p| PointForce { s_m: p.s_m, force_n: p.force_n }).collect();
+                f.fit.peaks.iter().take(truth.len()).map(|p| PointForce { s_m: p.s_m, force_n: p.force_n }).collect();
             peaks.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
-            let r = ff.resultant_n;
-            (Fitted::Fourier(Box::new(ff)), peaks, r, None)
+            let r = f.fit.resultant_n;
+            (f.problem, Fitted::Fourier(Box::new(f.fit)), peaks, r, None, f.uncertainty, f.adequacy, f.candidate)
         }
     };
     let elapsed_s = t0.elapsed().as_secs_f64();
@@ -173,15 +214,6 @@ pub fn run(
     let base_position_err_m = (fitted_base.position_m - true_base).norm();
     let shape_err_m =
         metrics::shape_err_m(&ev.model_points, &observation.clean_registered_m(&scenario.base.position_m));
-    let unc = match &fitted {
-        Fitted::Dirac(s) => FitUncertainty::dirac(&problem, &s.fit),
-        Fitted::Fourier(f) => FitUncertainty::fourier(&problem, f, truth.len()),
-    };
-    let parameters = match &fitted {
-        Fitted::Fourier(_) => FitUncertainty::effective_parameters(unc.as_ref(), &layout),
-        Fitted::Dirac(_) => layout.globals_len() as f64,
-    };
-    let adequacy = selection::fit_adequacy(&problem.observed.points_m, ev, parameters);
     let (conditioning, uncertainties, resultant_sd_n) = match unc {
         Some(u) => (Some(u.conditioning), u.loads, u.resultant_sd_n),
         None => (None, Vec::new(), None),
@@ -205,6 +237,8 @@ pub fn run(
         uncertainties,
         resultant_sd_n,
         adequacy,
+        selection,
+        candidate,
     })
 }
 

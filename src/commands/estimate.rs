@@ -1,0 +1,275 @@
+//! `rodload estimate`: read the rod and the points, check them, run the estimate pipeline
+//! ([`crate::estimate::pipeline`]), and write the JSON, the plot and the stderr summary.
+
+use std::path::Path;
+
+use anyhow::Context;
+
+use crate::cli::{EstimateArgs, ModelArg, Terms};
+use crate::estimate::auto::{FourierCandidate, Selection};
+use crate::estimate::observed::ObservedPoints;
+use crate::estimate::pipeline::{self, DiracCount, DiracEstimate, Estimate, FourierOrder, ModelRequest};
+use crate::estimate::problem::{FitProblem, FourierPenalty};
+use crate::estimate::selection::{self, Adequacy};
+use crate::estimate::{dirac, fourier, solver::LmOptions};
+use crate::report::{plot, summary_text};
+use crate::{output, scenario::Scenario};
+
+/// Fourier peaks that get uncertainties in the JSON.
+const REPORTED_PEAKS: usize = 8;
+
+/// Write the JSON to `out`, or print it.
+pub fn emit_json(json: String, out: Option<&Path>) -> anyhow::Result<()> {
+    match out {
+        Some(p) => std::fs::write(p, json + "\n").with_context(|| format!("writing {}", p.display())),
+        None => {
+            println!("{json}");
+            Ok(())
+        }
+    }
+}
+
+/// Print the adequacy warning when the fit does not explain the data.
+fn warn_if_inadequate(a: &Adequacy) {
+    if !a.consistent {
+        eprintln!(
+            "{} (RMS {:.2} x the noise, chi2 p = {:.1e}, runs p = {:.1e})",
+            selection::INADEQUATE_WARNING,
+            a.rms_over_noise,
+            a.p_value,
+            a.runs_p_value
+        );
+    }
+}
+
+/// The model request of the flags, after checking them.
+fn request(args: &EstimateArgs, problem: &FitProblem) -> anyhow::Result<ModelRequest> {
+    let penalty = FourierPenalty { tau: args.roughness_tau, rho: args.sparsity, prune_z: args.prune_z };
+    let count = args.terms.and_then(Terms::count);
+    let fourier_order = || -> anyhow::Result<FourierOrder> {
+        if args.tol_m.is_some() && args.model == ModelArg::Fourier {
+            anyhow::bail!("`--tol-m` applies to the sequential Dirac procedure only");
+        }
+        for (flag, v) in [("roughness-tau", penalty.tau), ("sparsity", penalty.rho), ("prune-z", penalty.prune_z)] {
+            if !(v.is_finite() && v >= 0.0) {
+                anyhow::bail!("invalid `--{flag}` = {v}: must be ≥ 0 (0 switches the penalty off)");
+            }
+        }
+        if args.model == ModelArg::Fourier
+            && let Some(n) = count
+        {
+            return Ok(FourierOrder::Fixed(n));
+        }
+        let n = fourier::default_order(problem);
+        if (1..crate::run::FOURIER_ORDER).contains(&n) {
+            eprintln!(
+                "note: {} points support Fourier order {n} at most (of the default {}): the sparse candidate has N = {n}",
+                problem.observed.len(),
+                crate::run::FOURIER_ORDER
+            );
+        }
+        Ok(FourierOrder::Auto(n))
+    };
+    let dirac_count = || -> anyhow::Result<DiracCount> {
+        if count.is_some() && args.tol_m.is_some() {
+            anyhow::bail!("`--tol-m` applies to the sequential procedure only: omit `--terms`, or drop `--tol-m`");
+        }
+        if args.max_terms == 0 {
+            anyhow::bail!("invalid `--max-terms` = 0: the sequential procedure needs at least one force");
+        }
+        let alpha = args.alpha;
+        if !(alpha.is_finite() && alpha > 0.0 && alpha < 0.5) {
+            anyhow::bail!("invalid `--alpha` = {alpha}: a false-alarm rate in (0, 0.5), e.g. 0.01");
+        }
+        if let Some(n) = count {
+            return Ok(DiracCount::Fixed(n));
+        }
+        let rule = match args.tol_m {
+            Some(t) if t.is_finite() && t > 0.0 => dirac::CountRule::Tolerance { rms_m: t },
+            Some(t) => anyhow::bail!("invalid `--tol-m` = {t}: must be a positive RMS in metres"),
+            None => dirac::CountRule::FTest { alpha },
+        };
+        Ok(DiracCount::Select { rule, max_forces: args.max_terms })
+    };
+    Ok(match args.model {
+        ModelArg::Dirac => ModelRequest::Dirac(dirac_count()?),
+        ModelArg::Fourier => ModelRequest::Fourier(fourier_order()?, penalty),
+        ModelArg::Auto => {
+            if count.is_some() {
+                anyhow::bail!(
+                    "`--terms` fixes one model's size; `--model auto` chooses both: use --model dirac or fourier with --terms"
+                );
+            }
+            ModelRequest::Auto { dirac: dirac_count()?, fourier: fourier_order()?, penalty }
+        }
+    })
+}
+
+/// Run `rodload estimate`; Ok(false): the chosen fit did not converge (JSON written).
+pub fn run(args: &EstimateArgs) -> anyhow::Result<bool> {
+    let t0 = std::time::Instant::now();
+    let fixed = args.terms.and_then(Terms::count);
+    crate::limits::check_estimate(args.model == ModelArg::Fourier, fixed, args.max_terms, args.steps)?;
+    let scenario = Scenario::from_path(&args.rod)?;
+    let l = scenario.rod.length_m;
+    let observed = ObservedPoints::from_csv(&args.points, l)?;
+    let free_straight_rod = scenario.rod.precurvature_rad_per_m.norm() == 0.0
+        && !(args.known_tip && scenario.loads.tip().moment_nm.norm() > 0.0);
+    observed.check_shape(&args.points.display().to_string(), l, free_straight_rod, args.tol_m.is_some())?;
+    if args.steps < 10 {
+        anyhow::bail!("invalid `--steps` = {}: the fit's forward model needs at least 10 RK4 steps", args.steps);
+    }
+    let keep_out_m = args.keep_out_m.unwrap_or(0.05 * l);
+    if !(keep_out_m.is_finite() && (0.0..0.9 * l).contains(&keep_out_m)) {
+        anyhow::bail!("invalid `--keep-out-m` = {keep_out_m}: must lie in [0, 0.9 L) = [0, {:.4}) m", 0.9 * l);
+    }
+    // Known loads: gravity when the file enables it, the tip wrench on request; never the
+    // file's point loads, distributed loads or pegs (those are what is being estimated).
+    let mut problem = FitProblem::new(scenario.fit_setup(args.known_tip)?, observed, args.steps, keep_out_m);
+    problem.base_known |= args.known_base;
+    let request = request(args, &problem)?;
+    let opts = LmOptions::default();
+    let noise_rms_m = dirac::noise_rms_m(&problem.observed.points_m);
+    let outcome = pipeline::estimate(&problem, &request, &opts, REPORTED_PEAKS)?;
+    let elapsed_s = t0.elapsed().as_secs_f64();
+    let converged = outcome.estimate.converged();
+    if let Some(s) = &outcome.selection
+        && !args.quiet
+    {
+        let c = &s.candidates[s.chosen_candidate];
+        eprintln!(
+            "chose {} ({} terms{}) by BIC among {} candidates",
+            c.model,
+            c.terms,
+            c.variant.map(|v| format!(", {}", crate::estimate::auto::variant_name(v))).unwrap_or_default(),
+            s.candidates.len()
+        );
+        if let Some(a) = s.base_force_averaged {
+            eprintln!(
+                "base force |n(0)| averaged over the {} candidates by their BIC weights: {:.4} ± {:.4} N (the spread between models included)",
+                a.candidates, a.magnitude_n, a.magnitude_sd_n
+            );
+        }
+    }
+    match &outcome.estimate {
+        Estimate::Fourier(f) => write_fourier(args, f, outcome.selection.as_ref(), noise_rms_m, elapsed_s)?,
+        Estimate::Dirac(d) => write_dirac(args, d, outcome.selection.as_ref(), noise_rms_m, elapsed_s, &opts)?,
+    }
+    warn_if_inadequate(outcome.estimate.adequacy());
+    Ok(converged)
+}
+
+/// The JSON, plot and summary of a Fourier estimate.
+fn write_fourier(
+    args: &EstimateArgs,
+    c: &FourierCandidate,
+    selection: Option<&Selection>,
+    noise_rms_m: f64,
+    elapsed_s: f64,
+) -> anyhow::Result<()> {
+    let (fit, problem, unc) = (&c.fit, &c.problem, c.uncertainty.as_ref());
+    let json = output::fourier_json(&output::FourierSummary { chosen: c, selection, noise_rms_m, elapsed_s })?;
+    if let Some(p) = &args.plot {
+        let forces: Vec<_> =
+            output::significant_lobes(fit, unc).into_iter().map(|i| (fit.peaks[i].s_m, fit.peaks[i].force_n)).collect();
+        let pic = plot::EstimatePicture {
+            title: format!("Fourier N = {}: {}", fit.layout.order(), args.points.display()),
+            shape: output::fitted_picture(problem, &fit.params, &fit.report.evaluation, &forces),
+            fourier: fit.distribution.iter().map(|(s, f)| (*s, f.norm())).collect(),
+            length_m: problem.rod.length_m,
+            ..Default::default()
+        };
+        plot::estimate_png(p, &pic)?;
+    }
+    emit_json(json, args.out.as_deref())?;
+    let converged = c.candidate.converged;
+    if !args.quiet {
+        eprint!(
+            "{}",
+            summary_text::estimate_text(&summary_text::EstimateText {
+                model: &format!("Fourier N = {}", fit.layout.order()),
+                loads: &output::fourier_load_lines(fit, unc),
+                rms_m: fit.report.evaluation.rms_m(),
+                noise_rms_m,
+                converged,
+                adequate: Some(c.adequacy.consistent),
+            })
+        );
+    }
+    if !converged {
+        eprintln!(
+            "error: the Fourier fit did not converge ({:?}); the JSON has \"converged\": false",
+            fit.report.termination
+        );
+    }
+    Ok(())
+}
+
+/// The JSON, plot and summary of a point-force estimate.
+fn write_dirac(
+    args: &EstimateArgs,
+    d: &DiracEstimate,
+    selection: Option<&Selection>,
+    noise_rms_m: f64,
+    elapsed_s: f64,
+    opts: &LmOptions,
+) -> anyhow::Result<()> {
+    let (fit, problem) = (&d.seq.fit, &d.problem);
+    let probe = args.probe.then(|| {
+        let tol = d.seq.tolerance_m.unwrap_or_else(|| dirac::default_tolerance_m(&problem.observed.points_m));
+        dirac::probe(problem, fit, tol, opts)
+    });
+    let summary = output::EstimateSummary {
+        fit,
+        problem,
+        tolerance_m: d.seq.tolerance_m,
+        rms_by_terms_m: d.seq.rms_by_terms_m.clone(),
+        stages: &d.seq.stages,
+        rule: d.rule,
+        adequacy: Some(d.adequacy),
+        noise_rms_m,
+        converged: d.converged,
+        elapsed_s,
+        uncertainty: d.uncertainty.as_ref(),
+        probe: probe.as_ref(),
+        selection,
+    };
+    let json = output::estimate_json(&summary)?;
+    if let Some(p) = &args.plot {
+        let forces: Vec<_> = fit.forces.iter().map(|f| (f.s_m, f.force_n)).collect();
+        let pic = plot::EstimatePicture {
+            title: format!("sliding Dirac, {} forces: {}", fit.forces.len(), args.points.display()),
+            shape: output::fitted_picture(problem, &fit.params, &fit.report.evaluation, &forces),
+            dirac: fit.forces.iter().map(|f| (f.s_m, f.force_n.norm())).collect(),
+            length_m: problem.rod.length_m,
+            ..Default::default()
+        };
+        plot::estimate_png(p, &pic)?;
+    }
+    emit_json(json, args.out.as_deref())?;
+    if !args.quiet {
+        eprint!(
+            "{}",
+            summary_text::estimate_text(&summary_text::EstimateText {
+                model: "sliding Dirac",
+                loads: &output::dirac_load_lines(fit, d.uncertainty.as_ref()),
+                rms_m: fit.rms_m(),
+                noise_rms_m,
+                converged: d.converged,
+                adequate: Some(d.adequacy.consistent),
+            })
+        );
+    }
+    if !d.converged {
+        eprintln!(
+            "error: the fit did not converge ({:?}{}); the JSON above has \"converged\": false",
+            fit.report.termination,
+            if d.seq.reached {
+                ""
+            } else {
+                ", the sequential procedure reached --max-terms with the last force still significant, or did not reach its tolerance"
+            }
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,5 @@
+//! The subcommands that are more than a call: their flags checked, the library run, the
+//! results written.
+
+/// `rodload estimate`.
+pub mod estimate;

@@ -1,0 +1,415 @@
+//! The automatic choices: the Fourier order and penalty (`--terms auto`) and the load model
+//! (`--model auto`), by the Bayesian information criterion.
+//!
+//! Every candidate is fitted to the same points and scored by
+//!
+//! ```text
+//! BIC = χ² + k ln n,     χ² = Σ|r_i|² / σ̂² (the adequacy's, same σ̂ for all),   n = 3 N_p
+//! ```
+//!
+//! with k the effective number of parameters: the trace of the fit's influence matrix for a
+//! penalised Fourier fit ([`crate::estimate::conditioning::Conditioning::effective_parameters`]), the
+//! count of unknowns (3 per force and the base's) for point forces. The arc-length offsets α,
+//! common to every candidate, are left out of k. The lowest score wins.
+//!
+//! Why BIC rather than AIC or cross-validation: the question is which load class produced the
+//! data (point forces or a distributed load), and BIC is consistent for it (it picks the true
+//! class with probability → 1 as the data grow), where AIC, tuned for prediction, prefers the
+//! larger model. On the paper's point loads the two disagree (AIC picks the sparse Fourier
+//! series on Table I tests 1, 5 and Table II test 1, by 1–3 units; BIC picks the point forces
+//! by 6–24): see `docs/model-selection.md`.
+//!
+//! The Fourier family ([`crate::estimate::auto::FourierVariant`]): the sparse default (the paper's order 21 with the
+//! sparsity penalty, for point-like loads), and unpenalised smooth series of order
+//! 1..=[`crate::estimate::auto::SMOOTH_ORDERS`], with and without the clamp prior. The base force of a distributed
+//! load is determined only through such a model: a load next to the clamp hardly bends the rod,
+//! so with a free base pose a high-order series leaves it undetermined (its 1-σ grows from
+//! 8 % of the load at N = 1 to 50 % at N = 2 on a uniform load without the clamp prior).
+
+use serde::Serialize;
+
+use super::conditioning::FitUncertainty;
+use super::fourier::{self, FourierFit};
+use super::problem::{FitProblem, FourierPenalty};
+use super::selection::{self, Adequacy};
+use super::solver::LmOptions;
+use crate::error::EstimateError;
+
+/// The criterion's name in the JSON.
+pub const CRITERION: &str = "bic";
+
+/// The highest order of the smooth Fourier candidates. A smooth candidate of order N has
+/// 4N + 2 coefficients: at N = 4 its BIC penalty (18 ln n ≈ 108 at 134 points) already exceeds
+/// the sparse default's (k ≈ 10–12) by about 40 χ² units, more than any smooth load of the
+/// stress set gains from the next order.
+pub const SMOOTH_ORDERS: usize = 4;
+
+/// BIC = χ² + k ln n ([module docs](self)).
+pub fn bic(chi2: f64, parameters: f64, residuals: usize) -> f64 {
+    chi2 + parameters * (residuals.max(1) as f64).ln()
+}
+
+/// The members of the Fourier family.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FourierVariant {
+    /// The given penalty (sparsity, roughness, pruning) and the clamp prior: point-like loads.
+    Sparse,
+    /// No penalty but the clamp prior (no load on [0, keep-out]): a smooth load off the clamp.
+    Smooth,
+    /// No penalty at all: a smooth load that may reach the clamp.
+    SmoothToClamp,
+}
+
+/// The JSON name of a variant (`sparse`, `smooth`, `smooth_to_clamp`).
+pub fn variant_name(v: FourierVariant) -> &'static str {
+    match v {
+        FourierVariant::Sparse => "sparse",
+        FourierVariant::Smooth => "smooth",
+        FourierVariant::SmoothToClamp => "smooth_to_clamp",
+    }
+}
+
+/// One scored candidate.
+#[derive(Debug, Clone, Serialize)]
+pub struct Candidate {
+    /// `"dirac"` or `"fourier"`.
+    pub model: &'static str,
+    /// Point forces, or the Fourier order N.
+    pub terms: usize,
+    /// The Fourier family member (None for point forces).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub variant: Option<FourierVariant>,
+    /// BIC (lower is better).
+    pub score: f64,
+    /// χ² of the residuals against the estimated noise.
+    pub chi2: f64,
+    /// Effective number of parameters k.
+    pub parameters: f64,
+    /// RMS shape error \[m\].
+    pub rms_m: f64,
+    /// Whether its solve converged (a candidate that did not is chosen only if none did).
+    pub converged: bool,
+    /// Its base force n(0), global \[N\].
+    pub base_force_n: [f64; 3],
+    /// The 1-σ of |n(0)| from its covariance \[N\] (None where not computed).
+    pub base_force_sd_n: Option<f64>,
+}
+
+impl Candidate {
+    /// The candidate of a fit: `model`, `terms`, `variant`, its score, its RMS and base force
+    /// n(0) (the first three shooting unknowns of `ev`) with 1-σ `sd_n`, and convergence.
+    pub fn new(
+        (model, terms, variant): (&'static str, usize, Option<FourierVariant>),
+        scored: &Scored,
+        ev: &super::problem::Evaluation,
+        sd_n: Option<f64>,
+        converged: bool,
+    ) -> Self {
+        let Scored { score, adequacy, parameters } = *scored;
+        let n0 = ev.z.fixed_rows::<3>(0);
+        Self {
+            model,
+            terms,
+            variant,
+            score,
+            chi2: adequacy.chi2,
+            parameters,
+            rms_m: ev.rms_m(),
+            converged,
+            base_force_n: [n0[0], n0[1], n0[2]],
+            base_force_sd_n: sd_n.filter(|x| x.is_finite()),
+        }
+    }
+
+    fn base_force_magnitude_n(&self) -> f64 {
+        self.base_force_n.iter().map(|x| x * x).sum::<f64>().sqrt()
+    }
+}
+
+/// The base force |n(0)| averaged over the candidates with BIC weights, with an unconditional
+/// 1-σ that includes the spread between the models (Buckland, Burnham & Augustin 1997):
+///
+/// ```text
+/// w_i ∝ exp(−(BIC_i − BIC_min)/2),   F̄ = Σ w_i F_i,   σ̄² = Σ w_i (σ_i² + (F_i − F̄)²)
+/// ```
+///
+/// over the converged candidates with a σ. Where the data cannot tell the models apart (a
+/// distributed load next to the clamp), their disagreement shows here instead of hiding
+/// behind the chosen model's covariance, which ignores the bias of its prior.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct AveragedForce {
+    /// F̄ \[N\].
+    pub magnitude_n: f64,
+    /// σ̄ \[N\].
+    pub magnitude_sd_n: f64,
+    /// Candidates averaged.
+    pub candidates: usize,
+}
+
+impl AveragedForce {
+    /// The average over `candidates`; None when none qualifies.
+    pub fn of(candidates: &[Candidate]) -> Option<Self> {
+        let usable: Vec<(&Candidate, f64)> = candidates
+            .iter()
+            .filter(|c| c.converged && c.score.is_finite())
+            .filter_map(|c| c.base_force_sd_n.map(|sd| (c, sd)))
+            .collect();
+        let best = usable.iter().map(|(c, _)| c.score).fold(f64::INFINITY, f64::min);
+        let w: Vec<f64> = usable.iter().map(|(c, _)| (-(c.score - best) / 2.0).exp()).collect();
+        let total: f64 = w.iter().sum();
+        if usable.is_empty() || total.is_nan() || total <= 0.0 {
+            return None;
+        }
+        let mean = usable.iter().zip(&w).map(|((c, _), w)| w * c.base_force_magnitude_n()).sum::<f64>() / total;
+        let var = usable
+            .iter()
+            .zip(&w)
+            .map(|((c, sd), w)| w * (sd * sd + (c.base_force_magnitude_n() - mean).powi(2)))
+            .sum::<f64>()
+            / total;
+        Some(Self { magnitude_n: mean, magnitude_sd_n: var.sqrt(), candidates: usable.len() })
+    }
+}
+
+/// `selection` of an estimate's JSON: what was chosen, by which criterion, among which
+/// candidates.
+#[derive(Debug, Clone, Serialize)]
+pub struct Selection {
+    /// The chosen model, `"dirac"` or `"fourier"`.
+    pub chosen: &'static str,
+    /// Its index in `candidates`.
+    pub chosen_candidate: usize,
+    /// [`CRITERION`].
+    pub criterion: &'static str,
+    /// Every candidate, in the order fitted.
+    pub candidates: Vec<Candidate>,
+    /// The base force averaged over the candidates ([`AveragedForce`]).
+    pub base_force_averaged: Option<AveragedForce>,
+}
+
+/// The evidence a candidate needs to displace the reference (the sparse Fourier fit within the
+/// Fourier family; the point forces under `--model auto`): a BIC lower by at least 2, "positive"
+/// evidence on the scale of Kass & Raftery (1995), posterior odds e¹ ≈ 2.7 : 1. Closer
+/// candidates are not told apart by the data (a point load near the tip and a smooth load
+/// differ by under 1 unit on Table I tests 7 and 8), and the reference, validated on its load
+/// class, is kept.
+pub const EVIDENCE_MARGIN: f64 = 2.0;
+
+impl Selection {
+    /// The lowest-scoring candidate (converged ones first), unless it beats the converged
+    /// candidate `reference` by less than [`EVIDENCE_MARGIN`]; None when empty.
+    pub fn of(candidates: Vec<Candidate>, reference: usize) -> Option<Self> {
+        let best = candidates
+            .iter()
+            .enumerate()
+            .min_by(|(_, a), (_, b)| {
+                (!a.converged, a.score).partial_cmp(&(!b.converged, b.score)).unwrap_or(std::cmp::Ordering::Equal)
+            })
+            .map(|(i, _)| i)?;
+        let chosen = match candidates.get(reference) {
+            Some(r) if r.converged && r.score - candidates[best].score < EVIDENCE_MARGIN => reference,
+            _ => best,
+        };
+        let base_force_averaged = AveragedForce::of(&candidates);
+        Some(Self {
+            chosen: candidates[chosen].model,
+            chosen_candidate: chosen,
+            criterion: CRITERION,
+            candidates,
+            base_force_averaged,
+        })
+    }
+
+    /// `--model auto`: `dirac` (the reference) against the Fourier family's choice `fourier`,
+    /// with every candidate listed (the point forces first).
+    pub fn between(dirac: Candidate, fourier: Selection) -> Self {
+        let pair = Self::of(vec![dirac.clone(), fourier.candidates[fourier.chosen_candidate].clone()], 0);
+        let fourier_chosen = pair.is_some_and(|p| p.chosen_candidate == 1);
+        let chosen_candidate = if fourier_chosen { 1 + fourier.chosen_candidate } else { 0 };
+        let mut candidates = vec![dirac];
+        candidates.extend(fourier.candidates);
+        let base_force_averaged = AveragedForce::of(&candidates);
+        Self {
+            chosen: candidates[chosen_candidate].model,
+            chosen_candidate,
+            criterion: CRITERION,
+            candidates,
+            base_force_averaged,
+        }
+    }
+}
+
+/// A fit's BIC with what it was computed from.
+#[derive(Debug, Clone, Copy)]
+pub struct Scored {
+    /// BIC.
+    pub score: f64,
+    /// The adequacy (its χ²).
+    pub adequacy: Adequacy,
+    /// Effective parameters k.
+    pub parameters: f64,
+}
+
+/// The score of a fit with evaluation `ev` and `parameters` effective parameters.
+pub fn score(problem: &FitProblem, ev: &super::problem::Evaluation, parameters: f64) -> Scored {
+    let adequacy = selection::fit_adequacy(&problem.observed.points_m, ev, parameters);
+    Scored { score: bic(adequacy.chi2, parameters, 3 * problem.observed.len()), adequacy, parameters }
+}
+
+/// A fitted Fourier candidate.
+#[derive(Debug, Clone)]
+pub struct FourierCandidate {
+    /// The problem with this candidate's weights (its conditioning describes the fit).
+    pub problem: FitProblem,
+    /// The penalty it used.
+    pub penalty: FourierPenalty,
+    /// The fit.
+    pub fit: FourierFit,
+    /// Its uncertainty.
+    pub uncertainty: Option<FitUncertainty>,
+    /// Its adequacy.
+    pub adequacy: Adequacy,
+    /// Its score.
+    pub candidate: Candidate,
+}
+
+/// The Fourier fit chosen by BIC among the family (`--terms auto`).
+#[derive(Debug, Clone)]
+pub struct FourierChoice {
+    /// The chosen candidate.
+    pub chosen: FourierCandidate,
+    /// The scores of all.
+    pub selection: Selection,
+}
+
+/// Fit one Fourier candidate: `variant` at `order` (the sparse one with `penalty`), with the
+/// uncertainty of its first `peaks` peaks; a smooth one from `lower`, the same variant's fit
+/// of a lower order, when given ([`fourier::fit_from_lower`]).
+pub fn fourier_candidate(
+    problem: &FitProblem,
+    (variant, order): (FourierVariant, usize),
+    penalty: FourierPenalty,
+    lower: Option<&FourierFit>,
+    opts: &LmOptions,
+    peaks: usize,
+) -> Result<FourierCandidate, EstimateError> {
+    let mut p = problem.clone();
+    let penalty = match variant {
+        FourierVariant::Sparse => penalty,
+        FourierVariant::Smooth | FourierVariant::SmoothToClamp => FourierPenalty { tau: 0.0, rho: 0.0, prune_z: 0.0 },
+    };
+    p.set_fourier_weights(penalty);
+    if variant == FourierVariant::SmoothToClamp {
+        p.clamp_weight = 0.0;
+    }
+    let fit = match lower {
+        Some(lower) if variant != FourierVariant::Sparse => fourier::fit_from_lower(&p, order, lower, opts)?,
+        _ => fourier::fit_pruned(&mut p, order, opts, penalty.prune_z)?,
+    };
+    let uncertainty = FitUncertainty::fourier(&p, &fit, peaks.min(fit.peaks.len()));
+    let k = FitUncertainty::effective_parameters(uncertainty.as_ref(), &fit.layout);
+    let scored = score(&p, &fit.report.evaluation, k);
+    let converged = fit.report.converged(fit.resultant_n.norm() + p.rod.force_scale_n());
+    let sd = uncertainty.as_ref().and_then(|u| u.resultant_sd_n);
+    let ev = &fit.report.evaluation;
+    let candidate = Candidate::new(("fourier", order, Some(variant)), &scored, ev, sd, converged);
+    let adequacy = scored.adequacy;
+    Ok(FourierCandidate { problem: p, penalty, fit, uncertainty, adequacy, candidate })
+}
+
+/// `--terms auto`: the sparse fit at `sparse_order` with `penalty`, and the smooth fits of
+/// order 1..=[`crate::estimate::auto::SMOOTH_ORDERS`] (at most `sparse_order`) with and without the clamp prior
+/// (without only when the problem has a keep-out), chosen by BIC. Candidates that cannot be
+/// fitted (too few points for their order) are left out; the first error is returned when
+/// none can.
+pub fn fourier(
+    problem: &FitProblem,
+    sparse_order: usize,
+    penalty: FourierPenalty,
+    opts: &LmOptions,
+    peaks: usize,
+) -> Result<FourierChoice, EstimateError> {
+    let mut plan = vec![(FourierVariant::Sparse, sparse_order)];
+    for n in 1..=SMOOTH_ORDERS.min(sparse_order) {
+        plan.push((FourierVariant::Smooth, n));
+        if problem.keep_out_m > 0.0 {
+            plan.push((FourierVariant::SmoothToClamp, n));
+        }
+    }
+    let mut fitted: Vec<FourierCandidate> = Vec::new();
+    let mut first_error = None;
+    for (variant, order) in plan {
+        let lower = fitted.iter().rev().find(|c| c.candidate.variant == Some(variant) && c.candidate.converged);
+        match fourier_candidate(problem, (variant, order), penalty, lower.map(|c| &c.fit), opts, peaks) {
+            Ok(c) => fitted.push(c),
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    // The sparse candidate is the reference when it was fitted (it is the first planned).
+    let reference = if fitted.first().is_some_and(|c| c.candidate.variant == Some(FourierVariant::Sparse)) {
+        0
+    } else {
+        usize::MAX
+    };
+    let Some(selection) = Selection::of(fitted.iter().map(|c| c.candidate.clone()).collect(), reference) else {
+        return Err(first_error.unwrap_or(EstimateError::BadOption {
+            name: "terms",
+            value: "auto".into(),
+            reason: "no Fourier candidate could be fitted".into(),
+        }));
+    };
+    let chosen = fitted.swap_remove(selection.chosen_candidate);
+    Ok(FourierChoice { chosen, selection })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cand(model: &'static str, score: f64, converged: bool, force_n: f64, sd_n: f64) -> Candidate {
+        Candidate {
+            model,
+            terms: 1,
+            variant: None,
+            score,
+            chi2: score,
+            parameters: 0.0,
+            rms_m: 0.0,
+            converged,
+            base_force_n: [force_n, 0.0, 0.0],
+            base_force_sd_n: Some(sd_n),
+        }
+    }
+
+    #[test]
+    fn bic_is_chi2_plus_k_log_n() {
+        assert!((bic(100.0, 3.0, 400) - (100.0 + 3.0 * 400f64.ln())).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_reference_needs_positive_evidence_to_be_displaced() {
+        let keep = Selection::of(vec![cand("dirac", 100.0, true, 1.0, 0.1), cand("fourier", 98.5, true, 1.0, 0.1)], 0);
+        assert_eq!(keep.map(|s| s.chosen), Some("dirac"));
+        let leave = Selection::of(vec![cand("dirac", 100.0, true, 1.0, 0.1), cand("fourier", 97.9, true, 1.0, 0.1)], 0);
+        assert_eq!(leave.map(|s| s.chosen_candidate), Some(1));
+        // A candidate that did not converge is not chosen while one that did exists.
+        let s = Selection::of(vec![cand("dirac", 100.0, true, 1.0, 0.1), cand("fourier", 50.0, false, 1.0, 0.1)], 1);
+        assert_eq!(s.map(|s| s.chosen), Some("dirac"));
+        assert!(Selection::of(Vec::new(), 0).is_none());
+    }
+
+    #[test]
+    fn the_average_includes_the_spread_between_models() {
+        // Equal scores: equal weights; mean 1.5, variance σ² + 0.5² = 0.01 + 0.25.
+        let a = AveragedForce::of(&[cand("a", 10.0, true, 1.0, 0.1), cand("b", 10.0, true, 2.0, 0.1)]).expect("two");
+        assert!((a.magnitude_n - 1.5).abs() < 1e-12 && (a.magnitude_sd_n - 0.26f64.sqrt()).abs() < 1e-12);
+        // A BIC higher by 2 ln 9 has weight 1/9.
+        let b =
+            AveragedForce::of(&[cand("a", 10.0, true, 1.0, 0.0), cand("b", 10.0 + 2.0 * 9f64.ln(), true, 2.0, 0.0)])
+                .expect("two");
+        assert!((b.magnitude_n - 1.1).abs() < 1e-12, "{}", b.magnitude_n);
+    }
+}

@@ -1,0 +1,196 @@
+//! One estimate, from a fit problem to a scored fit: the point forces (a fixed count, or the
+//! sequential procedure), the Fourier series (a fixed order, or chosen by BIC), or the model
+//! chosen by BIC ([`crate::estimate::auto`]). `rodload estimate` and the trials of `run` and `sweep` both
+//! call [`crate::estimate::pipeline::estimate`], so that they fit, score and describe a model the same way.
+
+use super::auto::{self, Candidate, FourierCandidate, FourierVariant, Selection};
+use super::conditioning::FitUncertainty;
+use super::dirac::{self, CountRule, Sequential};
+use super::problem::{FitProblem, FourierPenalty};
+use super::selection::Adequacy;
+use super::solver::LmOptions;
+use crate::error::EstimateError;
+
+/// How many point forces.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DiracCount {
+    /// Exactly this many (`--terms K`).
+    Fixed(usize),
+    /// The sequential procedure with `rule`, up to `max_forces`.
+    Select {
+        /// The rule that chooses the count.
+        rule: CountRule,
+        /// Most forces tried.
+        max_forces: usize,
+    },
+}
+
+/// Which Fourier order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FourierOrder {
+    /// Exactly N, with the given penalty (`--terms N`).
+    Fixed(usize),
+    /// Chosen by BIC among the sparse fit at N and the smooth candidates ([`auto::fourier`]).
+    Auto(usize),
+}
+
+/// What to fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ModelRequest {
+    /// Sliding point forces.
+    Dirac(DiracCount),
+    /// The Fourier series with the penalty of its sparse candidate.
+    Fourier(FourierOrder, FourierPenalty),
+    /// Both, the lower BIC chosen.
+    Auto {
+        /// The point forces' count.
+        dirac: DiracCount,
+        /// The Fourier order (normally [`FourierOrder::Auto`]).
+        fourier: FourierOrder,
+        /// The Fourier penalty.
+        penalty: FourierPenalty,
+    },
+}
+
+/// A point-force estimate.
+#[derive(Debug, Clone)]
+pub struct DiracEstimate {
+    /// The problem it solved.
+    pub problem: FitProblem,
+    /// The fit and how its count was chosen (a fixed count: one stage-less entry).
+    pub seq: Sequential,
+    /// The rule, None for a fixed count.
+    pub rule: Option<CountRule>,
+    /// Its uncertainty.
+    pub uncertainty: Option<FitUncertainty>,
+    /// Its adequacy.
+    pub adequacy: Adequacy,
+    /// Converged, constraints hold, and the rule finished.
+    pub converged: bool,
+    /// Its score.
+    pub candidate: Candidate,
+}
+
+/// The chosen fit.
+#[derive(Debug, Clone)]
+pub enum Estimate {
+    /// Point forces.
+    Dirac(Box<DiracEstimate>),
+    /// A Fourier series.
+    Fourier(Box<FourierCandidate>),
+}
+
+/// An estimate with how it was chosen.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// The chosen fit.
+    pub estimate: Estimate,
+    /// The candidates and their scores (None when only one model was fitted).
+    pub selection: Option<Selection>,
+}
+
+impl Estimate {
+    /// The problem the fit solved (with the chosen Fourier candidate's weights).
+    pub fn problem(&self) -> &FitProblem {
+        match self {
+            Self::Dirac(d) => &d.problem,
+            Self::Fourier(f) => &f.problem,
+        }
+    }
+
+    /// Its adequacy.
+    pub fn adequacy(&self) -> &Adequacy {
+        match self {
+            Self::Dirac(d) => &d.adequacy,
+            Self::Fourier(f) => &f.adequacy,
+        }
+    }
+
+    /// Whether it converged.
+    pub fn converged(&self) -> bool {
+        match self {
+            Self::Dirac(d) => d.converged,
+            Self::Fourier(f) => f.candidate.converged,
+        }
+    }
+}
+
+/// Fit point forces.
+pub fn dirac(problem: &FitProblem, count: DiracCount, opts: &LmOptions) -> Result<DiracEstimate, EstimateError> {
+    let (seq, rule) = match count {
+        DiracCount::Fixed(n) => {
+            let fit = dirac::fit_n(problem, n, dirac::default_tolerance_m(&problem.observed.points_m), opts)?;
+            let rms_by_terms_m = vec![fit.rms_m()];
+            let rule = CountRule::FTest { alpha: super::selection::DEFAULT_ALPHA };
+            (Sequential { fit, rms_by_terms_m, stages: Vec::new(), rule, tolerance_m: None, reached: true }, None)
+        }
+        DiracCount::Select { rule, max_forces } => (dirac::select(problem, rule, max_forces, opts)?, Some(rule)),
+    };
+    let fit = &seq.fit;
+    let load_scale = fit.forces.iter().map(|f| f.force_n.norm()).sum::<f64>() + problem.rod.force_scale_n();
+    let converged = fit.report.converged(load_scale) && seq.reached;
+    let uncertainty = FitUncertainty::dirac(problem, fit);
+    let k = fit.layout.globals_len() as f64;
+    let scored = auto::score(problem, &fit.report.evaluation, k);
+    let sd = uncertainty.as_ref().and_then(|u| u.resultant_sd_n);
+    let ev = &fit.report.evaluation;
+    let candidate = Candidate::new(("dirac", fit.forces.len(), None), &scored, ev, sd, converged);
+    let adequacy = scored.adequacy;
+    Ok(DiracEstimate { problem: problem.clone(), seq, rule, uncertainty, adequacy, converged, candidate })
+}
+
+/// Fit a Fourier series: `order` fixed (the sparse candidate alone, as `--terms N`) or chosen.
+pub fn fourier(
+    problem: &FitProblem,
+    order: FourierOrder,
+    penalty: FourierPenalty,
+    opts: &LmOptions,
+    peaks: usize,
+) -> Result<(FourierCandidate, Option<Selection>), EstimateError> {
+    match order {
+        FourierOrder::Fixed(n) => {
+            Ok((auto::fourier_candidate(problem, (FourierVariant::Sparse, n), penalty, None, opts, peaks)?, None))
+        }
+        FourierOrder::Auto(n) => {
+            let choice = auto::fourier(problem, n, penalty, opts, peaks)?;
+            Ok((choice.chosen, Some(choice.selection)))
+        }
+    }
+}
+
+/// Fit what `request` asks for; `peaks`: how many Fourier peaks get uncertainties.
+pub fn estimate(
+    problem: &FitProblem,
+    request: &ModelRequest,
+    opts: &LmOptions,
+    peaks: usize,
+) -> Result<Outcome, EstimateError> {
+    match *request {
+        ModelRequest::Dirac(count) => {
+            Ok(Outcome { estimate: Estimate::Dirac(Box::new(dirac(problem, count, opts)?)), selection: None })
+        }
+        ModelRequest::Fourier(order, penalty) => {
+            let (f, selection) = fourier(problem, order, penalty, opts, peaks)?;
+            Ok(Outcome { estimate: Estimate::Fourier(Box::new(f)), selection })
+        }
+        ModelRequest::Auto { dirac: count, fourier: order, penalty } => {
+            let d = dirac(problem, count, opts)?;
+            let (f, fsel) = fourier(problem, order, penalty, opts, peaks)?;
+            let fourier_selection = match fsel {
+                Some(s) => s,
+                None => Selection::of(vec![f.candidate.clone()], 0).ok_or_else(|| EstimateError::BadOption {
+                    name: "model",
+                    value: "auto".into(),
+                    reason: "no Fourier candidate could be fitted".into(),
+                })?,
+            };
+            let selection = Selection::between(d.candidate.clone(), fourier_selection);
+            let estimate = if selection.chosen_candidate == 0 {
+                Estimate::Dirac(Box::new(d))
+            } else {
+                Estimate::Fourier(Box::new(f))
+            };
+            Ok(Outcome { estimate, selection: Some(selection) })
+        }
+    }
+}
