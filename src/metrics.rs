@@ -106,6 +106,16 @@ pub fn score_fourier(truth: &[PointForce], peaks: &[PointForce], resultant_n: &V
     score
 }
 
+impl Score {
+    /// The resultant error against `true_n`, the resultant of every unknown true load
+    /// (distributed ones included), for an estimated resultant `estimated_n` \[N\].
+    pub fn with_true_resultant(mut self, estimated_n: &Vector3<f64>, true_n: &Vector3<f64>) -> Self {
+        self.resultant_err_n = (estimated_n.norm() - true_n.norm()).abs();
+        self.resultant_rel = self.resultant_err_n / true_n.norm().max(1e-300);
+        self
+    }
+}
+
 /// RMS curve-to-curve distance of the fitted points from the noise-free (registered) truth:
 /// the part of (fitted − true) normal to the fitted rod at each point, since a point sliding
 /// along the curve is not a shape error \[m\].

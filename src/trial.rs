@@ -205,10 +205,16 @@ pub fn run(
     if let Fitted::Dirac(s) = &fitted {
         converged &= s.reached;
     }
-    let score = match &fitted {
+    let mut score = match &fitted {
         Fitted::Dirac(_) => metrics::score_point_forces(&truth, &estimate),
         Fitted::Fourier(_) => metrics::score_fourier(&truth, &estimate, &resultant_n),
     };
+    // Distributed loads count in the true resultant (point loads alone: unchanged).
+    if !gt.applied.distributed.is_empty() {
+        let true_n: Vector3<f64> =
+            truth.iter().map(|f| f.force_n).chain(gt.applied.distributed.iter().map(|d| d.force_n)).sum();
+        score = score.with_true_resultant(&resultant_n, &true_n);
+    }
     let fitted_base = problem.base_pose(&layout, &params.globals);
     let true_base = scenario.base.position_m + observation.spec.base_offset_m;
     let base_position_err_m = (fitted_base.position_m - true_base).norm();

@@ -270,3 +270,15 @@ fn estimator_does_not_see_the_truth() {
     }
     assert!(checked >= 8, "only {checked} files read");
 }
+
+/// The F-test's false-alarm rate, the location search included: on a single load, a second
+/// force is added in at most α = 1 % of noise draws. Over 100 draws of Table I test 10 the
+/// count of spurious forces is Binomial(100, ≤ 0.01); the test fails at 6 or more
+/// (P = 5e-4 at the nominal rate). Measured: 0 of 200 (tests 10 and 3, 100 draws each).
+#[test]
+fn f_test_false_alarm_rate_is_at_most_alpha() {
+    let sc = scenario("paper/table1_test10.toml");
+    let gt = truth::solve(&sc).expect("solves");
+    let spurious = (1001..=1100).filter(|&seed| select(&problem(&sc, &gt, seed)).fit.forces.len() > 1).count();
+    assert!(spurious < 6, "{spurious} of 100 noise draws gained a spurious force at alpha = 1%");
+}
