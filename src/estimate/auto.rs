@@ -284,13 +284,11 @@ pub struct FourierChoice {
 }
 
 /// Fit one Fourier candidate: `variant` at `order` (the sparse one with `penalty`), with the
-/// uncertainty of its first `peaks` peaks; a smooth one from `lower`, the same variant's fit
-/// of a lower order, when given ([`fourier::fit_from_lower`]).
+/// uncertainty of its first `peaks` peaks.
 pub fn fourier_candidate(
     problem: &FitProblem,
     (variant, order): (FourierVariant, usize),
     penalty: FourierPenalty,
-    lower: Option<&FourierFit>,
     opts: &LmOptions,
     peaks: usize,
 ) -> Result<FourierCandidate, EstimateError> {
@@ -303,10 +301,7 @@ pub fn fourier_candidate(
     if variant == FourierVariant::SmoothToClamp {
         p.clamp_weight = 0.0;
     }
-    let fit = match lower {
-        Some(lower) if variant != FourierVariant::Sparse => fourier::fit_from_lower(&p, order, lower, opts)?,
-        _ => fourier::fit_pruned(&mut p, order, opts, penalty.prune_z)?,
-    };
+    let fit = fourier::fit_pruned(&mut p, order, opts, penalty.prune_z)?;
     let uncertainty = FitUncertainty::fourier(&p, &fit, peaks.min(fit.peaks.len()));
     let k = FitUncertainty::effective_parameters(uncertainty.as_ref(), &fit.layout);
     let scored = score(&p, &fit.report.evaluation, k);
@@ -318,9 +313,21 @@ pub fn fourier_candidate(
     Ok(FourierCandidate { problem: p, penalty, fit, uncertainty, adequacy, candidate })
 }
 
+/// Whether a candidate determines the base force: it converged and its 1-σ is at most half
+/// of |n(0)| (a 2-σ interval that excludes zero). Without the clamp prior, a load next to the
+/// clamp is held only by the series' smoothness, and once an order loses the base force (σ 52 %
+/// of the load at order 2, 375 % at order 3 on the uniform stress case) the higher orders,
+/// which exist to estimate it, cannot say more: the [`FourierVariant::SmoothToClamp`] ladder
+/// stops there.
+fn determines_base_force(c: &Candidate) -> bool {
+    let n = c.base_force_magnitude_n();
+    c.converged && c.base_force_sd_n.is_some_and(|sd| sd <= 0.5 * n)
+}
+
 /// `--terms auto`: the sparse fit at `sparse_order` with `penalty`, and the smooth fits of
 /// order 1..=[`crate::estimate::auto::SMOOTH_ORDERS`] (at most `sparse_order`) with and without the clamp prior
-/// (without only when the problem has a keep-out), chosen by BIC. Candidates that cannot be
+/// (without only when the problem has a keep-out, and only up to the first order that does not
+/// determine the base force: `determines_base_force`), chosen by BIC. Candidates that cannot be
 /// fitted (too few points for their order) are left out; the first error is returned when
 /// none can.
 pub fn fourier(
@@ -340,8 +347,11 @@ pub fn fourier(
     let mut fitted: Vec<FourierCandidate> = Vec::new();
     let mut first_error = None;
     for (variant, order) in plan {
-        let lower = fitted.iter().rev().find(|c| c.candidate.variant == Some(variant) && c.candidate.converged);
-        match fourier_candidate(problem, (variant, order), penalty, lower.map(|c| &c.fit), opts, peaks) {
+        let lower = fitted.iter().rev().find(|c| c.candidate.variant == Some(variant));
+        if variant == FourierVariant::SmoothToClamp && lower.is_some_and(|c| !determines_base_force(&c.candidate)) {
+            continue;
+        }
+        match fourier_candidate(problem, (variant, order), penalty, opts, peaks) {
             Ok(c) => fitted.push(c),
             Err(e) => {
                 first_error.get_or_insert(e);

@@ -94,37 +94,6 @@ pub fn fit(problem: &FitProblem, order: usize, opts: &LmOptions) -> Result<Fouri
     fit_from(problem, layout, params, None, opts)
 }
 
-/// Fit order `order` from `lower`, a fit of a lower order of the same problem: its
-/// coefficients embedded (the new harmonics zero), its base pose and arc-length offsets kept.
-/// The unpenalised series are nested, so this starts the fit at the lower order's optimum
-/// (on Table I test 10 the order-4 fit without the clamp prior took 100 iterations from zero).
-pub fn fit_from_lower(
-    problem: &FitProblem,
-    order: usize,
-    lower: &FourierFit,
-    opts: &LmOptions,
-) -> Result<FourierFit, EstimateError> {
-    let (layout, mut params) = start(problem, order)?;
-    let (m, n) = (lower.layout.order(), order);
-    if m > n {
-        return fit_from(problem, layout, params, None, opts);
-    }
-    let (from, to) = (lower.layout.model().start, layout.model().start);
-    let base = lower.layout.model().start.min(layout.model().start);
-    params.globals.rows_mut(0, base).copy_from(&lower.params.globals.rows(0, base));
-    let q = &lower.params.globals;
-    for dir in 0..2 {
-        for k in 0..=m {
-            params.globals[to + dir * (n + 1) + k] = q[from + dir * (m + 1) + k];
-        }
-        for k in 0..m {
-            params.globals[to + 2 * (n + 1) + dir * n + k] = q[from + 2 * (m + 1) + dir * m + k];
-        }
-    }
-    params.alpha.copy_from(&lower.params.alpha);
-    fit_from(problem, layout, params, None, opts)
-}
-
 /// The layout of order `order` and the start of a fit: zero load, the nominal base pose.
 fn start(problem: &FitProblem, order: usize) -> Result<(ParamLayout, FitParams), EstimateError> {
     let np = problem.observed.len();

@@ -149,7 +149,7 @@ pub fn fourier(
 ) -> Result<(FourierCandidate, Option<Selection>), EstimateError> {
     match order {
         FourierOrder::Fixed(n) => {
-            Ok((auto::fourier_candidate(problem, (FourierVariant::Sparse, n), penalty, None, opts, peaks)?, None))
+            Ok((auto::fourier_candidate(problem, (FourierVariant::Sparse, n), penalty, opts, peaks)?, None))
         }
         FourierOrder::Auto(n) => {
             let choice = auto::fourier(problem, n, penalty, opts, peaks)?;
