@@ -350,7 +350,6 @@ impl Chain {
                     for sc in m.data.solver_contacts.iter() {
                         let id = (sc.contact_id[0] & !rapier3d_f64::geometry::NEW_CONTACT_BIT) as usize;
                         let Some(pt) = m.points.get(id) else { continue };
-                        let (w1, w2) = m.data.solver_contact_world_points(sc, &self.world.bodies);
                         let imp = pt.data.impulse;
                         let t_mag = pt.data.tangent_impulse.norm();
                         if imp <= 0.0 && t_mag <= 0.0 {
@@ -359,7 +358,22 @@ impl Chain {
                         let t_dir = na(pt.data.warmstart_tangent_world).try_normalize(1e-300).unwrap_or_default();
                         let f_normal = normal * (imp / dt);
                         let f_tangent = t_dir * (-sign * t_mag / dt);
-                        let world_p = na(if rod_is_first { w1 } else { w2 });
+                        // Where the solver applied the impulse: its lever arm from the rod link's
+                        // centre of mass (`solver_dp1/2`: the midpoint of the two surface points,
+                        // rapier's narrow phase). The rod's surface anchor lies up to ~0.13 mm
+                        // from it along the rod on a deflected Table I rod, and reading the force
+                        // there left a couple of 3e-4 N·m (relative moment imbalance 1.06e-3 at
+                        // rest, test 5), so the chain never met the stop rule.
+                        let (dp, world_attached) = if rod_is_first {
+                            (pt.data.solver_dp1, m.data.relative_dominance > 0)
+                        } else {
+                            (pt.data.solver_dp2, m.data.relative_dominance < 0)
+                        };
+                        let world_p = if world_attached {
+                            na(dp)
+                        } else {
+                            na(self.world.bodies[self.links[seg]].center_of_mass()) + na(dp)
+                        };
                         let t = pose.frames[seg].column(2).into_owned();
                         let along = (world_p - pose.nodes[seg]).dot(&t).clamp(0.0, self.ds);
                         let s = seg as f64 * self.ds + along;
