@@ -19,7 +19,7 @@ pub enum ModelArg {
     Fourier,
 }
 
-/// Physics engines of `simulate` (overrides the scenario's `[engine] kind`).
+/// Physics engines of `simulate`, `run` and `sweep` (override the scenario's `[engine] kind`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum EngineArg {
     /// Cosserat rod ODE + shooting, frictionless contact (the estimators' own model).
@@ -142,8 +142,13 @@ pub enum Command {
         /// Output directory.
         #[arg(long, default_value = "results/paper")]
         out: PathBuf,
+        /// Physics engine of the truth (overrides each scenario's `[engine] kind`; see
+        /// docs/engines.md).
+        #[arg(long, value_enum)]
+        engine: Option<EngineArg>,
     },
-    /// Sweep a grid (model × Fourier order × tolerance × noise × points × seeds) over scenarios:
+    /// Sweep a grid (model × Fourier order × tolerance × noise × points × engine × friction ×
+    /// segments × seeds) over scenarios:
     /// DIR/rows.csv (one row per trial, appended as it finishes; rerun to resume),
     /// DIR/summary.csv (per cell: mean, median, p05, p95), DIR/choose_n.csv, DIR/sweep.json.
     Sweep {
@@ -151,7 +156,8 @@ pub enum Command {
         paths: Vec<PathBuf>,
         /// A TOML file with a `[sweep]` table; its keys: scenarios, model, terms, tol_factor,
         /// tol_m, noise_m, points, seeds, fourier_tau, fourier_sparsity, fourier_prune_z,
-        /// max_forces (lists where the flag takes a list). Flags override it.
+        /// max_forces, engine, friction, segments (lists where the flag takes a list). Flags
+        /// override it.
         #[arg(long)]
         config: Option<PathBuf>,
         /// Models: fourier, dirac or both.
@@ -185,6 +191,18 @@ pub enum Command {
         /// Fourier lobe-pruning significances z, a list (default 3; 0: off).
         #[arg(long)]
         fourier_prune_z: Option<String>,
+        /// Engines of the truth, a list: `cosserat`, `rapier` or `cosserat,rapier` (default:
+        /// each scenario's `[engine] kind`; see docs/engines.md).
+        #[arg(long, value_enum, value_delimiter = ',')]
+        engine: Option<Vec<EngineArg>>,
+        /// Coulomb friction μ applied to every peg, a list, e.g. `0,0.1,0.3` (default: each
+        /// peg's own; μ > 0 needs the rapier engine).
+        #[arg(long)]
+        friction: Option<String>,
+        /// Rigid segments of the rapier chain, a list, e.g. `10,20,40` (default: each
+        /// scenario's `[engine] segments`, 40).
+        #[arg(long)]
+        segments: Option<String>,
         /// Run only every M-th work item starting at the K-th (K/M, 1 ≤ K ≤ M); join the shard
         /// directories with `rodload merge`.
         #[arg(long)]

@@ -386,7 +386,15 @@ fn estimate(req: &EstimateRequest) -> anyhow::Result<bool> {
     Ok(converged)
 }
 
-fn run_main(paths: &[std::path::PathBuf], seeds: u64, out: &Path) -> anyhow::Result<()> {
+/// The engine an `--engine` value names.
+fn engine_kind(e: EngineArg) -> EngineKind {
+    match e {
+        EngineArg::Cosserat => EngineKind::Cosserat,
+        EngineArg::Rapier => EngineKind::Rapier,
+    }
+}
+
+fn run_main(paths: &[std::path::PathBuf], seeds: u64, out: &Path, engine: Option<EngineArg>) -> anyhow::Result<()> {
     let paths = if paths.is_empty() { vec![std::path::PathBuf::from("scenarios/paper")] } else { paths.to_vec() };
     let files = rodload::run::scenario_files(&paths)?;
     anyhow::ensure!(
@@ -412,7 +420,7 @@ fn run_main(paths: &[std::path::PathBuf], seeds: u64, out: &Path) -> anyhow::Res
                 std::fs::create_dir_all(fig.parent().unwrap_or(out))
                     .with_context(|| format!("creating {}", fig.display()))?;
             }
-            if let Some(r) = rodload::run::run_case(f, seed, figure.as_deref())? {
+            if let Some(r) = rodload::run::run_case(f, seed, figure.as_deref(), engine.map(engine_kind))? {
                 let loc: Vec<String> = r
                     .score
                     .location_err_m
@@ -467,6 +475,7 @@ fn sweep_spec(
     fourier_tau: Option<&str>,
     fourier_sparsity: Option<&str>,
     fourier_prune_z: Option<&str>,
+    truth: (Option<&[EngineArg]>, Option<&str>, Option<&str>),
 ) -> anyhow::Result<SweepSpec> {
     let mut spec = match config {
         Some(p) => SweepSpec::from_toml(p)?,
@@ -503,6 +512,16 @@ fn sweep_spec(
     }
     if let Some(t) = fourier_prune_z {
         spec.fourier_prune_z = grid::parse_f64_list(t).map_err(|e| bad("fourier-prune-z", e))?;
+    }
+    let (engine, friction, segments) = truth;
+    if let Some(e) = engine {
+        spec.engine = e.iter().copied().map(engine_kind).collect();
+    }
+    if let Some(t) = friction {
+        spec.friction = grid::parse_f64_list(t).map_err(|e| bad("friction", e))?;
+    }
+    if let Some(t) = segments {
+        spec.segments = grid::parse_usize_list(t).map_err(|e| bad("segments", e))?;
     }
     if spec.scenarios.is_empty() {
         spec.scenarios.push(PathBuf::from("scenarios/paper"));
@@ -563,6 +582,9 @@ fn main() -> ExitCode {
             fourier_tau,
             fourier_sparsity,
             fourier_prune_z,
+            engine,
+            friction,
+            segments,
             shard,
             jobs,
             plot,
@@ -580,6 +602,7 @@ fn main() -> ExitCode {
             fourier_tau.as_deref(),
             fourier_sparsity.as_deref(),
             fourier_prune_z.as_deref(),
+            (engine.as_deref(), friction.as_deref(), segments.as_deref()),
         )
         .and_then(|spec| {
             let opts = SweepOptions { out: out.clone(), shard: *shard, jobs: *jobs, progress: true };
@@ -605,7 +628,7 @@ fn main() -> ExitCode {
                 Err(e) => Err(e),
             }
         }
-        Command::Run { paths, seeds, out } => run_main(paths, *seeds, out),
+        Command::Run { paths, seeds, out, engine } => run_main(paths, *seeds, out, *engine),
         Command::Estimate {
             rod,
             points,

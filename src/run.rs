@@ -115,9 +115,18 @@ pub fn scenario_files(paths: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
 }
 
 /// Simulate, estimate (sequential sliding Dirac and Fourier) and score one scenario for one
-/// seed; with `figure`, also draw the paper's Fig. 4 style picture there.
-pub fn run_case(path: &Path, seed: u64, figure: Option<&Path>) -> anyhow::Result<Option<CaseResult>> {
+/// seed; with `figure`, also draw the paper's Fig. 4 style picture there. `engine` overrides
+/// the scenario's `[engine] kind` (`run --engine`).
+pub fn run_case(
+    path: &Path,
+    seed: u64,
+    figure: Option<&Path>,
+    engine: Option<crate::engine::EngineKind>,
+) -> anyhow::Result<Option<CaseResult>> {
     let mut sc = Scenario::from_path(path)?;
+    if let Some(kind) = engine {
+        sc = sc.with_engine(kind);
+    }
     sc.observation.seed = seed;
     let gt = truth::solve(&sc).with_context(|| format!("simulating {}", path.display()))?;
     let obs = &gt.observation;

@@ -15,10 +15,10 @@
 #[cfg(feature = "rapier")]
 pub mod rapier;
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Which engine solves a scenario.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum EngineKind {
     /// Cosserat rod ODE + shooting + frictionless contact (the estimators' own model).

@@ -1,7 +1,8 @@
 //! The sweep's plots, drawn from `summary.csv` alone (so `rodload plot` redraws them without
 //! refitting), as PNG and SVG: error vs Fourier order, condition number vs order, GCV vs order,
-//! error vs noise, and the sequential procedure against its tolerance. Each line is the mean
-//! over seeds and scenarios; the band spans the 5th to 95th percentile.
+//! error vs noise, the sequential procedure against its tolerance, and (issue 16) error and
+//! the adequacy test against peg friction μ and against the rapier segment count. Each line is
+//! the mean over seeds and scenarios; the band spans the 5th to 95th percentile.
 
 use std::path::{Path, PathBuf};
 
@@ -180,17 +181,45 @@ fn bits(x: Option<f64>) -> Option<u64> {
     x.map(f64::to_bits)
 }
 
-/// Everything of a cell but its noise: model, order, τ, tolerance factor, tolerance, points.
-type ModelSetting = (String, Option<usize>, Option<u64>, Option<u64>, Option<u64>, Option<u64>, Option<u64>);
+/// Everything of a cell but its noise: model, order, τ, tolerance factor, tolerance, points,
+/// and its truth.
+type ModelSetting = (String, Option<usize>, Option<u64>, Option<u64>, Option<u64>, Option<u64>, Option<u64>, TruthKey);
+
+/// How a cell's truth was made: engine, friction, segments (cells that differ in it are never
+/// one line of the order, noise, penalty or tolerance charts).
+type TruthKey = (String, Option<u64>, Option<u64>);
+
+fn truth_key(c: &SummaryRow) -> TruthKey {
+    (c.engine.clone(), bits(c.friction), bits(c.segments))
+}
+
+/// The model of a cell for a legend: "Fourier N = 21" or "sliding Dirac".
+fn model_label(c: &SummaryRow) -> String {
+    match (c.model.as_str(), c.terms) {
+        ("fourier", Some(n)) => format!("Fourier N = {n}"),
+        ("fourier", None) => "Fourier".into(),
+        _ => "sliding Dirac".into(),
+    }
+}
 
 /// Bit patterns of optional settings (exact keys for grouping cells).
 type Bits3 = (Option<u64>, Option<u64>, Option<u64>);
-type Bits4 = (Option<u64>, Option<u64>, Option<u64>, Option<u64>);
+/// The setting of one Fourier-order chart: noise, points, τ, ρ and the truth.
+type OrderSetting = (Option<u64>, Option<u64>, Option<u64>, Option<u64>, TruthKey);
 
 /// Everything that identifies a cell's model but the noise.
 fn model_setting(c: &SummaryRow) -> ModelSetting {
     let b = |x: Option<f64>| x.map(f64::to_bits);
-    (c.model.clone(), c.terms, b(c.fourier_tau), b(c.fourier_rho), b(c.tol_factor), b(c.tol_m), b(c.points))
+    (
+        c.model.clone(),
+        c.terms,
+        b(c.fourier_tau),
+        b(c.fourier_rho),
+        b(c.tol_factor),
+        b(c.tol_m),
+        b(c.points),
+        truth_key(c),
+    )
 }
 
 /// The charts a summary supports (those with at least two x values).
@@ -214,8 +243,9 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
     };
     // Fourier order: per (noise, points).
     let fourier = cells(&|r| r.model == "fourier");
-    let setting = |c: &SummaryRow| (bits(c.noise_m), bits(c.points), bits(c.fourier_tau), bits(c.fourier_rho));
-    let mut settings: Vec<Bits4> = Vec::new();
+    let setting =
+        |c: &SummaryRow| (bits(c.noise_m), bits(c.points), bits(c.fourier_tau), bits(c.fourier_rho), truth_key(c));
+    let mut settings: Vec<OrderSetting> = Vec::new();
     for c in &fourier {
         if !settings.contains(&setting(c)) {
             settings.push(setting(c));
@@ -230,7 +260,7 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
         let first = these[0];
         // Name the file by the settings that vary between the charts (not `_1`, `_2`, ...).
         let varies = |i: usize| {
-            let pick = |t: &Bits4| [t.0, t.1, t.2, t.3][i];
+            let pick = |t: &OrderSetting| [t.0, t.1, t.2, t.3][i];
             settings.iter().any(|t| pick(t) != pick(set))
         };
         let mut suffix = String::new();
@@ -245,6 +275,14 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
         }
         if varies(3) {
             suffix += &format!("_rho_{}", first.fourier_rho.map_or("none".into(), param));
+        }
+        if settings.iter().any(|t| t.4 != set.4) {
+            suffix += &format!(
+                "_{}_mu_{}_seg_{}",
+                first.engine,
+                first.friction.map_or("scenario".into(), param),
+                first.segments.map_or("none".into(), |x| format!("{x:.0}"))
+            );
         }
         let what = format!(
             "τ = {}, ρ = {}, {}, {}",
@@ -369,8 +407,8 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
     for (name, symbol, file, x_of, other, other_of) in
         [("roughness", "τ", "tau", tau, "ρ", rho), ("sparsity", "ρ", "rho", rho, "τ", tau)]
     {
-        let key = |c: &SummaryRow| (c.terms, (bits(c.noise_m), bits(c.points), bits(other_of(c))));
-        let mut lines: Vec<(Option<usize>, Bits3)> = Vec::new();
+        let key = |c: &SummaryRow| (c.terms, (bits(c.noise_m), bits(c.points), bits(other_of(c))), truth_key(c));
+        let mut lines: Vec<(Option<usize>, Bits3, TruthKey)> = Vec::new();
         for c in &fourier {
             if !lines.contains(&key(c)) {
                 lines.push(key(c));
@@ -420,7 +458,8 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
         all_cells.iter().copied().filter(|c| c.model == "dirac" && c.tol_factor.is_some()).collect();
     dirac.sort_by(|a, b| a.tol_factor.unwrap_or(0.0).total_cmp(&b.tol_factor.unwrap_or(0.0)));
     let base_noise = dirac.first().and_then(|c| c.noise_m);
-    dirac.retain(|c| bits(c.noise_m) == bits(base_noise));
+    let base_truth = dirac.first().map(|c| truth_key(c));
+    dirac.retain(|c| bits(c.noise_m) == bits(base_noise) && Some(truth_key(c)) == base_truth);
     if dirac.len() >= 2 {
         let by = |metric: &str, scale: f64| -> Vec<Series> {
             groups
@@ -454,7 +493,100 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             series: by("location_err_m", 1e3),
         });
     }
+    out.extend(truth_axis_charts(rows, &all_cells));
     out.retain(|c| c.series.iter().any(|s| s.points.len() >= 2));
+    out
+}
+
+/// Error and adequacy against peg friction μ (per model, rapier truth) and against the rapier
+/// segment count, with each model on cosserat truth (frictionless) as a flat reference line.
+fn truth_axis_charts(rows: &[SummaryRow], all_cells: &[&SummaryRow]) -> Vec<Chart> {
+    type Axis = (&'static str, &'static str, &'static str, fn(&SummaryRow) -> Option<f64>);
+    let axes: [Axis; 2] = [
+        ("friction", "peg friction μ", "friction μ", |c| c.friction),
+        ("segments", "rapier segments", "segments", |c| c.segments),
+    ];
+    let mut out = Vec::new();
+    for (file, x_label, what, x_of) in axes {
+        // A line: every setting but this axis, on rapier truth.
+        let key = |c: &SummaryRow| {
+            let mut k = model_setting(c);
+            k.7 = match file {
+                "friction" => (c.engine.clone(), None, bits(c.segments)),
+                _ => (c.engine.clone(), bits(c.friction), None),
+            };
+            (k, bits(c.noise_m))
+        };
+        let rapier: Vec<&SummaryRow> = all_cells.iter().copied().filter(|c| c.engine == "rapier").collect();
+        let mut lines: Vec<_> = Vec::new();
+        for c in &rapier {
+            if !lines.contains(&key(c)) {
+                lines.push(key(c));
+            }
+        }
+        let mut per_line: Vec<Vec<&SummaryRow>> = Vec::new();
+        for k in &lines {
+            let mut these: Vec<&SummaryRow> = rapier.iter().copied().filter(|c| key(c) == *k).collect();
+            these.sort_by(|a, b| x_of(a).unwrap_or(0.0).total_cmp(&x_of(b).unwrap_or(0.0)));
+            let mut xs: Vec<u64> = these.iter().filter_map(|c| bits(x_of(c))).collect();
+            xs.dedup();
+            if xs.len() >= 2 && xs.len() == these.len() {
+                per_line.push(these);
+            }
+        }
+        if per_line.is_empty() || per_line.len() > COLORS.len() / 2 {
+            continue;
+        }
+        let metrics: [(&str, &str, &str, f64); 4] = [
+            ("location_err_m", "location_error", "location error [mm]", 1e3),
+            ("magnitude_rel", "magnitude_error", "magnitude error [%]", 100.0),
+            ("adequacy_consistent", "adequate", "fits the adequacy test accepts [fraction]", 1.0),
+            ("failed", "failed", "failed trials [fraction]", 1.0),
+        ];
+        for (metric, name, y_label, scale) in metrics {
+            let mut series = Vec::new();
+            for these in &per_line {
+                let first = these[0];
+                let pts: Vec<(f64, f64, f64, f64)> =
+                    these.iter().filter_map(|c| point(find(rows, &c.cell, "all", metric)?, x_of(c)?, scale)).collect();
+                let (lo, hi) =
+                    pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.0), b.max(p.0)));
+                series.push(Series { label: format!("{} (rapier truth)", model_label(first)), points: pts });
+                // The same model on cosserat truth, frictionless: a flat reference.
+                let reference = all_cells.iter().find(|r| {
+                    let (mut a, mut b) = (model_setting(r), model_setting(first));
+                    (a.7, b.7) = (Default::default(), Default::default());
+                    r.engine == "cosserat" && a == b && bits(r.noise_m) == bits(first.noise_m)
+                });
+                if let Some(r) = reference.and_then(|r| find(rows, &r.cell, "all", metric)).and_then(|r| r.mean)
+                    && lo < hi
+                {
+                    let v = r * scale;
+                    series.push(Series {
+                        label: format!("{} (cosserat truth, μ = 0)", model_label(first)),
+                        points: vec![(lo, v, f64::NAN, f64::NAN), (hi, v, f64::NAN, f64::NAN)],
+                    });
+                }
+            }
+            let legend = if metric == "adequacy_consistent" {
+                SeriesLabelPosition::LowerLeft
+            } else {
+                SeriesLabelPosition::UpperLeft
+            };
+            out.push(Chart {
+                file: format!("{name}_vs_{file}"),
+                title: format!(
+                    "{} vs {what} (all cases; mean, 5–95 % band)",
+                    y_label.split(" [").next().unwrap_or(name)
+                ),
+                x_label: x_label.into(),
+                y_label: y_label.into(),
+                log_y: false,
+                legend,
+                series,
+            });
+        }
+    }
     out
 }
 

@@ -1,11 +1,14 @@
-//! The sweep grid: which models, Fourier orders, tolerances, noise levels, point counts and
-//! seeds a sweep covers, from flags or a `[sweep]` TOML table, expanded into cells.
+//! The sweep grid: which models, Fourier orders, tolerances, noise levels, point counts,
+//! truth engines, peg friction, rapier segment counts and seeds a sweep covers, from flags or a
+//! `[sweep]` TOML table, expanded into cells.
 
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::engine::EngineKind;
 use crate::estimate::problem::FourierPenalty;
+use crate::scenario::Scenario;
 use crate::trial::TrialModel;
 
 /// Models a sweep runs.
@@ -61,6 +64,19 @@ pub struct SweepSpec {
     /// Most point forces the sequential procedure tries.
     #[serde(default = "default_max_forces")]
     pub max_forces: usize,
+    /// Engines that make the truth (`cosserat`, `rapier`); empty: each scenario's own
+    /// `[engine] kind`. (Not written to sweep.json when empty, so the manifests of sweeps
+    /// from before this axis stay the same.)
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub engine: Vec<EngineKind>,
+    /// Coulomb friction μ applied to every peg of the scenario; empty: each peg's own
+    /// `friction`. The cosserat engine is frictionless: a cosserat cell with μ > 0 is left out.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub friction: Vec<f64>,
+    /// Rigid segments of the rapier chain (`[engine] segments`); empty: each scenario's own.
+    /// Applies to rapier truth only (a cosserat cell has none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub segments: Vec<usize>,
 }
 
 fn default_model() -> SweepModel {
@@ -103,6 +119,9 @@ impl Default for SweepSpec {
             fourier_sparsity: default_rho(),
             fourier_prune_z: default_prune_z(),
             max_forces: default_max_forces(),
+            engine: Vec::new(),
+            friction: Vec::new(),
+            segments: Vec::new(),
         }
     }
 }
@@ -123,6 +142,54 @@ pub enum Tolerance {
     Metres(f64),
 }
 
+/// How a cell's truth is made: the engine, the peg friction and the rapier segments, each
+/// `None` for the scenario's own.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TruthVariant {
+    /// The engine (None: the scenario's `[engine] kind`).
+    pub engine: Option<EngineKind>,
+    /// Coulomb μ of every peg (None: each peg's own).
+    pub friction: Option<f64>,
+    /// Rapier segments (None: the scenario's; always None for a cosserat cell).
+    pub segments: Option<usize>,
+}
+
+impl TruthVariant {
+    /// The id suffix: empty for the scenario's own truth (so the ids of sweeps without these
+    /// axes are what they were before them), else `;engine=…;friction=…;segments=…` for the
+    /// parts that are set.
+    pub fn id(&self) -> String {
+        let mut s = String::new();
+        if let Some(e) = self.engine {
+            s += &format!(";engine={}", e.name());
+        }
+        if let Some(mu) = self.friction {
+            s += &format!(";friction={}", num(mu));
+        }
+        if let Some(n) = self.segments {
+            s += &format!(";segments={n}");
+        }
+        s
+    }
+
+    /// The scenario as this variant solves it.
+    pub fn apply(&self, scenario: &Scenario) -> Scenario {
+        let mut sc = scenario.clone();
+        if let Some(e) = self.engine {
+            sc = sc.with_engine(e);
+        }
+        if let Some(mu) = self.friction {
+            for p in &mut sc.pegs {
+                p.friction = mu;
+            }
+        }
+        if let Some(n) = self.segments {
+            sc.engine.rapier.segments = n;
+        }
+        sc
+    }
+}
+
 /// One cell of the grid: everything but the scenario and the seed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Cell {
@@ -132,6 +199,8 @@ pub struct Cell {
     pub noise_m: Option<f64>,
     /// Observed points (None: the scenario's own).
     pub points: Option<usize>,
+    /// How the truth is made.
+    pub truth: TruthVariant,
 }
 
 /// The model of a cell.
@@ -172,7 +241,7 @@ impl Cell {
         };
         let noise = self.noise_m.map_or("scenario".into(), num);
         let points = self.points.map_or("scenario".into(), |p| p.to_string());
-        format!("{model};noise_m={noise};points={points}")
+        format!("{model};noise_m={noise};points={points}{}", self.truth.id())
     }
 
     /// The trial model of the cell.
@@ -243,11 +312,59 @@ impl SweepSpec {
             anyhow::ensure!(!self.fourier_prune_z.is_empty(), "the sweep needs at least one `fourier_prune_z`");
         }
         anyhow::ensure!(self.max_forces >= 1, "`max_forces` must be at least 1");
+        if let Some(e) = self.engine.iter().find(|e| !e.available()) {
+            anyhow::bail!(
+                "invalid `engine` {e}: this build has no rapier engine; rebuild with the default features (cargo \
+                 feature `rapier`)"
+            );
+        }
+        if let Some(mu) = self.friction.iter().find(|mu| !(mu.is_finite() && (0.0..=5.0).contains(*mu))) {
+            anyhow::bail!("invalid `friction` {mu}: a Coulomb coefficient must lie in [0, 5]");
+        }
+        if let Some(n) = self.segments.iter().find(|n| !(2..=2000).contains(*n)) {
+            anyhow::bail!("invalid `segments` {n}: the rapier chain needs 2..=2000 segments");
+        }
+        if !self.engine.is_empty() && self.engine.iter().all(|e| *e == EngineKind::Cosserat) {
+            if let Some(mu) = self.friction.iter().find(|mu| **mu > 0.0) {
+                anyhow::bail!(
+                    "`friction` {mu} with `engine` = cosserat only: the cosserat engine is frictionless; add \
+                     rapier to `engine` (e.g. `--engine cosserat,rapier`)"
+                );
+            }
+            anyhow::ensure!(
+                self.segments.is_empty(),
+                "`segments` with `engine` = cosserat only: segments apply to the rapier chain; add rapier to `engine`"
+            );
+        }
         Ok(())
     }
 
-    /// The cells in grid order: models (Fourier roughness × orders, then Dirac tolerances) ×
-    /// noise × points.
+    /// The truth variants in grid order: engines × friction × segments. A cosserat variant has
+    /// no segments and no μ > 0 (it is frictionless; such cells would only fail).
+    pub fn truth_variants(&self) -> Vec<TruthVariant> {
+        fn axis<T: Copy>(v: &[T]) -> Vec<Option<T>> {
+            if v.is_empty() { vec![None] } else { v.iter().map(|&x| Some(x)).collect() }
+        }
+        let mut out: Vec<TruthVariant> = Vec::new();
+        for engine in axis(&self.engine) {
+            for friction in axis(&self.friction) {
+                if engine == Some(EngineKind::Cosserat) && friction.is_some_and(|mu| mu > 0.0) {
+                    continue;
+                }
+                for segments in axis(&self.segments) {
+                    let segments = if engine == Some(EngineKind::Cosserat) { None } else { segments };
+                    let v = TruthVariant { engine, friction, segments };
+                    if !out.iter().any(|o| o.id() == v.id()) {
+                        out.push(v);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The cells in grid order: truth variants (engine × friction × segments) × models
+    /// (Fourier roughness × orders, then Dirac tolerances) × noise × points.
     pub fn cells(&self) -> Vec<Cell> {
         let mut models = Vec::new();
         if matches!(self.model, SweepModel::Fourier | SweepModel::Both) {
@@ -276,10 +393,12 @@ impl SweepSpec {
         let points: Vec<Option<usize>> =
             if self.points.is_empty() { vec![None] } else { self.points.iter().map(|&x| Some(x)).collect() };
         let mut cells = Vec::new();
-        for &model in &models {
-            for &noise_m in &noises {
-                for &p in &points {
-                    cells.push(Cell { model, noise_m, points: p });
+        for truth in self.truth_variants() {
+            for &model in &models {
+                for &noise_m in &noises {
+                    for &p in &points {
+                        cells.push(Cell { model, noise_m, points: p, truth });
+                    }
                 }
             }
         }
@@ -396,6 +515,22 @@ mod tests {
         assert_eq!(cells.len(), (2 + 2) * 2);
         let ids: std::collections::BTreeSet<String> = cells.iter().map(Cell::id).collect();
         assert_eq!(ids.len(), cells.len(), "ids are unique");
+        // Without the truth axes the ids are those of sweeps from before them.
+        assert!(ids.iter().all(|id| !id.contains("engine=") && !id.contains("friction=")));
+        // Issue 16: engine × friction without cosserat μ > 0; segments only for rapier.
+        let truth = SweepSpec {
+            model: SweepModel::Dirac,
+            engine: vec![EngineKind::Cosserat, EngineKind::Rapier],
+            friction: vec![0.0, 0.3],
+            segments: vec![10, 20],
+            ..Default::default()
+        };
+        let ids: Vec<String> = truth.cells().iter().map(Cell::id).collect();
+        assert_eq!(ids.len(), 1 + 2 * 2, "{ids:?}");
+        assert!(ids[0].ends_with(";engine=cosserat;friction=0e0"), "{}", ids[0]);
+        assert!(ids.iter().any(|i| i.ends_with(";engine=rapier;friction=3e-1;segments=20")));
+        let bad = SweepSpec { engine: vec![EngineKind::Cosserat], friction: vec![0.1], ..Default::default() };
+        assert!(bad.validate().unwrap_err().to_string().contains("frictionless"));
         // Issue 17: repeated values are one cell.
         let twice = SweepSpec { model: SweepModel::Fourier, terms: vec![5, 5, 21, 5], ..Default::default() };
         assert_eq!(twice.cells().len(), 2);

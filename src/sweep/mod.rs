@@ -3,7 +3,8 @@
 //! summarised into `summary.csv` and `choose_n.csv`.
 //!
 //! A work item is (scenario, cell, seed), numbered in grid order (scenario, then cell, then
-//! seed). `--shard K/M` runs the items with number ≡ K − 1 (mod M). After the last item the
+//! seed). Each (scenario, truth variant) is solved once (the engine, peg friction and rapier
+//! segments of [`grid::TruthVariant`]), before the trials that observe it. `--shard K/M` runs the items with number ≡ K − 1 (mod M). After the last item the
 //! rows are rewritten in grid order, so a finished sweep's `rows.csv` does not depend on
 //! thread timing or on interruptions (apart from the `elapsed_s` column).
 
@@ -20,10 +21,11 @@ use anyhow::Context;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::engine::EngineKind;
 use crate::scenario::Scenario;
 use crate::trial;
 use crate::truth::{self, GroundTruth};
-use grid::{Cell, Shard, SweepSpec};
+use grid::{Cell, Shard, SweepSpec, TruthVariant};
 use rows::Row;
 
 /// `DIR/sweep.json`: what produced the rows, checked on resume and by `merge`.
@@ -136,7 +138,49 @@ fn write_manifest(dir: &Path, m: &Manifest) -> anyhow::Result<()> {
     std::fs::write(&p, serde_json::to_string_pretty(m)? + "\n").with_context(|| format!("writing {}", p.display()))
 }
 
-/// One work item's row.
+/// The `engine`, `friction` and `segments` columns of a row whose truth `sc` (the scenario as
+/// its cell's truth variant solves it) made.
+fn truth_columns(sc: &Scenario) -> (String, Option<f64>, Option<usize>) {
+    let friction = sc.pegs.iter().map(|p| p.friction).reduce(f64::max);
+    let segments = (sc.engine.kind == EngineKind::Rapier).then_some(sc.engine.rapier.segments);
+    (sc.engine.kind.name().to_string(), friction, segments)
+}
+
+/// The largest tangential/normal ratio over the contacts of a truth (None without contacts).
+fn tangential_ratio(gt: &GroundTruth) -> Option<f64> {
+    gt.contacts.iter().filter(|c| c.normal_n > 0.0).map(|c| c.tangential_n / c.normal_n).reduce(f64::max)
+}
+
+/// Fill the truth columns of rows read from a rows.csv of before them (empty `engine`): their
+/// cells have no truth axes, so their truth was each scenario's own.
+fn fill_truth_columns(rows: &mut [Row], scenarios: &[(PathBuf, Scenario)]) {
+    for r in rows.iter_mut().filter(|r| r.engine.is_empty()) {
+        if let Some((_, sc)) = scenarios.iter().find(|(_, s)| s.name == r.scenario) {
+            (r.engine, r.friction, r.segments) = truth_columns(sc);
+        }
+    }
+}
+
+/// Refuse a friction cell that would reach a cosserat truth (the engine is frictionless and
+/// refuses μ > 0), naming the scenario and the fix, before anything runs.
+fn check_friction_engines(cells: &[Cell], scenarios: &[(PathBuf, Scenario)]) -> anyhow::Result<()> {
+    for c in cells {
+        let Some(mu) = c.truth.friction.filter(|mu| *mu > 0.0) else { continue };
+        for (f, sc) in scenarios {
+            let solved = c.truth.apply(sc);
+            anyhow::ensure!(
+                solved.engine.kind != EngineKind::Cosserat || solved.pegs.is_empty(),
+                "`friction` {mu} reaches {} ({}), whose engine is cosserat: the cosserat engine is frictionless; \
+                 add `engine = [\"rapier\"]` to the sweep (or `--engine rapier`)",
+                sc.name,
+                f.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// One work item's row (`sc`: the scenario as its cell's truth variant solves it).
 fn run_item(sc: &Scenario, gt: &Result<GroundTruth, String>, cell: &Cell, spec: &SweepSpec, seed: u64) -> Row {
     let mut obs_spec = sc.observation;
     obs_spec.seed = seed;
@@ -146,13 +190,14 @@ fn run_item(sc: &Scenario, gt: &Result<GroundTruth, String>, cell: &Cell, spec: 
     if let Some(p) = cell.points {
         obs_spec.points = p;
     }
-    let row = Row::start(&sc.name, cell, seed, obs_spec.noise_sd_m, obs_spec.points);
+    let mut row = Row::start(&sc.name, cell, seed, obs_spec.noise_sd_m, obs_spec.points);
+    (row.engine, row.friction, row.segments) = truth_columns(sc);
     let gt = match gt {
         Ok(gt) => gt,
         Err(e) => return row.failed(format!("simulating the scenario failed: {e}")),
     };
-    let mut row = row;
     row.loads_true = Some(trial::truth_forces(gt).len());
+    row.truth_tangential_ratio = tangential_ratio(gt);
     let outcome = (|| -> anyhow::Result<trial::Trial> {
         let obs = truth::observe(sc, gt, &obs_spec)?;
         let model = cell.trial_model(spec, || crate::estimate::dirac::noise_rms_m(&obs.points_m));
@@ -172,6 +217,7 @@ pub fn run(spec: &SweepSpec, opts: &SweepOptions) -> anyhow::Result<SweepReport>
     }
     let scenarios = load_scenarios(spec)?;
     crate::limits::check_sweep_items(scenarios.len(), spec.cells().len(), spec.seeds)?;
+    check_friction_engines(&spec.cells(), &scenarios)?;
     let manifest = Manifest {
         spec: spec.clone(),
         scenarios: scenarios.iter().map(|(_, s)| s.name.clone()).collect(),
@@ -189,7 +235,9 @@ pub fn run(spec: &SweepSpec, opts: &SweepOptions) -> anyhow::Result<SweepReport>
     }
     let rows_path = opts.out.join("rows.csv");
     let mut done = if rows_path.exists() { rows::read(&rows_path)? } else { Vec::new() };
-    // Rewrite what was complete (drops a partial last line), then append.
+    fill_truth_columns(&mut done, &scenarios);
+    // Rewrite what was complete (drops a partial last line; an older format becomes this
+    // one), then append.
     rows::write_all(&rows_path, &done)?;
     write_manifest(&opts.out, &manifest)?;
     let finished: HashSet<(String, String, u64)> = done.iter().map(Row::key).collect();
@@ -210,14 +258,31 @@ pub fn run(spec: &SweepSpec, opts: &SweepOptions) -> anyhow::Result<SweepReport>
     let todo: Vec<(usize, usize, u64)> = items.iter().filter(|i| !i.3).map(|&(s, c, seed, _)| (s, c, seed)).collect();
     let resumed = total - todo.len();
     let pool = rayon::ThreadPoolBuilder::new().num_threads(opts.jobs.unwrap_or(0)).build()?;
-    let needed: HashSet<usize> = todo.iter().map(|t| t.0).collect();
-    let truths: Vec<Option<Result<GroundTruth, String>>> = pool.install(|| {
-        scenarios
+    // Each needed (scenario, truth variant) is solved once.
+    let variants: Vec<TruthVariant> = spec.truth_variants();
+    let variant_of: Vec<usize> =
+        cells.iter().map(|c| variants.iter().position(|v| v.id() == c.truth.id()).unwrap_or(0)).collect();
+    let mut needed: Vec<(usize, usize)> = todo.iter().map(|&(si, ci, _)| (si, variant_of[ci])).collect();
+    needed.sort_unstable();
+    needed.dedup();
+    let rapier =
+        needed.iter().filter(|&&(si, vi)| variants[vi].apply(&scenarios[si].1).engine.kind == EngineKind::Rapier);
+    let rapier = rapier.count();
+    if opts.progress && rapier > 0 {
+        eprintln!("sweep: solving {} truths ({rapier} by the rapier engine, seconds each)", needed.len());
+    }
+    let solved: Vec<(Scenario, Result<GroundTruth, String>)> = pool.install(|| {
+        needed
             .par_iter()
-            .enumerate()
-            .map(|(i, (_, sc))| needed.contains(&i).then(|| truth::solve(sc).map_err(|e| e.to_string())))
+            .map(|&(si, vi)| {
+                let sc = variants[vi].apply(&scenarios[si].1);
+                let gt = truth::solve(&sc).map_err(|e| e.to_string());
+                (sc, gt)
+            })
             .collect()
     });
+    let truths: HashMap<(usize, usize), &(Scenario, Result<GroundTruth, String>)> =
+        needed.iter().copied().zip(&solved).collect();
     let bar =
         if opts.progress { indicatif::ProgressBar::new(todo.len() as u64) } else { indicatif::ProgressBar::hidden() };
     bar.set_style(
@@ -227,8 +292,7 @@ pub fn run(spec: &SweepSpec, opts: &SweepOptions) -> anyhow::Result<SweepReport>
     let appender = Mutex::new(rows::Appender::open(&rows_path)?);
     let written: anyhow::Result<()> = pool.install(|| {
         todo.par_iter().try_for_each(|&(si, ci, seed)| {
-            let sc = &scenarios[si].1;
-            let gt = truths[si].as_ref().expect("solved for every scenario with work");
+            let (sc, gt) = truths[&(si, variant_of[ci])];
             let row = run_item(sc, gt, &cells[ci], spec, seed);
             appender.lock().map_err(|_| anyhow::anyhow!("a worker panicked while writing"))?.append(&row)?;
             bar.inc(1);

@@ -35,6 +35,15 @@ pub struct Row {
     pub noise_m: Option<f64>,
     /// Observed points.
     pub points: Option<usize>,
+    /// The engine that made the truth (`cosserat` or `rapier`; the cell's, else the
+    /// scenario's own). Empty in a row read from a rows.csv of before this column.
+    #[serde(default)]
+    pub engine: String,
+    /// Coulomb μ at the pegs: the cell's, else the largest of the scenario's pegs (empty
+    /// without pegs).
+    pub friction: Option<f64>,
+    /// Rigid segments of the rapier chain (empty for cosserat truth).
+    pub segments: Option<usize>,
     /// Observation seed.
     pub seed: u64,
     /// `ok` or `failed`.
@@ -53,6 +62,14 @@ pub struct Row {
     pub count_correct: Option<f64>,
     /// RMS shape error of the fit \[m\].
     pub rms_m: Option<f64>,
+    /// The estimate's adequacy test (`adequacy.consistent` of `rodload estimate`): 1 when the
+    /// fit explains the data (χ² and runs tests), else 0.
+    pub adequacy_consistent: Option<f64>,
+    /// The adequacy test's χ² p-value (`adequacy.p_value`).
+    pub adequacy_p_value: Option<f64>,
+    /// The truth's largest tangential/normal force ratio over its contacts (0 for frictionless
+    /// truth; empty without contacts).
+    pub truth_tangential_ratio: Option<f64>,
     /// The sequential tolerance used \[m\].
     pub tolerance_used_m: Option<f64>,
     /// Mean location error over matched loads \[m\].
@@ -145,6 +162,8 @@ impl Row {
             self.count_correct = Some(if s.count_correct { 1.0 } else { 0.0 });
         }
         self.rms_m = Some(t.rms_m);
+        self.adequacy_consistent = Some(if t.adequacy.consistent { 1.0 } else { 0.0 });
+        self.adequacy_p_value = Some(t.adequacy.p_value).filter(|p| p.is_finite());
         self.tolerance_used_m = t.tolerance_m;
         self.location_err_m = mean(s.location_err_m.iter().flatten().copied());
         self.location_err_max_m = s.location_err_m.iter().flatten().copied().reduce(f64::max);
@@ -187,6 +206,12 @@ impl Row {
     }
 }
 
+/// Columns added after the first rows.csv format (issue 16). A rows.csv that lacks only these
+/// is read by name (they stay empty), so an older sweep resumes; `sweep` fills `engine`,
+/// `friction` and `segments` of such rows from their scenario.
+pub const LATER_COLUMNS: &[&str] =
+    &["engine", "friction", "segments", "adequacy_consistent", "adequacy_p_value", "truth_tangential_ratio"];
+
 /// The CSV header line of `rows.csv`.
 pub fn header() -> anyhow::Result<String> {
     let mut w = csv::Writer::from_writer(Vec::new());
@@ -210,22 +235,44 @@ fn parse(text: &str, path: &Path) -> anyhow::Result<Vec<Row>> {
     if head.is_empty() {
         return Ok(Vec::new());
     }
-    anyhow::ensure!(
-        head == expected,
-        "{} is not a rows.csv of this rodload version (its header differs); use another --out",
-        path.display()
-    );
+    // The same header, or an older one that lacks only columns added since (read by name).
+    let names: Vec<&str> = head.split(',').collect();
+    let known: Vec<&str> = expected.split(',').collect();
+    let headers = if head == expected {
+        None
+    } else {
+        let unknown: Vec<&str> = names.iter().copied().filter(|n| !known.contains(n)).collect();
+        let lacking: Vec<&str> = known.iter().copied().filter(|k| !names.contains(k)).collect();
+        let lacking_needed: Vec<&str> = lacking.iter().copied().filter(|k| !LATER_COLUMNS.contains(k)).collect();
+        anyhow::ensure!(
+            unknown.is_empty() && lacking_needed.is_empty(),
+            "{} is not a rows.csv of this rodload version (its header {}{}); rerun into another --out, or remove \
+             the directory to start over",
+            path.display(),
+            if unknown.is_empty() { String::new() } else { format!("has unknown columns {}", unknown.join(", ")) },
+            if lacking_needed.is_empty() {
+                String::new()
+            } else {
+                format!("{}lacks {}", if unknown.is_empty() { "" } else { " and " }, lacking_needed.join(", "))
+            }
+        );
+        Some(csv::StringRecord::from(names))
+    };
     let mut rows = Vec::new();
     for (n, line) in lines.enumerate() {
         if !line.ends_with('\n') {
             break; // the partial last line of an interrupted sweep
         }
         let mut r = csv::ReaderBuilder::new().has_headers(false).from_reader(line.as_bytes());
-        let row: Row = match r.deserialize().next() {
-            Some(Ok(row)) => row,
-            Some(Err(e)) => anyhow::bail!("{} line {}: {e}", path.display(), n + 2),
-            None => continue,
-        };
+        let mut record = csv::StringRecord::new();
+        match r.read_record(&mut record) {
+            Ok(true) => {}
+            Ok(false) => continue,
+            Err(e) => anyhow::bail!("{} line {}: {e}", path.display(), n + 2),
+        }
+        let row: Row = record
+            .deserialize(headers.as_ref())
+            .map_err(|e| anyhow::anyhow!("{} line {}: {e}", path.display(), n + 2))?;
         rows.push(row);
     }
     Ok(rows)
@@ -305,5 +352,35 @@ mod tests {
         assert_eq!(parse(&text, p).unwrap(), vec![row.clone()]);
         // Empty fields stay missing, not zero.
         assert_eq!(parse(&full, p).unwrap()[0].location_err_m, None);
+    }
+
+    #[test]
+    fn a_rows_file_without_the_later_columns_is_read_by_name() {
+        let row = Row {
+            scenario: "a".into(),
+            cell: "dirac;tol_factor=1.3e0;noise_m=scenario;points=scenario".into(),
+            model: "dirac".into(),
+            seed: 2,
+            status: "ok".into(),
+            location_err_m: Some(1e-3),
+            ..Default::default()
+        };
+        // Write the row in the old format: drop the later columns from header and record.
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.serialize(&row).unwrap();
+        let text = String::from_utf8(w.into_inner().unwrap()).unwrap();
+        let mut lines = text.lines();
+        let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let rec: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let keep: Vec<usize> = (0..head.len()).filter(|&i| !LATER_COLUMNS.contains(&head[i])).collect();
+        let old = |v: &[&str]| keep.iter().map(|&i| v[i]).collect::<Vec<_>>().join(",");
+        let old_text = format!("{}\n{}\n", old(&head), old(&rec));
+        let p = Path::new("rows.csv");
+        assert_eq!(parse(&old_text, p).unwrap(), vec![row]);
+        // A header with a column this version does not know is refused with a clear message.
+        let e = parse(&format!("{},mystery\n", old(&head)), p).unwrap_err().to_string();
+        assert!(e.contains("unknown columns mystery") && e.contains("another --out"), "{e}");
+        let e = parse("scenario,cell\n", p).unwrap_err().to_string();
+        assert!(e.contains("lacks model"), "{e}");
     }
 }

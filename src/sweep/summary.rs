@@ -34,6 +34,14 @@ pub struct SummaryRow {
     pub noise_m: Option<f64>,
     /// Observed points (mean over the rows).
     pub points: Option<f64>,
+    /// The truth's engine: the common `engine` of the rows, `mixed` when they differ (empty
+    /// in a summary of before this column).
+    #[serde(default)]
+    pub engine: String,
+    /// Peg friction μ (mean over the rows with pegs).
+    pub friction: Option<f64>,
+    /// Rapier segments (mean over the rows; empty for cosserat truth).
+    pub segments: Option<f64>,
     /// `all`, or the true number of point loads.
     pub loads: String,
     /// Metric (a `rows.csv` column, or `converged` / `failed` as fractions).
@@ -80,6 +88,9 @@ pub const METRICS: &[Metric] = &[
     ("iterations", |r| r.iterations.map(|x| x as f64)),
     ("converged", |r| (r.status == "ok").then(|| if r.converged == Some(true) { 1.0 } else { 0.0 })),
     ("failed", |r| Some(if r.status == "ok" { 0.0 } else { 1.0 })),
+    ("adequacy_consistent", |r| r.adequacy_consistent),
+    ("adequacy_p_value", |r| r.adequacy_p_value),
+    ("truth_tangential_ratio", |r| r.truth_tangential_ratio),
 ];
 
 /// Quantile by linear interpolation between order statistics (`sorted` ascending).
@@ -131,6 +142,12 @@ pub fn summarise(rows: &[Row]) -> Vec<SummaryRow> {
                 _ => stats(v).1,
             }
         };
+        let engine = match rs.first().map(|r| &r.engine) {
+            Some(e) if rs.iter().all(|r| &r.engine == e) => e.clone(),
+            _ => "mixed".into(),
+        };
+        let friction = avg(&|r| r.friction);
+        let segments = avg(&|r| r.segments.map(|n| n as f64));
         for g in &groups {
             let members: Vec<&Row> = rs
                 .iter()
@@ -150,6 +167,9 @@ pub fn summarise(rows: &[Row]) -> Vec<SummaryRow> {
                     tol_m: first.tol_m,
                     noise_m: avg(&|r| r.noise_m),
                     points: avg(&|r| r.points.map(|p| p as f64)),
+                    engine: engine.clone(),
+                    friction,
+                    segments,
                     loads: g.clone(),
                     metric: (*name).into(),
                     count,
@@ -333,6 +353,9 @@ mod tests {
             tol_m: None,
             noise_m: Some(8e-5),
             points: Some(98.0),
+            engine: "cosserat".into(),
+            friction: None,
+            segments: None,
             loads: "all".into(),
             metric: "gcv_m2".into(),
             count: 100,
