@@ -180,6 +180,9 @@ fn check_friction_engines(cells: &[Cell], scenarios: &[(PathBuf, Scenario)]) -> 
     Ok(())
 }
 
+/// The work of one truth: (scenario index, truth variant index) and its (cell index, seed)s.
+type TruthGroup = ((usize, usize), Vec<(usize, u64)>);
+
 /// One work item's row (`sc`: the scenario as its cell's truth variant solves it).
 fn run_item(sc: &Scenario, gt: &Result<GroundTruth, String>, cell: &Cell, spec: &SweepSpec, seed: u64) -> Row {
     let mut obs_spec = sc.observation;
@@ -258,31 +261,28 @@ pub fn run(spec: &SweepSpec, opts: &SweepOptions) -> anyhow::Result<SweepReport>
     let todo: Vec<(usize, usize, u64)> = items.iter().filter(|i| !i.3).map(|&(s, c, seed, _)| (s, c, seed)).collect();
     let resumed = total - todo.len();
     let pool = rayon::ThreadPoolBuilder::new().num_threads(opts.jobs.unwrap_or(0)).build()?;
-    // Each needed (scenario, truth variant) is solved once.
+    // Work grouped by truth: each needed (scenario, truth variant) is solved once, by the
+    // worker that then runs its trials, so rows are appended as soon as their truth exists
+    // (a sweep of slow rapier truths writes as it goes, and an interruption keeps them) and a
+    // truth is dropped after its last trial.
     let variants: Vec<TruthVariant> = spec.truth_variants();
     let variant_of: Vec<usize> =
         cells.iter().map(|c| variants.iter().position(|v| v.id() == c.truth.id()).unwrap_or(0)).collect();
-    let mut needed: Vec<(usize, usize)> = todo.iter().map(|&(si, ci, _)| (si, variant_of[ci])).collect();
-    needed.sort_unstable();
-    needed.dedup();
-    let rapier =
-        needed.iter().filter(|&&(si, vi)| variants[vi].apply(&scenarios[si].1).engine.kind == EngineKind::Rapier);
-    let rapier = rapier.count();
-    if opts.progress && rapier > 0 {
-        eprintln!("sweep: solving {} truths ({rapier} by the rapier engine, seconds each)", needed.len());
+    let mut groups: Vec<TruthGroup> = Vec::new();
+    for &(si, ci, seed) in &todo {
+        let key = (si, variant_of[ci]);
+        match groups.iter_mut().find(|g| g.0 == key) {
+            Some(g) => g.1.push((ci, seed)),
+            None => groups.push((key, vec![(ci, seed)])),
+        }
     }
-    let solved: Vec<(Scenario, Result<GroundTruth, String>)> = pool.install(|| {
-        needed
-            .par_iter()
-            .map(|&(si, vi)| {
-                let sc = variants[vi].apply(&scenarios[si].1);
-                let gt = truth::solve(&sc).map_err(|e| e.to_string());
-                (sc, gt)
-            })
-            .collect()
-    });
-    let truths: HashMap<(usize, usize), &(Scenario, Result<GroundTruth, String>)> =
-        needed.iter().copied().zip(&solved).collect();
+    let rapier = groups
+        .iter()
+        .filter(|((si, vi), _)| variants[*vi].apply(&scenarios[*si].1).engine.kind == EngineKind::Rapier)
+        .count();
+    if opts.progress && rapier > 0 {
+        eprintln!("sweep: {} truths to solve, {rapier} of them by the rapier engine (seconds each)", groups.len());
+    }
     let bar =
         if opts.progress { indicatif::ProgressBar::new(todo.len() as u64) } else { indicatif::ProgressBar::hidden() };
     bar.set_style(
@@ -291,12 +291,15 @@ pub fn run(spec: &SweepSpec, opts: &SweepOptions) -> anyhow::Result<SweepReport>
     );
     let appender = Mutex::new(rows::Appender::open(&rows_path)?);
     let written: anyhow::Result<()> = pool.install(|| {
-        todo.par_iter().try_for_each(|&(si, ci, seed)| {
-            let (sc, gt) = truths[&(si, variant_of[ci])];
-            let row = run_item(sc, gt, &cells[ci], spec, seed);
-            appender.lock().map_err(|_| anyhow::anyhow!("a worker panicked while writing"))?.append(&row)?;
-            bar.inc(1);
-            Ok(())
+        groups.par_iter().try_for_each(|&((si, vi), ref items)| {
+            let sc = variants[vi].apply(&scenarios[si].1);
+            let gt = truth::solve(&sc).map_err(|e| e.to_string());
+            items.par_iter().try_for_each(|&(ci, seed)| {
+                let row = run_item(&sc, &gt, &cells[ci], spec, seed);
+                appender.lock().map_err(|_| anyhow::anyhow!("a worker panicked while writing"))?.append(&row)?;
+                bar.inc(1);
+                Ok(())
+            })
         })
     });
     bar.finish_and_clear();
