@@ -44,8 +44,10 @@ clean:
 paper-scenarios: build
 	$(BIN) paper-scenarios --out scenarios/paper
 
-# The default study (about 15,500 trials): the paper's cases x Fourier N = 1..40 x 10 seeds,
-# the sequential tolerance, noise and Fourier roughness sweeps. Resumable: rerun after an interruption.
+# The default study (about 19,000 trials): the paper's cases x Fourier N = 1..40 x 10 seeds,
+# the sequential tolerance, noise and Fourier roughness sweeps, and (issue 16) both estimators
+# on rapier truth against peg friction and against the chain's segment count (about 170 rapier
+# solves, 6 + 5.5 min on 2 cores, so about 15 min in all). Resumable: rerun after an interruption.
 # Leaves rows.csv, summary.csv, choose_n.csv and plots/ (PNG, SVG) in results/sweep/*/.
 sweep: build
 	$(BIN) sweep --config scenarios/sweeps/order.toml --out results/sweep/order --plot
@@ -53,6 +55,8 @@ sweep: build
 	$(BIN) sweep --config scenarios/sweeps/noise.toml --out results/sweep/noise --plot
 	$(BIN) sweep --config scenarios/sweeps/roughness.toml --out results/sweep/roughness --plot
 	$(BIN) sweep --config scenarios/sweeps/order_sparse.toml --out results/sweep/order_sparse --plot
+	$(BIN) sweep --config scenarios/sweeps/friction.toml --out results/sweep/friction --plot
+	$(BIN) sweep --config scenarios/sweeps/segments.toml --out results/sweep/segments --plot
 
 # How the default Fourier penalties were chosen: sparsity x roughness on scenarios/tuning/
 # (disjoint from the paper's cases). Leaves results/sweep/tune/ (summary.csv, plots/).
