@@ -189,3 +189,76 @@ fn run_takes_the_engine_flag() {
     let o = run(&args(&["run", "--engine", "chaos", "--out"], &[&out, &sc]));
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("chaos"));
 }
+
+/// Rows of a rows.csv keyed by (scenario, cell, seed), without the timing column.
+fn keyed_rows(path: &Path) -> std::collections::BTreeMap<(String, String, String), Vec<(String, String)>> {
+    table(path)
+        .into_iter()
+        .map(|mut r| {
+            r.remove("elapsed_s");
+            let key = (r["scenario"].clone(), r["cell"].clone(), r["seed"].clone());
+            let mut v: Vec<(String, String)> = r.into_iter().collect();
+            v.sort();
+            (key, v)
+        })
+        .collect()
+}
+
+#[test]
+fn a_killed_rapier_friction_sweep_resumes_to_the_uninterrupted_rows() {
+    use std::process::Stdio;
+    use std::time::{Duration, Instant};
+    let s = Scratch::in_suite(SUITE, "kill");
+    let (sa, sb) = (scenario("table1_test04.toml"), scenario("table1_test01.toml"));
+    let sweep = |out: &Path| {
+        args(
+            &[
+                "sweep",
+                "--model",
+                "dirac",
+                "--engine",
+                "rapier",
+                "--segments",
+                "10",
+                "--friction",
+                "0,0.1,0.2,0.3,0.4,0.5",
+                "--seeds",
+                "2",
+                "--jobs",
+                "2",
+                "--out",
+            ],
+            &[out, &sa, &sb],
+        )
+    };
+    let (a, b) = (s.path("a"), s.path("b"));
+    ok(run(&sweep(&a)));
+    let total = 2 * 6 * 2;
+    let rows_b = b.join("rows.csv");
+    let complete = |p: &Path| std::fs::read_to_string(p).map_or(0, |t| t.matches('\n').count().saturating_sub(1));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_rodload"))
+        .args(sweep(&b))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn the sweep");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let n = complete(&rows_b);
+        if n >= 4 {
+            break;
+        }
+        assert!(child.try_wait().expect("try_wait").is_none(), "the sweep ended with {n} rows before the kill");
+        assert!(Instant::now() < deadline, "only {n} rows in 120 s");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    assert!(child.try_wait().expect("try_wait").is_none(), "the sweep finished before it could be killed");
+    child.kill().expect("kill");
+    let _ = child.wait();
+    let at_kill = complete(&rows_b);
+    assert!((4..total).contains(&at_kill), "{at_kill} of {total} rows at the kill");
+    let o = ok(run(&sweep(&b)));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains(&format!("{at_kill} resumed")), "{err}");
+    assert_eq!(keyed_rows(&rows_b), keyed_rows(&a.join("rows.csv")), "killed + resumed vs uninterrupted");
+}
