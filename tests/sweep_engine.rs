@@ -123,6 +123,7 @@ fn friction_on_frictionless_truth_is_refused_before_anything_runs() {
         (vec!["--friction", "0.2"], "frictionless"),
         (vec!["--friction", "7"], "[0, 5]"),
         (vec!["--segments", "1", "--engine", "rapier"], "2..=2000"),
+        (vec!["--segments", "20"], "segments apply to the rapier chain"),
         (vec!["--engine", "chaos"], "chaos"),
     ] {
         let out = s.path("x");

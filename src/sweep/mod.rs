@@ -161,20 +161,33 @@ fn fill_truth_columns(rows: &mut [Row], scenarios: &[(PathBuf, Scenario)]) {
     }
 }
 
-/// Refuse a friction cell that would reach a cosserat truth (the engine is frictionless and
-/// refuses μ > 0), naming the scenario and the fix, before anything runs.
+/// Refuse a friction or segments cell that would reach a cosserat truth (the engine is
+/// frictionless and refuses μ > 0; it has no segments), naming the scenario and the fix, before
+/// anything runs.
 fn check_friction_engines(cells: &[Cell], scenarios: &[(PathBuf, Scenario)]) -> anyhow::Result<()> {
     for c in cells {
-        let Some(mu) = c.truth.friction.filter(|mu| *mu > 0.0) else { continue };
         for (f, sc) in scenarios {
             let solved = c.truth.apply(sc);
-            anyhow::ensure!(
-                solved.engine.kind != EngineKind::Cosserat || solved.pegs.is_empty(),
-                "`friction` {mu} reaches {} ({}), whose engine is cosserat: the cosserat engine is frictionless; \
-                 add `engine = [\"rapier\"]` to the sweep (or `--engine rapier`)",
-                sc.name,
-                f.display()
-            );
+            if solved.engine.kind != EngineKind::Cosserat {
+                continue;
+            }
+            if let Some(mu) = c.truth.friction.filter(|mu| *mu > 0.0) {
+                anyhow::ensure!(
+                    solved.pegs.is_empty(),
+                    "`friction` {mu} reaches {} ({}), whose engine is cosserat: the cosserat engine is frictionless; \
+                     add `engine = [\"rapier\"]` to the sweep (or `--engine rapier`)",
+                    sc.name,
+                    f.display()
+                );
+            }
+            if let Some(n) = c.truth.segments {
+                anyhow::bail!(
+                    "`segments` {n} reaches {} ({}), whose engine is cosserat: segments apply to the rapier chain; \
+                     add `engine = [\"rapier\"]` to the sweep (or `--engine rapier`)",
+                    sc.name,
+                    f.display()
+                );
+            }
         }
     }
     Ok(())
