@@ -547,8 +547,13 @@ fn truth_axis_charts(rows: &[SummaryRow], all_cells: &[&SummaryRow]) -> Vec<Char
             let mut series = Vec::new();
             for these in &per_line {
                 let first = these[0];
-                let pts: Vec<(f64, f64, f64, f64)> =
-                    these.iter().filter_map(|c| point(find(rows, &c.cell, "all", metric)?, x_of(c)?, scale)).collect();
+                // A fraction (adequate, failed) gets no 5–95 % band: its rows are 0 or 1.
+                let fraction = matches!(metric, "adequacy_consistent" | "failed");
+                let pts: Vec<(f64, f64, f64, f64)> = these
+                    .iter()
+                    .filter_map(|c| point(find(rows, &c.cell, "all", metric)?, x_of(c)?, scale))
+                    .map(|p| if fraction { (p.0, p.1, f64::NAN, f64::NAN) } else { p })
+                    .collect();
                 let (lo, hi) =
                     pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.0), b.max(p.0)));
                 series.push(Series { label: format!("{} (rapier truth)", model_label(first)), points: pts });
