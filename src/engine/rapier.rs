@@ -439,8 +439,13 @@ pub fn solve(
     let ip = &mut world.integration_parameters;
     ip.dt = dt;
     ip.length_unit = 2.0 * radius;
-    ip.contact_softness.natural_frequency = 1000.0;
-    ip.static_contact_softness.natural_frequency = 2000.0;
+    // Contacts with the (kinematic, hence solver-body) pegs use `contact_softness`; rapier's
+    // `static_contact_softness` applies only to fixed or world-attached bodies. At 1 kHz the
+    // contacts near the free end of Table II (small effective mass behind them) sank 0.4–0.6 mm
+    // into the rod and jittered without settling; at 4 kHz every paper case but the soft Fig. 6
+    // settles with penetrations ≤ 2 µm (docs/engines.md).
+    ip.contact_softness.natural_frequency = 4000.0;
+    ip.static_contact_softness.natural_frequency = 4000.0;
     ip.contact_recycling = false;
     ip.num_solver_iterations = 1;
     ip.num_internal_pgs_iterations = settings.contact_iterations;
