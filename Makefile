@@ -44,10 +44,10 @@ clean:
 paper-scenarios: build
 	$(BIN) paper-scenarios --out scenarios/paper
 
-# The default study (about 19,000 trials): the paper's cases x Fourier N = 1..40 x 10 seeds,
+# The default study (about 18,750 trials): the paper's cases x Fourier N = 1..40 x 10 seeds,
 # the sequential tolerance, noise and Fourier roughness sweeps, and (issue 16) both estimators
-# on rapier truth against peg friction and against the chain's segment count (about 170 rapier
-# solves, 6 + 5.5 min on 2 cores, so about 15 min in all). Resumable: rerun after an interruption.
+# on rapier truth against peg friction and against the chain's segment count (275 rapier
+# solves, 5 + 10 min on 2 cores, so about 18 min in all). Resumable: rerun after an interruption.
 # Leaves rows.csv, summary.csv, choose_n.csv and plots/ (PNG, SVG) in results/sweep/*/.
 sweep: build
 	$(BIN) sweep --config scenarios/sweeps/order.toml --out results/sweep/order --plot
