@@ -106,6 +106,8 @@ pub struct Trial {
     pub estimate: Vec<PointForce>,
     /// Σ F (Dirac) or ∫ f ds (Fourier) \[N\].
     pub resultant_n: Vector3<f64>,
+    /// The resultant of the true unknown loads (point loads, contacts, distributed loads) \[N\].
+    pub true_resultant_n: Vector3<f64>,
     /// RMS shape error of the fit \[m\].
     pub rms_m: f64,
     /// The sequential tolerance used \[m\] (Dirac).
@@ -210,10 +212,10 @@ pub fn run(
         Fitted::Fourier(_) => metrics::score_fourier(&truth, &estimate, &resultant_n),
     };
     // Distributed loads count in the true resultant (point loads alone: unchanged).
+    let true_resultant_n: Vector3<f64> =
+        truth.iter().map(|f| f.force_n).chain(gt.applied.distributed.iter().map(|d| d.force_n)).sum();
     if !gt.applied.distributed.is_empty() {
-        let true_n: Vector3<f64> =
-            truth.iter().map(|f| f.force_n).chain(gt.applied.distributed.iter().map(|d| d.force_n)).sum();
-        score = score.with_true_resultant(&resultant_n, &true_n);
+        score = score.with_true_resultant(&resultant_n, &true_resultant_n);
     }
     let fitted_base = problem.base_pose(&layout, &params.globals);
     let true_base = scenario.base.position_m + observation.spec.base_offset_m;
@@ -233,6 +235,7 @@ pub fn run(
         truth,
         estimate,
         resultant_n,
+        true_resultant_n,
         tolerance_m,
         converged,
         elapsed_s,

@@ -169,7 +169,7 @@ impl Row {
         self.location_err_max_m = s.location_err_m.iter().flatten().copied().reduce(f64::max);
         self.magnitude_err_n = mean(s.magnitude_err_n.iter().flatten().copied());
         self.magnitude_rel = mean(s.magnitude_rel.iter().flatten().copied());
-        if !t.truth.is_empty() {
+        if t.true_resultant_n.norm() > 0.0 {
             self.resultant_err_n = Some(s.resultant_err_n);
             self.resultant_rel = Some(s.resultant_rel);
         }
