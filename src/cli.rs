@@ -114,72 +114,7 @@ pub enum Command {
     /// segments × seeds) over scenarios:
     /// DIR/rows.csv (one row per trial, appended as it finishes; rerun to resume),
     /// DIR/summary.csv (per cell: mean, median, p05, p95), DIR/choose_n.csv, DIR/sweep.json.
-    Sweep {
-        /// Scenario files or directories (added to the config file's `scenarios`).
-        paths: Vec<PathBuf>,
-        /// A TOML file with a `[sweep]` table; its keys: scenarios, model, terms, tol_factor,
-        /// tol_m, noise_m, points, seeds, fourier_tau, fourier_sparsity, fourier_prune_z,
-        /// max_forces, engine, friction, segments (lists where the flag takes a list). Flags
-        /// override it.
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Models: fourier, dirac or both.
-        #[arg(long, value_enum)]
-        model: Option<SweepModel>,
-        /// Fourier orders N: a list and/or inclusive ranges, e.g. `1..40` or `5,21`.
-        #[arg(long)]
-        terms: Option<String>,
-        /// Sequential tolerances as multiples of the data's noise estimate, e.g. `1,1.3,2`
-        /// (default 1.3).
-        #[arg(long)]
-        tol_factor: Option<String>,
-        /// Sequential tolerances in metres, e.g. `1e-4,2e-4`.
-        #[arg(long)]
-        tol_m: Option<String>,
-        /// Observation noise sd [m], e.g. `4e-5,8e-5,1.6e-4` (default: each scenario's).
-        #[arg(long)]
-        noise_m: Option<String>,
-        /// Numbers of observed points, e.g. `50,134` (default: each scenario's).
-        #[arg(long)]
-        points: Option<String>,
-        /// Noise draws: seeds 1..=K.
-        #[arg(long)]
-        seeds: Option<u64>,
-        /// Fourier roughness penalties τ, e.g. `0,0.001,0.003,0.01` (default 0.0001; 0: off).
-        #[arg(long)]
-        fourier_tau: Option<String>,
-        /// Fourier sparsity penalties ρ, a list (default 0.03).
-        #[arg(long)]
-        fourier_sparsity: Option<String>,
-        /// Fourier lobe-pruning significances z, a list (default 3; 0: off).
-        #[arg(long)]
-        fourier_prune_z: Option<String>,
-        /// Engines of the truth, a list: `cosserat`, `rapier` or `cosserat,rapier` (default:
-        /// each scenario's `[engine] kind`; see docs/engines.md).
-        #[arg(long, value_enum, value_delimiter = ',')]
-        engine: Option<Vec<EngineArg>>,
-        /// Coulomb friction μ applied to every peg, a list, e.g. `0,0.1,0.3` (default: each
-        /// peg's own; μ > 0 needs the rapier engine).
-        #[arg(long)]
-        friction: Option<String>,
-        /// Rigid segments of the rapier chain, a list, e.g. `10,20,40` (default: each
-        /// scenario's `[engine] segments`, 40).
-        #[arg(long)]
-        segments: Option<String>,
-        /// Run only every M-th work item starting at the K-th (K/M, 1 ≤ K ≤ M); join the shard
-        /// directories with `rodload merge`.
-        #[arg(long)]
-        shard: Option<Shard>,
-        /// Worker threads (default: one per core).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Also draw the plots (PNG and SVG) into DIR/plots.
-        #[arg(long)]
-        plot: bool,
-        /// Output directory.
-        #[arg(long)]
-        out: PathBuf,
-    },
+    Sweep(SweepArgs),
     /// Join the directories of a sharded sweep into one (rows.csv, summary.csv, choose_n.csv).
     Merge {
         /// Shard directories.
@@ -287,4 +222,73 @@ pub struct EstimateArgs {
     /// Do not print the human summary (loads ± 1σ, RMS against the noise, verdict) on stderr.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// The options of `rodload sweep`.
+#[derive(Debug, Clone, Args)]
+pub struct SweepArgs {
+    /// Scenario files or directories (added to the config file's `scenarios`).
+    pub paths: Vec<PathBuf>,
+    /// A TOML file with a `[sweep]` table; its keys: scenarios, model, terms, tol_factor,
+    /// tol_m, noise_m, points, seeds, fourier_tau, fourier_sparsity, fourier_prune_z,
+    /// max_forces, engine, friction, segments (lists where the flag takes a list). Flags
+    /// override it.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Models: fourier, dirac or both.
+    #[arg(long, value_enum)]
+    pub model: Option<SweepModel>,
+    /// Fourier orders N: a list and/or inclusive ranges, e.g. `1..40` or `5,21`.
+    #[arg(long)]
+    pub terms: Option<String>,
+    /// Sequential tolerances as multiples of the data's noise estimate, e.g. `1,1.3,2`
+    /// (default 1.3).
+    #[arg(long)]
+    pub tol_factor: Option<String>,
+    /// Sequential tolerances in metres, e.g. `1e-4,2e-4`.
+    #[arg(long)]
+    pub tol_m: Option<String>,
+    /// Observation noise sd [m], e.g. `4e-5,8e-5,1.6e-4` (default: each scenario's).
+    #[arg(long)]
+    pub noise_m: Option<String>,
+    /// Numbers of observed points, e.g. `50,134` (default: each scenario's).
+    #[arg(long)]
+    pub points: Option<String>,
+    /// Noise draws: seeds 1..=K.
+    #[arg(long)]
+    pub seeds: Option<u64>,
+    /// Fourier roughness penalties τ, e.g. `0,0.001,0.003,0.01` (default 0.0001; 0: off).
+    #[arg(long)]
+    pub fourier_tau: Option<String>,
+    /// Fourier sparsity penalties ρ, a list (default 0.03).
+    #[arg(long)]
+    pub fourier_sparsity: Option<String>,
+    /// Fourier lobe-pruning significances z, a list (default 3; 0: off).
+    #[arg(long)]
+    pub fourier_prune_z: Option<String>,
+    /// Engines of the truth, a list: `cosserat`, `rapier` or `cosserat,rapier` (default:
+    /// each scenario's `[engine] kind`; see docs/engines.md).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub engine: Option<Vec<EngineArg>>,
+    /// Coulomb friction μ applied to every peg, a list, e.g. `0,0.1,0.3` (default: each
+    /// peg's own; μ > 0 needs the rapier engine).
+    #[arg(long)]
+    pub friction: Option<String>,
+    /// Rigid segments of the rapier chain, a list, e.g. `10,20,40` (default: each
+    /// scenario's `[engine] segments`, 40).
+    #[arg(long)]
+    pub segments: Option<String>,
+    /// Run only every M-th work item starting at the K-th (K/M, 1 ≤ K ≤ M); join the shard
+    /// directories with `rodload merge`.
+    #[arg(long)]
+    pub shard: Option<Shard>,
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Also draw the plots (PNG and SVG) into DIR/plots.
+    #[arg(long)]
+    pub plot: bool,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
 }

@@ -5,10 +5,10 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
-use rodload::cli::{Cli, Command, EngineArg};
+use rodload::cli::{Cli, Command, EngineArg, SweepArgs};
 use rodload::engine::EngineKind;
 use rodload::sweep::SweepOptions;
-use rodload::sweep::grid::{self, SweepModel, SweepSpec};
+use rodload::sweep::grid::{self, SweepSpec};
 use rodload::{output, paper, report::plot, scenario::Scenario, truth};
 
 fn simulate(
@@ -202,22 +202,25 @@ fn run_main(paths: &[std::path::PathBuf], seeds: u64, out: &Path, engine: Option
 }
 
 /// Apply the sweep flags over the `[sweep]` file's values (or the defaults).
-#[allow(clippy::too_many_arguments)]
-fn sweep_spec(
-    paths: &[PathBuf],
-    config: Option<&Path>,
-    model: Option<SweepModel>,
-    terms: Option<&str>,
-    tol_factor: Option<&str>,
-    tol_m: Option<&str>,
-    noise_m: Option<&str>,
-    points: Option<&str>,
-    seeds: Option<u64>,
-    fourier_tau: Option<&str>,
-    fourier_sparsity: Option<&str>,
-    fourier_prune_z: Option<&str>,
-    truth: (Option<&[EngineArg]>, Option<&str>, Option<&str>),
-) -> anyhow::Result<SweepSpec> {
+fn sweep_spec(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
+    let SweepArgs {
+        paths,
+        config,
+        model,
+        terms,
+        tol_factor,
+        tol_m,
+        noise_m,
+        points,
+        seeds,
+        fourier_tau,
+        fourier_sparsity,
+        fourier_prune_z,
+        engine,
+        friction,
+        segments,
+        ..
+    } = args;
     let mut spec = match config {
         Some(p) => SweepSpec::from_toml(p)?,
         None => SweepSpec::default(),
@@ -225,7 +228,7 @@ fn sweep_spec(
     spec.scenarios.extend(paths.iter().cloned());
     let bad = |flag: &str, e: String| anyhow::anyhow!("invalid `--{flag}`: {e}");
     if let Some(m) = model {
-        spec.model = m;
+        spec.model = *m;
     }
     if let Some(t) = terms {
         spec.terms = grid::parse_usize_list(t).map_err(|e| bad("terms", e))?;
@@ -243,7 +246,7 @@ fn sweep_spec(
         spec.points = grid::parse_usize_list(t).map_err(|e| bad("points", e))?;
     }
     if let Some(k) = seeds {
-        spec.seeds = k;
+        spec.seeds = *k;
     }
     if let Some(t) = fourier_tau {
         spec.fourier_tau = grid::parse_f64_list(t).map_err(|e| bad("fourier-tau", e))?;
@@ -254,7 +257,6 @@ fn sweep_spec(
     if let Some(t) = fourier_prune_z {
         spec.fourier_prune_z = grid::parse_f64_list(t).map_err(|e| bad("fourier-prune-z", e))?;
     }
-    let (engine, friction, segments) = truth;
     if let Some(e) = engine {
         spec.engine = e.iter().copied().map(engine_kind).collect();
     }
@@ -310,44 +312,9 @@ fn main() -> ExitCode {
             simulate(scenario, out, *seed, *gravity, !no_plot, *engine)
         }
         Command::PaperScenarios { out } => paper_scenarios(out),
-        Command::Sweep {
-            paths,
-            config,
-            model,
-            terms,
-            tol_factor,
-            tol_m,
-            noise_m,
-            points,
-            seeds,
-            fourier_tau,
-            fourier_sparsity,
-            fourier_prune_z,
-            engine,
-            friction,
-            segments,
-            shard,
-            jobs,
-            plot,
-            out,
-        } => sweep_spec(
-            paths,
-            config.as_deref(),
-            *model,
-            terms.as_deref(),
-            tol_factor.as_deref(),
-            tol_m.as_deref(),
-            noise_m.as_deref(),
-            points.as_deref(),
-            *seeds,
-            fourier_tau.as_deref(),
-            fourier_sparsity.as_deref(),
-            fourier_prune_z.as_deref(),
-            (engine.as_deref(), friction.as_deref(), segments.as_deref()),
-        )
-        .and_then(|spec| {
-            let opts = SweepOptions { out: out.clone(), shard: *shard, jobs: *jobs, progress: true };
-            sweep_main(&spec, &opts, *plot)
+        Command::Sweep(args) => sweep_spec(args).and_then(|spec| {
+            let opts = SweepOptions { out: args.out.clone(), shard: args.shard, jobs: args.jobs, progress: true };
+            sweep_main(&spec, &opts, args.plot)
         }),
         Command::Merge { dirs, out } => rodload::sweep::merge(dirs, out).map(|(rows, missing, dup)| {
             eprintln!("merged {rows} rows into {}/rows.csv ({dup} duplicates dropped)", out.display());

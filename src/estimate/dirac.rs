@@ -421,7 +421,8 @@ pub fn fit_n(problem: &FitProblem, n: usize, good_enough_m: f64, opts: &LmOption
     let mut fit = fit_unloaded(problem, opts)?;
     for k in 1..=n {
         let scan = if k == 1 { None } else { Some(linear_scan(problem, Some(&fit))?) };
-        fit = fit_count(problem, k, &fit, scan.as_ref().unwrap_or(&scan0), &scan0, None, stage(k), opts, STARTS)?;
+        let origin = Origin { from: &fit, scan: scan.as_ref().unwrap_or(&scan0), scan0: &scan0, extra: None };
+        fit = fit_count(problem, k, origin, stage(k), opts, STARTS)?;
     }
     Ok(fit)
 }
@@ -655,6 +656,16 @@ fn split_starts(problem: &FitProblem, fit: &DiracFit) -> Vec<Vec<ForceGuess>> {
         .collect()
 }
 
+/// Where [`fit_count`] starts from: the fit `from`, its linearised scan, the unloaded model's,
+/// and a fit with k − 1 forces to grow greedily, if one exists.
+#[derive(Clone, Copy)]
+struct Origin<'a> {
+    from: &'a DiracFit,
+    scan: &'a Scan,
+    scan0: &'a Scan,
+    extra: Option<&'a DiracFit>,
+}
+
 /// The best fit with `k` forces found from the fit `from` (j < k forces, its linearised scan
 /// `scan`; `scan0` is the unloaded model's): for two forces the jointly fitted pairs of the
 /// unloaded scan (a double bend that neither load explains alone); for one more force the
@@ -664,18 +675,15 @@ fn split_starts(problem: &FitProblem, fit: &DiracFit) -> Vec<Vec<ForceGuess>> {
 /// `good_enough_m`. With `count` below [`STARTS`], only `count` locations (or pairs) of the scan
 /// and the previous optimum are tried (no splits, no unloaded pairs, no growth from `extra`):
 /// the probe of whether an adequate fit's best extension can be significant at all.
-#[allow(clippy::too_many_arguments)]
 fn fit_count(
     problem: &FitProblem,
     k: usize,
-    from: &DiracFit,
-    scan: &Scan,
-    scan0: &Scan,
-    extra: Option<&DiracFit>,
+    origin: Origin,
     good_enough_m: f64,
     opts: &LmOptions,
     count: usize,
 ) -> Result<DiracFit, EstimateError> {
+    let Origin { from, scan, scan0, extra } = origin;
     let l = problem.rod.length_m;
     let j = from.forces.len();
     let thorough = count >= STARTS;
@@ -857,7 +865,8 @@ pub fn sequential_test(
             } else {
                 (LmOptions { max_iterations: opts.max_iterations, ..stage_opts }, STARTS)
             };
-            let fit = fit_count(problem, k, &from, scan_ref, &scan0, extra, good_enough_m(k), &count_opts, count)?;
+            let origin = Origin { from: &from, scan: scan_ref, scan0: &scan0, extra };
+            let fit = fit_count(problem, k, origin, good_enough_m(k), &count_opts, count)?;
             keep_better(&mut fits[k], fit);
             screened_rss[k] = None;
             elapsed[k] += t_count.elapsed().as_secs_f64();
