@@ -846,8 +846,7 @@ fn deferred_last_step_completes_to_the_same_solve() {
         let tolerance = fourier::sparse_cost_tolerance(problem.observed.len());
         let opts = LmOptions {
             cost_tolerance: tolerance,
-            reuse_jacobian: true,
-            solve_held_model: true,
+            acceleration: solver::Acceleration::HeldModel,
             ..LmOptions::default()
         };
         let mut plain = start.clone();
@@ -935,8 +934,8 @@ fn pruned_fit_without_pruning_is_the_plain_fit() {
     }
 }
 
-/// Holding the Jacobian over the tail of a sparse Fourier fit (`LmOptions::reuse_jacobian`),
-/// and minimising the held model (`LmOptions::solve_held_model`, the Fourier default), reach
+/// Holding the Jacobian over the tail of a sparse Fourier fit (`Acceleration::HoldJacobian`),
+/// and minimising the held model (`Acceleration::HeldModel`, the Fourier default), reach
 /// the optimum of the same fit relinearised at every step: the penalised cost within 0.2 χ²
 /// units σ̂² (each fit stops once a step gains less than 0.05), the highest peak of |f| within
 /// its own 1-σ location and the resultant |n0| within its own 1-σ (the penalised cost is flat
@@ -953,8 +952,11 @@ fn held_jacobian_reaches_the_optimum_of_fresh_linearisations() {
         let outcome = |reuse: bool, solve_held_model: bool| {
             let opts = LmOptions {
                 cost_tolerance: tolerance,
-                reuse_jacobian: reuse,
-                solve_held_model,
+                acceleration: match (reuse, solve_held_model) {
+                    (false, _) => solver::Acceleration::None,
+                    (true, false) => solver::Acceleration::HoldJacobian,
+                    (true, true) => solver::Acceleration::HeldModel,
+                },
                 ..LmOptions::default()
             };
             let mut params = start.clone();

@@ -155,11 +155,10 @@ impl FourierFit {
 }
 
 /// The solver options of a Fourier fit: the Jacobian held and the held model minimised
-/// ([`LmOptions::solve_held_model`]), and the χ² stopping rule with the sparsity penalty.
+/// ([`solver::Acceleration::HeldModel`]), and the χ² stopping rule with the sparsity penalty.
 fn fourier_options(problem: &FitProblem, opts: &LmOptions) -> LmOptions {
     let mut opts = *opts;
-    opts.reuse_jacobian = true;
-    opts.solve_held_model = true;
+    opts.acceleration = solver::Acceleration::HeldModel;
     if problem.sparsity_weight > 0.0 {
         opts.cost_tolerance = opts.cost_tolerance.max(sparse_cost_tolerance(problem.observed.len()));
     }

@@ -1,11 +1,10 @@
 //! The minimiser of the held model (limited-memory BFGS), for
-//! [`super::LmOptions::solve_held_model`].
+//! [`super::Acceleration::HeldModel`].
 
 use nalgebra::{DVector, Vector3};
 
 use super::step::{DataFactor, Linearisation, OffsetBox, Step, offsets_step, step};
-use crate::estimate::layout::ParamLayout;
-use crate::estimate::problem::{FitParams, FitProblem, PenaltyModel};
+use crate::estimate::problem::{FitParams, PenaltyModel};
 
 /// Iteration limit of [`minimise_held_model`].
 const HELD_MODEL_ITERATIONS: usize = 100;
@@ -17,7 +16,7 @@ const HELD_MODEL_MEMORY: usize = 30;
 /// iterate) after this many iterations.
 const HELD_MODEL_REFRESH: usize = 20;
 
-/// With [`LmOptions::solve_held_model`](super::LmOptions::solve_held_model), the Jacobian is held (and the next step minimises the
+/// With [`Acceleration::HeldModel`](super::Acceleration::HeldModel), the Jacobian is held (and the next step minimises the
 /// held model) after an accepted step whose decrease of Σ|r_i|² the linear model predicted to
 /// within this fraction.
 pub const HELD_MODEL_DATA_GAIN: f64 = 0.02;
@@ -49,7 +48,7 @@ impl HeldData {
     }
 }
 
-/// The minimiser of the held model (a held Jacobian, [`LmOptions::solve_held_model`](super::LmOptions::solve_held_model)), from
+/// The minimiser of the held model (a held Jacobian, [`Acceleration::HeldModel`](super::Acceleration::HeldModel)), from
 /// the first step `first` of that model at damping μ: the data rows linearised, with the
 /// offsets eliminated (R of the [`DataFactor`] for `first`'s free points, undamped), and the
 /// penalty rows exact,
@@ -66,8 +65,7 @@ impl HeldData {
 /// offsets follow δ as in [`offsets_step`], stopping on their bounds.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn minimise_held_model(
-    problem: &FitProblem,
-    layout: &ParamLayout,
+    bx: &OffsetBox,
     params: &FitParams,
     lin: &Linearisation,
     res: &[Vector3<f64>],
@@ -77,7 +75,7 @@ pub(super) fn minimise_held_model(
     penalty: &PenaltyModel,
     tolerance: f64,
 ) -> Step {
-    let ng = layout.globals_len();
+    let ng = params.globals.len();
     let data = {
         let f = DataFactor::find(factors, lin, &first.free);
         let mut qtb: Vec<f64> = f.rows.iter().map(|(i, n)| -n.dot(&res[*i])).collect();
@@ -148,6 +146,6 @@ pub(super) fn minimise_held_model(
         grad = g;
     }
     let mut ds = offsets_step(lin, res, &d, &first.free, 0.0);
-    let alpha = OffsetBox::new(problem, layout, params).clamp_all(&first.free, &mut ds, &params.alpha);
+    let alpha = bx.clamp_all(&first.free, &mut ds);
     Step { dg: d, ds, alpha, ..first }
 }

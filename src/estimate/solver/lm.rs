@@ -1,13 +1,14 @@
-//! The Levenberg–Marquardt driver.
+//! The Levenberg–Marquardt driver: [`LmProblem`] is what it needs of a fit, [`LmState`] what
+//! it carries from one iteration to the next, and [`StepOutcome`] what one iteration did.
 
 use nalgebra::DVector;
 
 use super::held::{HELD_MODEL_DATA_GAIN, HELD_MODEL_TOLERANCE, minimise_held_model};
-use super::step::{DataFactor, Linearisation, Step, bounded_step, objective};
-use super::{FitReport, LmOptions, Termination, with_jacobian};
+use super::step::{DataFactor, Linearisation, OffsetBox, Penalty, Step, bounded_step};
+use super::{Acceleration, FitReport, LmOptions, Termination};
 use crate::error::SolveError;
-use crate::estimate::layout::ParamLayout;
-use crate::estimate::problem::{Evaluation, FitParams, FitProblem};
+use crate::estimate::problem::{Evaluation, FitParams, PenaltyModel};
+use crate::rod::shooting::{Mat6, Vec6};
 
 /// Smallest factor by which one accepted step lowers μ (Nielsen's rule uses 1/3). A gain ratio
 /// ρ ≈ 1 says the linear model predicts the decrease exactly; the fits are close to linear
@@ -23,213 +24,353 @@ pub const HOLD_DATA_GAIN: f64 = 0.1;
 /// tail of the fit, where the iterate no longer moves far from where it was linearised).
 pub const HOLD_BELOW_DECREASE: f64 = 0.05;
 
-/// [`solve_from`] with `factors` of `ev`'s linearisation (generation 0) already computed.
-pub(super) fn solve_factored(
-    problem: &FitProblem,
-    layout: &ParamLayout,
+/// What the driver needs of a fit: evaluations at trial points (without the Jacobian) and
+/// linearisations (with it), the penalty, and the offsets' box.
+pub(super) trait LmProblem {
+    /// The penalty's model, if the fit has penalty rows.
+    fn penalty_model(&self) -> Option<PenaltyModel>;
+    /// The evaluation at a trial point without the Jacobian, its shooting started from
+    /// `z_guess` (with ∂c/∂z there when known).
+    fn trial(&self, params: &FitParams, z_guess: Vec6, dc_dz: Option<&Mat6>) -> Result<Evaluation, SolveError>;
+    /// The evaluation with the Jacobian, its shooting started from `z`.
+    fn linearise(&self, params: &FitParams, z: Option<Vec6>) -> Result<Evaluation, SolveError>;
+    /// The offsets' box at `params`.
+    fn offset_box(&self, params: &FitParams) -> OffsetBox;
+    /// Which offsets may move (all but the slide gauge).
+    fn free_offsets(&self) -> Vec<bool>;
+    /// The spacing h of the nominal arc lengths \[m\] (the scale of a negligible offset step).
+    fn spacing_m(&self) -> f64;
+}
+
+/// What the driver carries from one iteration to the next.
+struct LmState {
+    /// The evaluation at the current parameters (without the Jacobian while one is held).
+    ev: Evaluation,
+    /// The held linearisation while `ev` has no Jacobian.
+    held: Option<Evaluation>,
+    /// Number of the current linearisation (the data factors' key).
+    generation: usize,
+    /// Factors of the data rows of the current linearisation.
+    factors: Vec<DataFactor>,
+    /// Penalty rows at the current parameters.
+    penalty: Penalty,
+    /// The damping μ and its growth factor ν (Nielsen's update).
+    mu: f64,
+    nu: f64,
+    rejected_in_a_row: usize,
+    /// Whether the next step minimises the held model ([`Acceleration::HeldModel`]).
+    model_next: bool,
+    iterations: usize,
+    evaluations: usize,
+    /// The converged step not taken ([`LmOptions::defer_last_step`]).
+    last_step: Option<(FitParams, Evaluation)>,
+}
+
+/// What one iteration did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum StepOutcome {
+    /// The step was taken and the Jacobian held over it.
+    Held,
+    /// The step was taken and the fit linearised at the new point.
+    Taken,
+    /// The held model's minimum was rejected (too far for its linearisation): a plain step
+    /// next, from a fresh linearisation.
+    ModelRejected,
+    /// The step of a stale held linearisation was rejected: linearised anew, μ unchanged.
+    Relinearised,
+    /// The step was rejected: more damping.
+    Damped,
+    /// The solve ends.
+    Stop(Termination),
+}
+
+/// A proposed step with what the linear model predicts of it.
+struct Proposal {
+    step: Step,
+    /// The predicted decrease of Σ|r_i|² alone and of the whole cost.
+    predicted_data: f64,
+    predicted: f64,
+    /// The base wrench to first order, z + (∂z/∂g) δg, and ∂c/∂z, to start the trial's shooting.
+    z_guess: Vec6,
+    dc_dz: Option<Mat6>,
+}
+
+/// The fixed part of one solve.
+struct Driver<'a, P> {
+    fit: &'a P,
+    opts: &'a LmOptions,
+    penalty_model: Option<PenaltyModel>,
+    /// Whether accepted steps may hold the Jacobian.
+    hold: bool,
+    /// Whether held steps minimise the held model (with penalty rows only).
+    held_model: bool,
+}
+
+/// Σ|r_i|² plus the penalty |p|².
+fn objective(ev: &Evaluation, penalty: &Penalty) -> f64 {
+    ev.sum_squares() + penalty.as_ref().map_or(0.0, |(p, _)| p.norm_squared())
+}
+
+/// Minimise from `ev` (an evaluation with the Jacobian at `params`), with `factors` of `ev`'s
+/// linearisation (generation 0) already computed.
+pub(super) fn solve_factored<P: LmProblem>(
+    fit: &P,
     params: &mut FitParams,
-    mut ev: Evaluation,
-    mut factors: Vec<DataFactor>,
+    ev: Evaluation,
+    factors: Vec<DataFactor>,
     opts: &LmOptions,
 ) -> Result<FitReport, SolveError> {
-    let np = ev.residuals.len();
-    let mut evaluations = 0;
-    let mut mu = opts.initial_damping;
-    let mut nu = 2.0;
-    let mut iterations = 0;
-    let mut termination = Termination::MaxIterations;
-    let mut rejected_in_a_row = 0;
-    let penalty_model = problem.penalty_model(layout);
-    let mut penalty = penalty_model.as_ref().map(|m| m.rows(&params.globals));
-    // The held linearisation while `ev` has no Jacobian (LmOptions::reuse_jacobian).
-    let mut held: Option<Evaluation> = None;
-    // LmOptions::solve_held_model: whether the next step minimises the model of the current
-    // linearisation (the first one does; see the hold rule below).
-    let held_model = opts.reuse_jacobian && opts.solve_held_model && penalty_model.is_some();
-    let mut model_next = held_model;
-    let mut generation = 0;
-    let mut last_step = None;
-    while iterations < opts.max_iterations {
-        if let Some((k, rms)) = opts.abandon
-            && iterations >= k
-            && ev.rms_m() > rms
-        {
-            termination = Termination::Abandoned;
-            break;
+    let penalty_model = fit.penalty_model();
+    let hold = opts.acceleration != Acceleration::None;
+    let held_model = opts.acceleration == Acceleration::HeldModel && penalty_model.is_some();
+    let driver = Driver { fit, opts, penalty_model, hold, held_model };
+    let mut st = LmState {
+        ev,
+        held: None,
+        generation: 0,
+        factors,
+        penalty: driver.penalty_model.as_ref().map(|m| m.rows(&params.globals)),
+        mu: opts.initial_damping,
+        nu: 2.0,
+        rejected_in_a_row: 0,
+        model_next: held_model,
+        iterations: 0,
+        evaluations: 0,
+        last_step: None,
+    };
+    let termination = loop {
+        if st.iterations >= opts.max_iterations {
+            break Termination::MaxIterations;
         }
-        iterations += 1;
-        let cost = objective(&ev, &penalty);
-        // The step, and the decrease of Σ|r_i|² and of the penalty that the linearised model
-        // predicts, for the gain ratios.
+        if let Some((k, rms)) = opts.abandon
+            && st.iterations >= k
+            && st.ev.rms_m() > rms
+        {
+            break Termination::Abandoned;
+        }
+        st.iterations += 1;
+        match driver.iterate(&mut st, params)? {
+            StepOutcome::Held | StepOutcome::ModelRejected | StepOutcome::Relinearised => continue,
+            StepOutcome::Taken | StepOutcome::Damped => {}
+            StepOutcome::Stop(t) => break t,
+        }
+        if st.gradient_vanishes() {
+            break Termination::GradientConverged;
+        }
+    };
+    // Only factors of the linearisation at `ev` are of use after the solve: none if `ev` is
+    // evaluated anew here (a held linearisation leaves `ev` without its Jacobian).
+    if st.ev.jacobian.is_none() {
+        st.ev = fit.linearise(params, Some(st.ev.z))?;
+        st.evaluations += 1;
+        st.factors.clear();
+    }
+    let generation = st.generation;
+    st.factors.retain(|f| f.generation == generation);
+    Ok(FitReport {
+        termination,
+        iterations: st.iterations,
+        evaluations: st.evaluations,
+        evaluation: st.ev,
+        last_step: st.last_step,
+        factors: st.factors,
+    })
+}
+
+impl LmState {
+    /// The gradient test: the global gradient Jᵀr (plus the penalty's) relative to ‖J‖‖r‖.
+    fn gradient_vanishes(&self) -> bool {
+        let Some(j) = self.ev.jacobian.as_ref() else { return false };
+        let r = DVector::from_iterator(
+            3 * self.ev.residuals.len(),
+            self.ev.residuals.iter().flat_map(|v| v.iter().copied()),
+        );
+        let mut g = j.tr_mul(&r);
+        if let Some((p, w)) = &self.penalty {
+            g += w.tr_mul(p);
+        }
+        g.amax() <= 1e-12 * j.amax() * r.norm().max(1e-300)
+    }
+
+    /// A rejected step: Nielsen's growth of μ; gives up once μ > 1e4.
+    fn damp(&mut self) -> StepOutcome {
+        self.mu *= self.nu;
+        self.nu *= 2.0;
+        self.rejected_in_a_row += 1;
+        if self.mu > 1e4 {
+            StepOutcome::Stop(if self.rejected_in_a_row > 12 {
+                Termination::NoProgress
+            } else {
+                Termination::CostConverged
+            })
+        } else {
+            StepOutcome::Damped
+        }
+    }
+}
+
+impl<P: LmProblem> Driver<'_, P> {
+    /// One iteration: propose a step, evaluate its trial point, accept or reject it.
+    fn iterate(&self, st: &mut LmState, params: &mut FitParams) -> Result<StepOutcome, SolveError> {
+        let cost = objective(&st.ev, &st.penalty);
         // The penalty model when this step minimises the held model.
-        let inner = if model_next { penalty_model.as_ref() } else { None };
-        let (step, predicted_data, predicted, (z_guess, dc_dz)) = {
-            let src = held.as_ref().unwrap_or(&ev);
-            let Some(jac) = src.jacobian.as_ref() else {
-                termination = Termination::NoProgress;
-                break;
-            };
-            let lin = Linearisation { jac, rates: &src.rates, generation };
-            let Some(mut st) = bounded_step(
-                problem,
-                layout,
-                params,
-                &lin,
-                &ev.residuals,
-                &penalty,
-                mu,
-                opts.reuse_jacobian.then_some(&mut factors),
-            ) else {
-                termination = Termination::NoProgress;
-                break;
-            };
-            if let Some(model) = inner {
-                let tolerance = HELD_MODEL_TOLERANCE * opts.cost_tolerance * cost;
-                st = minimise_held_model(
-                    problem,
-                    layout,
-                    params,
-                    &lin,
-                    &ev.residuals,
-                    mu,
-                    st,
-                    &mut factors,
-                    model,
-                    tolerance,
-                );
-            }
-            let jdg = jac * &st.dg;
-            let linear: f64 = (0..np)
-                .map(|i| (ev.residuals[i] + jdg.fixed_rows::<3>(3 * i) + src.rates[i] * st.ds[i]).norm_squared())
-                .sum();
-            // The held model's penalty is exact; a Gauss–Newton step's is linearised.
-            let linear_penalty = match inner {
-                Some(model) => model.cost_gradient(&(&params.globals + &st.dg)).0,
-                None => penalty.as_ref().map_or(0.0, |(p, w)| (p + w * &st.dg).norm_squared()),
-            };
-            let sse = ev.sum_squares();
-            // The base wrench to first order, z + (∂z/∂g) δg, to start the trial's shooting.
-            let z_guess = match &src.dz_dglobals {
-                Some(dz) if opts.reuse_jacobian => ev.z + dz * &st.dg,
-                _ => ev.z,
-            };
-            let dc_dz = if opts.reuse_jacobian { src.dc_dz } else { None };
-            (st, sse - linear, (cost - linear - linear_penalty).max(1e-300), (z_guess, dc_dz))
+        let inner = if st.model_next { self.penalty_model.as_ref() } else { None };
+        let Some(proposal) = self.propose(st, params, cost, inner) else {
+            return Ok(StepOutcome::Stop(Termination::NoProgress));
         };
+        let Proposal { step, predicted_data, predicted, z_guess, dc_dz } = proposal;
         let Step { dg, ds, alpha, .. } = step;
         let trial = FitParams { globals: &params.globals + &dg, alpha };
         // Trial without the Jacobian: rejected trials cost one plain integration.
-        let outcome = problem.evaluate_from(layout, &trial, Some(z_guess), dc_dz.as_ref(), false);
-        evaluations += 1;
+        let outcome = self.fit.trial(&trial, z_guess, dc_dz.as_ref());
+        st.evaluations += 1;
         // The trial's penalty rows, their Jacobian only once the step is taken.
-        let trial_penalty = penalty_model.as_ref().map(|m| m.values(&trial.globals));
-        match outcome.map(|new| {
+        let trial_penalty = self.penalty_model.as_ref().map(|m| m.values(&trial.globals));
+        let scored = outcome.map(|new| {
             let new_cost = new.sum_squares() + trial_penalty.as_ref().map_or(0.0, |p| p.norm_squared());
             (new, new_cost)
-        }) {
+        });
+        match scored {
             Ok((new, new_cost)) if new_cost < cost => {
-                penalty = penalty_model.as_ref().map(|m| m.rows(&trial.globals));
-                let decrease = (cost - new_cost) / cost.max(1e-300);
-                let step_size = dg.norm() / (params.globals.norm() + 1e-12);
-                let data_rho = (ev.sum_squares() - new.sum_squares()) / predicted_data;
-                let previous = std::mem::replace(params, trial);
-                // Nielsen's damping update (Madsen, Nielsen & Tingleff 2004, §3.2), with the
-                // decrease per step bounded by MIN_DAMPING_FACTOR instead of 1/3.
-                let rho = (cost - new_cost) / predicted;
-                mu = (mu * MIN_DAMPING_FACTOR.max(1.0 - (2.0 * rho - 1.0).powi(3))).max(1e-12);
-                nu = 2.0;
-                rejected_in_a_row = 0;
-                let small = decrease < opts.cost_tolerance
-                    || (step_size < 1e-12 && ds.amax() < 1e-12 * problem.observed.spacing_m(problem.rod.length_m));
-                let keep = opts.reuse_jacobian
-                    && inner.is_none()
-                    && !small
-                    && if held_model {
-                        (data_rho - 1.0).abs() < HELD_MODEL_DATA_GAIN
-                    } else {
-                        decrease < HOLD_BELOW_DECREASE && (data_rho - 1.0).abs() < HOLD_DATA_GAIN
-                    };
-                model_next = keep && held_model;
-                if keep {
-                    if held.is_none() {
-                        held = Some(std::mem::replace(&mut ev, new));
-                    } else {
-                        ev = new;
-                    }
-                    continue;
-                }
-                let was_held = held.take().is_some();
-                if small && !was_held && opts.defer_last_step {
-                    last_step = Some((std::mem::replace(params, previous), new));
-                    termination = if decrease < opts.cost_tolerance {
-                        Termination::CostConverged
-                    } else {
-                        Termination::StepConverged
-                    };
-                    break;
-                }
-                ev = with_jacobian(problem, layout, params, Some(new.z), opts)?;
-                evaluations += 1;
-                generation += 1;
-                if small && !was_held {
-                    termination = if decrease < opts.cost_tolerance {
-                        Termination::CostConverged
-                    } else {
-                        Termination::StepConverged
-                    };
-                    break;
-                }
+                let step = Accepted { cost, new_cost, predicted_data, predicted, dg, ds, from_model: inner.is_some() };
+                self.accept(st, params, trial, new, step)
             }
             _ if inner.is_some() => {
-                // The model's minimum lies too far for its linearisation: a plain step next,
-                // from a fresh linearisation.
-                model_next = false;
-                if held.take().is_some() {
-                    ev = with_jacobian(problem, layout, params, Some(ev.z), opts)?;
-                    evaluations += 1;
-                    generation += 1;
+                st.model_next = false;
+                if st.held.take().is_some() {
+                    let z = st.ev.z;
+                    self.relinearise(st, params, z)?;
                 }
-                continue;
+                Ok(StepOutcome::ModelRejected)
             }
-            _ if held.is_some() => {
-                // A held linearisation gone stale: linearise here and try again, μ unchanged.
-                held = None;
-                ev = with_jacobian(problem, layout, params, Some(ev.z), opts)?;
-                evaluations += 1;
-                generation += 1;
-                continue;
+            _ if st.held.is_some() => {
+                st.held = None;
+                let z = st.ev.z;
+                self.relinearise(st, params, z)?;
+                Ok(StepOutcome::Relinearised)
             }
-            _ => {
-                mu *= nu;
-                nu *= 2.0;
-                rejected_in_a_row += 1;
-                if mu > 1e4 {
-                    termination =
-                        if rejected_in_a_row > 12 { Termination::NoProgress } else { Termination::CostConverged };
-                    break;
-                }
-            }
-        }
-        // Gradient test: the global gradient Jᵀr relative to ‖J‖‖r‖.
-        if let Some(j) = ev.jacobian.as_ref() {
-            let r = DVector::from_iterator(3 * np, ev.residuals.iter().flat_map(|v| v.iter().copied()));
-            let mut g = j.tr_mul(&r);
-            if let Some((p, w)) = &penalty {
-                g += w.tr_mul(p);
-            }
-            if g.amax() <= 1e-12 * j.amax() * r.norm().max(1e-300) {
-                termination = Termination::GradientConverged;
-                break;
-            }
+            _ => Ok(st.damp()),
         }
     }
-    // Only factors of the linearisation at `ev` are of use after the solve: none if `ev` is
-    // evaluated anew here (a held linearisation leaves `ev` without its Jacobian).
-    if ev.jacobian.is_none() {
-        ev = with_jacobian(problem, layout, params, Some(ev.z), opts)?;
-        evaluations += 1;
-        factors.clear();
+
+    /// The damped step from the current linearisation (the held one, if any), or the held
+    /// model's minimum when `inner` is its penalty; `None` when there is no step.
+    fn propose(
+        &self,
+        st: &mut LmState,
+        params: &FitParams,
+        cost: f64,
+        inner: Option<&PenaltyModel>,
+    ) -> Option<Proposal> {
+        let src = st.held.as_ref().unwrap_or(&st.ev);
+        let jac = src.jacobian.as_ref()?;
+        let lin = Linearisation { jac, rates: &src.rates, generation: st.generation };
+        let res = &st.ev.residuals;
+        let bx = self.fit.offset_box(params);
+        let factors = self.hold.then_some(&mut st.factors);
+        let mut step = bounded_step(&bx, self.fit.free_offsets(), &lin, res, &st.penalty, st.mu, factors)?;
+        if let Some(model) = inner {
+            let tolerance = HELD_MODEL_TOLERANCE * self.opts.cost_tolerance * cost;
+            step = minimise_held_model(&bx, params, &lin, res, st.mu, step, &mut st.factors, model, tolerance);
+        }
+        let jdg = jac * &step.dg;
+        let linear: f64 = (0..res.len())
+            .map(|i| (res[i] + jdg.fixed_rows::<3>(3 * i) + src.rates[i] * step.ds[i]).norm_squared())
+            .sum();
+        // The held model's penalty is exact; a Gauss–Newton step's is linearised.
+        let linear_penalty = match inner {
+            Some(model) => model.cost_gradient(&(&params.globals + &step.dg)).0,
+            None => st.penalty.as_ref().map_or(0.0, |(p, w)| (p + w * &step.dg).norm_squared()),
+        };
+        let sse = st.ev.sum_squares();
+        let z_guess = match &src.dz_dglobals {
+            Some(dz) if self.hold => st.ev.z + dz * &step.dg,
+            _ => st.ev.z,
+        };
+        let dc_dz = if self.hold { src.dc_dz } else { None };
+        Some(Proposal {
+            step,
+            predicted_data: sse - linear,
+            predicted: (cost - linear - linear_penalty).max(1e-300),
+            z_guess,
+            dc_dz,
+        })
     }
-    factors.retain(|f| f.generation == generation);
-    Ok(FitReport { termination, iterations, evaluations, evaluation: ev, last_step, factors })
+
+    /// Take the step to `trial` (evaluated as `new`): update μ, then hold the Jacobian, stop, or
+    /// linearise at the new point.
+    fn accept(
+        &self,
+        st: &mut LmState,
+        params: &mut FitParams,
+        trial: FitParams,
+        new: Evaluation,
+        a: Accepted,
+    ) -> Result<StepOutcome, SolveError> {
+        let opts = self.opts;
+        st.penalty = self.penalty_model.as_ref().map(|m| m.rows(&trial.globals));
+        let decrease = (a.cost - a.new_cost) / a.cost.max(1e-300);
+        let step_size = a.dg.norm() / (params.globals.norm() + 1e-12);
+        let data_rho = (st.ev.sum_squares() - new.sum_squares()) / a.predicted_data;
+        let previous = std::mem::replace(params, trial);
+        // Nielsen's damping update (Madsen, Nielsen & Tingleff 2004, §3.2), with the
+        // decrease per step bounded by MIN_DAMPING_FACTOR instead of 1/3.
+        let rho = (a.cost - a.new_cost) / a.predicted;
+        st.mu = (st.mu * MIN_DAMPING_FACTOR.max(1.0 - (2.0 * rho - 1.0).powi(3))).max(1e-12);
+        st.nu = 2.0;
+        st.rejected_in_a_row = 0;
+        let small = decrease < opts.cost_tolerance || (step_size < 1e-12 && a.ds.amax() < 1e-12 * self.fit.spacing_m());
+        let keep = self.hold
+            && !a.from_model
+            && !small
+            && if self.held_model {
+                (data_rho - 1.0).abs() < HELD_MODEL_DATA_GAIN
+            } else {
+                decrease < HOLD_BELOW_DECREASE && (data_rho - 1.0).abs() < HOLD_DATA_GAIN
+            };
+        st.model_next = keep && self.held_model;
+        if keep {
+            if st.held.is_none() {
+                st.held = Some(std::mem::replace(&mut st.ev, new));
+            } else {
+                st.ev = new;
+            }
+            return Ok(StepOutcome::Held);
+        }
+        let was_held = st.held.take().is_some();
+        let converged = (small && !was_held).then_some(if decrease < opts.cost_tolerance {
+            Termination::CostConverged
+        } else {
+            Termination::StepConverged
+        });
+        if let Some(t) = converged
+            && opts.defer_last_step
+        {
+            st.last_step = Some((std::mem::replace(params, previous), new));
+            return Ok(StepOutcome::Stop(t));
+        }
+        self.relinearise(st, params, new.z)?;
+        Ok(converged.map_or(StepOutcome::Taken, StepOutcome::Stop))
+    }
+
+    /// Linearise at `params` (shooting from `z`): a new generation of the data factors.
+    fn relinearise(&self, st: &mut LmState, params: &FitParams, z: Vec6) -> Result<(), SolveError> {
+        st.ev = self.fit.linearise(params, Some(z))?;
+        st.evaluations += 1;
+        st.generation += 1;
+        Ok(())
+    }
+}
+
+/// An accepted step: the costs before and after, the decreases the linear model predicted
+/// (of Σ|r_i|² alone and of the whole cost), and the step.
+struct Accepted {
+    cost: f64,
+    new_cost: f64,
+    predicted_data: f64,
+    predicted: f64,
+    dg: DVector<f64>,
+    ds: DVector<f64>,
+    /// Whether it is the held model's minimum.
+    from_model: bool,
 }

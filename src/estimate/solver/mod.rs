@@ -13,11 +13,12 @@
 //!
 //! The parts: [`linalg`] (the Householder QR and its kernels), `step` (one damped step with
 //! the offsets' active set), `held` (the L-BFGS minimiser of a held model) and `lm` (the
-//! driver).
+//! driver, over a small problem trait that [`FitProblem`] with its layout implements here).
 
 use super::layout::ParamLayout;
-use super::problem::{Evaluation, FitParams, FitProblem};
+use super::problem::{Evaluation, FitParams, FitProblem, PenaltyModel};
 use crate::error::SolveError;
+use crate::rod::shooting::{Mat6, Vec6};
 
 mod held;
 pub mod linalg;
@@ -26,10 +27,10 @@ mod step;
 
 pub use held::HELD_MODEL_DATA_GAIN;
 pub(crate) use linalg::upper_factor;
-use lm::solve_factored;
 pub use lm::{HOLD_BELOW_DECREASE, HOLD_DATA_GAIN};
-use step::DataFactor;
+use lm::{LmProblem, solve_factored};
 pub(crate) use step::normals;
+use step::{DataFactor, OffsetBox};
 
 /// Why the solver stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -57,6 +58,30 @@ impl Termination {
     }
 }
 
+/// How the solver saves Jacobians (tangent integrations and full QRs) over the tail of a fit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Acceleration {
+    /// Every accepted step is followed by a fresh Jacobian.
+    #[default]
+    None,
+    /// Hold the Jacobian over accepted steps that lower the cost by less than
+    /// [`HOLD_BELOW_DECREASE`] while it still predicts the decrease of Σ|r_i|² to
+    /// [`HOLD_DATA_GAIN`] (a held step costs one plain integration and a small QR instead of
+    /// the tangent integration and the full QR); relinearise after a rejected held step and
+    /// before stopping, so that the stopping rule is always met with a fresh Jacobian.
+    HoldJacobian,
+    /// [`Acceleration::HoldJacobian`], and with penalty rows (without them the same as
+    /// `HoldJacobian`): the first step, and the step after an accepted one whose decrease of
+    /// Σ|r_i|² the linear model predicted to within [`HELD_MODEL_DATA_GAIN`], goes to the
+    /// minimum of the model (the data rows linearised, the penalty exact; `minimise_held_model`,
+    /// an L-BFGS) instead of taking one Gauss–Newton step of it; the Jacobian is recomputed at
+    /// the point it reaches (or, if that point is worse, a plain step follows from a fresh
+    /// linearisation). The penalty is the nonlinear part of the Fourier fits (its Gauss–Newton
+    /// model is too curved, so plain steps converge linearly), while the data rows are close
+    /// to linear there.
+    HeldModel,
+}
+
 /// Settings of the solver.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LmOptions {
@@ -71,21 +96,8 @@ pub struct LmOptions {
     pub finite_differences: bool,
     /// `(k, rms_m)`: stop after k iterations if the RMS is still above rms_m.
     pub abandon: Option<(usize, f64)>,
-    /// Hold the Jacobian over accepted steps that lower the cost by less than
-    /// [`HOLD_BELOW_DECREASE`] while it still predicts the decrease of Σ|r_i|² to
-    /// [`HOLD_DATA_GAIN`] (a held step costs one plain integration and a small QR instead of
-    /// the tangent integration and the full QR); relinearise after a rejected held step and
-    /// before stopping, so that the stopping rule is always met with a fresh Jacobian.
-    pub reuse_jacobian: bool,
-    /// With [`LmOptions::reuse_jacobian`] and penalty rows: the first step, and the step after
-    /// an accepted one whose decrease of Σ|r_i|² the linear model predicted to within
-    /// [`HELD_MODEL_DATA_GAIN`], goes to the minimum of the model (the data rows linearised, the
-    /// penalty exact; `minimise_held_model` in this module) instead of taking one Gauss–Newton step of it;
-    /// the Jacobian is recomputed at the point it reaches (or, if that point is worse, a plain
-    /// step follows from a fresh linearisation). The penalty is the nonlinear part of the
-    /// Fourier fits (its Gauss–Newton model is too curved, so plain steps converge linearly),
-    /// while the data rows are close to linear there.
-    pub solve_held_model: bool,
+    /// Whether and how Jacobians are held (the one acceleration strategy).
+    pub acceleration: Acceleration,
     /// On convergence, stop at the point of the last linearisation instead of taking the
     /// converged step and linearising after it: the step (evaluated, without the Jacobian) is
     /// left in [`FitReport::last_step`], and [`take_last_step`] completes the solve exactly as
@@ -103,8 +115,7 @@ impl Default for LmOptions {
             initial_damping: 1e-3,
             finite_differences: false,
             abandon: None,
-            reuse_jacobian: false,
-            solve_held_model: false,
+            acceleration: Acceleration::None,
             defer_last_step: false,
         }
     }
@@ -138,18 +149,48 @@ impl FitReport {
     }
 }
 
-/// An evaluation with the Jacobian, exact or by finite differences as `opts` says.
-fn with_jacobian(
-    problem: &FitProblem,
-    layout: &ParamLayout,
-    params: &FitParams,
-    z: Option<crate::rod::shooting::Vec6>,
-    opts: &LmOptions,
-) -> Result<Evaluation, SolveError> {
-    if opts.finite_differences {
-        problem.evaluate_finite_differences(layout, params, z)
-    } else {
-        problem.evaluate(layout, params, z, true)
+/// The fit problem with its layout and the choice of derivatives: the solver's [`LmProblem`].
+struct Fit<'a> {
+    problem: &'a FitProblem,
+    layout: &'a ParamLayout,
+    finite_differences: bool,
+}
+
+impl<'a> Fit<'a> {
+    fn new(problem: &'a FitProblem, layout: &'a ParamLayout, opts: &LmOptions) -> Self {
+        Self { problem, layout, finite_differences: opts.finite_differences }
+    }
+}
+
+impl LmProblem for Fit<'_> {
+    fn penalty_model(&self) -> Option<PenaltyModel> {
+        self.problem.penalty_model(self.layout)
+    }
+
+    fn trial(&self, params: &FitParams, z_guess: Vec6, dc_dz: Option<&Mat6>) -> Result<Evaluation, SolveError> {
+        self.problem.evaluate_from(self.layout, params, Some(z_guess), dc_dz, false)
+    }
+
+    /// Exact, or by forward finite differences with [`LmOptions::finite_differences`].
+    fn linearise(&self, params: &FitParams, z: Option<Vec6>) -> Result<Evaluation, SolveError> {
+        if self.finite_differences {
+            self.problem.evaluate_finite_differences(self.layout, params, z)
+        } else {
+            self.problem.evaluate(self.layout, params, z, true)
+        }
+    }
+
+    fn offset_box(&self, params: &FitParams) -> OffsetBox {
+        let l = self.problem.rod.length_m;
+        OffsetBox::new(self.problem.observed.nominal_s_m(l), self.spacing_m(), l, &params.alpha)
+    }
+
+    fn free_offsets(&self) -> Vec<bool> {
+        (0..self.layout.points).map(|i| self.layout.free_alpha().contains(&i)).collect()
+    }
+
+    fn spacing_m(&self) -> f64 {
+        self.problem.observed.spacing_m(self.problem.rod.length_m)
     }
 }
 
@@ -160,7 +201,7 @@ pub fn solve(
     params: &mut FitParams,
     opts: &LmOptions,
 ) -> Result<FitReport, SolveError> {
-    let ev = with_jacobian(problem, layout, params, None, opts)?;
+    let ev = Fit::new(problem, layout, opts).linearise(params, None)?;
     let mut report = solve_from(problem, layout, params, ev, opts)?;
     report.evaluations += 1;
     Ok(report)
@@ -175,7 +216,7 @@ pub fn solve_from(
     ev: Evaluation,
     opts: &LmOptions,
 ) -> Result<FitReport, SolveError> {
-    solve_factored(problem, layout, params, ev, Vec::new(), opts)
+    solve_factored(&Fit::new(problem, layout, opts), params, ev, Vec::new(), opts)
 }
 
 /// [`solve_from`] the solution of an earlier solve (`params`, the parameters it returned, and
@@ -194,7 +235,7 @@ pub fn resume(
     for f in &mut factors {
         f.generation = 0;
     }
-    solve_factored(problem, layout, params, report.evaluation, factors, opts)
+    solve_factored(&Fit::new(problem, layout, opts), params, report.evaluation, factors, opts)
 }
 
 /// Take the step [`LmOptions::defer_last_step`] left in `report` (if any): `params` become its
@@ -210,7 +251,7 @@ pub fn take_last_step(
     if let Some((next, new)) = report.last_step.take() {
         report.factors.clear();
         *params = next;
-        report.evaluation = with_jacobian(problem, layout, params, Some(new.z), opts)?;
+        report.evaluation = Fit::new(problem, layout, opts).linearise(params, Some(new.z))?;
         report.evaluations += 1;
     }
     Ok(())

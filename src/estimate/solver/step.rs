@@ -4,18 +4,12 @@
 use nalgebra::{DMatrix, DVector, Vector3};
 
 use super::linalg::StackedQr;
-use crate::estimate::layout::ParamLayout;
-use crate::estimate::problem::{Evaluation, FitParams, FitProblem};
 
 /// Penalty rows at the current parameters, if the problem has them.
 pub(super) type Penalty = Option<(DVector<f64>, DMatrix<f64>)>;
 
-/// Σ|r_i|² plus the penalty |p|².
-pub(super) fn objective(ev: &Evaluation, penalty: &Penalty) -> f64 {
-    ev.sum_squares() + penalty.as_ref().map_or(0.0, |(p, _)| p.norm_squared())
-}
 /// The linearisation a step is computed from: ∂r/∂g and the tangents p'(s_i) of the last
-/// evaluation with the Jacobian (an earlier iterate's when [`LmOptions::reuse_jacobian`](super::LmOptions::reuse_jacobian) holds
+/// evaluation with the Jacobian (an earlier iterate's when [`Acceleration::HoldJacobian`](super::Acceleration::HoldJacobian) holds
 /// it), numbered so that [`DataFactor`] knows when it is stale.
 pub(super) struct Linearisation<'a> {
     pub(super) jac: &'a DMatrix<f64>,
@@ -52,7 +46,7 @@ fn fill_data_rows(qr: &mut StackedQr, jac: &DMatrix<f64>, ahat: &[Vector3<f64>],
 }
 
 /// The data block of the step's least squares problem, factorised (Householder QR), for a held
-/// Jacobian ([`LmOptions::reuse_jacobian`](super::LmOptions::reuse_jacobian)). Its offsets are undamped (μ_α = 0), so that their
+/// Jacobian ([`Acceleration::HoldJacobian`](super::Acceleration::HoldJacobian)). Its offsets are undamped (μ_α = 0), so that their
 /// exact elimination projects point i's rows normal to t_i: each free point gives the two rows
 /// n_kᵀ J_i (n_1, n_2 ⊥ t̂_i), a held point its three. The factor then depends on neither the
 /// residuals nor μ, and a step reuses it while the linearisation and the free points stay the
@@ -243,18 +237,15 @@ pub(super) struct Step {
 /// ratio stalls and the damping climbs.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn bounded_step(
-    problem: &FitProblem,
-    layout: &ParamLayout,
-    params: &FitParams,
+    bx: &OffsetBox,
+    mut free: Vec<bool>,
     lin: &Linearisation,
     res: &[Vector3<f64>],
     penalty: &Penalty,
     mu: f64,
     mut factors: Option<&mut Vec<DataFactor>>,
 ) -> Option<Step> {
-    let bx = OffsetBox::new(problem, layout, params);
-    let np = layout.points;
-    let mut free: Vec<bool> = (0..np).map(|i| layout.free_alpha().contains(&i)).collect();
+    let np = free.len();
     loop {
         let (dg, mut ds, factor) = step(lin, res, penalty, mu, &free, factors.as_deref_mut())?;
         let mut changed = false;
@@ -267,7 +258,7 @@ pub(super) fn bounded_step(
         if changed {
             continue;
         }
-        let alpha = bx.clamp_all(&free, &mut ds, &params.alpha);
+        let alpha = bx.clamp_all(&free, &mut ds);
         return Some(Step { dg, ds, alpha, free, factor });
     }
 }
@@ -276,20 +267,23 @@ pub(super) fn bounded_step(
 pub(super) struct OffsetBox {
     nominal: Vec<f64>,
     h: f64,
+    alpha: DVector<f64>,
     s_now: Vec<f64>,
     bounds: Vec<(f64, f64)>,
 }
 
 impl OffsetBox {
-    pub(super) fn new(problem: &FitProblem, layout: &ParamLayout, params: &FitParams) -> Self {
-        let l = problem.rod.length_m;
-        let h = problem.observed.spacing_m(l);
-        let nominal = problem.observed.nominal_s_m(l);
-        let s_now = (0..layout.points)
-            .map(|i| crate::estimate::layout::s_of_alpha(nominal[i], params.alpha[i], h, l).0)
+    /// The box of the points at nominal arc lengths s_i* (spacing h) on a rod of length L, with
+    /// offsets α.
+    pub(super) fn new(nominal: Vec<f64>, h: f64, length_m: f64, alpha: &DVector<f64>) -> Self {
+        let l = length_m;
+        let s_now = nominal
+            .iter()
+            .zip(alpha.iter())
+            .map(|(&s, &a)| crate::estimate::layout::s_of_alpha(s, a, h, l).0)
             .collect();
         let bounds = nominal.iter().map(|&s| ((s - 0.5 * h).max(0.0), (s + 0.5 * h).min(l))).collect();
-        Self { nominal, h, s_now, bounds }
+        Self { nominal, h, alpha: alpha.clone(), s_now, bounds }
     }
 
     /// Whether point i sits on a bound and `ds` points outwards.
@@ -301,8 +295,8 @@ impl OffsetBox {
 
     /// Stop the free points' steps `ds` on their bounds (zero the others') and return the new
     /// offsets α_i = asin((s_i − s_i*)/(h/2)).
-    pub(super) fn clamp_all(&self, free: &[bool], ds: &mut DVector<f64>, alpha: &DVector<f64>) -> DVector<f64> {
-        let mut alpha = alpha.clone();
+    pub(super) fn clamp_all(&self, free: &[bool], ds: &mut DVector<f64>) -> DVector<f64> {
+        let mut alpha = self.alpha.clone();
         for i in 0..free.len() {
             if !free[i] {
                 ds[i] = 0.0;
