@@ -1,7 +1,15 @@
 //! Householder QR of the solver's stacked least squares matrices, with kernels compiled for
 //! AVX2 and FMA where the CPU has them (the same bits as the portable code).
+//!
+//! The AVX2 path keeps two loops as intrinsics (`partial_sums_avx`, `update2_avx`) behind
+//! `unsafe fn …<const AVX: bool>`: portable versions of both compiled under
+//! `#[target_feature(enable = "avx2,fma")]` (the pattern of `rod/propagate.rs`), with the
+//! accumulators and coefficients as locals, gave the same bits but measured 10–35% slower
+//! (benches/linalg.rs; docs/performance.md).
 
 use nalgebra::{DMatrix, DVector};
+
+use crate::math::dot_fused as dot;
 
 /// Householder QR of a least squares matrix `[A; D]`, A dense (m × n) and D diagonal (n × n,
 /// below A; absent for a plain dense A), with the right-hand side carried as column n, so that
@@ -542,24 +550,6 @@ fn update2_avx(v: [&[f64]; BLOCK], a: &mut [f64], na: [f64; BLOCK], b: &mut [f64
         }
     }
     4 * chunks
-}
-
-/// Dot product with four partial sums.
-#[inline(always)]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for l in 0..4 {
-            acc[l] = x[l].mul_add(y[l], acc[l]);
-        }
-    }
-    let mut tail = 0.0;
-    for (x, y) in ra.iter().zip(rb) {
-        tail += x * y;
-    }
-    (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
 }
 
 #[cfg(test)]
