@@ -419,25 +419,6 @@ pub fn dirac_loads(
         .collect()
 }
 
-/// Basis values and their first two derivatives in s at `s` (order of
-/// [`crate::rod::FourierSeries::basis`]).
-fn basis_with_derivatives(order: usize, length_m: f64, s: f64) -> [Vec<f64>; 3] {
-    let w = std::f64::consts::PI / length_m;
-    let mut out = [vec![0.0; 2 * order + 1], vec![0.0; 2 * order + 1], vec![0.0; 2 * order + 1]];
-    out[0][0] = 1.0;
-    for k in 1..=order {
-        let kw = k as f64 * w;
-        let (sn, cs) = (kw * s).sin_cos();
-        out[0][k] = sn;
-        out[1][k] = kw * cs;
-        out[2][k] = -kw * kw * sn;
-        out[0][order + k] = cs;
-        out[1][order + k] = -kw * sn;
-        out[2][order + k] = -kw * kw * cs;
-    }
-    out
-}
-
 /// Uncertainties of the reported Fourier peaks (the first `count`, highest first).
 ///
 /// The location's gradient follows the peak condition f·f' = 0; the magnitude's is that of
@@ -463,7 +444,7 @@ pub fn fourier_peaks(sd: impl Fn(&DVector<f64>) -> f64, fit: &FourierFit, count:
     let mut phi = vec![0.0; 2 * order + 1];
     let mut out = Vec::new();
     for peak in fit.peaks.iter().take(count) {
-        let [p0, d1, d2] = basis_with_derivatives(order, l, peak.s_m);
+        let [p0, d1, d2] = crate::rod::FourierSeries::basis_with_derivatives(order, l, peak.s_m);
         let (fx, fy) = (value(&p0, 0), value(&p0, 1));
         let (fx1, fy1) = (value(&d1, 0), value(&d1, 1));
         let (fx2, fy2) = (value(&d2, 0), value(&d2, 1));

@@ -155,6 +155,31 @@ impl FourierSeries {
         });
     }
 
+    /// The basis of [`FourierSeries::basis`] at s with its first two derivatives in s:
+    /// `[φ, φ', φ'']`, each of length 2N + 1, with ω_k = kπ/L:
+    ///
+    /// ```text
+    /// φ = [1, sin ω_k s, cos ω_k s],  φ' = [0, ω_k cos ω_k s, −ω_k sin ω_k s],  φ'' = −ω_k² φ (k ≥ 1)
+    /// ```
+    /// Each harmonic by its own `sin_cos` (not the angle-addition recurrence of `basis`, which is
+    /// the integrator's hot path): a few evaluations per fit, at the peaks.
+    pub fn basis_with_derivatives(order: usize, length_m: f64, s: f64) -> [Vec<f64>; 3] {
+        let w = std::f64::consts::PI / length_m;
+        let mut out = [vec![0.0; 2 * order + 1], vec![0.0; 2 * order + 1], vec![0.0; 2 * order + 1]];
+        out[0][0] = 1.0;
+        for k in 1..=order {
+            let kw = k as f64 * w;
+            let (sn, cs) = (kw * s).sin_cos();
+            out[0][k] = sn;
+            out[1][k] = kw * cs;
+            out[2][k] = -kw * kw * sn;
+            out[0][order + k] = cs;
+            out[1][order + k] = -kw * sn;
+            out[2][order + k] = -kw * kw * cs;
+        }
+        out
+    }
+
     /// Index of the coefficient multiplying basis function `b` (0..=2N) in direction `dir`
     /// (0 = x, 1 = y).
     #[inline]
