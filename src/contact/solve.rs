@@ -23,6 +23,7 @@ use nalgebra::{DMatrix, DVector, Vector3};
 
 use super::peg::{self, Peg};
 use crate::error::{ContactError, SolveError};
+use crate::math::newton::{self, NewtonOptions, NewtonStart, NewtonSystem};
 use crate::math::so3;
 use crate::rod::equations::{ContactColumns, RodOde};
 use crate::rod::integrate::{self, DynTangent, Method};
@@ -294,79 +295,31 @@ impl Problem<'_> {
         Ok((r, jac))
     }
 
-    /// Damped Newton from `x` at travel t, reusing the Jacobian while a step still reduces
-    /// |r| by a factor 10 (simplified Newton; an exact Jacobian costs about as much as
+    /// Damped Newton from `x` at travel t ([`crate::math::newton`]: the Jacobian reused while a
+    /// step still reduces |r| by a factor 10; an exact Jacobian costs about as much as
     /// `1 + columns/2` plain residuals). Returns the solution, iterations and |r|.
     fn newton(
         &self,
-        mut x: DVector<f64>,
+        x: DVector<f64>,
         active: &[Active],
         t: f64,
         method: Method,
         tolerance: f64,
         opts: &ContactOptions,
     ) -> Result<(DVector<f64>, usize, f64), (usize, f64)> {
-        const REFRESH: f64 = 0.1;
-        let tol = tolerance * self.force_scale_n;
-        let Ok((mut r, Some(jac))) = self.evaluate(&x, active, t, method, true) else {
+        let sys = Equilibrium { problem: self, active, t, method };
+        let Some((f, factor)) = sys.linearise(&x) else {
             return Err((0, f64::INFINITY));
         };
-        let mut lu = jac.lu();
-        let mut fresh = true;
-        let mut norm = r.norm();
-        let mut it = 0;
-        while it < opts.max_iterations {
-            if norm <= tol {
-                return Ok((x, it, norm));
-            }
-            it += 1;
-            let Some(step) = lu.solve(&(-&r)) else {
-                return Err((it, norm));
-            };
-            let mut s = 1.0;
-            let mut accepted = None;
-            for halvings in 0..25 {
-                let x_try = &x + s * &step;
-                if let Ok((r_try, _)) = self.evaluate(&x_try, active, t, method, false) {
-                    let n_try = r_try.norm();
-                    if n_try <= (1.0 - 1e-4 * s) * norm {
-                        accepted = Some((x_try, r_try, n_try));
-                        break;
-                    }
-                    if halvings == 0 && norm <= 1e3 * tol && n_try <= 2.0 * norm {
-                        return Ok((x, it, norm)); // round-off floor reached
-                    }
-                }
-                if !fresh {
-                    break; // retry with an exact Jacobian before shortening the step
-                }
-                s *= 0.5;
-            }
-            let refresh = match accepted {
-                Some((x_new, r_new, n_new)) => {
-                    let slow = n_new > REFRESH * norm;
-                    x = x_new;
-                    r = r_new;
-                    norm = n_new;
-                    fresh = false;
-                    slow && norm > tol
-                }
-                None if !fresh => true,
-                None => return Err((it, norm)),
-            };
-            if refresh {
-                match self.evaluate(&x, active, t, method, true) {
-                    Ok((r_new, Some(j_new))) => {
-                        r = r_new;
-                        norm = r.norm();
-                        lu = j_new.lu();
-                        fresh = true;
-                    }
-                    _ => return Err((it, norm)),
-                }
-            }
-        }
-        if norm <= tol { Ok((x, it, norm)) } else { Err((it, norm)) }
+        let newton_opts = NewtonOptions {
+            tolerance: tolerance * self.force_scale_n,
+            max_iterations: opts.max_iterations,
+            radius: f64::INFINITY,
+            halvings: 25,
+            floor_takes_better: false,
+            refresh_residual: true,
+        };
+        newton::solve(&sys, NewtonStart { x, f, factor, fresh: true }, &newton_opts)
     }
 
     /// The shape at travel t, sampled every `ds` metres (plus every contact point).
@@ -384,6 +337,46 @@ impl Problem<'_> {
         let outputs: Vec<f64> = (0..=n).map(|i| l * i as f64 / n as f64).collect();
         let y0 = self.base.initial_state(&Vector3::new(z[0], z[1], z[2]), &Vector3::new(z[3], z[4], z[5]));
         shooting::sample(self.rod, &loads, method, &y0, &outputs)
+    }
+}
+
+/// r(x) = 0 at travel t with the contacts `active`, for [`crate::math::newton::solve`].
+struct Equilibrium<'p, 'a> {
+    problem: &'p Problem<'a>,
+    active: &'p [Active],
+    t: f64,
+    method: Method,
+}
+
+impl NewtonSystem for Equilibrium<'_, '_> {
+    type Vector = DVector<f64>;
+    type Factor = nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>;
+
+    fn residual(&self, x: &DVector<f64>) -> Option<DVector<f64>> {
+        self.problem.evaluate(x, self.active, self.t, self.method, false).ok().map(|(r, _)| r)
+    }
+
+    fn linearise(&self, x: &DVector<f64>) -> Option<(DVector<f64>, Self::Factor)> {
+        match self.problem.evaluate(x, self.active, self.t, self.method, true) {
+            Ok((r, Some(jac))) => Some((r, jac.lu())),
+            _ => None,
+        }
+    }
+
+    fn newton_step(&self, lu: &Self::Factor, r: &DVector<f64>) -> Option<DVector<f64>> {
+        lu.solve(&(-r))
+    }
+
+    fn advance(&self, x: &DVector<f64>, t: f64, step: &DVector<f64>) -> DVector<f64> {
+        x + t * step
+    }
+
+    fn norm(&self, r: &DVector<f64>) -> f64 {
+        r.norm()
+    }
+
+    fn step_length(&self, step: &DVector<f64>) -> f64 {
+        step.norm()
     }
 }
 

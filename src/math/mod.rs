@@ -1,4 +1,6 @@
-//! Small geometric helpers shared by the rod model and its users.
+//! Small numerical helpers shared by the rod model and its users: rotations, the damped
+//! Newton method, dot products.
+pub mod newton;
 pub mod simd;
 pub mod so3;
 

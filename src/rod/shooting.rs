@@ -23,6 +23,7 @@ use super::loads::{Frame, LoadSet};
 use super::section::Rod;
 use super::state::{self, Block, RodState, Y};
 use crate::error::SolveError;
+use crate::math::newton::{self, NewtonOptions, NewtonStart, NewtonSystem};
 use crate::math::so3;
 
 /// Pose of the clamped base: position and orientation (third column = rod tangent at s = 0).
@@ -189,21 +190,18 @@ impl Newton<'_> {
         Ok((tip_conditions(&self.ode, &t.y), jac))
     }
 
-    /// Damped Newton from `z` with Jacobian reuse (simplified Newton): the exact Jacobian is
-    /// recomputed only when a step reduces |c| by less than a factor `REFRESH`, or when a
-    /// stale Jacobian gives no descent. Steps longer than `radius` (in the scaled norm
-    /// [`Newton::dist`]) are shortened to it. `Ok((z, iterations, |c|))` when |c| ≤ tol.
-    /// `jacobian`: ∂c/∂z known near `z` (a start for the simplified Newton, refreshed like a
-    /// stale one).
+    /// Damped Newton from `z` ([`crate::math::newton`], with Jacobian reuse): steps longer than
+    /// `radius` (in the scaled norm [`Newton::dist`]) are shortened to it. `Ok((z, iterations,
+    /// |c|))` when |c| ≤ tol. `jacobian`: ∂c/∂z known near `z` (a start for the simplified
+    /// Newton, refreshed like a stale one).
     fn solve(
         &self,
-        mut z: Vec6,
+        z: Vec6,
         jacobian: Option<&Mat6>,
         tol: f64,
         max_iterations: usize,
         radius: f64,
     ) -> Result<(Vec6, usize, f64), (usize, f64)> {
-        const REFRESH: f64 = 0.1;
         // A start that already meets the tolerance (the warm start of a re-evaluation at a
         // solved point) needs no Jacobian: one plain integration instead of a tangent one.
         let c0 = self.residual(&z);
@@ -212,70 +210,52 @@ impl Newton<'_> {
         {
             return Ok((z, 0, c0.norm()));
         }
-        let (mut c, jac, mut fresh) = match (jacobian, c0) {
-            (Some(j), Ok(c0)) => (c0, *j, false),
+        let start = match (jacobian, c0) {
+            (Some(j), Ok(c0)) => NewtonStart { x: z, f: c0, factor: j.lu(), fresh: false },
             _ => match self.residual_and_jacobian(&z) {
-                Ok((c, j)) => (c, j, true),
+                Ok((c, j)) => NewtonStart { x: z, f: c, factor: j.lu(), fresh: true },
                 Err(_) => return Err((0, f64::INFINITY)),
             },
         };
-        let mut lu = jac.lu();
-        let mut norm = c.norm();
-        let mut it = 0;
-        while it < max_iterations {
-            if norm <= tol {
-                return Ok((z, it, norm));
-            }
-            it += 1;
-            let Some(step) = lu.solve(&(-c)) else {
-                return Err((it, norm));
-            };
-            let mut t = (radius / self.dist(&step)).min(1.0);
-            let mut accepted = None;
-            for halvings in 0..30 {
-                let z_try = z + t * step;
-                if let Ok(c_try) = self.residual(&z_try) {
-                    let n_try = c_try.norm();
-                    if n_try <= (1.0 - 1e-4 * t) * norm {
-                        accepted = Some((z_try, c_try, n_try));
-                        break;
-                    }
-                    // Round-off floor: a full step that no longer reduces a tiny residual.
-                    if halvings == 0 && norm <= 1e3 * tol && n_try <= 2.0 * norm {
-                        return Ok(if n_try < norm { (z_try, it, n_try) } else { (z, it, norm) });
-                    }
-                }
-                if !fresh {
-                    break; // retry with an exact Jacobian before shortening the step
-                }
-                t *= 0.5;
-            }
-            match accepted {
-                Some((z_new, c_new, n_new)) => {
-                    let ratio = n_new / norm;
-                    z = z_new;
-                    c = c_new;
-                    norm = n_new;
-                    fresh = false;
-                    if ratio > REFRESH && norm > tol {
-                        let Ok((_, jac)) = self.residual_and_jacobian(&z) else {
-                            return Err((it, norm));
-                        };
-                        lu = jac.lu();
-                        fresh = true;
-                    }
-                }
-                None if !fresh => {
-                    let Ok((_, jac)) = self.residual_and_jacobian(&z) else {
-                        return Err((it, norm));
-                    };
-                    lu = jac.lu();
-                    fresh = true;
-                }
-                None => return Err((it, norm)),
-            }
-        }
-        if norm <= tol { Ok((z, it, norm)) } else { Err((it, norm)) }
+        let opts = NewtonOptions {
+            tolerance: tol,
+            max_iterations,
+            radius,
+            halvings: 30,
+            floor_takes_better: true,
+            refresh_residual: false,
+        };
+        newton::solve(self, start, &opts)
+    }
+}
+
+/// c(z) = 0 for [`crate::math::newton::solve`].
+impl NewtonSystem for Newton<'_> {
+    type Vector = Vec6;
+    type Factor = nalgebra::LU<f64, Const<6>, Const<6>>;
+
+    fn residual(&self, z: &Vec6) -> Option<Vec6> {
+        Newton::residual(self, z).ok()
+    }
+
+    fn linearise(&self, z: &Vec6) -> Option<(Vec6, Self::Factor)> {
+        self.residual_and_jacobian(z).ok().map(|(c, j)| (c, j.lu()))
+    }
+
+    fn newton_step(&self, lu: &Self::Factor, c: &Vec6) -> Option<Vec6> {
+        lu.solve(&(-c))
+    }
+
+    fn advance(&self, z: &Vec6, t: f64, step: &Vec6) -> Vec6 {
+        z + t * step
+    }
+
+    fn norm(&self, c: &Vec6) -> f64 {
+        c.norm()
+    }
+
+    fn step_length(&self, step: &Vec6) -> f64 {
+        self.dist(step)
     }
 }
 
