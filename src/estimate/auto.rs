@@ -39,9 +39,10 @@ use crate::error::EstimateError;
 pub const CRITERION: &str = "bic";
 
 /// The highest order of the smooth Fourier candidates. A smooth candidate of order N has
-/// 4N + 2 coefficients: at N = 4 its BIC penalty (18 ln n ≈ 108 at 134 points) already exceeds
-/// the sparse default's (k ≈ 10–12) by about 40 χ² units, more than any smooth load of the
-/// stress set gains from the next order.
+/// 4N + 2 coefficients: at N = 5 its BIC penalty (22 ln n ≈ 130 at 134 points) exceeds the
+/// sparse order-21 fit's (k ≈ 10–12, about 65) by about 65 χ² units, so it could only win on a
+/// load with several lobes that the sparse fit misses by that much, the kind of load the sparse
+/// fit is for; orders 1–4 cover the smooth shapes (uniform, ramp, one or two broad bumps).
 pub const SMOOTH_ORDERS: usize = 4;
 
 /// BIC = χ² + k ln n ([module docs](self)).
