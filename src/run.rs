@@ -7,7 +7,7 @@ use nalgebra::Vector3;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use crate::estimate::auto::{Candidate, Selection};
+use crate::estimate::auto::Candidate;
 use crate::estimate::problem::FourierPenalty;
 use crate::metrics::{self, PointForce};
 use crate::paper;
@@ -57,9 +57,13 @@ pub struct CaseResult {
 
 impl CaseResult {
     /// What `--model auto` chooses here: `"dirac"` or `"fourier"` by the BIC of the two estimates
-    /// ([`Selection::between`]), as [`crate::estimate::pipeline::estimate`] does.
+    /// ([`crate::estimate::auto::prefers_fourier`]), as [`crate::estimate::pipeline::estimate`] does.
     pub fn auto_model(&self) -> &'static str {
-        Selection::of(vec![self.candidate.clone(), self.fourier.candidate.clone()], 0).map_or("dirac", |s| s.chosen)
+        if crate::estimate::auto::prefers_fourier(&self.candidate, &self.fourier.candidate) {
+            "fourier"
+        } else {
+            "dirac"
+        }
     }
 }
 

@@ -153,11 +153,18 @@ pub fn truth_forces(gt: &GroundTruth) -> Vec<PointForce> {
     v
 }
 
-/// The fit problem a trial solves for `observation` (Fourier weights set for the Fourier model).
-pub fn fit_problem(scenario: &Scenario, observation: &Observation, model: &TrialModel) -> anyhow::Result<FitProblem> {
+/// The fit problem of `observation` before any model's weights: what the pipeline receives
+/// (each Fourier candidate sets its own weights).
+fn observed_problem(scenario: &Scenario, observation: &Observation) -> anyhow::Result<FitProblem> {
     let l = scenario.rod.length_m;
     let observed = ObservedPoints::new(observation.points_m.clone(), l, &scenario.name)?;
-    let mut p = FitProblem::new(scenario.fit_setup(false)?, observed, FIT_STEPS, KEEP_OUT_FRACTION * l);
+    Ok(FitProblem::new(scenario.fit_setup(false)?, observed, FIT_STEPS, KEEP_OUT_FRACTION * l))
+}
+
+/// The fit problem a trial solves for `observation`, with the Fourier weights set for the
+/// Fourier models (for callers that fit it themselves).
+pub fn fit_problem(scenario: &Scenario, observation: &Observation, model: &TrialModel) -> anyhow::Result<FitProblem> {
+    let mut p = observed_problem(scenario, observation)?;
     if let TrialModel::Fourier { penalty, .. } | TrialModel::FourierAuto { penalty, .. } = model {
         p.set_fourier_weights(*penalty);
     }
@@ -174,7 +181,7 @@ pub fn run(
 ) -> anyhow::Result<Trial> {
     let truth = truth_forces(gt);
     let t0 = Instant::now();
-    let problem = fit_problem(scenario, observation, model)?;
+    let problem = observed_problem(scenario, observation)?;
     let outcome = pipeline::estimate(&problem, &model.request(), &LmOptions::default(), truth.len())?;
     let selection = outcome.selection;
     let (problem, fitted, estimate, resultant_n, tolerance_m, unc, adequacy, candidate) = match outcome.estimate {

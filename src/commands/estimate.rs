@@ -225,7 +225,7 @@ fn write_dirac(
         tolerance_m: d.seq.tolerance_m,
         rms_by_terms_m: d.seq.rms_by_terms_m.clone(),
         stages: &d.seq.stages,
-        rule: d.rule,
+        rule: d.rule(),
         adequacy: Some(d.adequacy),
         noise_rms_m,
         converged: d.converged,

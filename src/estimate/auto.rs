@@ -197,6 +197,12 @@ pub struct Selection {
 /// class, is kept.
 pub const EVIDENCE_MARGIN: f64 = 2.0;
 
+/// `--model auto`'s rule: the Fourier family's choice `fourier` displaces the point forces
+/// `dirac` (the reference) as [`Selection::of`] decides between the two.
+pub fn prefers_fourier(dirac: &Candidate, fourier: &Candidate) -> bool {
+    Selection::of(vec![dirac.clone(), fourier.clone()], 0).is_some_and(|s| s.chosen_candidate == 1)
+}
+
 impl Selection {
     /// The lowest-scoring candidate (converged ones first), unless it beats the converged
     /// candidate `reference` by less than [`EVIDENCE_MARGIN`]; None when empty.
@@ -225,8 +231,7 @@ impl Selection {
     /// `--model auto`: `dirac` (the reference) against the Fourier family's choice `fourier`,
     /// with every candidate listed (the point forces first).
     pub fn between(dirac: Candidate, fourier: Selection) -> Self {
-        let pair = Self::of(vec![dirac.clone(), fourier.candidates[fourier.chosen_candidate].clone()], 0);
-        let fourier_chosen = pair.is_some_and(|p| p.chosen_candidate == 1);
+        let fourier_chosen = prefers_fourier(&dirac, &fourier.candidates[fourier.chosen_candidate]);
         let chosen_candidate = if fourier_chosen { 1 + fourier.chosen_candidate } else { 0 };
         let mut candidates = vec![dirac];
         candidates.extend(fourier.candidates);

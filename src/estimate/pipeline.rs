@@ -57,10 +57,11 @@ pub enum ModelRequest {
 pub struct DiracEstimate {
     /// The problem it solved.
     pub problem: FitProblem,
-    /// The fit and how its count was chosen (a fixed count: one stage-less entry).
+    /// The fit and how its count was chosen (a fixed count: no stages, and its `rule` is not
+    /// consulted: [`DiracEstimate::rule`]).
     pub seq: Sequential,
-    /// The rule, None for a fixed count.
-    pub rule: Option<CountRule>,
+    /// What was asked for.
+    pub count: DiracCount,
     /// Its uncertainty.
     pub uncertainty: Option<FitUncertainty>,
     /// Its adequacy.
@@ -87,6 +88,16 @@ pub struct Outcome {
     pub estimate: Estimate,
     /// The candidates and their scores (None when only one model was fitted).
     pub selection: Option<Selection>,
+}
+
+impl DiracEstimate {
+    /// The rule that chose the count; None for a fixed count.
+    pub fn rule(&self) -> Option<CountRule> {
+        match self.count {
+            DiracCount::Fixed(_) => None,
+            DiracCount::Select { rule, .. } => Some(rule),
+        }
+    }
 }
 
 impl Estimate {
@@ -117,14 +128,14 @@ impl Estimate {
 
 /// Fit point forces.
 pub fn dirac(problem: &FitProblem, count: DiracCount, opts: &LmOptions) -> Result<DiracEstimate, EstimateError> {
-    let (seq, rule) = match count {
+    let seq = match count {
         DiracCount::Fixed(n) => {
             let fit = dirac::fit_n(problem, n, dirac::default_tolerance_m(&problem.observed.points_m), opts)?;
             let rms_by_terms_m = vec![fit.rms_m()];
             let rule = CountRule::FTest { alpha: super::selection::DEFAULT_ALPHA };
-            (Sequential { fit, rms_by_terms_m, stages: Vec::new(), rule, tolerance_m: None, reached: true }, None)
+            Sequential { fit, rms_by_terms_m, stages: Vec::new(), rule, tolerance_m: None, reached: true }
         }
-        DiracCount::Select { rule, max_forces } => (dirac::select(problem, rule, max_forces, opts)?, Some(rule)),
+        DiracCount::Select { rule, max_forces } => dirac::select(problem, rule, max_forces, opts)?,
     };
     let fit = &seq.fit;
     let load_scale = fit.forces.iter().map(|f| f.force_n.norm()).sum::<f64>() + problem.rod.force_scale_n();
@@ -136,7 +147,7 @@ pub fn dirac(problem: &FitProblem, count: DiracCount, opts: &LmOptions) -> Resul
     let ev = &fit.report.evaluation;
     let candidate = Candidate::new(("dirac", fit.forces.len(), None), &scored, ev, sd, converged);
     let adequacy = scored.adequacy;
-    Ok(DiracEstimate { problem: problem.clone(), seq, rule, uncertainty, adequacy, converged, candidate })
+    Ok(DiracEstimate { problem: problem.clone(), seq, count, uncertainty, adequacy, converged, candidate })
 }
 
 /// Fit a Fourier series: `order` fixed (the sparse candidate alone, as `--terms N`) or chosen.
