@@ -122,13 +122,15 @@ impl Best {
                 break;
             }
             let mut params = start_params(problem, &layout, forces);
-            // Start from the previous fit's registration and offsets.
+            // Start from the previous fit's registration, offsets and base wrench (the first
+            // shooting solve from it: the start only perturbs that fit's loads).
             if let Some(prev) = previous {
                 let nb = layout.base_len();
                 params.globals.rows_mut(0, nb).copy_from(&prev.params.globals.rows(0, nb));
                 params.alpha.copy_from(&prev.params.alpha);
             }
-            match solver::solve(problem, &layout, &mut params, opts) {
+            let z_guess = previous.map(|p| p.report.evaluation.z);
+            match solver::solve_near(problem, &layout, &mut params, z_guess, opts) {
                 Ok(report) => {
                     if self.fit.as_ref().is_none_or(|b| report.evaluation.rms_m() < b.rms_m()) {
                         let forces = forces_of(problem, &layout, &params, &report.evaluation.z)?;
@@ -338,6 +340,29 @@ impl Scan {
     }
 }
 
+/// A fit's linearised scan ([`linear_scan`]), computed when first needed: a count whose
+/// joint pairs already reach the noise level never uses its predecessor's scan, and the two
+/// counts tried from one fit ([`sequential_test`]'s one and two more forces) share it.
+struct LazyScan<'a> {
+    problem: &'a FitProblem,
+    from: Option<DiracFit>,
+    scan: std::cell::OnceCell<Scan>,
+}
+
+impl<'a> LazyScan<'a> {
+    fn new(problem: &'a FitProblem, from: Option<DiracFit>) -> Self {
+        Self { problem, from, scan: std::cell::OnceCell::new() }
+    }
+
+    fn get(&self) -> Result<&Scan, EstimateError> {
+        if let Some(scan) = self.scan.get() {
+            return Ok(scan);
+        }
+        let scan = linear_scan(self.problem, self.from.as_ref())?;
+        Ok(self.scan.get_or_init(|| scan))
+    }
+}
+
 fn linear_scan(problem: &FitProblem, previous: Option<&DiracFit>) -> Result<Scan, EstimateError> {
     let l = problem.rod.length_m;
     let lo = problem.keep_out_m;
@@ -417,10 +442,10 @@ pub fn fit_n(problem: &FitProblem, n: usize, good_enough_m: f64, opts: &LmOption
         });
     }
     let stage = |k: usize| if k == n { good_enough_m } else { 0.0 };
-    let scan0 = linear_scan(problem, None)?;
+    let scan0 = LazyScan::new(problem, None);
     let mut fit = fit_unloaded(problem, opts)?;
     for k in 1..=n {
-        let scan = if k == 1 { None } else { Some(linear_scan(problem, Some(&fit))?) };
+        let scan = (k > 1).then(|| LazyScan::new(problem, Some(fit.clone())));
         let origin = Origin { from: &fit, scan: scan.as_ref().unwrap_or(&scan0), scan0: &scan0, extra: None };
         fit = fit_count(problem, k, origin, stage(k), opts, STARTS)?;
     }
@@ -659,10 +684,10 @@ fn split_starts(problem: &FitProblem, fit: &DiracFit) -> Vec<Vec<ForceGuess>> {
 /// Where [`fit_count`] starts from: the fit `from`, its linearised scan, the unloaded model's,
 /// and a fit with k − 1 forces to grow greedily, if one exists.
 #[derive(Clone, Copy)]
-struct Origin<'a> {
+struct Origin<'a, 'p> {
     from: &'a DiracFit,
-    scan: &'a Scan,
-    scan0: &'a Scan,
+    scan: &'a LazyScan<'p>,
+    scan0: &'a LazyScan<'p>,
     extra: Option<&'a DiracFit>,
 }
 
@@ -678,7 +703,7 @@ struct Origin<'a> {
 fn fit_count(
     problem: &FitProblem,
     k: usize,
-    origin: Origin,
+    origin: Origin<'_, '_>,
     good_enough_m: f64,
     opts: &LmOptions,
     count: usize,
@@ -711,8 +736,12 @@ fn fit_count(
         best.run(problem, k, &capped(starts_after(problem, Some(p))?), Some(p), good_enough_m, opts)?;
     }
     if thorough && k == 2 {
-        best.run(problem, 2, &scan0.pair_starts(l, STARTS), None, good_enough_m, opts)?;
+        best.run(problem, 2, &scan0.get()?.pair_starts(l, STARTS), None, good_enough_m, opts)?;
     }
+    if best.reached(good_enough_m) {
+        return best.result(k);
+    }
+    let scan = scan.get()?;
     let mut starts: Vec<Vec<ForceGuess>> = Vec::new();
     if k == j + 2 && j > 0 {
         // Pairs clear of the kept forces (2% of L, as for single candidates): a candidate on a
@@ -775,7 +804,9 @@ fn fit_count(
 /// the previous optimum are tried. Within a count, the remaining starts are skipped once one reaches the RSS
 /// expected of a correct model (c ν, [`selection`]). Fits that extend an adequate fit stop
 /// after [`EXPLORE_ITERATIONS`]; any exploratory fit stops when still above `ABANDON_FACTOR` ×
-/// the default tolerance after `ABANDON_AFTER` iterations; the selected fit is then finished.
+/// the default tolerance after `ABANDON_AFTER` iterations, or once a step lowers the cost by
+/// less than [`EXPLORE_CHI2_TOLERANCE`]; the selected fit is then finished. The linearised scan
+/// of a fit is computed once, and only when a count needs it (`LazyScan`).
 pub fn sequential_test(
     problem: &FitProblem,
     alpha: f64,
@@ -790,6 +821,7 @@ pub fn sequential_test(
     let stage_opts = LmOptions {
         abandon: Some((ABANDON_AFTER, far_m)),
         max_iterations: EXPLORE_ITERATIONS.min(opts.max_iterations),
+        cost_tolerance: opts.cost_tolerance.max(selection::chi2_cost_tolerance(EXPLORE_CHI2_TOLERANCE, np)),
         ..*opts
     };
     // The RMS a correct model with k forces leaves on average: c ν / N_p.
@@ -821,7 +853,10 @@ pub fn sequential_test(
         let p = added_force_test(&floored, rss(from), rss(to), to.forces.len() - from.forces.len()).1;
         p < alpha && (p < WALD_BAND * alpha || !adequate_fit(from) || !adequate_fit(to) || distinct(to))
     };
-    let scan0 = linear_scan(problem, None)?;
+    let scan0 = LazyScan::new(problem, None);
+    scan0.get()?;
+    // The scan of the selected fit (selected > 0), until it changes.
+    let mut current: Option<LazyScan> = None;
     // Per count: the best fit found, or the scan's RSS when the count was screened.
     let mut fits: Vec<Option<DiracFit>> = vec![None; max_forces + 1];
     let mut screened_rss: Vec<Option<f64>> = vec![None; max_forces + 1];
@@ -841,12 +876,15 @@ pub fn sequential_test(
             tried = tried.max(k);
             let t_count = std::time::Instant::now();
             let from = fits[selected].clone().expect("the selected count was fitted");
-            let scan = if selected == 0 { None } else { Some(linear_scan(problem, Some(&from))?) };
-            let scan_ref = scan.as_ref().unwrap_or(&scan0);
+            if selected > 0 && current.is_none() {
+                current = Some(LazyScan::new(problem, Some(from.clone())));
+            }
+            let scan_ref = current.as_ref().unwrap_or(&scan0);
             let adequate = from.report.termination.converged() && adequate_fit(&from);
             let mut lin_significant = true;
             if adequate && fits[k].is_none() {
-                let gain = if added == 2 { scan_ref.best_pair_gain_m2(l) } else { scan_ref.best_single_gain_m2() };
+                let scan = scan_ref.get()?;
+                let gain = if added == 2 { scan.best_pair_gain_m2(l) } else { scan.best_single_gain_m2() };
                 let q = selection::PARAMS_PER_FORCE * added;
                 let stat = gain / (q as f64 * floored.max_var_m2());
                 lin_significant = stat >= critical(q);
@@ -882,6 +920,7 @@ pub fn sequential_test(
                 elapsed[selected] += t_refit.elapsed().as_secs_f64();
                 if refit.rms_m() < from.rms_m() {
                     fits[selected] = Some(refit);
+                    current = None;
                     let from = fits[selected].as_ref().expect("just set");
                     if !significant(from, &to) {
                         continue;
@@ -889,6 +928,7 @@ pub fn sequential_test(
                 }
             }
             selected = k;
+            current = None;
             continue 'grow;
         }
         reached = true;
@@ -899,9 +939,11 @@ pub fn sequential_test(
     }
     let mut fit = fits[selected].clone().expect("the selected count was fitted");
     let t_finish = std::time::Instant::now();
-    if !fit.report.termination.converged() {
+    // Finished with the caller's options: an exploratory fit stops at the χ² tolerance (or its
+    // iteration limit); the unloaded fit already has them.
+    if selected > 0 && (stage_opts.cost_tolerance > opts.cost_tolerance || !fit.report.termination.converged()) {
         let mut params = fit.params.clone();
-        let report = solver::solve(problem, &fit.layout, &mut params, opts)?;
+        let report = solver::solve_near(problem, &fit.layout, &mut params, Some(fit.report.evaluation.z), opts)?;
         let forces = forces_of(problem, &fit.layout, &params, &report.evaluation.z)?;
         fit = DiracFit { layout: fit.layout, params, report, forces };
         fits[selected] = Some(fit.clone());
@@ -944,6 +986,14 @@ fn removal_starts(fit: &DiracFit, removed: usize) -> Vec<Vec<ForceGuess>> {
 
 /// The Wald condition of [`sequential_test`] judges steps with α × WALD_BAND ≤ p < α only.
 pub const WALD_BAND: f64 = 0.01;
+
+/// The exploratory fits of [`sequential_test`] stop once an accepted step lowers the cost by
+/// less than this many χ² units σ̂² ([`selection::chi2_cost_tolerance`]): the F-test's critical
+/// decrease is q F_crit ≈ 10 units for one more force, so the RSS is known well enough for it.
+/// Multi-force fits of ill-conditioned loads creep along a valley in the locations: on the
+/// stress case with four loads, iterations 61–97 of the four-force fit lowered the cost by 0.4
+/// units in all, about 0.01 per step. The selected fit is finished with the caller's tolerance.
+pub const EXPLORE_CHI2_TOLERANCE: f64 = 0.05;
 
 /// Iteration limit of the exploratory fits of [`sequential_test`] (a count that may be
 /// rejected); the selected fit is finished with the caller's limit.

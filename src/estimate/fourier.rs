@@ -70,7 +70,7 @@ pub const SPARSE_CHI2_TOLERANCE: f64 = 0.05;
 
 /// The relative cost tolerance of [`SPARSE_CHI2_TOLERANCE`] for `points` observed points.
 pub fn sparse_cost_tolerance(points: usize) -> f64 {
-    SPARSE_CHI2_TOLERANCE / (3.0 * points.max(1) as f64)
+    super::selection::chi2_cost_tolerance(SPARSE_CHI2_TOLERANCE, points)
 }
 
 /// Samples of the distribution.

@@ -606,11 +606,13 @@ impl FitProblem {
         z_guess: Option<Vec6>,
         want_jacobian: bool,
     ) -> Result<Evaluation, SolveError> {
-        self.evaluate_from(layout, params, z_guess, None, want_jacobian)
+        self.evaluate_from(layout, params, z_guess, None, want_jacobian, true)
     }
 
     /// [`FitProblem::evaluate`] with ∂c/∂z near `z_guess` known (an earlier evaluation's
     /// [`Evaluation::dc_dz`]), which saves the shooting solve its first tangent integration.
+    /// Without `fallback`, a shooting solve that fails from `z_guess` is an error at once
+    /// ([`ShootingOptions::fallback`]; the solver's trial points).
     pub fn evaluate_from(
         &self,
         layout: &ParamLayout,
@@ -618,6 +620,7 @@ impl FitProblem {
         z_guess: Option<Vec6>,
         dc_dz: Option<&shooting::Mat6>,
         want_jacobian: bool,
+        fallback: bool,
     ) -> Result<Evaluation, SolveError> {
         let l = self.rod.length_m;
         let g = &params.globals;
@@ -625,6 +628,7 @@ impl FitProblem {
         let loads = self.loads(layout, g)?;
         let mut shoot = ShootingOptions::new(&self.rod);
         shoot.method = self.method;
+        shoot.fallback = fallback;
         let np = self.observed.len();
         let h = self.observed.spacing_m(l);
         let nominal = self.observed.nominal_s_m(l);

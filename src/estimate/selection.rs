@@ -168,6 +168,13 @@ pub fn noise_floor_var_m2(length_m: f64) -> f64 {
     (1e-6 * length_m).powi(2)
 }
 
+/// The relative cost tolerance of an LM fit that stops once a step lowers the cost by less
+/// than `units` χ² units σ̂² (σ̂ the noise RMS per component): a relative decrease of
+/// units / (3 N_p) of a cost at its expected 3 N_p σ̂² (for `points` = N_p observed points).
+pub fn chi2_cost_tolerance(units: f64, points: usize) -> f64 {
+    units / (3.0 * points.max(1) as f64)
+}
+
 /// Upper tail P(F(d1, d2) > x); NaN when a dof is not positive.
 pub fn f_upper_tail(x: f64, d1: f64, d2: f64) -> f64 {
     if !(x.is_finite() && d1 > 0.0 && d2 > 0.0) {

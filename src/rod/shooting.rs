@@ -60,6 +60,10 @@ pub struct ShootingOptions {
     pub max_iterations: usize,
     /// Load levels tried by continuation before giving up.
     pub max_load_steps: usize,
+    /// Whether a Newton solve from a given guess that fails falls back to the small-deflection
+    /// guess and load continuation (`true`), or fails at once (`false`: an optimiser's trial
+    /// point, which it then rejects as a step instead of paying for a continuation).
+    pub fallback: bool,
 }
 
 impl ShootingOptions {
@@ -70,6 +74,7 @@ impl ShootingOptions {
             tolerance: 1e-12,
             max_iterations: 30,
             max_load_steps: 2000,
+            fallback: true,
         }
     }
 }
@@ -311,10 +316,20 @@ pub fn solve_cantilever_with_stops(
         newton.ode.line_cache = Some(&cache);
     }
     let mut solve = || -> Result<CantileverSolution, SolveError> {
-        if let Some(g) = guess
-            && let Ok((z, it, res)) = newton.solve(g, guess_jacobian, tol, opts.max_iterations, f64::INFINITY)
-        {
-            return Ok(solution(z, it, 1, res));
+        if let Some(g) = guess {
+            match newton.solve(g, guess_jacobian, tol, opts.max_iterations, f64::INFINITY) {
+                Ok((z, it, res)) => return Ok(solution(z, it, 1, res)),
+                Err((iterations, residual_n)) if !opts.fallback => {
+                    return Err(SolveError::NotConverged {
+                        iterations,
+                        residual_n,
+                        load_factor: 0.0,
+                        load_size_n: load_size_n(rod, loads),
+                        force_scale_n: rod.force_scale_n(),
+                    });
+                }
+                Err(_) => {}
+            }
         }
         let guess = balance_guess(rod, base, loads)?;
 

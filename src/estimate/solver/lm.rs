@@ -283,11 +283,13 @@ impl<P: LmProblem> Driver<'_, P> {
             None => st.penalty.as_ref().map_or(0.0, |(p, w)| (p + w * &step.dg).norm_squared()),
         };
         let sse = st.ev.sum_squares();
+        // The trial's shooting starts from the first-order prediction of its base wrench, with
+        // the linearisation's ∂c/∂z for Newton's first step (saves a tangent integration).
         let z_guess = match &src.dz_dglobals {
-            Some(dz) if self.hold => st.ev.z + dz * &step.dg,
-            _ => st.ev.z,
+            Some(dz) => st.ev.z + dz * &step.dg,
+            None => st.ev.z,
         };
-        let dc_dz = if self.hold { src.dc_dz } else { None };
+        let dc_dz = src.dc_dz;
         Some(Proposal {
             step,
             predicted_data: sse - linear,

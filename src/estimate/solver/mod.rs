@@ -168,7 +168,9 @@ impl LmProblem for Fit<'_> {
     }
 
     fn trial(&self, params: &FitParams, z_guess: Vec6, dc_dz: Option<&Mat6>) -> Result<Evaluation, SolveError> {
-        self.problem.evaluate_from(self.layout, params, Some(z_guess), dc_dz, false)
+        // A trial point the shooting cannot reach from the predicted base wrench is a rejected
+        // step (the damping grows), not worth a load continuation.
+        self.problem.evaluate_from(self.layout, params, Some(z_guess), dc_dz, false, false)
     }
 
     /// Exact, or by forward finite differences with [`LmOptions::finite_differences`].
@@ -201,7 +203,19 @@ pub fn solve(
     params: &mut FitParams,
     opts: &LmOptions,
 ) -> Result<FitReport, SolveError> {
-    let ev = Fit::new(problem, layout, opts).linearise(params, None)?;
+    solve_near(problem, layout, params, None, opts)
+}
+
+/// [`solve`] with the first shooting solve started from the base wrench `z_guess` (an earlier
+/// fit's, whose parameters the start perturbs), falling back to continuation if it fails.
+pub fn solve_near(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &mut FitParams,
+    z_guess: Option<Vec6>,
+    opts: &LmOptions,
+) -> Result<FitReport, SolveError> {
+    let ev = Fit::new(problem, layout, opts).linearise(params, z_guess)?;
     let mut report = solve_from(problem, layout, params, ev, opts)?;
     report.evaluations += 1;
     Ok(report)
