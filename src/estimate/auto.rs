@@ -197,6 +197,12 @@ pub struct Selection {
 /// class, is kept.
 pub const EVIDENCE_MARGIN: f64 = 2.0;
 
+/// Every Fourier candidate's fit stops once a step lowers the cost by less than this many χ²
+/// units ([`selection::chi2_cost_tolerance`]; the sparse one already does,
+/// [`fourier::SPARSE_CHI2_TOLERANCE`]): its score is then known to far better than the
+/// [`EVIDENCE_MARGIN`] of 2 units that the choice between candidates needs.
+pub const SCORE_CHI2_TOLERANCE: f64 = 0.05;
+
 /// `--model auto`'s rule: the Fourier family's choice `fourier` displaces the point forces
 /// `dirac` (the reference) as [`Selection::of`] decides between the two.
 pub fn prefers_fourier(dirac: &Candidate, fourier: &Candidate) -> bool {
@@ -307,6 +313,12 @@ pub fn fourier_candidate(
     if variant == FourierVariant::SmoothToClamp {
         p.clamp_weight = 0.0;
     }
+    // A score needs χ² to well under the evidence margin, not to 1e-9 of the cost: the smooth
+    // fits without the clamp prior creep at orders 3-4 (their base tilt is nearly flat).
+    let opts = &LmOptions {
+        cost_tolerance: opts.cost_tolerance.max(selection::chi2_cost_tolerance(SCORE_CHI2_TOLERANCE, p.observed.len())),
+        ..*opts
+    };
     let fit = fourier::fit_pruned(&mut p, order, opts, penalty.prune_z)?;
     let uncertainty = FitUncertainty::fourier(&p, &fit, peaks.min(fit.peaks.len()));
     let k = FitUncertainty::effective_parameters(uncertainty.as_ref(), &fit.layout);
