@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use crate::estimate::problem::FourierPenalty;
-use crate::sweep::grid::{Shard, SweepModel};
+use crate::sweep::grid::{DiracRule, Shard, SweepModel};
 
 /// Load models of `estimate`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -229,18 +229,25 @@ pub struct EstimateArgs {
 pub struct SweepArgs {
     /// Scenario files or directories (added to the config file's `scenarios`).
     pub paths: Vec<PathBuf>,
-    /// A TOML file with a `[sweep]` table; its keys: scenarios, model, terms, tol_factor,
-    /// tol_m, noise_m, points, seeds, fourier_tau, fourier_sparsity, fourier_prune_z,
-    /// max_forces, engine, friction, segments (lists where the flag takes a list). Flags
-    /// override it.
+    /// A TOML file with a `[sweep]` table; its keys: scenarios, model, terms, dirac_rule,
+    /// tol_factor, tol_m, noise_m, points, seeds, fourier_tau, fourier_sparsity,
+    /// fourier_prune_z, max_forces, engine, friction, segments (lists where the flag takes a
+    /// list). Flags override it.
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Models: fourier, dirac or both.
+    /// Models: fourier, dirac, both (fourier and dirac), auto (`estimate --model auto`: point
+    /// forces by the F-test or the Fourier family, the lower BIC), or all three.
     #[arg(long, value_enum)]
     pub model: Option<SweepModel>,
-    /// Fourier orders N: a list and/or inclusive ranges, e.g. `1..40` or `5,21`.
+    /// Fourier orders N: a list and/or inclusive ranges, and `auto` (the order and penalty
+    /// chosen by BIC, as `estimate --terms auto`), e.g. `1..40` or `5,21,auto`.
     #[arg(long)]
     pub terms: Option<String>,
+    /// Count rules of the sequential Dirac cells, a list: `tolerance` (the paper's, with
+    /// --tol-factor / --tol-m), `ftest` (each added force kept by the F-test at α = 1 %,
+    /// `estimate --model dirac`'s default) or `tolerance,ftest` (default: tolerance).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub dirac_rule: Option<Vec<DiracRule>>,
     /// Sequential tolerances as multiples of the data's noise estimate, e.g. `1,1.3,2`
     /// (default 1.3).
     #[arg(long)]

@@ -208,6 +208,7 @@ fn sweep_spec(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
         config,
         model,
         terms,
+        dirac_rule,
         tol_factor,
         tol_m,
         noise_m,
@@ -231,7 +232,10 @@ fn sweep_spec(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
         spec.model = *m;
     }
     if let Some(t) = terms {
-        spec.terms = grid::parse_usize_list(t).map_err(|e| bad("terms", e))?;
+        spec.terms = grid::parse_terms_list(t).map_err(|e| bad("terms", e))?;
+    }
+    if let Some(r) = dirac_rule {
+        spec.dirac_rule = r.clone();
     }
     if let Some(t) = tol_factor {
         spec.tol_factor = grid::parse_f64_list(t).map_err(|e| bad("tol-factor", e))?;

@@ -11,7 +11,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use crate::sweep::summary::{self, SummaryRow};
+use crate::sweep::summary::{self, LoadGroup, Metric, SummaryRow};
 
 /// Which direction is better.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -133,11 +133,11 @@ pub enum Verdict {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Comparison {
     /// Metric.
-    pub metric: String,
+    pub metric: Metric,
     /// Cell id.
     pub cell: String,
     /// Load group.
-    pub loads: String,
+    pub loads: LoadGroup,
     /// Statistic.
     pub stat: String,
     /// Baseline value.
@@ -164,12 +164,12 @@ fn stat(s: &SummaryRow, name: &str) -> Option<f64> {
 
 /// Compare `current` with `baseline`.
 pub fn compare(baseline: &[SummaryRow], current: &[SummaryRow], tol: &Tolerances) -> Vec<Comparison> {
-    let key = |s: &SummaryRow| (s.cell.clone(), s.loads.clone(), s.metric.clone());
+    let key = |s: &SummaryRow| (s.cell.clone(), s.loads, s.metric);
     let cur: HashMap<_, &SummaryRow> = current.iter().map(|s| (key(s), s)).collect();
     let base: HashMap<_, &SummaryRow> = baseline.iter().map(|s| (key(s), s)).collect();
     let mut out = Vec::new();
     for b in baseline {
-        let Some(t) = tol.metric.get(&b.metric) else { continue };
+        let Some(t) = tol.metric.get(b.metric.name()) else { continue };
         for st in &tol.stats {
             let Some(bv) = stat(b, st) else { continue };
             let cv = cur.get(&key(b)).and_then(|c| stat(c, st));
@@ -191,9 +191,9 @@ pub fn compare(baseline: &[SummaryRow], current: &[SummaryRow], tol: &Tolerances
                 }
             };
             out.push(Comparison {
-                metric: b.metric.clone(),
+                metric: b.metric,
                 cell: b.cell.clone(),
-                loads: b.loads.clone(),
+                loads: b.loads,
                 stat: st.clone(),
                 baseline: Some(bv),
                 current: cv,
@@ -203,15 +203,15 @@ pub fn compare(baseline: &[SummaryRow], current: &[SummaryRow], tol: &Tolerances
         }
     }
     for c in current {
-        if !tol.metric.contains_key(&c.metric) || base.contains_key(&key(c)) {
+        if !tol.metric.contains_key(c.metric.name()) || base.contains_key(&key(c)) {
             continue;
         }
         for st in &tol.stats {
             if let Some(cv) = stat(c, st) {
                 out.push(Comparison {
-                    metric: c.metric.clone(),
+                    metric: c.metric,
                     cell: c.cell.clone(),
-                    loads: c.loads.clone(),
+                    loads: c.loads,
                     stat: st.clone(),
                     baseline: None,
                     current: Some(cv),
@@ -314,7 +314,7 @@ pub fn run(baseline: &Path, current: &Path, tolerances: Option<&Path>) -> anyhow
     let b = read_summary("baseline", baseline)?;
     let c = read_summary("current", current)?;
     // A tolerance for a metric the baseline lacks (a misspelling such as `rms_mm`) checks nothing.
-    let known: std::collections::BTreeSet<&str> = b.iter().map(|r| r.metric.as_str()).collect();
+    let known: std::collections::BTreeSet<&str> = b.iter().map(|r| r.metric.name()).collect();
     let tol_name = tol_path.as_ref().map_or("the built-in tolerances".to_string(), |p| p.display().to_string());
     let misspelt = tol_path.as_ref().and_then(|_| tol.metric.keys().find(|m| !known.contains(m.as_str())));
     if let Some(bad) = misspelt {
@@ -339,10 +339,10 @@ pub fn run(baseline: &Path, current: &Path, tolerances: Option<&Path>) -> anyhow
 mod tests {
     use super::*;
 
-    fn row(cell: &str, metric: &str, mean: f64) -> SummaryRow {
+    fn row(cell: &str, metric: Metric, mean: f64) -> SummaryRow {
         SummaryRow {
             cell: cell.into(),
-            model: "dirac".into(),
+            model: crate::sweep::rows::RowModel::Dirac,
             terms: None,
             fourier_tau: None,
             fourier_rho: None,
@@ -354,32 +354,38 @@ mod tests {
             engine: String::new(),
             friction: None,
             segments: None,
-            loads: "all".into(),
-            metric: metric.into(),
+            loads: LoadGroup::All,
+            metric,
             count: 3,
             mean: Some(mean),
             sd: None,
             median: Some(mean),
             p05: Some(mean),
             p95: Some(mean),
+            dirac_rule: None,
+            alpha: None,
+            terms_auto: None,
+            chose_dirac: None,
+            terms_chosen: None,
+            chose_sparse: None,
         }
     }
 
     #[test]
     fn direction_and_tolerance_decide() {
         let tol = Tolerances::default();
-        let base = [row("a", "location_err_m", 1e-3), row("a", "count_correct", 0.9)];
-        let better = [row("a", "location_err_m", 0.9e-3), row("a", "count_correct", 1.0)];
+        let base = [row("a", Metric::LocationErrM, 1e-3), row("a", Metric::CountCorrect, 0.9)];
+        let better = [row("a", Metric::LocationErrM, 0.9e-3), row("a", Metric::CountCorrect, 1.0)];
         assert!(passes(&compare(&base, &better, &tol)));
-        let within = [row("a", "location_err_m", 1.04e-3), row("a", "count_correct", 0.9)];
+        let within = [row("a", Metric::LocationErrM, 1.04e-3), row("a", Metric::CountCorrect, 0.9)];
         assert!(passes(&compare(&base, &within, &tol)));
-        let worse = [row("a", "location_err_m", 1.2e-3), row("a", "count_correct", 0.9)];
+        let worse = [row("a", Metric::LocationErrM, 1.2e-3), row("a", Metric::CountCorrect, 0.9)];
         assert!(!passes(&compare(&base, &worse, &tol)));
-        let fewer = [row("a", "location_err_m", 1e-3), row("a", "count_correct", 0.8)];
+        let fewer = [row("a", Metric::LocationErrM, 1e-3), row("a", Metric::CountCorrect, 0.8)];
         assert!(!passes(&compare(&base, &fewer, &tol)));
-        let missing = [row("a", "location_err_m", 1e-3)];
+        let missing = [row("a", Metric::LocationErrM, 1e-3)];
         let c = compare(&base, &missing, &tol);
         assert!(!passes(&c));
-        assert!(c.iter().any(|x| x.verdict == Verdict::Missing && x.metric == "count_correct"));
+        assert!(c.iter().any(|x| x.verdict == Verdict::Missing && x.metric == Metric::CountCorrect));
     }
 }

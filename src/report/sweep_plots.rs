@@ -9,7 +9,9 @@ use std::path::{Path, PathBuf};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::sweep::summary::SummaryRow;
+use crate::sweep::grid::DiracRule;
+use crate::sweep::rows::RowModel;
+use crate::sweep::summary::{LoadGroup, Metric, SummaryRow};
 
 /// One line with its band: (x, mean, p05, p95).
 #[derive(Debug, Clone)]
@@ -159,7 +161,7 @@ where
     Ok(())
 }
 
-fn find<'a>(rows: &'a [SummaryRow], cell: &str, loads: &str, metric: &str) -> Option<&'a SummaryRow> {
+fn find<'a>(rows: &'a [SummaryRow], cell: &str, loads: LoadGroup, metric: Metric) -> Option<&'a SummaryRow> {
     rows.iter().find(|r| r.cell == cell && r.loads == loads && r.metric == metric)
 }
 
@@ -168,11 +170,11 @@ fn point(r: &SummaryRow, x: f64, scale: f64) -> Option<(f64, f64, f64, f64)> {
     Some((x, r.mean? * scale, r.p05.unwrap_or(f64::NAN) * scale, r.p95.unwrap_or(f64::NAN) * scale))
 }
 
-fn loads_label(l: &str) -> String {
+fn loads_label(l: LoadGroup) -> String {
     match l {
-        "all" => "all cases".into(),
-        "1" => "single loads".into(),
-        n => format!("{n} loads"),
+        LoadGroup::All => "all cases".into(),
+        LoadGroup::Count(1) => "single loads".into(),
+        LoadGroup::Count(n) => format!("{n} loads"),
     }
 }
 
@@ -183,7 +185,8 @@ fn bits(x: Option<f64>) -> Option<u64> {
 
 /// Everything of a cell but its noise: model, order, τ, tolerance factor, tolerance, points,
 /// and its truth.
-type ModelSetting = (String, Option<usize>, Option<u64>, Option<u64>, Option<u64>, Option<u64>, Option<u64>, TruthKey);
+type ModelSetting =
+    (RowModel, Option<usize>, Option<u64>, Option<u64>, Option<u64>, Option<u64>, Option<u64>, TruthKey);
 
 /// How a cell's truth was made: engine, friction, segments (cells that differ in it are never
 /// one line of the order, noise, penalty or tolerance charts).
@@ -193,12 +196,16 @@ fn truth_key(c: &SummaryRow) -> TruthKey {
     (c.engine.clone(), bits(c.friction), bits(c.segments))
 }
 
-/// The model of a cell for a legend: "Fourier N = 21" or "sliding Dirac".
+/// The model of a cell for a legend: "Fourier N = 21", "Fourier, N by BIC", "sliding Dirac",
+/// "sliding Dirac (F-test)" or "auto (BIC)".
 fn model_label(c: &SummaryRow) -> String {
-    match (c.model.as_str(), c.terms) {
-        ("fourier", Some(n)) => format!("Fourier N = {n}"),
-        ("fourier", None) => "Fourier".into(),
-        _ => "sliding Dirac".into(),
+    match (c.model, c.terms) {
+        (RowModel::Fourier, Some(n)) => format!("Fourier N = {n}"),
+        (RowModel::Fourier, None) if c.terms_auto == Some(true) => "Fourier, N by BIC".into(),
+        (RowModel::Fourier, None) => "Fourier".into(),
+        (RowModel::Dirac, _) if c.dirac_rule == Some(DiracRule::Ftest) => "sliding Dirac (F-test)".into(),
+        (RowModel::Dirac, _) => "sliding Dirac".into(),
+        (RowModel::Auto, _) => "auto (BIC)".into(),
     }
 }
 
@@ -210,16 +217,7 @@ type OrderSetting = (Option<u64>, Option<u64>, Option<u64>, Option<u64>, TruthKe
 /// Everything that identifies a cell's model but the noise.
 fn model_setting(c: &SummaryRow) -> ModelSetting {
     let b = |x: Option<f64>| x.map(f64::to_bits);
-    (
-        c.model.clone(),
-        c.terms,
-        b(c.fourier_tau),
-        b(c.fourier_rho),
-        b(c.tol_factor),
-        b(c.tol_m),
-        b(c.points),
-        truth_key(c),
-    )
+    (c.model, c.terms, b(c.fourier_tau), b(c.fourier_rho), b(c.tol_factor), b(c.tol_m), b(c.points), truth_key(c))
 }
 
 /// The charts a summary supports (those with at least two x values).
@@ -227,22 +225,22 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
     let mut out = Vec::new();
     let cells = |pred: &dyn Fn(&SummaryRow) -> bool| {
         let mut v: Vec<&SummaryRow> = Vec::new();
-        for r in rows.iter().filter(|r| r.loads == "all" && r.metric == "rms_m" && pred(r)) {
+        for r in rows.iter().filter(|r| r.loads == LoadGroup::All && r.metric == Metric::RmsM && pred(r)) {
             if !v.iter().any(|x| x.cell == r.cell) {
                 v.push(r);
             }
         }
         v
     };
-    let groups: Vec<String> = {
-        let mut g: Vec<String> = rows.iter().map(|r| r.loads.clone()).collect();
+    let groups: Vec<LoadGroup> = {
+        let mut g: Vec<LoadGroup> = rows.iter().map(|r| r.loads).collect();
         g.sort();
         g.dedup();
-        g.retain(|x| x != "all");
-        if g.len() != 1 { std::iter::once("all".to_string()).chain(g).collect() } else { g }
+        g.retain(|x| *x != LoadGroup::All);
+        if g.len() != 1 { std::iter::once(LoadGroup::All).chain(g).collect() } else { g }
     };
     // Fourier order: per (noise, points).
-    let fourier = cells(&|r| r.model == "fourier");
+    let fourier = cells(&|r| r.model == RowModel::Fourier);
     let setting =
         |c: &SummaryRow| (bits(c.noise_m), bits(c.points), bits(c.fourier_tau), bits(c.fourier_rho), truth_key(c));
     let mut settings: Vec<OrderSetting> = Vec::new();
@@ -291,10 +289,10 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             noise_text(first),
             points_text(first)
         );
-        let per_group = |metric: &str, scale: f64| -> Vec<Series> {
+        let per_group = |metric: Metric, scale: f64| -> Vec<Series> {
             groups
                 .iter()
-                .map(|g| Series {
+                .map(|&g| Series {
                     label: loads_label(g),
                     points: these
                         .iter()
@@ -311,7 +309,7 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             y_label: "location error [mm]".into(),
             log_y: false,
             legend: SeriesLabelPosition::UpperRight,
-            series: per_group("location_err_m", 1e3),
+            series: per_group(Metric::LocationErrM, 1e3),
         });
         out.push(Chart {
             file: format!("magnitude_error_vs_terms{suffix}"),
@@ -320,13 +318,13 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             y_label: "magnitude error [%]".into(),
             log_y: false,
             legend: SeriesLabelPosition::UpperRight,
-            series: per_group("magnitude_rel", 100.0),
+            series: per_group(Metric::MagnitudeRel, 100.0),
         });
-        let cond = |metric: &str, label: &str| Series {
+        let cond = |metric: Metric, label: &str| Series {
             label: label.into(),
             points: these
                 .iter()
-                .filter_map(|c| point(find(rows, &c.cell, "all", metric)?, c.terms? as f64, 1.0))
+                .filter_map(|c| point(find(rows, &c.cell, LoadGroup::All, metric)?, c.terms? as f64, 1.0))
                 .collect(),
         };
         out.push(Chart {
@@ -337,8 +335,8 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             log_y: true,
             legend: SeriesLabelPosition::MiddleRight,
             series: vec![
-                cond("condition_number", "data Jacobian"),
-                cond("condition_number_regularized", "with the roughness and clamp penalty"),
+                cond(Metric::ConditionNumber, "data Jacobian"),
+                cond(Metric::ConditionNumberRegularized, "with the roughness and clamp penalty"),
             ],
         });
         out.push(Chart {
@@ -352,7 +350,7 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
                 label: "GCV (mean over scenarios and seeds)".into(),
                 points: these
                     .iter()
-                    .filter_map(|c| point(find(rows, &c.cell, "all", "gcv_m2")?, c.terms? as f64, 1e6))
+                    .filter_map(|c| point(find(rows, &c.cell, LoadGroup::All, Metric::GcvM2)?, c.terms? as f64, 1e6))
                     .collect(),
             }],
         });
@@ -374,19 +372,23 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
         if xs.len() < 2 || xs.windows(2).all(|w| (w[1] - w[0]).abs() < 1e-15) {
             continue;
         }
-        let label = match (k.0.as_str(), k.1) {
-            ("fourier", Some(n)) => format!(
-                "Fourier N = {n}, τ = {}, ρ = {}",
+        let label = match k.0 {
+            RowModel::Fourier | RowModel::Auto => format!(
+                "{}, τ = {}, ρ = {}",
+                model_label(these[0]),
                 these[0].fourier_tau.map_or("?".into(), param),
                 these[0].fourier_rho.map_or("?".into(), param)
             ),
-            _ => "sliding Dirac (sequential)".into(),
+            RowModel::Dirac if these[0].dirac_rule == Some(DiracRule::Ftest) => "sliding Dirac (F-test)".into(),
+            RowModel::Dirac => "sliding Dirac (sequential)".into(),
         };
         noise_series.push(Series {
             label,
             points: these
                 .iter()
-                .filter_map(|c| point(find(rows, &c.cell, "all", "location_err_m")?, c.noise_m? * 1e3, 1e3))
+                .filter_map(|c| {
+                    point(find(rows, &c.cell, LoadGroup::All, Metric::LocationErrM)?, c.noise_m? * 1e3, 1e3)
+                })
                 .collect(),
         });
     }
@@ -422,15 +424,15 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
                 continue;
             }
             let label = format!("N = {}, {other} = {}", k.0.unwrap_or(0), other_of(these[0]).map_or("?".into(), param));
-            let curve = |metric: &str, scale: f64| Series {
+            let curve = |metric: Metric, scale: f64| Series {
                 label: label.clone(),
                 points: these
                     .iter()
-                    .filter_map(|c| point(find(rows, &c.cell, "all", metric)?, x_of(c)?, scale))
+                    .filter_map(|c| point(find(rows, &c.cell, LoadGroup::All, metric)?, x_of(c)?, scale))
                     .collect(),
             };
-            loc.push(curve("location_err_m", 1e3));
-            mag.push(curve("magnitude_rel", 100.0));
+            loc.push(curve(Metric::LocationErrM, 1e3));
+            mag.push(curve(Metric::MagnitudeRel, 100.0));
         }
         if !loc.is_empty() && loc.len() <= COLORS.len() {
             out.push(Chart {
@@ -455,16 +457,16 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
     }
     // Sequential tolerance (factor cells only).
     let mut dirac: Vec<&SummaryRow> =
-        all_cells.iter().copied().filter(|c| c.model == "dirac" && c.tol_factor.is_some()).collect();
+        all_cells.iter().copied().filter(|c| c.model == RowModel::Dirac && c.tol_factor.is_some()).collect();
     dirac.sort_by(|a, b| a.tol_factor.unwrap_or(0.0).total_cmp(&b.tol_factor.unwrap_or(0.0)));
     let base_noise = dirac.first().and_then(|c| c.noise_m);
     let base_truth = dirac.first().map(|c| truth_key(c));
     dirac.retain(|c| bits(c.noise_m) == bits(base_noise) && Some(truth_key(c)) == base_truth);
     if dirac.len() >= 2 {
-        let by = |metric: &str, scale: f64| -> Vec<Series> {
+        let by = |metric: Metric, scale: f64| -> Vec<Series> {
             groups
                 .iter()
-                .map(|g| Series {
+                .map(|&g| Series {
                     label: loads_label(g),
                     points: dirac
                         .iter()
@@ -481,7 +483,7 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             y_label: "forces chosen".into(),
             log_y: false,
             legend: SeriesLabelPosition::UpperRight,
-            series: by("loads_est", 1.0),
+            series: by(Metric::LoadsEst, 1.0),
         });
         out.push(Chart {
             file: "location_error_vs_tolerance".into(),
@@ -490,7 +492,7 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             y_label: "location error [mm]".into(),
             log_y: false,
             legend: SeriesLabelPosition::UpperRight,
-            series: by("location_err_m", 1e3),
+            series: by(Metric::LocationErrM, 1e3),
         });
     }
     out.extend(truth_axis_charts(rows, &all_cells));
@@ -537,21 +539,21 @@ fn truth_axis_charts(rows: &[SummaryRow], all_cells: &[&SummaryRow]) -> Vec<Char
         if per_line.is_empty() || per_line.len() > COLORS.len() / 2 {
             continue;
         }
-        let metrics: [(&str, &str, &str, f64); 4] = [
-            ("location_err_m", "location_error", "location error [mm]", 1e3),
-            ("magnitude_rel", "magnitude_error", "magnitude error [%]", 100.0),
-            ("adequacy_consistent", "adequate", "fits the adequacy test accepts [fraction]", 1.0),
-            ("failed", "failed", "failed trials [fraction]", 1.0),
+        let metrics: [(Metric, &str, &str, f64); 4] = [
+            (Metric::LocationErrM, "location_error", "location error [mm]", 1e3),
+            (Metric::MagnitudeRel, "magnitude_error", "magnitude error [%]", 100.0),
+            (Metric::AdequacyConsistent, "adequate", "fits the adequacy test accepts [fraction]", 1.0),
+            (Metric::Failed, "failed", "failed trials [fraction]", 1.0),
         ];
         for (metric, name, y_label, scale) in metrics {
             let mut series = Vec::new();
             for these in &per_line {
                 let first = these[0];
                 // A fraction (adequate, failed) gets no 5–95 % band: its rows are 0 or 1.
-                let fraction = matches!(metric, "adequacy_consistent" | "failed");
+                let fraction = matches!(metric, Metric::AdequacyConsistent | Metric::Failed);
                 let pts: Vec<(f64, f64, f64, f64)> = these
                     .iter()
-                    .filter_map(|c| point(find(rows, &c.cell, "all", metric)?, x_of(c)?, scale))
+                    .filter_map(|c| point(find(rows, &c.cell, LoadGroup::All, metric)?, x_of(c)?, scale))
                     .map(|p| if fraction { (p.0, p.1, f64::NAN, f64::NAN) } else { p })
                     .collect();
                 let (lo, hi) =
@@ -563,7 +565,8 @@ fn truth_axis_charts(rows: &[SummaryRow], all_cells: &[&SummaryRow]) -> Vec<Char
                     (a.7, b.7) = (Default::default(), Default::default());
                     r.engine == "cosserat" && a == b && bits(r.noise_m) == bits(first.noise_m)
                 });
-                if let Some(r) = reference.and_then(|r| find(rows, &r.cell, "all", metric)).and_then(|r| r.mean)
+                if let Some(r) =
+                    reference.and_then(|r| find(rows, &r.cell, LoadGroup::All, metric)).and_then(|r| r.mean)
                     && lo < hi
                 {
                     let v = r * scale;
@@ -573,7 +576,7 @@ fn truth_axis_charts(rows: &[SummaryRow], all_cells: &[&SummaryRow]) -> Vec<Char
                     });
                 }
             }
-            let legend = if metric == "adequacy_consistent" {
+            let legend = if metric == Metric::AdequacyConsistent {
                 SeriesLabelPosition::LowerLeft
             } else {
                 SeriesLabelPosition::UpperLeft

@@ -21,6 +21,106 @@ pub enum SweepModel {
     Dirac,
     /// Both.
     Both,
+    /// `--model auto` only: point forces (F-test) or the Fourier family, the lower BIC.
+    Auto,
+    /// The Fourier series, the sequential procedure and `--model auto`.
+    All,
+}
+
+impl SweepModel {
+    /// Whether the sweep has Fourier cells.
+    pub fn fourier(self) -> bool {
+        matches!(self, Self::Fourier | Self::Both | Self::All)
+    }
+
+    /// Whether the sweep has sequential Dirac cells.
+    pub fn dirac(self) -> bool {
+        matches!(self, Self::Dirac | Self::Both | Self::All)
+    }
+
+    /// Whether the sweep has `--model auto` cells.
+    pub fn auto(self) -> bool {
+        matches!(self, Self::Auto | Self::All)
+    }
+}
+
+/// A Fourier order of the sweep's `terms`: a number, or `auto` (`--terms auto`: the order and
+/// penalty chosen by BIC, [`crate::estimate::auto::fourier`]). Written as the number or the
+/// string `"auto"`, so a manifest of numbers only is what it was before `auto`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FourierTerms {
+    /// Exactly this order N.
+    Order(usize),
+    /// Chosen from the data.
+    Auto,
+}
+
+impl FourierTerms {
+    /// The fixed order, None for `auto`.
+    pub fn order(self) -> Option<usize> {
+        match self {
+            Self::Order(n) => Some(n),
+            Self::Auto => None,
+        }
+    }
+}
+
+impl From<usize> for FourierTerms {
+    fn from(n: usize) -> Self {
+        Self::Order(n)
+    }
+}
+
+impl Serialize for FourierTerms {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Self::Order(n) => s.serialize_u64(*n as u64),
+            Self::Auto => s.serialize_str("auto"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for FourierTerms {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = FourierTerms;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a Fourier order (a whole number) or \"auto\"")
+            }
+            fn visit_u64<E: serde::de::Error>(self, n: u64) -> Result<FourierTerms, E> {
+                usize::try_from(n)
+                    .map(FourierTerms::Order)
+                    .map_err(|_| E::custom(format!("Fourier order {n} is too large")))
+            }
+            fn visit_i64<E: serde::de::Error>(self, n: i64) -> Result<FourierTerms, E> {
+                match u64::try_from(n) {
+                    Ok(n) => self.visit_u64(n),
+                    Err(_) => Err(E::custom(format!("invalid Fourier order {n}: a whole number ≥ 1, or \"auto\""))),
+                }
+            }
+            fn visit_str<E: serde::de::Error>(self, s: &str) -> Result<FourierTerms, E> {
+                if s.eq_ignore_ascii_case("auto") {
+                    Ok(FourierTerms::Auto)
+                } else {
+                    Err(E::custom(format!("invalid Fourier order {s:?}: a whole number, or \"auto\"")))
+                }
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+/// How the sequential Dirac cells choose their number of forces (`dirac_rule`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum DiracRule {
+    /// The paper's rule: the first count whose RMS is under the tolerance (`tol_factor`,
+    /// `tol_m`; default 1.3 × the noise estimate).
+    Tolerance,
+    /// The F-test of each added force at the false-alarm rate
+    /// [`crate::estimate::selection::DEFAULT_ALPHA`] (`rodload estimate --model dirac`'s default).
+    Ftest,
 }
 
 /// Everything that defines a sweep's rows (the manifest stored next to them).
@@ -33,9 +133,9 @@ pub struct SweepSpec {
     /// Models.
     #[serde(default = "default_model")]
     pub model: SweepModel,
-    /// Fourier orders N.
+    /// Fourier orders N, and/or `auto` (the order and penalty chosen by BIC).
     #[serde(default = "default_terms")]
-    pub terms: Vec<usize>,
+    pub terms: Vec<FourierTerms>,
     /// Sequential tolerances as multiples of the noise RMS estimated from the data.
     #[serde(default)]
     pub tol_factor: Vec<f64>,
@@ -77,13 +177,17 @@ pub struct SweepSpec {
     /// Applies to rapier truth only (a cosserat cell has none).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub segments: Vec<usize>,
+    /// Count rules of the sequential Dirac cells (`tolerance`, `ftest`); empty: `tolerance`
+    /// only. (Not written to sweep.json when empty, so older manifests stay the same.)
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub dirac_rule: Vec<DiracRule>,
 }
 
 fn default_model() -> SweepModel {
     SweepModel::Both
 }
-fn default_terms() -> Vec<usize> {
-    vec![crate::run::FOURIER_ORDER]
+fn default_terms() -> Vec<FourierTerms> {
+    vec![FourierTerms::Order(crate::run::FOURIER_ORDER)]
 }
 fn default_seeds() -> u64 {
     1
@@ -122,6 +226,7 @@ impl Default for SweepSpec {
             engine: Vec::new(),
             friction: Vec::new(),
             segments: Vec::new(),
+            dirac_rule: Vec::new(),
         }
     }
 }
@@ -213,10 +318,25 @@ pub enum CellModel {
         /// Roughness τ and sparsity ρ.
         penalty: FourierPenalty,
     },
+    /// Fourier series with the order and penalty chosen by BIC (`--terms auto`; the sparse
+    /// candidate at the default order, lowered to what the points support).
+    FourierAuto {
+        /// Roughness τ and sparsity ρ of the sparse candidate.
+        penalty: FourierPenalty,
+    },
     /// Sequential sliding Dirac deltas with a tolerance.
     Dirac {
         /// The tolerance.
         tolerance: Tolerance,
+    },
+    /// Sequential sliding Dirac deltas, each added force kept by the F-test at the false-alarm
+    /// rate [`CellModel::alpha`].
+    DiracFTest,
+    /// `--model auto`: the point forces (F-test) or the Fourier family (order chosen), the
+    /// lower BIC.
+    Auto {
+        /// Roughness τ and sparsity ρ of the sparse Fourier candidate.
+        penalty: FourierPenalty,
     },
 }
 
@@ -224,37 +344,61 @@ fn num(x: f64) -> String {
     format!("{x:e}")
 }
 
+impl CellModel {
+    /// The F-test's false-alarm rate of the cells that use it (the estimator's default, 1 %).
+    pub fn alpha(&self) -> Option<f64> {
+        matches!(self, Self::DiracFTest | Self::Auto { .. }).then_some(crate::estimate::selection::DEFAULT_ALPHA)
+    }
+
+    /// The count rule of the sequential procedure, for the cells that run it.
+    pub fn dirac_rule(&self) -> Option<DiracRule> {
+        match self {
+            Self::Dirac { .. } => Some(DiracRule::Tolerance),
+            Self::DiracFTest | Self::Auto { .. } => Some(DiracRule::Ftest),
+            Self::Fourier { .. } | Self::FourierAuto { .. } => None,
+        }
+    }
+}
+
 impl Cell {
     /// Stable text id of the cell, used as its key in `rows.csv`, `summary.csv` and `regress`.
     pub fn id(&self) -> String {
+        let pen = |p: FourierPenalty| format!("tau={};rho={};prune={}", num(p.tau), num(p.rho), num(p.prune_z));
+        let alpha = num(self.model.alpha().unwrap_or(crate::estimate::selection::DEFAULT_ALPHA));
         let model = match self.model {
-            CellModel::Fourier { order, penalty } => {
-                format!(
-                    "fourier;terms={order};tau={};rho={};prune={}",
-                    num(penalty.tau),
-                    num(penalty.rho),
-                    num(penalty.prune_z)
-                )
-            }
+            CellModel::Fourier { order, penalty } => format!("fourier;terms={order};{}", pen(penalty)),
+            CellModel::FourierAuto { penalty } => format!("fourier;terms=auto;{}", pen(penalty)),
             CellModel::Dirac { tolerance: Tolerance::Factor(f) } => format!("dirac;tol_factor={}", num(f)),
             CellModel::Dirac { tolerance: Tolerance::Metres(t) } => format!("dirac;tol_m={}", num(t)),
+            CellModel::DiracFTest => format!("dirac;ftest_alpha={alpha}"),
+            CellModel::Auto { penalty } => format!("auto;ftest_alpha={alpha};{}", pen(penalty)),
         };
         let noise = self.noise_m.map_or("scenario".into(), num);
         let points = self.points.map_or("scenario".into(), |p| p.to_string());
         format!("{model};noise_m={noise};points={points}{}", self.truth.id())
     }
 
-    /// The trial model of the cell.
-    pub fn trial_model(&self, spec: &SweepSpec, noise_estimate_m: impl FnOnce() -> f64) -> TrialModel {
+    /// The trial model of the cell; `sparse_order`: the order of the sparse Fourier candidate
+    /// of the automatic models (the default order the observation supports).
+    pub fn trial_model(
+        &self,
+        spec: &SweepSpec,
+        sparse_order: usize,
+        noise_estimate_m: impl FnOnce() -> f64,
+    ) -> TrialModel {
+        let max_forces = spec.max_forces;
         match self.model {
             CellModel::Fourier { order, penalty } => TrialModel::Fourier { order, penalty },
+            CellModel::FourierAuto { penalty } => TrialModel::FourierAuto { order: sparse_order, penalty },
             CellModel::Dirac { tolerance } => TrialModel::Dirac {
                 tolerance_m: Some(match tolerance {
                     Tolerance::Factor(f) => f * noise_estimate_m(),
                     Tolerance::Metres(t) => t,
                 }),
-                max_forces: spec.max_forces,
+                max_forces,
             },
+            CellModel::DiracFTest => TrialModel::Dirac { tolerance_m: None, max_forces },
+            CellModel::Auto { penalty } => TrialModel::Auto { max_forces, order: sparse_order, penalty },
         }
     }
 }
@@ -271,11 +415,25 @@ impl SweepSpec {
     /// Check the values; a clear message for each bad one.
     pub fn validate(&self) -> anyhow::Result<()> {
         let max = crate::rod::loads::MAX_FOURIER_ORDER;
-        if matches!(self.model, SweepModel::Fourier | SweepModel::Both) {
-            anyhow::ensure!(!self.terms.is_empty(), "the sweep needs at least one Fourier order (`--terms`)");
-            if let Some(n) = self.terms.iter().find(|&&n| n == 0 || n > max) {
-                anyhow::bail!("invalid Fourier order {n} in `terms`: must lie in 1..={max}");
+        if self.model.fourier() {
+            anyhow::ensure!(
+                !self.terms.is_empty(),
+                "the sweep needs at least one Fourier order (`--terms`, e.g. `5,21` or `auto`)"
+            );
+            if let Some(n) = self.terms.iter().filter_map(|t| t.order()).find(|&n| n == 0 || n > max) {
+                anyhow::bail!("invalid Fourier order {n} in `terms`: must lie in 1..={max} (or be \"auto\")");
             }
+        }
+        if self.model.dirac()
+            && !self.dirac_rule.is_empty()
+            && !self.dirac_rule.contains(&DiracRule::Tolerance)
+            && let Some(x) = self.tol_factor.iter().chain(&self.tol_m).next()
+        {
+            anyhow::bail!(
+                "a sequential tolerance ({x} in `tol_factor`/`tol_m`) is given, but `dirac_rule` lacks \"tolerance\": \
+                 it would not be used; add \"tolerance\" to `dirac_rule` (`--dirac-rule tolerance,ftest`) or drop the \
+                 tolerances"
+            );
         }
         for (name, v) in [("tol_factor", &self.tol_factor), ("tol_m", &self.tol_m), ("noise_m", &self.noise_m)] {
             if let Some(x) = v.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
@@ -306,7 +464,7 @@ impl SweepSpec {
         if let Some(t) = self.fourier_prune_z.iter().find(|t| !(t.is_finite() && **t >= 0.0)) {
             anyhow::bail!("invalid `fourier_prune_z` {t}: must be finite and ≥ 0 (0 switches pruning off)");
         }
-        if matches!(self.model, SweepModel::Fourier | SweepModel::Both) {
+        if self.model.fourier() || self.model.auto() {
             anyhow::ensure!(!self.fourier_tau.is_empty(), "the sweep needs at least one `fourier_tau`");
             anyhow::ensure!(!self.fourier_sparsity.is_empty(), "the sweep needs at least one `fourier_sparsity`");
             anyhow::ensure!(!self.fourier_prune_z.is_empty(), "the sweep needs at least one `fourier_prune_z`");
@@ -363,30 +521,51 @@ impl SweepSpec {
         out
     }
 
-    /// The cells in grid order: truth variants (engine × friction × segments) × models
-    /// (Fourier roughness × orders, then Dirac tolerances) × noise × points.
-    pub fn cells(&self) -> Vec<Cell> {
-        let mut models = Vec::new();
-        if matches!(self.model, SweepModel::Fourier | SweepModel::Both) {
-            for &rho in &self.fourier_sparsity {
-                // Pruning acts on the sparsity weight: without it every z is the same cell.
-                let mut zs: Vec<f64> = self.fourier_prune_z.iter().map(|&z| if rho > 0.0 { z } else { 0.0 }).collect();
-                zs.dedup_by(|a, b| a.to_bits() == b.to_bits());
-                for &prune_z in &zs {
-                    for &tau in &self.fourier_tau {
-                        let penalty = FourierPenalty { tau, rho, prune_z };
-                        models.extend(self.terms.iter().map(|&order| CellModel::Fourier { order, penalty }));
-                    }
+    /// The Fourier penalties in grid order: sparsity × pruning × roughness.
+    fn penalties(&self) -> Vec<FourierPenalty> {
+        let mut out = Vec::new();
+        for &rho in &self.fourier_sparsity {
+            // Pruning acts on the sparsity weight: without it every z is the same cell.
+            let mut zs: Vec<f64> = self.fourier_prune_z.iter().map(|&z| if rho > 0.0 { z } else { 0.0 }).collect();
+            zs.dedup_by(|a, b| a.to_bits() == b.to_bits());
+            for &prune_z in &zs {
+                for &tau in &self.fourier_tau {
+                    out.push(FourierPenalty { tau, rho, prune_z });
                 }
             }
         }
-        if matches!(self.model, SweepModel::Dirac | SweepModel::Both) {
-            let mut tols: Vec<Tolerance> = self.tol_factor.iter().map(|&f| Tolerance::Factor(f)).collect();
-            tols.extend(self.tol_m.iter().map(|&t| Tolerance::Metres(t)));
-            if tols.is_empty() {
-                tols.push(Tolerance::Factor(DEFAULT_TOL_FACTOR));
+        out
+    }
+
+    /// The cells in grid order: truth variants (engine × friction × segments) × models
+    /// (Fourier roughness × orders with `auto` where it is listed, then Dirac tolerances, then
+    /// the Dirac F-test, then `--model auto` per Fourier penalty) × noise × points.
+    pub fn cells(&self) -> Vec<Cell> {
+        let mut models = Vec::new();
+        if self.model.fourier() {
+            for penalty in self.penalties() {
+                models.extend(self.terms.iter().map(|&t| match t {
+                    FourierTerms::Order(order) => CellModel::Fourier { order, penalty },
+                    FourierTerms::Auto => CellModel::FourierAuto { penalty },
+                }));
             }
-            models.extend(tols.into_iter().map(|tolerance| CellModel::Dirac { tolerance }));
+        }
+        if self.model.dirac() {
+            let rules = if self.dirac_rule.is_empty() { vec![DiracRule::Tolerance] } else { self.dirac_rule.clone() };
+            if rules.contains(&DiracRule::Tolerance) {
+                let mut tols: Vec<Tolerance> = self.tol_factor.iter().map(|&f| Tolerance::Factor(f)).collect();
+                tols.extend(self.tol_m.iter().map(|&t| Tolerance::Metres(t)));
+                if tols.is_empty() {
+                    tols.push(Tolerance::Factor(DEFAULT_TOL_FACTOR));
+                }
+                models.extend(tols.into_iter().map(|tolerance| CellModel::Dirac { tolerance }));
+            }
+            if rules.contains(&DiracRule::Ftest) {
+                models.push(CellModel::DiracFTest);
+            }
+        }
+        if self.model.auto() {
+            models.extend(self.penalties().into_iter().map(|penalty| CellModel::Auto { penalty }));
         }
         let noises: Vec<Option<f64>> =
             if self.noise_m.is_empty() { vec![None] } else { self.noise_m.iter().map(|&x| Some(x)).collect() };
@@ -425,6 +604,24 @@ pub fn parse_usize_list(text: &str) -> Result<Vec<usize>, String> {
             out.extend(a..=b);
         } else {
             out.push(item.parse().map_err(|_| format!("`{item}` is not a whole number"))?);
+        }
+    }
+    if out.is_empty() {
+        return Err("the list is empty".into());
+    }
+    Ok(out)
+}
+
+/// Parse `--terms`: comma-separated items, each `auto`, a whole number or an inclusive range
+/// `a..b` (e.g. `1..40`, `5,21,auto`).
+pub fn parse_terms_list(text: &str) -> Result<Vec<FourierTerms>, String> {
+    let mut out = Vec::new();
+    for item in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        if item.eq_ignore_ascii_case("auto") {
+            out.push(FourierTerms::Auto);
+        } else {
+            let n = parse_usize_list(item).map_err(|e| format!("{e} (nor `auto`)"))?;
+            out.extend(n.into_iter().map(FourierTerms::Order));
         }
     }
     if out.is_empty() {
@@ -506,7 +703,7 @@ mod tests {
     fn cells_cover_the_grid() {
         let spec = SweepSpec {
             model: SweepModel::Both,
-            terms: vec![5, 21],
+            terms: vec![5.into(), 21.into()],
             tol_factor: vec![1.0, 2.0],
             noise_m: vec![4e-5, 8e-5],
             ..Default::default()
@@ -532,7 +729,51 @@ mod tests {
         let bad = SweepSpec { engine: vec![EngineKind::Cosserat], friction: vec![0.1], ..Default::default() };
         assert!(bad.validate().unwrap_err().to_string().contains("frictionless"));
         // Issue 17: repeated values are one cell.
-        let twice = SweepSpec { model: SweepModel::Fourier, terms: vec![5, 5, 21, 5], ..Default::default() };
+        let terms = [5, 5, 21, 5].map(FourierTerms::Order).to_vec();
+        let twice = SweepSpec { model: SweepModel::Fourier, terms, ..Default::default() };
         assert_eq!(twice.cells().len(), 2);
+    }
+
+    #[test]
+    fn the_statistical_rules_expand_into_their_cells() {
+        let spec = SweepSpec {
+            model: SweepModel::All,
+            terms: vec![5.into(), FourierTerms::Auto, 21.into()],
+            dirac_rule: vec![DiracRule::Ftest, DiracRule::Tolerance],
+            tol_factor: vec![1.0, 2.0],
+            ..Default::default()
+        };
+        let ids: Vec<String> = spec.cells().iter().map(Cell::id).collect();
+        let tail = ";noise_m=scenario;points=scenario";
+        let pen = "tau=1e-4;rho=3e-2;prune=3e0";
+        let want: Vec<String> = [
+            format!("fourier;terms=5;{pen}"),
+            format!("fourier;terms=auto;{pen}"),
+            format!("fourier;terms=21;{pen}"),
+            "dirac;tol_factor=1e0".into(),
+            "dirac;tol_factor=2e0".into(),
+            "dirac;ftest_alpha=1e-2".into(),
+            format!("auto;ftest_alpha=1e-2;{pen}"),
+        ]
+        .iter()
+        .map(|m| format!("{m}{tail}"))
+        .collect();
+        assert_eq!(ids, want);
+        // The F-test alone; `auto` alone (one cell per Fourier penalty).
+        let ftest = SweepSpec { model: SweepModel::Dirac, dirac_rule: vec![DiracRule::Ftest], ..Default::default() };
+        assert_eq!(ftest.cells().iter().map(|c| c.model).collect::<Vec<_>>(), vec![CellModel::DiracFTest]);
+        let auto = SweepSpec { model: SweepModel::Auto, fourier_tau: vec![0.0, 1e-4], ..Default::default() };
+        assert_eq!(auto.cells().len(), 2);
+        assert!(auto.cells().iter().all(|c| matches!(c.model, CellModel::Auto { .. })));
+        // A tolerance that no cell would use is refused.
+        let unused = SweepSpec { tol_factor: vec![2.0], ..ftest };
+        assert!(unused.validate().unwrap_err().to_string().contains("lacks \"tolerance\""));
+        // Defaults: the manifest has no `dirac_rule` key, and `terms` stays a list of numbers.
+        let json = serde_json::to_string(&SweepSpec::default()).unwrap();
+        assert!(!json.contains("dirac_rule") && json.contains("\"terms\":[21]"), "{json}");
+        let back: SweepSpec = serde_json::from_str(&serde_json::to_string(&spec).unwrap()).unwrap();
+        assert_eq!(back, spec);
+        assert_eq!(parse_terms_list("1..2,auto").unwrap(), vec![1.into(), 2.into(), FourierTerms::Auto]);
+        assert!(parse_terms_list("5,automatic").unwrap_err().contains("automatic"));
     }
 }

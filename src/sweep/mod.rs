@@ -26,7 +26,7 @@ use crate::scenario::Scenario;
 use crate::trial;
 use crate::truth::{self, GroundTruth};
 use grid::{Cell, Shard, SweepSpec, TruthVariant};
-use rows::Row;
+use rows::{Row, Status};
 
 /// `DIR/sweep.json`: what produced the rows, checked on resume and by `merge`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -152,8 +152,10 @@ fn tangential_ratio(gt: &GroundTruth) -> Option<f64> {
 }
 
 /// Fill the truth columns of rows read from a rows.csv of before them (empty `engine`): their
-/// cells have no truth axes, so their truth was each scenario's own.
+/// cells have no truth axes, so their truth was each scenario's own. The same for the rule and
+/// choice columns ([`Row::fill_choice_columns`]).
 fn fill_truth_columns(rows: &mut [Row], scenarios: &[(PathBuf, Scenario)]) {
+    rows.iter_mut().for_each(Row::fill_choice_columns);
     for r in rows.iter_mut().filter(|r| r.engine.is_empty()) {
         if let Some((_, sc)) = scenarios.iter().find(|(_, s)| s.name == r.scenario) {
             (r.engine, r.friction, r.segments) = truth_columns(sc);
@@ -216,7 +218,11 @@ fn run_item(sc: &Scenario, gt: &Result<GroundTruth, String>, cell: &Cell, spec: 
     row.truth_tangential_ratio = tangential_ratio(gt);
     let outcome = (|| -> anyhow::Result<trial::Trial> {
         let obs = truth::observe(sc, gt, &obs_spec)?;
-        let model = cell.trial_model(spec, || crate::estimate::dirac::noise_rms_m(&obs.points_m));
+        // The sparse Fourier candidate of the automatic models: the default order, lowered to
+        // what the observed points support (as `rodload run` and `estimate --terms auto`).
+        let base_len = crate::estimate::layout::BaseParams::of(sc.base_known).len();
+        let sparse_order = crate::estimate::fourier::default_order_for(obs.points_m.len(), base_len).max(1);
+        let model = cell.trial_model(spec, sparse_order, || crate::estimate::dirac::noise_rms_m(&obs.points_m));
         trial::run(sc, gt, &obs, &model)
     })();
     match outcome {
@@ -322,7 +328,7 @@ pub fn run(spec: &SweepSpec, opts: &SweepOptions) -> anyhow::Result<SweepReport>
     sort_rows(&manifest, &mut done);
     rows::write_all(&rows_path, &done)?;
     let recommendation = write_summaries(&opts.out, &done)?;
-    let failed = done.iter().filter(|r| r.status != "ok").count();
+    let failed = done.iter().filter(|r| r.status != Status::Ok).count();
     Ok(SweepReport { items: total, resumed, ran: todo.len(), failed, recommendation })
 }
 
@@ -348,6 +354,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<(usize, usize, usiz
         }
         all.extend(rows::read(&d.join("rows.csv"))?);
     }
+    all.iter_mut().for_each(Row::fill_choice_columns);
     let manifest = manifest.expect("at least one directory");
     let mut seen = HashSet::new();
     let before = all.len();

@@ -7,8 +7,66 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::grid::{Cell, CellModel, Tolerance};
-use crate::trial::Trial;
+use super::grid::{Cell, CellModel, DiracRule, Tolerance};
+use crate::estimate::auto::FourierVariant;
+use crate::trial::{Fitted, Trial};
+
+/// The `model` column: the cell's load model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RowModel {
+    /// Fourier series (a fixed order, or `terms = auto`).
+    #[default]
+    Fourier,
+    /// Sequential sliding Dirac deltas.
+    Dirac,
+    /// `--model auto`: the point forces or the Fourier family, the lower BIC.
+    Auto,
+}
+
+/// The `model_chosen` column: the model of the estimate a row scores.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ChosenModel {
+    /// A Fourier series.
+    Fourier,
+    /// Point forces.
+    Dirac,
+}
+
+/// The `variant_chosen` column: the Fourier family member of a Fourier estimate
+/// ([`FourierVariant`], the JSON's `selection.candidates[].variant`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Variant {
+    /// The sparse series with the cell's penalty (what a fixed order fits).
+    Sparse,
+    /// An unpenalised smooth series with the clamp prior.
+    Smooth,
+    /// An unpenalised smooth series without it.
+    SmoothToClamp,
+}
+
+impl From<FourierVariant> for Variant {
+    fn from(v: FourierVariant) -> Self {
+        match v {
+            FourierVariant::Sparse => Self::Sparse,
+            FourierVariant::Smooth => Self::Smooth,
+            FourierVariant::SmoothToClamp => Self::SmoothToClamp,
+        }
+    }
+}
+
+/// The `status` column.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// The trial ran (its fit may still not have converged: `converged`).
+    Ok,
+    /// The trial failed (`reason`). The default: a row is ok only once its trial is in.
+    #[default]
+    Failed,
+}
 
 /// One finished (or failed) trial of a sweep.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -17,8 +75,8 @@ pub struct Row {
     pub scenario: String,
     /// Cell id (see `Cell::id`).
     pub cell: String,
-    /// `fourier` or `dirac`.
-    pub model: String,
+    /// `fourier`, `dirac` or `auto`.
+    pub model: RowModel,
     /// Fourier order N.
     pub terms: Option<usize>,
     /// Fourier roughness τ.
@@ -47,7 +105,7 @@ pub struct Row {
     /// Observation seed.
     pub seed: u64,
     /// `ok` or `failed`.
-    pub status: String,
+    pub status: Status,
     /// Why it failed (empty when ok).
     pub reason: String,
     /// Converged (and reached the tolerance, Dirac).
@@ -110,6 +168,26 @@ pub struct Row {
     pub resultant_sd_n: Option<f64>,
     /// Solver iterations.
     pub iterations: Option<usize>,
+    /// Count rule of the sequential procedure: `tolerance` or `ftest` (empty for Fourier
+    /// cells; `ftest` for `auto` cells).
+    #[serde(default)]
+    pub dirac_rule: Option<DiracRule>,
+    /// False-alarm rate of the F-test (the `ftest` and `auto` cells).
+    #[serde(default)]
+    pub alpha: Option<f64>,
+    /// `true` for the cells whose Fourier order is chosen from the data (`terms = "auto"`,
+    /// `model = "auto"`; their `terms` is empty).
+    #[serde(default)]
+    pub terms_auto: Option<bool>,
+    /// The model of the estimate, `dirac` or `fourier`: the cell's own, or what `auto` chose.
+    #[serde(default)]
+    pub model_chosen: Option<ChosenModel>,
+    /// The size of the estimate: point forces (as `loads_est`), or the Fourier order N.
+    #[serde(default)]
+    pub terms_chosen: Option<usize>,
+    /// The Fourier family member of a Fourier estimate (`sparse`, `smooth`, `smooth_to_clamp`).
+    #[serde(default)]
+    pub variant_chosen: Option<Variant>,
     /// Wall time of the estimate \[s\] (a timing column: varies run to run).
     pub elapsed_s: Option<f64>,
 }
@@ -130,37 +208,58 @@ impl Row {
             points: Some(points),
             ..Default::default()
         };
+        let penalty = |r: &mut Row, p: crate::estimate::problem::FourierPenalty| {
+            r.fourier_tau = Some(p.tau);
+            r.fourier_rho = Some(p.rho);
+            r.fourier_prune_z = Some(p.prune_z);
+        };
         match cell.model {
-            CellModel::Fourier { order, penalty } => {
-                r.model = "fourier".into();
+            CellModel::Fourier { order, penalty: p } => {
+                penalty(&mut r, p);
+                r.model = RowModel::Fourier;
                 r.terms = Some(order);
-                r.fourier_tau = Some(penalty.tau);
-                r.fourier_rho = Some(penalty.rho);
-                r.fourier_prune_z = Some(penalty.prune_z);
+            }
+            CellModel::FourierAuto { penalty: p } => {
+                penalty(&mut r, p);
+                r.model = RowModel::Fourier;
+                r.terms_auto = Some(true);
             }
             CellModel::Dirac { tolerance } => {
-                r.model = "dirac".into();
+                r.model = RowModel::Dirac;
                 match tolerance {
                     Tolerance::Factor(f) => r.tol_factor = Some(f),
                     Tolerance::Metres(t) => r.tol_m = Some(t),
                 }
             }
+            CellModel::DiracFTest => r.model = RowModel::Dirac,
+            CellModel::Auto { penalty: p } => {
+                penalty(&mut r, p);
+                r.model = RowModel::Auto;
+                r.terms_auto = Some(true);
+            }
         }
+        r.dirac_rule = cell.model.dirac_rule();
+        r.alpha = cell.model.alpha();
         r
     }
 
     /// Fill the results of a trial.
     pub fn with_trial(mut self, t: &Trial) -> Self {
         let s = &t.score;
-        self.status = "ok".into();
+        self.status = Status::Ok;
         self.converged = Some(t.converged);
         self.termination = format!("{:?}", t.termination);
         self.loads_true = Some(t.truth.len());
-        let dirac = self.model == "dirac";
-        if dirac {
+        // The count is scored where the estimate is point forces (a Dirac cell, or `auto`'s
+        // choice of them).
+        let point_forces = matches!(t.fitted, Fitted::Dirac(_));
+        if point_forces {
             self.loads_est = Some(t.estimate.len());
             self.count_correct = Some(if s.count_correct { 1.0 } else { 0.0 });
         }
+        self.model_chosen = Some(if point_forces { ChosenModel::Dirac } else { ChosenModel::Fourier });
+        self.terms_chosen = Some(t.candidate.terms);
+        self.variant_chosen = t.candidate.variant.map(Variant::from);
         self.rms_m = Some(t.rms_m);
         self.adequacy_consistent = Some(if t.adequacy.consistent { 1.0 } else { 0.0 });
         self.adequacy_p_value = Some(t.adequacy.p_value).filter(|p| p.is_finite());
@@ -195,9 +294,34 @@ impl Row {
 
     /// A failed trial.
     pub fn failed(mut self, reason: String) -> Self {
-        self.status = "failed".into();
+        self.status = Status::Failed;
         self.reason = reason;
         self
+    }
+
+    /// Fill the rule and choice columns of a row read from a rows.csv of before them (empty
+    /// `model_chosen` in an ok row): such a row's cell is a fixed Fourier order (the sparse
+    /// series of that order) or the tolerance rule (its `loads_est` forces). Rows of this
+    /// version are left as they are.
+    pub fn fill_choice_columns(&mut self) {
+        if self.model == RowModel::Dirac && self.dirac_rule.is_none() {
+            self.dirac_rule = Some(DiracRule::Tolerance);
+        }
+        if self.status != Status::Ok || self.model_chosen.is_some() {
+            return;
+        }
+        match self.model {
+            RowModel::Fourier if self.terms.is_some() => {
+                self.model_chosen = Some(ChosenModel::Fourier);
+                self.terms_chosen = self.terms;
+                self.variant_chosen = Some(Variant::Sparse);
+            }
+            RowModel::Dirac => {
+                self.model_chosen = Some(ChosenModel::Dirac);
+                self.terms_chosen = self.loads_est;
+            }
+            RowModel::Fourier | RowModel::Auto => {}
+        }
     }
 
     /// The resume key.
@@ -209,8 +333,22 @@ impl Row {
 /// Columns added after the first rows.csv format (issue 16). A rows.csv that lacks only these
 /// is read by name (they stay empty), so an older sweep resumes; `sweep` fills `engine`,
 /// `friction` and `segments` of such rows from their scenario.
-pub const LATER_COLUMNS: &[&str] =
-    &["engine", "friction", "segments", "adequacy_consistent", "adequacy_p_value", "truth_tangential_ratio"];
+/// The rule and choice columns (`dirac_rule` … `variant_chosen`) came later still;
+/// [`Row::fill_choice_columns`] fills them for such rows.
+pub const LATER_COLUMNS: &[&str] = &[
+    "engine",
+    "friction",
+    "segments",
+    "adequacy_consistent",
+    "adequacy_p_value",
+    "truth_tangential_ratio",
+    "dirac_rule",
+    "alpha",
+    "terms_auto",
+    "model_chosen",
+    "terms_chosen",
+    "variant_chosen",
+];
 
 /// The CSV header line of `rows.csv`.
 pub fn header() -> anyhow::Result<String> {
@@ -333,10 +471,10 @@ mod tests {
         let row = Row {
             scenario: "a".into(),
             cell: "fourier;terms=5;noise_m=scenario;points=scenario".into(),
-            model: "fourier".into(),
+            model: RowModel::Fourier,
             terms: Some(5),
             seed: 3,
-            status: "failed".into(),
+            status: Status::Failed,
             reason: "did not converge, twice".into(),
             rms_m: Some(1.5e-4),
             ..Default::default()
@@ -359,9 +497,9 @@ mod tests {
         let row = Row {
             scenario: "a".into(),
             cell: "dirac;tol_factor=1.3e0;noise_m=scenario;points=scenario".into(),
-            model: "dirac".into(),
+            model: RowModel::Dirac,
             seed: 2,
-            status: "ok".into(),
+            status: Status::Ok,
             location_err_m: Some(1e-3),
             ..Default::default()
         };

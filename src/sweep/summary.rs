@@ -8,7 +8,164 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::rows::Row;
+use super::grid::DiracRule;
+use super::rows::{ChosenModel, Row, RowModel, Status, Variant};
+
+/// The `loads` column: every row of a cell, or those with this many true point loads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum LoadGroup {
+    /// `all`.
+    All,
+    /// The rows whose truth has this many point loads (contacts and point loads).
+    Count(usize),
+}
+
+impl LoadGroup {
+    /// Whether `row` belongs to the group.
+    pub fn holds(self, row: &Row) -> bool {
+        match self {
+            Self::All => true,
+            Self::Count(n) => row.loads_true == Some(n),
+        }
+    }
+}
+
+impl std::fmt::Display for LoadGroup {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        match self {
+            Self::All => f.pad("all"),
+            Self::Count(n) => f.pad(&n.to_string()),
+        }
+    }
+}
+
+impl std::str::FromStr for LoadGroup {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "all" {
+            return Ok(Self::All);
+        }
+        s.parse().map(Self::Count).map_err(|_| format!("invalid load group `{s}`: `all` or a number of loads"))
+    }
+}
+
+impl Serialize for LoadGroup {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for LoadGroup {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = LoadGroup;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("`all` or a number of loads")
+            }
+            fn visit_u64<E: serde::de::Error>(self, n: u64) -> Result<LoadGroup, E> {
+                usize::try_from(n).map(LoadGroup::Count).map_err(E::custom)
+            }
+            fn visit_str<E: serde::de::Error>(self, s: &str) -> Result<LoadGroup, E> {
+                s.parse().map_err(E::custom)
+            }
+        }
+        d.deserialize_str(V)
+    }
+}
+
+/// The summarised metrics: the enum, its CSV names and each one's value in a row.
+macro_rules! metrics {
+    ($($(#[$doc:meta])* $variant:ident = $name:literal => $value:expr,)*) => {
+        /// The `metric` column: a summarised metric (a `rows.csv` column, or `converged` /
+        /// `failed` as fractions). Timing columns are left out: they are not reproducible.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+        pub enum Metric {
+            $($(#[$doc])* #[serde(rename = $name)] $variant,)*
+        }
+
+        impl Metric {
+            /// Every metric, in the order of `summary.csv`.
+            pub const ALL: &[Metric] = &[$(Metric::$variant,)*];
+
+            /// The name in `summary.csv` (and in a tolerances file's `[metric.NAME]`).
+            pub fn name(self) -> &'static str {
+                match self {
+                    $(Metric::$variant => $name,)*
+                }
+            }
+
+            /// Its value in `row` (None: missing).
+            pub fn value(self, row: &Row) -> Option<f64> {
+                let f: fn(&Row) -> Option<f64> = match self {
+                    $(Metric::$variant => $value,)*
+                };
+                f(row)
+            }
+        }
+    };
+}
+
+metrics! {
+    /// RMS shape error of the fit.
+    RmsM = "rms_m" => |r| r.rms_m,
+    /// Mean location error.
+    LocationErrM = "location_err_m" => |r| r.location_err_m,
+    /// Largest location error.
+    LocationErrMaxM = "location_err_max_m" => |r| r.location_err_max_m,
+    /// Mean magnitude error.
+    MagnitudeErrN = "magnitude_err_n" => |r| r.magnitude_err_n,
+    /// Mean relative magnitude error.
+    MagnitudeRel = "magnitude_rel" => |r| r.magnitude_rel,
+    /// Resultant error.
+    ResultantErrN = "resultant_err_n" => |r| r.resultant_err_n,
+    /// Relative resultant error.
+    ResultantRel = "resultant_rel" => |r| r.resultant_rel,
+    /// Base position error.
+    BasePositionErrM = "base_position_err_m" => |r| r.base_position_err_m,
+    /// Shape error against the noise-free truth.
+    ShapeErrM = "shape_err_m" => |r| r.shape_err_m,
+    /// Estimated number of point forces.
+    LoadsEst = "loads_est" => |r| r.loads_est.map(|x| x as f64),
+    /// 1 when the count is right.
+    CountCorrect = "count_correct" => |r| r.count_correct,
+    /// Condition number.
+    ConditionNumber = "condition_number" => |r| r.condition_number,
+    /// Condition number with the penalty rows.
+    ConditionNumberRegularized = "condition_number_regularized" => |r| r.condition_number_regularized,
+    /// Numerical rank.
+    Rank = "rank" => |r| r.rank.map(|x| x as f64),
+    /// Effective number of parameters.
+    EffectiveParameters = "effective_parameters" => |r| r.effective_parameters,
+    /// GCV score.
+    GcvM2 = "gcv_m2" => |r| r.gcv_m2,
+    /// Noise sd estimated from the residuals.
+    NoiseSdEstM = "noise_sd_est_m" => |r| r.noise_sd_est_m,
+    /// Predicted 1-σ location uncertainty.
+    LocationSdM = "location_sd_m" => |r| r.location_sd_m,
+    /// Predicted 1-σ magnitude uncertainty.
+    MagnitudeSdN = "magnitude_sd_n" => |r| r.magnitude_sd_n,
+    /// Predicted 1-σ of the resultant.
+    ResultantSdN = "resultant_sd_n" => |r| r.resultant_sd_n,
+    /// Solver iterations.
+    Iterations = "iterations" => |r| r.iterations.map(|x| x as f64),
+    /// Fraction of the ok rows that converged.
+    Converged = "converged" => |r| (r.status == Status::Ok).then(|| if r.converged == Some(true) { 1.0 } else { 0.0 }),
+    /// Fraction of failed rows.
+    Failed = "failed" => |r| Some(if r.status == Status::Ok { 0.0 } else { 1.0 }),
+    /// Fraction of fits the adequacy test accepts.
+    AdequacyConsistent = "adequacy_consistent" => |r| r.adequacy_consistent,
+    /// The adequacy test's p-value.
+    AdequacyPValue = "adequacy_p_value" => |r| r.adequacy_p_value,
+    /// The truth's largest tangential/normal force ratio.
+    TruthTangentialRatio = "truth_tangential_ratio" => |r| r.truth_tangential_ratio,
+}
+
+impl std::fmt::Display for Metric {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.pad(self.name())
+    }
+}
 
 /// One line of `summary.csv`. The cell columns repeat those of [`Row`] field by field: the csv
 /// crate cannot serialise a `#[serde(flatten)]` struct.
@@ -17,7 +174,7 @@ pub struct SummaryRow {
     /// Cell id.
     pub cell: String,
     /// Model.
-    pub model: String,
+    pub model: RowModel,
     /// Fourier order.
     pub terms: Option<usize>,
     /// Fourier roughness τ.
@@ -43,9 +200,9 @@ pub struct SummaryRow {
     /// Rapier segments (mean over the rows; empty for cosserat truth).
     pub segments: Option<f64>,
     /// `all`, or the true number of point loads.
-    pub loads: String,
+    pub loads: LoadGroup,
     /// Metric (a `rows.csv` column, or `converged` / `failed` as fractions).
-    pub metric: String,
+    pub metric: Metric,
     /// Rows with a value.
     pub count: usize,
     /// Mean.
@@ -58,40 +215,31 @@ pub struct SummaryRow {
     pub p05: Option<f64>,
     /// 95th percentile.
     pub p95: Option<f64>,
+    /// Count rule of the sequential procedure (`tolerance`, `ftest`; empty for Fourier cells).
+    #[serde(default)]
+    pub dirac_rule: Option<DiracRule>,
+    /// False-alarm rate of the F-test (`ftest` and `auto` cells).
+    #[serde(default)]
+    pub alpha: Option<f64>,
+    /// `true` for the cells whose Fourier order is chosen from the data.
+    #[serde(default)]
+    pub terms_auto: Option<bool>,
+    /// Of the group's ok rows, the fraction whose estimate is point forces (`model_chosen` =
+    /// `dirac`): 1 for Dirac cells, 0 for Fourier cells, `auto`'s choice in between.
+    #[serde(default)]
+    pub chose_dirac: Option<f64>,
+    /// The mean size of the group's estimates (`terms_chosen`: point forces, or the Fourier
+    /// order).
+    #[serde(default)]
+    pub terms_chosen: Option<f64>,
+    /// Of the group's Fourier estimates, the fraction that are the sparse series
+    /// (`variant_chosen` = `sparse`; the rest are smooth series).
+    #[serde(default)]
+    pub chose_sparse: Option<f64>,
 }
 
-/// The metrics summarised, with their value in a row.
-type Metric = (&'static str, fn(&Row) -> Option<f64>);
-
 /// Every summarised metric (timing columns are left out: they are not reproducible).
-pub const METRICS: &[Metric] = &[
-    ("rms_m", |r| r.rms_m),
-    ("location_err_m", |r| r.location_err_m),
-    ("location_err_max_m", |r| r.location_err_max_m),
-    ("magnitude_err_n", |r| r.magnitude_err_n),
-    ("magnitude_rel", |r| r.magnitude_rel),
-    ("resultant_err_n", |r| r.resultant_err_n),
-    ("resultant_rel", |r| r.resultant_rel),
-    ("base_position_err_m", |r| r.base_position_err_m),
-    ("shape_err_m", |r| r.shape_err_m),
-    ("loads_est", |r| r.loads_est.map(|x| x as f64)),
-    ("count_correct", |r| r.count_correct),
-    ("condition_number", |r| r.condition_number),
-    ("condition_number_regularized", |r| r.condition_number_regularized),
-    ("rank", |r| r.rank.map(|x| x as f64)),
-    ("effective_parameters", |r| r.effective_parameters),
-    ("gcv_m2", |r| r.gcv_m2),
-    ("noise_sd_est_m", |r| r.noise_sd_est_m),
-    ("location_sd_m", |r| r.location_sd_m),
-    ("magnitude_sd_n", |r| r.magnitude_sd_n),
-    ("resultant_sd_n", |r| r.resultant_sd_n),
-    ("iterations", |r| r.iterations.map(|x| x as f64)),
-    ("converged", |r| (r.status == "ok").then(|| if r.converged == Some(true) { 1.0 } else { 0.0 })),
-    ("failed", |r| Some(if r.status == "ok" { 0.0 } else { 1.0 })),
-    ("adequacy_consistent", |r| r.adequacy_consistent),
-    ("adequacy_p_value", |r| r.adequacy_p_value),
-    ("truth_tangential_ratio", |r| r.truth_tangential_ratio),
-];
+pub const METRICS: &[Metric] = Metric::ALL;
 
 /// Quantile by linear interpolation between order statistics (`sorted` ascending).
 pub fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
@@ -128,11 +276,11 @@ pub fn summarise(rows: &[Row]) -> Vec<SummaryRow> {
     let mut out = Vec::new();
     for cell in order {
         let rs = &by_cell[&cell];
-        let mut groups: Vec<String> = vec!["all".into()];
+        let mut groups: Vec<LoadGroup> = vec![LoadGroup::All];
         let mut counts: Vec<usize> = rs.iter().filter_map(|r| r.loads_true).collect();
         counts.sort_unstable();
         counts.dedup();
-        groups.extend(counts.iter().map(|c| c.to_string()));
+        groups.extend(counts.iter().map(|&c| LoadGroup::Count(c)));
         let first = rs[0];
         // The cell's setting: the common value of its rows, else their mean.
         let avg = |f: &dyn Fn(&Row) -> Option<f64>| {
@@ -148,17 +296,21 @@ pub fn summarise(rows: &[Row]) -> Vec<SummaryRow> {
         };
         let friction = avg(&|r| r.friction);
         let segments = avg(&|r| r.segments.map(|n| n as f64));
-        for g in &groups {
-            let members: Vec<&Row> = rs
-                .iter()
-                .copied()
-                .filter(|r| g == "all" || r.loads_true.map(|c| c.to_string()).as_ref() == Some(g))
-                .collect();
-            for (name, f) in METRICS {
-                let (count, mean, sd, median, p05, p95) = stats(members.iter().filter_map(|r| f(r)).collect());
+        for &g in &groups {
+            let members: Vec<&Row> = rs.iter().copied().filter(|r| g.holds(r)).collect();
+            // What the rules chose, over the group's rows that have an estimate.
+            let fraction = |v: Vec<bool>| stats(v.into_iter().map(|b| if b { 1.0 } else { 0.0 }).collect()).1;
+            let chose_dirac =
+                fraction(members.iter().filter_map(|r| r.model_chosen).map(|m| m == ChosenModel::Dirac).collect());
+            let terms_chosen = stats(members.iter().filter_map(|r| r.terms_chosen).map(|n| n as f64).collect()).1;
+            let chose_sparse =
+                fraction(members.iter().filter_map(|r| r.variant_chosen).map(|v| v == Variant::Sparse).collect());
+            for &metric in METRICS {
+                let (count, mean, sd, median, p05, p95) =
+                    stats(members.iter().filter_map(|r| metric.value(r)).collect());
                 out.push(SummaryRow {
                     cell: cell.clone(),
-                    model: first.model.clone(),
+                    model: first.model,
                     terms: first.terms,
                     fourier_tau: first.fourier_tau,
                     fourier_rho: first.fourier_rho,
@@ -170,14 +322,20 @@ pub fn summarise(rows: &[Row]) -> Vec<SummaryRow> {
                     engine: engine.clone(),
                     friction,
                     segments,
-                    loads: g.clone(),
-                    metric: (*name).into(),
+                    loads: g,
+                    metric,
                     count,
                     mean,
                     sd,
                     median,
                     p05,
                     p95,
+                    dirac_rule: first.dirac_rule,
+                    alpha: first.alpha,
+                    terms_auto: first.terms_auto,
+                    chose_dirac,
+                    terms_chosen,
+                    chose_sparse,
                 });
             }
         }
@@ -232,8 +390,19 @@ pub struct OrderRow {
     /// Median condition number.
     pub condition_number_median: Option<f64>,
     /// On the recommended order's line: `gcv_1se` (the rule of [`choose_order`]); `gcv_min` on
-    /// the order with the smallest mean GCV when that differs.
-    pub recommended: String,
+    /// the order with the smallest mean GCV when that differs; else empty.
+    pub recommended: Option<Recommendation>,
+}
+
+/// The `recommended` column of `choose_n.csv`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Recommendation {
+    /// The smallest order within one standard error of the smallest mean GCV.
+    #[serde(rename = "gcv_1se")]
+    Gcv1se,
+    /// The order with the smallest mean GCV (when it differs from `gcv_1se`).
+    GcvMin,
 }
 
 /// The Fourier-order curve and the order recommended by generalised cross-validation with the
@@ -242,8 +411,8 @@ pub struct OrderRow {
 /// and point count. (The GCV curve of the penalised fit flattens as N grows, so its minimum
 /// alone drifts to the largest N swept while buying nothing.)
 pub fn choose_order(summary: &[SummaryRow]) -> Vec<OrderRow> {
-    let get = |cell: &str, metric: &str, pick: fn(&SummaryRow) -> Option<f64>| {
-        summary.iter().find(|s| s.cell == cell && s.loads == "all" && s.metric == metric).and_then(pick)
+    let get = |cell: &str, metric: Metric, pick: fn(&SummaryRow) -> Option<f64>| {
+        summary.iter().find(|s| s.cell == cell && s.loads == LoadGroup::All && s.metric == metric).and_then(pick)
     };
     type Key = (Option<u64>, Option<u64>, Option<u64>, Option<u64>, Option<u64>);
     let mut groups: Vec<Key> = Vec::new();
@@ -252,8 +421,10 @@ pub fn choose_order(summary: &[SummaryRow]) -> Vec<OrderRow> {
         (b(s.noise_m), b(s.points), b(s.fourier_tau), b(s.fourier_rho), b(s.fourier_prune_z))
     };
     let mut out: Vec<OrderRow> = Vec::new();
-    let fourier: Vec<&SummaryRow> =
-        summary.iter().filter(|s| s.model == "fourier" && s.loads == "all" && s.metric == "gcv_m2").collect();
+    let fourier: Vec<&SummaryRow> = summary
+        .iter()
+        .filter(|s| s.model == RowModel::Fourier && s.loads == LoadGroup::All && s.metric == Metric::GcvM2)
+        .collect();
     for s in &fourier {
         if !groups.contains(&key(s)) {
             groups.push(key(s));
@@ -273,10 +444,10 @@ pub fn choose_order(summary: &[SummaryRow]) -> Vec<OrderRow> {
                     terms: s.terms?,
                     gcv_mean_m2: s.mean,
                     gcv_se_m2: s.sd.map(|sd| sd / (s.count as f64).sqrt()),
-                    location_err_mean_m: get(&s.cell, "location_err_m", |x| x.mean),
-                    magnitude_rel_mean: get(&s.cell, "magnitude_rel", |x| x.mean),
-                    condition_number_median: get(&s.cell, "condition_number", |x| x.median),
-                    recommended: String::new(),
+                    location_err_mean_m: get(&s.cell, Metric::LocationErrM, |x| x.mean),
+                    magnitude_rel_mean: get(&s.cell, Metric::MagnitudeRel, |x| x.mean),
+                    condition_number_median: get(&s.cell, Metric::ConditionNumber, |x| x.median),
+                    recommended: None,
                 })
             })
             .collect();
@@ -292,9 +463,9 @@ pub fn choose_order(summary: &[SummaryRow]) -> Vec<OrderRow> {
             let limit = lines[b].gcv_mean_m2.unwrap_or(f64::INFINITY) + lines[b].gcv_se_m2.unwrap_or(0.0);
             let pick = (0..lines.len()).find(|&i| lines[i].gcv_mean_m2.is_some_and(|g| g <= limit)).unwrap_or(b);
             if pick != b {
-                lines[b].recommended = "gcv_min".into();
+                lines[b].recommended = Some(Recommendation::GcvMin);
             }
-            lines[pick].recommended = "gcv_1se".into();
+            lines[pick].recommended = Some(Recommendation::Gcv1se);
         }
         out.extend(lines);
     }
@@ -308,7 +479,7 @@ pub fn write_choose_order(path: &Path, lines: &[OrderRow]) -> anyhow::Result<Str
     let io = |e: &dyn std::fmt::Display| anyhow::anyhow!("cannot write {}: {e}", path.display());
     for l in lines {
         w.serialize(l).map_err(|e| io(&e))?;
-        if l.recommended == "gcv_1se" {
+        if l.recommended == Some(Recommendation::Gcv1se) {
             let _ = writeln!(
                 text,
                 "recommended Fourier order (GCV, one-standard-error rule): N = {} (τ = {}, ρ = {}, noise {} mm, {} \
@@ -344,7 +515,7 @@ mod tests {
         // within one standard error of the minimum at N = 4.
         let line = |n: usize, gcv: f64| SummaryRow {
             cell: format!("fourier;terms={n}"),
-            model: "fourier".into(),
+            model: RowModel::Fourier,
             terms: Some(n),
             fourier_tau: Some(0.003),
             fourier_rho: Some(0.0),
@@ -356,19 +527,26 @@ mod tests {
             engine: "cosserat".into(),
             friction: None,
             segments: None,
-            loads: "all".into(),
-            metric: "gcv_m2".into(),
+            loads: LoadGroup::All,
+            metric: Metric::GcvM2,
             count: 100,
             mean: Some(gcv),
             sd: Some(3.0),
             median: None,
             p05: None,
             p95: None,
+            dirac_rule: None,
+            alpha: None,
+            terms_auto: None,
+            chose_dirac: None,
+            terms_chosen: None,
+            chose_sparse: None,
         };
         let s: Vec<SummaryRow> = [(1, 10.0), (2, 5.0), (3, 4.9), (4, 4.8)].iter().map(|&(n, g)| line(n, g)).collect();
         let lines = choose_order(&s);
-        let pick: Vec<(usize, &str)> = lines.iter().map(|l| (l.terms, l.recommended.as_str())).collect();
-        assert_eq!(pick, vec![(1, ""), (2, "gcv_1se"), (3, ""), (4, "gcv_min")]);
+        let pick: Vec<(usize, Option<Recommendation>)> = lines.iter().map(|l| (l.terms, l.recommended)).collect();
+        let (one, min) = (Some(Recommendation::Gcv1se), Some(Recommendation::GcvMin));
+        assert_eq!(pick, vec![(1, None), (2, one), (3, None), (4, min)]);
     }
 
     #[test]
@@ -376,20 +554,20 @@ mod tests {
         let row = |cell: &str, loads: usize, loc: f64| Row {
             scenario: "s".into(),
             cell: cell.into(),
-            model: "dirac".into(),
-            status: "ok".into(),
+            model: RowModel::Dirac,
+            status: Status::Ok,
             loads_true: Some(loads),
             location_err_m: Some(loc),
             ..Default::default()
         };
         let rows = vec![row("a", 1, 1.0), row("a", 2, 3.0), row("b", 1, 5.0)];
         let s = summarise(&rows);
-        let find = |cell: &str, loads: &str| {
-            s.iter().find(|x| x.cell == cell && x.loads == loads && x.metric == "location_err_m").unwrap().mean
+        let find = |cell: &str, loads: LoadGroup| {
+            s.iter().find(|x| x.cell == cell && x.loads == loads && x.metric == Metric::LocationErrM).unwrap().mean
         };
-        assert_eq!(find("a", "all"), Some(2.0));
-        assert_eq!(find("a", "2"), Some(3.0));
-        assert_eq!(find("b", "all"), Some(5.0));
-        assert!(!s.iter().any(|x| x.cell == "b" && x.loads == "2"));
+        assert_eq!(find("a", LoadGroup::All), Some(2.0));
+        assert_eq!(find("a", LoadGroup::Count(2)), Some(3.0));
+        assert_eq!(find("b", LoadGroup::All), Some(5.0));
+        assert!(!s.iter().any(|x| x.cell == "b" && x.loads == LoadGroup::Count(2)));
     }
 }
