@@ -114,7 +114,7 @@ pub enum Command {
     /// segments × seeds) over scenarios:
     /// DIR/rows.csv (one row per trial, appended as it finishes; rerun to resume),
     /// DIR/summary.csv (per cell: mean, median, p05, p95), DIR/choose_n.csv, DIR/sweep.json.
-    Sweep(SweepArgs),
+    Sweep(Box<SweepArgs>),
     /// Join the directories of a sharded sweep into one (rows.csv, summary.csv, choose_n.csv).
     Merge {
         /// Shard directories.
