@@ -1,4 +1,5 @@
-//! The sweep grid: which models, Fourier orders, tolerances, noise levels, point counts,
+//! The sweep grid: which models (with the statistical rules: the Dirac count rule, the Fourier
+//! order `auto`, `--model auto`), Fourier orders, tolerances, noise levels, point counts,
 //! truth engines, peg friction, rapier segment counts and seeds a sweep covers, from flags or a
 //! `[sweep]` TOML table, expanded into cells.
 
