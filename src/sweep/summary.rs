@@ -502,6 +502,64 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_enums_keep_the_csv_text() {
+        // The metric names and their order, as summary.csv had them as strings.
+        let names = "rms_m location_err_m location_err_max_m magnitude_err_n magnitude_rel resultant_err_n \
+                     resultant_rel base_position_err_m shape_err_m loads_est count_correct condition_number \
+                     condition_number_regularized rank effective_parameters gcv_m2 noise_sd_est_m location_sd_m \
+                     magnitude_sd_n resultant_sd_n iterations converged failed adequacy_consistent \
+                     adequacy_p_value truth_tangential_ratio";
+        assert_eq!(
+            Metric::ALL.iter().map(|m| m.name()).collect::<Vec<_>>(),
+            names.split_whitespace().collect::<Vec<_>>()
+        );
+        // Each enum writes its former string and reads it back.
+        fn text<T: Serialize>(v: &T) -> String {
+            let mut w = csv::WriterBuilder::new().has_headers(false).from_writer(Vec::new());
+            w.serialize(v).unwrap();
+            String::from_utf8(w.into_inner().unwrap()).unwrap().trim_end().to_string()
+        }
+        fn back<T: serde::de::DeserializeOwned>(s: &str) -> T {
+            let mut r = csv::ReaderBuilder::new().has_headers(false).from_reader(s.as_bytes());
+            r.deserialize().next().unwrap().unwrap()
+        }
+        for &m in Metric::ALL {
+            assert_eq!(text(&(m,)), m.name());
+            assert_eq!(back::<(Metric,)>(m.name()).0, m);
+        }
+        for (g, s) in [(LoadGroup::All, "all"), (LoadGroup::Count(0), "0"), (LoadGroup::Count(12), "12")] {
+            assert_eq!((text(&(g,)), back::<(LoadGroup,)>(s).0), (s.to_string(), g));
+        }
+        assert!(
+            csv::ReaderBuilder::new()
+                .has_headers(false)
+                .from_reader("some".as_bytes())
+                .deserialize::<(LoadGroup,)>()
+                .next()
+                .unwrap()
+                .is_err()
+        );
+        for (m, s) in [(RowModel::Fourier, "fourier"), (RowModel::Dirac, "dirac"), (RowModel::Auto, "auto")] {
+            assert_eq!((text(&(m,)), back::<(RowModel,)>(s).0), (s.to_string(), m));
+        }
+        for (st, s) in [(Status::Ok, "ok"), (Status::Failed, "failed")] {
+            assert_eq!((text(&(st,)), back::<(Status,)>(s).0), (s.to_string(), st));
+        }
+        for (r, s) in [(Recommendation::Gcv1se, "gcv_1se"), (Recommendation::GcvMin, "gcv_min")] {
+            assert_eq!((text(&(r,)), back::<(Recommendation,)>(s).0), (s.to_string(), r));
+        }
+        for (r, s) in [(DiracRule::Tolerance, "tolerance"), (DiracRule::Ftest, "ftest")] {
+            assert_eq!((text(&(r,)), back::<(DiracRule,)>(s).0), (s.to_string(), r));
+        }
+        for (v, s) in
+            [(Variant::Sparse, "sparse"), (Variant::Smooth, "smooth"), (Variant::SmoothToClamp, "smooth_to_clamp")]
+        {
+            assert_eq!((text(&(v,)), back::<(Variant,)>(s).0), (s.to_string(), v));
+        }
+        assert_eq!(text(&(Some(ChosenModel::Dirac), None::<ChosenModel>)), "dirac,");
+    }
+
+    #[test]
     fn quantiles_interpolate() {
         let v = [1.0, 2.0, 3.0, 4.0, 5.0];
         assert_eq!(quantile(&v, 0.5), Some(3.0));
