@@ -197,11 +197,16 @@ pub struct Selection {
 /// class, is kept.
 pub const EVIDENCE_MARGIN: f64 = 2.0;
 
-/// Every Fourier candidate's fit stops once a step lowers the cost by less than this many χ²
-/// units ([`selection::chi2_cost_tolerance`]; the sparse one already does,
-/// [`fourier::SPARSE_CHI2_TOLERANCE`]): its score is then known to far better than the
-/// [`EVIDENCE_MARGIN`] of 2 units that the choice between candidates needs.
+/// Every Fourier candidate's fit stops once a step (after [`SCORE_TAIL_AFTER`] iterations)
+/// lowers the cost by less than this many χ² units ([`selection::chi2_cost_tolerance`]; the
+/// sparse one always does, [`fourier::SPARSE_CHI2_TOLERANCE`]): its score is then known to far
+/// better than the [`EVIDENCE_MARGIN`] of 2 units that the choice between candidates needs.
 pub const SCORE_CHI2_TOLERANCE: f64 = 0.05;
+
+/// [`SCORE_CHI2_TOLERANCE`] applies from this iteration on ([`LmOptions::tail_tolerance`]):
+/// well past the 6–8 iterations the candidates with a well-determined base take on the paper
+/// cases, so that only the creeping fits are cut short (the sparse one keeps its own rule).
+pub const SCORE_TAIL_AFTER: usize = 15;
 
 /// `--model auto`'s rule: the Fourier family's choice `fourier` displaces the point forces
 /// `dirac` (the reference) as [`Selection::of`] decides between the two.
@@ -316,7 +321,10 @@ pub fn fourier_candidate(
     // A score needs χ² to well under the evidence margin, not to 1e-9 of the cost: the smooth
     // fits without the clamp prior creep at orders 3-4 (their base tilt is nearly flat).
     let opts = &LmOptions {
-        cost_tolerance: opts.cost_tolerance.max(selection::chi2_cost_tolerance(SCORE_CHI2_TOLERANCE, p.observed.len())),
+        tail_tolerance: Some((
+            SCORE_TAIL_AFTER,
+            selection::chi2_cost_tolerance(SCORE_CHI2_TOLERANCE, p.observed.len()),
+        )),
         ..*opts
     };
     let fit = fourier::fit_pruned(&mut p, order, opts, penalty.prune_z)?;

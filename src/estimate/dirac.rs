@@ -821,7 +821,7 @@ pub fn sequential_test(
     let stage_opts = LmOptions {
         abandon: Some((ABANDON_AFTER, far_m)),
         max_iterations: EXPLORE_ITERATIONS.min(opts.max_iterations),
-        cost_tolerance: opts.cost_tolerance.max(selection::chi2_cost_tolerance(EXPLORE_CHI2_TOLERANCE, np)),
+        tail_tolerance: Some((ABANDON_AFTER, selection::chi2_cost_tolerance(EXPLORE_CHI2_TOLERANCE, np))),
         ..*opts
     };
     // The RMS a correct model with k forces leaves on average: c ν / N_p.
@@ -941,7 +941,7 @@ pub fn sequential_test(
     let t_finish = std::time::Instant::now();
     // Finished with the caller's options: an exploratory fit stops at the χ² tolerance (or its
     // iteration limit); the unloaded fit already has them.
-    if selected > 0 && (stage_opts.cost_tolerance > opts.cost_tolerance || !fit.report.termination.converged()) {
+    if selected > 0 && (stage_opts.tail_tolerance.is_some() || !fit.report.termination.converged()) {
         let mut params = fit.params.clone();
         let report = solver::solve_near(problem, &fit.layout, &mut params, Some(fit.report.evaluation.z), opts)?;
         let forces = forces_of(problem, &fit.layout, &params, &report.evaluation.z)?;
@@ -987,12 +987,19 @@ fn removal_starts(fit: &DiracFit, removed: usize) -> Vec<Vec<ForceGuess>> {
 /// The Wald condition of [`sequential_test`] judges steps with α × WALD_BAND ≤ p < α only.
 pub const WALD_BAND: f64 = 0.01;
 
-/// The exploratory fits of [`sequential_test`] stop once an accepted step lowers the cost by
-/// less than this many χ² units σ̂² ([`selection::chi2_cost_tolerance`]): the F-test's critical
+/// The exploratory fits of [`sequential_test`] stop once an accepted step after the first
+/// `ABANDON_AFTER` iterations lowers the cost by less than this many χ² units σ̂²
+/// ([`selection::chi2_cost_tolerance`], [`LmOptions::tail_tolerance`]; from the first iteration
+/// on, it stopped a three-force fit of the ramp (stress11, seed 1) at 0.1171 mm instead of
+/// 0.1129 mm, before its new force had moved): the F-test's critical
 /// decrease is q F_crit ≈ 10 units for one more force, so the RSS is known well enough for it.
 /// Multi-force fits of ill-conditioned loads creep along a valley in the locations: on the
 /// stress case with four loads, iterations 61–97 of the four-force fit lowered the cost by 0.4
 /// units in all, about 0.01 per step. The selected fit is finished with the caller's tolerance.
+/// The price: a fit that creeps more slowly still stops short by a fraction of a unit, which
+/// can move a marginal step across the Wald band (stress22, two loads 25 mm apart: the
+/// two-force fit stops at 0.1146 mm, 0.7 % above its optimum, p = 2e-4 instead of 5e-5, and
+/// one force is chosen; at 0.01 units the same, at 0 the quad takes 60 % longer).
 pub const EXPLORE_CHI2_TOLERANCE: f64 = 0.05;
 
 /// Iteration limit of the exploratory fits of [`sequential_test`] (a count that may be

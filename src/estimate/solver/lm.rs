@@ -321,7 +321,11 @@ impl<P: LmProblem> Driver<'_, P> {
         st.mu = (st.mu * MIN_DAMPING_FACTOR.max(1.0 - (2.0 * rho - 1.0).powi(3))).max(1e-12);
         st.nu = 2.0;
         st.rejected_in_a_row = 0;
-        let small = decrease < opts.cost_tolerance || (step_size < 1e-12 && a.ds.amax() < 1e-12 * self.fit.spacing_m());
+        let tolerance = match opts.tail_tolerance {
+            Some((k, t)) if st.iterations >= k => t.max(opts.cost_tolerance),
+            _ => opts.cost_tolerance,
+        };
+        let small = decrease < tolerance || (step_size < 1e-12 && a.ds.amax() < 1e-12 * self.fit.spacing_m());
         let keep = self.hold
             && !a.from_model
             && !small
@@ -340,7 +344,7 @@ impl<P: LmProblem> Driver<'_, P> {
             return Ok(StepOutcome::Held);
         }
         let was_held = st.held.take().is_some();
-        let converged = (small && !was_held).then_some(if decrease < opts.cost_tolerance {
+        let converged = (small && !was_held).then_some(if decrease < tolerance {
             Termination::CostConverged
         } else {
             Termination::StepConverged

@@ -90,6 +90,12 @@ pub struct LmOptions {
     /// Stop when an accepted step lowers the cost by less than this fraction, or when the
     /// damping has grown past 1e4 (the step is then a vanishing gradient step).
     pub cost_tolerance: f64,
+    /// `(k, tolerance)`: from iteration k on, also stop once an accepted step lowers the cost by
+    /// less than `tolerance` (relative): a looser tolerance for the tail of a fit whose cost is
+    /// needed to a fraction of a χ² unit only ([`super::selection::chi2_cost_tolerance`]). Not
+    /// before k: the first steps from a start with a zero force can lower the cost little before
+    /// the force's location moves.
+    pub tail_tolerance: Option<(usize, f64)>,
     /// Initial damping μ.
     pub initial_damping: f64,
     /// Use forward finite differences instead of the exact Jacobian (for comparison only).
@@ -112,6 +118,7 @@ impl Default for LmOptions {
         Self {
             max_iterations: 100,
             cost_tolerance: 1e-9,
+            tail_tolerance: None,
             initial_damping: 1e-3,
             finite_differences: false,
             abandon: None,
