@@ -22,17 +22,18 @@ run: build
 	$(BIN) run scenarios/paper --out results/paper
 	$(BIN) run scenarios/stress --out results/stress
 
-# Release mode: the numerics are heavy and the suite stays well under a minute.
+# Release mode: the numerics are heavy and the suite stays well under a minute. --workspace:
+# the library crates' own tests and doc-tests too (crates/*), and tests/architecture.rs.
 test:
-	$(CARGO) test --release
+	$(CARGO) test --release --workspace
 
 bench:
 	$(CARGO) bench
 
 lint:
 	$(CARGO) fmt --all -- --check
-	$(CARGO) clippy --release --all-targets -- -D warnings
-	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --no-deps
+	$(CARGO) clippy --workspace --release --all-targets -- -D warnings
+	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --workspace --no-deps
 
 fmt:
 	$(CARGO) fmt --all

@@ -18,21 +18,25 @@
 #![warn(missing_docs)]
 #![deny(clippy::float_cmp)]
 
+// The library crates under the module names they had in the single crate, so that
+// `rodload::rod::…`, `crate::estimate::…` etc. in the app, tests, benches and examples stay.
+// rodload-rod: the rod model (math, rod); rodload-contact: pegs; rodload-estimate: the
+// estimator, which depends on the rod model only (docs/ARCHITECTURE.md).
+pub use rodload_contact as contact;
+pub use rodload_estimate as estimate;
+pub use rodload_rod::{math, rod};
+
 pub mod cli;
 pub mod commands;
-pub mod contact;
 pub mod engine;
 pub mod error;
-pub mod estimate;
 pub mod limits;
-pub mod math;
 pub mod metrics;
 pub mod observe;
 pub mod output;
 pub mod paper;
 pub mod regress;
 pub mod report;
-pub mod rod;
 pub mod run;
 pub mod scenario;
 pub mod sweep;

@@ -30,8 +30,9 @@
 pub const MAX_POINT_FORCES: usize = 16;
 /// Most RK4 steps of the fit's forward model (`--steps`).
 pub const MAX_STEPS: usize = 100_000;
-/// Most observed points (rows of a points CSV, `[observation] points`, sweep `points`).
-pub const MAX_POINTS: usize = 20_000;
+/// Most observed points (rows of a points CSV, `[observation] points`, sweep `points`); it lives
+/// with the estimator, which refuses larger point sets itself.
+pub use crate::estimate::limits::MAX_POINTS;
 /// Most noise draws (`run --seeds`, `sweep --seeds`).
 pub const MAX_SEEDS: u64 = 100_000;
 /// Most work items (scenarios × cells × seeds) of one sweep.
@@ -83,18 +84,9 @@ pub fn check_steps(flag: &str, n: usize) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The number of observed points.
+/// The number of observed points ([`crate::estimate::limits::check_points`]).
 pub fn check_points(what: &str, n: usize) -> anyhow::Result<()> {
-    if n > MAX_POINTS {
-        return Err(refuse(
-            what,
-            n,
-            MAX_POINTS,
-            "the fit's Jacobian needs 3 rows of up to 264 numbers per point (20 000 points: 127 MB); subsample the \
-             points evenly along the rod",
-        ));
-    }
-    Ok(())
+    crate::estimate::limits::check_points(what, n).map_err(anyhow::Error::from)
 }
 
 /// The number of noise draws.

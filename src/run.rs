@@ -109,8 +109,8 @@ pub struct FourierResult {
     pub candidate: Candidate,
 }
 
-/// Fourier order of the main job (the paper's choice).
-pub const FOURIER_ORDER: usize = 21;
+/// Fourier order of the main job (the paper's choice); it lives with the estimator.
+pub use crate::estimate::FOURIER_ORDER;
 
 /// Scenario files named by `paths` (files, or directories of `*.toml`), sorted.
 pub fn scenario_files(paths: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {

@@ -1,6 +1,14 @@
 //! Peg contact: rigid cylinders pressing on the rod, and the frictionless contact equilibrium.
+#![warn(missing_docs)]
+#![deny(clippy::float_cmp)]
+
+// The single crate's paths `crate::rod::…`, `crate::math::…`, kept.
+use rodload_rod::{math, rod};
+
+pub mod error;
 pub mod peg;
 pub mod solve;
 
+pub use error::ContactError;
 pub use peg::Peg;
 pub use solve::{ContactOptions, ContactSolution, SolvedContact, solve_contact};

@@ -76,7 +76,7 @@ pub fn sparse_cost_tolerance(points: usize) -> f64 {
 /// Samples of the distribution.
 const SAMPLES: usize = 401;
 
-/// The default Fourier order for a problem: [`crate::run::FOURIER_ORDER`] (the paper's 21), lowered
+/// The default Fourier order for a problem: [`crate::FOURIER_ORDER`] (the paper's 21), lowered
 /// to the highest order the observed points support ([`crate::estimate::layout::max_fourier_order`];
 /// 0 when they support none, which the fit refuses with its reason).
 pub fn default_order(problem: &FitProblem) -> usize {
@@ -85,7 +85,7 @@ pub fn default_order(problem: &FitProblem) -> usize {
 
 /// [`default_order`] for `points` observed points and `base_len` base parameters.
 pub fn default_order_for(points: usize, base_len: usize) -> usize {
-    crate::run::FOURIER_ORDER.min(crate::estimate::layout::max_fourier_order(points, base_len))
+    crate::FOURIER_ORDER.min(crate::estimate::layout::max_fourier_order(points, base_len))
 }
 
 /// Fit a Fourier series of order `order` from zero load and the nominal base pose.
