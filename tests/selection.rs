@@ -249,16 +249,25 @@ fn issue_17_any_rigid_frame_gives_the_same_loads() {
     }
 }
 
-/// Issue 18's rule, checked on the source until the workspace makes the compiler check it: the
-/// estimator (`src/estimate/`) takes a `FitSetup` built by the app and never names the
-/// scenario, the truth, the contact solver, the observation model or the trials.
+/// Issue 18's rule: the estimator (crates/rodload-estimate) takes a `FitSetup` built by the app
+/// and never names the scenario, the truth, the contact solver, the observation model or the
+/// trials. The crate graph makes the compiler check it (tests/architecture.rs guards the graph);
+/// this reads the source for the names as well.
 #[test]
 fn estimator_does_not_see_the_truth() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("src/estimate");
-    let forbidden =
-        ["crate::scenario", "crate::truth", "crate::contact", "crate::observe", "crate::trial", "crate::engine"];
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("crates/rodload-estimate/src");
+    let forbidden = [
+        "crate::scenario",
+        "crate::truth",
+        "crate::contact",
+        "crate::observe",
+        "crate::trial",
+        "crate::engine",
+        "rodload_contact",
+        "rodload::",
+    ];
     let mut checked = 0;
-    for entry in std::fs::read_dir(&dir).expect("src/estimate") {
+    for entry in std::fs::read_dir(&dir).expect("crates/rodload-estimate/src") {
         let path = entry.expect("entry").path();
         if path.extension().is_some_and(|x| x == "rs") {
             let text = std::fs::read_to_string(&path).expect("source");
