@@ -298,10 +298,11 @@ where
         if io < outputs.len() && outputs[io] < target {
             target = outputs[io];
         }
+        let segment = Segment { s, target };
         match method {
-            Method::Rk4 { max_step_m } => rk.advance(sys, y, s, target, max_step_m, &mut start, &mut stats)?,
+            Method::Rk4 { max_step_m } => rk.advance(sys, y, segment, max_step_m, &mut start, &mut stats)?,
             Method::Dopri5 { rtol, atol, max_step_m } => {
-                dp.advance(sys, y, s, target, rtol, atol, max_step_m, &mut stats)?
+                dp.advance(sys, y, segment, Dopri5Tolerances { rtol, atol, max_step_m }, &mut stats)?
             }
         }
         s = target;
@@ -332,6 +333,27 @@ pub(crate) fn rk4_steps(s: f64, target: f64, max_step: f64) -> impl Iterator<Ite
     })
 }
 
+/// One segment of an integration, from `s` to `target` (> s unless empty), with no breakpoint
+/// or output strictly inside.
+#[derive(Debug, Clone, Copy)]
+struct Segment {
+    /// Start \[m\].
+    s: f64,
+    /// End \[m\].
+    target: f64,
+}
+
+/// The step control of [`Method::Dopri5`].
+#[derive(Debug, Clone, Copy)]
+struct Dopri5Tolerances {
+    /// Relative tolerance.
+    rtol: f64,
+    /// Absolute tolerance.
+    atol: f64,
+    /// Largest step \[m\].
+    max_step_m: f64,
+}
+
 struct Rk4Work<S> {
     k1: S,
     k2: S,
@@ -345,7 +367,7 @@ impl<S: OdeState> Rk4Work<S> {
         Self { k1: y.clone(), k2: y.clone(), k3: y.clone(), k4: y.clone(), tmp: y.clone() }
     }
 
-    /// Equal RK4 steps from `s` to `target` (no breakpoint strictly inside).
+    /// Equal RK4 steps of at most `max_step` over the `segment` from `s` to `target`.
     ///
     /// ```text
     /// k1 = f(s, y)            k2 = f(s + h/2, y + h/2 k1)
@@ -355,17 +377,16 @@ impl<S: OdeState> Rk4Work<S> {
     /// The state-independent part of f ([`OdeSystem::point`]) is evaluated once per arc length:
     /// k2 and k3 share it, and k4 hands it to the next step's k1. `start` holds it at `s` if
     /// known (a segment ending where no jump follows passes it on) and at `target` on return.
-    #[allow(clippy::too_many_arguments)]
     fn advance<Sys: OdeSystem<S>>(
         &mut self,
         sys: &Sys,
         y: &mut S,
-        s: f64,
-        target: f64,
+        segment: Segment,
         max_step: f64,
         start: &mut Option<Sys::Point>,
         stats: &mut IntegrationStats,
     ) -> Result<(), SolveError> {
+        let Segment { s, target } = segment;
         let span = target - s;
         if span <= 0.0 {
             return Ok(());
@@ -452,18 +473,17 @@ impl<S: OdeState> DopriState<S> {
         Self { h, k: std::array::from_fn(|_| y.clone()), y5: y.clone(), tmp: y.clone(), err: y.clone() }
     }
 
-    #[allow(clippy::too_many_arguments)]
+    /// Adaptive steps over the `segment` under the tolerances `tol`.
     fn advance<Sys: OdeSystem<S>>(
         &mut self,
         sys: &Sys,
         y: &mut S,
-        s_start: f64,
-        target: f64,
-        rtol: f64,
-        atol: f64,
-        max_step: f64,
+        segment: Segment,
+        tol: Dopri5Tolerances,
         stats: &mut IntegrationStats,
     ) -> Result<(), SolveError> {
+        let Segment { s: s_start, target } = segment;
+        let Dopri5Tolerances { rtol, atol, max_step_m: max_step } = tol;
         if max_step.is_nan() || max_step <= 0.0 {
             return Err(SolveError::BadStep { step_m: max_step });
         }

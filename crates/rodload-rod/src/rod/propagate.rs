@@ -86,7 +86,7 @@ where
             let mid = 0.5 * (s + target);
             let mut p0 = start.take().unwrap_or_else(|| ode.stage_loads(s, mid));
             for (si, end, h) in rk4_steps(s, target, max_step_m) {
-                p0 = step(ode, y, d, &sources, si, end, h, mid, p0);
+                p0 = step(ode, y, d, &sources, RkStep { si, end, h, mid }, p0);
             }
             start = Some(p0);
         }
@@ -237,21 +237,32 @@ fn update_columns_fma(d: &mut [f64], n: &Cols9, columns: &[Option<(usize, usize)
     update_columns(d, n, columns, src);
 }
 
-/// One RK4 step of the state and the tangent from `si` (loads `p0` there) to `end`; returns
-/// the loads at `end`.
-#[allow(clippy::too_many_arguments)]
+/// Where one RK4 step lies: from `si` to `end` (= si + h, or the segment's end exactly), in a
+/// segment with midpoint `mid` (the `s_mid` of [`RodOde::stage_loads`]).
+#[derive(Debug, Clone, Copy)]
+struct RkStep {
+    /// Start \[m\].
+    si: f64,
+    /// End \[m\].
+    end: f64,
+    /// Step \[m\].
+    h: f64,
+    /// Midpoint of the segment \[m\].
+    mid: f64,
+}
+
+/// One RK4 step of the state and the tangent over `at` (loads `p0` at its start); returns the
+/// loads at its end.
 #[inline]
 fn step(
     ode: &RodOde,
     y: &mut Y,
     d: &mut OMatrix<f64, Const<TDIM>, Dyn>,
     sources: &[Option<(usize, usize)>],
-    si: f64,
-    end: f64,
-    h: f64,
-    mid: f64,
+    at: RkStep,
     p0: StageLoads,
 ) -> StageLoads {
+    let RkStep { si, end, h, mid } = at;
     // The state, as RK4 over `OdeState` does it.
     let (mut k1, mut k2, mut k3, mut k4) = (Y::zeros(), Y::zeros(), Y::zeros(), Y::zeros());
     let (mut y2, mut y3, mut y4, mut next) = (Y::zeros(), Y::zeros(), Y::zeros(), Y::zeros());
