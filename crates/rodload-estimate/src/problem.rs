@@ -20,7 +20,6 @@ use crate::error::SolveError;
 use crate::math::so3;
 use crate::rod::equations::{PointColumns, RodOde};
 use crate::rod::integrate::{self, DynTangent, Method};
-use crate::rod::propagate;
 use crate::rod::shooting::{self, BasePose, ShootingOptions, Vec6};
 use crate::rod::state::{self, Block};
 use crate::rod::{FourierSeries, Frame, LoadSet, PointLoad, Rod};
@@ -684,17 +683,8 @@ impl FitProblem {
                     }
                 }
             };
-            match self.method {
-                // The Fourier model: one propagator per step for all columns.
-                Method::Rk4 { max_step_m } if propagate::applies(&ode) => {
-                    propagate::integrate(&ode, max_step_m, &mut t.y, &mut t.d, 0.0, l, &s, observe)?
-                }
-                _ => {
-                    integrate::integrate(&ode, self.method, &mut t, 0.0, l, &s, |i, si, st| {
-                        observe(i, si, &st.y, &st.d)
-                    })?;
-                }
-            }
+            // The Fourier model: one propagator per step for all columns; others stage by stage.
+            integrate::integrate_tangents(&ode, self.method, &mut t, 0.0, l, &s, &mut observe)?;
             tip_c = shooting::tip_conditions(&ode, &t.y);
             shooting::tip_condition_rows(&ode, &t.y, &t.d, &mut c_rows);
         } else if let Some(st) = at_stops {
