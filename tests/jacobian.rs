@@ -163,13 +163,11 @@ fn fourier_propagator_matches_the_stagewise_tangent_integration() {
     })
     .unwrap();
     let mut seen: Vec<(state::Y, Cols)> = Vec::new();
-    let (mut y, mut d) = (y0, d0);
-    propagate::integrate(&ode, max_step_m, &mut y, &mut d, 0.0, l, &outputs, |_, _, ys, ds| {
-        seen.push((*ys, ds.clone()))
-    })
-    .unwrap();
+    let mut tp = DynTangent { y: y0, d: d0 };
+    propagate::integrate(&ode, max_step_m, &mut tp, 0.0, l, &outputs, |_, _, ys, ds| seen.push((*ys, ds.clone())))
+        .unwrap();
     assert_eq!(seen.len(), outputs.len());
-    seen.push((y, d));
+    seen.push((tp.y, tp.d));
     seen_stagewise.push((t.y, t.d));
     let mut worst = 0.0_f64;
     for ((ya, da), (yb, db)) in seen.iter().zip(&seen_stagewise) {

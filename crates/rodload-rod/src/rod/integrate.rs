@@ -329,7 +329,7 @@ where
 {
     match method {
         Method::Rk4 { max_step_m } if super::propagate::applies(ode) => {
-            super::propagate::integrate(ode, max_step_m, &mut t.y, &mut t.d, s0, s1, outputs, observe)
+            super::propagate::integrate(ode, max_step_m, t, s0, s1, outputs, observe)
         }
         _ => integrate(ode, method, t, s0, s1, outputs, |i, si, st| observe(i, si, &st.y, &st.d)).map(|_| ()),
     }

@@ -21,7 +21,7 @@
 use nalgebra::{Const, Dyn, OMatrix};
 
 use super::equations::{RodOde, StageLoads};
-use super::integrate::{OdeState, check_outputs, rk4_steps};
+use super::integrate::{DynTangent, OdeState, check_outputs, rk4_steps};
 use super::state::{self, Block, TDIM, Y};
 use crate::error::SolveError;
 
@@ -31,17 +31,15 @@ pub fn applies(ode: &RodOde) -> bool {
     ode.series_columns.is_some() && ode.loads.series().is_some()
 }
 
-/// Integrate the state `y` and its tangent columns `d` from `s0` to `s1` with RK4 steps of at
-/// most `max_step_m` between the sorted `outputs` and the loads' breakpoints, calling
+/// Integrate the state `t.y` and its tangent columns `t.d` from `s0` to `s1` with RK4 steps of
+/// at most `max_step_m` between the sorted `outputs` and the loads' breakpoints, calling
 /// `observe(i, outputs[i], &y, &d)` at the outputs and applying the jumps with their tangents
 /// ([`RodOde::apply_jump_with_tangent`]) at the breakpoints: the steps of
 /// [`super::integrate::integrate`] with `Method::Rk4`.
-#[allow(clippy::too_many_arguments)]
 pub fn integrate<F>(
     ode: &RodOde,
     max_step_m: f64,
-    y: &mut Y,
-    d: &mut OMatrix<f64, Const<TDIM>, Dyn>,
+    t: &mut DynTangent,
     s0: f64,
     s1: f64,
     outputs: &[f64],
@@ -50,6 +48,7 @@ pub fn integrate<F>(
 where
     F: FnMut(usize, f64, &Y, &OMatrix<f64, Const<TDIM>, Dyn>),
 {
+    let DynTangent { y, d } = t;
     check_outputs(outputs, s0, s1)?;
     if max_step_m.is_nan() || max_step_m <= 0.0 {
         return Err(SolveError::BadStep { step_m: max_step_m });
