@@ -21,7 +21,7 @@
 use nalgebra::{Const, Dyn, OMatrix};
 
 use super::equations::{RodOde, StageLoads};
-use super::integrate::{OdeState, check_outputs, rk4_steps};
+use super::integrate::{DynTangent, OdeState, check_outputs, rk4_steps};
 use super::state::{self, Block, TDIM, Y};
 use crate::error::SolveError;
 
@@ -31,17 +31,15 @@ pub fn applies(ode: &RodOde) -> bool {
     ode.series_columns.is_some() && ode.loads.series().is_some()
 }
 
-/// Integrate the state `y` and its tangent columns `d` from `s0` to `s1` with RK4 steps of at
-/// most `max_step_m` between the sorted `outputs` and the loads' breakpoints, calling
+/// Integrate the state `t.y` and its tangent columns `t.d` from `s0` to `s1` with RK4 steps of
+/// at most `max_step_m` between the sorted `outputs` and the loads' breakpoints, calling
 /// `observe(i, outputs[i], &y, &d)` at the outputs and applying the jumps with their tangents
 /// ([`RodOde::apply_jump_with_tangent`]) at the breakpoints: the steps of
 /// [`super::integrate::integrate`] with `Method::Rk4`.
-#[allow(clippy::too_many_arguments)]
 pub fn integrate<F>(
     ode: &RodOde,
     max_step_m: f64,
-    y: &mut Y,
-    d: &mut OMatrix<f64, Const<TDIM>, Dyn>,
+    t: &mut DynTangent,
     s0: f64,
     s1: f64,
     outputs: &[f64],
@@ -50,6 +48,7 @@ pub fn integrate<F>(
 where
     F: FnMut(usize, f64, &Y, &OMatrix<f64, Const<TDIM>, Dyn>),
 {
+    let DynTangent { y, d } = t;
     check_outputs(outputs, s0, s1)?;
     if max_step_m.is_nan() || max_step_m <= 0.0 {
         return Err(SolveError::BadStep { step_m: max_step_m });
@@ -86,7 +85,7 @@ where
             let mid = 0.5 * (s + target);
             let mut p0 = start.take().unwrap_or_else(|| ode.stage_loads(s, mid));
             for (si, end, h) in rk4_steps(s, target, max_step_m) {
-                p0 = step(ode, y, d, &sources, si, end, h, mid, p0);
+                p0 = step(ode, y, d, &sources, RkStep { si, end, h, mid }, p0);
             }
             start = Some(p0);
         }
@@ -237,21 +236,32 @@ fn update_columns_fma(d: &mut [f64], n: &Cols9, columns: &[Option<(usize, usize)
     update_columns(d, n, columns, src);
 }
 
-/// One RK4 step of the state and the tangent from `si` (loads `p0` there) to `end`; returns
-/// the loads at `end`.
-#[allow(clippy::too_many_arguments)]
+/// Where one RK4 step lies: from `si` to `end` (= si + h, or the segment's end exactly), in a
+/// segment with midpoint `mid` (the `s_mid` of [`RodOde::stage_loads`]).
+#[derive(Debug, Clone, Copy)]
+struct RkStep {
+    /// Start \[m\].
+    si: f64,
+    /// End \[m\].
+    end: f64,
+    /// Step \[m\].
+    h: f64,
+    /// Midpoint of the segment \[m\].
+    mid: f64,
+}
+
+/// One RK4 step of the state and the tangent over `at` (loads `p0` at its start); returns the
+/// loads at its end.
 #[inline]
 fn step(
     ode: &RodOde,
     y: &mut Y,
     d: &mut OMatrix<f64, Const<TDIM>, Dyn>,
     sources: &[Option<(usize, usize)>],
-    si: f64,
-    end: f64,
-    h: f64,
-    mid: f64,
+    at: RkStep,
     p0: StageLoads,
 ) -> StageLoads {
+    let RkStep { si, end, h, mid } = at;
     // The state, as RK4 over `OdeState` does it.
     let (mut k1, mut k2, mut k3, mut k4) = (Y::zeros(), Y::zeros(), Y::zeros(), Y::zeros());
     let (mut y2, mut y3, mut y4, mut next) = (Y::zeros(), Y::zeros(), Y::zeros(), Y::zeros());
