@@ -1,9 +1,9 @@
 //! The minimiser of the held model (limited-memory BFGS), for
 //! [`super::Acceleration::HeldModel`].
 
-use nalgebra::{DVector, Vector3};
+use nalgebra::DVector;
 
-use super::step::{DataFactor, Linearisation, OffsetBox, Step, offsets_step, step};
+use super::step::{DampedModel, DataFactor, Step, offsets_step, step};
 use crate::estimate::problem::{FitParams, PenaltyModel};
 
 /// Iteration limit of [`minimise_held_model`].
@@ -63,18 +63,15 @@ impl HeldData {
 /// predicted decrease −½ ∇Φᵀd falls below `tolerance`. The model costs a few microseconds to
 /// evaluate, against a trial evaluation and a QR for an iteration of the outer solver; the
 /// offsets follow δ as in [`offsets_step`], stopping on their bounds.
-#[allow(clippy::too_many_arguments)]
 pub(super) fn minimise_held_model(
-    bx: &OffsetBox,
+    model: &DampedModel,
     params: &FitParams,
-    lin: &Linearisation,
-    res: &[Vector3<f64>],
-    mu: f64,
     first: Step,
     factors: &mut Vec<DataFactor>,
     penalty: &PenaltyModel,
     tolerance: f64,
 ) -> Step {
+    let DampedModel { bx, lin, res, mu } = *model;
     let ng = params.globals.len();
     let data = {
         let f = DataFactor::find(factors, lin, &first.free);

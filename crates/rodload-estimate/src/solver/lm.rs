@@ -4,7 +4,7 @@
 use nalgebra::DVector;
 
 use super::held::{HELD_MODEL_DATA_GAIN, HELD_MODEL_TOLERANCE, minimise_held_model};
-use super::step::{DataFactor, Linearisation, OffsetBox, Penalty, Step, bounded_step};
+use super::step::{DampedModel, DataFactor, Linearisation, OffsetBox, Penalty, Step, bounded_step};
 use super::{Acceleration, FitReport, LmOptions, Termination};
 use crate::error::SolveError;
 use crate::estimate::problem::{Evaluation, FitParams, PenaltyModel};
@@ -268,10 +268,11 @@ impl<P: LmProblem> Driver<'_, P> {
         let res = &st.ev.residuals;
         let bx = self.fit.offset_box(params);
         let factors = self.hold.then_some(&mut st.factors);
-        let mut step = bounded_step(&bx, self.fit.free_offsets(), &lin, res, &st.penalty, st.mu, factors)?;
+        let damped = DampedModel { bx: &bx, lin: &lin, res, mu: st.mu };
+        let mut step = bounded_step(&damped, self.fit.free_offsets(), &st.penalty, factors)?;
         if let Some(model) = inner {
             let tolerance = HELD_MODEL_TOLERANCE * self.opts.cost_tolerance * cost;
-            step = minimise_held_model(&bx, params, &lin, res, st.mu, step, &mut st.factors, model, tolerance);
+            step = minimise_held_model(&damped, params, step, &mut st.factors, model, tolerance);
         }
         let jdg = jac * &step.dg;
         let linear: f64 = (0..res.len())

@@ -17,6 +17,16 @@ pub(super) struct Linearisation<'a> {
     pub(super) generation: usize,
 }
 
+/// The damped linear model a step is taken in: the offsets' box, the linearisation, the
+/// residuals r_i at the current iterate, and the damping μ.
+#[derive(Clone, Copy)]
+pub(super) struct DampedModel<'a> {
+    pub(super) bx: &'a OffsetBox,
+    pub(super) lin: &'a Linearisation<'a>,
+    pub(super) res: &'a [Vector3<f64>],
+    pub(super) mu: f64,
+}
+
 /// The offsets' projections of a step at damping μ: t̂_i (0 for a held point) and
 /// keep = 1 − √(μ/(1+μ)), so that W_i^½ x = x − keep · t̂_i (t̂_iᵀ x).
 fn projections(rates: &[Vector3<f64>], free: &[bool], mu: f64) -> (Vec<Vector3<f64>>, f64) {
@@ -235,16 +245,13 @@ pub(super) struct Step {
 /// the blow-up of δα_i where ds_i/dα_i → 0, and the active set keeps the linear model honest:
 /// without it the model keeps promising the decrease of pushing the last point past L, the gain
 /// ratio stalls and the damping climbs.
-#[allow(clippy::too_many_arguments)]
 pub(super) fn bounded_step(
-    bx: &OffsetBox,
+    model: &DampedModel,
     mut free: Vec<bool>,
-    lin: &Linearisation,
-    res: &[Vector3<f64>],
     penalty: &Penalty,
-    mu: f64,
     mut factors: Option<&mut Vec<DataFactor>>,
 ) -> Option<Step> {
+    let DampedModel { bx, lin, res, mu } = *model;
     let np = free.len();
     loop {
         let (dg, mut ds, factor) = step(lin, res, penalty, mu, &free, factors.as_deref_mut())?;

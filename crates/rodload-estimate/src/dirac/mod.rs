@@ -1,0 +1,449 @@
+//! The sliding-Dirac estimator (paper eq. 8) and the sequential procedure of §II-D.
+//!
+//! Initial guesses come from the data: in the nominal base frame the deflection w(u) of a
+//! cantilever under a point load P at a is, to first order (Euler–Bernoulli),
+//!
+//! ```text
+//! g_a(u) = u² (3a − u) / (6 E I)   (u ≤ a),      a² (3u − a) / (6 E I)   (u > a)
+//! w(u) ≈ w0 + θ u + P g_a(u)                      (w0, θ: rigid misregistration)
+//! ```
+//! which is linear in (w0, θ, P) for fixed a. Scanning a over the rod and solving the small
+//! least-squares problem in closed form ranks the candidate load locations; the best few are
+//! the starts of the nonlinear fit (a cheap multi-start). For the k-th force of the
+//! sequential procedure the same scan runs on the residual deflection of the fit with k − 1
+//! forces, and the earlier forces start where they were.
+
+use nalgebra::{DVector, Vector3};
+
+use crate::error::{EstimateError, SolveError};
+use crate::layout::{self, ModelKind, ParamLayout};
+use crate::problem::{FitParams, FitProblem};
+use crate::selection::NoiseEstimate;
+use crate::solver::{self, FitReport, LmOptions, Termination};
+
+mod scan;
+mod sequential;
+
+use scan::{LazyScan, starts_after};
+pub use sequential::{
+    CountRule, EXPLORE_CHI2_TOLERANCE, EXPLORE_ITERATIONS, SCREEN_FRACTION, Sequential, Stage, WALD_BAND, select,
+    sequential, sequential_test,
+};
+
+/// An estimated point force.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatedForce {
+    /// Arc length σ \[m\].
+    pub s_m: f64,
+    /// Force in the local frame R(σ): (c_x, c_y, 0) \[N\].
+    pub local_n: Vector3<f64>,
+    /// Force in the global frame R(σ) c \[N\].
+    pub force_n: Vector3<f64>,
+}
+
+/// One fitted model.
+#[derive(Debug, Clone)]
+pub struct DiracFit {
+    /// Layout of the parameters.
+    pub layout: ParamLayout,
+    /// The solution.
+    pub params: FitParams,
+    /// Solver report (with the final evaluation).
+    pub report: FitReport,
+    /// Forces ordered by arc length.
+    pub forces: Vec<EstimatedForce>,
+}
+
+impl DiracFit {
+    /// RMS shape error \[m\].
+    pub fn rms_m(&self) -> f64 {
+        self.report.evaluation.rms_m()
+    }
+}
+
+/// Starts tried for each new force.
+const STARTS: usize = 3;
+
+/// Parameters of a start: nominal base pose, zero offsets, the given forces (σ, c_x, c_y).
+fn start_params(problem: &FitProblem, layout: &ParamLayout, forces: &[(f64, f64, f64)]) -> FitParams {
+    let l = problem.rod.length_m;
+    let mut g = DVector::zeros(layout.globals_len());
+    problem.set_base_start(layout, &mut g);
+    for (k, &(s, cx, cy)) in forces.iter().enumerate() {
+        g[layout.cx().start + k] = cx;
+        g[layout.cy().start + k] = cy;
+        g[layout.beta().start + k] = layout::beta_of_sigma(s, problem.keep_out_m, l);
+    }
+    FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) }
+}
+
+/// The forces of a solution, ordered by arc length, with their global vectors.
+fn forces_of(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &FitParams,
+    z: &crate::rod::shooting::Vec6,
+) -> Result<Vec<EstimatedForce>, SolveError> {
+    let l = problem.rod.length_m;
+    let forces = layout.forces();
+    let loads = problem.loads(layout, &params.globals)?;
+    let mut out: Vec<EstimatedForce> = (0..forces)
+        .map(|k| {
+            let (s, _) = layout::sigma_of_beta(params.globals[layout.beta().start + k], problem.keep_out_m, l);
+            let c = Vector3::new(params.globals[layout.cx().start + k], params.globals[layout.cy().start + k], 0.0);
+            EstimatedForce { s_m: s, local_n: c, force_n: c }
+        })
+        .collect();
+    out.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
+    if !out.is_empty() {
+        let y0 = problem.initial_state(layout, &params.globals, z);
+        let s: Vec<f64> = out.iter().map(|f| f.s_m).collect();
+        let states = crate::rod::shooting::sample(&problem.rod, &loads, problem.method, &y0, &s)?;
+        for (f, st) in out.iter_mut().zip(&states) {
+            f.force_n = st.r * f.local_n;
+        }
+    }
+    Ok(out)
+}
+
+/// The best fit found so far over some start sets, and the last solver error.
+#[derive(Default)]
+struct Best {
+    fit: Option<DiracFit>,
+    err: Option<SolveError>,
+}
+
+impl Best {
+    /// Fit `n`-force models from each start set in turn, keeping the lowest RMS; stops once the
+    /// best reaches `good_enough_m` (a start at the noise level is as good as the global optimum).
+    fn run(
+        &mut self,
+        problem: &FitProblem,
+        n: usize,
+        starts: &[Vec<ForceGuess>],
+        previous: Option<&DiracFit>,
+        good_enough_m: f64,
+        opts: &LmOptions,
+    ) -> Result<(), EstimateError> {
+        let layout = problem.layout(ModelKind::Dirac { forces: n });
+        for forces in starts {
+            if self.reached(good_enough_m) {
+                break;
+            }
+            let mut params = start_params(problem, &layout, forces);
+            // Start from the previous fit's registration, offsets and base wrench (the first
+            // shooting solve from it: the start only perturbs that fit's loads).
+            if let Some(prev) = previous {
+                let nb = layout.base_len();
+                params.globals.rows_mut(0, nb).copy_from(&prev.params.globals.rows(0, nb));
+                params.alpha.copy_from(&prev.params.alpha);
+            }
+            let z_guess = previous.map(|p| p.report.evaluation.z);
+            match solver::solve_near(problem, &layout, &mut params, z_guess, opts) {
+                Ok(report) => {
+                    if self.fit.as_ref().is_none_or(|b| report.evaluation.rms_m() < b.rms_m()) {
+                        let forces = forces_of(problem, &layout, &params, &report.evaluation.z)?;
+                        self.fit = Some(DiracFit { layout, params, report, forces });
+                    }
+                }
+                Err(e) => self.err = Some(e),
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether the best fit is at most `rms_m`.
+    fn reached(&self, rms_m: f64) -> bool {
+        self.fit.as_ref().is_some_and(|b| b.rms_m() <= rms_m)
+    }
+
+    /// The best fit, or the last error (`n`: forces, for the message when nothing was tried).
+    fn result(&self, n: usize) -> Result<DiracFit, EstimateError> {
+        match (&self.fit, &self.err) {
+            (Some(b), _) => Ok(b.clone()),
+            (None, Some(e)) => Err(e.clone().into()),
+            (None, None) => Err(EstimateError::BadOption {
+                name: "terms",
+                value: n.to_string(),
+                reason: "no start to fit from".into(),
+            }),
+        }
+    }
+}
+
+/// Fit exactly `n`-force models from each start set; keep the best (see [`Best::run`]).
+fn best_of(
+    problem: &FitProblem,
+    n: usize,
+    starts: &[Vec<ForceGuess>],
+    previous: Option<&DiracFit>,
+    good_enough_m: f64,
+    opts: &LmOptions,
+) -> Result<DiracFit, EstimateError> {
+    let mut best = Best::default();
+    best.run(problem, n, starts, previous, good_enough_m, opts)?;
+    best.result(n)
+}
+
+/// A force to start from: (σ \[m\], c_x \[N\], c_y \[N\]).
+pub type ForceGuess = (f64, f64, f64);
+
+/// Fit `n` forces from each of the given start sets (nominal registration) and keep the lowest
+/// RMS: the plain multi-start, e.g. from random starts as a reference for the global optimum.
+pub fn fit_from_starts(
+    problem: &FitProblem,
+    n: usize,
+    starts: &[Vec<ForceGuess>],
+    opts: &LmOptions,
+) -> Result<DiracFit, EstimateError> {
+    best_of(problem, n, starts, None, 0.0, opts)
+}
+
+/// Fit exactly `n` point forces, built up one force at a time with the starts of
+/// `fit_count` (the remaining starts of the last count are skipped once one reaches
+/// `good_enough_m`, e.g. the noise level).
+pub fn fit_n(problem: &FitProblem, n: usize, good_enough_m: f64, opts: &LmOptions) -> Result<DiracFit, EstimateError> {
+    if n == 0 {
+        return Err(EstimateError::BadOption {
+            name: "terms",
+            value: "0".into(),
+            reason: "need at least one force".into(),
+        });
+    }
+    let np = problem.observed.len();
+    let wanted = problem.layout(ModelKind::Dirac { forces: n });
+    let max = layout::max_forces(np, wanted.base_len());
+    if n > max {
+        return Err(EstimateError::BadOption {
+            name: "terms",
+            value: n.to_string(),
+            reason: format!(
+                "{n} point forces need {} unknowns but {np} observed points support at most {} ({max} forces): use --terms {max} or fewer, or more points",
+                wanted.globals_len(),
+                layout::max_globals(np)
+            ),
+        });
+    }
+    let stage = |k: usize| if k == n { good_enough_m } else { 0.0 };
+    let scan0 = LazyScan::new(problem, None);
+    let mut fit = fit_unloaded(problem, opts)?;
+    for k in 1..=n {
+        let scan = (k > 1).then(|| LazyScan::new(problem, Some(fit.clone())));
+        let origin = Origin { from: &fit, scan: scan.as_ref().unwrap_or(&scan0), scan0: &scan0, extra: None };
+        fit = fit_count(problem, k, origin, stage(k), opts, STARTS)?;
+    }
+    Ok(fit)
+}
+
+/// The registration-only fit (no forces): the null model of the first test.
+fn fit_unloaded(problem: &FitProblem, opts: &LmOptions) -> Result<DiracFit, EstimateError> {
+    best_of(problem, 0, &[Vec::new()], None, 0.0, opts)
+}
+
+/// Starts that split each force of `fit` in two, ±3% of L about it with half its components
+/// each: where one fitted force stands for two close loads.
+fn split_starts(problem: &FitProblem, fit: &DiracFit) -> Vec<Vec<ForceGuess>> {
+    let l = problem.rod.length_m;
+    let (lo, d) = (problem.keep_out_m, 0.03 * l);
+    let base: Vec<ForceGuess> = fit.forces.iter().map(|f| (f.s_m, f.local_n.x, f.local_n.y)).collect();
+    (0..base.len())
+        .map(|j| {
+            let mut s = base.clone();
+            let (a, cx, cy) = base[j];
+            s[j] = ((a - d).clamp(lo, l), 0.5 * cx, 0.5 * cy);
+            s.push(((a + d).clamp(lo, l), 0.5 * cx, 0.5 * cy));
+            s
+        })
+        .collect()
+}
+
+/// Where [`fit_count`] starts from: the fit `from`, its linearised scan, the unloaded model's,
+/// and a fit with k − 1 forces to grow greedily, if one exists.
+#[derive(Clone, Copy)]
+struct Origin<'a, 'p> {
+    from: &'a DiracFit,
+    scan: &'a LazyScan<'p>,
+    scan0: &'a LazyScan<'p>,
+    extra: Option<&'a DiracFit>,
+}
+
+/// The best fit with `k` forces found from the fit `from` (j < k forces, its linearised scan
+/// `scan`; `scan0` is the unloaded model's): for two forces the jointly fitted pairs of the
+/// unloaded scan (a double bend that neither load explains alone); for one more force the
+/// previous optimum with a zero force, the scan's best new locations, and splits of each force;
+/// for two more, the scan's best pairs added to `from`; greedy growth from `extra` (a fit with
+/// k − 1 forces, if one exists) goes first. Remaining starts are skipped once one reaches
+/// `good_enough_m`. With `count` below [`STARTS`], only `count` locations (or pairs) of the scan
+/// and the previous optimum are tried (no splits, no unloaded pairs, no growth from `extra`):
+/// the probe of whether an adequate fit's best extension can be significant at all.
+fn fit_count(
+    problem: &FitProblem,
+    k: usize,
+    origin: Origin<'_, '_>,
+    good_enough_m: f64,
+    opts: &LmOptions,
+    count: usize,
+) -> Result<DiracFit, EstimateError> {
+    let Origin { from, scan, scan0, extra } = origin;
+    let l = problem.rod.length_m;
+    let j = from.forces.len();
+    let thorough = count >= STARTS;
+    // Linearised magnitudes far beyond the loads so far (nearly collinear candidate columns)
+    // make shapes that the shooting solves slowly and the fit cannot use: each start force is
+    // scaled down to at most 3 × (Σ|F| of `from` + E I/L²), its location kept. Starts from the
+    // unloaded model's scan (j = 0) keep their magnitudes: there is nothing to be collinear with.
+    let cap = if j == 0 {
+        f64::INFINITY
+    } else {
+        3.0 * (from.forces.iter().map(|f| f.force_n.norm()).sum::<f64>() + problem.rod.force_scale_n())
+    };
+    let capped = |mut starts: Vec<Vec<ForceGuess>>| {
+        for f in starts.iter_mut().flatten() {
+            let m = f.1.hypot(f.2);
+            if m > cap {
+                f.1 *= cap / m;
+                f.2 *= cap / m;
+            }
+        }
+        starts
+    };
+    let mut best = Best::default();
+    if thorough && let Some(p) = extra {
+        best.run(problem, k, &capped(starts_after(problem, Some(p))?), Some(p), good_enough_m, opts)?;
+    }
+    if thorough && k == 2 {
+        best.run(problem, 2, &scan0.get()?.pair_starts(l, STARTS), None, good_enough_m, opts)?;
+    }
+    if best.reached(good_enough_m) {
+        return best.result(k);
+    }
+    let scan = scan.get()?;
+    let mut starts: Vec<Vec<ForceGuess>> = Vec::new();
+    if k == j + 2 && j > 0 {
+        // Pairs clear of the kept forces (2% of L, as for single candidates): a candidate on a
+        // kept force makes its columns nearly collinear and the linearised magnitudes huge.
+        let clear =
+            |pair: &Vec<ForceGuess>| pair.iter().all(|p| scan.kept.iter().all(|q| (p.0 - q.0).abs() > 0.02 * l));
+        starts.extend(scan.pair_starts(l, 4 * STARTS).into_iter().filter(clear).take(count).map(|pair| {
+            let mut f = scan.kept.clone();
+            f.extend(pair);
+            f
+        }));
+    } else if k == j + 1 {
+        let mut singles = scan.single_starts(l, j > 0, count);
+        if j > 0 {
+            // The previous optimum (with a zero force) first: it is often already the answer.
+            singles.rotate_right(1);
+        }
+        starts.extend(singles);
+        if thorough {
+            starts.extend(split_starts(problem, from));
+        }
+    }
+    let starts = capped(starts);
+    if k == 1 && j == 0 && !starts.is_empty() {
+        // The best-ranked single location first: if even it is given up (far above the noise,
+        // as on a double bend), more single starts only cost time; the next count (pairs) and
+        // the removal refit after it search the one-force fit again.
+        best.run(problem, 1, &starts[..1], None, good_enough_m, opts)?;
+        if best.fit.as_ref().is_some_and(|f| f.report.termination == Termination::Abandoned) {
+            return best.result(1);
+        }
+        best.run(problem, 1, &starts[1..], None, good_enough_m, opts)?;
+        return best.result(1);
+    }
+    best.run(problem, k, &starts, (j > 0).then_some(from), good_enough_m, opts)?;
+    best.result(k)
+}
+
+/// Noise level of the data: the expected RMS residual of a correct model, √(v_1 + v_2) \[m\],
+/// from the fourth differences of the points ([`NoiseEstimate::from_points`]).
+pub fn noise_rms_m(points: &[Vector3<f64>]) -> f64 {
+    NoiseEstimate::from_points(points).rms_m()
+}
+
+/// The default tolerance of the sequential procedure: 1.3 × the expected RMS residual of a
+/// correct model. The margin covers the scatter of the noise estimate (about 9%, from ~N_p/3
+/// effectively independent fourth differences) and of the χ² of 2 N_p residual components
+/// (about 5%) at roughly two standard deviations. Loads that change the RMS by less than
+/// this are not resolved.
+pub fn default_tolerance_m(points: &[Vector3<f64>]) -> f64 {
+    1.3 * noise_rms_m(points)
+}
+
+/// The non-uniqueness probe of a fit: refits from perturbed starts and the spread of the
+/// solutions that fit the data as well as the tolerance allows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Probe {
+    /// Starts tried (besides the fit itself).
+    pub starts: usize,
+    /// Solutions (the fit included) with RMS ≤ the tolerance and converged.
+    pub within_tolerance: usize,
+    /// Per force (by arc length): max − min location over those solutions \[m\].
+    pub location_spread_m: Vec<f64>,
+    /// Per force: max − min magnitude \[N\].
+    pub magnitude_spread_n: Vec<f64>,
+    /// max − min of the resultant |Σ F| \[N\].
+    pub resultant_spread_n: f64,
+}
+
+/// Probe `fit` (N forces): each force's start moved by ±10% of L with the others kept, and all
+/// moved together by ±5% of L (2N + 2 starts, from the fit's registration), refitted with N
+/// forces. Locations are compared force by force in arc-length order.
+pub fn probe(problem: &FitProblem, fit: &DiracFit, tolerance_m: f64, opts: &LmOptions) -> Probe {
+    let l = problem.rod.length_m;
+    let (lo, n) = (problem.keep_out_m, fit.forces.len());
+    let base: Vec<ForceGuess> = fit.forces.iter().map(|f| (f.s_m, f.local_n.x, f.local_n.y)).collect();
+    let mut starts: Vec<Vec<ForceGuess>> = Vec::new();
+    let shift = |v: &mut ForceGuess, d: f64| v.0 = (v.0 + d).clamp(lo, l);
+    for k in 0..n {
+        for d in [-0.1 * l, 0.1 * l] {
+            let mut s = base.clone();
+            shift(&mut s[k], d);
+            starts.push(s);
+        }
+    }
+    for d in [-0.05 * l, 0.05 * l] {
+        let mut s = base.clone();
+        s.iter_mut().for_each(|v| shift(v, d));
+        starts.push(s);
+    }
+    let scale = |f: &DiracFit| f.forces.iter().map(|x| x.force_n.norm()).sum::<f64>() + problem.rod.force_scale_n();
+    let mut good: Vec<Vec<EstimatedForce>> = Vec::new();
+    if fit.rms_m() <= tolerance_m {
+        good.push(fit.forces.clone());
+    }
+    for s in &starts {
+        let mut params = start_params(problem, &fit.layout, s);
+        let nb = fit.layout.base_len();
+        params.globals.rows_mut(0, nb).copy_from(&fit.params.globals.rows(0, nb));
+        params.alpha.copy_from(&fit.params.alpha);
+        let Ok(report) = solver::solve(problem, &fit.layout, &mut params, opts) else { continue };
+        if report.evaluation.rms_m() > tolerance_m {
+            continue;
+        }
+        let Ok(forces) = forces_of(problem, &fit.layout, &params, &report.evaluation.z) else { continue };
+        let candidate = DiracFit { layout: fit.layout, params, report, forces };
+        if candidate.report.converged(scale(&candidate)) {
+            good.push(candidate.forces);
+        }
+    }
+    let spread = |f: &dyn Fn(&[EstimatedForce]) -> f64| {
+        let v: Vec<f64> = good.iter().map(|g| f(g)).collect();
+        v.iter().copied().fold(f64::NEG_INFINITY, f64::max) - v.iter().copied().fold(f64::INFINITY, f64::min)
+    };
+    let (location_spread_m, magnitude_spread_n) = if good.is_empty() {
+        (Vec::new(), Vec::new())
+    } else {
+        ((0..n).map(|k| spread(&|g| g[k].s_m)).collect(), (0..n).map(|k| spread(&|g| g[k].force_n.norm())).collect())
+    };
+    let resultant_spread_n =
+        if good.is_empty() { f64::NAN } else { spread(&|g| g.iter().map(|x| x.force_n).sum::<Vector3<f64>>().norm()) };
+    Probe {
+        starts: starts.len(),
+        within_tolerance: good.len(),
+        location_spread_m,
+        magnitude_spread_n,
+        resultant_spread_n,
+    }
+}

@@ -1,0 +1,514 @@
+//! The sequential procedure (§II-D): how many point forces, by the paper's tolerance or by the
+//! F-test of each added force (issue 15), with the look-ahead, the removal refits and the
+//! score-test screen.
+
+use super::scan::{LazyScan, linear_scan, starts_after};
+use super::{
+    Best, DiracFit, ForceGuess, Origin, STARTS, best_of, default_tolerance_m, fit_count, fit_unloaded, forces_of,
+};
+use crate::error::EstimateError;
+use crate::layout;
+use crate::problem::FitProblem;
+use crate::selection::{self, NoiseEstimate};
+use crate::solver::{self, LmOptions, Termination};
+
+/// How the sequential procedure decides the number of point forces.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CountRule {
+    /// Add forces while each added one lowers the RSS by more than noise explains: the F-test
+    /// of [`selection::added_force_test`] at false-alarm rate `alpha` (default
+    /// [`selection::DEFAULT_ALPHA`]).
+    FTest {
+        /// False-alarm rate of each test.
+        alpha: f64,
+    },
+    /// The paper's rule (§II-D): the first count whose RMS is at most `rms_m` \[m\].
+    Tolerance {
+        /// RMS tolerance \[m\].
+        rms_m: f64,
+    },
+}
+
+/// One tried count of the sequential procedure.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Stage {
+    /// Number of point forces.
+    pub terms: usize,
+    /// RMS shape error \[m\].
+    pub rms_m: f64,
+    /// Residual sum of squares Σ|r_i|² \[m²\].
+    pub rss_m2: f64,
+    /// F statistic of this count against the one before (None for the first tried). Under the
+    /// F-test rule a count is selected only if, besides, each of its forces is distinguishable
+    /// from zero (see [`sequential_test`]).
+    pub statistic: Option<f64>,
+    /// Its p-value: the chance that noise alone lowers the RSS this much.
+    pub p_value: Option<f64>,
+    /// Whether this count was chosen.
+    pub selected: bool,
+    /// Not fitted: the RSS is the linearised scan's (the score test showed the count cannot be
+    /// significant; [`sequential_test`]).
+    pub screened: bool,
+    /// Wall time spent on this count (its fits and scans) \[s\].
+    pub elapsed_s: f64,
+}
+
+/// Result of the sequential procedure.
+#[derive(Debug, Clone)]
+pub struct Sequential {
+    /// The accepted fit.
+    pub fit: DiracFit,
+    /// RMS of each N ≥ 1 tried \[m\].
+    pub rms_by_terms_m: Vec<f64>,
+    /// Every tried count (0 forces included under the F-test rule).
+    pub stages: Vec<Stage>,
+    /// The rule that chose the count.
+    pub rule: CountRule,
+    /// The tolerance used (the paper's rule only) \[m\].
+    pub tolerance_m: Option<f64>,
+    /// Whether the rule finished: the tolerance was reached, or (F-test) a further force was
+    /// not significant before `max_forces`.
+    pub reached: bool,
+}
+
+/// The stages of a list of fits (counts in order), each tested against the one before with the
+/// floored noise estimate ([`NoiseEstimate::floored`]), with `selected` the chosen count.
+fn stages_of(noise: &NoiseEstimate, fits: &[(usize, f64)], np: usize, selected: usize) -> Vec<Stage> {
+    let mut out: Vec<Stage> = Vec::with_capacity(fits.len());
+    for (j, &(terms, rms_m)) in fits.iter().enumerate() {
+        let rss_m2 = rms_m * rms_m * np as f64;
+        let (statistic, p_value) = match j.checked_sub(1).map(|i| fits[i]) {
+            Some((before, rms_b)) => {
+                let (f, p) = added_force_test(noise, rms_b * rms_b * np as f64, rss_m2, terms - before);
+                (Some(f), Some(p))
+            }
+            None => (None, None),
+        };
+        out.push(Stage {
+            terms,
+            rms_m,
+            rss_m2,
+            statistic,
+            p_value,
+            selected: terms == selected,
+            screened: false,
+            elapsed_s: 0.0,
+        });
+    }
+    out
+}
+
+/// [`selection::added_force_test`] for `added_forces` more forces.
+fn added_force_test(noise: &NoiseEstimate, rss_before_m2: f64, rss_after_m2: f64, added_forces: usize) -> (f64, f64) {
+    selection::added_force_test(noise, rss_before_m2, rss_after_m2, selection::PARAMS_PER_FORCE * added_forces)
+}
+
+/// Iterations after which an exploratory stage still above [`ABANDON_FACTOR`] × the tolerance
+/// is given up.
+const ABANDON_AFTER: usize = 15;
+/// See [`ABANDON_AFTER`].
+const ABANDON_FACTOR: f64 = 4.0;
+
+/// §II-D: N = 1, 2, … point forces until the RMS shape error is at most `tolerance_m`.
+///
+/// When the best-ranked one-force start is abandoned (still above `ABANDON_FACTOR` × the
+/// tolerance after `ABANDON_AFTER` iterations), the other one-force starts are deferred: the
+/// joint pairs go first, and the remaining one-force starts run (and may still accept N = 1,
+/// or seed greedy growth exactly as before) only if no pair reaches the tolerance. If a pair
+/// does, `rms_by_terms_m[0]` is the abandoned first start's RMS.
+pub fn sequential(
+    problem: &FitProblem,
+    tolerance_m: f64,
+    max_forces: usize,
+    opts: &LmOptions,
+) -> Result<Sequential, EstimateError> {
+    let l = problem.rod.length_m;
+    let mut rms_by_terms_m = Vec::new();
+    // A stage with fewer than `max_forces` forces whose fit is still far above the tolerance
+    // after a few iterations is abandoned: it cannot be accepted, and it only seeds the next
+    // stage (converging such a mis-specified fit fully takes up to 100 iterations).
+    let stage = |n: usize| {
+        if n < max_forces {
+            LmOptions { abandon: Some((ABANDON_AFTER, ABANDON_FACTOR * tolerance_m)), ..*opts }
+        } else {
+            *opts
+        }
+    };
+    // One scan of the unloaded model ranks both the one-force starts and the pairs.
+    let scan = linear_scan(problem, None)?;
+    let singles = scan.single_starts(l, false, STARTS);
+    let (first, mut deferred) = singles.split_at(singles.len().min(1));
+    let mut one = Best::default();
+    one.run(problem, 1, first, None, tolerance_m, &stage(1))?;
+    let abandoned = one.fit.as_ref().is_some_and(|f| f.report.termination == Termination::Abandoned);
+    if !abandoned {
+        one.run(problem, 1, deferred, None, tolerance_m, &stage(1))?;
+        deferred = &[];
+    }
+    let mut fit = one.result(1)?;
+    rms_by_terms_m.push(fit.rms_m());
+    while fit.rms_m() > tolerance_m && fit.forces.len() < max_forces {
+        let n = fit.forces.len() + 1;
+        // Two forces: the best jointly fitted pairs of locations first (greedy growth misses
+        // loads that only explain the shape together, a double bend), then greedy growth
+        // from the one-force fit unless a pair already reached the tolerance.
+        let pairs = if n == 2 {
+            best_of(problem, 2, &scan.pair_starts(l, STARTS), None, tolerance_m, &stage(2)).ok()
+        } else {
+            None
+        };
+        let next = match pairs {
+            Some(p) if p.rms_m() <= tolerance_m => p,
+            pairs => {
+                if !deferred.is_empty() {
+                    // No pair reached the tolerance: finish the one-force stage first.
+                    one.run(problem, 1, deferred, None, tolerance_m, &stage(1))?;
+                    deferred = &[];
+                    fit = one.result(1)?;
+                    rms_by_terms_m[0] = fit.rms_m();
+                    if fit.rms_m() <= tolerance_m {
+                        break;
+                    }
+                }
+                let greedy =
+                    best_of(problem, n, &starts_after(problem, Some(&fit))?, Some(&fit), tolerance_m, &stage(n))?;
+                match pairs {
+                    Some(p) if p.rms_m() < greedy.rms_m() => p,
+                    _ => greedy,
+                }
+            }
+        };
+        rms_by_terms_m.push(next.rms_m());
+        fit = next;
+    }
+    let reached = fit.rms_m() <= tolerance_m;
+    let noise = NoiseEstimate::from_points(&problem.observed.points_m).floored(l);
+    let tried: Vec<(usize, f64)> = rms_by_terms_m.iter().enumerate().map(|(k, &r)| (k + 1, r)).collect();
+    let stages = stages_of(&noise, &tried, problem.observed.len(), fit.forces.len());
+    Ok(Sequential {
+        fit,
+        rms_by_terms_m,
+        stages,
+        rule: CountRule::Tolerance { rms_m: tolerance_m },
+        tolerance_m: Some(tolerance_m),
+        reached,
+    })
+}
+
+/// The sequential procedure under `rule`: the paper's tolerance ([`sequential`]) or the
+/// F-test ([`sequential_test`]).
+pub fn select(
+    problem: &FitProblem,
+    rule: CountRule,
+    max_forces: usize,
+    opts: &LmOptions,
+) -> Result<Sequential, EstimateError> {
+    // No more forces than the points support (layout::max_forces).
+    let base = layout::BaseParams::of(problem.base_known).len();
+    let max_forces = max_forces.min(layout::max_forces(problem.observed.len(), base));
+    if max_forces == 0 {
+        return Err(EstimateError::BadOption {
+            name: "points",
+            value: problem.observed.len().to_string(),
+            reason: format!("too few observed points for one point force ({} unknowns)", base + 3),
+        });
+    }
+    match rule {
+        CountRule::Tolerance { rms_m } => sequential(problem, rms_m, max_forces, opts),
+        CountRule::FTest { alpha } => sequential_test(problem, alpha, max_forces, opts),
+    }
+}
+
+/// The sequential procedure by statistics: fit 0, 1, 2, … forces, each from several starts
+/// (`fit_count`), and keep adding while the F-test of the added force is significant at
+/// `alpha` ([`selection::added_force_test`]) and every force of the larger fit is
+/// distinguishable from zero at the same α (a Wald test on its magnitude, |F| ≥ z_{α/2} σ_F, from
+/// the fit's covariance; required only of a marginal step, α/100 ≤ p < α, between two fits that
+/// both pass the adequacy test: it keeps a fit that explains the data from gaining a
+/// meaningless force). When one more force is not significant, two more
+/// are tried against the same count (a look-ahead: two loads may only explain the shape
+/// together); if neither is significant the procedure stops. The selected count is the last
+/// significant one.
+///
+/// The global optimum at every count: after a significant step from j to k forces, the j-force
+/// fit is refitted from the k-force fit with each choice of k − j forces removed; if that finds
+/// a better j-force optimum the test is repeated against it (a local optimum at j makes any k
+/// look significant).
+///
+/// Speed: before a count is fitted, the linearised scan of the fit it extends (if that fit
+/// converged and passes the adequacy test) gives the decrease of the RSS that the best new
+/// force (or pair) achieves to first order (a score test); below [`SCREEN_FRACTION`] of the
+/// critical value the count cannot be significant and is not fitted (its stage is reported
+/// from the scan); below the critical value itself only the scan's best location (or pair) and
+/// the previous optimum are tried. Within a count, the remaining starts are skipped once one reaches the RSS
+/// expected of a correct model (c ν, [`selection`]). Fits that extend an adequate fit stop
+/// after [`EXPLORE_ITERATIONS`]; any exploratory fit stops when still above `ABANDON_FACTOR` ×
+/// the default tolerance after `ABANDON_AFTER` iterations, or once a step lowers the cost by
+/// less than [`EXPLORE_CHI2_TOLERANCE`]; the selected fit is then finished. The linearised scan
+/// of a fit is computed once, and only when a count needs it (`LazyScan`).
+pub fn sequential_test(
+    problem: &FitProblem,
+    alpha: f64,
+    max_forces: usize,
+    opts: &LmOptions,
+) -> Result<Sequential, EstimateError> {
+    let l = problem.rod.length_m;
+    let tests = Tests::new(problem, alpha);
+    let stage_opts = exploratory_options(problem, opts);
+    let scan0 = LazyScan::new(problem, None);
+    scan0.get()?;
+    // The scan of the selected fit (selected > 0), until it changes.
+    let mut current: Option<LazyScan> = None;
+    let mut counts = Counts::new(max_forces);
+    let t0 = std::time::Instant::now();
+    counts.fits[0] = Some(fit_unloaded(problem, opts)?);
+    counts.elapsed[0] = t0.elapsed().as_secs_f64();
+    let mut tried = 0;
+    let mut selected = 0;
+    let mut reached = false;
+    'grow: loop {
+        for added in 1..=2 {
+            let k = selected + added;
+            if k > max_forces {
+                break 'grow;
+            }
+            tried = tried.max(k);
+            let t_count = std::time::Instant::now();
+            let from = counts.fits[selected].clone().expect("the selected count was fitted");
+            if selected > 0 && current.is_none() {
+                current = Some(LazyScan::new(problem, Some(from.clone())));
+            }
+            let scan_ref = current.as_ref().unwrap_or(&scan0);
+            let adequate = from.report.termination.converged() && tests.adequate(&from);
+            let mut lin_significant = true;
+            if adequate && counts.fits[k].is_none() {
+                let scan = scan_ref.get()?;
+                let gain = if added == 2 { scan.best_pair_gain_m2(l) } else { scan.best_single_gain_m2() };
+                let q = selection::PARAMS_PER_FORCE * added;
+                let stat = gain / (q as f64 * tests.floored.max_var_m2());
+                lin_significant = stat >= tests.critical(q);
+                if stat < SCREEN_FRACTION * tests.critical(q) {
+                    counts.screened_rss[k] = Some((rss(&from) - gain).max(0.0));
+                    counts.elapsed[k] += t_count.elapsed().as_secs_f64();
+                    continue;
+                }
+            }
+            let extra = counts.fits[k - 1].as_ref().filter(|_| k - 1 > selected);
+            // An adequate fit's extension is probably spurious: probe it with the cap, from the
+            // scan's best location (or pair) only unless the score test is already significant.
+            // One that does not explain the data needs more forces: search and fit them fully.
+            let (count_opts, count) = if adequate {
+                (stage_opts, if lin_significant { STARTS } else { 1 })
+            } else {
+                (LmOptions { max_iterations: opts.max_iterations, ..stage_opts }, STARTS)
+            };
+            let origin = Origin { from: &from, scan: scan_ref, scan0: &scan0, extra };
+            let fit = fit_count(problem, k, origin, tests.good_enough_m(k), &count_opts, count)?;
+            keep_better(&mut counts.fits[k], fit);
+            counts.screened_rss[k] = None;
+            counts.elapsed[k] += t_count.elapsed().as_secs_f64();
+            let to = counts.fits[k].clone().expect("just fitted");
+            if !tests.significant(&from, &to) {
+                continue;
+            }
+            // Significant: make sure the count it is tested against is at its optimum.
+            if selected > 0 {
+                let t_refit = std::time::Instant::now();
+                let starts = removal_starts(&to, added);
+                let refit = best_of(problem, selected, &starts, Some(&to), 0.0, &stage_opts)?;
+                counts.elapsed[selected] += t_refit.elapsed().as_secs_f64();
+                if refit.rms_m() < from.rms_m() {
+                    counts.fits[selected] = Some(refit);
+                    current = None;
+                    let from = counts.fits[selected].as_ref().expect("just set");
+                    if !tests.significant(from, &to) {
+                        continue;
+                    }
+                }
+            }
+            selected = k;
+            current = None;
+            continue 'grow;
+        }
+        reached = true;
+        break;
+    }
+    if !reached && selected < max_forces {
+        reached = true;
+    }
+    let t_finish = std::time::Instant::now();
+    // Finished with the caller's options: an exploratory fit stops at the χ² tolerance (or its
+    // iteration limit); the unloaded fit already has them.
+    let mut fit = counts.fits[selected].clone().expect("the selected count was fitted");
+    if selected > 0 && (stage_opts.tail_tolerance.is_some() || !fit.report.termination.converged()) {
+        let mut params = fit.params.clone();
+        let report = solver::solve_near(problem, &fit.layout, &mut params, Some(fit.report.evaluation.z), opts)?;
+        let forces = forces_of(problem, &fit.layout, &params, &report.evaluation.z)?;
+        fit = DiracFit { layout: fit.layout, params, report, forces };
+        counts.fits[selected] = Some(fit.clone());
+    }
+    counts.elapsed[selected] += t_finish.elapsed().as_secs_f64();
+    let (stages, rms_by_terms_m) = counts.stages(&tests.floored, problem.observed.len(), tried, selected);
+    Ok(Sequential { fit, rms_by_terms_m, stages, rule: CountRule::FTest { alpha }, tolerance_m: None, reached })
+}
+
+/// The options of [`sequential_test`]'s exploratory fits: given up when still far above the
+/// noise after `ABANDON_AFTER` iterations, at most [`EXPLORE_ITERATIONS`], and stopped by the
+/// χ² tail tolerance ([`EXPLORE_CHI2_TOLERANCE`]).
+fn exploratory_options(problem: &FitProblem, opts: &LmOptions) -> LmOptions {
+    let l = problem.rod.length_m;
+    let points = &problem.observed.points_m;
+    let far_m = ABANDON_FACTOR * default_tolerance_m(points).max(selection::noise_floor_var_m2(l).sqrt());
+    LmOptions {
+        abandon: Some((ABANDON_AFTER, far_m)),
+        max_iterations: EXPLORE_ITERATIONS.min(opts.max_iterations),
+        tail_tolerance: Some((ABANDON_AFTER, selection::chi2_cost_tolerance(EXPLORE_CHI2_TOLERANCE, points.len()))),
+        ..*opts
+    }
+}
+
+/// Σ|r_i|² of a fit \[m²\].
+fn rss(f: &DiracFit) -> f64 {
+    f.report.evaluation.sum_squares()
+}
+
+/// The tests of [`sequential_test`] on one problem: the F-test of added forces against the
+/// floored noise estimate, with the Wald condition on marginal steps, and the adequacy test.
+struct Tests<'a> {
+    problem: &'a FitProblem,
+    floored: NoiseEstimate,
+    alpha: f64,
+    /// z_{α/2}: the Wald condition's multiple of σ_F.
+    z_alpha: f64,
+}
+
+impl<'a> Tests<'a> {
+    fn new(problem: &'a FitProblem, alpha: f64) -> Self {
+        let floored = NoiseEstimate::from_points(&problem.observed.points_m).floored(problem.rod.length_m);
+        let normal = statrs::distribution::Normal::standard();
+        let z_alpha = statrs::distribution::ContinuousCDF::inverse_cdf(&normal, 1.0 - 0.5 * alpha);
+        Self { problem, floored, alpha, z_alpha }
+    }
+
+    /// The F-test's critical value for `q` added parameters.
+    fn critical(&self, q: usize) -> f64 {
+        selection::f_critical(self.alpha, q as f64, self.floored.dof.max(1.0))
+    }
+
+    /// The RMS a correct model with k forces leaves on average: c ν / N_p.
+    fn good_enough_m(&self, k: usize) -> f64 {
+        let p = (5 + selection::PARAMS_PER_FORCE * k) as f64;
+        (self.floored.scale_m2() * self.floored.residual_dof(p) / self.problem.observed.len() as f64).sqrt()
+    }
+
+    /// Whether a fit explains the data ([`selection::adequacy`]).
+    fn adequate(&self, fit: &DiracFit) -> bool {
+        let ev = &fit.report.evaluation;
+        selection::adequacy(&self.floored, &ev.residuals, &ev.model_points, fit.layout.globals_len() as f64).consistent
+    }
+
+    /// The Wald condition: every force of the fit distinguishable from zero at the same α
+    /// (|F| ≥ z σ_F): the F-test alone accepts a huge, meaningless force where the shape hardly
+    /// sees one (next to the clamp, 20 ± 29 N), which lowers the RSS by a noise-sized amount.
+    fn distinct(&self, fit: &DiracFit) -> bool {
+        crate::conditioning::FitUncertainty::dirac(self.problem, fit)
+            .is_none_or(|u| u.loads.iter().all(|l| l.magnitude_n >= self.z_alpha * l.magnitude_sd_n))
+    }
+
+    /// Whether the step from `from` to `to` is significant. The Wald condition presumes a
+    /// correct model, and it only keeps a fit that already explains the data from gaining a
+    /// meaningless force: a step from a fit that does not explain the data, or to one that does
+    /// not (its covariance scaled by a residual full of misfit), is not held to it. And it only
+    /// judges marginal steps (α/100 ≤ p < α), where the location search makes the F-test's
+    /// nominal rate least trustworthy; a step far beyond noise stands on the F-test.
+    fn significant(&self, from: &DiracFit, to: &DiracFit) -> bool {
+        let p = added_force_test(&self.floored, rss(from), rss(to), to.forces.len() - from.forces.len()).1;
+        p < self.alpha
+            && (p < WALD_BAND * self.alpha || !self.adequate(from) || !self.adequate(to) || self.distinct(to))
+    }
+}
+
+/// Per count of [`sequential_test`]: the best fit found, or the scan's RSS when the count was
+/// screened, and the wall time spent on it.
+struct Counts {
+    fits: Vec<Option<DiracFit>>,
+    screened_rss: Vec<Option<f64>>,
+    elapsed: Vec<f64>,
+}
+
+impl Counts {
+    fn new(max_forces: usize) -> Self {
+        Self {
+            fits: vec![None; max_forces + 1],
+            screened_rss: vec![None; max_forces + 1],
+            elapsed: vec![0.0; max_forces + 1],
+        }
+    }
+
+    /// The stages of the counts up to `tried` (each tested against the one before) and the
+    /// RMS of each count ≥ 1.
+    fn stages(&self, floored: &NoiseEstimate, np: usize, tried: usize, selected: usize) -> (Vec<Stage>, Vec<f64>) {
+        let rms_of = |j: usize| match (&self.fits[j], self.screened_rss[j]) {
+            (Some(f), _) => f.rms_m(),
+            (None, Some(r)) => (r / np as f64).sqrt(),
+            (None, None) => f64::NAN,
+        };
+        let counts: Vec<usize> =
+            (0..=tried).filter(|&j| self.fits[j].is_some() || self.screened_rss[j].is_some()).collect();
+        let listed: Vec<(usize, f64)> = counts.iter().map(|&j| (j, rms_of(j))).collect();
+        let mut stages = stages_of(floored, &listed, np, selected);
+        for st in &mut stages {
+            st.screened = self.fits[st.terms].is_none();
+            st.elapsed_s = self.elapsed[st.terms];
+        }
+        let rms_by_terms_m = counts.iter().filter(|&&j| j > 0).map(|&j| rms_of(j)).collect();
+        (stages, rms_by_terms_m)
+    }
+}
+
+/// Keep the better (lower RMS) of `slot` and `fit`.
+fn keep_better(slot: &mut Option<DiracFit>, fit: DiracFit) {
+    if slot.as_ref().is_none_or(|f| fit.rms_m() < f.rms_m()) {
+        *slot = Some(fit);
+    }
+}
+
+/// Starts for `fit.forces.len() − removed` forces: `fit` with each choice of `removed` (1 or 2)
+/// of its forces left out.
+fn removal_starts(fit: &DiracFit, removed: usize) -> Vec<Vec<ForceGuess>> {
+    let all: Vec<ForceGuess> = fit.forces.iter().map(|f| (f.s_m, f.local_n.x, f.local_n.y)).collect();
+    let n = all.len();
+    let keep = |skip: &[usize]| all.iter().enumerate().filter(|(i, _)| !skip.contains(i)).map(|(_, f)| *f).collect();
+    match removed {
+        1 => (0..n).map(|i| keep(&[i])).collect(),
+        _ => (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j))).map(|(i, j)| keep(&[i, j])).collect(),
+    }
+}
+
+/// The Wald condition of [`sequential_test`] judges steps with α × WALD_BAND ≤ p < α only.
+pub const WALD_BAND: f64 = 0.01;
+
+/// The exploratory fits of [`sequential_test`] stop once an accepted step after the first
+/// `ABANDON_AFTER` iterations lowers the cost by less than this many χ² units σ̂²
+/// ([`selection::chi2_cost_tolerance`], [`LmOptions::tail_tolerance`]; from the first iteration
+/// on, it stopped a three-force fit of the ramp (stress11, seed 1) at 0.1171 mm instead of
+/// 0.1129 mm, before its new force had moved): the F-test's critical
+/// decrease is q F_crit ≈ 10 units for one more force, so the RSS is known well enough for it.
+/// Multi-force fits of ill-conditioned loads creep along a valley in the locations: on the
+/// stress case with four loads, iterations 61–97 of the four-force fit lowered the cost by 0.4
+/// units in all, about 0.01 per step. The selected fit is finished with the caller's tolerance.
+/// The price: a fit that creeps more slowly still stops short by a fraction of a unit, which
+/// can move a marginal step across the Wald band (stress22, two loads 25 mm apart: the
+/// two-force fit stops at 0.1146 mm, 0.7 % above its optimum, p = 2e-4 instead of 5e-5, and
+/// one force is chosen; at 0.01 units the same, at 0 the quad takes 60 % longer).
+pub const EXPLORE_CHI2_TOLERANCE: f64 = 0.05;
+
+/// Iteration limit of the exploratory fits of [`sequential_test`] (a count that may be
+/// rejected); the selected fit is finished with the caller's limit.
+pub const EXPLORE_ITERATIONS: usize = 40;
+
+/// A count is not fitted when the score test's statistic (the linearised decrease of the RSS)
+/// is below this fraction of the critical value ([`sequential_test`]). Near the previous
+/// optimum the new forces are small and the linearisation accurate, so the margin of 2 covers
+/// its error.
+pub const SCREEN_FRACTION: f64 = 0.5;
