@@ -4,7 +4,7 @@
 use nalgebra::{Quaternion, Unit, UnitQuaternion, Vector3, Vector4};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rodload::estimate::layout::{self, BaseParams, ModelKind, ParamLayout};
+use rodload::estimate::layout::{self, BaseParams, ModelKind, ParamLayout, TangentColumns};
 use rodload::math::so3;
 
 const CASES: usize = 2000;
@@ -152,6 +152,27 @@ fn layout_slices_partition_the_columns() {
             }
         }
         assert_eq!(l.free_alpha(), 1..l.points);
+    }
+}
+
+/// The tangent integration's columns: the tilt, the wrench and the model partition them, each
+/// point force's three columns are its own, and folding the wrench out maps the other columns
+/// one-to-one, in order, onto 0..count − 6.
+#[test]
+fn tangent_columns_partition_and_fold() {
+    let mut rng = rng();
+    for _ in 0..CASES {
+        let l = random_layout(&mut rng);
+        let tc = l.tangent_columns();
+        let (tilt, wrench, model) = (TangentColumns::TILT, TangentColumns::WRENCH, tc.model());
+        assert_eq!((tilt.start, tilt.end, wrench.end, model.end), (0, wrench.start, model.start, tc.count()));
+        assert_eq!((tilt.len(), wrench.len(), model.len()), (2, 6, l.model_len()), "{l:?}");
+        if let ModelKind::Dirac { forces } = l.model {
+            let all: Vec<usize> = (0..forces).flat_map(|k| tc.force(k)).collect();
+            assert_eq!(all, model.clone().collect::<Vec<_>>(), "{l:?}");
+        }
+        let kept: Vec<usize> = tilt.chain(model).map(|c| tc.folded(c)).collect();
+        assert_eq!(kept, (0..tc.count() - 6).collect::<Vec<_>>(), "{l:?}");
     }
 }
 

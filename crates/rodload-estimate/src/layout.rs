@@ -55,6 +55,41 @@ impl BaseParams {
     }
 }
 
+/// The columns of the forward model's tangent integration (`FitProblem::evaluate`): the base
+/// tilt θx, θy, the shooting's base wrench z = (n0, m0), then the model's unknowns, per point
+/// force (c_x, c_y, σ) or the Fourier coefficients in the layout's order. Folding the tip
+/// conditions into the rows removes the wrench's six: [`TangentColumns::folded`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TangentColumns {
+    model_len: usize,
+}
+
+impl TangentColumns {
+    /// θx, θy.
+    pub const TILT: Range<usize> = 0..2;
+    /// n0 (three columns), then m0 (three).
+    pub const WRENCH: Range<usize> = 2..8;
+
+    /// Number of columns.
+    pub fn count(&self) -> usize {
+        Self::WRENCH.end + self.model_len
+    }
+    /// The model's columns.
+    pub fn model(&self) -> Range<usize> {
+        Self::WRENCH.end..self.count()
+    }
+    /// Point force k's (c_x, c_y, σ) columns.
+    pub fn force(&self, k: usize) -> [usize; 3] {
+        let c = Self::WRENCH.end + 3 * k;
+        [c, c + 1, c + 2]
+    }
+    /// The index of a column other than the wrench's once those are folded out (the tilt, then
+    /// the model).
+    pub fn folded(&self, column: usize) -> usize {
+        if column < Self::WRENCH.start { column } else { column - Self::WRENCH.len() }
+    }
+}
+
 /// Named slices of the global parameter vector and of the offsets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ParamLayout {
@@ -91,6 +126,10 @@ impl ParamLayout {
     pub fn model(&self) -> Range<usize> {
         let b = self.base_len();
         b..b + self.model_len()
+    }
+    /// The columns of the tangent integration for this model.
+    pub fn tangent_columns(&self) -> TangentColumns {
+        TangentColumns { model_len: self.model_len() }
     }
     /// Number of model parameters.
     pub fn model_len(&self) -> usize {

@@ -14,7 +14,7 @@
 
 use nalgebra::{Const, DMatrix, DVector, Dyn, Matrix3, OMatrix, Vector3};
 
-use super::layout::{self, ModelKind, ParamLayout};
+use super::layout::{self, ModelKind, ParamLayout, TangentColumns};
 use super::observed::ObservedPoints;
 use crate::error::SolveError;
 use crate::math::so3;
@@ -642,17 +642,17 @@ impl FitProblem {
         let y0 = sol.initial_state(&base);
         let n_known = self.known.point_loads().len();
         let forces = layout.forces();
-        // Tangent columns: θx, θy, n0, m0, then per force (c_x, c_y, σ), or the Fourier coefficients.
-        let ncol = 8 + layout.model_len();
+        let tc = layout.tangent_columns();
+        let ncol = tc.count();
         let mut point_columns = vec![PointColumns::default(); n_known + forces];
         for k in 0..forces {
-            point_columns[n_known + k] =
-                PointColumns { sigma: Some(8 + 3 * k + 2), force: [Some(8 + 3 * k), Some(8 + 3 * k + 1), None] };
+            let [cx, cy, sigma] = tc.force(k);
+            point_columns[n_known + k] = PointColumns { sigma: Some(sigma), force: [Some(cx), Some(cy), None] };
         }
         let mut ode = RodOde::new(&self.rod, &loads);
         ode.point_columns = &point_columns;
         if matches!(layout.model, ModelKind::Fourier { .. }) {
-            ode.series_columns = Some(8);
+            ode.series_columns = Some(tc.model().start);
         }
         let mut model_points = Vec::with_capacity(np);
         let mut rates = Vec::with_capacity(np);
@@ -672,8 +672,8 @@ impl FitProblem {
                 }
             }
             for c in 0..3 {
-                d0[(Block::N.row() + c, 2 + c)] = 1.0;
-                d0[(Block::M.row() + c, 5 + c)] = 1.0;
+                d0[(Block::N.row() + c, TangentColumns::WRENCH.start + c)] = 1.0;
+                d0[(Block::M.row() + c, TangentColumns::WRENCH.start + 3 + c)] = 1.0;
             }
             let mut t = DynTangent { y: y0, d: d0 };
             let rows = p_rows.as_mut().expect("requested");
@@ -711,7 +711,7 @@ impl FitProblem {
         let (jacobian, dz_dglobals, dc_dz) = match p_rows {
             Some(rows) => {
                 let (j, dz) = self.fold_jacobian(layout, g, &rows, &c_rows);
-                (Some(j), Some(dz), Some(c_rows.fixed_columns::<6>(2).into_owned()))
+                (Some(j), Some(dz), Some(c_rows.fixed_columns::<6>(TangentColumns::WRENCH.start).into_owned()))
             }
             None => (None, None, None),
         };
@@ -738,10 +738,11 @@ impl FitProblem {
         c_rows: &OMatrix<f64, nalgebra::Const<6>, nalgebra::Dyn>,
     ) -> (DMatrix<f64>, DMatrix<f64>) {
         let np = self.observed.len();
-        let ncol = p_rows.ncols();
+        let tc = layout.tangent_columns();
+        debug_assert_eq!(p_rows.ncols(), tc.count());
         // Columns w (everything but z): θx, θy, model columns.
-        let w_cols: Vec<usize> = [0, 1].into_iter().chain(8..ncol).collect();
-        let cz = c_rows.fixed_columns::<6>(2).into_owned();
+        let w_cols: Vec<usize> = TangentColumns::TILT.chain(tc.model()).collect();
+        let cz = c_rows.fixed_columns::<6>(TangentColumns::WRENCH.start).into_owned();
         let cw = DMatrix::from_fn(6, w_cols.len(), |i, j| c_rows[(i, w_cols[j])]);
         let lu = cz.lu();
         let dz = DMatrix::from_fn(6, w_cols.len(), |i, j| {
@@ -753,7 +754,7 @@ impl FitProblem {
             let mut col = jw.column_mut(j);
             col.copy_from(&p_rows.column(w));
             for c in 0..6 {
-                col.axpy(dz[(c, j)], &p_rows.column(2 + c), 1.0);
+                col.axpy(dz[(c, j)], &p_rows.column(TangentColumns::WRENCH.start + c), 1.0);
             }
         }
         let mut jac = DMatrix::zeros(3 * np, layout.globals_len());
@@ -764,12 +765,14 @@ impl FitProblem {
                     jac[(3 * i + c, layout.p0().start + c)] = 1.0;
                 }
             }
-            jac.columns_mut(layout.theta().start, 2).copy_from(&jw.columns(0, 2));
-            dzg.columns_mut(layout.theta().start, 2).copy_from(&dz.columns(0, 2));
+            let tilt = tc.folded(TangentColumns::TILT.start);
+            jac.columns_mut(layout.theta().start, 2).copy_from(&jw.columns(tilt, 2));
+            dzg.columns_mut(layout.theta().start, 2).copy_from(&dz.columns(tilt, 2));
         }
         if let ModelKind::Fourier { .. } = layout.model {
-            jac.columns_mut(layout.model().start, layout.model_len()).copy_from(&jw.columns(2, layout.model_len()));
-            dzg.columns_mut(layout.model().start, layout.model_len()).copy_from(&dz.columns(2, layout.model_len()));
+            let (q, n) = (tc.folded(tc.model().start), layout.model_len());
+            jac.columns_mut(layout.model().start, n).copy_from(&jw.columns(q, n));
+            dzg.columns_mut(layout.model().start, n).copy_from(&dz.columns(q, n));
             return (jac, dzg);
         }
         // Model columns are ordered (c_x, c_y, σ) per force in the tangent; map to the layout.
@@ -777,12 +780,13 @@ impl FitProblem {
         let l = self.rod.length_m;
         for k in 0..forces {
             let (_, dsig) = layout::sigma_of_beta(g[layout.beta().start + k], self.keep_out_m, l);
-            jac.column_mut(layout.cx().start + k).copy_from(&jw.column(2 + 3 * k));
-            jac.column_mut(layout.cy().start + k).copy_from(&jw.column(2 + 3 * k + 1));
-            jac.column_mut(layout.beta().start + k).copy_from(&(jw.column(2 + 3 * k + 2) * dsig));
-            dzg.column_mut(layout.cx().start + k).copy_from(&dz.column(2 + 3 * k));
-            dzg.column_mut(layout.cy().start + k).copy_from(&dz.column(2 + 3 * k + 1));
-            dzg.column_mut(layout.beta().start + k).copy_from(&(dz.column(2 + 3 * k + 2) * dsig));
+            let [cx, cy, sigma] = tc.force(k).map(|c| tc.folded(c));
+            jac.column_mut(layout.cx().start + k).copy_from(&jw.column(cx));
+            jac.column_mut(layout.cy().start + k).copy_from(&jw.column(cy));
+            jac.column_mut(layout.beta().start + k).copy_from(&(jw.column(sigma) * dsig));
+            dzg.column_mut(layout.cx().start + k).copy_from(&dz.column(cx));
+            dzg.column_mut(layout.cy().start + k).copy_from(&dz.column(cy));
+            dzg.column_mut(layout.beta().start + k).copy_from(&(dz.column(sigma) * dsig));
         }
         (jac, dzg)
     }
