@@ -7,9 +7,10 @@ use anyhow::Context;
 use clap::Parser;
 use rodload::cli::{Cli, Command, EngineArg, SweepArgs};
 use rodload::engine::EngineKind;
+use rodload::report::{self, plot};
 use rodload::sweep::SweepOptions;
 use rodload::sweep::grid::{self, SweepSpec};
-use rodload::{output, paper, report::plot, scenario::Scenario, truth};
+use rodload::{output, paper, scenario::Scenario, truth};
 
 fn simulate(
     scenario_path: &Path,
@@ -38,7 +39,7 @@ fn simulate(
     output::write_points_csv(&out.join("points.csv"), &gt.observation)?;
     output::write_points_truth_csv(&out.join("points_truth.csv"), &gt.observation)?;
     if plot {
-        plot::shape_png(&out.join("shape.png"), &output::shape_picture(&scenario, &gt))?;
+        plot::shape_png(&out.join("shape.png"), &report::pictures::shape_picture(&scenario, &gt))?;
     }
     let tip = gt.shape.last().map(|s| s.p_m).unwrap_or_default();
     eprintln!(

@@ -160,7 +160,8 @@ pub fn run_case(
     };
     if let Some(fig) = figure {
         let forces: Vec<(f64, Vector3<f64>)> = seq.fit.forces.iter().map(|f| (f.s_m, f.force_n)).collect();
-        let mut shape = crate::output::fitted_picture(&d.problem, &seq.fit.params, &seq.fit.report.evaluation, &forces);
+        let mut shape =
+            crate::report::pictures::fitted_picture(&d.problem, &seq.fit.params, &seq.fit.report.evaluation, &forces);
         shape.curve_label = Some("fitted shape (Dirac)".into());
         let pic = crate::report::plot::EstimatePicture {
             title: format!("{} (seed {seed}): sliding Dirac and Fourier N = {} estimates", sc.name, ff.layout.order()),

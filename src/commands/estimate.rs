@@ -174,7 +174,7 @@ fn write_fourier(
             output::significant_lobes(fit, unc).into_iter().map(|i| (fit.peaks[i].s_m, fit.peaks[i].force_n)).collect();
         let pic = plot::EstimatePicture {
             title: format!("Fourier N = {}: {}", fit.layout.order(), args.points.display()),
-            shape: output::fitted_picture(problem, &fit.params, &fit.report.evaluation, &forces),
+            shape: crate::report::pictures::fitted_picture(problem, &fit.params, &fit.report.evaluation, &forces),
             fourier: fit.distribution.iter().map(|(s, f)| (*s, f.norm())).collect(),
             length_m: problem.rod.length_m,
             ..Default::default()
@@ -239,7 +239,7 @@ fn write_dirac(
         let forces: Vec<_> = fit.forces.iter().map(|f| (f.s_m, f.force_n)).collect();
         let pic = plot::EstimatePicture {
             title: format!("sliding Dirac, {} forces: {}", fit.forces.len(), args.points.display()),
-            shape: output::fitted_picture(problem, &fit.params, &fit.report.evaluation, &forces),
+            shape: crate::report::pictures::fitted_picture(problem, &fit.params, &fit.report.evaluation, &forces),
             dirac: fit.forces.iter().map(|f| (f.s_m, f.force_n.norm())).collect(),
             length_m: problem.rod.length_m,
             ..Default::default()

@@ -1,0 +1,289 @@
+//! The JSON of a sliding-Dirac estimate, and the parts every estimate's JSON shares (the fit
+//! header, `conditioning`, the fitted base).
+
+use nalgebra::Vector3;
+use serde::Serialize;
+
+use super::{ForceJson, V3, arr};
+
+#[derive(Serialize)]
+struct EstimatedLoadJson {
+    s_m: f64,
+    force_n: V3,
+    magnitude_n: f64,
+    /// (c_x, c_y, 0) in the material frame R(σ) \[N\].
+    local_force_n: V3,
+}
+
+#[derive(Serialize)]
+pub(super) struct EstimateBaseJson {
+    position_m: V3,
+    euler_xyz_rad: V3,
+    force_n: V3,
+    moment_nm: V3,
+}
+
+/// The keys every estimate starts with.
+#[derive(Serialize)]
+pub(super) struct FitHeaderJson {
+    model: &'static str,
+    terms: usize,
+    rms_m: f64,
+    converged: bool,
+    termination: crate::estimate::solver::Termination,
+    iterations: usize,
+    evaluations: usize,
+    elapsed_s: f64,
+    /// |c| of eq. (5) at the solution (moments / L) \[N\].
+    constraint_residual_n: f64,
+    /// Noise level estimated from the data: expected RMS of a correct model \[m\].
+    noise_rms_m: f64,
+    points: usize,
+    /// Whether the fit explains the data (`estimate::selection::Adequacy`).
+    adequacy: Option<crate::estimate::selection::Adequacy>,
+    /// How the model was chosen (`--model auto`, `--terms auto`): `estimate::auto::Selection`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) selection: Option<crate::estimate::auto::Selection>,
+}
+
+impl FitHeaderJson {
+    pub(super) fn new(
+        model: &'static str,
+        terms: usize,
+        report: &crate::estimate::solver::FitReport,
+        converged: bool,
+        elapsed_s: f64,
+        noise_rms_m: f64,
+        adequacy: Option<crate::estimate::selection::Adequacy>,
+    ) -> Self {
+        let ev = &report.evaluation;
+        Self {
+            model,
+            terms,
+            rms_m: ev.rms_m(),
+            converged,
+            termination: report.termination,
+            iterations: report.iterations,
+            evaluations: report.evaluations,
+            elapsed_s,
+            constraint_residual_n: ev.constraint_n,
+            noise_rms_m,
+            points: ev.residuals.len(),
+            adequacy,
+            selection: None,
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct LoadUncertaintyJson {
+    s_m: f64,
+    /// 1-σ of the location \[m\] (null where first-order propagation does not apply).
+    s_sd_m: Option<f64>,
+    magnitude_n: f64,
+    magnitude_sd_n: f64,
+}
+
+/// `conditioning` of an estimate's JSON (see `estimate::conditioning`).
+#[derive(Serialize)]
+pub(super) struct ConditioningJson {
+    /// Singular values of the reduced Jacobian with unit-norm columns, largest first.
+    singular_values: Vec<f64>,
+    /// s_max / s_min, capped at 1/ε (numerically singular).
+    condition_number: f64,
+    /// The same with the Fourier penalty rows.
+    condition_number_regularized: f64,
+    rank: usize,
+    rank_tolerance: f64,
+    parameters: usize,
+    /// Trace of the hat matrix.
+    effective_parameters: f64,
+    /// Noise sd per coordinate estimated from the residuals \[m\].
+    noise_sd_m: f64,
+    /// Generalised cross-validation score \[m²\].
+    gcv_m2: f64,
+    /// Gauss–Newton 1-σ uncertainties of the reported loads, by arc length.
+    loads: Vec<LoadUncertaintyJson>,
+    /// 1-σ of the resultant (base force) magnitude \[N\].
+    resultant_sd_n: Option<f64>,
+}
+
+/// `conditioning` of the JSON; with `keep`, only the loads at those arc lengths.
+pub(super) fn conditioning_json(
+    u: Option<&crate::estimate::conditioning::FitUncertainty>,
+    keep: Option<&[f64]>,
+) -> Option<ConditioningJson> {
+    let u = u?;
+    let kept = |s: f64| keep.is_none_or(|k| k.iter().any(|&x| (x - s).abs() <= 1e-12 * (1.0 + s.abs())));
+    let c = &u.conditioning;
+    Some(ConditioningJson {
+        singular_values: c.singular_values.clone(),
+        condition_number: c.condition_number,
+        condition_number_regularized: c.condition_number_regularized,
+        rank: c.rank,
+        rank_tolerance: c.rank_tolerance,
+        parameters: c.parameters,
+        effective_parameters: c.effective_parameters,
+        noise_sd_m: c.noise_sd_m,
+        gcv_m2: c.gcv_m2,
+        loads: u
+            .loads
+            .iter()
+            .filter(|l| kept(l.s_m))
+            .map(|l| LoadUncertaintyJson {
+                s_m: l.s_m,
+                s_sd_m: l.s_sd_m,
+                magnitude_n: l.magnitude_n,
+                magnitude_sd_n: l.magnitude_sd_n,
+            })
+            .collect(),
+        resultant_sd_n: u.resultant_sd_n,
+    })
+}
+
+#[derive(Serialize)]
+struct EstimateJson {
+    #[serde(flatten)]
+    header: FitHeaderJson,
+    /// Tolerance of the sequential procedure \[m\] (null for a fixed number of terms).
+    tolerance_m: Option<f64>,
+    /// RMS for each number of forces tried by the sequential procedure \[m\].
+    rms_by_terms_m: Vec<f64>,
+    /// How the number of forces was chosen: `{kind: "f_test", alpha}` or `{kind: "tolerance",
+    /// tolerance_m}` (absent for a fixed number of terms).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    selection_rule: Option<SelectionRuleJson>,
+    /// Every count tried by the sequential procedure, with its test against the count before.
+    stages: Vec<crate::estimate::dirac::Stage>,
+    keep_out_m: f64,
+    loads: Vec<EstimatedLoadJson>,
+    resultant: ForceJson,
+    base: EstimateBaseJson,
+    /// Fitted arc length of every observed point \[m\].
+    point_s_m: Vec<f64>,
+    conditioning: Option<ConditioningJson>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    probe: Option<ProbeJson>,
+}
+
+/// `selection_rule` of an estimate's JSON.
+#[derive(Serialize)]
+struct SelectionRuleJson {
+    kind: &'static str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    alpha: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    tolerance_m: Option<f64>,
+}
+
+impl From<crate::estimate::dirac::CountRule> for SelectionRuleJson {
+    fn from(r: crate::estimate::dirac::CountRule) -> Self {
+        use crate::estimate::dirac::CountRule;
+        match r {
+            CountRule::FTest { alpha } => Self { kind: "f_test", alpha: Some(alpha), tolerance_m: None },
+            CountRule::Tolerance { rms_m } => Self { kind: "tolerance", alpha: None, tolerance_m: Some(rms_m) },
+        }
+    }
+}
+
+/// `probe` of an estimate's JSON (see `estimate::dirac::probe`).
+#[derive(Serialize)]
+struct ProbeJson {
+    starts: usize,
+    within_tolerance: usize,
+    /// Per force by arc length: max − min location of the solutions within the tolerance \[m\].
+    location_spread_m: Vec<f64>,
+    magnitude_spread_n: Vec<f64>,
+    resultant_spread_n: Option<f64>,
+}
+
+/// The fitted base pose and the base wrench of an estimate.
+pub(super) fn fitted_base_json(
+    problem: &crate::estimate::problem::FitProblem,
+    layout: &crate::estimate::layout::ParamLayout,
+    globals: &nalgebra::DVector<f64>,
+    ev: &crate::estimate::problem::Evaluation,
+) -> EstimateBaseJson {
+    let base = problem.base_pose(layout, globals);
+    EstimateBaseJson {
+        position_m: arr(&base.position_m),
+        euler_xyz_rad: arr(&crate::math::so3::matrix_to_euler_xyz(&base.rotation)),
+        force_n: [ev.z[0], ev.z[1], ev.z[2]],
+        moment_nm: [ev.z[3], ev.z[4], ev.z[5]],
+    }
+}
+
+/// What `estimate` reports, gathered by the caller.
+pub struct EstimateSummary<'a> {
+    /// The Dirac fit.
+    pub fit: &'a crate::estimate::dirac::DiracFit,
+    /// The problem it solved.
+    pub problem: &'a crate::estimate::problem::FitProblem,
+    /// Sequential tolerance, if the procedure ran.
+    pub tolerance_m: Option<f64>,
+    /// RMS per number of forces.
+    pub rms_by_terms_m: Vec<f64>,
+    /// The sequential procedure's stages (empty for a fixed number of terms).
+    pub stages: &'a [crate::estimate::dirac::Stage],
+    /// The rule that chose the count (None for a fixed number of terms).
+    pub rule: Option<crate::estimate::dirac::CountRule>,
+    /// Whether the fit explains the data.
+    pub adequacy: Option<crate::estimate::selection::Adequacy>,
+    /// Estimated noise RMS \[m\].
+    pub noise_rms_m: f64,
+    /// Whether the fit counts as converged (and, if sequential, reached its tolerance).
+    pub converged: bool,
+    /// Wall time \[s\].
+    pub elapsed_s: f64,
+    /// Conditioning and uncertainties.
+    pub uncertainty: Option<&'a crate::estimate::conditioning::FitUncertainty>,
+    /// The non-uniqueness probe, if run.
+    pub probe: Option<&'a crate::estimate::dirac::Probe>,
+    /// How the model was chosen, if it was.
+    pub selection: Option<&'a crate::estimate::auto::Selection>,
+}
+
+/// The JSON text of an estimate.
+pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
+    let fit = e.fit;
+    let ev = &fit.report.evaluation;
+    let total: Vector3<f64> = fit.forces.iter().map(|f| f.force_n).sum();
+    let l = e.problem.rod.length_m;
+    let h = e.problem.observed.spacing_m(l);
+    let nominal = e.problem.observed.nominal_s_m(l);
+    let mut header =
+        FitHeaderJson::new("dirac", fit.forces.len(), &fit.report, e.converged, e.elapsed_s, e.noise_rms_m, e.adequacy);
+    header.selection = e.selection.cloned();
+    let doc = EstimateJson {
+        header,
+        tolerance_m: e.tolerance_m,
+        rms_by_terms_m: e.rms_by_terms_m.clone(),
+        selection_rule: e.rule.map(Into::into),
+        stages: e.stages.to_vec(),
+        keep_out_m: e.problem.keep_out_m,
+        loads: fit
+            .forces
+            .iter()
+            .map(|f| EstimatedLoadJson {
+                s_m: f.s_m,
+                force_n: arr(&f.force_n),
+                magnitude_n: f.force_n.norm(),
+                local_force_n: arr(&f.local_n),
+            })
+            .collect(),
+        resultant: ForceJson { force_n: arr(&total), magnitude_n: total.norm() },
+        base: fitted_base_json(e.problem, &fit.layout, &fit.params.globals, ev),
+        point_s_m: (0..nominal.len())
+            .map(|i| crate::estimate::layout::s_of_alpha(nominal[i], fit.params.alpha[i], h, l).0)
+            .collect(),
+        conditioning: conditioning_json(e.uncertainty, None),
+        probe: e.probe.map(|p| ProbeJson {
+            starts: p.starts,
+            within_tolerance: p.within_tolerance,
+            location_spread_m: p.location_spread_m.clone(),
+            magnitude_spread_n: p.magnitude_spread_n.clone(),
+            resultant_spread_n: Some(p.resultant_spread_n).filter(|x| x.is_finite()),
+        }),
+    };
+    serde_json::to_string_pretty(&doc)
+}

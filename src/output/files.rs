@@ -1,0 +1,57 @@
+//! The CSV result files: `shape.csv`, `points.csv`, `points_truth.csv`.
+
+use std::path::Path;
+
+use crate::error::OutputError;
+use crate::math::so3;
+use crate::observe::Observation;
+use crate::rod::RodState;
+
+/// Write the sampled shape as CSV.
+pub fn write_shape_csv(path: &Path, shape: &[RodState]) -> Result<(), OutputError> {
+    let csv_err = |source| OutputError::Csv { path: path.to_path_buf(), source };
+    let mut w = csv::Writer::from_path(path).map_err(csv_err)?;
+    w.write_record([
+        "s_m", "x_m", "y_m", "z_m", "nx_n", "ny_n", "nz_n", "mx_nm", "my_nm", "mz_nm", "qw", "qx", "qy", "qz",
+    ])
+    .map_err(csv_err)?;
+    for st in shape {
+        let q = so3::matrix_to_quat(&st.r);
+        let row: Vec<String> = [st.s_m]
+            .iter()
+            .chain(st.p_m.iter())
+            .chain(st.n_n.iter())
+            .chain(st.m_nm.iter())
+            .chain(q.iter())
+            .map(|v| format!("{v:.12e}"))
+            .collect();
+        w.write_record(&row).map_err(csv_err)?;
+    }
+    w.flush().map_err(|source| OutputError::Io { path: path.to_path_buf(), source })
+}
+
+/// `points.csv`: the observed points, `x_m,y_m,z_m`, ordered base to tip.
+pub fn write_points_csv(path: &Path, obs: &Observation) -> Result<(), OutputError> {
+    let csv_err = |source| OutputError::Csv { path: path.to_path_buf(), source };
+    let mut w = csv::Writer::from_path(path).map_err(csv_err)?;
+    w.write_record(["x_m", "y_m", "z_m"]).map_err(csv_err)?;
+    for p in &obs.points_m {
+        w.write_record(p.iter().map(|v| format!("{v:.12e}"))).map_err(csv_err)?;
+    }
+    w.flush().map_err(|source| OutputError::Io { path: path.to_path_buf(), source })
+}
+
+/// `points_truth.csv`: what lies behind each observed point (for scoring only):
+/// `nominal_s_m,s_m,x_m,y_m,z_m,outlier` with the noise-free position at the true arc length.
+pub fn write_points_truth_csv(path: &Path, obs: &Observation) -> Result<(), OutputError> {
+    let csv_err = |source| OutputError::Csv { path: path.to_path_buf(), source };
+    let mut w = csv::Writer::from_path(path).map_err(csv_err)?;
+    w.write_record(["nominal_s_m", "s_m", "x_m", "y_m", "z_m", "outlier"]).map_err(csv_err)?;
+    for i in 0..obs.points_m.len() {
+        let p = &obs.clean_m[i];
+        let row = [obs.nominal_s_m[i], obs.true_s_m[i], p.x, p.y, p.z].map(|v| format!("{v:.12e}"));
+        w.write_record(row.iter().map(String::as_str).chain([if obs.outlier[i] { "1" } else { "0" }]))
+            .map_err(csv_err)?;
+    }
+    w.flush().map_err(|source| OutputError::Io { path: path.to_path_buf(), source })
+}
