@@ -190,8 +190,8 @@ fn run_main(paths: &[std::path::PathBuf], seeds: u64, out: &Path, engine: Option
         }
     }
     bar.finish_and_clear();
-    rodload::run::write_tables(out, &results)?;
-    print!("{}", rodload::run::summary(&results));
+    report::run_tables::write_tables(out, &results)?;
+    print!("{}", report::run_tables::summary(&results));
     if results.is_empty() {
         eprintln!("warning: no scenario has point loads or contacts to score; the tables are empty");
     }

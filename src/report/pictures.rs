@@ -4,8 +4,11 @@
 
 use nalgebra::Vector3;
 
-use crate::report::plot::{ForceMark, PegMark, ShapePicture};
+use crate::estimate::dirac::Sequential;
+use crate::estimate::fourier::FourierFit;
+use crate::report::plot::{EstimatePicture, ForceMark, PegMark, ShapePicture};
 use crate::scenario::Scenario;
+use crate::trial::Trial;
 use crate::truth::GroundTruth;
 
 /// The picture of a solved scenario: rod, pegs at their final positions, contact forces (or the
@@ -80,5 +83,21 @@ pub fn fitted_picture(
         points_m: problem.observed.points_m.clone(),
         curve_label: Some("fitted shape".into()),
         distributed: Vec::new(),
+    }
+}
+
+/// The picture of one `rodload run` case (the paper's Fig. 4): the Dirac trial `d` (its
+/// sequential fit `seq`) and the Fourier fit `ff` of scenario `sc` observed with `seed`.
+pub fn run_picture(sc: &Scenario, seed: u64, d: &Trial, seq: &Sequential, ff: &FourierFit) -> EstimatePicture {
+    let forces: Vec<(f64, Vector3<f64>)> = seq.fit.forces.iter().map(|f| (f.s_m, f.force_n)).collect();
+    let mut shape = fitted_picture(&d.problem, &seq.fit.params, &seq.fit.report.evaluation, &forces);
+    shape.curve_label = Some("fitted shape (Dirac)".into());
+    EstimatePicture {
+        title: format!("{} (seed {seed}): sliding Dirac and Fourier N = {} estimates", sc.name, ff.layout.order()),
+        shape,
+        dirac: seq.fit.forces.iter().map(|f| (f.s_m, f.force_n.norm())).collect(),
+        fourier: ff.distribution.iter().map(|(s, f)| (*s, f.norm())).collect(),
+        truth: d.truth.iter().map(|f| (f.s_m, f.force_n.norm())).collect(),
+        length_m: sc.rod.length_m,
     }
 }
