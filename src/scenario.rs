@@ -347,73 +347,8 @@ impl Scenario {
             message: e.to_string().trim_end().to_string(),
         })?;
         let ck = Checker { path };
-        let r = &file.rod;
-        let length_m = ck.positive("rod.length_m", r.length_m)?;
-        let section = match (r.diameter_m, r.width_m, r.height_m) {
-            (Some(d), None, None) => Section::Circle { diameter_m: ck.positive("rod.diameter_m", d)? },
-            (None, Some(w), Some(h)) => Section::Rectangle {
-                width_m: ck.positive("rod.width_m", w)?,
-                height_m: ck.positive("rod.height_m", h)?,
-            },
-            (None, None, None) => {
-                return Err(ck.invalid("rod", "(no section)", "give `diameter_m`, or both `width_m` and `height_m`"));
-            }
-            (None, Some(w), None) => {
-                return Err(ck.invalid("rod.height_m", "(missing)", format!("`width_m` = {w} needs `height_m` too")));
-            }
-            (None, None, Some(h)) => {
-                return Err(ck.invalid("rod.width_m", "(missing)", format!("`height_m` = {h} needs `width_m` too")));
-            }
-            (Some(d), w, h) => {
-                let given: Vec<String> = [("width_m", w), ("height_m", h)]
-                    .iter()
-                    .filter_map(|(k, v)| v.map(|v| format!("{k} = {v}")))
-                    .collect();
-                return Err(ck.invalid(
-                    "rod.diameter_m",
-                    d,
-                    format!("a circular section cannot also have {}: keep one section", given.join(" and ")),
-                ));
-            }
-        };
-        let (size_key, size) = match section {
-            Section::Circle { diameter_m } => ("rod.diameter_m", diameter_m),
-            Section::Rectangle { width_m, height_m } if width_m >= height_m => ("rod.width_m", width_m),
-            Section::Rectangle { height_m, .. } => ("rod.height_m", height_m),
-        };
-        if size > 0.2 * length_m {
-            return Err(ck.invalid(
-                size_key,
-                size,
-                format!(
-                    "the section is more than a fifth of the length ({length_m} m): not a slender rod. \
-                     All keys are in metres (1.4 mm is 1.4e-3)"
-                ),
-            ));
-        }
-        let e = ck.positive("rod.youngs_modulus_pa", r.youngs_modulus_pa)?;
-        let g = ck.positive("rod.shear_modulus_pa", r.shear_modulus_pa)?;
-        for (key, v) in [("rod.youngs_modulus_pa", e), ("rod.shear_modulus_pa", g)] {
-            if v < 1e3 {
-                return Err(ck.invalid(key, v, "below 1 kPa: moduli are in pascals (207 GPa is 207e9)"));
-            }
-        }
-        let density = match r.density_kg_m3 {
-            Some(rho) => Some(ck.positive("rod.density_kg_m3", rho)?),
-            None => None,
-        };
-        let precurvature = match r.precurvature_rad_per_m {
-            Some(u) => ck.finite3("rod.precurvature_rad_per_m".into(), u)?,
-            None => Vector3::zeros(),
-        };
-        let rod = Rod::new(
-            length_m,
-            section,
-            Material { youngs_modulus_pa: e, shear_modulus_pa: g, density_kg_m3: density },
-            precurvature,
-        )
-        .map_err(|err| ck.invalid("rod", "", err.to_string()))?;
-
+        let rod = Self::rod(&ck, &file.rod)?;
+        let length_m = rod.length_m;
         let (position, euler) = match &file.base {
             Some(b) => (
                 ck.finite3("base.position_m".into(), b.position_m.unwrap_or([0.0; 3]))?,
@@ -422,41 +357,8 @@ impl Scenario {
             None => (Vector3::zeros(), Vector3::zeros()),
         };
         let base = BasePose { position_m: position, rotation: so3::euler_xyz_to_matrix(&euler) };
-
-        let mut points = Vec::with_capacity(file.point_load.len());
-        for (i, pl) in file.point_load.iter().enumerate() {
-            let s_m = ck.in_rod(format!("point_load[{i}].s_m"), pl.s_m, length_m)?;
-            let force_n = ck.finite3(format!("point_load[{i}].force_n"), pl.force_n.unwrap_or([0.0; 3]))?;
-            let moment_nm = ck.finite3(format!("point_load[{i}].moment_nm"), pl.moment_nm.unwrap_or([0.0; 3]))?;
-            if pl.force_n.is_none() && pl.moment_nm.is_none() {
-                return Err(ck.invalid(format!("point_load[{i}]"), "no force", "give `force_n` and/or `moment_nm`"));
-            }
-            points.push(PointLoad { s_m, force_n, moment_nm, frame: pl.frame.unwrap_or_default() });
-        }
-        let mut distributed = Vec::with_capacity(file.distributed_load.len());
-        for (i, d) in file.distributed_load.iter().enumerate() {
-            let start_m = ck.in_rod(format!("distributed_load[{i}].start_m"), d.start_m.unwrap_or(0.0), length_m)?;
-            let end_m = ck.in_rod(format!("distributed_load[{i}].end_m"), d.end_m.unwrap_or(length_m), length_m)?;
-            if end_m <= start_m {
-                return Err(ck.invalid(
-                    format!("distributed_load[{i}].end_m"),
-                    end_m,
-                    format!("must be larger than start_m = {start_m} m"),
-                ));
-            }
-            let f0 = ck.finite3(format!("distributed_load[{i}].force_n_per_m"), d.force_n_per_m)?;
-            let f1 = match d.force_end_n_per_m {
-                Some(a) => ck.finite3(format!("distributed_load[{i}].force_end_n_per_m"), a)?,
-                None => f0,
-            };
-            distributed.push(DistributedLoad {
-                start_m,
-                end_m,
-                force_start_n_per_m: f0,
-                force_end_n_per_m: f1,
-                frame: d.frame.unwrap_or_default(),
-            });
-        }
+        let points = Self::point_loads(&ck, &file.point_load, length_m)?;
+        let distributed = Self::distributed_loads(&ck, &file.distributed_load, length_m)?;
         let user_distributed_loads = distributed.len();
         let (gravity_m_s2, gravity_enabled) = match &file.gravity {
             Some(gt) => {
@@ -505,6 +407,130 @@ impl Scenario {
             engine,
         }
         .with_gravity(gravity_enabled))
+    }
+
+    /// `[rod]`: the section, the material and the precurvature, checked.
+    fn rod(ck: &Checker, r: &RodTable) -> Result<Rod, ScenarioError> {
+        let length_m = ck.positive("rod.length_m", r.length_m)?;
+        let section = Self::section(ck, r, length_m)?;
+        let e = ck.positive("rod.youngs_modulus_pa", r.youngs_modulus_pa)?;
+        let g = ck.positive("rod.shear_modulus_pa", r.shear_modulus_pa)?;
+        for (key, v) in [("rod.youngs_modulus_pa", e), ("rod.shear_modulus_pa", g)] {
+            if v < 1e3 {
+                return Err(ck.invalid(key, v, "below 1 kPa: moduli are in pascals (207 GPa is 207e9)"));
+            }
+        }
+        let density = match r.density_kg_m3 {
+            Some(rho) => Some(ck.positive("rod.density_kg_m3", rho)?),
+            None => None,
+        };
+        let precurvature = match r.precurvature_rad_per_m {
+            Some(u) => ck.finite3("rod.precurvature_rad_per_m".into(), u)?,
+            None => Vector3::zeros(),
+        };
+        Rod::new(
+            length_m,
+            section,
+            Material { youngs_modulus_pa: e, shear_modulus_pa: g, density_kg_m3: density },
+            precurvature,
+        )
+        .map_err(|err| ck.invalid("rod", "", err.to_string()))
+    }
+
+    /// The rod's section: a diameter, or a width and a height (not both), slender against
+    /// `length_m`.
+    fn section(ck: &Checker, r: &RodTable, length_m: f64) -> Result<Section, ScenarioError> {
+        let section = match (r.diameter_m, r.width_m, r.height_m) {
+            (Some(d), None, None) => Section::Circle { diameter_m: ck.positive("rod.diameter_m", d)? },
+            (None, Some(w), Some(h)) => Section::Rectangle {
+                width_m: ck.positive("rod.width_m", w)?,
+                height_m: ck.positive("rod.height_m", h)?,
+            },
+            (None, None, None) => {
+                return Err(ck.invalid("rod", "(no section)", "give `diameter_m`, or both `width_m` and `height_m`"));
+            }
+            (None, Some(w), None) => {
+                return Err(ck.invalid("rod.height_m", "(missing)", format!("`width_m` = {w} needs `height_m` too")));
+            }
+            (None, None, Some(h)) => {
+                return Err(ck.invalid("rod.width_m", "(missing)", format!("`height_m` = {h} needs `width_m` too")));
+            }
+            (Some(d), w, h) => {
+                let given: Vec<String> = [("width_m", w), ("height_m", h)]
+                    .iter()
+                    .filter_map(|(k, v)| v.map(|v| format!("{k} = {v}")))
+                    .collect();
+                return Err(ck.invalid(
+                    "rod.diameter_m",
+                    d,
+                    format!("a circular section cannot also have {}: keep one section", given.join(" and ")),
+                ));
+            }
+        };
+        let (size_key, size) = match section {
+            Section::Circle { diameter_m } => ("rod.diameter_m", diameter_m),
+            Section::Rectangle { width_m, height_m } if width_m >= height_m => ("rod.width_m", width_m),
+            Section::Rectangle { height_m, .. } => ("rod.height_m", height_m),
+        };
+        if size > 0.2 * length_m {
+            return Err(ck.invalid(
+                size_key,
+                size,
+                format!(
+                    "the section is more than a fifth of the length ({length_m} m): not a slender rod. \
+                     All keys are in metres (1.4 mm is 1.4e-3)"
+                ),
+            ));
+        }
+        Ok(section)
+    }
+
+    /// `[[point_load]]`: each in the rod, with a force and/or a moment.
+    fn point_loads(ck: &Checker, tables: &[PointLoadTable], length_m: f64) -> Result<Vec<PointLoad>, ScenarioError> {
+        let mut points = Vec::with_capacity(tables.len());
+        for (i, pl) in tables.iter().enumerate() {
+            let s_m = ck.in_rod(format!("point_load[{i}].s_m"), pl.s_m, length_m)?;
+            let force_n = ck.finite3(format!("point_load[{i}].force_n"), pl.force_n.unwrap_or([0.0; 3]))?;
+            let moment_nm = ck.finite3(format!("point_load[{i}].moment_nm"), pl.moment_nm.unwrap_or([0.0; 3]))?;
+            if pl.force_n.is_none() && pl.moment_nm.is_none() {
+                return Err(ck.invalid(format!("point_load[{i}]"), "no force", "give `force_n` and/or `moment_nm`"));
+            }
+            points.push(PointLoad { s_m, force_n, moment_nm, frame: pl.frame.unwrap_or_default() });
+        }
+        Ok(points)
+    }
+
+    /// `[[distributed_load]]`: each on an interval of the rod, linear from start to end.
+    fn distributed_loads(
+        ck: &Checker,
+        tables: &[DistributedLoadTable],
+        length_m: f64,
+    ) -> Result<Vec<DistributedLoad>, ScenarioError> {
+        let mut distributed = Vec::with_capacity(tables.len());
+        for (i, d) in tables.iter().enumerate() {
+            let start_m = ck.in_rod(format!("distributed_load[{i}].start_m"), d.start_m.unwrap_or(0.0), length_m)?;
+            let end_m = ck.in_rod(format!("distributed_load[{i}].end_m"), d.end_m.unwrap_or(length_m), length_m)?;
+            if end_m <= start_m {
+                return Err(ck.invalid(
+                    format!("distributed_load[{i}].end_m"),
+                    end_m,
+                    format!("must be larger than start_m = {start_m} m"),
+                ));
+            }
+            let f0 = ck.finite3(format!("distributed_load[{i}].force_n_per_m"), d.force_n_per_m)?;
+            let f1 = match d.force_end_n_per_m {
+                Some(a) => ck.finite3(format!("distributed_load[{i}].force_end_n_per_m"), a)?,
+                None => f0,
+            };
+            distributed.push(DistributedLoad {
+                start_m,
+                end_m,
+                force_start_n_per_m: f0,
+                force_end_n_per_m: f1,
+                frame: d.frame.unwrap_or_default(),
+            });
+        }
+        Ok(distributed)
     }
 
     /// The same scenario with gravity on or off (no effect without a `[gravity]` table).

@@ -59,7 +59,7 @@ use rapier3d_f64::prelude::{
 };
 
 use super::RapierSettings;
-use crate::contact::solve::{SolvedContact, peg_paths, validate_pegs};
+use crate::contact::solve::{PegPaths, SolvedContact, peg_paths, validate_pegs};
 use crate::contact::{Peg, peg};
 use crate::error::ContactError;
 use crate::rod::{BasePose, Frame, LoadSet, Rod, RodState};
@@ -431,13 +431,35 @@ pub fn solve(
     let radius = rod.section.outer_radius_m();
     validate_pegs(rod, base, pegs, radius)?;
     let paths = peg_paths(rod, base, pegs, radius)?;
-    let k_bt = rod.stiffness().k_bt;
-    let dt = settings.time_step_s;
+    let mut chain = build_chain(rod, base, pegs, friction, &paths, settings)?;
+    let settled = chain.settle(rod, loads, pegs, &paths, settings)?;
+    let pose = chain.pose();
+    let moments = chain.joint_moments(&pose);
+    let mut all = user_loads(loads, l, &pose);
+    let mut contacts = peg_contacts(&settled.contacts, pegs.len(), l, ds, &mut all);
+    let min_gap_m = gaps(pegs, &pose, n, ds, l, radius, &mut contacts);
+    Ok(ChainSolution {
+        segment_length_m: ds,
+        nodes_m: pose.nodes,
+        frames: pose.frames,
+        loads: all,
+        contacts,
+        joint_moments_nm: moments,
+        min_gap_m,
+        steps: settled.steps,
+        residual: settled.residual,
+        max_speed_m_s: settled.max_speed_m_s,
+        elapsed_s: t0.elapsed().as_secs_f64(),
+    })
+}
 
+/// The physics world of the chain: no gravity (the loads carry it), the time step and the
+/// contact settings.
+fn new_world(settings: &RapierSettings, radius: f64) -> PhysicsWorld {
     let mut world = PhysicsWorld::new();
     world.gravity = Vector::ZERO;
     let ip = &mut world.integration_parameters;
-    ip.dt = dt;
+    ip.dt = settings.time_step_s;
     ip.length_unit = 2.0 * radius;
     // Contacts with the (kinematic, hence solver-body) pegs use `contact_softness`; rapier's
     // `static_contact_softness` applies only to fixed or world-attached bodies. At 1 kHz the
@@ -449,7 +471,24 @@ pub fn solve(
     ip.contact_recycling = false;
     ip.num_solver_iterations = 1;
     ip.num_internal_pgs_iterations = settings.contact_iterations;
+    world
+}
 
+/// The clamped chain of `settings.segments` links with its joint springs, and the pegs at the
+/// start of their travel.
+fn build_chain(
+    rod: &Rod,
+    base: &BasePose,
+    pegs: &[Peg],
+    friction: &[f64],
+    paths: &PegPaths,
+    settings: &RapierSettings,
+) -> Result<Chain, ContactError> {
+    let n = settings.segments;
+    let ds = rod.length_m / n as f64;
+    let radius = rod.section.outer_radius_m();
+    let k_bt = rod.stiffness().k_bt;
+    let mut world = new_world(settings, radius);
     let density = rod.material.density_kg_m3.unwrap_or(7850.0);
     let r0 = base.rotation;
     let clamp = world.insert_body(RigidBodyBuilder::fixed().pose(Pose::from_parts(g(&base.position_m), quat(&r0))));
@@ -493,7 +532,18 @@ pub fn solve(
         joints.push(jh);
         parent = h;
     }
-    // Springs and dampers on the three angular degrees of freedom of each joint.
+    set_springs(&mut world, &joints, &stiffness, settings.damping_time_s);
+    let pegs = add_pegs(&mut world, pegs, friction, paths);
+    Ok(Chain { world, links, link_colliders, joints, stiffness, rest, pegs, ds, base: *base })
+}
+
+/// Springs and dampers on the three angular degrees of freedom of each joint.
+fn set_springs(
+    world: &mut PhysicsWorld,
+    joints: &[MultibodyJointHandle],
+    stiffness: &[Vector3<f64>],
+    damping_time_s: f64,
+) {
     for (j, h) in joints.iter().enumerate() {
         if let Some((mb, id)) = world.multibody_joints.get_mut(*h) {
             let dof0 = mb.link(id).map(|l| l.assembly_id()).unwrap_or(0);
@@ -503,10 +553,19 @@ pub fn solve(
                 }
             }
             for (a, k) in stiffness[j].iter().enumerate() {
-                mb.damping_mut()[dof0 + a] = k * settings.damping_time_s;
+                mb.damping_mut()[dof0 + a] = k * damping_time_s;
             }
         }
     }
+}
+
+/// The pegs as kinematic cylinders at the start of their travel, with their friction.
+fn add_pegs(
+    world: &mut PhysicsWorld,
+    pegs: &[Peg],
+    friction: &[f64],
+    paths: &PegPaths,
+) -> Vec<(RigidBodyHandle, ColliderHandle)> {
     let mut peg_bodies = Vec::with_capacity(pegs.len());
     for (k, p) in pegs.iter().enumerate() {
         let rot = Rotation::from_rotation_arc(Vector::Y, g(&p.axis));
@@ -519,68 +578,106 @@ pub fn solve(
             .restitution(0.0);
         peg_bodies.push(world.insert(body, collider));
     }
-    let mut chain = Chain { world, links, link_colliders, joints, stiffness, rest, pegs: peg_bodies, ds, base: *base };
+    peg_bodies
+}
 
-    let floor_nm = 1e-9 * rod.force_scale_n() * l;
-    // Without pegs there is nothing to press: settle from the first step.
-    let press_steps = if pegs.is_empty() { 0 } else { settings.press_steps };
-    let mut steps = 0;
-    let (residual, max_speed, contacts_now) = loop {
-        // Loads for this step from the current poses.
-        let pose = chain.pose();
-        let user = user_loads(loads, l, &pose);
-        for &h in &chain.links {
-            chain.world.bodies[h].reset_forces(false);
-            chain.world.bodies[h].reset_torques(false);
+/// How the chain came to rest.
+struct Settled {
+    /// The relative moment imbalance at rest.
+    residual: f64,
+    /// The largest link speed over the last step \[m/s\].
+    max_speed_m_s: f64,
+    /// The contact points at rest.
+    contacts: Vec<ContactPoint>,
+    /// Time steps taken.
+    steps: usize,
+}
+
+impl Chain {
+    /// Press the pegs along their paths over `settings.press_steps` steps and step until the
+    /// chain is at rest and in moment balance (or refuse after `settings.max_steps`).
+    fn settle(
+        &mut self,
+        rod: &Rod,
+        loads: &LoadSet,
+        pegs: &[Peg],
+        paths: &PegPaths,
+        settings: &RapierSettings,
+    ) -> Result<Settled, ContactError> {
+        let l = rod.length_m;
+        let dt = settings.time_step_s;
+        let floor_nm = 1e-9 * rod.force_scale_n() * l;
+        // Without pegs there is nothing to press: settle from the first step.
+        let press_steps = if pegs.is_empty() { 0 } else { settings.press_steps };
+        let mut steps = 0;
+        loop {
+            // Loads for this step from the current poses.
+            let pose = self.pose();
+            self.apply_loads(&user_loads(loads, l, &pose));
+            let travel = ((steps + 1) as f64 / press_steps.max(1) as f64).min(1.0);
+            for (k, p) in pegs.iter().enumerate() {
+                let c = paths.starts[k] + (p.center_m - paths.starts[k]) * travel;
+                self.world.bodies[self.pegs[k].0].set_next_kinematic_translation(g(&c));
+            }
+            let before = pose;
+            self.world.step();
+            steps += 1;
+            let pose = self.pose();
+            if pose.nodes.iter().any(|p| !p.iter().all(|v| v.is_finite())) {
+                return Err(ContactError::Engine { reason: format!("the chain blew up at step {steps}") });
+            }
+            // Link speed from the motion of the joint points over the step (rapier's body
+            // velocities of multibody links are not always written back).
+            let max_speed = pose.nodes.iter().zip(&before.nodes).map(|(a, b)| (a - b).norm() / dt).fold(0.0, f64::max);
+            let pressed = steps >= press_steps;
+            let at_rest = pressed && max_speed <= settings.velocity_tolerance_m_s;
+            if at_rest || steps >= settings.max_steps {
+                let mut all: Vec<ChainLoad> = user_loads(loads, l, &pose).into_iter().map(|(_, c)| c).collect();
+                let contacts_now = self.contact_loads(&pose, dt);
+                all.extend(contacts_now.iter().map(|c| c.load));
+                let residual = imbalance(&pose, &self.joint_moments(&pose), &all, floor_nm);
+                if at_rest && residual <= settings.tolerance {
+                    return Ok(Settled { residual, max_speed_m_s: max_speed, contacts: contacts_now, steps });
+                }
+                if steps >= settings.max_steps {
+                    return Err(ContactError::NotSettled {
+                        steps,
+                        max_speed_m_s: max_speed,
+                        residual,
+                        tolerance: settings.tolerance,
+                    });
+                }
+            }
         }
-        for (_, cl) in &user {
-            let rb = &mut chain.world.bodies[chain.links[cl.segment]];
+    }
+
+    /// Replace the forces and torques on the links by `user` (the scenario's loads).
+    fn apply_loads(&mut self, user: &[(LoadOrigin, ChainLoad)]) {
+        for &h in &self.links {
+            self.world.bodies[h].reset_forces(false);
+            self.world.bodies[h].reset_torques(false);
+        }
+        for (_, cl) in user {
+            let rb = &mut self.world.bodies[self.links[cl.segment]];
             rb.add_force_at_point(g(&cl.force_n), g(&cl.point_m), false);
             if cl.moment_nm != Vector3::zeros() {
                 rb.add_torque(g(&cl.moment_nm), false);
             }
         }
-        let travel = ((steps + 1) as f64 / press_steps.max(1) as f64).min(1.0);
-        for (k, p) in pegs.iter().enumerate() {
-            let c = paths.starts[k] + (p.center_m - paths.starts[k]) * travel;
-            chain.world.bodies[chain.pegs[k].0].set_next_kinematic_translation(g(&c));
-        }
-        let before = pose;
-        chain.world.step();
-        steps += 1;
-        let pose = chain.pose();
-        if pose.nodes.iter().any(|p| !p.iter().all(|v| v.is_finite())) {
-            return Err(ContactError::Engine { reason: format!("the chain blew up at step {steps}") });
-        }
-        // Link speed from the motion of the joint points over the step (rapier's body
-        // velocities of multibody links are not always written back).
-        let max_speed = pose.nodes.iter().zip(&before.nodes).map(|(a, b)| (a - b).norm() / dt).fold(0.0, f64::max);
-        let pressed = steps >= press_steps;
-        let at_rest = pressed && max_speed <= settings.velocity_tolerance_m_s;
-        if at_rest || steps >= settings.max_steps {
-            let mut all: Vec<ChainLoad> = user_loads(loads, l, &pose).into_iter().map(|(_, c)| c).collect();
-            let contacts_now = chain.contact_loads(&pose, dt);
-            all.extend(contacts_now.iter().map(|c| c.load));
-            let residual = imbalance(&pose, &chain.joint_moments(&pose), &all, floor_nm);
-            if at_rest && residual <= settings.tolerance {
-                break (residual, max_speed, contacts_now);
-            }
-            if steps >= settings.max_steps {
-                return Err(ContactError::NotSettled {
-                    steps,
-                    max_speed_m_s: max_speed,
-                    residual,
-                    tolerance: settings.tolerance,
-                });
-            }
-        }
-    };
-    let pose = chain.pose();
-    let moments = chain.joint_moments(&pose);
-    let mut all = user_loads(loads, l, &pose);
-    // One contact per peg: the sum of its points.
+    }
+}
+
+/// One contact per peg: the sum of its points (located at their normal-force-weighted arc
+/// length); the points join `all`.
+fn peg_contacts(
+    contacts_now: &[ContactPoint],
+    pegs: usize,
+    l: f64,
+    ds: f64,
+    all: &mut Vec<(LoadOrigin, ChainLoad)>,
+) -> Vec<SolvedContact> {
     let mut contacts = Vec::new();
-    for k in 0..pegs.len() {
+    for k in 0..pegs {
         let pts: Vec<&ContactPoint> = contacts_now.iter().filter(|c| c.peg == k).collect();
         let weight: f64 = pts.iter().map(|c| c.normal_n.norm()).sum();
         if pts.is_empty() || weight <= 0.0 {
@@ -602,7 +699,12 @@ pub fn solve(
             at_tip: s >= l - 0.5 * ds,
         });
     }
-    // Gaps from parry on the chain's polyline (capsules between the joint points).
+    contacts
+}
+
+/// Gaps from parry on the chain's polyline (capsules between the joint points): each
+/// contact's peg gap into `contacts`; returns the smallest gap of any peg.
+fn gaps(pegs: &[Peg], pose: &Pose0, n: usize, ds: f64, l: f64, radius: f64, contacts: &mut [SolvedContact]) -> f64 {
     let states: Vec<RodState> = (0..=n)
         .map(|i| RodState {
             s_m: (i as f64 * ds).min(l),
@@ -613,7 +715,7 @@ pub fn solve(
         })
         .collect();
     let mut min_gap_m = f64::INFINITY;
-    for c in &mut contacts {
+    for c in contacts.iter_mut() {
         let p = &pegs[c.peg];
         if let Some((gap, _)) = peg::min_gap_along(p, &p.center_m, &states, radius, 10.0 * radius) {
             c.gap_m = gap;
@@ -624,17 +726,5 @@ pub fn solve(
             min_gap_m = min_gap_m.min(gap);
         }
     }
-    Ok(ChainSolution {
-        segment_length_m: ds,
-        nodes_m: pose.nodes,
-        frames: pose.frames,
-        loads: all,
-        contacts,
-        joint_moments_nm: moments,
-        min_gap_m,
-        steps,
-        residual,
-        max_speed_m_s: max_speed,
-        elapsed_s: t0.elapsed().as_secs_f64(),
-    })
+    min_gap_m
 }

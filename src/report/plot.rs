@@ -6,6 +6,7 @@ use std::path::Path;
 use std::sync::Once;
 
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::{FontStyle, register_font};
@@ -224,6 +225,21 @@ fn view_axes(pts: &[Vector3<f64>]) -> (Axis, Axis, Axis, f64) {
 
 type Panel<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
+/// The chart of one panel, in millimetres.
+type PanelChart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// What a panel shows: the centre and size of the view \[mm\], the legend's corner, the span
+/// that sets the arrow lengths, and the arrows.
+struct PanelView<'a> {
+    cx: f64,
+    cy: f64,
+    xr: f64,
+    yr: f64,
+    corner: SeriesLabelPosition,
+    span: f64,
+    arrows: Vec<Arrow<'a>>,
+}
+
 /// Draw one projection (horizontal `h`, vertical `v`) of the picture.
 fn draw_panel(
     area: &Panel,
@@ -235,6 +251,52 @@ fn draw_panel(
     caption: &str,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let mm = |p: &Vector3<f64>| (1e3 * h.dot(&(p - origin)), 1e3 * v.dot(&(p - origin)));
+    let PanelView { cx, cy, xr, yr, corner, span, arrows } = panel_view(area, pic, &mm, h, v);
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(55)
+        .build_cartesian_2d((cx - 0.5 * xr)..(cx + 0.5 * xr), (cy - 0.5 * yr)..(cy + 0.5 * yr))?;
+    chart.configure_mesh().x_desc(labels.0).y_desc(labels.1).light_line_style(WHITE.mix(0.0)).draw()?;
+    for p in &pic.pegs {
+        let (x, y) = mm(&p.center_m);
+        let r = 1e3 * p.radius_m;
+        let circle: Vec<(f64, f64)> = (0..=48)
+            .map(|i| {
+                let t = std::f64::consts::TAU * i as f64 / 48.0;
+                (x + r * t.cos(), y + r * t.sin())
+            })
+            .collect();
+        chart.draw_series(std::iter::once(Polygon::new(circle, RGBColor(200, 200, 200).filled())))?;
+    }
+    // The points first, the curve over them (else a good fit hides under the data).
+    if !pic.points_m.is_empty() {
+        chart
+            .draw_series(pic.points_m.iter().map(|p| Circle::new(mm(p), 2, RGBColor(20, 60, 200).mix(0.6).filled())))?
+            .label("observed points")
+            .legend(|(x, y)| Circle::new((x + 9, y), 3, RGBColor(20, 60, 200).filled()));
+    }
+    chart
+        .draw_series(LineSeries::new(pic.centreline_m.iter().map(mm), RGBColor(30, 120, 40).stroke_width(2)))?
+        .label(pic.curve_label.clone().unwrap_or_else(|| "rod (truth)".into()))
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], RGBColor(30, 120, 40).stroke_width(2)));
+    for a in &arrows {
+        draw_arrow(&mut chart, a, mm(&a.mark.at_m), span, cx, xr)?;
+    }
+    chart.configure_series_labels().position(corner).background_style(WHITE.mix(0.85)).border_style(BLACK).draw()?;
+    Ok(())
+}
+
+/// The view of one panel: the data's extent at equal scales, grown to hold the arrows and
+/// their labels, and (when the emptiest corner still holds data) the legend.
+fn panel_view<'a>(
+    area: &Panel,
+    pic: &'a ShapePicture,
+    mm: &dyn Fn(&Vector3<f64>) -> (f64, f64),
+    h: &Vector3<f64>,
+    v: &Vector3<f64>,
+) -> PanelView<'a> {
     let all: Vec<(f64, f64)> = pic
         .centreline_m
         .iter()
@@ -307,76 +369,57 @@ fn draw_panel(
             _ => hi - 0.5 * yr,
         };
     }
-    let mut chart = ChartBuilder::on(area)
-        .caption(caption, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(55)
-        .build_cartesian_2d((cx - 0.5 * xr)..(cx + 0.5 * xr), (cy - 0.5 * yr)..(cy + 0.5 * yr))?;
-    chart.configure_mesh().x_desc(labels.0).y_desc(labels.1).light_line_style(WHITE.mix(0.0)).draw()?;
-    for p in &pic.pegs {
-        let (x, y) = mm(&p.center_m);
-        let r = 1e3 * p.radius_m;
-        let circle: Vec<(f64, f64)> = (0..=48)
-            .map(|i| {
-                let t = std::f64::consts::TAU * i as f64 / 48.0;
-                (x + r * t.cos(), y + r * t.sin())
-            })
-            .collect();
-        chart.draw_series(std::iter::once(Polygon::new(circle, RGBColor(200, 200, 200).filled())))?;
-    }
-    // The points first, the curve over them (else a good fit hides under the data).
-    if !pic.points_m.is_empty() {
+    PanelView { cx, cy, xr, yr, corner, span, arrows }
+}
+
+/// Draw one force arrow with its head at `(tx, ty)` \[mm\] and its label beyond the tail (or,
+/// nearly normal to this view, only its legend entry). `cx` and `xr` are the view's centre and
+/// width.
+fn draw_arrow(
+    chart: &mut PanelChart,
+    a: &Arrow,
+    (tx, ty): (f64, f64),
+    span: f64,
+    cx: f64,
+    xr: f64,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let colour = if a.distributed { MAGENTA } else { RED };
+    let len = (a.d.0 * a.d.0 + a.d.1 * a.d.1).sqrt();
+    if len < 0.25 * a.full_mm {
+        // Nearly normal to this view: named in the legend instead of a stub of an arrow.
         chart
-            .draw_series(pic.points_m.iter().map(|p| Circle::new(mm(p), 2, RGBColor(20, 60, 200).mix(0.6).filled())))?
-            .label("observed points")
-            .legend(|(x, y)| Circle::new((x + 9, y), 3, RGBColor(20, 60, 200).filled()));
+            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+            .label(format!("{}, normal to this view", a.text))
+            .legend(move |(x, y)| Circle::new((x + 9, y), 4, colour.filled()));
+        return Ok(());
     }
-    chart
-        .draw_series(LineSeries::new(pic.centreline_m.iter().map(mm), RGBColor(30, 120, 40).stroke_width(2)))?
-        .label(pic.curve_label.clone().unwrap_or_else(|| "rod (truth)".into()))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], RGBColor(30, 120, 40).stroke_width(2)));
-    for a in &arrows {
-        let (tx, ty) = mm(&a.mark.at_m);
-        let colour = if a.distributed { MAGENTA } else { RED };
-        let len = (a.d.0 * a.d.0 + a.d.1 * a.d.1).sqrt();
-        if len < 0.25 * a.full_mm {
-            // Nearly normal to this view: named in the legend instead of a stub of an arrow.
-            chart
-                .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
-                .label(format!("{}, normal to this view", a.text))
-                .legend(move |(x, y)| Circle::new((x + 9, y), 4, colour.filled()));
-            continue;
-        }
-        let tail = (tx - a.d.0, ty - a.d.1);
-        chart.draw_series(std::iter::once(PathElement::new(vec![tail, (tx, ty)], colour.stroke_width(2))))?;
-        let (ux, uy) = (a.d.0 / len.max(1e-12), a.d.1 / len.max(1e-12));
-        let head = 0.03 * span;
-        let wing = |s: f64| (tx - head * ux + s * 0.5 * head * uy, ty - head * uy - s * 0.5 * head * ux);
-        chart.draw_series(std::iter::once(Polygon::new(vec![(tx, ty), wing(1.0), wing(-1.0)], colour.filled())))?;
-        // The label just beyond the tail, on the far side from the shaft, so the text never
-        // crosses it: above or below the tail for a steep shaft (then shifted left or right to
-        // stay inside the panel), beside it for a flat one.
-        let gap = 0.015 * span;
-        let at = (tail.0 - ux * gap, tail.1 - uy * gap);
-        let vpos = if uy > 0.3 {
-            VPos::Top
-        } else if uy < -0.3 {
-            VPos::Bottom
-        } else {
-            VPos::Center
-        };
-        let hpos = match vpos {
-            VPos::Center if ux > 0.0 => HPos::Right,
-            VPos::Center => HPos::Left,
-            _ if at.0 > cx + 0.25 * xr => HPos::Right,
-            _ if at.0 < cx - 0.25 * xr => HPos::Left,
-            _ => HPos::Center,
-        };
-        let style = ("sans-serif", 14).into_font().color(&colour).pos(Pos::new(hpos, vpos));
-        chart.draw_series(std::iter::once(Text::new(a.text.clone(), at, style)))?;
-    }
-    chart.configure_series_labels().position(corner).background_style(WHITE.mix(0.85)).border_style(BLACK).draw()?;
+    let tail = (tx - a.d.0, ty - a.d.1);
+    chart.draw_series(std::iter::once(PathElement::new(vec![tail, (tx, ty)], colour.stroke_width(2))))?;
+    let (ux, uy) = (a.d.0 / len.max(1e-12), a.d.1 / len.max(1e-12));
+    let head = 0.03 * span;
+    let wing = |s: f64| (tx - head * ux + s * 0.5 * head * uy, ty - head * uy - s * 0.5 * head * ux);
+    chart.draw_series(std::iter::once(Polygon::new(vec![(tx, ty), wing(1.0), wing(-1.0)], colour.filled())))?;
+    // The label just beyond the tail, on the far side from the shaft, so the text never
+    // crosses it: above or below the tail for a steep shaft (then shifted left or right to
+    // stay inside the panel), beside it for a flat one.
+    let gap = 0.015 * span;
+    let at = (tail.0 - ux * gap, tail.1 - uy * gap);
+    let vpos = if uy > 0.3 {
+        VPos::Top
+    } else if uy < -0.3 {
+        VPos::Bottom
+    } else {
+        VPos::Center
+    };
+    let hpos = match vpos {
+        VPos::Center if ux > 0.0 => HPos::Right,
+        VPos::Center => HPos::Left,
+        _ if at.0 > cx + 0.25 * xr => HPos::Right,
+        _ if at.0 < cx - 0.25 * xr => HPos::Left,
+        _ => HPos::Center,
+    };
+    let style = ("sans-serif", 14).into_font().color(&colour).pos(Pos::new(hpos, vpos));
+    chart.draw_series(std::iter::once(Text::new(a.text.clone(), at, style)))?;
     Ok(())
 }
 

@@ -222,29 +222,51 @@ fn model_setting(c: &SummaryRow) -> ModelSetting {
 
 /// The charts a summary supports (those with at least two x values).
 fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
-    let mut out = Vec::new();
-    let cells = |pred: &dyn Fn(&SummaryRow) -> bool| {
-        let mut v: Vec<&SummaryRow> = Vec::new();
-        for r in rows.iter().filter(|r| r.loads == LoadGroup::All && r.metric == Metric::RmsM && pred(r)) {
-            if !v.iter().any(|x| x.cell == r.cell) {
-                v.push(r);
-            }
+    let groups = load_groups(rows);
+    let fourier = cells(rows, &|r| r.model == RowModel::Fourier);
+    let all_cells = cells(rows, &|_| true);
+    let mut out = order_charts(rows, &fourier, &groups);
+    out.extend(noise_chart(rows, &all_cells));
+    out.extend(penalty_charts(rows, &fourier));
+    out.extend(tolerance_charts(rows, &all_cells, &groups));
+    out.extend(truth_axis_charts(rows, &all_cells));
+    out.retain(|c| c.series.iter().any(|s| s.points.len() >= 2));
+    out
+}
+
+/// The summary's cells (one row each: all loads, RMS) that satisfy `pred`, in order.
+fn cells<'a>(rows: &'a [SummaryRow], pred: &dyn Fn(&SummaryRow) -> bool) -> Vec<&'a SummaryRow> {
+    let mut v: Vec<&SummaryRow> = Vec::new();
+    for r in rows.iter().filter(|r| r.loads == LoadGroup::All && r.metric == Metric::RmsM && pred(r)) {
+        if !v.iter().any(|x| x.cell == r.cell) {
+            v.push(r);
         }
-        v
-    };
-    let groups: Vec<LoadGroup> = {
-        let mut g: Vec<LoadGroup> = rows.iter().map(|r| r.loads).collect();
-        g.sort();
-        g.dedup();
-        g.retain(|x| *x != LoadGroup::All);
-        if g.len() != 1 { std::iter::once(LoadGroup::All).chain(g).collect() } else { g }
-    };
+    }
+    v
+}
+
+/// The load groups to draw a line each for: all loads and each group, or the one group alone.
+fn load_groups(rows: &[SummaryRow]) -> Vec<LoadGroup> {
+    let mut g: Vec<LoadGroup> = rows.iter().map(|r| r.loads).collect();
+    g.sort();
+    g.dedup();
+    g.retain(|x| *x != LoadGroup::All);
+    if g.len() != 1 { std::iter::once(LoadGroup::All).chain(g).collect() } else { g }
+}
+
+/// What a Fourier-order chart is drawn per: noise, points, τ, ρ and the truth.
+fn order_setting(c: &SummaryRow) -> OrderSetting {
+    (bits(c.noise_m), bits(c.points), bits(c.fourier_tau), bits(c.fourier_rho), truth_key(c))
+}
+
+/// Error, condition number and GCV against the Fourier order: four charts per setting
+/// ([`order_setting`]).
+fn order_charts(rows: &[SummaryRow], fourier: &[&SummaryRow], groups: &[LoadGroup]) -> Vec<Chart> {
+    let mut out = Vec::new();
     // Fourier order: per (noise, points).
-    let fourier = cells(&|r| r.model == RowModel::Fourier);
-    let setting =
-        |c: &SummaryRow| (bits(c.noise_m), bits(c.points), bits(c.fourier_tau), bits(c.fourier_rho), truth_key(c));
+    let setting = order_setting;
     let mut settings: Vec<OrderSetting> = Vec::new();
-    for c in &fourier {
+    for c in fourier {
         if !settings.contains(&setting(c)) {
             settings.push(setting(c));
         }
@@ -255,110 +277,127 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
         if these.len() < 2 {
             continue;
         }
-        let first = these[0];
-        // Name the file by the settings that vary between the charts (not `_1`, `_2`, ...).
-        let varies = |i: usize| {
-            let pick = |t: &OrderSetting| [t.0, t.1, t.2, t.3][i];
-            settings.iter().any(|t| pick(t) != pick(set))
-        };
-        let mut suffix = String::new();
-        if varies(0) {
-            suffix += &format!("_noise_{}m", first.noise_m.map_or("scenario".into(), param));
-        }
-        if varies(1) {
-            suffix += &format!("_points_{}", first.points.map_or("scenario".into(), |x| format!("{x:.0}")));
-        }
-        if varies(2) {
-            suffix += &format!("_tau_{}", first.fourier_tau.map_or("none".into(), param));
-        }
-        if varies(3) {
-            suffix += &format!("_rho_{}", first.fourier_rho.map_or("none".into(), param));
-        }
-        if settings.iter().any(|t| t.4 != set.4) {
-            suffix += &format!(
-                "_{}_mu_{}_seg_{}",
-                first.engine,
-                first.friction.map_or("scenario".into(), param),
-                first.segments.map_or("none".into(), |x| format!("{x:.0}"))
-            );
-        }
-        let what = format!(
-            "τ = {}, ρ = {}, {}, {}",
-            first.fourier_tau.map_or("?".into(), param),
-            first.fourier_rho.map_or("?".into(), param),
-            noise_text(first),
-            points_text(first)
+        let suffix = order_suffix(&settings, set, these[0]);
+        out.extend(order_set_charts(rows, groups, &these, &suffix));
+    }
+    out
+}
+
+/// The file-name suffix of the order charts of `set`: the settings that vary between the
+/// charts (not `_1`, `_2`, ...), with the values of `first`, the set's first cell.
+fn order_suffix(settings: &[OrderSetting], set: &OrderSetting, first: &SummaryRow) -> String {
+    let varies = |i: usize| {
+        let pick = |t: &OrderSetting| [t.0, t.1, t.2, t.3][i];
+        settings.iter().any(|t| pick(t) != pick(set))
+    };
+    let mut suffix = String::new();
+    if varies(0) {
+        suffix += &format!("_noise_{}m", first.noise_m.map_or("scenario".into(), param));
+    }
+    if varies(1) {
+        suffix += &format!("_points_{}", first.points.map_or("scenario".into(), |x| format!("{x:.0}")));
+    }
+    if varies(2) {
+        suffix += &format!("_tau_{}", first.fourier_tau.map_or("none".into(), param));
+    }
+    if varies(3) {
+        suffix += &format!("_rho_{}", first.fourier_rho.map_or("none".into(), param));
+    }
+    if settings.iter().any(|t| t.4 != set.4) {
+        suffix += &format!(
+            "_{}_mu_{}_seg_{}",
+            first.engine,
+            first.friction.map_or("scenario".into(), param),
+            first.segments.map_or("none".into(), |x| format!("{x:.0}"))
         );
-        let per_group = |metric: Metric, scale: f64| -> Vec<Series> {
-            groups
-                .iter()
-                .map(|&g| Series {
-                    label: loads_label(g),
-                    points: these
-                        .iter()
-                        .filter_map(|c| point(find(rows, &c.cell, g, metric)?, c.terms? as f64, scale))
-                        .collect(),
-                })
-                .filter(|s| !s.points.is_empty())
-                .collect()
-        };
-        out.push(Chart {
-            file: format!("location_error_vs_terms{suffix}"),
-            title: format!("Fourier: peak location error vs order N ({what})"),
-            x_label: "Fourier order N".into(),
-            y_label: "location error [mm]".into(),
-            log_y: false,
-            legend: SeriesLabelPosition::UpperRight,
-            series: per_group(Metric::LocationErrM, 1e3),
-        });
-        out.push(Chart {
-            file: format!("magnitude_error_vs_terms{suffix}"),
-            title: format!("Fourier: relative magnitude error vs order N ({what})"),
-            x_label: "Fourier order N".into(),
-            y_label: "magnitude error [%]".into(),
-            log_y: false,
-            legend: SeriesLabelPosition::UpperRight,
-            series: per_group(Metric::MagnitudeRel, 100.0),
-        });
-        let cond = |metric: Metric, label: &str| Series {
-            label: label.into(),
-            points: these
-                .iter()
-                .filter_map(|c| point(find(rows, &c.cell, LoadGroup::All, metric)?, c.terms? as f64, 1.0))
-                .collect(),
-        };
-        out.push(Chart {
-            file: format!("condition_vs_terms{suffix}"),
-            title: format!("Fourier: condition number vs order N ({what})"),
-            x_label: "Fourier order N".into(),
-            y_label: "condition number (column-scaled)".into(),
-            log_y: true,
-            legend: SeriesLabelPosition::MiddleRight,
-            series: vec![
-                cond(Metric::ConditionNumber, "data Jacobian"),
-                cond(Metric::ConditionNumberRegularized, "with the roughness and clamp penalty"),
-            ],
-        });
-        out.push(Chart {
-            file: format!("gcv_vs_terms{suffix}"),
-            title: format!("Fourier: generalised cross-validation vs order N ({what})"),
-            x_label: "Fourier order N".into(),
-            y_label: "GCV [mm²]".into(),
-            log_y: true,
-            legend: SeriesLabelPosition::MiddleRight,
-            series: vec![Series {
-                label: "GCV (mean over scenarios and seeds)".into(),
+    }
+    suffix
+}
+
+/// The four order charts of one setting: `these` its cells by order, `suffix` their file names'.
+fn order_set_charts(rows: &[SummaryRow], groups: &[LoadGroup], these: &[&&SummaryRow], suffix: &str) -> Vec<Chart> {
+    let first = these[0];
+    let mut out = Vec::new();
+    let what = format!(
+        "τ = {}, ρ = {}, {}, {}",
+        first.fourier_tau.map_or("?".into(), param),
+        first.fourier_rho.map_or("?".into(), param),
+        noise_text(first),
+        points_text(first)
+    );
+    let per_group = |metric: Metric, scale: f64| -> Vec<Series> {
+        groups
+            .iter()
+            .map(|&g| Series {
+                label: loads_label(g),
                 points: these
                     .iter()
-                    .filter_map(|c| point(find(rows, &c.cell, LoadGroup::All, Metric::GcvM2)?, c.terms? as f64, 1e6))
+                    .filter_map(|c| point(find(rows, &c.cell, g, metric)?, c.terms? as f64, scale))
                     .collect(),
-            }],
-        });
-    }
-    // Noise: per model setting (everything but the noise).
-    let all_cells = cells(&|_| true);
+            })
+            .filter(|s| !s.points.is_empty())
+            .collect()
+    };
+    out.push(Chart {
+        file: format!("location_error_vs_terms{suffix}"),
+        title: format!("Fourier: peak location error vs order N ({what})"),
+        x_label: "Fourier order N".into(),
+        y_label: "location error [mm]".into(),
+        log_y: false,
+        legend: SeriesLabelPosition::UpperRight,
+        series: per_group(Metric::LocationErrM, 1e3),
+    });
+    out.push(Chart {
+        file: format!("magnitude_error_vs_terms{suffix}"),
+        title: format!("Fourier: relative magnitude error vs order N ({what})"),
+        x_label: "Fourier order N".into(),
+        y_label: "magnitude error [%]".into(),
+        log_y: false,
+        legend: SeriesLabelPosition::UpperRight,
+        series: per_group(Metric::MagnitudeRel, 100.0),
+    });
+    let cond = |metric: Metric, label: &str| Series {
+        label: label.into(),
+        points: these
+            .iter()
+            .filter_map(|c| point(find(rows, &c.cell, LoadGroup::All, metric)?, c.terms? as f64, 1.0))
+            .collect(),
+    };
+    out.push(Chart {
+        file: format!("condition_vs_terms{suffix}"),
+        title: format!("Fourier: condition number vs order N ({what})"),
+        x_label: "Fourier order N".into(),
+        y_label: "condition number (column-scaled)".into(),
+        log_y: true,
+        legend: SeriesLabelPosition::MiddleRight,
+        series: vec![
+            cond(Metric::ConditionNumber, "data Jacobian"),
+            cond(Metric::ConditionNumberRegularized, "with the roughness and clamp penalty"),
+        ],
+    });
+    out.push(Chart {
+        file: format!("gcv_vs_terms{suffix}"),
+        title: format!("Fourier: generalised cross-validation vs order N ({what})"),
+        x_label: "Fourier order N".into(),
+        y_label: "GCV [mm²]".into(),
+        log_y: true,
+        legend: SeriesLabelPosition::MiddleRight,
+        series: vec![Series {
+            label: "GCV (mean over scenarios and seeds)".into(),
+            points: these
+                .iter()
+                .filter_map(|c| point(find(rows, &c.cell, LoadGroup::All, Metric::GcvM2)?, c.terms? as f64, 1e6))
+                .collect(),
+        }],
+    });
+    out
+}
+
+/// Location error against the observation noise: a line per model setting (everything but the
+/// noise) with at least two noise levels.
+fn noise_chart(rows: &[SummaryRow], all_cells: &[&SummaryRow]) -> Option<Chart> {
     let mut model_settings: Vec<ModelSetting> = Vec::new();
-    for c in &all_cells {
+    for c in all_cells {
         let k = model_setting(c);
         if !model_settings.contains(&k) {
             model_settings.push(k);
@@ -392,18 +431,20 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
                 .collect(),
         });
     }
-    if !noise_series.is_empty() {
-        out.push(Chart {
-            file: "location_error_vs_noise".into(),
-            title: "Location error vs observation noise".into(),
-            x_label: "noise sd [mm]".into(),
-            y_label: "location error [mm]".into(),
-            log_y: false,
-            legend: SeriesLabelPosition::UpperRight,
-            series: noise_series,
-        });
-    }
-    // Fourier penalties: error vs τ per (order, noise, points, ρ), and vs ρ per (…, τ).
+    (!noise_series.is_empty()).then(|| Chart {
+        file: "location_error_vs_noise".into(),
+        title: "Location error vs observation noise".into(),
+        x_label: "noise sd [mm]".into(),
+        y_label: "location error [mm]".into(),
+        log_y: false,
+        legend: SeriesLabelPosition::UpperRight,
+        series: noise_series,
+    })
+}
+
+/// Fourier penalties: error vs τ per (order, noise, points, ρ), and vs ρ per (…, τ).
+fn penalty_charts(rows: &[SummaryRow], fourier: &[&SummaryRow]) -> Vec<Chart> {
+    let mut out = Vec::new();
     type Setting = fn(&SummaryRow) -> Option<f64>;
     let (tau, rho): (Setting, Setting) = (|c| c.fourier_tau, |c| c.fourier_rho);
     for (name, symbol, file, x_of, other, other_of) in
@@ -411,7 +452,7 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
     {
         let key = |c: &SummaryRow| (c.terms, (bits(c.noise_m), bits(c.points), bits(other_of(c))), truth_key(c));
         let mut lines: Vec<(Option<usize>, Bits3, TruthKey)> = Vec::new();
-        for c in &fourier {
+        for c in fourier {
             if !lines.contains(&key(c)) {
                 lines.push(key(c));
             }
@@ -455,7 +496,13 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             });
         }
     }
-    // Sequential tolerance (factor cells only).
+    out
+}
+
+/// The sequential procedure against its tolerance (factor cells only, at the first cell's
+/// noise and truth): forces chosen and location error.
+fn tolerance_charts(rows: &[SummaryRow], all_cells: &[&SummaryRow], groups: &[LoadGroup]) -> Vec<Chart> {
+    let mut out = Vec::new();
     let mut dirac: Vec<&SummaryRow> =
         all_cells.iter().copied().filter(|c| c.model == RowModel::Dirac && c.tol_factor.is_some()).collect();
     dirac.sort_by(|a, b| a.tol_factor.unwrap_or(0.0).total_cmp(&b.tol_factor.unwrap_or(0.0)));
@@ -495,8 +542,6 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
             series: by(Metric::LocationErrM, 1e3),
         });
     }
-    out.extend(truth_axis_charts(rows, &all_cells));
-    out.retain(|c| c.series.iter().any(|s| s.points.len() >= 2));
     out
 }
 
