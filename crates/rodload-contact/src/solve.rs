@@ -427,18 +427,7 @@ pub fn solve_contact(
     let check_ds = l / 100.0;
     while t < 1.0 {
         if levels >= opts.max_levels || dt < 1e-6 {
-            return Err(ContactError::NoEquilibrium {
-                progress: t,
-                reason: format!(
-                    "the pressing continuation stalled after {levels} levels with {} in contact (a contact \
-                     that slides off the rod's end or a peg pressed far past it has no equilibrium)",
-                    if active.is_empty() {
-                        "no peg".to_string()
-                    } else {
-                        active.iter().map(|a| format!("peg[{}]", a.peg)).collect::<Vec<_>>().join(", ")
-                    }
-                ),
-            });
+            return Err(stalled(t, levels, &active));
         }
         levels += 1;
         let t_try = (t + dt.min(dt_max)).min(1.0);
@@ -466,10 +455,41 @@ pub fn solve_contact(
             }
         }
     }
-    // Final accuracy: re-settle at t = 1 with the fine integrator.
+    refine(&problem, &z, &active, opts, levels, iterations)
+}
+
+/// The pressing continuation stopped at `progress` after `levels` levels with `active` in
+/// contact.
+fn stalled(progress: f64, levels: usize, active: &[Active]) -> ContactError {
+    let touching = if active.is_empty() {
+        "no peg".to_string()
+    } else {
+        active.iter().map(|a| format!("peg[{}]", a.peg)).collect::<Vec<_>>().join(", ")
+    };
+    ContactError::NoEquilibrium {
+        progress,
+        reason: format!(
+            "the pressing continuation stalled after {levels} levels with {touching} in contact (a contact \
+             that slides off the rod's end or a peg pressed far past it has no equilibrium)"
+        ),
+    }
+}
+
+/// The equilibrium at t = 1 re-settled with the fine integrator from the pressing's last level
+/// (`z`, `active`), its contacts and the closest approach of every peg.
+fn refine(
+    problem: &Problem,
+    z: &[f64; 6],
+    active: &[Active],
+    opts: &ContactOptions,
+    levels: usize,
+    mut iterations: usize,
+) -> Result<ContactSolution, ContactError> {
+    let Problem { rod, base, pegs, rod_radius_m, .. } = *problem;
+    let l = rod.length_m;
     let check_ds = (l / 400.0).min(5e-4);
     let acc = Accuracy { method: opts.fine, tolerance: opts.tolerance, check_ds };
-    let Settled { z, active, iterations: it, .. } = settle(&problem, &z, &active, 1.0, acc, opts).map_err(|_| {
+    let Settled { z, active, iterations: it, .. } = settle(problem, z, active, 1.0, acc, opts).map_err(|_| {
         ContactError::NoEquilibrium { progress: 1.0, reason: "the final refinement did not converge".into() }
     })?;
     iterations += it;
@@ -483,7 +503,7 @@ pub fn solve_contact(
         let c = &final_loads.contacts()[k];
         let st = shooting::sample(rod, &final_loads, opts.fine, &y0, &[a.sigma])?;
         let force_n = a.mu * c.direction(&st[0].p_m).0;
-        let gap_m = local_gap(&problem, a, &final_loads, opts.fine, &y0)?;
+        let gap_m = local_gap(problem, a, &final_loads, opts.fine, &y0)?;
         contacts.push(SolvedContact {
             peg: a.peg,
             s_m: a.sigma,
