@@ -337,10 +337,10 @@ pub fn sequential_test(
         reached = true;
     }
     let t_finish = std::time::Instant::now();
-    // Finished with the caller's options: an exploratory fit stops at the χ² tolerance (or its
-    // iteration limit); the unloaded fit already has them.
+    // Finished with the caller's options: every exploratory fit stopped at the χ² tail tolerance
+    // or its iteration limit; the unloaded fit already has them.
     let mut fit = counts.fits[selected].clone().expect("the selected count was fitted");
-    if selected > 0 && (stage_opts.tail_tolerance.is_some() || !fit.report.termination.converged()) {
+    if selected > 0 {
         let mut params = fit.params.clone();
         let report = solver::solve_near(problem, &fit.layout, &mut params, Some(fit.report.evaluation.z), opts)?;
         let forces = forces_of(problem, &fit.layout, &params, &report.evaluation.z)?;
