@@ -255,6 +255,8 @@ pub fn sequential_test(
     let l = problem.rod.length_m;
     let tests = Tests::new(problem, alpha);
     let stage_opts = exploratory_options(problem, opts);
+    // Every run needs the unloaded model's scan (the one-force starts): computed before the
+    // clock of any stage starts, as it always was.
     let scan0 = LazyScan::new(problem, None);
     scan0.get()?;
     // The scan of the selected fit (selected > 0), until it changes.
