@@ -121,6 +121,17 @@ const CLAMP_SAMPLES: usize = 8;
 /// the highest term).
 const SPARSITY_SAMPLES_PER_ORDER: usize = 4;
 
+/// Newton iterations of the shooting solve at a solver's trial point (`fallback = false` in
+/// [`FitProblem::evaluate_from`]; elsewhere [`ShootingOptions::new`]'s 30). The trial's guess is
+/// the first-order prediction of the base wrench, whose error is second order in the step, so
+/// Newton converges in a few iterations where the fit's linearisation holds; a trial that needs
+/// more lies outside that region, and the solver's rejection (a shorter step) is cheaper than
+/// the solve. The limit is the 99.5th percentile of the successful trial solves on the tuning
+/// set (the stress scenarios at seeds 3–6 and the paper's at seeds 101–102: 35,860 solves, 99th
+/// percentile 10 iterations); there, failing solves ran 30 iterations with line searches, about
+/// 17 ms each.
+pub const TRIAL_NEWTON_ITERATIONS: usize = 11;
+
 /// Arc lengths of the sparsity penalty's samples for a Fourier model of order `order` \[m\].
 pub fn sparsity_samples_s_m(order: usize, length_m: f64) -> Vec<f64> {
     let n = SPARSITY_SAMPLES_PER_ORDER * order + 1;
@@ -628,6 +639,9 @@ impl FitProblem {
         let mut shoot = ShootingOptions::new(&self.rod);
         shoot.method = self.method;
         shoot.fallback = fallback;
+        if !fallback {
+            shoot.max_iterations = shoot.max_iterations.min(TRIAL_NEWTON_ITERATIONS);
+        }
         let np = self.observed.len();
         let h = self.observed.spacing_m(l);
         let nominal = self.observed.nominal_s_m(l);
