@@ -511,6 +511,12 @@ pub const EXPLORE_ITERATIONS: usize = 40;
 
 /// A count is not fitted when the score test's statistic (the linearised decrease of the RSS)
 /// is below this fraction of the critical value ([`sequential_test`]). Near the previous
-/// optimum the new forces are small and the linearisation accurate, so the margin of 2 covers
-/// its error.
-pub const SCREEN_FRACTION: f64 = 0.5;
+/// optimum the new forces are small and the linearisation accurate: the fitted statistic over
+/// the linearised one was at most 1.29 on 355 probes of adequate fits (the stress scenarios at
+/// seeds 1–6 and the paper's at seeds 101–102, fitted with the screen off; 1.035 among those
+/// with the linearised statistic at 0.7–1 × the critical value), so a count screened below
+/// 1/1.29 ≈ 0.775 of the critical value would need a worse linearisation than any seen there to
+/// be significant. Rounded down to 0.75: no decision there changed from the screen off (or at
+/// the earlier 0.5), and the four-force look-ahead of Table II test 6 (0.61 × the critical
+/// value) is no longer fitted.
+pub const SCREEN_FRACTION: f64 = 0.75;
