@@ -229,7 +229,7 @@ pub struct EstimateArgs {
 pub struct SweepArgs {
     /// Scenario files or directories (added to the config file's `scenarios`).
     pub paths: Vec<PathBuf>,
-    /// A TOML file with a `[sweep]` table; its keys: scenarios, model, terms, dirac_rule,
+    /// A TOML file with a `[sweep]` table; its keys: scenarios, model, terms, dirac_rule, alpha,
     /// tol_factor, tol_m, noise_m, points, seeds, fourier_tau, fourier_sparsity,
     /// fourier_prune_z, max_forces, engine, friction, segments (lists where the flag takes a
     /// list). Flags override it.
@@ -244,10 +244,14 @@ pub struct SweepArgs {
     #[arg(long)]
     pub terms: Option<String>,
     /// Count rules of the sequential Dirac cells, a list: `tolerance` (the paper's, with
-    /// --tol-factor / --tol-m), `ftest` (each added force kept by the F-test at α = 1 %,
-    /// `estimate --model dirac`'s default) or `tolerance,ftest` (default: tolerance).
+    /// --tol-factor / --tol-m), `ftest` (each added force kept by the F-test at --alpha,
+    /// default 1 %, `estimate --model dirac`'s default) or `tolerance,ftest` (default: tolerance).
     #[arg(long, value_enum, value_delimiter = ',')]
     pub dirac_rule: Option<Vec<DiracRule>>,
+    /// False-alarm rates α of the F-test, a list, e.g. `0.01,0.05`: one cell per α for the
+    /// `ftest` Dirac cells and the `--model auto` cells (default 0.01; each in (0, 0.5]).
+    #[arg(long, allow_hyphen_values = true)]
+    pub alpha: Option<String>,
     /// Sequential tolerances as multiples of the data's noise estimate, e.g. `1,1.3,2`
     /// (default 1.3).
     #[arg(long)]

@@ -210,6 +210,7 @@ fn sweep_spec(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
         model,
         terms,
         dirac_rule,
+        alpha,
         tol_factor,
         tol_m,
         noise_m,
@@ -237,6 +238,9 @@ fn sweep_spec(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
     }
     if let Some(r) = dirac_rule {
         spec.dirac_rule = r.clone();
+    }
+    if let Some(a) = alpha {
+        spec.alpha = grid::parse_f64_list(a).map_err(|e| bad("alpha", e))?;
     }
     if let Some(t) = tol_factor {
         spec.tol_factor = grid::parse_f64_list(t).map_err(|e| bad("tol-factor", e))?;

@@ -145,7 +145,7 @@ pub fn run_case(
     sc.observation.seed = seed;
     let gt = truth::solve(&sc).with_context(|| format!("simulating {}", path.display()))?;
     let obs = &gt.observation;
-    let d = trial::run(&sc, &gt, obs, &TrialModel::Dirac { tolerance_m: None, max_forces: 6 })?;
+    let d = trial::run(&sc, &gt, obs, &TrialModel::Dirac { rule: trial::DEFAULT_COUNT_RULE, max_forces: 6 })?;
     // The paper's order, lowered to what the observed points support (estimate::layout::max_globals).
     let order = crate::estimate::fourier::default_order_for(
         obs.points_m.len(),

@@ -30,9 +30,10 @@ pub const FIT_STEPS: usize = 100;
 pub enum TrialModel {
     /// Sliding Dirac deltas by the sequential procedure (§II-D).
     Dirac {
-        /// RMS tolerance \[m\] (the paper's rule); None: the F-test of each added force at
-        /// the default false-alarm rate ([`crate::estimate::selection::DEFAULT_ALPHA`]).
-        tolerance_m: Option<f64>,
+        /// How the number of forces is chosen: the paper's RMS tolerance, or the F-test of each
+        /// added force at a false-alarm rate α (`rodload estimate --tol-m` / `--alpha`; the
+        /// default is the F-test at [`crate::estimate::selection::DEFAULT_ALPHA`]).
+        rule: dirac::CountRule,
         /// Most forces tried.
         max_forces: usize,
     },
@@ -53,6 +54,8 @@ pub enum TrialModel {
     },
     /// The model chosen by BIC: the sequential point forces (F-test) or the Fourier family.
     Auto {
+        /// The false-alarm rate α of the point forces' F-test (checked by [`check_alpha`]).
+        alpha: f64,
         /// Most forces tried.
         max_forces: usize,
         /// Order N of the sparse Fourier candidate.
@@ -62,23 +65,34 @@ pub enum TrialModel {
     },
 }
 
+/// The sequential procedure's default: the F-test at [`selection::DEFAULT_ALPHA`] (1 %), as
+/// `rodload estimate --model dirac` without `--tol-m` or `--alpha`.
+pub const DEFAULT_COUNT_RULE: dirac::CountRule = dirac::CountRule::FTest { alpha: selection::DEFAULT_ALPHA };
+
+/// Check a false-alarm rate α of the F-test (`estimate --alpha`, the sweep's `alpha`): finite,
+/// in (0, 0.5]. `name` is how the user gave it, for the message.
+pub fn check_alpha(name: &str, alpha: f64) -> anyhow::Result<f64> {
+    if !(alpha.is_finite() && alpha > 0.0 && alpha <= 0.5) {
+        anyhow::bail!(
+            "invalid {name} = {alpha}: the F-test's false-alarm rate must lie in (0, 0.5], e.g. 0.01 (the default) or \
+             0.05"
+        );
+    }
+    Ok(alpha)
+}
+
 impl TrialModel {
     /// The estimate pipeline's request.
     pub fn request(&self) -> ModelRequest {
-        let select = |tolerance_m: Option<f64>, max_forces| DiracCount::Select {
-            rule: match tolerance_m {
-                Some(rms_m) => dirac::CountRule::Tolerance { rms_m },
-                None => dirac::CountRule::FTest { alpha: selection::DEFAULT_ALPHA },
-            },
-            max_forces,
-        };
         match *self {
-            Self::Dirac { tolerance_m, max_forces } => ModelRequest::Dirac(select(tolerance_m, max_forces)),
+            Self::Dirac { rule, max_forces } => ModelRequest::Dirac(DiracCount::Select { rule, max_forces }),
             Self::Fourier { order, penalty } => ModelRequest::Fourier(FourierOrder::Fixed(order), penalty),
             Self::FourierAuto { order, penalty } => ModelRequest::Fourier(FourierOrder::Auto(order), penalty),
-            Self::Auto { max_forces, order, penalty } => {
-                ModelRequest::Auto { dirac: select(None, max_forces), fourier: FourierOrder::Auto(order), penalty }
-            }
+            Self::Auto { alpha, max_forces, order, penalty } => ModelRequest::Auto {
+                dirac: DiracCount::Select { rule: dirac::CountRule::FTest { alpha }, max_forces },
+                fourier: FourierOrder::Auto(order),
+                penalty,
+            },
         }
     }
 }

@@ -33,7 +33,7 @@ fn covariance_matches_the_monte_carlo_spread() {
     let gt = truth::solve(&sc).expect("solves");
     let truth_forces = trial::truth_forces(&gt);
     assert_eq!(truth_forces.len(), 1);
-    let model = TrialModel::Dirac { tolerance_m: None, max_forces: 1 };
+    let model = TrialModel::Dirac { rule: trial::DEFAULT_COUNT_RULE, max_forces: 1 };
     let (mut loc, mut mag, mut res) = (Vec::new(), Vec::new(), Vec::new());
     let (mut loc_sd, mut mag_sd, mut res_sd, mut noise) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for seed in 1..=40 {

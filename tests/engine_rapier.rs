@@ -213,8 +213,9 @@ fn estimators_run_on_rapier_truth_unchanged() {
     let sc = paper("table1_test10");
     let r = solve(&sc, EngineKind::Rapier);
     assert_eq!(r.observation.points_m.len(), sc.observation.points);
-    let trial = trial::run(&sc, &r, &r.observation, &TrialModel::Dirac { tolerance_m: None, max_forces: 4 })
-        .unwrap_or_else(|e| panic!("{e}"));
+    let trial =
+        trial::run(&sc, &r, &r.observation, &TrialModel::Dirac { rule: trial::DEFAULT_COUNT_RULE, max_forces: 4 })
+            .unwrap_or_else(|e| panic!("{e}"));
     eprintln!("dirac on rapier truth: {:?}, truth {:?}", trial.estimate, trial.truth);
     assert_eq!(trial.truth.len(), 1);
     assert!(!trial.estimate.is_empty());

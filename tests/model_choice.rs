@@ -7,6 +7,7 @@ use std::process::Command;
 
 use rodload::estimate::auto::FourierVariant;
 use rodload::estimate::problem::FourierPenalty;
+use rodload::estimate::selection::DEFAULT_ALPHA;
 use rodload::scenario::Scenario;
 use rodload::trial::{self, Fitted, Trial, TrialModel};
 use rodload::truth;
@@ -16,7 +17,8 @@ fn scenario(rel: &str) -> Scenario {
     Scenario::from_path(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
-const AUTO: TrialModel = TrialModel::Auto { max_forces: 6, order: 21, penalty: FourierPenalty::DEFAULT };
+const AUTO: TrialModel =
+    TrialModel::Auto { alpha: DEFAULT_ALPHA, max_forces: 6, order: 21, penalty: FourierPenalty::DEFAULT };
 
 /// One trial of `model` on noise draw `seed` of `sc`.
 fn trial(sc: &Scenario, seed: u64, model: &TrialModel) -> Trial {

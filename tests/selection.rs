@@ -24,7 +24,7 @@ fn problem(sc: &Scenario, gt: &GroundTruth, seed: u64) -> FitProblem {
     let mut spec = sc.observation;
     spec.seed = seed;
     let obs = truth::observe(sc, gt, &spec).expect("observes");
-    let model = TrialModel::Dirac { tolerance_m: None, max_forces: 6 };
+    let model = TrialModel::Dirac { rule: trial::DEFAULT_COUNT_RULE, max_forces: 6 };
     trial::fit_problem(sc, &obs, &model).expect("problem")
 }
 

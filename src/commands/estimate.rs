@@ -77,10 +77,7 @@ fn request(args: &EstimateArgs, problem: &FitProblem) -> anyhow::Result<ModelReq
         if args.max_terms == 0 {
             anyhow::bail!("invalid `--max-terms` = 0: the sequential procedure needs at least one force");
         }
-        let alpha = args.alpha;
-        if !(alpha.is_finite() && alpha > 0.0 && alpha < 0.5) {
-            anyhow::bail!("invalid `--alpha` = {alpha}: a false-alarm rate in (0, 0.5), e.g. 0.01");
-        }
+        let alpha = crate::trial::check_alpha("`--alpha`", args.alpha)?;
         if let Some(n) = count {
             return Ok(DiracCount::Fixed(n));
         }

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::engine::EngineKind;
+use crate::estimate::dirac::CountRule;
 use crate::estimate::problem::FourierPenalty;
 use crate::scenario::Scenario;
 use crate::trial::TrialModel;
@@ -119,8 +120,8 @@ pub enum DiracRule {
     /// The paper's rule: the first count whose RMS is under the tolerance (`tol_factor`,
     /// `tol_m`; default 1.3 × the noise estimate).
     Tolerance,
-    /// The F-test of each added force at the false-alarm rate
-    /// [`crate::estimate::selection::DEFAULT_ALPHA`] (`rodload estimate --model dirac`'s default).
+    /// The F-test of each added force at each false-alarm rate of the sweep's `alpha` (default
+    /// [`crate::estimate::selection::DEFAULT_ALPHA`], `rodload estimate --model dirac`'s default).
     Ftest,
 }
 
@@ -182,6 +183,12 @@ pub struct SweepSpec {
     /// only. (Not written to sweep.json when empty, so older manifests stay the same.)
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub dirac_rule: Vec<DiracRule>,
+    /// False-alarm rates α of the F-test, for the `ftest` Dirac cells and the `model = "auto"`
+    /// cells (one cell per α); each in (0, 0.5]. Empty: the default
+    /// [`crate::estimate::selection::DEFAULT_ALPHA`] (1 %) only. (Not written to sweep.json when
+    /// empty, so older manifests stay the same.)
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub alpha: Vec<f64>,
 }
 
 fn default_model() -> SweepModel {
@@ -228,6 +235,7 @@ impl Default for SweepSpec {
             friction: Vec::new(),
             segments: Vec::new(),
             dirac_rule: Vec::new(),
+            alpha: Vec::new(),
         }
     }
 }
@@ -331,13 +339,18 @@ pub enum CellModel {
         tolerance: Tolerance,
     },
     /// Sequential sliding Dirac deltas, each added force kept by the F-test at the false-alarm
-    /// rate [`CellModel::alpha`].
-    DiracFTest,
-    /// `--model auto`: the point forces (F-test) or the Fourier family (order chosen), the
-    /// lower BIC.
+    /// rate `alpha`.
+    DiracFTest {
+        /// The F-test's false-alarm rate α.
+        alpha: f64,
+    },
+    /// `--model auto`: the point forces (F-test at `alpha`) or the Fourier family (order
+    /// chosen), the lower BIC.
     Auto {
         /// Roughness τ and sparsity ρ of the sparse Fourier candidate.
         penalty: FourierPenalty,
+        /// The F-test's false-alarm rate α of the point-force candidate.
+        alpha: f64,
     },
 }
 
@@ -346,16 +359,19 @@ fn num(x: f64) -> String {
 }
 
 impl CellModel {
-    /// The F-test's false-alarm rate of the cells that use it (the estimator's default, 1 %).
+    /// The F-test's false-alarm rate of the cells that use it.
     pub fn alpha(&self) -> Option<f64> {
-        matches!(self, Self::DiracFTest | Self::Auto { .. }).then_some(crate::estimate::selection::DEFAULT_ALPHA)
+        match *self {
+            Self::DiracFTest { alpha } | Self::Auto { alpha, .. } => Some(alpha),
+            Self::Fourier { .. } | Self::FourierAuto { .. } | Self::Dirac { .. } => None,
+        }
     }
 
     /// The count rule of the sequential procedure, for the cells that run it.
     pub fn dirac_rule(&self) -> Option<DiracRule> {
         match self {
             Self::Dirac { .. } => Some(DiracRule::Tolerance),
-            Self::DiracFTest | Self::Auto { .. } => Some(DiracRule::Ftest),
+            Self::DiracFTest { .. } | Self::Auto { .. } => Some(DiracRule::Ftest),
             Self::Fourier { .. } | Self::FourierAuto { .. } => None,
         }
     }
@@ -365,14 +381,13 @@ impl Cell {
     /// Stable text id of the cell, used as its key in `rows.csv`, `summary.csv` and `regress`.
     pub fn id(&self) -> String {
         let pen = |p: FourierPenalty| format!("tau={};rho={};prune={}", num(p.tau), num(p.rho), num(p.prune_z));
-        let alpha = num(self.model.alpha().unwrap_or(crate::estimate::selection::DEFAULT_ALPHA));
         let model = match self.model {
             CellModel::Fourier { order, penalty } => format!("fourier;terms={order};{}", pen(penalty)),
             CellModel::FourierAuto { penalty } => format!("fourier;terms=auto;{}", pen(penalty)),
             CellModel::Dirac { tolerance: Tolerance::Factor(f) } => format!("dirac;tol_factor={}", num(f)),
             CellModel::Dirac { tolerance: Tolerance::Metres(t) } => format!("dirac;tol_m={}", num(t)),
-            CellModel::DiracFTest => format!("dirac;ftest_alpha={alpha}"),
-            CellModel::Auto { penalty } => format!("auto;ftest_alpha={alpha};{}", pen(penalty)),
+            CellModel::DiracFTest { alpha } => format!("dirac;ftest_alpha={}", num(alpha)),
+            CellModel::Auto { penalty, alpha } => format!("auto;ftest_alpha={};{}", num(alpha), pen(penalty)),
         };
         let noise = self.noise_m.map_or("scenario".into(), num);
         let points = self.points.map_or("scenario".into(), |p| p.to_string());
@@ -392,14 +407,16 @@ impl Cell {
             CellModel::Fourier { order, penalty } => TrialModel::Fourier { order, penalty },
             CellModel::FourierAuto { penalty } => TrialModel::FourierAuto { order: sparse_order, penalty },
             CellModel::Dirac { tolerance } => TrialModel::Dirac {
-                tolerance_m: Some(match tolerance {
-                    Tolerance::Factor(f) => f * noise_estimate_m(),
-                    Tolerance::Metres(t) => t,
-                }),
+                rule: CountRule::Tolerance {
+                    rms_m: match tolerance {
+                        Tolerance::Factor(f) => f * noise_estimate_m(),
+                        Tolerance::Metres(t) => t,
+                    },
+                },
                 max_forces,
             },
-            CellModel::DiracFTest => TrialModel::Dirac { tolerance_m: None, max_forces },
-            CellModel::Auto { penalty } => TrialModel::Auto { max_forces, order: sparse_order, penalty },
+            CellModel::DiracFTest { alpha } => TrialModel::Dirac { rule: CountRule::FTest { alpha }, max_forces },
+            CellModel::Auto { penalty, alpha } => TrialModel::Auto { alpha, max_forces, order: sparse_order, penalty },
         }
     }
 }
@@ -434,6 +451,16 @@ impl SweepSpec {
                 "a sequential tolerance ({x} in `tol_factor`/`tol_m`) is given, but `dirac_rule` lacks \"tolerance\": \
                  it would not be used; add \"tolerance\" to `dirac_rule` (`--dirac-rule tolerance,ftest`) or drop the \
                  tolerances"
+            );
+        }
+        for &a in &self.alpha {
+            crate::trial::check_alpha("`alpha` (`--alpha`)", a)?;
+        }
+        let ftest_cells = (self.model.dirac() && self.dirac_rule.contains(&DiracRule::Ftest)) || self.model.auto();
+        if let Some(a) = self.alpha.first().filter(|_| !ftest_cells) {
+            anyhow::bail!(
+                "a false-alarm rate ({a} in `alpha`) is given, but no cell runs the F-test: it would not be used; add \
+                 \"ftest\" to `dirac_rule` (`--dirac-rule ftest`) or `model = \"auto\"`, or drop `alpha`"
             );
         }
         for (name, v) in [("tol_factor", &self.tol_factor), ("tol_m", &self.tol_m), ("noise_m", &self.noise_m)] {
@@ -522,6 +549,21 @@ impl SweepSpec {
         out
     }
 
+    /// The F-test's false-alarm rates of the `ftest` and `auto` cells: `alpha`, or the default
+    /// [`crate::estimate::selection::DEFAULT_ALPHA`] when it is empty.
+    pub fn alphas(&self) -> Vec<f64> {
+        if self.alpha.is_empty() { vec![crate::estimate::selection::DEFAULT_ALPHA] } else { self.alpha.clone() }
+    }
+
+    /// The same grid with `alpha = [DEFAULT_ALPHA]` written as the empty default, so that the
+    /// manifest of a sweep that names the default α is that of one that leaves `alpha` out (and
+    /// either resumes the other's directory).
+    pub fn normalized(&self) -> Self {
+        let default =
+            self.alpha.len() == 1 && self.alpha[0].to_bits() == crate::estimate::selection::DEFAULT_ALPHA.to_bits();
+        Self { alpha: if default { Vec::new() } else { self.alpha.clone() }, ..self.clone() }
+    }
+
     /// The Fourier penalties in grid order: sparsity × pruning × roughness.
     fn penalties(&self) -> Vec<FourierPenalty> {
         let mut out = Vec::new();
@@ -540,7 +582,7 @@ impl SweepSpec {
 
     /// The cells in grid order: truth variants (engine × friction × segments) × models
     /// (Fourier roughness × orders with `auto` where it is listed, then Dirac tolerances, then
-    /// the Dirac F-test, then `--model auto` per Fourier penalty) × noise × points.
+    /// the Dirac F-test per α, then `--model auto` per Fourier penalty and α) × noise × points.
     pub fn cells(&self) -> Vec<Cell> {
         let mut models = Vec::new();
         if self.model.fourier() {
@@ -562,11 +604,13 @@ impl SweepSpec {
                 models.extend(tols.into_iter().map(|tolerance| CellModel::Dirac { tolerance }));
             }
             if rules.contains(&DiracRule::Ftest) {
-                models.push(CellModel::DiracFTest);
+                models.extend(self.alphas().into_iter().map(|alpha| CellModel::DiracFTest { alpha }));
             }
         }
         if self.model.auto() {
-            models.extend(self.penalties().into_iter().map(|penalty| CellModel::Auto { penalty }));
+            for penalty in self.penalties() {
+                models.extend(self.alphas().into_iter().map(|alpha| CellModel::Auto { penalty, alpha }));
+            }
         }
         let noises: Vec<Option<f64>> =
             if self.noise_m.is_empty() { vec![None] } else { self.noise_m.iter().map(|&x| Some(x)).collect() };
@@ -762,7 +806,10 @@ mod tests {
         assert_eq!(ids, want);
         // The F-test alone; `auto` alone (one cell per Fourier penalty).
         let ftest = SweepSpec { model: SweepModel::Dirac, dirac_rule: vec![DiracRule::Ftest], ..Default::default() };
-        assert_eq!(ftest.cells().iter().map(|c| c.model).collect::<Vec<_>>(), vec![CellModel::DiracFTest]);
+        assert_eq!(
+            ftest.cells().iter().map(|c| c.model).collect::<Vec<_>>(),
+            vec![CellModel::DiracFTest { alpha: 0.01 }]
+        );
         let auto = SweepSpec { model: SweepModel::Auto, fourier_tau: vec![0.0, 1e-4], ..Default::default() };
         assert_eq!(auto.cells().len(), 2);
         assert!(auto.cells().iter().all(|c| matches!(c.model, CellModel::Auto { .. })));

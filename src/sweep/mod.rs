@@ -234,6 +234,7 @@ fn run_item(sc: &Scenario, gt: &Result<GroundTruth, String>, cell: &Cell, spec: 
 /// Run (or resume) a sweep.
 pub fn run(spec: &SweepSpec, opts: &SweepOptions) -> anyhow::Result<SweepReport> {
     spec.validate()?;
+    let spec = &spec.normalized();
     if let Some(j) = opts.jobs {
         crate::limits::check_jobs("--jobs", j)?;
     }

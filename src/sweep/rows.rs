@@ -231,8 +231,8 @@ impl Row {
                     Tolerance::Metres(t) => r.tol_m = Some(t),
                 }
             }
-            CellModel::DiracFTest => r.model = RowModel::Dirac,
-            CellModel::Auto { penalty: p } => {
+            CellModel::DiracFTest { .. } => r.model = RowModel::Dirac,
+            CellModel::Auto { penalty: p, .. } => {
                 penalty(&mut r, p);
                 r.model = RowModel::Auto;
                 r.terms_auto = Some(true);
