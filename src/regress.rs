@@ -4,6 +4,13 @@
 //! A value is worse by d = current − baseline (metrics where lower is better) or
 //! baseline − current (higher is better); it regresses when d > abs + rel·|baseline|. A baseline
 //! value with no current value is a regression too (a missing cell is never ignored).
+//!
+//! The automatic choices are gated too: the choice columns of each cell and load group
+//! (`chose_dirac`, `terms_chosen`, `chose_sparse`: what `--terms auto`, `--model auto` and the
+//! count rules picked, [`Choice`]) regress when they change, either way, by more than
+//! abs + rel·|baseline| (`[choice.NAME]` in the tolerances file): a choice has no better
+//! direction, a change of what the rules pick on the gate's sweep is to be looked at (and
+//! re-baselined on purpose). Whether the choice is right is the metric `model_correct`.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fmt::Write as _;
@@ -42,6 +49,76 @@ fn lower() -> Better {
     Better::Lower
 }
 
+/// The tolerance of one choice column: a change either way by more than abs + rel·|baseline|
+/// regresses.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChoiceTolerance {
+    /// Allowed change, in the column's unit (a fraction of the group's rows, or a mean size).
+    #[serde(default)]
+    pub abs: f64,
+    /// Allowed change relative to |baseline|.
+    #[serde(default)]
+    pub rel: f64,
+}
+
+/// A choice column of `summary.csv`: per cell and load group, what the rules chose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Choice {
+    /// `chose_dirac`: the fraction of estimates that are point forces.
+    ChoseDirac,
+    /// `terms_chosen`: the mean size of the estimates (point forces, or the Fourier order).
+    TermsChosen,
+    /// `chose_sparse`: the fraction of Fourier estimates that are the sparse series.
+    ChoseSparse,
+}
+
+impl Choice {
+    /// Every choice column, in the order of `summary.csv`.
+    pub const ALL: [Choice; 3] = [Choice::ChoseDirac, Choice::TermsChosen, Choice::ChoseSparse];
+
+    /// The column name (and the `[choice.NAME]` of a tolerances file).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::ChoseDirac => "chose_dirac",
+            Self::TermsChosen => "terms_chosen",
+            Self::ChoseSparse => "chose_sparse",
+        }
+    }
+
+    /// Its value on a summary line (None: empty).
+    pub fn value(self, s: &SummaryRow) -> Option<f64> {
+        match self {
+            Self::ChoseDirac => s.chose_dirac,
+            Self::TermsChosen => s.terms_chosen,
+            Self::ChoseSparse => s.chose_sparse,
+        }
+    }
+}
+
+/// What a comparison is of: a summarised metric's statistic, or a choice column.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Quantity {
+    /// A metric (its statistic in [`Comparison::stat`]).
+    Metric(Metric),
+    /// A choice column (its [`Comparison::stat`] is `value`).
+    Choice(Choice),
+}
+
+impl std::fmt::Display for Quantity {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        match self {
+            Self::Metric(m) => f.pad(m.name()),
+            Self::Choice(c) => f.pad(c.name()),
+        }
+    }
+}
+
+/// The smallest change of a choice column is one row of its group (1/18 of the largest group
+/// of the CI sweep, for a fraction; 1/18 of a force or an order, for a mean size): the built-in
+/// tolerance fails any change and absorbs only the rounding of a mean.
+pub const CHOICE_ABS: f64 = 1e-9;
+
 /// A tolerances file.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -51,6 +128,10 @@ pub struct Tolerances {
     pub stats: Vec<String>,
     /// Metrics compared and their tolerances; metrics not listed are not compared.
     pub metric: BTreeMap<String, Tolerance>,
+    /// Choice columns compared and their tolerances (`[choice.chose_dirac]`, …); columns not
+    /// listed are not compared. (Optional: a file without it gates no choice, as before.)
+    #[serde(default)]
+    pub choice: BTreeMap<String, ChoiceTolerance>,
 }
 
 fn default_stats() -> Vec<String> {
@@ -59,7 +140,7 @@ fn default_stats() -> Vec<String> {
 
 impl Default for Tolerances {
     /// Built-in: accuracy metrics may worsen by 5% (plus a small absolute floor), success rates
-    /// may not drop, failures may not rise.
+    /// (and `model_correct`) may not drop, failures may not rise, choices may not change.
     fn default() -> Self {
         let t = |abs: f64, rel: f64, better: Better| Tolerance { abs, rel, better };
         let mut metric = BTreeMap::new();
@@ -75,7 +156,10 @@ impl Default for Tolerances {
         metric.insert("count_correct".into(), t(0.0, 0.0, Better::Higher));
         metric.insert("converged".into(), t(0.0, 0.0, Better::Higher));
         metric.insert("failed".into(), t(0.0, 0.0, Better::Lower));
-        Self { stats: default_stats(), metric }
+        metric.insert("model_correct".into(), t(0.0, 0.0, Better::Higher));
+        let choice =
+            Choice::ALL.iter().map(|c| (c.name().into(), ChoiceTolerance { abs: CHOICE_ABS, rel: 0.0 })).collect();
+        Self { stats: default_stats(), metric, choice }
     }
 }
 
@@ -103,11 +187,20 @@ impl Tolerances {
                 path.display()
             );
         }
-        for (name, tol) in &t.metric {
+        let limits =
+            t.metric.iter().map(|(n, x)| (n, x.abs, x.rel)).chain(t.choice.iter().map(|(n, x)| (n, x.abs, x.rel)));
+        for (name, abs, rel) in limits {
             anyhow::ensure!(
-                tol.abs >= 0.0 && tol.rel >= 0.0 && tol.abs.is_finite() && tol.rel.is_finite(),
+                abs >= 0.0 && rel >= 0.0 && abs.is_finite() && rel.is_finite(),
                 "invalid tolerance of `{name}` in {}: abs and rel must be finite and ≥ 0",
                 path.display()
+            );
+        }
+        if let Some(bad) = t.choice.keys().find(|n| Choice::ALL.iter().all(|c| c.name() != n.as_str())) {
+            anyhow::bail!(
+                "`[choice.{bad}]` in {} names no choice column: use {}",
+                path.display(),
+                Choice::ALL.map(Choice::name).join(", ")
             );
         }
         Ok(t)
@@ -132,13 +225,13 @@ pub enum Verdict {
 /// One compared value.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Comparison {
-    /// Metric.
-    pub metric: Metric,
+    /// The metric or choice column.
+    pub quantity: Quantity,
     /// Cell id.
     pub cell: String,
     /// Load group.
     pub loads: LoadGroup,
-    /// Statistic.
+    /// Statistic (`value` for a choice column).
     pub stat: String,
     /// Baseline value.
     pub baseline: Option<f64>,
@@ -191,7 +284,7 @@ pub fn compare(baseline: &[SummaryRow], current: &[SummaryRow], tol: &Tolerances
                 }
             };
             out.push(Comparison {
-                metric: b.metric,
+                quantity: Quantity::Metric(b.metric),
                 cell: b.cell.clone(),
                 loads: b.loads,
                 stat: st.clone(),
@@ -209,7 +302,7 @@ pub fn compare(baseline: &[SummaryRow], current: &[SummaryRow], tol: &Tolerances
         for st in &tol.stats {
             if let Some(cv) = stat(c, st) {
                 out.push(Comparison {
-                    metric: c.metric,
+                    quantity: Quantity::Metric(c.metric),
                     cell: c.cell.clone(),
                     loads: c.loads,
                     stat: st.clone(),
@@ -218,6 +311,57 @@ pub fn compare(baseline: &[SummaryRow], current: &[SummaryRow], tol: &Tolerances
                     allowed: 0.0,
                     verdict: Verdict::New,
                 });
+            }
+        }
+    }
+    out.extend(compare_choices(baseline, current, tol));
+    out
+}
+
+/// The first line of each (cell, load group), in file order: it carries the group's choice
+/// columns (every metric line of a group repeats them).
+fn groups(rows: &[SummaryRow]) -> Vec<((String, LoadGroup), &SummaryRow)> {
+    let mut seen = std::collections::HashSet::new();
+    rows.iter().filter(|s| seen.insert((s.cell.clone(), s.loads))).map(|s| ((s.cell.clone(), s.loads), s)).collect()
+}
+
+/// Compare the choice columns listed in `tol.choice`, per cell and load group: a change either
+/// way beyond abs + rel·|baseline| regresses, a baseline value without a current one is missing.
+fn compare_choices(baseline: &[SummaryRow], current: &[SummaryRow], tol: &Tolerances) -> Vec<Comparison> {
+    let listed: Vec<(Choice, &ChoiceTolerance)> =
+        Choice::ALL.iter().filter_map(|&c| tol.choice.get(c.name()).map(|t| (c, t))).collect();
+    let base = groups(baseline);
+    let cur: HashMap<(String, LoadGroup), &SummaryRow> = groups(current).into_iter().collect();
+    let mut out = Vec::new();
+    let comparison = |key: &(String, LoadGroup), choice, baseline, current, allowed, verdict| Comparison {
+        quantity: Quantity::Choice(choice),
+        cell: key.0.clone(),
+        loads: key.1,
+        stat: "value".into(),
+        baseline,
+        current,
+        allowed,
+        verdict,
+    };
+    for (key, b) in &base {
+        for &(choice, t) in &listed {
+            let Some(bv) = choice.value(b) else { continue };
+            let cv = cur.get(key).and_then(|c| choice.value(c));
+            let allowed = t.abs + t.rel * bv.abs();
+            let verdict = match cv.map(|cv| (cv - bv).abs()) {
+                None => Verdict::Missing,
+                Some(d) if d <= 0.0 => Verdict::Improved,
+                Some(d) if d <= allowed => Verdict::Within,
+                Some(_) => Verdict::Regressed,
+            };
+            out.push(comparison(key, choice, Some(bv), cv, allowed, verdict));
+        }
+    }
+    let in_base: std::collections::HashSet<&(String, LoadGroup)> = base.iter().map(|(k, _)| k).collect();
+    for (key, c) in groups(current).iter().filter(|(k, _)| !in_base.contains(k)) {
+        for &(choice, _) in &listed {
+            if let Some(cv) = choice.value(c) {
+                out.push(comparison(key, choice, None, Some(cv), 0.0, Verdict::New));
             }
         }
     }
@@ -254,7 +398,7 @@ pub fn report(comparisons: &[Comparison]) -> String {
                     Verdict::New => "new",
                     _ => "",
                 },
-                c.metric,
+                c.quantity,
                 c.stat,
                 c.loads,
                 c.cell,
@@ -327,7 +471,7 @@ pub fn run(baseline: &Path, current: &Path, tolerances: Option<&Path>) -> anyhow
     }
     let cmp = compare(&b, &c, &tol);
     anyhow::ensure!(
-        !cmp.is_empty(),
+        cmp.iter().any(|c| matches!(c.quantity, Quantity::Metric(_))),
         "nothing compared: no metric of {tol_name} ({}) is in the baseline {}",
         tol.metric.keys().cloned().collect::<Vec<_>>().join(", "),
         baseline.display()
@@ -386,6 +530,62 @@ mod tests {
         let missing = [row("a", Metric::LocationErrM, 1e-3)];
         let c = compare(&base, &missing, &tol);
         assert!(!passes(&c));
-        assert!(c.iter().any(|x| x.verdict == Verdict::Missing && x.metric == Metric::CountCorrect));
+        assert!(
+            c.iter().any(|x| x.verdict == Verdict::Missing && x.quantity == Quantity::Metric(Metric::CountCorrect))
+        );
+    }
+
+    /// A group of two metric lines with the choice columns `chose_dirac`, `terms_chosen`.
+    fn group(cell: &str, chose_dirac: Option<f64>, terms: Option<f64>) -> Vec<SummaryRow> {
+        [Metric::LocationErrM, Metric::CountCorrect]
+            .map(|m| SummaryRow { chose_dirac, terms_chosen: terms, ..row(cell, m, 0.5) })
+            .to_vec()
+    }
+
+    fn choice_verdicts(c: &[Comparison], choice: Choice) -> Vec<Verdict> {
+        c.iter().filter(|x| x.quantity == Quantity::Choice(choice)).map(|x| x.verdict).collect()
+    }
+
+    #[test]
+    fn a_changed_choice_fails_either_way() {
+        let tol = Tolerances::default();
+        let base = group("auto", Some(0.5), Some(1.5));
+        // The same choices: each compared once per group (not once per metric line), equal.
+        let same = compare(&base, &base, &tol);
+        assert!(passes(&same));
+        assert_eq!(choice_verdicts(&same, Choice::ChoseDirac), vec![Verdict::Improved]);
+        assert_eq!(choice_verdicts(&same, Choice::TermsChosen), vec![Verdict::Improved]);
+        // An empty column (chose_sparse of a Dirac cell) is not compared.
+        assert!(choice_verdicts(&same, Choice::ChoseSparse).is_empty());
+        // One row of 18 choosing otherwise, up or down, fails; so does a choice that vanished.
+        for cur in [
+            group("auto", Some(0.5 + 1.0 / 18.0), Some(1.5)),
+            group("auto", Some(0.5 - 1.0 / 18.0), Some(1.5)),
+            group("auto", Some(0.5), Some(1.5 + 1.0 / 18.0)),
+            group("auto", None, Some(1.5)),
+        ] {
+            let c = compare(&base, &cur, &tol);
+            assert!(!passes(&c), "{cur:?}");
+        }
+        // A tolerances file without `[choice]` gates no choice (the format before them).
+        let old: Tolerances = toml::from_str("[metric.location_err_m]\nabs = 1e-5\n").unwrap();
+        assert!(old.choice.is_empty());
+        let c = compare(&base, &group("auto", Some(1.0), Some(3.0)), &old);
+        assert!(passes(&c) && c.iter().all(|x| matches!(x.quantity, Quantity::Metric(_))));
+        // A tolerance admits a change within it, either way.
+        let loose: Tolerances = toml::from_str(
+            "[metric.location_err_m]\nabs = 1e-5\n[choice.chose_dirac]\nabs = 0.1\n[choice.terms_chosen]\nrel = 0.1\n",
+        )
+        .unwrap();
+        let c = compare(&base, &group("auto", Some(0.45), Some(1.6)), &loose);
+        assert!(passes(&c));
+        assert_eq!(choice_verdicts(&c, Choice::ChoseDirac), vec![Verdict::Within]);
+        assert!(!passes(&compare(&base, &group("auto", Some(0.5), Some(1.7)), &loose)));
+        // A new cell is reported, not failed.
+        let mut more = base.clone();
+        more.extend(group("new", Some(1.0), Some(2.0)));
+        let c = compare(&base, &more, &tol);
+        assert!(passes(&c));
+        assert_eq!(choice_verdicts(&c, Choice::ChoseDirac), vec![Verdict::Improved, Verdict::New]);
     }
 }

@@ -145,6 +145,11 @@ fn two_alphas_make_distinct_cells_and_the_larger_never_selects_fewer_forces() {
         let lines: Vec<_> = summary.iter().filter(|s| s["cell"].starts_with(prefix)).collect();
         assert!(!lines.is_empty() && lines.iter().all(|s| s["alpha"] == alpha), "{prefix}");
     }
+    // `model_correct` (point loads only here): the `auto` rows' choice of point forces is right.
+    for r in &rows {
+        let want = if r["model"] == "auto" { if r["model_chosen"] == "dirac" { "1.0" } else { "0.0" } } else { "" };
+        assert_eq!(r["model_correct"], want, "{r:?}");
+    }
 }
 
 #[test]

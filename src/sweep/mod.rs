@@ -153,12 +153,20 @@ fn tangential_ratio(gt: &GroundTruth) -> Option<f64> {
 
 /// Fill the truth columns of rows read from a rows.csv of before them (empty `engine`): their
 /// cells have no truth axes, so their truth was each scenario's own. The same for the rule and
-/// choice columns ([`Row::fill_choice_columns`]).
+/// choice columns ([`Row::fill_choice_columns`]), and `model_correct` of the `auto` rows of
+/// before it (from the row's true point loads and its scenario's distributed loads, which no
+/// truth axis changes).
 fn fill_truth_columns(rows: &mut [Row], scenarios: &[(PathBuf, Scenario)]) {
     rows.iter_mut().for_each(Row::fill_choice_columns);
+    let scenario = |name: &str| scenarios.iter().find(|(_, s)| s.name == name).map(|(_, s)| s);
     for r in rows.iter_mut().filter(|r| r.engine.is_empty()) {
-        if let Some((_, sc)) = scenarios.iter().find(|(_, s)| s.name == r.scenario) {
+        if let Some(sc) = scenario(&r.scenario) {
             (r.engine, r.friction, r.segments) = truth_columns(sc);
+        }
+    }
+    for r in rows.iter_mut().filter(|r| r.model_correct.is_none()) {
+        if let Some(sc) = scenario(&r.scenario) {
+            r.model_correct = rows::model_correct(r, sc.user_distributed_loads);
         }
     }
 }
@@ -226,7 +234,11 @@ fn run_item(sc: &Scenario, gt: &Result<GroundTruth, String>, cell: &Cell, spec: 
         trial::run(sc, gt, &obs, &model)
     })();
     match outcome {
-        Ok(t) => row.with_trial(&t),
+        Ok(t) => {
+            let mut row = row.with_trial(&t);
+            row.model_correct = rows::model_correct(&row, sc.user_distributed_loads);
+            row
+        }
         Err(e) => row.failed(trial::failure_reason(&e)),
     }
 }

@@ -188,6 +188,10 @@ pub struct Row {
     /// The Fourier family member of a Fourier estimate (`sparse`, `smooth`, `smooth_to_clamp`).
     #[serde(default)]
     pub variant_chosen: Option<Variant>,
+    /// Of a `--model auto` row whose truth is of one load class, 1 when the chosen model is that
+    /// class ([`model_correct`]), else 0; empty for the other cells and for mixed truths.
+    #[serde(default)]
+    pub model_correct: Option<f64>,
     /// Wall time of the estimate \[s\] (a timing column: varies run to run).
     pub elapsed_s: Option<f64>,
 }
@@ -330,11 +334,35 @@ impl Row {
     }
 }
 
+/// Whether `--model auto` chose the class of the truth's unknown loads (the `model_correct`
+/// column): for a row of an `auto` cell with a chosen model, 1.0 when the truth has point loads
+/// only (point loads and peg contacts: `loads_true` > 0, no distributed load) and the choice is
+/// point forces, or distributed loads only (`distributed_true` > 0 user distributed loads, no
+/// point load or contact) and the choice is the Fourier series; 0.0 when the choice is the other
+/// class. None for the other cells, for failed rows, and for truths of no class or of both
+/// (point and distributed loads together: either model leaves part of the truth unmodelled, so
+/// neither choice is wrong; an unloaded rod: neither is right). Gravity is a known load and does
+/// not count.
+pub fn model_correct(row: &Row, distributed_true: usize) -> Option<f64> {
+    if row.model != RowModel::Auto {
+        return None;
+    }
+    let chosen = row.model_chosen?;
+    let points = row.loads_true?;
+    let right = match (points > 0, distributed_true > 0) {
+        (true, false) => ChosenModel::Dirac,
+        (false, true) => ChosenModel::Fourier,
+        (true, true) | (false, false) => return None,
+    };
+    Some(if chosen == right { 1.0 } else { 0.0 })
+}
+
 /// Columns added after the first rows.csv format (issue 16). A rows.csv that lacks only these
 /// is read by name (they stay empty), so an older sweep resumes; `sweep` fills `engine`,
 /// `friction` and `segments` of such rows from their scenario.
 /// The rule and choice columns (`dirac_rule` … `variant_chosen`) came later still;
-/// [`Row::fill_choice_columns`] fills them for such rows.
+/// [`Row::fill_choice_columns`] fills them for such rows. `model_correct` came last (the
+/// sweep fills it from the row's scenario, [`model_correct`]).
 pub const LATER_COLUMNS: &[&str] = &[
     "engine",
     "friction",
@@ -348,6 +376,7 @@ pub const LATER_COLUMNS: &[&str] = &[
     "model_chosen",
     "terms_chosen",
     "variant_chosen",
+    "model_correct",
 ];
 
 /// The CSV header line of `rows.csv`.

@@ -159,6 +159,10 @@ metrics! {
     AdequacyPValue = "adequacy_p_value" => |r| r.adequacy_p_value,
     /// The truth's largest tangential/normal force ratio.
     TruthTangentialRatio = "truth_tangential_ratio" => |r| r.truth_tangential_ratio,
+    /// Fraction of the `--model auto` trials that chose the truth's load class
+    /// ([`super::rows::model_correct`]). Last, so that a summary gains its lines after those of
+    /// the metrics before it.
+    ModelCorrect = "model_correct" => |r| r.model_correct,
 }
 
 impl std::fmt::Display for Metric {
@@ -508,7 +512,7 @@ mod tests {
                      resultant_rel base_position_err_m shape_err_m loads_est count_correct condition_number \
                      condition_number_regularized rank effective_parameters gcv_m2 noise_sd_est_m location_sd_m \
                      magnitude_sd_n resultant_sd_n iterations converged failed adequacy_consistent \
-                     adequacy_p_value truth_tangential_ratio";
+                     adequacy_p_value truth_tangential_ratio model_correct";
         assert_eq!(
             Metric::ALL.iter().map(|m| m.name()).collect::<Vec<_>>(),
             names.split_whitespace().collect::<Vec<_>>()
