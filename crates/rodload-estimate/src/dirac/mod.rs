@@ -111,6 +111,9 @@ fn forces_of(
 struct Best {
     fit: Option<DiracFit>,
     err: Option<SolveError>,
+    /// Run every start to its end: no start stops in the basin of the best so far
+    /// ([`solver::Incumbent`]), as for the reference multi-start of [`fit_from_starts`].
+    independent: bool,
 }
 
 impl Best {
@@ -139,7 +142,13 @@ impl Best {
                 params.alpha.copy_from(&prev.params.alpha);
             }
             let z_guess = previous.map(|p| p.report.evaluation.z);
-            match solver::solve_near(problem, &layout, &mut params, z_guess, opts) {
+            // A start that runs into the basin of the best solution so far stops there.
+            let incumbent = self
+                .fit
+                .as_ref()
+                .filter(|b| !self.independent && b.report.termination.converged())
+                .map(|b| solver::Incumbent { params: &b.params, rss_m2: b.report.evaluation.sum_squares() });
+            match solver::solve_merging(problem, &layout, &mut params, z_guess, incumbent, opts) {
                 Ok(report) => {
                     if self.fit.as_ref().is_none_or(|b| report.evaluation.rms_m() < b.rms_m()) {
                         let forces = forces_of(problem, &layout, &params, &report.evaluation.z)?;
@@ -189,14 +198,17 @@ fn best_of(
 pub type ForceGuess = (f64, f64, f64);
 
 /// Fit `n` forces from each of the given start sets (nominal registration) and keep the lowest
-/// RMS: the plain multi-start, e.g. from random starts as a reference for the global optimum.
+/// RMS: the plain multi-start, e.g. from random starts as a reference for the global optimum
+/// (every start runs to its end).
 pub fn fit_from_starts(
     problem: &FitProblem,
     n: usize,
     starts: &[Vec<ForceGuess>],
     opts: &LmOptions,
 ) -> Result<DiracFit, EstimateError> {
-    best_of(problem, n, starts, None, 0.0, opts)
+    let mut best = Best { independent: true, ..Best::default() };
+    best.run(problem, n, starts, None, 0.0, opts)?;
+    best.result(n)
 }
 
 /// Fit exactly `n` point forces, built up one force at a time with the starts of

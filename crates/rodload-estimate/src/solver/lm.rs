@@ -40,6 +40,11 @@ pub(super) trait LmProblem {
     fn free_offsets(&self) -> Vec<bool>;
     /// The spacing h of the nominal arc lengths \[m\] (the scale of a negligible offset step).
     fn spacing_m(&self) -> f64;
+    /// Whether the iterate `params` (its Σ|r_i|² `rss_m2`) has entered the basin of an earlier
+    /// solution ([`super::Termination::Merged`]).
+    fn merged(&self, _params: &FitParams, _rss_m2: f64) -> bool {
+        false
+    }
 }
 
 /// What the driver carries from one iteration to the next.
@@ -153,6 +158,9 @@ pub(super) fn solve_factored<P: LmProblem>(
             StepOutcome::Held | StepOutcome::ModelRejected | StepOutcome::Relinearised => continue,
             StepOutcome::Taken | StepOutcome::Damped => {}
             StepOutcome::Stop(t) => break t,
+        }
+        if driver.fit.merged(params, st.ev.sum_squares()) {
+            break Termination::Merged;
         }
         if st.gradient_vanishes() {
             break Termination::GradientConverged;

@@ -49,6 +49,10 @@ pub enum Termination {
     /// Given up: still above [`LmOptions::abandon`]'s RMS after its iterations (an exploratory
     /// fit that cannot be accepted). Not converged.
     Abandoned,
+    /// Given up: the iterate came within [`Incumbent`]'s neighbourhood of an earlier solution at
+    /// a higher cost, so it was descending into that solution's basin ([`solve_merging`]). Not
+    /// converged; its optimum is the earlier solution.
+    Merged,
 }
 
 impl Termination {
@@ -161,11 +165,46 @@ struct Fit<'a> {
     problem: &'a FitProblem,
     layout: &'a ParamLayout,
     finite_differences: bool,
+    incumbent: Option<Incumbent<'a>>,
 }
 
 impl<'a> Fit<'a> {
     fn new(problem: &'a FitProblem, layout: &'a ParamLayout, opts: &LmOptions) -> Self {
-        Self { problem, layout, finite_differences: opts.finite_differences }
+        Self { problem, layout, finite_differences: opts.finite_differences, incumbent: None }
+    }
+}
+
+/// An earlier solution of the same point-force model, from another start of a multi-start
+/// search: a later start whose iterate has every force within [`MERGE_LOCATION`] × L and
+/// [`MERGE_MAGNITUDE`] × (|c| + E I/L²) of this solution's (forces paired in arc-length order),
+/// at a cost still above its, has entered its basin and stops ([`Termination::Merged`]):
+/// LM from there ends at this solution, a third of all LM iterations of the sequential
+/// procedure on the tuning set (before this rule).
+#[derive(Debug, Clone, Copy)]
+pub struct Incumbent<'a> {
+    /// Its parameters.
+    pub params: &'a FitParams,
+    /// Its Σ|r_i|² \[m²\].
+    pub rss_m2: f64,
+}
+
+/// Locations within this fraction of L count as the same force ([`Incumbent`]).
+pub const MERGE_LOCATION: f64 = 0.005;
+/// Force components within this fraction of (|c| + E I/L²) count as the same ([`Incumbent`]).
+pub const MERGE_MAGNITUDE: f64 = 0.02;
+
+impl Fit<'_> {
+    /// The forces (σ \[m\], c_x, c_y \[N\]) of `params`, in arc-length order.
+    fn forces(&self, params: &FitParams) -> Vec<(f64, f64, f64)> {
+        let (lay, g, l) = (self.layout, &params.globals, self.problem.rod.length_m);
+        let mut f: Vec<(f64, f64, f64)> = (0..lay.forces())
+            .map(|k| {
+                let (s, _) = crate::layout::sigma_of_beta(g[lay.beta().start + k], self.problem.keep_out_m, l);
+                (s, g[lay.cx().start + k], g[lay.cy().start + k])
+            })
+            .collect();
+        f.sort_by(|a, b| a.0.total_cmp(&b.0));
+        f
     }
 }
 
@@ -201,6 +240,18 @@ impl LmProblem for Fit<'_> {
     fn spacing_m(&self) -> f64 {
         self.problem.observed.spacing_m(self.problem.rod.length_m)
     }
+
+    fn merged(&self, params: &FitParams, rss_m2: f64) -> bool {
+        let Some(inc) = self.incumbent else { return false };
+        if rss_m2 <= inc.rss_m2 || self.layout.forces() == 0 {
+            return false;
+        }
+        let (l, scale) = (self.problem.rod.length_m, self.problem.rod.force_scale_n());
+        self.forces(params).iter().zip(self.forces(inc.params)).all(|(a, b)| {
+            let tol = MERGE_MAGNITUDE * (b.1.hypot(b.2) + scale);
+            (a.0 - b.0).abs() <= MERGE_LOCATION * l && (a.1 - b.1).abs() <= tol && (a.2 - b.2).abs() <= tol
+        })
+    }
 }
 
 /// Minimise ½ Σ|r_i|² from `params` (updated in place to the solution).
@@ -222,8 +273,22 @@ pub fn solve_near(
     z_guess: Option<Vec6>,
     opts: &LmOptions,
 ) -> Result<FitReport, SolveError> {
-    let ev = Fit::new(problem, layout, opts).linearise(params, z_guess)?;
-    let mut report = solve_from(problem, layout, params, ev, opts)?;
+    solve_merging(problem, layout, params, z_guess, None, opts)
+}
+
+/// [`solve_near`], given up once the iterate enters the basin of `incumbent` (an earlier
+/// start's solution of the same model; [`Termination::Merged`]).
+pub fn solve_merging(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &mut FitParams,
+    z_guess: Option<Vec6>,
+    incumbent: Option<Incumbent<'_>>,
+    opts: &LmOptions,
+) -> Result<FitReport, SolveError> {
+    let fit = Fit { incumbent, ..Fit::new(problem, layout, opts) };
+    let ev = fit.linearise(params, z_guess)?;
+    let mut report = solve_factored(&fit, params, ev, Vec::new(), opts)?;
     report.evaluations += 1;
     Ok(report)
 }
