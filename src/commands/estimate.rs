@@ -146,8 +146,8 @@ pub fn run(args: &EstimateArgs) -> anyhow::Result<bool> {
         );
         if let Some(a) = s.base_force_averaged {
             eprintln!(
-                "base force |n(0)| averaged over the {} candidates by their BIC weights: {:.4} ± {:.4} N (the spread between models included)",
-                a.candidates, a.magnitude_n, a.magnitude_sd_n
+                "base force |n(0)| averaged over the {} candidates by their BIC weights: {:.4} ± {:.4} N (the spread between models included; ± {:.4} N with their biases)",
+                a.candidates, a.magnitude_n, a.magnitude_sd_n, a.magnitude_sd_total_n
             );
         }
     }
@@ -195,6 +195,16 @@ fn write_fourier(
                 adequate: Some(c.adequacy.consistent),
             })
         );
+        if let Some(u) = unc
+            && let (Some(sd), Some(total)) = (u.resultant_sd_n, u.resultant_sd_total_n())
+        {
+            let n0 = fit.report.evaluation.z.fixed_rows::<3>(0).norm();
+            eprintln!(
+                "  base force |n(0)| = {n0:.4} ± {sd:.4} N (noise); ± {total:.4} N with the bias of the penalties ({:+.4} N) and of the order ({:.4} N)",
+                u.resultant_bias_n.unwrap_or(0.0),
+                u.resultant_model_bias_n.unwrap_or(0.0)
+            );
+        }
     }
     if !converged {
         eprintln!(

@@ -82,6 +82,12 @@ struct LoadUncertaintyJson {
     s_sd_m: Option<f64>,
     magnitude_n: f64,
     magnitude_sd_n: f64,
+    /// First-order penalty bias of the magnitude \[N\] (Fourier only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    magnitude_bias_n: Option<f64>,
+    /// (σ² + bias²)^½ \[N\] (Fourier only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    magnitude_sd_total_n: Option<f64>,
 }
 
 /// `conditioning` of an estimate's JSON (see `estimate::conditioning`).
@@ -106,6 +112,18 @@ pub(super) struct ConditioningJson {
     loads: Vec<LoadUncertaintyJson>,
     /// 1-σ of the resultant (base force) magnitude \[N\].
     resultant_sd_n: Option<f64>,
+    /// First-order bias of the resultant from the Fourier penalties \[N\] (Fourier only;
+    /// `estimate::conditioning`, (B2)).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    resultant_bias_n: Option<f64>,
+    /// The truncation and clamp-prior bias against the richer candidates of `--terms auto`
+    /// \[N\] (`estimate::auto::nested_bias_n`, (B3)).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    resultant_model_bias_n: Option<f64>,
+    /// (resultant_sd_n² + resultant_bias_n² + resultant_model_bias_n²)^½, a bound of the RMS
+    /// error \[N\] (Fourier only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    resultant_sd_total_n: Option<f64>,
 }
 
 /// `conditioning` of the JSON; with `keep`, only the loads at those arc lengths.
@@ -135,9 +153,14 @@ pub(super) fn conditioning_json(
                 s_sd_m: l.s_sd_m,
                 magnitude_n: l.magnitude_n,
                 magnitude_sd_n: l.magnitude_sd_n,
+                magnitude_bias_n: l.magnitude_bias_n,
+                magnitude_sd_total_n: l.magnitude_bias_n.map(|_| l.magnitude_sd_total_n()),
             })
             .collect(),
         resultant_sd_n: u.resultant_sd_n,
+        resultant_bias_n: u.resultant_bias_n,
+        resultant_model_bias_n: u.resultant_model_bias_n,
+        resultant_sd_total_n: u.resultant_bias_n.and(u.resultant_sd_total_n()),
     })
 }
 

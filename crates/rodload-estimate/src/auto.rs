@@ -95,6 +95,17 @@ pub struct Candidate {
     pub base_force_n: [f64; 3],
     /// The 1-σ of |n(0)| from its covariance \[N\] (None where not computed).
     pub base_force_sd_n: Option<f64>,
+    /// First-order bias of |n(0)| from the Fourier penalties \[N\]
+    /// ([`crate::estimate::conditioning`], (B2); Fourier candidates only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub base_force_bias_n: Option<f64>,
+    /// The bias of |n(0)| against the family's richer candidates that contain this one \[N\],
+    /// [`nested_bias_n`] (smooth candidates only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub base_force_model_bias_n: Option<f64>,
+    /// (σ² + bias² + model bias²)^½ \[N\] (Fourier candidates only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub base_force_sd_total_n: Option<f64>,
 }
 
 impl Candidate {
@@ -120,12 +131,58 @@ impl Candidate {
             converged,
             base_force_n: [n0[0], n0[1], n0[2]],
             base_force_sd_n: sd_n.filter(|x| x.is_finite()),
+            base_force_bias_n: None,
+            base_force_model_bias_n: None,
+            base_force_sd_total_n: None,
         }
     }
 
     fn base_force_magnitude_n(&self) -> f64 {
         self.base_force_n.iter().map(|x| x * x).sum::<f64>().sqrt()
     }
+
+    /// Set the total 1-σ from σ and the two biases (none known: σ alone).
+    fn set_total(&mut self) {
+        let b2 = self.base_force_bias_n.unwrap_or(0.0).powi(2) + self.base_force_model_bias_n.unwrap_or(0.0).powi(2);
+        self.base_force_sd_total_n = self.base_force_sd_n.map(|sd| (sd * sd + b2).sqrt()).filter(|x| x.is_finite());
+    }
+
+    /// Whether `self` is nested in the richer candidate `other` of the Fourier family: a smooth
+    /// series of order N lies in the one of order N + 1 with the same prior, and in the one of
+    /// the same order without the clamp prior.
+    fn nested_in(&self, other: &Self) -> bool {
+        use FourierVariant::{Smooth, SmoothToClamp};
+        let (n, m) = (self.terms, other.terms);
+        match (self.variant, other.variant) {
+            (Some(Smooth), Some(Smooth)) | (Some(SmoothToClamp), Some(SmoothToClamp)) => m == n + 1,
+            (Some(Smooth), Some(SmoothToClamp)) => m == n,
+            _ => false,
+        }
+    }
+}
+
+/// The bias of candidate `i`'s |n(0)| against the richer candidates of the family that
+/// contain it ([`Candidate::nested_in`]), by the variance of a difference of nested
+/// estimators (Hausman 1978): with F_j the richer (less biased) fit, E(F_i − F_j)² =
+/// (b_i − b_j)² + σ_j² − σ_i², so
+///
+/// ```text
+/// b̂_i² = max(0, max_j [(F_i − F_j)² − |σ_j² − σ_i²|])                              (B3)
+/// ```
+/// is the positive part of an unbiased estimate of the squared truncation (and clamp-prior)
+/// bias. Where the richer fit is no noisier than this one, a disagreement counts in full;
+/// where the data do not determine its base force (σ_j ≫ σ_i), only a disagreement beyond
+/// σ_j does. None when no richer candidate converged.
+pub fn nested_bias_n(candidates: &[Candidate], i: usize) -> Option<f64> {
+    let c = candidates.get(i)?;
+    let (fi, si) = (c.base_force_magnitude_n(), c.base_force_sd_n?);
+    candidates
+        .iter()
+        .filter(|o| o.converged && c.nested_in(o))
+        .filter_map(|o| o.base_force_sd_n.map(|sj| (o.base_force_magnitude_n(), sj)))
+        .map(|(fj, sj)| ((fi - fj).powi(2) - (sj * sj - si * si).abs()).max(0.0))
+        .reduce(f64::max)
+        .map(f64::sqrt)
 }
 
 /// The base force |n(0)| averaged over the candidates with BIC weights, with an unconditional
@@ -137,13 +194,17 @@ impl Candidate {
 ///
 /// over the converged candidates with a σ. Where the data cannot tell the models apart (a
 /// distributed load next to the clamp), their disagreement shows here instead of hiding
-/// behind the chosen model's covariance, which ignores the bias of its prior.
+/// behind the chosen model's covariance, which ignores the bias of its prior. The same with
+/// each σ_i replaced by its total (σ_i² + b_i² + b̂_i²)^½ (penalty bias (B2), nested bias (B3))
+/// is `magnitude_sd_total_n`.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct AveragedForce {
     /// F̄ \[N\].
     pub magnitude_n: f64,
     /// σ̄ \[N\].
     pub magnitude_sd_n: f64,
+    /// σ̄ with each candidate's total 1-σ \[N\] (its σ where it has none).
+    pub magnitude_sd_total_n: f64,
     /// Candidates averaged.
     pub candidates: usize,
 }
@@ -163,13 +224,23 @@ impl AveragedForce {
             return None;
         }
         let mean = usable.iter().zip(&w).map(|((c, _), w)| w * c.base_force_magnitude_n()).sum::<f64>() / total;
-        let var = usable
-            .iter()
-            .zip(&w)
-            .map(|((c, sd), w)| w * (sd * sd + (c.base_force_magnitude_n() - mean).powi(2)))
-            .sum::<f64>()
-            / total;
-        Some(Self { magnitude_n: mean, magnitude_sd_n: var.sqrt(), candidates: usable.len() })
+        let var_with = |total_sd: bool| {
+            usable
+                .iter()
+                .zip(&w)
+                .map(|((c, sd), w)| {
+                    let s = if total_sd { c.base_force_sd_total_n.unwrap_or(*sd) } else { *sd };
+                    w * (s * s + (c.base_force_magnitude_n() - mean).powi(2))
+                })
+                .sum::<f64>()
+                / total
+        };
+        Some(Self {
+            magnitude_n: mean,
+            magnitude_sd_n: var_with(false).sqrt(),
+            magnitude_sd_total_n: var_with(true).sqrt(),
+            candidates: usable.len(),
+        })
     }
 }
 
@@ -334,7 +405,9 @@ pub fn fourier_candidate(
     let converged = fit.report.converged(fit.resultant_n.norm() + p.rod.force_scale_n());
     let sd = uncertainty.as_ref().and_then(|u| u.resultant_sd_n);
     let ev = &fit.report.evaluation;
-    let candidate = Candidate::new(("fourier", order, Some(variant)), &scored, ev, sd, converged);
+    let mut candidate = Candidate::new(("fourier", order, Some(variant)), &scored, ev, sd, converged);
+    candidate.base_force_bias_n = uncertainty.as_ref().and_then(|u| u.resultant_bias_n).filter(|x| x.is_finite());
+    candidate.set_total();
     let adequacy = scored.adequacy;
     Ok(FourierCandidate { problem: p, penalty, fit, uncertainty, adequacy, candidate })
 }
@@ -384,6 +457,17 @@ pub fn fourier(
             }
         }
     }
+    // The nested bias (B3) of every smooth candidate, from the family's richer fits.
+    for i in 0..fitted.len() {
+        let all: Vec<Candidate> = fitted.iter().map(|c| c.candidate.clone()).collect();
+        let b = nested_bias_n(&all, i);
+        let c = &mut fitted[i];
+        c.candidate.base_force_model_bias_n = b;
+        c.candidate.set_total();
+        if let Some(u) = c.uncertainty.as_mut() {
+            u.resultant_model_bias_n = b;
+        }
+    }
     // The sparse candidate is the reference when it was fitted (it is the first planned).
     let reference = if fitted.first().is_some_and(|c| c.candidate.variant == Some(FourierVariant::Sparse)) {
         0
@@ -417,6 +501,9 @@ mod tests {
             converged,
             base_force_n: [force_n, 0.0, 0.0],
             base_force_sd_n: Some(sd_n),
+            base_force_bias_n: None,
+            base_force_model_bias_n: None,
+            base_force_sd_total_n: None,
         }
     }
 

@@ -25,6 +25,21 @@
 //! sd(h) = √(∇hᵀ Cov ∇h): for point forces σ_k(β_k) and |c_k|; for the resultant |n0| via
 //! ∂z/∂g (implicit function theorem); for Fourier peaks the implicit derivative of the peak
 //! condition d|f|²/ds = 0 and the lobe integral with the frames R(s) held at the estimate.
+//!
+//! Bias of a penalised fit (docs/model-selection.md, "The bias of the penalties"): the fit
+//! minimises ½|r̃(g)|² + ½|p(g)|² (p: the penalty rows), so linearising r̃ and p about the true
+//! g₀ gives H (ĝ − g₀) ≈ J̃ᵀε − Wᵀp(g₀) with H = J̃ᵀJ̃ + WᵀW = D AᵀA D, i.e. the first-order bias
+//!
+//! ```text
+//! b(g₀) = −H⁻¹ Wᵀp(g₀)                                                          (B1)
+//! b̂ = −H⁻¹ Wᵀp(ĝ − b̂₁),   b̂₁ = −H⁻¹ Wᵀp(ĝ)                                     (B2)
+//! ```
+//! The plug-in b̂₁ sees the already shrunk ĝ: for a linear penalty (p = W g: the roughness and
+//! the clamp prior) with S = H⁻¹WᵀW, E ĝ = (I − S) g₀ and E b̂₁ = (I − S) b; the one deflated
+//! step (B2) gives E b̂ = (I − S²) b. Directions that the penalty holds almost alone (S ≈ 1)
+//! keep their bias unseen: the data do not determine them. For the smoothed L1 term Wᵀp is its
+//! subgradient, λ/2 along f where |f| ≫ ε, and (B1) is the lasso's first-order bias. The
+//! bias of a derived quantity is ∇hᵀ b̂, and σ_total = (σ² + (∇hᵀ b̂)²)^½ bounds its RMS error.
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
@@ -59,12 +74,19 @@ pub struct Conditioning {
     pub gcv_m2: f64,
     /// Covariance of the globals (layout order).
     pub covariance: DMatrix<f64>,
+    /// First-order bias of the globals from the penalties, b̂ of (B2) (None without a penalty).
+    pub penalty_bias: Option<DVector<f64>>,
 }
 
 impl Conditioning {
     /// 1-σ uncertainty of a quantity with gradient `grad` with respect to the globals.
     pub fn sd(&self, grad: &DVector<f64>) -> f64 {
         sd(&self.covariance, grad)
+    }
+
+    /// First-order penalty bias ∇hᵀ b̂ of a quantity with gradient `grad` (None without a penalty).
+    pub fn bias(&self, grad: &DVector<f64>) -> Option<f64> {
+        self.penalty_bias.as_ref().map(|b| grad.dot(b))
     }
 }
 
@@ -85,6 +107,15 @@ pub struct LoadUncertainty {
     pub magnitude_n: f64,
     /// 1-σ of the magnitude \[N\].
     pub magnitude_sd_n: f64,
+    /// First-order penalty bias of the magnitude \[N\] (None without a penalty; module docs).
+    pub magnitude_bias_n: Option<f64>,
+}
+
+impl LoadUncertainty {
+    /// (σ² + b²)^½ of the magnitude \[N\]: σ alone without a penalty.
+    pub fn magnitude_sd_total_n(&self) -> f64 {
+        self.magnitude_sd_n.hypot(self.magnitude_bias_n.unwrap_or(0.0))
+    }
 }
 
 /// The covariance of the globals alone, without the conditioning numbers (what
@@ -108,8 +139,8 @@ enum CovarianceForm {
     /// Full rank: C_s = R⁻¹ (I − Q_pᵀ Q_p) R⁻ᵀ, with Q_p = A_p R⁻¹ the penalty rows of Q
     /// (absent without a penalty) and the column norms D.
     Full { rinv: DMatrix<f64>, qp: Option<DMatrix<f64>>, d: Vec<f64> },
-    /// The matrix C itself (rank-deficient systems).
-    Dense(DMatrix<f64>),
+    /// The matrix C itself and the pseudo-inverse H⁺ of H = D AᵀA D (rank-deficient systems).
+    Dense(DMatrix<f64>, DMatrix<f64>),
 }
 
 impl Covariance {
@@ -123,7 +154,20 @@ impl Covariance {
                 let pen = qp.as_ref().map_or(0.0, |q| (q * &w).norm_squared());
                 (self.noise_var * (w.norm_squared() - pen)).max(0.0).sqrt()
             }
-            CovarianceForm::Dense(c) => sd(c, grad),
+            CovarianceForm::Dense(c, _) => sd(c, grad),
+        }
+    }
+
+    /// H⁻¹ v with H = J̃ᵀJ̃ + WᵀW = D AᵀA D the Gauss–Newton Hessian of the penalised cost:
+    /// D⁻¹ R⁻¹ R⁻ᵀ D⁻¹ v from the covariance's own factor (H⁺ v when rank-deficient).
+    pub fn solve_hessian(&self, v: &DVector<f64>) -> DVector<f64> {
+        match &self.form {
+            CovarianceForm::Full { rinv, d, .. } => {
+                let u = DVector::from_fn(v.len(), |i, _| v[i] / d[i]);
+                let x = rinv * rinv.tr_mul(&u);
+                DVector::from_fn(v.len(), |i, _| x[i] / d[i])
+            }
+            CovarianceForm::Dense(_, hinv) => hinv * v,
         }
     }
 
@@ -139,7 +183,7 @@ impl Covariance {
                 let cov_scaled = rinv * inner * rinv.transpose();
                 DMatrix::from_fn(ng, ng, |i, j| cov_scaled[(i, j)] / (d[i] * d[j])) * self.noise_var
             }
-            CovarianceForm::Dense(c) => c.clone(),
+            CovarianceForm::Dense(c, _) => c.clone(),
         }
     }
 }
@@ -164,6 +208,8 @@ struct Reduced {
     rss: f64,
     /// Free offsets.
     free: usize,
+    /// Wᵀp, the gradient of ½|p|² at the fit (None without a penalty).
+    penalty_gradient: Option<DVector<f64>>,
 }
 
 fn reduce(problem: &FitProblem, layout: &ParamLayout, params: &FitParams, ev: &Evaluation) -> Option<Reduced> {
@@ -187,7 +233,9 @@ fn reduce(problem: &FitProblem, layout: &ParamLayout, params: &FitParams, ev: &E
     }
     let rows_d = directions.len();
     let free = 3 * np - rows_d;
-    let penalty = problem.penalty_rows(layout, &params.globals).map(|(_, w)| w);
+    let rows = problem.penalty_rows(layout, &params.globals);
+    let penalty_gradient = rows.as_ref().map(|(p, w)| w.tr_mul(p));
+    let penalty = rows.map(|(_, w)| w);
     let npen = penalty.as_ref().map_or(0, |w| w.nrows());
     let mut a = DMatrix::zeros(rows_d + npen, ng);
     for (j, col) in jac.column_iter().enumerate() {
@@ -203,7 +251,7 @@ fn reduce(problem: &FitProblem, layout: &ParamLayout, params: &FitParams, ev: &E
     for (j, dj) in d.iter().enumerate() {
         a.column_mut(j).scale_mut(1.0 / dj);
     }
-    Some(Reduced { jr, observations: 3 * np, a, d, rss, free })
+    Some(Reduced { jr, observations: 3 * np, a, d, rss, free, penalty_gradient })
 }
 
 /// Singular values, largest first.
@@ -294,15 +342,19 @@ fn covariance_of(red: &Reduced, rinv: Option<DMatrix<f64>>) -> Option<Covariance
         edf = e;
         let v = DMatrix::from_fn(ng, keep.len(), |i, c| vt[(keep[c], i)]);
         let cov_scaled = &v * (mm.transpose() * &mm) * v.transpose();
-        // Undo the column scaling: Cov = D⁻¹ Cov_scaled D⁻¹ (times σ̂² below).
+        // (AᵀA)⁺ = V S⁻² Vᵀ over the kept directions.
+        let vs = DMatrix::from_fn(ng, keep.len(), |i, c| v[(i, c)] / (s[keep[c]] * s[keep[c]]));
+        let h_scaled = vs * v.transpose();
+        // Undo the column scaling: Cov = D⁻¹ Cov_scaled D⁻¹ (times σ̂² below), H⁺ likewise.
         let d = &red.d;
-        CovarianceForm::Dense(DMatrix::from_fn(ng, ng, |i, j| cov_scaled[(i, j)] / (d[i] * d[j])))
+        let unscale = |m: &DMatrix<f64>| DMatrix::from_fn(ng, ng, |i, j| m[(i, j)] / (d[i] * d[j]));
+        CovarianceForm::Dense(unscale(&cov_scaled), unscale(&h_scaled))
     };
     let n_eff = (red.observations - red.free) as f64;
     let dof = (n_eff - edf).max(1.0);
     let noise_var = red.rss / dof;
     let form = match form {
-        CovarianceForm::Dense(c) => CovarianceForm::Dense(c * noise_var),
+        CovarianceForm::Dense(c, h) => CovarianceForm::Dense(c * noise_var, h),
         full => full,
     };
     Some(Covariance {
@@ -364,6 +416,7 @@ pub fn analyse(
     let condition_number_regularized = ratio(&s_all);
     let rinv = full_rank_inverse(&red, &r, Some(&s_all));
     let cov = covariance_of(&red, rinv)?;
+    let penalty_bias = red.penalty_gradient.as_ref().and_then(|wtp| penalty_bias(problem, layout, params, &cov, wtp));
     Some(Conditioning {
         singular_values: sv,
         condition_number,
@@ -375,7 +428,25 @@ pub fn analyse(
         noise_sd_m: cov.noise_sd_m,
         gcv_m2: cov.gcv_m2,
         covariance: cov.matrix(),
+        penalty_bias,
     })
+}
+
+/// The deflated first-order penalty bias b̂ of the globals, (B2) of the module docs, from
+/// `wtp` = Wᵀp(ĝ) and the covariance's factor of H; None if it is not finite.
+fn penalty_bias(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &FitParams,
+    cov: &Covariance,
+    wtp: &DVector<f64>,
+) -> Option<DVector<f64>> {
+    let model = problem.penalty_model(layout)?;
+    let b1 = -cov.solve_hessian(wtp);
+    // Wᵀp at ĝ − b̂₁, the first estimate of g₀ (cost_gradient gives 2 Wᵀp).
+    let (_, grad) = model.cost_gradient(&(&params.globals - &b1));
+    let b = cov.solve_hessian(&grad) * -0.5;
+    b.iter().all(|x| x.is_finite()).then_some(b)
 }
 
 /// The gradient of |n0| (the base force, = the resultant for a free tip) and its value.
@@ -390,6 +461,11 @@ fn resultant_gradient(ev: &Evaluation) -> Option<(f64, DVector<f64>)> {
 /// 1-σ of the resultant |n0| \[N\].
 pub fn resultant_sd_n(c: &Conditioning, ev: &Evaluation) -> Option<f64> {
     resultant_gradient(ev).map(|(_, g)| c.sd(&g))
+}
+
+/// First-order penalty bias of the resultant |n0| \[N\] (None without a penalty).
+pub fn resultant_bias_n(c: &Conditioning, ev: &Evaluation) -> Option<f64> {
+    resultant_gradient(ev).and_then(|(_, g)| c.bias(&g))
 }
 
 /// Uncertainties of the sliding point forces (in layout order, not sorted).
@@ -414,7 +490,13 @@ pub fn dirac_loads(
                 gm[jx] = cx / mag;
                 gm[jy] = cy / mag;
             }
-            LoadUncertainty { s_m: s, s_sd_m: Some(c.sd(&gs)), magnitude_n: mag, magnitude_sd_n: c.sd(&gm) }
+            LoadUncertainty {
+                s_m: s,
+                s_sd_m: Some(c.sd(&gs)),
+                magnitude_n: mag,
+                magnitude_sd_n: c.sd(&gm),
+                magnitude_bias_n: None,
+            }
         })
         .collect()
 }
@@ -427,6 +509,17 @@ pub fn dirac_loads(
 /// `sd` gives the 1-σ of a quantity from its gradient with respect to the globals
 /// ([`Conditioning::sd`], [`Covariance::sd`]).
 pub fn fourier_peaks(sd: impl Fn(&DVector<f64>) -> f64, fit: &FourierFit, count: usize) -> Vec<LoadUncertainty> {
+    fourier_peaks_biased(sd, None, fit, count)
+}
+
+/// [`fourier_peaks`] with the magnitudes' first-order penalty bias ∇hᵀ b̂ when `bias` (the
+/// globals' b̂, [`Conditioning::penalty_bias`]) is given.
+pub fn fourier_peaks_biased(
+    sd: impl Fn(&DVector<f64>) -> f64,
+    bias: Option<&DVector<f64>>,
+    fit: &FourierFit,
+    count: usize,
+) -> Vec<LoadUncertainty> {
     let layout = &fit.layout;
     let order = layout.order();
     let g = &fit.params.globals;
@@ -477,6 +570,7 @@ pub fn fourier_peaks(sd: impl Fn(&DVector<f64>) -> f64, fit: &FourierFit, count:
             s_sd_m,
             magnitude_n: peak.force_n.norm(),
             magnitude_sd_n: sd(&grad),
+            magnitude_bias_n: bias.map(|b| grad.dot(b)),
         });
     }
     out
@@ -491,6 +585,13 @@ pub struct FitUncertainty {
     pub loads: Vec<LoadUncertainty>,
     /// 1-σ of the resultant |n0| \[N\].
     pub resultant_sd_n: Option<f64>,
+    /// First-order penalty bias of |n0| \[N\] (module docs, (B2)): 0 for an unpenalised Fourier
+    /// fit, None for point forces.
+    pub resultant_bias_n: Option<f64>,
+    /// The truncation and clamp-prior bias of |n0| against the richer candidates of
+    /// `--terms auto` \[N\] ([`super::auto::nested_bias_n`], (B3); None outside it or without
+    /// a richer candidate).
+    pub resultant_model_bias_n: Option<f64>,
 }
 
 impl FitUncertainty {
@@ -508,17 +609,28 @@ impl FitUncertainty {
         let mut loads = dirac_loads(&c, problem, &fit.layout, &fit.params);
         loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
         let resultant_sd_n = resultant_sd_n(&c, ev);
-        Some(Self { conditioning: c, loads, resultant_sd_n })
+        Some(Self { conditioning: c, loads, resultant_sd_n, resultant_bias_n: None, resultant_model_bias_n: None })
+    }
+
+    /// (σ² + b² + b_model²)^½ of |n0| \[N\], a bound of its RMS error with the penalties' bias
+    /// (B2) and, under `--terms auto`, the nested bias (B3): σ alone without either.
+    pub fn resultant_sd_total_n(&self) -> Option<f64> {
+        let b2 = self.resultant_bias_n.unwrap_or(0.0).powi(2) + self.resultant_model_bias_n.unwrap_or(0.0).powi(2);
+        self.resultant_sd_n.map(|sd| (sd * sd + b2).sqrt())
     }
 
     /// For a Fourier fit, with the first `peaks` peaks (highest first) reported.
     pub fn fourier(problem: &FitProblem, fit: &FourierFit, peaks: usize) -> Option<Self> {
         let ev = &fit.report.evaluation;
         let c = analyse(problem, &fit.layout, &fit.params, ev)?;
-        let mut loads = fourier_peaks(|g| c.sd(g), fit, peaks);
+        // An unpenalised fit has no penalty bias: zero, reported as such.
+        let zero = DVector::zeros(fit.params.globals.len());
+        let bias = c.penalty_bias.as_ref().unwrap_or(&zero);
+        let mut loads = fourier_peaks_biased(|g| c.sd(g), Some(bias), fit, peaks);
         loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
         let resultant_sd_n = resultant_sd_n(&c, ev);
-        Some(Self { conditioning: c, loads, resultant_sd_n })
+        let resultant_bias_n = resultant_gradient(ev).map(|(_, g)| g.dot(bias));
+        Some(Self { conditioning: c, loads, resultant_sd_n, resultant_bias_n, resultant_model_bias_n: None })
     }
 }
 
@@ -540,7 +652,15 @@ mod tests {
         let mut a = DMatrix::zeros(rows_d + npen, ng);
         a.rows_mut(0, rows_d).copy_from(&jr);
         a.rows_mut(rows_d, npen).copy_from(&DMatrix::from_fn(npen, ng, |_, _| 3.0 * rnd()));
-        let red = Reduced { jr, observations: rows_d, a: a.clone(), d: vec![1.0; ng], rss: 2.0, free: 4 };
+        let red = Reduced {
+            jr,
+            observations: rows_d,
+            a: a.clone(),
+            d: vec![1.0; ng],
+            rss: 2.0,
+            free: 4,
+            penalty_gradient: None,
+        };
         let r = crate::estimate::solver::upper_factor(&a);
         let s_all = sorted_singular_values(r.clone());
         // The norm bounds decide full rank here, and agree with the singular values.
