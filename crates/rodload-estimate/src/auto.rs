@@ -507,6 +507,31 @@ mod tests {
         }
     }
 
+    fn smooth(variant: FourierVariant, terms: usize, force_n: f64, sd_n: f64) -> Candidate {
+        Candidate { variant: Some(variant), terms, ..cand("fourier", 0.0, true, force_n, sd_n) }
+    }
+
+    #[test]
+    fn the_nested_bias_is_the_excess_of_the_difference_over_its_noise() {
+        use FourierVariant::{Smooth, SmoothToClamp};
+        let c = [
+            smooth(Smooth, 1, 1.0, 0.03),
+            smooth(SmoothToClamp, 1, 1.5, 0.4),
+            smooth(Smooth, 2, 1.2, 0.05),
+            smooth(SmoothToClamp, 2, 4.0, 5.0),
+        ];
+        // Smooth 1 against smooth 2: 0.2² − (0.05² − 0.03²) = 0.0384; against smooth-to-clamp 1:
+        // 0.5² − (0.4² − 0.03²) = 0.0909, the larger.
+        let b = nested_bias_n(&c, 0).expect("richer candidates");
+        assert!((b * b - 0.0909).abs() < 1e-12, "{b}");
+        // Smooth-to-clamp 1 in smooth-to-clamp 2: a difference within the noise counts as none.
+        assert_eq!(nested_bias_n(&c, 1), Some(0.0));
+        // Nothing richer than the richest, nor anything that contains the sparse fit.
+        assert_eq!(nested_bias_n(&c, 3), None);
+        let sparse = [smooth(FourierVariant::Sparse, 21, 1.0, 0.1), smooth(Smooth, 1, 2.0, 0.1)];
+        assert_eq!(nested_bias_n(&sparse, 0), None);
+    }
+
     #[test]
     fn bic_is_chi2_plus_k_log_n() {
         assert!((bic(100.0, 3.0, 400) - (100.0 + 3.0 * 400f64.ln())).abs() < 1e-12);

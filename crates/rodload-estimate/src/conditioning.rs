@@ -690,6 +690,10 @@ mod tests {
         );
         let err = (&c - &reference).amax() / reference.amax();
         assert!(err < 1e-12, "relative difference {err:e}");
+        // H⁻¹ g from the factor, against H = AᵀA solved directly (D = I here).
+        let h = a.transpose() * &a;
+        let x = cov.solve_hessian(&g);
+        assert!((&h * &x - &g).amax() < 1e-10 * g.amax(), "H H⁻¹ g = g");
         // A repeated column: rank-deficient however R's diagonal rounds.
         let mut b = a.clone();
         let c0 = b.column(0).into_owned();
@@ -697,6 +701,10 @@ mod tests {
         let red_b = Reduced { a: b.clone(), ..red };
         let rb = crate::estimate::solver::upper_factor(&b);
         assert!(full_rank_inverse(&red_b, &rb, None).is_none());
-        assert!(covariance_of(&red_b, None).is_some());
+        let cov_b = covariance_of(&red_b, None).expect("pseudo-inverse");
+        // H⁺: H H⁺ H g = H g.
+        let hb = b.transpose() * &b;
+        let hg = &hb * &g;
+        assert!((&hb * cov_b.solve_hessian(&hg) - &hg).amax() < 1e-9 * hg.amax(), "H H⁺ H = H");
     }
 }
