@@ -204,6 +204,11 @@ fn write_fourier(
                 u.resultant_bias_n.unwrap_or(0.0),
                 u.resultant_model_bias_n.unwrap_or(0.0)
             );
+            if u.resultant_model_bias_n.is_some_and(|b| b > 2.0 * sd) {
+                eprintln!(
+                    "  the data fix this base force only through the assumed order and clamp prior: a richer series disagrees beyond the noise (docs/model-selection.md)"
+                );
+            }
         }
     }
     if !converged {
