@@ -162,9 +162,10 @@ impl Candidate {
 }
 
 /// The bias of candidate `i`'s |n(0)| against the richer candidates of the family that
-/// contain it ([`Candidate::nested_in`]), by the variance of a difference of nested
-/// estimators (Hausman 1978): with F_j the richer (less biased) fit, E(F_i − F_j)² =
-/// (b_i − b_j)² + σ_j² − σ_i², so
+/// contain it (order N in order N + 1 of the same prior, and in order N without the clamp
+/// prior), by the variance of a difference of nested estimators (Hausman 1978; exact for
+/// nested unpenalised least squares, approximate under the clamp prior): with F_j the
+/// richer (less biased) fit, E(F_i − F_j)² = (b_i − b_j)² + σ_j² − σ_i², so
 ///
 /// ```text
 /// b̂_i² = max(0, max_j [(F_i − F_j)² − |σ_j² − σ_i²|])                              (B3)

@@ -26,7 +26,7 @@
 //! ∂z/∂g (implicit function theorem); for Fourier peaks the implicit derivative of the peak
 //! condition d|f|²/ds = 0 and the lobe integral with the frames R(s) held at the estimate.
 //!
-//! Bias of a penalised fit (docs/model-selection.md, "The bias of the penalties"): the fit
+//! Bias of a penalised fit (docs/model-selection.md, "The bias of the Fourier base force"): the fit
 //! minimises ½|r̃(g)|² + ½|p(g)|² (p: the penalty rows), so linearising r̃ and p about the true
 //! g₀ gives H (ĝ − g₀) ≈ J̃ᵀε − Wᵀp(g₀) with H = J̃ᵀJ̃ + WᵀW = D AᵀA D, i.e. the first-order bias
 //!
