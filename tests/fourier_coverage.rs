@@ -9,6 +9,7 @@
 
 use std::path::Path;
 
+use rodload::estimate::conditioning;
 use rodload::estimate::problem::FourierPenalty;
 use rodload::scenario::Scenario;
 use rodload::trial::{self, Fitted, Trial, TrialModel};
@@ -49,11 +50,13 @@ fn the_binomial_quantile() {
     assert_eq!(binomial_quantile(10, 0.5, 0.5), 5);
 }
 
-/// `--terms auto`: the BIC-averaged base force with each candidate's total 1-σ (penalty bias
-/// (B2) and nested bias (B3), `selection.base_force_averaged.magnitude_sd_total_n`) covers the
-/// true base force at the nominal rate on the uniform load and the ramp, with a free and a
-/// known base, where the chosen fit's own noise σ covers it in 2–30 % of the draws (ramp,
-/// uniform with a free base). Pooled over the 80 draws.
+/// `--terms auto`: the BIC-averaged base force with each candidate's total 1-σ (exact-Hessian
+/// σ (V1), penalty bias (B2) and nested bias (B3),
+/// `selection.base_force_averaged.magnitude_sd_total_n`) covers the true base force at the
+/// nominal rate on the uniform load and the ramp, with a free and a known base (where the
+/// chosen fit's own noise σ covers it in 0–35 % of the draws but for the known-base uniform
+/// load), and on the bump and the partial uniform load with a free base (the sparse fit).
+/// Pooled over the 120 draws.
 #[test]
 fn the_averaged_total_sd_covers_the_base_force_of_distributed_loads() {
     let cases = [
@@ -61,6 +64,8 @@ fn the_averaged_total_sd_covers_the_base_force_of_distributed_loads() {
         ("stress/stress11_ramp.toml", false),
         ("stress/stress09_uniform.toml", true),
         ("stress/stress11_ramp.toml", true),
+        ("stress/stress13_bump.toml", false),
+        ("stress/stress10_uniform_partial.toml", false),
     ];
     let (mut n, mut new_in, mut old_in) = (0, 0, 0);
     let mut report = Vec::new();
@@ -118,4 +123,33 @@ fn the_total_sd_stays_near_sigma_on_point_loads() {
     let median = ratios[ratios.len() / 2];
     eprintln!("σ_total/σ on point loads: {ratios:.3?}");
     assert!(median <= 1.5, "median σ_total/σ {median:.2}: {ratios:?}");
+}
+
+/// The analytic correction of (V1) (`sparse_hessian_correction`, unclipped) against central
+/// differences of the penalty's gradient less WᵀW, on a sparse fit of the bump.
+#[test]
+fn the_exact_penalty_hessian_matches_finite_differences() {
+    let sc = scenario("stress/stress13_bump.toml");
+    let gt = truth::solve(&sc).expect("solves");
+    let obs = truth::observe(&sc, &gt, &sc.observation).expect("observes");
+    let t = trial::run(&sc, &gt, &obs, &TrialModel::Fourier { order: 21, penalty: FourierPenalty::DEFAULT })
+        .expect("estimates");
+    let Fitted::Fourier(fit) = &t.fitted else { panic!("a Fourier fit") };
+    let (p, layout, g) = (&t.problem, &fit.layout, &fit.params.globals);
+    let correction = conditioning::sparse_hessian_correction(p, layout, g, false).expect("sparse");
+    let model = p.penalty_model(layout).expect("penalised");
+    let (_, w) = p.penalty_rows(layout, g).expect("rows");
+    let h = 1e-3 * p.sparsity_epsilon_n_per_m;
+    let mut fd = w.tr_mul(&w) * -1.0;
+    for k in layout.model() {
+        let (mut gp, mut gm) = (g.clone(), g.clone());
+        gp[k] += h;
+        gm[k] -= h;
+        let d = (model.cost_gradient(&gp).1 - model.cost_gradient(&gm).1) / (4.0 * h);
+        for i in 0..g.len() {
+            fd[(i, k)] += d[i];
+        }
+    }
+    let err = (&correction - &fd).amax() / fd.amax();
+    assert!(err < 1e-5, "relative difference {err:e}");
 }

@@ -85,6 +85,9 @@ struct LoadUncertaintyJson {
     /// First-order penalty bias of the magnitude \[N\] (Fourier only).
     #[serde(skip_serializing_if = "Option::is_none")]
     magnitude_bias_n: Option<f64>,
+    /// 1-σ with the penalty's exact Hessian \[N\] (penalised Fourier fits only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    magnitude_sd_exact_n: Option<f64>,
     /// (σ² + bias²)^½ \[N\] (Fourier only).
     #[serde(skip_serializing_if = "Option::is_none")]
     magnitude_sd_total_n: Option<f64>,
@@ -120,10 +123,14 @@ pub(super) struct ConditioningJson {
     /// \[N\] (`estimate::auto::nested_bias_n`, (B3)).
     #[serde(skip_serializing_if = "Option::is_none")]
     resultant_model_bias_n: Option<f64>,
-    /// (resultant_sd_n² + resultant_bias_n² + resultant_model_bias_n²)^½, a bound of the RMS
-    /// error \[N\] (Fourier only).
+    /// (resultant_sd_exact_n² + resultant_bias_n² + resultant_model_bias_n²)^½, a bound of
+    /// the RMS error \[N\] (Fourier only).
     #[serde(skip_serializing_if = "Option::is_none")]
     resultant_sd_total_n: Option<f64>,
+    /// 1-σ with the penalty's exact Hessian in the sandwich \[N\] (Fourier only;
+    /// `estimate::conditioning`, (V1)).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    resultant_sd_exact_n: Option<f64>,
 }
 
 /// `conditioning` of the JSON; with `keep`, only the loads at those arc lengths.
@@ -154,6 +161,7 @@ pub(super) fn conditioning_json(
                 magnitude_n: l.magnitude_n,
                 magnitude_sd_n: l.magnitude_sd_n,
                 magnitude_bias_n: l.magnitude_bias_n,
+                magnitude_sd_exact_n: l.magnitude_sd_exact_n,
                 magnitude_sd_total_n: l.magnitude_bias_n.map(|_| l.magnitude_sd_total_n()),
             })
             .collect(),
@@ -161,6 +169,7 @@ pub(super) fn conditioning_json(
         resultant_bias_n: u.resultant_bias_n,
         resultant_model_bias_n: u.resultant_model_bias_n,
         resultant_sd_total_n: u.resultant_bias_n.and(u.resultant_sd_total_n()),
+        resultant_sd_exact_n: u.resultant_sd_exact_n,
     })
 }
 

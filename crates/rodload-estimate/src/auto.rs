@@ -95,6 +95,10 @@ pub struct Candidate {
     pub base_force_n: [f64; 3],
     /// The 1-σ of |n(0)| from its covariance \[N\] (None where not computed).
     pub base_force_sd_n: Option<f64>,
+    /// The 1-σ of |n(0)| with the penalty's exact Hessian \[N\]
+    /// ([`crate::estimate::conditioning`], (V1); penalised Fourier candidates only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub base_force_sd_exact_n: Option<f64>,
     /// First-order bias of |n(0)| from the Fourier penalties \[N\]
     /// ([`crate::estimate::conditioning`], (B2); Fourier candidates only).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -103,7 +107,8 @@ pub struct Candidate {
     /// [`nested_bias_n`] (smooth candidates only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub base_force_model_bias_n: Option<f64>,
-    /// (σ² + bias² + model bias²)^½ \[N\] (Fourier candidates only).
+    /// (σ_e² + bias² + model bias²)^½ \[N\], σ_e the exact-Hessian 1-σ where known (Fourier
+    /// candidates only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub base_force_sd_total_n: Option<f64>,
 }
@@ -131,6 +136,7 @@ impl Candidate {
             converged,
             base_force_n: [n0[0], n0[1], n0[2]],
             base_force_sd_n: sd_n.filter(|x| x.is_finite()),
+            base_force_sd_exact_n: None,
             base_force_bias_n: None,
             base_force_model_bias_n: None,
             base_force_sd_total_n: None,
@@ -141,10 +147,15 @@ impl Candidate {
         self.base_force_n.iter().map(|x| x * x).sum::<f64>().sqrt()
     }
 
-    /// Set the total 1-σ from σ and the two biases (none known: σ alone).
+    /// The variance part of the total: σ_e where known, else σ.
+    fn variance_sd_n(&self) -> Option<f64> {
+        self.base_force_sd_exact_n.filter(|x| x.is_finite()).or(self.base_force_sd_n)
+    }
+
+    /// Set the total 1-σ from σ_e (or σ) and the two biases.
     fn set_total(&mut self) {
         let b2 = self.base_force_bias_n.unwrap_or(0.0).powi(2) + self.base_force_model_bias_n.unwrap_or(0.0).powi(2);
-        self.base_force_sd_total_n = self.base_force_sd_n.map(|sd| (sd * sd + b2).sqrt()).filter(|x| x.is_finite());
+        self.base_force_sd_total_n = self.variance_sd_n().map(|sd| (sd * sd + b2).sqrt()).filter(|x| x.is_finite());
     }
 
     /// Whether `self` is nested in the richer candidate `other` of the Fourier family: a smooth
@@ -176,11 +187,11 @@ impl Candidate {
 /// σ_j does. None when no richer candidate converged.
 pub fn nested_bias_n(candidates: &[Candidate], i: usize) -> Option<f64> {
     let c = candidates.get(i)?;
-    let (fi, si) = (c.base_force_magnitude_n(), c.base_force_sd_n?);
+    let (fi, si) = (c.base_force_magnitude_n(), c.variance_sd_n()?);
     candidates
         .iter()
         .filter(|o| o.converged && c.nested_in(o))
-        .filter_map(|o| o.base_force_sd_n.map(|sj| (o.base_force_magnitude_n(), sj)))
+        .filter_map(|o| o.variance_sd_n().map(|sj| (o.base_force_magnitude_n(), sj)))
         .map(|(fj, sj)| ((fi - fj).powi(2) - (sj * sj - si * si).abs()).max(0.0))
         .reduce(f64::max)
         .map(f64::sqrt)
@@ -196,8 +207,8 @@ pub fn nested_bias_n(candidates: &[Candidate], i: usize) -> Option<f64> {
 /// over the converged candidates with a σ. Where the data cannot tell the models apart (a
 /// distributed load next to the clamp), their disagreement shows here instead of hiding
 /// behind the chosen model's covariance, which ignores the bias of its prior. The same with
-/// each σ_i replaced by its total (σ_i² + b_i² + b̂_i²)^½ (penalty bias (B2), nested bias (B3))
-/// is `magnitude_sd_total_n`.
+/// each σ_i replaced by its total (σ_e,i² + b_i² + b̂_i²)^½ (exact-Hessian σ (V1), penalty bias
+/// (B2), nested bias (B3)) is `magnitude_sd_total_n`.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct AveragedForce {
     /// F̄ \[N\].
@@ -408,6 +419,8 @@ pub fn fourier_candidate(
     let ev = &fit.report.evaluation;
     let mut candidate = Candidate::new(("fourier", order, Some(variant)), &scored, ev, sd, converged);
     candidate.base_force_bias_n = uncertainty.as_ref().and_then(|u| u.resultant_bias_n).filter(|x| x.is_finite());
+    candidate.base_force_sd_exact_n =
+        uncertainty.as_ref().filter(|u| u.conditioning.covariance_exact.is_some()).and_then(|u| u.resultant_sd_exact_n);
     candidate.set_total();
     let adequacy = scored.adequacy;
     Ok(FourierCandidate { problem: p, penalty, fit, uncertainty, adequacy, candidate })
@@ -502,6 +515,7 @@ mod tests {
             converged,
             base_force_n: [force_n, 0.0, 0.0],
             base_force_sd_n: Some(sd_n),
+            base_force_sd_exact_n: None,
             base_force_bias_n: None,
             base_force_model_bias_n: None,
             base_force_sd_total_n: None,

@@ -39,7 +39,19 @@
 //! step (B2) gives E b̂ = (I − S²) b. Directions that the penalty holds almost alone (S ≈ 1)
 //! keep their bias unseen: the data do not determine them. For the smoothed L1 term Wᵀp is its
 //! subgradient, λ/2 along f where |f| ≫ ε, and (B1) is the lasso's first-order bias. The
-//! bias of a derived quantity is ∇hᵀ b̂, and σ_total = (σ² + (∇hᵀ b̂)²)^½ bounds its RMS error.
+//! bias of a derived quantity is ∇hᵀ b̂.
+//!
+//! The same linearisation gives the estimator's sensitivity to the noise with the penalty's
+//! exact Hessian H_e = J̃ᵀJ̃ + ∇²(½|p|²), not its Gauss–Newton part WᵀW:
+//!
+//! ```text
+//! Cov_e(g) = σ̂² H_e⁻¹ J̃ᵀJ̃ H_e⁻¹                                                (V1)
+//! ```
+//! The two agree for the quadratic penalties (roughness, clamp prior); for the smoothed L1
+//! term WᵀW has a radial curvature λΔs/(4|f|) (and twice the tangential one) where ψ has
+//! about none, so the Gauss–Newton sandwich understates the variance of a sparse fit (by
+//! 1.1–1.5 × on the stress and paper cases). σ_total = (σ_e² + (∇hᵀ b̂)²)^½ bounds the RMS
+//! error; `resultant_sd_n` keeps its meaning (the Gauss–Newton sandwich).
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
@@ -76,6 +88,9 @@ pub struct Conditioning {
     pub covariance: DMatrix<f64>,
     /// First-order bias of the globals from the penalties, b̂ of (B2) (None without a penalty).
     pub penalty_bias: Option<DVector<f64>>,
+    /// The covariance of the globals by (V1), with the penalty's exact Hessian (None without a
+    /// penalty).
+    pub covariance_exact: Option<ExactCovariance>,
 }
 
 impl Conditioning {
@@ -109,12 +124,14 @@ pub struct LoadUncertainty {
     pub magnitude_sd_n: f64,
     /// First-order penalty bias of the magnitude \[N\] (None without a penalty; module docs).
     pub magnitude_bias_n: Option<f64>,
+    /// 1-σ of the magnitude by (V1) \[N\] (None without a penalty).
+    pub magnitude_sd_exact_n: Option<f64>,
 }
 
 impl LoadUncertainty {
-    /// (σ² + b²)^½ of the magnitude \[N\]: σ alone without a penalty.
+    /// (σ_e² + b²)^½ of the magnitude \[N\] (σ_e of (V1), σ where it is not known).
     pub fn magnitude_sd_total_n(&self) -> f64 {
-        self.magnitude_sd_n.hypot(self.magnitude_bias_n.unwrap_or(0.0))
+        self.magnitude_sd_exact_n.unwrap_or(self.magnitude_sd_n).hypot(self.magnitude_bias_n.unwrap_or(0.0))
     }
 }
 
@@ -417,6 +434,7 @@ pub fn analyse(
     let rinv = full_rank_inverse(&red, &r, Some(&s_all));
     let cov = covariance_of(&red, rinv)?;
     let penalty_bias = red.penalty_gradient.as_ref().and_then(|wtp| penalty_bias(problem, layout, params, &cov, wtp));
+    let covariance_exact = exact_covariance(problem, layout, params, &red, &r, cov.noise_var);
     Some(Conditioning {
         singular_values: sv,
         condition_number,
@@ -429,7 +447,114 @@ pub fn analyse(
         gcv_m2: cov.gcv_m2,
         covariance: cov.matrix(),
         penalty_bias,
+        covariance_exact,
     })
+}
+
+/// The covariance (V1) in factored form: σ̂² |J̃ H_e⁻¹ g|² for a gradient g.
+#[derive(Debug, Clone)]
+pub struct ExactCovariance {
+    chol: nalgebra::Cholesky<f64, nalgebra::Dyn>,
+    jr: DMatrix<f64>,
+    noise_var: f64,
+}
+
+impl ExactCovariance {
+    /// 1-σ of a quantity with gradient `grad` with respect to the globals.
+    pub fn sd(&self, grad: &DVector<f64>) -> f64 {
+        let x = self.chol.solve(grad);
+        (self.noise_var * (&self.jr * x).norm_squared()).max(0.0).sqrt()
+    }
+}
+
+/// The sparsity term's exact Hessian and its Gauss–Newton part at one sample, as 2 × 2
+/// matrices in (f_x, f_y): for ½ c ψ(|f|) with c = λ Δs_j (times the pruning multiplier),
+/// ψ = r²/R (R = (r² + ε²)^½), ψ'/r = (r² + 2ε²)/R³ across f and ψ'' = ε²(2ε² − r²)/R⁵ along
+/// it (with `clip`, set to 0 where negative, r > √2 ε), against M² with M = √c R^{-½} (I − ½ f fᵀ/R²)
+/// ([`super::problem::PenaltyModel`]'s rows). Returns K − M².
+fn sparse_curvature_correction(f: [f64; 2], c: f64, eps: f64, clip: bool) -> [[f64; 2]; 2] {
+    let r2 = f[0] * f[0] + f[1] * f[1];
+    let big2 = r2 + eps * eps;
+    let big = big2.sqrt();
+    let across = (r2 + 2.0 * eps * eps) / (big2 * big);
+    let along = eps * eps * (2.0 * eps * eps - r2) / (big2 * big2 * big);
+    let along = if clip { along.max(0.0) } else { along };
+    let u = if r2 > 0.0 { [f[0] / r2.sqrt(), f[1] / r2.sqrt()] } else { [1.0, 0.0] };
+    let w2 = c / big;
+    std::array::from_fn(|a| {
+        std::array::from_fn(|b| {
+            let id = if a == b { 1.0 } else { 0.0 };
+            let k = 0.5 * c * (along * u[a] * u[b] + across * (id - u[a] * u[b]));
+            // M² = w² (I − ½ffᵀ/R²)² = w² (I − (1 − r²/(4R²)) f fᵀ/R²).
+            let m2 = w2 * (id - (1.0 - r2 / (4.0 * big2)) * f[a] * f[b] / big2);
+            k - m2
+        })
+    })
+}
+
+/// Σ_j B_jᵀ (K_j − M_j²) B_j: the exact Hessian of the sparsity term ½λ Σ_j Δs_j ψ(|f(s_j)|)
+/// less its Gauss–Newton part, in the globals at `g` (B_j maps the coefficients to f(s_j);
+/// [`sparse_curvature_correction`]). `clip`: ψ'' < 0 set to 0, as (V1) uses it. None without
+/// the sparsity term (or for point forces).
+pub fn sparse_hessian_correction(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    g: &DVector<f64>,
+    clip: bool,
+) -> Option<DMatrix<f64>> {
+    let super::layout::ModelKind::Fourier { order } = layout.model else { return None };
+    if problem.sparsity_weight <= 0.0 {
+        return None;
+    }
+    let ng = g.len();
+    let l = problem.rod.length_m;
+    let series = crate::rod::FourierSeries { order, length_m: l, coefficients: Vec::new() };
+    let first = layout.model().start;
+    let nb = 2 * order + 1;
+    let cols: [Vec<usize>; 2] =
+        std::array::from_fn(|dir| (0..nb).map(|b| first + series.coefficient_index(dir, b)).collect());
+    let samples = super::problem::sparsity_samples_s_m(order, l);
+    let ds = l / (samples.len().max(2) - 1) as f64;
+    let eps = problem.sparsity_epsilon_n_per_m;
+    // B = [B_j] (rows f_x(s_j), f_y(s_j)) and Z = [Δ_j B_j]; the sum is Bᵀ Z.
+    let mut b = DMatrix::zeros(2 * samples.len(), ng);
+    let mut z = DMatrix::zeros(2 * samples.len(), ng);
+    let mut phi = vec![0.0; nb];
+    for (j, &s) in samples.iter().enumerate() {
+        let trap = if j == 0 || j + 1 == samples.len() { 0.5 } else { 1.0 };
+        let c = problem.sparsity_weight * ds * trap * problem.sparsity_sample_weights.get(j).copied().unwrap_or(1.0);
+        series.basis(s, &mut phi);
+        let f: [f64; 2] = std::array::from_fn(|dir| (0..nb).map(|k| g[cols[dir][k]] * phi[k]).sum());
+        let delta = sparse_curvature_correction(f, c, eps, clip);
+        for (dir, cd) in cols.iter().enumerate() {
+            for (k, &col) in cd.iter().enumerate() {
+                b[(2 * j + dir, col)] = phi[k];
+                for a in 0..2 {
+                    z[(2 * j + a, col)] = delta[a][dir] * phi[k];
+                }
+            }
+        }
+    }
+    Some(b.tr_mul(&z))
+}
+
+/// (V1) in factored form: H_e = D RᵀR D (the Gauss–Newton Hessian from R of the QR of A) plus
+/// [`sparse_hessian_correction`] (the quadratic penalties are exact in it already). None
+/// without the sparsity term or when H_e is not positive definite.
+fn exact_covariance(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &FitParams,
+    red: &Reduced,
+    r: &DMatrix<f64>,
+    noise_var: f64,
+) -> Option<ExactCovariance> {
+    let correction = sparse_hessian_correction(problem, layout, &params.globals, true)?;
+    let ng = r.ncols();
+    let rd = DMatrix::from_fn(ng, ng, |i, j| r[(i, j)] * red.d[j]);
+    let h = rd.tr_mul(&rd) + correction;
+    let chol = h.cholesky()?;
+    Some(ExactCovariance { chol, jr: red.jr.clone(), noise_var })
 }
 
 /// The deflated first-order penalty bias b̂ of the globals, (B2) of the module docs, from
@@ -496,6 +621,7 @@ pub fn dirac_loads(
                 magnitude_n: mag,
                 magnitude_sd_n: c.sd(&gm),
                 magnitude_bias_n: None,
+                magnitude_sd_exact_n: None,
             }
         })
         .collect()
@@ -509,14 +635,15 @@ pub fn dirac_loads(
 /// `sd` gives the 1-σ of a quantity from its gradient with respect to the globals
 /// ([`Conditioning::sd`], [`Covariance::sd`]).
 pub fn fourier_peaks(sd: impl Fn(&DVector<f64>) -> f64, fit: &FourierFit, count: usize) -> Vec<LoadUncertainty> {
-    fourier_peaks_biased(sd, None, fit, count)
+    fourier_peaks_biased(sd, None, None, fit, count)
 }
 
 /// [`fourier_peaks`] with the magnitudes' first-order penalty bias ∇hᵀ b̂ when `bias` (the
-/// globals' b̂, [`Conditioning::penalty_bias`]) is given.
+/// globals' b̂, [`Conditioning::penalty_bias`]) is given, and their 1-σ by (V1) when `exact` is.
 pub fn fourier_peaks_biased(
     sd: impl Fn(&DVector<f64>) -> f64,
     bias: Option<&DVector<f64>>,
+    exact: Option<&ExactCovariance>,
     fit: &FourierFit,
     count: usize,
 ) -> Vec<LoadUncertainty> {
@@ -571,6 +698,7 @@ pub fn fourier_peaks_biased(
             magnitude_n: peak.force_n.norm(),
             magnitude_sd_n: sd(&grad),
             magnitude_bias_n: bias.map(|b| grad.dot(b)),
+            magnitude_sd_exact_n: exact.map(|e| e.sd(&grad)),
         });
     }
     out
@@ -592,6 +720,9 @@ pub struct FitUncertainty {
     /// `--terms auto` \[N\] ([`super::auto::nested_bias_n`], (B3); None outside it or without
     /// a richer candidate).
     pub resultant_model_bias_n: Option<f64>,
+    /// 1-σ of |n0| by (V1), with the penalty's exact Hessian \[N\] (`resultant_sd_n` where
+    /// the fit has no penalty; None for point forces).
+    pub resultant_sd_exact_n: Option<f64>,
 }
 
 impl FitUncertainty {
@@ -609,14 +740,22 @@ impl FitUncertainty {
         let mut loads = dirac_loads(&c, problem, &fit.layout, &fit.params);
         loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
         let resultant_sd_n = resultant_sd_n(&c, ev);
-        Some(Self { conditioning: c, loads, resultant_sd_n, resultant_bias_n: None, resultant_model_bias_n: None })
+        Some(Self {
+            conditioning: c,
+            loads,
+            resultant_sd_n,
+            resultant_bias_n: None,
+            resultant_model_bias_n: None,
+            resultant_sd_exact_n: None,
+        })
     }
 
-    /// (σ² + b² + b_model²)^½ of |n0| \[N\], a bound of its RMS error with the penalties' bias
-    /// (B2) and, under `--terms auto`, the nested bias (B3): σ alone without either.
+    /// (σ_e² + b² + b_model²)^½ of |n0| \[N\], a bound of its RMS error: σ_e of (V1) (σ where
+    /// it is not known), the penalties' bias (B2) and, under `--terms auto`, the nested bias
+    /// (B3).
     pub fn resultant_sd_total_n(&self) -> Option<f64> {
         let b2 = self.resultant_bias_n.unwrap_or(0.0).powi(2) + self.resultant_model_bias_n.unwrap_or(0.0).powi(2);
-        self.resultant_sd_n.map(|sd| (sd * sd + b2).sqrt())
+        self.resultant_sd_exact_n.or(self.resultant_sd_n).map(|sd| (sd * sd + b2).sqrt())
     }
 
     /// For a Fourier fit, with the first `peaks` peaks (highest first) reported.
@@ -626,11 +765,22 @@ impl FitUncertainty {
         // An unpenalised fit has no penalty bias: zero, reported as such.
         let zero = DVector::zeros(fit.params.globals.len());
         let bias = c.penalty_bias.as_ref().unwrap_or(&zero);
-        let mut loads = fourier_peaks_biased(|g| c.sd(g), Some(bias), fit, peaks);
+        let mut loads = fourier_peaks_biased(|g| c.sd(g), Some(bias), c.covariance_exact.as_ref(), fit, peaks);
         loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
         let resultant_sd_n = resultant_sd_n(&c, ev);
         let resultant_bias_n = resultant_gradient(ev).map(|(_, g)| g.dot(bias));
-        Some(Self { conditioning: c, loads, resultant_sd_n, resultant_bias_n, resultant_model_bias_n: None })
+        let resultant_sd_exact_n = match (&c.covariance_exact, resultant_gradient(ev)) {
+            (Some(ce), Some((_, g))) => Some(ce.sd(&g)),
+            _ => resultant_sd_n,
+        };
+        Some(Self {
+            conditioning: c,
+            loads,
+            resultant_sd_n,
+            resultant_bias_n,
+            resultant_model_bias_n: None,
+            resultant_sd_exact_n,
+        })
     }
 }
 
