@@ -99,8 +99,8 @@ fn the_averaged_total_sd_covers_the_base_force_of_distributed_loads() {
 }
 
 /// On point loads (the sparse order-21 fit, chosen by `--terms auto` there) the total 1-σ
-/// stays near σ: its median ratio over the draws is at most 1.5 (measured 1.0–1.35 on the
-/// paper's cases in docs/validation.md).
+/// stays near σ: its median ratio over the draws is at most 1.5 (1.2 over the 88 paper-case
+/// draws of docs/validation.md; the exact-Hessian variance is most of it).
 #[test]
 fn the_total_sd_stays_near_sigma_on_point_loads() {
     let mut ratios = Vec::new();
