@@ -494,7 +494,7 @@ fn sparse_curvature_correction(f: [f64; 2], c: f64, eps: f64, clip: bool) -> [[f
 
 /// Σ_j B_jᵀ (K_j − M_j²) B_j: the exact Hessian of the sparsity term ½λ Σ_j Δs_j ψ(|f(s_j)|)
 /// less its Gauss–Newton part, in the globals at `g` (B_j maps the coefficients to f(s_j);
-/// [`sparse_curvature_correction`]). `clip`: ψ'' < 0 set to 0, as (V1) uses it. None without
+/// `sparse_curvature_correction`). `clip`: ψ'' < 0 set to 0, as (V1) uses it. None without
 /// the sparsity term (or for point forces).
 pub fn sparse_hessian_correction(
     problem: &FitProblem,
