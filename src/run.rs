@@ -78,11 +78,7 @@ pub struct BaseForce {
 
 impl BaseForce {
     fn of(t: &trial::Trial) -> Self {
-        let z = match &t.fitted {
-            Fitted::Dirac(s) => s.fit.report.evaluation.z,
-            Fitted::Fourier(f) => f.report.evaluation.z,
-        };
-        Self { n: z.fixed_rows::<3>(0).norm(), sd_n: t.resultant_sd_n, adequate: t.adequacy.consistent }
+        Self { n: t.base_force_n(), sd_n: t.resultant_sd_n, adequate: t.adequacy.consistent }
     }
 }
 

@@ -185,6 +185,17 @@ pub fn fit_problem(scenario: &Scenario, observation: &Observation, model: &Trial
     Ok(p)
 }
 
+impl Trial {
+    /// The fitted base force |n(0)| \[N\] (the resultant of all loads for a free tip).
+    pub fn base_force_n(&self) -> f64 {
+        let z = match &self.fitted {
+            Fitted::Dirac(s) => s.fit.report.evaluation.z,
+            Fitted::Fourier(f) => f.report.evaluation.z,
+        };
+        z.fixed_rows::<3>(0).norm()
+    }
+}
+
 /// Fit `model` to `observation` of the solved `scenario` and score it. Errors are fits that
 /// failed outright (a solve that did not converge is a trial with `converged = false`).
 pub fn run(

@@ -12,7 +12,7 @@ use std::path::Path;
 use rodload::estimate::conditioning;
 use rodload::estimate::problem::FourierPenalty;
 use rodload::scenario::Scenario;
-use rodload::trial::{self, Fitted, Trial, TrialModel};
+use rodload::trial::{self, Fitted, TrialModel};
 use rodload::truth;
 
 fn scenario(rel: &str) -> Scenario {
@@ -33,14 +33,6 @@ fn binomial_quantile(n: usize, p: f64, q: f64) -> usize {
         }
     }
     n
-}
-
-fn base_force_n(t: &Trial) -> f64 {
-    let z = match &t.fitted {
-        Fitted::Dirac(s) => s.fit.report.evaluation.z,
-        Fitted::Fourier(f) => f.report.evaluation.z,
-    };
-    z.fixed_rows::<3>(0).norm()
 }
 
 #[test]
@@ -85,7 +77,7 @@ fn the_averaged_total_sd_covers_the_base_force_of_distributed_loads() {
             assert!(a.magnitude_sd_total_n >= a.magnitude_sd_n, "{case}: the total is at least σ");
             c_new += usize::from((a.magnitude_n - true_n).abs() <= 2.0 * a.magnitude_sd_total_n);
             let sd = t.resultant_sd_n.expect("σ");
-            c_old += usize::from((base_force_n(&t) - true_n).abs() <= 2.0 * sd);
+            c_old += usize::from((t.base_force_n() - true_n).abs() <= 2.0 * sd);
             n += 1;
         }
         new_in += c_new;

@@ -9,7 +9,7 @@ use rodload::estimate::auto::FourierVariant;
 use rodload::estimate::problem::FourierPenalty;
 use rodload::estimate::selection::DEFAULT_ALPHA;
 use rodload::scenario::Scenario;
-use rodload::trial::{self, Fitted, Trial, TrialModel};
+use rodload::trial::{self, Trial, TrialModel};
 use rodload::truth;
 
 fn scenario(rel: &str) -> Scenario {
@@ -27,14 +27,6 @@ fn trial(sc: &Scenario, seed: u64, model: &TrialModel) -> Trial {
     spec.seed = seed;
     let obs = truth::observe(sc, &gt, &spec).expect("observes");
     trial::run(sc, &gt, &obs, model).expect("estimates")
-}
-
-fn base_force_n(t: &Trial) -> f64 {
-    let z = match &t.fitted {
-        Fitted::Dirac(s) => s.fit.report.evaluation.z,
-        Fitted::Fourier(f) => f.report.evaluation.z,
-    };
-    z.fixed_rows::<3>(0).norm()
 }
 
 /// Issue 15 target: `--model auto` picks point forces on one and two point loads (the paper's
@@ -78,7 +70,7 @@ fn auto_picks_the_distributed_model_on_distributed_loads() {
             let s = t.selection.as_ref().expect("selection");
             assert_eq!(s.chosen, "fourier", "{case} (known base {known_base}) seed {seed}: {:?}", s.candidates);
             if known_base {
-                let rel = base_force_n(&t) / true_n - 1.0;
+                let rel = t.base_force_n() / true_n - 1.0;
                 assert!(rel.abs() <= 0.05, "{case} seed {seed}: base force {:+.1}%", 100.0 * rel);
             }
         }
