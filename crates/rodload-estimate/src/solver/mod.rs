@@ -243,7 +243,7 @@ impl LmProblem for Fit<'_> {
 
     fn merged(&self, params: &FitParams, rss_m2: f64) -> bool {
         let Some(inc) = self.incumbent else { return false };
-        if rss_m2 <= inc.rss_m2 || self.layout.forces() == 0 {
+        if rss_m2 <= inc.rss_m2 || self.layout.forces() == 0 || inc.params.globals.len() != params.globals.len() {
             return false;
         }
         let (l, scale) = (self.problem.rod.length_m, self.problem.rod.force_scale_n());
