@@ -154,8 +154,9 @@ impl Candidate {
 
     /// Set the total 1-σ from σ_e (or σ) and the two biases.
     fn set_total(&mut self) {
-        let b2 = self.base_force_bias_n.unwrap_or(0.0).powi(2) + self.base_force_model_bias_n.unwrap_or(0.0).powi(2);
-        self.base_force_sd_total_n = self.variance_sd_n().map(|sd| (sd * sd + b2).sqrt()).filter(|x| x.is_finite());
+        let biases = [self.base_force_bias_n, self.base_force_model_bias_n];
+        self.base_force_sd_total_n =
+            self.variance_sd_n().map(|sd| crate::conditioning::total_sd(sd, &biases)).filter(|x| x.is_finite());
     }
 
     /// Whether `self` is nested in the richer candidate `other` of the Fourier family: a smooth
@@ -472,10 +473,9 @@ pub fn fourier(
         }
     }
     // The nested bias (B3) of every smooth candidate, from the family's richer fits.
-    for i in 0..fitted.len() {
-        let all: Vec<Candidate> = fitted.iter().map(|c| c.candidate.clone()).collect();
+    let all: Vec<Candidate> = fitted.iter().map(|c| c.candidate.clone()).collect();
+    for (i, c) in fitted.iter_mut().enumerate() {
         let b = nested_bias_n(&all, i);
-        let c = &mut fitted[i];
         c.candidate.base_force_model_bias_n = b;
         c.candidate.set_total();
         if let Some(u) = c.uncertainty.as_mut() {

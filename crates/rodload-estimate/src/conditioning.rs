@@ -105,6 +105,13 @@ impl Conditioning {
     }
 }
 
+/// (σ_e² + Σ b²)^½: a total 1-σ, the bound of the RMS error from the variance part σ_e and the
+/// biases (absent ones count as 0).
+pub fn total_sd(variance_sd: f64, biases: &[Option<f64>]) -> f64 {
+    let b2: f64 = biases.iter().map(|b| b.unwrap_or(0.0).powi(2)).sum();
+    (variance_sd * variance_sd + b2).sqrt()
+}
+
 /// √(gᵀ C g), the 1-σ of a quantity with gradient g under the covariance C.
 fn sd(covariance: &DMatrix<f64>, grad: &DVector<f64>) -> f64 {
     grad.dot(&(covariance * grad)).max(0.0).sqrt()
@@ -131,7 +138,7 @@ pub struct LoadUncertainty {
 impl LoadUncertainty {
     /// (σ_e² + b²)^½ of the magnitude \[N\] (σ_e of (V1), σ where it is not known).
     pub fn magnitude_sd_total_n(&self) -> f64 {
-        self.magnitude_sd_exact_n.unwrap_or(self.magnitude_sd_n).hypot(self.magnitude_bias_n.unwrap_or(0.0))
+        total_sd(self.magnitude_sd_exact_n.unwrap_or(self.magnitude_sd_n), &[self.magnitude_bias_n])
     }
 }
 
@@ -754,8 +761,8 @@ impl FitUncertainty {
     /// it is not known), the penalties' bias (B2) and, under `--terms auto`, the nested bias
     /// (B3).
     pub fn resultant_sd_total_n(&self) -> Option<f64> {
-        let b2 = self.resultant_bias_n.unwrap_or(0.0).powi(2) + self.resultant_model_bias_n.unwrap_or(0.0).powi(2);
-        self.resultant_sd_exact_n.or(self.resultant_sd_n).map(|sd| (sd * sd + b2).sqrt())
+        let biases = [self.resultant_bias_n, self.resultant_model_bias_n];
+        self.resultant_sd_exact_n.or(self.resultant_sd_n).map(|sd| total_sd(sd, &biases))
     }
 
     /// For a Fourier fit, with the first `peaks` peaks (highest first) reported.
@@ -767,10 +774,11 @@ impl FitUncertainty {
         let bias = c.penalty_bias.as_ref().unwrap_or(&zero);
         let mut loads = fourier_peaks_biased(|g| c.sd(g), Some(bias), c.covariance_exact.as_ref(), fit, peaks);
         loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
-        let resultant_sd_n = resultant_sd_n(&c, ev);
-        let resultant_bias_n = resultant_gradient(ev).map(|(_, g)| g.dot(bias));
-        let resultant_sd_exact_n = match (&c.covariance_exact, resultant_gradient(ev)) {
-            (Some(ce), Some((_, g))) => Some(ce.sd(&g)),
+        let grad = resultant_gradient(ev).map(|(_, g)| g);
+        let resultant_sd_n = grad.as_ref().map(|g| c.sd(g));
+        let resultant_bias_n = grad.as_ref().map(|g| g.dot(bias));
+        let resultant_sd_exact_n = match (&c.covariance_exact, &grad) {
+            (Some(ce), Some(g)) => Some(ce.sd(g)),
             _ => resultant_sd_n,
         };
         Some(Self {
