@@ -133,7 +133,15 @@ pub fn dirac(problem: &FitProblem, count: DiracCount, opts: &LmOptions) -> Resul
             let fit = dirac::fit_n(problem, n, dirac::default_tolerance_m(&problem.observed.points_m), opts)?;
             let rms_by_terms_m = vec![fit.rms_m()];
             let rule = CountRule::FTest { alpha: super::selection::DEFAULT_ALPHA };
-            Sequential { fit, rms_by_terms_m, stages: Vec::new(), rule, tolerance_m: None, reached: true }
+            Sequential {
+                fit,
+                rms_by_terms_m,
+                stages: Vec::new(),
+                rule,
+                tolerance_m: None,
+                reached: true,
+                noise_correlation: None,
+            }
         }
         DiracCount::Select { rule, max_forces } => dirac::select(problem, rule, max_forces, opts)?,
     };

@@ -197,12 +197,206 @@ pub fn f_critical(alpha: f64, d1: f64, d2: f64) -> f64 {
 /// The test of one more force: F statistic and p-value of lowering the RSS from `rss_before`
 /// to `rss_after` with `added` more parameters (module doc).
 pub fn added_force_test(noise: &NoiseEstimate, rss_before_m2: f64, rss_after_m2: f64, added: usize) -> (f64, f64) {
-    let v = noise.max_var_m2();
-    if v <= 0.0 {
+    added_force_test_against(noise.max_var_m2(), noise.dof, rss_before_m2, rss_after_m2, added)
+}
+
+/// [`added_force_test`] against a noise variance `var_m2` with `dof` degrees of freedom (e.g.
+/// the variance along the change of a fit under correlated noise, [`CorrelatedNoise`]).
+pub fn added_force_test_against(
+    var_m2: f64,
+    dof: f64,
+    rss_before_m2: f64,
+    rss_after_m2: f64,
+    added: usize,
+) -> (f64, f64) {
+    if var_m2 <= 0.0 {
         return (f64::INFINITY, 0.0);
     }
-    let stat = (rss_before_m2 - rss_after_m2).max(0.0) / (added as f64 * v);
-    (stat, f_upper_tail(stat, added as f64, noise.dof.max(1.0)))
+    let stat = (rss_before_m2 - rss_after_m2).max(0.0) / (added as f64 * var_m2);
+    (stat, f_upper_tail(stat, added as f64, dof.max(1.0)))
+}
+
+/// False-alarm rate of the test for residuals correlated along the rod
+/// ([`CorrelatedNoise::from_residuals`]): one-sided on the lag-1 autocorrelation of each normal
+/// component, Bonferroni over the two.
+pub const CORRELATION_ALPHA: f64 = 0.01;
+
+/// Lags (in points) of the variogram that [`CorrelatedNoise::from_residuals`] fits.
+pub const VARIOGRAM_LAGS: usize = 12;
+
+/// Largest correlation between neighbouring points of the correlated part (a correlation
+/// length of about 20 points): an error smoother than that is a shape, not noise.
+pub const MAX_RHO: f64 = 0.95;
+
+/// Residual noise that may be correlated along the rod (issue 24): per normal component
+/// c ∈ {1, 2} (the frames of [`normal_frames`]),
+///
+/// ```text
+/// Cov(ε_{c,i}, ε_{c,j}) = w_c δ_ij + g_c ρ^|i−j|        (white + AR(1) in the point index)
+/// ```
+///
+/// The fourth differences of [`NoiseEstimate`] cancel a smooth error (they see w_c only), so a
+/// count test against them buys significance for every force that fits a little of it. The
+/// correlated part is estimated from a fit's residuals by their variogram
+/// V_c(k) = ½ E(r_{c,i+k} − r_{c,i})² = w_c + g_c (1 − ρ^k), k = 1 … [`VARIOGRAM_LAGS`]:
+/// at short lags a fit's smooth columns (base pose, forces) remove almost nothing from it,
+/// unlike the residuals' variance or their sum of autocovariances, which the fit's smooth
+/// columns absorb. The force-count test then measures an added force against the noise
+/// variance along the change it makes to the fitted shape u (a smooth vector):
+/// u'Σu / u'u = w_c + g_c Σ_ij u_i u_j ρ^|i−j| / Σ u_i², up to (1 + ρ)/(1 − ρ) times g_c.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CorrelatedNoise {
+    /// White variance w_c per normal component \[m²\].
+    pub white_var_m2: [f64; 2],
+    /// Correlated variance g_c per normal component \[m²\] (zero when not detected).
+    pub correlated_var_m2: [f64; 2],
+    /// Correlation ρ between neighbouring points of the correlated part.
+    pub rho: f64,
+    /// The detection statistic: the larger of √N r₁ over the two components (r₁ the lag-1
+    /// autocorrelation of the residuals), N(0, 1) for white residuals.
+    pub lag1_z: f64,
+    /// Whether the residuals are correlated at [`CORRELATION_ALPHA`].
+    pub detected: bool,
+    /// Degrees of freedom of the correlated estimate: k N (1 − ρ)/(1 + ρ), the number of
+    /// effectively independent residual components.
+    pub dof: f64,
+}
+
+impl CorrelatedNoise {
+    /// The noise model of a fit's `residuals` at its `model_points` (module doc). Fewer than
+    /// 4 × [`VARIOGRAM_LAGS`] points: white, not detected.
+    pub fn from_residuals(residuals: &[Vector3<f64>], model_points: &[Vector3<f64>]) -> Self {
+        let n = residuals.len();
+        let white = |v: [f64; 2]| Self {
+            white_var_m2: v,
+            correlated_var_m2: [0.0; 2],
+            rho: 0.0,
+            lag1_z: 0.0,
+            detected: false,
+            dof: 2.0 * n as f64,
+        };
+        let frames = normal_frames(model_points);
+        if n < 4 * VARIOGRAM_LAGS || frames.len() != n {
+            return white([0.0; 2]);
+        }
+        let comps: [Vec<f64>; 2] =
+            std::array::from_fn(|c| residuals.iter().zip(&frames).map(|(r, e)| r.dot(&e[c])).collect());
+        let sq = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>();
+        let var0 = [sq(&comps[0]) / n as f64, sq(&comps[1]) / n as f64];
+        let big = var0[0].max(var0[1]);
+        // A component with under 1% of the other's variance (noise confined to a plane) is
+        // left out of the detection and the fit.
+        let active = [var0[0] > 1e-2 * big, var0[1] > 1e-2 * big];
+        let lag1_z = (0..2)
+            .filter(|&c| active[c])
+            .map(|c| {
+                let a = &comps[c];
+                let r1 = a.windows(2).map(|w| w[0] * w[1]).sum::<f64>() / sq(a);
+                r1 * (n as f64).sqrt()
+            })
+            .fold(f64::NEG_INFINITY, f64::max);
+        let normal = Normal::standard();
+        let z_crit = normal.inverse_cdf(1.0 - 0.5 * CORRELATION_ALPHA);
+        if !(big > 0.0 && lag1_z > z_crit) {
+            return Self { lag1_z: lag1_z.max(0.0), ..white(var0) };
+        }
+        let vario: [Vec<f64>; 2] = std::array::from_fn(|c| {
+            let a = &comps[c];
+            (1..=VARIOGRAM_LAGS)
+                .map(|k| a.windows(k + 1).map(|w| (w[k] - w[0]).powi(2)).sum::<f64>() / (2.0 * (n - k) as f64))
+                .collect()
+        });
+        // For each ρ on a grid, (w_c, g_c) ≥ 0 by least squares; the ρ of the smallest
+        // squared misfit, each component's relative to its own level.
+        let mut best = (f64::INFINITY, 0.0, [[0.0; 2]; 2]);
+        for step in 1..=((MAX_RHO * 100.0).round() as usize) {
+            let rho = step as f64 / 100.0;
+            let x: Vec<f64> = (1..=VARIOGRAM_LAGS).map(|k| 1.0 - rho.powi(k as i32)).collect();
+            let mut cost = 0.0;
+            let mut wg = [[0.0; 2]; 2];
+            for c in (0..2).filter(|&c| active[c]) {
+                let (w, g) = nonnegative_line_fit(&x, &vario[c]);
+                let scale = var0[c].max(1e-300);
+                cost += x.iter().zip(&vario[c]).map(|(xi, v)| ((w + g * xi - v) / scale).powi(2)).sum::<f64>();
+                wg[c] = [w, g];
+            }
+            if cost < best.0 {
+                best = (cost, rho, wg);
+            }
+        }
+        let (_, rho, wg) = best;
+        let k = active.iter().filter(|a| **a).count() as f64;
+        Self {
+            white_var_m2: [wg[0][0], wg[1][0]],
+            correlated_var_m2: [wg[0][1], wg[1][1]],
+            rho,
+            lag1_z,
+            detected: true,
+            dof: (k * n as f64 * (1.0 - rho) / (1.0 + rho)).max(1.0),
+        }
+    }
+
+    /// The noise variance along a change `change` of the fitted shape (per point, e.g. the
+    /// difference of two fits' model points), in the normal frames of `model_points`: the larger
+    /// over the two components of (w_c Σu_i² + g_c Σ_ij u_i u_j ρ^|i−j|) / Σu_i² \[m²\]; the white
+    /// variance when the change is zero.
+    pub fn var_along_m2(&self, change: &[Vector3<f64>], model_points: &[Vector3<f64>]) -> f64 {
+        let frames = normal_frames(model_points);
+        (0..2)
+            .map(|c| {
+                let u: Vec<f64> = change.iter().zip(&frames).map(|(d, e)| d.dot(&e[c])).collect();
+                let uu: f64 = u.iter().map(|x| x * x).sum();
+                if uu <= 0.0 {
+                    return self.white_var_m2[c] + self.correlated_var_m2[c];
+                }
+                // Σ_ij u_i u_j ρ^|i−j| = 2 Σ_i u_i f_i − Σ u_i², f_i = u_i + ρ f_{i−1}.
+                let mut f = 0.0;
+                let cross: f64 = u
+                    .iter()
+                    .map(|&x| {
+                        f = x + self.rho * f;
+                        x * f
+                    })
+                    .sum();
+                self.white_var_m2[c] + self.correlated_var_m2[c] * (2.0 * cross - uu) / uu
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Whether the residuals are smoother than any noise model: correlated, with ρ at
+    /// [`MAX_RHO`]. They hold a shape the fit misses (a variogram still rising at
+    /// [`VARIOGRAM_LAGS`]), not noise.
+    pub fn saturated(&self) -> bool {
+        self.detected && self.rho >= MAX_RHO - 1e-9
+    }
+
+    /// RMS of the correlated part per point, √(g_1 + g_2) \[m\].
+    pub fn correlated_rms_m(&self) -> f64 {
+        (self.correlated_var_m2[0] + self.correlated_var_m2[1]).sqrt()
+    }
+
+    /// Correlation length of the correlated part in points, −1/ln ρ (0 when white).
+    pub fn correlation_points(&self) -> f64 {
+        if self.rho > 0.0 { -1.0 / self.rho.ln() } else { 0.0 }
+    }
+}
+
+/// Least squares of y ≈ w + g x with w, g ≥ 0.
+fn nonnegative_line_fit(x: &[f64], y: &[f64]) -> (f64, f64) {
+    let n = x.len() as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let sxx: f64 = x.iter().map(|xi| (xi - mx).powi(2)).sum();
+    let sxy: f64 = x.iter().zip(y).map(|(xi, yi)| (xi - mx) * (yi - my)).sum();
+    let g = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+    let w = my - g * mx;
+    if g < 0.0 {
+        (my.max(0.0), 0.0)
+    } else if w < 0.0 {
+        let sx2: f64 = x.iter().map(|xi| xi * xi).sum();
+        (0.0, if sx2 > 0.0 { (x.iter().zip(y).map(|(a, b)| a * b).sum::<f64>() / sx2).max(0.0) } else { 0.0 })
+    } else {
+        (w, g)
+    }
 }
 
 /// Whether a fit explains the data: its residual against the noise, and the order of the

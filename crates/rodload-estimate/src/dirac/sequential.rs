@@ -9,7 +9,7 @@ use super::{
 use crate::error::EstimateError;
 use crate::layout;
 use crate::problem::FitProblem;
-use crate::selection::{self, NoiseEstimate};
+use crate::selection::{self, CorrelatedNoise, NoiseEstimate};
 use crate::solver::{self, LmOptions, Termination};
 
 /// How the sequential procedure decides the number of point forces.
@@ -69,17 +69,38 @@ pub struct Sequential {
     /// Whether the rule finished: the tolerance was reached, or (F-test) a further force was
     /// not significant before `max_forces`.
     pub reached: bool,
+    /// The residual noise model of the selected fit (F-test rule only): whether its residuals
+    /// are correlated along the rod, and how ([`CorrelatedNoise`]); the count test measured
+    /// each added force against it.
+    pub noise_correlation: Option<CorrelatedNoise>,
 }
 
 /// The stages of a list of fits (counts in order), each tested against the one before with the
-/// floored noise estimate ([`NoiseEstimate::floored`]), with `selected` the chosen count.
-fn stages_of(noise: &NoiseEstimate, fits: &[(usize, f64)], np: usize, selected: usize) -> Vec<Stage> {
+/// floored noise estimate ([`NoiseEstimate::floored`]), or with the noise variance and dof
+/// `against(terms)` that the test of the step to `terms` used; `selected` the chosen count.
+fn stages_of(
+    noise: &NoiseEstimate,
+    fits: &[(usize, f64)],
+    np: usize,
+    selected: usize,
+    against: impl Fn(usize) -> Option<(f64, f64)>,
+) -> Vec<Stage> {
     let mut out: Vec<Stage> = Vec::with_capacity(fits.len());
     for (j, &(terms, rms_m)) in fits.iter().enumerate() {
         let rss_m2 = rms_m * rms_m * np as f64;
         let (statistic, p_value) = match j.checked_sub(1).map(|i| fits[i]) {
             Some((before, rms_b)) => {
-                let (f, p) = added_force_test(noise, rms_b * rms_b * np as f64, rss_m2, terms - before);
+                let rss_b = rms_b * rms_b * np as f64;
+                let (f, p) = match against(terms) {
+                    Some((var, dof)) => selection::added_force_test_against(
+                        var,
+                        dof,
+                        rss_b,
+                        rss_m2,
+                        selection::PARAMS_PER_FORCE * (terms - before),
+                    ),
+                    None => added_force_test(noise, rss_b, rss_m2, terms - before),
+                };
                 (Some(f), Some(p))
             }
             None => (None, None),
@@ -184,7 +205,7 @@ pub fn sequential(
     let reached = fit.rms_m() <= tolerance_m;
     let noise = NoiseEstimate::from_points(&problem.observed.points_m).floored(l);
     let tried: Vec<(usize, f64)> = rms_by_terms_m.iter().enumerate().map(|(k, &r)| (k + 1, r)).collect();
-    let stages = stages_of(&noise, &tried, problem.observed.len(), fit.forces.len());
+    let stages = stages_of(&noise, &tried, problem.observed.len(), fit.forces.len(), |_| None);
     Ok(Sequential {
         fit,
         rms_by_terms_m,
@@ -192,6 +213,7 @@ pub fn sequential(
         rule: CountRule::Tolerance { rms_m: tolerance_m },
         tolerance_m: Some(tolerance_m),
         reached,
+        noise_correlation: None,
     })
 }
 
@@ -310,7 +332,9 @@ pub fn sequential_test(
             counts.screened_rss[k] = None;
             counts.elapsed[k] += t_count.elapsed().as_secs_f64();
             let to = counts.fits[k].clone().expect("just fitted");
-            if !tests.significant(&from, &to) {
+            let step = tests.step(&from, &to);
+            counts.against[k] = Some((step.var_m2, step.dof));
+            if !tests.significant(&from, &to, &step) {
                 continue;
             }
             // Significant: make sure the count it is tested against is at its optimum.
@@ -323,7 +347,9 @@ pub fn sequential_test(
                     counts.fits[selected] = Some(refit);
                     current = None;
                     let from = counts.fits[selected].as_ref().expect("just set");
-                    if !tests.significant(from, &to) {
+                    let step = tests.step(from, &to);
+                    counts.against[k] = Some((step.var_m2, step.dof));
+                    if !tests.significant(from, &to, &step) {
                         continue;
                     }
                 }
@@ -351,7 +377,17 @@ pub fn sequential_test(
     }
     counts.elapsed[selected] += t_finish.elapsed().as_secs_f64();
     let (stages, rms_by_terms_m) = counts.stages(&tests.floored, problem.observed.len(), tried, selected);
-    Ok(Sequential { fit, rms_by_terms_m, stages, rule: CountRule::FTest { alpha }, tolerance_m: None, reached })
+    let ev = &fit.report.evaluation;
+    let noise_correlation = Some(CorrelatedNoise::from_residuals(&ev.residuals, &ev.model_points));
+    Ok(Sequential {
+        fit,
+        rms_by_terms_m,
+        stages,
+        rule: CountRule::FTest { alpha },
+        tolerance_m: None,
+        reached,
+        noise_correlation,
+    })
 }
 
 /// The options of [`sequential_test`]'s exploratory fits: given up when still far above the
@@ -417,24 +453,71 @@ impl<'a> Tests<'a> {
             .is_none_or(|u| u.loads.iter().all(|l| l.magnitude_n >= self.z_alpha * l.magnitude_sd_n))
     }
 
-    /// Whether the step from `from` to `to` is significant. The Wald condition presumes a
+    /// The F-test of the step from `from` to `to`, against the noise of the fits' residuals
+    /// ([`Tests::against`]). Against the smaller fit's noise model (the null hypothesis's) and
+    /// the larger's, the larger p-value: a spurious force absorbs some of a smooth error, so
+    /// the larger fit's residuals understate it. But when the smaller fit's residuals are
+    /// smoother than any noise model ([`CorrelatedNoise::saturated`]: they hold the shape it
+    /// misses, not noise), against the larger's alone.
+    fn step(&self, from: &DiracFit, to: &DiracFit) -> Step {
+        let (ev_to, ev_from) = (&to.report.evaluation, &from.report.evaluation);
+        let change: Vec<_> = ev_to.model_points.iter().zip(&ev_from.model_points).map(|(a, b)| a - b).collect();
+        let q = selection::PARAMS_PER_FORCE * (to.forces.len() - from.forces.len());
+        let (var_to, dof_to, _) = self.against(to, &change);
+        let p_to = selection::added_force_test_against(var_to, dof_to, rss(from), rss(to), q).1;
+        let (var_null, dof_null, misfit) = self.against(from, &change);
+        let p_null = selection::added_force_test_against(var_null, dof_null, rss(from), rss(to), q).1;
+        let (p, var_m2, dof) =
+            if misfit || p_to >= p_null { (p_to, var_to, dof_to) } else { (p_null, var_null, dof_null) };
+        Step { p, var_m2, dof }
+    }
+
+    /// The noise variance \[m²\] and dof to measure a change `change` of the fitted shape
+    /// against, from the residuals of `fit`. When they are correlated along the rod
+    /// ([`CorrelatedNoise`], tested at [`selection::CORRELATION_ALPHA`]): the noise variance along
+    /// the change, at least the floored white estimate, with the correlated estimate's fewer
+    /// dof (a smooth sensor error is as large along a force's smooth signature as its
+    /// long-range variance, which fourth differences do not see). White residuals: the floored
+    /// white estimate of [`selection::added_force_test`].
+    /// Also whether the residuals are saturated ([`CorrelatedNoise::saturated`]).
+    fn against(&self, fit: &DiracFit, change: &[nalgebra::Vector3<f64>]) -> (f64, f64, bool) {
+        let ev = &fit.report.evaluation;
+        let corr = CorrelatedNoise::from_residuals(&ev.residuals, &ev.model_points);
+        if corr.detected {
+            let along = corr.var_along_m2(change, &ev.model_points);
+            (along.max(self.floored.max_var_m2()), corr.dof.min(self.floored.dof), corr.saturated())
+        } else {
+            (self.floored.max_var_m2(), self.floored.dof, false)
+        }
+    }
+
+    /// Whether the step from `from` to `to` ([`Tests::step`]) is significant. The Wald condition presumes a
     /// correct model, and it only keeps a fit that already explains the data from gaining a
     /// meaningless force: a step from a fit that does not explain the data, or to one that does
     /// not (its covariance scaled by a residual full of misfit), is not held to it. And it only
     /// judges marginal steps (α/100 ≤ p < α), where the location search makes the F-test's
     /// nominal rate least trustworthy; a step far beyond noise stands on the F-test.
-    fn significant(&self, from: &DiracFit, to: &DiracFit) -> bool {
-        let p = added_force_test(&self.floored, rss(from), rss(to), to.forces.len() - from.forces.len()).1;
+    fn significant(&self, from: &DiracFit, to: &DiracFit, step: &Step) -> bool {
+        let p = step.p;
         p < self.alpha
             && (p < WALD_BAND * self.alpha || !self.adequate(from) || !self.adequate(to) || self.distinct(to))
     }
 }
 
+/// One step's F-test ([`Tests::step`]): its p-value, and the noise variance \[m²\] and dof it
+/// was measured against.
+struct Step {
+    p: f64,
+    var_m2: f64,
+    dof: f64,
+}
+
 /// Per count of [`sequential_test`]: the best fit found, or the scan's RSS when the count was
-/// screened, and the wall time spent on it.
+/// screened, the noise variance and dof its last test used, and the wall time spent on it.
 struct Counts {
     fits: Vec<Option<DiracFit>>,
     screened_rss: Vec<Option<f64>>,
+    against: Vec<Option<(f64, f64)>>,
     elapsed: Vec<f64>,
 }
 
@@ -443,6 +526,7 @@ impl Counts {
         Self {
             fits: vec![None; max_forces + 1],
             screened_rss: vec![None; max_forces + 1],
+            against: vec![None; max_forces + 1],
             elapsed: vec![0.0; max_forces + 1],
         }
     }
@@ -458,7 +542,8 @@ impl Counts {
         let counts: Vec<usize> =
             (0..=tried).filter(|&j| self.fits[j].is_some() || self.screened_rss[j].is_some()).collect();
         let listed: Vec<(usize, f64)> = counts.iter().map(|&j| (j, rms_of(j))).collect();
-        let mut stages = stages_of(floored, &listed, np, selected);
+        // The noise its last test measured a count against (from the count selected then).
+        let mut stages = stages_of(floored, &listed, np, selected, |t| self.against[t]);
         for st in &mut stages {
             st.screened = self.fits[st.terms].is_none();
             st.elapsed_s = self.elapsed[st.terms];
