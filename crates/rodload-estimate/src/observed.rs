@@ -6,18 +6,39 @@ use nalgebra::Vector3;
 
 use crate::error::EstimateError;
 
-/// The data d_i of eq. (1) and the nominal arc lengths s_i* = i h, h = L/(N_p − 1).
+/// The data d_i of eq. (1) and their nominal arc lengths s_i* = k_i h, h = S/(K − 1): the
+/// points were taken at K even slots over the arc S they cover (S = L unless the tip is
+/// missing, [`ObservedPoints::covered_m`]), point i at slot k_i (k_i = i unless outliers were
+/// dropped, [`ObservedPoints::dropped`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObservedPoints {
     /// Points d_i \[m\].
     pub points_m: Vec<Vector3<f64>>,
+    /// Slot k_i of each point.
+    slot: Vec<usize>,
+    /// Number of slots K (the rows read).
+    slots: usize,
+    /// The arc S covered when the tip is missing \[m\] (None: the whole rod).
+    covered_m: Option<f64>,
+    /// Rows (0-based, of the input) dropped as outliers.
+    dropped: Vec<usize>,
 }
 
 /// The fewest points a fit accepts.
 pub const MIN_POINTS: usize = 8;
 
-/// The shortest arc span of the points accepted, as a fraction of the rod length.
-pub const MIN_SPAN_FRACTION: f64 = 0.9;
+/// The shortest arc span of the points accepted, as a fraction of the rod length: a shorter
+/// span is more likely a wrong `length_m` than a missed tip. A span between this and a
+/// quarter spacing short of L is a missing tip: the points' nominal arc lengths cover the
+/// span, not L ([`ObservedPoints::covered_m`]).
+pub const MIN_SPAN_FRACTION: f64 = 0.85;
+
+/// False-alarm rate of the outlier test of [`ObservedPoints::new`], for the whole point set.
+pub const OUTLIER_ALPHA: f64 = 0.01;
+
+/// Most points the outlier test drops, as a fraction of them: beyond that the data are not
+/// points with a few outliers.
+pub const MAX_OUTLIER_FRACTION: f64 = 0.1;
 /// The longest arc span of the points accepted, as a fraction of the rod length.
 pub const MAX_SPAN_FRACTION: f64 = 1.1;
 
@@ -104,7 +125,75 @@ impl ObservedPoints {
                 100.0 * MAX_SPAN_FRACTION
             )));
         }
-        Ok(Self { points_m })
+        let n = points_m.len();
+        let mut out = Self { points_m, slot: (0..n).collect(), slots: n, covered_m: None, dropped: Vec::new() };
+        out.drop_outliers();
+        let covered = covered_arc_m(&out.points_m);
+        if covered < length_m - 0.25 * length_m / (n - 1) as f64 {
+            out.covered_m = Some(covered);
+        }
+        Ok(out)
+    }
+
+    /// The outlier test: each point against the cubic through its six nearest neighbours (by
+    /// index), normal to the local tangent, with the noise of [`NoiseEstimate::from_points`]
+    /// (trimmed, so the outliers barely move it). Under white noise the deviation e_i has
+    /// per-component variance v_c (1 + c_i), c_i = x_0ᵀ(XᵀX)⁻¹x_0 the cubic's prediction
+    /// variance at the point (0.5 in the interior), so Σ_c e_c²/(v_c (1 + c_i)) ~ χ²₂, and a
+    /// point is an outlier above χ²₂'s quantile at [`OUTLIER_ALPHA`] / N_p (Bonferroni over the
+    /// points). The worst is dropped and the test repeated, at most [`MAX_OUTLIER_FRACTION`]
+    /// of the points. A smooth error is predicted by the neighbours' cubic, and a point
+    /// load's kink moves the cubic by about h³ P/(E I) (a micrometre on the paper's wire), so
+    /// neither is taken for an outlier.
+    fn drop_outliers(&mut self) {
+        let n = self.points_m.len();
+        let max_drop = (MAX_OUTLIER_FRACTION * n as f64).floor() as usize;
+        let noise = crate::selection::NoiseEstimate::from_points(&self.points_m);
+        let scale = noise.var_m2[0].max(noise.var_m2[1]);
+        if scale <= 0.0 || n < 2 * CUBIC_NEIGHBOURS {
+            return;
+        }
+        // Floor each component at 1% of the other (noise confined to a plane).
+        let var = noise.var_m2.map(|v| v.max(1e-2 * scale));
+        let threshold = -2.0 * (OUTLIER_ALPHA / n as f64).ln();
+        let mut keep: Vec<usize> = (0..n).collect();
+        while self.dropped.len() < max_drop && keep.len() > 2 * CUBIC_NEIGHBOURS {
+            let pts: Vec<Vector3<f64>> = keep.iter().map(|&i| self.points_m[i]).collect();
+            let slots: Vec<f64> = keep.iter().map(|&i| self.slot[i] as f64).collect();
+            let frames = crate::selection::normal_frames(&pts);
+            let worst = (0..pts.len())
+                .filter_map(|j| {
+                    let (e, c) = cubic_deviation(&pts, &slots, j)?;
+                    let stat: f64 = (0..2).map(|k| e.dot(&frames[j][k]).powi(2) / (var[k] * (1.0 + c))).sum();
+                    Some((stat, j))
+                })
+                .max_by(|a, b| a.0.total_cmp(&b.0));
+            match worst {
+                Some((stat, j)) if stat > threshold => {
+                    self.dropped.push(keep[j]);
+                    keep.remove(j);
+                }
+                _ => break,
+            }
+        }
+        if self.dropped.is_empty() {
+            return;
+        }
+        self.dropped.sort_unstable();
+        self.points_m = keep.iter().map(|&i| self.points_m[i]).collect();
+        self.slot = keep.iter().map(|&i| self.slot[i]).collect();
+    }
+
+    /// Rows (0-based, in the input's order) dropped as outliers by [`ObservedPoints::new`].
+    pub fn dropped(&self) -> &[usize] {
+        &self.dropped
+    }
+
+    /// The arc the points cover when it is short of the rod by more than a quarter of the
+    /// nominal spacing (a missing tip) \[m\]; None when they cover the whole rod. Measured by
+    /// [`covered_arc_m`].
+    pub fn covered_m(&self) -> Option<f64> {
+        self.covered_m
     }
 
     /// Read `x_m,y_m,z_m` rows from a CSV file.
@@ -201,16 +290,78 @@ impl ObservedPoints {
         self.points_m.is_empty()
     }
 
-    /// Nominal spacing h = L/(N_p − 1) \[m\].
+    /// Nominal spacing h = S/(K − 1) of the K slots over the covered arc S \[m\] (S = L
+    /// unless the tip is missing).
     pub fn spacing_m(&self, length_m: f64) -> f64 {
-        length_m / (self.len() - 1) as f64
+        self.covered_m.unwrap_or(length_m) / (self.slot_count() - 1) as f64
     }
 
-    /// Nominal arc lengths s_i* \[m\].
+    /// Nominal arc lengths s_i* = k_i h \[m\] (the last slot at S exactly).
     pub fn nominal_s_m(&self, length_m: f64) -> Vec<f64> {
-        let n = self.len();
-        (0..n).map(|i| if i + 1 == n { length_m } else { i as f64 * self.spacing_m(length_m) }).collect()
+        let k = self.slot_count();
+        let end = self.covered_m.unwrap_or(length_m);
+        let h = self.spacing_m(length_m);
+        (0..self.len()).map(|i| self.slot_of(i)).map(|j| if j + 1 == k { end } else { j as f64 * h }).collect()
     }
+
+    /// The number of slots K: the rows read (the points, unless some were dropped).
+    fn slot_count(&self) -> usize {
+        if self.slot.len() == self.len() { self.slots } else { self.len() }
+    }
+
+    /// The slot of point i (i itself when the points were changed after [`ObservedPoints::new`]).
+    fn slot_of(&self, i: usize) -> usize {
+        if self.slot.len() == self.len() { self.slot[i] } else { i }
+    }
+}
+
+/// Neighbours of each point in the outlier test's cubic.
+const CUBIC_NEIGHBOURS: usize = 6;
+
+/// The deviation of point j from the cubic (in the slot index) through its
+/// [`CUBIC_NEIGHBOURS`] nearest neighbours, and the cubic's prediction variance factor c_j at
+/// it (module doc of [`ObservedPoints::drop_outliers`]). None when the fit is singular.
+fn cubic_deviation(pts: &[Vector3<f64>], slots: &[f64], j: usize) -> Option<(Vector3<f64>, f64)> {
+    let n = pts.len();
+    let lo = j.saturating_sub(CUBIC_NEIGHBOURS / 2).min(n - CUBIC_NEIGHBOURS - 1);
+    let nb: Vec<usize> = (lo..=lo + CUBIC_NEIGHBOURS).filter(|&i| i != j).collect();
+    let mut xtx = nalgebra::Matrix4::<f64>::zeros();
+    let mut xty = nalgebra::Matrix4x3::<f64>::zeros();
+    for &i in &nb {
+        let t = (slots[i] - slots[j]) / CUBIC_NEIGHBOURS as f64;
+        let x = nalgebra::Vector4::new(1.0, t, t * t, t * t * t);
+        xtx += x * x.transpose();
+        xty += x * pts[i].transpose();
+    }
+    let inv = xtx.try_inverse()?;
+    let coef = inv * xty;
+    let predicted = Vector3::new(coef[(0, 0)], coef[(0, 1)], coef[(0, 2)]);
+    Some((pts[j] - predicted, inv[(0, 0)]))
+}
+
+/// The arc length through the points \[m\]: [`arc_span_m`]'s chords, each lengthened by the arc
+/// of the circle that turns by the mean angle φ at its two ends, c (1 + φ²/24) (the chord of an
+/// arc of curvature κ is short by κ²c³/24, φ ≈ κ c), so that a short span means a missing tip
+/// and not a bent rod.
+pub fn covered_arc_m(points_m: &[Vector3<f64>]) -> f64 {
+    let n = points_m.len();
+    if n < 2 {
+        return 0.0;
+    }
+    let chords = (n - 1).min(20);
+    let idx = |k: usize| (k * (n - 1) + chords / 2) / chords;
+    let c: Vec<Vector3<f64>> = (0..chords).map(|k| points_m[idx(k + 1)] - points_m[idx(k)]).collect();
+    let turn = |a: usize, b: usize| c[a].angle(&c[b]);
+    (0..chords)
+        .map(|k| {
+            let ends: Vec<f64> = [k.checked_sub(1).map(|a| turn(a, k)), (k + 1 < chords).then(|| turn(k, k + 1))]
+                .into_iter()
+                .flatten()
+                .collect();
+            let phi = if ends.is_empty() { 0.0 } else { ends.iter().sum::<f64>() / ends.len() as f64 };
+            c[k].norm() * (1.0 + phi * phi / 24.0)
+        })
+        .sum()
 }
 
 /// Chords of the turning test of [`ObservedPoints::check_shape`].
