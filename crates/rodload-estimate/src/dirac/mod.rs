@@ -288,7 +288,62 @@ struct Origin<'a, 'p> {
 /// `good_enough_m`. With `count` below [`STARTS`], only `count` locations (or pairs) of the scan
 /// and the previous optimum are tried (no splits, no unloaded pairs, no growth from `extra`):
 /// the probe of whether an adequate fit's best extension can be significant at all.
+///
+/// A failed search: one more force that ends worse than `from` (which it contains, with the new
+/// force at zero) missed the basin, as the linearised starts do under a large deflection (a
+/// 0.25 m wire with its tip turned 180°: one force at 47.7 mm RMS against 42 mm unloaded). It
+/// is retried from `from` with the new force at zero, and at a quarter of its linearised
+/// magnitude, at the scan's locations and at a quarter, half and three quarters of L, none
+/// given up early ([`retry_starts`]).
 fn fit_count(
+    problem: &FitProblem,
+    k: usize,
+    origin: Origin<'_, '_>,
+    good_enough_m: f64,
+    opts: &LmOptions,
+    count: usize,
+) -> Result<DiracFit, EstimateError> {
+    let fit = fit_count_from_starts(problem, k, origin, good_enough_m, opts, count);
+    let from = origin.from;
+    let failed = match &fit {
+        Ok(f) => f.rms_m() > from.rms_m(),
+        Err(_) => true,
+    };
+    if !failed || k != from.forces.len() + 1 {
+        return fit;
+    }
+    let mut best = Best { fit: fit.ok(), ..Best::default() };
+    let starts = retry_starts(problem, from, origin.scan)?;
+    best.run(problem, k, &starts, Some(from), good_enough_m, &LmOptions { abandon: None, ..*opts })?;
+    best.result(k)
+}
+
+/// The starts of [`fit_count`]'s retry after a failed search for one more force than `from`.
+fn retry_starts(
+    problem: &FitProblem,
+    from: &DiracFit,
+    scan: &LazyScan<'_>,
+) -> Result<Vec<Vec<ForceGuess>>, EstimateError> {
+    let l = problem.rod.length_m;
+    let kept: Vec<ForceGuess> = from.forces.iter().map(|f| (f.s_m, f.local_n.x, f.local_n.y)).collect();
+    let with = |new: ForceGuess| {
+        let mut f = kept.clone();
+        f.push(new);
+        f
+    };
+    let mut starts = Vec::new();
+    for start in scan.get()?.single_starts(l, false, STARTS) {
+        if let Some(&(a, cx, cy)) = start.last() {
+            starts.push(with((a, 0.0, 0.0)));
+            starts.push(with((a, 0.25 * cx, 0.25 * cy)));
+        }
+    }
+    starts.extend([0.25, 0.5, 0.75].map(|f| with(((f * l).max(problem.keep_out_m), 0.0, 0.0))));
+    Ok(starts)
+}
+
+/// [`fit_count`] from its starts, without the retry.
+fn fit_count_from_starts(
     problem: &FitProblem,
     k: usize,
     origin: Origin<'_, '_>,

@@ -340,7 +340,7 @@ pub fn sequential_test(
             // Significant: make sure the count it is tested against is at its optimum.
             if selected > 0 {
                 let t_refit = std::time::Instant::now();
-                let starts = removal_starts(&to, added);
+                let starts = removal_starts(problem, &to, added);
                 let refit = best_of(problem, selected, &starts, Some(&to), 0.0, &stage_opts)?;
                 counts.elapsed[selected] += t_refit.elapsed().as_secs_f64();
                 if refit.rms_m() < from.rms_m() {
@@ -456,16 +456,18 @@ impl<'a> Tests<'a> {
     /// The F-test of the step from `from` to `to`, against the noise of the fits' residuals
     /// ([`Tests::against`]). Against the smaller fit's noise model (the null hypothesis's) and
     /// the larger's, the larger p-value: a spurious force absorbs some of a smooth error, so
-    /// the larger fit's residuals understate it. But when the smaller fit's residuals are
-    /// smoother than any noise model ([`CorrelatedNoise::saturated`]: they hold the shape it
-    /// misses, not noise), against the larger's alone.
+    /// the larger fit's residuals understate it. But against the larger's alone when the
+    /// smaller fit's residuals hold a shape it misses rather than noise: when the larger fit's
+    /// residuals are white (the added forces explained all of the smaller's correlation), or
+    /// the smaller's are smoother than any noise model ([`CorrelatedNoise::saturated`]).
     fn step(&self, from: &DiracFit, to: &DiracFit) -> Step {
         let (ev_to, ev_from) = (&to.report.evaluation, &from.report.evaluation);
         let change: Vec<_> = ev_to.model_points.iter().zip(&ev_from.model_points).map(|(a, b)| a - b).collect();
         let q = selection::PARAMS_PER_FORCE * (to.forces.len() - from.forces.len());
-        let (var_to, dof_to, _) = self.against(to, &change);
+        let (var_to, dof_to, to_white) = self.against(to, &change);
         let p_to = selection::added_force_test_against(var_to, dof_to, rss(from), rss(to), q).1;
-        let (var_null, dof_null, misfit) = self.against(from, &change);
+        let (var_null, dof_null, saturated) = self.against(from, &change);
+        let misfit = saturated == Some(true) || to_white.is_none();
         let p_null = selection::added_force_test_against(var_null, dof_null, rss(from), rss(to), q).1;
         let (p, var_m2, dof) =
             if misfit || p_to >= p_null { (p_to, var_to, dof_to) } else { (p_null, var_null, dof_null) };
@@ -479,15 +481,15 @@ impl<'a> Tests<'a> {
     /// dof (a smooth sensor error is as large along a force's smooth signature as its
     /// long-range variance, which fourth differences do not see). White residuals: the floored
     /// white estimate of [`selection::added_force_test`].
-    /// Also whether the residuals are saturated ([`CorrelatedNoise::saturated`]).
-    fn against(&self, fit: &DiracFit, change: &[nalgebra::Vector3<f64>]) -> (f64, f64, bool) {
+    /// Also, when they are correlated, whether they are saturated ([`CorrelatedNoise::saturated`]).
+    fn against(&self, fit: &DiracFit, change: &[nalgebra::Vector3<f64>]) -> (f64, f64, Option<bool>) {
         let ev = &fit.report.evaluation;
         let corr = CorrelatedNoise::from_residuals(&ev.residuals, &ev.model_points);
         if corr.detected {
             let along = corr.var_along_m2(change, &ev.model_points);
-            (along.max(self.floored.max_var_m2()), corr.dof.min(self.floored.dof), corr.saturated())
+            (along.max(self.floored.max_var_m2()), corr.dof.min(self.floored.dof), Some(corr.saturated()))
         } else {
-            (self.floored.max_var_m2(), self.floored.dof, false)
+            (self.floored.max_var_m2(), self.floored.dof, None)
         }
     }
 
@@ -561,16 +563,48 @@ fn keep_better(slot: &mut Option<DiracFit>, fit: DiracFit) {
 }
 
 /// Starts for `fit.forces.len() − removed` forces: `fit` with each choice of `removed` (1 or 2)
-/// of its forces left out.
-fn removal_starts(fit: &DiracFit, removed: usize) -> Vec<Vec<ForceGuess>> {
+/// of its forces left out, and (one removed) each near-coincident opposing pair merged.
+///
+/// A pair of opposing forces within [`PAIR_SPAN`] × L of each other, each many times their
+/// sum, is how a fit short of one load's true location makes up for it: their couple moves
+/// the net force (`fig5_three_loads`: 2.9 N and 3.1 N at 211 and 219 mm for 0.5 N at
+/// 240 mm). Merged, the pair starts as its net force at the point where it has the pair's
+/// moment about the clamp (σ* = Σ c_k σ_k / Σ c_k, kept within [`PAIR_SPAN`] × L of the pair and
+/// within [keep-out, L]), from which the fit with one force fewer finds that location.
+fn removal_starts(problem: &FitProblem, fit: &DiracFit, removed: usize) -> Vec<Vec<ForceGuess>> {
     let all: Vec<ForceGuess> = fit.forces.iter().map(|f| (f.s_m, f.local_n.x, f.local_n.y)).collect();
     let n = all.len();
     let keep = |skip: &[usize]| all.iter().enumerate().filter(|(i, _)| !skip.contains(i)).map(|(_, f)| *f).collect();
     match removed {
-        1 => (0..n).map(|i| keep(&[i])).collect(),
+        1 => {
+            let mut starts: Vec<Vec<ForceGuess>> = (0..n).map(|i| keep(&[i])).collect();
+            let l = problem.rod.length_m;
+            for i in 1..n {
+                let (a, b) = (all[i - 1], all[i]);
+                let (ca, cb) = (nalgebra::Vector2::new(a.1, a.2), nalgebra::Vector2::new(b.1, b.2));
+                let net = ca + cb;
+                if b.0 - a.0 > PAIR_SPAN * l || ca.dot(&cb) >= 0.0 {
+                    continue;
+                }
+                let along = |c: nalgebra::Vector2<f64>| c.dot(&net) / net.norm().max(1e-300);
+                let moment = along(ca) * a.0 + along(cb) * b.0;
+                let s = if net.norm() > 0.0 { moment / net.norm() } else { 0.5 * (a.0 + b.0) };
+                let mut merged: Vec<ForceGuess> = keep(&[i - 1, i]);
+                let span = PAIR_SPAN * l;
+                let s = s.clamp((a.0 - span).max(problem.keep_out_m), (b.0 + span).min(l));
+                merged.push((s, net.x, net.y));
+                merged.sort_by(|x, y| x.0.total_cmp(&y.0));
+                starts.push(merged);
+            }
+            starts
+        }
         _ => (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j))).map(|(i, j)| keep(&[i, j])).collect(),
     }
 }
+
+/// Two opposing forces closer than this fraction of L are merged into one start of the removal
+/// refit ([`removal_starts`]).
+pub const PAIR_SPAN: f64 = 0.1;
 
 /// The Wald condition of [`sequential_test`] judges steps with α × WALD_BAND ≤ p < α only.
 pub const WALD_BAND: f64 = 0.01;
