@@ -124,9 +124,14 @@ pub fn run(args: &EstimateArgs) -> anyhow::Result<bool> {
     // file's point loads, distributed loads or pegs (those are what is being estimated).
     let mut problem = FitProblem::new(scenario.fit_setup(args.known_tip)?, observed, args.steps, keep_out_m);
     problem.base_known |= args.known_base;
+    problem.check_known_base()?;
     let request = request(args, &problem)?;
     let opts = LmOptions::default();
     let noise_rms_m = dirac::noise_rms_m(&problem.observed.points_m);
+    if !args.quiet {
+        let o = &problem.observed;
+        eprint!("{}", summary_text::observed_note(o.dropped(), o.covered_m(), problem.rod.length_m));
+    }
     let outcome = pipeline::estimate(&problem, &request, &opts, REPORTED_PEAKS)?;
     let elapsed_s = t0.elapsed().as_secs_f64();
     let converged = outcome.estimate.converged();
@@ -245,6 +250,7 @@ fn write_dirac(
         uncertainty: d.uncertainty.as_ref(),
         probe: probe.as_ref(),
         selection,
+        noise_correlation: d.seq.noise_correlation.as_ref(),
     };
     let json = output::estimate_json(&summary)?;
     if let Some(p) = &args.plot {
@@ -271,6 +277,10 @@ fn write_dirac(
                 adequate: Some(d.adequacy.consistent),
             })
         );
+        if let Some(c) = d.seq.noise_correlation.filter(|c| c.detected) {
+            let h = problem.observed.spacing_m(problem.rod.length_m);
+            eprint!("{}", summary_text::correlated_note(c.correlated_rms_m(), c.correlation_points() * h));
+        }
     }
     if !d.converged {
         eprintln!(

@@ -44,6 +44,54 @@ pub(super) struct FitHeaderJson {
     /// How the model was chosen (`--model auto`, `--terms auto`): `estimate::auto::Selection`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub(super) selection: Option<crate::estimate::auto::Selection>,
+    /// What of the input the fit used: the rows dropped as outliers, the arc covered.
+    pub(super) observed: Option<ObservedJson>,
+}
+
+/// `observed` of an estimate's JSON (`estimate::observed::ObservedPoints`).
+#[derive(Serialize)]
+pub(super) struct ObservedJson {
+    /// Rows of the points file read.
+    points_read: usize,
+    /// Data rows (1 = the first row after the header) dropped as outliers.
+    dropped_rows: Vec<usize>,
+    /// The arc the points cover \[m\]: the rod length unless the tip is missing.
+    covered_arc_m: f64,
+    /// `covered_arc_m` / L.
+    covered_fraction: f64,
+}
+
+impl ObservedJson {
+    /// The summary of `problem`'s observed points.
+    pub(super) fn of(problem: &crate::estimate::problem::FitProblem) -> Self {
+        let o = &problem.observed;
+        let l = problem.rod.length_m;
+        let covered = o.covered_m().unwrap_or(l);
+        Self {
+            points_read: o.len() + o.dropped().len(),
+            dropped_rows: o.dropped().iter().map(|r| r + 1).collect(),
+            covered_arc_m: covered,
+            covered_fraction: covered / l,
+        }
+    }
+}
+
+/// `noise_correlation` of a point-force estimate's JSON (`estimate::selection::CorrelatedNoise`
+/// of the selected fit's residuals).
+#[derive(Serialize)]
+struct NoiseCorrelationJson {
+    /// Whether the residuals are correlated along the rod (lag-1 test at 1 %).
+    detected: bool,
+    /// √(N) × the lag-1 autocorrelation (the larger of the two normal components).
+    lag1_z: f64,
+    /// RMS of the white part per point \[m\].
+    white_rms_m: f64,
+    /// RMS of the correlated part per point \[m\].
+    correlated_rms_m: f64,
+    /// Its correlation between neighbouring points.
+    rho: f64,
+    /// Its correlation length, −h / ln ρ \[m\] (0 when white).
+    correlation_length_m: f64,
 }
 
 impl FitHeaderJson {
@@ -71,6 +119,7 @@ impl FitHeaderJson {
             points: ev.residuals.len(),
             adequacy,
             selection: None,
+            observed: None,
         }
     }
 }
@@ -196,6 +245,9 @@ struct EstimateJson {
     conditioning: Option<ConditioningJson>,
     #[serde(skip_serializing_if = "Option::is_none")]
     probe: Option<ProbeJson>,
+    /// The residual noise model the count test used (null for a fixed count or the tolerance
+    /// rule).
+    noise_correlation: Option<NoiseCorrelationJson>,
 }
 
 /// `selection_rule` of an estimate's JSON.
@@ -273,6 +325,8 @@ pub struct EstimateSummary<'a> {
     pub probe: Option<&'a crate::estimate::dirac::Probe>,
     /// How the model was chosen, if it was.
     pub selection: Option<&'a crate::estimate::auto::Selection>,
+    /// The residual noise model of the count test, if it ran.
+    pub noise_correlation: Option<&'a crate::estimate::selection::CorrelatedNoise>,
 }
 
 /// The JSON text of an estimate.
@@ -286,6 +340,7 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
     let mut header =
         FitHeaderJson::new("dirac", fit.forces.len(), &fit.report, e.converged, e.elapsed_s, e.noise_rms_m, e.adequacy);
     header.selection = e.selection.cloned();
+    header.observed = Some(ObservedJson::of(e.problem));
     let doc = EstimateJson {
         header,
         tolerance_m: e.tolerance_m,
@@ -315,6 +370,14 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
             location_spread_m: p.location_spread_m.clone(),
             magnitude_spread_n: p.magnitude_spread_n.clone(),
             resultant_spread_n: Some(p.resultant_spread_n).filter(|x| x.is_finite()),
+        }),
+        noise_correlation: e.noise_correlation.map(|c| NoiseCorrelationJson {
+            detected: c.detected,
+            lag1_z: c.lag1_z,
+            white_rms_m: (c.white_var_m2[0] + c.white_var_m2[1]).sqrt(),
+            correlated_rms_m: c.correlated_rms_m(),
+            rho: c.rho,
+            correlation_length_m: c.correlation_points() * h,
         }),
     };
     serde_json::to_string_pretty(&doc)

@@ -95,6 +95,7 @@ pub fn fourier_json(e: &FourierSummary) -> Result<String, serde_json::Error> {
     let mut header =
         FitHeaderJson::new("fourier", fit.layout.order(), &fit.report, converged, elapsed_s, noise_rms_m, adequacy);
     header.selection = e.selection.cloned();
+    header.observed = Some(super::estimate::ObservedJson::of(problem));
     let doc = FourierJson {
         header,
         roughness_tau: penalty.tau,

@@ -95,6 +95,43 @@ pub fn estimate_text(e: &EstimateText) -> String {
     s
 }
 
+/// Notes on the input before the fit: the rows dropped as outliers (0-based indices, printed
+/// as data rows from 1) and the arc covered when the tip is missing (empty when neither).
+pub fn observed_note(dropped: &[usize], covered_m: Option<f64>, length_m: f64) -> String {
+    let mut s = String::new();
+    if !dropped.is_empty() {
+        let rows: Vec<String> = dropped.iter().map(|r| (r + 1).to_string()).collect();
+        let _ = writeln!(
+            s,
+            "note: {} outlier{} dropped (data row{} {}): far from the curve through their neighbours (JSON `observed.dropped_rows`)",
+            dropped.len(),
+            if dropped.len() == 1 { "" } else { "s" },
+            if dropped.len() == 1 { "" } else { "s" },
+            rows.join(", ")
+        );
+    }
+    if let Some(c) = covered_m {
+        let _ = writeln!(
+            s,
+            "note: the points cover {:.1} mm of the {:.1} mm rod ({:.1}%): the tip is taken as missing, the points spread over the arc they cover",
+            c * 1e3,
+            length_m * 1e3,
+            100.0 * c / length_m
+        );
+    }
+    s
+}
+
+/// The note on residuals correlated along the rod (`rms_m` and `length_m` of the correlated
+/// part, in metres).
+pub fn correlated_note(rms_m: f64, length_m: f64) -> String {
+    format!(
+        "  the residuals are correlated along the rod (about {:.4} mm RMS over {:.1} mm): a smooth measurement error or an unmodelled load; each force was tested against it\n",
+        rms_m * 1e3,
+        length_m * 1e3
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

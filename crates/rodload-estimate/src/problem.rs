@@ -16,7 +16,7 @@ use nalgebra::{Const, DMatrix, DVector, Dyn, Matrix3, OMatrix, Vector3};
 
 use super::layout::{self, ModelKind, ParamLayout, TangentColumns};
 use super::observed::ObservedPoints;
-use crate::error::SolveError;
+use crate::error::{EstimateError, SolveError};
 use crate::math::so3;
 use crate::rod::equations::{PointColumns, RodOde};
 use crate::rod::integrate::{self, DynTangent, Method};
@@ -501,6 +501,36 @@ impl FitProblem {
         g.rows_mut(layout.p0().start, 3).copy_from(&p0);
         g[layout.theta().start] = euler.x;
         g[layout.theta().start + 1] = euler.y;
+    }
+
+    /// With a known base, whether the data agree with it: the first point must lie within
+    /// 2 h + 5 σ̂ of the clamp (h the nominal spacing, σ̂ the noise RMS of
+    /// [`crate::selection::NoiseEstimate`]: the first point is at most h/2 along the rod from the
+    /// clamp, and noise rarely moves it 5 σ̂). Points farther off are in another frame, or
+    /// begin past an unobserved base: a fit held to the known clamp would explain that offset
+    /// with huge loads next to it.
+    pub fn check_known_base(&self) -> Result<(), EstimateError> {
+        if !self.base_known {
+            return Ok(());
+        }
+        let first = self.observed.points_m[0];
+        let off = (first - self.base.position_m).norm();
+        let h = self.observed.spacing_m(self.rod.length_m);
+        let sigma = crate::selection::NoiseEstimate::from_points(&self.observed.points_m).rms_m();
+        let limit = 2.0 * h + 5.0 * sigma;
+        if off > limit {
+            let p = self.base.position_m;
+            return Err(EstimateError::BadOption {
+                name: "known base",
+                value: format!("clamp at ({:.4}, {:.4}, {:.4}) m", p.x, p.y, p.z),
+                reason: format!(
+                    "the first point is {off:.4} m from the known clamp (at most {limit:.4} m expected: two point \
+                     spacings and 5 × the noise): the points are in another frame, or do not begin at the clamp. \
+                     Fit the base instead, or give the clamp's pose in the rod file's [base]"
+                ),
+            });
+        }
+        Ok(())
     }
 
     /// The start of the base pose (see [`FitProblem::set_base_start`]): position \[m\] and Euler

@@ -298,7 +298,7 @@ impl CorrelatedNoise {
         let normal = Normal::standard();
         let z_crit = normal.inverse_cdf(1.0 - 0.5 * CORRELATION_ALPHA);
         if !(big > 0.0 && lag1_z > z_crit) {
-            return Self { lag1_z: lag1_z.max(0.0), ..white(var0) };
+            return Self { lag1_z: if lag1_z.is_finite() { lag1_z } else { 0.0 }, ..white(var0) };
         }
         let vario: [Vec<f64>; 2] = std::array::from_fn(|c| {
             let a = &comps[c];
