@@ -39,6 +39,11 @@ pub const OUTLIER_ALPHA: f64 = 0.01;
 /// Most points the outlier test drops, as a fraction of them: beyond that the data are not
 /// points with a few outliers.
 pub const MAX_OUTLIER_FRACTION: f64 = 0.1;
+
+/// The smallest noise sd the outlier test assumes, as a fraction of the arc the points span
+/// (6 µm on 0.3 m: an outlier is then at least about 30 µm off, far beyond the micrometre by
+/// which a point load's kink moves the cubic through a point's neighbours).
+pub const OUTLIER_FLOOR: f64 = 2e-5;
 /// The longest arc span of the points accepted, as a fraction of the rod length.
 pub const MAX_SPAN_FRACTION: f64 = 1.1;
 
@@ -150,11 +155,14 @@ impl ObservedPoints {
         let max_drop = (MAX_OUTLIER_FRACTION * n as f64).floor() as usize;
         let noise = crate::selection::NoiseEstimate::from_points(&self.points_m);
         let scale = noise.var_m2[0].max(noise.var_m2[1]);
-        if scale <= 0.0 || n < 2 * CUBIC_NEIGHBOURS {
+        if n < 2 * CUBIC_NEIGHBOURS {
             return;
         }
-        // Floor each component at 1% of the other (noise confined to a plane).
-        let var = noise.var_m2.map(|v| v.max(1e-2 * scale));
+        // Floor each component at 1% of the other (noise confined to a plane), and at
+        // (OUTLIER_FLOOR L)² (noise-free data: the rod's own curvature and kinks leave the
+        // cubic by a micrometre or so).
+        let floor = (OUTLIER_FLOOR * self.arc_hint_m()).powi(2);
+        let var = noise.var_m2.map(|v| v.max(1e-2 * scale).max(floor));
         let threshold = -2.0 * (OUTLIER_ALPHA / n as f64).ln();
         let mut keep: Vec<usize> = (0..n).collect();
         while self.dropped.len() < max_drop && keep.len() > 2 * CUBIC_NEIGHBOURS {
@@ -182,6 +190,11 @@ impl ObservedPoints {
         self.dropped.sort_unstable();
         self.points_m = keep.iter().map(|&i| self.points_m[i]).collect();
         self.slot = keep.iter().map(|&i| self.slot[i]).collect();
+    }
+
+    /// The arc the points span, [`arc_span_m`] \[m\].
+    fn arc_hint_m(&self) -> f64 {
+        arc_span_m(&self.points_m)
     }
 
     /// Rows (0-based, in the input's order) dropped as outliers by [`ObservedPoints::new`].
