@@ -64,6 +64,14 @@
 //! base_rotation_rad = [0, 0, 0]          #   (rotation about the base, XYZ Euler)
 //! outlier_fraction = 0.0
 //! outlier_sd_m = 2e-3
+//! correlated_sd_m = 0.0                  # error correlated along the arc: RMS per coordinate,
+//! correlation_length_m = 1e-2            #   exp(−|Δs|/ℓ) kernel (ℓ needed when the RMS > 0)
+//! outlier_count = 0                      # exactly k outliers (never the first point) …
+//! outlier_size_m = 1e-3                  #   … each moved this far, normal to the tangent
+//! missing_tip_fraction = 0.0             # fraction of the arc not observed at the tip
+//! missing_base_fraction = 0.0            #   … and at the base (same spacing, fewer points)
+//! density_ratio = 1.0                    # tip-end spacing / base-end spacing (linear ramp)
+//! scale_error_fraction = 0.0             # calibration: points scaled by 1 + e about the base
 //! [solver]                               # optional
 //! method = "rk4"                         # "rk4" (steps) or "dopri5" (tolerance)
 //! steps = 400                            # RK4 steps (tip error ~1e-12 m on the paper cases)
@@ -145,6 +153,14 @@ struct ObservationTable {
     base_rotation_rad: Option<[f64; 3]>,
     outlier_fraction: Option<f64>,
     outlier_sd_m: Option<f64>,
+    correlated_sd_m: Option<f64>,
+    correlation_length_m: Option<f64>,
+    outlier_count: Option<usize>,
+    outlier_size_m: Option<f64>,
+    missing_tip_fraction: Option<f64>,
+    missing_base_fraction: Option<f64>,
+    density_ratio: Option<f64>,
+    scale_error_fraction: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -717,6 +733,22 @@ impl Scenario {
             }
             spec.outlier_sd_m = sd;
         }
+        let set = |v: Option<f64>, into: &mut f64| {
+            if let Some(v) = v {
+                *into = v;
+            }
+        };
+        set(t.correlated_sd_m, &mut spec.correlated_sd_m);
+        set(t.correlation_length_m, &mut spec.correlation_length_m);
+        set(t.outlier_size_m, &mut spec.outlier_size_m);
+        set(t.missing_tip_fraction, &mut spec.missing_tip_fraction);
+        set(t.missing_base_fraction, &mut spec.missing_base_fraction);
+        set(t.density_ratio, &mut spec.density_ratio);
+        set(t.scale_error_fraction, &mut spec.scale_error_fraction);
+        if let Some(k) = t.outlier_count {
+            spec.outlier_count = k;
+        }
+        spec.check_error_models(length_m).map_err(|e| ck.invalid(format!("observation.{}", e.key), e.value, e.rule))?;
         Ok(spec)
     }
 

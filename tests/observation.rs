@@ -334,3 +334,374 @@ fn cli_misregistration_is_rigid_and_in_plane_noise_is_planar() {
     assert!(worst < 1e-12, "in-plane noise has a normal component of {worst:e} m");
     assert_sd("CLI in-plane noise", &in_plane, 0.08e-3);
 }
+
+// ---------------------------------------------------------------------------------------------
+// Issue 24: the error models. Thresholds are bounds at a false-alarm rate of 1e-4 (two-sided,
+// z = 3.89) from the sampling distribution of each statistic, or exact geometry.
+
+/// z of a two-sided false-alarm rate of 1e-4 under a normal approximation.
+const Z_1E4: f64 = 3.89;
+
+/// The fixtures of tests/fixtures/observation_before_error_models: observations made by the
+/// code of before the error models (commit 84f99f1), as f64 bit patterns.
+fn fixture(name: &str) -> Vec<(u64, [u64; 3], bool)> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/observation_before_error_models").join(name);
+    let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let hex = |s: &str| u64::from_str_radix(s, 16).expect("hex");
+    text.lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| {
+            let f: Vec<&str> = l.split_whitespace().collect();
+            (hex(f[0]), [hex(f[1]), hex(f[2]), hex(f[3])], f[4] == "1")
+        })
+        .collect()
+}
+
+fn bits_of(o: &Observation) -> Vec<(u64, [u64; 3], bool)> {
+    (0..o.points_m.len())
+        .map(|i| {
+            let p = o.points_m[i];
+            (o.true_s_m[i].to_bits(), [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()], o.outlier[i])
+        })
+        .collect()
+}
+
+#[test]
+fn defaults_reproduce_the_points_of_before_the_error_models_bit_for_bit() {
+    for seed in 1..=3 {
+        let o = observe_arc(&ObservationSpec::defaults_for(0.2, seed), 0.2, Vector3::zeros());
+        assert!(bits_of(&o) == fixture(&format!("defaults_0.2m_seed{seed}.txt")), "seed {seed} moved a point");
+    }
+    // The old features together (camera plane, misregistration, random outliers).
+    let mut s = ObservationSpec::defaults_for(0.3, 5);
+    s.in_plane_normal = Some(Vector3::new(0.0, 0.6, 0.8));
+    s.base_offset_m = Vector3::new(1e-3, -2e-3, 0.5e-3);
+    s.base_rotation_rad = Vector3::new(0.01, 0.02, -0.03);
+    s.outlier_fraction = 0.1;
+    s.outlier_sd_m = 1.5e-3;
+    let base = Vector3::new(0.01, -0.02, 0.03);
+    let o = observe_arc(&s, 0.3, base);
+    assert!(bits_of(&o) == fixture("plane_misregistered_outliers_0.3m_seed5.txt"), "the old features moved a point");
+    // The error models' keys written out at their defaults change nothing.
+    let zeros = ObservationSpec {
+        correlated_sd_m: 0.0,
+        correlation_length_m: 0.01,
+        outlier_count: 0,
+        outlier_size_m: 5e-3,
+        missing_tip_fraction: 0.0,
+        missing_base_fraction: 0.0,
+        density_ratio: 1.0,
+        scale_error_fraction: 0.0,
+        ..s
+    };
+    assert!(bits_of(&observe_arc(&zeros, 0.3, base)) == bits_of(&o), "the error models' defaults moved a point");
+    // Through the command line: points.csv of a paper case, byte for byte.
+    let tmp = Scratch::in_suite("observation", "defaults_bit_for_bit");
+    let out = tmp.path("t01");
+    simulate(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/paper/table1_test01.toml"), &out, &[]);
+    let want = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/observation_before_error_models/table1_test01_points.csv");
+    assert!(
+        std::fs::read(out.join("points.csv")).unwrap() == std::fs::read(want).unwrap(),
+        "table1_test01 points.csv differs from the one of before the error models"
+    );
+}
+
+/// The correlated part alone: σ = 0, no outliers, on the 0.3 m arc.
+fn correlated_only(seed: u64, points: usize, sd: f64, ell: f64, jitter: f64) -> (Observation, Vec<Vector3<f64>>) {
+    let s = ObservationSpec {
+        noise_sd_m: 0.0,
+        arc_jitter_fraction: jitter,
+        correlated_sd_m: sd,
+        correlation_length_m: ell,
+        points,
+        ..ObservationSpec::defaults_for(0.3, seed)
+    };
+    let o = observe_arc(&s, 0.3, Vector3::zeros());
+    let c = o.points_m.iter().zip(&o.clean_m).map(|(p, q)| p - q).collect();
+    (o, c)
+}
+
+#[test]
+fn correlated_error_has_the_requested_rms_and_lag_one_correlation() {
+    // The issue's case: 0.03 mm RMS, ℓ = 4 spacings (9 mm) on 134 points of 0.3 m; no jitter,
+    // so every lag is h and the correlation of neighbours is ρ = exp(−h/ℓ).
+    let (sd, n, seeds) = (3e-5, 134, 400u64);
+    let h = 0.3 / (n - 1) as f64;
+    let ell = 4.0 * h;
+    let rho = (-h / ell).exp();
+    let (mut sq, mut pairs, mut pair_sq, mut first) = (0.0, 0.0, 0.0, Vec::new());
+    let mut series = 0usize;
+    for seed in 1..=seeds {
+        let (_, c) = correlated_only(seed, n, sd, ell, 0.0);
+        for k in 0..3 {
+            let x: Vec<f64> = c.iter().map(|v| v[k]).collect();
+            sq += x.iter().map(|v| v * v).sum::<f64>();
+            pairs += x.windows(2).map(|w| w[0] * w[1]).sum::<f64>();
+            pair_sq += x.windows(2).map(|w| (w[0] * w[0] + w[1] * w[1]) / 2.0).sum::<f64>();
+            first.push(x[0]);
+            series += 1;
+        }
+    }
+    let count = (series * n) as f64;
+    // RMS: Var(mean of c²)/σ⁴ = (2/N)(1 + ρ²)/(1 − ρ²) for an AR(1) series; ŝ/σ has half that sd.
+    let ratio = (sq / count).sqrt() / sd;
+    let bound = Z_1E4 * 0.5 * (2.0 / count * (1.0 + rho * rho) / (1.0 - rho * rho)).sqrt();
+    println!("correlated RMS / σ = {ratio:.5} (1 ± {bound:.5}), {series} series of {n}");
+    assert!((ratio - 1.0).abs() < bound, "correlated RMS ratio {ratio}");
+    // Lag-1 autocorrelation: Bartlett's sd √((1 − ρ²)/N) over the N pairs.
+    let r1 = pairs / pair_sq;
+    let n_pairs = (series * (n - 1)) as f64;
+    let bound = Z_1E4 * ((1.0 - rho * rho) / n_pairs).sqrt();
+    println!("lag-1 autocorrelation {r1:.5}, exp(−h/ℓ) = {rho:.5} (± {bound:.5})");
+    assert!((r1 - rho).abs() < bound, "lag-1 autocorrelation {r1}, want {rho}");
+    // Stationary from the first point: the first value has the same σ (se σ/√(2m)).
+    assert_sd("correlated error at the first point", &first, sd);
+}
+
+#[test]
+fn correlated_error_is_exact_at_uneven_arc_lengths_and_planar_in_a_camera_plane() {
+    // With jitter and an uneven density the lags differ point to point. Whitening with the
+    // kernel's own ρ_i = exp(−Δs_i/ℓ) must leave iid N(0, 1) innovations:
+    // w_i = (c_i − ρ_i c_{i−1}) / (σ √(1 − ρ_i²)).
+    let (sd, ell) = (3e-5, 7e-3);
+    let mut w = Vec::new();
+    let mut w_pairs = (0.0, 0.0);
+    for seed in 1..=100u64 {
+        let s = ObservationSpec {
+            noise_sd_m: 0.0,
+            correlated_sd_m: sd,
+            correlation_length_m: ell,
+            density_ratio: 3.0,
+            ..ObservationSpec::defaults_for(0.3, seed)
+        };
+        let o = observe_arc(&s, 0.3, Vector3::zeros());
+        let c: Vec<Vector3<f64>> = o.points_m.iter().zip(&o.clean_m).map(|(p, q)| p - q).collect();
+        for k in 0..3 {
+            let mut prev: Option<f64> = None;
+            for i in 1..c.len() {
+                let rho = (-(o.true_s_m[i] - o.true_s_m[i - 1]) / ell).exp();
+                let wi = (c[i][k] - rho * c[i - 1][k]) / (sd * (1.0 - rho * rho).sqrt());
+                if let Some(p) = prev {
+                    w_pairs.0 += p * wi;
+                    w_pairs.1 += wi * wi;
+                }
+                prev = Some(wi);
+                w.push(wi);
+            }
+        }
+    }
+    assert_sd("whitened innovations", &w, 1.0);
+    let r1 = w_pairs.0 / w_pairs.1;
+    let bound = Z_1E4 / (w.len() as f64).sqrt();
+    println!("whitened lag-1 correlation {r1:.5} (0 ± {bound:.5})");
+    assert!(r1.abs() < bound, "whitened innovations are correlated: {r1}");
+    // In a camera plane: no normal component, and the in-plane RMS is σ_c.
+    let normal = Vector3::new(0.0, 0.6, 0.8);
+    let mut in_plane = Vec::new();
+    for seed in 1..=100u64 {
+        let s = ObservationSpec {
+            noise_sd_m: 0.0,
+            correlated_sd_m: sd,
+            correlation_length_m: ell,
+            in_plane_normal: Some(normal),
+            ..ObservationSpec::defaults_for(0.3, seed)
+        };
+        let o = observe_arc(&s, 0.3, Vector3::zeros());
+        for (p, q) in o.points_m.iter().zip(&o.clean_m) {
+            let e = p - q;
+            // Up to the rounding of coordinates of 0.3 m (an ulp is 5.6e-17 m).
+            assert!(e.dot(&normal).abs() < 1e-16, "correlated error leaves the camera plane");
+            in_plane.extend([e.x, e.dot(&Vector3::new(0.0, 0.8, -0.6))]);
+        }
+    }
+    // Correlated draws: the sd of ŝ/σ grows by √((1 + ρ²)/(1 − ρ²)) (ρ at the mean spacing).
+    let rho = (-(0.3 / 133.0) / ell).exp();
+    let ratio = rms(&in_plane) / sd;
+    let bound = Z_1E4 * 0.5 * (2.0 / in_plane.len() as f64 * (1.0 + rho * rho) / (1.0 - rho * rho)).sqrt();
+    println!("in-plane correlated RMS / σ = {ratio:.5} (1 ± {bound:.5})");
+    assert!((ratio - 1.0).abs() < bound, "in-plane correlated RMS ratio {ratio}");
+}
+
+#[test]
+fn each_error_model_draws_from_its_own_stream() {
+    // Turning the correlated error or the counted outliers on leaves the jitter, the iid noise
+    // and each other's draws as they were: d(iid + c) − d(iid) = d(c alone) − clean.
+    let plain = observe_arc(&ObservationSpec::defaults_for(0.3, 17), 0.3, Vector3::zeros());
+    let corr = ObservationSpec { correlated_sd_m: 3e-5, correlation_length_m: 1e-2, ..plain.spec };
+    let with_c = observe_arc(&corr, 0.3, Vector3::zeros());
+    let (_, c) = correlated_only(17, 134, 3e-5, 1e-2, 0.25);
+    assert_eq!(with_c.true_s_m, plain.true_s_m, "the correlated error moved the arc lengths");
+    let worst = (0..c.len()).map(|i| (with_c.points_m[i] - plain.points_m[i] - c[i]).norm()).fold(0.0, f64::max);
+    assert!(worst < 1e-18, "iid noise changed with the correlated error on: {worst:e} m");
+    let k3 = ObservationSpec { outlier_count: 3, ..plain.spec };
+    let k3c = ObservationSpec { outlier_count: 3, ..corr };
+    let (a, b) = (observe_arc(&k3, 0.3, Vector3::zeros()), observe_arc(&k3c, 0.3, Vector3::zeros()));
+    assert_eq!(a.outlier, b.outlier, "the correlated error moved the outliers");
+    assert_eq!(observe_arc(&k3c, 0.3, Vector3::zeros()), b, "the same seed must reproduce the observation");
+}
+
+#[test]
+fn counted_outliers_are_exactly_k_of_exactly_the_size_normal_to_the_tangent() {
+    let (k, size) = (3, 1e-3);
+    let r = 0.25; // the arc's radius: tangent t(s) = (sin(s/r), 0, cos(s/r)), curvature 1/r
+    let h = 0.3 / 133.0;
+    // The tangent is taken from the points' neighbours: its angle from t(s_i) is at most
+    // κ |Δ₊ − Δ₋| / 2 ≤ κ h (|Δ₊ − Δ₋| ≤ 4 j h = h at j = 1/4; one-sided at the tip).
+    let angle_bound = h / r;
+    let mut hits = vec![0usize; 134];
+    let mut signs = [0usize; 2];
+    for seed in 1..=200u64 {
+        for plane in [None, Some(Vector3::y())] {
+            let s = ObservationSpec {
+                noise_sd_m: 0.0,
+                outlier_count: k,
+                outlier_size_m: size,
+                in_plane_normal: plane,
+                ..ObservationSpec::defaults_for(0.3, seed)
+            };
+            let o = observe_arc(&s, 0.3, Vector3::zeros());
+            let idx: Vec<usize> = (0..o.outlier.len()).filter(|&i| o.outlier[i]).collect();
+            assert_eq!(idx.len(), k, "seed {seed}: {} outliers", idx.len());
+            assert!(!o.outlier[0], "seed {seed}: the first point is an outlier");
+            for (i, (p, q)) in o.points_m.iter().zip(&o.clean_m).enumerate() {
+                let d = p - q;
+                if !o.outlier[i] {
+                    assert!(d.norm() == 0.0, "seed {seed}: inlier {i} moved by {:e} m", d.norm());
+                    continue;
+                }
+                if plane.is_none() {
+                    hits[i] += 1;
+                }
+                assert!((d.norm() - size).abs() < 1e-15, "seed {seed}: outlier {i} moved by {:e} m", d.norm());
+                let t = Vector3::new((o.true_s_m[i] / r).sin(), 0.0, (o.true_s_m[i] / r).cos());
+                let along = (d.dot(&t) / size).abs();
+                assert!(along < angle_bound, "seed {seed}: outlier {i} has {along:.2e} of δ along the tangent");
+                if plane.is_some() {
+                    assert!(d.y == 0.0, "seed {seed}: an in-plane outlier leaves the camera plane");
+                    // Normal to the rod in the plane: ±(ŷ × t) = ±(cos, 0, −sin).
+                    signs[usize::from(d.dot(&Vector3::new(t.z, 0.0, -t.x)) > 0.0)] += 1;
+                }
+            }
+        }
+    }
+    // Points are drawn evenly over 1..n: 200 × 3 picks over the 133 points after the first. A
+    // χ² test of uniformity with 132 degrees of freedom, at its 1e-4 quantile (Wilson–Hilferty:
+    // k (1 − 2/(9k) + z √(2/(9k)))³, one-sided z = 3.72).
+    let (k_dof, picks): (f64, f64) = (132.0, 600.0);
+    let mean = picks / 133.0;
+    let chi2: f64 = hits[1..].iter().map(|&n| (n as f64 - mean).powi(2) / mean).sum();
+    let q = 2.0 / (9.0 * k_dof);
+    let bound = k_dof * (1.0 - q + 3.72 * q.sqrt()).powi(3);
+    println!("counted outliers: χ² of the picks {chi2:.1} (bound {bound:.1}); in-plane signs {signs:?}");
+    assert_eq!(hits[1..].iter().sum::<usize>(), 600);
+    assert!(chi2 < bound, "outlier points are not spread evenly: χ² {chi2}, {hits:?}");
+    // Both sides of the rod, each 300 ± 3.89 √150 of 600.
+    assert!(signs.iter().all(|&n| (n as f64 - 300.0).abs() < Z_1E4 * 150f64.sqrt()), "sides {signs:?}");
+}
+
+#[test]
+fn a_missing_tip_or_base_shortens_the_span_at_the_same_spacing() {
+    let (l, n_p) = (0.3, 134);
+    let h = l / (n_p - 1) as f64;
+    for (a, b) in [(0.0, 0.04), (0.1, 0.0), (0.05, 0.2)] {
+        for seed in 1..=20u64 {
+            let s = ObservationSpec {
+                missing_base_fraction: a,
+                missing_tip_fraction: b,
+                ..ObservationSpec::defaults_for(l, seed)
+            };
+            let o = observe_arc(&s, l, Vector3::zeros());
+            // The nominal grid of the whole rod, i h, restricted to [a L, (1 − b) L] from a L.
+            let want = (0..n_p).filter(|&i| a * l + i as f64 * h <= (1.0 - b) * l + 1e-12).count();
+            assert_eq!(o.points_m.len(), want, "a = {a}, b = {b}");
+            let (first, last) = (o.true_s_m[0], o.true_s_m[o.true_s_m.len() - 1]);
+            assert!(first >= a * l && last <= (1.0 - b) * l, "a = {a}, b = {b}: span [{first}, {last}]");
+            for (i, w) in o.nominal_s_m.windows(2).enumerate() {
+                assert!((w[1] - w[0] - h).abs() < 1e-12, "a = {a}, b = {b}: nominal gap {i} is {}", w[1] - w[0]);
+            }
+            assert!(o.true_s_m.windows(2).all(|w| w[1] > w[0]));
+        }
+    }
+    // The issue's case: the last 4 % of 134 points: ⌊0.96 × 133⌋ + 1 = 128 points up to 288 mm.
+    let s = ObservationSpec { missing_tip_fraction: 0.04, ..ObservationSpec::defaults_for(l, 1) };
+    assert_eq!(s.observed_points(), 128);
+}
+
+#[test]
+fn density_ratio_sets_the_ratio_of_the_spacings() {
+    for r in [0.5, 3.0] {
+        let s = ObservationSpec { density_ratio: r, arc_jitter_fraction: 0.0, ..ObservationSpec::defaults_for(0.3, 2) };
+        let o = observe_arc(&s, 0.3, Vector3::zeros());
+        assert_eq!(o.points_m.len(), 134, "the count stays");
+        let gaps: Vec<f64> = o.true_s_m.windows(2).map(|w| w[1] - w[0]).collect();
+        let (g0, g1) = (gaps[0], gaps[gaps.len() - 1]);
+        println!("density ratio {r}: first gap {:.4} mm, last {:.4} mm", g0 * 1e3, g1 * 1e3);
+        assert!((g1 / g0 - r).abs() < 1e-9 * r, "last/first spacing {} for r = {r}", g1 / g0);
+        // Linear in between: constant second differences.
+        let d2 = gaps.windows(2).map(|w| w[1] - w[0]).collect::<Vec<_>>();
+        assert!(d2.iter().all(|d| (d - d2[0]).abs() < 1e-12), "the spacing is not linear");
+        assert!(o.true_s_m[0] == 0.0 && (o.true_s_m[133] - 0.3).abs() < 1e-15, "the whole rod is covered");
+        // With the default jitter the points stay ordered and on the rod.
+        let j = observe_arc(&ObservationSpec { arc_jitter_fraction: 0.25, ..s }, 0.3, Vector3::zeros());
+        assert!(j.true_s_m.windows(2).all(|w| w[1] > w[0]) && j.true_s_m.iter().all(|s| (0.0..=0.3).contains(s)));
+    }
+}
+
+#[test]
+fn scale_error_scales_about_the_base() {
+    let base = Vector3::new(0.02, -0.01, 0.005);
+    let (e, theta, offset) = (0.01, Vector3::new(0.0, 0.02, 0.0), Vector3::new(1e-3, 0.0, -1e-3));
+    let s = ObservationSpec {
+        noise_sd_m: 0.0,
+        scale_error_fraction: e,
+        base_rotation_rad: theta,
+        base_offset_m: offset,
+        ..ObservationSpec::defaults_for(0.2, 6)
+    };
+    let o = observe_arc(&s, 0.2, base);
+    let rot = euler_xyz(theta);
+    let worst = o
+        .points_m
+        .iter()
+        .zip(&o.clean_m)
+        .map(|(p, c)| (p - (rot * ((c - base) * (1.0 + e)) + base + offset)).norm())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-15, "points differ from R (1 + e)(x − p0) + p0 + Δ by {worst:e} m");
+    // Distances between points grow by exactly 1 + e.
+    let d = |v: &[Vector3<f64>], i: usize, j: usize| (v[i] - v[j]).norm();
+    for (i, j) in [(0, 97), (10, 60)] {
+        assert!((d(&o.points_m, i, j) / d(&o.clean_m, i, j) - (1.0 + e)).abs() < 1e-12);
+    }
+    assert!((s.base_rotation_angle_rad() - 0.02).abs() < 1e-15);
+}
+
+#[test]
+fn bad_error_model_values_are_refused_naming_the_key() {
+    let tmp = Scratch::in_suite("observation", "bad_error_models");
+    let cases: &[(&str, &str)] = &[
+        ("correlated_sd_m = 3e-5", "observation.correlation_length_m"),
+        ("correlated_sd_m = 0.03\ncorrelation_length_m = 0.01", "observation.correlated_sd_m"),
+        ("correlated_sd_m = -1e-5\ncorrelation_length_m = 0.01", "observation.correlated_sd_m"),
+        ("outlier_count = 98", "observation.outlier_count"),
+        ("outlier_count = 2\noutlier_size_m = 1.0", "observation.outlier_size_m"),
+        ("outlier_count = -1", "outlier_count"),
+        ("missing_tip_fraction = 1.2", "observation.missing_tip_fraction"),
+        ("missing_tip_fraction = 0.5\nmissing_base_fraction = 0.49", "observation.missing_tip_fraction"),
+        ("missing_base_fraction = nan", "observation.missing_base_fraction"),
+        ("density_ratio = 0.0", "observation.density_ratio"),
+        ("scale_error_fraction = 1.0", "observation.scale_error_fraction"),
+    ];
+    for (k, (line, key)) in cases.iter().enumerate() {
+        let path = tmp.write(&format!("bad{k}.toml"), &format!("{WIRE}\n[observation]\n{line}\n"));
+        let o = Command::new(env!("CARGO_BIN_EXE_rodload"))
+            .args(["simulate", path.to_str().expect("utf-8"), "--no-plot", "--out"])
+            .arg(tmp.path(&format!("out{k}")))
+            .output()
+            .expect("run rodload");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{line}: exit status; stderr:\n{stderr}");
+        assert!(!stderr.contains("panicked"), "{line}: panicked:\n{stderr}");
+        assert!(stderr.contains(key), "{line}: the message does not name {key}:\n{stderr}");
+    }
+}

@@ -111,7 +111,18 @@ struct ObservationJson {
     base_rotation_rad: V3,
     outlier_fraction: f64,
     outlier_sd_m: f64,
+    correlated_sd_m: f64,
+    correlation_length_m: f64,
+    outlier_count: usize,
+    outlier_size_m: f64,
+    missing_tip_fraction: f64,
+    missing_base_fraction: f64,
+    density_ratio: f64,
+    scale_error_fraction: f64,
+    /// Outliers of either kind (`outlier_fraction`, `outlier_count`).
     outliers: usize,
+    /// Points observed (fewer than `points` when a part of the arc is missing).
+    points_observed: usize,
 }
 
 #[derive(Serialize)]
@@ -335,7 +346,16 @@ fn observation_json(truth: &GroundTruth) -> ObservationJson {
         base_rotation_rad: arr(&o.base_rotation_rad),
         outlier_fraction: o.outlier_fraction,
         outlier_sd_m: o.outlier_sd_m,
+        correlated_sd_m: o.correlated_sd_m,
+        correlation_length_m: o.correlation_length_m,
+        outlier_count: o.outlier_count,
+        outlier_size_m: o.outlier_size_m,
+        missing_tip_fraction: o.missing_tip_fraction,
+        missing_base_fraction: o.missing_base_fraction,
+        density_ratio: o.density_ratio,
+        scale_error_fraction: o.scale_error_fraction,
         outliers: truth.observation.outlier.iter().filter(|&&b| b).count(),
+        points_observed: truth.observation.points_m.len(),
     }
 }
 
