@@ -512,6 +512,15 @@ mod tests {
             chose_dirac: None,
             terms_chosen: None,
             chose_sparse: None,
+            correlated_sd_m: None,
+            correlation_length_m: None,
+            outlier_count: None,
+            outlier_size_m: None,
+            missing_tip_fraction: None,
+            missing_base_fraction: None,
+            density_ratio: None,
+            scale_error_fraction: None,
+            base_rotation_rad: None,
         }
     }
 

@@ -188,12 +188,93 @@ fn bits(x: Option<f64>) -> Option<u64> {
 type ModelSetting =
     (RowModel, Option<usize>, Option<u64>, Option<u64>, Option<u64>, Option<u64>, Option<u64>, TruthKey);
 
-/// How a cell's truth was made: engine, friction, segments (cells that differ in it are never
-/// one line of the order, noise, penalty or tolerance charts).
-type TruthKey = (String, Option<u64>, Option<u64>);
+/// How a cell's truth was made and observed: engine, friction, segments, and the error model
+/// (cells that differ in it are never one line of the order, noise, penalty or tolerance charts).
+type TruthKey = (String, Option<u64>, Option<u64>, Vec<Option<u64>>);
 
 fn truth_key(c: &SummaryRow) -> TruthKey {
-    (c.engine.clone(), bits(c.friction), bits(c.segments))
+    (c.engine.clone(), bits(c.friction), bits(c.segments), ERROR_AXES.iter().map(|a| bits((a.3)(c))).collect())
+}
+
+/// An error-model column of the summary: file name, x label, what, value.
+type ErrorAxis = (&'static str, &'static str, &'static str, fn(&SummaryRow) -> Option<f64>);
+
+/// The error-model columns (issue 24), each an axis of [`error_axis_charts`].
+const ERROR_AXES: [ErrorAxis; 9] = [
+    ("correlated_sd", "correlated error RMS [mm]", "correlated error", |c| c.correlated_sd_m.map(|x| x * 1e3)),
+    ("correlation_length", "correlation length [mm]", "correlation length", |c| {
+        c.correlation_length_m.map(|x| x * 1e3)
+    }),
+    ("outlier_count", "outliers", "outliers", |c| c.outlier_count),
+    ("outlier_size", "outlier size [mm]", "outlier size", |c| c.outlier_size_m.map(|x| x * 1e3)),
+    ("missing_tip", "arc missing at the tip [%]", "missing tip", |c| c.missing_tip_fraction.map(|x| x * 100.0)),
+    ("missing_base", "arc missing at the base [%]", "missing base", |c| c.missing_base_fraction.map(|x| x * 100.0)),
+    ("density_ratio", "tip / base point spacing", "density ratio", |c| c.density_ratio),
+    ("scale_error", "scale error [%]", "scale error", |c| c.scale_error_fraction.map(|x| x * 100.0)),
+    ("base_rotation", "base rotation [mrad]", "base rotation", |c| c.base_rotation_rad.map(|x| x * 1e3)),
+];
+
+/// Count, location and magnitude error against each error-model column that varies: a line per
+/// setting of everything else (model, noise, points, truth, the other error columns).
+fn error_axis_charts(rows: &[SummaryRow], all_cells: &[&SummaryRow]) -> Vec<Chart> {
+    let mut out = Vec::new();
+    for (i, &(file, x_label, what, x_of)) in ERROR_AXES.iter().enumerate() {
+        let key = |c: &SummaryRow| {
+            let mut k = model_setting(c);
+            k.7.3[i] = None;
+            (k, bits(c.noise_m))
+        };
+        let mut lines = Vec::new();
+        for c in all_cells {
+            if !lines.contains(&key(c)) {
+                lines.push(key(c));
+            }
+        }
+        let mut per_line: Vec<Vec<&SummaryRow>> = Vec::new();
+        for k in &lines {
+            let mut these: Vec<&SummaryRow> = all_cells.iter().copied().filter(|c| key(c) == *k).collect();
+            these.sort_by(|a, b| x_of(a).unwrap_or(0.0).total_cmp(&x_of(b).unwrap_or(0.0)));
+            let mut xs: Vec<u64> = these.iter().filter_map(|c| bits(x_of(c))).collect();
+            xs.dedup();
+            if xs.len() >= 2 && xs.len() == these.len() {
+                per_line.push(these);
+            }
+        }
+        if per_line.is_empty() || per_line.len() > COLORS.len() {
+            continue;
+        }
+        let metrics: [(Metric, &str, &str, f64); 3] = [
+            (Metric::CountCorrect, "count_right", "force count right [fraction]", 1.0),
+            (Metric::LocationErrM, "location_error", "location error [mm]", 1e3),
+            (Metric::MagnitudeRel, "magnitude_error", "magnitude error [%]", 100.0),
+        ];
+        for (metric, name, y_label, scale) in metrics {
+            let series: Vec<Series> = per_line
+                .iter()
+                .map(|these| Series {
+                    label: format!("{}, {}", model_label(these[0]), noise_text(these[0])),
+                    points: these
+                        .iter()
+                        .filter_map(|c| point(find(rows, &c.cell, LoadGroup::All, metric)?, x_of(c)?, scale))
+                        .map(|p| if metric == Metric::CountCorrect { (p.0, p.1, f64::NAN, f64::NAN) } else { p })
+                        .collect(),
+                })
+                .collect();
+            out.push(Chart {
+                file: format!("{name}_vs_{file}"),
+                title: format!(
+                    "{} vs {what} (all cases; mean, 5–95 % band)",
+                    y_label.split(" [").next().unwrap_or(name)
+                ),
+                x_label: x_label.into(),
+                y_label: y_label.into(),
+                log_y: false,
+                legend: SeriesLabelPosition::UpperLeft,
+                series,
+            });
+        }
+    }
+    out
 }
 
 /// The model of a cell for a legend: "Fourier N = 21", "Fourier, N by BIC", "sliding Dirac",
@@ -230,6 +311,7 @@ fn charts(rows: &[SummaryRow]) -> Vec<Chart> {
     out.extend(penalty_charts(rows, &fourier));
     out.extend(tolerance_charts(rows, &all_cells, &groups));
     out.extend(truth_axis_charts(rows, &all_cells));
+    out.extend(error_axis_charts(rows, &all_cells));
     out.retain(|c| c.series.iter().any(|s| s.points.len() >= 2));
     out
 }
@@ -559,8 +641,8 @@ fn truth_axis_charts(rows: &[SummaryRow], all_cells: &[&SummaryRow]) -> Vec<Char
         let key = |c: &SummaryRow| {
             let mut k = model_setting(c);
             k.7 = match file {
-                "friction" => (c.engine.clone(), None, bits(c.segments)),
-                _ => (c.engine.clone(), bits(c.friction), None),
+                "friction" => (c.engine.clone(), None, bits(c.segments), k.7.3.clone()),
+                _ => (c.engine.clone(), bits(c.friction), None, k.7.3.clone()),
             };
             (k, bits(c.noise_m))
         };
@@ -607,7 +689,8 @@ fn truth_axis_charts(rows: &[SummaryRow], all_cells: &[&SummaryRow]) -> Vec<Char
                 // The same model on cosserat truth, frictionless: a flat reference.
                 let reference = all_cells.iter().find(|r| {
                     let (mut a, mut b) = (model_setting(r), model_setting(first));
-                    (a.7, b.7) = (Default::default(), Default::default());
+                    (a.7, b.7) =
+                        ((String::new(), None, None, a.7.3.clone()), (String::new(), None, None, b.7.3.clone()));
                     r.engine == "cosserat" && a == b && bits(r.noise_m) == bits(first.noise_m)
                 });
                 if let Some(r) =

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::engine::EngineKind;
 use crate::estimate::dirac::CountRule;
 use crate::estimate::problem::FourierPenalty;
+use crate::observe::ObservationSpec;
 use crate::scenario::Scenario;
 use crate::trial::TrialModel;
 
@@ -189,6 +190,158 @@ pub struct SweepSpec {
     /// empty, so older manifests stay the same.)
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub alpha: Vec<f64>,
+    /// Error-model axes (issue 24), each an `[observation]` key of the same name; empty: each
+    /// scenario's own. (None is written to sweep.json when empty, so older manifests stay the
+    /// same.) RMS per coordinate of the error correlated along the arc \[m\].
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub correlated_sd_m: Vec<f64>,
+    /// Its correlation length ℓ (arc length) \[m\].
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub correlation_length_m: Vec<f64>,
+    /// Exactly this many outliers.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub outlier_count: Vec<usize>,
+    /// Their displacement \[m\].
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub outlier_size_m: Vec<f64>,
+    /// Fraction of the arc not observed at the tip.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub missing_tip_fraction: Vec<f64>,
+    /// Fraction of the arc not observed at the base.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub missing_base_fraction: Vec<f64>,
+    /// Tip-end over base-end point spacing.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub density_ratio: Vec<f64>,
+    /// Calibration scale error (0.01: the points 1 % too large about the base).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub scale_error_fraction: Vec<f64>,
+    /// Misregistration: a rotation by this angle about `base_rotation_axis` through the base
+    /// \[rad\] (replaces the scenario's `base_rotation_rad`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub base_rotation_rad: Vec<f64>,
+    /// The axis of `base_rotation_rad` (default `y`, normal to the paper's bending plane).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base_rotation_axis: Option<Axis>,
+    /// Named combinations of error-model settings (`[[sweep.errors]]`), one cell each (crossed
+    /// with the axes above, which must then set other keys). An entry may set `noise_sd_m`,
+    /// the cell's noise (then the sweep has no `noise_m`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub errors: Vec<ErrorModel>,
+}
+
+/// A coordinate axis (of the misregistration rotation of the sweep).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Axis {
+    /// x.
+    X,
+    /// y.
+    Y,
+    /// z.
+    Z,
+}
+
+impl Axis {
+    fn index(self) -> usize {
+        match self {
+            Self::X => 0,
+            Self::Y => 1,
+            Self::Z => 2,
+        }
+    }
+
+    fn name(self) -> &'static str {
+        ["x", "y", "z"][self.index()]
+    }
+}
+
+/// The error model of a cell: the `[observation]` error-model keys it sets, each `None` for the
+/// scenario's own. An entry of `[[sweep.errors]]` (which may also set `noise_sd_m`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ErrorModel {
+    /// iid noise sd \[m\] (in `[[sweep.errors]]` only: it becomes the cell's `noise_m`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_sd_m: Option<f64>,
+    /// `correlated_sd_m` \[m\].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub correlated_sd_m: Option<f64>,
+    /// `correlation_length_m` \[m\].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub correlation_length_m: Option<f64>,
+    /// `outlier_count`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outlier_count: Option<usize>,
+    /// `outlier_size_m` \[m\].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outlier_size_m: Option<f64>,
+    /// `missing_tip_fraction`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub missing_tip_fraction: Option<f64>,
+    /// `missing_base_fraction`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub missing_base_fraction: Option<f64>,
+    /// `density_ratio`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub density_ratio: Option<f64>,
+    /// `scale_error_fraction`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale_error_fraction: Option<f64>,
+    /// A misregistration rotation by this angle about `base_rotation_axis` \[rad\].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base_rotation_rad: Option<f64>,
+    /// Its axis (default: the sweep's `base_rotation_axis`, else `y`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base_rotation_axis: Option<Axis>,
+}
+
+impl ErrorModel {
+    /// The id suffix: empty when nothing is set (so the ids of sweeps without these axes are
+    /// what they were), else `;key=value` for each key that is set.
+    pub fn id(&self) -> String {
+        let mut s = String::new();
+        let mut f = |k: &str, v: Option<f64>| {
+            if let Some(v) = v {
+                s += &format!(";{k}={}", num(v));
+            }
+        };
+        f("correlated_sd_m", self.correlated_sd_m);
+        f("correlation_length_m", self.correlation_length_m);
+        f("outlier_count", self.outlier_count.map(|k| k as f64));
+        f("outlier_size_m", self.outlier_size_m);
+        f("missing_tip_fraction", self.missing_tip_fraction);
+        f("missing_base_fraction", self.missing_base_fraction);
+        f("density_ratio", self.density_ratio);
+        f("scale_error_fraction", self.scale_error_fraction);
+        let axis = self.base_rotation_axis.unwrap_or(Axis::Y);
+        f(&format!("base_rotation_{}_rad", axis.name()), self.base_rotation_rad);
+        s
+    }
+
+    /// Set the keys of this model in `spec` (not `noise_sd_m`: that is the cell's noise).
+    pub fn apply(&self, spec: &mut ObservationSpec) {
+        let set = |v: Option<f64>, into: &mut f64| {
+            if let Some(v) = v {
+                *into = v;
+            }
+        };
+        set(self.correlated_sd_m, &mut spec.correlated_sd_m);
+        set(self.correlation_length_m, &mut spec.correlation_length_m);
+        set(self.outlier_size_m, &mut spec.outlier_size_m);
+        set(self.missing_tip_fraction, &mut spec.missing_tip_fraction);
+        set(self.missing_base_fraction, &mut spec.missing_base_fraction);
+        set(self.density_ratio, &mut spec.density_ratio);
+        set(self.scale_error_fraction, &mut spec.scale_error_fraction);
+        if let Some(k) = self.outlier_count {
+            spec.outlier_count = k;
+        }
+        if let Some(angle) = self.base_rotation_rad {
+            let mut theta = nalgebra::Vector3::zeros();
+            theta[self.base_rotation_axis.unwrap_or(Axis::Y).index()] = angle;
+            spec.base_rotation_rad = theta;
+        }
+    }
 }
 
 fn default_model() -> SweepModel {
@@ -236,6 +389,17 @@ impl Default for SweepSpec {
             segments: Vec::new(),
             dirac_rule: Vec::new(),
             alpha: Vec::new(),
+            correlated_sd_m: Vec::new(),
+            correlation_length_m: Vec::new(),
+            outlier_count: Vec::new(),
+            outlier_size_m: Vec::new(),
+            missing_tip_fraction: Vec::new(),
+            missing_base_fraction: Vec::new(),
+            density_ratio: Vec::new(),
+            scale_error_fraction: Vec::new(),
+            base_rotation_rad: Vec::new(),
+            base_rotation_axis: None,
+            errors: Vec::new(),
         }
     }
 }
@@ -315,6 +479,8 @@ pub struct Cell {
     pub points: Option<usize>,
     /// How the truth is made.
     pub truth: TruthVariant,
+    /// The error model of the observation (nothing set: the scenario's own).
+    pub observation: ErrorModel,
 }
 
 /// The model of a cell.
@@ -391,7 +557,7 @@ impl Cell {
         };
         let noise = self.noise_m.map_or("scenario".into(), num);
         let points = self.points.map_or("scenario".into(), |p| p.to_string());
-        format!("{model};noise_m={noise};points={points}{}", self.truth.id())
+        format!("{model};noise_m={noise};points={points}{}{}", self.observation.id(), self.truth.id())
     }
 
     /// The trial model of the cell; `sparse_order`: the order of the sparse Fourier candidate
@@ -522,7 +688,106 @@ impl SweepSpec {
                 "`segments` with `engine` = cosserat only: segments apply to the rapier chain; add rapier to `engine`"
             );
         }
+        self.validate_error_models()
+    }
+
+    /// The error-model axes and `errors` entries: values of the right sign, each key set in one
+    /// place. (Each cell's settings are checked against each scenario by `sweep` before it
+    /// runs, [`ObservationSpec::check_error_models`].)
+    fn validate_error_models(&self) -> anyhow::Result<()> {
+        let finite = |name: &str, v: &[f64]| -> anyhow::Result<()> {
+            if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+                anyhow::bail!("invalid `{name}` value {x}: must be finite");
+            }
+            Ok(())
+        };
+        for (name, v) in [
+            ("correlated_sd_m", &self.correlated_sd_m),
+            ("correlation_length_m", &self.correlation_length_m),
+            ("outlier_size_m", &self.outlier_size_m),
+            ("missing_tip_fraction", &self.missing_tip_fraction),
+            ("missing_base_fraction", &self.missing_base_fraction),
+        ] {
+            finite(name, v)?;
+            if let Some(x) = v.iter().find(|x| **x < 0.0) {
+                anyhow::bail!("invalid `{name}` value {x}: must be ≥ 0");
+            }
+        }
+        for (name, v) in [
+            ("density_ratio", &self.density_ratio),
+            ("scale_error_fraction", &self.scale_error_fraction),
+            ("base_rotation_rad", &self.base_rotation_rad),
+        ] {
+            finite(name, v)?;
+        }
+        if let Some(x) = self.density_ratio.iter().find(|x| **x <= 0.0) {
+            anyhow::bail!("invalid `density_ratio` value {x}: a ratio of spacings must be > 0");
+        }
+        for (i, e) in self.errors.iter().enumerate() {
+            let set = |v: bool, axis: bool, key: &str| -> anyhow::Result<()> {
+                anyhow::ensure!(
+                    !(v && axis),
+                    "`{key}` is set both in `errors[{i}]` and as a sweep axis: set it in one place"
+                );
+                Ok(())
+            };
+            set(e.noise_sd_m.is_some(), !self.noise_m.is_empty(), "noise_sd_m` / `noise_m")?;
+            set(e.correlated_sd_m.is_some(), !self.correlated_sd_m.is_empty(), "correlated_sd_m")?;
+            set(e.correlation_length_m.is_some(), !self.correlation_length_m.is_empty(), "correlation_length_m")?;
+            set(e.outlier_count.is_some(), !self.outlier_count.is_empty(), "outlier_count")?;
+            set(e.outlier_size_m.is_some(), !self.outlier_size_m.is_empty(), "outlier_size_m")?;
+            set(e.missing_tip_fraction.is_some(), !self.missing_tip_fraction.is_empty(), "missing_tip_fraction")?;
+            set(e.missing_base_fraction.is_some(), !self.missing_base_fraction.is_empty(), "missing_base_fraction")?;
+            set(e.density_ratio.is_some(), !self.density_ratio.is_empty(), "density_ratio")?;
+            set(e.scale_error_fraction.is_some(), !self.scale_error_fraction.is_empty(), "scale_error_fraction")?;
+            set(e.base_rotation_rad.is_some(), !self.base_rotation_rad.is_empty(), "base_rotation_rad")?;
+            if let Some(x) = e.noise_sd_m.filter(|x| !(x.is_finite() && (0.0..=0.01).contains(x))) {
+                anyhow::bail!("invalid `errors[{i}].noise_sd_m` {x}: must lie in [0, 0.01] m (0.05 mm is 5e-5)");
+            }
+        }
         Ok(())
+    }
+
+    /// The error models in grid order: each `errors` entry (or the scenario's own), crossed
+    /// with the axes `correlated_sd_m`, `correlation_length_m`, `outlier_count`,
+    /// `outlier_size_m`, `missing_tip_fraction`, `missing_base_fraction`, `density_ratio`,
+    /// `scale_error_fraction` and `base_rotation_rad`, in that order.
+    pub fn error_models(&self) -> Vec<ErrorModel> {
+        let mut out: Vec<ErrorModel> =
+            if self.errors.is_empty() { vec![ErrorModel::default()] } else { self.errors.clone() };
+        let axis = self.base_rotation_axis;
+        for e in &mut out {
+            if e.base_rotation_rad.is_some() {
+                e.base_rotation_axis = e.base_rotation_axis.or(axis);
+            }
+        }
+        fn cross<T: Copy>(out: Vec<ErrorModel>, values: &[T], set: impl Fn(&mut ErrorModel, T)) -> Vec<ErrorModel> {
+            if values.is_empty() {
+                return out;
+            }
+            let mut next = Vec::with_capacity(out.len() * values.len());
+            for e in out {
+                for &v in values {
+                    let mut e = e;
+                    set(&mut e, v);
+                    next.push(e);
+                }
+            }
+            next
+        }
+        out = cross(out, &self.correlated_sd_m, |e, v| e.correlated_sd_m = Some(v));
+        out = cross(out, &self.correlation_length_m, |e, v| e.correlation_length_m = Some(v));
+        out = cross(out, &self.outlier_count, |e, v| e.outlier_count = Some(v));
+        out = cross(out, &self.outlier_size_m, |e, v| e.outlier_size_m = Some(v));
+        out = cross(out, &self.missing_tip_fraction, |e, v| e.missing_tip_fraction = Some(v));
+        out = cross(out, &self.missing_base_fraction, |e, v| e.missing_base_fraction = Some(v));
+        out = cross(out, &self.density_ratio, |e, v| e.density_ratio = Some(v));
+        out = cross(out, &self.scale_error_fraction, |e, v| e.scale_error_fraction = Some(v));
+        out = cross(out, &self.base_rotation_rad, |e, v| {
+            e.base_rotation_rad = Some(v);
+            e.base_rotation_axis = Some(axis.unwrap_or(Axis::Y));
+        });
+        out
     }
 
     /// The truth variants in grid order: engines × friction × segments. A cosserat variant has
@@ -582,7 +847,8 @@ impl SweepSpec {
 
     /// The cells in grid order: truth variants (engine × friction × segments) × models
     /// (Fourier roughness × orders with `auto` where it is listed, then Dirac tolerances, then
-    /// the Dirac F-test per α, then `--model auto` per Fourier penalty and α) × noise × points.
+    /// the Dirac F-test per α, then `--model auto` per Fourier penalty and α) × noise × points
+    /// × error models ([`Self::error_models`]).
     pub fn cells(&self) -> Vec<Cell> {
         let mut models = Vec::new();
         if self.model.fourier() {
@@ -616,12 +882,17 @@ impl SweepSpec {
             if self.noise_m.is_empty() { vec![None] } else { self.noise_m.iter().map(|&x| Some(x)).collect() };
         let points: Vec<Option<usize>> =
             if self.points.is_empty() { vec![None] } else { self.points.iter().map(|&x| Some(x)).collect() };
+        let errors = self.error_models();
         let mut cells = Vec::new();
         for truth in self.truth_variants() {
             for &model in &models {
                 for &noise_m in &noises {
                     for &p in &points {
-                        cells.push(Cell { model, noise_m, points: p, truth });
+                        for e in &errors {
+                            let noise_m = e.noise_sd_m.or(noise_m);
+                            let observation = ErrorModel { noise_sd_m: None, ..*e };
+                            cells.push(Cell { model, noise_m, points: p, truth, observation });
+                        }
                     }
                 }
             }
@@ -777,6 +1048,57 @@ mod tests {
         let terms = [5, 5, 21, 5].map(FourierTerms::Order).to_vec();
         let twice = SweepSpec { model: SweepModel::Fourier, terms, ..Default::default() };
         assert_eq!(twice.cells().len(), 2);
+    }
+
+    #[test]
+    fn error_models_expand_into_cells_and_leave_the_old_ids_alone() {
+        // Issue 24: each error-model axis crosses the others; `errors` entries are cells of
+        // their own, crossed with the axes; the ids of sweeps without them are unchanged.
+        let plain = SweepSpec { model: SweepModel::Dirac, ..Default::default() };
+        assert_eq!(plain.cells()[0].id(), "dirac;tol_factor=1.3e0;noise_m=scenario;points=scenario");
+        let json = serde_json::to_string(&plain).unwrap();
+        assert!(!json.contains("correlated") && !json.contains("errors") && !json.contains("rotation"), "{json}");
+        let axes = SweepSpec {
+            correlated_sd_m: vec![0.0, 3e-5],
+            outlier_count: vec![0, 3],
+            base_rotation_rad: vec![0.01],
+            base_rotation_axis: Some(Axis::Z),
+            ..plain.clone()
+        };
+        let ids: Vec<String> = axes.cells().iter().map(Cell::id).collect();
+        assert_eq!(ids.len(), 4, "{ids:?}");
+        assert!(ids[3].ends_with(";correlated_sd_m=3e-5;outlier_count=3e0;base_rotation_z_rad=1e-2"), "{}", ids[3]);
+        let mut o = ObservationSpec::defaults_for(0.3, 1);
+        axes.cells()[3].observation.apply(&mut o);
+        assert_eq!((o.correlated_sd_m, o.outlier_count), (3e-5, 3));
+        assert_eq!(o.base_rotation_rad, nalgebra::Vector3::new(0.0, 0.0, 0.01));
+        let toml_text = r#"
+            [sweep]
+            model = "dirac"
+            density_ratio = [1.0, 3.0]
+            [[sweep.errors]]
+            noise_sd_m = 1e-5
+            correlated_sd_m = 3e-5
+            correlation_length_m = 7e-3
+            [[sweep.errors]]
+            noise_sd_m = 5e-5
+            missing_tip_fraction = 0.04
+        "#;
+        let spec: SweepSpec = toml::from_str::<SweepFile>(toml_text).unwrap().sweep;
+        spec.validate().unwrap();
+        let cells = spec.cells();
+        assert_eq!(cells.len(), 4);
+        assert_eq!(cells[0].noise_m, Some(1e-5), "an entry's noise is the cell's noise");
+        assert!(cells[3].id().contains("noise_m=5e-5;points=scenario;missing_tip_fraction=4e-2;density_ratio=3e0"));
+        let back: SweepSpec = serde_json::from_str(&serde_json::to_string(&spec).unwrap()).unwrap();
+        assert_eq!(back, spec);
+        // A key set both in an entry and as an axis is refused.
+        let both = SweepSpec { noise_m: vec![8e-5], ..spec.clone() };
+        assert!(both.validate().unwrap_err().to_string().contains("errors[0]"));
+        let both = SweepSpec { missing_tip_fraction: vec![0.1], ..spec };
+        assert!(both.validate().unwrap_err().to_string().contains("`missing_tip_fraction` is set both"));
+        let bad = SweepSpec { density_ratio: vec![-1.0], ..plain };
+        assert!(bad.validate().unwrap_err().to_string().contains("density_ratio"));
     }
 
     #[test]

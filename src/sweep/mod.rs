@@ -164,6 +164,11 @@ fn fill_truth_columns(rows: &mut [Row], scenarios: &[(PathBuf, Scenario)]) {
             (r.engine, r.friction, r.segments) = truth_columns(sc);
         }
     }
+    for r in rows.iter_mut().filter(|r| r.density_ratio.is_none()) {
+        if let Some(sc) = scenario(&r.scenario) {
+            r.set_observation(&sc.observation);
+        }
+    }
     for r in rows.iter_mut().filter(|r| r.model_correct.is_none()) {
         if let Some(sc) = scenario(&r.scenario) {
             r.model_correct = rows::model_correct(r, sc.user_distributed_loads);
@@ -203,6 +208,25 @@ fn check_friction_engines(cells: &[Cell], scenarios: &[(PathBuf, Scenario)]) -> 
     Ok(())
 }
 
+/// Refuse a cell whose error model does not fit a scenario (e.g. more outliers than observed
+/// points, a missing part that leaves fewer than 3), naming the cell, the scenario and the rule,
+/// before anything runs.
+fn check_error_models(cells: &[Cell], scenarios: &[(PathBuf, Scenario)]) -> anyhow::Result<()> {
+    for c in cells {
+        for (f, sc) in scenarios {
+            let mut o = sc.observation;
+            if let Some(p) = c.points {
+                o.points = p;
+            }
+            c.observation.apply(&mut o);
+            if let Err(e) = o.check_error_models(sc.rod.length_m) {
+                anyhow::bail!("the cell {} on {} ({}): {e}", c.id(), sc.name, f.display());
+            }
+        }
+    }
+    Ok(())
+}
+
 /// The work of one truth: (scenario index, truth variant index) and its (cell index, seed)s.
 type TruthGroup = ((usize, usize), Vec<(usize, u64)>);
 
@@ -216,7 +240,9 @@ fn run_item(sc: &Scenario, gt: &Result<GroundTruth, String>, cell: &Cell, spec: 
     if let Some(p) = cell.points {
         obs_spec.points = p;
     }
+    cell.observation.apply(&mut obs_spec);
     let mut row = Row::start(&sc.name, cell, seed, obs_spec.noise_sd_m, obs_spec.points);
+    row.set_observation(&obs_spec);
     (row.engine, row.friction, row.segments) = truth_columns(sc);
     let gt = match gt {
         Ok(gt) => gt,
@@ -253,6 +279,7 @@ pub fn run(spec: &SweepSpec, opts: &SweepOptions) -> anyhow::Result<SweepReport>
     let scenarios = load_scenarios(spec)?;
     crate::limits::check_sweep_items(scenarios.len(), spec.cells().len(), spec.seeds)?;
     check_friction_engines(&spec.cells(), &scenarios)?;
+    check_error_models(&spec.cells(), &scenarios)?;
     let manifest = Manifest {
         spec: spec.clone(),
         scenarios: scenarios.iter().map(|(_, s)| s.name.clone()).collect(),

@@ -192,6 +192,34 @@ pub struct Row {
     /// class ([`model_correct`]), else 0; empty for the other cells and for mixed truths.
     #[serde(default)]
     pub model_correct: Option<f64>,
+    /// The observation's error model (issue 24; the cell's, else the scenario's own): RMS of the
+    /// error correlated along the arc \[m\].
+    #[serde(default)]
+    pub correlated_sd_m: Option<f64>,
+    /// Its correlation length \[m\].
+    #[serde(default)]
+    pub correlation_length_m: Option<f64>,
+    /// Outliers of exactly `outlier_size_m`.
+    #[serde(default)]
+    pub outlier_count: Option<usize>,
+    /// Their displacement \[m\].
+    #[serde(default)]
+    pub outlier_size_m: Option<f64>,
+    /// Fraction of the arc not observed at the tip.
+    #[serde(default)]
+    pub missing_tip_fraction: Option<f64>,
+    /// Fraction of the arc not observed at the base.
+    #[serde(default)]
+    pub missing_base_fraction: Option<f64>,
+    /// Tip-end over base-end point spacing.
+    #[serde(default)]
+    pub density_ratio: Option<f64>,
+    /// Calibration scale error.
+    #[serde(default)]
+    pub scale_error_fraction: Option<f64>,
+    /// Angle of the misregistration rotation about the base \[rad\].
+    #[serde(default)]
+    pub base_rotation_rad: Option<f64>,
     /// Wall time of the estimate \[s\] (a timing column: varies run to run).
     pub elapsed_s: Option<f64>,
 }
@@ -328,6 +356,19 @@ impl Row {
         }
     }
 
+    /// Fill the error-model columns from the observation settings of the row.
+    pub fn set_observation(&mut self, o: &crate::observe::ObservationSpec) {
+        self.correlated_sd_m = Some(o.correlated_sd_m);
+        self.correlation_length_m = Some(o.correlation_length_m);
+        self.outlier_count = Some(o.outlier_count);
+        self.outlier_size_m = Some(o.outlier_size_m);
+        self.missing_tip_fraction = Some(o.missing_tip_fraction);
+        self.missing_base_fraction = Some(o.missing_base_fraction);
+        self.density_ratio = Some(o.density_ratio);
+        self.scale_error_fraction = Some(o.scale_error_fraction);
+        self.base_rotation_rad = Some(o.base_rotation_angle_rad());
+    }
+
     /// The resume key.
     pub fn key(&self) -> (String, String, u64) {
         (self.scenario.clone(), self.cell.clone(), self.seed)
@@ -362,7 +403,9 @@ pub fn model_correct(row: &Row, distributed_true: usize) -> Option<f64> {
 /// `friction` and `segments` of such rows from their scenario.
 /// The rule and choice columns (`dirac_rule` … `variant_chosen`) came later still;
 /// [`Row::fill_choice_columns`] fills them for such rows. `model_correct` came last (the
-/// sweep fills it from the row's scenario, [`model_correct`]).
+/// sweep fills it from the row's scenario, [`model_correct`]). The error-model columns
+/// (`correlated_sd_m` … `base_rotation_rad`) came after that (issue 24); the sweep fills them
+/// from the scenario (the cells of before them had no error-model axes).
 pub const LATER_COLUMNS: &[&str] = &[
     "engine",
     "friction",
@@ -377,6 +420,15 @@ pub const LATER_COLUMNS: &[&str] = &[
     "terms_chosen",
     "variant_chosen",
     "model_correct",
+    "correlated_sd_m",
+    "correlation_length_m",
+    "outlier_count",
+    "outlier_size_m",
+    "missing_tip_fraction",
+    "missing_base_fraction",
+    "density_ratio",
+    "scale_error_fraction",
+    "base_rotation_rad",
 ];
 
 /// The CSV header line of `rows.csv`.

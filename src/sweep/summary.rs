@@ -240,6 +240,34 @@ pub struct SummaryRow {
     /// (`variant_chosen` = `sparse`; the rest are smooth series).
     #[serde(default)]
     pub chose_sparse: Option<f64>,
+    /// The error model of the rows (issue 24; each the common value, else the mean; empty in
+    /// a summary of before these columns): `correlated_sd_m` \[m\].
+    #[serde(default)]
+    pub correlated_sd_m: Option<f64>,
+    /// `correlation_length_m` \[m\].
+    #[serde(default)]
+    pub correlation_length_m: Option<f64>,
+    /// `outlier_count`.
+    #[serde(default)]
+    pub outlier_count: Option<f64>,
+    /// `outlier_size_m` \[m\].
+    #[serde(default)]
+    pub outlier_size_m: Option<f64>,
+    /// `missing_tip_fraction`.
+    #[serde(default)]
+    pub missing_tip_fraction: Option<f64>,
+    /// `missing_base_fraction`.
+    #[serde(default)]
+    pub missing_base_fraction: Option<f64>,
+    /// `density_ratio`.
+    #[serde(default)]
+    pub density_ratio: Option<f64>,
+    /// `scale_error_fraction`.
+    #[serde(default)]
+    pub scale_error_fraction: Option<f64>,
+    /// `base_rotation_rad` (the angle) \[rad\].
+    #[serde(default)]
+    pub base_rotation_rad: Option<f64>,
 }
 
 /// Every summarised metric (timing columns are left out: they are not reproducible).
@@ -300,6 +328,17 @@ pub fn summarise(rows: &[Row]) -> Vec<SummaryRow> {
         };
         let friction = avg(&|r| r.friction);
         let segments = avg(&|r| r.segments.map(|n| n as f64));
+        let errors = [
+            avg(&|r| r.correlated_sd_m),
+            avg(&|r| r.correlation_length_m),
+            avg(&|r| r.outlier_count.map(|n| n as f64)),
+            avg(&|r| r.outlier_size_m),
+            avg(&|r| r.missing_tip_fraction),
+            avg(&|r| r.missing_base_fraction),
+            avg(&|r| r.density_ratio),
+            avg(&|r| r.scale_error_fraction),
+            avg(&|r| r.base_rotation_rad),
+        ];
         for &g in &groups {
             let members: Vec<&Row> = rs.iter().copied().filter(|r| g.holds(r)).collect();
             // What the rules chose, over the group's rows that have an estimate.
@@ -340,6 +379,15 @@ pub fn summarise(rows: &[Row]) -> Vec<SummaryRow> {
                     chose_dirac,
                     terms_chosen,
                     chose_sparse,
+                    correlated_sd_m: errors[0],
+                    correlation_length_m: errors[1],
+                    outlier_count: errors[2],
+                    outlier_size_m: errors[3],
+                    missing_tip_fraction: errors[4],
+                    missing_base_fraction: errors[5],
+                    density_ratio: errors[6],
+                    scale_error_fraction: errors[7],
+                    base_rotation_rad: errors[8],
                 });
             }
         }
@@ -603,6 +651,15 @@ mod tests {
             chose_dirac: None,
             terms_chosen: None,
             chose_sparse: None,
+            correlated_sd_m: None,
+            correlation_length_m: None,
+            outlier_count: None,
+            outlier_size_m: None,
+            missing_tip_fraction: None,
+            missing_base_fraction: None,
+            density_ratio: None,
+            scale_error_fraction: None,
+            base_rotation_rad: None,
         };
         let s: Vec<SummaryRow> = [(1, 10.0), (2, 5.0), (3, 4.9), (4, 4.8)].iter().map(|&(n, g)| line(n, g)).collect();
         let lines = choose_order(&s);
