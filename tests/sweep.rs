@@ -714,3 +714,42 @@ fn issue_17_a_full_disk_names_the_file() {
     let flags = ["--model", "fourier", "--terms", "3", "--seeds", "1", "--jobs", "1"];
     run_err(&sweep_args(&[scenario("table1_test05.toml")], &flags, &out), &["summary.csv", "No space left on device"]);
 }
+
+/// Issue 24: error-model cells record their settings in rows.csv and summary.csv and resume;
+/// a cell that does not fit a scenario (more outliers than points) is refused before the run.
+#[test]
+fn error_model_cells_record_their_settings_and_misfits_are_refused() {
+    let tmp = Scratch::in_suite(SUITE, "error_models");
+    let config = tmp.write(
+        "errors.toml",
+        "[sweep]\nmodel = \"dirac\"\ndirac_rule = [\"ftest\"]\noutlier_count = [0, 2]\n\
+         [[sweep.errors]]\nnoise_sd_m = 5e-5\nmissing_tip_fraction = 0.04\n",
+    );
+    let cfg = config.to_string_lossy().into_owned();
+    let sc = vec![scenario("table1_test05.toml")];
+    let out = tmp.path("sweep");
+    run_ok(&sweep_args(&sc, &["--config", &cfg, "--jobs", "2"], &out));
+    let mut r = csv::Reader::from_path(out.join("rows.csv")).expect("rows.csv");
+    let header = r.headers().expect("header").clone();
+    let rows: Vec<csv::StringRecord> = r.records().map(|x| x.expect("row")).collect();
+    assert_eq!(rows.len(), 2);
+    for (rec, k) in rows.iter().zip(["0", "2"]) {
+        assert_eq!(field(&header, rec, "status"), "ok", "{rec:?}");
+        assert_eq!(field(&header, rec, "outlier_count"), k);
+        assert_eq!(field(&header, rec, "missing_tip_fraction"), "0.04");
+        assert_eq!(field(&header, rec, "noise_m"), "0.00005");
+        assert_eq!(field(&header, rec, "density_ratio"), "1.0");
+        assert!(field(&header, rec, "cell").ends_with(&format!(";outlier_count={k};missing_tip_fraction=4e-2")));
+    }
+    let summary = std::fs::read_to_string(out.join("summary.csv")).expect("summary.csv");
+    assert!(summary.lines().next().is_some_and(|h| h.ends_with(",scale_error_fraction,base_rotation_rad")));
+    // A rerun resumes every row.
+    let again = run_ok(&sweep_args(&sc, &["--config", &cfg, "--jobs", "2"], &out));
+    assert!(stderr(&again).contains("2 resumed"), "{}", stderr(&again));
+    // 98 points cannot hold 200 outliers: refused, naming the key, the cell and the scenario.
+    let misfit = tmp.write("misfit.toml", "[sweep]\nmodel = \"dirac\"\noutlier_count = [200]\n");
+    let misfit = misfit.to_string_lossy().into_owned();
+    let out = tmp.path("misfit");
+    run_err(&sweep_args(&sc, &["--config", &misfit], &out), &["outlier_count", "table1_test05", "observed points"]);
+    assert!(!out.exists(), "the refused sweep created its directory");
+}

@@ -300,23 +300,20 @@ impl ErrorModel {
     /// The id suffix: empty when nothing is set (so the ids of sweeps without these axes are
     /// what they were), else `;key=value` for each key that is set.
     pub fn id(&self) -> String {
-        let mut s = String::new();
-        let mut f = |k: &str, v: Option<f64>| {
-            if let Some(v) = v {
-                s += &format!(";{k}={}", num(v));
-            }
-        };
-        f("correlated_sd_m", self.correlated_sd_m);
-        f("correlation_length_m", self.correlation_length_m);
-        f("outlier_count", self.outlier_count.map(|k| k as f64));
-        f("outlier_size_m", self.outlier_size_m);
-        f("missing_tip_fraction", self.missing_tip_fraction);
-        f("missing_base_fraction", self.missing_base_fraction);
-        f("density_ratio", self.density_ratio);
-        f("scale_error_fraction", self.scale_error_fraction);
+        let x = |k: &str, v: Option<f64>| v.map_or(String::new(), |v| format!(";{k}={}", num(v)));
         let axis = self.base_rotation_axis.unwrap_or(Axis::Y);
-        f(&format!("base_rotation_{}_rad", axis.name()), self.base_rotation_rad);
-        s
+        [
+            x("correlated_sd_m", self.correlated_sd_m),
+            x("correlation_length_m", self.correlation_length_m),
+            self.outlier_count.map_or(String::new(), |k| format!(";outlier_count={k}")),
+            x("outlier_size_m", self.outlier_size_m),
+            x("missing_tip_fraction", self.missing_tip_fraction),
+            x("missing_base_fraction", self.missing_base_fraction),
+            x("density_ratio", self.density_ratio),
+            x("scale_error_fraction", self.scale_error_fraction),
+            x(&format!("base_rotation_{}_rad", axis.name()), self.base_rotation_rad),
+        ]
+        .concat()
     }
 
     /// Set the keys of this model in `spec` (not `noise_sd_m`: that is the cell's noise).
@@ -1067,7 +1064,7 @@ mod tests {
         };
         let ids: Vec<String> = axes.cells().iter().map(Cell::id).collect();
         assert_eq!(ids.len(), 4, "{ids:?}");
-        assert!(ids[3].ends_with(";correlated_sd_m=3e-5;outlier_count=3e0;base_rotation_z_rad=1e-2"), "{}", ids[3]);
+        assert!(ids[3].ends_with(";correlated_sd_m=3e-5;outlier_count=3;base_rotation_z_rad=1e-2"), "{}", ids[3]);
         let mut o = ObservationSpec::defaults_for(0.3, 1);
         axes.cells()[3].observation.apply(&mut o);
         assert_eq!((o.correlated_sd_m, o.outlier_count), (3e-5, 3));
