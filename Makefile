@@ -80,7 +80,7 @@ regress-sweep: build
 
 # Issue 24: the sliding Dirac procedure (tolerance rule and F-test) against the errors real
 # sensors make (smooth error, outliers, a missing tip, an uneven density, a scale error) on
-# the paper's cases, 3 seeds (1,092 trials, about 15 min on 2 cores). Not in CI. Resumable.
+# the paper's cases, 3 seeds (1,248 trials, about 18 min on 2 cores). Not in CI. Resumable.
 .PHONY: robustness
 robustness: build
 	$(BIN) sweep --config scenarios/sweeps/robustness.toml --out results/sweep/robustness --plot
