@@ -112,6 +112,11 @@ impl ObservationSpec {
         (self.missing_base_fraction * length_m, (1.0 - self.missing_tip_fraction) * length_m)
     }
 
+    /// Whether the density is even (r exactly 1: the original layout, bit for bit).
+    fn even(&self) -> bool {
+        self.density_ratio.to_bits() == 1f64.to_bits()
+    }
+
     /// Whether a part of the rod is not observed.
     fn partial(&self) -> bool {
         self.missing_base_fraction > 0.0 || self.missing_tip_fraction > 0.0
@@ -263,7 +268,7 @@ pub struct Observation {
 
 /// The true arc lengths s_i for `spec` on a rod of length `length_m` (the first RNG draws).
 fn jittered_arc_lengths(spec: &ObservationSpec, length_m: f64, rng: &mut ChaCha8Rng) -> (Vec<f64>, Vec<f64>) {
-    if spec.partial() || spec.density_ratio != 1.0 {
+    if spec.partial() || !spec.even() {
         return laid_out_arc_lengths(spec, length_m, rng);
     }
     let n = spec.points;
@@ -288,7 +293,7 @@ fn laid_out_arc_lengths(spec: &ObservationSpec, length_m: f64, rng: &mut ChaCha8
     let h_full = length_m / (spec.points.max(2) - 1) as f64;
     // The spacings h_k, k = 0..n−2.
     let r = spec.density_ratio;
-    let spacing: Vec<f64> = if r == 1.0 {
+    let spacing: Vec<f64> = if spec.even() {
         vec![h_full; n - 1]
     } else {
         let mean = (sb - sa) / (n - 1) as f64;
@@ -297,17 +302,16 @@ fn laid_out_arc_lengths(spec: &ObservationSpec, length_m: f64, rng: &mut ChaCha8
     };
     let mut nominal = Vec::with_capacity(n);
     let mut s = sa;
-    for i in 0..n {
+    nominal.push(s);
+    for h in &spacing {
+        s += h;
         nominal.push(s.min(sb));
-        if i + 1 < n {
-            s += spacing[i];
-        }
     }
     // The last point lands on s_b when the spacing fits the span (always, for r ≠ 1).
-    if let Some(last) = nominal.last_mut() {
-        if (sb - *last).abs() < 1e-9 * h_full {
-            *last = sb;
-        }
+    if let Some(last) = nominal.last_mut()
+        && (sb - *last).abs() < 1e-9 * h_full
+    {
+        *last = sb;
     }
     let true_s = (0..n)
         .map(|i| {
