@@ -14,7 +14,7 @@ build:
 # results/<name>/{shape.csv,truth.json,points.csv,points_truth.csv,shape.png}; then estimate
 # the loads of the paper's cases and write results/paper/{table1.csv,table2.csv,summary.md}, and
 # of the stress cases beyond the paper (scenarios/stress: 3-6 point loads, distributed loads, 3D,
-# gravity, 30 points, 0.25 mm noise) into results/stress/{loads.csv,summary.md}.
+# gravity, 30 points, 0.25 mm noise, large deflections) into results/stress/{loads.csv,summary.md}.
 run: build
 	@for f in $(SCENARIOS); do \
 		$(BIN) simulate $$f --out results/$$(basename $$f .toml) || exit 1; \
