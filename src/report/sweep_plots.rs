@@ -385,7 +385,18 @@ fn order_suffix(settings: &[OrderSetting], set: &OrderSetting, first: &SummaryRo
     if varies(3) {
         suffix += &format!("_rho_{}", first.fourier_rho.map_or("none".into(), param));
     }
-    if settings.iter().any(|t| t.4 != set.4) {
+    // The error models (issue 24): numbered in order of appearance.
+    let mut errors: Vec<&Vec<Option<u64>>> = Vec::new();
+    for t in settings {
+        if !errors.contains(&&t.4.3) {
+            errors.push(&t.4.3);
+        }
+    }
+    if errors.len() > 1 {
+        suffix += &format!("_errors_{}", errors.iter().position(|e| **e == set.4.3).unwrap_or(0) + 1);
+    }
+    let truth = |t: &OrderSetting| (t.4.0.clone(), t.4.1, t.4.2);
+    if settings.iter().any(|t| truth(t) != truth(set)) {
         suffix += &format!(
             "_{}_mu_{}_seg_{}",
             first.engine,
