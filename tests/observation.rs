@@ -9,6 +9,17 @@
 //! - with σ = 0 a base misregistration moves the points by exactly the rigid transform
 //!   x ↦ R(θ)(x − p0) + p0 + Δ, R built here from elementary rotations (R = Rx Ry Rz);
 //! - the same seed gives byte-identical files, other seeds give other points.
+//!
+//! The error models of issue 24, with bounds at a false-alarm rate of 1e-4:
+//! - with their defaults, the points of before them bit for bit (fixtures from commit 84f99f1);
+//! - correlated error: RMS σ_c and lag-1 autocorrelation exp(−h/ℓ) over 400 seeds (Bartlett's
+//!   sd √((1 − ρ²)/N)); at uneven arc lengths the innovations whitened with exp(−Δs/ℓ) are iid
+//!   N(0, 1); planar in a camera plane; each error model on its own random stream;
+//! - counted outliers: exactly k, never the first point, exactly δ, normal to the tangent
+//!   (within κ h), spread evenly (χ² test), both sides in a camera plane;
+//! - a missing tip or base: the count of the whole rod's grid in the span, the span, the
+//!   spacing; the density ratio of the spacings, linear; the scale about the base;
+//! - bad values refused naming the key; the settings in points_truth.csv and truth.json.
 
 use std::path::Path;
 use std::process::Command;
@@ -704,4 +715,40 @@ fn bad_error_model_values_are_refused_naming_the_key() {
         assert!(!stderr.contains("panicked"), "{line}: panicked:\n{stderr}");
         assert!(stderr.contains(key), "{line}: the message does not name {key}:\n{stderr}");
     }
+}
+
+#[test]
+fn cli_error_models_reach_the_points_files_and_truth_json() {
+    // Through `simulate`: 3 outliers of 1 mm flagged in points_truth.csv, the last 4 % of the
+    // 0.2 m wire missing (⌊0.96 × 97⌋ + 1 = 94 points), every setting in truth.json.
+    let tmp = Scratch::in_suite("observation", "cli_error_models");
+    let text = format!(
+        "{WIRE}\n[observation]\nseed = 4\nnoise_sd_m = 0.0\noutlier_count = 3\noutlier_size_m = 1e-3\n\
+         missing_tip_fraction = 0.04\ncorrelated_sd_m = 0.0\ncorrelation_length_m = 0.01\n"
+    );
+    let path = tmp.write("errors.toml", &text);
+    let out = tmp.path("errors");
+    simulate(&path, &out, &[]);
+    let obs = read_csv(&out.join("points.csv"), &["x_m", "y_m", "z_m"]);
+    let truth = read_csv(&out.join("points_truth.csv"), &["nominal_s_m", "s_m", "x_m", "y_m", "z_m", "outlier"]);
+    assert_eq!((obs.len(), truth.len()), (94, 94));
+    assert!(truth.iter().all(|r| r[1] <= 0.96 * 0.2), "a point beyond the observed span");
+    let flagged: Vec<usize> = (0..truth.len()).filter(|&i| truth[i][5] == 1.0).collect();
+    assert_eq!(flagged.len(), 3, "{flagged:?}");
+    for (i, (p, t)) in obs.iter().zip(&truth).enumerate() {
+        let d = ((p[0] - t[2]).powi(2) + (p[1] - t[3]).powi(2) + (p[2] - t[4]).powi(2)).sqrt();
+        let want = if flagged.contains(&i) { 1e-3 } else { 0.0 };
+        assert!((d - want).abs() < 1e-12, "point {i}: moved {d:e} m, want {want:e} m (12-digit files)");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("truth.json")).expect("truth.json")).expect("json");
+    let o = &json["observation"];
+    assert_eq!(o["outlier_count"], 3);
+    assert_eq!(o["outliers"], 3);
+    assert_eq!(o["points"], 98);
+    assert_eq!(o["points_observed"], 94);
+    assert_eq!(o["missing_tip_fraction"], 0.04);
+    assert_eq!(o["outlier_size_m"], 1e-3);
+    assert_eq!(o["density_ratio"], 1.0);
+    assert_eq!(o["correlation_length_m"], 0.01);
 }
