@@ -3,13 +3,14 @@
 //! ChaCha8 generator seeded with [`ObservationSpec::seed`], which is recorded in the outputs.
 //!
 //! ```text
-//! h      = L / (N_p − 1)                                nominal spacing of the whole rod
-//! [s_a, s_b] = [a L, (1 − b) L]                         observed span (missing base a, tip b)
-//! n      = N_p, or ⌊(s_b − s_a) / h⌋ + 1 when a part is missing (same spacing, fewer points)
-//! s_i*   = s_a + Σ_{k<i} h_k                             nominal arc lengths (s_{n−1}* = s_b when
-//!          h_k = h̄ · 2/(1 + r) · (1 + (r − 1) k/(n − 2))  h divides the span); h̄ = (s_b − s_a)/(n − 1),
-//!                                                        r = density_ratio = h_{n−2}/h_0 (r = 1: h_k = h)
-//! s_i    = clamp(s_i* + U(−j w_i, j w_i), s_a, s_b)     jittered true arc lengths, w_i = min(h_{i−1}, h_i)
+//! h      = L / (N_p − 1)                              nominal spacing of the whole rod
+//! [s_a, s_b] = [a L, (1 − b) L]                       observed span (missing base a, tip b)
+//! n      = N_p, or ⌊(s_b − s_a)/h⌋ + 1 with a part missing (the same spacing, fewer points)
+//! h_k    = h (r = 1), else h̄ · 2/(1 + r) · (1 + (r − 1) k/(n − 2)),  h̄ = (s_b − s_a)/(n − 1):
+//!          the spacings k = 0..n−2, r = `density_ratio` = h_{n−2}/h_0
+//! s_i*   = s_a + Σ_{k<i} h_k                          nominal arc lengths (the last is s_b when
+//!                                                     the spacing fits the span)
+//! s_i    = clamp(s_i* + U(−j w_i, j w_i), s_a, s_b)   true arc lengths, w_i = min(h_{i−1}, h_i)
 //! d_i    = T(p0 + (1 + e)(p(s_i) − p0)) + ε_i + c_i + o_i   observed points
 //! ε_i    ~ N(0, σ² I), plus N(0, σ_out² I) with probability `outlier_fraction`
 //! c_i    = ρ_i c_{i−1} + √(1 − ρ_i²) σ_c z_i,  ρ_i = exp(−(s_i − s_{i−1})/ℓ),  c_0 = σ_c z_0
@@ -27,7 +28,8 @@
 //! outliers, a vector — exactly as before the error models below existed. The correlated error
 //! draws from stream [`STREAM_CORRELATED`] and the outlier count from [`STREAM_OUTLIERS`] of
 //! the same seed, and only when they are on: with their defaults a seed gives the very same
-//! points as it always did, and turning one on changes no other draw.
+//! points as it always did, and turning one on changes no other draw. (A missing part or an
+//! uneven density moves the arc lengths themselves, so every point with them.)
 
 use nalgebra::Vector3;
 use rand::{RngExt, SeedableRng};
