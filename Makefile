@@ -14,7 +14,7 @@ build:
 # results/<name>/{shape.csv,truth.json,points.csv,points_truth.csv,shape.png}; then estimate
 # the loads of the paper's cases and write results/paper/{table1.csv,table2.csv,summary.md}, and
 # of the stress cases beyond the paper (scenarios/stress: 3-6 point loads, distributed loads, 3D,
-# gravity, 30 points, 0.25 mm noise) into results/stress/{loads.csv,summary.md}.
+# gravity, 30 points, 0.25 mm noise, large deflections) into results/stress/{loads.csv,summary.md}.
 run: build
 	@for f in $(SCENARIOS); do \
 		$(BIN) simulate $$f --out results/$$(basename $$f .toml) || exit 1; \
@@ -77,3 +77,10 @@ baseline: regress-sweep
 regress-sweep: build
 	rm -rf results/sweep/ci
 	$(BIN) sweep --config scenarios/sweeps/ci.toml --out results/sweep/ci
+
+# Issue 24: the sliding Dirac procedure (tolerance rule and F-test) against the errors real
+# sensors make (smooth error, outliers, a missing tip, an uneven density, a scale error) on
+# the paper's cases, 3 seeds (1,248 trials, about 18 min on 2 cores). Not in CI. Resumable.
+.PHONY: robustness
+robustness: build
+	$(BIN) sweep --config scenarios/sweeps/robustness.toml --out results/sweep/robustness --plot
