@@ -20,6 +20,9 @@ pub struct ObservedPoints {
     slots: usize,
     /// The arc S covered when the tip is missing \[m\] (None: the whole rod).
     covered_m: Option<f64>,
+    /// Each point's cumulative chord from the first as a fraction of the total, when the
+    /// points are unevenly spaced ([`ObservedPoints::uneven`]); None: the even slots.
+    chord_fraction: Option<Vec<f64>>,
     /// Rows (0-based, of the input) dropped as outliers.
     dropped: Vec<usize>,
 }
@@ -131,13 +134,52 @@ impl ObservedPoints {
             )));
         }
         let n = points_m.len();
-        let mut out = Self { points_m, slot: (0..n).collect(), slots: n, covered_m: None, dropped: Vec::new() };
+        let mut out = Self {
+            points_m,
+            slot: (0..n).collect(),
+            slots: n,
+            covered_m: None,
+            chord_fraction: None,
+            dropped: Vec::new(),
+        };
         out.drop_outliers();
         let covered = covered_arc_m(&out.points_m);
         if covered < length_m - 0.25 * length_m / (n - 1) as f64 {
             out.covered_m = Some(covered);
         }
+        out.chord_fraction = out.uneven(length_m);
         Ok(out)
+    }
+
+    /// The points' cumulative chords as fractions of the total, if they place some point more
+    /// than half a slot spacing from its even slot (the reach of its arc-length offset α, so
+    /// that the fit could not find its place): an uneven density. The chords' noise (about σ
+    /// along the rod per point, and a stretch of σ²/h per chord, which the fractions remove)
+    /// is far below a spacing.
+    fn uneven(&self, length_m: f64) -> Option<Vec<f64>> {
+        let mut c = Vec::with_capacity(self.len());
+        let mut total = 0.0;
+        for (i, p) in self.points_m.iter().enumerate() {
+            if i > 0 {
+                total += (p - self.points_m[i - 1]).norm();
+            }
+            c.push(total);
+        }
+        if total <= 0.0 {
+            return None;
+        }
+        c.iter_mut().for_each(|x| *x /= total);
+        let end = self.covered_m.unwrap_or(length_m);
+        let h = self.spacing_m(length_m);
+        let even = self.nominal_s_m(length_m);
+        let far = c.iter().zip(&even).any(|(f, e)| (f * end - e).abs() > 0.5 * h);
+        far.then_some(c)
+    }
+
+    /// Whether the nominal arc lengths come from the points' chords (an uneven density)
+    /// rather than even slots.
+    pub fn is_uneven(&self) -> bool {
+        self.chord_fraction.is_some()
     }
 
     /// The outlier test: each point against the cubic through its six nearest neighbours (by
@@ -304,15 +346,24 @@ impl ObservedPoints {
     }
 
     /// Nominal spacing h = S/(K − 1) of the K slots over the covered arc S \[m\] (S = L
-    /// unless the tip is missing).
+    /// unless the tip is missing); for unevenly spaced points the smallest gap between their
+    /// nominal arc lengths, so that the offsets ± h/2 keep them in order.
     pub fn spacing_m(&self, length_m: f64) -> f64 {
-        self.covered_m.unwrap_or(length_m) / (self.slot_count() - 1) as f64
+        let end = self.covered_m.unwrap_or(length_m);
+        match self.chord_fraction.as_ref().filter(|c| c.len() == self.len()) {
+            Some(c) => c.windows(2).map(|w| (w[1] - w[0]) * end).fold(f64::INFINITY, f64::min),
+            None => end / (self.slot_count() - 1) as f64,
+        }
     }
 
-    /// Nominal arc lengths s_i* = k_i h \[m\] (the last slot at S exactly).
+    /// Nominal arc lengths s_i* \[m\]: k_i h on the even slots (the last slot at S exactly), or
+    /// the chord fractions times S for unevenly spaced points.
     pub fn nominal_s_m(&self, length_m: f64) -> Vec<f64> {
         let k = self.slot_count();
         let end = self.covered_m.unwrap_or(length_m);
+        if let Some(c) = self.chord_fraction.as_ref().filter(|c| c.len() == self.len()) {
+            return c.iter().map(|f| f * end).collect();
+        }
         let h = self.spacing_m(length_m);
         (0..self.len()).map(|i| self.slot_of(i)).map(|j| if j + 1 == k { end } else { j as f64 * h }).collect()
     }
