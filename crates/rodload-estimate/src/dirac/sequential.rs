@@ -354,6 +354,29 @@ pub fn sequential_test(
                     }
                 }
             }
+            // Two more forces: the count between, refitted from the larger fit (each force
+            // removed, near pairs merged), may be enough after all: the look-ahead jumped it
+            // because its own search failed (a coincident pair standing for one load that the
+            // one-force starts missed, as under a large deflection).
+            if added == 2 {
+                let mid = selected + 1;
+                let t_refit = std::time::Instant::now();
+                let refit = best_of(problem, mid, &removal_starts(problem, &to, 1), Some(&to), 0.0, &stage_opts)?;
+                counts.elapsed[mid] += t_refit.elapsed().as_secs_f64();
+                if counts.fits[mid].as_ref().is_none_or(|f| refit.rms_m() < f.rms_m()) {
+                    let from = counts.fits[selected].clone().expect("the selected count was fitted");
+                    let (low, high) = (tests.step(&from, &refit), tests.step(&refit, &to));
+                    let enough = tests.significant(&from, &refit, &low) && !tests.significant(&refit, &to, &high);
+                    counts.fits[mid] = Some(refit);
+                    counts.against[mid] = Some((low.var_m2, low.dof));
+                    if enough {
+                        counts.against[k] = Some((high.var_m2, high.dof));
+                        selected = mid;
+                        current = None;
+                        continue 'grow;
+                    }
+                }
+            }
             selected = k;
             current = None;
             continue 'grow;
