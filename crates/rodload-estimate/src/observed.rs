@@ -504,5 +504,81 @@ mod tests {
             .collect();
         let span = arc_span_m(&pts);
         assert!((span - l).abs() < 2e-3 * l, "span {span}");
+        // The circle correction: the chords' shortfall κ²c³/24 is gone to O(φ⁴).
+        let covered = covered_arc_m(&pts);
+        assert!((covered - l).abs() < 1e-5 * l, "covered {covered}");
+    }
+
+    /// `n` points on a quarter circle of arc `l` at arc lengths `s(i)`, with white noise of sd
+    /// `sd` per coordinate.
+    fn arc_points(l: f64, n: usize, sd: f64, seed: u64, s: impl Fn(usize) -> f64) -> Vec<Vector3<f64>> {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let noise = Normal::new(0.0, sd).expect("sd");
+        let r = 0.3 / std::f64::consts::FRAC_PI_2;
+        (0..n)
+            .map(|i| {
+                let t = s(i) / r;
+                let e = Vector3::new(noise.sample(&mut rng), noise.sample(&mut rng), noise.sample(&mut rng));
+                Vector3::new(r * (1.0 - t.cos()), 0.0, r * t.sin()) + e
+            })
+            .collect()
+    }
+
+    /// Three outliers of 1 mm among 134 points with 0.05 mm noise are the rows dropped, and
+    /// clean points lose none at the test's 1 % rate (at most 4 sets of 100: the binomial
+    /// tail at 1e-3).
+    #[test]
+    fn outliers_are_dropped_and_clean_points_kept() {
+        let h = 0.3 / 133.0;
+        let mut p = arc_points(0.3, 134, 5e-5, 1, |i| i as f64 * h);
+        for (k, i) in [17usize, 60, 111].iter().enumerate() {
+            p[*i] += Vector3::new([1e-3, -1e-3, 0.0][k], [0.0, 0.0, 1e-3][k], 0.0);
+        }
+        let o = ObservedPoints::new(p, 0.3, "test").expect("points");
+        assert_eq!(o.dropped(), &[17, 60, 111]);
+        assert_eq!(o.len(), 131);
+        let nominal = o.nominal_s_m(0.3);
+        assert!((nominal[17] - 18.0 * h).abs() < 1e-12, "the slots after a dropped point keep their place");
+        let lost = (0..100)
+            .filter(|&seed| {
+                let clean = arc_points(0.3, 134, 8e-5, 100 + seed, |i| i as f64 * h);
+                !ObservedPoints::new(clean, 0.3, "test").expect("points").dropped().is_empty()
+            })
+            .count();
+        assert!(lost <= 4, "{lost} of 100 clean sets lost a point");
+    }
+
+    /// The last 4 % missing: the nominal arc lengths cover the span; the whole rod: they
+    /// cover L exactly, evenly.
+    #[test]
+    fn a_missing_tip_shortens_the_nominal_arc() {
+        let h = 0.3 / 133.0;
+        let full = ObservedPoints::new(arc_points(0.3, 134, 5e-5, 2, |i| i as f64 * h), 0.3, "t").expect("points");
+        assert_eq!(full.covered_m(), None);
+        assert!(!full.is_uneven());
+        assert!((full.nominal_s_m(0.3)[133] - 0.3).abs() < 1e-15);
+        let part = ObservedPoints::new(arc_points(0.3, 129, 5e-5, 2, |i| i as f64 * h), 0.3, "t").expect("points");
+        let c = part.covered_m().expect("a missing tip");
+        assert!((c - 128.0 * h).abs() < 5e-4 * 0.3, "covered {c} m for {}", 128.0 * h);
+        assert!((part.spacing_m(0.3) - c / 128.0).abs() < 1e-15);
+    }
+
+    /// Spacing growing linearly to twice its first value: the nominal arc lengths come from the
+    /// chords, each within a tenth of the mean spacing of the truth.
+    #[test]
+    fn uneven_points_take_their_arc_lengths_from_the_chords() {
+        let n = 134;
+        // Gaps a (1 + k/(n − 2)), k = 0 … n − 2, summing to L.
+        let a = 0.3 / ((n - 1) as f64 * 1.5);
+        let s = |i: usize| (0..i).map(|k| a * (1.0 + k as f64 / (n - 2) as f64)).sum::<f64>();
+        let o = ObservedPoints::new(arc_points(0.3, n, 5e-5, 3, s), 0.3, "t").expect("points");
+        assert!(o.is_uneven());
+        let h = 0.3 / (n - 1) as f64;
+        for (i, x) in o.nominal_s_m(0.3).iter().enumerate() {
+            assert!((x - s(i)).abs() < 0.1 * h, "point {i}: {x} vs {}", s(i));
+        }
+        assert!(o.spacing_m(0.3) < 1.05 * a, "the smallest gap keeps the offsets in order");
     }
 }

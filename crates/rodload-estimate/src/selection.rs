@@ -525,6 +525,91 @@ mod tests {
         assert!((e.components_per_point() - 1.0).abs() < 0.1, "{}", e.components_per_point());
     }
 
+    /// Residuals on a circular arc of 134 points: white noise of sd `w` per normal component
+    /// plus an AR(1) part of sd `g` and neighbour correlation `rho` (stationary start), and the
+    /// arc's clean points as the model points.
+    fn correlated_residuals(w: f64, g: f64, rho: f64, seed: u64) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let clean = noisy_arc(134, [0.0, 0.0], 0);
+        let frames = normal_frames(&clean);
+        let mut ar = [0.0f64; 2];
+        let mut res = Vec::new();
+        for (i, e) in frames.iter().enumerate() {
+            let mut r = Vector3::zeros();
+            for c in 0..2 {
+                let z: f64 = rng.sample(StandardNormal);
+                ar[c] = if i == 0 { g * z } else { rho * ar[c] + (1.0 - rho * rho).sqrt() * g * z };
+                let white: f64 = rng.sample(StandardNormal);
+                r += e[c] * (ar[c] + w * white);
+            }
+            res.push(r);
+        }
+        (res, clean)
+    }
+
+    /// White residuals are flagged at about the nominal 1 % (at most 8 of 300 draws: the
+    /// binomial tail at 1e-4 is 9), and an AR(1) error is detected every time, with its ρ and
+    /// correlated sd recovered within 4 × the spread of their mean over the draws.
+    #[test]
+    fn correlated_noise_is_detected_and_recovered() {
+        let flagged = (0..300)
+            .filter(|&seed| {
+                let (r, m) = correlated_residuals(8e-5, 0.0, 0.0, seed);
+                CorrelatedNoise::from_residuals(&r, &m).detected
+            })
+            .count();
+        assert!(flagged <= 8, "{flagged} of 300 white draws flagged");
+        let fits: Vec<CorrelatedNoise> = (0..60)
+            .map(|seed| {
+                let (r, m) = correlated_residuals(1e-5, 3e-5, 0.8, 1000 + seed);
+                CorrelatedNoise::from_residuals(&r, &m)
+            })
+            .collect();
+        assert!(fits.iter().all(|f| f.detected), "an AR(1) error of 3x the white noise went undetected");
+        let mean_sd = |v: &[f64]| {
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt();
+            (m, sd / (v.len() as f64).sqrt())
+        };
+        let (rho, rho_se) = mean_sd(&fits.iter().map(|f| f.rho).collect::<Vec<_>>());
+        let (g, g_se) = mean_sd(
+            &fits.iter().map(|f| (0.5 * (f.correlated_var_m2[0] + f.correlated_var_m2[1])).sqrt()).collect::<Vec<_>>(),
+        );
+        println!("rho {rho:.3} ± {rho_se:.3}, g {g:.3e} ± {g_se:.1e}");
+        // The mean of 60 fits to 134 points: a bias of at most 0.05 in ρ and 15 % in the sd
+        // (the variogram's smallest lags sit where ρ^k is still large), beyond 4 standard errors.
+        assert!((rho - 0.8).abs() < 0.05 + 4.0 * rho_se, "rho {rho} ± {rho_se}");
+        assert!((g - 3e-5).abs() < 0.15 * 3e-5 + 4.0 * g_se, "g {g} ± {g_se}");
+    }
+
+    /// The noise along a change against the double sum Σ_ij u_i u_j Σ_ij written out.
+    #[test]
+    fn variance_along_a_change_is_the_quadratic_form() {
+        let (r, m) = correlated_residuals(1e-5, 3e-5, 0.8, 7);
+        let c = CorrelatedNoise::from_residuals(&r, &m);
+        assert!(c.detected);
+        let frames = normal_frames(&m);
+        let change: Vec<Vector3<f64>> = (0..m.len())
+            .map(|i| frames[i][1] * (i as f64 / 40.0).sin() + frames[i][0] * 0.3 * (i as f64 / 25.0).cos())
+            .collect();
+        let mut best = 0.0f64;
+        for k in 0..2 {
+            let u: Vec<f64> = change.iter().zip(&frames).map(|(d, e)| d.dot(&e[k])).collect();
+            let uu: f64 = u.iter().map(|x| x * x).sum();
+            let mut q = 0.0;
+            for i in 0..u.len() {
+                for j in 0..u.len() {
+                    let cov = c.correlated_var_m2[k] * c.rho.powi((i as i32 - j as i32).abs())
+                        + if i == j { c.white_var_m2[k] } else { 0.0 };
+                    q += u[i] * u[j] * cov;
+                }
+            }
+            best = best.max(q / uu);
+        }
+        let v = c.var_along_m2(&change, &m);
+        assert!((v - best).abs() <= 1e-12 * best, "{v} vs {best}");
+    }
+
     /// The F tail against a closed form: F(2, d2) has P(F > x) = (1 + 2x/d2)^(−d2/2).
     #[test]
     fn f_tail_matches_closed_form() {
