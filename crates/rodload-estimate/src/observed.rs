@@ -509,9 +509,9 @@ mod tests {
         assert!((covered - l).abs() < 1e-5 * l, "covered {covered}");
     }
 
-    /// `n` points on a quarter circle of arc `l` at arc lengths `s(i)`, with white noise of sd
+    /// `n` points on a quarter circle of arc 0.3 m at arc lengths `s(i)`, with white noise of sd
     /// `sd` per coordinate.
-    fn arc_points(l: f64, n: usize, sd: f64, seed: u64, s: impl Fn(usize) -> f64) -> Vec<Vector3<f64>> {
+    fn arc_points(n: usize, sd: f64, seed: u64, s: impl Fn(usize) -> f64) -> Vec<Vector3<f64>> {
         use rand::SeedableRng;
         use rand_distr::{Distribution, Normal};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -532,7 +532,7 @@ mod tests {
     #[test]
     fn outliers_are_dropped_and_clean_points_kept() {
         let h = 0.3 / 133.0;
-        let mut p = arc_points(0.3, 134, 5e-5, 1, |i| i as f64 * h);
+        let mut p = arc_points(134, 5e-5, 1, |i| i as f64 * h);
         for (k, i) in [17usize, 60, 111].iter().enumerate() {
             p[*i] += Vector3::new([1e-3, -1e-3, 0.0][k], [0.0, 0.0, 1e-3][k], 0.0);
         }
@@ -543,7 +543,7 @@ mod tests {
         assert!((nominal[17] - 18.0 * h).abs() < 1e-12, "the slots after a dropped point keep their place");
         let lost = (0..100)
             .filter(|&seed| {
-                let clean = arc_points(0.3, 134, 8e-5, 100 + seed, |i| i as f64 * h);
+                let clean = arc_points(134, 8e-5, 100 + seed, |i| i as f64 * h);
                 !ObservedPoints::new(clean, 0.3, "test").expect("points").dropped().is_empty()
             })
             .count();
@@ -555,11 +555,11 @@ mod tests {
     #[test]
     fn a_missing_tip_shortens_the_nominal_arc() {
         let h = 0.3 / 133.0;
-        let full = ObservedPoints::new(arc_points(0.3, 134, 5e-5, 2, |i| i as f64 * h), 0.3, "t").expect("points");
+        let full = ObservedPoints::new(arc_points(134, 5e-5, 2, |i| i as f64 * h), 0.3, "t").expect("points");
         assert_eq!(full.covered_m(), None);
         assert!(!full.is_uneven());
         assert!((full.nominal_s_m(0.3)[133] - 0.3).abs() < 1e-15);
-        let part = ObservedPoints::new(arc_points(0.3, 129, 5e-5, 2, |i| i as f64 * h), 0.3, "t").expect("points");
+        let part = ObservedPoints::new(arc_points(129, 5e-5, 2, |i| i as f64 * h), 0.3, "t").expect("points");
         let c = part.covered_m().expect("a missing tip");
         assert!((c - 128.0 * h).abs() < 5e-4 * 0.3, "covered {c} m for {}", 128.0 * h);
         assert!((part.spacing_m(0.3) - c / 128.0).abs() < 1e-15);
@@ -573,7 +573,7 @@ mod tests {
         // Gaps a (1 + k/(n − 2)), k = 0 … n − 2, summing to L.
         let a = 0.3 / ((n - 1) as f64 * 1.5);
         let s = |i: usize| (0..i).map(|k| a * (1.0 + k as f64 / (n - 2) as f64)).sum::<f64>();
-        let o = ObservedPoints::new(arc_points(0.3, n, 5e-5, 3, s), 0.3, "t").expect("points");
+        let o = ObservedPoints::new(arc_points(n, 5e-5, 3, s), 0.3, "t").expect("points");
         assert!(o.is_uneven());
         let h = 0.3 / (n - 1) as f64;
         for (i, x) in o.nominal_s_m(0.3).iter().enumerate() {
