@@ -92,6 +92,12 @@ pub enum Command {
     },
     /// Estimate the loads along a rod from observed shape points (the paper's §II).
     Estimate(EstimateArgs),
+    /// Photograph a scenario's true shape (the rod, pegs, pegboard, clamp; blur, sensor noise,
+    /// 8-bit; PNG, or JPEG by the extension): docs/camera.md.
+    Render(RenderArgs),
+    /// Photograph + camera + rod → the rod's ordered points (points.csv, `x_m,y_m,z_m`, clamp
+    /// to tip, metres, world frame): docs/camera.md.
+    Extract(ExtractArgs),
     /// The main job: simulate each scenario, estimate its loads with both models (sequential
     /// sliding Dirac and Fourier N = 21), score against the truth, and write loads.csv (every
     /// load of any scenario: true, estimated, errors, 1-σ), the paper's table1.csv and
@@ -302,4 +308,82 @@ pub struct SweepArgs {
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
+}
+
+/// Extraction methods of `extract`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum MethodArg {
+    /// Sub-pixel centres across the rod's local normal (chroma-weighted); the tip at half chroma.
+    Normal,
+    /// The paper's sliding window of rod-pixel centroids.
+    Window,
+}
+
+/// The options of `rodload render`.
+#[derive(Debug, Clone, Args)]
+pub struct RenderArgs {
+    /// Scenario file (TOML): its truth is drawn (rod, pegs, clamp).
+    pub scenario: PathBuf,
+    /// Camera file: rodload TOML (`[camera]`), or OpenCV YAML / JSON (docs/camera.md).
+    #[arg(long)]
+    pub camera: PathBuf,
+    /// The photograph: `.png`, or `.jpg` / `.jpeg` (JPEG at `--jpeg-quality`).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Optical blur: Gaussian σ [px].
+    #[arg(long, default_value_t = 0.7)]
+    pub blur_px: f64,
+    /// Sensor noise: Gaussian σ per channel [8-bit steps].
+    #[arg(long, default_value_t = 2.0)]
+    pub noise_dn: f64,
+    /// Seed of the sensor noise (ChaCha8; recorded in the sidecar JSON).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Also draw a green mark on the board, away from the rod.
+    #[arg(long)]
+    pub distractor: bool,
+    /// JPEG quality 1-100 (for a `.jpg` / `.jpeg` output).
+    #[arg(long, default_value_t = 90)]
+    pub jpeg_quality: u8,
+    /// Also write the true centreline drawn (`x_m,y_m,z_m`, s = 0 … L) here.
+    #[arg(long)]
+    pub truth_out: Option<PathBuf>,
+}
+
+/// The options of `rodload extract`.
+#[derive(Debug, Clone, Args)]
+pub struct ExtractArgs {
+    /// The photograph (PNG or JPEG).
+    #[arg(long)]
+    pub image: PathBuf,
+    /// Its camera file: rodload TOML (`[camera]`, optional `[segment]`), or OpenCV YAML / JSON.
+    #[arg(long)]
+    pub camera: PathBuf,
+    /// Rod description: a scenario file; only [rod] (length, diameter) and [base] (the clamp)
+    /// are read.
+    #[arg(long)]
+    pub rod: PathBuf,
+    /// Where to write the points (CSV `x_m,y_m,z_m`, clamp to tip).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Ordering method.
+    #[arg(long, value_enum, default_value_t = MethodArg::Normal)]
+    pub method: MethodArg,
+    /// The rod's colour, HSV: `H1-H2` (hue degrees) or `H1-H2,S1-S2,V1-V2` (saturation and
+    /// value 0-1); default: the camera file's [segment], else green (75-165,0.25-1,0.12-1).
+    #[arg(long)]
+    pub colour: Option<String>,
+    /// Normal of the rod's plane, `x,y,z` (default: through the clamp, containing the base
+    /// axis, facing the camera as squarely as possible).
+    #[arg(long, allow_hyphen_values = true)]
+    pub plane_normal: Option<String>,
+    /// Number of points, s = 0 … L (default: 98 for 0.2 m, 134 for 0.3 m, else 2.26 mm apart).
+    #[arg(long)]
+    pub points: Option<usize>,
+    /// Longest gap in the rod's pixels that is bridged [px] (default: four rod widths, ≥ 12).
+    #[arg(long)]
+    pub max_gap_px: Option<f64>,
+    /// Draw the rod's pixels, the search path and the points on the photograph here (PNG).
+    #[arg(long)]
+    pub debug: Option<PathBuf>,
 }

@@ -21,7 +21,9 @@
 // The library crates under the module names they had in the single crate, so that
 // `rodload::rod::…`, `crate::estimate::…` etc. in the app, tests, benches and examples stay.
 // rodload-rod: the rod model (math, rod); rodload-contact: pegs; rodload-estimate: the
-// estimator, which depends on the rod model only (docs/ARCHITECTURE.md).
+// estimator, which depends on the rod model only (docs/ARCHITECTURE.md); rodload-camera: the
+// camera model and the extraction of points from photographs (no truth).
+pub use rodload_camera as camera;
 pub use rodload_contact as contact;
 pub use rodload_estimate as estimate;
 pub use rodload_rod::{math, rod};
@@ -36,6 +38,7 @@ pub mod observe;
 pub mod output;
 pub mod paper;
 pub mod regress;
+pub mod render;
 pub mod report;
 pub mod run;
 pub mod scenario;

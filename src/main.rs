@@ -346,6 +346,8 @@ fn main() -> ExitCode {
             }
         }
         Command::Run { paths, seeds, out, engine } => run_main(paths, *seeds, out, *engine),
+        Command::Render(args) => rodload::commands::render::run(args),
+        Command::Extract(args) => rodload::commands::extract::run(args),
         Command::Estimate(args) => match rodload::commands::estimate::run(args) {
             Ok(true) => Ok(()),
             Ok(false) => return ExitCode::FAILURE,

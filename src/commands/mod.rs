@@ -3,3 +3,9 @@
 
 /// `rodload estimate`.
 pub mod estimate;
+
+/// `rodload extract`.
+pub mod extract;
+
+/// `rodload render`.
+pub mod render;

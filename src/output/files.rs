@@ -55,3 +55,15 @@ pub fn write_points_truth_csv(path: &Path, obs: &Observation) -> Result<(), Outp
     }
     w.flush().map_err(|source| OutputError::Io { path: path.to_path_buf(), source })
 }
+
+/// `points.csv` from positions alone (`x_m,y_m,z_m`): the points `rodload extract` found, or
+/// the true centreline `rodload render --truth-out` drew.
+pub fn write_xyz_csv(path: &Path, points_m: &[nalgebra::Vector3<f64>]) -> Result<(), OutputError> {
+    let csv_err = |source| OutputError::Csv { path: path.to_path_buf(), source };
+    let mut w = csv::Writer::from_path(path).map_err(csv_err)?;
+    w.write_record(["x_m", "y_m", "z_m"]).map_err(csv_err)?;
+    for p in points_m {
+        w.write_record(p.iter().map(|v| format!("{v:.12e}"))).map_err(csv_err)?;
+    }
+    w.flush().map_err(|source| OutputError::Io { path: path.to_path_buf(), source })
+}
