@@ -42,12 +42,21 @@ struct TomlFile {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct CameraTable {
-    image_size_px: [u32; 2],
-    focal_px: [f64; 2],
-    principal_point_px: [f64; 2],
+    image_size_px: Vec<u32>,
+    focal_px: Vec<f64>,
+    principal_point_px: Vec<f64>,
     distortion: Option<Vec<f64>>,
-    rotation: [[f64; 3]; 3],
-    translation_m: [f64; 3],
+    rotation: Vec<Vec<f64>>,
+    translation_m: Vec<f64>,
+}
+
+/// A fixed-size array from a list, or an error naming the key.
+fn sized<T: Copy + std::fmt::Debug, const N: usize>(key: &str, v: &[T], what: &str) -> Result<[T; N], CameraError> {
+    v.try_into().map_err(|_| CameraError::Invalid {
+        key: format!("camera.{key}"),
+        value: format!("{v:?}"),
+        reason: format!("give {N} numbers: {what}"),
+    })
 }
 
 /// `[segment]`: the rod's colour range (HSV; hue in degrees, saturation and value in 0-1).
@@ -113,14 +122,22 @@ impl CameraFile {
         let file: TomlFile = toml::from_str(text)
             .map_err(|e| CameraError::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })?;
         let c = &file.camera;
-        let r = c.rotation;
+        let rows: [Vec<f64>; 3] = c.rotation.clone().try_into().map_err(|_| CameraError::Invalid {
+            key: "camera.rotation".into(),
+            value: format!("{:?}", c.rotation),
+            reason: "give three rows of three numbers: R, world -> camera".into(),
+        })?;
+        let mut r = [[0.0; 3]; 3];
+        for (i, row) in rows.iter().enumerate() {
+            r[i] = sized("rotation", row, "each row of R has three entries")?;
+        }
         let camera = Camera {
-            image_size_px: c.image_size_px,
-            focal_px: c.focal_px,
-            principal_point_px: c.principal_point_px,
+            image_size_px: sized("image_size_px", &c.image_size_px, "width, height [px]")?,
+            focal_px: sized("focal_px", &c.focal_px, "fx, fy [px]")?,
+            principal_point_px: sized("principal_point_px", &c.principal_point_px, "cx, cy [px]")?,
             distortion: distortion_from(c.distortion.as_deref().unwrap_or(&[]), "camera.distortion")?,
             rotation: Matrix3::new(r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2]),
-            translation_m: Vector3::from(c.translation_m),
+            translation_m: Vector3::from(sized::<f64, 3>("translation_m", &c.translation_m, "tx, ty, tz [m]")?),
         };
         camera.validate()?;
         let segment = file.segment.map(|s| ColourRange::from_table(&s)).transpose()?;

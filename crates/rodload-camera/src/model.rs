@@ -209,7 +209,18 @@ impl Camera {
         let (wf, hf) = (f64::from(w) - 0.5, f64::from(h) - 0.5);
         for (u, v) in [(-0.5, -0.5), (wf, -0.5), (-0.5, hf), (wf, hf), (wf, cy), (cx, hf)] {
             let px = Vector2::new(u, v);
-            let ok = self.undistort_normalised(px).map(|p| (self.normalised_to_pixel(p) - px).norm() < 1e-6);
+            // A root exists, and the radial part d(r (1 + k1 r² + k2 r⁴ + k3 r⁶))/dr stays
+            // positive out to it (so it is the root on the lens's own branch).
+            let dd = &self.distortion;
+            let monotone = |r_max: f64| {
+                (0..=200).all(|i| {
+                    let r2 = (r_max * i as f64 / 200.0).powi(2);
+                    1.0 + r2 * (3.0 * dd.k1 + r2 * (5.0 * dd.k2 + r2 * 7.0 * dd.k3)) > 0.0
+                })
+            };
+            let ok = self
+                .undistort_normalised(px)
+                .map(|p| (self.normalised_to_pixel(p) - px).norm() < 1e-6 && monotone(p.norm()));
             if ok != Some(true) {
                 return Err(bad(
                     "distortion",
