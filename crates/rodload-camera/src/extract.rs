@@ -282,6 +282,10 @@ pub fn extract(
     }
     let Some(seed) = seed else { return Err(no_rod_at_base(&img, &opts.colour, base_px)) };
     let (component, in_component) = flood(&img, &opts.colour, seed);
+    // A rod shows at least a rod width's square of pixels; a few stray pixels are not a rod.
+    if (component.len() as f64) < width_px * width_px {
+        return Err(no_rod_at_base(&img, &opts.colour, base_px));
+    }
 
     let pts = opts.points.unwrap_or_else(|| default_points(rod.length_m)).max(2);
     let spacing_m = rod.length_m / (pts - 1) as f64;
@@ -467,8 +471,11 @@ fn trace_normal(
     let mut gap_run = 0.0;
     let mut in_gap = false;
     for _ in 0..max_steps {
-        if !img.inside(pred, half_w + 1.0) {
-            left_image = true;
+        // The window may be clipped by the border (a rod close to the edge is still measured);
+        // a centre within a pixel of it means the rod runs out of the picture.
+        // (During a gap the search has passed the last rod pixel: the border ends it there.)
+        if !img.inside(pred, 1.0) {
+            left_image = !in_gap;
             break;
         }
         windows.push(pred);
@@ -508,7 +515,7 @@ fn trace_normal(
             pred += d * step;
         }
     }
-    if centre.is_empty() {
+    if (centre.len() as f64) < 2.0 * width_px {
         return Err(CameraError::Extract(format!(
             "no rod pixels leave the clamp at ({:.1}, {:.1}) px along the base tangent: check the rod file's [base] \
              and the camera pose",
@@ -572,13 +579,13 @@ fn trace_window(
     let mut left_image = false;
     let max_steps = (3.0 * length_px / step_px.max(1.0)) as usize + 100;
     for _ in 0..max_steps {
-        if !img.inside(c, half) {
-            left_image = true;
+        if !img.inside(c, 1.0) {
+            left_image = gap_run <= 0.0;
             break;
         }
         windows.push(c);
-        let (x0, x1) = ((c.x - half).round() as usize, (c.x + half).round() as usize);
-        let (y0, y1) = ((c.y - half).round() as usize, (c.y + half).round() as usize);
+        let (x0, x1) = ((c.x - half).round().max(0.0) as usize, ((c.x + half).round() as usize).min(img.w - 1));
+        let (y0, y1) = ((c.y - half).round().max(0.0) as usize, ((c.y + half).round() as usize).min(img.h - 1));
         let (mut n, mut sx, mut sy) = (0.0, 0.0, 0.0);
         for y in y0..=y1 {
             for x in x0..=x1 {

@@ -10,6 +10,11 @@
 use crate::error::CameraError;
 use crate::file::SegmentTable;
 
+/// The least chroma (max − min of R, G, B, in 8-bit steps) of a rod pixel: a dark grey pixel
+/// with a few steps of sensor noise has a random hue and a high saturation, but a chroma of a
+/// few steps only.
+pub const MIN_CHROMA: u8 = 16;
+
 /// An HSV colour box; hue in degrees (lo > hi wraps through 0°), saturation and value in 0-1.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ColourRange {
@@ -100,8 +105,13 @@ impl ColourRange {
         Ok(())
     }
 
-    /// Whether an 8-bit RGB pixel lies in the box.
+    /// Whether an 8-bit RGB pixel lies in the box, and its chroma (max − min) is at least
+    /// [`MIN_CHROMA`]: a dark pixel's hue and saturation are its noise.
     pub fn contains(&self, rgb: [u8; 3]) -> bool {
+        let (max, min) = (rgb[0].max(rgb[1]).max(rgb[2]), rgb[0].min(rgb[1]).min(rgb[2]));
+        if max - min < MIN_CHROMA {
+            return false;
+        }
         let (h, s, v) = hsv(rgb);
         let [h0, h1] = self.hue_deg;
         let hue_ok = if h0 <= h1 { (h0..=h1).contains(&h) } else { h >= h0 || h <= h1 };
