@@ -7,7 +7,8 @@
 //! tube of its real diameter, green like the paper's, Lambert-shaded under a light at the
 //! camera), the clamp (a dark block the rod leaves from). Then optical blur (Gaussian, σ px),
 //! sensor noise (Gaussian per channel, σ in 8-bit steps, from a ChaCha8 generator seeded with
-//! [`RenderSpec::seed`]) and 8-bit quantisation.
+//! [`RenderSpec::seed`]: two draws per 32-bit output, each the quantile of one of 2¹⁶
+//! equiprobable bins, so the tails stop at ±4.3 σ) and 8-bit quantisation.
 //!
 //! Anti-aliasing is analytic: each pixel near the rod gets the exact box-filter coverage of the
 //! tube across its axis (and the shading integrated over it), so the rod's chroma across a
@@ -17,9 +18,8 @@
 
 use image::RgbImage;
 use nalgebra::{Vector2, Vector3};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 
 use crate::camera::{Camera, Plane};
 use crate::contact::Peg;
@@ -85,8 +85,10 @@ impl Canvas {
 
     /// An anti-aliased disc (coverage from the distance to its edge).
     fn disc(&mut self, c: Vector2<f64>, r: f64, rgb: [f32; 3], rim: Option<[f32; 3]>) {
-        let (x0, x1) = ((c.x - r - 1.0).floor().max(0.0) as usize, ((c.x + r + 1.0).ceil().max(0.0) as usize).min(self.w));
-        let (y0, y1) = ((c.y - r - 1.0).floor().max(0.0) as usize, ((c.y + r + 1.0).ceil().max(0.0) as usize).min(self.h));
+        let (x0, x1) =
+            ((c.x - r - 1.0).floor().max(0.0) as usize, ((c.x + r + 1.0).ceil().max(0.0) as usize).min(self.w));
+        let (y0, y1) =
+            ((c.y - r - 1.0).floor().max(0.0) as usize, ((c.y + r + 1.0).ceil().max(0.0) as usize).min(self.h));
         for y in y0..y1 {
             for x in x0..x1 {
                 let d = (Vector2::new(x as f64, y as f64) - c).norm();
@@ -172,8 +174,10 @@ impl Canvas {
             }
             let l = l2.sqrt();
             let r = half_w[i].max(half_w[i + 1]) + 1.5;
-            let (x0, x1) = ((a.x.min(b.x) - r).floor().max(bx0 as f64) as usize, ((a.x.max(b.x) + r).ceil() as usize).min(bx1));
-            let (y0, y1) = ((a.y.min(b.y) - r).floor().max(by0 as f64) as usize, ((a.y.max(b.y) + r).ceil() as usize).min(by1));
+            let (x0, x1) =
+                ((a.x.min(b.x) - r).floor().max(bx0 as f64) as usize, ((a.x.max(b.x) + r).ceil() as usize).min(bx1));
+            let (y0, y1) =
+                ((a.y.min(b.y) - r).floor().max(by0 as f64) as usize, ((a.y.max(b.y) + r).ceil() as usize).min(by1));
             for y in y0..y1 {
                 for x in x0..x1 {
                     let q = Vector2::new(x as f64, y as f64);
@@ -214,45 +218,109 @@ impl Canvas {
         }
     }
 
-    /// Separable Gaussian blur, σ [px], edges clamped.
+    /// Separable Gaussian blur, σ [px], edges clamped. Both passes are sums of shifted rows
+    /// (axpy over contiguous slices, which the compiler vectorises).
     fn blur(&mut self, sigma: f64) {
         if sigma <= 0.0 {
             return;
         }
-        let r = (3.0 * sigma).ceil() as isize;
-        let k: Vec<f32> = (-r..=r).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp() as f32).collect();
+        let r = (3.0 * sigma).ceil() as usize;
+        let k: Vec<f32> = (0..=2 * r)
+            .map(|i| {
+                let d = i as f64 - r as f64;
+                (-(d * d) / (2.0 * sigma * sigma)).exp() as f32
+            })
+            .collect();
         let sum: f32 = k.iter().sum();
         let k: Vec<f32> = k.iter().map(|x| x / sum).collect();
-        let (w, h) = (self.w as isize, self.h as isize);
-        let mut tmp = vec![[0.0f32; 3]; self.px.len()];
+        let (w, h) = (self.w, self.h);
+        let row = 3 * w;
+        let flat = self.px.as_flattened_mut();
+        let mut tmp = vec![0.0f32; flat.len()];
+        // Horizontal: the interior by shifted slices, the r pixels at each end clamped.
         for y in 0..h {
-            let row = &self.px[(y * w) as usize..((y + 1) * w) as usize];
-            let out = &mut tmp[(y * w) as usize..((y + 1) * w) as usize];
-            for x in 0..w {
-                let mut acc = [0.0f32; 3];
-                for (j, kv) in k.iter().enumerate() {
-                    let xx = (x + j as isize - r).clamp(0, w - 1) as usize;
-                    let p = row[xx];
-                    acc[0] += kv * p[0];
-                    acc[1] += kv * p[1];
-                    acc[2] += kv * p[2];
+            let src = &flat[y * row..(y + 1) * row];
+            let dst = &mut tmp[y * row..(y + 1) * row];
+            if w > 2 * r {
+                let n = 3 * (w - 2 * r);
+                for (j, &kj) in k.iter().enumerate() {
+                    for (d, s) in dst[3 * r..3 * r + n].iter_mut().zip(&src[3 * j..3 * j + n]) {
+                        *d += kj * s;
+                    }
                 }
-                out[x as usize] = acc;
+            }
+            for x in (0..r.min(w)).chain(w.saturating_sub(r).max(r.min(w))..w) {
+                for c in 0..3 {
+                    let mut acc = 0.0;
+                    for (j, &kj) in k.iter().enumerate() {
+                        let xx = (x + j).saturating_sub(r).min(w - 1);
+                        acc += kj * src[3 * xx + c];
+                    }
+                    dst[3 * x + c] = acc;
+                }
             }
         }
+        // Vertical: each output row a weighted sum of whole rows.
         for y in 0..h {
-            for x in 0..w {
-                let mut acc = [0.0f32; 3];
-                for (j, kv) in k.iter().enumerate() {
-                    let yy = (y + j as isize - r).clamp(0, h - 1) as usize;
-                    let p = tmp[yy * w as usize + x as usize];
-                    acc[0] += kv * p[0];
-                    acc[1] += kv * p[1];
-                    acc[2] += kv * p[2];
+            let dst = &mut flat[y * row..(y + 1) * row];
+            dst.fill(0.0);
+            for (j, &kj) in k.iter().enumerate() {
+                let yy = (y + j).saturating_sub(r).min(h - 1);
+                for (d, s) in dst.iter_mut().zip(&tmp[yy * row..(yy + 1) * row]) {
+                    *d += kj * s;
                 }
-                self.px[(y * w + x) as usize] = acc;
             }
         }
+    }
+}
+
+/// The standard normal quantile Φ⁻¹(p), 0 < p < 1 (Acklam's rational approximation, relative
+/// error below 1.2e-9).
+fn normal_quantile(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969683028665376e1,
+        2.209460984245205e2,
+        -2.759285104469687e2,
+        1.383577518672690e2,
+        -3.066479806614716e1,
+        2.506628277459239,
+    ];
+    const B: [f64; 5] =
+        [-5.447609879822406e1, 1.615858368580409e2, -1.556989798598866e2, 6.680131188771972e1, -1.328068155288572e1];
+    const C: [f64; 6] = [
+        -7.784894002430293e-3,
+        -3.223964580411365e-1,
+        -2.400758277161838,
+        -2.549732539343734,
+        4.374664141464968,
+        2.938163982698783,
+    ];
+    const D: [f64; 4] = [7.784695709041462e-3, 3.224671290700398e-1, 2.445134137142996, 3.754408661907416];
+    let tail = |q: f64| {
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    if p < 0.02425 {
+        tail((-2.0 * p.ln()).sqrt())
+    } else if p > 1.0 - 0.02425 {
+        -tail((-2.0 * (1.0 - p).ln()).sqrt())
+    } else {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    }
+}
+
+/// Sensor noise: Gaussian draws as the quantiles of 2¹⁶ equiprobable bins (Φ⁻¹((i + ½)/2¹⁶)),
+/// two per 32-bit ChaCha8 output: the normal law to within its bins, tails cut at ±4.3 σ.
+struct Noise {
+    table: Vec<f32>,
+}
+
+impl Noise {
+    fn new(sd: f32) -> Self {
+        Self { table: (0..1u32 << 16).map(|i| sd * normal_quantile((f64::from(i) + 0.5) / 65536.0) as f32).collect() }
     }
 }
 
@@ -324,7 +392,8 @@ pub fn render(camera: &Camera, scene: &Scene, spec: &RenderSpec) -> RgbImage {
         let side = if (tip - base).dot(&e2) > 0.0 { -1.0 } else { 1.0 };
         let l = (tip - base).norm().max(0.05);
         let start = board.point_m + e1 * (0.45 * l) + e2 * (side * 0.06);
-        let stroke: Vec<Vector3<f64>> = (0..=50).map(|k| start + (e1 * 0.9 + e2 * 0.3).normalize() * (0.025 * k as f64 / 50.0)).collect();
+        let stroke: Vec<Vector3<f64>> =
+            (0..=50).map(|k| start + (e1 * 0.9 + e2 * 0.3).normalize() * (0.025 * k as f64 / 50.0)).collect();
         let (line, hw) = project_line(&stroke, 2.0 * scene.diameter_m);
         cv.tube(&line, &hw, ROD_RGB);
     }
@@ -348,17 +417,22 @@ pub fn render(camera: &Camera, scene: &Scene, spec: &RenderSpec) -> RgbImage {
     }
     cv.blur(spec.blur_px);
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
-    let sd = (spec.noise_dn / 255.0) as f32;
     let mut out = RgbImage::new(w as u32, h as u32);
-    for (dst, src) in out.as_mut().chunks_exact_mut(3).zip(&cv.px) {
-        for c in 0..3 {
-            let noise: f32 = if sd > 0.0 {
-                let z: f64 = StandardNormal.sample(&mut rng);
-                sd * z as f32
-            } else {
-                0.0
-            };
-            dst[c] = ((src[c] + noise).clamp(0.0, 1.0) * 255.0).round() as u8;
+    let quantise = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+    let src = cv.px.as_flattened();
+    if spec.noise_dn > 0.0 {
+        let noise = Noise::new((spec.noise_dn / 255.0) as f32);
+        let dst = out.as_mut();
+        for (d, s) in dst.chunks_mut(2).zip(src.chunks(2)) {
+            let z = rng.next_u32();
+            d[0] = quantise(s[0] + noise.table[(z & 0xffff) as usize]);
+            if d.len() > 1 {
+                d[1] = quantise(s[1] + noise.table[(z >> 16) as usize]);
+            }
+        }
+    } else {
+        for (d, s) in out.as_mut().iter_mut().zip(src) {
+            *d = quantise(*s);
         }
     }
     out
@@ -376,6 +450,27 @@ pub fn seen_diameter_m(rod: &crate::rod::Rod) -> f64 {
     }
 }
 
+/// The scene of a scenario around its true centreline: the board faces the camera along the
+/// pegs' axis (or, without pegs, the default extraction plane's normal).
+pub fn scene<'a>(
+    scenario: &'a crate::scenario::Scenario,
+    camera: &Camera,
+    centreline: &'a [Vector3<f64>],
+) -> Scene<'a> {
+    let t = scenario.base.rotation.column(2).into_owned();
+    let board_normal = scenario.pegs.first().map(|p| p.axis).unwrap_or_else(|| {
+        let v = camera.centre_m() - scenario.base.position_m;
+        v - v.dot(&t) * t
+    });
+    Scene {
+        centreline_m: centreline,
+        diameter_m: seen_diameter_m(&scenario.rod),
+        base_tangent: t,
+        pegs: &scenario.pegs,
+        board_normal,
+    }
+}
+
 /// Solve a scenario's truth (with [`CENTRELINE_ROWS`] rows) and photograph it: the image and
 /// the true centreline drawn.
 pub fn render_scenario(
@@ -387,17 +482,6 @@ pub fn render_scenario(
     sc.solver.output_points = sc.solver.output_points.max(CENTRELINE_ROWS);
     let gt = crate::truth::solve(&sc)?;
     let centreline: Vec<Vector3<f64>> = gt.shape.iter().map(|s| s.p_m).collect();
-    let board_normal = scenario.pegs.first().map(|p| p.axis).unwrap_or_else(|| {
-        let t = scenario.base.rotation.column(2).into_owned();
-        let v = camera.centre_m() - scenario.base.position_m;
-        v - v.dot(&t) * t
-    });
-    let scene = Scene {
-        centreline_m: &centreline,
-        diameter_m: seen_diameter_m(&scenario.rod),
-        base_tangent: scenario.base.rotation.column(2).into_owned(),
-        pegs: &scenario.pegs,
-        board_normal,
-    };
+    let scene = scene(scenario, camera, &centreline);
     Ok((render(camera, &scene, spec), centreline))
 }

@@ -103,7 +103,10 @@ fn contact_depends_on_neither_the_estimator_nor_the_app() {
 /// contact, the engines), no estimator; the rod model's math at most.
 #[test]
 fn the_camera_sees_no_truth_and_no_estimator() {
-    assert_none_of("rodload-camera", &["rodload", "rodload-contact", "rodload-estimate", "parry3d-f64", "rapier3d-f64"]);
+    assert_none_of(
+        "rodload-camera",
+        &["rodload", "rodload-contact", "rodload-estimate", "parry3d-f64", "rapier3d-f64"],
+    );
 }
 
 /// Every package under crates/ is checked above; a new one has to be placed in the graph here.
@@ -114,7 +117,11 @@ fn every_library_crate_has_its_rule() {
         .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
         .collect();
     names.sort();
-    assert_eq!(names, ["rodload-camera", "rodload-contact", "rodload-estimate", "rodload-rod"], "add the new crate's rule to this file");
+    assert_eq!(
+        names,
+        ["rodload-camera", "rodload-contact", "rodload-estimate", "rodload-rod"],
+        "add the new crate's rule to this file"
+    );
 }
 
 /// The check sees through the spellings cargo accepts (a rename, a path, a target table).

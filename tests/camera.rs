@@ -91,12 +91,23 @@ fn render_then_extract_returns_the_known_centreline() {
         assert!((ex.points_m[0] - rod.base_m).norm() <= 0.1e-3, "{case}: the first point is the clamp");
         assert_eq!(ex.gaps_bridged, 0);
 
-        let w = camera::extract(&img, &cam.camera, &rod, &ExtractOptions { method: Method::Window, ..Default::default() })
-            .expect("window");
+        let w =
+            camera::extract(&img, &cam.camera, &rod, &ExtractOptions { method: Method::Window, ..Default::default() })
+                .expect("window");
         let sw = score(&truth, &w, rod.length_m);
-        eprintln!("  window: {} points, RMS {:.4} mm, worst {:.4} mm", w.points_m.len(), sw.rms_m * 1e3, sw.worst_m * 1e3);
+        eprintln!(
+            "  window: {} points, RMS {:.4} mm, worst {:.4} mm",
+            w.points_m.len(),
+            sw.rms_m * 1e3,
+            sw.worst_m * 1e3
+        );
         let px = cam.camera.metres_per_px(&rod.base_m);
-        assert!(sw.rms_m <= 0.5 * px && sw.worst_m <= px, "{case}: window RMS {:.4}, worst {:.4} mm", sw.rms_m * 1e3, sw.worst_m * 1e3);
+        assert!(
+            sw.rms_m <= 0.5 * px && sw.worst_m <= px,
+            "{case}: window RMS {:.4}, worst {:.4} mm",
+            sw.rms_m * 1e3,
+            sw.worst_m * 1e3
+        );
         assert!(sw.arc_err_m.abs() <= 2e-3, "{case}: window arc {:+.3} mm", sw.arc_err_m * 1e3);
     }
 }
@@ -128,7 +139,12 @@ fn jpeg_and_a_peg_shadow_gap() {
     let ex = camera::extract(&gapped, &cam.camera, &rod, &ExtractOptions::default()).expect("extract");
     assert_eq!(ex.gaps_bridged, 1);
     let s = score(&truth, &ex, rod.length_m);
-    assert!(s.arc_err_m.abs() <= 2e-3 && s.worst_m <= 0.1e-3, "arc {:+.3} mm, worst {:.4} mm", s.arc_err_m * 1e3, s.worst_m * 1e3);
+    assert!(
+        s.arc_err_m.abs() <= 2e-3 && s.worst_m <= 0.1e-3,
+        "arc {:+.3} mm, worst {:.4} mm",
+        s.arc_err_m * 1e3,
+        s.worst_m * 1e3
+    );
 }
 
 #[test]
@@ -218,7 +234,10 @@ fn the_verbs_render_and_extract_and_refuse() {
     let o = extract(&cam, &photo);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
-    assert!(stderr.contains("98 points") && stderr.contains("arc covered") && stderr.contains("reprojection RMS"), "{stderr}");
+    assert!(
+        stderr.contains("98 points") && stderr.contains("arc covered") && stderr.contains("reprojection RMS"),
+        "{stderr}"
+    );
     let text = std::fs::read_to_string(&points).expect("points.csv");
     assert!(text.starts_with("x_m,y_m,z_m\n"));
     assert_eq!(text.lines().count(), 99);

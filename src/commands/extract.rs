@@ -49,7 +49,11 @@ pub fn options(args: &ExtractArgs, file: &CameraFile) -> anyhow::Result<ExtractO
     };
     let plane_normal = args.plane_normal.as_deref().map(|s| parse_vec3("plane-normal", s)).transpose()?;
     if let Some(n) = args.points {
-        anyhow::ensure!((3..=crate::limits::MAX_POINTS).contains(&n), "invalid `--points` = {n}: must be 3-{}", crate::limits::MAX_POINTS);
+        anyhow::ensure!(
+            (3..=crate::limits::MAX_POINTS).contains(&n),
+            "invalid `--points` = {n}: must be 3-{}",
+            crate::limits::MAX_POINTS
+        );
     }
     if let Some(g) = args.max_gap_px {
         anyhow::ensure!(g.is_finite() && g >= 0.0, "invalid `--max-gap-px` = {g}: must be ≥ 0");
@@ -106,7 +110,9 @@ pub fn run(args: &ExtractArgs) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
     let ex = camera::extract(&img, &file.camera, &rod, &opts)
         .map_err(|e| match e {
-            camera::CameraError::Image { reason, .. } => camera::CameraError::Image { path: args.image.clone(), reason },
+            camera::CameraError::Image { reason, .. } => {
+                camera::CameraError::Image { path: args.image.clone(), reason }
+            }
             e => e,
         })
         .with_context(|| format!("extracting the rod from {}", args.image.display()))?;

@@ -20,7 +20,9 @@ pub fn write_image(img: &RgbImage, path: &Path, quality: u8) -> anyhow::Result<(
         "jpg" | "jpeg" => image::codecs::jpeg::JpegEncoder::new_with_quality(&mut w, quality)
             .encode_image(img)
             .with_context(|| format!("writing {}", path.display())),
-        "png" => img.write_to(&mut w, image::ImageOutputFormat::Png).with_context(|| format!("writing {}", path.display())),
+        "png" => {
+            img.write_to(&mut w, image::ImageOutputFormat::Png).with_context(|| format!("writing {}", path.display()))
+        }
         _ => anyhow::bail!("`{}`: the output must end in .png, .jpg or .jpeg", path.display()),
     }
 }
@@ -30,10 +32,15 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
     for (flag, v) in [("blur-px", args.blur_px), ("noise-dn", args.noise_dn)] {
         anyhow::ensure!(v.is_finite() && (0.0..=50.0).contains(&v), "invalid `--{flag}` = {v}: must be 0-50");
     }
-    anyhow::ensure!((1..=100).contains(&args.jpeg_quality), "invalid `--jpeg-quality` = {}: must be 1-100", args.jpeg_quality);
+    anyhow::ensure!(
+        (1..=100).contains(&args.jpeg_quality),
+        "invalid `--jpeg-quality` = {}: must be 1-100",
+        args.jpeg_quality
+    );
     let scenario = Scenario::from_path(&args.scenario)?;
     let cam = CameraFile::from_path(&args.camera)?;
-    let spec = RenderSpec { blur_px: args.blur_px, noise_dn: args.noise_dn, seed: args.seed, distractor: args.distractor };
+    let spec =
+        RenderSpec { blur_px: args.blur_px, noise_dn: args.noise_dn, seed: args.seed, distractor: args.distractor };
     let t0 = std::time::Instant::now();
     let (img, centreline) = render::render_scenario(&scenario, &cam.camera, &spec)
         .with_context(|| format!("solving scenario {}", args.scenario.display()))?;

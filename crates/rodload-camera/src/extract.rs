@@ -80,7 +80,13 @@ pub struct ExtractOptions {
 
 impl Default for ExtractOptions {
     fn default() -> Self {
-        Self { method: Method::Normal, colour: ColourRange::default(), plane_normal: None, points: None, max_gap_px: None }
+        Self {
+            method: Method::Normal,
+            colour: ColourRange::default(),
+            plane_normal: None,
+            points: None,
+            max_gap_px: None,
+        }
     }
 }
 
@@ -255,7 +261,9 @@ pub fn extract(
         .ok_or_else(|| CameraError::Extract("the rod's base axis points behind the camera".into()))?;
     let d0 = (ahead - base_px).normalize();
     if !(d0.x.is_finite() && d0.y.is_finite()) {
-        return Err(CameraError::Extract("the rod's base axis points at the camera: view the rod from its side".into()));
+        return Err(CameraError::Extract(
+            "the rod's base axis points at the camera: view the rod from its side".into(),
+        ));
     }
     let width_px = rod.diameter_m / mpp;
     let img = Img { raw: image.as_raw(), w, h };
@@ -310,10 +318,13 @@ pub fn extract(
     // (it would by ≈ 0.2 %); the chords fall short of the arc by κ²c²/24 only (2e-5 of it for
     // a 2 mm chord on a 0.1 m radius). Centres between two chord ends get their arc length by
     // index.
-    let s = arc_lengths(&dense_m, match opts.method {
-        Method::Normal => DECIMATE,
-        Method::Window => 1,
-    });
+    let s = arc_lengths(
+        &dense_m,
+        match opts.method {
+            Method::Normal => DECIMATE,
+            Method::Window => 1,
+        },
+    );
     let arc_m = s.last().copied().unwrap_or(0.0)
         + match opts.method {
             // The window's first centroid lies half a window out of the clamp.
@@ -372,7 +383,12 @@ fn no_rod_at_base(img: &Img, colour: &ColourRange, base_px: Vector2<f64>) -> Cam
     }
     let range = format!(
         "hue {:.0}-{:.0}°, saturation {:.2}-{:.2}, value {:.2}-{:.2}",
-        colour.hue_deg[0], colour.hue_deg[1], colour.saturation[0], colour.saturation[1], colour.value[0], colour.value[1]
+        colour.hue_deg[0],
+        colour.hue_deg[1],
+        colour.saturation[0],
+        colour.saturation[1],
+        colour.value[0],
+        colour.value[1]
     );
     match nearest {
         None => CameraError::Extract(format!(
@@ -470,6 +486,7 @@ fn trace_normal(
     let mut pred = c;
     let mut gap_run = 0.0;
     let mut in_gap = false;
+    let mut typical = 0.0f64;
     for _ in 0..max_steps {
         // The window may be clipped by the border (a rod close to the edge is still measured);
         // a centre within a pixel of it means the rod runs out of the picture.
@@ -486,7 +503,13 @@ fn trace_normal(
             (off, sw) = weights.across(q, d, half_len, half_w);
             q += Vector2::new(-d.y, d.x) * off;
         }
-        if sw > lost {
+        // A window with clearly less chroma than the rod's usual is cut by something (a shadow,
+        // glare, the tip): its centroid would lean to the side left in view, so it counts as a
+        // gap (the tip's half-chroma search finds the end). The first centres, by the clamp,
+        // set the usual.
+        let whole = centre.len() < 3 || sw >= 0.75 * typical;
+        if sw > lost && whole {
+            typical = if centre.len() < 3 { typical.max(sw) } else { 0.9 * typical + 0.1 * sw };
             if in_gap {
                 gaps += 1;
                 in_gap = false;

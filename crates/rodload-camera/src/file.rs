@@ -83,7 +83,8 @@ pub struct CameraFile {
 }
 
 fn distortion_from(values: &[f64], key: &str) -> Result<Distortion, CameraError> {
-    let bad = |reason: &str| CameraError::Invalid { key: key.into(), value: format!("{values:?}"), reason: reason.into() };
+    let bad =
+        |reason: &str| CameraError::Invalid { key: key.into(), value: format!("{values:?}"), reason: reason.into() };
     match values.len() {
         0 => Ok(Distortion::default()),
         4 | 5 => {
@@ -119,8 +120,10 @@ impl CameraFile {
 
     /// Parse rodload's TOML camera file (`path` for messages).
     pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, CameraError> {
-        let file: TomlFile = toml::from_str(text)
-            .map_err(|e| CameraError::Parse { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() })?;
+        let file: TomlFile = toml::from_str(text).map_err(|e| CameraError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
         let c = &file.camera;
         let rows: [Vec<f64>; 3] = c.rotation.clone().try_into().map_err(|_| CameraError::Invalid {
             key: "camera.rotation".into(),
@@ -165,7 +168,11 @@ impl CameraFile {
             if v.fract() == 0.0 && (1.0..=100_000.0).contains(&v) {
                 Ok(v as u32)
             } else {
-                Err(CameraError::Invalid { key: key.into(), value: v.to_string(), reason: "must be 1-100000 px".into() })
+                Err(CameraError::Invalid {
+                    key: key.into(),
+                    value: v.to_string(),
+                    reason: "must be 1-100000 px".into(),
+                })
             }
         };
         let k = get("camera_matrix", Some(9))?;
@@ -176,7 +183,8 @@ impl CameraFile {
                 reason: "expected [fx 0 cx; 0 fy cy; 0 0 1] (no skew)".into(),
             });
         }
-        let dist_key = if map.contains_key("distortion_coefficients") { "distortion_coefficients" } else { "dist_coeffs" };
+        let dist_key =
+            if map.contains_key("distortion_coefficients") { "distortion_coefficients" } else { "dist_coeffs" };
         let dist = distortion_from(get(dist_key, None)?, dist_key)?;
         let rotation = if map.contains_key("rvec") {
             let r = get("rvec", Some(3))?;

@@ -163,7 +163,11 @@ impl Camera {
         };
         let [w, h] = self.image_size_px;
         if !(1..=100_000).contains(&w) || !(1..=100_000).contains(&h) {
-            return Err(bad("image_size_px", format!("{:?}", self.image_size_px), "width and height must be 1-100000 px"));
+            return Err(bad(
+                "image_size_px",
+                format!("{:?}", self.image_size_px),
+                "width and height must be 1-100000 px",
+            ));
         }
         if !self.focal_px.iter().all(|f| f.is_finite() && *f > 0.0) {
             return Err(bad("focal_px", format!("{:?}", self.focal_px), "fx and fy must be finite and positive [px]"));
@@ -199,7 +203,11 @@ impl Camera {
             ));
         }
         if r.determinant() < 0.0 {
-            return Err(bad("rotation", format!("{:?}", rows(r)), "det R = −1 (a reflection): flip the sign of one row"));
+            return Err(bad(
+                "rotation",
+                format!("{:?}", rows(r)),
+                "det R = −1 (a reflection): flip the sign of one row",
+            ));
         }
         if !self.translation_m.iter().all(|c| c.is_finite()) {
             return Err(bad("translation_m", format!("{:?}", self.translation_m.as_slice()), "must be finite [m]"));
@@ -225,7 +233,9 @@ impl Camera {
                 return Err(bad(
                     "distortion",
                     format!("{d:?}"),
-                    &format!("the distortion cannot be inverted at the image corner ({u}, {v}) px: check the signs and size of k1, k2, k3"),
+                    &format!(
+                        "the distortion cannot be inverted at the image corner ({u}, {v}) px: check the signs and size of k1, k2, k3"
+                    ),
                 ));
             }
         }

@@ -7,7 +7,7 @@ use nalgebra::Vector3;
 use rodload_camera::file::CameraFile;
 use rodload_camera::model::rodrigues;
 use rodload_camera::segment::{ColourRange, hsv};
-use rodload_camera::{CameraError, Camera};
+use rodload_camera::{Camera, CameraError};
 
 const ISSUE: &str = r#"
 [camera]
