@@ -27,7 +27,7 @@ use crate::contact::Peg;
 /// The photograph's settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RenderSpec {
-    /// Optical blur: Gaussian σ [px] (0: none).
+    /// Optical blur: Gaussian σ \[px\] (0: none).
     pub blur_px: f64,
     /// Sensor noise: Gaussian σ per channel in 8-bit steps (0: none).
     pub noise_dn: f64,
@@ -140,7 +140,7 @@ impl Canvas {
         }
     }
 
-    /// A shaded tube along an image polyline with per-vertex half-widths [px]; the far end is
+    /// A shaded tube along an image polyline with per-vertex half-widths \[px\]; the far end is
     /// cut square, the near end is left open (under the clamp).
     fn tube(&mut self, line: &[Vector2<f64>], half_w: &[f64], rgb: [f32; 3]) {
         if line.len() < 2 {
@@ -198,7 +198,7 @@ impl Canvas {
         for y in by0..by1 {
             for x in bx0..bx1 {
                 let (d, hw, past) = best[(y - by0) * bw + (x - bx0)];
-                if !(d < hw + 0.5) || hw <= 0.0 {
+                if d.is_nan() || d >= hw + 0.5 || hw <= 0.0 {
                     continue;
                 }
                 let (lo_x, hi_x) = ((d - 0.5).max(-hw), (d + 0.5).min(hw));
@@ -218,7 +218,7 @@ impl Canvas {
         }
     }
 
-    /// Separable Gaussian blur, σ [px], edges clamped. Both passes are sums of shifted rows
+    /// Separable Gaussian blur, σ \[px\], edges clamped. Both passes are sums of shifted rows
     /// (axpy over contiguous slices, which the compiler vectorises).
     fn blur(&mut self, sigma: f64) {
         if sigma <= 0.0 {
@@ -281,7 +281,7 @@ fn normal_quantile(p: f64) -> f64 {
         -3.969683028665376e1,
         2.209460984245205e2,
         -2.759285104469687e2,
-        1.383577518672690e2,
+        1.38357751867269e2,
         -3.066479806614716e1,
         2.506628277459239,
     ];

@@ -74,7 +74,7 @@ pub struct ExtractOptions {
     /// Output points, s = 0 … L (default: 98 for a 0.2 m rod, 134 for 0.3 m, as the paper;
     /// else a 2.26 mm spacing).
     pub points: Option<usize>,
-    /// Longest gap bridged [px] (default: four rod widths, at least 12 px).
+    /// Longest gap bridged \[px\] (default: four rod widths, at least 12 px).
     pub max_gap_px: Option<f64>,
 }
 
@@ -95,9 +95,9 @@ impl Default for ExtractOptions {
 pub struct Extraction {
     /// Ordered points, clamp to tip, world frame \[m\].
     pub points_m: Vec<Vector3<f64>>,
-    /// The traced image centreline [px] (dense for `normal`, the centroids for `window`).
+    /// The traced image centreline \[px\] (dense for `normal`, the centroids for `window`).
     pub centreline_px: Vec<Vector2<f64>>,
-    /// The window centres [px] (the path the search took).
+    /// The window centres \[px\] (the path the search took).
     pub window_path_px: Vec<Vector2<f64>>,
     /// The pixels of the rod's connected component (row-major indices).
     pub component: Vec<u32>,
@@ -105,11 +105,11 @@ pub struct Extraction {
     pub plane: Plane,
     /// Arc covered from the clamp to the last point \[m\].
     pub arc_m: f64,
-    /// RMS distance of the points' projections from the traced centreline [px].
+    /// RMS distance of the points' projections from the traced centreline \[px\].
     pub reprojection_rms_px: f64,
     /// Gaps bridged.
     pub gaps_bridged: usize,
-    /// Rod width in the image at the base [px].
+    /// Rod width in the image at the base \[px\].
     pub rod_width_px: f64,
 }
 

@@ -63,7 +63,7 @@ fn sized<T: Copy + std::fmt::Debug, const N: usize>(key: &str, v: &[T], what: &s
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SegmentTable {
-    /// Hue range [deg]; lo > hi wraps through 0 (red).
+    /// Hue range \[deg\]; lo > hi wraps through 0 (red).
     pub hue_deg: Option<[f64; 2]>,
     /// Saturation range, 0-1.
     pub saturation: Option<[f64; 2]>,

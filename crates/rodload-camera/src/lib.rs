@@ -3,9 +3,9 @@
 //!
 //! - [`model`]: the pinhole camera with OpenCV's distortion (k1, k2, p1, p2, k3) and pose
 //!   `x_cam = R x_world + t`; projection, the iterative undistortion, rays and planes;
-//! - [`file`]: its files (rodload's TOML `[camera]`, OpenCV's `calibrateCamera` YAML / JSON);
+//! - [`file`](mod@file): its files (rodload's TOML `[camera]`, OpenCV's `calibrateCamera` YAML / JSON);
 //! - [`segment`]: the rod's colour (an HSV box, and a linear chroma weight for sub-pixel work);
-//! - [`extract`]: one photograph → the rod's ordered centreline in metres (the paper's sliding
+//! - [`extract`](mod@extract): one photograph → the rod's ordered centreline in metres (the paper's sliding
 //!   window, or sub-pixel centres across the local normal), on the rod's plane.
 //!
 //! Units: metres in the world, pixels as `_px`; pixel (0, 0) is the centre of the top-left

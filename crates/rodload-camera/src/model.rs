@@ -103,11 +103,11 @@ impl Distortion {
 /// A calibrated camera: intrinsics, distortion and pose (world → camera).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Camera {
-    /// Width and height of the image [px].
+    /// Width and height of the image \[px\].
     pub image_size_px: [u32; 2],
-    /// fx, fy [px].
+    /// fx, fy \[px\].
     pub focal_px: [f64; 2],
-    /// cx, cy [px] (the centre of the top-left pixel is (0, 0)).
+    /// cx, cy \[px\] (the centre of the top-left pixel is (0, 0)).
     pub principal_point_px: [f64; 2],
     /// OpenCV's k1, k2, p1, p2, k3.
     pub distortion: Distortion,

@@ -18,7 +18,7 @@ pub const MIN_CHROMA: u8 = 16;
 /// An HSV colour box; hue in degrees (lo > hi wraps through 0°), saturation and value in 0-1.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ColourRange {
-    /// Hue range [deg].
+    /// Hue range \[deg\].
     pub hue_deg: [f64; 2],
     /// Saturation range.
     pub saturation: [f64; 2],
@@ -118,7 +118,7 @@ impl ColourRange {
         hue_ok && (self.saturation[0]..=self.saturation[1]).contains(&s) && (self.value[0]..=self.value[1]).contains(&v)
     }
 
-    /// The central hue [deg].
+    /// The central hue \[deg\].
     pub fn centre_hue_deg(&self) -> f64 {
         let [h0, h1] = self.hue_deg;
         if h0 <= h1 { 0.5 * (h0 + h1) } else { (0.5 * (h0 + h1 + 360.0)).rem_euclid(360.0) }

@@ -127,7 +127,7 @@ fn a_tilted_plane_seen_obliquely_back_projects_its_own_points() {
     let centre = Vector3::new(0.05, -0.04, -0.6);
     let cam = Camera { rotation: r, translation_m: -(r * centre), ..camera([-0.12, 0.05, 5e-4, -3e-4, 0.0]) };
     cam.validate().expect("valid");
-    let normal = Vector3::new(0.0, f64::sin(0.5236), f64::cos(0.5236));
+    let normal = Vector3::new(0.0, std::f64::consts::FRAC_PI_6.sin(), std::f64::consts::FRAC_PI_6.cos());
     let plane = Plane { point_m: Vector3::new(0.01, -0.02, 0.03), normal };
     let (e1, e2) = (Vector3::x(), normal.cross(&Vector3::x()));
     let mut seen = 0;
