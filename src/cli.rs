@@ -166,9 +166,13 @@ pub struct EstimateArgs {
     /// the tip wrench with --known-tip) are read, never its pegs or other loads.
     #[arg(long)]
     pub rod: PathBuf,
-    /// Observed points, CSV with header `x_m,y_m,z_m`, ordered base to tip.
-    #[arg(long)]
+    /// Observed points, CSV with header `x_m,y_m,z_m`, ordered base to tip (with `--image`:
+    /// where the extracted points are written, default IMAGE.points.csv).
+    #[arg(long, required_unless_present = "image", default_value = IMAGE_POINTS, hide_default_value = true)]
     pub points: PathBuf,
+    /// From a photograph: extract the points first (`rodload extract`).
+    #[command(flatten)]
+    pub photo: PhotoArgs,
     /// Load model: `dirac` (sliding point forces), `fourier`, or `auto` (both, the lower BIC).
     #[arg(long, value_enum)]
     pub model: ModelArg,
@@ -386,4 +390,28 @@ pub struct ExtractArgs {
     /// Draw the rod's pixels, the search path and the points on the photograph here (PNG).
     #[arg(long)]
     pub debug: Option<PathBuf>,
+}
+
+/// `estimate --points`'s stand-in when `--image` is given without it: IMAGE with the
+/// extension `.points.csv`.
+pub const IMAGE_POINTS: &str = "IMAGE.points.csv";
+
+/// `estimate --image … --camera …`: the photograph the points are extracted from.
+#[derive(Debug, Clone, Args)]
+pub struct PhotoArgs {
+    /// A photograph (PNG or JPEG) to extract the points from, instead of reading `--points`.
+    #[arg(long, requires = "camera")]
+    pub image: Option<PathBuf>,
+    /// The photograph's camera file (rodload TOML, or OpenCV YAML / JSON).
+    #[arg(long, requires = "image")]
+    pub camera: Option<PathBuf>,
+    /// Extraction method (see `rodload extract`).
+    #[arg(long, value_enum, default_value_t = MethodArg::Normal)]
+    pub method: MethodArg,
+    /// The rod's colour (see `rodload extract --colour`).
+    #[arg(long)]
+    pub colour: Option<String>,
+    /// Normal of the rod's plane, `x,y,z` (see `rodload extract`).
+    #[arg(long, allow_hyphen_values = true)]
+    pub plane_normal: Option<String>,
 }

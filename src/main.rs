@@ -348,7 +348,7 @@ fn main() -> ExitCode {
         Command::Run { paths, seeds, out, engine } => run_main(paths, *seeds, out, *engine),
         Command::Render(args) => rodload::commands::render::run(args),
         Command::Extract(args) => rodload::commands::extract::run(args),
-        Command::Estimate(args) => match rodload::commands::estimate::run(args) {
+        Command::Estimate(args) => match rodload::commands::photo::estimate(args) {
             Ok(true) => Ok(()),
             Ok(false) => return ExitCode::FAILURE,
             Err(e) => Err(e),

@@ -9,3 +9,6 @@ pub mod extract;
 
 /// `rodload render`.
 pub mod render;
+
+/// `rodload estimate --image … --camera …` (extract, then estimate).
+pub mod photo;

@@ -626,6 +626,10 @@ fn trace_window(
             gap_run = 0.0;
             let m = Vector2::new(sx / n, sy / n);
             let t = m - prev;
+            // At the tip the centroid stops advancing (or falls back): the end, not a turn.
+            if !centre.is_empty() && t.dot(&d) < 0.25 * step_px {
+                break;
+            }
             if t.norm() > 1e-9 {
                 d = t.normalize();
             }
