@@ -39,6 +39,12 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<()> {
     );
     let scenario = Scenario::from_path(&args.scenario)?;
     let cam = CameraFile::from_path(&args.camera)?;
+    let [w, h] = cam.camera.image_size_px;
+    anyhow::ensure!(
+        u64::from(w) * u64::from(h) <= 100_000_000,
+        "{}: a {w}×{h} px image is over the renderer's 100 Mpx (it holds 12 bytes a pixel)",
+        args.camera.display()
+    );
     let spec =
         RenderSpec { blur_px: args.blur_px, noise_dn: args.noise_dn, seed: args.seed, distractor: args.distractor };
     let t0 = std::time::Instant::now();

@@ -305,6 +305,13 @@ pub fn extract(
         Method::Window => trace_window(&img, &in_component, base_px, d0, width_px, spacing_m / mpp, length_px, max_gap),
     };
 
+    if trace.centre.len() < 2 {
+        return Err(CameraError::Extract(format!(
+            "no rod pixels leave the clamp at ({:.1}, {:.1}) px along the base tangent: check the rod file's [base] \
+             and the camera pose",
+            base_px.x, base_px.y
+        )));
+    }
     // Back-projection.
     let mut dense_m = Vec::with_capacity(trace.centre.len() + 1);
     for p in &trace.centre {
