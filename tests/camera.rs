@@ -265,3 +265,36 @@ fn the_verbs_render_and_extract_and_refuse() {
         assert!(!o.status.success() && stderr.contains(needle) && !stderr.contains("panicked"), "{stderr}");
     }
 }
+
+/// The sensor noise: reproducible from its seed, different across seeds, and of the σ asked
+/// for. Two seeds' pictures of one scene differ by two independent draws of the noise, each
+/// plus its 8-bit rounding: the difference has mean 0 and sd √(2 (σ² + 1/12)), to 2 % (over
+/// 6.2 M values the estimate's own error is 0.03 %; the margin is for the 2¹⁶-bin table and
+/// the rounding's approximation). (Against the noise-free picture the mean would not be 0: its
+/// rounding of the flat board, 209.1 → 209, is shared by every pixel.)
+#[test]
+fn the_noise_is_seeded_and_of_the_sd_asked_for() {
+    let cam = camera("paper_1080p.toml");
+    let sc = scenario("table1_test01.toml");
+    let spec = RenderSpec { blur_px: 0.7, noise_dn: 2.0, seed: 3, distractor: false };
+    let (a, truth) = render::render_scenario(&sc, &cam.camera, &spec).expect("render");
+    let scene = render::scene(&sc, &cam.camera, &truth);
+    let again = render::render(&cam.camera, &scene, &spec);
+    assert!(a == again, "the same seed draws the same picture");
+    let other = render::render(&cam.camera, &scene, &RenderSpec { seed: 4, ..spec });
+    assert!(a != other, "another seed draws other noise");
+    let (mut n, mut s, mut ss) = (0.0, 0.0, 0.0);
+    for (x, y) in a.as_raw().iter().zip(other.as_raw()) {
+        let d = f64::from(*x) - f64::from(*y);
+        n += 1.0;
+        s += d;
+        ss += d * d;
+    }
+    let mean = s / n;
+    let sd = (ss / n - mean * mean).sqrt();
+    let expected = (2.0 * (4.0f64 + 1.0 / 12.0)).sqrt();
+    assert!(mean.abs() < 0.01, "mean {mean}");
+    assert!((sd / expected - 1.0).abs() < 0.02, "sd {sd} against {expected}");
+    let clean = render::render(&cam.camera, &scene, &RenderSpec { noise_dn: 0.0, ..spec });
+    assert!(clean == render::render(&cam.camera, &scene, &RenderSpec { noise_dn: 0.0, seed: 9, ..spec }));
+}
