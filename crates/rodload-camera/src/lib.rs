@@ -6,7 +6,8 @@
 //! - [`file`](mod@file): its files (rodload's TOML `[camera]`, OpenCV's `calibrateCamera` YAML / JSON);
 //! - [`segment`]: the rod's colour (an HSV box, and a linear chroma weight for sub-pixel work);
 //! - [`extract`](mod@extract): one photograph → the rod's ordered centreline in metres (the paper's sliding
-//!   window, or sub-pixel centres across the local normal), on the rod's plane.
+//!   window, or sub-pixel centres across the local normal), on the rod's plane;
+//! - [`twoview`]: two views' image centrelines → the 3D centreline (epipolar matching).
 //!
 //! Units: metres in the world, pixels as `_px`; pixel (0, 0) is the centre of the top-left
 //! pixel (OpenCV's convention). docs/camera.md has the conventions and the measured accuracy.
@@ -41,6 +42,7 @@ pub mod extract;
 pub mod file;
 pub mod model;
 pub mod segment;
+pub mod twoview;
 
 pub use error::CameraError;
 pub use extract::{ExtractOptions, Extraction, Method, RodGeometry, extract};
