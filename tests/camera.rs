@@ -298,3 +298,51 @@ fn the_noise_is_seeded_and_of_the_sd_asked_for() {
     let clean = render::render(&cam.camera, &scene, &RenderSpec { noise_dn: 0.0, ..spec });
     assert!(clean == render::render(&cam.camera, &scene, &RenderSpec { noise_dn: 0.0, seed: 9, ..spec }));
 }
+
+/// The paper camera turned 40° about the rod's axis (world z), still 0.56 m from the axis
+/// through (0, 0, 0.15) m and looking at it: a second view of the board.
+fn oblique(front: &camera::Camera) -> camera::Camera {
+    let (s, c) = 40f64.to_radians().sin_cos();
+    let r = nalgebra::Matrix3::new(0.0, 0.0, 1.0, c, s, 0.0, -s, c, 0.0);
+    let centre = Vector3::new(0.56 * s, -0.56 * c, 0.15);
+    camera::Camera { rotation: r, translation_m: -(r * centre), ..front.clone() }
+}
+
+/// Two views (the front camera and one 40° round the rod) give the 3D centreline without the
+/// plane assumption: the target is RMS ≤ 0.15 mm. A camera told a pose 5 mm off along
+/// the rod is refused: where it expects the clamp, its picture shows the rod going on.
+#[test]
+fn two_photographs_give_the_3d_centreline() {
+    let front = camera("paper_1080p.toml").camera;
+    let side = oblique(&front);
+    side.validate().expect("valid");
+    let sc = scenario("table1_test14.toml");
+    let (img_a, truth) = render::render_scenario(&sc, &front, &RenderSpec::default()).expect("render");
+    let (img_b, _) =
+        render::render_scenario(&sc, &side, &RenderSpec { seed: 2, ..RenderSpec::default() }).expect("render");
+    let rod = rod_geometry(&sc);
+    let ex = camera::extract_two_views([&img_a, &img_b], [&front, &side], &rod, &ExtractOptions::default())
+        .expect("two views");
+    let s = score(&truth, &ex, rod.length_m);
+    eprintln!(
+        "two views: {} points, RMS {:.4} mm, worst {:.4} mm, tip {:.3} mm, arc {:+.3} mm, reprojection {:.3} px",
+        ex.points_m.len(),
+        s.rms_m * 1e3,
+        s.worst_m * 1e3,
+        s.tip_m * 1e3,
+        s.arc_err_m * 1e3,
+        ex.reprojection_rms_px
+    );
+    assert!(s.rms_m <= 0.15e-3 && s.arc_err_m.abs() <= 2e-3, "RMS {:.4} mm", s.rms_m * 1e3);
+    // The side camera believed 5 mm back along the rod's axis: its picture of the clamp is
+    // taken for a point 5 mm along the rod.
+    let told = camera::Camera {
+        translation_m: side.translation_m - side.rotation * Vector3::new(0.0, 0.0, -0.005),
+        ..side.clone()
+    };
+    let e = match camera::extract_two_views([&img_a, &img_b], [&front, &told], &rod, &ExtractOptions::default()) {
+        Ok(ex) => panic!("accepted, first point {:?} m", ex.points_m[0].as_slice()),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains("view 2") && e.contains("goes on behind") && e.contains("translation_m"), "{e}");
+}

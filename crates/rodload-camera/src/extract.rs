@@ -101,8 +101,8 @@ pub struct Extraction {
     pub window_path_px: Vec<Vector2<f64>>,
     /// The pixels of the rod's connected component (row-major indices).
     pub component: Vec<u32>,
-    /// The plane the points were placed on.
-    pub plane: Plane,
+    /// The plane the points were placed on (one view; None for two).
+    pub plane: Option<Plane>,
     /// Arc covered from the clamp to the last point \[m\].
     pub arc_m: f64,
     /// RMS distance of the points' projections from the traced centreline \[px\].
@@ -365,11 +365,72 @@ pub fn extract(
         centreline_px: trace.centre,
         window_path_px: trace.windows,
         component,
-        plane,
+        plane: Some(plane),
         arc_m,
         reprojection_rms_px,
         gaps_bridged: trace.gaps,
         rod_width_px: width_px,
+    })
+}
+
+/// How far the two views' triangulated clamp may lie from the known one before the views are
+/// said to disagree: two rod diameters, and at least 1 mm.
+pub fn two_view_base_tolerance_m(rod: &RodGeometry) -> f64 {
+    (2.0 * rod.diameter_m).max(1e-3)
+}
+
+/// Extract the rod's 3D centreline from two photographs of it (`normal` method): each view is
+/// traced as by [`extract`] (and refused for the same reasons), the two image centrelines are
+/// triangulated ([`crate::twoview::triangulate`]), and the result resampled from the clamp to
+/// the tip. Refused when the triangulated clamp lies more than
+/// [`two_view_base_tolerance_m`] from the known one (the views disagree: a camera's pose or
+/// calibration is off).
+pub fn extract_two_views(
+    images: [&RgbImage; 2],
+    cameras: [&Camera; 2],
+    rod: &RodGeometry,
+    opts: &ExtractOptions,
+) -> Result<Extraction, CameraError> {
+    let opts = ExtractOptions { method: Method::Normal, ..*opts };
+    let view = |k: usize| {
+        extract(images[k], cameras[k], rod, &opts).map_err(|e| match e {
+            CameraError::Extract(m) => CameraError::Extract(format!("view {}: {m}", k + 1)),
+            e => e,
+        })
+    };
+    let (a, b) = (view(0)?, view(1)?);
+    let t = crate::twoview::triangulate(cameras[0], &a.centreline_px, cameras[1], &b.centreline_px)?;
+    let off = (t.points_m[0] - rod.base_m).norm();
+    let tol = two_view_base_tolerance_m(rod);
+    if off > tol {
+        return Err(CameraError::Extract(format!(
+            "the two views disagree: their centrelines meet {:.2} mm from the clamp (more than {:.2} mm): check both \
+             cameras' rotation and translation_m, and that both see the same rod",
+            off * 1e3,
+            tol * 1e3
+        )));
+    }
+    let s = arc_lengths(&t.points_m, 8);
+    let arc_m = s.last().copied().unwrap_or(0.0);
+    let pts = opts.points.unwrap_or_else(|| default_points(rod.length_m)).max(2);
+    let points_m = resample(&t.points_m, &s, pts);
+    let mut ss = 0.0;
+    for p in &points_m {
+        for (cam, line) in [(cameras[0], &a.centreline_px), (cameras[1], &b.centreline_px)] {
+            let q = cam.project(p).unwrap_or(Vector2::new(f64::INFINITY, 0.0));
+            ss += polyline_distance(line, q).powi(2);
+        }
+    }
+    Ok(Extraction {
+        reprojection_rms_px: (ss / (2 * points_m.len()).max(1) as f64).sqrt(),
+        points_m,
+        centreline_px: a.centreline_px,
+        window_path_px: a.window_path_px,
+        component: a.component,
+        plane: None,
+        arc_m,
+        gaps_bridged: a.gaps_bridged + b.gaps_bridged,
+        rod_width_px: a.rod_width_px,
     })
 }
 
@@ -474,6 +535,24 @@ fn trace_normal(
                 rod_chroma = rod_chroma.max(f64::from(probe.at(p.x.round() as usize, p.y.round() as usize)));
             }
         }
+    }
+    // The clamp hides the rod behind its base: rod chroma there means the base is placed
+    // wrongly (the pose or [base] is off along the rod).
+    let mut behind = 0.0f64;
+    for k in 3..=6 {
+        for o in -2..=2 {
+            let p = base - d0 * (k as f64) + Vector2::new(-d0.y, d0.x) * (o as f64 * 0.25 * width_px);
+            if img.inside(p, 1.0) {
+                behind = behind.max(f64::from(probe.at(p.x.round() as usize, p.y.round() as usize)));
+            }
+        }
+    }
+    if rod_chroma > 0.0 && behind > 0.5 * rod_chroma {
+        return Err(CameraError::Extract(format!(
+            "the rod goes on behind where its base projects, ({:.1}, {:.1}) px, instead of leaving a clamp there: the \
+             camera's rotation / translation_m or the rod file's [base] is off along the rod",
+            base.x, base.y
+        )));
     }
     // The floor: a tenth of the rod's chroma (removes the grey background and its noise, the
     // same at both edges, so the centre stays unbiased).

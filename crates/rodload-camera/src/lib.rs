@@ -45,7 +45,7 @@ pub mod segment;
 pub mod twoview;
 
 pub use error::CameraError;
-pub use extract::{ExtractOptions, Extraction, Method, RodGeometry, extract};
+pub use extract::{ExtractOptions, Extraction, Method, RodGeometry, extract, extract_two_views};
 pub use file::CameraFile;
 pub use model::{Camera, Distortion, Plane, Ray};
 pub use segment::ColourRange;
