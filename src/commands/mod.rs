@@ -3,3 +3,12 @@
 
 /// `rodload estimate`.
 pub mod estimate;
+
+/// `rodload extract`.
+pub mod extract;
+
+/// `rodload render`.
+pub mod render;
+
+/// `rodload estimate --image … --camera …` (extract, then estimate).
+pub mod photo;
