@@ -203,7 +203,7 @@ impl ObservedPoints {
         // Floor each component at 1% of the other (noise confined to a plane), and at
         // (OUTLIER_FLOOR L)² (noise-free data: the rod's own curvature and kinks leave the
         // cubic by a micrometre or so).
-        let floor = (OUTLIER_FLOOR * self.arc_hint_m()).powi(2);
+        let floor = (OUTLIER_FLOOR * arc_span_m(&self.points_m)).powi(2);
         let var = noise.var_m2.map(|v| v.max(1e-2 * scale).max(floor));
         let threshold = -2.0 * (OUTLIER_ALPHA / n as f64).ln();
         let mut keep: Vec<usize> = (0..n).collect();
@@ -232,11 +232,6 @@ impl ObservedPoints {
         self.dropped.sort_unstable();
         self.points_m = keep.iter().map(|&i| self.points_m[i]).collect();
         self.slot = keep.iter().map(|&i| self.slot[i]).collect();
-    }
-
-    /// The arc the points span, [`arc_span_m`] \[m\].
-    fn arc_hint_m(&self) -> f64 {
-        arc_span_m(&self.points_m)
     }
 
     /// Rows (0-based, in the input's order) dropped as outliers by [`ObservedPoints::new`].
