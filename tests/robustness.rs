@@ -181,3 +181,47 @@ fn a_contradicted_known_base_is_refused() {
     ok.base_known = true;
     assert!(ok.check_known_base().is_ok(), "the right frame is accepted");
 }
+
+/// ±2σ coverage of the location and the base force (resultant) under the smooth error,
+/// with the sandwich covariance (conditioning::CorrelatedSandwich): singles and a double, 12
+/// seeds each. The target is 85–98 %; the assertion is the binomial rule at a 1e-3
+/// false-alarm rate for a true coverage of 90 % over these draws.
+#[test]
+fn smooth_error_sigma_covers() {
+    let cases = [
+        ("table1_test03", 0.2 / 97.0),
+        ("table1_test10", 0.3 / 133.0),
+        ("table1_test16", 0.3 / 133.0),
+        ("table2_test6", 0.3 / 133.0),
+    ];
+    let (mut loc_in, mut loc_n, mut res_in, mut res_n) = (0usize, 0usize, 0usize, 0usize);
+    for (name, h) in cases {
+        for seed in 0..12 {
+            let t = estimate("paper", name, 400 + seed, |o| smooth(o, h));
+            if t.estimate.len() != t.truth.len() || t.uncertainties.len() != t.estimate.len() {
+                continue;
+            }
+            for (u, g) in t.uncertainties.iter().zip(&t.truth) {
+                if let Some(sd) = u.s_sd_m {
+                    loc_n += 1;
+                    loc_in += usize::from((u.s_m - g.s_m).abs() <= 2.0 * sd);
+                }
+            }
+            if let Some(sd) = t.resultant_sd_n {
+                res_n += 1;
+                let err = t.resultant_n.norm() - t.true_resultant_n.norm();
+                res_in += usize::from(err.abs() <= 2.0 * sd);
+            }
+        }
+    }
+    let pct = |a: usize, n: usize| 100.0 * a as f64 / n.max(1) as f64;
+    println!(
+        "coverage: location {loc_in}/{loc_n} ({:.1} %), resultant {res_in}/{res_n} ({:.1} %)",
+        pct(loc_in, loc_n),
+        pct(res_in, res_n)
+    );
+    // Binomial(n, 0.9): P(X < 0.9 n − 3.1 √(0.09 n)) ≈ 1e-3.
+    let floor = |n: usize| 0.9 * n as f64 - 3.1 * (0.09 * n as f64).sqrt();
+    assert!(loc_in as f64 >= floor(loc_n), "location coverage {loc_in}/{loc_n}");
+    assert!(res_in as f64 >= floor(res_n), "resultant coverage {res_in}/{res_n}");
+}

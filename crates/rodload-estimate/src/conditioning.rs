@@ -222,6 +222,8 @@ impl Covariance {
 struct Reduced {
     /// J̃, (3 N_p − free) × n_g.
     jr: DMatrix<f64>,
+    /// The point and direction of each row of J̃.
+    directions: Vec<(usize, Vector3<f64>)>,
     /// The observed coordinates 3 N_p.
     observations: usize,
     /// [J̃; W] D⁻¹.
@@ -275,7 +277,7 @@ fn reduce(problem: &FitProblem, layout: &ParamLayout, params: &FitParams, ev: &E
     for (j, dj) in d.iter().enumerate() {
         a.column_mut(j).scale_mut(1.0 / dj);
     }
-    Some(Reduced { jr, observations: 3 * np, a, d, rss, free, penalty_gradient })
+    Some(Reduced { jr, directions, observations: 3 * np, a, d, rss, free, penalty_gradient })
 }
 
 /// Singular values, largest first.
@@ -458,6 +460,54 @@ pub fn analyse(
     })
 }
 
+/// The covariance of a fit under noise correlated along the rod: for a gradient g,
+/// v = J̃ H⁻¹ g (H⁻¹ = C/σ̂², C the white covariance) over the rows of J̃, each row's
+/// direction projected on the normal frames of [`super::selection::normal_frames`], and
+/// var = vᵀ Σ v with Σ the residuals' [`super::selection::CorrelatedNoise`].
+pub struct CorrelatedSandwich {
+    jr: DMatrix<f64>,
+    /// Per row of J̃: its point and its projections on the point's two normal frames.
+    rows: Vec<(usize, [f64; 2])>,
+    points: usize,
+    covariance: DMatrix<f64>,
+    white_var: f64,
+    noise: super::selection::CorrelatedNoise,
+}
+
+impl CorrelatedSandwich {
+    /// The sandwich of a fit whose residuals are correlated (None when they are white, or the
+    /// system is not available).
+    pub fn of(
+        problem: &FitProblem,
+        layout: &ParamLayout,
+        params: &FitParams,
+        ev: &Evaluation,
+        c: &Conditioning,
+    ) -> Option<Self> {
+        let noise = super::selection::CorrelatedNoise::from_residuals(&ev.residuals, &ev.model_points);
+        let white_var = c.noise_sd_m * c.noise_sd_m;
+        if !noise.detected || white_var <= 0.0 {
+            return None;
+        }
+        let red = reduce(problem, layout, params, ev)?;
+        let frames = super::selection::normal_frames(&ev.model_points);
+        let rows = red.directions.iter().map(|&(i, n)| (i, [n.dot(&frames[i][0]), n.dot(&frames[i][1])])).collect();
+        Some(Self { jr: red.jr, rows, points: ev.residuals.len(), covariance: c.covariance.clone(), white_var, noise })
+    }
+
+    /// 1-σ of a quantity with gradient `grad` with respect to the globals.
+    pub fn sd(&self, grad: &DVector<f64>) -> f64 {
+        let x = &self.covariance * grad / self.white_var;
+        let v = &self.jr * x;
+        let mut a = [vec![0.0; self.points], vec![0.0; self.points]];
+        for (k, &(i, e)) in self.rows.iter().enumerate() {
+            a[0][i] += v[k] * e[0];
+            a[1][i] += v[k] * e[1];
+        }
+        self.noise.quadratic_form_m2(&a).max(0.0).sqrt()
+    }
+}
+
 /// The covariance (V1) in factored form: σ̂² |J̃ H_e⁻¹ g|² for a gradient g.
 #[derive(Debug, Clone)]
 pub struct ExactCovariance {
@@ -600,9 +650,10 @@ pub fn resultant_bias_n(c: &Conditioning, ev: &Evaluation) -> Option<f64> {
     resultant_gradient(ev).and_then(|(_, g)| c.bias(&g))
 }
 
-/// Uncertainties of the sliding point forces (in layout order, not sorted).
+/// Uncertainties of the sliding point forces (in layout order, not sorted); `sd` gives the
+/// 1-σ of a quantity from its gradient with respect to the globals.
 pub fn dirac_loads(
-    c: &Conditioning,
+    sd: impl Fn(&DVector<f64>) -> f64,
     problem: &FitProblem,
     layout: &ParamLayout,
     params: &FitParams,
@@ -624,9 +675,9 @@ pub fn dirac_loads(
             }
             LoadUncertainty {
                 s_m: s,
-                s_sd_m: Some(c.sd(&gs)),
+                s_sd_m: Some(sd(&gs)),
                 magnitude_n: mag,
-                magnitude_sd_n: c.sd(&gm),
+                magnitude_sd_n: sd(&gm),
                 magnitude_bias_n: None,
                 magnitude_sd_exact_n: None,
             }
@@ -741,12 +792,19 @@ impl FitUncertainty {
     }
 
     /// For a sliding-Dirac fit (None when its evaluation has no Jacobian).
+    ///
+    /// When the fit's residuals are correlated along the rod
+    /// ([`super::selection::CorrelatedNoise`]), the 1-σ of the loads and the resultant are the
+    /// sandwich (gᵀH⁻¹ J̃ᵀ Σ J̃ H⁻¹ g)^½ with Σ that white + AR(1) model ([`CorrelatedSandwich`]),
+    /// at least the white σ.
     pub fn dirac(problem: &FitProblem, fit: &super::dirac::DiracFit) -> Option<Self> {
         let ev = &fit.report.evaluation;
         let c = analyse(problem, &fit.layout, &fit.params, ev)?;
-        let mut loads = dirac_loads(&c, problem, &fit.layout, &fit.params);
+        let sandwich = CorrelatedSandwich::of(problem, &fit.layout, &fit.params, ev, &c);
+        let sd = |g: &DVector<f64>| sandwich.as_ref().map_or(c.sd(g), |w| w.sd(g).max(c.sd(g)));
+        let mut loads = dirac_loads(sd, problem, &fit.layout, &fit.params);
         loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
-        let resultant_sd_n = resultant_sd_n(&c, ev);
+        let resultant_sd_n = resultant_gradient(ev).map(|(_, g)| sd(&g));
         Some(Self {
             conditioning: c,
             loads,
@@ -812,6 +870,7 @@ mod tests {
         a.rows_mut(rows_d, npen).copy_from(&DMatrix::from_fn(npen, ng, |_, _| 3.0 * rnd()));
         let red = Reduced {
             jr,
+            directions: Vec::new(),
             observations: rows_d,
             a: a.clone(),
             d: vec![1.0; ng],

@@ -349,18 +349,20 @@ impl CorrelatedNoise {
                 if uu <= 0.0 {
                     return self.white_var_m2[c] + self.correlated_var_m2[c];
                 }
-                // Σ_ij u_i u_j ρ^|i−j| = 2 Σ_i u_i f_i − Σ u_i², f_i = u_i + ρ f_{i−1}.
-                let mut f = 0.0;
-                let cross: f64 = u
-                    .iter()
-                    .map(|&x| {
-                        f = x + self.rho * f;
-                        x * f
-                    })
-                    .sum();
-                self.white_var_m2[c] + self.correlated_var_m2[c] * (2.0 * cross - uu) / uu
+                self.white_var_m2[c] + self.correlated_var_m2[c] * ar_sum(&u, self.rho) / uu
             })
             .fold(0.0, f64::max)
+    }
+
+    /// uᵀΣu for a vector given by its two normal components per point, `u[c][i]` \[m²\] times
+    /// the square of u's unit: Σ_c (w_c Σ_i u_ci² + g_c Σ_ij u_ci u_cj ρ^|i−j|).
+    pub fn quadratic_form_m2(&self, u: &[Vec<f64>; 2]) -> f64 {
+        (0..2)
+            .map(|c| {
+                let uu: f64 = u[c].iter().map(|x| x * x).sum();
+                self.white_var_m2[c] * uu + self.correlated_var_m2[c] * ar_sum(&u[c], self.rho)
+            })
+            .sum()
     }
 
     /// Whether the residuals are smoother than any noise model: correlated, with ρ at
@@ -379,6 +381,19 @@ impl CorrelatedNoise {
     pub fn correlation_points(&self) -> f64 {
         if self.rho > 0.0 { -1.0 / self.rho.ln() } else { 0.0 }
     }
+}
+
+/// Σ_ij u_i u_j ρ^|i−j| = 2 Σ_i u_i f_i − Σ u_i², f_i = u_i + ρ f_{i−1}, in O(N).
+fn ar_sum(u: &[f64], rho: f64) -> f64 {
+    let mut f = 0.0;
+    let mut cross = 0.0;
+    let mut uu = 0.0;
+    for &x in u {
+        f = x + rho * f;
+        cross += x * f;
+        uu += x * x;
+    }
+    2.0 * cross - uu
 }
 
 /// Least squares of y ≈ w + g x with w, g ≥ 0.
