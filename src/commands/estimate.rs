@@ -277,6 +277,14 @@ fn write_dirac(
                 adequate: Some(d.adequacy.consistent),
             })
         );
+        // z_{α/2} of the count test's rule (1 % for a fixed count).
+        let alpha = match d.rule() {
+            Some(dirac::CountRule::FTest { alpha }) => alpha,
+            _ => crate::estimate::selection::DEFAULT_ALPHA,
+        };
+        let z = crate::estimate::selection::z_two_sided(alpha);
+        let lines = output::dirac_load_lines(fit, d.uncertainty.as_ref());
+        eprint!("{}", summary_text::undetermined_note(&lines, z, problem.rod.length_m));
         if let Some(c) = d.seq.noise_correlation.filter(|c| c.detected) {
             let h = problem.observed.spacing_m(problem.rod.length_m);
             eprint!("{}", summary_text::correlated_note(c.correlated_rms_m(), c.correlation_points() * h));

@@ -122,6 +122,26 @@ pub fn observed_note(dropped: &[usize], covered_m: Option<f64>, length_m: f64) -
     s
 }
 
+/// The note on loads whose magnitude is within `z` of its 1-σ of zero (the shape does not
+/// determine them; within a tenth of `length_m` of the clamp such a force trades against the
+/// base pose); empty when there are none.
+pub fn undetermined_note(loads: &[LoadLine], z: f64, length_m: f64) -> String {
+    let mut s = String::new();
+    for (k, l) in loads.iter().enumerate() {
+        if let Some(sd) = l.magnitude_sd_n.filter(|sd| l.magnitude_n < z * sd) {
+            let _ = writeln!(
+                s,
+                "  note: load {} ({} N at {:.1} mm) is within {z:.1} σ of zero: the shape does not determine it{}",
+                k + 1,
+                plus_minus(l.magnitude_n, Some(sd)),
+                l.s_m * 1e3,
+                if l.s_m < 0.1 * length_m { " (near the clamp a force trades against the base pose)" } else { "" }
+            );
+        }
+    }
+    s
+}
+
 /// The note on residuals correlated along the rod (`rms_m` and `length_m` of the correlated
 /// part, in metres).
 pub fn correlated_note(rms_m: f64, length_m: f64) -> String {
@@ -145,6 +165,18 @@ mod tests {
         assert_eq!(plus_minus(0.0050123, None), "0.005012");
         assert_eq!(plus_minus(0.0, None), "0");
         assert_eq!(plus_minus(12.0, Some(f64::NAN)), "12.00");
+    }
+
+    /// A load within z σ of zero gets the note, one beyond it none; the clamp remark only
+    /// within a tenth of the rod.
+    #[test]
+    fn undetermined_loads_are_named() {
+        let line = |s_m: f64, m: f64, sd: f64| LoadLine { s_m, s_sd_m: None, magnitude_n: m, magnitude_sd_n: Some(sd) };
+        let t = undetermined_note(&[line(0.01, 34.4, 19.2), line(0.1, 1.0, 0.1), line(0.15, 0.7, 33.8)], 2.576, 0.2);
+        assert_eq!(t.lines().count(), 2, "{t}");
+        assert!(t.contains("load 1 (34.4 ± 19.2 N at 10.0 mm)") && t.contains("trades against the base pose"), "{t}");
+        assert!(t.contains("load 3") && !t.contains("load 2"), "{t}");
+        assert_eq!(t.lines().filter(|l| l.contains("clamp")).count(), 1, "{t}");
     }
 
     #[test]

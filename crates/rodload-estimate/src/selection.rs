@@ -194,6 +194,11 @@ pub fn f_critical(alpha: f64, d1: f64, d2: f64) -> f64 {
     }
 }
 
+/// z_{α/2}: the two-sided standard normal quantile at false-alarm rate `alpha`.
+pub fn z_two_sided(alpha: f64) -> f64 {
+    Normal::standard().inverse_cdf(1.0 - 0.5 * alpha)
+}
+
 /// The test of one more force: F statistic and p-value of lowering the RSS from `rss_before`
 /// to `rss_after` with `added` more parameters (module doc).
 pub fn added_force_test(noise: &NoiseEstimate, rss_before_m2: f64, rss_after_m2: f64, added: usize) -> (f64, f64) {
@@ -623,6 +628,13 @@ mod tests {
         }
         let v = c.var_along_m2(&change, &m);
         assert!((v - best).abs() <= 1e-12 * best, "{v} vs {best}");
+    }
+
+    /// The normal quantiles against the tables: z_{0.025} = 1.959964, z_{0.005} = 2.575829.
+    #[test]
+    fn two_sided_normal_quantiles() {
+        assert!((z_two_sided(0.05) - 1.959_964).abs() < 1e-6);
+        assert!((z_two_sided(0.01) - 2.575_829).abs() < 1e-6);
     }
 
     /// The F tail against a closed form: F(2, d2) has P(F > x) = (1 + 2x/d2)^(−d2/2).

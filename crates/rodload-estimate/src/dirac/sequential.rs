@@ -446,8 +446,7 @@ struct Tests<'a> {
 impl<'a> Tests<'a> {
     fn new(problem: &'a FitProblem, alpha: f64) -> Self {
         let floored = NoiseEstimate::from_points(&problem.observed.points_m).floored(problem.rod.length_m);
-        let normal = statrs::distribution::Normal::standard();
-        let z_alpha = statrs::distribution::ContinuousCDF::inverse_cdf(&normal, 1.0 - 0.5 * alpha);
+        let z_alpha = selection::z_two_sided(alpha);
         Self { problem, floored, alpha, z_alpha }
     }
 
