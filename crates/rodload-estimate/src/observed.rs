@@ -143,7 +143,10 @@ impl ObservedPoints {
             dropped: Vec::new(),
         };
         out.drop_outliers();
-        let covered = covered_arc_m(&out.points_m);
+        // The kept points' span, scaled to the slots from the first to the last (a dropped end
+        // point shortens the span, not the coverage).
+        let (first, last) = (out.slot[0], out.slot[out.len() - 1]);
+        let covered = covered_arc_m(&out.points_m) * (n - 1) as f64 / (last - first).max(1) as f64;
         if covered < length_m - 0.25 * length_m / (n - 1) as f64 {
             out.covered_m = Some(covered);
         }
@@ -189,7 +192,9 @@ impl ObservedPoints {
     /// variance at the point (0.5 in the interior), so Σ_c e_c²/(v_c (1 + c_i)) ~ χ²₂, and a
     /// point is an outlier above χ²₂'s quantile at [`OUTLIER_ALPHA`] / N_p (Bonferroni over the
     /// points). The worst is dropped and the test repeated, at most [`MAX_OUTLIER_FRACTION`]
-    /// of the points. A smooth error is predicted by the neighbours' cubic, and a point
+    /// of the points; of the points above the threshold near the worst, the one whose removal
+    /// lowers the statistics around it most (an outlier moves its neighbours' cubics too);
+    /// never the first point (the clamp's). A smooth error is predicted by the neighbours' cubic, and a point
     /// load's kink moves the cubic by about h³ P/(E I) (a micrometre on the paper's wire), so
     /// neither is taken for an outlier.
     fn drop_outliers(&mut self) {
@@ -206,25 +211,42 @@ impl ObservedPoints {
         let floor = (OUTLIER_FLOOR * arc_span_m(&self.points_m)).powi(2);
         let var = noise.var_m2.map(|v| v.max(1e-2 * scale).max(floor));
         let threshold = -2.0 * (OUTLIER_ALPHA / n as f64).ln();
-        let mut keep: Vec<usize> = (0..n).collect();
-        while self.dropped.len() < max_drop && keep.len() > 2 * CUBIC_NEIGHBOURS {
+        let frames = crate::selection::normal_frames(&self.points_m);
+        // The statistic of point `keep[j]` against the cubic through its kept neighbours.
+        let stat = |keep: &[usize], j: usize| -> Option<f64> {
             let pts: Vec<Vector3<f64>> = keep.iter().map(|&i| self.points_m[i]).collect();
             let slots: Vec<f64> = keep.iter().map(|&i| self.slot[i] as f64).collect();
-            let frames = crate::selection::normal_frames(&pts);
-            let worst = (0..pts.len())
-                .filter_map(|j| {
-                    let (e, c) = cubic_deviation(&pts, &slots, j)?;
-                    let stat: f64 = (0..2).map(|k| e.dot(&frames[j][k]).powi(2) / (var[k] * (1.0 + c))).sum();
-                    Some((stat, j))
-                })
-                .max_by(|a, b| a.0.total_cmp(&b.0));
-            match worst {
-                Some((stat, j)) if stat > threshold => {
-                    self.dropped.push(keep[j]);
-                    keep.remove(j);
-                }
-                _ => break,
+            let (e, c) = cubic_deviation(&pts, &slots, j)?;
+            Some((0..2).map(|k| e.dot(&frames[keep[j]][k]).powi(2) / (var[k] * (1.0 + c))).sum())
+        };
+        let mut keep: Vec<usize> = (0..n).collect();
+        while self.dropped.len() < max_drop && keep.len() > 2 * CUBIC_NEIGHBOURS {
+            // The first point, the clamp's, is never dropped: it registers the base (without
+            // it a free base and a load by the clamp trade against each other).
+            let stats: Vec<f64> =
+                (0..keep.len()).map(|j| if keep[j] == 0 { 0.0 } else { stat(&keep, j).unwrap_or(0.0) }).collect();
+            let Some((j, &top)) = stats.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)) else { break };
+            if top <= threshold {
+                break;
             }
+            // An outlier also moves its neighbours' cubics, and near an end (where the cubic
+            // extrapolates) a neighbour can score higher than the outlier itself. Of the
+            // points above the threshold within a window of the worst, drop the one whose
+            // removal leaves the smallest sum of the statistics of the window's other points.
+            let lo = j.saturating_sub(CUBIC_NEIGHBOURS + 1);
+            let hi = (j + CUBIC_NEIGHBOURS + 1).min(keep.len() - 1);
+            let drop = (lo..=hi)
+                .filter(|&k| stats[k] > threshold)
+                .map(|k| {
+                    let mut rest = keep.clone();
+                    rest.remove(k);
+                    let sum: f64 = (lo..hi).filter(|&m| rest[m] != 0).filter_map(|m| stat(&rest, m)).sum();
+                    (sum, k)
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .map_or(j, |(_, k)| k);
+            self.dropped.push(keep[drop]);
+            keep.remove(drop);
         }
         if self.dropped.is_empty() {
             return;
