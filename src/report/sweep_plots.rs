@@ -214,6 +214,33 @@ const ERROR_AXES: [ErrorAxis; 9] = [
     ("base_rotation", "base rotation [mrad]", "base rotation", |c| c.base_rotation_rad.map(|x| x * 1e3)),
 ];
 
+/// The cells grouped into lines by `key` (in order of first appearance), each sorted by its x,
+/// `x_of`; only lines with at least two distinct x and one cell per x.
+fn lines_along<'a, K: PartialEq>(
+    cells: &[&'a SummaryRow],
+    key: impl Fn(&SummaryRow) -> K,
+    x_of: fn(&SummaryRow) -> Option<f64>,
+) -> Vec<Vec<&'a SummaryRow>> {
+    let mut keys: Vec<K> = Vec::new();
+    for c in cells {
+        let k = key(c);
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    let mut out = Vec::new();
+    for k in &keys {
+        let mut these: Vec<&SummaryRow> = cells.iter().copied().filter(|c| key(c) == *k).collect();
+        these.sort_by(|a, b| x_of(a).unwrap_or(0.0).total_cmp(&x_of(b).unwrap_or(0.0)));
+        let mut xs: Vec<u64> = these.iter().filter_map(|c| bits(x_of(c))).collect();
+        xs.dedup();
+        if xs.len() >= 2 && xs.len() == these.len() {
+            out.push(these);
+        }
+    }
+    out
+}
+
 /// Count, location and magnitude error against each error-model column that varies: a line per
 /// setting of everything else (model, noise, points, truth, the other error columns).
 fn error_axis_charts(rows: &[SummaryRow], all_cells: &[&SummaryRow]) -> Vec<Chart> {
@@ -224,22 +251,7 @@ fn error_axis_charts(rows: &[SummaryRow], all_cells: &[&SummaryRow]) -> Vec<Char
             k.7.3[i] = None;
             (k, bits(c.noise_m))
         };
-        let mut lines = Vec::new();
-        for c in all_cells {
-            if !lines.contains(&key(c)) {
-                lines.push(key(c));
-            }
-        }
-        let mut per_line: Vec<Vec<&SummaryRow>> = Vec::new();
-        for k in &lines {
-            let mut these: Vec<&SummaryRow> = all_cells.iter().copied().filter(|c| key(c) == *k).collect();
-            these.sort_by(|a, b| x_of(a).unwrap_or(0.0).total_cmp(&x_of(b).unwrap_or(0.0)));
-            let mut xs: Vec<u64> = these.iter().filter_map(|c| bits(x_of(c))).collect();
-            xs.dedup();
-            if xs.len() >= 2 && xs.len() == these.len() {
-                per_line.push(these);
-            }
-        }
+        let per_line = lines_along(all_cells, key, x_of);
         if per_line.is_empty() || per_line.len() > COLORS.len() {
             continue;
         }
@@ -658,22 +670,7 @@ fn truth_axis_charts(rows: &[SummaryRow], all_cells: &[&SummaryRow]) -> Vec<Char
             (k, bits(c.noise_m))
         };
         let rapier: Vec<&SummaryRow> = all_cells.iter().copied().filter(|c| c.engine == "rapier").collect();
-        let mut lines: Vec<_> = Vec::new();
-        for c in &rapier {
-            if !lines.contains(&key(c)) {
-                lines.push(key(c));
-            }
-        }
-        let mut per_line: Vec<Vec<&SummaryRow>> = Vec::new();
-        for k in &lines {
-            let mut these: Vec<&SummaryRow> = rapier.iter().copied().filter(|c| key(c) == *k).collect();
-            these.sort_by(|a, b| x_of(a).unwrap_or(0.0).total_cmp(&x_of(b).unwrap_or(0.0)));
-            let mut xs: Vec<u64> = these.iter().filter_map(|c| bits(x_of(c))).collect();
-            xs.dedup();
-            if xs.len() >= 2 && xs.len() == these.len() {
-                per_line.push(these);
-            }
-        }
+        let per_line = lines_along(&rapier, key, x_of);
         if per_line.is_empty() || per_line.len() > COLORS.len() / 2 {
             continue;
         }
