@@ -486,10 +486,11 @@ impl<'a> Tests<'a> {
         let (ev_to, ev_from) = (&to.report.evaluation, &from.report.evaluation);
         let change: Vec<_> = ev_to.model_points.iter().zip(&ev_from.model_points).map(|(a, b)| a - b).collect();
         let q = selection::PARAMS_PER_FORCE * (to.forces.len() - from.forces.len());
-        let (var_to, dof_to, to_white) = self.against(to, &change);
+        // `against`'s third value: Some(saturated) when the residuals are correlated.
+        let (var_to, dof_to, to_correlated) = self.against(to, &change);
         let p_to = selection::added_force_test_against(var_to, dof_to, rss(from), rss(to), q).1;
-        let (var_null, dof_null, saturated) = self.against(from, &change);
-        let misfit = saturated == Some(true) || to_white.is_none();
+        let (var_null, dof_null, from_correlated) = self.against(from, &change);
+        let misfit = from_correlated == Some(true) || to_correlated.is_none();
         let p_null = selection::added_force_test_against(var_null, dof_null, rss(from), rss(to), q).1;
         let (p, var_m2, dof) =
             if misfit || p_to >= p_null { (p_to, var_to, dof_to) } else { (p_null, var_null, dof_null) };
