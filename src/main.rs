@@ -334,10 +334,10 @@ fn main() -> ExitCode {
         Command::Plot { csv, out } => plot_main(csv, out.as_deref()),
         Command::Regress { baseline, current, tolerances } => {
             match rodload::regress::run(baseline, current, tolerances.as_deref()) {
-                Ok((passed, text)) => {
+                Ok((failure, text)) => {
                     print!("{text}");
-                    if !passed {
-                        eprintln!("error: accuracy regressed against {} (see the table above)", baseline.display());
+                    if let Some(why) = failure {
+                        eprintln!("error: {why}, against {} (see the table above)", baseline.display());
                         return ExitCode::FAILURE;
                     }
                     Ok(())

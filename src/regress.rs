@@ -427,6 +427,43 @@ pub fn passes(comparisons: &[Comparison]) -> bool {
     !comparisons.iter().any(|c| matches!(c.verdict, Verdict::Regressed | Verdict::Missing))
 }
 
+/// Why the comparisons fail the gate, in words (None when they pass): values that regressed,
+/// baseline values with no current one (naming up to three of their cells), or no cell in
+/// common at all (a summary of another sweep).
+pub fn failure(comparisons: &[Comparison]) -> Option<String> {
+    let count = |v: Verdict| comparisons.iter().filter(|c| c.verdict == v).count();
+    let (regressed, missing, new) = (count(Verdict::Regressed), count(Verdict::Missing), count(Verdict::New));
+    if regressed == 0 && missing == 0 {
+        return None;
+    }
+    let mut cells: Vec<&str> = Vec::new();
+    for c in comparisons.iter().filter(|c| c.verdict == Verdict::Missing) {
+        if !cells.contains(&c.cell.as_str()) {
+            cells.push(&c.cell);
+        }
+    }
+    let shown = cells.iter().take(3).map(|c| format!("`{c}`")).collect::<Vec<_>>().join(", ");
+    let more = if cells.len() > 3 { format!(" and {} more", cells.len() - 3) } else { String::new() };
+    Some(if regressed == 0 && missing + new == comparisons.len() {
+        format!(
+            "nothing in common: none of the baseline's {missing} values has a current value ({new} current values are \
+             not in the baseline): the current summary comes from another sweep or configuration; compare summaries \
+             of the same sweep config"
+        )
+    } else if regressed == 0 {
+        format!(
+            "nothing regressed, but {missing} baseline values have no current value (cells {shown}{more}): the current \
+             sweep lacks cells the baseline has"
+        )
+    } else if missing > 0 {
+        format!(
+            "accuracy regressed: {regressed} values, and {missing} baseline values have no current value (cells {shown}{more})"
+        )
+    } else {
+        format!("accuracy regressed: {regressed} values")
+    })
+}
+
 /// Read a summary for the gate: a file (not a directory) with at least one row.
 fn read_summary(role: &str, path: &Path) -> anyhow::Result<Vec<SummaryRow>> {
     anyhow::ensure!(
@@ -445,8 +482,8 @@ fn read_summary(role: &str, path: &Path) -> anyhow::Result<Vec<SummaryRow>> {
     Ok(rows)
 }
 
-/// `rodload regress`: returns (passed, report text).
-pub fn run(baseline: &Path, current: &Path, tolerances: Option<&Path>) -> anyhow::Result<(bool, String)> {
+/// `rodload regress`: returns why the gate fails ([`failure`]; None when it passes) and the report text.
+pub fn run(baseline: &Path, current: &Path, tolerances: Option<&Path>) -> anyhow::Result<(Option<String>, String)> {
     let tol_path = tolerances.map(Path::to_path_buf).or_else(|| {
         let p = baseline.parent().unwrap_or(Path::new(".")).join("tolerances.toml");
         p.exists().then_some(p)
@@ -476,7 +513,7 @@ pub fn run(baseline: &Path, current: &Path, tolerances: Option<&Path>) -> anyhow
         tol.metric.keys().cloned().collect::<Vec<_>>().join(", "),
         baseline.display()
     );
-    Ok((passes(&cmp), report(&cmp)))
+    Ok((failure(&cmp), report(&cmp)))
 }
 
 #[cfg(test)]
@@ -542,6 +579,24 @@ mod tests {
         assert!(
             c.iter().any(|x| x.verdict == Verdict::Missing && x.quantity == Quantity::Metric(Metric::CountCorrect))
         );
+    }
+
+    /// The failure says what happened (issue 26): a regression, cells missing with nothing
+    /// regressed, or a summary of another sweep with no cell in common.
+    #[test]
+    fn failure_says_what_happened() {
+        let tol = Tolerances::default();
+        let base = [row("a", Metric::LocationErrM, 1e-3), row("b", Metric::LocationErrM, 1e-3)];
+        assert_eq!(failure(&compare(&base, &base, &tol)), None);
+        let worse = [row("a", Metric::LocationErrM, 2e-3), row("b", Metric::LocationErrM, 1e-3)];
+        let w = failure(&compare(&base, &worse, &tol)).expect("fails");
+        assert!(w.starts_with("accuracy regressed: ") && !w.contains("no current value"), "{w}");
+        let fewer = [row("a", Metric::LocationErrM, 1e-3)];
+        let f = failure(&compare(&base, &fewer, &tol)).expect("fails");
+        assert!(f.starts_with("nothing regressed") && f.contains("`b`") && !f.contains("`a`"), "{f}");
+        let other = [row("x", Metric::LocationErrM, 1e-3)];
+        let o = failure(&compare(&base, &other, &tol)).expect("fails");
+        assert!(o.starts_with("nothing in common") && o.contains("another sweep"), "{o}");
     }
 
     /// A group of two metric lines with the choice columns `chose_dirac`, `terms_chosen`.
