@@ -413,7 +413,16 @@ pub fn analyse(
     params: &FitParams,
     ev: &Evaluation,
 ) -> Option<Conditioning> {
-    let red = reduce(problem, layout, params, ev)?;
+    analyse_reduced(problem, layout, params, &reduce(problem, layout, params, ev)?)
+}
+
+/// [`analyse`] of an already reduced system.
+fn analyse_reduced(
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &FitParams,
+    red: &Reduced,
+) -> Option<Conditioning> {
     let ng = red.jr.ncols();
     // The data-only conditioning uses its own column norms (a column that only the penalty
     // sees must not look rank-deficient because of the penalty's scale).
@@ -440,10 +449,10 @@ pub fn analyse(
     let r = super::solver::upper_factor(&red.a);
     let s_all = sorted_singular_values(r.clone());
     let condition_number_regularized = ratio(&s_all);
-    let rinv = full_rank_inverse(&red, &r, Some(&s_all));
-    let cov = covariance_of(&red, rinv)?;
+    let rinv = full_rank_inverse(red, &r, Some(&s_all));
+    let cov = covariance_of(red, rinv)?;
     let penalty_bias = red.penalty_gradient.as_ref().and_then(|wtp| penalty_bias(problem, layout, params, &cov, wtp));
-    let covariance_exact = exact_covariance(problem, layout, params, &red, &r, cov.noise_var);
+    let covariance_exact = exact_covariance(problem, layout, params, red, &r, cov.noise_var);
     Some(Conditioning {
         singular_values: sv,
         condition_number,
@@ -475,21 +484,14 @@ pub struct CorrelatedSandwich {
 }
 
 impl CorrelatedSandwich {
-    /// The sandwich of a fit whose residuals are correlated (None when they are white, or the
-    /// system is not available).
-    pub fn of(
-        problem: &FitProblem,
-        layout: &ParamLayout,
-        params: &FitParams,
-        ev: &Evaluation,
-        c: &Conditioning,
-    ) -> Option<Self> {
+    /// The sandwich of a fit whose residuals are correlated (None when they are white), from
+    /// its reduced system `red` and white conditioning `c`.
+    fn of(red: Reduced, ev: &Evaluation, c: &Conditioning) -> Option<Self> {
         let noise = super::selection::CorrelatedNoise::from_residuals(&ev.residuals, &ev.model_points);
         let white_var = c.noise_sd_m * c.noise_sd_m;
         if !noise.detected || white_var <= 0.0 {
             return None;
         }
-        let red = reduce(problem, layout, params, ev)?;
         let frames = super::selection::normal_frames(&ev.model_points);
         let rows = red.directions.iter().map(|&(i, n)| (i, [n.dot(&frames[i][0]), n.dot(&frames[i][1])])).collect();
         Some(Self { jr: red.jr, rows, points: ev.residuals.len(), covariance: c.covariance.clone(), white_var, noise })
@@ -799,8 +801,9 @@ impl FitUncertainty {
     /// at least the white σ.
     pub fn dirac(problem: &FitProblem, fit: &super::dirac::DiracFit) -> Option<Self> {
         let ev = &fit.report.evaluation;
-        let c = analyse(problem, &fit.layout, &fit.params, ev)?;
-        let sandwich = CorrelatedSandwich::of(problem, &fit.layout, &fit.params, ev, &c);
+        let red = reduce(problem, &fit.layout, &fit.params, ev)?;
+        let c = analyse_reduced(problem, &fit.layout, &fit.params, &red)?;
+        let sandwich = CorrelatedSandwich::of(red, ev, &c);
         let sd = |g: &DVector<f64>| sandwich.as_ref().map_or(c.sd(g), |w| w.sd(g).max(c.sd(g)));
         let mut loads = dirac_loads(sd, problem, &fit.layout, &fit.params);
         loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
