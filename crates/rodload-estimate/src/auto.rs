@@ -392,24 +392,53 @@ pub fn fourier_candidate(
     peaks: usize,
 ) -> Result<FourierCandidate, EstimateError> {
     let p = problem;
+    let (penalty, weights) = candidate_weights(p, variant, penalty);
+    // A score needs χ² to well under the evidence margin, not to 1e-9 of the cost: the smooth
+    // fits without the clamp prior creep at orders 3-4 (their base tilt is nearly flat).
+    let opts = &fourier_candidate_options(p, opts);
+    let fit = crate::prune::fit_pruned(p, &weights, order, opts, penalty.prune_z)?;
+    Ok(scored_fourier(p, fit, (variant, order), penalty, peaks))
+}
+
+/// The penalty and weights of a `variant` candidate with the sparse candidate's `penalty`: the
+/// smooth candidates have none but the clamp prior, which [`FourierVariant::SmoothToClamp`]
+/// drops too.
+pub fn candidate_weights(
+    problem: &FitProblem,
+    variant: FourierVariant,
+    penalty: FourierPenalty,
+) -> (FourierPenalty, FourierWeights) {
     let penalty = match variant {
         FourierVariant::Sparse => penalty,
         FourierVariant::Smooth | FourierVariant::SmoothToClamp => FourierPenalty { tau: 0.0, rho: 0.0, prune_z: 0.0 },
     };
-    let mut weights = FourierWeights::of(p, penalty);
+    let mut weights = FourierWeights::of(problem, penalty);
     if variant == FourierVariant::SmoothToClamp {
         weights.clamp = 0.0;
     }
-    // A score needs χ² to well under the evidence margin, not to 1e-9 of the cost: the smooth
-    // fits without the clamp prior creep at orders 3-4 (their base tilt is nearly flat).
-    let opts = &LmOptions {
+    (penalty, weights)
+}
+
+/// The solver options of a Fourier candidate's fit: `opts` with the tail tolerance of a score.
+pub fn fourier_candidate_options(problem: &FitProblem, opts: &LmOptions) -> LmOptions {
+    LmOptions {
         tail_tolerance: Some((
             SCORE_TAIL_AFTER,
-            selection::chi2_cost_tolerance(SCORE_CHI2_TOLERANCE, p.observed.len()),
+            selection::chi2_cost_tolerance(SCORE_CHI2_TOLERANCE, problem.observed.len()),
         )),
         ..*opts
-    };
-    let fit = crate::prune::fit_pruned(p, &weights, order, opts, penalty.prune_z)?;
+    }
+}
+
+/// The candidate of a finished Fourier fit (`variant` at `order` with `penalty`): its
+/// uncertainty (`peaks` of them), convergence, adequacy and score.
+pub fn scored_fourier(
+    p: &FitProblem,
+    fit: FourierFit,
+    (variant, order): (FourierVariant, usize),
+    penalty: FourierPenalty,
+    peaks: usize,
+) -> FourierCandidate {
     let uncertainty = FitUncertainty::fourier(p, &fit, peaks.min(fit.peaks.len()));
     let k = FitUncertainty::effective_parameters(uncertainty.as_ref(), &fit.layout);
     let scored = score(p, &fit.report.evaluation, k);
@@ -422,7 +451,7 @@ pub fn fourier_candidate(
         uncertainty.as_ref().filter(|u| u.conditioning.covariance_exact.is_some()).and_then(|u| u.resultant_sd_exact_n);
     candidate.set_total();
     let adequacy = scored.adequacy;
-    Ok(FourierCandidate { penalty, fit, uncertainty, adequacy, candidate })
+    FourierCandidate { penalty, fit, uncertainty, adequacy, candidate }
 }
 
 /// Whether a candidate determines the base force: it converged and its 1-σ is at most half

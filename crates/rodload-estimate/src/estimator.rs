@@ -164,12 +164,27 @@ impl Estimator {
     /// \[m\]) with `model`.
     pub fn estimate(&self, points_m: &[Vector3<f64>], model: &Model) -> Result<Estimate, EstimateError> {
         model.check()?;
+        let problem = self.checked_problem(points_m, model)?;
+        let outcome = pipeline::estimate(&problem, model, &self.options, REPORTED_PEAKS)?;
+        Ok(Estimate::of(&problem, outcome))
+    }
+
+    /// The fit problem of `points_m` for `model`, the points checked as [`Estimator::estimate`]
+    /// checks them.
+    pub(crate) fn checked_problem(
+        &self,
+        points_m: &[Vector3<f64>],
+        model: &Model,
+    ) -> Result<FitProblem, EstimateError> {
         let l = self.setup.rod.length_m;
         let observed = ObservedPoints::new(points_m.to_vec(), l, "points")?;
         observed.check_shape("points", l, self.free_straight_rod(), model.tolerance_rule())?;
-        let problem = self.problem(observed)?;
-        let outcome = pipeline::estimate(&problem, model, &self.options, REPORTED_PEAKS)?;
-        Ok(Estimate::of(&problem, outcome))
+        self.problem(observed)
+    }
+
+    /// The solver's settings.
+    pub(crate) fn lm_options(&self) -> &LmOptions {
+        &self.options
     }
 }
 

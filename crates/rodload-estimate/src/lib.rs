@@ -6,7 +6,8 @@
 //! [`observed`] (the points, checked, outliers dropped), [`problem`] (the fit problem of
 //! eq. 1), [`solver`] (Levenberg–Marquardt), [`dirac`] and [`fourier`] (the two load models),
 //! [`selection`] (noise, the count test, adequacy), [`conditioning`] (σ of the loads),
-//! [`auto`] (choices by BIC), [`loads`] (what is reported), [`pipeline`] (one estimate).
+//! [`auto`] (choices by BIC), [`loads`] (what is reported), [`pipeline`] (one estimate),
+//! [`tracker`] (a sequence of frames, each started from the last).
 //! The estimator never sees a scenario's pegs or true loads.
 #![warn(missing_docs)]
 #![deny(clippy::float_cmp)]
@@ -42,6 +43,8 @@ pub mod prune;
 /// Noise, the force-count test and the adequacy test.
 pub mod selection;
 pub mod solver;
+/// Tracking a moving rod frame by frame, warm-started.
+pub mod tracker;
 
 pub use error::EstimateError;
 pub use estimator::{Estimate, Estimator};
@@ -49,3 +52,4 @@ pub use loads::Load;
 pub use pipeline::{DiracCount, FourierOrder, Model};
 pub use problem::FourierPenalty;
 pub use rodload_rod::rod::{BasePose, BaseWrench};
+pub use tracker::{ColdReason, TrackOptions, TrackedFrame, Tracker};

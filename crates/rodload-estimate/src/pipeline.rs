@@ -138,6 +138,12 @@ pub fn dirac(problem: &FitProblem, count: DiracCount, opts: &LmOptions) -> Resul
         }
         DiracCount::Select { rule, max_forces } => dirac::select(problem, rule, max_forces, opts)?,
     };
+    Ok(scored_dirac(problem, seq, count))
+}
+
+/// The point-force estimate of a finished fit `seq` (its count asked for as `count`): its
+/// convergence, uncertainty, adequacy and score.
+pub fn scored_dirac(problem: &FitProblem, seq: Sequential, count: DiracCount) -> DiracEstimate {
     let fit = &seq.fit;
     let load_scale = fit.forces.iter().map(|f| f.force_n.norm()).sum::<f64>() + problem.rod.force_scale_n();
     let converged = fit.report.converged(load_scale) && seq.reached;
@@ -148,7 +154,7 @@ pub fn dirac(problem: &FitProblem, count: DiracCount, opts: &LmOptions) -> Resul
     let ev = &fit.report.evaluation;
     let candidate = Candidate::new(("dirac", fit.forces.len(), None), &scored, ev, sd, converged);
     let adequacy = scored.adequacy;
-    Ok(DiracEstimate { seq, count, uncertainty, adequacy, converged, candidate })
+    DiracEstimate { seq, count, uncertainty, adequacy, converged, candidate }
 }
 
 /// Fit a Fourier series: `order` fixed (the sparse candidate alone, a fixed order) or chosen.

@@ -26,6 +26,7 @@ mod sequential;
 
 pub use incumbent::{Incumbent, MERGE_LOCATION, MERGE_MAGNITUDE};
 
+pub use scan::OneMoreForce;
 use scan::{LazyScan, starts_after};
 pub use sequential::{
     CountRule, EXPLORE_CHI2_TOLERANCE, EXPLORE_ITERATIONS, SCREEN_FRACTION, Sequential, Stage, WALD_BAND, select,
@@ -80,7 +81,7 @@ fn start_params(problem: &FitProblem, layout: &ParamLayout, forces: &[(f64, f64,
 }
 
 /// The forces of a solution, ordered by arc length, with their global vectors.
-fn forces_of(
+pub(crate) fn forces_of(
     problem: &FitProblem,
     layout: &ParamLayout,
     params: &FitParams,

@@ -185,6 +185,14 @@ impl<'a> LazyScan<'a> {
 }
 
 pub(super) fn linear_scan(problem: &FitProblem, previous: Option<&DiracFit>) -> Result<Scan, EstimateError> {
+    Ok(linear_scan_with_basis(problem, previous)?.0)
+}
+
+/// [`linear_scan`], and the orthonormal basis of the columns its candidates are orthogonal to.
+fn linear_scan_with_basis(
+    problem: &FitProblem,
+    previous: Option<&DiracFit>,
+) -> Result<(Scan, DMatrix<f64>), EstimateError> {
     let l = problem.rod.length_m;
     let lo = problem.keep_out_m;
     let kept: Vec<(f64, f64, f64)> =
@@ -234,5 +242,51 @@ pub(super) fn linear_scan(problem: &FitProblem, previous: Option<&DiracFit>) -> 
             DMatrix::from_columns(&[cx, cy])
         })
         .collect();
-    Ok(Scan { cand, cols, r_perp, kept })
+    Ok((Scan { cand, cols, r_perp, kept }, qb))
+}
+
+/// The linearised scan for one more force of a fit, kept to test the residuals of later fits
+/// of nearby shapes without a new Jacobian: the scan's candidate planes (orthonormal bases)
+/// and the basis of the fit's own columns they were made orthogonal to. For a fit to other
+/// points of about the same shape (the next frames of a sequence), the planes and the basis
+/// change to first order in the change of shape only.
+#[derive(Debug, Clone)]
+pub struct OneMoreForce {
+    planes: Vec<DMatrix<f64>>,
+    fitted: DMatrix<f64>,
+    gain_m2: f64,
+}
+
+impl OneMoreForce {
+    /// The scan of `fit` ([`linear_scan`]).
+    pub fn new(problem: &FitProblem, fit: &DiracFit) -> Result<Self, EstimateError> {
+        let (scan, fitted) = linear_scan_with_basis(problem, Some(fit))?;
+        let gain_m2 = scan.best_single_gain_m2();
+        let planes = scan.cols.iter().map(|c| c.clone().qr().q()).collect();
+        Ok(Self { planes, fitted, gain_m2 })
+    }
+
+    /// The largest decrease of Σ|r_i|² one more force brings to the fit it was made from \[m²\].
+    pub fn gain_m2(&self) -> f64 {
+        self.gain_m2
+    }
+
+    /// The same for the residuals of `fit` (a fit to other points of about the same shape),
+    /// through the kept planes; None when `fit` has another number of points or forces.
+    pub fn gain_for_m2(&self, fit: &DiracFit) -> Option<f64> {
+        let ev = &fit.report.evaluation;
+        let np = ev.residuals.len();
+        if 3 * np != self.fitted.nrows() {
+            return None;
+        }
+        let mut r = DVector::zeros(3 * np);
+        for i in 0..np {
+            let a = ev.d_alpha[i];
+            let free = fit.layout.free_alpha().contains(&i) && a.norm_squared() > 0.0;
+            let ahat = if free { a.normalize() } else { a * 0.0 };
+            r.fixed_rows_mut::<3>(3 * i).copy_from(&(ev.residuals[i] - ahat * ahat.dot(&ev.residuals[i])));
+        }
+        let r = &r - &self.fitted * (self.fitted.transpose() * &r);
+        Some(self.planes.iter().map(|q| (q.transpose() * &r).norm_squared()).fold(0.0, f64::max))
+    }
 }
