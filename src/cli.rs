@@ -153,6 +153,11 @@ pub enum Command {
         #[arg(long)]
         tolerances: Option<PathBuf>,
     },
+    /// Track the loads of a moving rod frame by frame, each frame started from the last
+    /// (docs/tracking.md): DIR/track.csv (one row per frame and load), DIR/track.jsonl and
+    /// DIR/track.png (the timeline); `--frames -` reads stdin as it arrives and prints one JSON
+    /// line per frame.
+    Track(TrackArgs),
     /// Regenerate the paper's cases (Tables I and II, Fig. 5) as scenario files with pegs,
     /// and check that the contact solver reproduces each intended contact.
     PaperScenarios {
@@ -233,6 +238,66 @@ pub struct EstimateArgs {
     #[arg(long)]
     pub probe: bool,
     /// Do not print the human summary (loads ± 1σ, RMS against the noise, verdict) on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The options of `rodload track`.
+#[derive(Debug, Clone, Args)]
+pub struct TrackArgs {
+    /// Rod description, as for `estimate --rod` (only [rod], [base] and the known loads are read).
+    #[arg(long)]
+    pub rod: PathBuf,
+    /// Frames, CSV with header `frame,x_m,y_m,z_m`: the rows of a frame together, clamp to tip,
+    /// frames in increasing order; `-` reads stdin as it arrives (end each frame with an empty
+    /// line to have it estimated at once).
+    #[arg(long)]
+    pub frames: PathBuf,
+    /// Output directory: track.csv, track.jsonl, track.png (created if missing). Without it,
+    /// one JSON line per frame goes to stdout.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Load model: `dirac` (sliding point forces), `fourier`, or `auto` (both at the first
+    /// and every cold frame, the lower BIC).
+    #[arg(long, value_enum, default_value = "dirac")]
+    pub model: ModelArg,
+    /// Number of point forces (dirac) or Fourier order N; `auto` (the default): chosen at
+    /// each cold frame.
+    #[arg(long, value_parser = parse_terms)]
+    pub terms: Option<Terms>,
+    /// False-alarm rate of the count test and of the tracker's tests.
+    #[arg(long, default_value_t = crate::estimate::selection::DEFAULT_ALPHA, allow_negative_numbers = true)]
+    pub alpha: f64,
+    /// Most point forces the sequential procedure tries.
+    #[arg(long, default_value_t = 6)]
+    pub max_terms: usize,
+    /// The clamp's pose is known (as for `estimate`).
+    #[arg(long)]
+    pub known_base: bool,
+    /// Treat the file's [tip] wrench as known.
+    #[arg(long)]
+    pub known_tip: bool,
+    /// Keep-out near the clamp [m] (as for `estimate`).
+    #[arg(long)]
+    pub keep_out_m: Option<f64>,
+    /// RK4 steps of the fit's forward model.
+    #[arg(long, default_value_t = 100)]
+    pub steps: usize,
+    /// Iteration budget of a warm fit; one that needs more falls back to a cold estimate.
+    #[arg(long, default_value_t = crate::estimate::tracker::DEFAULT_WARM_ITERATIONS)]
+    pub max_iterations: usize,
+    /// Estimate every frame from scratch (the reference for warm starts).
+    #[arg(long)]
+    pub cold: bool,
+    /// True loads per frame for the timeline, CSV `frame,load,s_m,force_x_n,force_y_n,force_z_n`
+    /// (`simulate` of a scenario with [motion] writes it as frames_truth.csv).
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+    /// A bad frame (bad rows, out of order, too few points, a failed fit) ends the run with
+    /// exit 1; without it the frame is reported and skipped, and the run exits 1 at the end.
+    #[arg(long)]
+    pub strict: bool,
+    /// Do not print the summary on stderr.
     #[arg(long)]
     pub quiet: bool,
 }

@@ -32,6 +32,7 @@ pub mod cli;
 pub mod commands;
 pub mod engine;
 pub mod error;
+pub mod frames;
 pub mod limits;
 pub mod metrics;
 pub mod observe;

@@ -40,6 +40,11 @@ fn main() -> ExitCode {
         }
         Command::Run { paths, seeds, out, engine } => commands::run::run(paths, *seeds, out, *engine),
         Command::Render(args) => commands::render::run(args),
+        Command::Track(args) => match commands::track::run(args) {
+            Ok(true) => Ok(()),
+            Ok(false) => return ExitCode::FAILURE,
+            Err(e) => Err(e),
+        },
         Command::Extract(args) => commands::extract::run(args),
         Command::Estimate(args) => match commands::photo::estimate(args) {
             Ok(true) => Ok(()),

@@ -97,6 +97,9 @@ use crate::rod::{
     BasePose, DistributedLoad, Frame, LoadSet, Material, Method, PointLoad, Rod, Section, ShootingOptions, TipWrench,
 };
 
+mod motion;
+pub use motion::{MAX_FRAMES, Motion};
+
 /// Standard gravity [m/s²], for display and defaults only.
 pub const STANDARD_GRAVITY_M_S2: f64 = 9.80665;
 
@@ -120,6 +123,8 @@ struct File {
     engine: Option<EngineTable>,
     /// `[camera]` or `[[camera]]`: parsed by `render::camera_setups` (issue 25).
     camera: Option<toml::Value>,
+    /// `[motion]`: parsed by [`motion::Motion`] (issue 29).
+    motion: Option<toml::Value>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -308,6 +313,8 @@ pub struct Scenario {
     pub pegs: Vec<Peg>,
     /// The observation model.
     pub observation: ObservationSpec,
+    /// `[motion]`: the scenario as a sequence of frames ([`Scenario::at_frame`]).
+    pub motion: Option<Motion>,
     /// Solver settings.
     pub solver: SolverSettings,
     /// Which engine makes the truth, and its settings (`[engine]`).
@@ -492,7 +499,7 @@ impl Scenario {
         let name = file.name.clone().unwrap_or_else(|| {
             path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into())
         });
-        Ok(Scenario {
+        let mut sc = Scenario {
             name,
             description: file.description.clone(),
             path: path.to_path_buf(),
@@ -510,8 +517,13 @@ impl Scenario {
             solver,
             engine,
             cameras,
+            motion: None,
         }
-        .with_gravity(gravity_enabled))
+        .with_gravity(gravity_enabled);
+        if let Some(v) = &file.motion {
+            sc.motion = Some(Motion::parse(&ck, v, &sc)?);
+        }
+        Ok(sc)
     }
 
     /// `[rod]`: the section, the material and the precurvature, checked.

@@ -24,3 +24,6 @@ pub mod simulate;
 
 /// `rodload sweep` and `rodload plot`.
 pub mod sweep;
+
+/// `rodload track`.
+pub mod track;

@@ -67,5 +67,34 @@ pub fn run(
         gt.elapsed_s * 1e3,
         out.display()
     );
+    if let Some(m) = &scenario.motion {
+        write_sequence(&scenario, m.frames, out)?;
+    }
+    Ok(())
+}
+
+/// The frames of a scenario with `[motion]`: each solved and observed with its own seed,
+/// written to frames.csv and frames_truth.csv as it is done.
+fn write_sequence(scenario: &Scenario, frames: usize, out: &Path) -> anyhow::Result<()> {
+    let t0 = std::time::Instant::now();
+    let mut w = output::SequenceWriter::create(out)?;
+    for f in 0..frames {
+        let sc = scenario.at_frame(f)?;
+        let mut gt = truth::solve(&sc).with_context(|| format!("solving frame {f} of {}", scenario.name))?;
+        if !sc.cameras.is_empty() {
+            gt.observation = crate::render::observe_scenario(&sc, &gt, &sc.observation)?;
+        }
+        let loads: Vec<_> = crate::trial::truth_forces(&gt).iter().map(|p| (p.s_m, p.force_n)).collect();
+        w.frame(f, &gt.observation.points_m, &loads)
+            .with_context(|| format!("writing {}/frames.csv", out.display()))?;
+    }
+    eprintln!(
+        "{}: {frames} frames (seeds {}..={}) in {:.1} s -> {}/frames.csv, frames_truth.csv",
+        scenario.name,
+        scenario.observation.seed,
+        scenario.observation.seed.wrapping_add(frames as u64 - 1),
+        t0.elapsed().as_secs_f64(),
+        out.display()
+    );
     Ok(())
 }

@@ -9,7 +9,8 @@
 //! - `truth`: `truth.json`;
 //! - `estimate`: a sliding-Dirac estimate's JSON and the parts every estimate's JSON shares;
 //! - `fourier`: a Fourier estimate's JSON;
-//! - `lobes`: which loads an estimate reports (significant lobes, summary lines).
+//! - `lobes`: which loads an estimate reports (significant lobes, summary lines);
+//! - `track`: `rodload track`'s `track.csv` and JSON lines.
 //!
 //! The pictures (`shape.png`, the estimate panels) are built in `report::pictures`, re-exported
 //! here under their former paths.
@@ -21,6 +22,7 @@ mod estimate;
 mod files;
 mod fourier;
 mod lobes;
+mod track;
 mod truth;
 
 pub use crate::report::pictures::{fitted_picture, shape_picture};
@@ -31,6 +33,7 @@ pub use lobes::{
     SIGNIFICANT_FRACTION, SIGNIFICANT_Z, dirac_load_lines, fourier_load_lines, lobe_s_sd_m, lobe_sd_n,
     significant_lobes,
 };
+pub use track::{FRAMES_TRUTH_HEADER, SequenceWriter, TRACK_CSV_HEADER, start_name, track_csv_rows, track_json_line};
 pub use truth::write_truth_json;
 
 type V3 = [f64; 3];

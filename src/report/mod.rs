@@ -7,3 +7,4 @@ pub mod run_tables;
 pub mod summary_text;
 /// The sweep's plots, from its summary CSV.
 pub mod sweep_plots;
+pub mod track_plot;

@@ -13,15 +13,15 @@
 //!    than the F test at the count rule's α allows: `(RMS/σ)² ≤ (RMS/σ)²_cold · F(1 − α; ν, ν)`;
 //! 3. point forces: every force is still **significant**, |F| ≥ z_{α/2} σ_|F| (two-sided Wald
 //!    test at the count rule's α); a load that fades fails it;
-//! 4. point forces: **no load is missing**: the linearised scan for one more force
-//!    ([`crate::dirac::one_more_force_gain_m2`]) lowers the residual by less than the count
-//!    test's F critical value at α (for the paper's tolerance rule: the RMS stays within the
-//!    tolerance). The scan is made at each cold fit and again every [`PROBE_REFRESH_FRAMES`]
-//!    frames or when it fires (only a fresh scan's verdict sends a frame cold); in between,
-//!    the new residuals are tested against its kept columns, at no Jacobian's cost. After
-//!    [`PROBE_DISAGREEMENTS`] cold fits in a row whose count procedure rejected what the scan
-//!    found (e.g. a correlated sensor error), the probe is off until a cold fit agrees, and
-//!    test 2 guards the frames;
+//! 4. point forces: **no load is missing**: one more force does not pass the count rule.
+//!    As in the sequential procedure, a score test screens first: the linearised scan for one
+//!    more force ([`crate::dirac::OneMoreForce`]) must lower the residual by at least the
+//!    F test's critical value at α; only then is the force fitted, from the warm fit at the
+//!    scan's best location, and the step tested exactly as the procedure tests it (the noise
+//!    model of the residuals, the Wald condition). The scan is made at each cold fit and again
+//!    every [`PROBE_REFRESH_FRAMES`] frames; in between the new residuals are screened through
+//!    its kept columns, at no Jacobian's cost. (For the paper's tolerance rule: the RMS stays
+//!    within the tolerance.)
 //! 5. Fourier: the number of significant lobes is unchanged ([`crate::loads`]).
 //!
 //! Otherwise the frame falls back to a **cold** estimate ([`crate::pipeline::estimate`], as
@@ -46,11 +46,6 @@ use super::solver::{self, LmOptions};
 pub const DEFAULT_WARM_ITERATIONS: usize = 20;
 /// Frames test 4's scan is kept before it is made again from the current fit.
 pub const PROBE_REFRESH_FRAMES: usize = 16;
-/// Test 4 is off after this many consecutive cold fits whose count procedure rejected the
-/// force the scan found significant: a structure that persists over frames (a smooth sensor
-/// error) is not a load the procedure accepts, while under fresh noise per frame two false
-/// alarms in a row have probability α².
-pub const PROBE_DISAGREEMENTS: usize = 2;
 
 /// How a [`Tracker`] fits its frames.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -156,8 +151,6 @@ pub struct Tracker {
     options: TrackOptions,
     held: Option<Held>,
     frames: usize,
-    /// Consecutive cold fits that test 4's scan disagreed with.
-    disagreements: usize,
 }
 
 impl Tracker {
@@ -171,7 +164,7 @@ impl Tracker {
                 reason: "a warm fit needs at least one iteration".into(),
             });
         }
-        Ok(Self { estimator, model, options, held: None, frames: 0, disagreements: 0 })
+        Ok(Self { estimator, model, options, held: None, frames: 0 })
     }
 
     /// Forget the last solution: the next frame is estimated cold.
@@ -208,12 +201,10 @@ impl Tracker {
             }
         };
         let (fit, iterations) = held_fit(&outcome.estimate);
-        let (probe, disagrees) = match (&fit, self.dirac_count()) {
+        let probe = match (&fit, self.dirac_count()) {
             (HeldFit::Dirac(f), Some(c)) => fresh_probe(&problem, f, c),
-            _ => (None, false),
+            _ => None,
         };
-        self.disagreements = if disagrees { self.disagreements + 1 } else { 0 };
-        let probe = probe.filter(|_| self.disagreements < PROBE_DISAGREEMENTS);
         let reference = Reference { adequacy: *outcome.estimate.adequacy(), probe };
         let estimate = Estimate::of(&problem, outcome);
         self.held = Some(Held { fit, loads: estimate.loads.len(), reference });
@@ -255,7 +246,7 @@ impl Tracker {
                     if faded {
                         return fail(ColdReason::Faded);
                     }
-                    if missing_load(problem, &d.seq.fit, count, &mut held.reference.probe) {
+                    if missing_load(problem, &d.seq.fit, count, &mut held.reference.probe, &opts) {
                         return fail(ColdReason::AnotherLoad);
                     }
                 }
@@ -324,11 +315,18 @@ fn adequate(a: &Adequacy, reference: &Adequacy, alpha: f64) -> bool {
     a.rms_over_noise.powi(2) <= reference.rms_over_noise.powi(2) * f
 }
 
-/// Test 4 of the module doc: whether one more force would pass the count rule. The kept scan
-/// `probe` judges first; a significant gain by it, or one older than
-/// [`PROBE_REFRESH_FRAMES`], is judged again by a fresh scan of `fit`, which is kept.
-fn missing_load(problem: &FitProblem, fit: &DiracFit, count: (CountRule, usize), probe: &mut Option<Probe>) -> bool {
-    let (rule, max_forces) = count;
+/// Test 4 of the module doc: whether one more force passes the count rule. The kept scan
+/// `probe` (made again from `fit` when older than [`PROBE_REFRESH_FRAMES`] or of other points)
+/// screens the residuals as the sequential procedure's score test does; only when it finds one
+/// more force significant is that force fitted (from `fit`, at the scan's best location) and
+/// the step tested as the procedure tests it ([`dirac::step_significant`]).
+fn missing_load(
+    problem: &FitProblem,
+    fit: &DiracFit,
+    (rule, max_forces): (CountRule, usize),
+    probe: &mut Option<Probe>,
+    opts: &LmOptions,
+) -> bool {
     if fit.forces.len() >= max_forces {
         return false;
     }
@@ -338,34 +336,27 @@ fn missing_load(problem: &FitProblem, fit: &DiracFit, count: (CountRule, usize),
     };
     let Some(p) = probe else { return false };
     p.age += 1;
-    let kept = p.scan.gain_for_m2(fit).filter(|_| p.age < PROBE_REFRESH_FRAMES);
-    if kept.is_some_and(|gain| !significant_gain(problem, fit, gain, alpha)) {
+    if p.age >= PROBE_REFRESH_FRAMES || p.scan.gain_for_m2(fit).is_none() {
+        match OneMoreForce::new(problem, fit) {
+            Ok(scan) => *p = Probe { scan, age: 0 },
+            Err(_) => return false,
+        }
+    }
+    let Some((gain, start)) = p.scan.gain_for_m2(fit) else { return false };
+    if !significant_gain(problem, fit, gain, alpha) {
         return false;
     }
-    match OneMoreForce::new(problem, fit) {
-        Ok(scan) => {
-            let missing = significant_gain(problem, fit, scan.gain_m2(), alpha);
-            *p = Probe { scan, age: 0 };
-            missing
-        }
-        Err(_) => true,
-    }
+    dirac::fit_one_more(problem, fit, start, opts)
+        .is_ok_and(|bigger| dirac::step_significant(problem, alpha, fit, &bigger))
 }
 
-/// A new scan of a cold fit for test 4, and whether the cold procedure disagreed with it (the
-/// scan finds one more force significant that the procedure did not add).
-fn fresh_probe(problem: &FitProblem, fit: &DiracFit, (rule, max_forces): (CountRule, usize)) -> (Option<Probe>, bool) {
-    let CountRule::FTest { alpha } = rule else { return (None, false) };
-    if fit.forces.len() >= max_forces {
-        return (None, false);
+/// A new scan of a cold fit for test 4 (None: not the F-test's rule, or the count is at its
+/// most).
+fn fresh_probe(problem: &FitProblem, fit: &DiracFit, (rule, max_forces): (CountRule, usize)) -> Option<Probe> {
+    if !matches!(rule, CountRule::FTest { .. }) || fit.forces.len() >= max_forces {
+        return None;
     }
-    match OneMoreForce::new(problem, fit) {
-        Ok(scan) => {
-            let disagrees = significant_gain(problem, fit, scan.gain_m2(), alpha);
-            (Some(Probe { scan, age: 0 }), disagrees)
-        }
-        Err(_) => (None, false),
-    }
+    OneMoreForce::new(problem, fit).ok().map(|scan| Probe { scan, age: 0 })
 }
 
 /// Whether lowering `fit`'s Σ|r_i|² by `gain_m2` with one more force passes the F test at `alpha`.

@@ -30,7 +30,7 @@ pub use scan::OneMoreForce;
 use scan::{LazyScan, starts_after};
 pub use sequential::{
     CountRule, EXPLORE_CHI2_TOLERANCE, EXPLORE_ITERATIONS, SCREEN_FRACTION, Sequential, Stage, WALD_BAND, select,
-    sequential, sequential_test,
+    sequential, sequential_test, step_significant,
 };
 
 /// An estimated point force.
@@ -195,6 +195,19 @@ fn best_of(
     let mut best = Best::default();
     best.run(problem, n, starts, previous, good_enough_m, opts)?;
     best.result(n)
+}
+
+/// Fit `previous`'s forces and one more, from `previous`'s solution with the new force at
+/// `new` (one start; the registration, offsets and base wrench of `previous`).
+pub fn fit_one_more(
+    problem: &FitProblem,
+    previous: &DiracFit,
+    new: ForceGuess,
+    opts: &LmOptions,
+) -> Result<DiracFit, EstimateError> {
+    let mut start: Vec<ForceGuess> = previous.forces.iter().map(|f| (f.s_m, f.local_n.x, f.local_n.y)).collect();
+    start.push(new);
+    best_of(problem, start.len(), &[start], Some(previous), 0.0, opts)
 }
 
 /// A force to start from: (σ \[m\], c_x \[N\], c_y \[N\]).

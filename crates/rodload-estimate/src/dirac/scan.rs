@@ -252,7 +252,8 @@ fn linear_scan_with_basis(
 /// change to first order in the change of shape only.
 #[derive(Debug, Clone)]
 pub struct OneMoreForce {
-    planes: Vec<DMatrix<f64>>,
+    cand: Vec<f64>,
+    planes: Vec<(DMatrix<f64>, Matrix2<f64>)>,
     fitted: DMatrix<f64>,
     gain_m2: f64,
 }
@@ -262,8 +263,15 @@ impl OneMoreForce {
     pub fn new(problem: &FitProblem, fit: &DiracFit) -> Result<Self, EstimateError> {
         let (scan, fitted) = linear_scan_with_basis(problem, Some(fit))?;
         let gain_m2 = scan.best_single_gain_m2();
-        let planes = scan.cols.iter().map(|c| c.clone().qr().q()).collect();
-        Ok(Self { planes, fitted, gain_m2 })
+        let planes = scan
+            .cols
+            .iter()
+            .map(|c| {
+                let qr = c.clone().qr();
+                (qr.q(), qr.r().fixed_view::<2, 2>(0, 0).into_owned())
+            })
+            .collect();
+        Ok(Self { cand: scan.cand, planes, fitted, gain_m2 })
     }
 
     /// The largest decrease of Σ|r_i|² one more force brings to the fit it was made from \[m²\].
@@ -272,8 +280,9 @@ impl OneMoreForce {
     }
 
     /// The same for the residuals of `fit` (a fit to other points of about the same shape),
-    /// through the kept planes; None when `fit` has another number of points or forces.
-    pub fn gain_for_m2(&self, fit: &DiracFit) -> Option<f64> {
+    /// through the kept planes, with the best candidate as a start (its location and its
+    /// linearised components); None when `fit` has another number of points.
+    pub fn gain_for_m2(&self, fit: &DiracFit) -> Option<(f64, ForceGuess)> {
         let ev = &fit.report.evaluation;
         let np = ev.residuals.len();
         if 3 * np != self.fitted.nrows() {
@@ -287,6 +296,15 @@ impl OneMoreForce {
             r.fixed_rows_mut::<3>(3 * i).copy_from(&(ev.residuals[i] - ahat * ahat.dot(&ev.residuals[i])));
         }
         let r = &r - &self.fitted * (self.fitted.transpose() * &r);
-        Some(self.planes.iter().map(|q| (q.transpose() * &r).norm_squared()).fold(0.0, f64::max))
+        let mut best = (0.0, (self.cand[0], 0.0, 0.0));
+        for ((q, rr), &a) in self.planes.iter().zip(&self.cand) {
+            let qtr = q.transpose() * &r;
+            let gain = qtr.norm_squared();
+            if gain > best.0 {
+                let c = rr.try_inverse().map_or(nalgebra::Vector2::zeros(), |inv| -(inv * qtr));
+                best = (gain, (a, c.x, c.y));
+            }
+        }
+        Some(best)
     }
 }

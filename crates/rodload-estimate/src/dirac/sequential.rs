@@ -457,6 +457,15 @@ fn rss(f: &DiracFit) -> f64 {
 
 /// The tests of [`sequential_test`] on one problem: the F-test of added forces against the
 /// floored noise estimate, with the Wald condition on marginal steps, and the adequacy test.
+/// Whether `to`, with more forces than `from` (both fits to `problem`'s points), passes the
+/// sequential procedure's test of a step at `alpha` ([`sequential_test`]: the F-test against
+/// the residuals' noise model, and the Wald condition of a marginal step).
+pub fn step_significant(problem: &FitProblem, alpha: f64, from: &DiracFit, to: &DiracFit) -> bool {
+    let tests = Tests::new(problem, alpha);
+    let step = tests.step(from, to);
+    tests.significant(from, to, &step)
+}
+
 struct Tests<'a> {
     problem: &'a FitProblem,
     floored: NoiseEstimate,

@@ -1,0 +1,328 @@
+//! `rodload track`: read frames as they arrive, estimate each with the tracker
+//! ([`crate::estimate::Tracker`]: warm from the last frame, cold when its tests say so), and
+//! write `track.csv`, `track.jsonl` and the timeline as it goes (stdout: one JSON line per
+//! frame, flushed, for a live pipe).
+
+use std::fs::File;
+use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+
+use crate::cli::{ModelArg, Terms, TrackArgs};
+use crate::estimate::{
+    DiracCount, Estimator, FourierOrder, FourierPenalty, Model, TrackOptions, TrackedFrame, Tracker, dirac,
+};
+use crate::frames::{FrameError, FrameReader};
+use crate::metrics::{PointForce, Score, score_point_forces};
+use crate::output;
+use crate::report::track_plot::{self, TimelineLoad};
+use crate::scenario::Scenario;
+
+/// The model of the flags, checked.
+fn model(args: &TrackArgs) -> anyhow::Result<Model> {
+    crate::trial::check_alpha("`--alpha`", args.alpha)?;
+    let count = args.terms.and_then(Terms::count);
+    crate::limits::check_estimate(args.model == ModelArg::Fourier, count, args.max_terms, args.steps)?;
+    let rule = dirac::CountRule::FTest { alpha: args.alpha };
+    let dirac = count.map_or(DiracCount::Select { rule, max_forces: args.max_terms }, DiracCount::Fixed);
+    let fourier = count.map_or(FourierOrder::Default, FourierOrder::Fixed);
+    let model = match args.model {
+        ModelArg::Dirac => Model::Dirac(dirac),
+        ModelArg::Fourier => Model::Fourier(fourier, FourierPenalty::DEFAULT),
+        ModelArg::Auto if count.is_some() => {
+            anyhow::bail!("`--terms` fixes one model's size; `--model auto` chooses both: use --model dirac or fourier")
+        }
+        ModelArg::Auto => Model::Auto { dirac, fourier, penalty: FourierPenalty::DEFAULT },
+    };
+    model.check()?;
+    Ok(model)
+}
+
+/// The tracker of the flags.
+fn tracker(args: &TrackArgs) -> anyhow::Result<Tracker> {
+    let scenario = Scenario::from_path(&args.rod)?;
+    let setup = scenario.fit_setup(args.known_tip)?;
+    let known_base = setup.base_known || args.known_base;
+    let mut estimator = Estimator::from_setup(setup).known_base(known_base).steps(args.steps)?;
+    if let Some(k) = args.keep_out_m {
+        estimator = estimator.keep_out_m(k)?;
+    }
+    let options = TrackOptions { max_iterations: args.max_iterations, cold: args.cold };
+    Ok(Tracker::new(estimator, model(args)?, options)?)
+}
+
+/// The files under `--out`, written as frames arrive.
+struct Files {
+    dir: PathBuf,
+    csv: BufWriter<File>,
+    jsonl: BufWriter<File>,
+}
+
+impl Files {
+    fn create(dir: &Path) -> anyhow::Result<Self> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let open = |name: &str| -> anyhow::Result<BufWriter<File>> {
+            let p = dir.join(name);
+            Ok(BufWriter::new(File::create(&p).with_context(|| format!("writing {}", p.display()))?))
+        };
+        let mut csv = open("track.csv")?;
+        writeln!(csv, "{}", output::TRACK_CSV_HEADER)?;
+        Ok(Self { dir: dir.to_path_buf(), csv, jsonl: open("track.jsonl")? })
+    }
+
+    fn frame(&mut self, rows: &[String], json: &str) -> anyhow::Result<()> {
+        for r in rows {
+            writeln!(self.csv, "{r}")?;
+        }
+        writeln!(self.jsonl, "{json}")?;
+        self.csv.flush()?;
+        self.jsonl.flush().with_context(|| format!("writing {}", self.dir.display()))
+    }
+}
+
+/// What the summary reports.
+#[derive(Default)]
+struct Tally {
+    warm_s: Vec<f64>,
+    cold_s: Vec<f64>,
+    reasons: std::collections::BTreeMap<&'static str, usize>,
+    refused: usize,
+    timeline: Vec<TimelineLoad>,
+    /// Per frame with a truth: (frame, true count, estimated count, score).
+    scored: Vec<(u64, usize, usize, Score)>,
+}
+
+/// How the tracked frames compare with `--truth`.
+#[derive(serde::Serialize)]
+struct TruthSummary {
+    frames: usize,
+    count_right: usize,
+    location_err_mean_m: Option<f64>,
+    magnitude_rel_mean: Option<f64>,
+    /// Each frame at which the true count changes, and how many frames later the estimate's
+    /// count first equals it (None: never).
+    count_changes: Vec<(u64, Option<u64>)>,
+}
+
+/// `track_summary.json`.
+#[derive(serde::Serialize)]
+struct RunSummary<'a> {
+    frames: usize,
+    warm: usize,
+    cold: usize,
+    cold_reasons: &'a std::collections::BTreeMap<&'static str, usize>,
+    refused: usize,
+    median_warm_s: Option<f64>,
+    median_cold_s: Option<f64>,
+    median_s: Option<f64>,
+    truth: Option<TruthSummary>,
+}
+
+fn median(v: &[f64]) -> Option<f64> {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied()
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
+    let (n, sum) = v.fold((0usize, 0.0), |a, x| (a.0 + 1, a.1 + x));
+    (n > 0).then(|| sum / n as f64)
+}
+
+impl Tally {
+    fn add(&mut self, frame: u64, f: &TrackedFrame, elapsed_s: f64) {
+        match f.cold {
+            None => self.warm_s.push(elapsed_s),
+            Some(r) => {
+                self.cold_s.push(elapsed_s);
+                *self.reasons.entry(r.name()).or_default() += 1;
+            }
+        }
+        self.timeline.extend(f.estimate.loads.iter().map(|l| TimelineLoad {
+            frame,
+            s_m: (l.s_m, l.s_sd_m),
+            magnitude_n: (l.magnitude_n, l.magnitude_sd_n),
+            cold: f.cold.is_some(),
+        }));
+    }
+
+    /// Score frame `frame` against its true loads.
+    fn score(&mut self, frame: u64, f: &TrackedFrame, truth: &[Truth]) {
+        let t: Vec<PointForce> =
+            truth.iter().filter(|t| t.0 == frame).map(|t| PointForce { s_m: t.1, force_n: t.2 }).collect();
+        let e: Vec<PointForce> =
+            f.estimate.loads.iter().map(|l| PointForce { s_m: l.s_m, force_n: l.force_n }).collect();
+        self.scored.push((frame, t.len(), e.len(), score_point_forces(&t, &e)));
+    }
+
+    fn truth_summary(&self) -> Option<TruthSummary> {
+        if self.scored.is_empty() {
+            return None;
+        }
+        let all = |f: fn(&Score) -> &Vec<Option<f64>>| {
+            self.scored.iter().flat_map(move |s| f(&s.3).iter().flatten().copied())
+        };
+        let mut count_changes = Vec::new();
+        for (i, w) in self.scored.windows(2).enumerate() {
+            if w[1].1 != w[0].1 {
+                let (at, want) = (w[1].0, w[1].1);
+                let found = self.scored[i + 1..].iter().find(|s| s.2 == want && s.1 == want).map(|s| s.0 - at);
+                count_changes.push((at, found));
+            }
+        }
+        Some(TruthSummary {
+            frames: self.scored.len(),
+            count_right: self.scored.iter().filter(|s| s.3.count_correct).count(),
+            location_err_mean_m: mean(all(|s| &s.location_err_m)),
+            magnitude_rel_mean: mean(all(|s| &s.magnitude_rel)),
+            count_changes,
+        })
+    }
+
+    fn summary(&self) -> RunSummary<'_> {
+        let all: Vec<f64> = self.warm_s.iter().chain(&self.cold_s).copied().collect();
+        RunSummary {
+            frames: all.len(),
+            warm: self.warm_s.len(),
+            cold: self.cold_s.len(),
+            cold_reasons: &self.reasons,
+            refused: self.refused,
+            median_warm_s: median(&self.warm_s),
+            median_cold_s: median(&self.cold_s),
+            median_s: median(&all),
+            truth: self.truth_summary(),
+        }
+    }
+
+    fn text(&self) -> String {
+        let ms = |v: &[f64]| median(v).map_or("–".into(), |m| format!("{:.2} ms", m * 1e3));
+        let reasons: Vec<String> = self.reasons.iter().map(|(r, n)| format!("{n} {r}")).collect();
+        let mut text = format!(
+            "tracked {} frames: {} warm (median {} a frame), {} cold ({}; median {}); {} refused\n",
+            self.warm_s.len() + self.cold_s.len(),
+            self.warm_s.len(),
+            ms(&self.warm_s),
+            self.cold_s.len(),
+            if reasons.is_empty() { "none".into() } else { reasons.join(", ") },
+            ms(&self.cold_s),
+            self.refused
+        );
+        if let Some(t) = self.truth_summary() {
+            let opt =
+                |x: Option<f64>, scale: f64, unit: &str| x.map_or("–".into(), |v| format!("{:.3} {unit}", v * scale));
+            text += &format!(
+                "against the truth: count right on {}/{} frames, mean location error {}, magnitude error {}\n",
+                t.count_right,
+                t.frames,
+                opt(t.location_err_mean_m, 1e3, "mm"),
+                opt(t.magnitude_rel_mean, 100.0, "%")
+            );
+            for (at, found) in &t.count_changes {
+                let when = found.map_or("never followed".into(), |d| format!("followed {d} frames later"));
+                text += &format!("  the true count changes at frame {at}: {when}\n");
+            }
+        }
+        text
+    }
+}
+
+/// A true load of `--truth`: frame, s \[m\], F \[N\].
+type Truth = (u64, f64, nalgebra::Vector3<f64>);
+
+/// The true loads of `--truth`.
+fn read_truth(path: &Path) -> anyhow::Result<Vec<Truth>> {
+    #[derive(serde::Deserialize)]
+    struct Row {
+        frame: u64,
+        s_m: f64,
+        force_x_n: f64,
+        force_y_n: f64,
+        force_z_n: f64,
+    }
+    let mut r = csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    r.deserialize::<Row>()
+        .map(|row| {
+            let row = row.with_context(|| format!("reading {}", path.display()))?;
+            let f = nalgebra::Vector3::new(row.force_x_n, row.force_y_n, row.force_z_n);
+            Ok((row.frame, row.s_m, f))
+        })
+        .collect()
+}
+
+/// Run `rodload track`; Ok(false): some frame was refused (and reported).
+pub fn run(args: &TrackArgs) -> anyhow::Result<bool> {
+    let mut tracker = tracker(args)?;
+    let truth = args.truth.as_deref().map(read_truth).transpose()?;
+    let stream = args.frames.as_os_str() == "-";
+    let (input, name): (Box<dyn BufRead>, String) = if stream {
+        (Box::new(std::io::stdin().lock()), "stdin".into())
+    } else {
+        let f = File::open(&args.frames).with_context(|| format!("reading {}", args.frames.display()))?;
+        (Box::new(BufReader::new(f)), args.frames.display().to_string())
+    };
+    let mut files = args.out.as_deref().map(Files::create).transpose()?;
+    let to_stdout = stream || files.is_none();
+    let mut stdout = std::io::stdout().lock();
+    let mut tally = Tally::default();
+    let refuse = |tally: &mut Tally, message: String| -> anyhow::Result<()> {
+        if args.strict {
+            anyhow::bail!("{message} (--strict)");
+        }
+        eprintln!("error: {message}; skipped");
+        tally.refused += 1;
+        Ok(())
+    };
+    for item in FrameReader::new(input, name.clone()) {
+        let fp = match item {
+            Ok(fp) => fp,
+            Err(e @ FrameError::Fatal { .. }) => return Err(e.into()),
+            Err(e) => {
+                refuse(&mut tally, e.to_string())?;
+                continue;
+            }
+        };
+        let t0 = Instant::now();
+        let f = match tracker.update(&fp.points_m) {
+            Ok(f) => f,
+            Err(e) => {
+                let why = crate::error::cli_message(&anyhow::Error::from(e));
+                refuse(&mut tally, format!("{name}:{}: frame {}: {why}", fp.line, fp.frame))?;
+                continue;
+            }
+        };
+        let elapsed_s = t0.elapsed().as_secs_f64();
+        let json = output::track_json_line(fp.frame, &f, elapsed_s)?;
+        if let Some(files) = files.as_mut() {
+            files.frame(&output::track_csv_rows(fp.frame, &f, elapsed_s), &json)?;
+        }
+        if to_stdout {
+            writeln!(stdout, "{json}")?;
+            stdout.flush()?;
+        }
+        tally.add(fp.frame, &f, elapsed_s);
+        if let Some(t) = &truth {
+            tally.score(fp.frame, &f, t);
+        }
+    }
+    if let Some(files) = &files
+        && !tally.timeline.is_empty()
+    {
+        let title = format!("rodload track: {}", args.frames.display());
+        let true_loads: Vec<_> = truth.iter().flatten().map(|t| (t.0, t.1, t.2.norm())).collect();
+        track_plot::timeline_png(&files.dir.join("track.png"), &tally.timeline, &true_loads, &title)?;
+    }
+    if let Some(files) = &files {
+        let p = files.dir.join("track_summary.json");
+        let json = serde_json::to_string_pretty(&tally.summary())?;
+        std::fs::write(&p, json + "\n").with_context(|| format!("writing {}", p.display()))?;
+    }
+    if !args.quiet {
+        eprint!("{}", tally.text());
+        if let Some(files) = &files {
+            eprintln!("wrote {}/track.csv, track.jsonl, track.png, track_summary.json", files.dir.display());
+        }
+    }
+    Ok(tally.refused == 0)
+}

@@ -1,0 +1,115 @@
+//! The timeline of `rodload track` (`track.png`): each load's location and magnitude against
+//! the frame, with ±2σ bars; warm frames filled, cold frames open; the true loads, where
+//! known, as black crosses.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use crate::error::OutputError;
+
+/// One estimated load of a frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TimelineLoad {
+    /// Frame number.
+    pub frame: u64,
+    /// Location \[m\] and its 1-σ.
+    pub s_m: (f64, Option<f64>),
+    /// Magnitude \[N\] and its 1-σ.
+    pub magnitude_n: (f64, Option<f64>),
+    /// Whether its frame was estimated cold.
+    pub cold: bool,
+}
+
+/// A true load of a frame: (frame, s \[m\], |F| \[N\]).
+pub type TrueLoad = (u64, f64, f64);
+
+/// Draw the timeline to `path` (PNG).
+pub fn timeline_png(path: &Path, loads: &[TimelineLoad], truth: &[TrueLoad], title: &str) -> Result<(), OutputError> {
+    super::plot::ensure_font();
+    draw(path, loads, truth, title).map_err(|e| OutputError::Plot { path: path.to_path_buf(), message: e.to_string() })
+}
+
+fn draw(
+    path: &Path,
+    loads: &[TimelineLoad],
+    truth: &[TrueLoad],
+    title: &str,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let root = BitMapBackend::new(path, (1000, 760)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 20))?;
+    let (top, bottom) = root.split_vertically(370);
+    let frames = loads.iter().map(|l| l.frame).chain(truth.iter().map(|t| t.0));
+    let (f0, f1) = frames.fold((u64::MAX, 0), |a, f| (a.0.min(f), a.1.max(f)));
+    let (f0, f1) = if f0 > f1 { (0.0, 1.0) } else { (f0 as f64 - 0.5, f1 as f64 + 0.5) };
+    type Pick = fn(&TimelineLoad) -> (f64, Option<f64>);
+    let panels: [(&DrawingArea<BitMapBackend, _>, &str, f64, Pick, fn(&TrueLoad) -> f64); 2] = [
+        (&top, "location s [mm]", 1e3, |l| l.s_m, |t| t.1),
+        (&bottom, "magnitude |F| [N]", 1.0, |l| l.magnitude_n, |t| t.2),
+    ];
+    for (area, label, scale, pick, truth_of) in panels {
+        let ys = loads
+            .iter()
+            .flat_map(|l| {
+                let (v, sd) = pick(l);
+                let d = 2.0 * sd.unwrap_or(0.0);
+                [v - d, v + d]
+            })
+            .chain(truth.iter().map(truth_of))
+            .filter(|y| y.is_finite())
+            .map(|y| y * scale);
+        let (lo, hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |a, y| (a.0.min(y), a.1.max(y)));
+        let (lo, hi) = if lo > hi { (0.0, 1.0) } else { (lo.min(0.0), hi + 0.08 * (hi - lo).max(1e-9)) };
+        let mut chart = ChartBuilder::on(area)
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(f0..f1, lo..hi)?;
+        chart
+            .configure_mesh()
+            .x_desc("frame")
+            .y_desc(label)
+            .label_style(("sans-serif", 15))
+            .axis_desc_style(("sans-serif", 17))
+            .draw()?;
+        let blue = RGBColor(31, 119, 180);
+        let bars = loads.iter().filter_map(|l| {
+            let (v, sd) = pick(l);
+            let d = 2.0 * sd?;
+            let x = l.frame as f64;
+            Some(PathElement::new(vec![(x, (v - d) * scale), (x, (v + d) * scale)], blue.mix(0.5).stroke_width(2)))
+        });
+        chart.draw_series(bars)?;
+        let warm = loads
+            .iter()
+            .filter(|l| !l.cold)
+            .map(|l| Circle::new((l.frame as f64, pick(l).0 * scale), 3, blue.filled()));
+        chart
+            .draw_series(warm)?
+            .label("warm frame (±2σ)")
+            .legend(move |(x, y)| Circle::new((x + 9, y), 3, blue.filled()));
+        let red = RGBColor(214, 39, 40);
+        let cold = loads
+            .iter()
+            .filter(|l| l.cold)
+            .map(|l| Circle::new((l.frame as f64, pick(l).0 * scale), 4, red.stroke_width(2)));
+        chart
+            .draw_series(cold)?
+            .label("cold frame")
+            .legend(move |(x, y)| Circle::new((x + 9, y), 4, red.stroke_width(2)));
+        if !truth.is_empty() {
+            let t = truth.iter().map(|t| Cross::new((t.0 as f64, truth_of(t) * scale), 4, BLACK.stroke_width(1)));
+            chart.draw_series(t)?.label("true").legend(|(x, y)| Cross::new((x + 9, y), 4, BLACK.stroke_width(1)));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()?;
+    }
+    root.present()?;
+    Ok(())
+}
