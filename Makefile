@@ -3,7 +3,7 @@ CARGO ?= cargo
 BIN := target/release/rodload
 SCENARIOS := $(wildcard scenarios/*.toml) $(wildcard scenarios/paper/*.toml)
 
-.PHONY: all build run test bench lint fmt clean paper-scenarios sweep regress baseline tune package
+.PHONY: all build run test bench lint fmt clean paper-scenarios sweep regress baseline tune package track-study
 
 all: build
 
@@ -89,6 +89,7 @@ sweep: build
 	$(BIN) sweep --config scenarios/sweeps/friction.toml --out results/sweep/friction --plot
 	$(BIN) sweep --config scenarios/sweeps/segments.toml --out results/sweep/segments --plot
 	$(MAKE) camera-study
+	$(MAKE) track-study
 
 # Issue 25: the camera's error budget on the 24 photographed cases of Tables I and II
 # (scenarios/paper/photographed), the default estimate: one camera term at a time (method,
@@ -99,6 +100,25 @@ sweep: build
 camera-study: build
 	$(BIN) sweep --config scenarios/sweeps/camera.toml --out results/sweep/camera
 	$(BIN) sweep --config scenarios/sweeps/camera_mismatch.toml --out results/sweep/camera_mismatch
+
+# Issue 29: tracking, warm against cold, on the sequences of scenarios/tracking: every frame
+# and every 2nd, 4th, 8th (1, 2, 4, 8 steps of the motion between frames), and the warm fit's
+# iteration budget 5, 10, 20. Leaves results/tracking/study.csv (one row per run, from each
+# run's track_summary.csv) and each run's track.csv, track.png.
+TRACKING := sliding_peg second_contact out_of_plane jump
+track-study: build
+	@mkdir -p results/tracking; out=results/tracking/study.csv; rm -f $$out; \
+	for s in $(TRACKING); do \
+		$(BIN) simulate scenarios/tracking/$$s.toml --out results/tracking/$$s --no-plot || exit 1; \
+		for every in 1 2 4 8; do for mode in cold warm5 warm10 warm20; do \
+			case $$mode in cold) flags="--cold";; warm*) flags="--max-iterations $${mode#warm}";; esac; \
+			d=results/tracking/$$s/every$$every-$$mode; \
+			$(BIN) track --quiet --rod scenarios/tracking/$$s.toml --frames results/tracking/$$s/frames.csv \
+				--truth results/tracking/$$s/frames_truth.csv --every $$every $$flags --out $$d || exit 1; \
+			[ -f $$out ] || echo "scenario,every,mode,$$(head -1 $$d/track_summary.csv)" > $$out; \
+			echo "$$s,$$every,$$mode,$$(tail -1 $$d/track_summary.csv)" >> $$out; \
+		done; done; \
+	done; column -s, -t < $$out | cut -c1-200
 
 # How the default Fourier penalties were chosen: sparsity x roughness on scenarios/tuning/
 # (disjoint from the paper's cases). Leaves results/sweep/tune/ (summary.csv, plots/).

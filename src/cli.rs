@@ -289,6 +289,10 @@ pub struct TrackArgs {
     /// Estimate every frame from scratch (the reference for warm starts).
     #[arg(long)]
     pub cold: bool,
+    /// Track only every K-th frame (by frame number: 0, K, 2K, …): a slower camera, or K
+    /// times the motion between frames.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    pub every: u64,
     /// True loads per frame for the timeline, CSV `frame,load,s_m,force_x_n,force_y_n,force_z_n`
     /// (`simulate` of a scenario with [motion] writes it as frames_truth.csv).
     #[arg(long)]

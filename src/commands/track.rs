@@ -120,6 +120,32 @@ struct RunSummary<'a> {
     truth: Option<TruthSummary>,
 }
 
+impl RunSummary<'_> {
+    /// `track_summary.csv`: a header and one row (empty fields: not known).
+    fn csv(&self) -> String {
+        let o = |x: Option<f64>| x.map(|v| format!("{v:e}")).unwrap_or_default();
+        let t = self.truth.as_ref();
+        let delays: Vec<String> = t
+            .map(|t| t.count_changes.iter().map(|(_, d)| d.map_or("never".into(), |d| d.to_string())).collect())
+            .unwrap_or_default();
+        format!(
+            "frames,warm,cold,refused,median_warm_s,median_cold_s,median_s,truth_frames,count_right,location_err_mean_m,magnitude_rel_mean,count_change_delays\n{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            self.frames,
+            self.warm,
+            self.cold,
+            self.refused,
+            o(self.median_warm_s),
+            o(self.median_cold_s),
+            o(self.median_s),
+            t.map(|t| t.frames.to_string()).unwrap_or_default(),
+            t.map(|t| t.count_right.to_string()).unwrap_or_default(),
+            o(t.and_then(|t| t.location_err_mean_m)),
+            o(t.and_then(|t| t.magnitude_rel_mean)),
+            delays.join(" ")
+        )
+    }
+}
+
 fn median(v: &[f64]) -> Option<f64> {
     let mut v = v.to_vec();
     v.sort_by(f64::total_cmp);
@@ -276,6 +302,7 @@ pub fn run(args: &TrackArgs) -> anyhow::Result<bool> {
     };
     for item in FrameReader::new(input, name.clone()) {
         let fp = match item {
+            Ok(fp) if fp.frame % args.every != 0 => continue,
             Ok(fp) => fp,
             Err(e @ FrameError::Fatal { .. }) => return Err(e.into()),
             Err(e) => {
@@ -315,13 +342,19 @@ pub fn run(args: &TrackArgs) -> anyhow::Result<bool> {
     }
     if let Some(files) = &files {
         let p = files.dir.join("track_summary.json");
-        let json = serde_json::to_string_pretty(&tally.summary())?;
+        let summary = tally.summary();
+        let json = serde_json::to_string_pretty(&summary)?;
         std::fs::write(&p, json + "\n").with_context(|| format!("writing {}", p.display()))?;
+        let p = files.dir.join("track_summary.csv");
+        std::fs::write(&p, summary.csv()).with_context(|| format!("writing {}", p.display()))?;
     }
     if !args.quiet {
         eprint!("{}", tally.text());
         if let Some(files) = &files {
-            eprintln!("wrote {}/track.csv, track.jsonl, track.png, track_summary.json", files.dir.display());
+            eprintln!(
+                "wrote {}/track.csv, track.jsonl, track.png, track_summary.json, track_summary.csv",
+                files.dir.display()
+            );
         }
     }
     Ok(tally.refused == 0)

@@ -69,10 +69,17 @@ fn draw(
         chart
             .configure_mesh()
             .x_desc("frame")
+            .x_label_formatter(&|x| format!("{x:.0}"))
             .y_desc(label)
             .label_style(("sans-serif", 15))
             .axis_desc_style(("sans-serif", 17))
             .draw()?;
+        let drawn: Vec<(f64, f64)> = loads
+            .iter()
+            .map(|l| (l.frame as f64, pick(l).0 * scale))
+            .chain(truth.iter().map(|t| (t.0 as f64, truth_of(t) * scale)))
+            .collect();
+        let legend = super::plot::emptiest_corner(&drawn, (f0, f1), (lo, hi), (0.22, 0.3));
         let blue = RGBColor(31, 119, 180);
         let bars = loads.iter().filter_map(|l| {
             let (v, sd) = pick(l);
@@ -107,7 +114,7 @@ fn draw(
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .label_font(("sans-serif", 14))
-            .position(SeriesLabelPosition::UpperRight)
+            .position(legend)
             .draw()?;
     }
     root.present()?;

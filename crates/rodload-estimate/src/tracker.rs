@@ -44,6 +44,10 @@ use super::solver::{self, LmOptions};
 
 /// Default iteration budget of a warm fit.
 pub const DEFAULT_WARM_ITERATIONS: usize = 20;
+/// A warm fit stops once a step lowers the cost by less than this many χ² units
+/// ([`selection::chi2_cost_tolerance`]): its parameters are then within a few hundredths of
+/// their 1-σ of the optimum (Δχ² = δᵀ C⁻¹ δ), far inside the frame's own noise.
+pub const WARM_CHI2_TOLERANCE: f64 = 0.001;
 /// Frames test 4's scan is kept before it is made again from the current fit.
 pub const PROBE_REFRESH_FRAMES: usize = 16;
 
@@ -224,7 +228,12 @@ impl Tracker {
     /// The warm fit of `problem` from `held`, if it passes the module doc's tests; else why
     /// not, and the iterations it took.
     fn warm(&self, problem: &FitProblem, held: &mut Held) -> Result<(Outcome, HeldFit, usize), (ColdReason, usize)> {
-        let opts = LmOptions { max_iterations: self.options.max_iterations, ..*self.estimator.lm_options() };
+        let tail = selection::chi2_cost_tolerance(WARM_CHI2_TOLERANCE, problem.observed.len());
+        let opts = LmOptions {
+            max_iterations: self.options.max_iterations,
+            tail_tolerance: Some((1, tail)),
+            ..*self.estimator.lm_options()
+        };
         let alpha = self.alpha();
         match &held.fit {
             HeldFit::Dirac(prev) => {

@@ -295,10 +295,10 @@ impl OneMoreForce {
             let ahat = if free { a.normalize() } else { a * 0.0 };
             r.fixed_rows_mut::<3>(3 * i).copy_from(&(ev.residuals[i] - ahat * ahat.dot(&ev.residuals[i])));
         }
-        let r = &r - &self.fitted * (self.fitted.transpose() * &r);
+        let r = &r - &self.fitted * self.fitted.tr_mul(&r);
         let mut best = (0.0, (self.cand[0], 0.0, 0.0));
         for ((q, rr), &a) in self.planes.iter().zip(&self.cand) {
-            let qtr = q.transpose() * &r;
+            let qtr = q.tr_mul(&r);
             let gain = qtr.norm_squared();
             if gain > best.0 {
                 let c = rr.try_inverse().map_or(nalgebra::Vector2::zeros(), |inv| -(inv * qtr));

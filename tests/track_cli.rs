@@ -1,0 +1,163 @@
+//! `rodload track` end to end (issue 29): a moving scenario simulated by the independent
+//! forward solver and tracked against its true loads; the live pipe on stdin (a JSON line per
+//! frame as soon as the frame is complete, a partial last frame); bad frames reported and
+//! skipped, or ending the run with `--strict`.
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+#[path = "support/scratch.rs"]
+mod scratch;
+use scratch::Scratch;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_rodload"))
+}
+
+fn scenario(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/tracking").join(name)
+}
+
+fn run(cmd: &mut Command) -> Output {
+    let o = cmd.output().expect("runs rodload");
+    eprintln!("{}", String::from_utf8_lossy(&o.stderr));
+    o
+}
+
+/// Simulate `name` into `dir`: frames.csv, frames_truth.csv.
+fn simulate(name: &str, dir: &Path) {
+    let o = run(bin().arg("simulate").arg(scenario(name)).arg("--out").arg(dir).arg("--no-plot"));
+    assert!(o.status.success());
+}
+
+#[test]
+fn a_sliding_peg_is_tracked_warm_with_every_count_right() {
+    let s = Scratch::in_suite("track_cli", "sliding");
+    simulate("sliding_peg.toml", &s.path("sim"));
+    let o = run(bin()
+        .args(["track", "--quiet", "--rod"])
+        .arg(scenario("sliding_peg.toml"))
+        .arg("--frames")
+        .arg(s.path("sim/frames.csv"))
+        .arg("--truth")
+        .arg(s.path("sim/frames_truth.csv"))
+        .arg("--out")
+        .arg(s.path("track")));
+    assert!(o.status.success() && o.stdout.is_empty(), "with --out, nothing on stdout");
+    let csv = std::fs::read_to_string(s.path("track/track.csv")).expect("track.csv");
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some(rodload::output::TRACK_CSV_HEADER));
+    assert_eq!(lines.count(), 30, "one row per frame and load");
+    let jsonl = std::fs::read_to_string(s.path("track/track.jsonl")).expect("track.jsonl");
+    let frames: Vec<serde_json::Value> = jsonl.lines().map(|l| serde_json::from_str(l).expect("JSON")).collect();
+    assert_eq!(frames.len(), 30);
+    assert_eq!(frames[0]["start"], "cold_first");
+    assert!(frames[1..].iter().filter(|f| f["start"] == "warm").count() >= 25, "mostly warm");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(s.path("track/track_summary.json")).expect("summary"))
+            .expect("JSON");
+    // The true contact of each frame (the contact solver's), within 2 mm and 3 %.
+    assert_eq!(summary["truth"]["count_right"], 30, "{summary}");
+    assert!(summary["truth"]["location_err_mean_m"].as_f64().expect("error") < 2e-3, "{summary}");
+    assert!(summary["truth"]["magnitude_rel_mean"].as_f64().expect("error") < 0.03, "{summary}");
+    assert!(std::fs::metadata(s.path("track/track.png")).expect("track.png").len() > 10_000);
+}
+
+/// The rows of frames 0..n of `frames.csv`, each frame followed by an empty line.
+fn frames_text(frames_csv: &Path, n: u64) -> (String, Vec<String>) {
+    let text = std::fs::read_to_string(frames_csv).expect("frames.csv");
+    let mut lines = text.lines();
+    let header = lines.next().expect("header").to_string();
+    let mut out = Vec::new();
+    let rows: Vec<&str> = lines.collect();
+    for f in 0..n {
+        let prefix = format!("{f},");
+        let frame: Vec<&str> = rows.iter().copied().filter(|r| r.starts_with(&prefix)).collect();
+        out.push(frame.join("\n") + "\n\n");
+    }
+    (header + "\n", out)
+}
+
+#[test]
+fn the_live_pipe_answers_each_frame_before_the_next_arrives() {
+    let s = Scratch::in_suite("track_cli", "pipe");
+    simulate("out_of_plane.toml", &s.path("sim"));
+    let (header, frames) = frames_text(&s.path("sim/frames.csv"), 3);
+    let mut child = bin()
+        .args(["track", "--quiet", "--frames", "-", "--rod"])
+        .arg(scenario("out_of_plane.toml"))
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawns");
+    let mut stdin = child.stdin.take().expect("stdin");
+    let mut stdout = BufReader::new(child.stdout.take().expect("stdout"));
+    stdin.write_all(header.as_bytes()).expect("writes");
+    for (f, frame) in frames.iter().enumerate() {
+        stdin.write_all(frame.as_bytes()).expect("writes");
+        stdin.flush().expect("flushes");
+        // The frame's line comes while stdin is still open: the pipe does not wait for more.
+        let mut line = String::new();
+        stdout.read_line(&mut line).expect("reads a line");
+        let v: serde_json::Value = serde_json::from_str(&line).expect("one JSON object per line");
+        assert_eq!(v["frame"], f as u64, "{line}");
+        assert_eq!(v["loads"].as_array().expect("loads").len(), 1, "{line}");
+    }
+    // A partial last frame: its row is cut short. Reported, skipped, and the exit says so.
+    stdin.write_all(b"3,0.001,0.0").expect("writes");
+    drop(stdin);
+    let o = child.wait_with_output().expect("ends");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("stdin:") && err.contains("frame 3") && err.contains("partial row"), "{err}");
+}
+
+#[test]
+fn bad_frames_are_reported_and_skipped_or_end_the_run_with_strict() {
+    let s = Scratch::in_suite("track_cli", "bad");
+    simulate("sliding_peg.toml", &s.path("sim"));
+    let (header, frames) = frames_text(&s.path("sim/frames.csv"), 5);
+    // Frame 1 holds a NaN, frame 2 has five points, frame 0 comes again after frame 3.
+    let nan: String = frames[1]
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            let mut f: Vec<&str> = l.split(',').collect();
+            if i == 40 {
+                f[2] = "NaN";
+            }
+            f.join(",") + "\n"
+        })
+        .collect();
+    let few: String = frames[2].lines().take(5).map(|l| format!("{l}\n")).collect::<String>() + "\n";
+    let text = [header, frames[0].clone(), nan, few, frames[3].clone(), frames[0].clone(), frames[4].clone()].concat();
+    let path = s.write("bad.csv", &text);
+    let track = |strict: bool| {
+        let mut c = bin();
+        c.args(["track", "--rod"]).arg(scenario("sliding_peg.toml")).arg("--frames").arg(&path);
+        if strict {
+            c.arg("--strict");
+        }
+        run(&mut c)
+    };
+    let o = track(false);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let out = String::from_utf8_lossy(&o.stdout);
+    let done: Vec<u64> = out
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("JSON")["frame"].as_u64().expect("frame"))
+        .collect();
+    assert_eq!(done, [0, 3, 4], "{err}");
+    assert!(err.contains("frame 1") && err.contains("not finite"), "{err}");
+    assert!(err.contains("frame 2") && err.contains("points"), "{err}");
+    assert!(err.contains("frames out of order: frame 0 after frame 3"), "{err}");
+    assert!(err.contains("3 refused"), "{err}");
+    let o = track(true);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert_eq!(String::from_utf8_lossy(&o.stdout).lines().count(), 1, "--strict stops at the first bad frame");
+    assert!(err.contains("--strict"), "{err}");
+}
