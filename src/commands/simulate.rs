@@ -32,6 +32,13 @@ pub fn run(
     if let Some(seed) = seed {
         scenario.observation.seed = seed;
     }
+    // A sequence's usual files are those of its frame 0.
+    let sequence = scenario.motion.as_ref().map(|m| (scenario.clone(), m.frames));
+    if sequence.is_some() {
+        let name = std::mem::take(&mut scenario.name);
+        scenario = scenario.at_frame(0)?;
+        scenario.name = name;
+    }
     let mut gt = truth::solve(&scenario).with_context(|| format!("solving scenario {}", scenario_path.display()))?;
     let idle = crate::engine::idle_pegs(&scenario, &gt);
     anyhow::ensure!(!strict || idle.is_empty(), "{} (--strict makes this an error; nothing written)", idle.join("; "));
@@ -67,8 +74,8 @@ pub fn run(
         gt.elapsed_s * 1e3,
         out.display()
     );
-    if let Some(m) = &scenario.motion {
-        write_sequence(&scenario, m.frames, out)?;
+    if let Some((moving, frames)) = &sequence {
+        write_sequence(moving, *frames, out)?;
     }
     Ok(())
 }
