@@ -153,6 +153,21 @@ pub(crate) fn fit_from(
     FourierFit::from_solution(problem, weights.clone(), layout, params, report)
 }
 
+/// [`fit_from`] `params` with `ev` their evaluation with the Jacobian (computed for other
+/// points at the same comparison arc lengths, the residuals replaced: [`solver::solve_from`]).
+pub(crate) fn fit_from_evaluation(
+    problem: &FitProblem,
+    weights: &FourierWeights,
+    layout: ParamLayout,
+    mut params: FitParams,
+    ev: crate::problem::Evaluation,
+    opts: &LmOptions,
+) -> Result<FourierFit, EstimateError> {
+    let opts = fourier_options(problem, weights, opts);
+    let report = solver::solve_from(problem, &layout, weights, &mut params, ev, &opts)?;
+    FourierFit::from_solution(problem, weights.clone(), layout, params, report)
+}
+
 impl FourierFit {
     /// The fit of a solved Fourier problem: its distribution, peaks and resultant at `params`
     /// (the solution `report` reached).

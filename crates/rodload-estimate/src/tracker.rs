@@ -38,7 +38,7 @@ use super::fourier::{self, FourierFit};
 use super::layout::ModelKind;
 use super::loads;
 use super::pipeline::{self, DiracCount, DiracEstimate, FittedModel, FourierOrder, Model, Outcome};
-use super::problem::{FitParams, FitProblem, FourierPenalty};
+use super::problem::{Evaluation, FitParams, FitProblem, FourierPenalty, FourierWeights};
 use super::selection::{self, Adequacy, NoiseEstimate};
 use super::solver::{self, LmOptions};
 
@@ -145,6 +145,8 @@ struct Held {
     fit: HeldFit,
     loads: usize,
     reference: Reference,
+    /// The nominal arc lengths of the points the fit was made to.
+    nominal_s_m: Vec<f64>,
 }
 
 /// A tracker of one rod's loads over a sequence of frames (module doc).
@@ -190,6 +192,7 @@ impl Tracker {
                     let estimate = Estimate::of(&problem, outcome);
                     h.fit = fit;
                     h.loads = estimate.loads.len();
+                    h.nominal_s_m = problem.observed.nominal_s_m(problem.rod.length_m);
                     self.held = held;
                     self.frames += 1;
                     return Ok(TrackedFrame { frame: self.frames, estimate, cold: None, iterations });
@@ -211,7 +214,8 @@ impl Tracker {
         };
         let reference = Reference { adequacy: *outcome.estimate.adequacy(), probe };
         let estimate = Estimate::of(&problem, outcome);
-        self.held = Some(Held { fit, loads: estimate.loads.len(), reference });
+        let nominal_s_m = problem.observed.nominal_s_m(problem.rod.length_m);
+        self.held = Some(Held { fit, loads: estimate.loads.len(), reference, nominal_s_m });
         self.frames += 1;
         Ok(TrackedFrame { frame: self.frames, estimate, cold: Some(reason), iterations: iterations + warm_iterations })
     }
@@ -235,9 +239,11 @@ impl Tracker {
             ..*self.estimator.lm_options()
         };
         let alpha = self.alpha();
+        let same_s = held.nominal_s_m == problem.observed.nominal_s_m(problem.rod.length_m);
         match &held.fit {
             HeldFit::Dirac(prev) => {
-                let d = warm_dirac(problem, prev, self.requested_count(), &opts)
+                let reuse = same_s.then(|| reused_evaluation(problem, &prev.report.evaluation)).flatten();
+                let d = warm_dirac(problem, prev, reuse, self.requested_count(), &opts)
                     .map_err(|_| (ColdReason::WarmFailed, 0))?;
                 let iterations = d.seq.fit.report.iterations;
                 let fail = |r| Err((r, iterations));
@@ -263,7 +269,8 @@ impl Tracker {
                 Ok((Outcome { estimate: FittedModel::Dirac(Box::new(d)), selection: None }, fit, iterations))
             }
             HeldFit::Fourier { fit: prev, variant, penalty } => {
-                let c = warm_fourier(problem, prev, (*variant, *penalty), &opts)
+                let reuse = same_s.then(|| reused_evaluation(problem, &prev.report.evaluation)).flatten();
+                let c = warm_fourier(problem, prev, reuse, (*variant, *penalty), &opts)
                     .map_err(|_| (ColdReason::WarmFailed, 0))?;
                 let iterations = c.fit.report.iterations;
                 let fail = |r| Err((r, iterations));
@@ -386,16 +393,34 @@ fn start_from(problem: &FitProblem, prev: &FitParams) -> FitParams {
     params
 }
 
-/// The point forces of `prev` refitted to `problem` from its solution.
+/// The last evaluation of the previous frame's fit with the residuals of `problem`'s points:
+/// where the comparison arc lengths are the same (the same number of points, spaced alike,
+/// and the same offsets), the shape and the Jacobian at the start of a warm solve are those
+/// the previous frame ended with, so the solve starts without an integration.
+fn reused_evaluation(problem: &FitProblem, prev: &Evaluation) -> Option<Evaluation> {
+    if prev.jacobian.is_none() || prev.model_points.len() != problem.observed.len() {
+        return None;
+    }
+    let mut ev = prev.clone();
+    ev.residuals = ev.model_points.iter().zip(&problem.observed.points_m).map(|(p, d)| p - d).collect();
+    Some(ev)
+}
+
+/// The point forces of `prev` refitted to `problem` from its solution (`reuse`: its
+/// evaluation, [`reused_evaluation`]).
 fn warm_dirac(
     problem: &FitProblem,
     prev: &DiracFit,
+    reuse: Option<Evaluation>,
     count: DiracCount,
     opts: &LmOptions,
 ) -> Result<DiracEstimate, EstimateError> {
     let layout = problem.layout(ModelKind::Dirac { forces: prev.forces.len() });
     let mut params = start_from(problem, &prev.params);
-    let report = solver::solve_near(problem, &layout, &mut params, Some(prev.report.evaluation.z), opts)?;
+    let report = match reuse {
+        Some(ev) => solver::solve_from(problem, &layout, FourierWeights::none(), &mut params, ev, opts)?,
+        None => solver::solve_near(problem, &layout, &mut params, Some(prev.report.evaluation.z), opts)?,
+    };
     let forces = dirac::forces_of(problem, &layout, &params, &report.evaluation.z)?;
     let fit = DiracFit { layout, params, report, forces };
     let rule = match count {
@@ -419,6 +444,7 @@ fn warm_dirac(
 fn warm_fourier(
     problem: &FitProblem,
     prev: &FourierFit,
+    reuse: Option<Evaluation>,
     (variant, penalty): (FourierVariant, FourierPenalty),
     opts: &LmOptions,
 ) -> Result<FourierCandidate, EstimateError> {
@@ -428,6 +454,9 @@ fn warm_fourier(
     let layout = problem.layout(ModelKind::Fourier { order });
     let params = start_from(problem, &prev.params);
     let opts = auto::fourier_candidate_options(problem, opts);
-    let fit = fourier::fit_from(problem, &weights, layout, params, None, &opts)?;
+    let fit = match reuse {
+        Some(ev) => fourier::fit_from_evaluation(problem, &weights, layout, params, ev, &opts)?,
+        None => fourier::fit_from(problem, &weights, layout, params, None, &opts)?,
+    };
     Ok(auto::scored_fourier(problem, fit, (variant, order), penalty, REPORTED_PEAKS))
 }
