@@ -28,6 +28,7 @@ pub use rodload_contact as contact;
 pub use rodload_estimate as estimate;
 pub use rodload_rod::{math, rod};
 
+pub mod api;
 pub mod cli;
 pub mod commands;
 pub mod engine;

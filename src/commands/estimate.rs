@@ -1,22 +1,19 @@
-//! `rodload estimate`: read the rod and the points, check them, run the estimate pipeline
-//! ([`crate::estimate::pipeline`]), and write the JSON, the plot and the stderr summary.
+//! `rodload estimate`: read the rod and the points, estimate through [`crate::api`] (the code
+//! path of the Python bindings too), and write the JSON, the plot and the stderr summary.
 
 use std::path::Path;
 
 use anyhow::Context;
 
-use crate::cli::{EstimateArgs, ModelArg, Terms};
-use crate::estimate::auto::{FourierCandidate, Selection};
+use crate::cli::EstimateArgs;
+use crate::estimate::auto::FourierCandidate;
+use crate::estimate::dirac;
 use crate::estimate::observed::ObservedPoints;
-use crate::estimate::pipeline::{self, DiracEstimate, FittedModel};
+use crate::estimate::pipeline::{DiracEstimate, FittedModel};
 use crate::estimate::problem::FitProblem;
 use crate::estimate::selection::Adequacy;
-use crate::estimate::{DiracCount, Estimator, FourierOrder, FourierPenalty, Model, dirac, fourier, solver::LmOptions};
 use crate::report::{plot, summary_text};
-use crate::{output, scenario::Scenario};
-
-/// Fourier peaks that get uncertainties in the JSON.
-const REPORTED_PEAKS: usize = crate::estimate::estimator::REPORTED_PEAKS;
+use crate::{api, output, scenario::Scenario};
 
 /// Write the JSON to `out`, or print it.
 pub fn emit_json(json: String, out: Option<&Path>) -> anyhow::Result<()> {
@@ -42,97 +39,26 @@ fn warn_if_inadequate(a: &Adequacy) {
     }
 }
 
-/// The model request of the flags, after checking them.
-fn request(args: &EstimateArgs, problem: &FitProblem) -> anyhow::Result<Model> {
-    let penalty = FourierPenalty { tau: args.roughness_tau, rho: args.sparsity, prune_z: args.prune_z };
-    let count = args.terms.and_then(Terms::count);
-    let fourier_order = || -> anyhow::Result<FourierOrder> {
-        if args.tol_m.is_some() && args.model == ModelArg::Fourier {
-            anyhow::bail!("`--tol-m` applies to the sequential Dirac procedure only");
-        }
-        // The estimator's check names the penalties; the pruning threshold is not one.
-        if !(penalty.prune_z.is_finite() && penalty.prune_z >= 0.0) {
-            anyhow::bail!("invalid `--prune-z` = {}: must be ≥ 0 (0 prunes no lobe)", penalty.prune_z);
-        }
-        penalty.check()?;
-        if args.model == ModelArg::Fourier
-            && let Some(n) = count
-        {
-            return Ok(FourierOrder::Fixed(n));
-        }
-        let n = fourier::default_order(problem);
-        if (1..crate::run::FOURIER_ORDER).contains(&n) {
-            eprintln!(
-                "note: {} points support Fourier order {n} at most (of the default {}): the sparse candidate has N = {n}",
-                problem.observed.len(),
-                crate::run::FOURIER_ORDER
-            );
-        }
-        Ok(FourierOrder::Auto(n))
-    };
-    let dirac_count = || -> anyhow::Result<DiracCount> {
-        if count.is_some() && args.tol_m.is_some() {
-            anyhow::bail!("`--tol-m` applies to the sequential procedure only: omit `--terms`, or drop `--tol-m`");
-        }
-        let ftest =
-            DiracCount::Select { rule: dirac::CountRule::FTest { alpha: args.alpha }, max_forces: args.max_terms };
-        ftest.check()?;
-        if let Some(n) = count {
-            return Ok(DiracCount::Fixed(n));
-        }
-        let rule = match args.tol_m {
-            Some(t) => dirac::CountRule::Tolerance { rms_m: t },
-            None => dirac::CountRule::FTest { alpha: args.alpha },
-        };
-        rule.check()?;
-        Ok(DiracCount::Select { rule, max_forces: args.max_terms })
-    };
-    Ok(match args.model {
-        ModelArg::Dirac => Model::Dirac(dirac_count()?),
-        ModelArg::Fourier => Model::Fourier(fourier_order()?, penalty),
-        ModelArg::Auto => {
-            if count.is_some() {
-                anyhow::bail!(
-                    "`--terms` fixes one model's size; `--model auto` chooses both: use --model dirac or fourier with --terms"
-                );
-            }
-            Model::Auto { dirac: dirac_count()?, fourier: fourier_order()?, penalty }
-        }
-    })
-}
-
 /// Run `rodload estimate`; Ok(false): the chosen fit did not converge (JSON written).
 pub fn run(args: &EstimateArgs) -> anyhow::Result<bool> {
     let t0 = std::time::Instant::now();
-    let fixed = args.terms.and_then(Terms::count);
-    crate::limits::check_estimate(args.model == ModelArg::Fourier, fixed, args.max_terms, args.steps)?;
-    // Checked for every model, as every flag is (Fourier ignores it, but 7 is a typo either way).
-    crate::trial::check_alpha("`--alpha`", args.alpha)?;
+    let o = api::EstimateOptions::from(args);
+    api::check_options(&o)?;
     let scenario = Scenario::from_path(&args.rod)?;
-    let l = scenario.rod.length_m;
-    let observed = ObservedPoints::from_csv(&args.points, l)?;
-    crate::limits::check_coordinates(&args.points.display().to_string(), &observed.points_m)?;
-    // Known loads: gravity when the file enables it, the tip wrench on request; never the
-    // file's point loads, distributed loads or pegs (those are what is being estimated).
-    let setup = scenario.fit_setup(args.known_tip)?;
-    let known_base = setup.base_known || args.known_base;
-    let estimator = Estimator::from_setup(setup).known_base(known_base);
-    let origin = args.points.display().to_string();
-    observed.check_shape(&origin, l, estimator.free_straight_rod(), args.tol_m.is_some())?;
-    let mut estimator = estimator.steps(args.steps)?;
-    if let Some(k) = args.keep_out_m {
-        estimator = estimator.keep_out_m(k)?;
+    let observed = ObservedPoints::from_csv(&args.points, scenario.rod.length_m)?;
+    let problem = api::problem(&scenario, observed, &args.points.display().to_string(), &o)?;
+    let (request, notes) = api::request(&o, &problem)?;
+    for n in notes {
+        eprintln!("{n}");
     }
-    let problem = estimator.problem(observed)?;
-    let request = request(args, &problem)?;
-    let opts = LmOptions::default();
-    let noise_rms_m = crate::estimate::selection::noise_rms_m(&problem.observed.points_m);
     if !args.quiet {
         let o = &problem.observed;
         eprint!("{}", summary_text::observed_note(o.dropped(), o.covered_m(), problem.rod.length_m));
     }
-    let outcome = pipeline::estimate(&problem, &request, &opts, REPORTED_PEAKS)?;
+    let est = api::solve(problem, &request, &o)?;
     let elapsed_s = t0.elapsed().as_secs_f64();
+    let json = est.json(elapsed_s)?;
+    let (problem, outcome, noise_rms_m) = (&est.problem, &est.outcome, est.noise_rms_m);
     let converged = outcome.estimate.converged();
     if let Some(s) = &outcome.selection
         && !args.quiet
@@ -153,12 +79,8 @@ pub fn run(args: &EstimateArgs) -> anyhow::Result<bool> {
         }
     }
     match &outcome.estimate {
-        FittedModel::Fourier(f) => {
-            write_fourier(args, &problem, f, outcome.selection.as_ref(), noise_rms_m, elapsed_s)?
-        }
-        FittedModel::Dirac(d) => {
-            write_dirac(args, &problem, d, outcome.selection.as_ref(), noise_rms_m, elapsed_s, &opts)?
-        }
+        FittedModel::Fourier(f) => write_fourier(args, problem, f, json, noise_rms_m)?,
+        FittedModel::Dirac(d) => write_dirac(args, problem, d, json, noise_rms_m)?,
     }
     warn_if_inadequate(outcome.estimate.adequacy());
     Ok(converged)
@@ -169,12 +91,10 @@ fn write_fourier(
     args: &EstimateArgs,
     problem: &FitProblem,
     c: &FourierCandidate,
-    selection: Option<&Selection>,
+    json: String,
     noise_rms_m: f64,
-    elapsed_s: f64,
 ) -> anyhow::Result<()> {
     let (fit, unc) = (&c.fit, c.uncertainty.as_ref());
-    let json = output::fourier_json(&output::FourierSummary { problem, chosen: c, selection, noise_rms_m, elapsed_s })?;
     if let Some(p) = &args.plot {
         let forces: Vec<_> =
             output::significant_lobes(fit, unc).into_iter().map(|i| (fit.peaks[i].s_m, fit.peaks[i].force_n)).collect();
@@ -227,33 +147,10 @@ fn write_dirac(
     args: &EstimateArgs,
     problem: &FitProblem,
     d: &DiracEstimate,
-    selection: Option<&Selection>,
+    json: String,
     noise_rms_m: f64,
-    elapsed_s: f64,
-    opts: &LmOptions,
 ) -> anyhow::Result<()> {
     let fit = &d.seq.fit;
-    let probe = args.probe.then(|| {
-        let tol = d.seq.tolerance_m.unwrap_or_else(|| dirac::default_tolerance_m(&problem.observed.points_m));
-        dirac::probe(problem, fit, tol, opts)
-    });
-    let summary = output::EstimateSummary {
-        fit,
-        problem,
-        tolerance_m: d.seq.tolerance_m,
-        rms_by_terms_m: d.seq.rms_by_terms_m.clone(),
-        stages: &d.seq.stages,
-        rule: d.rule(),
-        adequacy: Some(d.adequacy),
-        noise_rms_m,
-        converged: d.converged,
-        elapsed_s,
-        uncertainty: d.uncertainty.as_ref(),
-        probe: probe.as_ref(),
-        selection,
-        noise_correlation: d.seq.noise_correlation.as_ref(),
-    };
-    let json = output::estimate_json(&summary)?;
     if let Some(p) = &args.plot {
         let sd = d.uncertainty.as_ref().map(|u| u.loads.as_slice()).unwrap_or_default();
         let pegs = Scenario::from_path(&args.rod).map(|s| s.pegs).unwrap_or_default();

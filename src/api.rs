@@ -1,0 +1,264 @@
+//! `rodload estimate` as a library call: rod + points + options → the estimate and its JSON.
+//! The CLI (`commands::estimate`) and the Python bindings (crates/rodload-py, docs/python.md)
+//! both go through here, so their JSON cannot drift apart.
+//!
+//! ```text
+//! check_options ─→ problem (rod, points, checks) ─→ request (model) ─→ solve ─→ EstimateRun::json
+//! ```
+//! [`estimate`] chains them. Error messages are the CLI's (they name its flags).
+
+use nalgebra::Vector3;
+
+use crate::cli::{EstimateArgs, ModelArg, Terms};
+use crate::estimate::observed::ObservedPoints;
+use crate::estimate::pipeline::{self, FittedModel, Outcome};
+use crate::estimate::problem::FitProblem;
+use crate::estimate::{DiracCount, Estimator, FourierOrder, FourierPenalty, Model, dirac, fourier, solver::LmOptions};
+use crate::output;
+use crate::scenario::Scenario;
+
+/// Fourier peaks that get uncertainties in the JSON.
+const REPORTED_PEAKS: usize = crate::estimate::estimator::REPORTED_PEAKS;
+
+/// The options of an estimate: the flags of `rodload estimate`, with its defaults.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EstimateOptions {
+    /// `--model`.
+    pub model: ModelArg,
+    /// `--terms` (None: auto).
+    pub terms: Option<Terms>,
+    /// `--tol-m` \[m\].
+    pub tol_m: Option<f64>,
+    /// `--alpha`.
+    pub alpha: f64,
+    /// `--known-base`.
+    pub known_base: bool,
+    /// `--max-terms`.
+    pub max_terms: usize,
+    /// `--keep-out-m` \[m\].
+    pub keep_out_m: Option<f64>,
+    /// `--steps`.
+    pub steps: usize,
+    /// `--known-tip`.
+    pub known_tip: bool,
+    /// `--roughness-tau`.
+    pub roughness_tau: f64,
+    /// `--sparsity`.
+    pub sparsity: f64,
+    /// `--prune-z`.
+    pub prune_z: f64,
+    /// `--probe`.
+    pub probe: bool,
+}
+
+impl Default for EstimateOptions {
+    fn default() -> Self {
+        Self {
+            model: ModelArg::Auto,
+            terms: None,
+            tol_m: None,
+            alpha: crate::estimate::selection::DEFAULT_ALPHA,
+            known_base: false,
+            max_terms: 6,
+            keep_out_m: None,
+            steps: 100,
+            known_tip: false,
+            roughness_tau: FourierPenalty::DEFAULT.tau,
+            sparsity: FourierPenalty::DEFAULT.rho,
+            prune_z: FourierPenalty::DEFAULT.prune_z,
+            probe: false,
+        }
+    }
+}
+
+impl From<&EstimateArgs> for EstimateOptions {
+    fn from(a: &EstimateArgs) -> Self {
+        Self {
+            model: a.model,
+            terms: a.terms,
+            tol_m: a.tol_m,
+            alpha: a.alpha,
+            known_base: a.known_base,
+            max_terms: a.max_terms,
+            keep_out_m: a.keep_out_m,
+            steps: a.steps,
+            known_tip: a.known_tip,
+            roughness_tau: a.roughness_tau,
+            sparsity: a.sparsity,
+            prune_z: a.prune_z,
+            probe: a.probe,
+        }
+    }
+}
+
+/// Check the options that need neither rod nor points (sizes, α).
+pub fn check_options(o: &EstimateOptions) -> anyhow::Result<()> {
+    let fixed = o.terms.and_then(Terms::count);
+    crate::limits::check_estimate(o.model == ModelArg::Fourier, fixed, o.max_terms, o.steps)?;
+    // Checked for every model, as every flag is (Fourier ignores it, but 7 is a typo either way).
+    crate::trial::check_alpha("`--alpha`", o.alpha)?;
+    Ok(())
+}
+
+/// Points given as an array (not a file): checked as `ObservedPoints::from_csv` checks rows.
+pub fn observed_points(points_m: Vec<Vector3<f64>>, length_m: f64, origin: &str) -> anyhow::Result<ObservedPoints> {
+    crate::limits::check_points("the number of points", points_m.len())?;
+    Ok(ObservedPoints::new(points_m, length_m, origin)?)
+}
+
+/// The fit problem of `observed` on the rod of `scenario` (its known loads only), after the
+/// checks of the shape; `origin` names the points in messages.
+pub fn problem(
+    scenario: &Scenario,
+    observed: ObservedPoints,
+    origin: &str,
+    o: &EstimateOptions,
+) -> anyhow::Result<FitProblem> {
+    let l = scenario.rod.length_m;
+    crate::limits::check_coordinates(origin, &observed.points_m)?;
+    // Known loads: gravity when the file enables it, the tip wrench on request; never the
+    // file's point loads, distributed loads or pegs (those are what is being estimated).
+    let setup = scenario.fit_setup(o.known_tip)?;
+    let known_base = setup.base_known || o.known_base;
+    let estimator = Estimator::from_setup(setup).known_base(known_base);
+    observed.check_shape(origin, l, estimator.free_straight_rod(), o.tol_m.is_some())?;
+    let mut estimator = estimator.steps(o.steps)?;
+    if let Some(k) = o.keep_out_m {
+        estimator = estimator.keep_out_m(k)?;
+    }
+    Ok(estimator.problem(observed)?)
+}
+
+/// The model request of the options, after checking them, and the notes the CLI prints on
+/// stderr (the Fourier order the points support).
+pub fn request(o: &EstimateOptions, problem: &FitProblem) -> anyhow::Result<(Model, Vec<String>)> {
+    let mut notes = Vec::new();
+    let penalty = FourierPenalty { tau: o.roughness_tau, rho: o.sparsity, prune_z: o.prune_z };
+    let count = o.terms.and_then(Terms::count);
+    let mut fourier_order = || -> anyhow::Result<FourierOrder> {
+        if o.tol_m.is_some() && o.model == ModelArg::Fourier {
+            anyhow::bail!("`--tol-m` applies to the sequential Dirac procedure only");
+        }
+        // The estimator's check names the penalties; the pruning threshold is not one.
+        if !(penalty.prune_z.is_finite() && penalty.prune_z >= 0.0) {
+            anyhow::bail!("invalid `--prune-z` = {}: must be ≥ 0 (0 prunes no lobe)", penalty.prune_z);
+        }
+        penalty.check()?;
+        if o.model == ModelArg::Fourier
+            && let Some(n) = count
+        {
+            return Ok(FourierOrder::Fixed(n));
+        }
+        let n = fourier::default_order(problem);
+        if (1..crate::run::FOURIER_ORDER).contains(&n) {
+            notes.push(format!(
+                "note: {} points support Fourier order {n} at most (of the default {}): the sparse candidate has N = {n}",
+                problem.observed.len(),
+                crate::run::FOURIER_ORDER
+            ));
+        }
+        Ok(FourierOrder::Auto(n))
+    };
+    let dirac_count = || -> anyhow::Result<DiracCount> {
+        if count.is_some() && o.tol_m.is_some() {
+            anyhow::bail!("`--tol-m` applies to the sequential procedure only: omit `--terms`, or drop `--tol-m`");
+        }
+        let ftest = DiracCount::Select { rule: dirac::CountRule::FTest { alpha: o.alpha }, max_forces: o.max_terms };
+        ftest.check()?;
+        if let Some(n) = count {
+            return Ok(DiracCount::Fixed(n));
+        }
+        let rule = match o.tol_m {
+            Some(t) => dirac::CountRule::Tolerance { rms_m: t },
+            None => dirac::CountRule::FTest { alpha: o.alpha },
+        };
+        rule.check()?;
+        Ok(DiracCount::Select { rule, max_forces: o.max_terms })
+    };
+    let model = match o.model {
+        ModelArg::Dirac => Model::Dirac(dirac_count()?),
+        ModelArg::Fourier => Model::Fourier(fourier_order()?, penalty),
+        ModelArg::Auto => {
+            if count.is_some() {
+                anyhow::bail!(
+                    "`--terms` fixes one model's size; `--model auto` chooses both: use --model dirac or fourier with --terms"
+                );
+            }
+            Model::Auto { dirac: dirac_count()?, fourier: fourier_order()?, penalty }
+        }
+    };
+    Ok((model, notes))
+}
+
+/// A solved estimate: what its JSON, plot and summary are made of.
+pub struct EstimateRun {
+    /// The problem it solved.
+    pub problem: FitProblem,
+    /// The chosen fit and how it was chosen.
+    pub outcome: Outcome,
+    /// Noise RMS estimated from the points \[m\].
+    pub noise_rms_m: f64,
+    /// The non-uniqueness probe (`--probe`, point forces only).
+    pub probe: Option<dirac::Probe>,
+    /// The solver options used.
+    pub lm: LmOptions,
+}
+
+/// Fit `request` to `problem` (and probe it when asked).
+pub fn solve(problem: FitProblem, request: &Model, o: &EstimateOptions) -> anyhow::Result<EstimateRun> {
+    let lm = LmOptions::default();
+    let noise_rms_m = crate::estimate::selection::noise_rms_m(&problem.observed.points_m);
+    let outcome = pipeline::estimate(&problem, request, &lm, REPORTED_PEAKS)?;
+    let probe = match &outcome.estimate {
+        FittedModel::Dirac(d) if o.probe => {
+            let tol = d.seq.tolerance_m.unwrap_or_else(|| dirac::default_tolerance_m(&problem.observed.points_m));
+            Some(dirac::probe(&problem, &d.seq.fit, tol, &lm))
+        }
+        _ => None,
+    };
+    Ok(EstimateRun { problem, outcome, noise_rms_m, probe, lm })
+}
+
+impl EstimateRun {
+    /// The JSON text of `rodload estimate` (pretty, no final newline); `elapsed_s` is its
+    /// `elapsed_s`.
+    pub fn json(&self, elapsed_s: f64) -> Result<String, serde_json::Error> {
+        let (problem, selection, noise_rms_m) = (&self.problem, self.outcome.selection.as_ref(), self.noise_rms_m);
+        match &self.outcome.estimate {
+            FittedModel::Fourier(c) => {
+                output::fourier_json(&output::FourierSummary { problem, chosen: c, selection, noise_rms_m, elapsed_s })
+            }
+            FittedModel::Dirac(d) => output::estimate_json(&output::EstimateSummary {
+                fit: &d.seq.fit,
+                problem,
+                tolerance_m: d.seq.tolerance_m,
+                rms_by_terms_m: d.seq.rms_by_terms_m.clone(),
+                stages: &d.seq.stages,
+                rule: d.rule(),
+                adequacy: Some(d.adequacy),
+                noise_rms_m,
+                converged: d.converged,
+                elapsed_s,
+                uncertainty: d.uncertainty.as_ref(),
+                probe: self.probe.as_ref(),
+                selection,
+                noise_correlation: d.seq.noise_correlation.as_ref(),
+            }),
+        }
+    }
+}
+
+/// The whole estimate of points given as an array: options, problem, request, solve. Returns
+/// the run and the CLI's notes.
+pub fn estimate(
+    scenario: &Scenario,
+    points_m: Vec<Vector3<f64>>,
+    origin: &str,
+    o: &EstimateOptions,
+) -> anyhow::Result<(EstimateRun, Vec<String>)> {
+    check_options(o)?;
+    let observed = observed_points(points_m, scenario.rod.length_m, origin)?;
+    let problem = problem(scenario, observed, origin, o)?;
+    let (request, notes) = request(o, &problem)?;
+    Ok((solve(problem, &request, o)?, notes))
+}
