@@ -262,3 +262,16 @@ pub fn estimate(
     let (request, notes) = request(o, &problem)?;
     Ok((solve(problem, &request, o)?, notes))
 }
+
+/// `rodload simulate` without the files: solve `scenario` (peg contact included) and observe
+/// it (through its cameras when it has a `[camera]` table). Returns the truth and the
+/// warnings of pegs that touch nothing; `label` names the scenario in messages.
+pub fn simulate(scenario: &Scenario, label: &str) -> anyhow::Result<(crate::truth::GroundTruth, Vec<String>)> {
+    use anyhow::Context;
+    let mut gt = crate::truth::solve(scenario).with_context(|| format!("solving scenario {label}"))?;
+    let idle = crate::engine::idle_pegs(scenario, &gt);
+    if !scenario.cameras.is_empty() {
+        gt.observation = crate::render::observe_scenario(scenario, &gt, &scenario.observation)?;
+    }
+    Ok((gt, idle))
+}

@@ -8,7 +8,7 @@ use anyhow::Context;
 use crate::cli::EngineArg;
 use crate::engine::EngineKind;
 use crate::report::{self, plot};
-use crate::{output, scenario::Scenario, truth};
+use crate::{output, scenario::Scenario};
 
 /// Run `rodload simulate`.
 pub fn run(
@@ -32,14 +32,10 @@ pub fn run(
     if let Some(seed) = seed {
         scenario.observation.seed = seed;
     }
-    let mut gt = truth::solve(&scenario).with_context(|| format!("solving scenario {}", scenario_path.display()))?;
-    let idle = crate::engine::idle_pegs(&scenario, &gt);
+    let (gt, idle) = crate::api::simulate(&scenario, &scenario_path.display().to_string())?;
     anyhow::ensure!(!strict || idle.is_empty(), "{} (--strict makes this an error; nothing written)", idle.join("; "));
     for w in &idle {
         eprintln!("warning: {}: {w}", scenario.name);
-    }
-    if !scenario.cameras.is_empty() {
-        gt.observation = crate::render::observe_scenario(&scenario, &gt, &scenario.observation)?;
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating output directory {}", out.display()))?;
     output::write_shape_csv(&out.join("shape.csv"), &gt.shape)?;

@@ -31,7 +31,7 @@ pub use lobes::{
     SIGNIFICANT_FRACTION, SIGNIFICANT_Z, dirac_load_lines, fourier_load_lines, lobe_s_sd_m, lobe_sd_n,
     significant_lobes,
 };
-pub use truth::write_truth_json;
+pub use truth::{truth_json, write_truth_json};
 
 type V3 = [f64; 3];
 

@@ -188,10 +188,19 @@ struct TruthJson {
 
 /// Write `truth.json` for a solved scenario.
 pub fn write_truth_json(path: &Path, scenario: &Scenario, truth: &GroundTruth) -> Result<(), OutputError> {
+    write_pretty(path, &truth_doc(scenario, truth))
+}
+
+/// The text of `truth.json` (pretty, no final newline): the Python bindings' `Truth.to_dict()`.
+pub fn truth_json(scenario: &Scenario, truth: &GroundTruth) -> Result<String, serde_json::Error> {
+    serde_json::to_string_pretty(&truth_doc(scenario, truth))
+}
+
+fn truth_doc(scenario: &Scenario, truth: &GroundTruth) -> TruthJson {
     let contacts = contacts_json(truth);
     let total = truth.applied.total_force_n();
     let last = truth.shape.last().copied();
-    let doc = TruthJson {
+    TruthJson {
         scenario: scenario.name.clone(),
         rodload_version: env!("CARGO_PKG_VERSION"),
         rod: rod_json(scenario),
@@ -215,8 +224,7 @@ pub fn write_truth_json(path: &Path, scenario: &Scenario, truth: &GroundTruth) -
         observation: observation_json(truth),
         solver: solver_json(scenario, truth),
         engine: engine_json(truth),
-    };
-    write_pretty(path, &doc)
+    }
 }
 
 /// Pretty JSON and a final newline.

@@ -1,0 +1,569 @@
+"""rodload: estimate the loads along a thin elastic rod from its observed shape.
+
+Cosserat rod model + constrained nonlinear least squares, in Rust; SI units throughout
+(m, N, N·m, Pa). The same code path as the ``rodload`` command line, so
+``Estimate.to_dict()`` is the JSON of ``rodload estimate`` for the same input.
+
+Example: push a 0.2 m spring-steel wire with 1 N at 120 mm, observe it, estimate the load::
+
+    >>> import rodload
+    >>> rod = {"length_m": 0.2, "diameter_m": 1.4e-3,
+    ...        "youngs_modulus_pa": 207e9, "shear_modulus_pa": 79e9}
+    >>> truth = rodload.simulate({"rod": rod, "point_load": [{"s_m": 0.12, "force_n": [1.0, 0, 0]}]})
+    >>> est = rodload.estimate(truth.points_m, rod, model="dirac")
+    >>> est.model, est.terms, bool(est.converged)
+    ('dirac', 1, True)
+    >>> round(float(est.s_m[0]), 2), round(float(est.magnitude_n[0]), 1)
+    (0.12, 1.0)
+
+Reference: docs/python.md.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
+
+import numpy as np
+import numpy.typing as npt
+
+from . import _native
+from ._errors import InputError, RodloadError
+from ._native import Scenario
+
+__all__ = [
+    "Base",
+    "Estimate",
+    "InputError",
+    "RodloadError",
+    "Scenario",
+    "Truth",
+    "estimate",
+    "estimate_many",
+    "extract",
+    "as_scenario",
+    "simulate",
+]
+
+__version__: str = _native.__version__
+
+#: What ``rod`` and ``scenario`` arguments accept: a path to a TOML file, a dict of its
+#: tables (or of the ``[rod]`` keys alone), or a parsed :class:`Scenario`.
+ScenarioLike = Union[str, "os.PathLike[str]", Mapping[str, Any], Scenario]
+
+_Array = npt.NDArray[np.float64]
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"{type(x).__name__} is not a TOML value")
+
+
+def as_scenario(value: ScenarioLike) -> Scenario:
+    """A validated :class:`Scenario` from a path, a dict, or a Scenario (returned as is).
+
+    A dict holds the TOML file's tables (``{"rod": {...}, "point_load": [...]}``); a dict
+    without a ``"rod"`` key is taken as the ``[rod]`` table alone. Parse once and reuse it to
+    save the parsing in loops.
+
+    >>> import rodload
+    >>> rodload.as_scenario({"length_m": 0.2, "diameter_m": 1.4e-3,
+    ...                   "youngs_modulus_pa": 207e9, "shear_modulus_pa": 79e9}).length_m
+    0.2
+    """
+    if isinstance(value, Scenario):
+        return value
+    if isinstance(value, (str, os.PathLike)):
+        return Scenario.from_path(os.fspath(value))
+    if isinstance(value, Mapping):
+        doc = dict(value) if "rod" in value else {"rod": dict(value)}
+        try:
+            text = json.dumps(doc, default=_json_default, allow_nan=False)
+        except (TypeError, ValueError) as e:
+            raise InputError(f"<dict>: {e}") from None
+        return Scenario.from_json(text)
+    raise InputError(
+        f"a rod or scenario is a path, a dict or a rodload.Scenario, not {type(value).__name__}"
+    )
+
+
+def _points(points: npt.ArrayLike, name: str = "points") -> _Array:
+    try:
+        a = np.ascontiguousarray(points, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"{name}: not an array of numbers ({e})") from None
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise InputError(
+            f"{name}: an array of shape {a.shape}; expected (N, 3): one row x, y, z [m] per point, "
+            "clamp to tip"
+        )
+    return a
+
+
+def _options(
+    model: str,
+    terms: Union[int, str, None],
+    alpha: float,
+    known_base: bool,
+    tol_m: Optional[float],
+    max_terms: int,
+    keep_out_m: Optional[float],
+    steps: int,
+    known_tip: bool,
+    roughness_tau: Optional[float],
+    sparsity: Optional[float],
+    prune_z: Optional[float],
+    probe: bool,
+) -> _native.Options:
+    if isinstance(terms, str):
+        if terms.lower() != "auto":
+            raise InputError(f"invalid terms = {terms!r}: give a count or \"auto\"")
+        terms = None
+    elif terms is not None and (isinstance(terms, bool) or not isinstance(terms, (int, np.integer)) or terms < 0):
+        raise InputError(f"invalid terms = {terms!r}: give a count (≥ 0) or \"auto\"")
+    for name, v in (("max_terms", max_terms), ("steps", steps)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise InputError(f"invalid {name} = {v!r}: give a count (≥ 0)")
+    return _native.Options(
+        model=model,
+        terms=None if terms is None else int(terms),
+        tol_m=None if tol_m is None else float(tol_m),
+        alpha=float(alpha),
+        known_base=bool(known_base),
+        max_terms=int(max_terms),
+        keep_out_m=None if keep_out_m is None else float(keep_out_m),
+        steps=int(steps),
+        known_tip=bool(known_tip),
+        roughness_tau=None if roughness_tau is None else float(roughness_tau),
+        sparsity=None if sparsity is None else float(sparsity),
+        prune_z=None if prune_z is None else float(prune_z),
+        probe=bool(probe),
+    )
+
+
+def _vec(x: Any) -> _Array:
+    return np.asarray(x, dtype=np.float64)
+
+
+def _rows(items: Sequence[Mapping[str, Any]], key: str, width: int) -> _Array:
+    return np.asarray([i[key] for i in items], dtype=np.float64).reshape(len(items), width)
+
+
+class Base:
+    """The clamp of an estimate: its pose and the base wrench n(0), m(0)."""
+
+    __slots__ = ("position_m", "euler_xyz_rad", "force_n", "moment_nm")
+
+    def __init__(self, doc: Mapping[str, Any]) -> None:
+        #: Clamp position [m], (3,).
+        self.position_m: _Array = _vec(doc["position_m"])
+        #: Clamp orientation, XYZ Euler angles [rad], (3,).
+        self.euler_xyz_rad: _Array = _vec(doc["euler_xyz_rad"])
+        #: Base force n(0) [N], (3,): the resultant of the loads for a free tip.
+        self.force_n: _Array = _vec(doc["force_n"])
+        #: Base moment m(0) [N·m], (3,).
+        self.moment_nm: _Array = _vec(doc["moment_nm"])
+
+    def __repr__(self) -> str:
+        return f"Base(position_m={self.position_m.tolist()}, force_n={self.force_n.tolist()})"
+
+
+class Estimate:
+    """The loads estimated from one shape: the content of ``rodload estimate``'s JSON.
+
+    Attributes hold the main results as numpy arrays (SI units); :meth:`to_dict` is the whole
+    JSON, equal to the CLI's for the same input; ``est["key"]`` reads one of its keys. The
+    JSON is parsed on first use (a Fourier estimate's holds its sampled distribution: about
+    0.5 ms), so a call that only keeps the estimate pays nothing for it.
+
+    The loads: point forces for ``model == "dirac"``; for ``"fourier"``, the significant
+    lobes of the distributed load (each its integral ∫f ds, at its peak).
+    """
+
+    __slots__ = ("_text", "_parsed", "notes", "library_s")
+
+    def __init__(self, text: str, notes: Sequence[str] = (), library_s: float = float("nan")) -> None:
+        self._text = text
+        #: Time the Rust library spent on this estimate, conversions excluded [s].
+        self.library_s = library_s
+        self._parsed: Optional[Dict[str, Any]] = None
+        #: The notes the CLI prints on stderr (e.g. the Fourier order the points support).
+        self.notes: List[str] = list(notes)
+
+    @property
+    def _doc(self) -> Dict[str, Any]:
+        if self._parsed is None:
+            self._parsed = json.loads(self._text)
+        return self._parsed
+
+    @property
+    def model(self) -> str:
+        """"dirac" or "fourier": the chosen model."""
+        m: str = self._doc["model"]
+        return m
+
+    @property
+    def terms(self) -> int:
+        """Its number of point forces, or its Fourier order N."""
+        n: int = self._doc["terms"]
+        return n
+
+    @property
+    def converged(self) -> bool:
+        """Whether the fit converged (and a sequential procedure reached its rule)."""
+        c: bool = self._doc["converged"]
+        return c
+
+    @property
+    def rms_m(self) -> float:
+        """RMS distance of the fitted shape from the points [m]."""
+        return float(self._doc["rms_m"])
+
+    @property
+    def noise_rms_m(self) -> float:
+        """Noise RMS estimated from the points alone [m]: what a correct model reaches."""
+        return float(self._doc["noise_rms_m"])
+
+    @property
+    def s_m(self) -> _Array:
+        """Arc length of each reported load [m], (K,)."""
+        return _rows(self._doc["loads"], "s_m", 1).reshape(-1)
+
+    @property
+    def force_n(self) -> _Array:
+        """Each load's force, world frame [N], (K, 3)."""
+        return _rows(self._doc["loads"], "force_n", 3)
+
+    @property
+    def magnitude_n(self) -> _Array:
+        """Its magnitude [N], (K,)."""
+        return _rows(self._doc["loads"], "magnitude_n", 1).reshape(-1)
+
+    @property
+    def magnitude_sd_n(self) -> _Array:
+        """Its 1-σ [N], (K,); NaN where not computed."""
+        return np.asarray([self._sd(load) for load in self._doc["loads"]], dtype=np.float64).reshape(-1)
+
+    @property
+    def resultant_n(self) -> _Array:
+        """The resultant of the estimated loads [N], (3,)."""
+        return _vec(self._doc["resultant"]["force_n"])
+
+    @property
+    def base(self) -> Base:
+        """The fitted clamp and the base wrench."""
+        return Base(self._doc["base"])
+
+    def _sd(self, load: Mapping[str, Any]) -> float:
+        if "magnitude_sd_n" in load:  # Fourier lobes carry their own
+            v = load["magnitude_sd_n"]
+            return float("nan") if v is None else float(v)
+        cond = self._doc.get("conditioning") or {}
+        s = load["s_m"]
+        for u in cond.get("loads", []):
+            if abs(u["s_m"] - s) <= 1e-12 * (1.0 + abs(s)):
+                return float(u["magnitude_sd_n"])
+        return float("nan")
+
+    @property
+    def adequacy(self) -> Optional[Dict[str, Any]]:
+        """Whether the fit explains the data (``consistent``, RMS over the noise, p-values)."""
+        a: Optional[Dict[str, Any]] = self._doc.get("adequacy")
+        return a
+
+    @property
+    def selection(self) -> Optional[Dict[str, Any]]:
+        """How the model was chosen (``model="auto"``, ``terms`` auto): candidates, BIC."""
+        s: Optional[Dict[str, Any]] = self._doc.get("selection")
+        return s
+
+    @property
+    def loads(self) -> List[Dict[str, Any]]:
+        """The reported loads as the JSON has them (one dict per load)."""
+        return copy.deepcopy(self._doc["loads"])
+
+    @property
+    def point_s_m(self) -> Optional[_Array]:
+        """Fitted arc length of every observed point [m], (N,) (point forces only)."""
+        v = self._doc.get("point_s_m")
+        return None if v is None else _vec(v)
+
+    @property
+    def distribution_s_m(self) -> Optional[_Array]:
+        """Arc lengths of the sampled load distribution f(s) [m], (M,) (Fourier only)."""
+        d = self._doc.get("distribution")
+        return None if d is None else _rows(d, "s_m", 1).reshape(-1)
+
+    @property
+    def distribution_n_per_m(self) -> Optional[_Array]:
+        """The distributed load f(s), world frame [N/m], (M, 3) (Fourier only)."""
+        d = self._doc.get("distribution")
+        return None if d is None else _rows(d, "f_n_per_m", 3)
+
+    def to_dict(self) -> Dict[str, Any]:
+        """The JSON of ``rodload estimate`` for the same input, as a dict (a copy)."""
+        d: Dict[str, Any] = json.loads(self._text)
+        return d
+
+    def to_json(self) -> str:
+        """The JSON text of ``rodload estimate`` (as it prints it, without the final newline)."""
+        return self._text
+
+    def __getitem__(self, key: str) -> Any:
+        return copy.deepcopy(self._doc[key])
+
+    def keys(self) -> List[str]:
+        """The JSON's keys."""
+        return list(self._doc)
+
+    def __repr__(self) -> str:
+        loads = ", ".join(f"{m:.4g} N at {s * 1e3:.1f} mm" for s, m in zip(self.s_m, self.magnitude_n))
+        return (
+            f"Estimate(model={self.model!r}, terms={self.terms}, loads=[{loads}], "
+            f"rms={self.rms_m * 1e3:.4f} mm, converged={self.converged})"
+        )
+
+
+def estimate(
+    points: npt.ArrayLike,
+    rod: ScenarioLike,
+    *,
+    model: str = "auto",
+    terms: Union[int, str, None] = None,
+    known_base: bool = False,
+    alpha: float = 0.01,
+    tol_m: Optional[float] = None,
+    max_terms: int = 6,
+    keep_out_m: Optional[float] = None,
+    steps: int = 100,
+    known_tip: bool = False,
+    roughness_tau: Optional[float] = None,
+    sparsity: Optional[float] = None,
+    prune_z: Optional[float] = None,
+    probe: bool = False,
+) -> Estimate:
+    """Estimate the loads along the rod from its observed shape (``rodload estimate``).
+
+    Args:
+        points: (N, 3) array of points [m], world frame, ordered from the clamp to the tip.
+        rod: the rod: a scenario/rod TOML path, a dict of its tables or of the ``[rod]`` keys,
+            or a :class:`Scenario`. Only ``[rod]``, ``[base]`` and known loads (gravity; the
+            tip wrench with ``known_tip``) are used, never its pegs or other loads.
+        model: ``"dirac"`` (sliding point forces), ``"fourier"`` or ``"auto"`` (both, the
+            lower BIC).
+        terms: point forces or Fourier order; ``None``/``"auto"``: chosen from the data.
+        known_base: the clamp pose is known (the file's ``[base]``), not fitted.
+        alpha: false-alarm rate of the sequential procedure's F-test.
+        tol_m: the paper's stopping rule instead: the first count with RMS ≤ tol_m [m].
+        max_terms: most point forces the sequential procedure tries.
+        keep_out_m: keep point forces this far from the clamp [m] (default 5 % of L).
+        steps: RK4 steps of the fit's forward model.
+        known_tip: treat the file's ``[tip]`` wrench as known.
+        roughness_tau, sparsity, prune_z: Fourier penalties (``None``: the CLI's defaults).
+        probe: point forces: probe non-uniqueness (JSON key ``probe``).
+
+    Returns:
+        An :class:`Estimate`; ``converged`` is False (and the CLI would exit 1) when the
+        chosen fit did not converge.
+
+    Raises:
+        InputError: bad input (array shape, NaN, a missing rod key, points tip-first, options).
+        RodloadError: the estimate failed.
+
+    The GIL is released during the solve: threads estimating different shapes run in parallel.
+
+    >>> import numpy as np, rodload
+    >>> rod = {"length_m": 0.2, "diameter_m": 1.4e-3,
+    ...        "youngs_modulus_pa": 207e9, "shear_modulus_pa": 79e9}
+    >>> rodload.estimate(np.zeros((50, 3)), rod)
+    Traceback (most recent call last):
+    ...
+    rodload._errors.InputError: points: rows 1 and 2 are the same point (duplicated)
+    """
+    options = _options(
+        model, terms, alpha, known_base, tol_m, max_terms, keep_out_m, steps, known_tip,
+        roughness_tau, sparsity, prune_z, probe,
+    )
+    text, notes, library_s = _native.estimate(_points(points), as_scenario(rod), options)
+    return Estimate(text, notes, library_s)
+
+
+def estimate_many(
+    points: Sequence[npt.ArrayLike],
+    rod: ScenarioLike,
+    *,
+    model: str = "auto",
+    terms: Union[int, str, None] = None,
+    known_base: bool = False,
+    alpha: float = 0.01,
+    tol_m: Optional[float] = None,
+    max_terms: int = 6,
+    keep_out_m: Optional[float] = None,
+    steps: int = 100,
+    known_tip: bool = False,
+    roughness_tau: Optional[float] = None,
+    sparsity: Optional[float] = None,
+    prune_z: Optional[float] = None,
+    probe: bool = False,
+) -> List[Estimate]:
+    """:func:`estimate` of many shapes of one rod, on every core (Rust threads, rayon).
+
+    Returns the estimates in the order of ``points``. The first shape that fails (by index)
+    raises its exception, its message starting with ``points[i]``.
+    """
+    options = _options(
+        model, terms, alpha, known_base, tol_m, max_terms, keep_out_m, steps, known_tip,
+        roughness_tau, sparsity, prune_z, probe,
+    )
+    arrays = [_points(p, f"points[{i}]") for i, p in enumerate(points)]
+    results = _native.estimate_many(arrays, as_scenario(rod), options)
+    return [Estimate(text, notes, library_s) for text, notes, library_s in results]
+
+
+class Truth:
+    """A solved scenario (``rodload simulate``): the shape, the observed points, the contacts
+    and their forces. :meth:`to_dict` is ``truth.json``."""
+
+    __slots__ = (
+        "_doc",
+        "warnings",
+        "s_m",
+        "position_m",
+        "internal_force_n",
+        "internal_moment_nm",
+        "quaternion",
+        "points_m",
+        "points_true_m",
+        "points_true_s_m",
+        "points_nominal_s_m",
+        "outlier",
+    )
+
+    def __init__(
+        self,
+        text: str,
+        shape: _Array,
+        points: _Array,
+        behind: _Array,
+        outlier: Sequence[bool],
+        warnings: Sequence[str],
+    ) -> None:
+        self._doc: Dict[str, Any] = json.loads(text)
+        #: Pegs that touch nothing, and the like (the CLI prints them as warnings).
+        self.warnings: List[str] = list(warnings)
+        #: Arc lengths of the sampled shape [m], (M,) (``[solver] output_points``).
+        self.s_m: _Array = shape[:, 0]
+        #: Centreline p(s) [m], (M, 3).
+        self.position_m: _Array = shape[:, 1:4]
+        #: Internal force n(s), world frame [N], (M, 3) (left limits at point loads).
+        self.internal_force_n: _Array = shape[:, 4:7]
+        #: Internal moment m(s), world frame [N·m], (M, 3).
+        self.internal_moment_nm: _Array = shape[:, 7:10]
+        #: Material frame R(s) as unit quaternions (w, x, y, z), (M, 4).
+        self.quaternion: _Array = shape[:, 10:14]
+        #: The observed points d_i [m], (N, 3), clamp to tip: the input of :func:`estimate`.
+        self.points_m: _Array = points
+        #: The noise-free points behind them [m], (N, 3).
+        self.points_true_m: _Array = behind[:, 2:5]
+        #: Their true arc lengths s_i [m], (N,).
+        self.points_true_s_m: _Array = behind[:, 1]
+        #: Their nominal arc lengths s_i* [m], (N,).
+        self.points_nominal_s_m: _Array = behind[:, 0]
+        #: Which points are outliers, (N,) bool.
+        self.outlier: npt.NDArray[np.bool_] = np.asarray(outlier, dtype=bool)
+
+    @property
+    def name(self) -> str:
+        """The scenario's name."""
+        n: str = self._doc["scenario"]
+        return n
+
+    @property
+    def loads(self) -> List[Dict[str, Any]]:
+        """Every load acting (point loads, contact forces, the tip wrench), as in truth.json."""
+        return copy.deepcopy(self._doc["loads"])
+
+    @property
+    def contacts(self) -> List[Dict[str, Any]]:
+        """The peg contacts: peg, s_m, position_m, force_n, magnitude_n, gap_m, ..."""
+        return copy.deepcopy(self._doc["contacts"])
+
+    @property
+    def contact_s_m(self) -> _Array:
+        """Arc length of each contact [m], (C,)."""
+        return _rows(self._doc["contacts"], "s_m", 1).reshape(-1)
+
+    @property
+    def contact_force_n(self) -> _Array:
+        """Force of each contact on the rod, world frame [N], (C, 3)."""
+        return _rows(self._doc["contacts"], "force_n", 3)
+
+    @property
+    def base_force_n(self) -> _Array:
+        """The true base force n(0) [N], (3,)."""
+        return _vec(self._doc["base"]["force_n"])
+
+    def to_dict(self) -> Dict[str, Any]:
+        """``truth.json`` of ``rodload simulate`` as a dict (a copy)."""
+        return copy.deepcopy(self._doc)
+
+    def __getitem__(self, key: str) -> Any:
+        return copy.deepcopy(self._doc[key])
+
+    def __repr__(self) -> str:
+        return (
+            f"Truth(name={self.name!r}, points={len(self.points_m)}, contacts={len(self._doc['contacts'])}, "
+            f"base_force_n={self.base_force_n.tolist()})"
+        )
+
+
+def simulate(scenario: ScenarioLike) -> Truth:
+    """Solve a scenario (peg contact included) and observe it (``rodload simulate``).
+
+    Args:
+        scenario: a scenario TOML path, a dict of its tables, or a :class:`Scenario`.
+
+    Raises:
+        InputError: the scenario is invalid (the message names the key, the value, the fix).
+        RodloadError: the solve failed.
+
+    >>> import rodload
+    >>> rod = {"length_m": 0.2, "diameter_m": 1.4e-3,
+    ...        "youngs_modulus_pa": 207e9, "shear_modulus_pa": 79e9}
+    >>> truth = rodload.simulate({"rod": rod, "point_load": [{"s_m": 0.2, "force_n": [0.1, 0, 0]}]})
+    >>> truth.points_m.shape, round(float(truth.base_force_n[0]), 3)
+    ((98, 3), 0.1)
+    """
+    text, shape, points, behind, outlier, warnings = _native.simulate(as_scenario(scenario))
+    return Truth(text, shape, points, behind, outlier, warnings)
+
+
+def extract(
+    image: Union[npt.ArrayLike, str, "os.PathLike[str]"],
+    camera: Union[str, "os.PathLike[str]"],
+    rod: ScenarioLike,
+) -> _Array:
+    """The rod's points in a photograph (``rodload extract``, one view, default options).
+
+    Args:
+        image: an (H, W, 3) uint8 RGB array, or the path of a PNG or JPEG.
+        camera: the camera file (TOML, docs/camera.md).
+        rod: the rod (length, diameter, clamp): as for :func:`estimate`.
+
+    Returns:
+        The (N, 3) points [m], world frame, clamp to tip: the input of :func:`estimate`.
+    """
+    if isinstance(image, (str, os.PathLike)):
+        img: Any = os.fspath(image)
+    else:
+        img = np.ascontiguousarray(image)
+        if img.dtype != np.uint8 or img.ndim != 3:
+            raise InputError(
+                f"image: an array of shape {img.shape} and dtype {img.dtype}; expected (H, W, 3) uint8 RGB"
+            )
+    return _native.extract(img, os.fspath(camera), as_scenario(rod))

@@ -1,0 +1,65 @@
+# Stubs of the extension module rodload._native (crates/rodload-py/src/lib.rs).
+from typing import List, Optional, Sequence, Tuple, Union, final
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["Scenario", "Options", "estimate", "estimate_many", "simulate", "extract", "bench_library", "__version__"]
+__version__: str
+
+@final
+class Scenario:
+    """A validated scenario (a rod file is a scenario)."""
+
+    @staticmethod
+    def from_path(path: str) -> Scenario: ...
+    @staticmethod
+    def from_json(text: str, label: str = "<dict>") -> Scenario: ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def length_m(self) -> float: ...
+    @property
+    def source(self) -> str: ...
+
+@final
+class Options:
+    def __new__(
+        cls,
+        model: str = "auto",
+        terms: Optional[int] = None,
+        tol_m: Optional[float] = None,
+        alpha: float = 0.01,
+        known_base: bool = False,
+        max_terms: int = 6,
+        keep_out_m: Optional[float] = None,
+        steps: int = 100,
+        known_tip: bool = False,
+        roughness_tau: Optional[float] = None,
+        sparsity: Optional[float] = None,
+        prune_z: Optional[float] = None,
+        probe: bool = False,
+    ) -> Options: ...
+
+def estimate(
+    points: npt.NDArray[np.float64], scenario: Scenario, options: Options
+) -> Tuple[str, List[str], float]: ...
+def estimate_many(
+    points: Sequence[npt.NDArray[np.float64]], scenario: Scenario, options: Options
+) -> List[Tuple[str, List[str], float]]: ...
+def bench_library(
+    points: npt.NDArray[np.float64], scenario: Scenario, options: Options, repeats: int
+) -> Tuple[List[float], List[float]]: ...
+def simulate(
+    scenario: Scenario,
+) -> Tuple[
+    str,
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+    List[bool],
+    List[str],
+]: ...
+def extract(
+    image: Union[str, npt.NDArray[np.uint8]], camera: str, scenario: Scenario
+) -> npt.NDArray[np.float64]: ...

@@ -1,0 +1,388 @@
+//! `rodload._native`: the extension module behind the Python package `rodload`
+//! (python/rodload/, docs/python.md). Conversion code only: every estimate goes through
+//! [`rodload::api`], the code path of `rodload estimate`, so `Estimate.to_dict()` is the CLI's
+//! JSON. The GIL is released around every solve; errors carry the CLI's messages, as
+//! `rodload.InputError` (a `ValueError`) for bad input and `rodload.RodloadError` otherwise.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use nalgebra::Vector3;
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyType;
+use rayon::prelude::*;
+use rodload::api::{self, EstimateOptions};
+use rodload::cli::{ModelArg, Terms};
+use rodload::scenario::Scenario;
+
+/// The exception class `name` of `rodload._errors`, raised with `message` (`fallback` if the
+/// pure-Python part is not importable, e.g. the module loaded alone).
+fn raise(py: Python<'_>, name: &str, message: String, fallback: fn(String) -> PyErr) -> PyErr {
+    let class = py.import("rodload._errors").and_then(|m| m.getattr(name));
+    match class.ok().and_then(|c| c.cast_into::<PyType>().ok()) {
+        Some(t) => PyErr::from_type(t, message),
+        None => fallback(message),
+    }
+}
+
+/// `rodload.InputError` (a `ValueError`): the input is wrong, with the CLI's message.
+fn input_error(py: Python<'_>, e: &anyhow::Error) -> PyErr {
+    raise(py, "InputError", rodload::error::cli_message(e), PyValueError::new_err)
+}
+
+/// `rodload.RodloadError`: a solve failed, with the CLI's message.
+fn solve_error(py: Python<'_>, e: &anyhow::Error) -> PyErr {
+    raise(py, "RodloadError", rodload::error::cli_message(e), PyRuntimeError::new_err)
+}
+
+/// A validated scenario (a rod file is a scenario whose loads, pegs and observation the
+/// estimate ignores): `Scenario.from_path(path)` or `Scenario.from_json(text)`.
+#[pyclass(frozen, module = "rodload._native", name = "Scenario")]
+struct PyScenario {
+    inner: Arc<Scenario>,
+    label: String,
+}
+
+#[pymethods]
+impl PyScenario {
+    /// Read and validate a scenario (or rod) TOML file.
+    #[staticmethod]
+    fn from_path(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+        let s = py.detach(|| Scenario::from_path(&path)).map_err(|e| input_error(py, &e.into()))?;
+        Ok(Self { inner: Arc::new(s), label: path.display().to_string() })
+    }
+
+    /// Validate a scenario given as JSON text (a dict of the TOML's tables, `json.dumps`ed);
+    /// `label` names it in messages.
+    #[staticmethod]
+    #[pyo3(signature = (text, label = "<dict>"))]
+    fn from_json(py: Python<'_>, text: &str, label: &str) -> PyResult<Self> {
+        let parse = || -> anyhow::Result<Scenario> {
+            let value: serde_json::Value = serde_json::from_str(text)?;
+            let toml = toml::to_string(&value).map_err(|e| {
+                anyhow::anyhow!("{label}: {e} (a scenario holds numbers, strings, booleans, lists and tables; no None)")
+            })?;
+            Ok(Scenario::from_toml_str(&toml, Path::new(label))?)
+        };
+        let s = parse().map_err(|e| input_error(py, &e))?;
+        Ok(Self { inner: Arc::new(s), label: label.to_string() })
+    }
+
+    /// The scenario's name (the file stem unless set).
+    #[getter]
+    fn name(&self) -> String {
+        self.inner.name.clone()
+    }
+
+    /// The rod length L \[m\].
+    #[getter]
+    fn length_m(&self) -> f64 {
+        self.inner.rod.length_m
+    }
+
+    /// Where it came from: the path, or the label of the dict.
+    #[getter]
+    fn source(&self) -> String {
+        self.label.clone()
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Scenario(name={:?}, length_m={}, source={:?})", self.inner.name, self.inner.rod.length_m, self.label)
+    }
+}
+
+/// The options of an estimate, checked by the estimate (the CLI's flags and defaults).
+#[pyclass(frozen, module = "rodload._native", name = "Options")]
+struct PyOptions {
+    inner: EstimateOptions,
+}
+
+#[pymethods]
+impl PyOptions {
+    #[new]
+    #[pyo3(signature = (model = "auto", terms = None, tol_m = None, alpha = 0.01, known_base = false,
+        max_terms = 6, keep_out_m = None, steps = 100, known_tip = false, roughness_tau = None,
+        sparsity = None, prune_z = None, probe = false))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        model: &str,
+        terms: Option<usize>,
+        tol_m: Option<f64>,
+        alpha: f64,
+        known_base: bool,
+        max_terms: usize,
+        keep_out_m: Option<f64>,
+        steps: usize,
+        known_tip: bool,
+        roughness_tau: Option<f64>,
+        sparsity: Option<f64>,
+        prune_z: Option<f64>,
+        probe: bool,
+    ) -> PyResult<Self> {
+        let model = match model {
+            "auto" => ModelArg::Auto,
+            "dirac" => ModelArg::Dirac,
+            "fourier" => ModelArg::Fourier,
+            other => {
+                let e = anyhow::anyhow!("invalid model = {other:?}: give \"auto\", \"dirac\" or \"fourier\"");
+                return Err(input_error(py, &e));
+            }
+        };
+        let d = EstimateOptions::default();
+        Ok(Self {
+            inner: EstimateOptions {
+                model,
+                terms: terms.map(Terms::Count),
+                tol_m,
+                alpha,
+                known_base,
+                max_terms,
+                keep_out_m,
+                steps,
+                known_tip,
+                roughness_tau: roughness_tau.unwrap_or(d.roughness_tau),
+                sparsity: sparsity.unwrap_or(d.sparsity),
+                prune_z: prune_z.unwrap_or(d.prune_z),
+                probe,
+            },
+        })
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Options({:?})", self.inner)
+    }
+}
+
+/// An (N, 3) float64 array as points; anything else is an input error.
+fn points_of(py: Python<'_>, a: &PyReadonlyArray2<'_, f64>, origin: &str) -> PyResult<Vec<Vector3<f64>>> {
+    let shape = a.shape();
+    if shape[1] != 3 {
+        let e = anyhow::anyhow!(
+            "{origin}: an array of shape ({}, {}); expected (N, 3): one row x, y, z [m] per point, clamp to tip",
+            shape[0],
+            shape[1]
+        );
+        return Err(input_error(py, &e));
+    }
+    Ok(a.as_array().rows().into_iter().map(|r| Vector3::new(r[0], r[1], r[2])).collect())
+}
+
+/// Either failure of one estimate, classified.
+enum Failure {
+    Input(anyhow::Error),
+    Solve(anyhow::Error),
+}
+
+impl Failure {
+    fn into_py(self, py: Python<'_>) -> PyErr {
+        match self {
+            Self::Input(e) => input_error(py, &e),
+            Self::Solve(e) => solve_error(py, &e),
+        }
+    }
+}
+
+/// What one estimate returns to Python: the JSON text, the CLI's notes, and the time spent in
+/// the library for them \[s\] (the baseline of benches/python_overhead.py).
+type Estimated = (String, Vec<String>, f64);
+
+/// One estimate, without Python.
+fn run_one(s: &Scenario, points: Vec<Vector3<f64>>, origin: &str, o: &EstimateOptions) -> Result<Estimated, Failure> {
+    let start = std::time::Instant::now();
+    api::check_options(o).map_err(Failure::Input)?;
+    let observed = api::observed_points(points, s.rod.length_m, origin).map_err(Failure::Input)?;
+    let problem = api::problem(s, observed, origin, o).map_err(Failure::Input)?;
+    let (request, notes) = api::request(o, &problem).map_err(Failure::Input)?;
+    let t0 = std::time::Instant::now();
+    let run = api::solve(problem, &request, o).map_err(Failure::Solve)?;
+    let json = run.json(t0.elapsed().as_secs_f64()).map_err(|e| Failure::Solve(e.into()))?;
+    drop(run); // freeing the fit's matrices is part of the library's time
+    Ok((json, notes, start.elapsed().as_secs_f64()))
+}
+
+/// Estimate the loads of one shape: (the JSON of `rodload estimate`, its notes, the time in
+/// the library \[s\]). The GIL is released during the estimate.
+#[pyfunction]
+fn estimate(
+    py: Python<'_>,
+    points: PyReadonlyArray2<'_, f64>,
+    scenario: &PyScenario,
+    options: &PyOptions,
+) -> PyResult<Estimated> {
+    let p = points_of(py, &points, "points")?;
+    let (s, o) = (scenario.inner.clone(), options.inner.clone());
+    py.detach(move || run_one(&s, p, "points", &o)).map_err(|f| f.into_py(py))
+}
+
+/// Estimate many shapes on every core (rayon), the GIL released; the first failure (by
+/// index) is raised, its message prefixed with `points[i]`.
+#[pyfunction]
+fn estimate_many(
+    py: Python<'_>,
+    points: Vec<PyReadonlyArray2<'_, f64>>,
+    scenario: &PyScenario,
+    options: &PyOptions,
+) -> PyResult<Vec<Estimated>> {
+    let all = points
+        .iter()
+        .enumerate()
+        .map(|(i, a)| points_of(py, a, &format!("points[{i}]")))
+        .collect::<PyResult<Vec<_>>>()?;
+    let (s, o) = (scenario.inner.clone(), options.inner.clone());
+    let results: Vec<_> = py.detach(move || {
+        all.into_par_iter().enumerate().map(|(i, p)| run_one(&s, p, &format!("points[{i}]"), &o)).collect()
+    });
+    results.into_iter().map(|r| r.map_err(|f| f.into_py(py))).collect()
+}
+
+/// The library's own time per estimate of `points` \[s\], `repeats` times, without Python
+/// (the baseline of benches/python_overhead.py): `rodload::api::estimate` alone, and with its
+/// JSON text.
+#[pyfunction]
+fn bench_library(
+    py: Python<'_>,
+    points: PyReadonlyArray2<'_, f64>,
+    scenario: &PyScenario,
+    options: &PyOptions,
+    repeats: usize,
+) -> PyResult<(Vec<f64>, Vec<f64>)> {
+    let p = points_of(py, &points, "points")?;
+    let (s, o) = (scenario.inner.clone(), options.inner.clone());
+    py.detach(move || {
+        let (mut solve, mut with_json) = (Vec::new(), Vec::new());
+        for _ in 0..repeats {
+            let t0 = std::time::Instant::now();
+            let (run, _) = api::estimate(&s, p.clone(), "points", &o)?;
+            solve.push(t0.elapsed().as_secs_f64());
+            let json = run.json(0.0)?;
+            drop(run);
+            with_json.push(t0.elapsed().as_secs_f64());
+            std::hint::black_box(json);
+        }
+        Ok((solve, with_json))
+    })
+    .map_err(|e: anyhow::Error| solve_error(py, &e))
+}
+
+/// An (n, k) array of rows.
+fn matrix<'py, const K: usize>(
+    py: Python<'py>,
+    rows: impl ExactSizeIterator<Item = [f64; K]>,
+) -> Bound<'py, PyArray2<f64>> {
+    let n = rows.len();
+    let flat: Vec<f64> = rows.flatten().collect();
+    Array2::from_shape_vec((n, K), flat)
+        .map(|a| a.into_pyarray(py))
+        .unwrap_or_else(|_| PyArray2::zeros(py, [0, K], false))
+}
+
+/// What `simulate` returns to the Python side.
+type Simulated<'py> =
+    (String, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, Vec<bool>, Vec<String>);
+
+/// Solve a scenario (as `rodload simulate`): (truth.json's text, the shape as shape.csv's 14
+/// columns, the observed points (N, 3), behind them `nominal_s_m, s_m, x_m, y_m, z_m` (N, 5),
+/// which are outliers, warnings). The GIL is released during the solve.
+#[pyfunction]
+fn simulate<'py>(py: Python<'py>, scenario: &PyScenario) -> PyResult<Simulated<'py>> {
+    let (s, label) = (scenario.inner.clone(), scenario.label.clone());
+    let (gt, json, warnings) = py
+        .detach(move || -> anyhow::Result<_> {
+            let (gt, warnings) = api::simulate(&s, &label)?;
+            let json = rodload::output::truth_json(&s, &gt)?;
+            Ok((gt, json, warnings))
+        })
+        .map_err(|e| solve_error(py, &e))?;
+    let shape = matrix(
+        py,
+        gt.shape.iter().map(|st| {
+            let q = rodload::math::so3::matrix_to_quat(&st.r);
+            let (p, n, m) = (st.p_m, st.n_n, st.m_nm);
+            [st.s_m, p.x, p.y, p.z, n.x, n.y, n.z, m.x, m.y, m.z, q[0], q[1], q[2], q[3]]
+        }),
+    );
+    let o = &gt.observation;
+    let points = matrix(py, o.points_m.iter().map(|p| [p.x, p.y, p.z]));
+    let behind = matrix(
+        py,
+        (0..o.points_m.len()).map(|i| {
+            let c = o.clean_m[i];
+            [o.nominal_s_m[i], o.true_s_m[i], c.x, c.y, c.z]
+        }),
+    );
+    Ok((json, shape, points, behind, o.outlier.clone(), warnings))
+}
+
+/// Extract the rod's points from a photograph (as `rodload extract`, one view, its default
+/// options): an (H, W, 3) uint8 RGB array or an image path, the camera file, the scenario
+/// (rod length, diameter, clamp) → the (N, 3) points \[m\], clamp to tip. The GIL is released.
+#[pyfunction]
+fn extract<'py>(
+    py: Python<'py>,
+    image: &Bound<'py, PyAny>,
+    camera: PathBuf,
+    scenario: &PyScenario,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let img = if let Ok(path) = image.extract::<PathBuf>() {
+        rodload::commands::extract::read_image(&path).map_err(|e| input_error(py, &e))?
+    } else {
+        let a: PyReadonlyArray3<'_, u8> = image.extract().map_err(|_| {
+            input_error(py, &anyhow::anyhow!("image: give an (H, W, 3) uint8 RGB array or the path of a PNG or JPEG"))
+        })?;
+        let shape = a.shape();
+        if shape[2] != 3 {
+            let e = anyhow::anyhow!(
+                "image: shape ({}, {}, {}); expected (H, W, 3) RGB, uint8",
+                shape[0],
+                shape[1],
+                shape[2]
+            );
+            return Err(input_error(py, &e));
+        }
+        let bytes: Vec<u8> = a.as_array().iter().copied().collect();
+        image::RgbImage::from_raw(shape[1] as u32, shape[0] as u32, bytes)
+            .ok_or_else(|| input_error(py, &anyhow::anyhow!("image: its pixels do not match its shape")))?
+    };
+    let s = scenario.inner.clone();
+    let points = py
+        .detach(move || -> anyhow::Result<Vec<Vector3<f64>>> {
+            let file = rodload::camera::CameraFile::from_path(&camera)?;
+            let args = rodload::cli::ExtractArgs {
+                image: vec![],
+                camera: vec![camera.clone()],
+                rod: PathBuf::new(),
+                out: PathBuf::new(),
+                method: rodload::cli::MethodArg::Normal,
+                colour: None,
+                plane_normal: None,
+                points: None,
+                max_gap_px: None,
+                debug: None,
+            };
+            let opts = rodload::commands::extract::options(&args, &file)?;
+            let rod = rodload::commands::extract::rod_geometry(&s);
+            let ex = rodload::camera::extract(&img, &file.camera, &rod, &opts)
+                .map_err(|e| anyhow::Error::from(e).context("extracting the rod from the image"))?;
+            Ok(ex.points_m)
+        })
+        .map_err(|e| input_error(py, &e))?;
+    Ok(matrix(py, points.iter().map(|p| [p.x, p.y, p.z])))
+}
+
+/// The extension module.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyScenario>()?;
+    m.add_class::<PyOptions>()?;
+    m.add_function(wrap_pyfunction!(estimate, m)?)?;
+    m.add_function(wrap_pyfunction!(estimate_many, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(extract, m)?)?;
+    m.add_function(wrap_pyfunction!(bench_library, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

@@ -1,0 +1,101 @@
+"""The Python results against the CLI's files for the same input (the reference): an
+Estimate's to_dict() is `rodload estimate`'s JSON (every number to 1e-9 relative; in fact
+bit-identical, as both run the same code on the same doubles), a Truth's is `truth.json`."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+from typing import Any, Dict, List
+
+import numpy as np
+import pytest
+
+import rodload
+from conftest import PAPER, assert_same_json, run_cli, strip_elapsed, write_points_csv
+
+CASES: List[Dict[str, Any]] = [
+    {"case": "table1_test10", "model": "auto"},
+    {"case": "table1_test10", "model": "dirac"},
+    {"case": "table1_test10", "model": "fourier", "terms": 5},
+    {"case": "table1_test10", "model": "dirac", "terms": 1, "probe": True},
+    {"case": "table1_test10", "model": "dirac", "tol_m": 1e-4, "known_base": True},
+    {"case": "table1_test03", "model": "fourier"},
+    {"case": "table2_test2", "model": "auto"},
+    {"case": "fig5_three_loads", "model": "dirac", "alpha": 0.05},
+]
+
+
+def cli_flags(kw: Dict[str, Any]) -> List[str]:
+    out: List[str] = []
+    for k, v in kw.items():
+        flag = "--" + k.replace("_", "-")
+        if v is True:
+            out.append(flag)
+        elif v is not False:
+            out += [flag, str(v)]
+    return out
+
+
+@pytest.mark.parametrize("spec", CASES, ids=lambda s: "-".join(f"{v}" for v in s.values()))
+def test_estimate_equals_cli_json(spec: Dict[str, Any], cli: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    kw = dict(spec)
+    rod = PAPER / f"{kw.pop('case')}.toml"
+    points = rodload.simulate(rod).points_m
+    csv = tmp_path / "points.csv"
+    write_points_csv(csv, points)
+    out = tmp_path / "estimate.json"
+    r = run_cli(cli, ["estimate", "--rod", str(rod), "--points", str(csv), "--out", str(out), "--quiet", *cli_flags(kw)])
+    # Exit 1: the chosen fit did not converge, the JSON written all the same.
+    assert r.returncode in (0, 1) and out.exists(), r.stderr
+    expected = json.loads(out.read_text())
+    est = rodload.estimate(points, rod, **kw)
+    assert est.converged == (r.returncode == 0) == expected["converged"]
+    got = est.to_dict()
+    assert_same_json(strip_elapsed(expected), strip_elapsed(got), rel=1e-9)
+    # Every number of the JSON but the times is in fact the same double.
+    assert strip_elapsed(expected) == strip_elapsed(got)
+    # The attributes are the JSON's.
+    assert est.model == expected["model"] and est.terms == expected["terms"]
+    np.testing.assert_array_equal(est.s_m, [x["s_m"] for x in expected["loads"]])
+    np.testing.assert_array_equal(est.force_n, np.array([x["force_n"] for x in expected["loads"]]).reshape(-1, 3))
+    np.testing.assert_array_equal(est.base.force_n, expected["base"]["force_n"])
+    np.testing.assert_array_equal(est.resultant_n, expected["resultant"]["force_n"])
+    assert est.magnitude_sd_n.shape == est.s_m.shape
+
+
+def test_simulate_equals_cli_truth(cli: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    for case in ["table1_test10", "table2_test2"]:
+        path = PAPER / f"{case}.toml"
+        r = run_cli(cli, ["simulate", str(path), "--out", str(tmp_path / case), "--no-plot"])
+        assert r.returncode == 0, r.stderr
+        truth = rodload.simulate(path)
+        expected = json.loads((tmp_path / case / "truth.json").read_text())
+        assert strip_elapsed(expected) == strip_elapsed(truth.to_dict())
+        # points.csv and shape.csv hold 13 significant digits.
+        pts = np.loadtxt(tmp_path / case / "points.csv", delimiter=",", skiprows=1)
+        np.testing.assert_allclose(truth.points_m, pts, rtol=1e-11, atol=1e-15)
+        shape = np.loadtxt(tmp_path / case / "shape.csv", delimiter=",", skiprows=1)
+        np.testing.assert_allclose(truth.position_m, shape[:, 1:4], rtol=1e-11, atol=1e-15)
+        np.testing.assert_allclose(truth.internal_force_n, shape[:, 4:7], rtol=1e-11, atol=1e-12)
+        assert len(truth.contacts) == len(expected["contacts"])
+        np.testing.assert_array_equal(truth.contact_s_m, [c["s_m"] for c in expected["contacts"]])
+
+
+def test_estimate_many_equals_estimate() -> None:
+    rod = PAPER / "table1_test10.toml"
+    shapes = [rodload.simulate(PAPER / f"{c}.toml").points_m for c in ["table1_test10", "table1_test11", "table1_test12"]]
+    one = [rodload.estimate(p, rod, model="dirac") for p in shapes]
+    many = rodload.estimate_many(shapes, rod, model="dirac")
+    assert [strip_elapsed(e.to_dict()) for e in one] == [strip_elapsed(e.to_dict()) for e in many]
+
+
+def test_rod_as_dict_equals_rod_file() -> None:
+    path = PAPER / "table1_test10.toml"
+    tomllib = pytest.importorskip("tomllib")  # Python 3.11+; the dict form itself works on 3.9
+    doc = tomllib.loads(path.read_text())
+    points = rodload.simulate(path).points_m
+    by_file = rodload.estimate(points, path, model="dirac")
+    by_dict = rodload.estimate(points, doc, model="dirac")
+    by_rod_keys = rodload.estimate(points, {"rod": doc["rod"], "base": doc.get("base", {})}, model="dirac")
+    assert strip_elapsed(by_file.to_dict()) == strip_elapsed(by_dict.to_dict()) == strip_elapsed(by_rod_keys.to_dict())
