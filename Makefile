@@ -3,7 +3,7 @@ CARGO ?= cargo
 BIN := target/release/rodload
 SCENARIOS := $(wildcard scenarios/*.toml) $(wildcard scenarios/paper/*.toml)
 
-.PHONY: all build run test bench lint fmt clean paper-scenarios sweep regress baseline tune package
+.PHONY: all build run test bench lint fmt clean paper-scenarios sweep regress baseline tune package python-test
 
 all: build
 
@@ -29,6 +29,19 @@ run: build
 # the library crates' own tests and doc-tests too (crates/*), and tests/architecture.rs.
 test:
 	$(CARGO) test --release --workspace
+
+# Issue 27: the Python package (crates/rodload-py, docs/python.md) built into a fresh virtual
+# environment (target/python-venv) from this checkout, then tests/python (pytest; against the
+# CLI binary, hence `build`). Needs python3 >= 3.9 with pip and venv; maturin, numpy, pytest and
+# mypy come from PyPI.
+PYTHON ?= python3
+PY_VENV := target/python-venv
+python-test: build
+	rm -rf $(PY_VENV)
+	$(PYTHON) -m venv $(PY_VENV)
+	$(PY_VENV)/bin/python -m pip install -q --disable-pip-version-check "maturin>=1.9,<2" numpy pytest mypy
+	$(PY_VENV)/bin/python -m pip install -q --disable-pip-version-check --no-build-isolation .
+	$(PY_VENV)/bin/python -m pytest -q tests/python
 
 bench:
 	$(CARGO) bench

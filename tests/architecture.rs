@@ -109,6 +109,19 @@ fn the_camera_sees_no_truth_and_no_estimator() {
     );
 }
 
+/// The Python bindings (crates/rodload-py, docs/python.md) sit on top of the app, as the CLI
+/// does: no package depends on them, and they are not published.
+#[test]
+fn the_python_bindings_sit_on_top() {
+    for krate in ["rodload-rod", "rodload-contact", "rodload-estimate", "rodload-camera"] {
+        assert_none_of(krate, &["rodload-py"]);
+    }
+    assert!(!dependencies(&root()).contains("rodload-py"), "the app must not depend on the Python bindings");
+    let m = manifest(&root().join("crates/rodload-py"));
+    let publish = m.get("package").and_then(|p| p.get("publish")).and_then(toml::Value::as_bool);
+    assert_eq!(publish, Some(false), "crates/rodload-py is built by maturin, never published to crates.io");
+}
+
 /// Every package under crates/ is checked above; a new one has to be placed in the graph here.
 #[test]
 fn every_library_crate_has_its_rule() {
@@ -119,7 +132,7 @@ fn every_library_crate_has_its_rule() {
     names.sort();
     assert_eq!(
         names,
-        ["rodload-camera", "rodload-contact", "rodload-estimate", "rodload-rod"],
+        ["rodload-camera", "rodload-contact", "rodload-estimate", "rodload-py", "rodload-rod"],
         "add the new crate's rule to this file"
     );
 }

@@ -272,12 +272,11 @@ fn bench_library(
 fn matrix<'py, const K: usize>(
     py: Python<'py>,
     rows: impl ExactSizeIterator<Item = [f64; K]>,
-) -> Bound<'py, PyArray2<f64>> {
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let n = rows.len();
     let flat: Vec<f64> = rows.flatten().collect();
-    Array2::from_shape_vec((n, K), flat)
-        .map(|a| a.into_pyarray(py))
-        .unwrap_or_else(|_| PyArray2::zeros(py, [0, K], false))
+    let a = Array2::from_shape_vec((n, K), flat).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    Ok(a.into_pyarray(py))
 }
 
 /// What `simulate` returns to the Python side.
@@ -304,16 +303,16 @@ fn simulate<'py>(py: Python<'py>, scenario: &PyScenario) -> PyResult<Simulated<'
             let (p, n, m) = (st.p_m, st.n_n, st.m_nm);
             [st.s_m, p.x, p.y, p.z, n.x, n.y, n.z, m.x, m.y, m.z, q[0], q[1], q[2], q[3]]
         }),
-    );
+    )?;
     let o = &gt.observation;
-    let points = matrix(py, o.points_m.iter().map(|p| [p.x, p.y, p.z]));
+    let points = matrix(py, o.points_m.iter().map(|p| [p.x, p.y, p.z]))?;
     let behind = matrix(
         py,
         (0..o.points_m.len()).map(|i| {
             let c = o.clean_m[i];
             [o.nominal_s_m[i], o.true_s_m[i], c.x, c.y, c.z]
         }),
-    );
+    )?;
     Ok((json, shape, points, behind, o.outlier.clone(), warnings))
 }
 
@@ -370,7 +369,7 @@ fn extract<'py>(
             Ok(ex.points_m)
         })
         .map_err(|e| input_error(py, &e))?;
-    Ok(matrix(py, points.iter().map(|p| [p.x, p.y, p.z])))
+    matrix(py, points.iter().map(|p| [p.x, p.y, p.z]))
 }
 
 /// The extension module.

@@ -1,0 +1,49 @@
+"""rodload.extract against `rodload extract` on a photograph rendered by `rodload render`."""
+
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+import pytest
+
+import rodload
+from conftest import PAPER, ROOT, run_cli
+
+CAMERA = ROOT / "scenarios" / "cameras" / "paper_1080p.toml"
+ROD = PAPER / "table1_test14.toml"
+
+
+@pytest.fixture(scope="module")
+def photo(cli: pathlib.Path, tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
+    d = tmp_path_factory.mktemp("photo")
+    r = run_cli(cli, ["render", str(ROD), "--camera", str(CAMERA), "--out", str(d / "photo.png")])
+    assert r.returncode == 0, r.stderr
+    r = run_cli(cli, ["extract", "--image", str(d / "photo.png"), "--camera", str(CAMERA), "--rod", str(ROD),
+                      "--out", str(d / "points.csv")])
+    assert r.returncode == 0, r.stderr
+    return d
+
+
+def test_extract_equals_the_cli(photo: pathlib.Path) -> None:
+    expected = np.loadtxt(photo / "points.csv", delimiter=",", skiprows=1)
+    got = rodload.extract(photo / "photo.png", CAMERA, ROD)
+    assert got.shape == expected.shape and got.shape[1] == 3
+    np.testing.assert_allclose(got, expected, rtol=1e-11, atol=1e-15)  # the CSV's 13 digits
+    est = rodload.estimate(got, ROD, model="dirac")
+    assert est.converged
+
+
+def test_extract_from_an_array(photo: pathlib.Path) -> None:
+    image = pytest.importorskip("PIL.Image")
+    rgb = np.asarray(image.open(photo / "photo.png").convert("RGB"))
+    np.testing.assert_array_equal(rodload.extract(rgb, CAMERA, ROD), rodload.extract(photo / "photo.png", CAMERA, ROD))
+
+
+def test_extract_refuses_a_bad_image() -> None:
+    with pytest.raises(rodload.InputError, match=r"\(H, W, 3\) uint8"):
+        rodload.extract(np.zeros((10, 10), dtype=np.uint8), CAMERA, ROD)
+    with pytest.raises(rodload.InputError, match=r"\(H, W, 3\) uint8"):
+        rodload.extract(np.zeros((10, 10, 3)), CAMERA, ROD)
+    with pytest.raises(rodload.InputError, match="no_such.png"):
+        rodload.extract("no_such.png", CAMERA, ROD)
