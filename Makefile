@@ -33,15 +33,15 @@ test:
 # Issue 27: the Python package (crates/rodload-py, docs/python.md) built into a fresh virtual
 # environment (target/python-venv) from this checkout, then tests/python (pytest; against the
 # CLI binary, hence `build`). Needs python3 >= 3.9 with pip and venv; maturin, numpy, pytest and
-# mypy come from PyPI.
+# mypy come from PyPI (maturin's build backend runs `maturin` from the PATH, hence the venv's bin/).
 PYTHON ?= python3
 PY_VENV := target/python-venv
 python-test: build
 	rm -rf $(PY_VENV)
 	$(PYTHON) -m venv $(PY_VENV)
 	$(PY_VENV)/bin/python -m pip install -q --disable-pip-version-check "maturin>=1.9,<2" numpy pytest mypy
-	$(PY_VENV)/bin/python -m pip install -q --disable-pip-version-check --no-build-isolation .
-	$(PY_VENV)/bin/python -m pytest -q tests/python
+	PATH="$(abspath $(PY_VENV))/bin:$$PATH" $(PY_VENV)/bin/python -m pip install -q --disable-pip-version-check --no-build-isolation .
+	PATH="$(abspath $(PY_VENV))/bin:$$PATH" $(PY_VENV)/bin/python -m pytest -q tests/python
 
 bench:
 	$(CARGO) bench
