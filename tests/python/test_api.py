@@ -67,10 +67,10 @@ def test_stubs_match_the_module() -> None:
 
 
 def test_examples_type_check_strictly() -> None:
-    """mypy --strict on the examples and the typed API."""
+    """mypy --strict on the examples, the benchmark and the package's own source."""
     pytest.importorskip("mypy")
     targets = [str(p) for p in (ROOT / "examples" / "python").glob("*.py")]
-    targets += [str(ROOT / "benches" / "python_overhead.py")]
+    targets += [str(ROOT / "benches" / "python_overhead.py"), str(ROOT / "crates" / "rodload-py" / "python" / "rodload")]
     r = subprocess.run(
         [sys.executable, "-m", "mypy", "--strict", "--ignore-missing-imports", *targets],
         capture_output=True, text=True, check=False, cwd=str(ROOT / "tests"),

@@ -285,7 +285,8 @@ class Estimate:
     @property
     def loads(self) -> List[Dict[str, Any]]:
         """The reported loads as the JSON has them (one dict per load)."""
-        return copy.deepcopy(self._doc["loads"])
+        v: List[Dict[str, Any]] = copy.deepcopy(self._doc["loads"])
+        return v
 
     @property
     def point_s_m(self) -> Optional[_Array]:
@@ -486,12 +487,14 @@ class Truth:
     @property
     def loads(self) -> List[Dict[str, Any]]:
         """Every load acting (point loads, contact forces, the tip wrench), as in truth.json."""
-        return copy.deepcopy(self._doc["loads"])
+        v: List[Dict[str, Any]] = copy.deepcopy(self._doc["loads"])
+        return v
 
     @property
     def contacts(self) -> List[Dict[str, Any]]:
         """The peg contacts: peg, s_m, position_m, force_n, magnitude_n, gap_m, ..."""
-        return copy.deepcopy(self._doc["contacts"])
+        v: List[Dict[str, Any]] = copy.deepcopy(self._doc["contacts"])
+        return v
 
     @property
     def contact_s_m(self) -> _Array:
