@@ -103,6 +103,10 @@ def test_options_as_the_cli_says(points: np.ndarray, cli: pathlib.Path, tmp_path
         rodload.estimate(points, ROD, model="spline")
     with pytest.raises(rodload.InputError, match="invalid terms"):
         rodload.estimate(points, ROD, terms=-1)
+    with pytest.raises(rodload.InputError, match="invalid alpha = 'often'"):
+        rodload.estimate(points, ROD, alpha="often")  # type: ignore[arg-type]
+    with pytest.raises(rodload.InputError, match="invalid steps"):
+        rodload.estimate(points, ROD, steps=2.5)  # type: ignore[arg-type]
 
 
 def test_estimate_many_names_the_shape(points: np.ndarray) -> None:

@@ -105,6 +105,19 @@ def _points(points: npt.ArrayLike, name: str = "points") -> _Array:
     return a
 
 
+def _float(name: str, v: Any) -> float:
+    if isinstance(v, bool):
+        raise InputError(f"invalid {name} = {v!r}: give a number")
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        raise InputError(f"invalid {name} = {v!r}: give a number") from None
+
+
+def _maybe_float(name: str, v: Any) -> Optional[float]:
+    return None if v is None else _float(name, v)
+
+
 def _options(
     model: str,
     terms: Union[int, str, None],
@@ -130,18 +143,18 @@ def _options(
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
             raise InputError(f"invalid {name} = {v!r}: give a count (≥ 0)")
     return _native.Options(
-        model=model,
+        model=str(model),
         terms=None if terms is None else int(terms),
-        tol_m=None if tol_m is None else float(tol_m),
-        alpha=float(alpha),
+        tol_m=_maybe_float("tol_m", tol_m),
+        alpha=_float("alpha", alpha),
         known_base=bool(known_base),
         max_terms=int(max_terms),
-        keep_out_m=None if keep_out_m is None else float(keep_out_m),
+        keep_out_m=_maybe_float("keep_out_m", keep_out_m),
         steps=int(steps),
         known_tip=bool(known_tip),
-        roughness_tau=None if roughness_tau is None else float(roughness_tau),
-        sparsity=None if sparsity is None else float(sparsity),
-        prune_z=None if prune_z is None else float(prune_z),
+        roughness_tau=_maybe_float("roughness_tau", roughness_tau),
+        sparsity=_maybe_float("sparsity", sparsity),
+        prune_z=_maybe_float("prune_z", prune_z),
         probe=bool(probe),
     )
 
