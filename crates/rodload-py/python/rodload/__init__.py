@@ -429,6 +429,14 @@ def estimate_many(
 
     Returns the estimates in the order of ``points``. The first shape that fails (by index)
     raises its exception, its message starting with ``points[i]``.
+
+    >>> import rodload
+    >>> rod = {"length_m": 0.2, "diameter_m": 1.4e-3,
+    ...        "youngs_modulus_pa": 207e9, "shear_modulus_pa": 79e9}
+    >>> shapes = [rodload.simulate({"rod": rod, "point_load": [{"s_m": s, "force_n": [0.5, 0, 0]}]}).points_m
+    ...           for s in (0.1, 0.15)]
+    >>> [round(float(e.s_m[0]), 2) for e in rodload.estimate_many(shapes, rod, model="dirac")]
+    [0.1, 0.15]
     """
     options = _options(
         model, terms, alpha, known_base, tol_m, max_terms, keep_out_m, steps, known_tip,
