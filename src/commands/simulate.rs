@@ -8,7 +8,7 @@ use anyhow::Context;
 use crate::cli::EngineArg;
 use crate::engine::EngineKind;
 use crate::report::{self, plot};
-use crate::{output, scenario::Scenario, truth};
+use crate::{output, scenario::Scenario};
 
 /// Run `rodload simulate`.
 pub fn run(
@@ -39,14 +39,10 @@ pub fn run(
         scenario = scenario.at_frame(0)?;
         scenario.name = name;
     }
-    let mut gt = truth::solve(&scenario).with_context(|| format!("solving scenario {}", scenario_path.display()))?;
-    let idle = crate::engine::idle_pegs(&scenario, &gt);
+    let (gt, idle) = crate::api::simulate(&scenario, &scenario_path.display().to_string())?;
     anyhow::ensure!(!strict || idle.is_empty(), "{} (--strict makes this an error; nothing written)", idle.join("; "));
     for w in &idle {
         eprintln!("warning: {}: {w}", scenario.name);
-    }
-    if !scenario.cameras.is_empty() {
-        gt.observation = crate::render::observe_scenario(&scenario, &gt, &scenario.observation)?;
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating output directory {}", out.display()))?;
     output::write_shape_csv(&out.join("shape.csv"), &gt.shape)?;
@@ -87,10 +83,7 @@ fn write_sequence(scenario: &Scenario, frames: usize, out: &Path) -> anyhow::Res
     let mut w = output::SequenceWriter::create(out)?;
     for f in 0..frames {
         let sc = scenario.at_frame(f)?;
-        let mut gt = truth::solve(&sc).with_context(|| format!("solving frame {f} of {}", scenario.name))?;
-        if !sc.cameras.is_empty() {
-            gt.observation = crate::render::observe_scenario(&sc, &gt, &sc.observation)?;
-        }
+        let (gt, _) = crate::api::simulate(&sc, &format!("frame {f} of {}", scenario.name))?;
         let loads: Vec<_> = crate::trial::truth_forces(&gt).iter().map(|p| (p.s_m, p.force_n)).collect();
         w.frame(f, &gt.observation.points_m, &loads)
             .with_context(|| format!("writing {}/frames.csv", out.display()))?;

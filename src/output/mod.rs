@@ -34,7 +34,7 @@ pub use lobes::{
     significant_lobes,
 };
 pub use track::{FRAMES_TRUTH_HEADER, SequenceWriter, TRACK_CSV_HEADER, start_name, track_csv_rows, track_json_line};
-pub use truth::write_truth_json;
+pub use truth::{truth_json, write_truth_json};
 
 type V3 = [f64; 3];
 
