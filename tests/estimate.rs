@@ -1013,3 +1013,47 @@ fn held_jacobian_reaches_the_optimum_of_fresh_linearisations() {
         }
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// Issue 26 item 5: Fourier on an unloaded rod.
+
+/// An unloaded nitinol wire (examples/nitinol's rod, no load) seen with 1 µm noise: the truth
+/// is no load at all. Fourier at a fixed order with the clamp known listed noise-level lobes
+/// as loads, some with `magnitude_sd_n: null` (5 µN at N = 21; 560, 329 and 94 µN at N = 8,
+/// the last without a 1-σ). Every load must carry its 1-σ and be significant against it, and
+/// on this rod there are none.
+#[test]
+fn issue_26_fourier_on_an_unloaded_rod_reports_no_load() {
+    let tmp = Scratch::in_suite("estimate", "issue_26_fourier_on_an_unloaded_rod_reports_no_load");
+    let rod = tmp.write(
+        "wire.toml",
+        "[rod]\nlength_m = 0.15\ndiameter_m = 0.5e-3\nyoungs_modulus_pa = 75e9\nshear_modulus_pa = 28.8e9\n\
+         [observation]\npoints = 76\nnoise_sd_m = 1e-6\n",
+    );
+    let gt = truth::solve(&Scenario::from_path(&rod).expect("rod")).expect("solve");
+    assert!(gt.contacts.is_empty());
+    let points = tmp.path("points.csv");
+    write_points(&points, &gt.observation.points_m);
+    for terms in ["8", "21"] {
+        let out = tmp.path(&format!("n{terms}.json"));
+        let o = Command::new(env!("CARGO_BIN_EXE_rodload"))
+            .args(["estimate", "--model", "fourier", "--known-base", "--terms", terms, "--rod"])
+            .arg(&rod)
+            .arg("--points")
+            .arg(&points)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .expect("run rodload");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "N = {terms}: {stderr}");
+        let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).expect("read")).expect("JSON");
+        // Every lobe now has its 1-σ, so none can pass the test by lacking one.
+        for lobe in j["lobes"].as_array().expect("lobes") {
+            assert!(lobe["magnitude_sd_n"].as_f64().is_some_and(f64::is_finite), "N = {terms}: {lobe}");
+        }
+        let loads = j["loads"].as_array().expect("loads");
+        assert!(loads.is_empty(), "N = {terms}: an unloaded rod, yet loads {loads:?}\n{stderr}");
+        assert!(stderr.contains(&format!("Fourier N = {terms}: 0 loads")), "{stderr}");
+    }
+}

@@ -112,8 +112,9 @@ pub fn fourier_json(e: &FourierSummary) -> Result<String, serde_json::Error> {
         keep_out_m: problem.keep_out_m,
         loads: significant.iter().map(|&i| peak_json(i)).collect(),
         loads_rule: format!(
-            "the lobes whose integral |∫f ds| is at least {SIGNIFICANT_Z} times its 1-σ (where computed) and at least \
-             {:.0}% of the largest lobe's; every lobe is under `lobes`",
+            "the lobes whose integral |∫f ds| is at least {SIGNIFICANT_Z} times its 1-σ (`magnitude_sd_exact_n` of \
+             `conditioning.loads` where computed, else `magnitude_sd_n`; a lobe without a 1-σ is not a load) and at \
+             least {:.0}% of the largest lobe's; every lobe is under `lobes`",
             100.0 * SIGNIFICANT_FRACTION
         ),
         lobes: (0..fit.peaks.len()).map(peak_json).collect(),

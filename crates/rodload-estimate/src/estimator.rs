@@ -27,8 +27,9 @@ pub const MIN_STEPS: usize = 10;
 pub const DEFAULT_KEEP_OUT_FRACTION: f64 = 0.05;
 /// The keep-out must stay below this fraction of the rod's length.
 pub const MAX_KEEP_OUT_FRACTION: f64 = 0.9;
-/// Fourier peaks that get uncertainties.
-pub const REPORTED_PEAKS: usize = 8;
+/// Fourier peaks that get uncertainties: all of them (a lobe without its 1-σ is never a
+/// reported load, [`crate::loads::significant_lobes`]; each costs one quadratic form).
+pub const REPORTED_PEAKS: usize = usize::MAX;
 
 /// What is known of a rod besides its observed shape, and the fit's settings. Each setter
 /// checks its value and says what is wrong by the parameter's name.

@@ -45,16 +45,25 @@ pub fn lobe_s_sd_m(fit: &FourierFit, uncertainty: Option<&FitUncertainty>, i: us
     uncertainty_at(uncertainty, fit.peaks.get(i)?.s_m).and_then(|l| l.s_sd_m).filter(|x| x.is_finite())
 }
 
+/// The 1-σ that decides whether Fourier lobe `i` is a load \[N\]: the one with the penalty's
+/// exact Hessian ((V1) of [`crate::conditioning`]; the Gauss–Newton sandwich understates the
+/// variance of a sparse fit) where computed, else the Gauss–Newton one; None where neither is.
+pub fn lobe_significance_sd_n(fit: &FourierFit, uncertainty: Option<&FitUncertainty>, i: usize) -> Option<f64> {
+    let u = uncertainty_at(uncertainty, fit.peaks.get(i)?.s_m)?;
+    u.magnitude_sd_exact_n.filter(|x| x.is_finite()).or(Some(u.magnitude_sd_n).filter(|x| x.is_finite()))
+}
+
 /// The significant lobes of a Fourier fit, as indices into `fit.peaks` (highest peak first):
-/// |∫f ds| ≥ [`SIGNIFICANT_Z`] × its 1-σ where that is known, and ≥ [`SIGNIFICANT_FRACTION`]
-/// of the largest lobe integral.
+/// |∫f ds| ≥ [`SIGNIFICANT_Z`] × its 1-σ ([`lobe_significance_sd_n`]), and ≥
+/// [`SIGNIFICANT_FRACTION`] of the largest lobe integral. A lobe without a 1-σ is not a load
+/// (issue 26: an unloaded rod listed noise-level lobes with `magnitude_sd_n: null`).
 pub fn significant_lobes(fit: &FourierFit, uncertainty: Option<&FitUncertainty>) -> Vec<usize> {
     let largest = fit.peaks.iter().map(|p| p.force_n.norm()).fold(0.0, f64::max);
     (0..fit.peaks.len())
         .filter(|&i| {
             let m = fit.peaks[i].force_n.norm();
             let big = m > 0.0 && m >= SIGNIFICANT_FRACTION * largest;
-            let sure = lobe_sd_n(fit, uncertainty, i).is_none_or(|sd| m >= SIGNIFICANT_Z * sd);
+            let sure = lobe_significance_sd_n(fit, uncertainty, i).is_some_and(|sd| m >= SIGNIFICANT_Z * sd);
             big && sure
         })
         .collect()
