@@ -212,19 +212,20 @@ impl ObservedPoints {
         let var = noise.var_m2.map(|v| v.max(1e-2 * scale).max(floor));
         let threshold = -2.0 * (OUTLIER_ALPHA / n as f64).ln();
         let frames = crate::selection::normal_frames(&self.points_m);
-        // The statistic of point `keep[j]` against the cubic through its kept neighbours.
-        let stat = |keep: &[usize], j: usize| -> Option<f64> {
-            let pts: Vec<Vector3<f64>> = keep.iter().map(|&i| self.points_m[i]).collect();
-            let slots: Vec<f64> = keep.iter().map(|&i| self.slot[i] as f64).collect();
-            let (e, c) = cubic_deviation(&pts, &slots, j)?;
-            Some((0..2).map(|k| e.dot(&frames[keep[j]][k]).powi(2) / (var[k] * (1.0 + c))).sum())
+        // The statistic of point j of a kept list of `len` points (`at(j)`: its index into the
+        // input) against the cubic through its kept neighbours; only the few near j are read.
+        let stat = |len: usize, at: &dyn Fn(usize) -> usize, j: usize| -> Option<f64> {
+            let (e, c) = cubic_deviation(len, |i| self.points_m[at(i)], |i| self.slot[at(i)] as f64, j)?;
+            Some((0..2).map(|k| e.dot(&frames[at(j)][k]).powi(2) / (var[k] * (1.0 + c))).sum())
+        };
+        // The clamp's point scores 0: it is never dropped. It registers the base (without it
+        // a free base and a load by the clamp trade against each other).
+        let score = |keep: &[usize], j: usize| {
+            if keep[j] == 0 { 0.0 } else { stat(keep.len(), &|i| keep[i], j).unwrap_or(0.0) }
         };
         let mut keep: Vec<usize> = (0..n).collect();
+        let mut stats: Vec<f64> = (0..n).map(|j| score(&keep, j)).collect();
         while self.dropped.len() < max_drop && keep.len() > 2 * CUBIC_NEIGHBOURS {
-            // The first point, the clamp's, is never dropped: it registers the base (without
-            // it a free base and a load by the clamp trade against each other).
-            let stats: Vec<f64> =
-                (0..keep.len()).map(|j| if keep[j] == 0 { 0.0 } else { stat(&keep, j).unwrap_or(0.0) }).collect();
             let Some((j, &top)) = stats.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)) else { break };
             if top <= threshold {
                 break;
@@ -238,15 +239,24 @@ impl ObservedPoints {
             let drop = (lo..=hi)
                 .filter(|&k| stats[k] > threshold)
                 .map(|k| {
-                    let mut rest = keep.clone();
-                    rest.remove(k);
-                    let sum: f64 = (lo..hi).filter(|&m| rest[m] != 0).filter_map(|m| stat(&rest, m)).sum();
+                    // `keep` without its entry k, read in place.
+                    let rest = |m: usize| if m < k { keep[m] } else { keep[m + 1] };
+                    let sum: f64 =
+                        (lo..hi).filter(|&m| rest(m) != 0).filter_map(|m| stat(keep.len() - 1, &rest, m)).sum();
                     (sum, k)
                 })
                 .min_by(|a, b| a.0.total_cmp(&b.0))
                 .map_or(j, |(_, k)| k);
             self.dropped.push(keep[drop]);
             keep.remove(drop);
+            // Only the statistics whose cubic read the removed point change: those within
+            // CUBIC_NEIGHBOURS of it (the end windows included), recomputed with a margin.
+            stats.remove(drop);
+            let from = drop.saturating_sub(CUBIC_NEIGHBOURS + 2);
+            let to = (drop + CUBIC_NEIGHBOURS + 2).min(keep.len());
+            for m in from..to {
+                stats[m] = score(&keep, m);
+            }
         }
         if self.dropped.is_empty() {
             return;
@@ -398,22 +408,27 @@ const CUBIC_NEIGHBOURS: usize = 6;
 /// The deviation of point j from the cubic (in the slot index) through its
 /// [`CUBIC_NEIGHBOURS`] nearest neighbours, and the cubic's prediction variance factor c_j at
 /// it (module doc of [`ObservedPoints::drop_outliers`]). None when the fit is singular.
-fn cubic_deviation(pts: &[Vector3<f64>], slots: &[f64], j: usize) -> Option<(Vector3<f64>, f64)> {
-    let n = pts.len();
+/// `n` points, read through `pt` and `slot` by index (only the few around j are read).
+fn cubic_deviation(
+    n: usize,
+    pt: impl Fn(usize) -> Vector3<f64>,
+    slot: impl Fn(usize) -> f64,
+    j: usize,
+) -> Option<(Vector3<f64>, f64)> {
     let lo = j.saturating_sub(CUBIC_NEIGHBOURS / 2).min(n - CUBIC_NEIGHBOURS - 1);
-    let nb: Vec<usize> = (lo..=lo + CUBIC_NEIGHBOURS).filter(|&i| i != j).collect();
     let mut xtx = nalgebra::Matrix4::<f64>::zeros();
     let mut xty = nalgebra::Matrix4x3::<f64>::zeros();
-    for &i in &nb {
-        let t = (slots[i] - slots[j]) / CUBIC_NEIGHBOURS as f64;
+    let sj = slot(j);
+    for i in (lo..=lo + CUBIC_NEIGHBOURS).filter(|&i| i != j) {
+        let t = (slot(i) - sj) / CUBIC_NEIGHBOURS as f64;
         let x = nalgebra::Vector4::new(1.0, t, t * t, t * t * t);
         xtx += x * x.transpose();
-        xty += x * pts[i].transpose();
+        xty += x * pt(i).transpose();
     }
     let inv = xtx.try_inverse()?;
     let coef = inv * xty;
     let predicted = Vector3::new(coef[(0, 0)], coef[(0, 1)], coef[(0, 2)]);
-    Some((pts[j] - predicted, inv[(0, 0)]))
+    Some((pt(j) - predicted, inv[(0, 0)]))
 }
 
 /// The arc length through the points \[m\]: [`arc_span_m`]'s chords, each lengthened by the arc
