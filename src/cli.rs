@@ -228,6 +228,10 @@ pub struct EstimateArgs {
     /// Draw the data, the fitted shape and the estimated loads (the paper's Fig. 4) here.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// Write the fitted rod's internal force n(s), moment m(s) and surface bending stress here
+    /// (CSV, SI, global frame; the same table as the JSON's `profile`; docs/cli.md).
+    #[arg(long)]
+    pub profile: Option<PathBuf>,
     /// Dirac: probe non-uniqueness (refit from 2N + 2 perturbed starts; JSON key `probe`:
     /// the spread of the solutions within the tolerance).
     #[arg(long)]

@@ -164,6 +164,29 @@ pub fn run(args: &EstimateArgs) -> anyhow::Result<bool> {
     Ok(converged)
 }
 
+/// The fitted rod's n(s), m(s) and bending stress (the JSON's `profile`), written to
+/// `--profile` when asked. A failed integration is a warning, or an error with `--profile`.
+fn profile(
+    args: &EstimateArgs,
+    problem: &FitProblem,
+    layout: &crate::estimate::layout::ParamLayout,
+    params: &crate::estimate::problem::FitParams,
+    ev: &crate::estimate::problem::Evaluation,
+) -> anyhow::Result<Option<output::Profile>> {
+    match (output::Profile::of_fit(problem, layout, params, ev), &args.profile) {
+        (Ok(p), Some(path)) => {
+            p.write_csv(path)?;
+            Ok(Some(p))
+        }
+        (Ok(p), None) => Ok(Some(p)),
+        (Err(e), Some(_)) => Err(anyhow::Error::from(e).context("integrating the fitted rod for `--profile`")),
+        (Err(e), None) => {
+            eprintln!("warning: no `profile` in the JSON: integrating the fitted rod failed: {e}");
+            Ok(None)
+        }
+    }
+}
+
 /// The JSON, plot and summary of a Fourier estimate.
 fn write_fourier(
     args: &EstimateArgs,
@@ -174,7 +197,15 @@ fn write_fourier(
     elapsed_s: f64,
 ) -> anyhow::Result<()> {
     let (fit, unc) = (&c.fit, c.uncertainty.as_ref());
-    let json = output::fourier_json(&output::FourierSummary { problem, chosen: c, selection, noise_rms_m, elapsed_s })?;
+    let prof = profile(args, problem, &fit.layout, &fit.params, &fit.report.evaluation)?;
+    let json = output::fourier_json(&output::FourierSummary {
+        problem,
+        chosen: c,
+        selection,
+        noise_rms_m,
+        elapsed_s,
+        profile: prof.as_ref(),
+    })?;
     if let Some(p) = &args.plot {
         let forces: Vec<_> =
             output::significant_lobes(fit, unc).into_iter().map(|i| (fit.peaks[i].s_m, fit.peaks[i].force_n)).collect();
@@ -197,6 +228,9 @@ fn write_fourier(
                 adequate: Some(c.adequacy.consistent),
             })
         );
+        if let Some(p) = &prof {
+            eprint!("{}", p.most_stressed_note(problem.rod.length_m));
+        }
         if let Some(u) = unc
             && let (Some(sd), Some(total)) = (u.resultant_sd_n, u.resultant_sd_total_n())
         {
@@ -237,6 +271,7 @@ fn write_dirac(
         let tol = d.seq.tolerance_m.unwrap_or_else(|| dirac::default_tolerance_m(&problem.observed.points_m));
         dirac::probe(problem, fit, tol, opts)
     });
+    let prof = profile(args, problem, &fit.layout, &fit.params, &fit.report.evaluation)?;
     let summary = output::EstimateSummary {
         fit,
         problem,
@@ -252,6 +287,7 @@ fn write_dirac(
         probe: probe.as_ref(),
         selection,
         noise_correlation: d.seq.noise_correlation.as_ref(),
+        profile: prof.as_ref(),
     };
     let json = output::estimate_json(&summary)?;
     if let Some(p) = &args.plot {
@@ -274,6 +310,9 @@ fn write_dirac(
                 adequate: Some(d.adequacy.consistent),
             })
         );
+        if let Some(p) = &prof {
+            eprint!("{}", p.most_stressed_note(problem.rod.length_m));
+        }
         // z_{α/2} of the count test's rule (1 % for a fixed count).
         let alpha = match d.rule() {
             Some(dirac::CountRule::FTest { alpha }) => alpha,

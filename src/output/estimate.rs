@@ -223,7 +223,7 @@ pub(super) fn conditioning_json(
 }
 
 #[derive(Serialize)]
-struct EstimateJson {
+struct EstimateJson<'a> {
     #[serde(flatten)]
     header: FitHeaderJson,
     /// Tolerance of the sequential procedure \[m\] (null for a fixed number of terms).
@@ -248,6 +248,9 @@ struct EstimateJson {
     /// The residual noise model the count test used (null for a fixed count or the tolerance
     /// rule).
     noise_correlation: Option<NoiseCorrelationJson>,
+    /// n(s), m(s) and the bending stress of the fitted rod (`output::profile`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    profile: Option<super::profile::ProfileJson<'a>>,
 }
 
 /// `selection_rule` of an estimate's JSON.
@@ -328,6 +331,8 @@ pub struct EstimateSummary<'a> {
     pub selection: Option<&'a crate::estimate::auto::Selection>,
     /// The residual noise model of the count test, if it ran.
     pub noise_correlation: Option<&'a crate::estimate::selection::CorrelatedNoise>,
+    /// The fitted rod's internal loads, if computed.
+    pub profile: Option<&'a super::Profile>,
 }
 
 /// The JSON text of an estimate.
@@ -380,6 +385,7 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
             rho: c.rho,
             correlation_length_m: c.correlation_points() * h,
         }),
+        profile: e.profile.map(super::Profile::json),
     };
     serde_json::to_string_pretty(&doc)
 }

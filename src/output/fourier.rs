@@ -30,7 +30,7 @@ struct SampleJson {
 }
 
 #[derive(Serialize)]
-struct FourierJson {
+struct FourierJson<'a> {
     #[serde(flatten)]
     header: FitHeaderJson,
     roughness_tau: f64,
@@ -56,6 +56,9 @@ struct FourierJson {
     /// The 4N + 2 coefficients in the order of eq. (9) [N/m].
     coefficients: Vec<f64>,
     conditioning: Option<ConditioningJson>,
+    /// n(s), m(s) and the bending stress of the fitted rod (`output::profile`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    profile: Option<super::profile::ProfileJson<'a>>,
 }
 
 /// What a Fourier estimate reports, gathered by the caller.
@@ -70,6 +73,8 @@ pub struct FourierSummary<'a> {
     pub noise_rms_m: f64,
     /// Wall time \[s\].
     pub elapsed_s: f64,
+    /// The fitted rod's internal loads, if computed.
+    pub profile: Option<&'a super::Profile>,
 }
 
 /// The JSON text of a Fourier estimate.
@@ -129,6 +134,7 @@ pub fn fourier_json(e: &FourierSummary) -> Result<String, serde_json::Error> {
             .copied()
             .collect(),
         conditioning: conditioning_json(uncertainty, Some(&keep)),
+        profile: e.profile.map(super::Profile::json),
     };
     serde_json::to_string_pretty(&doc)
 }

@@ -9,7 +9,8 @@
 //! - `truth`: `truth.json`;
 //! - `estimate`: a sliding-Dirac estimate's JSON and the parts every estimate's JSON shares;
 //! - `fourier`: a Fourier estimate's JSON;
-//! - `lobes`: which loads an estimate reports (significant lobes, summary lines).
+//! - `lobes`: which loads an estimate reports (significant lobes, summary lines);
+//! - `profile`: the fitted rod's n(s), m(s) and bending stress (`profile`, `--profile`).
 //!
 //! The pictures (`shape.png`, the estimate panels) are built in `report::pictures`, re-exported
 //! here under their former paths.
@@ -21,6 +22,7 @@ mod estimate;
 mod files;
 mod fourier;
 mod lobes;
+mod profile;
 mod truth;
 
 pub use crate::report::pictures::{fitted_picture, shape_picture};
@@ -31,6 +33,7 @@ pub use lobes::{
     SIGNIFICANT_FRACTION, SIGNIFICANT_Z, dirac_load_lines, fourier_load_lines, lobe_s_sd_m, lobe_sd_n,
     significant_lobes,
 };
+pub use profile::{PROFILE_HEADER, PROFILE_INTERVALS, Profile, ProfileRow};
 pub use truth::write_truth_json;
 
 type V3 = [f64; 3];

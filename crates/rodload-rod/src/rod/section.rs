@@ -72,6 +72,26 @@ impl Section {
         }
     }
 
+    /// The largest bending stress over the section's surface \[Pa\] under the bending moments
+    /// `m_x_nm`, `m_y_nm` about the local x and y axes (the material frame's components of the
+    /// internal moment m; the torsion m_z adds shear, not normal stress):
+    ///
+    /// ```text
+    /// circle:    σ = |m_⊥| c / I,   m_⊥ = (m_x² + m_y²)^½, c = d/2, I = π d⁴/64
+    /// rectangle: σ = |m_x| (h/2) / I_x + |m_y| (w/2) / I_y      (at a corner)
+    /// ```
+    /// (beam theory: the normal stress is linear across the section, M c / I at the fibre
+    /// farthest from the neutral axis).
+    pub fn bending_stress_pa(&self, m_x_nm: f64, m_y_nm: f64) -> f64 {
+        let (ix, iy) = self.second_moments_m4();
+        match *self {
+            Section::Circle { diameter_m: d } => m_x_nm.hypot(m_y_nm) * (d / 2.0) / ix,
+            Section::Rectangle { width_m: w, height_m: h } => {
+                m_x_nm.abs() * (h / 2.0) / ix + m_y_nm.abs() * (w / 2.0) / iy
+            }
+        }
+    }
+
     /// Radius of the smallest circle around the section \[m\] (for contact geometry).
     pub fn outer_radius_m(&self) -> f64 {
         match *self {
@@ -218,6 +238,24 @@ mod tests {
         let s = Section::Rectangle { width_m: 4e-3, height_m: 4e-3 };
         let a4 = 4e-3f64.powi(4);
         assert!((s.torsion_constant_m4() / a4 - 0.1406).abs() < 2e-3);
+    }
+
+    #[test]
+    fn bending_stress_is_the_moment_over_the_section_modulus() {
+        // Handbook section moduli (Roark, Table 9.1): solid circle Z = π d³/32, rectangle bent
+        // about its width Z = w h²/6; σ = M / Z.
+        let d = 1.4e-3;
+        let c = Section::Circle { diameter_m: d };
+        let z_circle = PI * d.powi(3) / 32.0;
+        let sigma = c.bending_stress_pa(0.03, -0.04);
+        assert!((sigma - 0.05 / z_circle).abs() <= 1e-12 * sigma, "{sigma}");
+        let (w, h) = (4e-3, 1e-3);
+        let r = Section::Rectangle { width_m: w, height_m: h };
+        let sigma_x = r.bending_stress_pa(0.02, 0.0);
+        assert!((sigma_x - 0.02 / (w * h * h / 6.0)).abs() <= 1e-12 * sigma_x);
+        // Both moments: the corner carries the two peaks at once.
+        let both = r.bending_stress_pa(0.02, -0.01);
+        assert!((both - sigma_x - 0.01 / (h * w * w / 6.0)).abs() <= 1e-12 * both);
     }
 
     #[test]
