@@ -169,8 +169,9 @@ pub struct EstimateArgs {
     /// the tip wrench with --known-tip) are read, never its pegs or other loads.
     #[arg(long)]
     pub rod: PathBuf,
-    /// Observed points, CSV with header `x_m,y_m,z_m`, ordered base to tip (with `--image`:
-    /// where the extracted points are written, default IMAGE.points.csv).
+    /// Observed points, CSV with header `x_m,y_m,z_m` (or `x_m,z_m` / `y_m,z_m` for points in
+    /// that plane; optionally then `sigma_m`, each point's 1-σ, as weights), ordered base to
+    /// tip (with `--image`: where the extracted points are written, default IMAGE.points.csv).
     #[arg(long, required_unless_present = "image", default_value = IMAGE_POINTS, hide_default_value = true)]
     pub points: PathBuf,
     /// From a photograph: extract the points first (`rodload extract`).

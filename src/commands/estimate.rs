@@ -130,6 +130,19 @@ pub fn run(args: &EstimateArgs) -> anyhow::Result<bool> {
     if !args.quiet {
         let o = &problem.observed;
         eprint!("{}", summary_text::observed_note(o.dropped(), o.covered_m(), problem.rod.length_m));
+        if let Some(plane) = o.plane_assumed() {
+            eprintln!(
+                "note: {origin} has two coordinate columns: the points are taken in {}, as the rod's bending plane",
+                plane.describe()
+            );
+        }
+        if let Some(sigma) = o.sigma_m() {
+            let (lo, hi) = sigma.iter().fold((f64::INFINITY, 0.0_f64), |(a, b), &s| (a.min(s), b.max(s)));
+            eprintln!(
+                "note: sigma_m from {lo:.2e} to {hi:.2e} m: each point weighted by median(sigma_m)/sigma_m (relative \
+                 weights; the noise level is still estimated from the data, and rms_m is the weighted RMS)"
+            );
+        }
     }
     let outcome = pipeline::estimate(&problem, &request, &opts, REPORTED_PEAKS)?;
     let elapsed_s = t0.elapsed().as_secs_f64();

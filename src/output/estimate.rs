@@ -59,6 +59,12 @@ pub(super) struct ObservedJson {
     covered_arc_m: f64,
     /// `covered_arc_m` / L.
     covered_fraction: f64,
+    /// The plane assumed for points given with two coordinates: `xz` (y = 0) or `yz`
+    /// (x = 0); null for three.
+    plane: Option<&'static str>,
+    /// Whether the fit weighted the points by their `sigma_m` column
+    /// (`estimate::observed::ObservedPoints::weights`).
+    weighted: bool,
 }
 
 impl ObservedJson {
@@ -72,6 +78,8 @@ impl ObservedJson {
             dropped_rows: o.dropped().iter().map(|r| r + 1).collect(),
             covered_arc_m: covered,
             covered_fraction: covered / l,
+            plane: o.plane_assumed().map(|p| p.name()),
+            weighted: o.sigma_m().is_some(),
         }
     }
 }

@@ -1,4 +1,10 @@
 //! Observed shape points read from `POINTS.csv` (`x_m,y_m,z_m`, ordered base to tip), checked.
+//!
+//! The CSV's header names its columns. Three coordinates, `x_m,y_m,z_m`, or two for points in
+//! a coordinate plane that contains the rod's axis (+z at the nominal clamp): `x_m,z_m` (the
+//! x–z plane, y = 0) or `y_m,z_m` (x = 0) ([`PlaneAssumed`]). An optional `sigma_m` column
+//! gives each point's 1-σ noise per coordinate \[m\] ([`ObservedPoints::weights`]). Other
+//! columns after these are ignored.
 
 use std::path::Path;
 
@@ -25,6 +31,37 @@ pub struct ObservedPoints {
     chord_fraction: Option<Vec<f64>>,
     /// Rows (0-based, of the input) dropped as outliers.
     dropped: Vec<usize>,
+    /// Per-point 1-σ noise \[m\] (the `sigma_m` column), of the kept points.
+    sigma_m: Option<Vec<f64>>,
+    /// The plane assumed for points given with two coordinates.
+    plane: Option<PlaneAssumed>,
+}
+
+/// The plane of points read with two coordinate columns: the third coordinate is zero.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlaneAssumed {
+    /// `x_m,z_m`: the x–z plane, y = 0.
+    Xz,
+    /// `y_m,z_m`: the y–z plane, x = 0.
+    Yz,
+}
+
+impl PlaneAssumed {
+    /// "the x–z plane (y = 0)".
+    pub fn describe(self) -> &'static str {
+        match self {
+            PlaneAssumed::Xz => "the x–z plane (y = 0)",
+            PlaneAssumed::Yz => "the y–z plane (x = 0)",
+        }
+    }
+
+    /// `xz` or `yz` (the JSON's `observed.plane`).
+    pub fn name(self) -> &'static str {
+        match self {
+            PlaneAssumed::Xz => "xz",
+            PlaneAssumed::Yz => "yz",
+        }
+    }
 }
 
 /// The fewest points a fit accepts.
@@ -141,6 +178,8 @@ impl ObservedPoints {
             covered_m: None,
             chord_fraction: None,
             dropped: Vec::new(),
+            sigma_m: None,
+            plane: None,
         };
         out.drop_outliers();
         // The kept points' span, scaled to the slots from the first to the last (a dropped end
@@ -278,37 +317,121 @@ impl ObservedPoints {
         self.covered_m
     }
 
-    /// Read `x_m,y_m,z_m` rows from a CSV file.
+    /// The per-point 1-σ noise \[m\] of the kept points (the `sigma_m` column), if given.
+    pub fn sigma_m(&self) -> Option<&[f64]> {
+        self.sigma_m.as_deref()
+    }
+
+    /// The plane assumed for points read with two coordinates (None: three were given).
+    pub fn plane_assumed(&self) -> Option<PlaneAssumed> {
+        self.plane
+    }
+
+    /// The fit's residual weights w_i = σ_med / σ_i of the per-point 1-σ σ_i (None without
+    /// them; σ_med: their median, the upper one of an even count): the fit minimises
+    /// Σ w_i² |p_i − d_i|², the weighted least squares of noise N(0, σ_i² I). The σ_i are
+    /// relative: a point at the median keeps weight 1, so the weighted residuals stay in
+    /// metres at a typical point's noise, and the noise level is still estimated from the
+    /// data (the points' robust, trimmed estimate, which the typical points dominate). Equal
+    /// σ_i change nothing. The outlier test and the noise estimates do not use the σ_i.
+    pub fn weights(&self) -> Option<Vec<f64>> {
+        let sigma = self.sigma_m.as_ref()?;
+        let mut sorted = sigma.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted[sorted.len() / 2];
+        Some(sigma.iter().map(|s| median / s).collect())
+    }
+
+    /// The same points with a 1-σ per input row (`sigma_all_m[r]` of row r, before outliers
+    /// were dropped), each finite, positive and at most the rod's length (in metres).
+    pub fn with_sigma_m(mut self, sigma_all_m: &[f64], length_m: f64, source: &str) -> Result<Self, EstimateError> {
+        let bad = |reason: String| EstimateError::BadPoints { origin: source.to_string(), reason };
+        if sigma_all_m.len() != self.slots {
+            return Err(bad(format!("{} sigma_m values for {} points", sigma_all_m.len(), self.slots)));
+        }
+        if let Some((r, s)) = sigma_all_m.iter().enumerate().find(|(_, s)| !(s.is_finite() && **s > 0.0)) {
+            return Err(bad(format!("row {}: sigma_m = {s} must be a positive, finite 1-σ in metres", r + 1)));
+        }
+        if let Some((r, s)) = sigma_all_m.iter().enumerate().find(|(_, s)| **s > 0.1 * length_m) {
+            return Err(bad(format!(
+                "row {}: sigma_m = {s} m is over a tenth of the rod's length ({length_m} m): is it in millimetres? \
+                 sigma_m is each point's 1-σ noise in metres",
+                r + 1
+            )));
+        }
+        self.sigma_m = Some(self.slot.iter().map(|&k| sigma_all_m[k]).collect());
+        Ok(self)
+    }
+
+    /// Read the points from a CSV file: `x_m,y_m,z_m`, or `x_m,z_m` / `y_m,z_m` for points in
+    /// a plane (the third coordinate 0, [`PlaneAssumed`]), optionally followed by `sigma_m`
+    /// (module doc).
     pub fn from_csv(path: &Path, length_m: f64) -> Result<Self, EstimateError> {
         let source = path.display().to_string();
         let bad = |reason: String| EstimateError::BadPoints { origin: source.clone(), reason };
         let mut reader = csv::Reader::from_path(path).map_err(|e| bad(e.to_string()))?;
         let headers = reader.headers().map_err(|e| bad(e.to_string()))?.clone();
-        let expected = ["x_m", "y_m", "z_m"];
-        if headers.iter().take(3).ne(expected) {
+        let names: Vec<&str> = headers.iter().map(str::trim).collect();
+        // Coordinate columns (x, y, z; None: zero) and the plane they imply.
+        let (cols, plane): ([Option<usize>; 3], Option<PlaneAssumed>) = match names.as_slice() {
+            ["x_m", "y_m", "z_m", ..] => ([Some(0), Some(1), Some(2)], None),
+            ["x_m", "z_m", ..] => ([Some(0), None, Some(1)], Some(PlaneAssumed::Xz)),
+            ["y_m", "z_m", ..] => ([None, Some(0), Some(1)], Some(PlaneAssumed::Yz)),
+            _ => {
+                return Err(bad(format!(
+                    "header is `{}`; expected `x_m,y_m,z_m` (coordinates in metres), or `x_m,z_m` / `y_m,z_m` for \
+                     points in a plane through the rod's axis (z along the clamp), optionally followed by `sigma_m`",
+                    names.join(",")
+                )));
+            }
+        };
+        let ncoord = cols.iter().flatten().count();
+        let sigma_col = match names.get(ncoord) {
+            Some(&"sigma_m") => Some(ncoord),
+            _ => None,
+        };
+        if sigma_col.is_none()
+            && let Some(k) = names.iter().position(|n| *n == "sigma_m")
+        {
             return Err(bad(format!(
-                "header is `{}`; expected `x_m,y_m,z_m` (coordinates in metres)",
-                headers.iter().collect::<Vec<_>>().join(",")
+                "`sigma_m` is column {} of `{}`: it must follow the coordinates directly",
+                k + 1,
+                names.join(",")
             )));
         }
+        let name = |c: usize| names[c];
         let mut points = Vec::new();
+        let mut sigma = Vec::new();
         for (i, rec) in reader.records().enumerate() {
             let rec = rec.map_err(|e| bad(format!("row {}: {e}", i + 1)))?;
-            let mut v = [0.0; 3];
-            for (c, slot) in v.iter_mut().enumerate() {
-                let field = rec.get(c).ok_or_else(|| bad(format!("row {}: missing column {}", i + 1, expected[c])))?;
-                *slot = field
+            let number = |c: usize| -> Result<f64, EstimateError> {
+                let field = rec.get(c).ok_or_else(|| bad(format!("row {}: missing column {}", i + 1, name(c))))?;
+                field
                     .trim()
                     .parse::<f64>()
-                    .map_err(|_| bad(format!("row {}: `{field}` in column {} is not a number", i + 1, expected[c])))?;
+                    .map_err(|_| bad(format!("row {}: `{field}` in column {} is not a number", i + 1, name(c))))
+            };
+            let mut v = [0.0; 3];
+            for (slot, col) in v.iter_mut().zip(cols) {
+                if let Some(c) = col {
+                    *slot = number(c)?;
+                }
             }
             points.push(Vector3::from(v));
+            if let Some(c) = sigma_col {
+                sigma.push(number(c)?);
+            }
             if points.len() > crate::limits::MAX_POINTS {
                 let e = crate::limits::check_points("the number of points", points.len());
                 return Err(bad(e.err().map(|e| e.to_string()).unwrap_or_default()));
             }
         }
-        Self::new(points, length_m, &source)
+        let mut out = Self::new(points, length_m, &source)?;
+        out.plane = plane;
+        if sigma_col.is_some() {
+            out = out.with_sigma_m(&sigma, length_m, &source)?;
+        }
+        Ok(out)
     }
 
     /// Checks of the shape before a fit, each in O(N_p): an exactly straight (unbent,

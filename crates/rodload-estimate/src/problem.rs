@@ -230,7 +230,8 @@ pub struct FitParams {
 /// One evaluation of the fit at some parameters.
 #[derive(Debug, Clone)]
 pub struct Evaluation {
-    /// r_i = p(s_i) − d_i \[m\].
+    /// r_i = w_i (p(s_i) − d_i) \[m\]: w_i = 1, or the weight of the points' per-point
+    /// 1-σ ([`ObservedPoints::weights`]).
     pub residuals: Vec<Vector3<f64>>,
     /// ∂r_i/∂α_i [m/rad].
     pub d_alpha: Vec<Vector3<f64>>,
@@ -757,16 +758,27 @@ impl FitProblem {
             EvaluationKind::Trial | EvaluationKind::Residuals => self.shape(&ode, y0, at_stops, &s)?,
         };
         let Shape { model_points, rates, tip_c, rows } = shape;
-        let residuals: Vec<Vector3<f64>> =
+        let mut residuals: Vec<Vector3<f64>> =
             model_points.iter().zip(&self.observed.points_m).map(|(p, d)| p - d).collect();
-        let d_alpha = rates.iter().zip(&ds).map(|(r, d)| r * *d).collect();
-        let (jacobian, dz_dglobals, dc_dz) = match rows {
+        let mut d_alpha: Vec<Vector3<f64>> = rates.iter().zip(&ds).map(|(r, d)| r * *d).collect();
+        let (mut jacobian, dz_dglobals, dc_dz) = match rows {
             Some((p_rows, c_rows)) => {
                 let (j, dz) = self.fold_jacobian(layout, g, &p_rows, &c_rows);
                 (Some(j), Some(dz), Some(c_rows.fixed_columns::<6>(TangentColumns::WRENCH.start).into_owned()))
             }
             None => (None, None, None),
         };
+        // Per-point 1-σ (the points' `sigma_m`): point i's rows weighted by w_i
+        // ([`ObservedPoints::weights`]), so the residuals are w_i (p_i − d_i).
+        if let Some(w) = self.observed.weights() {
+            for (i, &wi) in w.iter().enumerate() {
+                residuals[i] *= wi;
+                d_alpha[i] *= wi;
+                if let Some(j) = jacobian.as_mut() {
+                    j.rows_mut(3 * i, 3).scale_mut(wi);
+                }
+            }
+        }
         Ok(Evaluation {
             residuals,
             d_alpha,
