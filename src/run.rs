@@ -18,6 +18,8 @@ use crate::truth;
 pub struct CaseResult {
     /// Scenario name.
     pub name: String,
+    /// The pegs that touch nothing ([`crate::engine::idle_pegs`]): `run` warns of them.
+    pub idle_pegs: Vec<String>,
     /// Rod length \[m\].
     pub length_m: f64,
     /// Observation seed.
@@ -172,6 +174,7 @@ pub fn run_case(
     };
     Ok(Some(CaseResult {
         name: sc.name.clone(),
+        idle_pegs: crate::engine::idle_pegs(&sc, &gt),
         length_m: sc.rod.length_m,
         seed,
         truth: d.truth.clone(),

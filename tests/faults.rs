@@ -295,6 +295,32 @@ fn a_peg_in_millimetres_is_refused() {
     refused("peg_mm_centre", &format!("{ROD}[[peg]]\ncenter_m = [0.5, 0, 90]\n"), &["peg[0].center_m", "out of reach"]);
 }
 
+/// `run` and `sweep` warn of a peg that touches nothing too, once per scenario (two seeds, two
+/// noise levels: still one warning each).
+#[test]
+fn run_and_sweep_warn_of_a_peg_that_touches_nothing() {
+    let s = Scratch::in_suite(SUITE, "idle_peg_run_sweep");
+    let text = format!(
+        "name = \"idle_peg\"\n{ROD}[[point_load]]\ns_m = 0.15\nforce_n = [1.0, 0, 0]\nframe = \"local\"\n\
+         [[peg]]\ncenter_m = [-0.05, 0, 0.1]\n"
+    );
+    let path = s.write("idle_peg.toml", &text);
+    let o = bin().arg("run").arg(&path).args(["--seeds", "2", "--out"]).arg(s.path("run")).output().expect("run");
+    let e = stderr(&o);
+    assert!(o.status.success(), "{e}");
+    assert_eq!(e.matches("warning: idle_peg: peg[0] touches nothing").count(), 1, "{e}");
+    let o = bin()
+        .arg("sweep")
+        .arg(&path)
+        .args(["--model", "dirac", "--terms", "1", "--noise-m", "4e-5,8e-5", "--seeds", "2", "--out"])
+        .arg(s.path("sweep"))
+        .output()
+        .expect("sweep");
+    let e = stderr(&o);
+    assert!(o.status.success(), "{e}");
+    assert_eq!(e.matches("warning: idle_peg: peg[0] touches nothing").count(), 1, "{e}");
+}
+
 #[test]
 fn a_peg_that_touches_nothing_warns_and_strict_refuses() {
     // 50 mm beside the straight rod, radius 3 mm: its surface is 46.3 mm from the rod's.

@@ -61,11 +61,13 @@ pub fn run(paths: &[std::path::PathBuf], seeds: u64, out: &Path, engine: Option<
                     r.elapsed_s * 1e3
                 );
                 // Without a terminal the bar is hidden: keep the per-case lines in the log.
-                if bar.is_hidden() {
-                    eprintln!("{line}")
-                } else {
-                    bar.println(line)
+                let say = |line: String| if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) };
+                // A peg that touches nothing (issue 26 item 4), once per scenario: the truth is
+                // the same for every seed.
+                if seed == 1 {
+                    r.idle_pegs.iter().for_each(|w| say(format!("warning: {}: {w}", r.name)));
                 }
+                say(line);
                 results.push(r);
             }
             bar.inc(1);

@@ -143,8 +143,8 @@ pub struct EngineReport {
 /// The pegs that touch nothing in a solved scenario (issue 26 item 4): for each peg without a
 /// contact force, a sentence with its index and its smallest gap to the solved rod. A peg that
 /// touches nothing adds no load, which is seldom what its author meant (a centre a little too
-/// far out, or an approach from the wrong side); `simulate` prints these as warnings and
-/// `simulate --strict` refuses them.
+/// far out, or an approach from the wrong side); `simulate`, `run` and `sweep` print these as
+/// warnings (`run` and `sweep` once per scenario) and `simulate --strict` refuses them.
 pub fn idle_pegs(scenario: &crate::scenario::Scenario, gt: &crate::truth::GroundTruth) -> Vec<String> {
     let radius = scenario.rod.section.outer_radius_m();
     let mut out = Vec::new();

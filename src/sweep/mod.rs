@@ -376,10 +376,20 @@ pub fn run(spec: &SweepSpec, opts: &SweepOptions) -> anyhow::Result<SweepReport>
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let appender = Mutex::new(rows::Appender::open(&rows_path)?);
+    // Each idle-peg warning once per scenario (its variants share the pegs).
+    let warned = Mutex::new(std::collections::BTreeSet::new());
     let written: anyhow::Result<()> = pool.install(|| {
         groups.par_iter().try_for_each(|&((si, vi), ref items)| {
             let sc = variants[vi].apply(&scenarios[si].1);
             let gt = truth::solve(&sc).map_err(|e| e.to_string());
+            if let Ok(gt) = &gt {
+                for w in crate::engine::idle_pegs(&sc, gt) {
+                    let line = format!("warning: {}: {w}", sc.name);
+                    if warned.lock().map(|mut set| set.insert(line.clone())).unwrap_or(false) {
+                        bar.suspend(|| eprintln!("{line}"));
+                    }
+                }
+            }
             items.par_iter().try_for_each(|&(ci, seed)| {
                 let row = run_item(&sc, &gt, &cells[ci], spec, seed);
                 appender.lock().map_err(|_| anyhow::anyhow!("a worker panicked while writing"))?.append(&row)?;
