@@ -293,8 +293,8 @@ impl ObservedPoints {
             stats.remove(drop);
             let from = drop.saturating_sub(CUBIC_NEIGHBOURS + 2);
             let to = (drop + CUBIC_NEIGHBOURS + 2).min(keep.len());
-            for m in from..to {
-                stats[m] = score(&keep, m);
+            for (m, st) in stats.iter_mut().enumerate().take(to).skip(from) {
+                *st = score(&keep, m);
             }
         }
         if self.dropped.is_empty() {
