@@ -81,6 +81,10 @@ fn issue_26_planar_points_are_the_xz_plane() {
     assert!(jf["observed"]["plane"].is_null());
     assert!(err_p.contains("the points are taken in the x–z plane (y = 0)"), "{err_p}");
     assert!(!err_f.contains("plane (y = 0)"), "{err_f}");
+    // Out of the plane the residuals are the model's rounding: not a run of one sign that
+    // the adequacy test should flag (it did: runs p = 2.5e-16).
+    assert_eq!(jp["adequacy"]["consistent"], true, "{}", jp["adequacy"]);
+    assert!(!err_p.contains("does not explain"), "{err_p}");
     // The load is found in that plane.
     let f = &jp["loads"][0];
     assert!((f["s_m"].as_f64().expect("s_m") - 0.1).abs() < 5e-3, "{f}");

@@ -439,6 +439,10 @@ pub struct Adequacy {
     pub consistent: bool,
 }
 
+/// A residual component whose RMS is at most this fraction of the noise is not runs-tested
+/// ([`adequacy`]): its signs are rounding (the out-of-plane residuals of planar points).
+pub const RUNS_FLOOR: f64 = 1e-6;
+
 /// One-sided Wald–Wolfowitz runs test: P(runs ≤ observed) for the signs of `v` (zeros skipped),
 /// normal approximation with continuity correction. 1 when there are too few signs.
 pub fn runs_test_p_value(v: &[f64]) -> f64 {
@@ -475,8 +479,15 @@ pub fn adequacy(
     let p_value = if noise.usable() { f_upper_tail(chi2 / dof, dof, noise.dof) } else { f64::NAN };
     let frames = normal_frames(model_points);
     let runs_p_value = if frames.len() == residuals.len() {
-        let comp = |k: usize| residuals.iter().zip(&frames).map(|(r, e)| r.dot(&e[k])).collect::<Vec<f64>>();
-        (2.0 * runs_test_p_value(&comp(0)).min(runs_test_p_value(&comp(1)))).min(1.0)
+        // A component at the rounding level of the noise (planar points: the residuals out of
+        // their plane are the model's rounding) has signs without meaning: not tested.
+        let floor = RUNS_FLOOR * noise.rms_m();
+        let p = |k: usize| {
+            let v: Vec<f64> = residuals.iter().zip(&frames).map(|(r, e)| r.dot(&e[k])).collect();
+            let rms = (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
+            if rms <= floor { 1.0 } else { runs_test_p_value(&v) }
+        };
+        (2.0 * p(0).min(p(1))).min(1.0)
     } else {
         1.0
     };
