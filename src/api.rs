@@ -202,6 +202,9 @@ pub struct EstimateRun {
     pub probe: Option<dirac::Probe>,
     /// The solver options used.
     pub lm: LmOptions,
+    /// The fitted rod's n(s), m(s) and bending stress (the JSON's `profile`), or why the
+    /// integration failed.
+    pub profile: Result<output::Profile, String>,
 }
 
 /// Fit `request` to `problem` (and probe it when asked).
@@ -216,7 +219,17 @@ pub fn solve(problem: FitProblem, request: &Model, o: &EstimateOptions) -> anyho
         }
         _ => None,
     };
-    Ok(EstimateRun { problem, outcome, noise_rms_m, probe, lm })
+    let profile = match &outcome.estimate {
+        FittedModel::Fourier(c) => {
+            output::Profile::of_fit(&problem, &c.fit.layout, &c.fit.params, &c.fit.report.evaluation)
+        }
+        FittedModel::Dirac(d) => {
+            let f = &d.seq.fit;
+            output::Profile::of_fit(&problem, &f.layout, &f.params, &f.report.evaluation)
+        }
+    }
+    .map_err(|e| e.to_string());
+    Ok(EstimateRun { problem, outcome, noise_rms_m, probe, lm, profile })
 }
 
 impl EstimateRun {
@@ -224,10 +237,16 @@ impl EstimateRun {
     /// `elapsed_s`.
     pub fn json(&self, elapsed_s: f64) -> Result<String, serde_json::Error> {
         let (problem, selection, noise_rms_m) = (&self.problem, self.outcome.selection.as_ref(), self.noise_rms_m);
+        let profile = self.profile.as_ref().ok();
         match &self.outcome.estimate {
-            FittedModel::Fourier(c) => {
-                output::fourier_json(&output::FourierSummary { problem, chosen: c, selection, noise_rms_m, elapsed_s })
-            }
+            FittedModel::Fourier(c) => output::fourier_json(&output::FourierSummary {
+                problem,
+                chosen: c,
+                selection,
+                noise_rms_m,
+                elapsed_s,
+                profile,
+            }),
             FittedModel::Dirac(d) => output::estimate_json(&output::EstimateSummary {
                 fit: &d.seq.fit,
                 problem,
@@ -243,6 +262,7 @@ impl EstimateRun {
                 probe: self.probe.as_ref(),
                 selection,
                 noise_correlation: d.seq.noise_correlation.as_ref(),
+                profile,
             }),
         }
     }

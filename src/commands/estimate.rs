@@ -54,10 +54,25 @@ pub fn run(args: &EstimateArgs) -> anyhow::Result<bool> {
     if !args.quiet {
         let o = &problem.observed;
         eprint!("{}", summary_text::observed_note(o.dropped(), o.covered_m(), problem.rod.length_m));
+        let origin = args.points.display();
+        if let Some(plane) = o.plane_assumed() {
+            eprintln!(
+                "note: {origin} has two coordinate columns: the points are taken in {}, as the rod's bending plane",
+                plane.describe()
+            );
+        }
+        if let Some(sigma) = o.sigma_m() {
+            let (lo, hi) = sigma.iter().fold((f64::INFINITY, 0.0_f64), |(a, b), &s| (a.min(s), b.max(s)));
+            eprintln!(
+                "note: sigma_m from {lo:.2e} to {hi:.2e} m: each point weighted by median(sigma_m)/sigma_m (relative \
+                 weights; the noise level is still estimated from the data, and rms_m is the weighted RMS)"
+            );
+        }
     }
     let est = api::solve(problem, &request, &o)?;
     let elapsed_s = t0.elapsed().as_secs_f64();
     let json = est.json(elapsed_s)?;
+    let prof = profile(args, &est)?;
     let (problem, outcome, noise_rms_m) = (&est.problem, &est.outcome, est.noise_rms_m);
     let converged = outcome.estimate.converged();
     if let Some(s) = &outcome.selection
@@ -79,11 +94,28 @@ pub fn run(args: &EstimateArgs) -> anyhow::Result<bool> {
         }
     }
     match &outcome.estimate {
-        FittedModel::Fourier(f) => write_fourier(args, problem, f, json, noise_rms_m)?,
-        FittedModel::Dirac(d) => write_dirac(args, problem, d, json, noise_rms_m)?,
+        FittedModel::Fourier(f) => write_fourier(args, problem, f, json, noise_rms_m, prof)?,
+        FittedModel::Dirac(d) => write_dirac(args, problem, d, json, noise_rms_m, prof)?,
     }
     warn_if_inadequate(outcome.estimate.adequacy());
     Ok(converged)
+}
+
+/// The fitted rod's n(s), m(s) and bending stress (the JSON's `profile`), written to
+/// `--profile` when asked. A failed integration is a warning, or an error with `--profile`.
+fn profile<'a>(args: &EstimateArgs, est: &'a api::EstimateRun) -> anyhow::Result<Option<&'a output::Profile>> {
+    match (&est.profile, &args.profile) {
+        (Ok(p), Some(path)) => {
+            p.write_csv(path)?;
+            Ok(Some(p))
+        }
+        (Ok(p), None) => Ok(Some(p)),
+        (Err(e), Some(_)) => Err(anyhow::anyhow!("integrating the fitted rod for `--profile`: {e}")),
+        (Err(e), None) => {
+            eprintln!("warning: no `profile` in the JSON: integrating the fitted rod failed: {e}");
+            Ok(None)
+        }
+    }
 }
 
 /// The JSON, plot and summary of a Fourier estimate.
@@ -93,6 +125,7 @@ fn write_fourier(
     c: &FourierCandidate,
     json: String,
     noise_rms_m: f64,
+    prof: Option<&output::Profile>,
 ) -> anyhow::Result<()> {
     let (fit, unc) = (&c.fit, c.uncertainty.as_ref());
     if let Some(p) = &args.plot {
@@ -117,6 +150,9 @@ fn write_fourier(
                 adequate: Some(c.adequacy.consistent),
             })
         );
+        if let Some(p) = prof {
+            eprint!("{}", p.most_stressed_note(problem.rod.length_m));
+        }
         if let Some(u) = unc
             && let (Some(sd), Some(total)) = (u.resultant_sd_n, u.resultant_sd_total_n())
         {
@@ -149,6 +185,7 @@ fn write_dirac(
     d: &DiracEstimate,
     json: String,
     noise_rms_m: f64,
+    prof: Option<&output::Profile>,
 ) -> anyhow::Result<()> {
     let fit = &d.seq.fit;
     if let Some(p) = &args.plot {
@@ -171,6 +208,9 @@ fn write_dirac(
                 adequate: Some(d.adequacy.consistent),
             })
         );
+        if let Some(p) = prof {
+            eprint!("{}", p.most_stressed_note(problem.rod.length_m));
+        }
         // z_{α/2} of the count test's rule (1 % for a fixed count).
         let alpha = match d.rule() {
             Some(dirac::CountRule::FTest { alpha }) => alpha,

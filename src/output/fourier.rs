@@ -30,7 +30,7 @@ struct SampleJson {
 }
 
 #[derive(Serialize)]
-struct FourierJson {
+struct FourierJson<'a> {
     #[serde(flatten)]
     header: FitHeaderJson,
     roughness_tau: f64,
@@ -56,6 +56,9 @@ struct FourierJson {
     /// The 4N + 2 coefficients in the order of eq. (9) [N/m].
     coefficients: Vec<f64>,
     conditioning: Option<ConditioningJson>,
+    /// n(s), m(s) and the bending stress of the fitted rod (`output::profile`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    profile: Option<super::profile::ProfileJson<'a>>,
 }
 
 /// What a Fourier estimate reports, gathered by the caller.
@@ -70,6 +73,8 @@ pub struct FourierSummary<'a> {
     pub noise_rms_m: f64,
     /// Wall time \[s\].
     pub elapsed_s: f64,
+    /// The fitted rod's internal loads, if computed.
+    pub profile: Option<&'a super::Profile>,
 }
 
 /// The JSON text of a Fourier estimate.
@@ -112,8 +117,9 @@ pub fn fourier_json(e: &FourierSummary) -> Result<String, serde_json::Error> {
         keep_out_m: problem.keep_out_m,
         loads: significant.iter().map(|&i| peak_json(i)).collect(),
         loads_rule: format!(
-            "the lobes whose integral |∫f ds| is at least {SIGNIFICANT_Z} times its 1-σ (where computed) and at least \
-             {:.0}% of the largest lobe's; every lobe is under `lobes`",
+            "the lobes whose integral |∫f ds| is at least {SIGNIFICANT_Z} times its 1-σ (`magnitude_sd_exact_n` of \
+             `conditioning.loads` where computed, else `magnitude_sd_n`; a lobe without a 1-σ is not a load) and at \
+             least {:.0}% of the largest lobe's; every lobe is under `lobes`",
             100.0 * SIGNIFICANT_FRACTION
         ),
         lobes: (0..fit.peaks.len()).map(peak_json).collect(),
@@ -128,6 +134,7 @@ pub fn fourier_json(e: &FourierSummary) -> Result<String, serde_json::Error> {
             .copied()
             .collect(),
         conditioning: conditioning_json(uncertainty, Some(&keep)),
+        profile: e.profile.map(super::Profile::json),
     };
     serde_json::to_string_pretty(&doc)
 }

@@ -10,7 +10,8 @@
 //! - `estimate`: a sliding-Dirac estimate's JSON and the parts every estimate's JSON shares;
 //! - `fourier`: a Fourier estimate's JSON;
 //! - `lobes`: which loads an estimate reports (significant lobes, summary lines);
-//! - `track`: `rodload track`'s `track.csv` and JSON lines.
+//! - `track`: `rodload track`'s `track.csv` and JSON lines;
+//! - `profile`: the fitted rod's n(s), m(s) and bending stress (`profile`, `--profile`).
 //!
 //! The pictures (`shape.png`, the estimate panels) are built in `report::pictures`, re-exported
 //! here under their former paths.
@@ -22,6 +23,7 @@ mod estimate;
 mod files;
 mod fourier;
 mod lobes;
+mod profile;
 mod track;
 mod truth;
 
@@ -33,6 +35,7 @@ pub use lobes::{
     SIGNIFICANT_FRACTION, SIGNIFICANT_Z, dirac_load_lines, fourier_load_lines, lobe_s_sd_m, lobe_sd_n,
     significant_lobes,
 };
+pub use profile::{PROFILE_HEADER, PROFILE_INTERVALS, Profile, ProfileRow};
 pub use track::{FRAMES_TRUTH_HEADER, SequenceWriter, TRACK_CSV_HEADER, start_name, track_csv_rows, track_json_line};
 pub use truth::{truth_json, write_truth_json};
 

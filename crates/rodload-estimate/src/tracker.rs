@@ -398,7 +398,11 @@ fn start_from(problem: &FitProblem, prev: &FitParams) -> FitParams {
 /// and the same offsets), the shape and the Jacobian at the start of a warm solve are those
 /// the previous frame ended with, so the solve starts without an integration.
 fn reused_evaluation(problem: &FitProblem, prev: &Evaluation) -> Option<Evaluation> {
-    if prev.jacobian.is_none() || prev.model_points.len() != problem.observed.len() {
+    // Weighted points (σ per point) have weighted residual rows: not reused.
+    if prev.jacobian.is_none()
+        || prev.model_points.len() != problem.observed.len()
+        || problem.observed.sigma_m().is_some()
+    {
         return None;
     }
     let mut ev = prev.clone();
