@@ -6,14 +6,21 @@
 //! check_options ─→ problem (rod, points, checks) ─→ request (model) ─→ solve ─→ EstimateRun::json
 //! ```
 //! [`estimate`] chains them. Error messages are the CLI's (they name its flags).
+//!
+//! `rodload track` and the Python `rodload.Tracker` both build their tracker with [`tracker`]
+//! from [`TrackerOptions`] (the flags of `rodload track`), and write each frame with
+//! [`output::track_json_line`].
 
 use nalgebra::Vector3;
 
-use crate::cli::{EstimateArgs, ModelArg, Terms};
+use crate::cli::{EstimateArgs, ModelArg, Terms, TrackArgs};
 use crate::estimate::observed::ObservedPoints;
 use crate::estimate::pipeline::{self, FittedModel, Outcome};
 use crate::estimate::problem::FitProblem;
-use crate::estimate::{DiracCount, Estimator, FourierOrder, FourierPenalty, Model, dirac, fourier, solver::LmOptions};
+use crate::estimate::{
+    DiracCount, Estimator, FourierOrder, FourierPenalty, Model, TrackOptions, Tracker, dirac, fourier,
+    solver::LmOptions,
+};
 use crate::output;
 use crate::scenario::Scenario;
 
@@ -274,4 +281,98 @@ pub fn simulate(scenario: &Scenario, label: &str) -> anyhow::Result<(crate::trut
         gt.observation = crate::render::observe_scenario(scenario, &gt, &scenario.observation)?;
     }
     Ok((gt, idle))
+}
+
+/// The options of a tracker: the flags of `rodload track` that shape its estimates, with its
+/// defaults (not those of the input and output: `--frames`, `--out`, `--every`, `--truth`,
+/// `--strict`, `--quiet`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackerOptions {
+    /// `--model`.
+    pub model: ModelArg,
+    /// `--terms` (None: auto).
+    pub terms: Option<Terms>,
+    /// `--alpha`.
+    pub alpha: f64,
+    /// `--max-terms`.
+    pub max_terms: usize,
+    /// `--known-base`.
+    pub known_base: bool,
+    /// `--known-tip`.
+    pub known_tip: bool,
+    /// `--keep-out-m` \[m\].
+    pub keep_out_m: Option<f64>,
+    /// `--steps`.
+    pub steps: usize,
+    /// `--max-iterations`.
+    pub max_iterations: usize,
+    /// `--cold`.
+    pub cold: bool,
+}
+
+impl Default for TrackerOptions {
+    fn default() -> Self {
+        Self {
+            model: ModelArg::Dirac,
+            terms: None,
+            alpha: crate::estimate::selection::DEFAULT_ALPHA,
+            max_terms: 6,
+            known_base: false,
+            known_tip: false,
+            keep_out_m: None,
+            steps: 100,
+            max_iterations: crate::estimate::tracker::DEFAULT_WARM_ITERATIONS,
+            cold: false,
+        }
+    }
+}
+
+impl From<&TrackArgs> for TrackerOptions {
+    fn from(a: &TrackArgs) -> Self {
+        Self {
+            model: a.model,
+            terms: a.terms,
+            alpha: a.alpha,
+            max_terms: a.max_terms,
+            known_base: a.known_base,
+            known_tip: a.known_tip,
+            keep_out_m: a.keep_out_m,
+            steps: a.steps,
+            max_iterations: a.max_iterations,
+            cold: a.cold,
+        }
+    }
+}
+
+/// The tracker's model of the options, checked.
+pub fn track_model(o: &TrackerOptions) -> anyhow::Result<Model> {
+    crate::trial::check_alpha("`--alpha`", o.alpha)?;
+    let count = o.terms.and_then(Terms::count);
+    crate::limits::check_estimate(o.model == ModelArg::Fourier, count, o.max_terms, o.steps)?;
+    let rule = dirac::CountRule::FTest { alpha: o.alpha };
+    let dirac = count.map_or(DiracCount::Select { rule, max_forces: o.max_terms }, DiracCount::Fixed);
+    let fourier = count.map_or(FourierOrder::Default, FourierOrder::Fixed);
+    let model = match o.model {
+        ModelArg::Dirac => Model::Dirac(dirac),
+        ModelArg::Fourier => Model::Fourier(fourier, FourierPenalty::DEFAULT),
+        ModelArg::Auto if count.is_some() => {
+            anyhow::bail!("`--terms` fixes one model's size; `--model auto` chooses both: use --model dirac or fourier")
+        }
+        ModelArg::Auto => Model::Auto { dirac, fourier, penalty: FourierPenalty::DEFAULT },
+    };
+    model.check()?;
+    Ok(model)
+}
+
+/// The tracker of the rod of `scenario` (its known loads only, as for [`estimate`]) with the
+/// options `o`: what `rodload track` and `rodload.Tracker` run.
+pub fn tracker(scenario: &Scenario, o: &TrackerOptions) -> anyhow::Result<Tracker> {
+    let setup = scenario.fit_setup(o.known_tip)?;
+    let known_base = setup.base_known || o.known_base;
+    let mut estimator = Estimator::from_setup(setup).known_base(known_base).steps(o.steps)?;
+    if let Some(k) = o.keep_out_m {
+        estimator = estimator.keep_out_m(k)?;
+    }
+    let options = TrackOptions { max_iterations: o.max_iterations, cold: o.cold };
+    Ok(Tracker::new(estimator, track_model(o)?, options)?)
 }

@@ -10,47 +10,18 @@ use std::time::Instant;
 
 use anyhow::Context;
 
-use crate::cli::{ModelArg, Terms, TrackArgs};
-use crate::estimate::{
-    DiracCount, Estimator, FourierOrder, FourierPenalty, Model, TrackOptions, TrackedFrame, Tracker, dirac,
-};
+use crate::cli::TrackArgs;
+use crate::estimate::{TrackedFrame, Tracker};
 use crate::frames::{FrameError, FrameReader};
 use crate::metrics::{PointForce, Score, score_point_forces};
 use crate::output;
 use crate::report::track_plot::{self, TimelineLoad};
 use crate::scenario::Scenario;
 
-/// The model of the flags, checked.
-fn model(args: &TrackArgs) -> anyhow::Result<Model> {
-    crate::trial::check_alpha("`--alpha`", args.alpha)?;
-    let count = args.terms.and_then(Terms::count);
-    crate::limits::check_estimate(args.model == ModelArg::Fourier, count, args.max_terms, args.steps)?;
-    let rule = dirac::CountRule::FTest { alpha: args.alpha };
-    let dirac = count.map_or(DiracCount::Select { rule, max_forces: args.max_terms }, DiracCount::Fixed);
-    let fourier = count.map_or(FourierOrder::Default, FourierOrder::Fixed);
-    let model = match args.model {
-        ModelArg::Dirac => Model::Dirac(dirac),
-        ModelArg::Fourier => Model::Fourier(fourier, FourierPenalty::DEFAULT),
-        ModelArg::Auto if count.is_some() => {
-            anyhow::bail!("`--terms` fixes one model's size; `--model auto` chooses both: use --model dirac or fourier")
-        }
-        ModelArg::Auto => Model::Auto { dirac, fourier, penalty: FourierPenalty::DEFAULT },
-    };
-    model.check()?;
-    Ok(model)
-}
-
-/// The tracker of the flags.
+/// The tracker of the flags ([`crate::api::tracker`], as `rodload.Tracker` in Python).
 fn tracker(args: &TrackArgs) -> anyhow::Result<Tracker> {
     let scenario = Scenario::from_path(&args.rod)?;
-    let setup = scenario.fit_setup(args.known_tip)?;
-    let known_base = setup.base_known || args.known_base;
-    let mut estimator = Estimator::from_setup(setup).known_base(known_base).steps(args.steps)?;
-    if let Some(k) = args.keep_out_m {
-        estimator = estimator.keep_out_m(k)?;
-    }
-    let options = TrackOptions { max_iterations: args.max_iterations, cold: args.cold };
-    Ok(Tracker::new(estimator, model(args)?, options)?)
+    crate::api::tracker(&scenario, &crate::api::TrackerOptions::from(args))
 }
 
 /// The files under `--out`, written as frames arrive.
