@@ -1,11 +1,13 @@
 //! `rodload._native`: the extension module behind the Python package `rodload`
 //! (python/rodload/, docs/python.md). Conversion code only: every estimate goes through
 //! [`rodload::api`], the code path of `rodload estimate`, so `Estimate.to_dict()` is the CLI's
-//! JSON. The GIL is released around every solve; errors carry the CLI's messages, as
+//! JSON; every tracked frame through [`rodload::api::tracker`] and
+//! [`rodload::output::track_json_line`], those of `rodload track`. The GIL is released around
+//! every solve; errors carry the CLI's messages, as
 //! `rodload.InputError` (a `ValueError`) for bad input and `rodload.RodloadError` otherwise.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use nalgebra::Vector3;
 use numpy::ndarray::Array2;
@@ -14,7 +16,7 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyType;
 use rayon::prelude::*;
-use rodload::api::{self, EstimateOptions};
+use rodload::api::{self, EstimateOptions, TrackerOptions};
 use rodload::cli::{ModelArg, Terms};
 use rodload::scenario::Scenario;
 
@@ -123,15 +125,7 @@ impl PyOptions {
         prune_z: Option<f64>,
         probe: bool,
     ) -> PyResult<Self> {
-        let model = match model {
-            "auto" => ModelArg::Auto,
-            "dirac" => ModelArg::Dirac,
-            "fourier" => ModelArg::Fourier,
-            other => {
-                let e = anyhow::anyhow!("invalid model = {other:?}: give \"auto\", \"dirac\" or \"fourier\"");
-                return Err(input_error(py, &e));
-            }
-        };
+        let model = model_arg(py, model)?;
         let d = EstimateOptions::default();
         Ok(Self {
             inner: EstimateOptions {
@@ -268,6 +262,102 @@ fn bench_library(
     .map_err(|e: anyhow::Error| solve_error(py, &e))
 }
 
+/// The model keyword as the CLI's `--model`.
+fn model_arg(py: Python<'_>, model: &str) -> PyResult<ModelArg> {
+    match model {
+        "auto" => Ok(ModelArg::Auto),
+        "dirac" => Ok(ModelArg::Dirac),
+        "fourier" => Ok(ModelArg::Fourier),
+        other => {
+            let e = anyhow::anyhow!("invalid model = {other:?}: give \"auto\", \"dirac\" or \"fourier\"");
+            Err(input_error(py, &e))
+        }
+    }
+}
+
+/// A tracker of one rod's loads over a sequence of frames (`rodload track`): built by
+/// [`api::tracker`] from the CLI's flags, each frame written by
+/// [`rodload::output::track_json_line`]. The Rust tracker sits behind a mutex taken with the
+/// GIL released, so a second thread's update waits for the first without blocking Python.
+#[pyclass(frozen, module = "rodload._native", name = "Tracker")]
+struct PyTracker {
+    inner: Mutex<rodload::estimate::Tracker>,
+}
+
+impl PyTracker {
+    /// The tracker (a panic in an earlier update leaves it usable: at worst reset).
+    fn lock(&self) -> std::sync::MutexGuard<'_, rodload::estimate::Tracker> {
+        self.inner.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+}
+
+#[pymethods]
+impl PyTracker {
+    #[new]
+    #[pyo3(signature = (scenario, model = "dirac", terms = None, alpha = 0.01, max_terms = 6,
+        known_base = false, known_tip = false, keep_out_m = None, steps = 100, max_iterations = 20,
+        cold = false))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        scenario: &PyScenario,
+        model: &str,
+        terms: Option<usize>,
+        alpha: f64,
+        max_terms: usize,
+        known_base: bool,
+        known_tip: bool,
+        keep_out_m: Option<f64>,
+        steps: usize,
+        max_iterations: usize,
+        cold: bool,
+    ) -> PyResult<Self> {
+        let o = TrackerOptions {
+            model: model_arg(py, model)?,
+            terms: terms.map(Terms::Count),
+            alpha,
+            max_terms,
+            known_base,
+            known_tip,
+            keep_out_m,
+            steps,
+            max_iterations,
+            cold,
+        };
+        let t = api::tracker(&scenario.inner, &o).map_err(|e| input_error(py, &e))?;
+        Ok(Self { inner: Mutex::new(t) })
+    }
+
+    /// Estimate the loads of the next frame, numbered `frame`: (the JSON line of
+    /// `rodload track`, the time in the library \[s\]). The GIL is released. A refused frame
+    /// raises (`InputError` for its points, `RodloadError` for a failed fit) and leaves the
+    /// tracker as it was.
+    fn update(&self, py: Python<'_>, points: PyReadonlyArray2<'_, f64>, frame: u64) -> PyResult<(String, f64)> {
+        let p = points_of(py, &points, "points")?;
+        py.detach(|| {
+            let start = std::time::Instant::now();
+            let mut tracker = self.lock();
+            let t0 = std::time::Instant::now();
+            let f = tracker.update(&p).map_err(|e| {
+                let input = !matches!(e, rodload::estimate::EstimateError::Solve(_));
+                let e = anyhow::Error::from(e).context(format!("frame {frame}"));
+                if input { Failure::Input(e) } else { Failure::Solve(e) }
+            })?;
+            drop(tracker);
+            let json = rodload::output::track_json_line(frame, &f, t0.elapsed().as_secs_f64())
+                .map_err(|e| Failure::Solve(e.into()))?;
+            drop(f);
+            Ok((json, start.elapsed().as_secs_f64()))
+        })
+        .map_err(|f: Failure| f.into_py(py))
+    }
+
+    /// Forget the last solution: the next frame is estimated cold (`cold_first`).
+    fn reset(&self, py: Python<'_>) {
+        py.detach(|| self.lock().reset());
+    }
+}
+
 /// An (n, k) array of rows.
 fn matrix<'py, const K: usize>(
     py: Python<'py>,
@@ -377,6 +467,7 @@ fn extract<'py>(
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyScenario>()?;
     m.add_class::<PyOptions>()?;
+    m.add_class::<PyTracker>()?;
     m.add_function(wrap_pyfunction!(estimate, m)?)?;
     m.add_function(wrap_pyfunction!(estimate_many, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;

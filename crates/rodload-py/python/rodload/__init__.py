@@ -39,6 +39,8 @@ __all__ = [
     "InputError",
     "RodloadError",
     "Scenario",
+    "TrackedFrame",
+    "Tracker",
     "Truth",
     "estimate",
     "estimate_many",
@@ -118,6 +120,22 @@ def _maybe_float(name: str, v: Any) -> Optional[float]:
     return None if v is None else _float(name, v)
 
 
+def _terms(terms: Union[int, str, None]) -> Optional[int]:
+    if isinstance(terms, str):
+        if terms.lower() != "auto":
+            raise InputError(f"invalid terms = {terms!r}: give a count or \"auto\"")
+        return None
+    if terms is not None and (isinstance(terms, bool) or not isinstance(terms, (int, np.integer)) or terms < 0):
+        raise InputError(f"invalid terms = {terms!r}: give a count (≥ 0) or \"auto\"")
+    return None if terms is None else int(terms)
+
+
+def _count(name: str, v: Any) -> int:
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+        raise InputError(f"invalid {name} = {v!r}: give a count (≥ 0)")
+    return int(v)
+
+
 def _options(
     model: str,
     terms: Union[int, str, None],
@@ -133,18 +151,11 @@ def _options(
     prune_z: Optional[float],
     probe: bool,
 ) -> _native.Options:
-    if isinstance(terms, str):
-        if terms.lower() != "auto":
-            raise InputError(f"invalid terms = {terms!r}: give a count or \"auto\"")
-        terms = None
-    elif terms is not None and (isinstance(terms, bool) or not isinstance(terms, (int, np.integer)) or terms < 0):
-        raise InputError(f"invalid terms = {terms!r}: give a count (≥ 0) or \"auto\"")
-    for name, v in (("max_terms", max_terms), ("steps", steps)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-            raise InputError(f"invalid {name} = {v!r}: give a count (≥ 0)")
+    _count("max_terms", max_terms)
+    _count("steps", steps)
     return _native.Options(
         model=str(model),
-        terms=None if terms is None else int(terms),
+        terms=_terms(terms),
         tol_m=_maybe_float("tol_m", tol_m),
         alpha=_float("alpha", alpha),
         known_base=bool(known_base),
@@ -445,6 +456,278 @@ def estimate_many(
     arrays = [_points(p, f"points[{i}]") for i, p in enumerate(points)]
     results = _native.estimate_many(arrays, as_scenario(rod), options)
     return [Estimate(text, notes, library_s) for text, notes, library_s in results]
+
+
+class TrackedFrame:
+    """One frame of a :class:`Tracker`: the content of the JSON line ``rodload track`` prints.
+
+    Attributes hold the loads as numpy arrays (SI units); :meth:`to_dict` is the JSON line,
+    equal to the CLI's for the same frames (``elapsed_s`` aside); ``frame["key"]`` reads one
+    of its keys. Parsed on first use.
+    """
+
+    __slots__ = ("_text", "_parsed", "library_s")
+
+    def __init__(self, text: str, library_s: float = float("nan")) -> None:
+        self._text = text
+        #: Time the Rust library spent on this frame, conversions excluded [s].
+        self.library_s = library_s
+        self._parsed: Optional[Dict[str, Any]] = None
+
+    @property
+    def _doc(self) -> Dict[str, Any]:
+        if self._parsed is None:
+            self._parsed = json.loads(self._text)
+        return self._parsed
+
+    @property
+    def frame(self) -> int:
+        """The frame's number (``frames.csv``'s ``frame`` column)."""
+        n: int = self._doc["frame"]
+        return n
+
+    @property
+    def start(self) -> str:
+        """``"warm"`` (from the last frame's solution), or ``"cold_<reason>"`` (docs/tracking.md)."""
+        s: str = self._doc["start"]
+        return s
+
+    @property
+    def warm(self) -> bool:
+        """Whether the frame was fitted warm."""
+        return self.start == "warm"
+
+    @property
+    def cold_reason(self) -> Optional[str]:
+        """Why the frame was estimated cold (``"first"``, ``"inadequate"``, ...); None if warm."""
+        s = self.start
+        return None if s == "warm" else s[len("cold_"):]
+
+    @property
+    def model(self) -> str:
+        """"dirac" or "fourier"."""
+        m: str = self._doc["model"]
+        return m
+
+    @property
+    def terms(self) -> int:
+        """Its number of point forces, or its Fourier order N."""
+        n: int = self._doc["terms"]
+        return n
+
+    @property
+    def converged(self) -> bool:
+        """Whether the frame's fit converged."""
+        c: bool = self._doc["converged"]
+        return c
+
+    @property
+    def iterations(self) -> int:
+        """Levenberg–Marquardt iterations of the frame (a rejected warm attempt's included)."""
+        n: int = self._doc["iterations"]
+        return n
+
+    @property
+    def elapsed_s(self) -> float:
+        """Time of the tracker's update [s], as ``rodload track`` measures it."""
+        return float(self._doc["elapsed_s"])
+
+    @property
+    def rms_m(self) -> float:
+        """RMS distance of the fitted shape from the points [m]."""
+        return float(self._doc["rms_m"])
+
+    @property
+    def noise_rms_m(self) -> float:
+        """Noise RMS estimated from the points alone [m]."""
+        return float(self._doc["noise_rms_m"])
+
+    @property
+    def adequacy(self) -> Dict[str, Any]:
+        """Whether the fit explains the points (``consistent``, RMS over the noise, p-values)."""
+        a: Dict[str, Any] = copy.deepcopy(self._doc["adequacy"])
+        return a
+
+    @property
+    def loads(self) -> List[Dict[str, Any]]:
+        """The loads as the JSON line has them (one dict per load)."""
+        v: List[Dict[str, Any]] = copy.deepcopy(self._doc["loads"])
+        return v
+
+    def _column(self, key: str) -> _Array:
+        return np.asarray(
+            [float("nan") if x[key] is None else x[key] for x in self._doc["loads"]], dtype=np.float64
+        ).reshape(-1)
+
+    @property
+    def s_m(self) -> _Array:
+        """Arc length of each load [m], (K,)."""
+        return self._column("s_m")
+
+    @property
+    def s_sd_m(self) -> _Array:
+        """Its 1-σ [m], (K,); NaN where not computed."""
+        return self._column("s_sd_m")
+
+    @property
+    def force_n(self) -> _Array:
+        """Each load's force, world frame [N], (K, 3)."""
+        return _rows(self._doc["loads"], "force_n", 3)
+
+    @property
+    def magnitude_n(self) -> _Array:
+        """Its magnitude [N], (K,)."""
+        return self._column("magnitude_n")
+
+    @property
+    def magnitude_sd_n(self) -> _Array:
+        """Its 1-σ [N], (K,); NaN where not computed."""
+        return self._column("magnitude_sd_n")
+
+    @property
+    def base_position_m(self) -> _Array:
+        """The fitted clamp's position [m], (3,)."""
+        return _vec(self._doc["base"]["position_m"])
+
+    @property
+    def base_rotation(self) -> _Array:
+        """The fitted clamp's orientation, a rotation matrix (rows), (3, 3)."""
+        return _vec(self._doc["base"]["rotation"]).reshape(3, 3)
+
+    @property
+    def base_force_n(self) -> _Array:
+        """The base force n(0) [N], (3,)."""
+        return _vec(self._doc["base"]["force_n"])
+
+    @property
+    def base_moment_nm(self) -> _Array:
+        """The base moment m(0) [N·m], (3,)."""
+        return _vec(self._doc["base"]["moment_nm"])
+
+    def to_dict(self) -> Dict[str, Any]:
+        """The JSON line of ``rodload track`` for this frame, as a dict (a copy)."""
+        d: Dict[str, Any] = json.loads(self._text)
+        return d
+
+    def to_json(self) -> str:
+        """The JSON line of ``rodload track`` (as it prints it, without the newline)."""
+        return self._text
+
+    def __getitem__(self, key: str) -> Any:
+        return copy.deepcopy(self._doc[key])
+
+    def keys(self) -> List[str]:
+        """The JSON's keys."""
+        return list(self._doc)
+
+    def __repr__(self) -> str:
+        loads = ", ".join(f"{m:.4g} N at {s * 1e3:.1f} mm" for s, m in zip(self.s_m, self.magnitude_n))
+        return (
+            f"TrackedFrame(frame={self.frame}, start={self.start!r}, model={self.model!r}, "
+            f"loads=[{loads}], iterations={self.iterations})"
+        )
+
+
+class Tracker:
+    """The loads of a moving rod, frame by frame (``rodload track``, docs/tracking.md).
+
+    Each :meth:`update` fits the frame **warm**, from the last frame's solution, and falls
+    back to a **cold** estimate (``rodload estimate``'s, which re-derives the count and the
+    model) when the warm fit fails the tracker's tests. The keywords are the flags of
+    ``rodload track``, with its defaults.
+
+    Args:
+        rod: the rod, as for :func:`estimate` (a path, a dict, or a :class:`Scenario`).
+        model: ``"dirac"`` (sliding point forces), ``"fourier"`` or ``"auto"`` (both at each
+            cold frame, the lower BIC).
+        terms: point forces or Fourier order; ``None``/``"auto"``: chosen at each cold frame.
+        alpha: false-alarm rate of the count test and of the tracker's tests.
+        known_base: the clamp pose is known (the file's ``[base]``), not fitted.
+        max_terms: most point forces the sequential procedure tries.
+        keep_out_m: keep point forces this far from the clamp [m] (default 5 % of L).
+        steps: RK4 steps of the fit's forward model.
+        known_tip: treat the file's ``[tip]`` wrench as known.
+        max_iterations: iteration budget of a warm fit; one that needs more goes cold.
+        cold: estimate every frame from scratch (the reference for warm starts).
+
+    Raises:
+        InputError: an invalid option or rod (the CLI's message).
+
+    >>> import rodload
+    >>> rod = {"length_m": 0.2, "diameter_m": 1.4e-3,
+    ...        "youngs_modulus_pa": 207e9, "shear_modulus_pa": 79e9}
+    >>> tracker = rodload.Tracker(rod)
+    >>> for s in (0.12, 0.121, 0.122):
+    ...     points = rodload.simulate({"rod": rod, "point_load": [{"s_m": s, "force_n": [1.0, 0, 0]}]}).points_m
+    ...     f = tracker.update(points)
+    ...     print(f.frame, f.start, round(float(f.s_m[0]) * 1e3, 1), round(float(f.magnitude_n[0]), 2))
+    0 cold_first 119.4 1.01
+    1 warm 120.4 1.01
+    2 warm 121.4 1.01
+    """
+
+    __slots__ = ("_native", "_next")
+
+    def __init__(
+        self,
+        rod: ScenarioLike,
+        *,
+        model: str = "dirac",
+        terms: Union[int, str, None] = None,
+        alpha: float = 0.01,
+        known_base: bool = False,
+        max_terms: int = 6,
+        keep_out_m: Optional[float] = None,
+        steps: int = 100,
+        known_tip: bool = False,
+        max_iterations: int = 20,
+        cold: bool = False,
+    ) -> None:
+        self._native = _native.Tracker(
+            as_scenario(rod),
+            model=str(model),
+            terms=_terms(terms),
+            alpha=_float("alpha", alpha),
+            max_terms=_count("max_terms", max_terms),
+            known_base=bool(known_base),
+            known_tip=bool(known_tip),
+            keep_out_m=_maybe_float("keep_out_m", keep_out_m),
+            steps=_count("steps", steps),
+            max_iterations=_count("max_iterations", max_iterations),
+            cold=bool(cold),
+        )
+        self._next = 0
+
+    def update(self, points: npt.ArrayLike, *, frame: Optional[int] = None) -> TrackedFrame:
+        """Estimate the loads of the next frame's points.
+
+        Args:
+            points: (N, 3) array of points [m], world frame, from the clamp to the tip.
+            frame: the frame's number in the result (``frames.csv``'s ``frame``); default one
+                more than the last call's, from 0 (a refused frame takes its number too, as a
+                file's numbering counts it).
+
+        Returns:
+            A :class:`TrackedFrame`: ``start`` says whether it was fitted warm.
+
+        Raises:
+            InputError: bad points (shape, NaN, too few, tip first: the CLI's messages);
+                the tracker is left as it was, and the next frame starts from the last good one.
+            RodloadError: the fit failed; the tracker is left as it was.
+
+        The GIL is released during the fit.
+        """
+        n = self._next if frame is None else _count("frame", frame)
+        self._next = n + 1
+        text, library_s = self._native.update(_points(points), n)
+        return TrackedFrame(text, library_s)
+
+    def reset(self) -> None:
+        """Forget the last solution: the next frame is estimated cold (``cold_first``)."""
+        self._native.reset()
+
+    def __repr__(self) -> str:
+        return f"Tracker(next_frame={self._next})"
 
 
 class Truth:

@@ -4,7 +4,7 @@ from typing import List, Optional, Sequence, Tuple, Union, final
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["Scenario", "Options", "estimate", "estimate_many", "simulate", "extract", "bench_library", "__version__"]
+__all__ = ["Scenario", "Options", "Tracker", "estimate", "estimate_many", "simulate", "extract", "bench_library", "__version__"]
 __version__: str
 
 @final
@@ -40,6 +40,25 @@ class Options:
         prune_z: Optional[float] = None,
         probe: bool = False,
     ) -> Options: ...
+
+@final
+class Tracker:
+    def __new__(
+        cls,
+        scenario: Scenario,
+        model: str = "dirac",
+        terms: Optional[int] = None,
+        alpha: float = 0.01,
+        max_terms: int = 6,
+        known_base: bool = False,
+        known_tip: bool = False,
+        keep_out_m: Optional[float] = None,
+        steps: int = 100,
+        max_iterations: int = 20,
+        cold: bool = False,
+    ) -> Tracker: ...
+    def update(self, points: npt.NDArray[np.float64], frame: int) -> Tuple[str, float]: ...
+    def reset(self) -> None: ...
 
 def estimate(
     points: npt.NDArray[np.float64], scenario: Scenario, options: Options
