@@ -24,6 +24,14 @@ pub struct TimelineLoad {
 /// A true load of a frame: (frame, s \[m\], |F| \[N\]).
 pub type TrueLoad = (u64, f64, f64);
 
+/// One panel: its axis label, the scale from SI to it, and what it plots of a load.
+struct Panel {
+    label: &'static str,
+    scale: f64,
+    pick: fn(&TimelineLoad) -> (f64, Option<f64>),
+    truth_of: fn(&TrueLoad) -> f64,
+}
+
 /// Draw the timeline to `path` (PNG).
 pub fn timeline_png(path: &Path, loads: &[TimelineLoad], truth: &[TrueLoad], title: &str) -> Result<(), OutputError> {
     super::plot::ensure_font();
@@ -43,12 +51,11 @@ fn draw(
     let frames = loads.iter().map(|l| l.frame).chain(truth.iter().map(|t| t.0));
     let (f0, f1) = frames.fold((u64::MAX, 0), |a, f| (a.0.min(f), a.1.max(f)));
     let (f0, f1) = if f0 > f1 { (0.0, 1.0) } else { (f0 as f64 - 0.5, f1 as f64 + 0.5) };
-    type Pick = fn(&TimelineLoad) -> (f64, Option<f64>);
-    let panels: [(&DrawingArea<BitMapBackend, _>, &str, f64, Pick, fn(&TrueLoad) -> f64); 2] = [
-        (&top, "location s [mm]", 1e3, |l| l.s_m, |t| t.1),
-        (&bottom, "magnitude |F| [N]", 1.0, |l| l.magnitude_n, |t| t.2),
+    let panels = [
+        (&top, Panel { label: "location s [mm]", scale: 1e3, pick: |l| l.s_m, truth_of: |t| t.1 }),
+        (&bottom, Panel { label: "magnitude |F| [N]", scale: 1.0, pick: |l| l.magnitude_n, truth_of: |t| t.2 }),
     ];
-    for (area, label, scale, pick, truth_of) in panels {
+    for (area, Panel { label, scale, pick, truth_of }) in panels {
         let ys = loads
             .iter()
             .flat_map(|l| {
