@@ -43,7 +43,6 @@ pub mod prune;
 /// Noise, the force-count test and the adequacy test.
 pub mod selection;
 pub mod solver;
-/// Tracking a moving rod frame by frame, warm-started.
 pub mod tracker;
 
 pub use error::EstimateError;

@@ -259,7 +259,7 @@ pub struct OneMoreForce {
 }
 
 impl OneMoreForce {
-    /// The scan of `fit` ([`linear_scan`]).
+    /// The linearised scan of `fit` (60 candidate locations, the exact Jacobian).
     pub fn new(problem: &FitProblem, fit: &DiracFit) -> Result<Self, EstimateError> {
         let (scan, fitted) = linear_scan_with_basis(problem, Some(fit))?;
         let gain_m2 = scan.best_single_gain_m2();
