@@ -11,6 +11,10 @@ On the points of the paper's Table I test 10, per model:
 - `library` and `Python`: medians of the library alone (`rodload::api::estimate` in a Rust
   loop, no Python) and of the Python call, interleaved; their ratio. On a machine shared
   with other jobs these differ by the noise of the solve itself, hence `overhead` above.
+
+Then `rodload.Tracker.update` on a load sliding 0.5 mm a frame (the warm frames): the call's
+time minus `TrackedFrame.library_s` (the Rust side: the lock, the update, the JSON line), and
+minus `elapsed_s` (the Rust tracker's update alone, as `rodload track` times it).
 """
 
 from __future__ import annotations
@@ -72,6 +76,7 @@ def main() -> None:
             f"{median_ms(py):9.3f} {median_ms(py) / median_ms(lib):6.3f}"
         )
     print(f"largest overhead {worst:+.3f} ms per call (target: <= 0.2 ms)")
+    track(args.repeats)
     few = points[:3]
     t: List[float] = []
     for _ in range(200):
@@ -88,6 +93,38 @@ def main() -> None:
         rodload.as_scenario(ROD)
         t.append(time.perf_counter() - t0)
     print(f"parsing the rod file (a path given instead of a rodload.Scenario): {median_ms(t):.3f} ms per call")
+
+
+def track(repeats: int) -> None:
+    """The overhead of `Tracker.update` on warm frames (`repeats` + 1 frames)."""
+    rod = rodload.as_scenario(ROD)
+    frames = [
+        rodload.simulate({"rod": {"length_m": rod.length_m, "diameter_m": 1.4e-3, "youngs_modulus_pa": 207e9,
+                                  "shear_modulus_pa": 79e9},
+                          "point_load": [{"s_m": 0.1 + 5e-4 * k, "force_n": [1.0, 0, 0]}]}).points_m
+        for k in range(repeats + 1)
+    ]
+    tracker = rodload.Tracker(ROD)
+    over: List[float] = []
+    first: List[float] = []
+    rust: List[float] = []
+    update: List[float] = []
+    for points in frames:
+        t0 = time.perf_counter()
+        f = tracker.update(points)
+        t1 = time.perf_counter()
+        f.s_m
+        t2 = time.perf_counter()
+        if f.warm:
+            over.append((t1 - t0) - f.library_s)
+            first.append((t2 - t0) - f.library_s)
+            rust.append((t1 - t0) - f.elapsed_s)
+            update.append(f.elapsed_s)
+    print(
+        f"Tracker.update, {len(over)} warm frames of {len(frames)}: overhead {median_ms(over):+.3f} ms "
+        f"(+ parse {median_ms(first):+.3f}; against the Rust update alone {median_ms(rust):+.3f}), "
+        f"update {median_ms(update):.3f} ms"
+    )
 
 
 if __name__ == "__main__":
