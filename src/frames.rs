@@ -190,7 +190,7 @@ impl<R: BufRead> Iterator for FrameReader<R> {
                 continue;
             }
             self.line += 1;
-            let text = buf.trim();
+            let text = if self.line == 1 { buf.trim_start_matches('\u{feff}').trim() } else { buf.trim() };
             if !self.header_read {
                 if text.is_empty() {
                     continue;
@@ -247,6 +247,13 @@ mod tests {
         let msg = f[4].as_ref().unwrap_err().to_string();
         assert!(msg.contains("frame 3") && msg.contains("partial row"), "{msg}");
         assert_eq!(f.len(), 5);
+    }
+
+    #[test]
+    fn a_byte_order_mark_and_crlf_are_read() {
+        let f = read("\u{feff}frame,x_m,y_m,z_m\r\n0,0,0,0\r\n0,0,0,0.1\r\n");
+        assert_eq!(f.len(), 1);
+        assert_eq!(f[0].as_ref().map(|p| p.points_m.len()), Ok(2));
     }
 
     #[test]

@@ -81,9 +81,17 @@ pub fn run(
 fn write_sequence(scenario: &Scenario, frames: usize, out: &Path) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
     let mut w = output::SequenceWriter::create(out)?;
+    let mut warned = std::collections::BTreeSet::new();
     for f in 0..frames {
         let sc = scenario.at_frame(f)?;
-        let (gt, _) = crate::api::simulate(&sc, &format!("frame {f} of {}", scenario.name))?;
+        let (gt, idle) = crate::api::simulate(&sc, &format!("frame {f} of {}", scenario.name))?;
+        for w in idle {
+            // A peg's gap changes from frame to frame: each peg is named once.
+            let peg = w.split(" touches").next().unwrap_or_default().to_string();
+            if warned.insert(peg) {
+                eprintln!("warning: {} frame {f}: {w}", scenario.name);
+            }
+        }
         let loads: Vec<_> = crate::trial::truth_forces(&gt).iter().map(|p| (p.s_m, p.force_n)).collect();
         w.frame(f, &gt.observation.points_m, &loads)
             .with_context(|| format!("writing {}/frames.csv", out.display()))?;

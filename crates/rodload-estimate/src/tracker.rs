@@ -209,7 +209,7 @@ impl Tracker {
         };
         let (fit, iterations) = held_fit(&outcome.estimate);
         let probe = match (&fit, self.dirac_count()) {
-            (HeldFit::Dirac(f), Some(c)) => fresh_probe(&problem, f, c),
+            (HeldFit::Dirac(f), Some(c)) if !self.options.cold => fresh_probe(&problem, f, c),
             _ => None,
         };
         let reference = Reference { adequacy: *outcome.estimate.adequacy(), probe };
@@ -352,13 +352,18 @@ fn missing_load(
     };
     let Some(p) = probe else { return false };
     p.age += 1;
-    if p.age >= PROBE_REFRESH_FRAMES || p.scan.gain_for_m2(fit).is_none() {
-        match OneMoreForce::new(problem, fit) {
-            Ok(scan) => *p = Probe { scan, age: 0 },
+    let kept = p.scan.gain_for_m2(fit).filter(|_| p.age < PROBE_REFRESH_FRAMES);
+    let screened = match kept {
+        Some(g) => Some(g),
+        None => match OneMoreForce::new(problem, fit) {
+            Ok(scan) => {
+                *p = Probe { scan, age: 0 };
+                p.scan.gain_for_m2(fit)
+            }
             Err(_) => return false,
-        }
-    }
-    let Some((gain, start)) = p.scan.gain_for_m2(fit) else { return false };
+        },
+    };
+    let Some((gain, start)) = screened else { return false };
     if !significant_gain(problem, fit, gain, alpha) {
         return false;
     }
