@@ -197,27 +197,17 @@ class Base:
         return f"Base(position_m={self.position_m.tolist()}, force_n={self.force_n.tolist()})"
 
 
-class Estimate:
-    """The loads estimated from one shape: the content of ``rodload estimate``'s JSON.
+class _JsonResult:
+    """A result held as the CLI's JSON text, parsed on first use: what :class:`Estimate` and
+    :class:`TrackedFrame` share."""
 
-    Attributes hold the main results as numpy arrays (SI units); :meth:`to_dict` is the whole
-    JSON, equal to the CLI's for the same input; ``est["key"]`` reads one of its keys. The
-    JSON is parsed on first use (a Fourier estimate's holds its sampled distribution: about
-    0.5 ms), so a call that only keeps the estimate pays nothing for it.
+    __slots__ = ("_text", "_parsed", "library_s")
 
-    The loads: point forces for ``model == "dirac"``; for ``"fourier"``, the significant
-    lobes of the distributed load (each its integral ∫f ds, at its peak).
-    """
-
-    __slots__ = ("_text", "_parsed", "notes", "library_s")
-
-    def __init__(self, text: str, notes: Sequence[str] = (), library_s: float = float("nan")) -> None:
+    def __init__(self, text: str, library_s: float = float("nan")) -> None:
         self._text = text
-        #: Time the Rust library spent on this estimate, conversions excluded [s].
+        #: Time the Rust library spent on this result, conversions excluded [s].
         self.library_s = library_s
         self._parsed: Optional[Dict[str, Any]] = None
-        #: The notes the CLI prints on stderr (e.g. the Fourier order the points support).
-        self.notes: List[str] = list(notes)
 
     @property
     def _doc(self) -> Dict[str, Any]:
@@ -252,6 +242,42 @@ class Estimate:
     def noise_rms_m(self) -> float:
         """Noise RMS estimated from the points alone [m]: what a correct model reaches."""
         return float(self._doc["noise_rms_m"])
+
+    def to_dict(self) -> Dict[str, Any]:
+        """The CLI's JSON for the same input, as a dict (a copy)."""
+        d: Dict[str, Any] = json.loads(self._text)
+        return d
+
+    def to_json(self) -> str:
+        """The CLI's JSON text (as it prints it, without the final newline)."""
+        return self._text
+
+    def __getitem__(self, key: str) -> Any:
+        return copy.deepcopy(self._doc[key])
+
+    def keys(self) -> List[str]:
+        """The JSON's keys."""
+        return list(self._doc)
+
+
+class Estimate(_JsonResult):
+    """The loads estimated from one shape: the content of ``rodload estimate``'s JSON.
+
+    Attributes hold the main results as numpy arrays (SI units); :meth:`to_dict` is the whole
+    JSON, equal to the CLI's for the same input; ``est["key"]`` reads one of its keys. The
+    JSON is parsed on first use (a Fourier estimate's holds its sampled distribution: about
+    0.5 ms), so a call that only keeps the estimate pays nothing for it.
+
+    The loads: point forces for ``model == "dirac"``; for ``"fourier"``, the significant
+    lobes of the distributed load (each its integral ∫f ds, at its peak).
+    """
+
+    __slots__ = ("notes",)
+
+    def __init__(self, text: str, notes: Sequence[str] = (), library_s: float = float("nan")) -> None:
+        super().__init__(text, library_s)
+        #: The notes the CLI prints on stderr (e.g. the Fourier order the points support).
+        self.notes: List[str] = list(notes)
 
     @property
     def s_m(self) -> _Array:
@@ -329,22 +355,6 @@ class Estimate:
         """The distributed load f(s), world frame [N/m], (M, 3) (Fourier only)."""
         d = self._doc.get("distribution")
         return None if d is None else _rows(d, "f_n_per_m", 3)
-
-    def to_dict(self) -> Dict[str, Any]:
-        """The JSON of ``rodload estimate`` for the same input, as a dict (a copy)."""
-        d: Dict[str, Any] = json.loads(self._text)
-        return d
-
-    def to_json(self) -> str:
-        """The JSON text of ``rodload estimate`` (as it prints it, without the final newline)."""
-        return self._text
-
-    def __getitem__(self, key: str) -> Any:
-        return copy.deepcopy(self._doc[key])
-
-    def keys(self) -> List[str]:
-        """The JSON's keys."""
-        return list(self._doc)
 
     def __repr__(self) -> str:
         loads = ", ".join(f"{m:.4g} N at {s * 1e3:.1f} mm" for s, m in zip(self.s_m, self.magnitude_n))
@@ -458,7 +468,7 @@ def estimate_many(
     return [Estimate(text, notes, library_s) for text, notes, library_s in results]
 
 
-class TrackedFrame:
+class TrackedFrame(_JsonResult):
     """One frame of a :class:`Tracker`: the content of the JSON line ``rodload track`` prints.
 
     Attributes hold the loads as numpy arrays (SI units); :meth:`to_dict` is the JSON line,
@@ -466,19 +476,7 @@ class TrackedFrame:
     of its keys. Parsed on first use.
     """
 
-    __slots__ = ("_text", "_parsed", "library_s")
-
-    def __init__(self, text: str, library_s: float = float("nan")) -> None:
-        self._text = text
-        #: Time the Rust library spent on this frame, conversions excluded [s].
-        self.library_s = library_s
-        self._parsed: Optional[Dict[str, Any]] = None
-
-    @property
-    def _doc(self) -> Dict[str, Any]:
-        if self._parsed is None:
-            self._parsed = json.loads(self._text)
-        return self._parsed
+    __slots__ = ()
 
     @property
     def frame(self) -> int:
@@ -504,24 +502,6 @@ class TrackedFrame:
         return None if s == "warm" else s[len("cold_"):]
 
     @property
-    def model(self) -> str:
-        """"dirac" or "fourier"."""
-        m: str = self._doc["model"]
-        return m
-
-    @property
-    def terms(self) -> int:
-        """Its number of point forces, or its Fourier order N."""
-        n: int = self._doc["terms"]
-        return n
-
-    @property
-    def converged(self) -> bool:
-        """Whether the frame's fit converged."""
-        c: bool = self._doc["converged"]
-        return c
-
-    @property
     def iterations(self) -> int:
         """Levenberg–Marquardt iterations of the frame (a rejected warm attempt's included)."""
         n: int = self._doc["iterations"]
@@ -531,16 +511,6 @@ class TrackedFrame:
     def elapsed_s(self) -> float:
         """Time of the tracker's update [s], as ``rodload track`` measures it."""
         return float(self._doc["elapsed_s"])
-
-    @property
-    def rms_m(self) -> float:
-        """RMS distance of the fitted shape from the points [m]."""
-        return float(self._doc["rms_m"])
-
-    @property
-    def noise_rms_m(self) -> float:
-        """Noise RMS estimated from the points alone [m]."""
-        return float(self._doc["noise_rms_m"])
 
     @property
     def adequacy(self) -> Dict[str, Any]:
@@ -603,22 +573,6 @@ class TrackedFrame:
     def base_moment_nm(self) -> _Array:
         """The base moment m(0) [N·m], (3,)."""
         return _vec(self._doc["base"]["moment_nm"])
-
-    def to_dict(self) -> Dict[str, Any]:
-        """The JSON line of ``rodload track`` for this frame, as a dict (a copy)."""
-        d: Dict[str, Any] = json.loads(self._text)
-        return d
-
-    def to_json(self) -> str:
-        """The JSON line of ``rodload track`` (as it prints it, without the newline)."""
-        return self._text
-
-    def __getitem__(self, key: str) -> Any:
-        return copy.deepcopy(self._doc[key])
-
-    def keys(self) -> List[str]:
-        """The JSON's keys."""
-        return list(self._doc)
 
     def __repr__(self) -> str:
         loads = ", ".join(f"{m:.4g} N at {s * 1e3:.1f} mm" for s, m in zip(self.s_m, self.magnitude_n))
