@@ -183,16 +183,17 @@ impl Tracker {
     /// was.
     pub fn update(&mut self, points_m: &[Vector3<f64>]) -> Result<TrackedFrame, EstimateError> {
         let problem = self.estimator.checked_problem(points_m, &self.model)?;
+        let nominal_s_m = problem.observed.nominal_s_m(problem.rod.length_m);
         let mut held = self.held.take();
         let (reason, warm_iterations) = match (&mut held, self.options.cold) {
             (_, true) => (ColdReason::Requested, 0),
             (None, false) => (ColdReason::First, 0),
-            (Some(h), false) => match self.warm(&problem, h) {
+            (Some(h), false) => match self.warm(&problem, h, &nominal_s_m) {
                 Ok((outcome, fit, iterations)) => {
                     let estimate = Estimate::of(&problem, outcome);
                     h.fit = fit;
                     h.loads = estimate.loads.len();
-                    h.nominal_s_m = problem.observed.nominal_s_m(problem.rod.length_m);
+                    h.nominal_s_m = nominal_s_m;
                     self.held = held;
                     self.frames += 1;
                     return Ok(TrackedFrame { frame: self.frames, estimate, cold: None, iterations });
@@ -214,7 +215,6 @@ impl Tracker {
         };
         let reference = Reference { adequacy: *outcome.estimate.adequacy(), probe };
         let estimate = Estimate::of(&problem, outcome);
-        let nominal_s_m = problem.observed.nominal_s_m(problem.rod.length_m);
         self.held = Some(Held { fit, loads: estimate.loads.len(), reference, nominal_s_m });
         self.frames += 1;
         Ok(TrackedFrame { frame: self.frames, estimate, cold: Some(reason), iterations: iterations + warm_iterations })
@@ -231,7 +231,12 @@ impl Tracker {
 
     /// The warm fit of `problem` from `held`, if it passes the module doc's tests; else why
     /// not, and the iterations it took.
-    fn warm(&self, problem: &FitProblem, held: &mut Held) -> Result<(Outcome, HeldFit, usize), (ColdReason, usize)> {
+    fn warm(
+        &self,
+        problem: &FitProblem,
+        held: &mut Held,
+        nominal_s_m: &[f64],
+    ) -> Result<(Outcome, HeldFit, usize), (ColdReason, usize)> {
         let tail = selection::chi2_cost_tolerance(WARM_CHI2_TOLERANCE, problem.observed.len());
         let opts = LmOptions {
             max_iterations: self.options.max_iterations,
@@ -239,7 +244,7 @@ impl Tracker {
             ..*self.estimator.lm_options()
         };
         let alpha = self.alpha();
-        let same_s = held.nominal_s_m == problem.observed.nominal_s_m(problem.rod.length_m);
+        let same_s = held.nominal_s_m == nominal_s_m;
         match &held.fit {
             HeldFit::Dirac(prev) => {
                 let reuse = same_s.then(|| reused_evaluation(problem, &prev.report.evaluation)).flatten();
