@@ -266,6 +266,10 @@ pub struct Observation {
     pub clean_m: Vec<Vector3<f64>>,
     /// Which points are outliers (of `outlier_fraction` or of `outlier_count`).
     pub outlier: Vec<bool>,
+    /// The arc lengths the sensor reports with the points \[m\] (a photograph's extraction,
+    /// [`crate::render::observe_photographed`]), told to the estimator; None for noise on
+    /// points (the estimator assumes even slots).
+    pub measured_s_m: Option<Vec<f64>>,
 }
 
 /// The true arc lengths s_i for `spec` on a rod of length `length_m` (the first RNG draws).
@@ -475,7 +479,7 @@ pub fn observe<E>(
             points_m[i] += d;
         }
     }
-    Ok(Observation { spec: *spec, points_m, nominal_s_m, true_s_m, clean_m, outlier })
+    Ok(Observation { spec: *spec, points_m, nominal_s_m, true_s_m, clean_m, outlier, measured_s_m: None })
 }
 
 #[cfg(test)]

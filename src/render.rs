@@ -780,8 +780,8 @@ pub fn photograph_and_extract(
 }
 
 /// The observation of a photographed scenario (`scenario.cameras` not empty): the extracted
-/// points, at the arc lengths the estimator assumes for them (s_i = i L/(N − 1)), with the
-/// truth there as the noise-free points (what a perfect fit reproduces). `positions`: the
+/// points with the arc lengths the extraction measured (told to the estimator, as
+/// `extract`'s `s_m` column), with the truth there as the noise-free points (what a perfect fit reproduces). `positions`: the
 /// truth's centreline at given arc lengths. `spec` gives the seed and the number of points
 /// (its noise keys do not apply: the camera's errors replace them).
 pub fn observe_photographed(
@@ -798,7 +798,7 @@ pub fn observe_photographed(
     let ex = photograph_and_extract(scenario, &scenario.cameras, &centreline, spec.seed, spec.points)?;
     let n = ex.points_m.len();
     anyhow::ensure!(n >= 3, "the extraction found {n} points: the fit needs at least 3");
-    let s = evenly(n);
+    let s = ex.s_m.clone();
     let clean_m = positions(&s)?;
     Ok(crate::observe::Observation {
         spec: *spec,
@@ -807,6 +807,7 @@ pub fn observe_photographed(
         true_s_m: s,
         clean_m,
         outlier: vec![false; n],
+        measured_s_m: Some(ex.s_m),
     })
 }
 

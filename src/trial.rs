@@ -166,7 +166,11 @@ pub fn truth_forces(gt: &GroundTruth) -> Vec<PointForce> {
 /// (each Fourier candidate sets its own weights).
 fn observed_problem(scenario: &Scenario, observation: &Observation) -> anyhow::Result<FitProblem> {
     let l = scenario.rod.length_m;
-    let observed = ObservedPoints::new(observation.points_m.clone(), l, &scenario.name)?;
+    let points = observation.points_m.clone();
+    let observed = match &observation.measured_s_m {
+        Some(s) => ObservedPoints::with_arc_lengths(points, s, l, &scenario.name)?,
+        None => ObservedPoints::new(points, l, &scenario.name)?,
+    };
     Ok(FitProblem::new(scenario.fit_setup(false)?, observed, FIT_STEPS, KEEP_OUT_FRACTION * l))
 }
 

@@ -232,7 +232,7 @@ fn the_verbs_render_and_extract_and_refuse() {
         "{stderr}"
     );
     let text = std::fs::read_to_string(&points).expect("points.csv");
-    assert!(text.starts_with("x_m,y_m,z_m\n"));
+    assert!(text.starts_with("x_m,y_m,z_m,s_m\n"));
     assert_eq!(text.lines().count(), 99);
     assert!(image::open(&overlay).is_ok());
     // The points feed `estimate` as they are.

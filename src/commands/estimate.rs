@@ -61,6 +61,15 @@ pub fn run(args: &EstimateArgs) -> anyhow::Result<bool> {
                 plane.describe()
             );
         }
+        if let Some(arc) = o.given_s_m() {
+            eprintln!(
+                "note: {origin}'s s_m column places the points from {:.1} to {:.1} mm along the {:.1} mm rod (their \
+                 measured arc lengths from the clamp)",
+                arc[0] * 1e3,
+                arc[arc.len() - 1] * 1e3,
+                problem.rod.length_m * 1e3
+            );
+        }
         if let Some(sigma) = o.sigma_m() {
             let (lo, hi) = sigma.iter().fold((f64::INFINITY, 0.0_f64), |(a, b), &s| (a.min(s), b.max(s)));
             eprintln!(

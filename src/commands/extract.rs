@@ -172,7 +172,7 @@ pub fn run(args: &ExtractArgs) -> anyhow::Result<()> {
     }
     .with_context(|| format!("extracting the rod from {names}"))?;
     let elapsed = t0.elapsed().as_secs_f64();
-    crate::output::write_xyz_csv(&args.out, &ex.points_m)?;
+    crate::output::write_points_with_arc_csv(&args.out, &ex.points_m, &ex.s_m)?;
     if let Some(p) = &args.debug {
         crate::commands::render::write_image(&overlay(&images[0], &ex, &files[0].camera), p, 90)?;
     }

@@ -55,7 +55,8 @@ pub(super) struct ObservedJson {
     points_read: usize,
     /// Data rows (1 = the first row after the header) dropped as outliers.
     dropped_rows: Vec<usize>,
-    /// The arc the points cover \[m\]: the rod length unless the tip is missing.
+    /// The arc the points cover \[m\]: the rod length unless the tip (or, with measured arc
+    /// lengths, the base) is missing.
     covered_arc_m: f64,
     /// `covered_arc_m` / L.
     covered_fraction: f64,
@@ -65,6 +66,11 @@ pub(super) struct ObservedJson {
     /// Whether the fit weighted the points by their `sigma_m` column
     /// (`estimate::observed::ObservedPoints::weights`).
     weighted: bool,
+    /// Where the points' nominal arc lengths came from: `measured` (their `s_m` column),
+    /// `chords` (unevenly spaced points) or `even` (even slots over the covered arc).
+    arc_lengths: &'static str,
+    /// The arc length of the first point \[m\]: 0 unless measured (`s_m`).
+    first_s_m: f64,
 }
 
 impl ObservedJson {
@@ -72,7 +78,15 @@ impl ObservedJson {
     pub(super) fn of(problem: &crate::estimate::problem::FitProblem) -> Self {
         let o = &problem.observed;
         let l = problem.rod.length_m;
-        let covered = o.covered_m().unwrap_or(l);
+        let (end, first) = o.arc_range_m(l);
+        let covered = end - first;
+        let arc_lengths = if o.given_s_m().is_some() {
+            "measured"
+        } else if o.is_uneven() {
+            "chords"
+        } else {
+            "even"
+        };
         Self {
             points_read: o.len() + o.dropped().len(),
             dropped_rows: o.dropped().iter().map(|r| r + 1).collect(),
@@ -80,6 +94,8 @@ impl ObservedJson {
             covered_fraction: covered / l,
             plane: o.plane_assumed().map(|p| p.name()),
             weighted: o.sigma_m().is_some(),
+            arc_lengths,
+            first_s_m: first,
         }
     }
 }

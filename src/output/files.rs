@@ -30,15 +30,13 @@ pub fn write_shape_csv(path: &Path, shape: &[RodState]) -> Result<(), OutputErro
     w.flush().map_err(|source| OutputError::Io { path: path.to_path_buf(), source })
 }
 
-/// `points.csv`: the observed points, `x_m,y_m,z_m`, ordered base to tip.
+/// `points.csv`: the observed points, `x_m,y_m,z_m`, ordered base to tip, and `s_m` when the
+/// sensor measured their arc lengths (a photographed scenario's extraction).
 pub fn write_points_csv(path: &Path, obs: &Observation) -> Result<(), OutputError> {
-    let csv_err = |source| OutputError::Csv { path: path.to_path_buf(), source };
-    let mut w = csv::Writer::from_path(path).map_err(csv_err)?;
-    w.write_record(["x_m", "y_m", "z_m"]).map_err(csv_err)?;
-    for p in &obs.points_m {
-        w.write_record(p.iter().map(|v| format!("{v:.12e}"))).map_err(csv_err)?;
+    match &obs.measured_s_m {
+        Some(s) => write_points_with_arc_csv(path, &obs.points_m, s),
+        None => write_xyz_csv(path, &obs.points_m),
     }
-    w.flush().map_err(|source| OutputError::Io { path: path.to_path_buf(), source })
 }
 
 /// `points_truth.csv`: what lies behind each observed point (for scoring only):
@@ -56,14 +54,30 @@ pub fn write_points_truth_csv(path: &Path, obs: &Observation) -> Result<(), Outp
     w.flush().map_err(|source| OutputError::Io { path: path.to_path_buf(), source })
 }
 
-/// `points.csv` from positions alone (`x_m,y_m,z_m`): the points `rodload extract` found, or
-/// the true centreline `rodload render --truth-out` drew.
+/// `points.csv` from positions alone (`x_m,y_m,z_m`): the true centreline `rodload render
+/// --truth-out` drew.
 pub fn write_xyz_csv(path: &Path, points_m: &[nalgebra::Vector3<f64>]) -> Result<(), OutputError> {
+    write_number_rows(path, &["x_m", "y_m", "z_m"], points_m.iter().map(|p| p.as_slice().to_vec()))
+}
+
+/// `x_m,y_m,z_m,s_m`: the points `rodload extract` found, with each one's arc length from the
+/// clamp as measured along the extracted curve (which `estimate` reads).
+pub fn write_points_with_arc_csv(
+    path: &Path,
+    points_m: &[nalgebra::Vector3<f64>],
+    s_m: &[f64],
+) -> Result<(), OutputError> {
+    let rows = points_m.iter().zip(s_m).map(|(p, s)| vec![p.x, p.y, p.z, *s]);
+    write_number_rows(path, &["x_m", "y_m", "z_m", "s_m"], rows)
+}
+
+/// A CSV of `header` and rows of numbers (`{:.12e}`).
+fn write_number_rows(path: &Path, header: &[&str], rows: impl Iterator<Item = Vec<f64>>) -> Result<(), OutputError> {
     let csv_err = |source| OutputError::Csv { path: path.to_path_buf(), source };
     let mut w = csv::Writer::from_path(path).map_err(csv_err)?;
-    w.write_record(["x_m", "y_m", "z_m"]).map_err(csv_err)?;
-    for p in points_m {
-        w.write_record(p.iter().map(|v| format!("{v:.12e}"))).map_err(csv_err)?;
+    w.write_record(header).map_err(csv_err)?;
+    for row in rows {
+        w.write_record(row.iter().map(|v| format!("{v:.12e}"))).map_err(csv_err)?;
     }
     w.flush().map_err(|source| OutputError::Io { path: path.to_path_buf(), source })
 }

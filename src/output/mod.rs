@@ -29,7 +29,7 @@ mod truth;
 
 pub use crate::report::pictures::{fitted_picture, shape_picture};
 pub use estimate::{EstimateSummary, estimate_json};
-pub use files::{write_points_csv, write_points_truth_csv, write_shape_csv, write_xyz_csv};
+pub use files::{write_points_csv, write_points_truth_csv, write_points_with_arc_csv, write_shape_csv, write_xyz_csv};
 pub use fourier::{FourierSummary, fourier_json};
 pub use lobes::{
     SIGNIFICANT_FRACTION, SIGNIFICANT_Z, dirac_load_lines, fourier_load_lines, lobe_s_sd_m, lobe_sd_n,

@@ -95,6 +95,10 @@ impl Default for ExtractOptions {
 pub struct Extraction {
     /// Ordered points, clamp to tip, world frame \[m\].
     pub points_m: Vec<Vector3<f64>>,
+    /// Each point's arc length from the clamp, as measured along the extracted curve \[m\]
+    /// (evenly spaced for `normal` and two views; for `window`, the first centroid's distance
+    /// from the clamp, then the chords between centroids).
+    pub s_m: Vec<f64>,
     /// The traced image centreline \[px\] (dense for `normal`, the centroids for `window`).
     pub centreline_px: Vec<Vector2<f64>>,
     /// The window centres \[px\] (the path the search took).
@@ -348,9 +352,16 @@ pub fn extract(
             rod.length_m * 1e3
         )));
     }
-    let points_m = match opts.method {
-        Method::Window => dense_m.clone(),
-        Method::Normal => resample(&dense_m, &s, pts),
+    let (points_m, s_m) = match opts.method {
+        Method::Window => {
+            let first = arc_m - s.last().copied().unwrap_or(0.0);
+            (dense_m.clone(), s.iter().map(|v| first + v).collect())
+        }
+        Method::Normal => {
+            let p = resample(&dense_m, &s, pts);
+            let at = even_arc_lengths(arc_m, p.len());
+            (p, at)
+        }
     };
     let reprojection_rms_px = {
         let mut ss = 0.0;
@@ -362,6 +373,7 @@ pub fn extract(
     };
     Ok(Extraction {
         points_m,
+        s_m,
         centreline_px: trace.centre,
         window_path_px: trace.windows,
         component,
@@ -490,6 +502,7 @@ pub fn extract_two_views(
     }
     Ok(Extraction {
         reprojection_rms_px: (ss / (2 * points_m.len()).max(1) as f64).sqrt(),
+        s_m: even_arc_lengths(arc_m, points_m.len()),
         points_m,
         centreline_px: a.centreline_px,
         window_path_px: a.window_path_px,
@@ -823,6 +836,11 @@ fn arc_lengths(p: &[Vector3<f64>], m: usize) -> Vec<f64> {
         acc += chord;
     }
     s
+}
+
+/// The arc lengths of [`resample`]'s `count` points over an arc `total` \[m\].
+fn even_arc_lengths(total: f64, count: usize) -> Vec<f64> {
+    (0..count).map(|k| if k + 1 == count { total } else { total * k as f64 / (count - 1).max(1) as f64 }).collect()
 }
 
 /// `count` points evenly spaced in arc length from the polyline's start to its end (linear

@@ -3,8 +3,9 @@
 //! The CSV's header names its columns. Three coordinates, `x_m,y_m,z_m`, or two for points in
 //! a coordinate plane that contains the rod's axis (+z at the nominal clamp): `x_m,z_m` (the
 //! x–z plane, y = 0) or `y_m,z_m` (x = 0) ([`PlaneAssumed`]). An optional `sigma_m` column
-//! gives each point's 1-σ noise per coordinate \[m\] ([`ObservedPoints::weights`]). Other
-//! columns after these are ignored.
+//! gives each point's 1-σ noise per coordinate \[m\] ([`ObservedPoints::weights`]); an
+//! optional `s_m` column, anywhere after the coordinates, each point's measured arc length
+//! from the clamp \[m\] ([`ObservedPoints::with_arc_lengths`]). Other columns are ignored.
 
 use std::path::Path;
 
@@ -33,6 +34,9 @@ pub struct ObservedPoints {
     dropped: Vec<usize>,
     /// Per-point 1-σ noise \[m\] (the `sigma_m` column), of the kept points.
     sigma_m: Option<Vec<f64>>,
+    /// Measured arc lengths from the clamp \[m\] (the `s_m` column), of the kept points: the
+    /// nominal arc lengths, in place of the slots.
+    given_s_m: Option<Vec<f64>>,
     /// The plane assumed for points given with two coordinates.
     plane: Option<PlaneAssumed>,
 }
@@ -87,6 +91,69 @@ pub const OUTLIER_FLOOR: f64 = 2e-5;
 /// The longest arc span of the points accepted, as a fraction of the rod length.
 pub const MAX_SPAN_FRACTION: f64 = 1.1;
 
+/// The shortest arc measured arc lengths may declare, as a fraction of the rod length
+/// ([`ObservedPoints::with_arc_lengths`]).
+pub const MIN_DECLARED_SPAN_FRACTION: f64 = 0.25;
+
+/// How far the declared span s_last − s_first may differ from the points' own span
+/// ([`arc_span_m`], short of the arc by at most 0.5 % for a U), as a fraction of it.
+pub const DECLARED_SPAN_TOLERANCE: f64 = 0.1;
+
+/// The smallest gap between consecutive values \[m\] (increasing values).
+fn min_gap(s: &[f64]) -> f64 {
+    s.windows(2).map(|w| w[1] - w[0]).fold(f64::INFINITY, f64::min)
+}
+
+/// Measured arc lengths checked against `n` points spanning `span_m` of arc on a rod of
+/// `length_m` ([`ObservedPoints::with_arc_lengths`]); a value within half a spacing past an
+/// end is taken as the end. The error is the reason, for [`EstimateError::BadPoints`].
+fn check_arc_lengths(s: &[f64], n: usize, span_m: f64, length_m: f64) -> Result<Vec<f64>, String> {
+    if s.len() != n {
+        return Err(format!("{} s_m values for {n} points", s.len()));
+    }
+    if let Some((r, v)) = s.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(format!("row {}: s_m = {v} is not finite", r + 1));
+    }
+    let last = s[n - 1];
+    if last > 2.0 * length_m {
+        return Err(format!(
+            "s_m reaches {last} on a rod of {length_m} m: is it in millimetres? s_m is each point's arc length \
+             from the clamp in metres"
+        ));
+    }
+    if let Some(i) = s.windows(2).position(|w| w[1] <= w[0]) {
+        return Err(format!(
+            "rows {} and {}: s_m goes from {} to {} m; it must increase from the clamp to the tip",
+            i + 1,
+            i + 2,
+            s[i],
+            s[i + 1]
+        ));
+    }
+    let half = 0.5 * min_gap(s);
+    if s[0] < -half || last > length_m + half {
+        return Err(format!(
+            "s_m runs from {} to {last} m: arc lengths lie between 0 (the clamp) and the rod's length {length_m} m",
+            s[0]
+        ));
+    }
+    let declared = last - s[0];
+    if declared < MIN_DECLARED_SPAN_FRACTION * length_m {
+        return Err(format!(
+            "s_m spans {declared:.4} m, under {:.0}% of the rod's {length_m} m: too little of the rod to fit",
+            100.0 * MIN_DECLARED_SPAN_FRACTION
+        ));
+    }
+    if (span_m - declared).abs() > DECLARED_SPAN_TOLERANCE * declared {
+        return Err(format!(
+            "the points span {span_m:.4} m of arc but their s_m {declared:.4} m (from {:.4} to {last:.4} m): s_m \
+             must be each point's arc length from the clamp, in metres",
+            s[0]
+        ));
+    }
+    Ok(s.iter().map(|v| v.clamp(0.0, length_m)).collect())
+}
+
 /// Arc length spanned by the points \[m\]: the sum of the chords through about 20 of them,
 /// evenly spaced by index. Unlike the polyline through all points, it is not inflated by
 /// noise when the points are dense (each chord is many noise sd long), and it is short of the
@@ -105,6 +172,33 @@ impl ObservedPoints {
     /// Validated points for a rod of length `length_m`: enough of them, finite, distinct and
     /// ordered along the rod, and in metres.
     pub fn new(points_m: Vec<Vector3<f64>>, length_m: f64, source: &str) -> Result<Self, EstimateError> {
+        Self::build(points_m, None, length_m, source)
+    }
+
+    /// Validated points with their measured arc lengths from the clamp s_i \[m\] (one per
+    /// point, e.g. a camera's or a fibre's, or the disc positions of an EM-tracked robot): the
+    /// fit places point i at s_i (within ± h/2, h the smallest gap), not on even slots over
+    /// the rod. The points may then begin past the clamp (a missing base, which a fitted base
+    /// cannot reveal: the rod beyond s_0 is a cantilever clamped at s_0, so the loads would be
+    /// placed s_0 too near the clamp) and end before the tip; the declared span must agree
+    /// with the points' own span (their chords), and cover at least
+    /// [`MIN_DECLARED_SPAN_FRACTION`] of the rod. The arc lengths must be finite, increasing,
+    /// from 0 to the rod's length (up to half a spacing beyond it, for rounding).
+    pub fn with_arc_lengths(
+        points_m: Vec<Vector3<f64>>,
+        s_m: &[f64],
+        length_m: f64,
+        source: &str,
+    ) -> Result<Self, EstimateError> {
+        Self::build(points_m, Some(s_m), length_m, source)
+    }
+
+    fn build(
+        points_m: Vec<Vector3<f64>>,
+        given_s: Option<&[f64]>,
+        length_m: f64,
+        source: &str,
+    ) -> Result<Self, EstimateError> {
         let bad = |reason: String| EstimateError::BadPoints { origin: source.to_string(), reason };
         if points_m.len() < MIN_POINTS {
             return Err(bad(format!("{} points; a fit needs at least {MIN_POINTS}", points_m.len())));
@@ -144,9 +238,13 @@ impl ObservedPoints {
                 gaps[i] / h
             )));
         }
+        let given_s = match given_s {
+            Some(g) => Some(check_arc_lengths(g, points_m.len(), span, length_m).map_err(bad)?),
+            None => None,
+        };
         // The points must run from the clamp to the tip: the fit places point i at the nominal
         // arc length i L/(N_p − 1), and the sliding arc lengths absorb only ± h/2 per point.
-        let ratio = span / length_m;
+        let ratio = if given_s.is_some() { 1.0 } else { span / length_m };
         if ratio < 0.02 {
             return Err(bad(format!(
                 "the points span {span:.4} m of arc but the rod is {length_m} m long ({:.2}%): is `length_m` in \
@@ -179,9 +277,14 @@ impl ObservedPoints {
             chord_fraction: None,
             dropped: Vec::new(),
             sigma_m: None,
+            given_s_m: None,
             plane: None,
         };
         out.drop_outliers();
+        if let Some(g) = given_s {
+            out.given_s_m = Some(out.slot.iter().map(|&k| g[k]).collect());
+            return Ok(out);
+        }
         // The kept points' span, scaled to the slots from the first to the last (a dropped end
         // point shortens the span, not the coverage).
         let (first, last) = (out.slot[0], out.slot[out.len() - 1]);
@@ -322,6 +425,20 @@ impl ObservedPoints {
         self.sigma_m.as_deref()
     }
 
+    /// The measured arc lengths of the kept points \[m\] (the `s_m` column), if given.
+    pub fn given_s_m(&self) -> Option<&[f64]> {
+        self.given_s_m.as_deref()
+    }
+
+    /// The arc from the clamp the points reach, and where they begin \[m\]: (S, s_0) with
+    /// S = L unless the tip is missing, s_0 = 0 unless measured arc lengths say otherwise.
+    pub fn arc_range_m(&self, length_m: f64) -> (f64, f64) {
+        match &self.given_s_m {
+            Some(g) => (g[g.len() - 1], g[0]),
+            None => (self.covered_m.unwrap_or(length_m), 0.0),
+        }
+    }
+
     /// The plane assumed for points read with two coordinates (None: three were given).
     pub fn plane_assumed(&self) -> Option<PlaneAssumed> {
         self.plane
@@ -364,8 +481,8 @@ impl ObservedPoints {
     }
 
     /// Read the points from a CSV file: `x_m,y_m,z_m`, or `x_m,z_m` / `y_m,z_m` for points in
-    /// a plane (the third coordinate 0, [`PlaneAssumed`]), optionally followed by `sigma_m`
-    /// (module doc).
+    /// a plane (the third coordinate 0, [`PlaneAssumed`]), optionally followed by `sigma_m`,
+    /// and optionally an `s_m` column (module doc).
     pub fn from_csv(path: &Path, length_m: f64) -> Result<Self, EstimateError> {
         let source = path.display().to_string();
         let bad = |reason: String| EstimateError::BadPoints { origin: source.clone(), reason };
@@ -380,7 +497,8 @@ impl ObservedPoints {
             _ => {
                 return Err(bad(format!(
                     "header is `{}`; expected `x_m,y_m,z_m` (coordinates in metres), or `x_m,z_m` / `y_m,z_m` for \
-                     points in a plane through the rod's axis (z along the clamp), optionally followed by `sigma_m`",
+                     points in a plane through the rod's axis (z along the clamp), optionally followed by `sigma_m` and \
+                     `s_m`",
                     names.join(",")
                 )));
             }
@@ -399,9 +517,11 @@ impl ObservedPoints {
                 names.join(",")
             )));
         }
+        let s_col = names.iter().enumerate().skip(ncoord).find(|(_, n)| **n == "s_m").map(|(k, _)| k);
         let name = |c: usize| names[c];
         let mut points = Vec::new();
         let mut sigma = Vec::new();
+        let mut arc = Vec::new();
         for (i, rec) in reader.records().enumerate() {
             let rec = rec.map_err(|e| bad(format!("row {}: {e}", i + 1)))?;
             let number = |c: usize| -> Result<f64, EstimateError> {
@@ -421,12 +541,15 @@ impl ObservedPoints {
             if let Some(c) = sigma_col {
                 sigma.push(number(c)?);
             }
+            if let Some(c) = s_col {
+                arc.push(number(c)?);
+            }
             if points.len() > crate::limits::MAX_POINTS {
                 let e = crate::limits::check_points("the number of points", points.len());
                 return Err(bad(e.err().map(|e| e.to_string()).unwrap_or_default()));
             }
         }
-        let mut out = Self::new(points, length_m, &source)?;
+        let mut out = Self::build(points, s_col.map(|_| arc.as_slice()), length_m, &source)?;
         out.plane = plane;
         if sigma_col.is_some() {
             out = out.with_sigma_m(&sigma, length_m, &source)?;
@@ -492,9 +615,13 @@ impl ObservedPoints {
     }
 
     /// Nominal spacing h = S/(K − 1) of the K slots over the covered arc S \[m\] (S = L
-    /// unless the tip is missing); for unevenly spaced points the smallest gap between their
-    /// nominal arc lengths, so that the offsets ± h/2 keep them in order.
+    /// unless the tip is missing); for unevenly spaced points, or measured arc lengths, the
+    /// smallest gap between their nominal arc lengths, so that the offsets ± h/2 keep them in
+    /// order.
     pub fn spacing_m(&self, length_m: f64) -> f64 {
+        if let Some(g) = &self.given_s_m {
+            return min_gap(g);
+        }
         let end = self.covered_m.unwrap_or(length_m);
         match self.chord_fraction.as_ref().filter(|c| c.len() == self.len()) {
             Some(c) => c.windows(2).map(|w| (w[1] - w[0]) * end).fold(f64::INFINITY, f64::min),
@@ -502,9 +629,13 @@ impl ObservedPoints {
         }
     }
 
-    /// Nominal arc lengths s_i* \[m\]: k_i h on the even slots (the last slot at S exactly), or
-    /// the chord fractions times S for unevenly spaced points.
+    /// Nominal arc lengths s_i* \[m\]: the measured ones when given
+    /// ([`ObservedPoints::with_arc_lengths`]); else k_i h on the even slots (the last slot at S
+    /// exactly), or the chord fractions times S for unevenly spaced points.
     pub fn nominal_s_m(&self, length_m: f64) -> Vec<f64> {
+        if let Some(g) = &self.given_s_m {
+            return g.clone();
+        }
         let k = self.slot_count();
         let end = self.covered_m.unwrap_or(length_m);
         if let Some(c) = self.chord_fraction.as_ref().filter(|c| c.len() == self.len()) {

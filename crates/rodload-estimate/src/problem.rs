@@ -577,7 +577,7 @@ impl FitProblem {
     }
 
     /// With a known base, whether the data agree with it: the first point must lie within
-    /// 2 h + 5 σ̂ of the clamp (h the nominal spacing, σ̂ the noise RMS of
+    /// s_0 + 2 h + 5 σ̂ of the clamp (s_0 its measured arc length if given, else 0; h the nominal spacing, σ̂ the noise RMS of
     /// [`crate::selection::NoiseEstimate`]: the first point is at most h/2 along the rod from the
     /// clamp, and noise rarely moves it 5 σ̂). Points farther off are in another frame, or
     /// begin past an unobserved base: a fit held to the known clamp would explain that offset
@@ -590,16 +590,18 @@ impl FitProblem {
         let off = (first - self.base.position_m).norm();
         let h = self.observed.spacing_m(self.rod.length_m);
         let sigma = crate::selection::NoiseEstimate::from_points(&self.observed.points_m).rms_m();
-        let limit = 2.0 * h + 5.0 * sigma;
+        let (_, s0) = self.observed.arc_range_m(self.rod.length_m);
+        let limit = s0 + 2.0 * h + 5.0 * sigma;
         if off > limit {
             let p = self.base.position_m;
             return Err(EstimateError::BadOption {
                 name: "known base",
                 value: format!("clamp at ({:.4}, {:.4}, {:.4}) m", p.x, p.y, p.z),
                 reason: format!(
-                    "the first point is {off:.4} m from the known clamp (at most {limit:.4} m expected: two point \
-                     spacings and 5 × the noise): the points are in another frame, or do not begin at the clamp. \
-                     Fit the base instead, or give the clamp's pose in the rod file's [base]"
+                    "the first point is {off:.4} m from the known clamp (at most {limit:.4} m expected: its arc \
+                     length, two point spacings and 5 × the noise): the points are in another frame, or begin past the \
+                     clamp (give each point's arc length in an `s_m` column). Fit the base instead, or give the \
+                     clamp's pose in the rod file's [base]"
                 ),
             });
         }
