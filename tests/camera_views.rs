@@ -185,7 +185,7 @@ fn a_told_calibration_error_moves_the_points_as_the_pinhole_says() {
 
 /// A photographed scenario is observed through its camera: its points lie on the true
 /// centreline (the extraction's accuracy, ≤ 0.1 mm), the count is the scenario's, the clean
-/// points are the truth at s_i = i L/(N − 1); the same scenario through the sweep's `views = 0`
+/// points are the truth at the extraction's arc lengths; the same scenario through the sweep's `views = 0`
 /// cell is noise on points again.
 #[test]
 fn a_photographed_scenario_is_observed_through_its_camera() {
@@ -200,9 +200,14 @@ fn a_photographed_scenario_is_observed_through_its_camera() {
     let truth = gt.positions(&sc, &dense).expect("truth");
     let (rms, worst) = rms_to(&truth, &obs.points_m);
     assert!(rms <= 0.03e-3 && worst <= 0.1e-3, "RMS {:.4} mm, worst {:.4} mm", rms * 1e3, worst * 1e3);
+    // The clean points are the truth at the arc lengths the extraction measured (told to the
+    // estimator), which lie within 0.1 mm of the even slots i L/(N − 1) the normal method
+    // resamples at.
+    let measured = obs.measured_s_m.as_ref().expect("a photograph's arc lengths");
     let i = obs.points_m.len() / 2;
     let s_i = sc.rod.length_m * i as f64 / (obs.points_m.len() - 1) as f64;
-    assert!((obs.clean_m[i] - gt.positions(&sc, &[s_i]).expect("truth")[0]).norm() < 1e-12);
+    assert!((measured[i] - s_i).abs() < 1e-4, "{} against {s_i}", measured[i]);
+    assert!((obs.clean_m[i] - gt.positions(&sc, &[measured[i]]).expect("truth")[0]).norm() < 1e-12);
     // Another seed draws other sensor noise, so other points.
     let other = rodload::observe::ObservationSpec { seed: 2, ..sc.observation };
     assert!(render::observe_scenario(&sc, &gt, &other).expect("seed 2").points_m != obs.points_m);
