@@ -224,3 +224,44 @@ fn smooth_error_sigma_covers() {
     assert!(loc_in as f64 >= floor(loc_n), "location coverage {loc_in}/{loc_n}");
     assert!(res_in as f64 >= floor(res_n), "resultant coverage {res_in}/{res_n}");
 }
+
+/// Points from photographs by the paper's sliding window (render → extract, the photographed
+/// Table I scenarios with `method = "window"`): its first centroid lies half a window past the
+/// clamp, and its error is smooth along the rod. The extraction's arc lengths are told to the
+/// estimator (so the loads are placed from the clamp, not from the first point: 2.1 mm of
+/// location error and 4.1 % of magnitude before), and a force the shape does not determine in
+/// a fit that does not explain the data is not counted (the Wald guard of the sequential
+/// procedure). The cases and seeds are those the count went wrong on before the guard, at
+/// held-out seeds (4, 6; development was on seeds 1–3): issue 24's targets for photographs,
+/// every count right here, mean location ≤ 2.5 mm, mean magnitude ≤ 2.5 %.
+#[test]
+fn window_photographs_keep_the_count() {
+    let cases =
+        [("table1_test03", 4), ("table1_test03", 6), ("table1_test08", 4), ("table1_test14", 4), ("table1_test17", 6)];
+    let (mut loc_sum, mut mag_sum) = (0.0, 0.0);
+    for (name, seed) in cases {
+        let mut sc = scenario("paper/photographed", name);
+        sc.observation.seed = seed;
+        for c in &mut sc.cameras {
+            c.method = rodload::camera::Method::Window;
+        }
+        let gt = truth::solve(&sc).expect("forward solve");
+        let obs = rodload::render::observe_scenario(&sc, &gt, &sc.observation).expect("photograph");
+        let model = TrialModel::Dirac { rule: trial::DEFAULT_COUNT_RULE, max_forces: 6 };
+        let t = trial::run(&sc, &gt, &obs, &model).expect("estimate");
+        let (right, loc, mag, ratio) = score(&t);
+        println!(
+            "{name} seed {seed}: {} forces, location {:.2} mm, magnitude {:.2} %",
+            t.estimate.len(),
+            loc * 1e3,
+            mag * 100.0
+        );
+        assert!(right, "{name} seed {seed}: {} forces", t.estimate.len());
+        assert!(ratio < 3.0, "{name}: a load {ratio:.1} × the largest true one");
+        loc_sum += loc;
+        mag_sum += mag;
+    }
+    let n = cases.len() as f64;
+    assert!(loc_sum / n <= 2.5e-3, "mean location error {:.2} mm", loc_sum / n * 1e3);
+    assert!(mag_sum / n <= 0.025, "mean magnitude error {:.2} %", mag_sum / n * 100.0);
+}

@@ -409,18 +409,9 @@ pub fn sequential_test(
     if !reached && selected < max_forces {
         reached = true;
     }
-    let t_finish = std::time::Instant::now();
-    // Finished with the caller's options: every exploratory fit stopped at the χ² tail tolerance
-    // or its iteration limit; the unloaded fit already has them.
-    let mut fit = counts.fits[selected].clone().expect("the selected count was fitted");
-    if selected > 0 {
-        let mut params = fit.params.clone();
-        let report = solver::solve_near(problem, &fit.layout, &mut params, Some(fit.report.evaluation.z), opts)?;
-        let forces = forces_of(problem, &fit.layout, &params, &report.evaluation.z)?;
-        fit = DiracFit { layout: fit.layout, params, report, forces };
-        counts.fits[selected] = Some(fit.clone());
-    }
-    counts.elapsed[selected] += t_finish.elapsed().as_secs_f64();
+    finish(problem, &mut counts, selected, opts)?;
+    selected = wald_guard(problem, &tests, &mut counts, selected, &stage_opts, opts)?;
+    let fit = counts.fits[selected].clone().expect("the selected count was fitted");
     let (stages, rms_by_terms_m) = counts.stages(&tests.floored, problem.observed.len(), tried, selected);
     let ev = &fit.report.evaluation;
     let noise_correlation = Some(CorrelatedNoise::from_residuals(&ev.residuals, &ev.model_points));
@@ -433,6 +424,60 @@ pub fn sequential_test(
         reached,
         noise_correlation,
     })
+}
+
+/// The Wald guard on the selected count of [`sequential_test`] (finished): while the selected
+/// fit does not explain the data (the adequacy test rejects it, so the noise model behind the
+/// steps' F-tests is in doubt) and some force of it is not distinguishable from zero at α (|F| < z_{α/2} σ_F, σ_F honest under
+/// correlated residuals, [`crate::conditioning::FitUncertainty::dirac`]), the count below is
+/// refitted from it (each force removed, near pairs merged) and selected instead. The steps'
+/// F-test counts a force that lowers the RSS beyond the noise model's reach as found; but a
+/// force the shape does not determine (by the clamp it trades against the base pose: 41 ± 38 N
+/// on the window photograph of Table I test 7, where the load is 0.32 N at 163 mm) is not a
+/// load found, whatever it buys in RSS against a noise model that a smooth error outgrows. A
+/// fit that explains the data stands on its F-tests (and the Wald condition of marginal
+/// steps): two loads so close that each is uncertain alone (stress22: 1.9 ± 1.2 N and
+/// 1.6 ± 1.2 N, 25 mm apart) are still two.
+fn wald_guard(
+    problem: &FitProblem,
+    tests: &Tests,
+    counts: &mut Counts,
+    mut selected: usize,
+    stage_opts: &LmOptions,
+    opts: &LmOptions,
+) -> Result<usize, EstimateError> {
+    while selected > 0 {
+        let to = counts.fits[selected].clone().expect("the selected count was fitted");
+        if tests.adequate(&to) || tests.distinct(&to) {
+            break;
+        }
+        let lower = selected - 1;
+        if lower > 0 {
+            let t = std::time::Instant::now();
+            let refit = best_of(problem, lower, &removal_starts(problem, &to, 1), Some(&to), 0.0, stage_opts)?;
+            keep_better(&mut counts.fits[lower], refit);
+            counts.elapsed[lower] += t.elapsed().as_secs_f64();
+            finish(problem, counts, lower, opts)?;
+        }
+        selected = lower;
+    }
+    Ok(selected)
+}
+
+/// Finish count `k`'s fit with the caller's options: every exploratory fit stopped at the χ²
+/// tail tolerance or its iteration limit; the unloaded fit already has them.
+fn finish(problem: &FitProblem, counts: &mut Counts, k: usize, opts: &LmOptions) -> Result<(), EstimateError> {
+    if k == 0 {
+        return Ok(());
+    }
+    let t = std::time::Instant::now();
+    let fit = counts.fits[k].as_ref().expect("the count was fitted");
+    let mut params = fit.params.clone();
+    let report = solver::solve_near(problem, &fit.layout, &mut params, Some(fit.report.evaluation.z), opts)?;
+    let forces = forces_of(problem, &fit.layout, &params, &report.evaluation.z)?;
+    counts.fits[k] = Some(DiracFit { layout: fit.layout, params, report, forces });
+    counts.elapsed[k] += t.elapsed().as_secs_f64();
+    Ok(())
 }
 
 /// The options of [`sequential_test`]'s exploratory fits: given up when still far above the
