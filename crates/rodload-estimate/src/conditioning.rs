@@ -91,6 +91,9 @@ pub struct Conditioning {
     /// The covariance of the globals by (V1), with the penalty's exact Hessian (None without a
     /// penalty).
     pub covariance_exact: Option<ExactCovariance>,
+    /// H⁻¹ = (AᵀA)⁻¹ of the globals (layout order) of a penalised fit, the penalty rows in A
+    /// (None without a penalty, where H⁻¹ = C/σ̂²): the bread of [`CorrelatedSandwich`].
+    pub penalised_hessian_inverse: Option<DMatrix<f64>>,
 }
 
 impl Conditioning {
@@ -192,6 +195,18 @@ impl Covariance {
                 DVector::from_fn(v.len(), |i, _| x[i] / d[i])
             }
             CovarianceForm::Dense(_, hinv) => hinv * v,
+        }
+    }
+
+    /// H⁻¹ = (AᵀA)⁻¹ of the globals (layout order), [`Covariance::solve_hessian`] as a matrix.
+    pub fn hessian_inverse(&self) -> DMatrix<f64> {
+        match &self.form {
+            CovarianceForm::Full { rinv, d, .. } => {
+                let ng = rinv.nrows();
+                let h = rinv * rinv.transpose();
+                DMatrix::from_fn(ng, ng, |i, j| h[(i, j)] / (d[i] * d[j]))
+            }
+            CovarianceForm::Dense(_, hinv) => hinv.clone(),
         }
     }
 
@@ -476,6 +491,7 @@ fn analyse_reduced(
         covariance: cov.matrix(),
         penalty_bias,
         covariance_exact,
+        penalised_hessian_inverse: (red.a.nrows() > red.jr.nrows()).then(|| cov.hessian_inverse()),
     })
 }
 
@@ -488,8 +504,10 @@ pub struct CorrelatedSandwich {
     /// Per row of J̃: its point and its projections on the point's two normal frames.
     rows: Vec<(usize, [f64; 2])>,
     points: usize,
-    covariance: DMatrix<f64>,
-    white_var: f64,
+    /// H⁻¹ times `bread_scale`: the white covariance C = σ̂² H⁻¹ of an unpenalised fit (with
+    /// `bread_scale` = σ̂²), the penalised H⁻¹ itself (1).
+    bread: DMatrix<f64>,
+    bread_scale: f64,
     noise: super::selection::CorrelatedNoise,
 }
 
@@ -504,12 +522,16 @@ impl CorrelatedSandwich {
         }
         let frames = super::selection::normal_frames(&ev.model_points);
         let rows = red.directions.iter().map(|&(i, n)| (i, [n.dot(&frames[i][0]), n.dot(&frames[i][1])])).collect();
-        Some(Self { jr: red.jr, rows, points: ev.residuals.len(), covariance: c.covariance.clone(), white_var, noise })
+        let (bread, bread_scale) = match &c.penalised_hessian_inverse {
+            Some(h) => (h.clone(), 1.0),
+            None => (c.covariance.clone(), white_var),
+        };
+        Some(Self { jr: red.jr, rows, points: ev.residuals.len(), bread, bread_scale, noise })
     }
 
     /// 1-σ of a quantity with gradient `grad` with respect to the globals.
     pub fn sd(&self, grad: &DVector<f64>) -> f64 {
-        let x = &self.covariance * grad / self.white_var;
+        let x = &self.bread * grad / self.bread_scale;
         let v = &self.jr * x;
         let mut a = [vec![0.0; self.points], vec![0.0; self.points]];
         for (k, &(i, e)) in self.rows.iter().enumerate() {
@@ -710,12 +732,15 @@ pub fn fourier_peaks(sd: impl Fn(&DVector<f64>) -> f64, fit: &FourierFit, count:
     fourier_peaks_biased(sd, None, None, fit, count)
 }
 
+/// The 1-σ of a quantity from its gradient with respect to the globals.
+pub type SdOf<'a> = &'a dyn Fn(&DVector<f64>) -> f64;
+
 /// [`fourier_peaks`] with the magnitudes' first-order penalty bias ∇hᵀ b̂ when `bias` (the
 /// globals' b̂, [`Conditioning::penalty_bias`]) is given, and their 1-σ by (V1) when `exact` is.
 pub fn fourier_peaks_biased(
     sd: impl Fn(&DVector<f64>) -> f64,
     bias: Option<&DVector<f64>>,
-    exact: Option<&ExactCovariance>,
+    exact: Option<SdOf<'_>>,
     fit: &FourierFit,
     count: usize,
 ) -> Vec<LoadUncertainty> {
@@ -770,7 +795,7 @@ pub fn fourier_peaks_biased(
             magnitude_n: peak.force_n.norm(),
             magnitude_sd_n: sd(&grad),
             magnitude_bias_n: bias.map(|b| grad.dot(b)),
-            magnitude_sd_exact_n: exact.map(|e| e.sd(&grad)),
+            magnitude_sd_exact_n: exact.map(|e| e(&grad)),
         });
     }
     out
@@ -839,20 +864,34 @@ impl FitUncertainty {
         self.resultant_sd_exact_n.or(self.resultant_sd_n).map(|sd| total_sd(sd, &biases))
     }
 
-    /// For a Fourier fit, with the first `peaks` peaks (highest first) reported.
+    /// For a Fourier fit, with the first `peaks` peaks (highest first) reported. Under
+    /// correlated residuals (as [`FitUncertainty::dirac`]) the 1-σ of the peaks and the
+    /// resultant are the sandwich with the penalised H⁻¹ as its bread, at least the white σ,
+    /// and (V1)'s σ grows by the same ratio; the penalty biases are unchanged.
     pub fn fourier(problem: &FitProblem, fit: &FourierFit, peaks: usize) -> Option<Self> {
         let ev = &fit.report.evaluation;
-        let c = analyse(problem, &fit.layout, &fit.weights, &fit.params, ev)?;
+        let red = reduce(problem, &fit.layout, &fit.weights, &fit.params, ev)?;
+        let c = analyse_reduced(problem, &fit.layout, &fit.weights, &fit.params, &red)?;
+        let sandwich = CorrelatedSandwich::of(red, ev, &c);
+        let sd = |g: &DVector<f64>| sandwich.as_ref().map_or(c.sd(g), |w| w.sd(g).max(c.sd(g)));
         // An unpenalised fit has no penalty bias: zero, reported as such.
         let zero = DVector::zeros(fit.params.globals.len());
         let bias = c.penalty_bias.as_ref().unwrap_or(&zero);
-        let mut loads = fourier_peaks_biased(|g| c.sd(g), Some(bias), c.covariance_exact.as_ref(), fit, peaks);
+        // (V1)'s σ, inflated by the sandwich's ratio to the white σ under correlated residuals.
+        let exact_sd = |ce: &ExactCovariance, g: &DVector<f64>| {
+            let white = c.sd(g);
+            let ratio = sandwich.as_ref().map_or(1.0, |w| if white > 0.0 { (w.sd(g) / white).max(1.0) } else { 1.0 });
+            ce.sd(g) * ratio
+        };
+        let exact = c.covariance_exact.as_ref().map(|ce| move |g: &DVector<f64>| exact_sd(ce, g));
+        let exact_dyn = exact.as_ref().map(|f| f as SdOf<'_>);
+        let mut loads = fourier_peaks_biased(sd, Some(bias), exact_dyn, fit, peaks);
         loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
         let grad = resultant_gradient(ev).map(|(_, g)| g);
-        let resultant_sd_n = grad.as_ref().map(|g| c.sd(g));
+        let resultant_sd_n = grad.as_ref().map(sd);
         let resultant_bias_n = grad.as_ref().map(|g| g.dot(bias));
-        let resultant_sd_exact_n = match (&c.covariance_exact, &grad) {
-            (Some(ce), Some(g)) => Some(ce.sd(g)),
+        let resultant_sd_exact_n = match (&exact, &grad) {
+            (Some(e), Some(g)) => Some(e(g)),
             _ => resultant_sd_n,
         };
         Some(Self {
@@ -939,5 +978,86 @@ mod tests {
         let hb = b.transpose() * &b;
         let hg = &hb * &g;
         assert!((&hb * cov_b.solve_hessian(&hg) - &hg).amax() < 1e-9 * hg.amax(), "H H⁺ H = H");
+    }
+
+    /// The correlated sandwich's bread: for a penalised fit H⁻¹ = (AᵀA)⁻¹ with the penalty
+    /// rows in A, and var = gᵀH⁻¹J̃ᵀΣJ̃H⁻¹g against the dense product on a random penalised
+    /// system under a white + AR(1) Σ; unpenalised, with white Σ = σ̂² I, it is the white σ.
+    #[test]
+    fn correlated_sandwich_is_the_dense_product() {
+        let (points, npen, ng) = (30, 10, 7);
+        let mut seed = 11u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let rows_d = 2 * points;
+        let jr = DMatrix::from_fn(rows_d, ng, |_, _| rnd());
+        let mut a = DMatrix::zeros(rows_d + npen, ng);
+        a.rows_mut(0, rows_d).copy_from(&jr);
+        a.rows_mut(rows_d, npen).copy_from(&DMatrix::from_fn(npen, ng, |_, _| 2.0 * rnd()));
+        let red = Reduced {
+            jr: jr.clone(),
+            directions: Vec::new(),
+            observations: rows_d,
+            a: a.clone(),
+            d: vec![1.0; ng],
+            rss: 2.0,
+            free: 4,
+            penalty_gradient: None,
+        };
+        let r = crate::estimate::solver::upper_factor(&a);
+        let cov = covariance_of(&red, full_rank_inverse(&red, &r, None)).expect("full rank");
+        let hinv = cov.hessian_inverse();
+        let eye = DMatrix::<f64>::identity(ng, ng);
+        assert!((a.transpose() * &a * &hinv - &eye).amax() < 1e-10, "H H⁻¹ = I");
+        // Row 2i is point i's first normal component, row 2i + 1 its second.
+        let rows: Vec<(usize, [f64; 2])> =
+            (0..rows_d).map(|k| (k / 2, if k % 2 == 0 { [1.0, 0.0] } else { [0.0, 1.0] })).collect();
+        let (w, gc, rho) = ([2e-9, 1e-9], [4e-9, 3e-9], 0.7);
+        let noise = crate::selection::CorrelatedNoise {
+            white_var_m2: w,
+            correlated_var_m2: gc,
+            rho,
+            lag1_z: 5.0,
+            detected: true,
+            dof: 10.0,
+        };
+        let sandwich = CorrelatedSandwich {
+            jr: jr.clone(),
+            rows: rows.clone(),
+            points,
+            bread: hinv.clone(),
+            bread_scale: 1.0,
+            noise,
+        };
+        let sigma = DMatrix::from_fn(rows_d, rows_d, |p, q| {
+            let (i, j, c) = (p / 2, q / 2, p % 2);
+            if c != q % 2 {
+                0.0
+            } else {
+                gc[c] * rho.powi((i as i32 - j as i32).abs()) + if i == j { w[c] } else { 0.0 }
+            }
+        });
+        let g = DVector::from_fn(ng, |_, _| rnd());
+        let v = &jr * (&hinv * &g);
+        let dense = (v.transpose() * &sigma * &v)[(0, 0)].sqrt();
+        let got = sandwich.sd(&g);
+        assert!((got - dense).abs() < 1e-12 * dense, "{got} vs {dense}");
+        // No penalty, white Σ = σ̂² I: the white σ, from the covariance as the bread.
+        let red_u = Reduced { a: jr.clone(), ..red };
+        let ru = crate::estimate::solver::upper_factor(&jr);
+        let cov_u = covariance_of(&red_u, full_rank_inverse(&red_u, &ru, None)).expect("full rank");
+        let var = cov_u.noise_sd_m * cov_u.noise_sd_m;
+        let white = crate::selection::CorrelatedNoise {
+            white_var_m2: [var, var],
+            correlated_var_m2: [0.0; 2],
+            rho: 0.0,
+            lag1_z: 0.0,
+            detected: true,
+            dof: 10.0,
+        };
+        let plain = CorrelatedSandwich { jr, rows, points, bread: cov_u.matrix(), bread_scale: var, noise: white };
+        assert!((plain.sd(&g) - cov_u.sd(&g)).abs() < 1e-12 * cov_u.sd(&g), "{} vs {}", plain.sd(&g), cov_u.sd(&g));
     }
 }
