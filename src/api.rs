@@ -107,10 +107,20 @@ pub fn check_options(o: &EstimateOptions) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Points given as an array (not a file): checked as `ObservedPoints::from_csv` checks rows.
-pub fn observed_points(points_m: Vec<Vector3<f64>>, length_m: f64, origin: &str) -> anyhow::Result<ObservedPoints> {
+/// Points given as an array (not a file): checked as `ObservedPoints::from_csv` checks rows;
+/// with `s_m`, each point's measured arc length from the clamp (the CSV's `s_m` column,
+/// `ObservedPoints::with_arc_lengths`).
+pub fn observed_points(
+    points_m: Vec<Vector3<f64>>,
+    s_m: Option<&[f64]>,
+    length_m: f64,
+    origin: &str,
+) -> anyhow::Result<ObservedPoints> {
     crate::limits::check_points("the number of points", points_m.len())?;
-    Ok(ObservedPoints::new(points_m, length_m, origin)?)
+    Ok(match s_m {
+        Some(s) => ObservedPoints::with_arc_lengths(points_m, s, length_m, origin)?,
+        None => ObservedPoints::new(points_m, length_m, origin)?,
+    })
 }
 
 /// The fit problem of `observed` on the rod of `scenario` (its known loads only), after the
@@ -284,7 +294,7 @@ pub fn estimate(
     o: &EstimateOptions,
 ) -> anyhow::Result<(EstimateRun, Vec<String>)> {
     check_options(o)?;
-    let observed = observed_points(points_m, scenario.rod.length_m, origin)?;
+    let observed = observed_points(points_m, None, scenario.rod.length_m, origin)?;
     let problem = problem(scenario, observed, origin, o)?;
     let (request, notes) = request(o, &problem)?;
     Ok((solve(problem, &request, o)?, notes))

@@ -99,3 +99,29 @@ def test_rod_as_dict_equals_rod_file() -> None:
     by_dict = rodload.estimate(points, doc, model="dirac")
     by_rod_keys = rodload.estimate(points, {"rod": doc["rod"], "base": doc.get("base", {})}, model="dirac")
     assert strip_elapsed(by_file.to_dict()) == strip_elapsed(by_dict.to_dict()) == strip_elapsed(by_rod_keys.to_dict())
+
+
+def test_estimate_with_arc_lengths_equals_cli_json(cli: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    """Points that begin 18 mm past the clamp, with their arc lengths (`s_m`): the same JSON as
+    the CLI reading an `s_m` column."""
+    rod = PAPER / "table1_test10.toml"
+    truth = rodload.simulate(rod)
+    n = len(truth.points_m)
+    length_m = rodload.as_scenario(rod).length_m
+    s = np.array([length_m * i / (n - 1) for i in range(n)])
+    keep = s >= 0.018
+    points, arc = truth.points_m[keep], s[keep]
+    csv = tmp_path / "points.csv"
+    with open(csv, "w") as f:
+        f.write("x_m,y_m,z_m,s_m\n")
+        for p, a in zip(points, arc):
+            f.write(",".join(repr(float(v)) for v in (*p, a)) + "\n")
+    out = tmp_path / "estimate.json"
+    r = run_cli(cli, ["estimate", "--rod", str(rod), "--points", str(csv), "--out", str(out), "--quiet", "--model", "dirac"])
+    assert r.returncode == 0, r.stderr
+    expected = json.loads(out.read_text())
+    got = rodload.estimate(points, rod, model="dirac", s_m=arc).to_dict()
+    assert strip_elapsed(expected) == strip_elapsed(got)
+    assert got["observed"]["arc_lengths"] == "measured"
+    with pytest.raises(rodload.InputError, match="s_m"):
+        rodload.estimate(points, rod, model="dirac", s_m=arc[::-1])

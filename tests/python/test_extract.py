@@ -26,7 +26,11 @@ def photo(cli: pathlib.Path, tmp_path_factory: pytest.TempPathFactory) -> pathli
 
 
 def test_extract_equals_the_cli(photo: pathlib.Path) -> None:
-    expected = np.loadtxt(photo / "points.csv", delimiter=",", skiprows=1)
+    # The CLI writes x_m,y_m,z_m,s_m: the points and their arc lengths from the clamp.
+    table = np.loadtxt(photo / "points.csv", delimiter=",", skiprows=1)
+    assert table.shape[1] == 4
+    expected, arc = table[:, :3], table[:, 3]
+    assert arc[0] == 0.0 and np.all(np.diff(arc) > 0)
     got = rodload.extract(photo / "photo.png", CAMERA, ROD)
     assert got.shape == expected.shape and got.shape[1] == 3
     np.testing.assert_allclose(got, expected, rtol=1e-11, atol=1e-15)  # the CSV's 13 digits

@@ -165,7 +165,16 @@ impl Estimator {
     /// \[m\]) with `model`.
     pub fn estimate(&self, points_m: &[Vector3<f64>], model: &Model) -> Result<Estimate, EstimateError> {
         model.check()?;
-        let problem = self.checked_problem(points_m, model)?;
+        let observed = ObservedPoints::new(points_m.to_vec(), self.setup.rod.length_m, "points")?;
+        self.estimate_observed(observed, model)
+    }
+
+    /// [`Estimator::estimate`] of points already read and checked, e.g. with their measured
+    /// arc lengths from the clamp ([`ObservedPoints::with_arc_lengths`]) or per-point σ
+    /// ([`ObservedPoints::with_sigma_m`]).
+    pub fn estimate_observed(&self, observed: ObservedPoints, model: &Model) -> Result<Estimate, EstimateError> {
+        model.check()?;
+        let problem = self.checked_observed(observed, model)?;
         let outcome = pipeline::estimate(&problem, model, &self.options, REPORTED_PEAKS)?;
         Ok(Estimate::of(&problem, outcome))
     }
@@ -177,8 +186,13 @@ impl Estimator {
         points_m: &[Vector3<f64>],
         model: &Model,
     ) -> Result<FitProblem, EstimateError> {
+        let observed = ObservedPoints::new(points_m.to_vec(), self.setup.rod.length_m, "points")?;
+        self.checked_observed(observed, model)
+    }
+
+    /// The fit problem of `observed` for `model`, after the shape checks.
+    fn checked_observed(&self, observed: ObservedPoints, model: &Model) -> Result<FitProblem, EstimateError> {
         let l = self.setup.rod.length_m;
-        let observed = ObservedPoints::new(points_m.to_vec(), l, "points")?;
         observed.check_shape("points", l, self.free_straight_rod(), model.tolerance_rule())?;
         self.problem(observed)
     }

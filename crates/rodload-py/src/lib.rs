@@ -11,7 +11,7 @@ use std::sync::{Arc, Mutex};
 
 use nalgebra::Vector3;
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyType;
@@ -185,10 +185,16 @@ impl Failure {
 type Estimated = (String, Vec<String>, f64);
 
 /// One estimate, without Python.
-fn run_one(s: &Scenario, points: Vec<Vector3<f64>>, origin: &str, o: &EstimateOptions) -> Result<Estimated, Failure> {
+fn run_one(
+    s: &Scenario,
+    points: Vec<Vector3<f64>>,
+    s_m: Option<&[f64]>,
+    origin: &str,
+    o: &EstimateOptions,
+) -> Result<Estimated, Failure> {
     let start = std::time::Instant::now();
     api::check_options(o).map_err(Failure::Input)?;
-    let observed = api::observed_points(points, s.rod.length_m, origin).map_err(Failure::Input)?;
+    let observed = api::observed_points(points, s_m, s.rod.length_m, origin).map_err(Failure::Input)?;
     let problem = api::problem(s, observed, origin, o).map_err(Failure::Input)?;
     let (request, notes) = api::request(o, &problem).map_err(Failure::Input)?;
     let t0 = std::time::Instant::now();
@@ -201,15 +207,18 @@ fn run_one(s: &Scenario, points: Vec<Vector3<f64>>, origin: &str, o: &EstimateOp
 /// Estimate the loads of one shape: (the JSON of `rodload estimate`, its notes, the time in
 /// the library \[s\]). The GIL is released during the estimate.
 #[pyfunction]
+#[pyo3(signature = (points, scenario, options, s_m=None))]
 fn estimate(
     py: Python<'_>,
     points: PyReadonlyArray2<'_, f64>,
     scenario: &PyScenario,
     options: &PyOptions,
+    s_m: Option<PyReadonlyArray1<'_, f64>>,
 ) -> PyResult<Estimated> {
     let p = points_of(py, &points, "points")?;
+    let arc: Option<Vec<f64>> = s_m.map(|a| a.as_array().to_vec());
     let (s, o) = (scenario.inner.clone(), options.inner.clone());
-    py.detach(move || run_one(&s, p, "points", &o)).map_err(|f| f.into_py(py))
+    py.detach(move || run_one(&s, p, arc.as_deref(), "points", &o)).map_err(|f| f.into_py(py))
 }
 
 /// Estimate many shapes on every core (rayon), the GIL released; the first failure (by
@@ -228,7 +237,7 @@ fn estimate_many(
         .collect::<PyResult<Vec<_>>>()?;
     let (s, o) = (scenario.inner.clone(), options.inner.clone());
     let results: Vec<_> = py.detach(move || {
-        all.into_par_iter().enumerate().map(|(i, p)| run_one(&s, p, &format!("points[{i}]"), &o)).collect()
+        all.into_par_iter().enumerate().map(|(i, p)| run_one(&s, p, None, &format!("points[{i}]"), &o)).collect()
     });
     results.into_iter().map(|r| r.map_err(|f| f.into_py(py))).collect()
 }

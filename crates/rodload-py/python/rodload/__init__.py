@@ -94,6 +94,18 @@ def as_scenario(value: ScenarioLike) -> Scenario:
     )
 
 
+def _arc(s_m: Optional[npt.ArrayLike]) -> Optional[_Array]:
+    if s_m is None:
+        return None
+    try:
+        a = np.ascontiguousarray(s_m, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"s_m: not an array of numbers ({e})") from None
+    if a.ndim != 1:
+        raise InputError(f"s_m: an array of shape {a.shape}; expected (N,): one arc length [m] per point")
+    return a
+
+
 def _points(points: npt.ArrayLike, name: str = "points") -> _Array:
     try:
         a = np.ascontiguousarray(points, dtype=np.float64)
@@ -381,6 +393,7 @@ def estimate(
     sparsity: Optional[float] = None,
     prune_z: Optional[float] = None,
     probe: bool = False,
+    s_m: Optional[npt.ArrayLike] = None,
 ) -> Estimate:
     """Estimate the loads along the rod from its observed shape (``rodload estimate``).
 
@@ -401,6 +414,8 @@ def estimate(
         known_tip: treat the file's ``[tip]`` wrench as known.
         roughness_tau, sparsity, prune_z: Fourier penalties (``None``: the CLI's defaults).
         probe: point forces: probe non-uniqueness (JSON key ``probe``).
+        s_m: (N,) each point's measured arc length from the clamp [m] (the CSV's ``s_m``
+            column): the points may then begin past the clamp and end before the tip.
 
     Returns:
         An :class:`Estimate`; ``converged`` is False (and the CLI would exit 1) when the
@@ -424,7 +439,7 @@ def estimate(
         model, terms, alpha, known_base, tol_m, max_terms, keep_out_m, steps, known_tip,
         roughness_tau, sparsity, prune_z, probe,
     )
-    text, notes, library_s = _native.estimate(_points(points), as_scenario(rod), options)
+    text, notes, library_s = _native.estimate(_points(points), as_scenario(rod), options, _arc(s_m))
     return Estimate(text, notes, library_s)
 
 

@@ -61,7 +61,10 @@ class Tracker:
     def reset(self) -> None: ...
 
 def estimate(
-    points: npt.NDArray[np.float64], scenario: Scenario, options: Options
+    points: npt.NDArray[np.float64],
+    scenario: Scenario,
+    options: Options,
+    s_m: Optional[npt.NDArray[np.float64]] = None,
 ) -> Tuple[str, List[str], float]: ...
 def estimate_many(
     points: Sequence[npt.NDArray[np.float64]], scenario: Scenario, options: Options
