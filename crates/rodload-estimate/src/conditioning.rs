@@ -91,9 +91,10 @@ pub struct Conditioning {
     /// The covariance of the globals by (V1), with the penalty's exact Hessian (None without a
     /// penalty).
     pub covariance_exact: Option<ExactCovariance>,
-    /// H⁻¹ = (AᵀA)⁻¹ of the globals (layout order) of a penalised fit, the penalty rows in A
-    /// (None without a penalty, where H⁻¹ = C/σ̂²): the bread of [`CorrelatedSandwich`].
-    pub penalised_hessian_inverse: Option<DMatrix<f64>>,
+    /// A penalised fit's covariance in factored form, for H⁻¹ = (AᵀA)⁻¹ with the penalty rows
+    /// in A (None without a penalty, where H⁻¹ = C/σ̂²): the bread of [`CorrelatedSandwich`],
+    /// formed only when the residuals are correlated.
+    pub penalised: Option<Covariance>,
 }
 
 impl Conditioning {
@@ -491,7 +492,7 @@ fn analyse_reduced(
         covariance: cov.matrix(),
         penalty_bias,
         covariance_exact,
-        penalised_hessian_inverse: (red.a.nrows() > red.jr.nrows()).then(|| cov.hessian_inverse()),
+        penalised: (red.a.nrows() > red.jr.nrows()).then_some(cov),
     })
 }
 
@@ -522,8 +523,8 @@ impl CorrelatedSandwich {
         }
         let frames = super::selection::normal_frames(&ev.model_points);
         let rows = red.directions.iter().map(|&(i, n)| (i, [n.dot(&frames[i][0]), n.dot(&frames[i][1])])).collect();
-        let (bread, bread_scale) = match &c.penalised_hessian_inverse {
-            Some(h) => (h.clone(), 1.0),
+        let (bread, bread_scale) = match &c.penalised {
+            Some(cov) => (cov.hessian_inverse(), 1.0),
             None => (c.covariance.clone(), white_var),
         };
         Some(Self { jr: red.jr, rows, points: ev.residuals.len(), bread, bread_scale, noise })
