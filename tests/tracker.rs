@@ -15,6 +15,31 @@ const POINTS: usize = 100;
 /// The points of the 0.2 m spring-steel wire under point forces `(s_m, F_x)` (global x),
 /// `POINTS` + 1 of them with seeded iid noise of `NOISE_M`.
 fn frame(loads: &[(f64, f64)], seed: u64) -> Vec<Vector3<f64>> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let noise = Normal::new(0.0, NOISE_M).expect("normal");
+    clean(loads).iter().map(|p| p + Vector3::from_fn(|_, _| noise.sample(&mut rng))).collect()
+}
+
+/// [`frame`] with issue 24's smooth error instead: 0.03 mm RMS per coordinate, AR(1) along
+/// the points with a correlation of 4 spacings, plus 0.01 mm iid.
+fn smooth_frame(loads: &[(f64, f64)], seed: u64) -> Vec<Vector3<f64>> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let unit = Normal::new(0.0, 1.0).expect("normal");
+    let rho = (-0.25f64).exp();
+    let mut e = Vector3::from_fn(|_, _| 3e-5 * unit.sample(&mut rng));
+    clean(loads)
+        .iter()
+        .map(|p| {
+            let iid = Vector3::from_fn(|_, _| 1e-5 * unit.sample(&mut rng));
+            let q = p + e + iid;
+            e = e * rho + Vector3::from_fn(|_, _| 3e-5 * (1.0 - rho * rho).sqrt() * unit.sample(&mut rng));
+            q
+        })
+        .collect()
+}
+
+/// The noise-free points of [`frame`].
+fn clean(loads: &[(f64, f64)]) -> Vec<Vector3<f64>> {
     let rod = Rod::spring_steel_wire(L);
     let pushes = loads
         .iter()
@@ -30,13 +55,7 @@ fn frame(loads: &[(f64, f64)], seed: u64) -> Vec<Vector3<f64>> {
     let base = BasePose::default();
     let y0 = rodload_estimate::rod::solve_cantilever(&rod, &base, &set, &opts).expect("solves").initial_state(&base);
     let s: Vec<f64> = (0..=POINTS).map(|i| L * i as f64 / POINTS as f64).collect();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let noise = Normal::new(0.0, NOISE_M).expect("normal");
-    shooting::sample(&rod, &set, opts.method, &y0, &s)
-        .expect("samples")
-        .iter()
-        .map(|x| x.p_m + Vector3::from_fn(|_, _| noise.sample(&mut rng)))
-        .collect()
+    shooting::sample(&rod, &set, opts.method, &y0, &s).expect("samples").iter().map(|x| x.p_m).collect()
 }
 
 fn tracker(model: Model, cold: bool) -> Tracker {
@@ -166,4 +185,31 @@ fn a_bad_frame_is_refused_and_the_tracker_goes_on() {
     assert!(t.update(&frame(&[(0.12, 1.0)], 602)[..6]).is_err(), "six points are too few");
     let e = t.update(&frame(&[(0.121, 1.0)], 603)).expect("next");
     assert_eq!((e.frame, e.cold), (2, None), "the refused frames left the tracker as it was");
+}
+
+/// Under issue 24's smooth error (the residuals are correlated, so a warm fit is judged
+/// against the cold reference by the F test rather than by the adequacy test): a sliding 1 N
+/// load is followed with the cold estimate's loads on every frame (within 0.1 σ), the truth
+/// within 4 σ of them (σ honest under the correlation: the sandwich), and most frames warm.
+#[test]
+fn a_sliding_load_under_smooth_error_is_followed() {
+    let mut warm = tracker(Model::dirac(), false);
+    let mut cold = tracker(Model::dirac(), true);
+    let mut warm_frames = 0;
+    for f in 0..6u64 {
+        let s = 0.12 + 0.001 * f as f64;
+        let points = smooth_frame(&[(s, 1.0)], 500 + f);
+        let w = warm.update(&points).expect("warm");
+        let c = cold.update(&points).expect("cold");
+        warm_frames += usize::from(w.cold.is_none());
+        assert_eq!(w.estimate.loads.len(), 1, "frame {f}: {:?}", w.estimate.loads);
+        assert_eq!(c.estimate.loads.len(), 1, "frame {f}: {:?}", c.estimate.loads);
+        let (a, b) = (&w.estimate.loads[0], &c.estimate.loads[0]);
+        let (s_sd, m_sd) = (b.s_sd_m.expect("σ"), b.magnitude_sd_n.expect("σ"));
+        assert!((a.s_m - b.s_m).abs() < 0.1 * s_sd + 1e-6, "frame {f}: {a:?} against {b:?}");
+        assert!((a.force_n.norm() - b.force_n.norm()).abs() < 0.1 * m_sd, "frame {f}: {a:?} against {b:?}");
+        assert!((a.s_m - s).abs() <= 4.0 * s_sd, "frame {f}: at {} ± {s_sd} m, true {s} m", a.s_m);
+        assert!((a.force_n.norm() - 1.0).abs() <= 4.0 * m_sd, "frame {f}: {} ± {m_sd} N", a.force_n.norm());
+    }
+    assert!(warm_frames >= 4, "{warm_frames} warm frames of 6");
 }
