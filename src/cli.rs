@@ -256,8 +256,22 @@ pub struct TrackArgs {
     /// Frames, CSV with header `frame,x_m,y_m,z_m`: the rows of a frame together, clamp to tip,
     /// frames in increasing order; `-` reads stdin as it arrives (end each frame with an empty
     /// line to have it estimated at once).
+    #[arg(long, required_unless_present = "images", conflicts_with = "images")]
+    pub frames: Option<PathBuf>,
+    /// Photographs instead of `--frames`: a quoted pattern (`'run/*.png'`; `*`, `?` and `[…]`
+    /// in any component), taken in sorted order as frames 0, 1, 2, …, each extracted as
+    /// `rodload extract` does with `--camera`.
+    #[arg(long, requires = "camera")]
+    pub images: Option<String>,
+    /// The photographs' camera file (rodload TOML, or OpenCV YAML / JSON).
+    #[arg(long, requires = "images")]
+    pub camera: Option<PathBuf>,
+    /// Extraction method of `--images` (see `rodload extract`).
+    #[arg(long, value_enum, default_value_t = MethodArg::Normal)]
+    pub method: MethodArg,
+    /// The rod's colour in `--images` (see `rodload extract --colour`).
     #[arg(long)]
-    pub frames: PathBuf,
+    pub colour: Option<String>,
     /// Output directory: track.csv, track.jsonl, track.png (created if missing). Without it,
     /// one JSON line per frame goes to stdout.
     #[arg(long)]

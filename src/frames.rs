@@ -38,6 +38,16 @@ pub enum FrameError {
         /// What is wrong.
         message: String,
     },
+    /// A photograph of `track --images` from which no points could be extracted: skipped.
+    #[error("{}: frame {frame}: {message}", path.display())]
+    BadImage {
+        /// The photograph.
+        path: std::path::PathBuf,
+        /// Its frame number (its place in the sorted list).
+        frame: u64,
+        /// What is wrong.
+        message: String,
+    },
     /// The header is wrong, or the input cannot be read: nothing more can be read.
     #[error("{source_name}:{line}: {message}")]
     Fatal {

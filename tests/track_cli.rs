@@ -161,3 +161,80 @@ fn bad_frames_are_reported_and_skipped_or_end_the_run_with_strict() {
     assert_eq!(String::from_utf8_lossy(&o.stdout).lines().count(), 1, "--strict stops at the first bad frame");
     assert!(err.contains("--strict"), "{err}");
 }
+
+/// `track --images`: photographs of the paper's Table I test 5 with its peg moved 5 mm a frame
+/// (rendered by `rodload render` from the truth of the independent forward solve), extracted
+/// and tracked: each frame's load where `simulate` of that frame's scenario puts the contact,
+/// within issue 24's targets for photographs (2.5 mm, 2.5 %). A file that is no photograph is
+/// reported and skipped (exit 1 at the end); a pattern that matches nothing is refused.
+#[test]
+fn photographs_in_sequence_are_tracked() {
+    let s = Scratch::in_suite("track_cli", "images");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let base = std::fs::read_to_string(root.join("scenarios/paper/table1_test05.toml")).expect("scenario");
+    let camera = root.join("scenarios/cameras/paper_1080p.toml");
+    let z0 = "1.181542691247e-1";
+    assert!(base.contains(z0), "the peg's centre z");
+    std::fs::create_dir_all(s.path("photos")).expect("dir");
+    let mut truth = Vec::new();
+    for k in 0..3 {
+        let z = 0.1181542691247 + 0.005 * k as f64;
+        let sc = s.write(&format!("frame{k}.toml"), &base.replace(z0, &format!("{z:.12e}")));
+        let o = run(bin().arg("simulate").arg(&sc).arg("--out").arg(s.path(&format!("sim{k}"))).arg("--no-plot"));
+        assert!(o.status.success());
+        let t: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(s.path(&format!("sim{k}/truth.json"))).expect("truth"))
+                .expect("JSON");
+        let c = &t["contacts"][0];
+        truth.push((c["s_m"].as_f64().expect("s"), c["magnitude_n"].as_f64().expect("|F|")));
+        let png = s.path(&format!("photos/frame_{k}.png"));
+        let o = run(bin()
+            .arg("render")
+            .arg(&sc)
+            .arg("--camera")
+            .arg(&camera)
+            .arg("--out")
+            .arg(&png)
+            .args(["--seed", &format!("{}", k + 1)]));
+        assert!(o.status.success());
+    }
+    let pattern = format!("{}/frame_*.png", s.path("photos").display());
+    let track = |out: &str| {
+        run(bin()
+            .args(["track", "--quiet", "--rod"])
+            .arg(root.join("scenarios/paper/table1_test05.toml"))
+            .args(["--images", &pattern])
+            .arg("--camera")
+            .arg(&camera)
+            .arg("--out")
+            .arg(s.path(out)))
+    };
+    let o = track("track");
+    assert!(o.status.success());
+    let jsonl = std::fs::read_to_string(s.path("track/track.jsonl")).expect("track.jsonl");
+    let frames: Vec<serde_json::Value> = jsonl.lines().map(|l| serde_json::from_str(l).expect("JSON")).collect();
+    assert_eq!(frames.len(), 3);
+    for (f, (s_true, f_true)) in frames.iter().zip(&truth) {
+        let loads = f["loads"].as_array().expect("loads");
+        assert_eq!(loads.len(), 1, "{f}");
+        let (s_est, m_est) = (loads[0]["s_m"].as_f64().expect("s"), loads[0]["magnitude_n"].as_f64().expect("|F|"));
+        assert!((s_est - s_true).abs() <= 2.5e-3, "frame {}: at {s_est} m, true {s_true} m", f["frame"]);
+        assert!((m_est - f_true).abs() <= 0.025 * f_true, "frame {}: {m_est} N, true {f_true} N", f["frame"]);
+    }
+    // A file that is no photograph: reported by name and skipped, the others tracked.
+    std::fs::write(s.path("photos/frame_3.png"), "not a png").expect("write");
+    let o = track("track_bad");
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("frame_3.png: frame 3:") && err.contains("skipped"), "{err}");
+    let jsonl = std::fs::read_to_string(s.path("track_bad/track.jsonl")).expect("track.jsonl");
+    assert_eq!(jsonl.lines().count(), 3);
+    // Nothing matches.
+    let o = run(bin()
+        .args(["track", "--rod"])
+        .arg(root.join("scenarios/paper/table1_test05.toml"))
+        .args(["--images", &format!("{}/none_*.png", s.path("photos").display())])
+        .arg("--camera")
+        .arg(&camera));
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("matches no file"));
+}

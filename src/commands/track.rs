@@ -248,16 +248,65 @@ fn read_truth(path: &Path) -> anyhow::Result<Vec<Truth>> {
         .collect()
 }
 
+/// The frames of `--frames` (a file, or stdin as it arrives) or `--images`, and the name
+/// of their source.
+type Frames = Box<dyn Iterator<Item = Result<crate::frames::FramePoints, FrameError>>>;
+
+/// The photographs of `--images` in sorted order, extracted one at a time as frames 0, 1, …
+/// (`rodload extract`'s options: `--camera`, `--method`, `--colour`).
+fn image_frames(args: &TrackArgs, pattern: &str) -> anyhow::Result<Frames> {
+    let camera = args.camera.as_deref().context("`--images` needs `--camera`")?;
+    let mut paths: Vec<PathBuf> = glob::glob(pattern)
+        .with_context(|| format!("invalid `--images` pattern `{pattern}`"))?
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("listing `--images` `{pattern}`"))?;
+    paths.sort();
+    anyhow::ensure!(!paths.is_empty(), "`--images` `{pattern}` matches no file");
+    let scenario = Scenario::from_path(&args.rod)?;
+    let file = crate::camera::CameraFile::from_path(camera)?;
+    let ex_args = crate::cli::ExtractArgs {
+        image: vec![],
+        camera: vec![camera.to_path_buf()],
+        rod: args.rod.clone(),
+        out: PathBuf::new(),
+        method: args.method,
+        colour: args.colour.clone(),
+        plane_normal: None,
+        points: None,
+        max_gap_px: None,
+        debug: None,
+    };
+    let opts = super::extract::options(&ex_args, &file)?;
+    let rod = super::extract::rod_geometry(&scenario);
+    Ok(Box::new(paths.into_iter().enumerate().map(move |(k, path)| {
+        let frame = k as u64;
+        let bad = |e: anyhow::Error| FrameError::BadImage {
+            path: path.clone(),
+            frame,
+            message: crate::error::cli_message(&e),
+        };
+        let image = super::extract::read_image(&path).map_err(bad)?;
+        let ex = crate::camera::extract(&image, &file.camera, &rod, &opts).map_err(|e| bad(e.into()))?;
+        Ok(crate::frames::FramePoints { frame, points_m: ex.points_m, line: 0 })
+    })))
+}
+
 /// Run `rodload track`; Ok(false): some frame was refused (and reported).
 pub fn run(args: &TrackArgs) -> anyhow::Result<bool> {
     let mut tracker = tracker(args)?;
     let truth = args.truth.as_deref().map(read_truth).transpose()?;
-    let stream = args.frames.as_os_str() == "-";
-    let (input, name): (Box<dyn BufRead>, String) = if stream {
-        (Box::new(std::io::stdin().lock()), "stdin".into())
+    let frames_path = args.frames.as_deref().unwrap_or(Path::new("-"));
+    let stream = args.images.is_none() && frames_path.as_os_str() == "-";
+    let (frames, name): (Frames, String) = if let Some(pattern) = &args.images {
+        (image_frames(args, pattern)?, pattern.clone())
+    } else if stream {
+        let input: Box<dyn BufRead> = Box::new(std::io::stdin().lock());
+        (Box::new(FrameReader::new(input, "stdin")), "stdin".into())
     } else {
-        let f = File::open(&args.frames).with_context(|| format!("reading {}", args.frames.display()))?;
-        (Box::new(BufReader::new(f)), args.frames.display().to_string())
+        let f = File::open(frames_path).with_context(|| format!("reading {}", frames_path.display()))?;
+        let name = frames_path.display().to_string();
+        let input: Box<dyn BufRead> = Box::new(BufReader::new(f));
+        (Box::new(FrameReader::new(input, name.clone())), name)
     };
     let mut files = args.out.as_deref().map(Files::create).transpose()?;
     let to_stdout = stream || files.is_none();
@@ -271,7 +320,7 @@ pub fn run(args: &TrackArgs) -> anyhow::Result<bool> {
         tally.refused += 1;
         Ok(())
     };
-    for item in FrameReader::new(input, name.clone()) {
+    for item in frames {
         let fp = match item {
             Ok(fp) if fp.frame % args.every != 0 => continue,
             Ok(fp) => fp,
@@ -286,7 +335,8 @@ pub fn run(args: &TrackArgs) -> anyhow::Result<bool> {
             Ok(f) => f,
             Err(e) => {
                 let why = crate::error::cli_message(&anyhow::Error::from(e));
-                refuse(&mut tally, format!("{name}:{}: frame {}: {why}", fp.line, fp.frame))?;
+                let at = if args.images.is_some() { String::new() } else { format!(":{}", fp.line) };
+                refuse(&mut tally, format!("{name}{at}: frame {}: {why}", fp.frame))?;
                 continue;
             }
         };
@@ -307,7 +357,7 @@ pub fn run(args: &TrackArgs) -> anyhow::Result<bool> {
     if let Some(files) = &files
         && !tally.timeline.is_empty()
     {
-        let title = format!("rodload track: {}", args.frames.display());
+        let title = format!("rodload track: {name}");
         let true_loads: Vec<_> = truth.iter().flatten().map(|t| (t.0, t.1, t.2.norm())).collect();
         track_plot::timeline_png(&files.dir.join("track.png"), &tally.timeline, &true_loads, &title)?;
     }
