@@ -51,3 +51,41 @@ def test_extract_refuses_a_bad_image() -> None:
         rodload.extract(np.zeros((10, 10, 3)), CAMERA, ROD)
     with pytest.raises(rodload.InputError, match="no_such.png"):
         rodload.extract("no_such.png", CAMERA, ROD)
+
+
+SIDE = ROOT / "scenarios" / "cameras" / "paper_1080p_side40.toml"
+
+
+def cli_table(cli: pathlib.Path, out: pathlib.Path, *args: str) -> np.ndarray:
+    r = run_cli(cli, ["extract", *args, "--rod", str(ROD), "--out", str(out)])
+    assert r.returncode == 0, r.stderr
+    table: np.ndarray = np.loadtxt(out, delimiter=",", skiprows=1)
+    return table
+
+
+def test_extract_window_and_arc_lengths_equal_the_cli(photo: pathlib.Path, cli: pathlib.Path) -> None:
+    """`method="window"` with the arc lengths: the CLI's `--method window` table (its first
+    centroid half a window past the clamp)."""
+    table = cli_table(cli, photo / "window.csv", "--image", str(photo / "photo.png"), "--camera", str(CAMERA),
+                      "--method", "window")
+    points, arc = rodload.extract(photo / "photo.png", CAMERA, ROD, method="window", with_arc_lengths=True)
+    np.testing.assert_allclose(points, table[:, :3], rtol=1e-11, atol=1e-15)
+    np.testing.assert_allclose(arc, table[:, 3], rtol=1e-11, atol=1e-15)
+    assert arc[0] > 0.0
+    est = rodload.estimate(points, ROD, model="dirac", s_m=arc)
+    assert est.to_dict()["observed"]["arc_lengths"] == "measured"
+
+
+def test_extract_two_views_equals_the_cli(photo: pathlib.Path, cli: pathlib.Path) -> None:
+    side = photo / "side.png"
+    r = run_cli(cli, ["render", str(ROD), "--camera", str(SIDE), "--out", str(side)])
+    assert r.returncode == 0, r.stderr
+    table = cli_table(cli, photo / "two.csv", "--image", str(photo / "photo.png"), "--camera", str(CAMERA),
+                      "--image", str(side), "--camera", str(SIDE))
+    points, arc = rodload.extract([photo / "photo.png", side], [CAMERA, SIDE], ROD, with_arc_lengths=True)
+    np.testing.assert_allclose(points, table[:, :3], rtol=1e-11, atol=1e-15)
+    np.testing.assert_allclose(arc, table[:, 3], rtol=1e-11, atol=1e-15)
+    with pytest.raises(rodload.InputError, match="two views"):
+        rodload.extract([photo / "photo.png", side], [CAMERA, SIDE], ROD, method="window")
+    with pytest.raises(rodload.InputError, match="2 images and 1 cameras"):
+        rodload.extract([photo / "photo.png", side], [CAMERA], ROD)

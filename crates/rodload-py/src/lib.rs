@@ -11,7 +11,9 @@ use std::sync::{Arc, Mutex};
 
 use nalgebra::Vector3;
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyType;
@@ -415,60 +417,92 @@ fn simulate<'py>(py: Python<'py>, scenario: &PyScenario) -> PyResult<Simulated<'
     Ok((json, shape, points, behind, o.outlier.clone(), warnings))
 }
 
-/// Extract the rod's points from a photograph (as `rodload extract`, one view, its default
-/// options): an (H, W, 3) uint8 RGB array or an image path, the camera file, the scenario
-/// (rod length, diameter, clamp) → the (N, 3) points \[m\], clamp to tip. The GIL is released.
+/// The (N, 3) points \[m\] and their (N,) arc lengths from the clamp \[m\].
+type PointsWithArc<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>);
+
+/// One photograph: an (H, W, 3) uint8 RGB array or an image path.
+fn image_of(py: Python<'_>, image: &Bound<'_, PyAny>) -> PyResult<image::RgbImage> {
+    if let Ok(path) = image.extract::<PathBuf>() {
+        return rodload::commands::extract::read_image(&path).map_err(|e| input_error(py, &e));
+    }
+    let a: PyReadonlyArray3<'_, u8> = image.extract().map_err(|_| {
+        input_error(py, &anyhow::anyhow!("image: give an (H, W, 3) uint8 RGB array or the path of a PNG or JPEG"))
+    })?;
+    let shape = a.shape();
+    if shape[2] != 3 {
+        let e =
+            anyhow::anyhow!("image: shape ({}, {}, {}); expected (H, W, 3) RGB, uint8", shape[0], shape[1], shape[2]);
+        return Err(input_error(py, &e));
+    }
+    let bytes: Vec<u8> = a.as_array().iter().copied().collect();
+    image::RgbImage::from_raw(shape[1] as u32, shape[0] as u32, bytes)
+        .ok_or_else(|| input_error(py, &anyhow::anyhow!("image: its pixels do not match its shape")))
+}
+
+/// Extract the rod's points from a photograph, or two views of it (as `rodload extract`, its
+/// default options but the method): the images ((H, W, 3) uint8 RGB arrays or image paths),
+/// their camera files, the scenario (rod length, diameter, clamp), `normal` or `window` → the
+/// (N, 3) points \[m\], clamp to tip, and each one's arc length from the clamp \[m\]. The GIL
+/// is released.
 #[pyfunction]
 fn extract<'py>(
     py: Python<'py>,
-    image: &Bound<'py, PyAny>,
-    camera: PathBuf,
+    images: Vec<Bound<'py, PyAny>>,
+    cameras: Vec<PathBuf>,
     scenario: &PyScenario,
-) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let img = if let Ok(path) = image.extract::<PathBuf>() {
-        rodload::commands::extract::read_image(&path).map_err(|e| input_error(py, &e))?
-    } else {
-        let a: PyReadonlyArray3<'_, u8> = image.extract().map_err(|_| {
-            input_error(py, &anyhow::anyhow!("image: give an (H, W, 3) uint8 RGB array or the path of a PNG or JPEG"))
-        })?;
-        let shape = a.shape();
-        if shape[2] != 3 {
-            let e = anyhow::anyhow!(
-                "image: shape ({}, {}, {}); expected (H, W, 3) RGB, uint8",
-                shape[0],
-                shape[1],
-                shape[2]
-            );
-            return Err(input_error(py, &e));
-        }
-        let bytes: Vec<u8> = a.as_array().iter().copied().collect();
-        image::RgbImage::from_raw(shape[1] as u32, shape[0] as u32, bytes)
-            .ok_or_else(|| input_error(py, &anyhow::anyhow!("image: its pixels do not match its shape")))?
+    method: &str,
+) -> PyResult<PointsWithArc<'py>> {
+    let method = match method {
+        "normal" => rodload::cli::MethodArg::Normal,
+        "window" => rodload::cli::MethodArg::Window,
+        m => return Err(input_error(py, &anyhow::anyhow!("method: `{m}`; expected \"normal\" or \"window\""))),
     };
+    if images.len() != cameras.len() || !(1..=2).contains(&images.len()) {
+        let e = anyhow::anyhow!(
+            "{} images and {} cameras: give one photograph and its camera, or two views and their two cameras",
+            images.len(),
+            cameras.len()
+        );
+        return Err(input_error(py, &e));
+    }
+    if images.len() == 2 && method == rodload::cli::MethodArg::Window {
+        let e = anyhow::anyhow!("method \"window\" with two views: two views are triangulated from the normal method");
+        return Err(input_error(py, &e));
+    }
+    let imgs = images.iter().map(|i| image_of(py, i)).collect::<PyResult<Vec<_>>>()?;
     let s = scenario.inner.clone();
-    let points = py
-        .detach(move || -> anyhow::Result<Vec<Vector3<f64>>> {
-            let file = rodload::camera::CameraFile::from_path(&camera)?;
+    let ex = py
+        .detach(move || -> anyhow::Result<rodload::camera::Extraction> {
+            let files =
+                cameras.iter().map(|c| rodload::camera::CameraFile::from_path(c)).collect::<Result<Vec<_>, _>>()?;
             let args = rodload::cli::ExtractArgs {
                 image: vec![],
-                camera: vec![camera.clone()],
+                camera: cameras.clone(),
                 rod: PathBuf::new(),
                 out: PathBuf::new(),
-                method: rodload::cli::MethodArg::Normal,
+                method,
                 colour: None,
                 plane_normal: None,
                 points: None,
                 max_gap_px: None,
                 debug: None,
             };
-            let opts = rodload::commands::extract::options(&args, &file)?;
+            let opts = rodload::commands::extract::options(&args, &files[0])?;
             let rod = rodload::commands::extract::rod_geometry(&s);
-            let ex = rodload::camera::extract(&img, &file.camera, &rod, &opts)
-                .map_err(|e| anyhow::Error::from(e).context("extracting the rod from the image"))?;
-            Ok(ex.points_m)
+            let ex = if imgs.len() == 2 {
+                rodload::camera::extract_two_views(
+                    [&imgs[0], &imgs[1]],
+                    [&files[0].camera, &files[1].camera],
+                    &rod,
+                    &opts,
+                )
+            } else {
+                rodload::camera::extract(&imgs[0], &files[0].camera, &rod, &opts)
+            };
+            ex.map_err(|e| anyhow::Error::from(e).context("extracting the rod from the image"))
         })
         .map_err(|e| input_error(py, &e))?;
-    matrix(py, points.iter().map(|p| [p.x, p.y, p.z]))
+    Ok((matrix(py, ex.points_m.iter().map(|p| [p.x, p.y, p.z]))?, ex.s_m.into_pyarray(py)))
 }
 
 /// The extension module.

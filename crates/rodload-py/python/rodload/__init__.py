@@ -24,7 +24,7 @@ from __future__ import annotations
 import copy
 import json
 import os
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
+from typing import Any, Dict, List, Literal, Mapping, Optional, Sequence, Tuple, Union, cast, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -819,27 +819,62 @@ def simulate(scenario: ScenarioLike) -> Truth:
     return Truth(text, shape, points, behind, outlier, warnings)
 
 
+_ImageLike = Union[npt.ArrayLike, str, "os.PathLike[str]"]
+_PathLike = Union[str, "os.PathLike[str]"]
+
+
+def _image(image: _ImageLike) -> Any:
+    if isinstance(image, (str, os.PathLike)):
+        return os.fspath(image)
+    img = np.ascontiguousarray(image)
+    if img.dtype != np.uint8 or img.ndim != 3:
+        raise InputError(f"image: an array of shape {img.shape} and dtype {img.dtype}; expected (H, W, 3) uint8 RGB")
+    return img
+
+
+@overload
 def extract(
-    image: Union[npt.ArrayLike, str, "os.PathLike[str]"],
-    camera: Union[str, "os.PathLike[str]"],
+    image: Union[_ImageLike, Sequence[_ImageLike]],
+    camera: Union[_PathLike, Sequence[_PathLike]],
     rod: ScenarioLike,
-) -> _Array:
-    """The rod's points in a photograph (``rodload extract``, one view, default options).
+    *,
+    method: str = ...,
+    with_arc_lengths: Literal[False] = ...,
+) -> _Array: ...
+@overload
+def extract(
+    image: Union[_ImageLike, Sequence[_ImageLike]],
+    camera: Union[_PathLike, Sequence[_PathLike]],
+    rod: ScenarioLike,
+    *,
+    method: str = ...,
+    with_arc_lengths: Literal[True],
+) -> Tuple[_Array, _Array]: ...
+def extract(
+    image: Union[_ImageLike, Sequence[_ImageLike]],
+    camera: Union[_PathLike, Sequence[_PathLike]],
+    rod: ScenarioLike,
+    *,
+    method: str = "normal",
+    with_arc_lengths: bool = False,
+) -> Union[_Array, Tuple[_Array, _Array]]:
+    """The rod's points in a photograph, or in two views of it (``rodload extract``).
 
     Args:
-        image: an (H, W, 3) uint8 RGB array, or the path of a PNG or JPEG.
-        camera: the camera file (TOML, docs/camera.md).
+        image: an (H, W, 3) uint8 RGB array, or the path of a PNG or JPEG; or a list of two
+            of them (two views, triangulated: the 3D centreline).
+        camera: the camera file (TOML, docs/camera.md); a list of two for two views.
         rod: the rod (length, diameter, clamp): as for :func:`estimate`.
+        method: ``"normal"`` (sub-pixel centres, the default) or ``"window"`` (the paper's
+            sliding window; one view).
+        with_arc_lengths: also return each point's arc length from the clamp [m] (the
+            ``s_m`` column `rodload extract` writes; give it to :func:`estimate` as ``s_m``).
 
     Returns:
-        The (N, 3) points [m], world frame, clamp to tip: the input of :func:`estimate`.
+        The (N, 3) points [m], world frame, clamp to tip: the input of :func:`estimate`; with
+        ``with_arc_lengths``, the points and their (N,) arc lengths.
     """
-    if isinstance(image, (str, os.PathLike)):
-        img: Any = os.fspath(image)
-    else:
-        img = np.ascontiguousarray(image)
-        if img.dtype != np.uint8 or img.ndim != 3:
-            raise InputError(
-                f"image: an array of shape {img.shape} and dtype {img.dtype}; expected (H, W, 3) uint8 RGB"
-            )
-    return _native.extract(img, os.fspath(camera), as_scenario(rod))
+    views: List[_ImageLike] = list(image) if isinstance(image, (list, tuple)) else [cast(_ImageLike, image)]
+    cams: List[_PathLike] = list(camera) if isinstance(camera, (list, tuple)) else [cast(_PathLike, camera)]
+    points, arc = _native.extract([_image(v) for v in views], [os.fspath(c) for c in cams], as_scenario(rod), method)
+    return (points, arc) if with_arc_lengths else points

@@ -83,5 +83,8 @@ def simulate(
     List[str],
 ]: ...
 def extract(
-    image: Union[str, npt.NDArray[np.uint8]], camera: str, scenario: Scenario
-) -> npt.NDArray[np.float64]: ...
+    images: Sequence[Union[str, npt.NDArray[np.uint8]]],
+    cameras: Sequence[str],
+    scenario: Scenario,
+    method: str,
+) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
