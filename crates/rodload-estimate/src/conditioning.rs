@@ -910,30 +910,44 @@ impl FitUncertainty {
 mod tests {
     use super::*;
 
+    /// A seeded uniform generator on [−½, ½) for the random systems of the tests.
+    struct Lcg(u64);
+
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        }
+    }
+
+    /// A random reduced system: `rows_d` data rows J̃ over `ng` unknowns, then `npen` penalty
+    /// rows of scale `pen` below them in A (D = I, no offsets).
+    fn random_system(rng: &mut Lcg, rows_d: usize, npen: usize, ng: usize, pen: f64) -> Reduced {
+        let jr = DMatrix::from_fn(rows_d, ng, |_, _| rng.next());
+        let mut a = DMatrix::zeros(rows_d + npen, ng);
+        a.rows_mut(0, rows_d).copy_from(&jr);
+        a.rows_mut(rows_d, npen).copy_from(&DMatrix::from_fn(npen, ng, |_, _| pen * rng.next()));
+        Reduced {
+            jr,
+            directions: Vec::new(),
+            observations: rows_d,
+            a,
+            d: vec![1.0; ng],
+            rss: 2.0,
+            free: 4,
+            penalty_gradient: None,
+        }
+    }
+
     /// The full-rank covariance R⁻¹ (I − Q_pᵀ Q_p) R⁻ᵀ against R⁻¹ Q_dᵀ Q_d R⁻ᵀ with Q formed
     /// explicitly, and edf = n − ‖Q_p‖²_F against ‖Q_d‖²_F, on a random penalised system.
     #[test]
     fn covariance_without_q_matches_the_explicit_q_formula() {
         let (rows_d, npen, ng) = (40, 12, 9);
-        let mut seed = 7u64;
-        let mut rnd = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        let jr = DMatrix::from_fn(rows_d, ng, |_, _| rnd());
-        let mut a = DMatrix::zeros(rows_d + npen, ng);
-        a.rows_mut(0, rows_d).copy_from(&jr);
-        a.rows_mut(rows_d, npen).copy_from(&DMatrix::from_fn(npen, ng, |_, _| 3.0 * rnd()));
-        let red = Reduced {
-            jr,
-            directions: Vec::new(),
-            observations: rows_d,
-            a: a.clone(),
-            d: vec![1.0; ng],
-            rss: 2.0,
-            free: 4,
-            penalty_gradient: None,
-        };
+        let mut rng = Lcg(7);
+        let red = random_system(&mut rng, rows_d, npen, ng, 3.0);
+        let mut rnd = || rng.next();
+        let a = red.a.clone();
         let r = crate::estimate::solver::upper_factor(&a);
         let s_all = sorted_singular_values(r.clone());
         // The norm bounds decide full rank here, and agree with the singular values.
@@ -987,26 +1001,11 @@ mod tests {
     #[test]
     fn correlated_sandwich_is_the_dense_product() {
         let (points, npen, ng) = (30, 10, 7);
-        let mut seed = 11u64;
-        let mut rnd = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
         let rows_d = 2 * points;
-        let jr = DMatrix::from_fn(rows_d, ng, |_, _| rnd());
-        let mut a = DMatrix::zeros(rows_d + npen, ng);
-        a.rows_mut(0, rows_d).copy_from(&jr);
-        a.rows_mut(rows_d, npen).copy_from(&DMatrix::from_fn(npen, ng, |_, _| 2.0 * rnd()));
-        let red = Reduced {
-            jr: jr.clone(),
-            directions: Vec::new(),
-            observations: rows_d,
-            a: a.clone(),
-            d: vec![1.0; ng],
-            rss: 2.0,
-            free: 4,
-            penalty_gradient: None,
-        };
+        let mut rng = Lcg(11);
+        let red = random_system(&mut rng, rows_d, npen, ng, 2.0);
+        let mut rnd = || rng.next();
+        let (jr, a) = (red.jr.clone(), red.a.clone());
         let r = crate::estimate::solver::upper_factor(&a);
         let cov = covariance_of(&red, full_rank_inverse(&red, &r, None)).expect("full rank");
         let hinv = cov.hessian_inverse();
