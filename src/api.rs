@@ -14,18 +14,13 @@
 use nalgebra::Vector3;
 
 use crate::cli::{EstimateArgs, ModelArg, Terms, TrackArgs};
-use crate::estimate::observed::ObservedPoints;
-use crate::estimate::pipeline::{self, FittedModel, Outcome};
-use crate::estimate::problem::FitProblem;
 use crate::estimate::{
-    DiracCount, Estimator, FourierOrder, FourierPenalty, Model, TrackOptions, Tracker, dirac, fourier,
-    solver::LmOptions,
+    CountRule, DEFAULT_ALPHA, DEFAULT_WARM_ITERATIONS, DiracCount, Estimator, FitProblem, FittedModel, FourierOrder,
+    FourierPenalty, LmOptions, Model, ObservedPoints, Outcome, Probe, REPORTED_PEAKS, TrackOptions, Tracker,
+    default_fourier_order, default_tolerance_m, noise_rms_m, probe,
 };
 use crate::output;
 use crate::scenario::Scenario;
-
-/// Fourier peaks that get uncertainties in the JSON.
-const REPORTED_PEAKS: usize = crate::estimate::estimator::REPORTED_PEAKS;
 
 /// The options of an estimate: the flags of `rodload estimate`, with its defaults.
 #[derive(Debug, Clone, PartialEq)]
@@ -64,7 +59,7 @@ impl Default for EstimateOptions {
             model: ModelArg::Auto,
             terms: None,
             tol_m: None,
-            alpha: crate::estimate::selection::DEFAULT_ALPHA,
+            alpha: DEFAULT_ALPHA,
             known_base: false,
             max_terms: 6,
             keep_out_m: None,
@@ -156,7 +151,7 @@ pub fn request(o: &EstimateOptions, problem: &FitProblem) -> anyhow::Result<(Mod
         {
             return Ok(FourierOrder::Fixed(n));
         }
-        let n = fourier::default_order(problem);
+        let n = default_fourier_order(problem);
         if (1..crate::run::FOURIER_ORDER).contains(&n) {
             notes.push(format!(
                 "note: {} points support Fourier order {n} at most (of the default {}): the sparse candidate has N = {n}",
@@ -170,14 +165,14 @@ pub fn request(o: &EstimateOptions, problem: &FitProblem) -> anyhow::Result<(Mod
         if count.is_some() && o.tol_m.is_some() {
             anyhow::bail!("`--tol-m` applies to the sequential procedure only: omit `--terms`, or drop `--tol-m`");
         }
-        let ftest = DiracCount::Select { rule: dirac::CountRule::FTest { alpha: o.alpha }, max_forces: o.max_terms };
+        let ftest = DiracCount::Select { rule: CountRule::FTest { alpha: o.alpha }, max_forces: o.max_terms };
         ftest.check()?;
         if let Some(n) = count {
             return Ok(DiracCount::Fixed(n));
         }
         let rule = match o.tol_m {
-            Some(t) => dirac::CountRule::Tolerance { rms_m: t },
-            None => dirac::CountRule::FTest { alpha: o.alpha },
+            Some(t) => CountRule::Tolerance { rms_m: t },
+            None => CountRule::FTest { alpha: o.alpha },
         };
         rule.check()?;
         Ok(DiracCount::Select { rule, max_forces: o.max_terms })
@@ -206,7 +201,7 @@ pub struct EstimateRun {
     /// Noise RMS estimated from the points \[m\].
     pub noise_rms_m: f64,
     /// The non-uniqueness probe (`--probe`, point forces only).
-    pub probe: Option<dirac::Probe>,
+    pub probe: Option<Probe>,
     /// The solver options used.
     pub lm: LmOptions,
     /// The fitted rod's n(s), m(s) and bending stress (the JSON's `profile`), or why the
@@ -217,12 +212,12 @@ pub struct EstimateRun {
 /// Fit `request` to `problem` (and probe it when asked).
 pub fn solve(problem: FitProblem, request: &Model, o: &EstimateOptions) -> anyhow::Result<EstimateRun> {
     let lm = LmOptions::default();
-    let noise_rms_m = crate::estimate::selection::noise_rms_m(&problem.observed.points_m);
-    let outcome = pipeline::estimate(&problem, request, &lm, REPORTED_PEAKS)?;
+    let noise_rms_m = noise_rms_m(&problem.observed.points_m);
+    let outcome = Outcome::of(&problem, request, &lm, REPORTED_PEAKS)?;
     let probe = match &outcome.estimate {
         FittedModel::Dirac(d) if o.probe => {
-            let tol = d.seq.tolerance_m.unwrap_or_else(|| dirac::default_tolerance_m(&problem.observed.points_m));
-            Some(dirac::probe(&problem, &d.seq.fit, tol, &lm))
+            let tol = d.seq.tolerance_m.unwrap_or_else(|| default_tolerance_m(&problem.observed.points_m));
+            Some(probe(&problem, &d.seq.fit, tol, &lm))
         }
         _ => None,
     };
@@ -335,13 +330,13 @@ impl Default for TrackerOptions {
         Self {
             model: ModelArg::Dirac,
             terms: None,
-            alpha: crate::estimate::selection::DEFAULT_ALPHA,
+            alpha: DEFAULT_ALPHA,
             max_terms: 6,
             known_base: false,
             known_tip: false,
             keep_out_m: None,
             steps: 100,
-            max_iterations: crate::estimate::tracker::DEFAULT_WARM_ITERATIONS,
+            max_iterations: DEFAULT_WARM_ITERATIONS,
             cold: false,
         }
     }
@@ -369,7 +364,7 @@ pub fn track_model(o: &TrackerOptions) -> anyhow::Result<Model> {
     crate::trial::check_alpha("`--alpha`", o.alpha)?;
     let count = o.terms.and_then(Terms::count);
     crate::limits::check_estimate(o.model == ModelArg::Fourier, count, o.max_terms, o.steps)?;
-    let rule = dirac::CountRule::FTest { alpha: o.alpha };
+    let rule = CountRule::FTest { alpha: o.alpha };
     let dirac = count.map_or(DiracCount::Select { rule, max_forces: o.max_terms }, DiracCount::Fixed);
     let fourier = count.map_or(FourierOrder::Default, FourierOrder::Fixed);
     let model = match o.model {

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
-use crate::estimate::problem::FourierPenalty;
+use crate::estimate::FourierPenalty;
 use crate::sweep::grid::{DiracRule, Shard, SweepModel};
 
 /// Load models of `estimate`.

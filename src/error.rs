@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 pub use rodload_contact::error::ContactError;
-pub use rodload_estimate::error::EstimateError;
+pub use rodload_estimate::EstimateError;
 pub use rodload_rod::error::{RodError, SolveError};
 
 /// Invalid scenario file.

@@ -44,7 +44,7 @@ pub const MAX_POINT_FORCES: usize = 16;
 pub const MAX_STEPS: usize = 100_000;
 /// Most observed points (rows of a points CSV, `[observation] points`, sweep `points`); it lives
 /// with the estimator, which refuses larger point sets itself.
-pub use crate::estimate::limits::MAX_POINTS;
+pub use crate::estimate::MAX_POINTS;
 /// Most noise draws (`run --seeds`, `sweep --seeds`).
 pub const MAX_SEEDS: u64 = 100_000;
 /// Most work items (scenarios × cells × seeds) of one sweep.
@@ -105,9 +105,9 @@ pub fn check_steps(flag: &str, n: usize) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The number of observed points ([`crate::estimate::limits::check_points`]).
+/// The number of observed points ([`crate::estimate::check_points`]).
 pub fn check_points(what: &str, n: usize) -> anyhow::Result<()> {
-    crate::estimate::limits::check_points(what, n).map_err(anyhow::Error::from)
+    crate::estimate::check_points(what, n).map_err(anyhow::Error::from)
 }
 
 /// The number of noise draws.

@@ -6,8 +6,7 @@ use anyhow::Context;
 use nalgebra::Vector3;
 use std::path::{Path, PathBuf};
 
-use crate::estimate::auto::Candidate;
-use crate::estimate::problem::FourierPenalty;
+use crate::estimate::{Candidate, FourierPenalty};
 use crate::metrics::{self, PointForce};
 use crate::scenario::Scenario;
 use crate::trial::{self, Fitted, TrialModel};
@@ -46,7 +45,7 @@ pub struct CaseResult {
     /// Dirac fit: distance of the fitted base position from the true (registered) one \[m\].
     pub base_position_err_m: f64,
     /// Dirac fit: 1-σ uncertainties of the estimated forces, by arc length.
-    pub uncertainties: Vec<crate::estimate::conditioning::LoadUncertainty>,
+    pub uncertainties: Vec<crate::estimate::LoadUncertainty>,
     /// Dirac fit: RMS distance of the fitted shape from the noise-free truth at the observed
     /// points, normal to the rod \[m\] (the paper could only report the distance to the noisy
     /// data).
@@ -57,13 +56,9 @@ pub struct CaseResult {
 
 impl CaseResult {
     /// What `--model auto` chooses here: `"dirac"` or `"fourier"` by the BIC of the two estimates
-    /// ([`crate::estimate::auto::prefers_fourier`]), as [`crate::estimate::pipeline::estimate`] does.
+    /// ([`crate::estimate::prefers_fourier`]), as [`crate::estimate::Outcome::of`] does.
     pub fn auto_model(&self) -> &'static str {
-        if crate::estimate::auto::prefers_fourier(&self.candidate, &self.fourier.candidate) {
-            "fourier"
-        } else {
-            "dirac"
-        }
+        if crate::estimate::prefers_fourier(&self.candidate, &self.fourier.candidate) { "fourier" } else { "dirac" }
     }
 }
 
@@ -98,7 +93,7 @@ pub struct FourierResult {
     /// Wall time \[s\].
     pub elapsed_s: f64,
     /// 1-σ uncertainties of the reported peaks, by arc length.
-    pub uncertainties: Vec<crate::estimate::conditioning::LoadUncertainty>,
+    pub uncertainties: Vec<crate::estimate::LoadUncertainty>,
     /// Its base force and adequacy.
     pub base_force: BaseForce,
     /// The chosen Fourier candidate (order, variant) and its BIC.
@@ -149,9 +144,9 @@ pub fn run_case(
     let obs = &gt.observation;
     let d = trial::run(&sc, &gt, obs, &TrialModel::Dirac { rule: trial::DEFAULT_COUNT_RULE, max_forces: 6 })?;
     // The paper's order, lowered to what the observed points support (estimate::layout::max_globals).
-    let order = crate::estimate::fourier::default_order_for(
+    let order = crate::estimate::default_fourier_order_for(
         obs.points_m.len(),
-        crate::estimate::layout::BaseParams::of(sc.base_known).len(),
+        crate::estimate::BaseParams::of(sc.base_known).len(),
     )
     .max(1);
     let f = trial::run(&sc, &gt, obs, &TrialModel::FourierAuto { order, penalty: FourierPenalty::DEFAULT })?;

@@ -5,15 +5,11 @@ use std::time::Instant;
 
 use nalgebra::Vector3;
 
-use crate::estimate::auto::{Candidate, Selection};
-use crate::estimate::conditioning::{Conditioning, LoadUncertainty};
-use crate::estimate::dirac::{self, Sequential};
-use crate::estimate::fourier::FourierFit;
-use crate::estimate::observed::ObservedPoints;
-use crate::estimate::pipeline::{self, DiracCount, FittedModel, FourierOrder, Model};
-use crate::estimate::problem::{FitProblem, FourierPenalty};
-use crate::estimate::selection::{self, Adequacy};
-use crate::estimate::solver::{LmOptions, Termination};
+use crate::estimate::{
+    Adequacy, Candidate, Conditioning, CountRule, DEFAULT_ALPHA, DiracCount, FitProblem, FittedModel, FourierFit,
+    FourierOrder, FourierPenalty, LmOptions, LoadUncertainty, Model, ObservedPoints, Outcome, Selection, Sequential,
+    Termination,
+};
 use crate::metrics::{self, PointForce, Score};
 use crate::observe::Observation;
 use crate::scenario::Scenario;
@@ -32,8 +28,8 @@ pub enum TrialModel {
     Dirac {
         /// How the number of forces is chosen: the paper's RMS tolerance, or the F-test of each
         /// added force at a false-alarm rate α (`rodload estimate --tol-m` / `--alpha`; the
-        /// default is the F-test at [`crate::estimate::selection::DEFAULT_ALPHA`]).
-        rule: dirac::CountRule,
+        /// default is the F-test at [`crate::estimate::DEFAULT_ALPHA`]).
+        rule: CountRule,
         /// Most forces tried.
         max_forces: usize,
     },
@@ -45,7 +41,7 @@ pub enum TrialModel {
         penalty: FourierPenalty,
     },
     /// Fourier series with the order and penalty chosen by BIC
-    /// ([`crate::estimate::auto::fourier`]; `order`: the sparse candidate's).
+    /// ([`crate::estimate::Outcome`]; `order`: the sparse candidate's).
     FourierAuto {
         /// Order N of the sparse candidate.
         order: usize,
@@ -65,14 +61,14 @@ pub enum TrialModel {
     },
 }
 
-/// The sequential procedure's default: the F-test at [`selection::DEFAULT_ALPHA`] (1 %), as
+/// The sequential procedure's default: the F-test at [`DEFAULT_ALPHA`] (1 %), as
 /// `rodload estimate --model dirac` without `--tol-m` or `--alpha`.
-pub const DEFAULT_COUNT_RULE: dirac::CountRule = dirac::CountRule::FTest { alpha: selection::DEFAULT_ALPHA };
+pub const DEFAULT_COUNT_RULE: CountRule = CountRule::FTest { alpha: DEFAULT_ALPHA };
 
 /// Check a false-alarm rate α of the F-test (`estimate --alpha`, the sweep's `alpha`): finite,
 /// in (0, 0.5]. `name` is how the user gave it, for the message.
 pub fn check_alpha(name: &str, alpha: f64) -> anyhow::Result<f64> {
-    dirac::CountRule::FTest { alpha }.check().map_err(|e| crate::error::named(e, name))?;
+    CountRule::FTest { alpha }.check().map_err(|e| crate::error::named(e, name))?;
     Ok(alpha)
 }
 
@@ -84,7 +80,7 @@ impl TrialModel {
             Self::Fourier { order, penalty } => Model::Fourier(FourierOrder::Fixed(order), penalty),
             Self::FourierAuto { order, penalty } => Model::Fourier(FourierOrder::Auto(order), penalty),
             Self::Auto { alpha, max_forces, order, penalty } => Model::Auto {
-                dirac: DiracCount::Select { rule: dirac::CountRule::FTest { alpha }, max_forces },
+                dirac: DiracCount::Select { rule: CountRule::FTest { alpha }, max_forces },
                 fourier: FourierOrder::Auto(order),
                 penalty,
             },
@@ -145,7 +141,7 @@ pub struct Trial {
     pub adequacy: Adequacy,
     /// How the model was chosen (the automatic models).
     pub selection: Option<Selection>,
-    /// The fit's own BIC score ([`crate::estimate::auto`]).
+    /// The fit's own BIC score ([`crate::estimate::Candidate`]).
     pub candidate: Candidate,
 }
 
@@ -198,7 +194,7 @@ pub fn run(
     let truth = truth_forces(gt);
     let t0 = Instant::now();
     let problem = observed_problem(scenario, observation)?;
-    let outcome = pipeline::estimate(&problem, &model.request(), &LmOptions::default(), truth.len())?;
+    let outcome = Outcome::of(&problem, &model.request(), &LmOptions::default(), truth.len())?;
     let selection = outcome.selection;
     let (fitted, estimate, resultant_n, tolerance_m, unc, adequacy, candidate) = match outcome.estimate {
         FittedModel::Dirac(d) => {

@@ -6,12 +6,8 @@ use std::path::Path;
 use anyhow::Context;
 
 use crate::cli::EstimateArgs;
-use crate::estimate::auto::FourierCandidate;
 use crate::estimate::dirac;
-use crate::estimate::observed::ObservedPoints;
-use crate::estimate::pipeline::{DiracEstimate, FittedModel};
-use crate::estimate::problem::FitProblem;
-use crate::estimate::selection::Adequacy;
+use crate::estimate::{Adequacy, DiracEstimate, FitProblem, FittedModel, FourierCandidate, ObservedPoints};
 use crate::report::{plot, summary_text};
 use crate::{api, output, scenario::Scenario};
 

@@ -30,7 +30,7 @@ pub(super) struct FitHeaderJson {
     terms: usize,
     rms_m: f64,
     converged: bool,
-    termination: crate::estimate::solver::Termination,
+    termination: crate::estimate::Termination,
     iterations: usize,
     evaluations: usize,
     elapsed_s: f64,
@@ -40,10 +40,10 @@ pub(super) struct FitHeaderJson {
     noise_rms_m: f64,
     points: usize,
     /// Whether the fit explains the data (`estimate::selection::Adequacy`).
-    adequacy: Option<crate::estimate::selection::Adequacy>,
+    adequacy: Option<crate::estimate::Adequacy>,
     /// How the model was chosen (`--model auto`, `--terms auto`): `estimate::auto::Selection`.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub(super) selection: Option<crate::estimate::auto::Selection>,
+    pub(super) selection: Option<crate::estimate::Selection>,
     /// What of the input the fit used: the rows dropped as outliers, the arc covered.
     pub(super) observed: Option<ObservedJson>,
 }
@@ -69,7 +69,7 @@ pub(super) struct ObservedJson {
 
 impl ObservedJson {
     /// The summary of `problem`'s observed points.
-    pub(super) fn of(problem: &crate::estimate::problem::FitProblem) -> Self {
+    pub(super) fn of(problem: &crate::estimate::FitProblem) -> Self {
         let o = &problem.observed;
         let l = problem.rod.length_m;
         let covered = o.covered_m().unwrap_or(l);
@@ -106,11 +106,11 @@ impl FitHeaderJson {
     pub(super) fn new(
         model: &'static str,
         terms: usize,
-        report: &crate::estimate::solver::FitReport,
+        report: &crate::estimate::FitReport,
         converged: bool,
         elapsed_s: f64,
         noise_rms_m: f64,
-        adequacy: Option<crate::estimate::selection::Adequacy>,
+        adequacy: Option<crate::estimate::Adequacy>,
     ) -> Self {
         let ev = &report.evaluation;
         Self {
@@ -192,7 +192,7 @@ pub(super) struct ConditioningJson {
 
 /// `conditioning` of the JSON; with `keep`, only the loads at those arc lengths.
 pub(super) fn conditioning_json(
-    u: Option<&crate::estimate::conditioning::FitUncertainty>,
+    u: Option<&crate::estimate::FitUncertainty>,
     keep: Option<&[f64]>,
 ) -> Option<ConditioningJson> {
     let u = u?;
@@ -243,7 +243,7 @@ struct EstimateJson<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
     selection_rule: Option<SelectionRuleJson>,
     /// Every count tried by the sequential procedure, with its test against the count before.
-    stages: Vec<crate::estimate::dirac::Stage>,
+    stages: Vec<crate::estimate::Stage>,
     keep_out_m: f64,
     loads: Vec<EstimatedLoadJson>,
     resultant: ForceJson,
@@ -271,9 +271,9 @@ struct SelectionRuleJson {
     tolerance_m: Option<f64>,
 }
 
-impl From<crate::estimate::dirac::CountRule> for SelectionRuleJson {
-    fn from(r: crate::estimate::dirac::CountRule) -> Self {
-        use crate::estimate::dirac::CountRule;
+impl From<crate::estimate::CountRule> for SelectionRuleJson {
+    fn from(r: crate::estimate::CountRule) -> Self {
+        use crate::estimate::CountRule;
         match r {
             CountRule::FTest { alpha } => Self { kind: "f_test", alpha: Some(alpha), tolerance_m: None },
             CountRule::Tolerance { rms_m } => Self { kind: "tolerance", alpha: None, tolerance_m: Some(rms_m) },
@@ -294,10 +294,10 @@ struct ProbeJson {
 
 /// The fitted base pose and the base wrench of an estimate.
 pub(super) fn fitted_base_json(
-    problem: &crate::estimate::problem::FitProblem,
-    layout: &crate::estimate::layout::ParamLayout,
+    problem: &crate::estimate::FitProblem,
+    layout: &crate::estimate::ParamLayout,
     globals: &nalgebra::DVector<f64>,
-    ev: &crate::estimate::problem::Evaluation,
+    ev: &crate::estimate::Evaluation,
 ) -> EstimateBaseJson {
     let base = problem.base_pose(layout, globals);
     let wrench = crate::rod::BaseWrench::from_z(&ev.z);
@@ -312,19 +312,19 @@ pub(super) fn fitted_base_json(
 /// What `estimate` reports, gathered by the caller.
 pub struct EstimateSummary<'a> {
     /// The Dirac fit.
-    pub fit: &'a crate::estimate::dirac::DiracFit,
+    pub fit: &'a crate::estimate::DiracFit,
     /// The problem it solved.
-    pub problem: &'a crate::estimate::problem::FitProblem,
+    pub problem: &'a crate::estimate::FitProblem,
     /// Sequential tolerance, if the procedure ran.
     pub tolerance_m: Option<f64>,
     /// RMS per number of forces.
     pub rms_by_terms_m: Vec<f64>,
     /// The sequential procedure's stages (empty for a fixed number of terms).
-    pub stages: &'a [crate::estimate::dirac::Stage],
+    pub stages: &'a [crate::estimate::Stage],
     /// The rule that chose the count (None for a fixed number of terms).
-    pub rule: Option<crate::estimate::dirac::CountRule>,
+    pub rule: Option<crate::estimate::CountRule>,
     /// Whether the fit explains the data.
-    pub adequacy: Option<crate::estimate::selection::Adequacy>,
+    pub adequacy: Option<crate::estimate::Adequacy>,
     /// Estimated noise RMS \[m\].
     pub noise_rms_m: f64,
     /// Whether the fit counts as converged (and, if sequential, reached its tolerance).
@@ -332,13 +332,13 @@ pub struct EstimateSummary<'a> {
     /// Wall time \[s\].
     pub elapsed_s: f64,
     /// Conditioning and uncertainties.
-    pub uncertainty: Option<&'a crate::estimate::conditioning::FitUncertainty>,
+    pub uncertainty: Option<&'a crate::estimate::FitUncertainty>,
     /// The non-uniqueness probe, if run.
-    pub probe: Option<&'a crate::estimate::dirac::Probe>,
+    pub probe: Option<&'a crate::estimate::Probe>,
     /// How the model was chosen, if it was.
-    pub selection: Option<&'a crate::estimate::auto::Selection>,
+    pub selection: Option<&'a crate::estimate::Selection>,
     /// The residual noise model of the count test, if it ran.
-    pub noise_correlation: Option<&'a crate::estimate::selection::CorrelatedNoise>,
+    pub noise_correlation: Option<&'a crate::estimate::CorrelatedNoise>,
     /// The fitted rod's internal loads, if computed.
     pub profile: Option<&'a super::Profile>,
 }
@@ -375,7 +375,7 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
         resultant: ForceJson { force_n: arr(&total), magnitude_n: total.norm() },
         base: fitted_base_json(e.problem, &fit.layout, &fit.params.globals, ev),
         point_s_m: (0..nominal.len())
-            .map(|i| crate::estimate::layout::s_of_alpha(nominal[i], fit.params.alpha[i], h, l).0)
+            .map(|i| crate::estimate::s_of_alpha(nominal[i], fit.params.alpha[i], h, l).0)
             .collect(),
         conditioning: conditioning_json(e.uncertainty, None),
         probe: e.probe.map(|p| ProbeJson {

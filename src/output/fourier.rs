@@ -64,11 +64,11 @@ struct FourierJson<'a> {
 /// What a Fourier estimate reports, gathered by the caller.
 pub struct FourierSummary<'a> {
     /// The problem it was fitted to.
-    pub problem: &'a crate::estimate::problem::FitProblem,
+    pub problem: &'a crate::estimate::FitProblem,
     /// The chosen candidate: its penalty, fit (with its weights), uncertainty, adequacy.
-    pub chosen: &'a crate::estimate::auto::FourierCandidate,
+    pub chosen: &'a crate::estimate::FourierCandidate,
     /// How it was chosen, if it was.
-    pub selection: Option<&'a crate::estimate::auto::Selection>,
+    pub selection: Option<&'a crate::estimate::Selection>,
     /// Estimated noise RMS \[m\].
     pub noise_rms_m: f64,
     /// Wall time \[s\].

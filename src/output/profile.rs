@@ -21,8 +21,8 @@ use serde::Serialize;
 
 use super::{V3, arr};
 use crate::error::{OutputError, SolveError};
-use crate::estimate::layout::ParamLayout;
-use crate::estimate::problem::{Evaluation, FitParams, FitProblem};
+use crate::estimate::ParamLayout;
+use crate::estimate::{Evaluation, FitParams, FitProblem};
 
 /// The profile samples the rod at this many equal intervals (so L/200 apart: 1 mm on the
 /// paper's 0.2 m wire).

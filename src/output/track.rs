@@ -12,8 +12,7 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use super::{V3, arr};
-use crate::estimate::TrackedFrame;
-use crate::estimate::selection::Adequacy;
+use crate::estimate::{Adequacy, TrackedFrame};
 
 /// `track.csv`'s header.
 pub const TRACK_CSV_HEADER: &str = "frame,start,model,terms,load,s_m,s_sd_m,force_x_n,force_y_n,force_z_n,magnitude_n,magnitude_sd_n,rms_m,noise_rms_m,adequate,converged,iterations,elapsed_s";

@@ -5,9 +5,7 @@
 use nalgebra::Vector3;
 
 use crate::contact::Peg;
-use crate::estimate::conditioning::LoadUncertainty;
-use crate::estimate::dirac::Sequential;
-use crate::estimate::fourier::FourierFit;
+use crate::estimate::{FourierFit, LoadUncertainty, Sequential};
 use crate::report::plot::{EstimatePicture, ForceComponents, ForceMark, PegMark, ShapePicture, count_noun};
 use crate::scenario::Scenario;
 use crate::trial::Trial;
@@ -58,9 +56,9 @@ pub fn shape_picture(scenario: &Scenario, truth: &GroundTruth) -> ShapePicture {
 /// The fitted shape, data and forces of an evaluation, for `shape.png`-style panels: `forces`
 /// are (σ, global force) drawn at the model point nearest σ.
 pub fn fitted_picture(
-    problem: &crate::estimate::problem::FitProblem,
-    params: &crate::estimate::problem::FitParams,
-    ev: &crate::estimate::problem::Evaluation,
+    problem: &crate::estimate::FitProblem,
+    params: &crate::estimate::FitParams,
+    ev: &crate::estimate::Evaluation,
     forces: &[(f64, Vector3<f64>)],
 ) -> ShapePicture {
     let l = problem.rod.length_m;
@@ -70,7 +68,7 @@ pub fn fitted_picture(
         .nominal_s_m(l)
         .iter()
         .zip(params.alpha.iter())
-        .map(|(n, a)| crate::estimate::layout::s_of_alpha(*n, *a, h, l).0)
+        .map(|(n, a)| crate::estimate::s_of_alpha(*n, *a, h, l).0)
         .collect();
     let at = |sigma: f64| {
         let i = (0..s.len()).min_by(|&a, &b| (s[a] - sigma).abs().total_cmp(&(s[b] - sigma).abs())).unwrap_or(0);
@@ -98,7 +96,7 @@ fn sd_at(sd: &[LoadUncertainty], s: f64) -> (Option<f64>, Option<f64>) {
 }
 
 /// A sliding-Dirac fit's forces in the rod's frame with their 1-σ.
-fn dirac_components(fit: &crate::estimate::dirac::DiracFit, sd: &[LoadUncertainty]) -> Vec<ForceComponents> {
+fn dirac_components(fit: &crate::estimate::DiracFit, sd: &[LoadUncertainty]) -> Vec<ForceComponents> {
     fit.forces
         .iter()
         .map(|f| {
@@ -123,8 +121,8 @@ fn fourier_components(ff: &FourierFit) -> Vec<(f64, f64, f64)> {
 /// The picture of `estimate --model dirac --plot`: the fitted shape, its forces (with their
 /// 1-σ) and the pegs of the rod file, if it has any (drawn, never seen by the fit).
 pub fn dirac_estimate_picture(
-    problem: &crate::estimate::problem::FitProblem,
-    fit: &crate::estimate::dirac::DiracFit,
+    problem: &crate::estimate::FitProblem,
+    fit: &crate::estimate::DiracFit,
     sd: &[LoadUncertainty],
     pegs: &[Peg],
     points: &str,
@@ -144,7 +142,7 @@ pub fn dirac_estimate_picture(
 /// The picture of `estimate --model fourier --plot`: the fitted shape, the significant lobes
 /// `forces` (σ, global force) and the distribution in the rod's frame.
 pub fn fourier_estimate_picture(
-    problem: &crate::estimate::problem::FitProblem,
+    problem: &crate::estimate::FitProblem,
     fit: &FourierFit,
     forces: &[(f64, Vector3<f64>)],
     pegs: &[Peg],

@@ -7,8 +7,7 @@ use nalgebra::Vector3;
 use std::fmt::Write as _;
 use std::path::Path;
 
-use crate::estimate::conditioning::LoadUncertainty;
-use crate::estimate::problem::FourierPenalty;
+use crate::estimate::{FourierPenalty, LoadUncertainty};
 use crate::metrics::{self, PointForce};
 use crate::paper;
 use crate::run::{CaseResult, FOURIER_ORDER};
@@ -33,7 +32,7 @@ fn cell(v: Option<f64>) -> String {
 /// `terms_fourier,variant_fourier,model_auto` of a table row.
 fn fourier_auto_cells(r: &CaseResult) -> String {
     let c = &r.fourier.candidate;
-    let variant = c.variant.map(crate::estimate::auto::variant_name).unwrap_or_default();
+    let variant = c.variant.map(crate::estimate::FourierVariant::name).unwrap_or_default();
     format!("{},{variant},{}", c.terms, r.auto_model())
 }
 
@@ -289,7 +288,7 @@ fn summary_methods(s: &mut String, results: &[CaseResult]) {
         FourierPenalty::DEFAULT.rho,
         FourierPenalty::DEFAULT.tau,
         FourierPenalty::DEFAULT.prune_z,
-        crate::estimate::auto::SMOOTH_ORDERS,
+        crate::estimate::SMOOTH_ORDERS,
         estimates
     );
 }
@@ -358,11 +357,8 @@ fn summary_others_table(s: &mut String, others: &[&CaseResult]) {
     for r in others {
         let auto = r.auto_model();
         let fc = &r.fourier.candidate;
-        let f_label = format!(
-            "F (N = {}{})",
-            fc.terms,
-            fc.variant.map(|v| format!(", {}", crate::estimate::auto::variant_name(v))).unwrap_or_default()
-        );
+        let f_label =
+            format!("F (N = {}{})", fc.terms, fc.variant.map(|v| format!(", {}", v.name())).unwrap_or_default());
         for (model, n, score, rms, bf, c) in [
             ("D".to_string(), r.estimate.len(), &r.score, r.rms_m, r.base_force, &r.candidate),
             (f_label, r.fourier.peaks.len(), &r.fourier.score, r.fourier.rms_m, r.fourier.base_force, fc),

@@ -12,7 +12,7 @@
 use std::fmt::Write as _;
 
 /// The warning printed when a fit is not consistent with the data
-/// ([`crate::estimate::selection::Adequacy::consistent`] false).
+/// ([`crate::estimate::Adequacy::consistent`] false).
 pub const INADEQUATE_WARNING: &str = "warning: the model does not explain the data: more loads, an unmodelled load \
      (gravity?), a wrong stiffness or frame";
 

@@ -8,8 +8,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::engine::EngineKind;
-use crate::estimate::dirac::CountRule;
-use crate::estimate::problem::FourierPenalty;
+use crate::estimate::{CountRule, FourierPenalty};
 use crate::observe::ObservationSpec;
 use crate::scenario::Scenario;
 use crate::trial::TrialModel;
@@ -48,7 +47,7 @@ impl SweepModel {
 }
 
 /// A Fourier order of the sweep's `terms`: a number, or `auto` (`--terms auto`: the order and
-/// penalty chosen by BIC, [`crate::estimate::auto::fourier`]). Written as the number or the
+/// penalty chosen by BIC, [`crate::estimate::FourierVariant`]). Written as the number or the
 /// string `"auto"`, so a manifest of numbers only is what it was before `auto`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum FourierTerms {
@@ -122,7 +121,7 @@ pub enum DiracRule {
     /// `tol_m`; default 1.3 × the noise estimate).
     Tolerance,
     /// The F-test of each added force at each false-alarm rate of the sweep's `alpha` (default
-    /// [`crate::estimate::selection::DEFAULT_ALPHA`], `rodload estimate --model dirac`'s default).
+    /// [`crate::estimate::DEFAULT_ALPHA`], `rodload estimate --model dirac`'s default).
     Ftest,
 }
 
@@ -186,7 +185,7 @@ pub struct SweepSpec {
     pub dirac_rule: Vec<DiracRule>,
     /// False-alarm rates α of the F-test, for the `ftest` Dirac cells and the `model = "auto"`
     /// cells (one cell per α); each in (0, 0.5]. Empty: the default
-    /// [`crate::estimate::selection::DEFAULT_ALPHA`] (1 %) only. (Not written to sweep.json when
+    /// [`crate::estimate::DEFAULT_ALPHA`] (1 %) only. (Not written to sweep.json when
     /// empty, so older manifests stay the same.)
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub alpha: Vec<f64>,
@@ -1150,17 +1149,16 @@ impl SweepSpec {
     }
 
     /// The F-test's false-alarm rates of the `ftest` and `auto` cells: `alpha`, or the default
-    /// [`crate::estimate::selection::DEFAULT_ALPHA`] when it is empty.
+    /// [`crate::estimate::DEFAULT_ALPHA`] when it is empty.
     pub fn alphas(&self) -> Vec<f64> {
-        if self.alpha.is_empty() { vec![crate::estimate::selection::DEFAULT_ALPHA] } else { self.alpha.clone() }
+        if self.alpha.is_empty() { vec![crate::estimate::DEFAULT_ALPHA] } else { self.alpha.clone() }
     }
 
     /// The same grid with `alpha = [DEFAULT_ALPHA]` written as the empty default, so that the
     /// manifest of a sweep that names the default α is that of one that leaves `alpha` out (and
     /// either resumes the other's directory).
     pub fn normalized(&self) -> Self {
-        let default =
-            self.alpha.len() == 1 && self.alpha[0].to_bits() == crate::estimate::selection::DEFAULT_ALPHA.to_bits();
+        let default = self.alpha.len() == 1 && self.alpha[0].to_bits() == crate::estimate::DEFAULT_ALPHA.to_bits();
         Self { alpha: if default { Vec::new() } else { self.alpha.clone() }, ..self.clone() }
     }
 

@@ -280,9 +280,9 @@ fn run_item(sc: &Scenario, gt: &Result<GroundTruth, String>, cell: &Cell, spec: 
         let obs = crate::render::observe_scenario(sc, gt, &obs_spec)?;
         // The sparse Fourier candidate of the automatic models: the default order, lowered to
         // what the observed points support (as `rodload run` and `estimate --terms auto`).
-        let base_len = crate::estimate::layout::BaseParams::of(sc.base_known).len();
-        let sparse_order = crate::estimate::fourier::default_order_for(obs.points_m.len(), base_len).max(1);
-        let model = cell.trial_model(spec, sparse_order, || crate::estimate::selection::noise_rms_m(&obs.points_m));
+        let base_len = crate::estimate::BaseParams::of(sc.base_known).len();
+        let sparse_order = crate::estimate::default_fourier_order_for(obs.points_m.len(), base_len).max(1);
+        let model = cell.trial_model(spec, sparse_order, || crate::estimate::noise_rms_m(&obs.points_m));
         trial::run(sc, gt, &obs, &model)
     })();
     match outcome {

@@ -8,7 +8,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::grid::{Cell, CellModel, DiracRule, Tolerance};
-use crate::estimate::auto::FourierVariant;
+use crate::estimate::FourierVariant;
 use crate::trial::{Fitted, Trial};
 
 /// The `model` column: the cell's load model.
@@ -240,7 +240,7 @@ impl Row {
             points: Some(points),
             ..Default::default()
         };
-        let penalty = |r: &mut Row, p: crate::estimate::problem::FourierPenalty| {
+        let penalty = |r: &mut Row, p: crate::estimate::FourierPenalty| {
             r.fourier_tau = Some(p.tau);
             r.fourier_rho = Some(p.rho);
             r.fourier_prune_z = Some(p.prune_z);

@@ -71,6 +71,13 @@ pub fn variant_name(v: FourierVariant) -> &'static str {
     }
 }
 
+impl FourierVariant {
+    /// Its JSON name ([`variant_name`]).
+    pub fn name(self) -> &'static str {
+        variant_name(self)
+    }
+}
+
 /// One scored candidate.
 #[derive(Debug, Clone, Serialize)]
 pub struct Candidate {

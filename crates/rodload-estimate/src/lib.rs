@@ -9,6 +9,15 @@
 //! [`auto`] (choices by BIC), [`loads`] (what is reported), [`pipeline`] (one estimate),
 //! [`tracker`] (a sequence of frames, each started from the last).
 //! The estimator never sees a scenario's pegs or true loads.
+//!
+//! The root re-exports what a client needs: the front door ([`Estimator`], [`Model`],
+//! [`Estimate`], [`Tracker`]) and, for a client that reports an estimate in full (the rodload
+//! CLI's JSON and its harness do), the problem ([`FitSetup`], [`FitProblem`], [`ObservedPoints`]),
+//! one estimate's whole [`Outcome`] ([`Outcome::of`]) and the parts it carries: the fits
+//! ([`DiracFit`], [`Sequential`], [`FourierFit`], [`FourierCandidate`]), their scores and
+//! choices ([`Candidate`], [`Selection`], [`Adequacy`], [`CountRule`]), uncertainties
+//! ([`FitUncertainty`], [`LoadUncertainty`], [`Conditioning`]) and the solver's report
+//! ([`FitReport`], [`Termination`], [`LmOptions`]). The modules stay public for what is beneath.
 #![warn(missing_docs)]
 #![deny(clippy::float_cmp)]
 
@@ -45,10 +54,28 @@ pub mod selection;
 pub mod solver;
 pub mod tracker;
 
+// The front door.
 pub use error::EstimateError;
-pub use estimator::{Estimate, Estimator};
+pub use estimator::{Estimate, Estimator, REPORTED_PEAKS};
 pub use loads::Load;
 pub use pipeline::{DiracCount, FourierOrder, Model};
 pub use problem::FourierPenalty;
 pub use rodload_rod::rod::{BasePose, BaseWrench};
-pub use tracker::{ColdReason, TrackOptions, TrackedFrame, Tracker};
+pub use tracker::{ColdReason, DEFAULT_WARM_ITERATIONS, TrackOptions, TrackedFrame, Tracker};
+
+// An estimate in full, for a client that reports more than [`Estimate`] holds (the CLI's JSON,
+// the harness's scoring): the problem, one estimate's outcome and the parts it carries.
+pub use auto::{Candidate, FourierCandidate, FourierVariant, SMOOTH_ORDERS, Selection, prefers_fourier};
+pub use conditioning::{Conditioning, FitUncertainty, LoadUncertainty};
+pub use dirac::{CountRule, DiracFit, Probe, Sequential, Stage, default_tolerance_m, probe};
+pub use fourier::{FourierFit, default_order as default_fourier_order, default_order_for as default_fourier_order_for};
+pub use layout::{BaseParams, ParamLayout, s_of_alpha};
+pub use limits::{LimitError, MAX_POINTS, check_points};
+pub use loads::{
+    SIGNIFICANT_FRACTION, SIGNIFICANT_Z, dirac_loads, fourier_loads, lobe_s_sd_m, lobe_sd_n, significant_lobes,
+};
+pub use observed::ObservedPoints;
+pub use pipeline::{DiracEstimate, FittedModel, Outcome};
+pub use problem::{Evaluation, FitParams, FitProblem, FitSetup};
+pub use selection::{Adequacy, CorrelatedNoise, DEFAULT_ALPHA, noise_rms_m, z_two_sided};
+pub use solver::{FitReport, LmOptions, Termination};

@@ -91,6 +91,16 @@ pub struct Outcome {
     pub selection: Option<Selection>,
 }
 
+impl Outcome {
+    /// Fit what `request` asks for ([`estimate`]); `peaks`: how many Fourier peaks get
+    /// uncertainties. The whole outcome, intermediates included, of what
+    /// [`Estimator::estimate`](crate::Estimator::estimate) condenses into an
+    /// [`Estimate`](crate::Estimate).
+    pub fn of(problem: &FitProblem, request: &Model, opts: &LmOptions, peaks: usize) -> Result<Self, EstimateError> {
+        estimate(problem, request, opts, peaks)
+    }
+}
+
 impl DiracEstimate {
     /// The rule that chose the count; None for a fixed count.
     pub fn rule(&self) -> Option<CountRule> {
