@@ -233,14 +233,7 @@ pub fn beta_of_sigma(sigma: f64, s_lo: f64, length_m: f64) -> f64 {
 /// s_i = s_i* + (h/2) sin α_i clamped to [0, L], and ds_i/dα_i (zero only strictly outside,
 /// so a point sitting exactly on an end, like the last one at α = 0, can still move inwards).
 pub fn s_of_alpha(nominal: f64, alpha: f64, h: f64, length_m: f64) -> (f64, f64) {
-    let s = nominal + 0.5 * h * alpha.sin();
-    if s < 0.0 {
-        (0.0, 0.0)
-    } else if s > length_m {
-        (length_m, 0.0)
-    } else {
-        (s, 0.5 * h * alpha.cos())
-    }
+    crate::least_squares::offset_s(nominal, alpha, h, (0.0, length_m))
 }
 
 /// The α nearest to `alpha` whose s_i lies in [0, L] (a step that pushes a point past an end

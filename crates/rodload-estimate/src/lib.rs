@@ -4,7 +4,8 @@
 //!
 //! The front door is [`Estimator`] ([`estimator`]). Beneath it, in the order data flow:
 //! [`observed`] (the points, checked, outliers dropped), [`problem`] (the fit problem of
-//! eq. 1), [`solver`] (Levenberg–Marquardt), [`dirac`] and [`fourier`] (the two load models),
+//! eq. 1), [`solver`] (its Levenberg–Marquardt solves, on [`least_squares`], a solver for any
+//! [`least_squares::LeastSquares`] problem), [`dirac`] and [`fourier`] (the two load models),
 //! [`selection`] (noise, the count test, adequacy), [`conditioning`] (σ of the loads),
 //! [`auto`] (choices by BIC), [`loads`] (what is reported), [`pipeline`] (one estimate),
 //! [`tracker`] (a sequence of frames, each started from the last).
@@ -43,6 +44,7 @@ pub mod dirac;
 /// Truncated Fourier series.
 pub mod fourier;
 pub mod layout;
+pub mod least_squares;
 pub mod observed;
 /// One estimate from a fit problem: the pipeline `estimate`, `run` and `sweep` share.
 pub mod pipeline;

@@ -218,14 +218,9 @@ pub fn roughness_weight(rod: &Rod, points: usize, noise_rms_m: f64, tau: f64) ->
     tau * noise_rms_m * (points as f64).sqrt() / (f_prime * l.sqrt())
 }
 
-/// The current unknowns.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FitParams {
-    /// Named by [`ParamLayout`]: p0, θx, θy, q.
-    pub globals: DVector<f64>,
-    /// α_1 … α_Np (α_1 stays 0).
-    pub alpha: DVector<f64>,
-}
+/// The current unknowns (the solver's: the globals named by [`ParamLayout`], p0, θx, θy, q,
+/// and the arc-length offsets α_1 … α_Np, α_1 staying 0).
+pub use crate::least_squares::FitParams;
 
 /// One evaluation of the fit at some parameters.
 #[derive(Debug, Clone)]
@@ -388,6 +383,20 @@ fn sparse_rows(f: [f64; 2], scale: f64, eps: f64) -> ([f64; 2], [[f64; 2]; 2]) {
         std::array::from_fn(|dir| wj * (if a == dir { 1.0 } else { 0.0 } - 0.5 * f[a] * f[dir] / r2))
     });
     ([wj * f[0], wj * f[1]], m)
+}
+
+impl crate::least_squares::Penalty for PenaltyModel {
+    fn rows(&self, g: &DVector<f64>) -> (DVector<f64>, DMatrix<f64>) {
+        PenaltyModel::rows(self, g)
+    }
+
+    fn values(&self, g: &DVector<f64>) -> DVector<f64> {
+        PenaltyModel::values(self, g)
+    }
+
+    fn cost_gradient(&self, g: &DVector<f64>) -> (f64, DVector<f64>) {
+        PenaltyModel::cost_gradient(self, g)
+    }
 }
 
 impl PenaltyModel {

@@ -1,158 +1,31 @@
-//! Levenberg–Marquardt for the fit, with the arc-length offsets α eliminated exactly.
+//! The fit's solves: [`FitProblem`] with its layout as a [`LeastSquares`] problem of
+//! [`crate::least_squares`] (Levenberg–Marquardt with the arc-length offsets α eliminated
+//! exactly), and the entry points the estimators call.
 //!
-//! Each α_i moves only point i, along t_i = p'(s_i); the solver steps s_i = s_i* + (h/2) sin α_i
-//! itself (see `bounded_step`), so the damped Gauss–Newton system separates: with Marquardt
-//! scaling (damping μ · diag JᵀJ), the s_i step is `δs_i = −t_iᵀ(r_i + J_i δg) / (|t_i|²(1 + μ))`,
-//! and the global step δg solves the least squares problem
-//!
-//! ```text
-//! min ‖ W_i^½ (r_i + J_i δg) ‖² + μ ‖D δg‖²,    W_i^½ = I − (1 − √(μ/(1+μ))) t̂_i t̂_iᵀ
-//! ```
-//! by Householder QR of the stacked (3N_p + n_g) × n_g matrix, never forming JᵀJ. With μ → 0 it
-//! is the exact Gauss–Newton step of the full problem.
-//!
-//! The parts: [`linalg`] (the Householder QR and its kernels), `step` (one damped step with
-//! the offsets' active set), `held` (the L-BFGS minimiser of a held model) and `lm` (the
-//! driver, over a small problem trait that [`FitProblem`] with its layout implements here).
+//! Each α_i moves only point i, along t_i = p'(s_i), so the points are the solver's residual
+//! blocks and the α_i their offsets, in the box s_i ∈ [max(0, s_i* − h/2), min(L, s_i* + h/2)].
+//! A trial's shooting starts from the first-order prediction of its base wrench,
+//! z + (∂z/∂g) δg, with the linearisation's ∂c/∂z for Newton's first step (saves a tangent
+//! integration). The Fourier penalties are the solver's penalty rows.
+
+use nalgebra::DVector;
 
 use super::layout::ParamLayout;
-use super::problem::{Evaluation, EvaluationKind, FitParams, FitProblem, FourierWeights, PenaltyModel};
+use super::problem::{Evaluation, EvaluationKind, FitProblem, FourierWeights, PenaltyModel};
 use crate::error::SolveError;
+use crate::least_squares::{self, Evaluated, LeastSquares, OffsetBox, Report};
 use crate::rod::shooting::{Mat6, Vec6};
 
-mod held;
-pub mod linalg;
-mod lm;
-mod step;
+pub use crate::least_squares::{
+    Acceleration, FitParams, HELD_MODEL_DATA_GAIN, HOLD_BELOW_DECREASE, HOLD_DATA_GAIN, LmOptions, Merge, Termination,
+    linalg,
+};
+pub(crate) use crate::least_squares::{normals, upper_factor};
 
-pub use held::HELD_MODEL_DATA_GAIN;
-pub(crate) use linalg::upper_factor;
-pub use lm::{HOLD_BELOW_DECREASE, HOLD_DATA_GAIN};
-use lm::{LmProblem, solve_factored};
-pub(crate) use step::normals;
-use step::{DataFactor, OffsetBox};
+/// Outcome of a fit's solve.
+pub type FitReport = Report<Evaluation>;
 
-/// Why the solver stopped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Termination {
-    /// The relative decrease of the cost fell below the tolerance.
-    CostConverged,
-    /// The step became negligible relative to the parameters.
-    StepConverged,
-    /// The scaled gradient vanished.
-    GradientConverged,
-    /// The iteration limit was reached.
-    MaxIterations,
-    /// No step reduced the cost even with heavy damping.
-    NoProgress,
-    /// Given up: still above [`LmOptions::abandon`]'s RMS after its iterations (an exploratory
-    /// fit that cannot be accepted). Not converged.
-    Abandoned,
-    /// Given up: the iterate came within the [`Merge`] hook's neighbourhood of an earlier solution at
-    /// a higher cost, so it was descending into that solution's basin ([`solve_merging`]). Not
-    /// converged; its optimum is the earlier solution.
-    Merged,
-}
-
-impl Termination {
-    /// Whether this counts as converged.
-    pub fn converged(self) -> bool {
-        matches!(self, Self::CostConverged | Self::StepConverged | Self::GradientConverged)
-    }
-}
-
-/// How the solver saves Jacobians (tangent integrations and full QRs) over the tail of a fit.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Acceleration {
-    /// Every accepted step is followed by a fresh Jacobian.
-    #[default]
-    None,
-    /// Hold the Jacobian over accepted steps that lower the cost by less than
-    /// [`HOLD_BELOW_DECREASE`] while it still predicts the decrease of Σ|r_i|² to
-    /// [`HOLD_DATA_GAIN`] (a held step costs one plain integration and a small QR instead of
-    /// the tangent integration and the full QR); relinearise after a rejected held step and
-    /// before stopping, so that the stopping rule is always met with a fresh Jacobian.
-    HoldJacobian,
-    /// [`Acceleration::HoldJacobian`], and with penalty rows (without them the same as
-    /// `HoldJacobian`): the first step, and the step after an accepted one whose decrease of
-    /// Σ|r_i|² the linear model predicted to within [`HELD_MODEL_DATA_GAIN`], goes to the
-    /// minimum of the model (the data rows linearised, the penalty exact; `minimise_held_model`,
-    /// an L-BFGS) instead of taking one Gauss–Newton step of it; the Jacobian is recomputed at
-    /// the point it reaches (or, if that point is worse, a plain step follows from a fresh
-    /// linearisation). The penalty is the nonlinear part of the Fourier fits (its Gauss–Newton
-    /// model is too curved, so plain steps converge linearly), while the data rows are close
-    /// to linear there.
-    HeldModel,
-}
-
-/// Settings of the solver.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LmOptions {
-    /// Iteration limit.
-    pub max_iterations: usize,
-    /// Stop when an accepted step lowers the cost by less than this fraction, or when the
-    /// damping has grown past 1e4 (the step is then a vanishing gradient step).
-    pub cost_tolerance: f64,
-    /// `(k, tolerance)`: from iteration k on, also stop once an accepted step lowers the cost by
-    /// less than `tolerance` (relative): a looser tolerance for the tail of a fit whose cost is
-    /// needed to a fraction of a χ² unit only ([`super::selection::chi2_cost_tolerance`]). Not
-    /// before k: the first steps from a start with a zero force can lower the cost little before
-    /// the force's location moves.
-    pub tail_tolerance: Option<(usize, f64)>,
-    /// Initial damping μ.
-    pub initial_damping: f64,
-    /// Use forward finite differences instead of the exact Jacobian (for comparison only).
-    pub finite_differences: bool,
-    /// `(k, rms_m)`: stop after k iterations if the RMS is still above rms_m.
-    pub abandon: Option<(usize, f64)>,
-    /// Whether and how Jacobians are held (the one acceleration strategy).
-    pub acceleration: Acceleration,
-    /// On convergence, stop at the point of the last linearisation instead of taking the
-    /// converged step and linearising after it: the step (evaluated, without the Jacobian) is
-    /// left in [`FitReport::last_step`], and [`take_last_step`] completes the solve exactly as
-    /// without this option. For a fit that is only a start for another one from its solution
-    /// (the stopping rule then holds at a point that has its Jacobian, and one Jacobian
-    /// evaluation is saved).
-    pub defer_last_step: bool,
-}
-
-impl Default for LmOptions {
-    fn default() -> Self {
-        Self {
-            max_iterations: 100,
-            cost_tolerance: 1e-9,
-            tail_tolerance: None,
-            initial_damping: 1e-3,
-            finite_differences: false,
-            abandon: None,
-            acceleration: Acceleration::None,
-            defer_last_step: false,
-        }
-    }
-}
-
-/// Outcome of a solve.
-#[derive(Debug, Clone)]
-pub struct FitReport {
-    /// Why it stopped.
-    pub termination: Termination,
-    /// Accepted plus rejected steps.
-    pub iterations: usize,
-    /// Model evaluations (each one shooting solve and integration).
-    pub evaluations: usize,
-    /// The evaluation at the returned parameters, with its Jacobian (the last accepted one;
-    /// with [`LmOptions::defer_last_step`], the one before the converged step).
-    pub evaluation: Evaluation,
-    /// With [`LmOptions::defer_last_step`]: the converged step not taken (its parameters and
-    /// evaluation, without the Jacobian).
-    pub last_step: Option<(FitParams, Evaluation)>,
-    /// The factors of the data rows at `evaluation`'s Jacobian that the solve computed (for a
-    /// solve that continues from it, [`resume`]).
-    factors: Vec<DataFactor>,
-}
-
-impl FitReport {
+impl Report<Evaluation> {
     /// True when the termination counts as converged and the tip conditions hold to 1e-8 of
     /// `load_scale_n` \[N\] (the issue's criterion for the constraint residual).
     pub fn converged(&self, load_scale_n: f64) -> bool {
@@ -160,42 +33,58 @@ impl FitReport {
     }
 }
 
-/// The fit problem with its layout and the choice of derivatives: the solver's [`LmProblem`].
+impl Evaluated for Evaluation {
+    fn residuals(&self) -> &[nalgebra::Vector3<f64>] {
+        &self.residuals
+    }
+
+    fn rates(&self) -> &[nalgebra::Vector3<f64>] {
+        &self.rates
+    }
+
+    fn jacobian(&self) -> Option<&nalgebra::DMatrix<f64>> {
+        self.jacobian.as_ref()
+    }
+
+    fn sum_squares(&self) -> f64 {
+        Evaluation::sum_squares(self)
+    }
+}
+
+/// The fit problem with its layout and the choice of derivatives: the solver's [`LeastSquares`].
 struct Fit<'a> {
     problem: &'a FitProblem,
     layout: &'a ParamLayout,
     weights: &'a FourierWeights,
     finite_differences: bool,
     merge: Option<&'a dyn Merge>,
+    /// The base wrench the first shooting solve starts from (an earlier fit's).
+    z_first: Option<Vec6>,
 }
 
 impl<'a> Fit<'a> {
     fn new(problem: &'a FitProblem, layout: &'a ParamLayout, weights: &'a FourierWeights, opts: &LmOptions) -> Self {
-        Self { problem, layout, weights, finite_differences: opts.finite_differences, merge: None }
+        Self { problem, layout, weights, finite_differences: opts.finite_differences, merge: None, z_first: None }
     }
 }
 
-/// A rule that ends a solve early: the iterate `params` (its Σ|r_i|² `rss_m2`) has entered the
-/// basin of a solution the caller already has ([`Termination::Merged`]). The solver knows no
-/// more of it; the point forces' multi-start supplies one (`dirac::Incumbent`).
-pub trait Merge {
-    /// Whether the iterate has entered the basin.
-    fn merged(&self, params: &FitParams, rss_m2: f64) -> bool;
-}
+impl LeastSquares for Fit<'_> {
+    type Evaluation = Evaluation;
+    /// The predicted base wrench and ∂c/∂z at the linearisation.
+    type Start = (Vec6, Option<Mat6>);
+    type Penalty = PenaltyModel;
+    type Error = SolveError;
 
-impl LmProblem for Fit<'_> {
-    fn penalty_model(&self) -> Option<PenaltyModel> {
-        self.problem.penalty_model(self.layout, self.weights)
-    }
-
-    fn trial(&self, params: &FitParams, z_guess: Vec6, dc_dz: Option<&Mat6>) -> Result<Evaluation, SolveError> {
+    fn trial(&self, params: &FitParams, start: &Self::Start) -> Result<Evaluation, SolveError> {
         // A trial point the shooting cannot reach from the predicted base wrench is a rejected
         // step (the damping grows), not worth a load continuation.
-        self.problem.evaluate_from(self.layout, params, Some(z_guess), dc_dz, EvaluationKind::Trial)
+        self.problem.evaluate_from(self.layout, params, Some(start.0), start.1.as_ref(), EvaluationKind::Trial)
     }
 
-    /// Exact, or by forward finite differences with [`LmOptions::finite_differences`].
-    fn linearise(&self, params: &FitParams, z: Option<Vec6>) -> Result<Evaluation, SolveError> {
+    /// Exact, or by forward finite differences with [`LmOptions::finite_differences`]; the
+    /// shooting started from `near`'s base wrench (at first, from `z_first`).
+    fn linearise(&self, params: &FitParams, near: Option<&Evaluation>) -> Result<Evaluation, SolveError> {
+        let z = near.map_or(self.z_first, |e| Some(e.z));
         if self.finite_differences {
             self.problem.evaluate_finite_differences(self.layout, params, z)
         } else {
@@ -203,9 +92,21 @@ impl LmProblem for Fit<'_> {
         }
     }
 
+    fn trial_start(&self, current: &Evaluation, linearised: &Evaluation, dg: &DVector<f64>) -> Self::Start {
+        let z_guess = match &linearised.dz_dglobals {
+            Some(dz) => current.z + dz * dg,
+            None => current.z,
+        };
+        (z_guess, linearised.dc_dz)
+    }
+
+    fn penalty(&self) -> Option<PenaltyModel> {
+        self.problem.penalty_model(self.layout, self.weights)
+    }
+
     fn offset_box(&self, params: &FitParams) -> OffsetBox {
         let l = self.problem.rod.length_m;
-        OffsetBox::new(self.problem.observed.nominal_s_m(l), self.spacing_m(), l, &params.alpha)
+        OffsetBox::new(self.problem.observed.nominal_s_m(l), self.spacing_m(), (0.0, l), &params.alpha)
     }
 
     fn free_offsets(&self) -> Vec<bool> {
@@ -230,11 +131,7 @@ pub fn solve(
     params: &mut FitParams,
     opts: &LmOptions,
 ) -> Result<FitReport, SolveError> {
-    let fit = Fit::new(problem, layout, weights, opts);
-    let ev = fit.linearise(params, None)?;
-    let mut report = solve_factored(&fit, params, ev, Vec::new(), opts)?;
-    report.evaluations += 1;
-    Ok(report)
+    least_squares::minimise(&Fit::new(problem, layout, weights, opts), params, opts)
 }
 
 /// [`solve`] of a point-force model (no penalty) with the first shooting solve started from
@@ -260,11 +157,8 @@ pub fn solve_merging(
     merge: Option<&dyn Merge>,
     opts: &LmOptions,
 ) -> Result<FitReport, SolveError> {
-    let fit = Fit { merge, ..Fit::new(problem, layout, FourierWeights::none(), opts) };
-    let ev = fit.linearise(params, z_guess)?;
-    let mut report = solve_factored(&fit, params, ev, Vec::new(), opts)?;
-    report.evaluations += 1;
-    Ok(report)
+    let fit = Fit { merge, z_first: z_guess, ..Fit::new(problem, layout, FourierWeights::none(), opts) };
+    least_squares::minimise(&fit, params, opts)
 }
 
 /// [`solve`] from `ev`, an evaluation with the Jacobian at `params` (for example the last one
@@ -277,13 +171,13 @@ pub fn solve_from(
     ev: Evaluation,
     opts: &LmOptions,
 ) -> Result<FitReport, SolveError> {
-    solve_factored(&Fit::new(problem, layout, weights, opts), params, ev, Vec::new(), opts)
+    least_squares::minimise_from(&Fit::new(problem, layout, weights, opts), params, ev, opts)
 }
 
 /// [`solve_from`] the solution of an earlier solve (`params`, the parameters it returned, and
 /// its `report`, for example with other penalty weights over the same points), reusing the
-/// factors of the data rows it computed at that evaluation's Jacobian (they depend on neither
-/// the residuals nor the penalty). The same result as [`solve_from`] from `report.evaluation`,
+/// factors of the data rows it computed at that evaluation's Jacobian
+/// ([`least_squares::resume`]). The same result as [`solve_from`] from `report.evaluation`,
 /// bit for bit; a step `report` left over ([`LmOptions::defer_last_step`]) is dropped.
 pub fn resume(
     problem: &FitProblem,
@@ -293,11 +187,7 @@ pub fn resume(
     report: FitReport,
     opts: &LmOptions,
 ) -> Result<FitReport, SolveError> {
-    let mut factors = report.factors;
-    for f in &mut factors {
-        f.generation = 0;
-    }
-    solve_factored(&Fit::new(problem, layout, weights, opts), params, report.evaluation, factors, opts)
+    least_squares::resume(&Fit::new(problem, layout, weights, opts), params, report, opts)
 }
 
 /// Take the step [`LmOptions::defer_last_step`] left in `report` (if any): `params` become its
@@ -310,11 +200,5 @@ pub fn take_last_step(
     report: &mut FitReport,
     opts: &LmOptions,
 ) -> Result<(), SolveError> {
-    if let Some((next, new)) = report.last_step.take() {
-        report.factors.clear();
-        *params = next;
-        report.evaluation = Fit::new(problem, layout, FourierWeights::none(), opts).linearise(params, Some(new.z))?;
-        report.evaluations += 1;
-    }
-    Ok(())
+    least_squares::take_last_step(&Fit::new(problem, layout, FourierWeights::none(), opts), params, report)
 }

@@ -6,7 +6,7 @@ use nalgebra::{DMatrix, DVector, Vector3};
 use super::linalg::StackedQr;
 
 /// Penalty rows at the current parameters, if the problem has them.
-pub(super) type Penalty = Option<(DVector<f64>, DMatrix<f64>)>;
+pub(super) type PenaltyRows = Option<(DVector<f64>, DMatrix<f64>)>;
 
 /// The linearisation a step is computed from: ∂r/∂g and the tangents p'(s_i) of the last
 /// evaluation with the Jacobian (an earlier iterate's when [`Acceleration::HoldJacobian`](super::Acceleration::HoldJacobian) holds
@@ -126,7 +126,7 @@ const FACTORS_KEPT: usize = 2;
 pub(super) fn step(
     lin: &Linearisation,
     res: &[Vector3<f64>],
-    penalty: &Penalty,
+    penalty: &PenaltyRows,
     mu: f64,
     free: &[bool],
     factors: Option<&mut Vec<DataFactor>>,
@@ -248,7 +248,7 @@ pub(super) struct Step {
 pub(super) fn bounded_step(
     model: &DampedModel,
     mut free: Vec<bool>,
-    penalty: &Penalty,
+    penalty: &PenaltyRows,
     mut factors: Option<&mut Vec<DataFactor>>,
 ) -> Option<Step> {
     let DampedModel { bx, lin, res, mu } = *model;
@@ -270,8 +270,11 @@ pub(super) fn bounded_step(
     }
 }
 
-/// The offsets' box s_i ∈ [max(0, s_i* − h/2), min(L, s_i* + h/2)] at the current s_i.
-pub(super) struct OffsetBox {
+/// The offsets' box: offset i places its residual block at s_i = s_i* + (h/2) sin α_i, kept in
+/// [max(lo, s_i* − h/2), min(hi, s_i* + h/2)] for the problem's range [lo, hi] (the fit's
+/// points stay on the rod, [0, L]). [`OffsetBox::none`] for a problem without offsets.
+#[derive(Debug, Clone)]
+pub struct OffsetBox {
     nominal: Vec<f64>,
     h: f64,
     alpha: DVector<f64>,
@@ -280,17 +283,17 @@ pub(super) struct OffsetBox {
 }
 
 impl OffsetBox {
-    /// The box of the points at nominal arc lengths s_i* (spacing h) on a rod of length L, with
-    /// offsets α.
-    pub(super) fn new(nominal: Vec<f64>, h: f64, length_m: f64, alpha: &DVector<f64>) -> Self {
-        let l = length_m;
-        let s_now = nominal
-            .iter()
-            .zip(alpha.iter())
-            .map(|(&s, &a)| crate::estimate::layout::s_of_alpha(s, a, h, l).0)
-            .collect();
-        let bounds = nominal.iter().map(|&s| ((s - 0.5 * h).max(0.0), (s + 0.5 * h).min(l))).collect();
+    /// The box of offsets α about the centres s_i* (`nominal`, spacing `h`) within `range`.
+    pub fn new(nominal: Vec<f64>, h: f64, range: (f64, f64), alpha: &DVector<f64>) -> Self {
+        let (lo, hi) = range;
+        let s_now = nominal.iter().zip(alpha.iter()).map(|(&s, &a)| offset_s(s, a, h, range).0).collect();
+        let bounds = nominal.iter().map(|&s| ((s - 0.5 * h).max(lo), (s + 0.5 * h).min(hi))).collect();
         Self { nominal, h, alpha: alpha.clone(), s_now, bounds }
+    }
+
+    /// No offsets (every block's offset held; [`LeastSquares::free_offsets`](super::LeastSquares::free_offsets) empty).
+    pub fn none() -> Self {
+        Self { nominal: Vec::new(), h: 1.0, alpha: DVector::zeros(0), s_now: Vec::new(), bounds: Vec::new() }
     }
 
     /// Whether point i sits on a bound and `ds` points outwards.
@@ -314,5 +317,20 @@ impl OffsetBox {
             alpha[i] = ((self.s_now[i] + ds[i] - self.nominal[i]) / (0.5 * self.h)).clamp(-1.0, 1.0).asin();
         }
         alpha
+    }
+}
+
+/// The place of an offset: s = s* + (h/2) sin α clamped to `range` = [lo, hi], and ds/dα (zero
+/// only strictly outside, so a point sitting exactly on an end, like the fit's last one at
+/// α = 0, can still move inwards).
+#[inline]
+pub fn offset_s(nominal: f64, alpha: f64, h: f64, range: (f64, f64)) -> (f64, f64) {
+    let s = nominal + 0.5 * h * alpha.sin();
+    if s < range.0 {
+        (range.0, 0.0)
+    } else if s > range.1 {
+        (range.1, 0.0)
+    } else {
+        (s, 0.5 * h * alpha.cos())
     }
 }

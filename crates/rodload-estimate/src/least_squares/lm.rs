@@ -1,14 +1,11 @@
-//! The Levenberg–Marquardt driver: [`LmProblem`] is what it needs of a fit, [`LmState`] what
-//! it carries from one iteration to the next, and [`StepOutcome`] what one iteration did.
+//! The Levenberg–Marquardt driver over a [`LeastSquares`] problem: [`LmState`] is what it
+//! carries from one iteration to the next, and [`StepOutcome`] what one iteration did.
 
-use nalgebra::DVector;
+use nalgebra::{DVector, Vector3};
 
 use super::held::{HELD_MODEL_DATA_GAIN, HELD_MODEL_TOLERANCE, minimise_held_model};
-use super::step::{DampedModel, DataFactor, Linearisation, OffsetBox, Penalty, Step, bounded_step};
-use super::{Acceleration, FitReport, LmOptions, Termination};
-use crate::error::SolveError;
-use crate::estimate::problem::{Evaluation, FitParams, PenaltyModel};
-use crate::rod::shooting::{Mat6, Vec6};
+use super::step::{DampedModel, DataFactor, Linearisation, PenaltyRows, Step, bounded_step};
+use super::{Acceleration, Evaluated, FitParams, LeastSquares, LmOptions, Penalty, Report, Termination};
 
 /// Smallest factor by which one accepted step lowers μ (Nielsen's rule uses 1/3). A gain ratio
 /// ρ ≈ 1 says the linear model predicts the decrease exactly; the fits are close to linear
@@ -24,41 +21,18 @@ pub const HOLD_DATA_GAIN: f64 = 0.1;
 /// tail of the fit, where the iterate no longer moves far from where it was linearised).
 pub const HOLD_BELOW_DECREASE: f64 = 0.05;
 
-/// What the driver needs of a fit: evaluations at trial points (without the Jacobian) and
-/// linearisations (with it), the penalty, and the offsets' box.
-pub(super) trait LmProblem {
-    /// The penalty's model, if the fit has penalty rows.
-    fn penalty_model(&self) -> Option<PenaltyModel>;
-    /// The evaluation at a trial point without the Jacobian, its shooting started from
-    /// `z_guess` (with ∂c/∂z there when known).
-    fn trial(&self, params: &FitParams, z_guess: Vec6, dc_dz: Option<&Mat6>) -> Result<Evaluation, SolveError>;
-    /// The evaluation with the Jacobian, its shooting started from `z`.
-    fn linearise(&self, params: &FitParams, z: Option<Vec6>) -> Result<Evaluation, SolveError>;
-    /// The offsets' box at `params`.
-    fn offset_box(&self, params: &FitParams) -> OffsetBox;
-    /// Which offsets may move (all but the slide gauge).
-    fn free_offsets(&self) -> Vec<bool>;
-    /// The spacing h of the nominal arc lengths \[m\] (the scale of a negligible offset step).
-    fn spacing_m(&self) -> f64;
-    /// Whether the iterate `params` (its Σ|r_i|² `rss_m2`) has entered the basin of an earlier
-    /// solution ([`super::Termination::Merged`]).
-    fn merged(&self, _params: &FitParams, _rss_m2: f64) -> bool {
-        false
-    }
-}
-
 /// What the driver carries from one iteration to the next.
-struct LmState {
+struct LmState<E> {
     /// The evaluation at the current parameters (without the Jacobian while one is held).
-    ev: Evaluation,
+    ev: E,
     /// The held linearisation while `ev` has no Jacobian.
-    held: Option<Evaluation>,
+    held: Option<E>,
     /// Number of the current linearisation (the data factors' key).
     generation: usize,
     /// Factors of the data rows of the current linearisation.
     factors: Vec<DataFactor>,
     /// Penalty rows at the current parameters.
-    penalty: Penalty,
+    penalty: PenaltyRows,
     /// The damping μ and its growth factor ν (Nielsen's update).
     mu: f64,
     nu: f64,
@@ -68,7 +42,7 @@ struct LmState {
     iterations: usize,
     evaluations: usize,
     /// The converged step not taken ([`LmOptions::defer_last_step`]).
-    last_step: Option<(FitParams, Evaluation)>,
+    last_step: Option<(FitParams, E)>,
 }
 
 /// What one iteration did.
@@ -90,21 +64,20 @@ enum StepOutcome {
 }
 
 /// A proposed step with what the linear model predicts of it.
-struct Proposal {
+struct Proposal<S> {
     step: Step,
     /// The predicted decrease of Σ|r_i|² alone and of the whole cost.
     predicted_data: f64,
     predicted: f64,
-    /// The base wrench to first order, z + (∂z/∂g) δg, and ∂c/∂z, to start the trial's shooting.
-    z_guess: Vec6,
-    dc_dz: Option<Mat6>,
+    /// The start of the trial's evaluation ([`LeastSquares::trial_start`]).
+    start: S,
 }
 
 /// The fixed part of one solve.
-struct Driver<'a, P> {
+struct Driver<'a, P: LeastSquares> {
     fit: &'a P,
     opts: &'a LmOptions,
-    penalty_model: Option<PenaltyModel>,
+    penalty_model: Option<P::Penalty>,
     /// Whether accepted steps may hold the Jacobian.
     hold: bool,
     /// Whether held steps minimise the held model (with penalty rows only).
@@ -112,20 +85,20 @@ struct Driver<'a, P> {
 }
 
 /// Σ|r_i|² plus the penalty |p|².
-fn objective(ev: &Evaluation, penalty: &Penalty) -> f64 {
+fn objective(ev: &impl Evaluated, penalty: &PenaltyRows) -> f64 {
     ev.sum_squares() + penalty.as_ref().map_or(0.0, |(p, _)| p.norm_squared())
 }
 
 /// Minimise from `ev` (an evaluation with the Jacobian at `params`), with `factors` of `ev`'s
 /// linearisation (generation 0) already computed.
-pub(super) fn solve_factored<P: LmProblem>(
+pub(super) fn solve_factored<P: LeastSquares>(
     fit: &P,
     params: &mut FitParams,
-    ev: Evaluation,
+    ev: P::Evaluation,
     factors: Vec<DataFactor>,
     opts: &LmOptions,
-) -> Result<FitReport, SolveError> {
-    let penalty_model = fit.penalty_model();
+) -> Result<Report<P::Evaluation>, P::Error> {
+    let penalty_model = fit.penalty();
     let hold = opts.acceleration != Acceleration::None;
     let held_model = opts.acceleration == Acceleration::HeldModel && penalty_model.is_some();
     let driver = Driver { fit, opts, penalty_model, hold, held_model };
@@ -149,7 +122,7 @@ pub(super) fn solve_factored<P: LmProblem>(
         }
         if let Some((k, rms)) = opts.abandon
             && st.iterations >= k
-            && st.ev.rms_m() > rms
+            && (st.ev.sum_squares() / st.ev.residuals().len() as f64).sqrt() > rms
         {
             break Termination::Abandoned;
         }
@@ -168,14 +141,14 @@ pub(super) fn solve_factored<P: LmProblem>(
     };
     // Only factors of the linearisation at `ev` are of use after the solve: none if `ev` is
     // evaluated anew here (a held linearisation leaves `ev` without its Jacobian).
-    if st.ev.jacobian.is_none() {
-        st.ev = fit.linearise(params, Some(st.ev.z))?;
+    if st.ev.jacobian().is_none() {
+        st.ev = fit.linearise(params, Some(&st.ev))?;
         st.evaluations += 1;
         st.factors.clear();
     }
     let generation = st.generation;
     st.factors.retain(|f| f.generation == generation);
-    Ok(FitReport {
+    Ok(Report {
         termination,
         iterations: st.iterations,
         evaluations: st.evaluations,
@@ -185,14 +158,12 @@ pub(super) fn solve_factored<P: LmProblem>(
     })
 }
 
-impl LmState {
+impl<E: Evaluated> LmState<E> {
     /// The gradient test: the global gradient Jᵀr (plus the penalty's) relative to ‖J‖‖r‖.
     fn gradient_vanishes(&self) -> bool {
-        let Some(j) = self.ev.jacobian.as_ref() else { return false };
-        let r = DVector::from_iterator(
-            3 * self.ev.residuals.len(),
-            self.ev.residuals.iter().flat_map(|v| v.iter().copied()),
-        );
+        let Some(j) = self.ev.jacobian() else { return false };
+        let residuals = self.ev.residuals();
+        let r = DVector::from_iterator(3 * residuals.len(), residuals.iter().flat_map(|v| v.iter().copied()));
         let mut g = j.tr_mul(&r);
         if let Some((p, w)) = &self.penalty {
             g += w.tr_mul(p);
@@ -217,20 +188,20 @@ impl LmState {
     }
 }
 
-impl<P: LmProblem> Driver<'_, P> {
+impl<P: LeastSquares> Driver<'_, P> {
     /// One iteration: propose a step, evaluate its trial point, accept or reject it.
-    fn iterate(&self, st: &mut LmState, params: &mut FitParams) -> Result<StepOutcome, SolveError> {
+    fn iterate(&self, st: &mut LmState<P::Evaluation>, params: &mut FitParams) -> Result<StepOutcome, P::Error> {
         let cost = objective(&st.ev, &st.penalty);
         // The penalty model when this step minimises the held model.
         let inner = if st.model_next { self.penalty_model.as_ref() } else { None };
         let Some(proposal) = self.propose(st, params, cost, inner) else {
             return Ok(StepOutcome::Stop(Termination::NoProgress));
         };
-        let Proposal { step, predicted_data, predicted, z_guess, dc_dz } = proposal;
+        let Proposal { step, predicted_data, predicted, start } = proposal;
         let Step { dg, ds, alpha, .. } = step;
         let trial = FitParams { globals: &params.globals + &dg, alpha };
         // Trial without the Jacobian: rejected trials cost one plain integration.
-        let outcome = self.fit.trial(&trial, z_guess, dc_dz.as_ref());
+        let outcome = self.fit.trial(&trial, &start);
         st.evaluations += 1;
         // The trial's penalty rows, their Jacobian only once the step is taken.
         let trial_penalty = self.penalty_model.as_ref().map(|m| m.values(&trial.globals));
@@ -246,15 +217,13 @@ impl<P: LmProblem> Driver<'_, P> {
             _ if inner.is_some() => {
                 st.model_next = false;
                 if st.held.take().is_some() {
-                    let z = st.ev.z;
-                    self.relinearise(st, params, z)?;
+                    self.relinearise(st, params, None)?;
                 }
                 Ok(StepOutcome::ModelRejected)
             }
             _ if st.held.is_some() => {
                 st.held = None;
-                let z = st.ev.z;
-                self.relinearise(st, params, z)?;
+                self.relinearise(st, params, None)?;
                 Ok(StepOutcome::Relinearised)
             }
             _ => Ok(st.damp()),
@@ -265,46 +234,48 @@ impl<P: LmProblem> Driver<'_, P> {
     /// model's minimum when `inner` is its penalty; `None` when there is no step.
     fn propose(
         &self,
-        st: &mut LmState,
+        st: &mut LmState<P::Evaluation>,
         params: &FitParams,
         cost: f64,
-        inner: Option<&PenaltyModel>,
-    ) -> Option<Proposal> {
+        inner: Option<&P::Penalty>,
+    ) -> Option<Proposal<P::Start>> {
         let src = st.held.as_ref().unwrap_or(&st.ev);
-        let jac = src.jacobian.as_ref()?;
-        let lin = Linearisation { jac, rates: &src.rates, generation: st.generation };
-        let res = &st.ev.residuals;
+        let jac = src.jacobian()?;
+        let res = st.ev.residuals();
+        // A problem without offsets: every block held, its rate zero.
+        let (mut no_rates, mut free) = (Vec::new(), self.fit.free_offsets());
+        let rates = match src.rates() {
+            [] => {
+                free = vec![false; res.len()];
+                no_rates.resize(res.len(), Vector3::zeros());
+                &no_rates[..]
+            }
+            rates => rates,
+        };
+        let lin = Linearisation { jac, rates, generation: st.generation };
         let bx = self.fit.offset_box(params);
         let factors = self.hold.then_some(&mut st.factors);
         let damped = DampedModel { bx: &bx, lin: &lin, res, mu: st.mu };
-        let mut step = bounded_step(&damped, self.fit.free_offsets(), &st.penalty, factors)?;
+        let mut step = bounded_step(&damped, free, &st.penalty, factors)?;
         if let Some(model) = inner {
             let tolerance = HELD_MODEL_TOLERANCE * self.opts.cost_tolerance * cost;
             step = minimise_held_model(&damped, params, step, &mut st.factors, model, tolerance);
         }
         let jdg = jac * &step.dg;
-        let linear: f64 = (0..res.len())
-            .map(|i| (res[i] + jdg.fixed_rows::<3>(3 * i) + src.rates[i] * step.ds[i]).norm_squared())
-            .sum();
+        let linear: f64 =
+            (0..res.len()).map(|i| (res[i] + jdg.fixed_rows::<3>(3 * i) + rates[i] * step.ds[i]).norm_squared()).sum();
         // The held model's penalty is exact; a Gauss–Newton step's is linearised.
         let linear_penalty = match inner {
             Some(model) => model.cost_gradient(&(&params.globals + &step.dg)).0,
             None => st.penalty.as_ref().map_or(0.0, |(p, w)| (p + w * &step.dg).norm_squared()),
         };
         let sse = st.ev.sum_squares();
-        // The trial's shooting starts from the first-order prediction of its base wrench, with
-        // the linearisation's ∂c/∂z for Newton's first step (saves a tangent integration).
-        let z_guess = match &src.dz_dglobals {
-            Some(dz) => st.ev.z + dz * &step.dg,
-            None => st.ev.z,
-        };
-        let dc_dz = src.dc_dz;
+        let start = self.fit.trial_start(&st.ev, src, &step.dg);
         Some(Proposal {
             step,
             predicted_data: sse - linear,
             predicted: (cost - linear - linear_penalty).max(1e-300),
-            z_guess,
-            dc_dz,
+            start,
         })
     }
 
@@ -312,12 +283,12 @@ impl<P: LmProblem> Driver<'_, P> {
     /// linearise at the new point.
     fn accept(
         &self,
-        st: &mut LmState,
+        st: &mut LmState<P::Evaluation>,
         params: &mut FitParams,
         trial: FitParams,
-        new: Evaluation,
+        new: P::Evaluation,
         a: Accepted,
-    ) -> Result<StepOutcome, SolveError> {
+    ) -> Result<StepOutcome, P::Error> {
         let opts = self.opts;
         st.penalty = self.penalty_model.as_ref().map(|m| m.rows(&trial.globals));
         let decrease = (a.cost - a.new_cost) / a.cost.max(1e-300);
@@ -364,13 +335,19 @@ impl<P: LmProblem> Driver<'_, P> {
             st.last_step = Some((std::mem::replace(params, previous), new));
             return Ok(StepOutcome::Stop(t));
         }
-        self.relinearise(st, params, new.z)?;
+        self.relinearise(st, params, Some(new))?;
         Ok(converged.map_or(StepOutcome::Taken, StepOutcome::Stop))
     }
 
-    /// Linearise at `params` (shooting from `z`): a new generation of the data factors.
-    fn relinearise(&self, st: &mut LmState, params: &FitParams, z: Vec6) -> Result<(), SolveError> {
-        st.ev = self.fit.linearise(params, Some(z))?;
+    /// Linearise at `params` near `new` (the evaluation there without the Jacobian; the current
+    /// one if `None`): a new generation of the data factors.
+    fn relinearise(
+        &self,
+        st: &mut LmState<P::Evaluation>,
+        params: &FitParams,
+        new: Option<P::Evaluation>,
+    ) -> Result<(), P::Error> {
+        st.ev = self.fit.linearise(params, Some(new.as_ref().unwrap_or(&st.ev)))?;
         st.evaluations += 1;
         st.generation += 1;
         Ok(())

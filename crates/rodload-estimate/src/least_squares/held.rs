@@ -4,7 +4,7 @@
 use nalgebra::DVector;
 
 use super::step::{DampedModel, DataFactor, Step, offsets_step, step};
-use crate::estimate::problem::{FitParams, PenaltyModel};
+use super::{FitParams, Penalty};
 
 /// Iteration limit of [`minimise_held_model`].
 const HELD_MODEL_ITERATIONS: usize = 100;
@@ -68,7 +68,7 @@ pub(super) fn minimise_held_model(
     params: &FitParams,
     first: Step,
     factors: &mut Vec<DataFactor>,
-    penalty: &PenaltyModel,
+    penalty: &impl Penalty,
     tolerance: f64,
 ) -> Step {
     let DampedModel { bx, lin, res, mu } = *model;
