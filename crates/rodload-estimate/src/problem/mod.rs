@@ -1,0 +1,225 @@
+//! The fit problem of eq. (1): residuals r_i = p(s_i; x) − d_i and their exact Jacobian.
+//!
+//! For each iterate the base wrench z = (n0, m0) is solved from the tip conditions c = 0
+//! (eq. 5) by shooting, so the constraints hold at every accepted point. One integration of
+//! the state with tangent columns `[θx, θy, n0 (3), m0 (3), q]` then gives ∂p_i/∂(·) at every
+//! s_i and ∂c/∂(·) at the tip, and the implicit function theorem folds z in:
+//!
+//! ```text
+//! dz/dw = −C_z⁻¹ C_w                  (w = θx, θy, q;  C = ∂c/∂(·))
+//! ∂r_i/∂w = P_i,w + P_i,z dz/dw        ∂r_i/∂p0 = I        ∂r_i/∂α_i = p'(s_i) ds_i/dα_i
+//! ```
+//! The fit never sees a scenario's pegs or true loads: only the rod, its nominal base pose,
+//! the known loads and the observed points.
+//!
+//! The parts: this module (the setup, the problem, its base and its loads), `evaluate` (one
+//! evaluation: the shooting, the residuals, the exact Jacobian) and `penalty` (the Fourier
+//! penalties' weights and rows).
+
+use nalgebra::{DVector, Vector3};
+
+use super::layout::{self, ModelKind, ParamLayout};
+use super::observed::ObservedPoints;
+use crate::error::{EstimateError, SolveError};
+use crate::math::so3;
+use crate::rod::integrate::Method;
+use crate::rod::shooting::{BasePose, Vec6};
+use crate::rod::state;
+use crate::rod::{FourierSeries, Frame, LoadSet, PointLoad, Rod};
+
+mod evaluate;
+mod penalty;
+
+pub use evaluate::{Evaluation, EvaluationKind, TRIAL_NEWTON_ITERATIONS};
+pub use penalty::{
+    FourierPenalty, FourierWeights, PenaltyModel, clamp_weight, roughness_weight, sparsity_epsilon_n_per_m,
+    sparsity_psi, sparsity_samples_s_m, sparsity_weight,
+};
+
+/// What the estimator may know of a rod besides its observed points: the rod, its clamp and the
+/// known loads. The app builds it (`Scenario::fit_setup`); the estimator never sees a scenario,
+/// its pegs, true loads or observation settings.
+#[derive(Debug, Clone)]
+pub struct FitSetup {
+    /// The rod.
+    pub rod: Rod,
+    /// Nominal clamp position p(0) \[m\].
+    pub base_position_m: Vector3<f64>,
+    /// Nominal clamp orientation as x-y-z Euler angles \[rad\] (the fit's base parameters;
+    /// R(0) is derived from them, [`BasePose::from_euler_xyz`]).
+    pub base_euler_xyz_rad: Vector3<f64>,
+    /// The clamp's pose is exact (not fitted).
+    pub base_known: bool,
+    /// Known loads (gravity, a known tip wrench).
+    pub known: LoadSet,
+}
+
+/// Everything the estimator knows: the rod, its nominal clamp, known loads, the data.
+#[derive(Debug, Clone)]
+pub struct FitProblem {
+    /// The rod.
+    pub rod: Rod,
+    /// Nominal base pose (the starting point of the registration).
+    pub base: BasePose,
+    /// Nominal base Euler angles \[rad\]; θz stays fixed (roll gauge).
+    pub base_euler_xyz_rad: Vector3<f64>,
+    /// Known loads (gravity, a known tip wrench, …), added to the model's.
+    pub known: LoadSet,
+    /// The observed points.
+    pub observed: ObservedPoints,
+    /// Integrator of the fit.
+    pub method: Method,
+    /// Keep-out near the clamp: point forces lie in [keep_out_m, L] \[m\].
+    pub keep_out_m: f64,
+    /// The clamp's pose is known (`base` exactly): the fit has no base parameters.
+    pub base_known: bool,
+}
+
+/// The current unknowns (the solver's: the globals named by [`ParamLayout`], p0, θx, θy, q,
+/// and the arc-length offsets α_1 … α_Np, α_1 staying 0).
+pub use crate::least_squares::FitParams;
+
+impl FitProblem {
+    /// The fit problem of `setup` (everything the estimator may know besides the points):
+    /// RK4 with `steps` steps; no Fourier penalties (set them for the Fourier model).
+    pub fn new(setup: FitSetup, observed: ObservedPoints, steps: usize, keep_out_m: f64) -> Self {
+        let l = setup.rod.length_m;
+        Self {
+            rod: setup.rod,
+            base: BasePose::from_euler_xyz(setup.base_position_m, &setup.base_euler_xyz_rad),
+            base_euler_xyz_rad: setup.base_euler_xyz_rad,
+            known: setup.known,
+            observed,
+            method: Method::rk4_steps(l, steps),
+            keep_out_m,
+            base_known: setup.base_known,
+        }
+    }
+
+    /// The parameter layout of `model` for this problem (base fitted unless known).
+    pub fn layout(&self, model: ModelKind) -> ParamLayout {
+        ParamLayout { points: self.observed.len(), model, base: layout::BaseParams::of(self.base_known) }
+    }
+
+    /// Write the start of the base parameters into `g` (nothing when the base is known): the
+    /// nominal pose of the rod file, unless the data contradict it — the first point more than
+    /// 10% of L from the nominal base position, or the chord from it to the point at about 5% of
+    /// the points more than 0.5 rad from the nominal base tangent R0 e_z — in which case the
+    /// start is the first point and the tilt that turns e_z onto that chord (R0 e_z =
+    /// (sin θy, −sin θx cos θy, cos θx cos θy), the roll kept), so that any rigid frame of the
+    /// points gives the same loads.
+    pub fn set_base_start(&self, layout: &ParamLayout, g: &mut DVector<f64>) {
+        if !layout.fits_base() {
+            return;
+        }
+        let (p0, euler) = self.base_start();
+        g.rows_mut(layout.p0().start, 3).copy_from(&p0);
+        g[layout.theta().start] = euler.x;
+        g[layout.theta().start + 1] = euler.y;
+    }
+
+    /// With a known base, whether the data agree with it: the first point must lie within
+    /// 2 h + 5 σ̂ of the clamp (h the nominal spacing, σ̂ the noise RMS of
+    /// [`crate::selection::NoiseEstimate`]: the first point is at most h/2 along the rod from the
+    /// clamp, and noise rarely moves it 5 σ̂). Points farther off are in another frame, or
+    /// begin past an unobserved base: a fit held to the known clamp would explain that offset
+    /// with huge loads next to it.
+    pub fn check_known_base(&self) -> Result<(), EstimateError> {
+        if !self.base_known {
+            return Ok(());
+        }
+        let first = self.observed.points_m[0];
+        let off = (first - self.base.position_m).norm();
+        let h = self.observed.spacing_m(self.rod.length_m);
+        let sigma = crate::selection::NoiseEstimate::from_points(&self.observed.points_m).rms_m();
+        let limit = 2.0 * h + 5.0 * sigma;
+        if off > limit {
+            let p = self.base.position_m;
+            return Err(EstimateError::BadOption {
+                name: "known base",
+                value: format!("clamp at ({:.4}, {:.4}, {:.4}) m", p.x, p.y, p.z),
+                reason: format!(
+                    "the first point is {off:.4} m from the known clamp (at most {limit:.4} m expected: two point \
+                     spacings and 5 × the noise): the points are in another frame, or do not begin at the clamp. \
+                     Fit the base instead, or give the clamp's pose in the rod file's [base]"
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// The start of the base pose (see [`FitProblem::set_base_start`]): position \[m\] and Euler
+    /// angles \[rad\].
+    pub fn base_start(&self) -> (Vector3<f64>, Vector3<f64>) {
+        let nominal = (self.base.position_m, self.base_euler_xyz_rad);
+        let pts = &self.observed.points_m;
+        let n = pts.len();
+        if n < 3 {
+            return nominal;
+        }
+        let k = ((0.05 * (n - 1) as f64).round() as usize).clamp(2, n - 1);
+        let Some(t) = (pts[k] - pts[0]).try_normalize(1e-300) else { return nominal };
+        let t_nominal = self.base.rotation * Vector3::z();
+        let off = (pts[0] - self.base.position_m).norm();
+        if t.dot(&t_nominal) >= 0.5f64.cos() && off <= 0.1 * self.rod.length_m {
+            return nominal;
+        }
+        let theta_y = t.x.clamp(-1.0, 1.0).asin();
+        let theta_x = (-t.y).atan2(t.z);
+        (pts[0], Vector3::new(theta_x, theta_y, self.base_euler_xyz_rad.z))
+    }
+
+    /// Base Euler angles of the parameters \[rad\] (θz held at its nominal value; all nominal
+    /// when the base is known).
+    pub fn base_euler(&self, layout: &ParamLayout, g: &DVector<f64>) -> Vector3<f64> {
+        if !layout.fits_base() {
+            return self.base_euler_xyz_rad;
+        }
+        let th = g.rows(layout.theta().start, 2);
+        Vector3::new(th[0], th[1], self.base_euler_xyz_rad.z)
+    }
+
+    /// Base pose of the parameters (θz held at its nominal value; the nominal pose when the
+    /// base is known).
+    pub fn base_pose(&self, layout: &ParamLayout, g: &DVector<f64>) -> BasePose {
+        if !layout.fits_base() {
+            return self.base;
+        }
+        let p0 = g.rows(layout.p0().start, 3);
+        BasePose {
+            position_m: Vector3::new(p0[0], p0[1], p0[2]),
+            rotation: so3::euler_xyz_to_matrix(&self.base_euler(layout, g)),
+        }
+    }
+
+    /// The rod state at s = 0 of the parameters with the solved base wrench `z` of their
+    /// evaluation (to sample the fitted rod without solving it again).
+    pub fn initial_state(&self, layout: &ParamLayout, g: &DVector<f64>, z: &Vec6) -> state::Y {
+        self.base_pose(layout, g).initial_state_of(&crate::rod::BaseWrench::from_z(z))
+    }
+
+    /// The model's point forces (local frame, the paper's eq. 8) plus the known loads.
+    pub fn loads(&self, layout: &ParamLayout, g: &DVector<f64>) -> Result<LoadSet, SolveError> {
+        let l = self.rod.length_m;
+        let forces = layout.forces();
+        let mut points = self.known.point_loads().to_vec();
+        for k in 0..forces {
+            let (sigma, _) = layout::sigma_of_beta(g[layout.beta().start + k], self.keep_out_m, l);
+            points.push(PointLoad {
+                s_m: sigma,
+                force_n: Vector3::new(g[layout.cx().start + k], g[layout.cy().start + k], 0.0),
+                moment_nm: Vector3::zeros(),
+                frame: Frame::Local,
+            });
+        }
+        let loads = LoadSet::new(l, points, self.known.distributed_loads().to_vec(), *self.known.tip())?;
+        Ok(match layout.model {
+            ModelKind::Fourier { order } => loads.with_series(FourierSeries {
+                order,
+                length_m: l,
+                coefficients: g.rows(layout.model().start, layout.model_len()).iter().copied().collect(),
+            })?,
+            ModelKind::Dirac { .. } => loads,
+        })
+    }
+}
