@@ -3,6 +3,7 @@
 
 use nalgebra::DVector;
 
+use super::linalg::StackedQr;
 use super::step::{DampedModel, DataFactor, Step, offsets_step, step};
 use super::{FitParams, Penalty};
 
@@ -99,18 +100,7 @@ pub(super) fn minimise_held_model(
                 pairs.clear();
             }
         }
-        // Two-loop recursion, H₀ = (2 RₛᵀRₛ)⁻¹.
-        let mut q = -&grad;
-        let mut coef = vec![0.0; pairs.len()];
-        for (k, (sk, yk, rho)) in pairs.iter().enumerate().rev() {
-            coef[k] = rho * sk.dot(&q);
-            q.axpy(-coef[k], yk, 1.0);
-        }
-        let mut dir = metric.as_ref().unwrap_or(&first.factor).solve_normal(&q) * 0.5;
-        for (k, (sk, yk, rho)) in pairs.iter().enumerate() {
-            let b = rho * yk.dot(&dir);
-            dir.axpy(coef[k] - b, sk, 1.0);
-        }
+        let dir = lbfgs_direction(&grad, &pairs, metric.as_ref().unwrap_or(&first.factor));
         let slope = grad.dot(&dir);
         // Also stops on a NaN slope.
         if slope.is_nan() || slope >= 0.0 || -0.5 * slope < tolerance {
@@ -145,4 +135,25 @@ pub(super) fn minimise_held_model(
     let mut ds = offsets_step(lin, res, &d, &first.free, 0.0);
     let alpha = bx.clamp_all(&first.free, &mut ds);
     Step { dg: d, ds, alpha, ..first }
+}
+
+/// The L-BFGS direction −H ∇Φ by the two-loop recursion over the correction `pairs`
+/// (s_k, y_k, 1/(s_kᵀy_k)), with H₀ = (2 RₛᵀRₛ)⁻¹ for R of the `metric`.
+fn lbfgs_direction(
+    grad: &DVector<f64>,
+    pairs: &[(DVector<f64>, DVector<f64>, f64)],
+    metric: &StackedQr,
+) -> DVector<f64> {
+    let mut q = -grad;
+    let mut coef = vec![0.0; pairs.len()];
+    for (k, (sk, yk, rho)) in pairs.iter().enumerate().rev() {
+        coef[k] = rho * sk.dot(&q);
+        q.axpy(-coef[k], yk, 1.0);
+    }
+    let mut dir = metric.solve_normal(&q) * 0.5;
+    for (k, (sk, yk, rho)) in pairs.iter().enumerate() {
+        let b = rho * yk.dot(&dir);
+        dir.axpy(coef[k] - b, sk, 1.0);
+    }
+    dir
 }
