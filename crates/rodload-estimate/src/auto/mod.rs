@@ -292,12 +292,12 @@ pub struct Selection {
 pub const EVIDENCE_MARGIN: f64 = 2.0;
 
 /// Every Fourier candidate's fit stops once a step (after [`SCORE_TAIL_AFTER`] iterations)
-/// lowers the cost by less than this many χ² units ([`selection::chi2_cost_tolerance`]; the
+/// lowers the cost by less than this many χ² units ([`selection::chi2_cost_tolerance`](crate::selection::chi2_cost_tolerance); the
 /// sparse one always does, [`crate::fourier::SPARSE_CHI2_TOLERANCE`]): its score is then known to far
 /// better than the [`EVIDENCE_MARGIN`] of 2 units that the choice between candidates needs.
 pub const SCORE_CHI2_TOLERANCE: f64 = 0.05;
 
-/// [`SCORE_CHI2_TOLERANCE`] applies from this iteration on ([`LmOptions::tail_tolerance`]):
+/// [`SCORE_CHI2_TOLERANCE`] applies from this iteration on ([`LmOptions::tail_tolerance`](crate::solver::LmOptions::tail_tolerance)):
 /// well past the 6–8 iterations the candidates with a well-determined base take on the paper
 /// cases, so that only the creeping fits are cut short (the sparse one keeps its own rule).
 pub const SCORE_TAIL_AFTER: usize = 15;
