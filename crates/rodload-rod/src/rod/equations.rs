@@ -30,6 +30,7 @@ use nalgebra::{Const, Dim, Matrix, Matrix3, SVector, Storage, StorageMut, Vector
 use super::loads::{LineForce, LoadSet, MAX_FOURIER_ORDER};
 use super::section::{Rod, Stiffness};
 use super::state::{self, Block, Y};
+use super::tendon::{self, StageTendonLoads};
 use crate::math::so3;
 
 /// The right-hand side of the rod ODE for one rod under one load set, scaled by `λ`.
@@ -126,9 +127,24 @@ pub struct StageLoads {
     pub phi: [f64; 2 * MAX_FOURIER_ORDER + 1],
 }
 
+/// The stage Jacobian of the tendon loads ([`tendon`], T6) and the loads themselves.
+#[derive(Debug, Clone, Copy)]
+struct TendonJacobian {
+    /// ∂(f_T, l_T)/∂(δθ, δn_b, δm_b), body frame.
+    x: nalgebra::SMatrix<f64, 6, 9>,
+    /// ∂(f_T, l_T)/∂f_e, body frame.
+    e: nalgebra::SMatrix<f64, 6, 3>,
+    force_b: Vector3<f64>,
+    moment_b: Vector3<f64>,
+}
+
 /// From this many tangent columns on, the tangent equations are applied as assembled 3 × 3
 /// blocks ([`RodOde::tangent_derivative_with`]); below it, column by column from the formulas.
 const BLOCKS_MIN_COLUMNS: usize = 12;
+
+/// Fixed-point iterations of a tendon's kink at a jump ([`RodOde::apply_jump`]): each gains a
+/// factor ≈ τ/(GA) (below 1e-3 for any tendon the rod can carry), so six reach rounding.
+const KINK_ITERATIONS: usize = 6;
 
 /// The nonzero blocks of the tangent equations' matrix (δp does not enter).
 #[derive(Debug, Clone, Copy)]
@@ -175,6 +191,21 @@ pub struct Kinematics {
     pub p_s: Vector3<f64>,
     /// λ f_local [N/m] (body frame).
     pub f_local: Vector3<f64>,
+    /// The tendon loads of this stage, on a rod with tendons ([`super::tendon`]).
+    pub tendon: Option<TendonKinematics>,
+}
+
+/// The tendon part of one right-hand-side evaluation, reused by the tangent equations.
+#[derive(Debug, Clone, Copy)]
+pub struct TendonKinematics {
+    /// Arc length and step midpoint of the stage \[m\].
+    pub at: (f64, f64),
+    /// The dead part of the external distributed force, λ Rᵀ f_global [N/m] (body frame).
+    pub f_dead_b: Vector3<f64>,
+    /// The whole external distributed force in the body frame [N/m].
+    pub f_ext_b: Vector3<f64>,
+    /// The tendon loads Σ f_i, Σ r_i × f_i (body frame) and the strain rates (T5).
+    pub loads: StageTendonLoads,
 }
 
 impl<'a> RodOde<'a> {
@@ -233,11 +264,88 @@ impl<'a> RodOde<'a> {
         let u = (r.tr_mul(&m)).component_mul(&k.k_bt_inv) + self.precurvature_rad_per_m;
         let p_s = r * v;
         let f_local = self.load_factor * lf.local_n_per_m;
-        let f = self.load_factor * lf.global_n_per_m + r * f_local;
+        let mut f = self.load_factor * lf.global_n_per_m + r * f_local;
         let q_s = so3::quat_rate(&q, &u);
-        let m_s = -p_s.cross(&n);
+        let mut m_s = -p_s.cross(&n);
+        let tendon = match lf.tendon_at {
+            None => None,
+            Some(at) => {
+                let f_dead_b = r.tr_mul(&(self.load_factor * lf.global_n_per_m));
+                let f_ext_b = f_dead_b + f_local;
+                let st = self.tendon_stage_state(&v, &u, &r.tr_mul(&n), &r.tr_mul(&m), &f_ext_b);
+                tendon::stage_loads(self.loads.tendons(), self.load_factor, at.0, at.1, &st).map(|loads| {
+                    // n' = −f − R f_T,  m' = −p' × n − R l_T  (eq. 3 with the tendons, T2).
+                    f += r * loads.force_b;
+                    m_s -= r * loads.moment_b;
+                    TendonKinematics { at, f_dead_b, f_ext_b, loads }
+                })
+            }
+        };
         state::set_blocks(dy, &p_s, &q_s, &(-f), &m_s);
-        Kinematics { r, v, u, p_s, f_local }
+        Kinematics { r, v, u, p_s, f_local, tendon }
+    }
+
+    fn tendon_stage_state(
+        &self,
+        v: &Vector3<f64>,
+        u: &Vector3<f64>,
+        n_b: &Vector3<f64>,
+        m_b: &Vector3<f64>,
+        f_ext_b: &Vector3<f64>,
+    ) -> tendon::StageState {
+        tendon::StageState {
+            v: *v,
+            u: *u,
+            n_b: *n_b,
+            m_b: *m_b,
+            f_ext_b: *f_ext_b,
+            k_se: self.stiffness.k_se,
+            k_bt: self.stiffness.k_bt,
+        }
+    }
+
+    /// The stage Jacobian of the tendon loads (T6), if tendons act at this stage.
+    fn tendon_jacobian(&self, y: &Y, kin: &Kinematics) -> Option<TendonJacobian> {
+        let tk = kin.tendon?;
+        let st = self.tendon_stage_state(
+            &kin.v,
+            &kin.u,
+            &kin.r.tr_mul(&state::n(y)),
+            &kin.r.tr_mul(&state::m(y)),
+            &tk.f_ext_b,
+        );
+        let (x, e) = tendon::stage_jacobian(self.loads.tendons(), self.load_factor, tk.at.0, tk.at.1, &st, &tk.f_dead_b)?;
+        Some(TendonJacobian { x, e, force_b: tk.loads.force_b, moment_b: tk.loads.moment_b })
+    }
+
+    /// Add the tendons' part of δn', δm' to every column of `dd`:
+    /// δn'_T = −R (δθ × f_T + δf_T), δm'_T = −R (δθ × l_T + δl_T), (δf_T, δl_T) = J (δθ, Rᵀδn, Rᵀδm).
+    fn add_tendon_tangents<C: Dim, S1, S2>(
+        &self,
+        tj: &TendonJacobian,
+        kin: &Kinematics,
+        d: &Matrix<f64, Const<{ state::TDIM }>, C, S1>,
+        dd: &mut Matrix<f64, Const<{ state::TDIM }>, C, S2>,
+    ) where
+        S1: Storage<f64, Const<{ state::TDIM }>, C>,
+        S2: StorageMut<f64, Const<{ state::TDIM }>, C>,
+    {
+        for j in 0..d.ncols() {
+            let col = d.column(j);
+            let dth = state::tangent_block(&col, Block::Theta);
+            let dn_b = kin.r.tr_mul(&state::tangent_block(&col, Block::N));
+            let dm_b = kin.r.tr_mul(&state::tangent_block(&col, Block::M));
+            let mut x = SVector::<f64, 9>::zeros();
+            x.fixed_rows_mut::<3>(0).copy_from(&dth);
+            x.fixed_rows_mut::<3>(3).copy_from(&dn_b);
+            x.fixed_rows_mut::<3>(6).copy_from(&dm_b);
+            let dl = tj.x * x;
+            let df_b = Vector3::new(dl[0], dl[1], dl[2]);
+            let dl_b = Vector3::new(dl[3], dl[4], dl[5]);
+            let mut out = dd.column_mut(j);
+            state::add_to_tangent_block(&mut out, Block::N, &(-(kin.r * (dth.cross(&tj.force_b) + df_b))));
+            state::add_to_tangent_block(&mut out, Block::M, &(-(kin.r * (dth.cross(&tj.moment_b) + dl_b))));
+        }
     }
 
     /// The loads at arc length `s` (step midpoint `s_mid`) that [`RodOde::derivative_with`] and
@@ -301,9 +409,13 @@ impl<'a> RodOde<'a> {
         S1: Storage<f64, Const<{ state::TDIM }>, C>,
         S2: StorageMut<f64, Const<{ state::TDIM }>, C>,
     {
+        let tendon = if kin.tendon.is_some() { self.tendon_jacobian(y, kin) } else { None };
         if d.ncols() < BLOCKS_MIN_COLUMNS {
             self.tangent_columns_direct(y, kin, d, dd);
-            self.add_series_sources(phi, kin, dd);
+            if let Some(tj) = &tendon {
+                self.add_tendon_tangents(tj, kin, d, dd);
+            }
+            self.add_series_sources(phi, kin, tendon.as_ref(), dd);
             return;
         }
         let a = self.tangent_blocks(y, kin);
@@ -319,7 +431,10 @@ impl<'a> RodOde<'a> {
             let mut out = dd.column_mut(j);
             state::set_tangent_blocks(&mut out, &dp_s, &dth_s, &dn_s, &dm_s);
         }
-        self.add_series_sources(phi, kin, dd);
+        if let Some(tj) = &tendon {
+            self.add_tendon_tangents(tj, kin, d, dd);
+        }
+        self.add_series_sources(phi, kin, tendon.as_ref(), dd);
     }
 
     /// The tangent equations column by column, straight from their formulas (cheaper than
@@ -356,12 +471,14 @@ impl<'a> RodOde<'a> {
         }
     }
 
-    /// The Fourier coefficients' sources ∂n'/∂a = −λ R e_dir φ(s), added to their columns.
+    /// The Fourier coefficients' sources ∂n'/∂a = −λ R e_dir φ(s), added to their columns; with
+    /// tendons also their response to the load, ∂(n', m')_T/∂a = −R J_e λ e_dir φ(s) (T6).
     #[inline]
     fn add_series_sources<C: Dim, S2>(
         &self,
         phi: &[f64],
         kin: &Kinematics,
+        tendon: Option<&TendonJacobian>,
         dd: &mut Matrix<f64, Const<{ state::TDIM }>, C, S2>,
     ) where
         S2: StorageMut<f64, Const<{ state::TDIM }>, C>,
@@ -370,10 +487,18 @@ impl<'a> RodOde<'a> {
             let m = 2 * series.order + 1;
             for dir in 0..2 {
                 let e: Vector3<f64> = -self.load_factor * kin.r.column(dir);
+                let tm = tendon.map(|tj| {
+                    let de = tj.e.column(dir) * self.load_factor;
+                    (-(kin.r * Vector3::new(de[0], de[1], de[2])), -(kin.r * Vector3::new(de[3], de[4], de[5])))
+                });
                 for (b, p) in phi[..m].iter().enumerate() {
                     let j = first + series.coefficient_index(dir, b);
                     let mut out = dd.column_mut(j);
                     state::add_to_tangent_block(&mut out, Block::N, &(*p * e));
+                    if let Some((tn, tmm)) = &tm {
+                        state::add_to_tangent_block(&mut out, Block::N, &(*p * tn));
+                        state::add_to_tangent_block(&mut out, Block::M, &(*p * tmm));
+                    }
                 }
             }
         }
@@ -404,9 +529,149 @@ impl<'a> RodOde<'a> {
         }
     }
 
-    /// Apply the jump at breakpoint `k` (point loads and contact force) to the state.
+    /// Apply the jump at breakpoint `k` (point loads and contact force, and on a rod with
+    /// tendons their terminations and kinks, [`RodOde::apply_tendon_jump`]) to the state.
     #[inline]
     pub fn apply_jump(&self, k: usize, y: &mut Y) {
+        if self.loads.tendons().is_empty() {
+            self.apply_external_jump(k, y);
+        } else {
+            let y_minus = *y;
+            self.apply_external_jump(k, y);
+            self.apply_tendon_jump(k, &y_minus, y);
+        }
+    }
+
+    /// The strains v, u and n_b, m_b at a state (eq. 4).
+    fn strains(&self, r: &Matrix3<f64>, y: &Y) -> [Vector3<f64>; 4] {
+        let n_b = r.tr_mul(&state::n(y));
+        let m_b = r.tr_mul(&state::m(y));
+        let v = n_b.component_mul(&self.stiffness.k_se_inv) + Vector3::z();
+        let u = m_b.component_mul(&self.stiffness.k_bt_inv) + self.precurvature_rad_per_m;
+        [v, u, n_b, m_b]
+    }
+
+    /// The tendons' jumps at breakpoint `k`, after the external ones took `y_minus` to `y`:
+    /// a tendon terminating here pulls with F_i = −λτ_i t_i(ℓ⁻), L_i = (R r_i) × F_i (T4); one
+    /// passing through, whose unit tangent the external jump kinked (the shear and stretch
+    /// strains jump with n and m), presses with P_i = λτ_i (t_i⁺ − t_i⁻) and (R r_i) × P_i (T7).
+    /// t_i⁺ depends on n⁺, m⁺: a fixed point, by iteration (contraction ≈ τ/(GA)).
+    fn apply_tendon_jump(&self, k: usize, y_minus: &Y, y: &mut Y) {
+        let s = self.loads.breakpoints()[k];
+        let lam = self.load_factor;
+        let r = so3::quat_to_matrix(&state::q(y_minus));
+        let [v, u, ..] = self.strains(&r, y_minus);
+        for (i, t) in self.loads.tendons().iter().enumerate() {
+            if self.loads.tendon_breakpoint(i) == k && t.tension_n > 0.0 {
+                let (h, _, rr) = tendon::unit_tangent_b(t, s, &v, &u);
+                let f = -(lam * t.tension_n) * (r * h);
+                state::add_to_n(y, &(-f));
+                state::add_to_m(y, &(-(r * rr).cross(&f)));
+            }
+        }
+        let through = |i: usize| self.loads.tendon_breakpoint(i) > k && self.loads.tendons()[i].tension_n > 0.0;
+        let changed = (0..state::DIM).any(|i| y[i].to_bits() != y_minus[i].to_bits());
+        if !changed || !(0..self.loads.tendons().len()).any(through) {
+            return;
+        }
+        let y_ext = *y;
+        for _ in 0..KINK_ITERATIONS {
+            let [vp, up, ..] = self.strains(&r, y);
+            let mut next = y_ext;
+            for (i, t) in self.loads.tendons().iter().enumerate() {
+                if through(i) {
+                    let (hm, _, rr) = tendon::unit_tangent_b(t, s, &v, &u);
+                    let (hp, _, _) = tendon::unit_tangent_b(t, s, &vp, &up);
+                    let p = (lam * t.tension_n) * (r * (hp - hm));
+                    state::add_to_n(&mut next, &(-p));
+                    state::add_to_m(&mut next, &(-(r * rr).cross(&p)));
+                }
+            }
+            *y = next;
+        }
+    }
+
+    /// The variation of a tendon's world unit tangent t = R h at state `y` for the tangent
+    /// column (δθ, δn, δm): δt = R (δθ × h + P̂ δṗ/|ṗ|), δṗ = δv + δu × r (T1).
+    fn tendon_tangent_variation(
+        &self,
+        t: &super::tendon::Tendon,
+        s: f64,
+        r: &Matrix3<f64>,
+        y: &Y,
+        dth: &Vector3<f64>,
+        dn: &Vector3<f64>,
+        dm: &Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+        let [v, u, n_b, m_b] = self.strains(r, y);
+        let (h, len, rr) = tendon::unit_tangent_b(t, s, &v, &u);
+        let dv = (n_b.cross(dth) + r.tr_mul(dn)).component_mul(&self.stiffness.k_se_inv);
+        let du = (m_b.cross(dth) + r.tr_mul(dm)).component_mul(&self.stiffness.k_bt_inv);
+        let dpd = dv + du.cross(&rr);
+        let dh = (dpd - h * h.dot(&dpd)) / len;
+        (r * h, r * (dth.cross(&h) + dh), rr)
+    }
+
+    /// The tangent of [`RodOde::apply_tendon_jump`]: `d_minus` the columns before the jump,
+    /// `d` after the external jump's linearisation (updated in place); `y_minus`, `y` the states.
+    fn apply_tendon_jump_tangent<C: Dim, S2>(
+        &self,
+        k: usize,
+        y_minus: &Y,
+        y: &Y,
+        d_minus: &nalgebra::DMatrix<f64>,
+        d: &mut Matrix<f64, Const<{ state::TDIM }>, C, S2>,
+    ) where
+        S2: StorageMut<f64, Const<{ state::TDIM }>, C>,
+    {
+        let s = self.loads.breakpoints()[k];
+        let lam = self.load_factor;
+        let r = so3::quat_to_matrix(&state::q(y_minus));
+        let tendons = self.loads.tendons();
+        let through = |i: usize| self.loads.tendon_breakpoint(i) > k && tendons[i].tension_n > 0.0;
+        let kinks = (0..state::DIM).any(|i| y[i].to_bits() != y_minus[i].to_bits()) && (0..tendons.len()).any(through);
+        for j in 0..d.ncols() {
+            let block = |b: Block| Vector3::new(d_minus[(b.row(), j)], d_minus[(b.row() + 1, j)], d_minus[(b.row() + 2, j)]);
+            let (dth, dn_m, dm_m) = (block(Block::Theta), block(Block::N), block(Block::M));
+            let mut col = d.column_mut(j);
+            for (i, t) in tendons.iter().enumerate() {
+                if self.loads.tendon_breakpoint(i) == k && t.tension_n > 0.0 {
+                    let (tw, dt, rr) = self.tendon_tangent_variation(t, s, &r, y_minus, &dth, &dn_m, &dm_m);
+                    let tau = lam * t.tension_n;
+                    let (f, df) = (-tau * tw, -tau * dt);
+                    let dmo = (r * dth.cross(&rr)).cross(&f) + (r * rr).cross(&df);
+                    state::add_to_tangent_block(&mut col, Block::N, &(-df));
+                    state::add_to_tangent_block(&mut col, Block::M, &(-dmo));
+                }
+            }
+            if !kinks {
+                continue;
+            }
+            let ext = (state::tangent_block(&col, Block::N), state::tangent_block(&col, Block::M));
+            let (mut dn_p, mut dm_p) = ext;
+            for _ in 0..KINK_ITERATIONS {
+                let (mut nn, mut mm) = ext;
+                for (i, t) in tendons.iter().enumerate() {
+                    if through(i) {
+                        let tau = lam * t.tension_n;
+                        let (tm, dtm, rr) = self.tendon_tangent_variation(t, s, &r, y_minus, &dth, &dn_m, &dm_m);
+                        let (tp, dtp, _) = self.tendon_tangent_variation(t, s, &r, y, &dth, &dn_p, &dm_p);
+                        let (p, dp) = (tau * (tp - tm), tau * (dtp - dtm));
+                        nn -= dp;
+                        mm -= (r * dth.cross(&rr)).cross(&p) + (r * rr).cross(&dp);
+                    }
+                }
+                (dn_p, dm_p) = (nn, mm);
+            }
+            let (n0, m0) = (state::tangent_block(&col, Block::N), state::tangent_block(&col, Block::M));
+            state::add_to_tangent_block(&mut col, Block::N, &(dn_p - n0));
+            state::add_to_tangent_block(&mut col, Block::M, &(dm_p - m0));
+        }
+    }
+
+    /// The external part of [`RodOde::apply_jump`]: point loads and the contact force.
+    #[inline]
+    fn apply_external_jump(&self, k: usize, y: &mut Y) {
         let jmp = self.loads.jump(k);
         let r = so3::quat_to_matrix(&state::q(y));
         let lam = self.load_factor;
@@ -450,6 +715,7 @@ impl<'a> RodOde<'a> {
                 col += rate;
             }
         }
+        let before = (!self.loads.tendons().is_empty()).then(|| (*y, nalgebra::DMatrix::from_iterator(state::TDIM, d.ncols(), d.iter().copied())));
         let r = so3::quat_to_matrix(&state::q(y));
         let lam = self.load_factor;
         let follower = jmp.force_local_n != Vector3::zeros() || jmp.moment_local_nm != Vector3::zeros();
@@ -490,6 +756,9 @@ impl<'a> RodOde<'a> {
             }
         }
         self.apply_jump(k, y);
+        if let Some((y_minus, d_minus)) = &before {
+            self.apply_tendon_jump_tangent(k, y_minus, y, d_minus, d);
+        }
         if !sigma_columns.is_empty() {
             let rate = self.tangent_rate(s, s + eps, y);
             for &j in &sigma_columns {
@@ -530,7 +799,7 @@ mod tests {
         let calls = std::cell::Cell::new(0);
         let force = |x: f64| {
             calls.set(calls.get() + 1);
-            LineForce { local_n_per_m: Vector3::new(x, 0.0, 0.0), global_n_per_m: Vector3::zeros() }
+            LineForce { local_n_per_m: Vector3::new(x, 0.0, 0.0), global_n_per_m: Vector3::zeros(), tendon_at: None }
         };
         let stages = [(0.0, 0.05), (0.05, 0.05), (0.1, 0.15)];
         for &(s, m) in &stages {

@@ -6,6 +6,7 @@
 
 use nalgebra::Vector3;
 
+use super::tendon::Tendon;
 use crate::error::RodError;
 
 /// Frame in which a load vector is given.
@@ -292,6 +293,9 @@ pub struct LineForce {
     pub global_n_per_m: Vector3<f64>,
     /// Follower part [N/m], material frame.
     pub local_n_per_m: Vector3<f64>,
+    /// Where the tendons' loads are to be evaluated: (s, s_mid) of the stage; `None` on a rod
+    /// without tendons (their loads depend on the state, [`super::tendon`]).
+    pub tendon_at: Option<(f64, f64)>,
 }
 
 /// All loads on one rod. Built once; the integrators only read it.
@@ -302,8 +306,12 @@ pub struct LoadSet {
     contacts: Vec<ContactLoad>,
     series: Option<FourierSeries>,
     tip: TipWrench,
-    /// Sorted, unique arc lengths where the integrator must stop: point loads and the ends of
-    /// distributed loads.
+    /// Tendons (known actuation), [`super::tendon`].
+    tendons: Vec<Tendon>,
+    /// Breakpoint index of each tendon's termination.
+    tendon_breakpoint: Vec<usize>,
+    /// Sorted, unique arc lengths where the integrator must stop: point loads, the ends of
+    /// distributed loads and the tendons' terminations.
     breakpoints: Vec<f64>,
     /// Summed point loads at each breakpoint (zero where only a distributed load starts or ends).
     jumps: Vec<Jump>,
@@ -346,7 +354,32 @@ impl LoadSet {
         }
         finite("tip.force_n", &tip.force_n)?;
         finite("tip.moment_nm", &tip.moment_nm)?;
-        Self::assemble(point, distributed, Vec::new(), tip)
+        Self::assemble(point, distributed, Vec::new(), tip, Vec::new())
+    }
+
+    /// A copy with tendons (replacing any earlier ones), each checked ([`Tendon::check`]); at
+    /// most [`super::tendon::MAX_TENDONS`].
+    pub fn with_tendons(&self, length_m: f64, tendons: Vec<Tendon>) -> Result<Self, RodError> {
+        if tendons.len() > super::tendon::MAX_TENDONS {
+            return Err(RodError::NotPositive { name: "tendon count (at most 16)", value: tendons.len() as f64 });
+        }
+        for t in &tendons {
+            t.check(length_m)?;
+        }
+        let mut out = Self::assemble(self.point.clone(), self.distributed.clone(), self.contacts.clone(), self.tip, tendons)?;
+        out.series = self.series.clone();
+        Ok(out)
+    }
+
+    /// The tendons, in the order given to [`LoadSet::with_tendons`].
+    pub fn tendons(&self) -> &[Tendon] {
+        &self.tendons
+    }
+
+    /// Breakpoint index of tendon `i`'s termination.
+    #[inline]
+    pub fn tendon_breakpoint(&self, i: usize) -> usize {
+        self.tendon_breakpoint[i]
     }
 
     /// A copy with contact loads (replacing any earlier ones). Two contacts may not share an
@@ -360,7 +393,7 @@ impl LoadSet {
                 return Err(RodError::NotFinite { name: "contact.magnitude_n" });
             }
         }
-        Self::assemble(self.point.clone(), self.distributed.clone(), contacts, self.tip)
+        Self::assemble(self.point.clone(), self.distributed.clone(), contacts, self.tip, self.tendons.clone())
     }
 
     fn assemble(
@@ -368,9 +401,11 @@ impl LoadSet {
         distributed: Vec<DistributedLoad>,
         contacts: Vec<ContactLoad>,
         tip: TipWrench,
+        tendons: Vec<Tendon>,
     ) -> Result<Self, RodError> {
         let mut breakpoints: Vec<f64> = point.iter().map(|p| p.s_m).collect();
         breakpoints.extend(contacts.iter().map(|c| c.s_m));
+        breakpoints.extend(tendons.iter().map(|t| t.end_s_m));
         for d in &distributed {
             breakpoints.push(d.start_m);
             breakpoints.push(d.end_m);
@@ -400,7 +435,19 @@ impl LoadSet {
                 return Err(RodError::CoincidentContacts { s_m: c.s_m });
             }
         }
-        Ok(Self { point, distributed, contacts, series: None, tip, breakpoints, jumps, point_breakpoint })
+        let tendon_breakpoint = tendons.iter().map(|t| breakpoints.partition_point(|&b| b < t.end_s_m)).collect();
+        Ok(Self {
+            point,
+            distributed,
+            contacts,
+            series: None,
+            tip,
+            tendons,
+            tendon_breakpoint,
+            breakpoints,
+            jumps,
+            point_breakpoint,
+        })
     }
 
     /// No loads at all.
@@ -468,6 +515,9 @@ impl LoadSet {
             out.local_n_per_m.y += fy;
         }
         self.add_distributed(s, s_mid, &mut out);
+        if !self.tendons.is_empty() {
+            out.tendon_at = Some((s, s_mid));
+        }
         out
     }
 
@@ -483,6 +533,9 @@ impl LoadSet {
             out.local_n_per_m.y += fy;
         }
         self.add_distributed(s, s_mid, &mut out);
+        if !self.tendons.is_empty() {
+            out.tendon_at = Some((s, s_mid));
+        }
         out
     }
 
@@ -502,7 +555,7 @@ impl LoadSet {
     /// A copy with gravity added as a uniform dead load `ρ A g` over the whole rod.
     pub fn with_gravity(mut self, length_m: f64, weight_n_per_m: Vector3<f64>) -> Result<Self, RodError> {
         self.distributed.push(DistributedLoad::uniform(0.0, length_m, weight_n_per_m, Frame::Global));
-        Self::assemble(self.point, self.distributed, self.contacts, self.tip)
+        Self::assemble(self.point, self.distributed, self.contacts, self.tip, self.tendons)
     }
 }
 

@@ -10,9 +10,11 @@ pub mod section;
 pub mod shooting;
 pub mod state;
 pub mod tangents;
+pub mod tendon;
 
 pub use integrate::{IntegrationStats, Method};
 pub use loads::{ContactLoad, DistributedLoad, FourierSeries, Frame, LoadSet, PointLoad, TipWrench};
 pub use section::{Material, Rod, Section, Stiffness};
 pub use shooting::{BasePose, BaseWrench, CantileverSolution, ShootingOptions, solve_cantilever};
 pub use state::RodState;
+pub use tendon::Tendon;

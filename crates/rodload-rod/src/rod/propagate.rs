@@ -26,9 +26,10 @@ use super::state::{self, Block, TDIM, Y};
 use crate::error::SolveError;
 
 /// Whether [`integrate`] is worth it: the Fourier coefficients have tangent columns (the
-/// propagator pays off with many columns).
+/// propagator pays off with many columns) and no tendons act (their loads' tangent is not
+/// in the step matrices).
 pub fn applies(ode: &RodOde) -> bool {
-    ode.series_columns.is_some() && ode.loads.series().is_some()
+    ode.series_columns.is_some() && ode.loads.series().is_some() && ode.loads.tendons().is_empty()
 }
 
 /// Integrate the state `t.y` and its tangent columns `t.d` from `s0` to `s1` with RK4 steps of

@@ -474,7 +474,12 @@ pub fn bending_load_parameter(rod: &Rod, loads: &LoadSet) -> f64 {
         })
         .sum();
     let tip = loads.tip();
-    (pts + dist + tip.force_n.norm() * l * l + tip.moment_nm.norm() * l) / ei
+    let beta = (pts + dist + tip.force_n.norm() * l * l + tip.moment_nm.norm() * l) / ei;
+    if loads.tendons().is_empty() {
+        return beta;
+    }
+    // A tendon bends its span by the angle τ ρ ℓ / EI (its section moment τ ρ, T8).
+    beta + loads.tendons().iter().map(|t| t.tension_n * t.offset_m * t.end_s_m).sum::<f64>() / ei
 }
 
 fn solution(z: Vec6, iterations: usize, load_steps: usize, residual_n: f64) -> CantileverSolution {
@@ -492,7 +497,11 @@ fn load_size_n(rod: &Rod, loads: &LoadSet) -> f64 {
         .map(|d| 0.5 * (d.force_start_n_per_m.norm() + d.force_end_n_per_m.norm()) * (d.end_m - d.start_m))
         .sum();
     let tip = loads.tip();
-    pts + dist + tip.force_n.norm() + tip.moment_nm.norm() / l
+    let size = pts + dist + tip.force_n.norm() + tip.moment_nm.norm() / l;
+    if loads.tendons().is_empty() {
+        return size;
+    }
+    size + loads.tendons().iter().map(|t| t.tension_n * (1.0 + t.offset_m / l)).sum::<f64>()
 }
 
 /// Initial guess for z: the base wrench that balances all loads acting on the *unloaded*
@@ -546,6 +555,15 @@ fn balance_guess(rod: &Rod, base: &BasePose, loads: &LoadSet) -> Result<Vec6, So
     let f = to_world(tip.frame, st, &tip.force_n);
     n0 += f;
     m0 += (st.p_m - p0).cross(&f) + to_world(tip.frame, st, &tip.moment_nm);
+    // Each tendon adds its pull where it leaves the base, −τ t(0) at R r(0) (T9), with t(0) of
+    // the unstrained rod.
+    let r0 = base.rotation;
+    for t in loads.tendons() {
+        let rt = t.route(0.0);
+        let f = -t.tension_n * (r0 * (Vector3::z() + rt.r_s).normalize());
+        n0 += f;
+        m0 += (r0 * rt.r).cross(&f);
+    }
     let mut z = Vec6::zeros();
     z.fixed_rows_mut::<3>(0).copy_from(&n0);
     z.fixed_rows_mut::<3>(3).copy_from(&m0);

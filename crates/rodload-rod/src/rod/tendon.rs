@@ -1,0 +1,470 @@
+//! Tendons routed through the rod's cross-section (Rucker & Webster, IEEE T-RO 27(6), 2011),
+//! as known loads on the backbone. `../shared/reference/tendon-model.md` and docs/tendons.md
+//! give the model in this project's notation; equation numbers (T1)–(T9) refer to docs/tendons.md.
+//!
+//! Tendon i runs at r_i(s) in the cross-section (material frame, r_i · e_z = 0). In the body
+//! frame its path has the tangent ṗ_i = v + u × r_i + r_i' (T1) and the unit tangent
+//! h_i = ṗ_i/|ṗ_i|, t_i = R h_i in the world. With the tension τ_i it loads the backbone with
+//!
+//! ```text
+//! f_i = τ_i P̂_i p̈_i / |ṗ_i|,   P̂_i = I − h_i h_iᵀ,   l_i = r_i × f_i         (T2, body frame)
+//! p̈_i = c_i + v' − r̂_i u',     c_i = u × ṗ_i + u × r_i' + r_i''               (T3)
+//! ```
+//! on s < ℓ_i, and with F_i = −τ_i t_i(ℓ_i⁻), L_i = (R r_i) × F_i at its termination ℓ_i (T4).
+//! Since f_i depends on v', u', the balance laws (eq. 3) with the constitutive law (eq. 4) give a
+//! 6 × 6 linear system for w = (v', u') at every stage (T5):
+//!
+//! ```text
+//! [K_se + A   G      ] [v']   [−u × n_b − f_e − Σ a_i              ]
+//! [B          K_bt + H] [u'] = [−u × m_b − v × n_b − Σ r̂_i a_i     ]
+//! A = Σ P_i,  G = −Σ P_i r̂_i,  B = Σ r̂_i P_i,  H = −Σ r̂_i P_i r̂_i,  P_i = τ_i P̂_i/|ṗ_i|,  a_i = P_i c_i
+//! ```
+//! (n_b = Rᵀn, m_b = Rᵀm, f_e the external distributed force in the body frame). Friction is
+//! not modelled: the tension is τ_i along the whole tendon.
+
+use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
+
+use crate::error::RodError;
+
+/// Most tendons on one rod.
+pub const MAX_TENDONS: usize = 16;
+
+/// One tendon: a helical routing (straight when the angle rate is 0) at a constant offset.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tendon {
+    /// Distance ρ of the tendon from the centreline \[m\].
+    pub offset_m: f64,
+    /// Angle θ0 of the tendon in the cross-section at s = 0, from the material x axis \[rad\].
+    pub angle_rad: f64,
+    /// Helix rate θ' (θ(s) = θ0 + θ' s) [rad/m]; 0 for a straight routing.
+    pub angle_rate_rad_per_m: f64,
+    /// Tension τ at the base end \[N\] (pulled by the actuator; ≥ 0).
+    pub tension_n: f64,
+    /// Arc length ℓ where the tendon terminates (its disc) \[m\], in (0, L].
+    pub end_s_m: f64,
+}
+
+/// A tendon's position in the cross-section and its first two arc-length derivatives at one s
+/// (material frame) \[m\], [1], [1/m].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Route {
+    /// r(s).
+    pub r: Vector3<f64>,
+    /// r'(s).
+    pub r_s: Vector3<f64>,
+    /// r''(s).
+    pub r_ss: Vector3<f64>,
+}
+
+impl Tendon {
+    /// A straight tendon at `offset_m`, angle `angle_rad`, tension `tension_n`, ending at `end_s_m`.
+    pub fn straight(offset_m: f64, angle_rad: f64, tension_n: f64, end_s_m: f64) -> Self {
+        Self { offset_m, angle_rad, angle_rate_rad_per_m: 0.0, tension_n, end_s_m }
+    }
+
+    /// r(s) = ρ (cos θ, sin θ, 0), θ = θ0 + θ' s, and its derivatives.
+    #[inline]
+    pub fn route(&self, s: f64) -> Route {
+        let th = self.angle_rad + self.angle_rate_rad_per_m * s;
+        let (sn, cs) = th.sin_cos();
+        let rho = self.offset_m;
+        let w = self.angle_rate_rad_per_m;
+        Route {
+            r: Vector3::new(rho * cs, rho * sn, 0.0),
+            r_s: Vector3::new(-rho * w * sn, rho * w * cs, 0.0),
+            r_ss: Vector3::new(-rho * w * w * cs, -rho * w * w * sn, 0.0),
+        }
+    }
+
+    /// Check the tendon on a rod of length `length_m`.
+    pub fn check(&self, length_m: f64) -> Result<(), RodError> {
+        let finite = |name: &'static str, v: f64| if v.is_finite() { Ok(()) } else { Err(RodError::NotFinite { name }) };
+        finite("tendon.offset_m", self.offset_m)?;
+        finite("tendon.angle_rad", self.angle_rad)?;
+        finite("tendon.angle_rate_rad_per_m", self.angle_rate_rad_per_m)?;
+        finite("tendon.tension_n", self.tension_n)?;
+        if self.offset_m < 0.0 {
+            return Err(RodError::NotPositive { name: "tendon.offset_m", value: self.offset_m });
+        }
+        if self.tension_n < 0.0 {
+            return Err(RodError::NotPositive { name: "tendon.tension_n", value: self.tension_n });
+        }
+        if !(self.end_s_m.is_finite() && self.end_s_m > 0.0 && self.end_s_m <= length_m) {
+            return Err(RodError::OutsideRod { name: "tendon.end_s_m", value: self.end_s_m, length_m });
+        }
+        Ok(())
+    }
+}
+
+/// What the tendon loads at one stage depend on besides the tendons themselves (body frame).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct StageState {
+    pub v: Vector3<f64>,
+    pub u: Vector3<f64>,
+    pub n_b: Vector3<f64>,
+    pub m_b: Vector3<f64>,
+    /// External distributed force, body frame [N/m].
+    pub f_ext_b: Vector3<f64>,
+    /// diag(K_se), diag(K_bt).
+    pub k_se: Vector3<f64>,
+    pub k_bt: Vector3<f64>,
+}
+
+/// One active tendon's quantities of (T1)–(T3) at one stage.
+#[derive(Debug, Clone, Copy)]
+struct Local {
+    r: Vector3<f64>,
+    r_s: Vector3<f64>,
+    p_dot: Vector3<f64>,
+    len: f64,
+    h: Vector3<f64>,
+    /// P_i = τ P̂_i / |ṗ_i|.
+    p: Matrix3<f64>,
+    c: Vector3<f64>,
+    tau: f64,
+}
+
+fn local(t: &Tendon, tau: f64, s: f64, v: &Vector3<f64>, u: &Vector3<f64>) -> Local {
+    let rt = t.route(s);
+    let p_dot = v + u.cross(&rt.r) + rt.r_s;
+    let len = p_dot.norm();
+    let h = p_dot / len;
+    let p = (Matrix3::identity() - h * h.transpose()) * (tau / len);
+    let c = u.cross(&p_dot) + u.cross(&rt.r_s) + rt.r_ss;
+    Local { r: rt.r, r_s: rt.r_s, p_dot, len, h, p, c, tau }
+}
+
+/// The tendon loads of one stage: their sum f_T = Σ f_i and l_T = Σ r_i × f_i (body frame), and
+/// the strain rates w = (v', u') of (T5).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StageTendonLoads {
+    /// Σ f_i [N/m], body frame.
+    pub force_b: Vector3<f64>,
+    /// Σ r_i × f_i [N], body frame.
+    pub moment_b: Vector3<f64>,
+    /// (v', u') [1/m, rad/m²].
+    pub strain_rates: Vector6<f64>,
+}
+
+/// The active tendons at a stage: those with s_mid < ℓ_i, their tensions scaled by `lam`.
+pub(crate) fn active(tendons: &[Tendon], s_mid: f64) -> impl Iterator<Item = &Tendon> {
+    tendons.iter().filter(move |t| s_mid < t.end_s_m && t.tension_n > 0.0)
+}
+
+/// Assemble the matrix M and right-hand side d of (T5).
+fn system(locals: &[Local], st: &StageState) -> (Matrix6<f64>, Vector6<f64>) {
+    let mut m = Matrix6::zeros();
+    for k in 0..3 {
+        m[(k, k)] = st.k_se[k];
+        m[(k + 3, k + 3)] = st.k_bt[k];
+    }
+    let mut dv = -st.u.cross(&st.n_b) - st.f_ext_b;
+    let mut du = -st.u.cross(&st.m_b) - st.v.cross(&st.n_b);
+    for l in locals {
+        let rh = l.r.cross_matrix();
+        let a = l.p * l.c;
+        dv -= a;
+        du -= rh * a;
+        let pr = l.p * rh;
+        let mut blk = m.fixed_view_mut::<3, 3>(0, 0);
+        blk += l.p;
+        let mut blk = m.fixed_view_mut::<3, 3>(0, 3);
+        blk -= pr;
+        let mut blk = m.fixed_view_mut::<3, 3>(3, 0);
+        blk += rh * l.p;
+        let mut blk = m.fixed_view_mut::<3, 3>(3, 3);
+        blk -= rh * pr;
+    }
+    let mut d = Vector6::zeros();
+    d.fixed_rows_mut::<3>(0).copy_from(&dv);
+    d.fixed_rows_mut::<3>(3).copy_from(&du);
+    (m, d)
+}
+
+fn locals_at(tendons: &[Tendon], lam: f64, s: f64, s_mid: f64, st: &StageState) -> ([Option<Local>; MAX_TENDONS], usize) {
+    let mut out = [None; MAX_TENDONS];
+    let mut k = 0;
+    for t in active(tendons, s_mid).take(MAX_TENDONS) {
+        out[k] = Some(local(t, lam * t.tension_n, s, &st.v, &st.u));
+        k += 1;
+    }
+    (out, k)
+}
+
+fn flat(ls: &[Option<Local>; MAX_TENDONS], k: usize) -> ([Local; MAX_TENDONS], usize) {
+    let zero = Local {
+        r: Vector3::zeros(),
+        r_s: Vector3::zeros(),
+        p_dot: Vector3::z(),
+        len: 1.0,
+        h: Vector3::z(),
+        p: Matrix3::zeros(),
+        c: Vector3::zeros(),
+        tau: 0.0,
+    };
+    let mut out = [zero; MAX_TENDONS];
+    for i in 0..k {
+        if let Some(l) = ls[i] {
+            out[i] = l;
+        }
+    }
+    (out, k)
+}
+
+/// Solve (T5) at one stage and return the tendon loads; `None` if no tendon is active or the
+/// system is singular (then the caller sees NaN through the tendon-free path: not reached for
+/// tensions below the axial stiffness).
+pub(crate) fn stage_loads(tendons: &[Tendon], lam: f64, s: f64, s_mid: f64, st: &StageState) -> Option<StageTendonLoads> {
+    let (ls, k) = locals_at(tendons, lam, s, s_mid, st);
+    if k == 0 {
+        return None;
+    }
+    let (ls, k) = flat(&ls, k);
+    let ls = &ls[..k];
+    let (m, d) = system(ls, st);
+    let w = m.lu().solve(&d).unwrap_or_else(|| Vector6::repeat(f64::NAN));
+    let (vs, us) = (w.fixed_rows::<3>(0).into_owned(), w.fixed_rows::<3>(3).into_owned());
+    let mut force_b = Vector3::zeros();
+    let mut moment_b = Vector3::zeros();
+    for l in ls {
+        let f = l.p * (l.c + vs - l.r.cross(&us));
+        force_b += f;
+        moment_b += l.r.cross(&f);
+    }
+    Some(StageTendonLoads { force_b, moment_b, strain_rates: w })
+}
+
+/// The derivatives of the tendon loads at one stage: with respect to the state (δθ, δn_b, δm_b)
+/// as 6 × 9 (rows: δf_T, δl_T in the body frame; columns: δθ, then δn, δm in the **body** frame)
+/// and with respect to the external body-frame force f_e (6 × 3). `f_dead_b` is the dead part of
+/// f_e (λ Rᵀ f_global), which turns with δθ.
+///
+/// Differentiating the residual E(w, x) = M w − d of (T5) at the solution gives
+/// δw = −M⁻¹ ∂E/∂x δx with ∂E/∂x δx built from δv = K_se⁻¹ δn_b, δu = K_bt⁻¹ δm_b and, per tendon,
+/// δ_x f_i = δP_i p̈_i + P_i δc_i (T6), where for δṗ = δv + δu × r
+///
+/// ```text
+/// δ(P y) = −(τ/|ṗ|) [δh (h·y) + h (δh·y)] − P y (h·δṗ)/|ṗ|,   δh = P̂ δṗ/|ṗ|
+/// δc = δu × ṗ + u × δṗ + δu × r'
+/// ```
+pub(crate) fn stage_jacobian(
+    tendons: &[Tendon],
+    lam: f64,
+    s: f64,
+    s_mid: f64,
+    st: &StageState,
+    f_dead_b: &Vector3<f64>,
+) -> Option<(SMatrix<f64, 6, 9>, SMatrix<f64, 6, 3>)> {
+    let (ls, k) = locals_at(tendons, lam, s, s_mid, st);
+    if k == 0 {
+        return None;
+    }
+    let (ls, k) = flat(&ls, k);
+    let ls = &ls[..k];
+    let (m, d) = system(ls, st);
+    let lu = m.lu();
+    let w = lu.solve(&d)?;
+    let (vs, us) = (w.fixed_rows::<3>(0).into_owned(), w.fixed_rows::<3>(3).into_owned());
+    let mut pdd = [Vector3::zeros(); MAX_TENDONS];
+    for (i, l) in ls.iter().enumerate() {
+        pdd[i] = l.c + vs - l.r.cross(&us);
+    }
+    // ∂E/∂x for the nine state directions and the three external-force directions.
+    let mut ex = SMatrix::<f64, 6, 12>::zeros();
+    // δ_x f_i for each direction, per tendon, kept to assemble δf.
+    let mut dfx = [[Vector3::zeros(); 12]; MAX_TENDONS];
+    for j in 0..12 {
+        let e = Vector3::ith(j % 3, 1.0);
+        let (dth, dnb_in, dmb_in, dfe) = match j / 3 {
+            0 => (e, Vector3::zeros(), Vector3::zeros(), f_dead_b.cross(&e)),
+            1 => (Vector3::zeros(), e, Vector3::zeros(), Vector3::zeros()),
+            2 => (Vector3::zeros(), Vector3::zeros(), e, Vector3::zeros()),
+            _ => (Vector3::zeros(), Vector3::zeros(), Vector3::zeros(), e),
+        };
+        let dnb = st.n_b.cross(&dth) + dnb_in;
+        let dmb = st.m_b.cross(&dth) + dmb_in;
+        let dv = dnb.component_div(&st.k_se);
+        let du = dmb.component_div(&st.k_bt);
+        let mut ev = st.u.cross(&dnb) + du.cross(&st.n_b) + dfe;
+        let mut eu = st.u.cross(&dmb) + du.cross(&st.m_b) + st.v.cross(&dnb) + dv.cross(&st.n_b);
+        for (i, l) in ls.iter().enumerate() {
+            let dpd = dv + du.cross(&l.r);
+            let dh = (dpd - l.h * l.h.dot(&dpd)) / l.len;
+            let y = pdd[i];
+            let dpy = -(dh * l.h.dot(&y) + l.h * dh.dot(&y)) * (l.tau / l.len) - l.p * y * (l.h.dot(&dpd) / l.len);
+            let dc = du.cross(&l.p_dot) + st.u.cross(&dpd) + du.cross(&l.r_s);
+            let dfi = dpy + l.p * dc;
+            dfx[i][j] = dfi;
+            ev += dfi;
+            eu += l.r.cross(&dfi);
+        }
+        ex.fixed_view_mut::<3, 1>(0, j).copy_from(&ev);
+        ex.fixed_view_mut::<3, 1>(3, j).copy_from(&eu);
+    }
+    let dw = -lu.solve(&ex)?;
+    let mut out = SMatrix::<f64, 6, 12>::zeros();
+    for j in 0..12 {
+        let dvs = Vector3::new(dw[(0, j)], dw[(1, j)], dw[(2, j)]);
+        let dus = Vector3::new(dw[(3, j)], dw[(4, j)], dw[(5, j)]);
+        let mut df = Vector3::zeros();
+        let mut dl = Vector3::zeros();
+        for (i, l) in ls.iter().enumerate() {
+            let dfi = dfx[i][j] + l.p * (dvs - l.r.cross(&dus));
+            df += dfi;
+            dl += l.r.cross(&dfi);
+        }
+        out.fixed_view_mut::<3, 1>(0, j).copy_from(&df);
+        out.fixed_view_mut::<3, 1>(3, j).copy_from(&dl);
+    }
+    Some((out.fixed_columns::<9>(0).into_owned(), out.fixed_columns::<3>(9).into_owned()))
+}
+
+/// A tendon's world unit tangent t = R h at a state with strains v, u (T1), at arc length s.
+#[inline]
+pub(crate) fn unit_tangent_b(t: &Tendon, s: f64, v: &Vector3<f64>, u: &Vector3<f64>) -> (Vector3<f64>, f64, Vector3<f64>) {
+    let rt = t.route(s);
+    let p_dot = v + u.cross(&rt.r) + rt.r_s;
+    let len = p_dot.norm();
+    (p_dot / len, len, rt.r)
+}
+
+/// The paper's explicit form of f_i (body frame): −τ (ṗ^×)² p̈ / |ṗ|³ with p̈ from (T3), given
+/// the strain rates; the reference the blocks of (T5) are checked against.
+pub fn explicit_force_b(
+    t: &Tendon,
+    s: f64,
+    v: &Vector3<f64>,
+    u: &Vector3<f64>,
+    v_s: &Vector3<f64>,
+    u_s: &Vector3<f64>,
+) -> Vector3<f64> {
+    let rt = t.route(s);
+    let p_dot = v + u.cross(&rt.r) + rt.r_s;
+    let p_dd = u.cross(&p_dot) + v_s + u_s.cross(&rt.r) + u.cross(&rt.r_s) + rt.r_ss;
+    let x = p_dot.cross_matrix();
+    -(x * x * p_dd) * (t.tension_n / p_dot.norm().powi(3))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const U_STAR: Vector3<f64> = Vector3::new(2.0, -1.0, 0.5);
+
+    /// A stage state whose strains follow the constitutive law from n_b, m_b (u* = `U_STAR`).
+    fn state() -> StageState {
+        let mut st = StageState {
+            v: Vector3::zeros(),
+            u: Vector3::zeros(),
+            n_b: Vector3::new(0.3, -0.2, -2.0),
+            m_b: Vector3::new(0.01, 0.02, -0.003),
+            f_ext_b: Vector3::new(0.1, 0.2, -0.3),
+            k_se: Vector3::new(50.0, 50.0, 130.0),
+            k_bt: Vector3::new(0.02, 0.025, 0.015),
+        };
+        constitutive(&mut st);
+        st
+    }
+
+    fn constitutive(st: &mut StageState) {
+        st.v = st.n_b.component_div(&st.k_se) + Vector3::z();
+        st.u = st.m_b.component_div(&st.k_bt) + U_STAR;
+    }
+
+    fn tendons() -> Vec<Tendon> {
+        vec![
+            Tendon { offset_m: 0.008, angle_rad: 0.3, angle_rate_rad_per_m: 4.0, tension_n: 2.0, end_s_m: 0.3 },
+            Tendon::straight(0.006, 2.0, 1.5, 0.3),
+        ]
+    }
+
+    /// The blocks of (T5): the solved strain rates satisfy the balance laws with the explicit
+    /// force, and M's columns are the explicit force's derivatives (central differences).
+    #[test]
+    fn stage_system_matches_the_explicit_force() {
+        let st = state();
+        let ts = tendons();
+        let (s, s_mid) = (0.1, 0.1);
+        let out = stage_loads(&ts, 1.0, s, s_mid, &st).expect("active");
+        let (vs, us) = (out.strain_rates.fixed_rows::<3>(0).into_owned(), out.strain_rates.fixed_rows::<3>(3).into_owned());
+        let force = |vs: &Vector3<f64>, us: &Vector3<f64>| -> (Vector3<f64>, Vector3<f64>) {
+            let mut f = Vector3::zeros();
+            let mut l = Vector3::zeros();
+            for t in &ts {
+                let fi = explicit_force_b(t, s, &st.v, &st.u, vs, us);
+                f += fi;
+                l += t.route(s).r.cross(&fi);
+            }
+            (f, l)
+        };
+        let (f, l) = force(&vs, &us);
+        assert!((out.force_b - f).norm() < 1e-12 * f.norm().max(1.0));
+        assert!((out.moment_b - l).norm() < 1e-12 * l.norm().max(1.0));
+        // Balance laws in the body frame: K_se v' + u × n_b = −f_e − f_T, K_bt u' + u × m_b = −v × n_b − l_T.
+        let rn = st.k_se.component_mul(&vs) + st.u.cross(&st.n_b) + st.f_ext_b + f;
+        let rm = st.k_bt.component_mul(&us) + st.u.cross(&st.m_b) + st.v.cross(&st.n_b) + l;
+        assert!(rn.norm() < 1e-12 && rm.norm() < 1e-12, "{rn} {rm}");
+        // ∂(f_T, l_T)/∂(v', u') by central differences against A, G, B, H.
+        let (m, _) = {
+            let (ls, k) = locals_at(&ts, 1.0, s, s_mid, &st);
+            let (ls, k) = flat(&ls, k);
+            system(&ls[..k], &st)
+        };
+        for j in 0..6 {
+            let h = 1e-4;
+            let mut wp = out.strain_rates;
+            let mut wm = out.strain_rates;
+            wp[j] += h;
+            wm[j] -= h;
+            let (fp, lp) = force(&wp.fixed_rows::<3>(0).into(), &wp.fixed_rows::<3>(3).into());
+            let (fm, lm) = force(&wm.fixed_rows::<3>(0).into(), &wm.fixed_rows::<3>(3).into());
+            let mut col = Vector6::zeros();
+            col.fixed_rows_mut::<3>(0).copy_from(&((fp - fm) / (2.0 * h)));
+            col.fixed_rows_mut::<3>(3).copy_from(&((lp - lm) / (2.0 * h)));
+            let mut expect = m.column(j).into_owned();
+            // M = diag(K) + ∂(f_T, l_T)/∂w.
+            expect[j] -= if j < 3 { st.k_se[j] } else { st.k_bt[j - 3] };
+            assert!((col - expect).norm() < 1e-8 * expect.norm().max(1.0), "column {j}: {col} vs {expect}");
+        }
+    }
+
+    /// (T6) against central differences of [`stage_loads`] in the body-frame state and f_e.
+    #[test]
+    fn stage_jacobian_matches_central_differences() {
+        let st = state();
+        let ts = tendons();
+        let f_dead = Vector3::new(0.05, -0.1, 0.2);
+        let (jx, je) = stage_jacobian(&ts, 1.0, 0.1, 0.1, &st, &f_dead).expect("active");
+        let eval = |st: &StageState| {
+            let o = stage_loads(&ts, 1.0, 0.1, 0.1, st).expect("active");
+            let mut x = Vector6::zeros();
+            x.fixed_rows_mut::<3>(0).copy_from(&o.force_b);
+            x.fixed_rows_mut::<3>(3).copy_from(&o.moment_b);
+            x
+        };
+        for j in 0..12 {
+            let e = Vector3::ith(j % 3, 1.0);
+            let h = 1e-6;
+            let perturbed = |sign: f64| {
+                let mut p = st;
+                match j / 3 {
+                    // δR = R hat(δθ): n_b, m_b and the dead load turn by −δθ.
+                    0 => {
+                        let rot = nalgebra::Rotation3::new(e * (sign * h));
+                        p.n_b = rot.transpose() * st.n_b;
+                        p.m_b = rot.transpose() * st.m_b;
+                        p.f_ext_b = st.f_ext_b - f_dead + rot.transpose() * f_dead;
+                    }
+                    1 => p.n_b += e * (sign * h),
+                    2 => p.m_b += e * (sign * h),
+                    _ => p.f_ext_b += e * (sign * h),
+                }
+                constitutive(&mut p);
+                p
+            };
+            let col = (eval(&perturbed(1.0)) - eval(&perturbed(-1.0))) / (2.0 * h);
+            let exact: Vector6<f64> = if j < 9 { jx.column(j).into() } else { je.column(j - 9).into() };
+            assert!((col - exact).norm() < 1e-6 * exact.norm().max(1e-3), "direction {j}: {col} vs {exact}");
+        }
+    }
+}
