@@ -44,6 +44,16 @@
 //!                                        # centre towards the straight rod
 //! friction = 0.0                         # optional Coulomb μ ≥ 0 (rapier engine only; the
 //!                                        # cosserat engine refuses μ > 0)
+//! [[tendon]]                             # any number (≤ 16): known actuation (docs/tendons.md)
+//! offset_m = 0.008                       # distance from the backbone centreline
+//! angle_deg = 85.4                       # position in the cross-section, from the material x axis
+//! angle_rate_deg_per_m = 0.0             # helix (optional, default 0)
+//! tension_n = 3.8                        # at the base end
+//! end_s_m = 0.27                         # where it terminates (optional, default L)
+//! friction = 0.0                         # capstan coefficient (optional, default 0; > 0 refused)
+//! [discs]                                # optional: point masses at s_k = k L / count, k = 1 … count,
+//! count = 10                             #   their weights known dead loads while gravity acts
+//! mass_kg = 0.002                        #   (needs [gravity])
 //! [engine]                               # optional; which physics engine makes the truth
 //! kind = "cosserat"                      # "cosserat" (default) or "rapier" (docs/engines.md)
 //! segments = 40                          # rapier: rigid segments (≥ 2)
@@ -94,7 +104,8 @@ use crate::error::{RodError, ScenarioError};
 use crate::math::so3;
 use crate::observe::ObservationSpec;
 use crate::rod::{
-    BasePose, DistributedLoad, Frame, LoadSet, Material, Method, PointLoad, Rod, Section, ShootingOptions, TipWrench,
+    BasePose, DistributedLoad, Frame, LoadSet, Material, Method, PointLoad, Rod, Section, ShootingOptions, Tendon,
+    TipWrench,
 };
 
 mod motion;
@@ -118,6 +129,11 @@ struct File {
     tip: Option<TipTable>,
     #[serde(default)]
     peg: Vec<PegTable>,
+    /// `[[tendon]]`: tendons, known actuation (issue 28, docs/tendons.md).
+    #[serde(default)]
+    tendon: Vec<TendonTable>,
+    /// `[discs]`: equally spaced point masses under gravity (issue 28).
+    discs: Option<DiscsTable>,
     observation: Option<ObservationTable>,
     solver: Option<SolverTable>,
     engine: Option<EngineTable>,
@@ -229,6 +245,41 @@ struct GravityTable {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+struct TendonTable {
+    offset_m: f64,
+    angle_deg: f64,
+    angle_rate_deg_per_m: Option<f64>,
+    tension_n: f64,
+    end_s_m: Option<f64>,
+    friction: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DiscsTable {
+    count: usize,
+    mass_kg: f64,
+}
+
+/// `[discs]`: `count` point masses of `mass_kg` each at s_k = k L / count (k = 1 … count), their
+/// weights known dead point loads while gravity acts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Discs {
+    /// Number of discs.
+    pub count: usize,
+    /// Mass of each \[kg\].
+    pub mass_kg: f64,
+}
+
+impl Discs {
+    /// The discs' arc lengths s_k = k L / count \[m\].
+    pub fn arc_lengths_m(&self, length_m: f64) -> Vec<f64> {
+        (1..=self.count).map(|k| length_m * k as f64 / self.count as f64).collect()
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct PointLoadTable {
     s_m: f64,
     force_n: Option<[f64; 3]>,
@@ -319,6 +370,13 @@ pub struct Scenario {
     pub solver: SolverSettings,
     /// Which engine makes the truth, and its settings (`[engine]`).
     pub engine: EngineSettings,
+    /// `[[tendon]]`: the tendons (also in [`Scenario::loads`]; known to the estimator).
+    pub tendons: Vec<Tendon>,
+    /// `[discs]`: point masses whose weights are known loads while gravity acts (appended to
+    /// the point loads of [`Scenario::loads`] after the file's, [`Scenario::disc_loads`] of them).
+    pub discs: Option<Discs>,
+    /// How many of [`Scenario::loads`]' point loads are disc weights (the last ones).
+    pub disc_loads: usize,
     /// The cameras that photograph the truth (`[camera]`, or `[[camera]]` for two views):
     /// when set, the observation is photograph → extract instead of noise on points
     /// ([`crate::render::observe_photographed`]); empty: noise on points.
@@ -409,12 +467,17 @@ impl Scenario {
             distributed.push(DistributedLoad::uniform(0.0, l, mu * g, Frame::Global));
         }
         let tip = if known_tip { *self.loads.tip() } else { TipWrench::default() };
+        // The tendons and the discs' weights are known actuation and known loads (issue 28).
+        let discs = match (self.gravity_enabled, self.gravity_m_s2, self.discs) {
+            (true, Some(g), Some(d)) => self.disc_weights(&d, &g),
+            _ => vec![],
+        };
         Ok(crate::estimate::problem::FitSetup {
             rod: self.rod.clone(),
             base_position_m: self.base.position_m,
             base_euler_xyz_rad: self.base_euler_xyz_rad,
             base_known: self.base_known,
-            known: LoadSet::new(l, vec![], distributed, tip)?,
+            known: LoadSet::new(l, discs, distributed, tip)?.with_tendons(l, self.tendons.clone())?,
         })
     }
 
@@ -472,8 +535,14 @@ impl Scenario {
             },
             None => TipWrench::default(),
         };
-        let loads_without_gravity =
-            LoadSet::new(length_m, points, distributed, tip).map_err(|err| ck.invalid("loads", "", err.to_string()))?;
+        let tendons = Self::tendons(&ck, &file.tendon, length_m)?;
+        let discs = Self::discs(&ck, file.discs.as_ref(), file.gravity.is_some())?;
+        if !tendons.is_empty() && file.engine.as_ref().and_then(|e| e.kind).is_some_and(|k| k != EngineKind::Cosserat) {
+            return Err(ck.invalid("tendon", "(with [engine] kind)", "only the Cosserat engine models tendons"));
+        }
+        let loads_without_gravity = LoadSet::new(length_m, points, distributed, tip)
+            .and_then(|l| l.with_tendons(length_m, tendons.clone()))
+            .map_err(|err| ck.invalid("loads", "", err.to_string()))?;
         let pegs = file.peg.iter().enumerate().map(|(i, p)| Self::peg(&ck, i, p)).collect::<Result<Vec<_>, _>>()?;
         for (i, p) in pegs.iter().enumerate() {
             Self::peg_in_reach(&ck, i, p, length_m, &position)?;
@@ -517,6 +586,9 @@ impl Scenario {
             solver,
             engine,
             cameras,
+            tendons,
+            discs,
+            disc_loads: 0,
             motion: None,
         }
         .with_gravity(gravity_enabled);
@@ -602,6 +674,93 @@ impl Scenario {
         Ok(section)
     }
 
+    /// `[[tendon]]`: each checked (offset, angle, rate, tension, termination; friction refused).
+    fn tendons(ck: &Checker, tables: &[TendonTable], length_m: f64) -> Result<Vec<Tendon>, ScenarioError> {
+        let max = crate::rod::tendon::MAX_TENDONS;
+        if tables.len() > max {
+            return Err(ck.invalid("tendon", tables.len(), format!("at most {max} tendons")));
+        }
+        let mut out = Vec::with_capacity(tables.len());
+        for (i, t) in tables.iter().enumerate() {
+            let key = |k: &str| format!("tendon[{i}].{k}");
+            if !(t.offset_m.is_finite() && t.offset_m > 0.0) {
+                return Err(ck.invalid(key("offset_m"), t.offset_m, "must be a finite positive distance [m]"));
+            }
+            if t.offset_m > 0.2 * length_m {
+                return Err(ck.invalid(
+                    key("offset_m"),
+                    t.offset_m,
+                    format!(
+                        "more than a fifth of the rod's length ({length_m} m): offsets are in metres (8 mm is 0.008)"
+                    ),
+                ));
+            }
+            if !(t.angle_deg.is_finite() && t.angle_deg.abs() <= 720.0) {
+                return Err(ck.invalid(
+                    key("angle_deg"),
+                    t.angle_deg,
+                    "must be a finite angle in degrees, within ±720",
+                ));
+            }
+            let rate = t.angle_rate_deg_per_m.unwrap_or(0.0);
+            if !rate.is_finite() || rate.abs() * length_m > 36_000.0 {
+                return Err(ck.invalid(
+                    key("angle_rate_deg_per_m"),
+                    rate,
+                    "must be finite, at most 100 turns over the rod (degrees per metre)",
+                ));
+            }
+            if !(t.tension_n.is_finite() && t.tension_n >= 0.0) {
+                return Err(ck.invalid(key("tension_n"), t.tension_n, "must be a finite tension ≥ 0 [N]"));
+            }
+            let end_s_m = t.end_s_m.unwrap_or(length_m);
+            if !(end_s_m.is_finite() && end_s_m > 0.0 && end_s_m <= length_m) {
+                return Err(ck.invalid(key("end_s_m"), end_s_m, format!("must lie in (0, {length_m}] m")));
+            }
+            let friction = t.friction.unwrap_or(0.0);
+            if !(friction.is_finite() && friction >= 0.0) {
+                return Err(ck.invalid(key("friction"), friction, "must be a finite coefficient ≥ 0"));
+            }
+            if friction > 0.0 {
+                return Err(ck.invalid(
+                    key("friction"),
+                    friction,
+                    "capstan friction is not modelled yet (issue 28): give 0 or drop the key",
+                ));
+            }
+            out.push(Tendon {
+                offset_m: t.offset_m,
+                angle_rad: t.angle_deg.to_radians(),
+                angle_rate_rad_per_m: rate.to_radians(),
+                tension_n: t.tension_n,
+                end_s_m,
+            });
+        }
+        Ok(out)
+    }
+
+    /// `[discs]`: a count of at most 1000, a finite positive mass, and a `[gravity]` table.
+    fn discs(ck: &Checker, t: Option<&DiscsTable>, gravity: bool) -> Result<Option<Discs>, ScenarioError> {
+        let Some(t) = t else { return Ok(None) };
+        if !(1..=1000).contains(&t.count) {
+            return Err(ck.invalid("discs.count", t.count, "must lie in [1, 1000]"));
+        }
+        if !(t.mass_kg.is_finite() && t.mass_kg > 0.0) {
+            return Err(ck.invalid("discs.mass_kg", t.mass_kg, "must be a finite positive mass [kg]"));
+        }
+        if t.mass_kg > 10.0 {
+            return Err(ck.invalid(
+                "discs.mass_kg",
+                t.mass_kg,
+                "above 10 kg per disc: masses are in kilograms (2 g is 0.002)",
+            ));
+        }
+        if !gravity {
+            return Err(ck.invalid("discs", "(no [gravity])", "disc weights need a [gravity] table"));
+        }
+        Ok(Some(Discs { count: t.count, mass_kg: t.mass_kg }))
+    }
+
     /// `[[point_load]]`: each in the rod, with a force and/or a moment.
     fn point_loads(ck: &Checker, tables: &[PointLoadTable], length_m: f64) -> Result<Vec<PointLoad>, ScenarioError> {
         let mut points = Vec::with_capacity(tables.len());
@@ -661,7 +820,28 @@ impl Scenario {
                 .unwrap_or_else(|_| self.loads_without_gravity.clone()),
             _ => self.loads_without_gravity.clone(),
         };
+        self.disc_loads = 0;
+        if let (true, Some(g), Some(d)) = (self.gravity_enabled, self.gravity_m_s2, self.discs) {
+            let discs = self.disc_weights(&d, &g);
+            let mut points = self.loads.point_loads().to_vec();
+            points.extend(discs.iter().copied());
+            let l = self.rod.length_m;
+            if let Ok(loads) = LoadSet::new(l, points, self.loads.distributed_loads().to_vec(), *self.loads.tip())
+                .and_then(|s| s.with_tendons(l, self.tendons.clone()))
+            {
+                self.loads = loads;
+                self.disc_loads = discs.len();
+            }
+        }
         self
+    }
+
+    /// The discs' weights m g as dead point loads.
+    fn disc_weights(&self, d: &Discs, g: &Vector3<f64>) -> Vec<PointLoad> {
+        d.arc_lengths_m(self.rod.length_m)
+            .into_iter()
+            .map(|s_m| PointLoad { s_m, force_n: d.mass_kg * g, moment_nm: Vector3::zeros(), frame: Frame::Global })
+            .collect()
     }
 
     /// The same scenario solved by another engine (`--engine`).

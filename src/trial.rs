@@ -149,13 +149,15 @@ pub struct Trial {
     pub candidate: Candidate,
 }
 
-/// The true point loads of a solved scenario (contacts and point loads), by arc length.
+/// The true point loads of a solved scenario (contacts and point loads), by arc length; the
+/// discs' weights, known to the estimator, are not among them (the last `disc_loads` points).
 pub fn truth_forces(gt: &GroundTruth) -> Vec<PointForce> {
+    let unknown = gt.applied.points.len() - gt.disc_loads.min(gt.applied.points.len());
     let mut v: Vec<PointForce> = gt
         .applied
         .contacts
         .iter()
-        .chain(&gt.applied.points)
+        .chain(&gt.applied.points[..unknown])
         .map(|a| PointForce { s_m: a.s_m, force_n: a.force_n })
         .collect();
     v.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));

@@ -36,6 +36,8 @@ pub struct GroundTruth {
     pub elapsed_s: f64,
     /// Which engine solved it, with its step count and residual.
     pub engine: EngineReport,
+    /// How many of the last point loads are disc weights (known loads, [`Scenario::disc_loads`]).
+    pub disc_loads: usize,
     /// The settled chain of the rapier engine (the shape behind re-observations).
     #[cfg(feature = "rapier")]
     chain: Option<std::sync::Arc<crate::engine::rapier::ChainSolution>>,
@@ -119,6 +121,7 @@ fn solve_cosserat(scenario: &Scenario) -> Result<GroundTruth, ContactError> {
         observation,
         elapsed_s,
         engine,
+        disc_loads: scenario.disc_loads,
         #[cfg(feature = "rapier")]
         chain: None,
     })
@@ -220,6 +223,7 @@ fn solve_rapier(scenario: &Scenario) -> Result<GroundTruth, ContactError> {
         observation,
         elapsed_s,
         engine,
+        disc_loads: scenario.disc_loads,
         chain: Some(std::sync::Arc::new(chain)),
     })
 }

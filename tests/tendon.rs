@@ -57,7 +57,11 @@ fn straight_tendon_bends_the_exact_arc() {
             let exact = (vz / kappa) * ((1.0 - (kappa * st.s_m).cos()) * rhat + (kappa * st.s_m).sin() * Vector3::z());
             worst = worst.max((st.p_m - exact).norm());
         }
-        eprintln!("straight tendon at {angle_deg}°, τ = {tension_n} N: bend {:.3} rad, max |p − arc| = {worst:.3e} m ({:.2e} L)", kappa * l, worst / l);
+        eprintln!(
+            "straight tendon at {angle_deg}°, τ = {tension_n} N: bend {:.3} rad, max |p − arc| = {worst:.3e} m ({:.2e} L)",
+            kappa * l,
+            worst / l
+        );
         assert!(worst < 1e-4 * l, "{angle_deg}°: {worst} m");
         // And the base wrench of the arc: n(0) = −τ e_z, m(0) = τ e_z × r (to the RK4 error of
         // 200 steps, about 1e-8 relative).
@@ -127,7 +131,12 @@ mod oracle {
             m.set_column(j, &(residual(c, s, y, &Vector6::ith(j, 1.0)) - r0));
         }
         let w = m.lu().solve(&(-r0)).expect("regular");
-        S { p: y.r * y.v, r: y.r * so3::hat(&y.u), v: Vector3::new(w[0], w[1], w[2]), u: Vector3::new(w[3], w[4], w[5]) }
+        S {
+            p: y.r * y.v,
+            r: y.r * so3::hat(&y.u),
+            v: Vector3::new(w[0], w[1], w[2]),
+            u: Vector3::new(w[3], w[4], w[5]),
+        }
     }
 
     fn axpy(y: &S, h: f64, k: &S) -> S {
@@ -168,7 +177,14 @@ mod oracle {
         let h = pd / pd.norm();
         let a = c.k_se.component_mul(&(y.v - Vector3::z())) + c.tau * h;
         let b = c.k_bt.component_mul(&y.u) + r.cross(&(c.tau * h));
-        Vector6::new(a.x / c.tau, a.y / c.tau, a.z / c.tau, b.x / (c.tau * c.rho), b.y / (c.tau * c.rho), b.z / (c.tau * c.rho))
+        Vector6::new(
+            a.x / c.tau,
+            a.y / c.tau,
+            a.z / c.tau,
+            b.x / (c.tau * c.rho),
+            b.y / (c.tau * c.rho),
+            b.z / (c.tau * c.rho),
+        )
     }
 
     /// Newton with a central-difference Jacobian on (v0, u0).
@@ -235,7 +251,10 @@ fn helical_tendon_matches_an_independent_integration() {
             worst = worst.max((st.p_m - y.p).norm());
         }
         let tip = path.last().expect("tip").1.p;
-        eprintln!("helix {rate_deg_per_m:.0}°/m, τ = {tension_n} N: tip {tip:?}, max |p − oracle| = {worst:.3e} m ({:.2e} L)", worst / l);
+        eprintln!(
+            "helix {rate_deg_per_m:.0}°/m, τ = {tension_n} N: tip {tip:?}, max |p − oracle| = {worst:.3e} m ({:.2e} L)",
+            worst / l
+        );
         // Genuinely three-dimensional: the tip leaves the plane of the tendon's start.
         assert!(tip.norm() > 0.1 * l);
         assert!(worst < 1e-6 * l, "{worst} m");
@@ -263,9 +282,19 @@ fn tendon_robot_is_in_equilibrium() {
         pl(0.6 * l, [0.0, 0.03, 0.0], Frame::Local),
         pl(0.2, [-0.02, 0.0, 0.04], Frame::Global),
     ];
-    let gravity = DistributedLoad::uniform(0.0, l, Vector3::new(0.0, 0.0, -9.81 * rod.mass_per_length_kg_m().unwrap_or(0.0)), Frame::Global);
-    let tip = TipWrench { force_n: Vector3::new(0.01, 0.0, -0.02), moment_nm: Vector3::new(0.0, 1e-4, 0.0), frame: Frame::Global };
-    let loads = LoadSet::new(l, points, vec![gravity], tip).expect("loads").with_tendons(l, tendons.clone()).expect("tendons");
+    let gravity = DistributedLoad::uniform(
+        0.0,
+        l,
+        Vector3::new(0.0, 0.0, -9.81 * rod.mass_per_length_kg_m().unwrap_or(0.0)),
+        Frame::Global,
+    );
+    let tip = TipWrench {
+        force_n: Vector3::new(0.01, 0.0, -0.02),
+        moment_nm: Vector3::new(0.0, 1e-4, 0.0),
+        frame: Frame::Global,
+    };
+    let loads =
+        LoadSet::new(l, points, vec![gravity], tip).expect("loads").with_tendons(l, tendons.clone()).expect("tendons");
     let mut opts = ShootingOptions::new(&rod);
     opts.method = rod::Method::rk4_steps(l, 400);
     let sol = rod::solve_cantilever(&rod, &base, &loads, &opts).expect("shooting");
@@ -289,4 +318,54 @@ fn tendon_robot_is_in_equilibrium() {
     assert!(rn < 1e-9 && rm < 1e-9, "force {rn:e}, moment {rm:e}");
     // The tendons matter: without their pull the balance is off by about τ.
     assert!((st0.n_n - applied.total_force_n()).norm() > 0.5);
+}
+
+/// The shooting Jacobian ∂c/∂z with tendons (the stage system's linearisation T6, the
+/// terminations and kinks) against central differences of the tip conditions; loads as in the
+/// equilibrium test. The tangent is the linearised ODE integrated by the same RK4 steps, so it
+/// agrees with the discrete map's derivative to O(h⁴) (measured: 2.5e-5, 1.6e-6, 7e-8 at 100,
+/// 200, 400 steps for the helix at a far-from-equilibrium z), hence 400 steps here.
+#[test]
+fn shooting_jacobian_with_tendons_matches_central_differences() {
+    let rod = backbone();
+    let l = rod.length_m;
+    let base =
+        BasePose { position_m: Vector3::zeros(), rotation: so3::euler_xyz_to_matrix(&Vector3::new(0.2, -0.4, 0.3)) };
+    let tendons = vec![
+        Tendon { offset_m: 0.008, angle_rad: 1.49, angle_rate_rad_per_m: 3.0, tension_n: 2.5, end_s_m: l },
+        Tendon::straight(0.006, 3.6, 1.2, 0.6 * l),
+    ];
+    let pl = |s_m, f: [f64; 3], frame| PointLoad { s_m, force_n: Vector3::from(f), moment_nm: Vector3::zeros(), frame };
+    let gravity = DistributedLoad::uniform(0.0, l, Vector3::new(0.0, -0.05, 0.0), Frame::Global);
+    let cases = [
+        ("tendons alone", vec![], vec![]),
+        ("with gravity", vec![], vec![gravity]),
+        (
+            "with point loads",
+            vec![pl(0.1, [0.05, -0.02, 0.01], Frame::Global), pl(0.6 * l, [0.0, 0.03, 0.0], Frame::Local)],
+            vec![],
+        ),
+    ];
+    let method = rod::Method::rk4_steps(l, 400);
+    for (name, points, distributed) in cases {
+        let loads = LoadSet::new(l, points, distributed, TipWrench::default())
+            .expect("loads")
+            .with_tendons(l, tendons.clone())
+            .expect("tendons");
+        let z = rod::shooting::Vec6::new(0.1, -0.2, -3.5, 0.004, -0.01, 0.002);
+        let (_, jac) = rod::shooting::tip_residual_and_jacobian(&rod, &base, &loads, method, &z).expect("jacobian");
+        let mut worst: f64 = 0.0;
+        for j in 0..6 {
+            let h = 1e-6 * (1.0 + z[j].abs()) * if j < 3 { 1.0 } else { 0.01 };
+            let (mut zp, mut zm) = (z, z);
+            zp[j] += h;
+            zm[j] -= h;
+            let cp = rod::shooting::tip_residual(&rod, &base, &loads, method, &zp).expect("c");
+            let cm = rod::shooting::tip_residual(&rod, &base, &loads, method, &zm).expect("c");
+            let fd = (cp - cm) / (2.0 * h);
+            worst = worst.max((fd - jac.column(j)).norm() / jac.column(j).norm());
+        }
+        eprintln!("{name}: worst column of ∂c/∂z against central differences {worst:.2e}");
+        assert!(worst < 1e-6, "{name}: {worst:e}");
+    }
 }

@@ -166,6 +166,35 @@ struct SolverJson {
     elapsed_s: f64,
 }
 
+/// One tendon of `tendons` (issue 28): its routing, tension and pull on the base.
+#[derive(Serialize)]
+struct TendonJson {
+    offset_m: f64,
+    angle_deg: f64,
+    angle_rate_deg_per_m: f64,
+    tension_n: f64,
+    end_s_m: f64,
+    friction: f64,
+    /// −τ t(0): the tendon's part of the base force n(0) \[N\].
+    base_force_n: V3,
+    /// (R r(0)) × (−τ t(0)): its part of the base moment m(0) about p(0) [N·m].
+    base_moment_nm: V3,
+}
+
+/// The base wrench split into the external loads' and the tendons' parts (issue 28).
+#[derive(Serialize)]
+struct SplitJson {
+    /// Σ of the external loads (points, contacts, distributed, tip) \[N\]: what an estimate is
+    /// compared against (the same as `resultant`).
+    external_force_n: V3,
+    /// Their moment about p(0) [N·m].
+    external_moment_nm: V3,
+    /// Σ of the tendons' pulls at the base \[N\]; n(0) = external + tendons.
+    tendon_force_n: V3,
+    /// Σ of their moments about p(0) [N·m]; m(0) = external + tendons.
+    tendon_moment_nm: V3,
+}
+
 #[derive(Serialize)]
 struct TruthJson {
     scenario: String,
@@ -179,6 +208,12 @@ struct TruthJson {
     min_gap_m: Option<f64>,
     gravity: bool,
     resultant: ForceJson,
+    /// The tendons (absent without).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    tendons: Vec<TendonJson>,
+    /// The base wrench's external and tendon parts (absent without tendons).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    base_split: Option<SplitJson>,
     base: BaseJson,
     tip: TipJson,
     observation: ObservationJson,
@@ -211,6 +246,8 @@ fn truth_doc(scenario: &Scenario, truth: &GroundTruth) -> TruthJson {
         min_gap_m: truth.min_gap_m.is_finite().then_some(truth.min_gap_m),
         gravity: scenario.gravity_enabled,
         resultant: ForceJson { force_n: arr(&total), magnitude_n: total.norm() },
+        tendons: tendons_json(scenario, truth),
+        base_split: split_json(scenario, truth),
         base: BaseJson {
             position_m: arr(&scenario.base.position_m),
             euler_xyz_rad: arr(&scenario.base_euler_xyz_rad),
@@ -225,6 +262,49 @@ fn truth_doc(scenario: &Scenario, truth: &GroundTruth) -> TruthJson {
         solver: solver_json(scenario, truth),
         engine: engine_json(truth),
     }
+}
+
+/// `tendons`: each tendon and its pull on the base, from the solved base state.
+fn tendons_json(scenario: &Scenario, truth: &GroundTruth) -> Vec<TendonJson> {
+    let Some(st0) = truth.shape.first() else { return Vec::new() };
+    truth
+        .loads
+        .tendons()
+        .iter()
+        .map(|t| {
+            let (f, m) = crate::rod::tendon::pull_at(&scenario.rod, t, st0);
+            TendonJson {
+                offset_m: t.offset_m,
+                angle_deg: t.angle_rad.to_degrees(),
+                angle_rate_deg_per_m: t.angle_rate_rad_per_m.to_degrees(),
+                tension_n: t.tension_n,
+                end_s_m: t.end_s_m,
+                friction: 0.0,
+                base_force_n: arr(&f),
+                base_moment_nm: arr(&m),
+            }
+        })
+        .collect()
+}
+
+/// `base_split`: the external loads' resultant and the tendons' pulls at the base.
+fn split_json(scenario: &Scenario, truth: &GroundTruth) -> Option<SplitJson> {
+    let st0 = truth.shape.first()?;
+    if truth.loads.tendons().is_empty() {
+        return None;
+    }
+    let (mut f, mut m) = (Vector3::zeros(), Vector3::zeros());
+    for t in truth.loads.tendons() {
+        let (ft, mt) = crate::rod::tendon::pull_at(&scenario.rod, t, st0);
+        f += ft;
+        m += mt;
+    }
+    Some(SplitJson {
+        external_force_n: arr(&truth.applied.total_force_n()),
+        external_moment_nm: arr(&truth.applied.total_moment_about_nm(&st0.p_m)),
+        tendon_force_n: arr(&f),
+        tendon_moment_nm: arr(&m),
+    })
 }
 
 /// Pretty JSON and a final newline.
@@ -290,8 +370,13 @@ fn loads_json(scenario: &Scenario, truth: &GroundTruth, contacts: &[ContactJson]
         .point_loads()
         .iter()
         .zip(&truth.applied.points)
-        .map(|(pl, ap)| LoadJson {
-            kind: "point",
+        .enumerate()
+        .map(|(i, (pl, ap))| LoadJson {
+            kind: if i + scenario.disc_loads >= truth.loads.point_loads().len() && scenario.disc_loads > 0 {
+                "disc"
+            } else {
+                "point"
+            },
             s_m: ap.s_m,
             position_m: arr(&ap.position_m),
             force_n: arr(&ap.force_n),

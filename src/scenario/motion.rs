@@ -163,6 +163,7 @@ impl Scenario {
         }
         let points = points.into_iter().zip(keep).filter_map(|(p, k)| k.then_some(p)).collect();
         let loads = LoadSet::new(self.rod.length_m, points, base.distributed_loads().to_vec(), *base.tip())
+            .and_then(|l| l.with_tendons(self.rod.length_m, base.tendons().to_vec()))
             .map_err(|e| ScenarioError::Parse { path: self.path.clone(), message: format!("frame {f}: {e}") })?;
         sc.loads_without_gravity = loads;
         Ok(sc.with_gravity(self.gravity_enabled))

@@ -670,7 +670,8 @@ impl FitProblem {
                 frame: Frame::Local,
             });
         }
-        let loads = LoadSet::new(l, points, self.known.distributed_loads().to_vec(), *self.known.tip())?;
+        let loads = LoadSet::new(l, points, self.known.distributed_loads().to_vec(), *self.known.tip())?
+            .with_tendons(l, self.known.tendons().to_vec())?;
         Ok(match layout.model {
             ModelKind::Fourier { order } => loads.with_series(FourierSeries {
                 order,

@@ -314,7 +314,8 @@ impl<'a> RodOde<'a> {
             &kin.r.tr_mul(&state::m(y)),
             &tk.f_ext_b,
         );
-        let (x, e) = tendon::stage_jacobian(self.loads.tendons(), self.load_factor, tk.at.0, tk.at.1, &st, &tk.f_dead_b)?;
+        let (x, e) =
+            tendon::stage_jacobian(self.loads.tendons(), self.load_factor, tk.at.0, tk.at.1, &st, &tk.f_dead_b)?;
         Some(TendonJacobian { x, e, force_b: tk.loads.force_b, moment_b: tk.loads.moment_b })
     }
 
@@ -631,7 +632,8 @@ impl<'a> RodOde<'a> {
         let through = |i: usize| self.loads.tendon_breakpoint(i) > k && tendons[i].tension_n > 0.0;
         let kinks = (0..state::DIM).any(|i| y[i].to_bits() != y_minus[i].to_bits()) && (0..tendons.len()).any(through);
         for j in 0..d.ncols() {
-            let block = |b: Block| Vector3::new(d_minus[(b.row(), j)], d_minus[(b.row() + 1, j)], d_minus[(b.row() + 2, j)]);
+            let block =
+                |b: Block| Vector3::new(d_minus[(b.row(), j)], d_minus[(b.row() + 1, j)], d_minus[(b.row() + 2, j)]);
             let (dth, dn_m, dm_m) = (block(Block::Theta), block(Block::N), block(Block::M));
             let mut col = d.column_mut(j);
             for (i, t) in tendons.iter().enumerate() {
@@ -715,7 +717,8 @@ impl<'a> RodOde<'a> {
                 col += rate;
             }
         }
-        let before = (!self.loads.tendons().is_empty()).then(|| (*y, nalgebra::DMatrix::from_iterator(state::TDIM, d.ncols(), d.iter().copied())));
+        let before = (!self.loads.tendons().is_empty())
+            .then(|| (*y, nalgebra::DMatrix::from_iterator(state::TDIM, d.ncols(), d.iter().copied())));
         let r = so3::quat_to_matrix(&state::q(y));
         let lam = self.load_factor;
         let follower = jmp.force_local_n != Vector3::zeros() || jmp.moment_local_nm != Vector3::zeros();

@@ -366,7 +366,8 @@ impl LoadSet {
         for t in &tendons {
             t.check(length_m)?;
         }
-        let mut out = Self::assemble(self.point.clone(), self.distributed.clone(), self.contacts.clone(), self.tip, tendons)?;
+        let mut out =
+            Self::assemble(self.point.clone(), self.distributed.clone(), self.contacts.clone(), self.tip, tendons)?;
         out.series = self.series.clone();
         Ok(out)
     }

@@ -24,6 +24,8 @@
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
 
+use super::section::Rod;
+use super::state::RodState;
 use crate::error::RodError;
 
 /// Most tendons on one rod.
@@ -78,7 +80,8 @@ impl Tendon {
 
     /// Check the tendon on a rod of length `length_m`.
     pub fn check(&self, length_m: f64) -> Result<(), RodError> {
-        let finite = |name: &'static str, v: f64| if v.is_finite() { Ok(()) } else { Err(RodError::NotFinite { name }) };
+        let finite =
+            |name: &'static str, v: f64| if v.is_finite() { Ok(()) } else { Err(RodError::NotFinite { name }) };
         finite("tendon.offset_m", self.offset_m)?;
         finite("tendon.angle_rad", self.angle_rad)?;
         finite("tendon.angle_rate_rad_per_m", self.angle_rate_rad_per_m)?;
@@ -181,7 +184,13 @@ fn system(locals: &[Local], st: &StageState) -> (Matrix6<f64>, Vector6<f64>) {
     (m, d)
 }
 
-fn locals_at(tendons: &[Tendon], lam: f64, s: f64, s_mid: f64, st: &StageState) -> ([Option<Local>; MAX_TENDONS], usize) {
+fn locals_at(
+    tendons: &[Tendon],
+    lam: f64,
+    s: f64,
+    s_mid: f64,
+    st: &StageState,
+) -> ([Option<Local>; MAX_TENDONS], usize) {
     let mut out = [None; MAX_TENDONS];
     let mut k = 0;
     for t in active(tendons, s_mid).take(MAX_TENDONS) {
@@ -214,7 +223,13 @@ fn flat(ls: &[Option<Local>; MAX_TENDONS], k: usize) -> ([Local; MAX_TENDONS], u
 /// Solve (T5) at one stage and return the tendon loads; `None` if no tendon is active or the
 /// system is singular (then the caller sees NaN through the tendon-free path: not reached for
 /// tensions below the axial stiffness).
-pub(crate) fn stage_loads(tendons: &[Tendon], lam: f64, s: f64, s_mid: f64, st: &StageState) -> Option<StageTendonLoads> {
+pub(crate) fn stage_loads(
+    tendons: &[Tendon],
+    lam: f64,
+    s: f64,
+    s_mid: f64,
+    st: &StageState,
+) -> Option<StageTendonLoads> {
     let (ls, k) = locals_at(tendons, lam, s, s_mid, st);
     if k == 0 {
         return None;
@@ -321,11 +336,28 @@ pub(crate) fn stage_jacobian(
 
 /// A tendon's world unit tangent t = R h at a state with strains v, u (T1), at arc length s.
 #[inline]
-pub(crate) fn unit_tangent_b(t: &Tendon, s: f64, v: &Vector3<f64>, u: &Vector3<f64>) -> (Vector3<f64>, f64, Vector3<f64>) {
+pub(crate) fn unit_tangent_b(
+    t: &Tendon,
+    s: f64,
+    v: &Vector3<f64>,
+    u: &Vector3<f64>,
+) -> (Vector3<f64>, f64, Vector3<f64>) {
     let rt = t.route(s);
     let p_dot = v + u.cross(&rt.r) + rt.r_s;
     let len = p_dot.norm();
     (p_dot / len, len, rt.r)
+}
+
+/// Tendon `t`'s pull on the rod at the section of `st`: −τ t(s), acting at p + R r(s), and its
+/// moment about p(s), with t from the section's strains (eq. 4, T1). At s = 0 this is the
+/// tendon's part of the base wrench: n(0) = Σ F_ext + Σ_i pull_i, m(0) = M_ext(p0) + Σ_i moment_i (T9).
+pub fn pull_at(rod: &Rod, t: &Tendon, st: &RodState) -> (Vector3<f64>, Vector3<f64>) {
+    let k = rod.stiffness();
+    let v = st.r.tr_mul(&st.n_n).component_mul(&k.k_se_inv) + Vector3::z();
+    let u = st.r.tr_mul(&st.m_nm).component_mul(&k.k_bt_inv) + rod.precurvature_rad_per_m;
+    let (h, _, r) = unit_tangent_b(t, st.s_m, &v, &u);
+    let f = -t.tension_n * (st.r * h);
+    (f, (st.r * r).cross(&f))
 }
 
 /// The paper's explicit form of f_i (body frame): −τ (ṗ^×)² p̈ / |ṗ|³ with p̈ from (T3), given
@@ -386,7 +418,8 @@ mod tests {
         let ts = tendons();
         let (s, s_mid) = (0.1, 0.1);
         let out = stage_loads(&ts, 1.0, s, s_mid, &st).expect("active");
-        let (vs, us) = (out.strain_rates.fixed_rows::<3>(0).into_owned(), out.strain_rates.fixed_rows::<3>(3).into_owned());
+        let (vs, us) =
+            (out.strain_rates.fixed_rows::<3>(0).into_owned(), out.strain_rates.fixed_rows::<3>(3).into_owned());
         let force = |vs: &Vector3<f64>, us: &Vector3<f64>| -> (Vector3<f64>, Vector3<f64>) {
             let mut f = Vector3::zeros();
             let mut l = Vector3::zeros();

@@ -1,0 +1,84 @@
+//! Issue 28: tendons as known loads in the estimator. A tendon robot (scenarios/tendon/,
+//! one straight tendon at 1.5 N, ten discs, one external force of 0.15 N at 0.17 m) observed at
+//! 11 points with 1 mm noise: with the tendon known, the fit finds one force where it is, as
+//! large as it is (within 3 of its own σ); estimated as if the tendon were not there, the same
+//! shapes are explained by a force elsewhere and a clamp turned by degrees.
+
+use std::path::Path;
+
+use rodload::rod::LoadSet;
+use rodload::scenario::Scenario;
+use rodload::trial::truth_forces;
+use rodload::truth;
+use rodload_estimate::{Estimator, Model};
+
+fn scenario(rel: &str) -> Scenario {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(rel);
+    Scenario::from_path(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+#[test]
+fn known_tendon_recovers_the_external_force() {
+    let sc = scenario("tendon/one_straight.toml");
+    let gt = truth::solve(&sc).expect("solves");
+    let truth_loads = truth_forces(&gt);
+    // The disc weights are known loads, not among the true unknowns.
+    assert_eq!(truth_loads.len(), 1);
+    let (s_true, f_true) = (truth_loads[0].s_m, truth_loads[0].force_n.norm());
+    let setup = sc.fit_setup(false).expect("setup");
+    assert_eq!(setup.known.tendons().len(), 1);
+    assert_eq!(setup.known.point_loads().len(), 10, "the discs' weights are known");
+    let mut right = 0;
+    let seeds = 1..=6u64;
+    let mut without_tendon_tilt = f64::INFINITY;
+    for seed in seeds.clone() {
+        let mut spec = sc.observation;
+        spec.seed = seed;
+        let obs = truth::observe(&sc, &gt, &spec).expect("observes");
+        let e = Estimator::from_setup(setup.clone()).estimate(&obs.points_m, &Model::dirac()).expect("estimates");
+        assert!(e.converged, "seed {seed}");
+        if e.terms == 1 {
+            let l = &e.loads[0];
+            let (s_sd, f_sd) = (l.s_sd_m.expect("σ_s"), l.magnitude_sd_n.expect("σ_F"));
+            eprintln!(
+                "seed {seed}: s = {:.1} ± {:.1} mm (true {:.1}), |F| = {:.3} ± {:.3} N (true {f_true:.3}), RMS {:.2} mm",
+                1e3 * l.s_m,
+                1e3 * s_sd,
+                1e3 * s_true,
+                l.magnitude_n,
+                f_sd,
+                1e3 * e.rms_m
+            );
+            assert!((l.s_m - s_true).abs() < 3.0 * s_sd, "seed {seed}: s {} vs {s_true}", l.s_m);
+            assert!((l.magnitude_n - f_true).abs() < 3.0 * f_sd, "seed {seed}: |F| {} vs {f_true}", l.magnitude_n);
+            right += 1;
+        } else {
+            eprintln!("seed {seed}: {} forces", e.terms);
+        }
+        // The contrast: the same points with the tendon unknown (only gravity and the discs).
+        let mut blind = setup.clone();
+        blind.known = LoadSet::new(
+            sc.rod.length_m,
+            setup.known.point_loads().to_vec(),
+            setup.known.distributed_loads().to_vec(),
+            *setup.known.tip(),
+        )
+        .expect("loads");
+        let b = Estimator::from_setup(blind).estimate(&obs.points_m, &Model::dirac()).expect("estimates");
+        let tilt = b.base.rotation.column(2).angle(&nalgebra::Vector3::z()).to_degrees();
+        let off = b.loads.iter().map(|l| (l.s_m - s_true).abs()).fold(f64::INFINITY, f64::min);
+        eprintln!(
+            "seed {seed} without the tendon: {} forces, nearest {:.0} mm off, base tilted {tilt:.1}°, RMS {:.2} mm ({:.1} × the fit with it)",
+            b.terms,
+            1e3 * off,
+            1e3 * b.rms_m,
+            b.rms_m / e.rms_m
+        );
+        // Visibly wrong: the wrong count, a force far from the true one, or a much worse fit;
+        // and the clamp's registration turned to absorb the tendon's bend.
+        assert!(b.terms != 1 || off > 0.05 || b.rms_m > 1.5 * e.rms_m, "seed {seed}: {b:?}");
+        without_tendon_tilt = without_tendon_tilt.min(tilt);
+    }
+    assert!(right >= 5, "{right} of 6 seeds found one force");
+    assert!(without_tendon_tilt > 3.0, "{without_tendon_tilt}°");
+}
