@@ -23,6 +23,62 @@ pub(super) struct EstimateBaseJson {
     moment_nm: V3,
 }
 
+/// One known tendon of an estimate's `tendons` (issue 28): its routing and tension, and its pull
+/// on the fitted rod's base (−τ t(0) at R r(0), from the fitted base state).
+#[derive(Serialize)]
+pub(super) struct TendonEstimateJson {
+    offset_m: f64,
+    angle_deg: f64,
+    angle_rate_deg_per_m: f64,
+    tension_n: f64,
+    end_s_m: f64,
+    /// Its part of the base force n(0) \[N\].
+    base_force_n: V3,
+    /// Its part of the base moment m(0) about p(0) [N·m].
+    base_moment_nm: V3,
+}
+
+/// The base wrench without the tendons' pulls: what the external loads carry into the clamp
+/// (n(0) = external + Σ tendons, the same for m(0) about p(0)).
+#[derive(Serialize)]
+pub(super) struct ExternalBaseJson {
+    force_n: V3,
+    moment_nm: V3,
+}
+
+/// `tendons` and `external_base` of an estimate's JSON (both absent without tendons).
+pub(super) fn tendons_json(
+    problem: &crate::estimate::problem::FitProblem,
+    layout: &crate::estimate::layout::ParamLayout,
+    globals: &nalgebra::DVector<f64>,
+    ev: &crate::estimate::problem::Evaluation,
+) -> (Vec<TendonEstimateJson>, Option<ExternalBaseJson>) {
+    let tendons = problem.known.tendons();
+    if tendons.is_empty() {
+        return (Vec::new(), None);
+    }
+    let st0 = crate::rod::RodState::from_y(0.0, &problem.initial_state(layout, globals, &ev.z));
+    let (mut f, mut m) = (st0.n_n, st0.m_nm);
+    let each = tendons
+        .iter()
+        .map(|t| {
+            let (ft, mt) = crate::rod::tendon::pull_at(&problem.rod, t, &st0);
+            f -= ft;
+            m -= mt;
+            TendonEstimateJson {
+                offset_m: t.offset_m,
+                angle_deg: t.angle_rad.to_degrees(),
+                angle_rate_deg_per_m: t.angle_rate_rad_per_m.to_degrees(),
+                tension_n: t.tension_n,
+                end_s_m: t.end_s_m,
+                base_force_n: arr(&ft),
+                base_moment_nm: arr(&mt),
+            }
+        })
+        .collect();
+    (each, Some(ExternalBaseJson { force_n: arr(&f), moment_nm: arr(&m) }))
+}
+
 /// The keys every estimate starts with.
 #[derive(Serialize)]
 pub(super) struct FitHeaderJson {
@@ -248,6 +304,12 @@ struct EstimateJson<'a> {
     loads: Vec<EstimatedLoadJson>,
     resultant: ForceJson,
     base: EstimateBaseJson,
+    /// The known tendons and their pulls on the base (absent without tendons; issue 28).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    tendons: Vec<TendonEstimateJson>,
+    /// The base wrench less the tendons' pulls (absent without tendons).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    external_base: Option<ExternalBaseJson>,
     /// Fitted arc length of every observed point \[m\].
     point_s_m: Vec<f64>,
     conditioning: Option<ConditioningJson>,
@@ -351,6 +413,7 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
     let l = e.problem.rod.length_m;
     let h = e.problem.observed.spacing_m(l);
     let nominal = e.problem.observed.nominal_s_m(l);
+    let (tendons, external_base) = tendons_json(e.problem, &fit.layout, &fit.params.globals, ev);
     let mut header =
         FitHeaderJson::new("dirac", fit.forces.len(), &fit.report, e.converged, e.elapsed_s, e.noise_rms_m, e.adequacy);
     header.selection = e.selection.cloned();
@@ -374,6 +437,8 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
             .collect(),
         resultant: ForceJson { force_n: arr(&total), magnitude_n: total.norm() },
         base: fitted_base_json(e.problem, &fit.layout, &fit.params.globals, ev),
+        tendons,
+        external_base,
         point_s_m: (0..nominal.len())
             .map(|i| crate::estimate::layout::s_of_alpha(nominal[i], fit.params.alpha[i], h, l).0)
             .collect(),

@@ -3,7 +3,10 @@
 
 use serde::Serialize;
 
-use super::estimate::{ConditioningJson, EstimateBaseJson, FitHeaderJson, conditioning_json, fitted_base_json};
+use super::estimate::{
+    ConditioningJson, EstimateBaseJson, ExternalBaseJson, FitHeaderJson, TendonEstimateJson, conditioning_json,
+    fitted_base_json, tendons_json,
+};
 use super::lobes::{SIGNIFICANT_FRACTION, SIGNIFICANT_Z, lobe_sd_n, significant_lobes};
 use super::{ForceJson, V3, arr};
 
@@ -52,6 +55,12 @@ struct FourierJson<'a> {
     lobes: Vec<PeakJson>,
     resultant: ForceJson,
     base: EstimateBaseJson,
+    /// The known tendons and their pulls on the base (absent without tendons; issue 28).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    tendons: Vec<TendonEstimateJson>,
+    /// The base wrench less the tendons' pulls (absent without tendons).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    external_base: Option<ExternalBaseJson>,
     distribution: Vec<SampleJson>,
     /// The 4N + 2 coefficients in the order of eq. (9) [N/m].
     coefficients: Vec<f64>,
@@ -125,6 +134,8 @@ pub fn fourier_json(e: &FourierSummary) -> Result<String, serde_json::Error> {
         lobes: (0..fit.peaks.len()).map(peak_json).collect(),
         resultant: ForceJson { force_n: arr(&fit.resultant_n), magnitude_n: fit.resultant_n.norm() },
         base: fitted_base_json(problem, &fit.layout, &fit.params.globals, ev),
+        tendons: tendons_json(problem, &fit.layout, &fit.params.globals, ev).0,
+        external_base: tendons_json(problem, &fit.layout, &fit.params.globals, ev).1,
         distribution: fit.distribution.iter().map(|(s, f)| SampleJson { s_m: *s, f_n_per_m: arr(f) }).collect(),
         coefficients: fit
             .params

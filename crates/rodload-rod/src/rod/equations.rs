@@ -314,8 +314,15 @@ impl<'a> RodOde<'a> {
             &kin.r.tr_mul(&state::m(y)),
             &tk.f_ext_b,
         );
-        let (x, e) =
-            tendon::stage_jacobian(self.loads.tendons(), self.load_factor, tk.at.0, tk.at.1, &st, &tk.f_dead_b)?;
+        let (x, e) = tendon::stage_jacobian(
+            self.loads.tendons(),
+            self.load_factor,
+            tk.at.0,
+            tk.at.1,
+            &st,
+            &tk.f_dead_b,
+            &tk.loads.strain_rates,
+        )?;
         Some(TendonJacobian { x, e, force_b: tk.loads.force_b, moment_b: tk.loads.moment_b })
     }
 
@@ -592,29 +599,41 @@ impl<'a> RodOde<'a> {
         }
     }
 
-    /// The variation of a tendon's world unit tangent t = R h at state `y` for the tangent
-    /// column (δθ, δn, δm): δt = R (δθ × h + P̂ δṗ/|ṗ|), δṗ = δv + δu × r (T1).
-    fn tendon_tangent_variation(
+    /// A tendon's world unit tangent t = R h at state `y` and its variation as a linear map of
+    /// the tangent column's (δθ, δn, δm), δt = D (δθ; δn; δm), from δt = R (δθ × h + P̂ δṗ/|ṗ|),
+    /// δṗ = δv + δu × r, δv = K_se⁻¹ (n_b × δθ + Rᵀδn), δu = K_bt⁻¹ (m_b × δθ + Rᵀδm) (T1, eq. 4).
+    /// Also r(s).
+    fn tendon_tangent_map(
         &self,
         t: &super::tendon::Tendon,
         s: f64,
         r: &Matrix3<f64>,
         y: &Y,
-        dth: &Vector3<f64>,
-        dn: &Vector3<f64>,
-        dm: &Vector3<f64>,
-    ) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+    ) -> (Vector3<f64>, nalgebra::SMatrix<f64, 3, 9>, Vector3<f64>) {
         let [v, u, n_b, m_b] = self.strains(r, y);
         let (h, len, rr) = tendon::unit_tangent_b(t, s, &v, &u);
-        let dv = (n_b.cross(dth) + r.tr_mul(dn)).component_mul(&self.stiffness.k_se_inv);
-        let du = (m_b.cross(dth) + r.tr_mul(dm)).component_mul(&self.stiffness.k_bt_inv);
-        let dpd = dv + du.cross(&rr);
-        let dh = (dpd - h * h.dot(&dpd)) / len;
-        (r * h, r * (dth.cross(&h) + dh), rr)
+        let kse = Matrix3::from_diagonal(&self.stiffness.k_se_inv);
+        let kbt = Matrix3::from_diagonal(&self.stiffness.k_bt_inv);
+        let proj = (Matrix3::identity() - h * h.transpose()) / len;
+        let rh = rr.cross_matrix();
+        // δṗ = K_se⁻¹ hat(n_b) δθ + K_se⁻¹ Rᵀ δn − hat(r) K_bt⁻¹ hat(m_b) δθ − hat(r) K_bt⁻¹ Rᵀ δm.
+        let d_theta = r * (-h.cross_matrix() + proj * (kse * n_b.cross_matrix() - rh * kbt * m_b.cross_matrix()));
+        let d_n = r * proj * kse * r.transpose();
+        let d_m = -(r * proj * rh * kbt * r.transpose());
+        let mut d = nalgebra::SMatrix::<f64, 3, 9>::zeros();
+        d.fixed_columns_mut::<3>(0).copy_from(&d_theta);
+        d.fixed_columns_mut::<3>(3).copy_from(&d_n);
+        d.fixed_columns_mut::<3>(6).copy_from(&d_m);
+        (r * h, d, rr)
     }
 
     /// The tangent of [`RodOde::apply_tendon_jump`]: `d_minus` the columns before the jump,
     /// `d` after the external jump's linearisation (updated in place); `y_minus`, `y` the states.
+    ///
+    /// A termination adds δF = −λτ D⁻ x⁻ and δL = hat(F) R hat(r) δθ + hat(R r) δF (x = (δθ, δn,
+    /// δm), D from [`RodOde::tendon_tangent_map`]). A kink's δP = λτ (D⁺ x⁺ − D⁻ x⁻) depends on
+    /// the columns after the jump: with w = (δn⁺, δm⁺), A w = b with
+    /// A = I + Σ [λτ D⁺_n, λτ D⁺_m; hat(R r) λτ D⁺_n, hat(R r) λτ D⁺_m] (one 6 × 6 solve per jump).
     fn apply_tendon_jump_tangent<C: Dim, S2>(
         &self,
         k: usize,
@@ -630,44 +649,97 @@ impl<'a> RodOde<'a> {
         let r = so3::quat_to_matrix(&state::q(y_minus));
         let tendons = self.loads.tendons();
         let through = |i: usize| self.loads.tendon_breakpoint(i) > k && tendons[i].tension_n > 0.0;
+        let ending = |i: usize| self.loads.tendon_breakpoint(i) == k && tendons[i].tension_n > 0.0;
         let kinks = (0..state::DIM).any(|i| y[i].to_bits() != y_minus[i].to_bits()) && (0..tendons.len()).any(through);
-        for j in 0..d.ncols() {
-            let block =
-                |b: Block| Vector3::new(d_minus[(b.row(), j)], d_minus[(b.row() + 1, j)], d_minus[(b.row() + 2, j)]);
-            let (dth, dn_m, dm_m) = (block(Block::Theta), block(Block::N), block(Block::M));
-            let mut col = d.column_mut(j);
-            for (i, t) in tendons.iter().enumerate() {
-                if self.loads.tendon_breakpoint(i) == k && t.tension_n > 0.0 {
-                    let (tw, dt, rr) = self.tendon_tangent_variation(t, s, &r, y_minus, &dth, &dn_m, &dm_m);
-                    let tau = lam * t.tension_n;
-                    let (f, df) = (-tau * tw, -tau * dt);
-                    let dmo = (r * dth.cross(&rr)).cross(&f) + (r * rr).cross(&df);
-                    state::add_to_tangent_block(&mut col, Block::N, &(-df));
-                    state::add_to_tangent_block(&mut col, Block::M, &(-dmo));
-                }
-            }
-            if !kinks {
+        // Per tendon: λτ, t⁻, D⁻, R r, and for a kink t⁺ and D⁺.
+        struct Map {
+            tau: f64,
+            t_minus: Vector3<f64>,
+            d_minus: nalgebra::SMatrix<f64, 3, 9>,
+            rr_w: Vector3<f64>,
+            rh_r: Matrix3<f64>,
+            plus: Option<(Vector3<f64>, nalgebra::SMatrix<f64, 3, 9>)>,
+            ends: bool,
+        }
+        let mut maps = Vec::new();
+        for (i, t) in tendons.iter().enumerate() {
+            if !(ending(i) || (kinks && through(i))) {
                 continue;
             }
-            let ext = (state::tangent_block(&col, Block::N), state::tangent_block(&col, Block::M));
-            let (mut dn_p, mut dm_p) = ext;
-            for _ in 0..KINK_ITERATIONS {
-                let (mut nn, mut mm) = ext;
-                for (i, t) in tendons.iter().enumerate() {
-                    if through(i) {
-                        let tau = lam * t.tension_n;
-                        let (tm, dtm, rr) = self.tendon_tangent_variation(t, s, &r, y_minus, &dth, &dn_m, &dm_m);
-                        let (tp, dtp, _) = self.tendon_tangent_variation(t, s, &r, y, &dth, &dn_p, &dm_p);
-                        let (p, dp) = (tau * (tp - tm), tau * (dtp - dtm));
-                        nn -= dp;
-                        mm -= (r * dth.cross(&rr)).cross(&p) + (r * rr).cross(&dp);
-                    }
-                }
-                (dn_p, dm_p) = (nn, mm);
+            let (t_minus, dm, rr) = self.tendon_tangent_map(t, s, &r, y_minus);
+            let plus = (!ending(i)).then(|| {
+                let (tp, dp, _) = self.tendon_tangent_map(t, s, &r, y);
+                (tp, dp)
+            });
+            maps.push(Map {
+                tau: lam * t.tension_n,
+                t_minus,
+                d_minus: dm,
+                rr_w: r * rr,
+                rh_r: r * rr.cross_matrix(),
+                plus,
+                ends: ending(i),
+            });
+        }
+        if maps.is_empty() {
+            return;
+        }
+        let mut a = nalgebra::Matrix6::<f64>::identity();
+        for m in &maps {
+            if let Some((_, dp)) = &m.plus {
+                let (dn, dmm) = (dp.fixed_columns::<3>(3) * m.tau, dp.fixed_columns::<3>(6) * m.tau);
+                let hr = m.rr_w.cross_matrix();
+                let mut b = a.fixed_view_mut::<3, 3>(0, 0);
+                b += dn;
+                let mut b = a.fixed_view_mut::<3, 3>(0, 3);
+                b += dmm;
+                let mut b = a.fixed_view_mut::<3, 3>(3, 0);
+                b += hr * dn;
+                let mut b = a.fixed_view_mut::<3, 3>(3, 3);
+                b += hr * dmm;
             }
+        }
+        let lu = kinks.then(|| a.lu());
+        for j in 0..d.ncols() {
+            let mut x_minus = SVector::<f64, 9>::zeros();
+            for (b, blk) in [Block::Theta, Block::N, Block::M].into_iter().enumerate() {
+                for c in 0..3 {
+                    x_minus[3 * b + c] = d_minus[(blk.row() + c, j)];
+                }
+            }
+            let dth = x_minus.fixed_rows::<3>(0).into_owned();
+            let mut col = d.column_mut(j);
+            let mut b_n = state::tangent_block(&col, Block::N);
+            let mut b_m = state::tangent_block(&col, Block::M);
+            for m in &maps {
+                let dt_minus = m.d_minus * x_minus;
+                match &m.plus {
+                    None if m.ends => {
+                        let (f, df) = (-m.tau * m.t_minus, -m.tau * dt_minus);
+                        b_n -= df;
+                        b_m -= f.cross_matrix() * m.rh_r * dth + m.rr_w.cross(&df);
+                    }
+                    Some((t_plus, dp)) => {
+                        // The parts of δP that do not depend on w, and P's moment lever term.
+                        let p = m.tau * (t_plus - m.t_minus);
+                        let known = m.tau * (dp.fixed_columns::<3>(0) * dth - dt_minus);
+                        b_n -= known;
+                        b_m -= p.cross_matrix() * m.rh_r * dth + m.rr_w.cross(&known);
+                    }
+                    None => {}
+                }
+            }
+            let (n_new, m_new) = match &lu {
+                Some(lu) => {
+                    let w =
+                        lu.solve(&nalgebra::Vector6::new(b_n.x, b_n.y, b_n.z, b_m.x, b_m.y, b_m.z)).unwrap_or_default();
+                    (Vector3::new(w[0], w[1], w[2]), Vector3::new(w[3], w[4], w[5]))
+                }
+                None => (b_n, b_m),
+            };
             let (n0, m0) = (state::tangent_block(&col, Block::N), state::tangent_block(&col, Block::M));
-            state::add_to_tangent_block(&mut col, Block::N, &(dn_p - n0));
-            state::add_to_tangent_block(&mut col, Block::M, &(dm_p - m0));
+            state::add_to_tangent_block(&mut col, Block::N, &(n_new - n0));
+            state::add_to_tangent_block(&mut col, Block::M, &(m_new - m0));
         }
     }
 

@@ -149,80 +149,72 @@ pub struct StageTendonLoads {
     pub strain_rates: Vector6<f64>,
 }
 
-/// The active tendons at a stage: those with s_mid < ℓ_i, their tensions scaled by `lam`.
-pub(crate) fn active(tendons: &[Tendon], s_mid: f64) -> impl Iterator<Item = &Tendon> {
-    tendons.iter().filter(move |t| s_mid < t.end_s_m && t.tension_n > 0.0)
+/// The active tendons at a stage: those with s_mid < ℓ_i and a tension, as [`Local`]s with the
+/// tensions scaled by `lam`.
+fn active<'a>(
+    tendons: &'a [Tendon],
+    lam: f64,
+    s: f64,
+    s_mid: f64,
+    st: &'a StageState,
+) -> impl Iterator<Item = Local> + 'a {
+    tendons
+        .iter()
+        .filter(move |t| s_mid < t.end_s_m && t.tension_n > 0.0)
+        .map(move |t| local(t, lam * t.tension_n, s, &st.v, &st.u))
 }
 
-/// Assemble the matrix M and right-hand side d of (T5).
-fn system(locals: &[Local], st: &StageState) -> (Matrix6<f64>, Vector6<f64>) {
-    let mut m = Matrix6::zeros();
-    for k in 0..3 {
-        m[(k, k)] = st.k_se[k];
-        m[(k + 3, k + 3)] = st.k_bt[k];
-    }
-    let mut dv = -st.u.cross(&st.n_b) - st.f_ext_b;
-    let mut du = -st.u.cross(&st.m_b) - st.v.cross(&st.n_b);
-    for l in locals {
-        let rh = l.r.cross_matrix();
-        let a = l.p * l.c;
-        dv -= a;
-        du -= rh * a;
-        let pr = l.p * rh;
-        let mut blk = m.fixed_view_mut::<3, 3>(0, 0);
-        blk += l.p;
-        let mut blk = m.fixed_view_mut::<3, 3>(0, 3);
-        blk -= pr;
-        let mut blk = m.fixed_view_mut::<3, 3>(3, 0);
-        blk += rh * l.p;
-        let mut blk = m.fixed_view_mut::<3, 3>(3, 3);
-        blk -= rh * pr;
-    }
-    let mut d = Vector6::zeros();
-    d.fixed_rows_mut::<3>(0).copy_from(&dv);
-    d.fixed_rows_mut::<3>(3).copy_from(&du);
-    (m, d)
-}
-
-fn locals_at(
+/// The tendons' part of (T5): M − diag(K) = Σ Qᵢᵀ P_i Qᵢ with Qᵢ = [I, −r̂_i] (so M is symmetric
+/// and positive definite: A = Σ P_i, G = Bᵀ = −Σ P_i r̂_i, H = −Σ r̂_i P_i r̂_i), and
+/// Σ [a_i; r̂_i a_i], a_i = P_i c_i. `None` if no tendon is active.
+fn tendon_blocks(
     tendons: &[Tendon],
     lam: f64,
     s: f64,
     s_mid: f64,
     st: &StageState,
-) -> ([Option<Local>; MAX_TENDONS], usize) {
-    let mut out = [None; MAX_TENDONS];
-    let mut k = 0;
-    for t in active(tendons, s_mid).take(MAX_TENDONS) {
-        out[k] = Some(local(t, lam * t.tension_n, s, &st.v, &st.u));
-        k += 1;
+) -> Option<(Matrix6<f64>, Vector6<f64>)> {
+    let mut m = Matrix6::zeros();
+    let mut a = Vector6::zeros();
+    let mut any = false;
+    for l in active(tendons, lam, s, s_mid, st) {
+        any = true;
+        let rh = l.r.cross_matrix();
+        let ai = l.p * l.c;
+        let pr = l.p * rh;
+        let rp = rh * l.p;
+        let mut blk = m.fixed_view_mut::<3, 3>(0, 0);
+        blk += l.p;
+        let mut blk = m.fixed_view_mut::<3, 3>(0, 3);
+        blk -= pr;
+        let mut blk = m.fixed_view_mut::<3, 3>(3, 0);
+        blk += rp;
+        let mut blk = m.fixed_view_mut::<3, 3>(3, 3);
+        blk -= rp * rh;
+        let mut top = a.fixed_rows_mut::<3>(0);
+        top += ai;
+        let mut bottom = a.fixed_rows_mut::<3>(3);
+        bottom += rh * ai;
     }
-    (out, k)
+    any.then_some((m, a))
 }
 
-fn flat(ls: &[Option<Local>; MAX_TENDONS], k: usize) -> ([Local; MAX_TENDONS], usize) {
-    let zero = Local {
-        r: Vector3::zeros(),
-        r_s: Vector3::zeros(),
-        p_dot: Vector3::z(),
-        len: 1.0,
-        h: Vector3::z(),
-        p: Matrix3::zeros(),
-        c: Vector3::zeros(),
-        tau: 0.0,
-    };
-    let mut out = [zero; MAX_TENDONS];
-    for i in 0..k {
-        if let Some(l) = ls[i] {
-            out[i] = l;
-        }
+/// The full M = diag(K_se, K_bt) + (tendon part) and d of (T5).
+fn system(t: &Matrix6<f64>, a: &Vector6<f64>, st: &StageState) -> (Matrix6<f64>, Vector6<f64>) {
+    let mut m = *t;
+    for k in 0..3 {
+        m[(k, k)] += st.k_se[k];
+        m[(k + 3, k + 3)] += st.k_bt[k];
     }
-    (out, k)
+    let dv = -st.u.cross(&st.n_b) - st.f_ext_b;
+    let du = -st.u.cross(&st.m_b) - st.v.cross(&st.n_b);
+    let d = Vector6::new(dv.x, dv.y, dv.z, du.x, du.y, du.z) - a;
+    (m, d)
 }
 
-/// Solve (T5) at one stage and return the tendon loads; `None` if no tendon is active or the
-/// system is singular (then the caller sees NaN through the tendon-free path: not reached for
-/// tensions below the axial stiffness).
+/// Solve (T5) at one stage and return the tendon loads, (f_T, l_T) = Σ [a_i; r̂_i a_i] +
+/// (M − diag K) w; `None` if no tendon is active or M is not positive definite (a tension
+/// beyond what the section can carry).
 pub(crate) fn stage_loads(
     tendons: &[Tendon],
     lam: f64,
@@ -230,29 +222,21 @@ pub(crate) fn stage_loads(
     s_mid: f64,
     st: &StageState,
 ) -> Option<StageTendonLoads> {
-    let (ls, k) = locals_at(tendons, lam, s, s_mid, st);
-    if k == 0 {
-        return None;
-    }
-    let (ls, k) = flat(&ls, k);
-    let ls = &ls[..k];
-    let (m, d) = system(ls, st);
-    let w = m.lu().solve(&d).unwrap_or_else(|| Vector6::repeat(f64::NAN));
-    let (vs, us) = (w.fixed_rows::<3>(0).into_owned(), w.fixed_rows::<3>(3).into_owned());
-    let mut force_b = Vector3::zeros();
-    let mut moment_b = Vector3::zeros();
-    for l in ls {
-        let f = l.p * (l.c + vs - l.r.cross(&us));
-        force_b += f;
-        moment_b += l.r.cross(&f);
-    }
-    Some(StageTendonLoads { force_b, moment_b, strain_rates: w })
+    let (t, a) = tendon_blocks(tendons, lam, s, s_mid, st)?;
+    let (m, d) = system(&t, &a, st);
+    let w = m.cholesky()?.solve(&d);
+    let fl = a + t * w;
+    Some(StageTendonLoads {
+        force_b: fl.fixed_rows::<3>(0).into_owned(),
+        moment_b: fl.fixed_rows::<3>(3).into_owned(),
+        strain_rates: w,
+    })
 }
 
 /// The derivatives of the tendon loads at one stage: with respect to the state (δθ, δn_b, δm_b)
 /// as 6 × 9 (rows: δf_T, δl_T in the body frame; columns: δθ, then δn, δm in the **body** frame)
 /// and with respect to the external body-frame force f_e (6 × 3). `f_dead_b` is the dead part of
-/// f_e (λ Rᵀ f_global), which turns with δθ.
+/// f_e (λ Rᵀ f_global), which turns with δθ; `w` the stage's strain rates.
 ///
 /// Differentiating the residual E(w, x) = M w − d of (T5) at the solution gives
 /// δw = −M⁻¹ ∂E/∂x δx with ∂E/∂x δx built from δv = K_se⁻¹ δn_b, δu = K_bt⁻¹ δm_b and, per tendon,
@@ -262,6 +246,7 @@ pub(crate) fn stage_loads(
 /// δ(P y) = −(τ/|ṗ|) [δh (h·y) + h (δh·y)] − P y (h·δṗ)/|ṗ|,   δh = P̂ δṗ/|ṗ|
 /// δc = δu × ṗ + u × δṗ + δu × r'
 /// ```
+/// and then δ(f_T, l_T) = Σ [δ_x f_i; r̂_i δ_x f_i] + (M − diag K) δw.
 pub(crate) fn stage_jacobian(
     tendons: &[Tendon],
     lam: f64,
@@ -269,26 +254,15 @@ pub(crate) fn stage_jacobian(
     s_mid: f64,
     st: &StageState,
     f_dead_b: &Vector3<f64>,
+    w: &Vector6<f64>,
 ) -> Option<(SMatrix<f64, 6, 9>, SMatrix<f64, 6, 3>)> {
-    let (ls, k) = locals_at(tendons, lam, s, s_mid, st);
-    if k == 0 {
-        return None;
-    }
-    let (ls, k) = flat(&ls, k);
-    let ls = &ls[..k];
-    let (m, d) = system(ls, st);
-    let lu = m.lu();
-    let w = lu.solve(&d)?;
+    let (t, a) = tendon_blocks(tendons, lam, s, s_mid, st)?;
+    let (m, _) = system(&t, &a, st);
+    let chol = m.cholesky()?;
     let (vs, us) = (w.fixed_rows::<3>(0).into_owned(), w.fixed_rows::<3>(3).into_owned());
-    let mut pdd = [Vector3::zeros(); MAX_TENDONS];
-    for (i, l) in ls.iter().enumerate() {
-        pdd[i] = l.c + vs - l.r.cross(&us);
-    }
-    // ∂E/∂x for the nine state directions and the three external-force directions.
-    let mut ex = SMatrix::<f64, 6, 12>::zeros();
-    // δ_x f_i for each direction, per tendon, kept to assemble δf.
-    let mut dfx = [[Vector3::zeros(); 12]; MAX_TENDONS];
-    for j in 0..12 {
+    // The directions: δθ, δn_b, δm_b (state, 9) and δf_e (3); their δv, δu, δn_b, δm_b, δf_e.
+    let mut dirs = [[Vector3::zeros(); 5]; 12];
+    for (j, dir) in dirs.iter_mut().enumerate() {
         let e = Vector3::ith(j % 3, 1.0);
         let (dth, dnb_in, dmb_in, dfe) = match j / 3 {
             0 => (e, Vector3::zeros(), Vector3::zeros(), f_dead_b.cross(&e)),
@@ -298,39 +272,37 @@ pub(crate) fn stage_jacobian(
         };
         let dnb = st.n_b.cross(&dth) + dnb_in;
         let dmb = st.m_b.cross(&dth) + dmb_in;
-        let dv = dnb.component_div(&st.k_se);
-        let du = dmb.component_div(&st.k_bt);
-        let mut ev = st.u.cross(&dnb) + du.cross(&st.n_b) + dfe;
-        let mut eu = st.u.cross(&dmb) + du.cross(&st.m_b) + st.v.cross(&dnb) + dv.cross(&st.n_b);
-        for (i, l) in ls.iter().enumerate() {
+        *dir = [dnb.component_div(&st.k_se), dmb.component_div(&st.k_bt), dnb, dmb, dfe];
+    }
+    // Σ [δ_x f_i; r̂_i δ_x f_i] per direction.
+    let mut sx = SMatrix::<f64, 6, 12>::zeros();
+    for l in active(tendons, lam, s, s_mid, st) {
+        let y = l.c + vs - l.r.cross(&us);
+        let py = l.p * y;
+        for (j, [dv, du, ..]) in dirs.iter().enumerate() {
             let dpd = dv + du.cross(&l.r);
             let dh = (dpd - l.h * l.h.dot(&dpd)) / l.len;
-            let y = pdd[i];
-            let dpy = -(dh * l.h.dot(&y) + l.h * dh.dot(&y)) * (l.tau / l.len) - l.p * y * (l.h.dot(&dpd) / l.len);
+            let dpy = -(dh * l.h.dot(&y) + l.h * dh.dot(&y)) * (l.tau / l.len) - py * (l.h.dot(&dpd) / l.len);
             let dc = du.cross(&l.p_dot) + st.u.cross(&dpd) + du.cross(&l.r_s);
             let dfi = dpy + l.p * dc;
-            dfx[i][j] = dfi;
-            ev += dfi;
-            eu += l.r.cross(&dfi);
+            let dli = l.r.cross(&dfi);
+            for k in 0..3 {
+                sx[(k, j)] += dfi[k];
+                sx[(k + 3, j)] += dli[k];
+            }
         }
-        ex.fixed_view_mut::<3, 1>(0, j).copy_from(&ev);
-        ex.fixed_view_mut::<3, 1>(3, j).copy_from(&eu);
     }
-    let dw = -lu.solve(&ex)?;
-    let mut out = SMatrix::<f64, 6, 12>::zeros();
-    for j in 0..12 {
-        let dvs = Vector3::new(dw[(0, j)], dw[(1, j)], dw[(2, j)]);
-        let dus = Vector3::new(dw[(3, j)], dw[(4, j)], dw[(5, j)]);
-        let mut df = Vector3::zeros();
-        let mut dl = Vector3::zeros();
-        for (i, l) in ls.iter().enumerate() {
-            let dfi = dfx[i][j] + l.p * (dvs - l.r.cross(&dus));
-            df += dfi;
-            dl += l.r.cross(&dfi);
+    let mut ex = sx;
+    for (j, [dv, du, dnb, dmb, dfe]) in dirs.iter().enumerate() {
+        let ev = st.u.cross(dnb) + du.cross(&st.n_b) + dfe;
+        let eu = st.u.cross(dmb) + du.cross(&st.m_b) + st.v.cross(dnb) + dv.cross(&st.n_b);
+        for k in 0..3 {
+            ex[(k, j)] += ev[k];
+            ex[(k + 3, j)] += eu[k];
         }
-        out.fixed_view_mut::<3, 1>(0, j).copy_from(&df);
-        out.fixed_view_mut::<3, 1>(3, j).copy_from(&dl);
     }
+    let dw = -chol.solve(&ex);
+    let out = sx + t * dw;
     Some((out.fixed_columns::<9>(0).into_owned(), out.fixed_columns::<3>(9).into_owned()))
 }
 
@@ -438,11 +410,7 @@ mod tests {
         let rm = st.k_bt.component_mul(&us) + st.u.cross(&st.m_b) + st.v.cross(&st.n_b) + l;
         assert!(rn.norm() < 1e-12 && rm.norm() < 1e-12, "{rn} {rm}");
         // ∂(f_T, l_T)/∂(v', u') by central differences against A, G, B, H.
-        let (m, _) = {
-            let (ls, k) = locals_at(&ts, 1.0, s, s_mid, &st);
-            let (ls, k) = flat(&ls, k);
-            system(&ls[..k], &st)
-        };
+        let (m, _) = tendon_blocks(&ts, 1.0, s, s_mid, &st).expect("active");
         for j in 0..6 {
             let h = 1e-4;
             let mut wp = out.strain_rates;
@@ -454,9 +422,7 @@ mod tests {
             let mut col = Vector6::zeros();
             col.fixed_rows_mut::<3>(0).copy_from(&((fp - fm) / (2.0 * h)));
             col.fixed_rows_mut::<3>(3).copy_from(&((lp - lm) / (2.0 * h)));
-            let mut expect = m.column(j).into_owned();
-            // M = diag(K) + ∂(f_T, l_T)/∂w.
-            expect[j] -= if j < 3 { st.k_se[j] } else { st.k_bt[j - 3] };
+            let expect = m.column(j).into_owned();
             assert!((col - expect).norm() < 1e-8 * expect.norm().max(1.0), "column {j}: {col} vs {expect}");
         }
     }
@@ -467,7 +433,8 @@ mod tests {
         let st = state();
         let ts = tendons();
         let f_dead = Vector3::new(0.05, -0.1, 0.2);
-        let (jx, je) = stage_jacobian(&ts, 1.0, 0.1, 0.1, &st, &f_dead).expect("active");
+        let w = stage_loads(&ts, 1.0, 0.1, 0.1, &st).expect("active").strain_rates;
+        let (jx, je) = stage_jacobian(&ts, 1.0, 0.1, 0.1, &st, &f_dead, &w).expect("active");
         let eval = |st: &StageState| {
             let o = stage_loads(&ts, 1.0, 0.1, 0.1, st).expect("active");
             let mut x = Vector6::zeros();
