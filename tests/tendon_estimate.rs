@@ -24,7 +24,13 @@ fn known_tendon_recovers_the_external_force() {
     let truth_loads = truth_forces(&gt);
     // The disc weights are known loads, not among the true unknowns.
     assert_eq!(truth_loads.len(), 1);
-    let (s_true, f_true) = (truth_loads[0].s_m, truth_loads[0].force_n.norm());
+    let s_true = truth_loads[0].s_m;
+    // The point-force model fits forces normal to the rod: compare with the true force's part
+    // normal to the rod there.
+    let y0 = gt.solution.initial_state(&sc.base);
+    let at = rodload::rod::shooting::sample(&sc.rod, &gt.loads, sc.solver.method, &y0, &[s_true]).expect("sample");
+    let tangent = at[0].r.column(2).into_owned();
+    let f_true = (truth_loads[0].force_n - tangent * tangent.dot(&truth_loads[0].force_n)).norm();
     let setup = sc.fit_setup(false).expect("setup");
     assert_eq!(setup.known.tendons().len(), 1);
     assert_eq!(setup.known.point_loads().len(), 10, "the discs' weights are known");
@@ -41,7 +47,7 @@ fn known_tendon_recovers_the_external_force() {
             let l = &e.loads[0];
             let (s_sd, f_sd) = (l.s_sd_m.expect("σ_s"), l.magnitude_sd_n.expect("σ_F"));
             eprintln!(
-                "seed {seed}: s = {:.1} ± {:.1} mm (true {:.1}), |F| = {:.3} ± {:.3} N (true {f_true:.3}), RMS {:.2} mm",
+                "seed {seed}: s = {:.1} ± {:.1} mm (true {:.1}), |F| = {:.3} ± {:.3} N (true normal part {f_true:.3}), RMS {:.2} mm",
                 1e3 * l.s_m,
                 1e3 * s_sd,
                 1e3 * s_true,
@@ -81,4 +87,39 @@ fn known_tendon_recovers_the_external_force() {
     }
     assert!(right >= 5, "{right} of 6 seeds found one force");
     assert!(without_tendon_tilt > 3.0, "{without_tendon_tilt}°");
+}
+
+/// The harness's other tendon robots (scenarios/tendon/): a helical tendon with a force at a
+/// disc (15 points, 2 mm), two tendons, one ending mid-rod, with a force between discs (21
+/// points, 0.5 mm). The point-force model fits forces normal to the rod, so the magnitude is
+/// compared with the true force's part normal to the rod there.
+#[test]
+fn tendon_scenarios_are_estimated_at_their_loads() {
+    for rel in ["tendon/one_helical.toml", "tendon/two_tendons.toml"] {
+        let sc = scenario(rel);
+        let gt = truth::solve(&sc).expect("solves");
+        let t = truth_forces(&gt);
+        assert_eq!(t.len(), 1, "{rel}");
+        let y0 = gt.solution.initial_state(&sc.base);
+        let at =
+            rodload::rod::shooting::sample(&sc.rod, &gt.loads, sc.solver.method, &y0, &[t[0].s_m]).expect("sample");
+        let tangent = at[0].r.column(2).into_owned();
+        let normal = (t[0].force_n - tangent * tangent.dot(&t[0].force_n)).norm();
+        let e = Estimator::from_setup(sc.fit_setup(false).expect("setup"))
+            .estimate(&gt.observation.points_m, &Model::dirac())
+            .expect("estimates");
+        assert_eq!(e.terms, 1, "{rel}: {e:?}");
+        let l = &e.loads[0];
+        let (s_sd, f_sd) = (l.s_sd_m.expect("σ_s"), l.magnitude_sd_n.expect("σ_F"));
+        eprintln!(
+            "{rel}: s = {:.1} ± {:.1} mm (true {:.1}), |F| = {:.3} ± {:.3} N (true normal part {normal:.3})",
+            1e3 * l.s_m,
+            1e3 * s_sd,
+            1e3 * t[0].s_m,
+            l.magnitude_n,
+            f_sd
+        );
+        assert!((l.s_m - t[0].s_m).abs() < 3.0 * s_sd, "{rel}");
+        assert!((l.magnitude_n - normal).abs() < 3.0 * f_sd, "{rel}");
+    }
 }

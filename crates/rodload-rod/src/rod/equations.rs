@@ -538,7 +538,7 @@ impl<'a> RodOde<'a> {
     }
 
     /// Apply the jump at breakpoint `k` (point loads and contact force, and on a rod with
-    /// tendons their terminations and kinks, [`RodOde::apply_tendon_jump`]) to the state.
+    /// tendons their terminations and kinks, T4 and T7 of docs/tendons.md) to the state.
     #[inline]
     pub fn apply_jump(&self, k: usize, y: &mut Y) {
         if self.loads.tendons().is_empty() {

@@ -47,7 +47,7 @@ pub struct Tendon {
 }
 
 /// A tendon's position in the cross-section and its first two arc-length derivatives at one s
-/// (material frame) \[m\], [1], [1/m].
+/// (material frame): \[m\], \[1\], \[1/m\].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Route {
     /// r(s).
@@ -143,7 +143,7 @@ fn local(t: &Tendon, tau: f64, s: f64, v: &Vector3<f64>, u: &Vector3<f64>) -> Lo
 pub struct StageTendonLoads {
     /// Σ f_i [N/m], body frame.
     pub force_b: Vector3<f64>,
-    /// Σ r_i × f_i [N], body frame.
+    /// Σ r_i × f_i \[N\], body frame.
     pub moment_b: Vector3<f64>,
     /// (v', u') [1/m, rad/m²].
     pub strain_rates: Vector6<f64>,
