@@ -369,3 +369,31 @@ fn shooting_jacobian_with_tendons_matches_central_differences() {
         assert!(worst < 1e-6, "{name}: {worst:e}");
     }
 }
+
+/// The keys of `[[tendon]]` and `[discs]`: refused with the key named, never a panic.
+#[test]
+fn tendon_and_disc_keys_are_checked() {
+    let rod = "[rod]\nlength_m = 0.27\ndiameter_m = 1e-3\nyoungs_modulus_pa = 60e9\nshear_modulus_pa = 23e9\ndensity_kg_m3 = 6450\n";
+    let parse = |extra: &str| rodload::scenario::Scenario::from_toml_str(&format!("{rod}{extra}"), std::path::Path::new("t.toml"));
+    let ok = parse("[[tendon]]\noffset_m = 0.008\nangle_deg = 85.4\ntension_n = 3.8\n").expect("a valid tendon");
+    assert_eq!(ok.loads.tendons().len(), 1);
+    assert!((ok.loads.tendons()[0].end_s_m - 0.27).abs() < 1e-15, "end defaults to L");
+    for (extra, key) in [
+        ("[[tendon]]\noffset_m = 0.008\nangle_deg = 0\ntension_n = 1\nspeed = 2\n", "speed"),
+        ("[[tendon]]\noffset_m = -0.008\nangle_deg = 0\ntension_n = 1\n", "tendon[0].offset_m"),
+        ("[[tendon]]\noffset_m = 8\nangle_deg = 0\ntension_n = 1\n", "tendon[0].offset_m"),
+        ("[[tendon]]\noffset_m = 0.008\nangle_deg = 0\ntension_n = -1\n", "tendon[0].tension_n"),
+        ("[[tendon]]\noffset_m = 0.008\nangle_deg = 0\ntension_n = 1\nend_s_m = 0.3\n", "tendon[0].end_s_m"),
+        ("[[tendon]]\noffset_m = 0.008\nangle_deg = 0\ntension_n = 1\nend_s_m = 0\n", "tendon[0].end_s_m"),
+        ("[[tendon]]\noffset_m = 0.008\nangle_deg = 0\ntension_n = 1\nfriction = 0.1\n", "tendon[0].friction"),
+        ("[[tendon]]\noffset_m = 0.008\nangle_deg = 0\ntension_n = nan\n", "tendon[0].tension_n"),
+        ("[[tendon]]\noffset_m = 0.008\ntension_n = 1\n", "angle_deg"),
+        ("[discs]\ncount = 10\nmass_kg = 0.002\n", "discs"),
+        ("[gravity]\nacceleration_m_s2 = [0, -9.81, 0]\n[discs]\ncount = 0\nmass_kg = 0.002\n", "discs.count"),
+        ("[gravity]\nacceleration_m_s2 = [0, -9.81, 0]\n[discs]\ncount = 10\nmass_kg = -1\n", "discs.mass_kg"),
+        ("[gravity]\nacceleration_m_s2 = [0, -9.81, 0]\n[discs]\ncount = 10\n", "mass_kg"),
+    ] {
+        let err = parse(extra).expect_err(extra).to_string();
+        assert!(err.contains(key), "{extra}: {err}");
+    }
+}
