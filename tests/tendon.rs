@@ -374,7 +374,9 @@ fn shooting_jacobian_with_tendons_matches_central_differences() {
 #[test]
 fn tendon_and_disc_keys_are_checked() {
     let rod = "[rod]\nlength_m = 0.27\ndiameter_m = 1e-3\nyoungs_modulus_pa = 60e9\nshear_modulus_pa = 23e9\ndensity_kg_m3 = 6450\n";
-    let parse = |extra: &str| rodload::scenario::Scenario::from_toml_str(&format!("{rod}{extra}"), std::path::Path::new("t.toml"));
+    let parse = |extra: &str| {
+        rodload::scenario::Scenario::from_toml_str(&format!("{rod}{extra}"), std::path::Path::new("t.toml"))
+    };
     let ok = parse("[[tendon]]\noffset_m = 0.008\nangle_deg = 85.4\ntension_n = 3.8\n").expect("a valid tendon");
     assert_eq!(ok.loads.tendons().len(), 1);
     assert!((ok.loads.tendons()[0].end_s_m - 0.27).abs() < 1e-15, "end defaults to L");
