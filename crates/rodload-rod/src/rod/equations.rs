@@ -191,21 +191,6 @@ pub struct Kinematics {
     pub p_s: Vector3<f64>,
     /// λ f_local [N/m] (body frame).
     pub f_local: Vector3<f64>,
-    /// The tendon loads of this stage, on a rod with tendons ([`super::tendon`]).
-    pub tendon: Option<TendonKinematics>,
-}
-
-/// The tendon part of one right-hand-side evaluation, reused by the tangent equations.
-#[derive(Debug, Clone, Copy)]
-pub struct TendonKinematics {
-    /// Arc length and step midpoint of the stage \[m\].
-    pub at: (f64, f64),
-    /// The dead part of the external distributed force, λ Rᵀ f_global [N/m] (body frame).
-    pub f_dead_b: Vector3<f64>,
-    /// The whole external distributed force in the body frame [N/m].
-    pub f_ext_b: Vector3<f64>,
-    /// The tendon loads Σ f_i, Σ r_i × f_i (body frame) and the strain rates (T5).
-    pub loads: StageTendonLoads,
 }
 
 impl<'a> RodOde<'a> {
@@ -255,6 +240,29 @@ impl<'a> RodOde<'a> {
     /// State derivative `y'` given the distributed force `lf` at its arc length.
     #[inline]
     pub fn derivative_with(&self, lf: &LineForce, y: &Y, dy: &mut Y) -> Kinematics {
+        if let Some(at) = lf.tendon_at {
+            return self.derivative_with_tendons(at, lf, y, dy);
+        }
+        let q = state::q(y);
+        let n = state::n(y);
+        let m = state::m(y);
+        let r = so3::quat_to_matrix(&q);
+        let k = &self.stiffness;
+        let v = (r.tr_mul(&n)).component_mul(&k.k_se_inv) + Vector3::z();
+        let u = (r.tr_mul(&m)).component_mul(&k.k_bt_inv) + self.precurvature_rad_per_m;
+        let p_s = r * v;
+        let f_local = self.load_factor * lf.local_n_per_m;
+        let f = self.load_factor * lf.global_n_per_m + r * f_local;
+        let q_s = so3::quat_rate(&q, &u);
+        let m_s = -p_s.cross(&n);
+        state::set_blocks(dy, &p_s, &q_s, &(-f), &m_s);
+        Kinematics { r, v, u, p_s, f_local }
+    }
+
+    /// [`RodOde::derivative_with`] on a rod with tendons, at the stage `at` = (s, s_mid):
+    /// n' = −f − R f_T, m' = −p' × n − R l_T with the tendon loads of (T2, T5).
+    #[inline(never)]
+    fn derivative_with_tendons(&self, at: (f64, f64), lf: &LineForce, y: &Y, dy: &mut Y) -> Kinematics {
         let q = state::q(y);
         let n = state::n(y);
         let m = state::m(y);
@@ -267,22 +275,91 @@ impl<'a> RodOde<'a> {
         let mut f = self.load_factor * lf.global_n_per_m + r * f_local;
         let q_s = so3::quat_rate(&q, &u);
         let mut m_s = -p_s.cross(&n);
-        let tendon = match lf.tendon_at {
-            None => None,
-            Some(at) => {
-                let f_dead_b = r.tr_mul(&(self.load_factor * lf.global_n_per_m));
-                let f_ext_b = f_dead_b + f_local;
-                let st = self.tendon_stage_state(&v, &u, &r.tr_mul(&n), &r.tr_mul(&m), &f_ext_b);
-                tendon::stage_loads(self.loads.tendons(), self.load_factor, at.0, at.1, &st).map(|loads| {
-                    // n' = −f − R f_T,  m' = −p' × n − R l_T  (eq. 3 with the tendons, T2).
-                    f += r * loads.force_b;
-                    m_s -= r * loads.moment_b;
-                    TendonKinematics { at, f_dead_b, f_ext_b, loads }
-                })
-            }
-        };
+        let kin = Kinematics { r, v, u, p_s, f_local };
+        if let Some((_, loads)) = self.tendon_stage(at, lf, y, &kin) {
+            f += r * loads.force_b;
+            m_s -= r * loads.moment_b;
+        }
         state::set_blocks(dy, &p_s, &q_s, &(-f), &m_s);
-        Kinematics { r, v, u, p_s, f_local, tendon }
+        kin
+    }
+
+    /// The tendon stage state and loads (T5) at `at`, `None` where no tendon acts.
+    fn tendon_stage(
+        &self,
+        at: (f64, f64),
+        lf: &LineForce,
+        y: &Y,
+        kin: &Kinematics,
+    ) -> Option<(tendon::StageState, StageTendonLoads)> {
+        let f_dead_b = kin.r.tr_mul(&(self.load_factor * lf.global_n_per_m));
+        let st = self.tendon_stage_state(
+            &kin.v,
+            &kin.u,
+            &kin.r.tr_mul(&state::n(y)),
+            &kin.r.tr_mul(&state::m(y)),
+            &(f_dead_b + kin.f_local),
+        );
+        let loads = tendon::stage_loads(self.loads.tendons(), self.load_factor, at.0, at.1, &st)?;
+        Some((st, loads))
+    }
+
+    /// Add the tendons' part of the tangent equations at a stage with tendons (`lf.tendon_at`
+    /// set; nothing otherwise) to the columns `dd` computed by [`RodOde::tangent_derivative`]
+    /// or [`RodOde::tangent_derivative_with`] for the tangent `d` at `y`: the linearised stage
+    /// loads (T6) and, for the Fourier coefficients' columns, the tendons' response to the load.
+    /// `phi`: the Fourier basis at the stage (as there; computed here if empty and needed).
+    #[inline(never)]
+    pub fn add_tendon_tangents_at<C: Dim, S1, S2>(
+        &self,
+        lf: &LineForce,
+        phi: &[f64],
+        y: &Y,
+        kin: &Kinematics,
+        d: &Matrix<f64, Const<{ state::TDIM }>, C, S1>,
+        dd: &mut Matrix<f64, Const<{ state::TDIM }>, C, S2>,
+    ) where
+        S1: Storage<f64, Const<{ state::TDIM }>, C>,
+        S2: StorageMut<f64, Const<{ state::TDIM }>, C>,
+    {
+        let Some(at) = lf.tendon_at else { return };
+        let Some((st, loads)) = self.tendon_stage(at, lf, y, kin) else { return };
+        let f_dead_b = kin.r.tr_mul(&(self.load_factor * lf.global_n_per_m));
+        let Some((x, e)) = tendon::stage_jacobian(
+            self.loads.tendons(),
+            self.load_factor,
+            at.0,
+            at.1,
+            &st,
+            &f_dead_b,
+            &loads.strain_rates,
+        ) else {
+            return;
+        };
+        let tj = TendonJacobian { x, e, force_b: loads.force_b, moment_b: loads.moment_b };
+        self.add_tendon_tangents(&tj, kin, d, dd);
+        if let (Some(first), Some(series)) = (self.series_columns, self.loads.series()) {
+            let mut own = [0.0; 2 * MAX_FOURIER_ORDER + 1];
+            let phi = if phi.is_empty() {
+                series.basis(at.0, &mut own);
+                &own[..]
+            } else {
+                phi
+            };
+            let m = 2 * series.order + 1;
+            for dir in 0..2 {
+                // ∂(n', m')_T/∂a = −R J_e λ e_dir φ(s).
+                let de = tj.e.column(dir) * self.load_factor;
+                let tn = -(kin.r * Vector3::new(de[0], de[1], de[2]));
+                let tm = -(kin.r * Vector3::new(de[3], de[4], de[5]));
+                for (b, p) in phi[..m].iter().enumerate() {
+                    let j = first + series.coefficient_index(dir, b);
+                    let mut out = dd.column_mut(j);
+                    state::add_to_tangent_block(&mut out, Block::N, &(*p * tn));
+                    state::add_to_tangent_block(&mut out, Block::M, &(*p * tm));
+                }
+            }
+        }
     }
 
     fn tendon_stage_state(
@@ -302,28 +379,6 @@ impl<'a> RodOde<'a> {
             k_se: self.stiffness.k_se,
             k_bt: self.stiffness.k_bt,
         }
-    }
-
-    /// The stage Jacobian of the tendon loads (T6), if tendons act at this stage.
-    fn tendon_jacobian(&self, y: &Y, kin: &Kinematics) -> Option<TendonJacobian> {
-        let tk = kin.tendon?;
-        let st = self.tendon_stage_state(
-            &kin.v,
-            &kin.u,
-            &kin.r.tr_mul(&state::n(y)),
-            &kin.r.tr_mul(&state::m(y)),
-            &tk.f_ext_b,
-        );
-        let (x, e) = tendon::stage_jacobian(
-            self.loads.tendons(),
-            self.load_factor,
-            tk.at.0,
-            tk.at.1,
-            &st,
-            &tk.f_dead_b,
-            &tk.loads.strain_rates,
-        )?;
-        Some(TendonJacobian { x, e, force_b: tk.loads.force_b, moment_b: tk.loads.moment_b })
     }
 
     /// Add the tendons' part of δn', δm' to every column of `dd`:
@@ -417,13 +472,9 @@ impl<'a> RodOde<'a> {
         S1: Storage<f64, Const<{ state::TDIM }>, C>,
         S2: StorageMut<f64, Const<{ state::TDIM }>, C>,
     {
-        let tendon = if kin.tendon.is_some() { self.tendon_jacobian(y, kin) } else { None };
         if d.ncols() < BLOCKS_MIN_COLUMNS {
             self.tangent_columns_direct(y, kin, d, dd);
-            if let Some(tj) = &tendon {
-                self.add_tendon_tangents(tj, kin, d, dd);
-            }
-            self.add_series_sources(phi, kin, tendon.as_ref(), dd);
+            self.add_series_sources(phi, kin, dd);
             return;
         }
         let a = self.tangent_blocks(y, kin);
@@ -439,10 +490,7 @@ impl<'a> RodOde<'a> {
             let mut out = dd.column_mut(j);
             state::set_tangent_blocks(&mut out, &dp_s, &dth_s, &dn_s, &dm_s);
         }
-        if let Some(tj) = &tendon {
-            self.add_tendon_tangents(tj, kin, d, dd);
-        }
-        self.add_series_sources(phi, kin, tendon.as_ref(), dd);
+        self.add_series_sources(phi, kin, dd);
     }
 
     /// The tangent equations column by column, straight from their formulas (cheaper than
@@ -479,14 +527,12 @@ impl<'a> RodOde<'a> {
         }
     }
 
-    /// The Fourier coefficients' sources ∂n'/∂a = −λ R e_dir φ(s), added to their columns; with
-    /// tendons also their response to the load, ∂(n', m')_T/∂a = −R J_e λ e_dir φ(s) (T6).
+    /// The Fourier coefficients' sources ∂n'/∂a = −λ R e_dir φ(s), added to their columns.
     #[inline]
     fn add_series_sources<C: Dim, S2>(
         &self,
         phi: &[f64],
         kin: &Kinematics,
-        tendon: Option<&TendonJacobian>,
         dd: &mut Matrix<f64, Const<{ state::TDIM }>, C, S2>,
     ) where
         S2: StorageMut<f64, Const<{ state::TDIM }>, C>,
@@ -495,18 +541,10 @@ impl<'a> RodOde<'a> {
             let m = 2 * series.order + 1;
             for dir in 0..2 {
                 let e: Vector3<f64> = -self.load_factor * kin.r.column(dir);
-                let tm = tendon.map(|tj| {
-                    let de = tj.e.column(dir) * self.load_factor;
-                    (-(kin.r * Vector3::new(de[0], de[1], de[2])), -(kin.r * Vector3::new(de[3], de[4], de[5])))
-                });
                 for (b, p) in phi[..m].iter().enumerate() {
                     let j = first + series.coefficient_index(dir, b);
                     let mut out = dd.column_mut(j);
                     state::add_to_tangent_block(&mut out, Block::N, &(*p * e));
-                    if let Some((tn, tmm)) = &tm {
-                        state::add_to_tangent_block(&mut out, Block::N, &(*p * tn));
-                        state::add_to_tangent_block(&mut out, Block::M, &(*p * tmm));
-                    }
                 }
             }
         }
@@ -564,6 +602,7 @@ impl<'a> RodOde<'a> {
     /// passing through, whose unit tangent the external jump kinked (the shear and stretch
     /// strains jump with n and m), presses with P_i = λτ_i (t_i⁺ − t_i⁻) and (R r_i) × P_i (T7).
     /// t_i⁺ depends on n⁺, m⁺: a fixed point, by iteration (contraction ≈ τ/(GA)).
+    #[inline(never)]
     fn apply_tendon_jump(&self, k: usize, y_minus: &Y, y: &mut Y) {
         let s = self.loads.breakpoints()[k];
         let lam = self.load_factor;
@@ -634,6 +673,7 @@ impl<'a> RodOde<'a> {
     /// δm), D from [`RodOde::tendon_tangent_map`]). A kink's δP = λτ (D⁺ x⁺ − D⁻ x⁻) depends on
     /// the columns after the jump: with w = (δn⁺, δm⁺), A w = b with
     /// A = I + Σ [λτ D⁺_n, λτ D⁺_m; hat(R r) λτ D⁺_n, hat(R r) λτ D⁺_m] (one 6 × 6 solve per jump).
+    #[inline(never)]
     fn apply_tendon_jump_tangent<C: Dim, S2>(
         &self,
         k: usize,

@@ -167,6 +167,9 @@ tangent_impls!(
     LineForce,
     |ode: &RodOde, s, s_mid| ode.line_force(s, s_mid),
     |ode: &RodOde, s, lf: &LineForce, y: &Tangent<K>, dy: &mut Tangent<K>| {
+        if lf.tendon_at.is_some() {
+            return tendon_rhs(ode, s, lf, &[], y, dy);
+        }
         let kin = ode.derivative_with(lf, &y.y, &mut dy.y);
         ode.tangent_derivative(s, &y.y, &kin, &y.d, &mut dy.d);
     },
@@ -178,10 +181,61 @@ tangent_impls!(
     StageLoads,
     |ode: &RodOde, s, s_mid| ode.stage_loads(s, s_mid),
     |ode: &RodOde, _s, point: &StageLoads, y: &DynTangent, dy: &mut DynTangent| {
+        if point.line.tendon_at.is_some() {
+            return tendon_rhs(ode, _s, &point.line, &point.phi, y, dy);
+        }
         let kin = ode.derivative_with(&point.line, &y.y, &mut dy.y);
         ode.tangent_derivative_with(&point.phi, &y.y, &kin, &y.d, &mut dy.d);
     }
 );
+
+/// The state and tangent derivative at a stage with tendons (kept out of the tendon-free
+/// path): the plain tangent equations plus the tendons' part ([`RodOde::add_tendon_tangents_at`]).
+#[inline(never)]
+fn tendon_rhs<T: TangentParts>(ode: &RodOde, s: f64, lf: &LineForce, phi: &[f64], y: &T, dy: &mut T) {
+    let (yy, d) = y.parts();
+    let (dyy, dd) = dy.parts_mut();
+    let kin = ode.derivative_with(lf, yy, dyy);
+    if phi.is_empty() {
+        ode.tangent_derivative(s, yy, &kin, d, dd);
+    } else {
+        ode.tangent_derivative_with(phi, yy, &kin, d, dd);
+    }
+    ode.add_tendon_tangents_at(lf, phi, yy, &kin, d, dd);
+}
+
+/// The tangent columns of a tangent type with `D` columns in storage `S`.
+type Columns<D, S> = nalgebra::Matrix<f64, Const<{ state::TDIM }>, D, S>;
+
+/// The state and the tangent columns of the two tangent types.
+trait TangentParts {
+    type D: nalgebra::Dim;
+    type S: nalgebra::StorageMut<f64, Const<{ state::TDIM }>, Self::D>;
+    fn parts(&self) -> (&Y, &Columns<Self::D, Self::S>);
+    fn parts_mut(&mut self) -> (&mut Y, &mut Columns<Self::D, Self::S>);
+}
+
+impl<const K: usize> TangentParts for Tangent<K> {
+    type D = Const<K>;
+    type S = nalgebra::ArrayStorage<f64, { state::TDIM }, K>;
+    fn parts(&self) -> (&Y, &SMatrix<f64, { state::TDIM }, K>) {
+        (&self.y, &self.d)
+    }
+    fn parts_mut(&mut self) -> (&mut Y, &mut SMatrix<f64, { state::TDIM }, K>) {
+        (&mut self.y, &mut self.d)
+    }
+}
+
+impl TangentParts for DynTangent {
+    type D = Dyn;
+    type S = nalgebra::VecStorage<f64, Const<{ state::TDIM }>, Dyn>;
+    fn parts(&self) -> (&Y, &OMatrix<f64, Const<{ state::TDIM }>, Dyn>) {
+        (&self.y, &self.d)
+    }
+    fn parts_mut(&mut self) -> (&mut Y, &mut OMatrix<f64, Const<{ state::TDIM }>, Dyn>) {
+        (&mut self.y, &mut self.d)
+    }
+}
 
 type Terms<'a> = [(f64, &'a [f64]); 7];
 
