@@ -30,6 +30,7 @@ use nalgebra::{Const, Dim, Matrix, Matrix3, SVector, Storage, StorageMut, Vector
 use super::loads::{LineForce, LoadSet, MAX_FOURIER_ORDER};
 use super::section::{Rod, Stiffness};
 use super::state::{self, Block, Y};
+use super::tendon::{self, StageTendonLoads};
 use crate::math::so3;
 
 /// The right-hand side of the rod ODE for one rod under one load set, scaled by `λ`.
@@ -126,9 +127,24 @@ pub struct StageLoads {
     pub phi: [f64; 2 * MAX_FOURIER_ORDER + 1],
 }
 
+/// The stage Jacobian of the tendon loads ([`tendon`], T6) and the loads themselves.
+#[derive(Debug, Clone, Copy)]
+struct TendonJacobian {
+    /// ∂(f_T, l_T)/∂(δθ, δn_b, δm_b), body frame.
+    x: nalgebra::SMatrix<f64, 6, 9>,
+    /// ∂(f_T, l_T)/∂f_e, body frame.
+    e: nalgebra::SMatrix<f64, 6, 3>,
+    force_b: Vector3<f64>,
+    moment_b: Vector3<f64>,
+}
+
 /// From this many tangent columns on, the tangent equations are applied as assembled 3 × 3
 /// blocks ([`RodOde::tangent_derivative_with`]); below it, column by column from the formulas.
 const BLOCKS_MIN_COLUMNS: usize = 12;
+
+/// Fixed-point iterations of a tendon's kink at a jump ([`RodOde::apply_jump`]): each gains a
+/// factor ≈ τ/(GA) (below 1e-3 for any tendon the rod can carry), so six reach rounding.
+const KINK_ITERATIONS: usize = 6;
 
 /// The nonzero blocks of the tangent equations' matrix (δp does not enter).
 #[derive(Debug, Clone, Copy)]
@@ -224,6 +240,9 @@ impl<'a> RodOde<'a> {
     /// State derivative `y'` given the distributed force `lf` at its arc length.
     #[inline]
     pub fn derivative_with(&self, lf: &LineForce, y: &Y, dy: &mut Y) -> Kinematics {
+        if let Some(at) = lf.tendon_at {
+            return self.derivative_with_tendons(at, lf, y, dy);
+        }
         let q = state::q(y);
         let n = state::n(y);
         let m = state::m(y);
@@ -238,6 +257,158 @@ impl<'a> RodOde<'a> {
         let m_s = -p_s.cross(&n);
         state::set_blocks(dy, &p_s, &q_s, &(-f), &m_s);
         Kinematics { r, v, u, p_s, f_local }
+    }
+
+    /// [`RodOde::derivative_with`] on a rod with tendons, at the stage `at` = (s, s_mid):
+    /// n' = −f − R f_T, m' = −p' × n − R l_T with the tendon loads of (T2, T5).
+    #[inline(never)]
+    fn derivative_with_tendons(&self, at: (f64, f64), lf: &LineForce, y: &Y, dy: &mut Y) -> Kinematics {
+        let q = state::q(y);
+        let n = state::n(y);
+        let m = state::m(y);
+        let r = so3::quat_to_matrix(&q);
+        let k = &self.stiffness;
+        let v = (r.tr_mul(&n)).component_mul(&k.k_se_inv) + Vector3::z();
+        let u = (r.tr_mul(&m)).component_mul(&k.k_bt_inv) + self.precurvature_rad_per_m;
+        let p_s = r * v;
+        let f_local = self.load_factor * lf.local_n_per_m;
+        let mut f = self.load_factor * lf.global_n_per_m + r * f_local;
+        let q_s = so3::quat_rate(&q, &u);
+        let mut m_s = -p_s.cross(&n);
+        let kin = Kinematics { r, v, u, p_s, f_local };
+        if let Some((_, loads)) = self.tendon_stage(at, lf, y, &kin) {
+            f += r * loads.force_b;
+            m_s -= r * loads.moment_b;
+        }
+        state::set_blocks(dy, &p_s, &q_s, &(-f), &m_s);
+        kin
+    }
+
+    /// The tendon stage state and loads (T5) at `at`, `None` where no tendon acts.
+    fn tendon_stage(
+        &self,
+        at: (f64, f64),
+        lf: &LineForce,
+        y: &Y,
+        kin: &Kinematics,
+    ) -> Option<(tendon::StageState, StageTendonLoads)> {
+        let f_dead_b = kin.r.tr_mul(&(self.load_factor * lf.global_n_per_m));
+        let st = self.tendon_stage_state(
+            &kin.v,
+            &kin.u,
+            &kin.r.tr_mul(&state::n(y)),
+            &kin.r.tr_mul(&state::m(y)),
+            &(f_dead_b + kin.f_local),
+        );
+        let loads = tendon::stage_loads(self.loads.tendons(), self.load_factor, at.0, at.1, &st)?;
+        Some((st, loads))
+    }
+
+    /// Add the tendons' part of the tangent equations at a stage with tendons (`lf.tendon_at`
+    /// set; nothing otherwise) to the columns `dd` computed by [`RodOde::tangent_derivative`]
+    /// or [`RodOde::tangent_derivative_with`] for the tangent `d` at `y`: the linearised stage
+    /// loads (T6) and, for the Fourier coefficients' columns, the tendons' response to the load.
+    /// `phi`: the Fourier basis at the stage (as there; computed here if empty and needed).
+    #[inline(never)]
+    pub fn add_tendon_tangents_at<C: Dim, S1, S2>(
+        &self,
+        lf: &LineForce,
+        phi: &[f64],
+        y: &Y,
+        kin: &Kinematics,
+        d: &Matrix<f64, Const<{ state::TDIM }>, C, S1>,
+        dd: &mut Matrix<f64, Const<{ state::TDIM }>, C, S2>,
+    ) where
+        S1: Storage<f64, Const<{ state::TDIM }>, C>,
+        S2: StorageMut<f64, Const<{ state::TDIM }>, C>,
+    {
+        let Some(at) = lf.tendon_at else { return };
+        let Some((st, loads)) = self.tendon_stage(at, lf, y, kin) else { return };
+        let f_dead_b = kin.r.tr_mul(&(self.load_factor * lf.global_n_per_m));
+        let Some((x, e)) = tendon::stage_jacobian(
+            self.loads.tendons(),
+            self.load_factor,
+            at.0,
+            at.1,
+            &st,
+            &f_dead_b,
+            &loads.strain_rates,
+        ) else {
+            return;
+        };
+        let tj = TendonJacobian { x, e, force_b: loads.force_b, moment_b: loads.moment_b };
+        self.add_tendon_tangents(&tj, kin, d, dd);
+        if let (Some(first), Some(series)) = (self.series_columns, self.loads.series()) {
+            let mut own = [0.0; 2 * MAX_FOURIER_ORDER + 1];
+            let phi = if phi.is_empty() {
+                series.basis(at.0, &mut own);
+                &own[..]
+            } else {
+                phi
+            };
+            let m = 2 * series.order + 1;
+            for dir in 0..2 {
+                // ∂(n', m')_T/∂a = −R J_e λ e_dir φ(s).
+                let de = tj.e.column(dir) * self.load_factor;
+                let tn = -(kin.r * Vector3::new(de[0], de[1], de[2]));
+                let tm = -(kin.r * Vector3::new(de[3], de[4], de[5]));
+                for (b, p) in phi[..m].iter().enumerate() {
+                    let j = first + series.coefficient_index(dir, b);
+                    let mut out = dd.column_mut(j);
+                    state::add_to_tangent_block(&mut out, Block::N, &(*p * tn));
+                    state::add_to_tangent_block(&mut out, Block::M, &(*p * tm));
+                }
+            }
+        }
+    }
+
+    fn tendon_stage_state(
+        &self,
+        v: &Vector3<f64>,
+        u: &Vector3<f64>,
+        n_b: &Vector3<f64>,
+        m_b: &Vector3<f64>,
+        f_ext_b: &Vector3<f64>,
+    ) -> tendon::StageState {
+        tendon::StageState {
+            v: *v,
+            u: *u,
+            n_b: *n_b,
+            m_b: *m_b,
+            f_ext_b: *f_ext_b,
+            k_se: self.stiffness.k_se,
+            k_bt: self.stiffness.k_bt,
+        }
+    }
+
+    /// Add the tendons' part of δn', δm' to every column of `dd`:
+    /// δn'_T = −R (δθ × f_T + δf_T), δm'_T = −R (δθ × l_T + δl_T), (δf_T, δl_T) = J (δθ, Rᵀδn, Rᵀδm).
+    fn add_tendon_tangents<C: Dim, S1, S2>(
+        &self,
+        tj: &TendonJacobian,
+        kin: &Kinematics,
+        d: &Matrix<f64, Const<{ state::TDIM }>, C, S1>,
+        dd: &mut Matrix<f64, Const<{ state::TDIM }>, C, S2>,
+    ) where
+        S1: Storage<f64, Const<{ state::TDIM }>, C>,
+        S2: StorageMut<f64, Const<{ state::TDIM }>, C>,
+    {
+        for j in 0..d.ncols() {
+            let col = d.column(j);
+            let dth = state::tangent_block(&col, Block::Theta);
+            let dn_b = kin.r.tr_mul(&state::tangent_block(&col, Block::N));
+            let dm_b = kin.r.tr_mul(&state::tangent_block(&col, Block::M));
+            let mut x = SVector::<f64, 9>::zeros();
+            x.fixed_rows_mut::<3>(0).copy_from(&dth);
+            x.fixed_rows_mut::<3>(3).copy_from(&dn_b);
+            x.fixed_rows_mut::<3>(6).copy_from(&dm_b);
+            let dl = tj.x * x;
+            let df_b = Vector3::new(dl[0], dl[1], dl[2]);
+            let dl_b = Vector3::new(dl[3], dl[4], dl[5]);
+            let mut out = dd.column_mut(j);
+            state::add_to_tangent_block(&mut out, Block::N, &(-(kin.r * (dth.cross(&tj.force_b) + df_b))));
+            state::add_to_tangent_block(&mut out, Block::M, &(-(kin.r * (dth.cross(&tj.moment_b) + dl_b))));
+        }
     }
 
     /// The loads at arc length `s` (step midpoint `s_mid`) that [`RodOde::derivative_with`] and
@@ -404,9 +575,217 @@ impl<'a> RodOde<'a> {
         }
     }
 
-    /// Apply the jump at breakpoint `k` (point loads and contact force) to the state.
+    /// Apply the jump at breakpoint `k` (point loads and contact force, and on a rod with
+    /// tendons their terminations and kinks, T4 and T7 of docs/tendons.md) to the state.
     #[inline]
     pub fn apply_jump(&self, k: usize, y: &mut Y) {
+        if self.loads.tendons().is_empty() {
+            self.apply_external_jump(k, y);
+        } else {
+            let y_minus = *y;
+            self.apply_external_jump(k, y);
+            self.apply_tendon_jump(k, &y_minus, y);
+        }
+    }
+
+    /// The strains v, u and n_b, m_b at a state (eq. 4).
+    fn strains(&self, r: &Matrix3<f64>, y: &Y) -> [Vector3<f64>; 4] {
+        let n_b = r.tr_mul(&state::n(y));
+        let m_b = r.tr_mul(&state::m(y));
+        let v = n_b.component_mul(&self.stiffness.k_se_inv) + Vector3::z();
+        let u = m_b.component_mul(&self.stiffness.k_bt_inv) + self.precurvature_rad_per_m;
+        [v, u, n_b, m_b]
+    }
+
+    /// The tendons' jumps at breakpoint `k`, after the external ones took `y_minus` to `y`:
+    /// a tendon terminating here pulls with F_i = −λτ_i t_i(ℓ⁻), L_i = (R r_i) × F_i (T4); one
+    /// passing through, whose unit tangent the external jump kinked (the shear and stretch
+    /// strains jump with n and m), presses with P_i = λτ_i (t_i⁺ − t_i⁻) and (R r_i) × P_i (T7).
+    /// t_i⁺ depends on n⁺, m⁺: a fixed point, by iteration (contraction ≈ τ/(GA)).
+    #[inline(never)]
+    fn apply_tendon_jump(&self, k: usize, y_minus: &Y, y: &mut Y) {
+        let s = self.loads.breakpoints()[k];
+        let lam = self.load_factor;
+        let r = so3::quat_to_matrix(&state::q(y_minus));
+        let [v, u, ..] = self.strains(&r, y_minus);
+        for (i, t) in self.loads.tendons().iter().enumerate() {
+            if self.loads.tendon_breakpoint(i) == k && t.tension_n > 0.0 {
+                let (h, _, rr) = tendon::unit_tangent_b(t, s, &v, &u);
+                let f = -(lam * t.tension_n) * (r * h);
+                state::add_to_n(y, &(-f));
+                state::add_to_m(y, &(-(r * rr).cross(&f)));
+            }
+        }
+        let through = |i: usize| self.loads.tendon_breakpoint(i) > k && self.loads.tendons()[i].tension_n > 0.0;
+        let changed = (0..state::DIM).any(|i| y[i].to_bits() != y_minus[i].to_bits());
+        if !changed || !(0..self.loads.tendons().len()).any(through) {
+            return;
+        }
+        let y_ext = *y;
+        for _ in 0..KINK_ITERATIONS {
+            let [vp, up, ..] = self.strains(&r, y);
+            let mut next = y_ext;
+            for (i, t) in self.loads.tendons().iter().enumerate() {
+                if through(i) {
+                    let (hm, _, rr) = tendon::unit_tangent_b(t, s, &v, &u);
+                    let (hp, _, _) = tendon::unit_tangent_b(t, s, &vp, &up);
+                    let p = (lam * t.tension_n) * (r * (hp - hm));
+                    state::add_to_n(&mut next, &(-p));
+                    state::add_to_m(&mut next, &(-(r * rr).cross(&p)));
+                }
+            }
+            *y = next;
+        }
+    }
+
+    /// A tendon's world unit tangent t = R h at state `y` and its variation as a linear map of
+    /// the tangent column's (δθ, δn, δm), δt = D (δθ; δn; δm), from δt = R (δθ × h + P̂ δṗ/|ṗ|),
+    /// δṗ = δv + δu × r, δv = K_se⁻¹ (n_b × δθ + Rᵀδn), δu = K_bt⁻¹ (m_b × δθ + Rᵀδm) (T1, eq. 4).
+    /// Also r(s).
+    fn tendon_tangent_map(
+        &self,
+        t: &super::tendon::Tendon,
+        s: f64,
+        r: &Matrix3<f64>,
+        y: &Y,
+    ) -> (Vector3<f64>, nalgebra::SMatrix<f64, 3, 9>, Vector3<f64>) {
+        let [v, u, n_b, m_b] = self.strains(r, y);
+        let (h, len, rr) = tendon::unit_tangent_b(t, s, &v, &u);
+        let kse = Matrix3::from_diagonal(&self.stiffness.k_se_inv);
+        let kbt = Matrix3::from_diagonal(&self.stiffness.k_bt_inv);
+        let proj = (Matrix3::identity() - h * h.transpose()) / len;
+        let rh = rr.cross_matrix();
+        // δṗ = K_se⁻¹ hat(n_b) δθ + K_se⁻¹ Rᵀ δn − hat(r) K_bt⁻¹ hat(m_b) δθ − hat(r) K_bt⁻¹ Rᵀ δm.
+        let d_theta = r * (-h.cross_matrix() + proj * (kse * n_b.cross_matrix() - rh * kbt * m_b.cross_matrix()));
+        let d_n = r * proj * kse * r.transpose();
+        let d_m = -(r * proj * rh * kbt * r.transpose());
+        let mut d = nalgebra::SMatrix::<f64, 3, 9>::zeros();
+        d.fixed_columns_mut::<3>(0).copy_from(&d_theta);
+        d.fixed_columns_mut::<3>(3).copy_from(&d_n);
+        d.fixed_columns_mut::<3>(6).copy_from(&d_m);
+        (r * h, d, rr)
+    }
+
+    /// The tangent of [`RodOde::apply_tendon_jump`]: `d_minus` the columns before the jump,
+    /// `d` after the external jump's linearisation (updated in place); `y_minus`, `y` the states.
+    ///
+    /// A termination adds δF = −λτ D⁻ x⁻ and δL = hat(F) R hat(r) δθ + hat(R r) δF (x = (δθ, δn,
+    /// δm), D from [`RodOde::tendon_tangent_map`]). A kink's δP = λτ (D⁺ x⁺ − D⁻ x⁻) depends on
+    /// the columns after the jump: with w = (δn⁺, δm⁺), A w = b with
+    /// A = I + Σ [λτ D⁺_n, λτ D⁺_m; hat(R r) λτ D⁺_n, hat(R r) λτ D⁺_m] (one 6 × 6 solve per jump).
+    #[inline(never)]
+    fn apply_tendon_jump_tangent<C: Dim, S2>(
+        &self,
+        k: usize,
+        y_minus: &Y,
+        y: &Y,
+        d_minus: &nalgebra::DMatrix<f64>,
+        d: &mut Matrix<f64, Const<{ state::TDIM }>, C, S2>,
+    ) where
+        S2: StorageMut<f64, Const<{ state::TDIM }>, C>,
+    {
+        let s = self.loads.breakpoints()[k];
+        let lam = self.load_factor;
+        let r = so3::quat_to_matrix(&state::q(y_minus));
+        let tendons = self.loads.tendons();
+        let through = |i: usize| self.loads.tendon_breakpoint(i) > k && tendons[i].tension_n > 0.0;
+        let ending = |i: usize| self.loads.tendon_breakpoint(i) == k && tendons[i].tension_n > 0.0;
+        let kinks = (0..state::DIM).any(|i| y[i].to_bits() != y_minus[i].to_bits()) && (0..tendons.len()).any(through);
+        // Per tendon: λτ, t⁻, D⁻, R r, and for a kink t⁺ and D⁺.
+        struct Map {
+            tau: f64,
+            t_minus: Vector3<f64>,
+            d_minus: nalgebra::SMatrix<f64, 3, 9>,
+            rr_w: Vector3<f64>,
+            rh_r: Matrix3<f64>,
+            plus: Option<(Vector3<f64>, nalgebra::SMatrix<f64, 3, 9>)>,
+            ends: bool,
+        }
+        let mut maps = Vec::new();
+        for (i, t) in tendons.iter().enumerate() {
+            if !(ending(i) || (kinks && through(i))) {
+                continue;
+            }
+            let (t_minus, dm, rr) = self.tendon_tangent_map(t, s, &r, y_minus);
+            let plus = (!ending(i)).then(|| {
+                let (tp, dp, _) = self.tendon_tangent_map(t, s, &r, y);
+                (tp, dp)
+            });
+            maps.push(Map {
+                tau: lam * t.tension_n,
+                t_minus,
+                d_minus: dm,
+                rr_w: r * rr,
+                rh_r: r * rr.cross_matrix(),
+                plus,
+                ends: ending(i),
+            });
+        }
+        if maps.is_empty() {
+            return;
+        }
+        let mut a = nalgebra::Matrix6::<f64>::identity();
+        for m in &maps {
+            if let Some((_, dp)) = &m.plus {
+                let (dn, dmm) = (dp.fixed_columns::<3>(3) * m.tau, dp.fixed_columns::<3>(6) * m.tau);
+                let hr = m.rr_w.cross_matrix();
+                let mut b = a.fixed_view_mut::<3, 3>(0, 0);
+                b += dn;
+                let mut b = a.fixed_view_mut::<3, 3>(0, 3);
+                b += dmm;
+                let mut b = a.fixed_view_mut::<3, 3>(3, 0);
+                b += hr * dn;
+                let mut b = a.fixed_view_mut::<3, 3>(3, 3);
+                b += hr * dmm;
+            }
+        }
+        let lu = kinks.then(|| a.lu());
+        for j in 0..d.ncols() {
+            let mut x_minus = SVector::<f64, 9>::zeros();
+            for (b, blk) in [Block::Theta, Block::N, Block::M].into_iter().enumerate() {
+                for c in 0..3 {
+                    x_minus[3 * b + c] = d_minus[(blk.row() + c, j)];
+                }
+            }
+            let dth = x_minus.fixed_rows::<3>(0).into_owned();
+            let mut col = d.column_mut(j);
+            let mut b_n = state::tangent_block(&col, Block::N);
+            let mut b_m = state::tangent_block(&col, Block::M);
+            for m in &maps {
+                let dt_minus = m.d_minus * x_minus;
+                match &m.plus {
+                    None if m.ends => {
+                        let (f, df) = (-m.tau * m.t_minus, -m.tau * dt_minus);
+                        b_n -= df;
+                        b_m -= f.cross_matrix() * m.rh_r * dth + m.rr_w.cross(&df);
+                    }
+                    Some((t_plus, dp)) => {
+                        // The parts of δP that do not depend on w, and P's moment lever term.
+                        let p = m.tau * (t_plus - m.t_minus);
+                        let known = m.tau * (dp.fixed_columns::<3>(0) * dth - dt_minus);
+                        b_n -= known;
+                        b_m -= p.cross_matrix() * m.rh_r * dth + m.rr_w.cross(&known);
+                    }
+                    None => {}
+                }
+            }
+            let (n_new, m_new) = match &lu {
+                Some(lu) => {
+                    let w =
+                        lu.solve(&nalgebra::Vector6::new(b_n.x, b_n.y, b_n.z, b_m.x, b_m.y, b_m.z)).unwrap_or_default();
+                    (Vector3::new(w[0], w[1], w[2]), Vector3::new(w[3], w[4], w[5]))
+                }
+                None => (b_n, b_m),
+            };
+            let (n0, m0) = (state::tangent_block(&col, Block::N), state::tangent_block(&col, Block::M));
+            state::add_to_tangent_block(&mut col, Block::N, &(n_new - n0));
+            state::add_to_tangent_block(&mut col, Block::M, &(m_new - m0));
+        }
+    }
+
+    /// The external part of [`RodOde::apply_jump`]: point loads and the contact force.
+    #[inline]
+    fn apply_external_jump(&self, k: usize, y: &mut Y) {
         let jmp = self.loads.jump(k);
         let r = so3::quat_to_matrix(&state::q(y));
         let lam = self.load_factor;
@@ -450,6 +829,8 @@ impl<'a> RodOde<'a> {
                 col += rate;
             }
         }
+        let before = (!self.loads.tendons().is_empty())
+            .then(|| (*y, nalgebra::DMatrix::from_iterator(state::TDIM, d.ncols(), d.iter().copied())));
         let r = so3::quat_to_matrix(&state::q(y));
         let lam = self.load_factor;
         let follower = jmp.force_local_n != Vector3::zeros() || jmp.moment_local_nm != Vector3::zeros();
@@ -490,6 +871,9 @@ impl<'a> RodOde<'a> {
             }
         }
         self.apply_jump(k, y);
+        if let Some((y_minus, d_minus)) = &before {
+            self.apply_tendon_jump_tangent(k, y_minus, y, d_minus, d);
+        }
         if !sigma_columns.is_empty() {
             let rate = self.tangent_rate(s, s + eps, y);
             for &j in &sigma_columns {
@@ -530,7 +914,7 @@ mod tests {
         let calls = std::cell::Cell::new(0);
         let force = |x: f64| {
             calls.set(calls.get() + 1);
-            LineForce { local_n_per_m: Vector3::new(x, 0.0, 0.0), global_n_per_m: Vector3::zeros() }
+            LineForce { local_n_per_m: Vector3::new(x, 0.0, 0.0), global_n_per_m: Vector3::zeros(), tendon_at: None }
         };
         let stages = [(0.0, 0.05), (0.05, 0.05), (0.1, 0.15)];
         for &(s, m) in &stages {
