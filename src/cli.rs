@@ -196,7 +196,7 @@ pub struct EstimateArgs {
     pub tol_m: Option<f64>,
     /// False-alarm rate of the sequential procedure's F-test: a force is added only if noise
     /// alone lowers the residual this much with probability below alpha.
-    #[arg(long, default_value_t = crate::estimate::selection::DEFAULT_ALPHA, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = crate::estimate::DEFAULT_ALPHA, allow_negative_numbers = true)]
     pub alpha: f64,
     /// The clamp's pose is known: take it from the rod file's [base] (default: origin, rod
     /// along +z) instead of fitting it (also `[base] known = true` in the file).
@@ -285,7 +285,7 @@ pub struct TrackArgs {
     #[arg(long, value_parser = parse_terms)]
     pub terms: Option<Terms>,
     /// False-alarm rate of the count test and of the tracker's tests.
-    #[arg(long, default_value_t = crate::estimate::selection::DEFAULT_ALPHA, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = crate::estimate::DEFAULT_ALPHA, allow_negative_numbers = true)]
     pub alpha: f64,
     /// Most point forces the sequential procedure tries.
     #[arg(long, default_value_t = 6)]
@@ -303,7 +303,7 @@ pub struct TrackArgs {
     #[arg(long, default_value_t = 100)]
     pub steps: usize,
     /// Iteration budget of a warm fit; one that needs more falls back to a cold estimate.
-    #[arg(long, default_value_t = crate::estimate::tracker::DEFAULT_WARM_ITERATIONS)]
+    #[arg(long, default_value_t = crate::estimate::DEFAULT_WARM_ITERATIONS)]
     pub max_iterations: usize,
     /// Estimate every frame from scratch (the reference for warm starts).
     #[arg(long)]

@@ -458,7 +458,7 @@ impl Scenario {
     /// What the estimator may know of this scenario: its rod, nominal base (exact with
     /// `[base] known`) and known loads — gravity when the file enables it, the tip wrench when
     /// `known_tip` — never its pegs, other loads or observation settings.
-    pub fn fit_setup(&self, known_tip: bool) -> Result<crate::estimate::problem::FitSetup, crate::error::SolveError> {
+    pub fn fit_setup(&self, known_tip: bool) -> Result<crate::estimate::FitSetup, crate::error::SolveError> {
         let l = self.rod.length_m;
         let mut distributed = Vec::new();
         if self.gravity_enabled
@@ -472,7 +472,7 @@ impl Scenario {
             (true, Some(g), Some(d)) => self.disc_weights(&d, &g),
             _ => vec![],
         };
-        Ok(crate::estimate::problem::FitSetup {
+        Ok(crate::estimate::FitSetup {
             rod: self.rod.clone(),
             base_position_m: self.base.position_m,
             base_euler_xyz_rad: self.base_euler_xyz_rad,

@@ -6,8 +6,9 @@ use std::path::Path;
 use anyhow::Context;
 
 use crate::cli::EstimateArgs;
-use crate::estimate::dirac;
-use crate::estimate::{Adequacy, DiracEstimate, FitProblem, FittedModel, FourierCandidate, ObservedPoints};
+use crate::estimate::{
+    Adequacy, CountRule, DiracEstimate, FitProblem, FittedModel, FourierCandidate, ObservedPoints, z_two_sided,
+};
 use crate::report::{plot, summary_text};
 use crate::{api, output, scenario::Scenario};
 
@@ -88,7 +89,7 @@ pub fn run(args: &EstimateArgs) -> anyhow::Result<bool> {
             "chose {} ({} terms{}) by BIC among {} candidates",
             c.model,
             c.terms,
-            c.variant.map(|v| format!(", {}", crate::estimate::auto::variant_name(v))).unwrap_or_default(),
+            c.variant.map(|v| format!(", {}", v.name())).unwrap_or_default(),
             s.candidates.len()
         );
         if let Some(a) = s.base_force_averaged {
@@ -218,10 +219,10 @@ fn write_dirac(
         }
         // z_{α/2} of the count test's rule (1 % for a fixed count).
         let alpha = match d.rule() {
-            Some(dirac::CountRule::FTest { alpha }) => alpha,
-            _ => crate::estimate::selection::DEFAULT_ALPHA,
+            Some(CountRule::FTest { alpha }) => alpha,
+            _ => crate::estimate::DEFAULT_ALPHA,
         };
-        let z = crate::estimate::selection::z_two_sided(alpha);
+        let z = z_two_sided(alpha);
         let lines = output::dirac_load_lines(fit, d.uncertainty.as_ref());
         eprint!("{}", summary_text::undetermined_note(&lines, z, problem.rod.length_m));
         if let Some(c) = d.seq.noise_correlation.filter(|c| c.detected) {

@@ -48,10 +48,10 @@ pub(super) struct ExternalBaseJson {
 
 /// `tendons` and `external_base` of an estimate's JSON (both absent without tendons).
 pub(super) fn tendons_json(
-    problem: &crate::estimate::problem::FitProblem,
-    layout: &crate::estimate::layout::ParamLayout,
+    problem: &crate::estimate::FitProblem,
+    layout: &crate::estimate::ParamLayout,
     globals: &nalgebra::DVector<f64>,
-    ev: &crate::estimate::problem::Evaluation,
+    ev: &crate::estimate::Evaluation,
 ) -> (Vec<TendonEstimateJson>, Option<ExternalBaseJson>) {
     let tendons = problem.known.tendons();
     if tendons.is_empty() {
