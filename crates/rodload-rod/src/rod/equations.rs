@@ -243,6 +243,12 @@ impl<'a> RodOde<'a> {
         if let Some(at) = lf.tendon_at {
             return self.derivative_with_tendons(at, lf, y, dy);
         }
+        self.derivative_without_tendons(lf, y, dy)
+    }
+
+    /// [`RodOde::derivative_with`] of the external line force alone (eqs. 2–4).
+    #[inline(always)]
+    fn derivative_without_tendons(&self, lf: &LineForce, y: &Y, dy: &mut Y) -> Kinematics {
         let q = state::q(y);
         let n = state::n(y);
         let m = state::m(y);
@@ -260,27 +266,15 @@ impl<'a> RodOde<'a> {
     }
 
     /// [`RodOde::derivative_with`] on a rod with tendons, at the stage `at` = (s, s_mid):
-    /// n' = −f − R f_T, m' = −p' × n − R l_T with the tendon loads of (T2, T5).
+    /// n' = −f − R f_T, m' = −p' × n − R l_T with the tendon loads of (T2, T5), added to the
+    /// external load's rates (−(f + a) = −f − a exactly in floating point).
     #[inline(never)]
     fn derivative_with_tendons(&self, at: (f64, f64), lf: &LineForce, y: &Y, dy: &mut Y) -> Kinematics {
-        let q = state::q(y);
-        let n = state::n(y);
-        let m = state::m(y);
-        let r = so3::quat_to_matrix(&q);
-        let k = &self.stiffness;
-        let v = (r.tr_mul(&n)).component_mul(&k.k_se_inv) + Vector3::z();
-        let u = (r.tr_mul(&m)).component_mul(&k.k_bt_inv) + self.precurvature_rad_per_m;
-        let p_s = r * v;
-        let f_local = self.load_factor * lf.local_n_per_m;
-        let mut f = self.load_factor * lf.global_n_per_m + r * f_local;
-        let q_s = so3::quat_rate(&q, &u);
-        let mut m_s = -p_s.cross(&n);
-        let kin = Kinematics { r, v, u, p_s, f_local };
+        let kin = self.derivative_without_tendons(lf, y, dy);
         if let Some((_, loads)) = self.tendon_stage(at, lf, y, &kin) {
-            f += r * loads.force_b;
-            m_s -= r * loads.moment_b;
+            let (n_s, m_s) = (state::n(dy) - kin.r * loads.force_b, state::m(dy) - kin.r * loads.moment_b);
+            state::set_blocks(dy, &kin.p_s, &state::q(dy), &n_s, &m_s);
         }
-        state::set_blocks(dy, &p_s, &q_s, &(-f), &m_s);
         kin
     }
 
