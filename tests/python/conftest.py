@@ -5,7 +5,9 @@ from __future__ import annotations
 import os
 import pathlib
 import subprocess
-from typing import Any, List, Sequence
+import threading
+import time
+from typing import Any, Callable, Dict, List, Sequence
 
 import numpy as np
 import pytest
@@ -76,3 +78,34 @@ def all_numbers(v: Any) -> List[float]:
     if isinstance(v, (int, float)) and not isinstance(v, bool):
         return [float(v)]
     return []
+
+
+def cli_flags(kw: Dict[str, Any]) -> List[str]:
+    """Keyword arguments as the CLI's flags: `known_base=True` → `--known-base`, `alpha=0.05` →
+    `--alpha 0.05`, False left out."""
+    out: List[str] = []
+    for k, v in kw.items():
+        flag = "--" + k.replace("_", "-")
+        if v is True:
+            out.append(flag)
+        elif v is not False:
+            out += [flag, str(v)]
+    return out
+
+
+def ticks_while(work: Callable[[], None]) -> int:
+    """How often the main thread ran Python while `work` ran on another thread."""
+    done = threading.Event()
+    ticks = 0
+
+    def run() -> None:
+        work()
+        done.set()
+
+    t = threading.Thread(target=run)
+    t.start()
+    while not done.is_set():
+        ticks += 1
+        time.sleep(0)
+    t.join()
+    return ticks

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import rodload
-from conftest import PAPER, assert_same_json, run_cli, strip_elapsed, write_points_csv
+from conftest import PAPER, assert_same_json, cli_flags, run_cli, strip_elapsed, write_points_csv
 
 CASES: List[Dict[str, Any]] = [
     {"case": "table1_test10", "model": "auto"},
@@ -24,17 +24,6 @@ CASES: List[Dict[str, Any]] = [
     {"case": "table2_test2", "model": "auto"},
     {"case": "fig5_three_loads", "model": "dirac", "alpha": 0.05},
 ]
-
-
-def cli_flags(kw: Dict[str, Any]) -> List[str]:
-    out: List[str] = []
-    for k, v in kw.items():
-        flag = "--" + k.replace("_", "-")
-        if v is True:
-            out.append(flag)
-        elif v is not False:
-            out += [flag, str(v)]
-    return out
 
 
 @pytest.mark.parametrize("spec", CASES, ids=lambda s: "-".join(f"{v}" for v in s.values()))

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from typing import List
@@ -12,7 +11,7 @@ import numpy as np
 import pytest
 
 import rodload
-from conftest import PAPER
+from conftest import PAPER, ticks_while
 
 ROD = PAPER / "table1_test10.toml"
 
@@ -25,20 +24,10 @@ def shapes() -> List[np.ndarray]:
 def test_python_runs_during_an_estimate(shapes: List[np.ndarray]) -> None:
     """Whatever the machine's load: the main thread keeps running Python while another
     thread is inside an estimate."""
-    done = threading.Event()
-    ticks = 0
-
     def work() -> None:
         rodload.estimate(shapes[0], ROD, model="auto")
-        done.set()
 
-    t = threading.Thread(target=work)
-    t.start()
-    while not done.is_set():
-        ticks += 1
-        time.sleep(0)
-    t.join()
-    assert ticks > 100
+    assert ticks_while(work) > 100
 
 
 @pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs 2 cores")

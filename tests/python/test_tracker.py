@@ -7,14 +7,13 @@ from __future__ import annotations
 import json
 import pathlib
 import threading
-import time
 from typing import Any, Dict, List, Tuple
 
 import numpy as np
 import pytest
 
 import rodload
-from conftest import ROOT, run_cli, strip_elapsed
+from conftest import ROOT, cli_flags, run_cli, strip_elapsed, ticks_while
 
 SCENARIO = ROOT / "scenarios" / "tracking" / "sliding_peg.toml"
 
@@ -51,17 +50,6 @@ CASES: List[Dict[str, Any]] = [
 ]
 
 
-def flags(kw: Dict[str, Any]) -> List[str]:
-    out: List[str] = []
-    for k, v in kw.items():
-        flag = "--" + k.replace("_", "-")
-        if v is True:
-            out.append(flag)
-        elif v is not False:
-            out += [flag, str(v)]
-    return out
-
-
 @pytest.mark.parametrize("spec", CASES, ids=lambda s: "-".join(f"{k}={v}" for k, v in s.items()) or "defaults")
 def test_tracked_frames_equal_the_cli_lines(
     spec: Dict[str, Any], cli: pathlib.Path, sequence: Tuple[pathlib.Path, Frames]
@@ -69,7 +57,7 @@ def test_tracked_frames_equal_the_cli_lines(
     csv, frames = sequence
     kw = dict(spec)
     every = kw.pop("every", 1)
-    expected = cli_track(cli, csv, *flags(spec))
+    expected = cli_track(cli, csv, *cli_flags(spec))
     tracker = rodload.Tracker(SCENARIO, **kw)
     got = [tracker.update(p, frame=k) for k, p in frames if k % every == 0]
     assert len(got) == len(expected) == len(frames) // every + (len(frames) % every > 0)
@@ -192,7 +180,7 @@ def test_bad_options_raise_the_cli_message(
     csv, _ = sequence
     with pytest.raises(rodload.InputError) as e:
         rodload.Tracker(SCENARIO, **kw)
-    assert str(e.value) == cli_message(cli, csv, *flags(kw))
+    assert str(e.value) == cli_message(cli, csv, *cli_flags(kw))
 
 
 def test_bad_option_types() -> None:
@@ -210,21 +198,11 @@ def test_python_runs_during_an_update(sequence: Tuple[pathlib.Path, Frames]) -> 
     """The GIL is released: the main thread runs Python while another thread updates."""
     _, frames = sequence
     tracker = rodload.Tracker(SCENARIO, cold=True)
-    done = threading.Event()
-    ticks = 0
-
     def work() -> None:
         for _, p in frames[:3]:
             tracker.update(p)
-        done.set()
 
-    t = threading.Thread(target=work)
-    t.start()
-    while not done.is_set():
-        ticks += 1
-        time.sleep(0)
-    t.join()
-    assert ticks > 100
+    assert ticks_while(work) > 100
 
 
 def test_two_threads_on_one_tracker_take_turns(sequence: Tuple[pathlib.Path, Frames]) -> None:
