@@ -11,18 +11,12 @@ use std::time::Instant;
 use anyhow::Context;
 
 use crate::cli::TrackArgs;
-use crate::estimate::{TrackedFrame, Tracker};
+use crate::estimate::TrackedFrame;
 use crate::frames::{FrameError, FrameReader};
 use crate::metrics::{PointForce, Score, score_point_forces};
 use crate::output;
 use crate::report::track_plot::{self, TimelineLoad};
 use crate::scenario::Scenario;
-
-/// The tracker of the flags ([`crate::api::tracker`], as `rodload.Tracker` in Python).
-fn tracker(args: &TrackArgs) -> anyhow::Result<Tracker> {
-    let scenario = Scenario::from_path(&args.rod)?;
-    crate::api::tracker(&scenario, &crate::api::TrackerOptions::from(args))
-}
 
 /// The files under `--out`, written as frames arrive.
 struct Files {
@@ -254,7 +248,7 @@ type Frames = Box<dyn Iterator<Item = Result<crate::frames::FramePoints, FrameEr
 
 /// The photographs of `--images` in sorted order, extracted one at a time as frames 0, 1, …
 /// (`rodload extract`'s options: `--camera`, `--method`, `--colour`).
-fn image_frames(args: &TrackArgs, pattern: &str) -> anyhow::Result<Frames> {
+fn image_frames(scenario: &Scenario, args: &TrackArgs, pattern: &str) -> anyhow::Result<Frames> {
     let camera = args.camera.as_deref().context("`--images` needs `--camera`")?;
     let mut paths: Vec<PathBuf> = glob::glob(pattern)
         .with_context(|| format!("invalid `--images` pattern `{pattern}`"))?
@@ -262,7 +256,6 @@ fn image_frames(args: &TrackArgs, pattern: &str) -> anyhow::Result<Frames> {
         .with_context(|| format!("listing `--images` `{pattern}`"))?;
     paths.sort();
     anyhow::ensure!(!paths.is_empty(), "`--images` `{pattern}` matches no file");
-    let scenario = Scenario::from_path(&args.rod)?;
     let file = crate::camera::CameraFile::from_path(camera)?;
     let ex_args = crate::cli::ExtractArgs {
         image: vec![],
@@ -277,7 +270,7 @@ fn image_frames(args: &TrackArgs, pattern: &str) -> anyhow::Result<Frames> {
         debug: None,
     };
     let opts = super::extract::options(&ex_args, &file)?;
-    let rod = super::extract::rod_geometry(&scenario);
+    let rod = super::extract::rod_geometry(scenario);
     Ok(Box::new(paths.into_iter().enumerate().map(move |(k, path)| {
         let frame = k as u64;
         let bad = |e: anyhow::Error| FrameError::BadImage {
@@ -293,12 +286,14 @@ fn image_frames(args: &TrackArgs, pattern: &str) -> anyhow::Result<Frames> {
 
 /// Run `rodload track`; Ok(false): some frame was refused (and reported).
 pub fn run(args: &TrackArgs) -> anyhow::Result<bool> {
-    let mut tracker = tracker(args)?;
+    let scenario = Scenario::from_path(&args.rod)?;
+    // The tracker of the flags, as `rodload.Tracker` in Python.
+    let mut tracker = crate::api::tracker(&scenario, &crate::api::TrackerOptions::from(args))?;
     let truth = args.truth.as_deref().map(read_truth).transpose()?;
     let frames_path = args.frames.as_deref().unwrap_or(Path::new("-"));
     let stream = args.images.is_none() && frames_path.as_os_str() == "-";
     let (frames, name): (Frames, String) = if let Some(pattern) = &args.images {
-        (image_frames(args, pattern)?, pattern.clone())
+        (image_frames(&scenario, args, pattern)?, pattern.clone())
     } else if stream {
         let input: Box<dyn BufRead> = Box::new(std::io::stdin().lock());
         (Box::new(FrameReader::new(input, "stdin")), "stdin".into())
