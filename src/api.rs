@@ -16,8 +16,8 @@ use nalgebra::Vector3;
 use crate::cli::{EstimateArgs, ModelArg, Terms, TrackArgs};
 use crate::estimate::{
     CountRule, DEFAULT_ALPHA, DEFAULT_WARM_ITERATIONS, DiracCount, Estimator, FitProblem, FittedModel, FourierOrder,
-    FourierPenalty, LmOptions, Model, ObservedPoints, Outcome, Probe, REPORTED_PEAKS, TrackOptions, Tracker,
-    default_fourier_order, default_tolerance_m, noise_rms_m, probe,
+    FourierPenalty, LmOptions, Model, Motion, ObservedPoints, Outcome, Probe, REPORTED_PEAKS, Smoothing, TrackOptions,
+    Tracker, default_fourier_order, default_tolerance_m, noise_rms_m, probe,
 };
 use crate::output;
 use crate::scenario::Scenario;
@@ -333,6 +333,13 @@ pub struct TrackerOptions {
     pub max_iterations: usize,
     /// `--cold`.
     pub cold: bool,
+    /// `--smooth-location-m` \[m\] (None: 0 when `smooth_force_n` is given).
+    pub smooth_location_m: Option<f64>,
+    /// `--smooth-force-n` \[N\] (None: 0 when `smooth_location_m` is given). Smoothing is
+    /// on when either is given.
+    pub smooth_force_n: Option<f64>,
+    /// `--smooth-motion`.
+    pub smooth_motion: Motion,
 }
 
 impl Default for TrackerOptions {
@@ -348,6 +355,9 @@ impl Default for TrackerOptions {
             steps: 100,
             max_iterations: DEFAULT_WARM_ITERATIONS,
             cold: false,
+            smooth_location_m: None,
+            smooth_force_n: None,
+            smooth_motion: Motion::RandomWalk,
         }
     }
 }
@@ -365,6 +375,9 @@ impl From<&TrackArgs> for TrackerOptions {
             steps: a.steps,
             max_iterations: a.max_iterations,
             cold: a.cold,
+            smooth_location_m: a.smooth_location_m,
+            smooth_force_n: a.smooth_force_n,
+            smooth_motion: a.smooth_motion.into(),
         }
     }
 }
@@ -398,6 +411,10 @@ pub fn tracker(scenario: &Scenario, o: &TrackerOptions) -> anyhow::Result<Tracke
     if let Some(k) = o.keep_out_m {
         estimator = estimator.keep_out_m(k)?;
     }
-    let options = TrackOptions { max_iterations: o.max_iterations, cold: o.cold };
+    let smoothing = match (o.smooth_location_m, o.smooth_force_n) {
+        (None, None) => None,
+        (s, f) => Some(Smoothing::new(s.unwrap_or(0.0), f.unwrap_or(0.0), o.smooth_motion)?),
+    };
+    let options = TrackOptions { max_iterations: o.max_iterations, cold: o.cold, smoothing };
     Ok(Tracker::new(estimator, track_model(o)?, options)?)
 }

@@ -308,6 +308,19 @@ pub struct TrackArgs {
     /// Estimate every frame from scratch (the reference for warm starts).
     #[arg(long)]
     pub cold: bool,
+    /// Smooth the point forces over time (a Kalman filter, docs/tracking.md): the σ of a
+    /// load's random walk in location per frame [m]. Off unless this or --smooth-force-n is
+    /// given (the other is then 0).
+    #[arg(long, allow_negative_numbers = true)]
+    pub smooth_location_m: Option<f64>,
+    /// Smoothing: the σ of the random walk of each force component per frame [N].
+    #[arg(long, allow_negative_numbers = true)]
+    pub smooth_force_n: Option<f64>,
+    /// Smoothing's motion model: `random-walk` (each parameter wanders), or
+    /// `constant-velocity` (its rate wanders; the two σ are then of the rates' change per
+    /// frame): a load sliding steadily is followed without lag.
+    #[arg(long, value_enum, default_value_t = MotionArg::RandomWalk)]
+    pub smooth_motion: MotionArg,
     /// Track only every K-th frame (by frame number: 0, K, 2K, …): a slower camera, or K
     /// times the motion between frames.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
@@ -404,6 +417,24 @@ pub struct SweepArgs {
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
+}
+
+/// Smoothing motion models of `track` (`--smooth-motion`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum MotionArg {
+    /// Each load parameter is a random walk.
+    RandomWalk,
+    /// Each load parameter's rate is a random walk.
+    ConstantVelocity,
+}
+
+impl From<MotionArg> for crate::estimate::Motion {
+    fn from(m: MotionArg) -> Self {
+        match m {
+            MotionArg::RandomWalk => Self::RandomWalk,
+            MotionArg::ConstantVelocity => Self::ConstantVelocity,
+        }
+    }
 }
 
 /// Extraction methods of `extract`.

@@ -113,6 +113,9 @@ fn flag_of(parameter: &str) -> Option<&'static str> {
         "alpha" => "--alpha",
         "max_forces" => "--max-terms",
         "tolerance rms_m" => "--tol-m",
+        "max_iterations" => "--max-iterations",
+        "smooth_location_m" => "--smooth-location-m",
+        "smooth_force_n" => "--smooth-force-n",
         _ => return None,
     })
 }

@@ -238,3 +238,52 @@ fn photographs_in_sequence_are_tracked() {
         .arg(&camera));
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("matches no file"));
 }
+
+/// `--smooth-*`: every row of track.csv and every JSON line carries the smoothed load (here
+/// the constant-velocity model on the sliding peg, within 2 mm and 3 % of the contact solver's
+/// force like the frames' own); without the flags the columns are empty and the key absent;
+/// a negative process noise is refused by its flag's name.
+#[test]
+fn smoothing_adds_the_smoothed_loads_and_refuses_a_bad_process_noise() {
+    let s = Scratch::in_suite("track_cli", "smoothing");
+    simulate("sliding_peg.toml", &s.path("sim"));
+    let track = |extra: &[&str], out: &str| {
+        run(bin()
+            .args(["track", "--quiet", "--rod"])
+            .arg(scenario("sliding_peg.toml"))
+            .arg("--frames")
+            .arg(s.path("sim/frames.csv"))
+            .args(extra)
+            .arg("--out")
+            .arg(s.path(out)))
+    };
+    let o = track(
+        &["--smooth-motion", "constant-velocity", "--smooth-location-m", "5e-5", "--smooth-force-n", "2e-3"],
+        "on",
+    );
+    assert!(o.status.success());
+    let truth = std::fs::read_to_string(s.path("sim/frames_truth.csv")).expect("truth");
+    let truth: Vec<Vec<f64>> =
+        truth.lines().skip(1).map(|l| l.split(',').map(|x| x.parse().expect("number")).collect()).collect();
+    let csv = std::fs::read_to_string(s.path("on/track.csv")).expect("track.csv");
+    let header: Vec<&str> = csv.lines().next().expect("header").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
+    let (s_col, m_col) = (col("smoothed_s_m"), col("smoothed_magnitude_n"));
+    for (row, t) in csv.lines().skip(1).zip(&truth) {
+        let v: Vec<&str> = row.split(',').collect();
+        let (s_m, mag): (f64, f64) = (v[s_col].parse().expect("smoothed s"), v[m_col].parse().expect("smoothed |F|"));
+        let true_mag = t[3..6].iter().map(|x| x * x).sum::<f64>().sqrt();
+        assert!((s_m - t[2]).abs() < 2e-3, "{row}");
+        assert!((mag - true_mag).abs() < 0.03 * true_mag, "{row}");
+    }
+    let jsonl = std::fs::read_to_string(s.path("on/track.jsonl")).expect("track.jsonl");
+    assert!(jsonl.lines().all(|l| l.contains("\"smoothed\":[")), "every frame has its smoothed loads");
+    assert!(track(&[], "off").status.success());
+    let csv = std::fs::read_to_string(s.path("off/track.csv")).expect("track.csv");
+    assert!(csv.lines().skip(1).all(|l| l.ends_with(",,,,,,")), "no smoothing: empty columns");
+    assert!(!std::fs::read_to_string(s.path("off/track.jsonl")).expect("jsonl").contains("smoothed"));
+    let o = track(&["--smooth-location-m", "-0.001"], "bad");
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--smooth-location-m") && err.contains("at least 0"), "{err}");
+}

@@ -6,7 +6,9 @@ use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use rodload_estimate::rod::{BasePose, Frame, LoadSet, PointLoad, Rod, ShootingOptions, TipWrench, shooting};
-use rodload_estimate::{ColdReason, Estimator, FourierOrder, FourierPenalty, Model, TrackOptions, Tracker};
+use rodload_estimate::{
+    ColdReason, Estimator, FourierOrder, FourierPenalty, Model, Motion, Smoothing, TrackOptions, Tracker,
+};
 
 const L: f64 = 0.2;
 const NOISE_M: f64 = 5e-5;
@@ -212,4 +214,89 @@ fn a_sliding_load_under_smooth_error_is_followed() {
         assert!((a.force_n.norm() - 1.0).abs() <= 4.0 * m_sd, "frame {f}: {} ± {m_sd} N", a.force_n.norm());
     }
     assert!(warm_frames >= 4, "{warm_frames} warm frames of 6");
+}
+
+/// A tracker smoothing with `motion` and process noise (σ_s, σ_F) per frame.
+fn smoothing_tracker(motion: Motion, location_m: f64, force_n: f64) -> Tracker {
+    let smoothing = Some(Smoothing::new(location_m, force_n, motion).expect("smoothing"));
+    let options = TrackOptions { smoothing, ..TrackOptions::default() };
+    Tracker::new(Estimator::new(Rod::spring_steel_wire(L)), Model::dirac(), options).expect("tracker")
+}
+
+/// A still load with fresh noise per frame, smoothed without process noise: the filter is
+/// the precision-weighted mean of the frames (exactly so in the unit tests of
+/// `tracker::smoothing`, with full covariances). Here against the scalar closed form from the
+/// frames' own estimates and σ: after T frames its σ is (Σ_t w_t)^(−½), w_t = σ_t⁻², within
+/// 10 %, and its location and magnitude are the weighted means Σ_t w_t x_t / Σ_t w_t within
+/// 0.2 of one frame's σ. (The filter weighs each frame by its full covariance, whose shape
+/// changes with the frame's estimated location: the scalar means differ from its by up to
+/// about 0.1 of a frame's σ on this sequence.)
+/// Smoothing leaves each frame's own estimate exactly as without it. A jump then fails the
+/// innovation test and restarts the filter at the frame's estimate.
+#[test]
+fn smoothing_a_still_load_is_the_mean_of_its_frames_and_a_jump_restarts_it() {
+    let mut smooth = smoothing_tracker(Motion::RandomWalk, 0.0, 0.0);
+    let mut plain = tracker(Model::dirac(), false);
+    // Per quantity (location, magnitude): Σ w, Σ w x.
+    let mut sums = [[0.0; 2]; 2];
+    for f in 0..25u64 {
+        let points = frame(&[(0.12, 1.0)], 700 + f);
+        let e = smooth.update(&points).expect("frame");
+        let p = plain.update(&points).expect("frame");
+        assert_eq!(e.estimate.loads, p.estimate.loads, "frame {f}: smoothing changed the frame's own estimate");
+        assert_eq!(e.estimate.loads.len(), 1, "frame {f}: {:?}", e.estimate.loads);
+        let (raw, sm) = (&e.estimate.loads[0], &e.smoothed.as_ref().expect("smoothed")[0]);
+        let raw_q = [(raw.s_m, raw.s_sd_m), (raw.magnitude_n, raw.magnitude_sd_n)];
+        let sm_q = [(sm.s_m, sm.s_sd_m), (sm.magnitude_n, sm.magnitude_sd_n)];
+        for (k, ((x, sd), (y, sd_y))) in raw_q.into_iter().zip(sm_q).enumerate() {
+            let w = sd.expect("σ").powi(-2);
+            sums[k][0] += w;
+            sums[k][1] += w * x;
+            let (mean, mean_sd, sd_y) = (sums[k][1] / sums[k][0], sums[k][0].powf(-0.5), sd_y.expect("σ"));
+            let name = ["location", "magnitude"][k];
+            assert!((sd_y / mean_sd - 1.0).abs() < 0.1, "frame {f}, {name}: σ {sd_y} against {mean_sd}");
+            let sd_frame = sd.expect("σ");
+            assert!((y - mean).abs() < 0.2 * sd_frame, "frame {f}, {name}: {y} ± {sd_y} against the mean {mean}");
+        }
+    }
+    let e = smooth.update(&frame(&[(0.06, 1.0)], 730)).expect("jump");
+    let (raw, sm) = (&e.estimate.loads[0], &e.smoothed.as_ref().expect("smoothed")[0]);
+    assert_eq!((sm.s_m, sm.s_sd_m), (raw.s_m, raw.s_sd_m), "the filter restarts at the jump");
+    assert!((sm.magnitude_n - raw.magnitude_n).abs() < 1e-9 * raw.magnitude_n, "{sm:?} against {raw:?}");
+}
+
+/// A load sliding 1 mm a frame, smoothed with the constant-velocity model (a rate that
+/// changes by 0.05 mm and 0.002 N a frame): over frames 5–19 the smoothed location and
+/// magnitude are closer to the truth than the frames' own estimates, and their σ honest (the
+/// errors' RMS in σ under 2). The random walk's lag on the same sequence is why the model
+/// exists: with the same σ it is farther from the truth than the frames' own.
+#[test]
+fn smoothing_a_sliding_load_with_constant_velocity_follows_it_without_lag() {
+    let mut cv = smoothing_tracker(Motion::ConstantVelocity, 5e-5, 2e-3);
+    let mut rw = smoothing_tracker(Motion::RandomWalk, 5e-5, 2e-3);
+    let (mut raw_sq, mut cv_sq, mut rw_sq, mut z_sq) = ([0.0; 2], [0.0; 2], [0.0; 2], [0.0; 2]);
+    for f in 0..20u64 {
+        let s = 0.10 + 0.001 * f as f64;
+        let points = frame(&[(s, 1.0)], 800 + f);
+        let e = cv.update(&points).expect("frame");
+        let r = rw.update(&points).expect("frame");
+        if f < 5 {
+            continue;
+        }
+        let (raw, sm) = (&e.estimate.loads[0], &e.smoothed.as_ref().expect("smoothed")[0]);
+        let lagging = &r.smoothed.as_ref().expect("smoothed")[0];
+        for (acc, l) in [(&mut raw_sq, raw), (&mut cv_sq, sm), (&mut rw_sq, lagging)] {
+            acc[0] += (l.s_m - s).powi(2);
+            acc[1] += (l.magnitude_n - 1.0).powi(2);
+        }
+        z_sq[0] += ((sm.s_m - s) / sm.s_sd_m.expect("σ")).powi(2);
+        z_sq[1] += ((sm.magnitude_n - 1.0) / sm.magnitude_sd_n.expect("σ")).powi(2);
+    }
+    for k in 0..2 {
+        let name = ["location", "magnitude"][k];
+        assert!(cv_sq[k] < raw_sq[k], "{name}: constant velocity {} against the frames' {}", cv_sq[k], raw_sq[k]);
+        assert!(rw_sq[k] > raw_sq[k], "{name}: the random walk {} against the frames' {}", rw_sq[k], raw_sq[k]);
+        let z = (z_sq[k] / 15.0).sqrt();
+        assert!(z < 2.0, "{name}: smoothed errors are {z} σ RMS");
+    }
 }

@@ -15,7 +15,9 @@ use super::{V3, arr};
 use crate::estimate::{Adequacy, TrackedFrame};
 
 /// `track.csv`'s header.
-pub const TRACK_CSV_HEADER: &str = "frame,start,model,terms,load,s_m,s_sd_m,force_x_n,force_y_n,force_z_n,magnitude_n,magnitude_sd_n,rms_m,noise_rms_m,adequate,converged,iterations,elapsed_s";
+/// The `smoothed_*` columns hold the load's smoothed estimate ([`TrackedFrame::smoothed`]),
+/// empty without smoothing.
+pub const TRACK_CSV_HEADER: &str = "frame,start,model,terms,load,s_m,s_sd_m,force_x_n,force_y_n,force_z_n,magnitude_n,magnitude_sd_n,rms_m,noise_rms_m,adequate,converged,iterations,elapsed_s,smoothed_s_m,smoothed_s_sd_m,smoothed_force_x_n,smoothed_force_y_n,smoothed_force_z_n,smoothed_magnitude_n,smoothed_magnitude_sd_n";
 
 /// How a frame was started: `warm`, or `cold_<reason>` ([`crate::estimate::ColdReason::name`]).
 pub fn start_name(f: &TrackedFrame) -> String {
@@ -38,24 +40,31 @@ pub fn track_csv_rows(frame: u64, f: &TrackedFrame, elapsed_s: f64) -> Vec<Strin
         e.rms_m, e.noise_rms_m, e.adequacy.consistent, e.converged, f.iterations, elapsed_s
     );
     if e.loads.is_empty() {
-        return vec![format!("{head},,,,,,,,,{tail}")];
+        return vec![format!("{head},,,,,,,,,{tail},,,,,,,")];
     }
+    let smoothed = f.smoothed.as_deref().filter(|s| s.len() == e.loads.len());
     e.loads
         .iter()
         .enumerate()
         .map(|(k, l)| {
-            format!(
-                "{head},{k},{:e},{},{:e},{:e},{:e},{:e},{},{tail}",
-                l.s_m,
-                opt(l.s_sd_m),
-                l.force_n.x,
-                l.force_n.y,
-                l.force_n.z,
-                l.magnitude_n,
-                opt(l.magnitude_sd_n)
-            )
+            let sm = smoothed.map_or_else(|| ",,,,,,".to_string(), |s| load_columns(&s[k]));
+            format!("{head},{k},{},{tail},{sm}", load_columns(l))
         })
         .collect()
+}
+
+/// A load's seven columns `s_m … magnitude_sd_n`.
+fn load_columns(l: &crate::estimate::Load) -> String {
+    format!(
+        "{:e},{},{:e},{:e},{:e},{:e},{}",
+        l.s_m,
+        opt(l.s_sd_m),
+        l.force_n.x,
+        l.force_n.y,
+        l.force_n.z,
+        l.magnitude_n,
+        opt(l.magnitude_sd_n)
+    )
 }
 
 #[derive(Serialize)]
@@ -94,6 +103,22 @@ struct FrameJson<'a> {
     covered_arc_m: Option<f64>,
     iterations: usize,
     elapsed_s: f64,
+    /// With smoothing only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    smoothed: Option<Vec<LoadJson>>,
+}
+
+impl LoadJson {
+    fn of(l: &crate::estimate::Load) -> Self {
+        Self {
+            s_m: l.s_m,
+            s_sd_m: l.s_sd_m,
+            force_n: arr(&l.force_n),
+            magnitude_n: l.magnitude_n,
+            magnitude_sd_n: l.magnitude_sd_n,
+            lobe_m: l.lobe_m.map(|(a, b)| [a, b]),
+        }
+    }
 }
 
 /// The JSON object of frame number `frame` (one line).
@@ -105,18 +130,7 @@ pub fn track_json_line(frame: u64, f: &TrackedFrame, elapsed_s: f64) -> Result<S
         start: start_name(f),
         model: e.model,
         terms: e.terms,
-        loads: e
-            .loads
-            .iter()
-            .map(|l| LoadJson {
-                s_m: l.s_m,
-                s_sd_m: l.s_sd_m,
-                force_n: arr(&l.force_n),
-                magnitude_n: l.magnitude_n,
-                magnitude_sd_n: l.magnitude_sd_n,
-                lobe_m: l.lobe_m.map(|(a, b)| [a, b]),
-            })
-            .collect(),
+        loads: e.loads.iter().map(LoadJson::of).collect(),
         base: BaseJson {
             position_m: arr(&e.base.position_m),
             rotation: [0, 1, 2].map(|i| [r[(i, 0)], r[(i, 1)], r[(i, 2)]]),
@@ -132,6 +146,7 @@ pub fn track_json_line(frame: u64, f: &TrackedFrame, elapsed_s: f64) -> Result<S
         covered_arc_m: e.covered_arc_m,
         iterations: f.iterations,
         elapsed_s,
+        smoothed: f.smoothed.as_ref().map(|s| s.iter().map(LoadJson::of).collect()),
     })
 }
 

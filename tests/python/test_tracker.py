@@ -47,6 +47,8 @@ CASES: List[Dict[str, Any]] = [
     {"every": 4, "cold": True},
     {"every": 2, "max_iterations": 5, "alpha": 0.05},
     {"every": 8, "terms": 1, "known_base": True},
+    {"every": 2, "smooth_motion": "constant-velocity", "smooth_location_m": 5e-5, "smooth_force_n": 2e-3},
+    {"every": 3, "smooth_location_m": 1e-3},
 ]
 
 
@@ -171,7 +173,15 @@ def cli_message(cli: pathlib.Path, csv: pathlib.Path, *flags: str) -> str:
 
 @pytest.mark.parametrize(
     "kw",
-    [{"alpha": 0.7}, {"max_iterations": 0}, {"model": "auto", "terms": 2}, {"max_terms": 0}, {"steps": 3}],
+    [
+        {"alpha": 0.7},
+        {"max_iterations": 0},
+        {"model": "auto", "terms": 2},
+        {"max_terms": 0},
+        {"steps": 3},
+        {"smooth_location_m": -0.001},
+        {"smooth_force_n": float("nan")},
+    ],
     ids=lambda kw: ",".join(kw),
 )
 def test_bad_options_raise_the_cli_message(
@@ -192,6 +202,21 @@ def test_bad_option_types() -> None:
         rodload.Tracker(SCENARIO, terms="many")
     with pytest.raises(rodload.InputError, match="length_m"):
         rodload.Tracker({"diameter_m": 1e-3})
+    with pytest.raises(rodload.InputError, match="invalid smooth_motion"):
+        rodload.Tracker(SCENARIO, smooth_motion="kalman")
+
+
+def test_smoothed_loads(sequence: Tuple[pathlib.Path, Frames]) -> None:
+    """With smoothing every frame carries its smoothed load (one, as its own); without, None."""
+    _, frames = sequence
+    smooth = rodload.Tracker(SCENARIO, smooth_motion="constant-velocity", smooth_location_m=5e-5, smooth_force_n=2e-3)
+    plain = rodload.Tracker(SCENARIO)
+    for _, p in frames[:4]:
+        f, g = smooth.update(p), plain.update(p)
+        assert g.smoothed is None
+        assert f.smoothed is not None and len(f.smoothed) == len(f.loads) == 1
+        assert abs(f.smoothed[0]["s_m"] - f.s_m[0]) < 3 * f.s_sd_m[0]
+        assert f.smoothed[0]["s_sd_m"] <= f.s_sd_m[0] * (1 + 1e-9)
 
 
 def test_python_runs_during_an_update(sequence: Tuple[pathlib.Path, Frames]) -> None:

@@ -63,7 +63,7 @@ pub use loads::Load;
 pub use pipeline::{DiracCount, FourierOrder, Model};
 pub use problem::FourierPenalty;
 pub use rodload_rod::rod::{BasePose, BaseWrench};
-pub use tracker::{ColdReason, DEFAULT_WARM_ITERATIONS, TrackOptions, TrackedFrame, Tracker};
+pub use tracker::{ColdReason, DEFAULT_WARM_ITERATIONS, Motion, Smoothing, TrackOptions, TrackedFrame, Tracker};
 
 // An estimate in full, for a client that reports more than [`Estimate`] holds (the CLI's JSON,
 // the harness's scoring): the problem, one estimate's outcome and the parts it carries.

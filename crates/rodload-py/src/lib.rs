@@ -286,6 +286,15 @@ fn model_arg(py: Python<'_>, model: &str) -> PyResult<ModelArg> {
     }
 }
 
+/// `smooth_motion`'s value as the CLI's `--smooth-motion`.
+fn motion_of(py: Python<'_>, motion: &str) -> PyResult<rodload::estimate::Motion> {
+    use rodload::estimate::Motion;
+    [Motion::RandomWalk, Motion::ConstantVelocity].into_iter().find(|m| m.name() == motion).ok_or_else(|| {
+        let e = anyhow::anyhow!("invalid smooth_motion = {motion:?}: give \"random-walk\" or \"constant-velocity\"");
+        input_error(py, &e)
+    })
+}
+
 /// A tracker of one rod's loads over a sequence of frames (`rodload track`): built by
 /// [`api::tracker`] from the CLI's flags, each frame written by
 /// [`rodload::output::track_json_line`]. The Rust tracker sits behind a mutex taken with the
@@ -307,7 +316,7 @@ impl PyTracker {
     #[new]
     #[pyo3(signature = (scenario, model = "dirac", terms = None, alpha = 0.01, max_terms = 6,
         known_base = false, known_tip = false, keep_out_m = None, steps = 100, max_iterations = 20,
-        cold = false))]
+        cold = false, smooth_location_m = None, smooth_force_n = None, smooth_motion = "random-walk"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -322,6 +331,9 @@ impl PyTracker {
         steps: usize,
         max_iterations: usize,
         cold: bool,
+        smooth_location_m: Option<f64>,
+        smooth_force_n: Option<f64>,
+        smooth_motion: &str,
     ) -> PyResult<Self> {
         let o = TrackerOptions {
             model: model_arg(py, model)?,
@@ -334,6 +346,9 @@ impl PyTracker {
             steps,
             max_iterations,
             cold,
+            smooth_location_m,
+            smooth_force_n,
+            smooth_motion: motion_of(py, smooth_motion)?,
         };
         let t = api::tracker(&scenario.inner, &o).map_err(|e| input_error(py, &e))?;
         Ok(Self { inner: Mutex::new(t) })

@@ -570,6 +570,14 @@ class TrackedFrame(_JsonResult):
         return self._column("magnitude_sd_n")
 
     @property
+    def smoothed(self) -> Optional[List[Dict[str, Any]]]:
+        """The loads smoothed over time (``Tracker(smooth_location_m=..., smooth_force_n=...)``),
+        as the JSON line's ``smoothed`` has them, ordered by arc length; None without
+        smoothing and for a frame without point forces."""
+        v: Optional[List[Dict[str, Any]]] = copy.deepcopy(self._doc.get("smoothed"))
+        return v
+
+    @property
     def base_position_m(self) -> _Array:
         """The fitted clamp's position [m], (3,)."""
         return _vec(self._doc["base"]["position_m"])
@@ -618,6 +626,12 @@ class Tracker:
         known_tip: treat the file's ``[tip]`` wrench as known.
         max_iterations: iteration budget of a warm fit; one that needs more goes cold.
         cold: estimate every frame from scratch (the reference for warm starts).
+        smooth_location_m, smooth_force_n: smooth the point forces over time (a Kalman
+            filter under a random-walk prior, docs/tracking.md): the σ of a load's change of
+            location [m] and of each force component [N] per frame. Off unless one is given
+            (the other is then 0); :attr:`TrackedFrame.smoothed` holds the result.
+        smooth_motion: ``"random-walk"`` (each parameter wanders) or ``"constant-velocity"``
+            (its rate wanders, and the two σ are of the rates' change per frame).
 
     Raises:
         InputError: an invalid option or rod (the CLI's message).
@@ -651,6 +665,9 @@ class Tracker:
         known_tip: bool = False,
         max_iterations: int = 20,
         cold: bool = False,
+        smooth_location_m: Optional[float] = None,
+        smooth_force_n: Optional[float] = None,
+        smooth_motion: str = "random-walk",
     ) -> None:
         self._native = _native.Tracker(
             as_scenario(rod),
@@ -664,6 +681,9 @@ class Tracker:
             steps=_count("steps", steps),
             max_iterations=_count("max_iterations", max_iterations),
             cold=bool(cold),
+            smooth_location_m=_maybe_float("smooth_location_m", smooth_location_m),
+            smooth_force_n=_maybe_float("smooth_force_n", smooth_force_n),
+            smooth_motion=str(smooth_motion),
         )
         self._next = 0
 

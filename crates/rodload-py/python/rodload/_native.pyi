@@ -56,6 +56,9 @@ class Tracker:
         steps: int = 100,
         max_iterations: int = 20,
         cold: bool = False,
+        smooth_location_m: Optional[float] = None,
+        smooth_force_n: Optional[float] = None,
+        smooth_motion: str = "random-walk",
     ) -> Tracker: ...
     def update(self, points: npt.NDArray[np.float64], frame: int) -> Tuple[str, float]: ...
     def reset(self) -> None: ...

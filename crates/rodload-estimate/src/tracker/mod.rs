@@ -27,6 +27,10 @@
 //! Otherwise the frame falls back to a **cold** estimate ([`crate::pipeline::estimate`], as
 //! [`crate::Estimator::estimate`]), which re-derives the count and the model, and becomes the
 //! new reference. A fixed count or order is never re-derived (tests 3–5 are skipped).
+//!
+//! Optionally ([`TrackOptions::smoothing`]) a Kalman filter smooths the point forces over
+//! time under a random-walk prior ([`smoothing`]); each frame then also carries the smoothed
+//! loads beside its own.
 
 use nalgebra::{DVector, Vector3};
 
@@ -42,6 +46,11 @@ use super::problem::{Evaluation, FitParams, FitProblem, FourierPenalty, FourierW
 use super::selection::{self, Adequacy, NoiseEstimate};
 use super::solver::{self, LmOptions};
 
+pub mod smoothing;
+
+use smoothing::Filter;
+pub use smoothing::{Motion, Smoothing};
+
 /// Default iteration budget of a warm fit.
 pub const DEFAULT_WARM_ITERATIONS: usize = 20;
 /// A warm fit stops once a step lowers the cost by less than this many χ² units
@@ -52,17 +61,20 @@ pub const WARM_CHI2_TOLERANCE: f64 = 0.001;
 pub const PROBE_REFRESH_FRAMES: usize = 16;
 
 /// How a [`Tracker`] fits its frames.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackOptions {
     /// Levenberg–Marquardt iterations of a warm fit; one that needs more falls back to cold.
     pub max_iterations: usize,
     /// Estimate every frame from scratch (the reference warm starts are measured against).
     pub cold: bool,
+    /// Smooth the point forces over time with this process noise ([`smoothing`]); None
+    /// (the default): no smoothing.
+    pub smoothing: Option<Smoothing>,
 }
 
 impl Default for TrackOptions {
     fn default() -> Self {
-        Self { max_iterations: DEFAULT_WARM_ITERATIONS, cold: false }
+        Self { max_iterations: DEFAULT_WARM_ITERATIONS, cold: false, smoothing: None }
     }
 }
 
@@ -116,6 +128,10 @@ pub struct TrackedFrame {
     /// Levenberg–Marquardt iterations of the frame's fit (cold: of the chosen model's final
     /// fit), plus those of a rejected warm attempt.
     pub iterations: usize,
+    /// The loads smoothed over time, ordered by arc length ([`smoothing`]): None without
+    /// [`TrackOptions::smoothing`], and for a frame without point forces or their covariance
+    /// (a Fourier model).
+    pub smoothed: Option<Vec<super::loads::Load>>,
 }
 
 /// The last solution a frame starts from.
@@ -156,6 +172,8 @@ pub struct Tracker {
     model: Model,
     options: TrackOptions,
     held: Option<Held>,
+    /// The smoothing filter's state (with [`TrackOptions::smoothing`]).
+    filter: Option<Filter>,
     frames: usize,
 }
 
@@ -170,12 +188,14 @@ impl Tracker {
                 reason: "a warm fit needs at least one iteration".into(),
             });
         }
-        Ok(Self { estimator, model, options, held: None, frames: 0 })
+        Ok(Self { estimator, model, options, held: None, filter: None, frames: 0 })
     }
 
-    /// Forget the last solution: the next frame is estimated cold.
+    /// Forget the last solution: the next frame is estimated cold (and the smoothing starts
+    /// again from it).
     pub fn reset(&mut self) {
         self.held = None;
+        self.filter = None;
     }
 
     /// Estimate the loads of the next frame's points (global frame, from the clamp to the tip
@@ -190,13 +210,14 @@ impl Tracker {
             (None, false) => (ColdReason::First, 0),
             (Some(h), false) => match self.warm(&problem, h, &nominal_s_m) {
                 Ok((outcome, fit, iterations)) => {
+                    let smoothed = self.smooth(&problem, &outcome.estimate);
                     let estimate = Estimate::of(&problem, outcome);
                     h.fit = fit;
                     h.loads = estimate.loads.len();
                     h.nominal_s_m = nominal_s_m;
                     self.held = held;
                     self.frames += 1;
-                    return Ok(TrackedFrame { frame: self.frames, estimate, cold: None, iterations });
+                    return Ok(TrackedFrame { frame: self.frames, estimate, cold: None, iterations, smoothed });
                 }
                 Err(why) => why,
             },
@@ -214,10 +235,24 @@ impl Tracker {
             _ => None,
         };
         let reference = Reference { adequacy: *outcome.estimate.adequacy(), probe };
+        let smoothed = self.smooth(&problem, &outcome.estimate);
         let estimate = Estimate::of(&problem, outcome);
         self.held = Some(Held { fit, loads: estimate.loads.len(), reference, nominal_s_m });
         self.frames += 1;
-        Ok(TrackedFrame { frame: self.frames, estimate, cold: Some(reason), iterations: iterations + warm_iterations })
+        let iterations = iterations + warm_iterations;
+        Ok(TrackedFrame { frame: self.frames, estimate, cold: Some(reason), iterations, smoothed })
+    }
+
+    /// The smoothed loads of a frame fitted as `estimate` (None without smoothing, or for a
+    /// frame that gives the filter no measurement, which restarts it at the next).
+    fn smooth(&mut self, problem: &FitProblem, estimate: &FittedModel) -> Option<Vec<super::loads::Load>> {
+        let smoothing = self.options.smoothing?;
+        let prev = self.filter.take();
+        let FittedModel::Dirac(d) = estimate else { return None };
+        let cov = &d.uncertainty.as_ref()?.conditioning.covariance;
+        let (filter, loads) = Filter::update(prev, problem, &d.seq.fit, cov, (smoothing, self.alpha()))?;
+        self.filter = Some(filter);
+        Some(loads)
     }
 
     /// The count rule of the point forces (None for a fixed count or a Fourier model).
