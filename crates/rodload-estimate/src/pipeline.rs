@@ -205,8 +205,9 @@ pub fn estimate(
             Ok(Outcome { estimate: FittedModel::Fourier(Box::new(f)), selection })
         }
         Model::Auto { dirac: count, fourier: order, penalty } => {
-            let d = dirac(problem, count, opts)?;
-            let (f, fsel) = fourier(problem, order, penalty, opts, peaks)?;
+            // The two families are independent: one on each core (rayon).
+            let (d, f) = rayon::join(|| dirac(problem, count, opts), || fourier(problem, order, penalty, opts, peaks));
+            let (d, (f, fsel)) = (d?, f?);
             let fourier_selection = match fsel {
                 Some(s) => s,
                 None => Selection::of(vec![f.candidate.clone()], 0).ok_or_else(|| EstimateError::BadOption {

@@ -10,6 +10,7 @@ use crate::fourier::FourierFit;
 use crate::problem::{FitProblem, FourierPenalty, FourierWeights};
 use crate::selection::{self, Adequacy};
 use crate::solver::LmOptions;
+use rayon::prelude::*;
 
 /// A fitted Fourier candidate.
 #[derive(Debug, Clone)]
@@ -131,21 +132,47 @@ pub fn fourier(
     opts: &LmOptions,
     peaks: usize,
 ) -> Result<FourierChoice, EstimateError> {
-    let mut plan = vec![(FourierVariant::Sparse, sparse_order)];
-    for n in 1..=SMOOTH_ORDERS.min(sparse_order) {
-        plan.push((FourierVariant::Smooth, n));
-        if problem.keep_out_m > 0.0 {
-            plan.push((FourierVariant::SmoothToClamp, n));
-        }
+    let fit = |variant, order| fourier_candidate(problem, (variant, order), penalty, opts, peaks);
+    let orders = 1..=SMOOTH_ORDERS.min(sparse_order);
+    // Three independent streams on the cores (rayon): the sparse fit, the smooth ladder, and
+    // the ladder with the clamp prior, which stops at the first order whose fit does not
+    // determine the base force (`determines_base_force`; a failed order does not stop it).
+    let ((sparse, smooth), to_clamp) = rayon::join(
+        || {
+            rayon::join(
+                || fit(FourierVariant::Sparse, sparse_order),
+                || orders.clone().into_par_iter().map(|n| fit(FourierVariant::Smooth, n)).collect::<Vec<_>>(),
+            )
+        },
+        || {
+            let mut ladder = Vec::new();
+            if problem.keep_out_m > 0.0 {
+                let mut last: Option<bool> = None;
+                for n in orders.clone() {
+                    if last == Some(false) {
+                        break;
+                    }
+                    let c = fit(FourierVariant::SmoothToClamp, n);
+                    if let Ok(c) = &c {
+                        last = Some(determines_base_force(&c.candidate));
+                    }
+                    ladder.push(c);
+                }
+            }
+            ladder
+        },
+    );
+    // In the plan's order: sparse, then per order the smooth fit and the one with the prior.
+    let mut results = vec![sparse];
+    let mut to_clamp = to_clamp.into_iter();
+    for s in smooth {
+        results.push(s);
+        results.extend(to_clamp.next());
     }
     let mut fitted: Vec<FourierCandidate> = Vec::new();
     let mut first_error = None;
-    for (variant, order) in plan {
-        let lower = fitted.iter().rev().find(|c| c.candidate.variant == Some(variant));
-        if variant == FourierVariant::SmoothToClamp && lower.is_some_and(|c| !determines_base_force(&c.candidate)) {
-            continue;
-        }
-        match fourier_candidate(problem, (variant, order), penalty, opts, peaks) {
+    for r in results {
+        match r {
             Ok(c) => fitted.push(c),
             Err(e) => {
                 first_error.get_or_insert(e);
