@@ -114,3 +114,10 @@ def test_estimate_with_arc_lengths_equals_cli_json(cli: pathlib.Path, tmp_path: 
     assert got["observed"]["arc_lengths"] == "measured"
     with pytest.raises(rodload.InputError, match="s_m"):
         rodload.estimate(points, rod, model="dirac", s_m=arc[::-1])
+    # estimate_many with the arc lengths of each shape (None: the even slots) is estimate's.
+    many = rodload.estimate_many([points, truth.points_m], rod, model="dirac", s_m=[arc, None])
+    assert strip_elapsed(many[0].to_dict()) == strip_elapsed(got)
+    plain = rodload.estimate(truth.points_m, rod, model="dirac").to_dict()
+    assert strip_elapsed(many[1].to_dict()) == strip_elapsed(plain)
+    with pytest.raises(rodload.InputError, match="s_m: 1 arrays for 2 shapes"):
+        rodload.estimate_many([points, truth.points_m], rod, model="dirac", s_m=[arc])

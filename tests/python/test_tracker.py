@@ -206,6 +206,25 @@ def test_bad_option_types() -> None:
         rodload.Tracker(SCENARIO, smooth_motion="kalman")
 
 
+def test_simulated_frames_are_the_cli_frames(cli: pathlib.Path, sequence: Tuple[pathlib.Path, Frames]) -> None:
+    """`simulate(scenario, frame=k)` and `simulate_frames` give frames.csv's points exactly,
+    and frames_truth.csv's contact."""
+    csv, frames = sequence
+    truth = np.loadtxt(csv.parent / "frames_truth.csv", delimiter=",", skiprows=1)
+    sim = rodload.simulate_frames(SCENARIO)
+    assert len(sim) == len(frames) == rodload.as_scenario(SCENARIO).frames == 30
+    for k in (0, 13, 29):
+        np.testing.assert_array_equal(sim[k].points_m, frames[k][1])
+        np.testing.assert_array_equal(rodload.simulate(SCENARIO, frame=k).points_m, frames[k][1])
+        row = truth[truth[:, 0] == k][0]
+        np.testing.assert_allclose(sim[k].contact_s_m, [row[2]], rtol=1e-12)
+        np.testing.assert_allclose(sim[k].contact_force_n, [row[3:6]], rtol=1e-12)
+    with pytest.raises(rodload.InputError, match="frames 0..=29"):
+        rodload.simulate(SCENARIO, frame=30)
+    with pytest.raises(rodload.InputError, match="no \\[motion\\]"):
+        rodload.simulate_frames(ROOT / "scenarios" / "paper" / "table1_test10.toml")
+
+
 def test_smoothed_loads(sequence: Tuple[pathlib.Path, Frames]) -> None:
     """With smoothing every frame carries its smoothed load (one, as its own); without, None."""
     _, frames = sequence

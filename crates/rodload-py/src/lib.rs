@@ -87,6 +87,12 @@ impl PyScenario {
         self.inner.rod.length_m
     }
 
+    /// The number of frames of a scenario with `[motion]` (None without).
+    #[getter]
+    fn frames(&self) -> Option<usize> {
+        self.inner.motion.as_ref().map(|m| m.frames)
+    }
+
     /// Where it came from: the path, or the label of the dict.
     #[getter]
     fn source(&self) -> String {
@@ -226,20 +232,35 @@ fn estimate(
 /// Estimate many shapes on every core (rayon), the GIL released; the first failure (by
 /// index) is raised, its message prefixed with `points[i]`.
 #[pyfunction]
+#[pyo3(signature = (points, scenario, options, s_m=None))]
 fn estimate_many(
     py: Python<'_>,
     points: Vec<PyReadonlyArray2<'_, f64>>,
     scenario: &PyScenario,
     options: &PyOptions,
+    s_m: Option<Vec<Option<PyReadonlyArray1<'_, f64>>>>,
 ) -> PyResult<Vec<Estimated>> {
     let all = points
         .iter()
         .enumerate()
         .map(|(i, a)| points_of(py, a, &format!("points[{i}]")))
         .collect::<PyResult<Vec<_>>>()?;
+    let mut arcs: Vec<Option<Vec<f64>>> = match s_m {
+        Some(v) if v.len() != all.len() => {
+            let e = anyhow::anyhow!("s_m: {} arrays for {} shapes; give one per shape (or None)", v.len(), all.len());
+            return Err(input_error(py, &e));
+        }
+        Some(v) => v.into_iter().map(|a| a.map(|a| a.as_array().to_vec())).collect(),
+        None => Vec::new(),
+    };
+    arcs.resize(all.len(), None);
     let (s, o) = (scenario.inner.clone(), options.inner.clone());
     let results: Vec<_> = py.detach(move || {
-        all.into_par_iter().enumerate().map(|(i, p)| run_one(&s, p, None, &format!("points[{i}]"), &o)).collect()
+        all.into_par_iter()
+            .zip(arcs)
+            .enumerate()
+            .map(|(i, (p, arc))| run_one(&s, p, arc.as_deref(), &format!("points[{i}]"), &o))
+            .collect()
     });
     results.into_iter().map(|r| r.map_err(|f| f.into_py(py))).collect()
 }
@@ -401,10 +422,26 @@ type Simulated<'py> =
 
 /// Solve a scenario (as `rodload simulate`): (truth.json's text, the shape as shape.csv's 14
 /// columns, the observed points (N, 3), behind them `nominal_s_m, s_m, x_m, y_m, z_m` (N, 5),
-/// which are outliers, warnings). The GIL is released during the solve.
+/// which are outliers, warnings). `frame`: frame k of a scenario with `[motion]` (as
+/// `simulate` writes it to frames.csv: the motion at k, the observation seed + k). The GIL is
+/// released during the solve.
 #[pyfunction]
-fn simulate<'py>(py: Python<'py>, scenario: &PyScenario) -> PyResult<Simulated<'py>> {
-    let (s, label) = (scenario.inner.clone(), scenario.label.clone());
+#[pyo3(signature = (scenario, frame=None))]
+fn simulate<'py>(py: Python<'py>, scenario: &PyScenario, frame: Option<usize>) -> PyResult<Simulated<'py>> {
+    let label = scenario.label.clone();
+    let s = match (frame, scenario.inner.motion.as_ref()) {
+        (None, _) => scenario.inner.clone(),
+        (Some(_), None) => {
+            let e = anyhow::anyhow!("{label}: frame: the scenario has no [motion], so no frames");
+            return Err(input_error(py, &e));
+        }
+        (Some(f), Some(m)) if f >= m.frames => {
+            let e = anyhow::anyhow!("{label}: frame = {f}: the scenario's [motion] has frames 0..={}", m.frames - 1);
+            return Err(input_error(py, &e));
+        }
+        (Some(f), Some(_)) => Arc::new(scenario.inner.at_frame(f).map_err(|e| input_error(py, &e.into()))?),
+    };
+    let label = frame.map_or(label.clone(), |f| format!("frame {f} of {label}"));
     let (gt, json, warnings) = py
         .detach(move || -> anyhow::Result<_> {
             let (gt, warnings) = api::simulate(&s, &label)?;

@@ -47,6 +47,7 @@ __all__ = [
     "extract",
     "as_scenario",
     "simulate",
+    "simulate_frames",
 ]
 
 __version__: str = _native.__version__
@@ -460,9 +461,11 @@ def estimate_many(
     sparsity: Optional[float] = None,
     prune_z: Optional[float] = None,
     probe: bool = False,
+    s_m: Optional[Sequence[Optional[npt.ArrayLike]]] = None,
 ) -> List[Estimate]:
     """:func:`estimate` of many shapes of one rod, on every core (Rust threads, rayon).
 
+    ``s_m``: per shape, its points' measured arc lengths [m] (as :func:`estimate`'s), or None.
     Returns the estimates in the order of ``points``. The first shape that fails (by index)
     raises its exception, its message starting with ``points[i]``.
 
@@ -479,7 +482,8 @@ def estimate_many(
         roughness_tau, sparsity, prune_z, probe,
     )
     arrays = [_points(p, f"points[{i}]") for i, p in enumerate(points)]
-    results = _native.estimate_many(arrays, as_scenario(rod), options)
+    arcs = None if s_m is None else [_arc(a) for a in s_m]
+    results = _native.estimate_many(arrays, as_scenario(rod), options, arcs)
     return [Estimate(text, notes, library_s) for text, notes, library_s in results]
 
 
@@ -818,11 +822,14 @@ class Truth:
         )
 
 
-def simulate(scenario: ScenarioLike) -> Truth:
+def simulate(scenario: ScenarioLike, *, frame: Optional[int] = None) -> Truth:
     """Solve a scenario (peg contact included) and observe it (``rodload simulate``).
 
     Args:
         scenario: a scenario TOML path, a dict of its tables, or a :class:`Scenario`.
+        frame: frame k of a scenario with ``[motion]``, as ``rodload simulate`` writes it to
+            frames.csv (the motion at k, fresh noise: the observation seed + k). None: the
+            scenario as it stands (frame 0's pegs and loads, its own seed).
 
     Raises:
         InputError: the scenario is invalid (the message names the key, the value, the fix).
@@ -835,8 +842,32 @@ def simulate(scenario: ScenarioLike) -> Truth:
     >>> truth.points_m.shape, round(float(truth.base_force_n[0]), 3)
     ((98, 3), 0.1)
     """
-    text, shape, points, behind, outlier, warnings = _native.simulate(as_scenario(scenario))
+    k = None if frame is None else _count("frame", frame)
+    text, shape, points, behind, outlier, warnings = _native.simulate(as_scenario(scenario), k)
     return Truth(text, shape, points, behind, outlier, warnings)
+
+
+def simulate_frames(scenario: ScenarioLike) -> List[Truth]:
+    """Every frame of a scenario with ``[motion]`` (``rodload simulate``'s frames.csv and
+    frames_truth.csv): ``simulate(scenario, frame=k)`` for k = 0, 1, ….
+
+    Raises:
+        InputError: the scenario has no ``[motion]``, or is invalid.
+        RodloadError: a frame's solve failed.
+
+    >>> import rodload
+    >>> rod = {"length_m": 0.2, "diameter_m": 1.4e-3,
+    ...        "youngs_modulus_pa": 207e9, "shear_modulus_pa": 79e9}
+    >>> sliding = {"rod": rod, "point_load": [{"s_m": 0.10, "force_n": [0.5, 0, 0]}],
+    ...            "motion": {"frames": 3, "point_load": [{"point_load": 0, "to_s_m": 0.12}]}}
+    >>> frames = rodload.simulate_frames(sliding)
+    >>> [round(f.loads[0]["s_m"], 3) for f in frames], frames[0].points_m.shape
+    ([0.1, 0.11, 0.12], (98, 3))
+    """
+    sc = as_scenario(scenario)
+    if sc.frames is None:
+        raise InputError(f"{sc.name}: the scenario has no [motion], so no frames")
+    return [simulate(sc, frame=k) for k in range(sc.frames)]
 
 
 _ImageLike = Union[npt.ArrayLike, str, "os.PathLike[str]"]

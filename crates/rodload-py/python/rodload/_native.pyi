@@ -20,6 +20,8 @@ class Scenario:
     @property
     def length_m(self) -> float: ...
     @property
+    def frames(self) -> Optional[int]: ...
+    @property
     def source(self) -> str: ...
 
 @final
@@ -70,13 +72,17 @@ def estimate(
     s_m: Optional[npt.NDArray[np.float64]] = None,
 ) -> Tuple[str, List[str], float]: ...
 def estimate_many(
-    points: Sequence[npt.NDArray[np.float64]], scenario: Scenario, options: Options
+    points: Sequence[npt.NDArray[np.float64]],
+    scenario: Scenario,
+    options: Options,
+    s_m: Optional[Sequence[Optional[npt.NDArray[np.float64]]]] = None,
 ) -> List[Tuple[str, List[str], float]]: ...
 def bench_library(
     points: npt.NDArray[np.float64], scenario: Scenario, options: Options, repeats: int
 ) -> Tuple[List[float], List[float]]: ...
 def simulate(
     scenario: Scenario,
+    frame: Optional[int] = None,
 ) -> Tuple[
     str,
     npt.NDArray[np.float64],
