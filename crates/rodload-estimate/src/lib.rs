@@ -45,6 +45,8 @@ pub mod dirac;
 pub mod fourier;
 pub mod layout;
 pub mod least_squares;
+/// The noise of the observed points (fourth differences).
+pub mod noise;
 pub mod observed;
 /// One estimate from a fit problem: the pipeline `estimate`, `run` and `sweep` share.
 pub mod pipeline;

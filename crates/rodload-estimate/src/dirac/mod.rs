@@ -446,7 +446,7 @@ fn fit_count_from_starts(
 /// (about 5%) at roughly two standard deviations. Loads that change the RMS by less than
 /// this are not resolved.
 pub fn default_tolerance_m(points: &[Vector3<f64>]) -> f64 {
-    1.3 * crate::selection::noise_rms_m(points)
+    1.3 * crate::noise::noise_rms_m(points)
 }
 
 /// The non-uniqueness probe of a fit: refits from perturbed starts and the spread of the

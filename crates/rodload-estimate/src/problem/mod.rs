@@ -120,7 +120,7 @@ impl FitProblem {
 
     /// With a known base, whether the data agree with it: the first point must lie within
     /// s_0 + 2 h + 5 σ̂ of the clamp (s_0 its measured arc length if given, else 0; h the nominal spacing, σ̂ the noise RMS of
-    /// [`crate::selection::NoiseEstimate`]: the first point is at most h/2 along the rod from the
+    /// [`crate::noise::NoiseEstimate`]: the first point is at most h/2 along the rod from the
     /// clamp, and noise rarely moves it 5 σ̂). Points farther off are in another frame, or
     /// begin past an unobserved base: a fit held to the known clamp would explain that offset
     /// with huge loads next to it.
@@ -131,7 +131,7 @@ impl FitProblem {
         let first = self.observed.points_m[0];
         let off = (first - self.base.position_m).norm();
         let h = self.observed.spacing_m(self.rod.length_m);
-        let sigma = crate::selection::NoiseEstimate::from_points(&self.observed.points_m).rms_m();
+        let sigma = crate::noise::NoiseEstimate::from_points(&self.observed.points_m).rms_m();
         let (_, s0) = self.observed.arc_range_m(self.rod.length_m);
         let limit = s0 + 2.0 * h + 5.0 * sigma;
         if off > limit {
