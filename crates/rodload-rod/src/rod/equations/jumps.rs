@@ -1,0 +1,124 @@
+//! The jumps at breakpoints (eq. 3 across a point load or contact: n⁺ = n⁻ − λ (F_g + R F_l),
+//! m likewise) on the state and on its tangent columns, the σ columns' ∂y(σ⁺)/∂σ included;
+//! the tendons' part is in `tendon_jumps`.
+
+use nalgebra::{Const, Dim, Matrix, StorageMut, Vector3};
+
+use super::{PointColumns, RodOde};
+use crate::math::so3;
+use crate::rod::state::{self, Block, Y};
+
+impl RodOde<'_> {
+    /// Apply the jump at breakpoint `k` (point loads and contact force, and on a rod with
+    /// tendons their terminations and kinks, T4 and T7 of docs/tendons.md) to the state.
+    #[inline]
+    pub fn apply_jump(&self, k: usize, y: &mut Y) {
+        if self.loads.tendons().is_empty() {
+            self.apply_external_jump(k, y);
+        } else {
+            let y_minus = *y;
+            self.apply_external_jump(k, y);
+            self.apply_tendon_jump(k, &y_minus, y);
+        }
+    }
+
+    /// The external part of [`RodOde::apply_jump`]: point loads and the contact force.
+    #[inline]
+    fn apply_external_jump(&self, k: usize, y: &mut Y) {
+        let jmp = self.loads.jump(k);
+        let r = so3::quat_to_matrix(&state::q(y));
+        let lam = self.load_factor;
+        let mut f = lam * (jmp.force_global_n + r * jmp.force_local_n);
+        let mo = lam * (jmp.moment_global_nm + r * jmp.moment_local_nm);
+        if let Some(c) = jmp.contact {
+            let contact = &self.loads.contacts()[c];
+            f += contact.magnitude_n * contact.direction(&state::p(y)).0;
+        }
+        state::add_to_n(y, &(-f));
+        state::add_to_m(y, &(-mo));
+    }
+
+    /// The jump at breakpoint `k` applied to the state and to its tangent columns, including
+    /// the columns of the contact's σ and μ when [`RodOde::contact_columns`] names them.
+    pub fn apply_jump_with_tangent<C: Dim, S>(
+        &self,
+        k: usize,
+        y: &mut Y,
+        d: &mut Matrix<f64, Const<{ state::TDIM }>, C, S>,
+    ) where
+        S: StorageMut<f64, Const<{ state::TDIM }>, C>,
+    {
+        let jmp = *self.loads.jump(k);
+        let cols = jmp.contact.and_then(|c| self.contact_columns.get(c)).copied().unwrap_or_default();
+        let s = self.loads.breakpoints()[k];
+        let eps = 1e-9 * self.length_m;
+        // Point loads at this breakpoint whose parameters have columns.
+        let here = |i: &usize| self.loads.point_breakpoint(*i) == k;
+        let points: Vec<(usize, PointColumns)> = (0..self.point_columns.len())
+            .filter(here)
+            .map(|i| (i, self.point_columns[i]))
+            .filter(|(_, c)| c.sigma.is_some() || c.force.iter().any(Option::is_some))
+            .collect();
+        let sigma_columns: Vec<usize> =
+            cols.sigma.into_iter().chain(points.iter().filter_map(|(_, c)| c.sigma)).collect();
+        if !sigma_columns.is_empty() {
+            let rate = self.tangent_rate(s, s - eps, y);
+            for &j in &sigma_columns {
+                let mut col = d.column_mut(j);
+                col += rate;
+            }
+        }
+        let before = (!self.loads.tendons().is_empty())
+            .then(|| (*y, nalgebra::DMatrix::from_iterator(state::TDIM, d.ncols(), d.iter().copied())));
+        let r = so3::quat_to_matrix(&state::q(y));
+        let lam = self.load_factor;
+        let follower = jmp.force_local_n != Vector3::zeros() || jmp.moment_local_nm != Vector3::zeros();
+        let contact = jmp.contact.map(|c| {
+            let contact = self.loads.contacts()[c];
+            let (nu, dist) = contact.direction(&state::p(y));
+            (contact, nu, dist)
+        });
+        for j in 0..d.ncols() {
+            let mut col = d.column_mut(j);
+            if follower {
+                let dth = state::tangent_block(&col, Block::Theta);
+                state::add_to_tangent_block(&mut col, Block::N, &(-lam * (r * dth.cross(&jmp.force_local_n))));
+                state::add_to_tangent_block(&mut col, Block::M, &(-lam * (r * dth.cross(&jmp.moment_local_nm))));
+            }
+            if let Some((c, nu, dist)) = &contact {
+                let dp = state::tangent_block(&col, Block::P);
+                let dnu = c.direction_derivative(nu, *dist, &dp);
+                state::add_to_tangent_block(&mut col, Block::N, &(-c.magnitude_n * dnu));
+            }
+        }
+        if let (Some(j), Some((_, nu, _))) = (cols.magnitude, &contact) {
+            let mut col = d.column_mut(j);
+            state::add_to_tangent_block(&mut col, Block::N, &(-nu));
+        }
+        for (i, pc) in &points {
+            let frame = self.loads.point_loads()[*i].frame;
+            for (c, j) in pc.force.iter().enumerate() {
+                if let Some(j) = j {
+                    let e = Vector3::ith(c, 1.0);
+                    let dir = match frame {
+                        crate::rod::loads::Frame::Global => e,
+                        crate::rod::loads::Frame::Local => r * e,
+                    };
+                    let mut col = d.column_mut(*j);
+                    state::add_to_tangent_block(&mut col, Block::N, &(-lam * dir));
+                }
+            }
+        }
+        self.apply_jump(k, y);
+        if let Some((y_minus, d_minus)) = &before {
+            self.apply_tendon_jump_tangent(k, y_minus, y, d_minus, d);
+        }
+        if !sigma_columns.is_empty() {
+            let rate = self.tangent_rate(s, s + eps, y);
+            for &j in &sigma_columns {
+                let mut col = d.column_mut(j);
+                col -= rate;
+            }
+        }
+    }
+}
