@@ -13,18 +13,28 @@
 //! secant predictor, a corrector-size check that keeps the path on one branch). Moments are
 //! divided by L so that both halves of `c` are in newtons.
 
+mod continuation;
+mod guess;
+mod tip;
+
 use std::cell::RefCell;
 
-use nalgebra::{Const, Dim, Matrix, Matrix3, SMatrix, SVector, Storage, StorageMut, Vector3};
+use nalgebra::{Const, Matrix3, SMatrix, SVector, Vector3};
 
 use super::equations::{LineCache, RodOde};
 use super::integrate::{self, Method, Tangent};
-use super::loads::{Frame, LoadSet};
+use super::loads::LoadSet;
 use super::section::Rod;
 use super::state::{self, Block, RodState, Y};
 use crate::error::SolveError;
 use crate::math::newton::{self, NewtonOptions, NewtonStart, NewtonSystem};
 use crate::math::so3;
+
+use self::continuation::continuation;
+use self::guess::{balance_guess, load_size_n};
+
+pub use self::guess::bending_load_parameter;
+pub use self::tip::{tip_condition_rows, tip_conditions};
 
 /// Pose of the clamped base: position and orientation (third column = rod tangent at s = 0).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -357,265 +367,64 @@ pub fn solve_cantilever_with_stops(
     if loads.series().is_some() {
         newton.ode.line_cache = Some(&cache);
     }
-    let mut solve = || -> Result<CantileverSolution, SolveError> {
-        if let Some(g) = guess {
-            match newton.solve(g, guess_jacobian, tol, opts.max_iterations, f64::INFINITY) {
-                Ok((z, it, res)) => return Ok(solution(z, it, 1, res)),
-                Err((iterations, residual_n)) if !opts.fallback => {
-                    return Err(SolveError::NotConverged {
-                        iterations,
-                        residual_n,
-                        load_factor: 0.0,
-                        load_size_n: load_size_n(rod, loads),
-                        force_scale_n: rod.force_scale_n(),
-                    });
-                }
-                Err(_) => {}
-            }
-        }
-        let guess = balance_guess(rod, base, loads)?;
-
-        // Moderate loads: Newton straight from the small-deflection guess. Beyond that the rod
-        // has other equilibria (loops) that Newton could land on, so follow the loading path.
-        let beta = bending_load_parameter(rod, loads);
-        let limit = MAX_BETA_STEP * opts.max_load_steps as f64;
-        if beta > limit {
-            return Err(SolveError::LoadTooLarge { beta, limit });
-        }
-        if beta <= DIRECT_MAX_BETA
-            && let Ok((z, it, res)) = newton.solve(guess, None, tol, opts.max_iterations, f64::INFINITY)
-        {
-            return Ok(solution(z, it, 1, res));
-        }
-        // Load continuation: λ = 0 is the unloaded rod with z = 0 exactly. Each level changes the
-        // load parameter β by at most MAX_BETA_STEP; a level is rejected (and Δλ halved) when
-        // Newton fails or its correction exceeds half the predicted change, which keeps the path
-        // on one branch.
-        let max_dlam = (MAX_BETA_STEP / beta.max(1e-300)).min(0.5);
-        let mut dlam = (0.5 * MAX_BETA_STEP / beta.max(1e-300)).min(0.25);
-        let mut lam: f64 = 0.0;
-        let mut z = Vec6::zeros();
-        let mut prev: Option<(f64, Vec6)> = None;
-        let mut total_it = 0;
-        let mut steps = 0;
-        let mut last_res = f64::INFINITY;
-        for _ in 0..opts.max_load_steps {
-            let lam_try = (lam + dlam).min(1.0);
-            // Secant predictor from the last two levels; the linear guess from the unloaded rod first.
-            let z_pred = match prev {
-                Some((lp, zp)) => z + (z - zp) * ((lam_try - lam) / (lam - lp)),
-                None => guess * lam_try,
-            };
-            newton.ode.load_factor = lam_try;
-            // The corrector may move at most half as far as the predictor did.
-            let radius = 0.5 * newton.dist(&(z_pred - z)) + tol;
-            let outcome = newton.solve(z_pred, None, tol * lam_try, opts.max_iterations, radius);
-            let accepted = match outcome {
-                Ok((z_new, it, res)) => {
-                    total_it += it;
-                    last_res = res;
-                    (newton.dist(&(z_new - z_pred)) <= radius).then_some(z_new)
-                }
-                Err((it, res)) => {
-                    total_it += it;
-                    last_res = res;
-                    None
-                }
-            };
-            match accepted {
-                Some(z_new) => {
-                    steps += 1;
-                    prev = Some((lam, z));
-                    lam = lam_try;
-                    z = z_new;
-                    if lam >= 1.0 {
-                        return Ok(solution(z, total_it, steps, last_res));
-                    }
-                    dlam = (dlam * 1.5).min(max_dlam);
-                }
-                None => {
-                    dlam *= 0.5;
-                    if dlam < 1e-6 || total_it > MAX_TOTAL_ITERATIONS {
-                        break;
-                    }
-                }
-            }
-        }
-        Err(SolveError::NotConverged {
-            iterations: total_it,
-            residual_n: last_res,
-            load_factor: lam,
-            load_size_n: load_size_n(rod, loads),
-            force_scale_n: rod.force_scale_n(),
-        })
-    };
-    let sol = solve()?;
+    let sol = solve_shooting(&mut newton, rod, base, loads, opts, (guess, guess_jacobian), tol)?;
     let z = sol.z();
     let same = |st: &StopStates| st.z.iter().zip(z.iter()).all(|(a, b)| a.to_bits() == b.to_bits());
     Ok((sol, recorded.into_inner().filter(same)))
 }
 
-/// The bending load parameter β = Σ |F_k| σ_k² / EI + Σ |M_k| σ_k / EI + ∫ |f| s² ds / EI
-/// (plus the tip wrench at σ = L): P L²/(EI) for a tip load, the size of the deflection angle
-/// in radians for small β.
-pub fn bending_load_parameter(rod: &Rod, loads: &LoadSet) -> f64 {
-    let k = rod.stiffness();
-    let ei = k.k_bt.x.min(k.k_bt.y);
-    let l = rod.length_m;
-    let pts: f64 =
-        loads.point_loads().iter().map(|p| p.force_n.norm() * p.s_m * p.s_m + p.moment_nm.norm() * p.s_m).sum();
-    let dist: f64 = loads
-        .distributed_loads()
-        .iter()
-        .map(|d| {
-            // ∫ |f| s² ds by the midpoint rule on 16 cells (an estimate is all that is needed).
-            let h = (d.end_m - d.start_m) / 16.0;
-            (0..16).map(|i| d.start_m + (i as f64 + 0.5) * h).map(|s| d.force_at(s).norm() * s * s * h).sum::<f64>()
-        })
-        .sum();
-    let tip = loads.tip();
-    let beta = (pts + dist + tip.force_n.norm() * l * l + tip.moment_nm.norm() * l) / ei;
-    if loads.tendons().is_empty() {
-        return beta;
+/// The solve of [`solve_cantilever_with_stops`] with its configured `newton`: from `warm` =
+/// (the guess, its Jacobian) when given; else, or when that fails and `opts.fallback` allows,
+/// Newton from the small-deflection guess for moderate loads, [`continuation`] beyond.
+fn solve_shooting(
+    newton: &mut Newton<'_>,
+    rod: &Rod,
+    base: &BasePose,
+    loads: &LoadSet,
+    opts: &ShootingOptions,
+    warm: (Option<Vec6>, Option<&Mat6>),
+    tol: f64,
+) -> Result<CantileverSolution, SolveError> {
+    if let Some(g) = warm.0 {
+        match newton.solve(g, warm.1, tol, opts.max_iterations, f64::INFINITY) {
+            Ok((z, it, res)) => return Ok(solution(z, it, 1, res)),
+            Err((iterations, residual_n)) if !opts.fallback => {
+                return Err(not_converged(rod, loads, iterations, residual_n, 0.0));
+            }
+            Err(_) => {}
+        }
     }
-    // A tendon bends its span by the angle τ ρ ℓ / EI (its section moment τ ρ, T8).
-    beta + loads.tendons().iter().map(|t| t.tension_n * t.offset_m * t.end_s_m).sum::<f64>() / ei
+    let guess = balance_guess(rod, base, loads)?;
+
+    // Moderate loads: Newton straight from the small-deflection guess. Beyond that the rod
+    // has other equilibria (loops) that Newton could land on, so follow the loading path.
+    let beta = bending_load_parameter(rod, loads);
+    let limit = MAX_BETA_STEP * opts.max_load_steps as f64;
+    if beta > limit {
+        return Err(SolveError::LoadTooLarge { beta, limit });
+    }
+    if beta <= DIRECT_MAX_BETA
+        && let Ok((z, it, res)) = newton.solve(guess, None, tol, opts.max_iterations, f64::INFINITY)
+    {
+        return Ok(solution(z, it, 1, res));
+    }
+    continuation(newton, rod, loads, opts, guess, beta, tol)
+}
+
+/// The shooting's failure after `iterations` at load factor λ = `load_factor`.
+fn not_converged(rod: &Rod, loads: &LoadSet, iterations: usize, residual_n: f64, load_factor: f64) -> SolveError {
+    SolveError::NotConverged {
+        iterations,
+        residual_n,
+        load_factor,
+        load_size_n: load_size_n(rod, loads),
+        force_scale_n: rod.force_scale_n(),
+    }
 }
 
 fn solution(z: Vec6, iterations: usize, load_steps: usize, residual_n: f64) -> CantileverSolution {
     let w = BaseWrench::from_z(&z);
     CantileverSolution { base_force_n: w.force_n, base_moment_nm: w.moment_nm, iterations, load_steps, residual_n }
-}
-
-/// Sum of load magnitudes \[N\] (moments divided by L): the natural scale of the residual.
-fn load_size_n(rod: &Rod, loads: &LoadSet) -> f64 {
-    let l = rod.length_m;
-    let pts: f64 = loads.point_loads().iter().map(|p| p.force_n.norm() + p.moment_nm.norm() / l).sum();
-    let dist: f64 = loads
-        .distributed_loads()
-        .iter()
-        .map(|d| 0.5 * (d.force_start_n_per_m.norm() + d.force_end_n_per_m.norm()) * (d.end_m - d.start_m))
-        .sum();
-    let tip = loads.tip();
-    let size = pts + dist + tip.force_n.norm() + tip.moment_nm.norm() / l;
-    if loads.tendons().is_empty() {
-        return size;
-    }
-    size + loads.tendons().iter().map(|t| t.tension_n * (1.0 + t.offset_m / l)).sum::<f64>()
-}
-
-/// Initial guess for z: the base wrench that balances all loads acting on the *unloaded*
-/// shape (exact in the small-deflection limit).
-///
-/// ```text
-/// n0 = Σ F_k + ∫ f ds + F_tip
-/// m0 = Σ [(p_k − p0) × F_k + M_k] + ∫ (p − p0) × f ds + (p_L − p0) × F_tip + M_tip
-/// ```
-fn balance_guess(rod: &Rod, base: &BasePose, loads: &LoadSet) -> Result<Vec6, SolveError> {
-    const CELLS: usize = 64;
-    let l = rod.length_m;
-    let mut outputs: Vec<f64> = (0..CELLS).map(|i| (i as f64 + 0.5) * l / CELLS as f64).collect();
-    outputs.extend(loads.point_loads().iter().map(|p| p.s_m));
-    outputs.push(l);
-    outputs.sort_by(f64::total_cmp);
-    let unloaded = LoadSet::none();
-    let ode = RodOde::new(rod, &unloaded);
-    let mut y = base.initial_state(&Vector3::zeros(), &Vector3::zeros());
-    let mut shape = Vec::with_capacity(outputs.len());
-    integrate::integrate(&ode, Method::rk4_steps(l, CELLS), &mut y, 0.0, l, &outputs, |_, s, y| {
-        shape.push(RodState::from_y(s, y))
-    })?;
-    let at = |s: f64| -> &RodState {
-        let i = shape.partition_point(|st| st.s_m < s).min(shape.len() - 1);
-        &shape[i]
-    };
-    let to_world = |frame: Frame, st: &RodState, v: &Vector3<f64>| match frame {
-        Frame::Global => *v,
-        Frame::Local => st.r * v,
-    };
-    let p0 = base.position_m;
-    let (mut n0, mut m0) = (Vector3::zeros(), Vector3::zeros());
-    for pl in loads.point_loads() {
-        let st = at(pl.s_m);
-        let f = to_world(pl.frame, st, &pl.force_n);
-        n0 += f;
-        m0 += (st.p_m - p0).cross(&f) + to_world(pl.frame, st, &pl.moment_nm);
-    }
-    let h = l / CELLS as f64;
-    for i in 0..CELLS {
-        let s = (i as f64 + 0.5) * h;
-        let st = at(s);
-        let lf = loads.line_force(s, s);
-        let f = (lf.global_n_per_m + st.r * lf.local_n_per_m) * h;
-        n0 += f;
-        m0 += (st.p_m - p0).cross(&f);
-    }
-    let tip = loads.tip();
-    let st = at(l);
-    let f = to_world(tip.frame, st, &tip.force_n);
-    n0 += f;
-    m0 += (st.p_m - p0).cross(&f) + to_world(tip.frame, st, &tip.moment_nm);
-    // Each tendon adds its pull where it leaves the base, −τ t(0) at R r(0) (T9), with t(0) of
-    // the unstrained rod.
-    let r0 = base.rotation;
-    for t in loads.tendons() {
-        let rt = t.route(0.0);
-        let f = -t.tension_n * (r0 * (Vector3::z() + rt.r_s).normalize());
-        n0 += f;
-        m0 += (r0 * rt.r).cross(&f);
-    }
-    let mut z = Vec6::zeros();
-    z.fixed_rows_mut::<3>(0).copy_from(&n0);
-    z.fixed_rows_mut::<3>(3).copy_from(&m0);
-    Ok(z)
-}
-
-/// The tip conditions c of eq. (5) at the state `y` = y(L⁺), moment rows divided by L:
-///
-/// ```text
-/// c = [ n(L) − λ F_tip ;  (m(L) − λ M_tip) / L ]      (F_tip = R(L) F_l for a follower tip load)
-/// ```
-pub fn tip_conditions(ode: &RodOde, y: &Y) -> Vec6 {
-    let tip = ode.loads.tip();
-    let lam = ode.load_factor;
-    let r = so3::quat_to_matrix(&state::q(y));
-    let (f_t, m_t) = match tip.frame {
-        Frame::Global => (tip.force_n, tip.moment_nm),
-        Frame::Local => (r * tip.force_n, r * tip.moment_nm),
-    };
-    let cn = state::n(y) - lam * f_t;
-    let cm = (state::m(y) - lam * m_t) / ode.length_m;
-    Vec6::new(cn.x, cn.y, cn.z, cm.x, cm.y, cm.z)
-}
-
-/// ∂c/∂(parameters) from the tangent columns `d` at y(L⁺), written into the six rows of `out`.
-pub fn tip_condition_rows<C: Dim, S1, S2>(
-    ode: &RodOde,
-    y: &Y,
-    d: &Matrix<f64, Const<{ state::TDIM }>, C, S1>,
-    out: &mut Matrix<f64, Const<6>, C, S2>,
-) where
-    S1: Storage<f64, Const<{ state::TDIM }>, C>,
-    S2: StorageMut<f64, Const<6>, C>,
-{
-    let tip = ode.loads.tip();
-    let lam = ode.load_factor;
-    let r = so3::quat_to_matrix(&state::q(y));
-    for j in 0..d.ncols() {
-        let col = d.column(j);
-        let mut dn = state::tangent_block(&col, Block::N);
-        let mut dm = state::tangent_block(&col, Block::M);
-        if tip.frame == Frame::Local {
-            let dth = state::tangent_block(&col, Block::Theta);
-            dn -= lam * (r * dth.cross(&tip.force_n));
-            dm -= lam * (r * dth.cross(&tip.moment_nm));
-        }
-        dm /= ode.length_m;
-        for i in 0..3 {
-            out[(i, j)] = dn[i];
-            out[(3 + i, j)] = dm[i];
-        }
-    }
 }
 
 fn newton<'a>(rod: &Rod, base: &BasePose, loads: &'a LoadSet, method: Method) -> Newton<'a> {
