@@ -152,32 +152,43 @@ impl Ray {
 /// significant digits passes; one a degree off does not).
 pub const ORTHONORMAL_TOLERANCE: f64 = 1e-6;
 
+/// A camera file's invalid `key` (named `camera.{key}`).
+fn invalid(key: &str, value: String, reason: &str) -> CameraError {
+    CameraError::Invalid { key: format!("camera.{key}"), value, reason: reason.into() }
+}
+
 impl Camera {
     /// Check every field (sizes, finiteness, R orthonormal with det +1); `key` names the
     /// file's keys in the errors (`camera.focal_px`, …).
     pub fn validate(&self) -> Result<(), CameraError> {
-        let bad = |key: &str, value: String, reason: &str| CameraError::Invalid {
-            key: format!("camera.{key}"),
-            value,
-            reason: reason.into(),
-        };
+        self.validate_intrinsics()?;
+        self.validate_pose()?;
+        self.validate_distortion_inverse()
+    }
+
+    /// The image size, focal lengths and principal point, and finite distortion coefficients.
+    fn validate_intrinsics(&self) -> Result<(), CameraError> {
         let [w, h] = self.image_size_px;
         if !(1..=100_000).contains(&w) || !(1..=100_000).contains(&h) {
-            return Err(bad(
+            return Err(invalid(
                 "image_size_px",
                 format!("{:?}", self.image_size_px),
                 "width and height must be 1-100000 px",
             ));
         }
         if !self.focal_px.iter().all(|f| f.is_finite() && *f > 0.0) {
-            return Err(bad("focal_px", format!("{:?}", self.focal_px), "fx and fy must be finite and positive [px]"));
+            return Err(invalid(
+                "focal_px",
+                format!("{:?}", self.focal_px),
+                "fx and fy must be finite and positive [px]",
+            ));
         }
         let [cx, cy] = self.principal_point_px;
         if !(cx.is_finite() && cy.is_finite()) {
-            return Err(bad("principal_point_px", format!("{:?}", self.principal_point_px), "must be finite [px]"));
+            return Err(invalid("principal_point_px", format!("{:?}", self.principal_point_px), "must be finite [px]"));
         }
         if !(-0.5..=f64::from(w) - 0.5).contains(&cx) || !(-0.5..=f64::from(h) - 0.5).contains(&cy) {
-            return Err(bad(
+            return Err(invalid(
                 "principal_point_px",
                 format!("{:?}", self.principal_point_px),
                 "must lie in the image (pixel centres run 0 … width − 1, 0 … height − 1)",
@@ -185,15 +196,20 @@ impl Camera {
         }
         let d = self.distortion.to_array();
         if !d.iter().all(|c| c.is_finite()) {
-            return Err(bad("distortion", format!("{d:?}"), "k1, k2, p1, p2, k3 must be finite"));
+            return Err(invalid("distortion", format!("{d:?}"), "k1, k2, p1, p2, k3 must be finite"));
         }
+        Ok(())
+    }
+
+    /// R finite, orthonormal with det +1, and t finite.
+    fn validate_pose(&self) -> Result<(), CameraError> {
         let r = &self.rotation;
         if !r.iter().all(|c| c.is_finite()) {
-            return Err(bad("rotation", format!("{:?}", rows(r)), "every entry must be finite"));
+            return Err(invalid("rotation", format!("{:?}", rows(r)), "every entry must be finite"));
         }
         let off = (r.transpose() * r - Matrix3::identity()).abs().max();
         if off > ORTHONORMAL_TOLERANCE {
-            return Err(bad(
+            return Err(invalid(
                 "rotation",
                 format!("{:?}", rows(r)),
                 &format!(
@@ -203,17 +219,24 @@ impl Camera {
             ));
         }
         if r.determinant() < 0.0 {
-            return Err(bad(
+            return Err(invalid(
                 "rotation",
                 format!("{:?}", rows(r)),
                 "det R = −1 (a reflection): flip the sign of one row",
             ));
         }
         if !self.translation_m.iter().all(|c| c.is_finite()) {
-            return Err(bad("translation_m", format!("{:?}", self.translation_m.as_slice()), "must be finite [m]"));
+            return Err(invalid("translation_m", format!("{:?}", self.translation_m.as_slice()), "must be finite [m]"));
         }
-        // The distortion must be one-to-one over the image: the image corners undistort and
-        // distort back.
+        Ok(())
+    }
+
+    /// The distortion is one-to-one over the image: the image corners undistort and distort
+    /// back, on the lens's own branch.
+    fn validate_distortion_inverse(&self) -> Result<(), CameraError> {
+        let [w, h] = self.image_size_px;
+        let [cx, cy] = self.principal_point_px;
+        let d = self.distortion.to_array();
         let (wf, hf) = (f64::from(w) - 0.5, f64::from(h) - 0.5);
         for (u, v) in [(-0.5, -0.5), (wf, -0.5), (-0.5, hf), (wf, hf), (wf, cy), (cx, hf)] {
             let px = Vector2::new(u, v);
@@ -230,7 +253,7 @@ impl Camera {
                 .undistort_normalised(px)
                 .map(|p| (self.normalised_to_pixel(p) - px).norm() < 1e-6 && monotone(p.norm()));
             if ok != Some(true) {
-                return Err(bad(
+                return Err(invalid(
                     "distortion",
                     format!("{d:?}"),
                     &format!(
