@@ -33,8 +33,8 @@ use crate::model::{Camera, Plane};
 use crate::segment::ColourRange;
 
 use self::curve::{arc_lengths, even_arc_lengths, resample};
-use self::pixels::{Img, flood, no_rod_at_base};
-use self::trace::{trace_normal, trace_window};
+use self::pixels::{Img, rod_component};
+use self::trace::{Trace, trace_normal, trace_window};
 
 pub use self::curve::polyline_distance;
 pub use self::two_views::{extract_two_views, two_view_base_tolerance_m, two_view_tip_tolerance_px};
@@ -162,6 +162,69 @@ pub fn extract(
     rod: &RodGeometry,
     opts: &ExtractOptions,
 ) -> Result<Extraction, CameraError> {
+    check_inputs(image, camera, rod)?;
+    let plane = rod_plane(camera, rod, opts.plane_normal)?;
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let (base_px, d0, mpp) = projected_base(camera, rod, (w, h))?;
+    let width_px = rod.diameter_m / mpp;
+    let img = Img { raw: image.as_raw(), w, h };
+    let (component, in_component) = rod_component(&img, &opts.colour, base_px, d0, width_px)?;
+
+    let pts = opts.points.unwrap_or_else(|| default_points(rod.length_m)).max(2);
+    let spacing_m = rod.length_m / (pts - 1) as f64;
+    let length_px = rod.length_m / mpp;
+    let max_gap = opts.max_gap_px.unwrap_or((4.0 * width_px).max(12.0));
+    let trace = match opts.method {
+        Method::Normal => trace_normal(&img, &opts.colour, base_px, d0, width_px, length_px, max_gap)?,
+        Method::Window => trace_window(&img, &in_component, base_px, d0, width_px, spacing_m / mpp, length_px, max_gap),
+    };
+
+    if trace.centre.len() < 2 {
+        return Err(CameraError::Extract(format!(
+            "no rod pixels leave the clamp at ({:.1}, {:.1}) px along the base tangent: check the rod file's [base] \
+             and the camera pose",
+            base_px.x, base_px.y
+        )));
+    }
+    let BackProjected { dense_m, s, arc_m } = back_project(camera, &plane, rod, &trace, opts.method)?;
+    if trace.left_image {
+        return Err(CameraError::Extract(format!(
+            "the rod leaves the image at ({:.0}, {:.0}) px, {:.1} mm along its {:.1} mm: move the camera back or \
+             turn it so the whole rod is in view",
+            trace.centre.last().map_or(0.0, |p| p.x),
+            trace.centre.last().map_or(0.0, |p| p.y),
+            arc_m * 1e3,
+            rod.length_m * 1e3
+        )));
+    }
+    let (points_m, s_m) = match opts.method {
+        Method::Window => {
+            let first = arc_m - s.last().copied().unwrap_or(0.0);
+            (dense_m, s.iter().map(|v| first + v).collect())
+        }
+        Method::Normal => {
+            let p = resample(&dense_m, &s, pts);
+            let at = even_arc_lengths(arc_m, p.len());
+            (p, at)
+        }
+    };
+    let reprojection_rms_px = reprojection_rms_px(camera, &points_m, &trace.centre);
+    Ok(Extraction {
+        points_m,
+        s_m,
+        centreline_px: trace.centre,
+        window_path_px: trace.windows,
+        component,
+        plane: Some(plane),
+        arc_m,
+        reprojection_rms_px,
+        gaps_bridged: trace.gaps,
+        rod_width_px: width_px,
+    })
+}
+
+/// The image must have the camera file's size, the rod a finite, positive length and diameter.
+fn check_inputs(image: &RgbImage, camera: &Camera, rod: &RodGeometry) -> Result<(), CameraError> {
     let (w, h) = (image.width() as usize, image.height() as usize);
     let [cw, ch] = camera.image_size_px;
     if (w, h) != (cw as usize, ch as usize) {
@@ -180,7 +243,13 @@ pub fn extract(
             reason: "must be finite and positive".into(),
         });
     }
-    let plane = match opts.plane_normal {
+    Ok(())
+}
+
+/// The rod's plane: through the clamp with the given normal (which the camera must not see
+/// edge-on), else [`default_plane`].
+fn rod_plane(camera: &Camera, rod: &RodGeometry, normal: Option<Vector3<f64>>) -> Result<Plane, CameraError> {
+    match normal {
         Some(n) => {
             let v = (camera.centre_m() - rod.base_m).normalize();
             if !(n.iter().all(|c| c.is_finite()) && n.norm() > 0.0) || n.normalize().dot(&v).abs() < 0.05 {
@@ -190,10 +259,19 @@ pub fn extract(
                     reason: "must be a non-zero vector, and the plane must not be seen edge-on from the camera".into(),
                 });
             }
-            Plane { point_m: rod.base_m, normal: n.normalize() }
+            Ok(Plane { point_m: rod.base_m, normal: n.normalize() })
         }
-        None => default_plane(camera, rod)?,
-    };
+        None => default_plane(camera, rod),
+    }
+}
+
+/// The base projected into the `w` × `h` image, the image direction d0 of the base tangent
+/// there, and the metres per pixel at the base.
+fn projected_base(
+    camera: &Camera,
+    rod: &RodGeometry,
+    (w, h): (usize, usize),
+) -> Result<(Vector2<f64>, Vector2<f64>, f64), CameraError> {
     let t0 = rod.base_tangent.normalize();
     let base_px = camera.project(&rod.base_m);
     let base_px = match base_px {
@@ -217,57 +295,31 @@ pub fn extract(
             "the rod's base axis points at the camera: view the rod from its side".into(),
         ));
     }
-    let width_px = rod.diameter_m / mpp;
-    let img = Img { raw: image.as_raw(), w, h };
+    Ok((base_px, d0, mpp))
+}
 
-    // The rod's component, seeded by the rod pixels nearest the base (a little ahead of it, out
-    // of the clamp).
-    let seed_radius = (width_px + 3.0).max(4.0);
-    let mut seed = None;
-    let mut best = f64::INFINITY;
-    let probe = base_px + d0 * (0.5 * width_px + 1.0);
-    let r = seed_radius.ceil() as i64;
-    for dy in -r..=r {
-        for dx in -r..=r {
-            let (x, y) = (probe.x.round() as i64 + dx, probe.y.round() as i64 + dy);
-            if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
-                continue;
-            }
-            let dist = (Vector2::new(x as f64, y as f64) - probe).norm();
-            if dist <= seed_radius && dist < best && opts.colour.contains(img.rgb(x as usize, y as usize)) {
-                best = dist;
-                seed = Some((x as usize, y as usize));
-            }
-        }
-    }
-    let Some(seed) = seed else { return Err(no_rod_at_base(&img, &opts.colour, base_px)) };
-    let (component, in_component) = flood(&img, &opts.colour, seed);
-    // A rod shows at least a rod width's square of pixels; a few stray pixels are not a rod.
-    if (component.len() as f64) < width_px * width_px {
-        return Err(no_rod_at_base(&img, &opts.colour, base_px));
-    }
+/// The traced centres on the rod's plane \[m\].
+struct BackProjected {
+    /// The centres back-projected.
+    dense_m: Vec<Vector3<f64>>,
+    /// Their arc lengths from the first \[m\].
+    s: Vec<f64>,
+    /// The arc from the clamp to the last \[m\].
+    arc_m: f64,
+}
 
-    let pts = opts.points.unwrap_or_else(|| default_points(rod.length_m)).max(2);
-    let spacing_m = rod.length_m / (pts - 1) as f64;
+/// The traced centres back-projected onto the rod's plane, with their arc lengths.
+fn back_project(
+    camera: &Camera,
+    plane: &Plane,
+    rod: &RodGeometry,
+    trace: &Trace,
+    method: Method,
+) -> Result<BackProjected, CameraError> {
     const DECIMATE: usize = 8;
-    let length_px = rod.length_m / mpp;
-    let max_gap = opts.max_gap_px.unwrap_or((4.0 * width_px).max(12.0));
-    let trace = match opts.method {
-        Method::Normal => trace_normal(&img, &opts.colour, base_px, d0, width_px, length_px, max_gap)?,
-        Method::Window => trace_window(&img, &in_component, base_px, d0, width_px, spacing_m / mpp, length_px, max_gap),
-    };
-
-    if trace.centre.len() < 2 {
-        return Err(CameraError::Extract(format!(
-            "no rod pixels leave the clamp at ({:.1}, {:.1}) px along the base tangent: check the rod file's [base] \
-             and the camera pose",
-            base_px.x, base_px.y
-        )));
-    }
-    // Back-projection.
     let mut dense_m = Vec::with_capacity(trace.centre.len() + 1);
     for p in &trace.centre {
-        let x = camera.back_project(*p, &plane).ok_or_else(|| {
+        let x = camera.back_project(*p, plane).ok_or_else(|| {
             CameraError::Extract(format!("the ray through ({:.1}, {:.1}) px misses the rod's plane", p.x, p.y))
         })?;
         dense_m.push(x);
@@ -279,56 +331,26 @@ pub fn extract(
     // index.
     let s = arc_lengths(
         &dense_m,
-        match opts.method {
+        match method {
             Method::Normal => DECIMATE,
             Method::Window => 1,
         },
     );
     let arc_m = s.last().copied().unwrap_or(0.0)
-        + match opts.method {
+        + match method {
             // The window's first centroid lies half a window out of the clamp.
             Method::Window => dense_m.first().map_or(0.0, |p| (p - rod.base_m).norm()),
             Method::Normal => 0.0,
         };
-    if trace.left_image {
-        return Err(CameraError::Extract(format!(
-            "the rod leaves the image at ({:.0}, {:.0}) px, {:.1} mm along its {:.1} mm: move the camera back or \
-             turn it so the whole rod is in view",
-            trace.centre.last().map_or(0.0, |p| p.x),
-            trace.centre.last().map_or(0.0, |p| p.y),
-            arc_m * 1e3,
-            rod.length_m * 1e3
-        )));
+    Ok(BackProjected { dense_m, s, arc_m })
+}
+
+/// RMS distance \[px\] from the projected points to the image centreline.
+fn reprojection_rms_px(camera: &Camera, points_m: &[Vector3<f64>], centre: &[Vector2<f64>]) -> f64 {
+    let mut ss = 0.0;
+    for p in points_m {
+        let q = camera.project(p).unwrap_or(Vector2::new(f64::INFINITY, 0.0));
+        ss += polyline_distance(centre, q).powi(2);
     }
-    let (points_m, s_m) = match opts.method {
-        Method::Window => {
-            let first = arc_m - s.last().copied().unwrap_or(0.0);
-            (dense_m.clone(), s.iter().map(|v| first + v).collect())
-        }
-        Method::Normal => {
-            let p = resample(&dense_m, &s, pts);
-            let at = even_arc_lengths(arc_m, p.len());
-            (p, at)
-        }
-    };
-    let reprojection_rms_px = {
-        let mut ss = 0.0;
-        for p in &points_m {
-            let q = camera.project(p).unwrap_or(Vector2::new(f64::INFINITY, 0.0));
-            ss += polyline_distance(&trace.centre, q).powi(2);
-        }
-        (ss / points_m.len().max(1) as f64).sqrt()
-    };
-    Ok(Extraction {
-        points_m,
-        s_m,
-        centreline_px: trace.centre,
-        window_path_px: trace.windows,
-        component,
-        plane: Some(plane),
-        arc_m,
-        reprojection_rms_px,
-        gaps_bridged: trace.gaps,
-        rod_width_px: width_px,
-    })
+    (ss / points_m.len().max(1) as f64).sqrt()
 }

@@ -71,7 +71,7 @@ impl Weights<'_> {
 }
 
 /// Why no rod pixel was found at the base: a colour that finds nothing, or a rod elsewhere.
-pub(super) fn no_rod_at_base(img: &Img, colour: &ColourRange, base_px: Vector2<f64>) -> CameraError {
+fn no_rod_at_base(img: &Img, colour: &ColourRange, base_px: Vector2<f64>) -> CameraError {
     let mut nearest: Option<(f64, usize, usize)> = None;
     let mut count = 0usize;
     for y in (0..img.h).step_by(2) {
@@ -111,7 +111,7 @@ pub(super) fn no_rod_at_base(img: &Img, colour: &ColourRange, base_px: Vector2<f
 }
 
 /// The 8-connected component of colour pixels containing `seed`: its pixel indices and a mask.
-pub(super) fn flood(img: &Img, colour: &ColourRange, seed: (usize, usize)) -> (Vec<u32>, Vec<bool>) {
+fn flood(img: &Img, colour: &ColourRange, seed: (usize, usize)) -> (Vec<u32>, Vec<bool>) {
     let mut mask = vec![false; img.w * img.h];
     let mut out = Vec::new();
     let mut queue = VecDeque::new();
@@ -141,4 +141,42 @@ pub(super) fn flood(img: &Img, colour: &ColourRange, seed: (usize, usize)) -> (V
     }
     // `mask` also marks queued pixels, all of which are in the component but for a capped run.
     (out, mask)
+}
+
+/// The rod's connected component, seeded by the rod pixels nearest the base (a little ahead of
+/// it along `d0`, out of the clamp): its pixel indices and mask. Refused when no rod pixel is
+/// near the base, or the component is smaller than a rod width's square.
+pub(super) fn rod_component(
+    img: &Img,
+    colour: &ColourRange,
+    base_px: Vector2<f64>,
+    d0: Vector2<f64>,
+    width_px: f64,
+) -> Result<(Vec<u32>, Vec<bool>), CameraError> {
+    let (w, h) = (img.w, img.h);
+    let seed_radius = (width_px + 3.0).max(4.0);
+    let mut seed = None;
+    let mut best = f64::INFINITY;
+    let probe = base_px + d0 * (0.5 * width_px + 1.0);
+    let r = seed_radius.ceil() as i64;
+    for dy in -r..=r {
+        for dx in -r..=r {
+            let (x, y) = (probe.x.round() as i64 + dx, probe.y.round() as i64 + dy);
+            if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
+                continue;
+            }
+            let dist = (Vector2::new(x as f64, y as f64) - probe).norm();
+            if dist <= seed_radius && dist < best && colour.contains(img.rgb(x as usize, y as usize)) {
+                best = dist;
+                seed = Some((x as usize, y as usize));
+            }
+        }
+    }
+    let Some(seed) = seed else { return Err(no_rod_at_base(img, colour, base_px)) };
+    let (component, in_component) = flood(img, colour, seed);
+    // A rod shows at least a rod width's square of pixels; a few stray pixels are not a rod.
+    if (component.len() as f64) < width_px * width_px {
+        return Err(no_rod_at_base(img, colour, base_px));
+    }
+    Ok((component, in_component))
 }

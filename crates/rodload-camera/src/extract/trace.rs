@@ -7,6 +7,8 @@ use super::pixels::{Img, Weights};
 use crate::error::CameraError;
 use crate::segment::ColourRange;
 
+/// An image centreline traced from the base: its centres, the windows searched, whether it
+/// ran out of the image, and the gaps bridged.
 pub(super) struct Trace {
     pub(super) centre: Vec<Vector2<f64>>,
     pub(super) windows: Vec<Vector2<f64>>,
@@ -25,8 +27,36 @@ pub(super) fn trace_normal(
     max_gap: f64,
 ) -> Result<Trace, CameraError> {
     let wts = colour.chroma_weights().map(|x| x as f32);
-    // The rod's chroma: the brightest weight just out of the clamp.
-    let probe = Weights { img, w: wts, floor: 0.0 };
+    let rod_chroma = clamp_chroma(&Weights { img, w: wts, floor: 0.0 }, base, d0, width_px)?;
+    // The floor: a tenth of the rod's chroma (removes the grey background and its noise, the
+    // same at both edges, so the centre stays unbiased).
+    let weights = Weights { img, w: wts, floor: (0.1 * rod_chroma) as f32 };
+    let (mut trace, c, d) = follow_normal(&weights, (base, d0), width_px, length_px, max_gap, rod_chroma);
+    if (trace.centre.len() as f64) < 2.0 * width_px {
+        return Err(CameraError::Extract(format!(
+            "no rod pixels leave the clamp at ({:.1}, {:.1}) px along the base tangent: check the rod file's [base] \
+             and the camera pose",
+            base.x, base.y
+        )));
+    }
+    if !trace.left_image
+        && let Some(tip) = tip_at_half_chroma(&weights, c, d, width_px)
+    {
+        trace.centre.push(tip);
+    }
+    Ok(trace)
+}
+
+/// Half the width of the window across the rod \[px\].
+fn half_window(width_px: f64) -> f64 {
+    0.5 * width_px + 3.0
+}
+
+/// The rod's chroma: the brightest weight (`probe`, unfloored) just out of the clamp. The
+/// clamp hides the rod behind its base: rod chroma there means the base is placed wrongly
+/// (the pose or [base] is off along the rod), refused.
+fn clamp_chroma(probe: &Weights, base: Vector2<f64>, d0: Vector2<f64>, width_px: f64) -> Result<f64, CameraError> {
+    let img = probe.img;
     let mut rod_chroma = 0.0f64;
     for k in 1..=4 {
         for o in -2..=2 {
@@ -36,8 +66,6 @@ pub(super) fn trace_normal(
             }
         }
     }
-    // The clamp hides the rod behind its base: rod chroma there means the base is placed
-    // wrongly (the pose or [base] is off along the rod).
     let mut behind = 0.0f64;
     for k in 3..=6 {
         for o in -2..=2 {
@@ -54,17 +82,29 @@ pub(super) fn trace_normal(
             base.x, base.y
         )));
     }
-    // The floor: a tenth of the rod's chroma (removes the grey background and its noise, the
-    // same at both edges, so the centre stays unbiased).
-    let weights = Weights { img, w: wts, floor: (0.1 * rod_chroma) as f32 };
-    let half_w = 0.5 * width_px + 3.0;
+    Ok(rod_chroma)
+}
+
+/// The centres across the normal from the base (`start` = (base, d0)), one per pixel along the
+/// rod, bridging gaps up to `max_gap`: the trace (without the tip), the last centre and the
+/// direction there.
+fn follow_normal(
+    weights: &Weights,
+    start: (Vector2<f64>, Vector2<f64>),
+    width_px: f64,
+    length_px: f64,
+    max_gap: f64,
+    rod_chroma: f64,
+) -> (Trace, Vector2<f64>, Vector2<f64>) {
+    let img = weights.img;
+    let half_w = half_window(width_px);
     let half_len = 1.5;
     let step = 1.0;
     let full = (0.9 * rod_chroma * width_px * 2.0 * half_len).max(1e-9);
     let lost = 0.3 * full;
     let mut centre = Vec::new();
     let mut windows = Vec::new();
-    let (mut c, mut d) = (base, d0);
+    let (mut c, mut d) = start;
     let mut gaps = 0;
     let mut left_image = false;
     let max_steps = (3.0 * length_px) as usize + 100;
@@ -124,44 +164,37 @@ pub(super) fn trace_normal(
             pred += d * step;
         }
     }
-    if (centre.len() as f64) < 2.0 * width_px {
-        return Err(CameraError::Extract(format!(
-            "no rod pixels leave the clamp at ({:.1}, {:.1}) px along the base tangent: check the rod file's [base] \
-             and the camera pose",
-            base.x, base.y
-        )));
-    }
-    if !left_image {
-        // The tip: where the chroma summed across the rod falls to half, along d from the last
-        // centre.
-        let n = Vector2::new(-d.y, d.x);
-        let across = |t: f64| -> f64 {
-            let mut s = 0.0;
-            let mut o = -half_w;
-            while o <= half_w {
-                s += weights.sample(c + d * t + n * o);
-                o += 0.5;
-            }
-            s
-        };
-        let reference = (across(-3.0) + across(-2.0)) / 2.0;
-        let mut t = -2.0;
-        let mut prev = across(t);
-        while t < 2.0 * width_px + 4.0 {
-            let next = across(t + 0.25);
-            if next < 0.5 * reference {
-                let f = if prev > next { (prev - 0.5 * reference) / (prev - next) } else { 0.0 };
-                let tip_t = t + 0.25 * f;
-                if tip_t > 0.0 {
-                    centre.push(c + d * tip_t);
-                }
-                break;
-            }
-            prev = next;
-            t += 0.25;
+    (Trace { centre, windows, left_image, gaps }, c, d)
+}
+
+/// The tip: where the chroma summed across the rod falls to half, along `d` from the last
+/// centre `c` (None if that is not beyond `c`).
+fn tip_at_half_chroma(weights: &Weights, c: Vector2<f64>, d: Vector2<f64>, width_px: f64) -> Option<Vector2<f64>> {
+    let half_w = half_window(width_px);
+    let n = Vector2::new(-d.y, d.x);
+    let across = |t: f64| -> f64 {
+        let mut s = 0.0;
+        let mut o = -half_w;
+        while o <= half_w {
+            s += weights.sample(c + d * t + n * o);
+            o += 0.5;
         }
+        s
+    };
+    let reference = (across(-3.0) + across(-2.0)) / 2.0;
+    let mut t = -2.0;
+    let mut prev = across(t);
+    while t < 2.0 * width_px + 4.0 {
+        let next = across(t + 0.25);
+        if next < 0.5 * reference {
+            let f = if prev > next { (prev - 0.5 * reference) / (prev - next) } else { 0.0 };
+            let tip_t = t + 0.25 * f;
+            return (tip_t > 0.0).then(|| c + d * tip_t);
+        }
+        prev = next;
+        t += 0.25;
     }
-    Ok(Trace { centre, windows, left_image, gaps })
+    None
 }
 
 /// The paper's sliding window: the centroid of the rod's pixels in a square window, then a
