@@ -84,14 +84,79 @@ const GL_W: [f64; 3] = [5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0];
 /// The loads of `loads` acting on the shape integrated from `y0` with `method`.
 pub fn applied_loads(rod: &Rod, loads: &LoadSet, method: Method, y0: &Y) -> Result<AppliedLoads, SolveError> {
     let l = rod.length_m;
-    let world = |frame: Frame, r: &Matrix3<f64>, v: &Vector3<f64>| match frame {
-        Frame::Global => *v,
-        Frame::Local => r * v,
-    };
     // Every arc length where a state is needed.
     let requests: Vec<f64> =
         loads.point_loads().iter().map(|p| p.s_m).chain(loads.contacts().iter().map(|c| c.s_m)).chain([l]).collect();
-    // Panels never straddle a breakpoint: R(s) has a curvature kink at every point load.
+    let (nodes, counts) = quadrature_nodes(loads);
+    let mut s_all: Vec<f64> = requests.iter().copied().chain(nodes.iter().map(|n| n.0)).collect();
+    s_all.sort_by(f64::total_cmp);
+    let states = shooting::sample(rod, loads, method, y0, &s_all)?;
+    let shape = Sampled { s: &s_all, states: &states };
+
+    let p0 = super::state::p(y0);
+    let points = loads
+        .point_loads()
+        .iter()
+        .map(|pl| {
+            let st = shape.at(pl.s_m);
+            AppliedPoint {
+                s_m: pl.s_m,
+                position_m: st.p_m,
+                force_n: world(pl.frame, &st.r, &pl.force_n),
+                moment_nm: world(pl.frame, &st.r, &pl.moment_nm),
+            }
+        })
+        .collect();
+    let distributed = distributed_resultants(loads, &nodes, &counts, &shape, &p0);
+    let tip_state = shape.at(l);
+    let t = loads.tip();
+    let tip = AppliedPoint {
+        s_m: l,
+        position_m: tip_state.p_m,
+        force_n: world(t.frame, &tip_state.r, &t.force_n),
+        moment_nm: world(t.frame, &tip_state.r, &t.moment_nm),
+    };
+    let contacts = loads
+        .contacts()
+        .iter()
+        .map(|c| {
+            let st = shape.at(c.s_m);
+            AppliedPoint {
+                s_m: c.s_m,
+                position_m: st.p_m,
+                force_n: c.magnitude_n * c.direction(&st.p_m).0,
+                moment_nm: Vector3::zeros(),
+            }
+        })
+        .collect();
+    Ok(AppliedLoads { points, contacts, distributed, tip })
+}
+
+/// A load vector in world coordinates at a section of rotation `r`.
+fn world(frame: Frame, r: &Matrix3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+    match frame {
+        Frame::Global => *v,
+        Frame::Local => r * v,
+    }
+}
+
+/// The states sampled at the sorted arc lengths `s`.
+struct Sampled<'a> {
+    s: &'a [f64],
+    states: &'a [RodState],
+}
+
+impl Sampled<'_> {
+    /// The first sampled state at or beyond `s` (the last one past the end).
+    fn at(&self, s: f64) -> &RodState {
+        &self.states[self.s.partition_point(|&x| x < s).min(self.states.len() - 1)]
+    }
+}
+
+/// The Gauss–Legendre nodes (s, weight) of every distributed load, in order, and the number of
+/// nodes of each: [`PANELS`] panels over a load (at least 4 between breakpoints), which never
+/// straddle a breakpoint (R(s) has a curvature kink at every point load).
+fn quadrature_nodes(loads: &LoadSet) -> (Vec<(f64, f64)>, Vec<usize>) {
     let mut nodes = Vec::new();
     let mut counts = Vec::with_capacity(loads.distributed_loads().len());
     for d in loads.distributed_loads() {
@@ -111,32 +176,25 @@ pub fn applied_loads(rod: &Rod, loads: &LoadSet, method: Method, y0: &Y) -> Resu
         }
         counts.push(nodes.len() - before);
     }
-    let mut s_all: Vec<f64> = requests.iter().copied().chain(nodes.iter().map(|n| n.0)).collect();
-    s_all.sort_by(f64::total_cmp);
-    let states = shooting::sample(rod, loads, method, y0, &s_all)?;
-    let at = |s: f64| -> &RodState { &states[s_all.partition_point(|&x| x < s).min(states.len() - 1)] };
+    (nodes, counts)
+}
 
-    let p0 = super::state::p(y0);
-    let points = loads
-        .point_loads()
-        .iter()
-        .map(|pl| {
-            let st = at(pl.s_m);
-            AppliedPoint {
-                s_m: pl.s_m,
-                position_m: st.p_m,
-                force_n: world(pl.frame, &st.r, &pl.force_n),
-                moment_nm: world(pl.frame, &st.r, &pl.moment_nm),
-            }
-        })
-        .collect();
+/// Each distributed load's force and moment about the base `p0`, by its quadrature nodes
+/// ([`quadrature_nodes`]) on the sampled shape.
+fn distributed_resultants(
+    loads: &LoadSet,
+    nodes: &[(f64, f64)],
+    counts: &[usize],
+    shape: &Sampled,
+    p0: &Vector3<f64>,
+) -> Vec<AppliedDistributed> {
     let mut distributed = Vec::with_capacity(loads.distributed_loads().len());
     let mut node = nodes.iter();
-    for (d, &count) in loads.distributed_loads().iter().zip(&counts) {
+    for (d, &count) in loads.distributed_loads().iter().zip(counts) {
         let (mut f_sum, mut m_sum) = (Vector3::zeros(), Vector3::zeros());
         for _ in 0..count {
             let Some(&(s, w)) = node.next() else { break };
-            let st = at(s);
+            let st = shape.at(s);
             let f = world(d.frame, &st.r, &d.force_at(s));
             f_sum += w * f;
             m_sum += w * (st.p_m - p0).cross(&f);
@@ -148,26 +206,5 @@ pub fn applied_loads(rod: &Rod, loads: &LoadSet, method: Method, y0: &Y) -> Resu
             moment_about_base_nm: m_sum,
         });
     }
-    let tip_state = at(l);
-    let t = loads.tip();
-    let tip = AppliedPoint {
-        s_m: l,
-        position_m: tip_state.p_m,
-        force_n: world(t.frame, &tip_state.r, &t.force_n),
-        moment_nm: world(t.frame, &tip_state.r, &t.moment_nm),
-    };
-    let contacts = loads
-        .contacts()
-        .iter()
-        .map(|c| {
-            let st = at(c.s_m);
-            AppliedPoint {
-                s_m: c.s_m,
-                position_m: st.p_m,
-                force_n: c.magnitude_n * c.direction(&st.p_m).0,
-                moment_nm: Vector3::zeros(),
-            }
-        })
-        .collect();
-    Ok(AppliedLoads { points, contacts, distributed, tip })
+    distributed
 }
