@@ -4,8 +4,9 @@
 
 use nalgebra::{Const, Dim, Matrix, StorageMut, Vector3};
 
-use super::{PointColumns, RodOde};
+use super::{ContactColumns, PointColumns, RodOde};
 use crate::math::so3;
+use crate::rod::loads::Jump;
 use crate::rod::state::{self, Block, Y};
 
 impl RodOde<'_> {
@@ -52,13 +53,7 @@ impl RodOde<'_> {
         let cols = jmp.contact.and_then(|c| self.contact_columns.get(c)).copied().unwrap_or_default();
         let s = self.loads.breakpoints()[k];
         let eps = 1e-9 * self.length_m;
-        // Point loads at this breakpoint whose parameters have columns.
-        let here = |i: &usize| self.loads.point_breakpoint(*i) == k;
-        let points: Vec<(usize, PointColumns)> = (0..self.point_columns.len())
-            .filter(here)
-            .map(|i| (i, self.point_columns[i]))
-            .filter(|(_, c)| c.sigma.is_some() || c.force.iter().any(Option::is_some))
-            .collect();
+        let points = self.point_columns_at(k);
         let sigma_columns: Vec<usize> =
             cols.sigma.into_iter().chain(points.iter().filter_map(|(_, c)| c.sigma)).collect();
         if !sigma_columns.is_empty() {
@@ -70,6 +65,44 @@ impl RodOde<'_> {
         }
         let before = (!self.loads.tendons().is_empty())
             .then(|| (*y, nalgebra::DMatrix::from_iterator(state::TDIM, d.ncols(), d.iter().copied())));
+        self.add_external_jump_tangent(&jmp, cols, &points, y, d);
+        self.apply_jump(k, y);
+        if let Some((y_minus, d_minus)) = &before {
+            self.apply_tendon_jump_tangent(k, y_minus, y, d_minus, d);
+        }
+        if !sigma_columns.is_empty() {
+            let rate = self.tangent_rate(s, s + eps, y);
+            for &j in &sigma_columns {
+                let mut col = d.column_mut(j);
+                col -= rate;
+            }
+        }
+    }
+
+    /// The point loads at breakpoint `k` whose parameters have tangent columns.
+    fn point_columns_at(&self, k: usize) -> Vec<(usize, PointColumns)> {
+        let here = |i: &usize| self.loads.point_breakpoint(*i) == k;
+        (0..self.point_columns.len())
+            .filter(here)
+            .map(|i| (i, self.point_columns[i]))
+            .filter(|(_, c)| c.sigma.is_some() || c.force.iter().any(Option::is_some))
+            .collect()
+    }
+
+    /// The external jump `jmp` linearised at the state `y` before it, added to the columns `d`:
+    /// the follower loads' δn⁺ = δn⁻ − λ R (δθ × F_l) (m likewise), the contact's
+    /// −μ ∂ν/∂p δp and its magnitude's column −ν (`cols`), and the point forces' components'
+    /// columns −λ e (R e for a follower).
+    fn add_external_jump_tangent<C: Dim, S>(
+        &self,
+        jmp: &Jump,
+        cols: ContactColumns,
+        points: &[(usize, PointColumns)],
+        y: &Y,
+        d: &mut Matrix<f64, Const<{ state::TDIM }>, C, S>,
+    ) where
+        S: StorageMut<f64, Const<{ state::TDIM }>, C>,
+    {
         let r = so3::quat_to_matrix(&state::q(y));
         let lam = self.load_factor;
         let follower = jmp.force_local_n != Vector3::zeros() || jmp.moment_local_nm != Vector3::zeros();
@@ -95,7 +128,7 @@ impl RodOde<'_> {
             let mut col = d.column_mut(j);
             state::add_to_tangent_block(&mut col, Block::N, &(-nu));
         }
-        for (i, pc) in &points {
+        for (i, pc) in points {
             let frame = self.loads.point_loads()[*i].frame;
             for (c, j) in pc.force.iter().enumerate() {
                 if let Some(j) = j {
@@ -107,17 +140,6 @@ impl RodOde<'_> {
                     let mut col = d.column_mut(*j);
                     state::add_to_tangent_block(&mut col, Block::N, &(-lam * dir));
                 }
-            }
-        }
-        self.apply_jump(k, y);
-        if let Some((y_minus, d_minus)) = &before {
-            self.apply_tendon_jump_tangent(k, y_minus, y, d_minus, d);
-        }
-        if !sigma_columns.is_empty() {
-            let rate = self.tangent_rate(s, s + eps, y);
-            for &j in &sigma_columns {
-                let mut col = d.column_mut(j);
-                col -= rate;
             }
         }
     }
