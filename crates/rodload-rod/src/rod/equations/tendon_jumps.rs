@@ -105,62 +105,11 @@ impl RodOde<'_> {
     ) where
         S2: StorageMut<f64, Const<{ state::TDIM }>, C>,
     {
-        let s = self.loads.breakpoints()[k];
-        let lam = self.load_factor;
-        let r = so3::quat_to_matrix(&state::q(y_minus));
-        let tendons = self.loads.tendons();
-        let through = |i: usize| self.loads.tendon_breakpoint(i) > k && tendons[i].tension_n > 0.0;
-        let ending = |i: usize| self.loads.tendon_breakpoint(i) == k && tendons[i].tension_n > 0.0;
-        let kinks = (0..state::DIM).any(|i| y[i].to_bits() != y_minus[i].to_bits()) && (0..tendons.len()).any(through);
-        // Per tendon: λτ, t⁻, D⁻, R r, and for a kink t⁺ and D⁺.
-        struct Map {
-            tau: f64,
-            t_minus: Vector3<f64>,
-            d_minus: nalgebra::SMatrix<f64, 3, 9>,
-            rr_w: Vector3<f64>,
-            rh_r: Matrix3<f64>,
-            plus: Option<(Vector3<f64>, nalgebra::SMatrix<f64, 3, 9>)>,
-            ends: bool,
-        }
-        let mut maps = Vec::new();
-        for (i, t) in tendons.iter().enumerate() {
-            if !(ending(i) || (kinks && through(i))) {
-                continue;
-            }
-            let (t_minus, dm, rr) = self.tendon_tangent_map(t, s, &r, y_minus);
-            let plus = (!ending(i)).then(|| {
-                let (tp, dp, _) = self.tendon_tangent_map(t, s, &r, y);
-                (tp, dp)
-            });
-            maps.push(Map {
-                tau: lam * t.tension_n,
-                t_minus,
-                d_minus: dm,
-                rr_w: r * rr,
-                rh_r: r * rr.cross_matrix(),
-                plus,
-                ends: ending(i),
-            });
-        }
+        let (maps, kinks) = self.tendon_maps(k, y_minus, y);
         if maps.is_empty() {
             return;
         }
-        let mut a = nalgebra::Matrix6::<f64>::identity();
-        for m in &maps {
-            if let Some((_, dp)) = &m.plus {
-                let (dn, dmm) = (dp.fixed_columns::<3>(3) * m.tau, dp.fixed_columns::<3>(6) * m.tau);
-                let hr = m.rr_w.cross_matrix();
-                let mut b = a.fixed_view_mut::<3, 3>(0, 0);
-                b += dn;
-                let mut b = a.fixed_view_mut::<3, 3>(0, 3);
-                b += dmm;
-                let mut b = a.fixed_view_mut::<3, 3>(3, 0);
-                b += hr * dn;
-                let mut b = a.fixed_view_mut::<3, 3>(3, 3);
-                b += hr * dmm;
-            }
-        }
-        let lu = kinks.then(|| a.lu());
+        let lu = kinks.then(|| kink_system(&maps).lu());
         for j in 0..d.ncols() {
             let mut x_minus = SVector::<f64, 9>::zeros();
             for (b, blk) in [Block::Theta, Block::N, Block::M].into_iter().enumerate() {
@@ -168,28 +117,13 @@ impl RodOde<'_> {
                     x_minus[3 * b + c] = d_minus[(blk.row() + c, j)];
                 }
             }
-            let dth = x_minus.fixed_rows::<3>(0).into_owned();
             let mut col = d.column_mut(j);
-            let mut b_n = state::tangent_block(&col, Block::N);
-            let mut b_m = state::tangent_block(&col, Block::M);
-            for m in &maps {
-                let dt_minus = m.d_minus * x_minus;
-                match &m.plus {
-                    None if m.ends => {
-                        let (f, df) = (-m.tau * m.t_minus, -m.tau * dt_minus);
-                        b_n -= df;
-                        b_m -= f.cross_matrix() * m.rh_r * dth + m.rr_w.cross(&df);
-                    }
-                    Some((t_plus, dp)) => {
-                        // The parts of δP that do not depend on w, and P's moment lever term.
-                        let p = m.tau * (t_plus - m.t_minus);
-                        let known = m.tau * (dp.fixed_columns::<3>(0) * dth - dt_minus);
-                        b_n -= known;
-                        b_m -= p.cross_matrix() * m.rh_r * dth + m.rr_w.cross(&known);
-                    }
-                    None => {}
-                }
-            }
+            let (b_n, b_m) = known_parts(
+                &maps,
+                &x_minus,
+                state::tangent_block(&col, Block::N),
+                state::tangent_block(&col, Block::M),
+            );
             let (n_new, m_new) = match &lu {
                 Some(lu) => {
                     let w =
@@ -203,4 +137,101 @@ impl RodOde<'_> {
             state::add_to_tangent_block(&mut col, Block::M, &(m_new - m0));
         }
     }
+
+    /// The maps of the tendons that terminate at breakpoint `k`, or pass through a kink there
+    /// (the external jump took `y_minus` to a different `y`), and whether there is a kink.
+    fn tendon_maps(&self, k: usize, y_minus: &Y, y: &Y) -> (Vec<TendonMap>, bool) {
+        let s = self.loads.breakpoints()[k];
+        let lam = self.load_factor;
+        let r = so3::quat_to_matrix(&state::q(y_minus));
+        let tendons = self.loads.tendons();
+        let through = |i: usize| self.loads.tendon_breakpoint(i) > k && tendons[i].tension_n > 0.0;
+        let ending = |i: usize| self.loads.tendon_breakpoint(i) == k && tendons[i].tension_n > 0.0;
+        let kinks = (0..state::DIM).any(|i| y[i].to_bits() != y_minus[i].to_bits()) && (0..tendons.len()).any(through);
+        let mut maps = Vec::new();
+        for (i, t) in tendons.iter().enumerate() {
+            if !(ending(i) || (kinks && through(i))) {
+                continue;
+            }
+            let (t_minus, dm, rr) = self.tendon_tangent_map(t, s, &r, y_minus);
+            let plus = (!ending(i)).then(|| {
+                let (tp, dp, _) = self.tendon_tangent_map(t, s, &r, y);
+                (tp, dp)
+            });
+            maps.push(TendonMap {
+                tau: lam * t.tension_n,
+                t_minus,
+                d_minus: dm,
+                rr_w: r * rr,
+                rh_r: r * rr.cross_matrix(),
+                plus,
+                ends: ending(i),
+            });
+        }
+        (maps, kinks)
+    }
+}
+
+/// One tendon at a jump ([`RodOde::apply_tendon_jump_tangent`]): λτ, t⁻, D⁻, R r, and for a
+/// kink t⁺ and D⁺.
+struct TendonMap {
+    tau: f64,
+    t_minus: Vector3<f64>,
+    d_minus: nalgebra::SMatrix<f64, 3, 9>,
+    rr_w: Vector3<f64>,
+    rh_r: Matrix3<f64>,
+    plus: Option<(Vector3<f64>, nalgebra::SMatrix<f64, 3, 9>)>,
+    ends: bool,
+}
+
+/// A = I + Σ [λτ D⁺_n, λτ D⁺_m; hat(R r) λτ D⁺_n, hat(R r) λτ D⁺_m] over the kinks: the
+/// system A w = b of the columns after the jump, w = (δn⁺, δm⁺).
+fn kink_system(maps: &[TendonMap]) -> nalgebra::Matrix6<f64> {
+    let mut a = nalgebra::Matrix6::<f64>::identity();
+    for m in maps {
+        if let Some((_, dp)) = &m.plus {
+            let (dn, dmm) = (dp.fixed_columns::<3>(3) * m.tau, dp.fixed_columns::<3>(6) * m.tau);
+            let hr = m.rr_w.cross_matrix();
+            let mut b = a.fixed_view_mut::<3, 3>(0, 0);
+            b += dn;
+            let mut b = a.fixed_view_mut::<3, 3>(0, 3);
+            b += dmm;
+            let mut b = a.fixed_view_mut::<3, 3>(3, 0);
+            b += hr * dn;
+            let mut b = a.fixed_view_mut::<3, 3>(3, 3);
+            b += hr * dmm;
+        }
+    }
+    a
+}
+
+/// The right-hand side b = (b_n, b_m) of one column: its (δn, δm) after the external jump,
+/// `b_n`, `b_m`, less the terminations' δF, δL and the parts of the kinks' δP that do not
+/// depend on w (and P's moment lever term), from the column before the jump `x_minus` =
+/// (δθ, δn, δm).
+fn known_parts(
+    maps: &[TendonMap],
+    x_minus: &SVector<f64, 9>,
+    mut b_n: Vector3<f64>,
+    mut b_m: Vector3<f64>,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let dth = x_minus.fixed_rows::<3>(0).into_owned();
+    for m in maps {
+        let dt_minus = m.d_minus * x_minus;
+        match &m.plus {
+            None if m.ends => {
+                let (f, df) = (-m.tau * m.t_minus, -m.tau * dt_minus);
+                b_n -= df;
+                b_m -= f.cross_matrix() * m.rh_r * dth + m.rr_w.cross(&df);
+            }
+            Some((t_plus, dp)) => {
+                let p = m.tau * (t_plus - m.t_minus);
+                let known = m.tau * (dp.fixed_columns::<3>(0) * dth - dt_minus);
+                b_n -= known;
+                b_m -= p.cross_matrix() * m.rh_r * dth + m.rr_w.cross(&known);
+            }
+            None => {}
+        }
+    }
+    (b_n, b_m)
 }
