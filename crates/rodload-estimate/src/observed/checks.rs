@@ -2,7 +2,7 @@
 
 use nalgebra::Vector3;
 
-use super::{DECLARED_SPAN_TOLERANCE, MIN_DECLARED_SPAN_FRACTION};
+use super::{DECLARED_SPAN_TOLERANCE, MAX_SPAN_FRACTION, MIN_DECLARED_SPAN_FRACTION, MIN_POINTS, MIN_SPAN_FRACTION};
 
 /// The smallest gap between consecutive values \[m\] (increasing values).
 pub(super) fn min_gap(s: &[f64]) -> f64 {
@@ -71,4 +71,81 @@ pub fn arc_span_m(points_m: &[Vector3<f64>]) -> f64 {
     let chords = (n - 1).min(20);
     let idx = |k: usize| (k * (n - 1) + chords / 2) / chords;
     (0..chords).map(|k| (points_m[idx(k + 1)] - points_m[idx(k)]).norm()).sum()
+}
+
+/// The raw points of a rod of `length_m`: enough of them, finite, distinct, in metres and
+/// ordered base to tip; their arc span [`arc_span_m`] \[m\]. The error is the reason, for
+/// [`crate::error::EstimateError::BadPoints`].
+pub(super) fn check_points(points_m: &[Vector3<f64>], length_m: f64) -> Result<f64, String> {
+    if points_m.len() < MIN_POINTS {
+        return Err(format!("{} points; a fit needs at least {MIN_POINTS}", points_m.len()));
+    }
+    if let Some(i) = points_m.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+        return Err(format!("row {} is not finite (NaN or infinity)", i + 1));
+    }
+    let gaps: Vec<f64> = points_m.windows(2).map(|w| (w[1] - w[0]).norm()).collect();
+    if let Some(i) = gaps.iter().position(|&g| g == 0.0) {
+        return Err(format!("rows {} and {} are the same point (duplicated)", i + 1, i + 2));
+    }
+    let polyline: f64 = gaps.iter().sum();
+    let span = arc_span_m(points_m);
+    if span > 20.0 * length_m {
+        return Err(format!(
+            "the points span a path of {span:.4} m but the rod is {length_m} m long: \
+             are they in millimetres? Coordinates must be in metres"
+        ));
+    }
+    // Out of order: the polyline zig-zags far beyond the smoothed arc span.
+    if polyline > 3.0 * span.max(length_m) {
+        return Err(format!(
+            "the polyline through the points is {polyline:.4} m long, {:.1} times the rod length: \
+             the points are not ordered base to tip, or belong to another rod",
+            polyline / length_m
+        ));
+    }
+    // Ordered along the rod: no step may be much longer than the nominal spacing.
+    let h = span.max(length_m) / (points_m.len() - 1) as f64;
+    if let Some(i) = gaps.iter().position(|&g| g > 6.0 * h) {
+        return Err(format!(
+            "rows {} and {} are {:.3e} m apart, {:.1} times the nominal spacing {h:.3e} m: \
+             the points are not ordered base to tip",
+            i + 1,
+            i + 2,
+            gaps[i],
+            gaps[i] / h
+        ));
+    }
+    Ok(span)
+}
+
+/// The points' arc `span` \[m\] against the rod's length: they must run from the clamp to the
+/// tip (unless their arc lengths were `measured`, which place them).
+pub(super) fn check_span(span: f64, length_m: f64, measured: bool) -> Result<(), String> {
+    // The points must run from the clamp to the tip: the fit places point i at the nominal
+    // arc length i L/(N_p − 1), and the sliding arc lengths absorb only ± h/2 per point.
+    let ratio = if measured { 1.0 } else { span / length_m };
+    if ratio < 0.02 {
+        return Err(format!(
+            "the points span {span:.4} m of arc but the rod is {length_m} m long ({:.2}%): is `length_m` in \
+             millimetres? Lengths are in metres (e.g. length_m = {:.4} for a rod of {} mm)",
+            100.0 * ratio,
+            length_m / 1000.0,
+            length_m
+        ));
+    }
+    if !(MIN_SPAN_FRACTION..=MAX_SPAN_FRACTION).contains(&ratio) {
+        let fix = if ratio > 1.0 {
+            "the points are longer than the rod"
+        } else {
+            "the points must cover the whole rod, from the clamp to the tip"
+        };
+        return Err(format!(
+            "the points span {span:.4} m of arc but the rod is {length_m} m long ({:.0}% of it): check \
+             `length_m` ({fix}; a span within {:.0}–{:.0}% of the length is accepted)",
+            100.0 * ratio,
+            100.0 * MIN_SPAN_FRACTION,
+            100.0 * MAX_SPAN_FRACTION
+        ));
+    }
+    Ok(())
 }

@@ -16,7 +16,7 @@ use nalgebra::Vector3;
 
 use crate::error::EstimateError;
 
-use self::checks::{check_arc_lengths, min_gap};
+use self::checks::{check_arc_lengths, check_points, check_span, min_gap};
 
 pub use self::checks::arc_span_m;
 pub use self::shape::{covered_arc_m, end_turns_rad, joint_angles_rad, noise_sd_m};
@@ -132,6 +132,9 @@ impl ObservedPoints {
         Self::build(points_m, Some(s_m), length_m, source)
     }
 
+    /// [`ObservedPoints::new`] or [`ObservedPoints::with_arc_lengths`]: the points checked
+    /// ([`check_points`], [`check_span`]), the outliers dropped, then the coverage and the
+    /// spacing measured.
     fn build(
         points_m: Vec<Vector3<f64>>,
         given_s: Option<&[f64]>,
@@ -139,74 +142,12 @@ impl ObservedPoints {
         source: &str,
     ) -> Result<Self, EstimateError> {
         let bad = |reason: String| EstimateError::BadPoints { origin: source.to_string(), reason };
-        if points_m.len() < MIN_POINTS {
-            return Err(bad(format!("{} points; a fit needs at least {MIN_POINTS}", points_m.len())));
-        }
-        if let Some(i) = points_m.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
-            return Err(bad(format!("row {} is not finite (NaN or infinity)", i + 1)));
-        }
-        let gaps: Vec<f64> = points_m.windows(2).map(|w| (w[1] - w[0]).norm()).collect();
-        if let Some(i) = gaps.iter().position(|&g| g == 0.0) {
-            return Err(bad(format!("rows {} and {} are the same point (duplicated)", i + 1, i + 2)));
-        }
-        let polyline: f64 = gaps.iter().sum();
-        let span = arc_span_m(&points_m);
-        if span > 20.0 * length_m {
-            return Err(bad(format!(
-                "the points span a path of {span:.4} m but the rod is {length_m} m long: \
-                 are they in millimetres? Coordinates must be in metres"
-            )));
-        }
-        // Out of order: the polyline zig-zags far beyond the smoothed arc span.
-        if polyline > 3.0 * span.max(length_m) {
-            return Err(bad(format!(
-                "the polyline through the points is {polyline:.4} m long, {:.1} times the rod length: \
-                 the points are not ordered base to tip, or belong to another rod",
-                polyline / length_m
-            )));
-        }
-        // Ordered along the rod: no step may be much longer than the nominal spacing.
-        let h = span.max(length_m) / (points_m.len() - 1) as f64;
-        if let Some(i) = gaps.iter().position(|&g| g > 6.0 * h) {
-            return Err(bad(format!(
-                "rows {} and {} are {:.3e} m apart, {:.1} times the nominal spacing {h:.3e} m: \
-                 the points are not ordered base to tip",
-                i + 1,
-                i + 2,
-                gaps[i],
-                gaps[i] / h
-            )));
-        }
+        let span = check_points(&points_m, length_m).map_err(bad)?;
         let given_s = match given_s {
             Some(g) => Some(check_arc_lengths(g, points_m.len(), span, length_m).map_err(bad)?),
             None => None,
         };
-        // The points must run from the clamp to the tip: the fit places point i at the nominal
-        // arc length i L/(N_p − 1), and the sliding arc lengths absorb only ± h/2 per point.
-        let ratio = if given_s.is_some() { 1.0 } else { span / length_m };
-        if ratio < 0.02 {
-            return Err(bad(format!(
-                "the points span {span:.4} m of arc but the rod is {length_m} m long ({:.2}%): is `length_m` in \
-                 millimetres? Lengths are in metres (e.g. length_m = {:.4} for a rod of {} mm)",
-                100.0 * ratio,
-                length_m / 1000.0,
-                length_m
-            )));
-        }
-        if !(MIN_SPAN_FRACTION..=MAX_SPAN_FRACTION).contains(&ratio) {
-            let fix = if ratio > 1.0 {
-                "the points are longer than the rod"
-            } else {
-                "the points must cover the whole rod, from the clamp to the tip"
-            };
-            return Err(bad(format!(
-                "the points span {span:.4} m of arc but the rod is {length_m} m long ({:.0}% of it): check \
-                 `length_m` ({fix}; a span within {:.0}–{:.0}% of the length is accepted)",
-                100.0 * ratio,
-                100.0 * MIN_SPAN_FRACTION,
-                100.0 * MAX_SPAN_FRACTION
-            )));
-        }
+        check_span(span, length_m, given_s.is_some()).map_err(bad)?;
         let n = points_m.len();
         let mut out = Self {
             points_m,
