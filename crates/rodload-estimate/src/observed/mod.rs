@@ -19,7 +19,7 @@ use crate::error::EstimateError;
 use self::checks::{check_arc_lengths, check_points, check_span, min_gap};
 
 pub use self::checks::arc_span_m;
-pub use self::shape::{covered_arc_m, end_turns_rad, joint_angles_rad, noise_sd_m};
+pub use self::shape::{covered_arc_m, end_turns_rad, joint_angles_rad};
 
 /// The data d_i of eq. (1) and their nominal arc lengths s_i* = k_i h, h = S/(K − 1): the
 /// points were taken at K even slots over the arc S they cover (S = L unless the tip is

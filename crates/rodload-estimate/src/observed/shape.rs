@@ -1,10 +1,11 @@
-//! The shape of the points: the arc they cover, the turning at their two ends (the tip-first
-//! check of [`ObservedPoints::check_shape`]) and their noise.
+//! The shape of the points: the arc they cover and the turning at their two ends (the tip-first
+//! check of [`ObservedPoints::check_shape`]).
 
 use nalgebra::Vector3;
 
 use super::ObservedPoints;
 use crate::error::EstimateError;
+use crate::noise::NoiseEstimate;
 
 impl ObservedPoints {
     /// Checks of the shape before a fit, each in O(N_p): an exactly straight (unbent,
@@ -86,14 +87,18 @@ const TURN_CHORDS: usize = 10;
 /// The turning of the rod at its two ends: the points are cut by index into 10 chords
 /// (c ≈ L/10 each), and T sums the angles between consecutive chords at the two joints
 /// nearest the first point (s ≈ 0.1 L and 0.2 L), T' at the two nearest the last (0.8 L,
-/// 0.9 L). Returns (T, T', margin): a joint's angle has a noise floor of about 2.5 σ/c (σ
-/// from [`noise_sd_m`]), so T' − 1.5 T of pure noise is about −2.5 ± 3 σ/c; the margin is
-/// 8 σ/c.
+/// 0.9 L). Returns (T, T', margin): a joint's angle has a noise floor of about 2.5 σ/c, so
+/// T' − 1.5 T of pure noise is about −2.5 ± 3 σ/c; the margin is 8 σ/c. σ is the noise sd
+/// per coordinate normal to the rod from [`NoiseEstimate::from_points`], rms/√2 = ((v_1 +
+/// v_2)/2)^½: a joint's angle moves with both normal components, so their mean variance
+/// (the quantity the 2.5 σ/c floor was measured with), not the larger one, which would widen
+/// the margin by up to √2 for noise in the bending plane only.
 pub fn end_turns_rad(p: &[Vector3<f64>]) -> (f64, f64, f64) {
     let j = joint_angles_rad(p);
     let Some(&c) = chord_lengths_m(p).iter().min_by(|a, b| a.total_cmp(b)) else { return (0.0, 0.0, 0.0) };
     let k = j.len();
-    (j[0] + j[1], j[k - 2] + j[k - 1], 8.0 * noise_sd_m(p) / c)
+    let sigma = NoiseEstimate::from_points(p).rms_m() / std::f64::consts::SQRT_2;
+    (j[0] + j[1], j[k - 2] + j[k - 1], 8.0 * sigma / c)
 }
 
 /// The angles between consecutive chords of the turning test, base to tip \[rad\] (empty
@@ -116,25 +121,4 @@ fn chord_lengths_m(p: &[Vector3<f64>]) -> Vec<f64> {
     }
     let idx = |k: usize| (k * (n - 1) + TURN_CHORDS / 2) / TURN_CHORDS;
     (0..TURN_CHORDS).map(|k| (p[idx(k + 1)] - p[idx(k)]).norm()).collect()
-}
-
-/// The noise sd per coordinate \[m\] from the fourth differences
-/// Δ⁴p_i = p_{i−2} − 4 p_{i−1} + 6 p_i − 4 p_{i+1} + p_{i+2}, whose variance is 70 σ² per
-/// coordinate for white noise; a smooth rod adds only h⁴ times the fourth derivative (at a
-/// point load's kink, h³ times the jump of κ'). Only the part normal to the local chord
-/// counts: the points' jitter along the rod (their unknown arc lengths) is not noise here.
-pub fn noise_sd_m(p: &[Vector3<f64>]) -> f64 {
-    let d4: Vec<f64> = p
-        .windows(5)
-        .map(|w| {
-            let d = w[0] - w[1] * 4.0 + w[2] * 6.0 - w[3] * 4.0 + w[4];
-            let t = (w[4] - w[0]).try_normalize(0.0).unwrap_or_else(Vector3::zeros);
-            (d - t * t.dot(&d)).norm_squared()
-        })
-        .collect();
-    if d4.is_empty() {
-        return 0.0;
-    }
-    // Two coordinates normal to the rod: 70 σ² each.
-    (d4.iter().sum::<f64>() / d4.len() as f64 / 140.0).sqrt()
 }
