@@ -1,6 +1,6 @@
 //! The noise of the observed points from their fourth differences, independent of any fit
 //! (the noise model of [`crate::selection`]): per normal component, in the frames of
-//! [`normal_frames`], trimmed.
+//! [`crate::noise::normal_frames`], trimmed.
 
 use nalgebra::Vector3;
 

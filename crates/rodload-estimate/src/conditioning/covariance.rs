@@ -8,7 +8,7 @@ use crate::layout::ParamLayout;
 use crate::problem::{Evaluation, FitParams, FitProblem, FourierWeights};
 
 /// The covariance of the globals alone, without the conditioning numbers (what
-/// [`crate::prune::fit_pruned`] needs; [`analyse`] adds the rest).
+/// [`crate::prune::fit_pruned`] needs; [`super::analyse`] adds the rest).
 #[derive(Debug, Clone)]
 pub struct Covariance {
     form: CovarianceForm,

@@ -70,7 +70,7 @@ pub fn dirac_loads(
 /// |F|, F = Σ_i w_i R(s_i) f(s_i) the lobe's trapezoid sum on the samples of the fit's
 /// distribution (the quadrature of [`crate::fourier::Peak::force_n`]), with the frames R(s_i) held.
 /// `sd` gives the 1-σ of a quantity from its gradient with respect to the globals
-/// ([`Conditioning::sd`], [`Covariance::sd`]).
+/// ([`Conditioning::sd`], [`super::Covariance::sd`]).
 pub fn fourier_peaks(sd: impl Fn(&DVector<f64>) -> f64, fit: &FourierFit, count: usize) -> Vec<LoadUncertainty> {
     fourier_peaks_biased(sd, None, None, fit, count)
 }

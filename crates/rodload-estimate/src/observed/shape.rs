@@ -56,7 +56,7 @@ impl ObservedPoints {
     }
 }
 
-/// The arc length through the points \[m\]: [`arc_span_m`]'s chords, each lengthened by the arc
+/// The arc length through the points \[m\]: [`super::arc_span_m`]'s chords, each lengthened by the arc
 /// of the circle that turns by the mean angle φ at its two ends, c (1 + φ²/24) (the chord of an
 /// arc of curvature κ is short by κ²c³/24, φ ≈ κ c), so that a short span means a missing tip
 /// and not a bent rod.
