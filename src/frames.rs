@@ -1,5 +1,6 @@
-//! A sequence of observed shapes, `frame,x_m,y_m,z_m`: the rows of one frame together, from
-//! the clamp to the tip, frames in increasing order. Read as it arrives (a file, or stdin from
+//! A sequence of observed shapes, `frame,x_m,y_m,z_m` (optionally `,s_m`: each point's
+//! measured arc length from the clamp, as in a points file): the rows of one frame together,
+//! from the clamp to the tip, frames in increasing order. Read as it arrives (a file, or stdin from
 //! a camera or a sensor): a frame ends at the first row of the next frame, at an empty line
 //! (which a live source writes after each frame so that it is estimated at once), or at the
 //! end of the input. A frame with a bad row (not four numbers, not finite, out of order) is
@@ -11,6 +12,8 @@ use nalgebra::Vector3;
 
 /// The header of a frames file.
 pub const HEADER: &str = "frame,x_m,y_m,z_m";
+/// The header of a frames file with measured arc lengths.
+pub const HEADER_WITH_ARC: &str = "frame,x_m,y_m,z_m,s_m";
 
 /// One frame's points \[m\].
 #[derive(Debug, Clone, PartialEq)]
@@ -19,6 +22,8 @@ pub struct FramePoints {
     pub frame: u64,
     /// Points, global frame, from the clamp to the tip \[m\].
     pub points_m: Vec<Vector3<f64>>,
+    /// Their measured arc lengths from the clamp \[m\] (the `s_m` column), if given.
+    pub s_m: Option<Vec<f64>>,
     /// The input line of its first row (1-based).
     pub line: usize,
 }
@@ -72,6 +77,7 @@ impl FrameError {
 struct Pending {
     frame: u64,
     points_m: Vec<Vector3<f64>>,
+    s_m: Vec<f64>,
     line: usize,
     bad: Option<(usize, String)>,
 }
@@ -82,6 +88,8 @@ pub struct FrameReader<R> {
     source_name: String,
     line: usize,
     header_read: bool,
+    /// The header has the `s_m` column.
+    with_arc: bool,
     pending: Option<Pending>,
     last_frame: Option<u64>,
     done: bool,
@@ -95,6 +103,7 @@ impl<R: BufRead> FrameReader<R> {
             source_name: source_name.into(),
             line: 0,
             header_read: false,
+            with_arc: false,
             pending: None,
             last_frame: None,
             done: false,
@@ -110,7 +119,10 @@ impl<R: BufRead> FrameReader<R> {
         let p = self.pending.take()?;
         self.last_frame = Some(p.frame);
         Some(match p.bad {
-            None => Ok(FramePoints { frame: p.frame, points_m: p.points_m, line: p.line }),
+            None => {
+                let s_m = self.with_arc.then_some(p.s_m);
+                Ok(FramePoints { frame: p.frame, points_m: p.points_m, s_m, line: p.line })
+            }
             Some((line, message)) => {
                 Err(FrameError::BadFrame { source_name: self.source_name.clone(), frame: Some(p.frame), line, message })
             }
@@ -143,7 +155,13 @@ impl<R: BufRead> FrameReader<R> {
         };
         let line = self.line;
         let last = self.last_frame;
-        let p = self.pending.get_or_insert_with(|| Pending { frame, points_m: Vec::new(), line, bad: None });
+        let p = self.pending.get_or_insert_with(|| Pending {
+            frame,
+            points_m: Vec::new(),
+            s_m: Vec::new(),
+            line,
+            bad: None,
+        });
         if p.points_m.is_empty()
             && p.bad.is_none()
             && let Some(last) = last
@@ -151,8 +169,11 @@ impl<R: BufRead> FrameReader<R> {
         {
             p.bad = Some((line, format!("frames out of order: frame {frame} after frame {last}")));
         }
-        match parse_point(&fields) {
-            Ok(x) => p.points_m.push(x),
+        match parse_row(&fields, self.with_arc) {
+            Ok((x, s)) => {
+                p.points_m.push(x);
+                p.s_m.extend(s);
+            }
             Err(message) => {
                 p.bad.get_or_insert((line, message));
             }
@@ -161,20 +182,22 @@ impl<R: BufRead> FrameReader<R> {
     }
 }
 
-/// The point of a row's fields (the frame number first).
-fn parse_point(fields: &[&str]) -> Result<Vector3<f64>, String> {
-    if fields.len() != 4 {
-        return Err(format!("{} fields where `{HEADER}` has 4 (a partial row?)", fields.len()));
+/// The point of a row's fields (the frame number first), and its arc length when the header
+/// has `s_m`.
+fn parse_row(fields: &[&str], with_arc: bool) -> Result<(Vector3<f64>, Option<f64>), String> {
+    let (header, want) = if with_arc { (HEADER_WITH_ARC, 5) } else { (HEADER, 4) };
+    if fields.len() != want {
+        return Err(format!("{} fields where `{header}` has {want} (a partial row?)", fields.len()));
     }
-    let mut v = [0.0; 3];
-    for (k, name) in ["x_m", "y_m", "z_m"].iter().enumerate() {
+    let mut v = [0.0; 4];
+    for (k, name) in ["x_m", "y_m", "z_m", "s_m"].iter().take(want - 1).enumerate() {
         let x: f64 = fields[k + 1].parse().map_err(|_| format!("{name} `{}` is not a number", fields[k + 1]))?;
         if !x.is_finite() {
             return Err(format!("{name} = {x} is not finite"));
         }
         v[k] = x;
     }
-    Ok(Vector3::from(v))
+    Ok((Vector3::new(v[0], v[1], v[2]), with_arc.then_some(v[3])))
 }
 
 impl<R: BufRead> Iterator for FrameReader<R> {
@@ -207,12 +230,16 @@ impl<R: BufRead> Iterator for FrameReader<R> {
                 }
                 self.header_read = true;
                 let header: Vec<String> = text.split(',').map(|f| f.trim().to_string()).collect();
-                if header.join(",") != HEADER {
+                let joined = header.join(",");
+                if joined != HEADER && joined != HEADER_WITH_ARC {
                     self.done = true;
                     let hint =
                         if header.len() == 3 { " (the points of one shape go to `estimate --points`)" } else { "" };
-                    return Some(Err(self.fatal(format!("the header is `{text}`, expected `{HEADER}`{hint}"))));
+                    return Some(Err(
+                        self.fatal(format!("the header is `{text}`, expected `{HEADER}` or `{HEADER_WITH_ARC}`{hint}"))
+                    ));
                 }
+                self.with_arc = joined == HEADER_WITH_ARC;
                 continue;
             }
             if text.is_empty() {
@@ -264,6 +291,16 @@ mod tests {
         let f = read("\u{feff}frame,x_m,y_m,z_m\r\n0,0,0,0\r\n0,0,0,0.1\r\n");
         assert_eq!(f.len(), 1);
         assert_eq!(f[0].as_ref().map(|p| p.points_m.len()), Ok(2));
+    }
+
+    #[test]
+    fn an_s_m_column_is_read_with_each_frame() {
+        let f = read("frame,x_m,y_m,z_m,s_m\n0,0,0,0.02,0.02\n0,0,0,0.1,0.1\n1,0,0,0.03,0.03\n1,0,0,0.1\n");
+        assert_eq!(f[0].as_ref().map(|p| p.s_m.clone()), Ok(Some(vec![0.02, 0.1])));
+        let msg = f[1].as_ref().unwrap_err().to_string();
+        assert!(msg.contains("frame 1") && msg.contains("4 fields where `frame,x_m,y_m,z_m,s_m` has 5"), "{msg}");
+        let plain = read("frame,x_m,y_m,z_m\n0,0,0,0\n");
+        assert_eq!(plain[0].as_ref().map(|p| p.s_m.clone()), Ok(None));
     }
 
     #[test]

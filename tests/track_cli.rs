@@ -287,3 +287,53 @@ fn smoothing_adds_the_smoothed_loads_and_refuses_a_bad_process_noise() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("--smooth-location-m") && err.contains("at least 0"), "{err}");
 }
+
+/// A frames file with the `s_m` column: the sliding peg's frames without their first 30 mm
+/// (a sensor that starts past the clamp), each point at its nominal arc length. With the
+/// column every frame's contact (the contact solver's) is found within 4 σ; the
+/// same points without it are refused frame by frame (they span 85 % of the rod), not
+/// estimated as if they began at the clamp.
+#[test]
+fn frames_with_measured_arc_lengths_cover_part_of_the_rod() {
+    let s = Scratch::in_suite("track_cli", "arc_lengths");
+    simulate("sliding_peg.toml", &s.path("sim"));
+    let text = std::fs::read_to_string(s.path("sim/frames.csv")).expect("frames.csv");
+    let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let per_frame = rows.iter().filter(|r| r[0] == "0").count();
+    let (mut with, mut without) = ("frame,x_m,y_m,z_m,s_m\n".to_string(), "frame,x_m,y_m,z_m\n".to_string());
+    for (i, r) in rows.iter().enumerate() {
+        let s_m = 0.2 * (i % per_frame) as f64 / (per_frame - 1) as f64;
+        if s_m >= 0.03 {
+            with += &format!("{},{s_m:e}\n", r.join(","));
+            without += &format!("{}\n", r.join(","));
+        }
+    }
+    std::fs::write(s.path("with.csv"), with).expect("write");
+    std::fs::write(s.path("without.csv"), without).expect("write");
+    let truth = std::fs::read_to_string(s.path("sim/frames_truth.csv")).expect("truth");
+    let truth: Vec<Vec<f64>> =
+        truth.lines().skip(1).map(|l| l.split(',').map(|x| x.parse().expect("number")).collect()).collect();
+    let track = |frames: &str| {
+        run(bin()
+            .args(["track", "--quiet", "--rod"])
+            .arg(scenario("sliding_peg.toml"))
+            .arg("--frames")
+            .arg(s.path(frames)))
+    };
+    let o = track("with.csv");
+    assert!(o.status.success());
+    let good: Vec<serde_json::Value> =
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).expect("JSON")).collect();
+    assert_eq!(good.len(), 30);
+    for (g, t) in good.iter().zip(&truth) {
+        let true_mag = t[3..6].iter().map(|x| x * x).sum::<f64>().sqrt();
+        let l = &g["loads"][0];
+        let f = |k: &str| l[k].as_f64().expect(k);
+        assert!((f("s_m") - t[2]).abs() < 4.0 * f("s_sd_m"), "{g}");
+        assert!((f("magnitude_n") - true_mag).abs() < 4.0 * f("magnitude_sd_n"), "{g}");
+    }
+    let o = track("without.csv");
+    assert!(!o.status.success() && o.stdout.is_empty(), "every frame refused");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.matches("the points span").count(), 30, "{err}");
+}

@@ -280,7 +280,7 @@ fn image_frames(scenario: &Scenario, args: &TrackArgs, pattern: &str) -> anyhow:
         };
         let image = super::extract::read_image(&path).map_err(bad)?;
         let ex = crate::camera::extract(&image, &file.camera, &rod, &opts).map_err(|e| bad(e.into()))?;
-        Ok(crate::frames::FramePoints { frame, points_m: ex.points_m, line: 0 })
+        Ok(crate::frames::FramePoints { frame, points_m: ex.points_m, s_m: Some(ex.s_m), line: 0 })
     })))
 }
 
@@ -326,10 +326,12 @@ pub fn run(args: &TrackArgs) -> anyhow::Result<bool> {
             }
         };
         let t0 = Instant::now();
-        let f = match tracker.update(&fp.points_m) {
+        let length_m = scenario.rod.length_m;
+        let observed = crate::api::observed_points(fp.points_m, fp.s_m.as_deref(), length_m, "points");
+        let f = match observed.and_then(|o| Ok(tracker.update_observed(o)?)) {
             Ok(f) => f,
             Err(e) => {
-                let why = crate::error::cli_message(&anyhow::Error::from(e));
+                let why = crate::error::cli_message(&e);
                 let at = if args.images.is_some() { String::new() } else { format!(":{}", fp.line) };
                 refuse(&mut tally, format!("{name}{at}: frame {}: {why}", fp.frame))?;
                 continue;

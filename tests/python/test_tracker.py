@@ -225,6 +225,28 @@ def test_simulated_frames_are_the_cli_frames(cli: pathlib.Path, sequence: Tuple[
         rodload.simulate_frames(ROOT / "scenarios" / "paper" / "table1_test10.toml")
 
 
+def test_measured_arc_lengths_equal_the_cli_s_m_column(
+    cli: pathlib.Path, sequence: Tuple[pathlib.Path, Frames], tmp_path: pathlib.Path
+) -> None:
+    """`update(points, s_m=...)` is `rodload track` on a frames.csv with the `s_m` column: the
+    sliding peg's first 6 frames without their first 30 mm, at nominal arc lengths."""
+    _, frames = sequence
+    s_all = np.linspace(0.0, 0.2, len(frames[0][1]))
+    keep = s_all >= 0.03
+    csv = tmp_path / "frames.csv"
+    with open(csv, "w") as f:
+        f.write("frame,x_m,y_m,z_m,s_m\n")
+        for k, p in frames[:6]:
+            for q, a in zip(p[keep], s_all[keep]):
+                f.write(",".join([str(k)] + [repr(float(v)) for v in (*q, a)]) + "\n")
+    expected = cli_track(cli, csv)
+    tracker = rodload.Tracker(SCENARIO)
+    got = [tracker.update(p[keep], frame=k, s_m=s_all[keep]) for k, p in frames[:6]]
+    assert [strip_elapsed(f.to_dict()) for f in got] == [strip_elapsed(line) for line in expected]
+    with pytest.raises(rodload.InputError, match="s_m"):
+        tracker.update(frames[6][1][keep], s_m=s_all[keep][::-1])
+
+
 def test_smoothed_loads(sequence: Tuple[pathlib.Path, Frames]) -> None:
     """With smoothing every frame carries its smoothed load (one, as its own); without, None."""
     _, frames = sequence

@@ -179,19 +179,12 @@ impl Estimator {
         Ok(Estimate::of(&problem, outcome))
     }
 
-    /// The fit problem of `points_m` for `model`, the points checked as [`Estimator::estimate`]
-    /// checks them.
-    pub(crate) fn checked_problem(
+    /// The fit problem of `observed` for `model`, after the shape checks.
+    pub(crate) fn checked_observed(
         &self,
-        points_m: &[Vector3<f64>],
+        observed: ObservedPoints,
         model: &Model,
     ) -> Result<FitProblem, EstimateError> {
-        let observed = ObservedPoints::new(points_m.to_vec(), self.setup.rod.length_m, "points")?;
-        self.checked_observed(observed, model)
-    }
-
-    /// The fit problem of `observed` for `model`, after the shape checks.
-    fn checked_observed(&self, observed: ObservedPoints, model: &Model) -> Result<FitProblem, EstimateError> {
         let l = self.setup.rod.length_m;
         observed.check_shape("points", l, self.free_straight_rod(), model.tolerance_rule())?;
         self.problem(observed)

@@ -323,6 +323,8 @@ fn motion_of(py: Python<'_>, motion: &str) -> PyResult<rodload::estimate::Motion
 #[pyclass(frozen, module = "rodload._native", name = "Tracker")]
 struct PyTracker {
     inner: Mutex<rodload::estimate::Tracker>,
+    /// The rod length L \[m\] (for the points' measured arc lengths).
+    length_m: f64,
 }
 
 impl PyTracker {
@@ -372,20 +374,30 @@ impl PyTracker {
             smooth_motion: motion_of(py, smooth_motion)?,
         };
         let t = api::tracker(&scenario.inner, &o).map_err(|e| input_error(py, &e))?;
-        Ok(Self { inner: Mutex::new(t) })
+        Ok(Self { inner: Mutex::new(t), length_m: scenario.inner.rod.length_m })
     }
 
     /// Estimate the loads of the next frame, numbered `frame`: (the JSON line of
     /// `rodload track`, the time in the library \[s\]). The GIL is released. A refused frame
     /// raises (`InputError` for its points, `RodloadError` for a failed fit) and leaves the
     /// tracker as it was.
-    fn update(&self, py: Python<'_>, points: PyReadonlyArray2<'_, f64>, frame: u64) -> PyResult<(String, f64)> {
+    #[pyo3(signature = (points, frame, s_m=None))]
+    fn update(
+        &self,
+        py: Python<'_>,
+        points: PyReadonlyArray2<'_, f64>,
+        frame: u64,
+        s_m: Option<PyReadonlyArray1<'_, f64>>,
+    ) -> PyResult<(String, f64)> {
         let p = points_of(py, &points, "points")?;
+        let arc: Option<Vec<f64>> = s_m.map(|a| a.as_array().to_vec());
         py.detach(|| {
             let start = std::time::Instant::now();
+            let observed = api::observed_points(p, arc.as_deref(), self.length_m, "points")
+                .map_err(|e| Failure::Input(e.context(format!("frame {frame}"))))?;
             let mut tracker = self.lock();
             let t0 = std::time::Instant::now();
-            let f = tracker.update(&p).map_err(|e| {
+            let f = tracker.update_observed(observed).map_err(|e| {
                 let input = !matches!(e, rodload::estimate::EstimateError::Solve(_));
                 let e = anyhow::Error::from(e).context(format!("frame {frame}"));
                 if input { Failure::Input(e) } else { Failure::Solve(e) }

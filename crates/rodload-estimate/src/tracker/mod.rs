@@ -41,6 +41,7 @@ use super::estimator::{Estimate, Estimator, REPORTED_PEAKS};
 use super::fourier::{self, FourierFit};
 use super::layout::ModelKind;
 use super::loads;
+use super::observed::ObservedPoints;
 use super::pipeline::{self, DiracCount, DiracEstimate, FittedModel, FourierOrder, Model, Outcome};
 use super::problem::{Evaluation, FitParams, FitProblem, FourierPenalty, FourierWeights};
 use super::selection::{self, Adequacy, NoiseEstimate};
@@ -202,7 +203,15 @@ impl Tracker {
     /// \[m\]). A frame refused for its points (too few, not finite) leaves the tracker as it
     /// was.
     pub fn update(&mut self, points_m: &[Vector3<f64>]) -> Result<TrackedFrame, EstimateError> {
-        let problem = self.estimator.checked_problem(points_m, &self.model)?;
+        let observed = ObservedPoints::new(points_m.to_vec(), self.estimator.rod().length_m, "points")?;
+        self.update_observed(observed)
+    }
+
+    /// [`Tracker::update`] of points already read and checked, e.g. with their measured arc
+    /// lengths from the clamp ([`ObservedPoints::with_arc_lengths`]: a frame that covers only
+    /// part of the rod).
+    pub fn update_observed(&mut self, observed: ObservedPoints) -> Result<TrackedFrame, EstimateError> {
+        let problem = self.estimator.checked_observed(observed, &self.model)?;
         let nominal_s_m = problem.observed.nominal_s_m(problem.rod.length_m);
         let mut held = self.held.take();
         let (reason, warm_iterations) = match (&mut held, self.options.cold) {

@@ -691,11 +691,15 @@ class Tracker:
         )
         self._next = 0
 
-    def update(self, points: npt.ArrayLike, *, frame: Optional[int] = None) -> TrackedFrame:
+    def update(
+        self, points: npt.ArrayLike, *, frame: Optional[int] = None, s_m: Optional[npt.ArrayLike] = None
+    ) -> TrackedFrame:
         """Estimate the loads of the next frame's points.
 
         Args:
             points: (N, 3) array of points [m], world frame, from the clamp to the tip.
+            s_m: (N,) their measured arc lengths from the clamp [m] (frames.csv's optional
+                ``s_m`` column), as for :func:`estimate`: a frame may cover part of the rod.
             frame: the frame's number in the result (``frames.csv``'s ``frame``); default one
                 more than the last call's, from 0 (a refused frame takes its number too, as a
                 file's numbering counts it).
@@ -712,7 +716,7 @@ class Tracker:
         """
         n = self._next if frame is None else _count("frame", frame)
         self._next = n + 1
-        text, library_s = self._native.update(_points(points), n)
+        text, library_s = self._native.update(_points(points), n, _arc(s_m))
         return TrackedFrame(text, library_s)
 
     def reset(self) -> None:
