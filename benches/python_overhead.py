@@ -7,7 +7,9 @@ On the points of the paper's Table I test 10, per model:
 - `overhead`: the time of `rodload.estimate(...)` minus the time the library spent inside
   that same call (`Estimate.library_s`: `rodload::api` from the options check to the JSON
   text, timed in Rust): what Python, the conversions and the wrapper add. Its median.
-- `+ parse`: the same with the first attribute read (which parses the JSON).
+- `+ parse`: the same with the first attribute read (which parses the lean JSON, without the
+  fitted profile and the Fourier distribution).
+- `free`: dropping the estimate after that read (timed apart: it is not the call's cost).
 - `library` and `Python`: medians of the library alone (`rodload::api::estimate` in a Rust
   loop, no Python) and of the Python call, interleaved; their ratio. On a machine shared
   with other jobs these differ by the noise of the solve itself, hence `overhead` above.
@@ -43,7 +45,7 @@ def main() -> None:
     points = rodload.simulate(ROD).points_m
     scenario = rodload.as_scenario(ROD)
     print(
-        f"{'case':28} {'overhead':>9} {'+ parse':>9} {'library':>9} {'Python':>9} {'ratio':>6}"
+        f"{'case':28} {'overhead':>9} {'+ parse':>9} {'free':>7} {'library':>9} {'Python':>9} {'ratio':>6}"
         f"   [ms, medians of {args.repeats}]"
     )
     worst = 0.0
@@ -60,6 +62,7 @@ def main() -> None:
         py: List[float] = []
         over: List[float] = []
         first: List[float] = []
+        free: List[float] = []
         for _ in range(args.repeats):
             lib.append(_native.bench_library(points, scenario, options, 1)[0][0])
             t0 = time.perf_counter()
@@ -67,12 +70,16 @@ def main() -> None:
             t1 = time.perf_counter()
             est.s_m
             t2 = time.perf_counter()
+            library_s = est.library_s
+            del est  # freed here, timed on its own
+            t3 = time.perf_counter()
             py.append(t1 - t0)
-            over.append((t1 - t0) - est.library_s)
-            first.append((t2 - t0) - est.library_s)
+            over.append((t1 - t0) - library_s)
+            first.append((t2 - t0) - library_s)
+            free.append(t3 - t2)
         worst = max(worst, median_ms(over))
         print(
-            f"{label:28} {median_ms(over):+9.3f} {median_ms(first):+9.3f} {median_ms(lib):9.3f} "
+            f"{label:28} {median_ms(over):+9.3f} {median_ms(first):+9.3f} {median_ms(free):+7.3f} {median_ms(lib):9.3f} "
             f"{median_ms(py):9.3f} {median_ms(py) / median_ms(lib):6.3f}"
         )
     print(f"largest overhead {worst:+.3f} ms per call (target: <= 0.2 ms)")

@@ -248,8 +248,19 @@ impl EstimateRun {
     /// The JSON text of `rodload estimate` (pretty, no final newline); `elapsed_s` is its
     /// `elapsed_s`.
     pub fn json(&self, elapsed_s: f64) -> Result<String, serde_json::Error> {
+        self.json_of(elapsed_s, false)
+    }
+
+    /// [`EstimateRun::json`] without its two large arrays, the fitted rod's `profile` and a
+    /// Fourier estimate's `distribution` (a few kB instead of 100–200 kB): what the Python
+    /// bindings parse for their attributes.
+    pub fn json_lean(&self, elapsed_s: f64) -> Result<String, serde_json::Error> {
+        self.json_of(elapsed_s, true)
+    }
+
+    fn json_of(&self, elapsed_s: f64, lean: bool) -> Result<String, serde_json::Error> {
         let (problem, selection, noise_rms_m) = (&self.problem, self.outcome.selection.as_ref(), self.noise_rms_m);
-        let profile = self.profile.as_ref().ok();
+        let profile = self.profile.as_ref().ok().filter(|_| !lean);
         match &self.outcome.estimate {
             FittedModel::Fourier(c) => output::fourier_json(&output::FourierSummary {
                 problem,
@@ -258,6 +269,7 @@ impl EstimateRun {
                 noise_rms_m,
                 elapsed_s,
                 profile,
+                lean,
             }),
             FittedModel::Dirac(d) => output::estimate_json(&output::EstimateSummary {
                 fit: &d.seq.fit,

@@ -61,7 +61,9 @@ struct FourierJson<'a> {
     /// The base wrench less the tendons' pulls (absent without tendons).
     #[serde(skip_serializing_if = "Option::is_none")]
     external_base: Option<ExternalBaseJson>,
-    distribution: Vec<SampleJson>,
+    /// Absent only from the lean text of [`FourierSummary::lean`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    distribution: Option<Vec<SampleJson>>,
     /// The 4N + 2 coefficients in the order of eq. (9) [N/m].
     coefficients: Vec<f64>,
     conditioning: Option<ConditioningJson>,
@@ -84,6 +86,9 @@ pub struct FourierSummary<'a> {
     pub elapsed_s: f64,
     /// The fitted rod's internal loads, if computed.
     pub profile: Option<&'a super::Profile>,
+    /// Leave out the sampled distribution (the lean text the Python bindings read their
+    /// attributes from; the CLI's JSON always has it).
+    pub lean: bool,
 }
 
 /// The JSON text of a Fourier estimate.
@@ -136,7 +141,8 @@ pub fn fourier_json(e: &FourierSummary) -> Result<String, serde_json::Error> {
         base: fitted_base_json(problem, &fit.layout, &fit.params.globals, ev),
         tendons: tendons_json(problem, &fit.layout, &fit.params.globals, ev).0,
         external_base: tendons_json(problem, &fit.layout, &fit.params.globals, ev).1,
-        distribution: fit.distribution.iter().map(|(s, f)| SampleJson { s_m: *s, f_n_per_m: arr(f) }).collect(),
+        distribution: (!e.lean)
+            .then(|| fit.distribution.iter().map(|(s, f)| SampleJson { s_m: *s, f_n_per_m: arr(f) }).collect()),
         coefficients: fit
             .params
             .globals

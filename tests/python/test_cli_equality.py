@@ -51,6 +51,9 @@ def test_estimate_equals_cli_json(spec: Dict[str, Any], cli: pathlib.Path, tmp_p
     np.testing.assert_array_equal(est.base.force_n, expected["base"]["force_n"])
     np.testing.assert_array_equal(est.resultant_n, expected["resultant"]["force_n"])
     assert est.magnitude_sd_n.shape == est.s_m.shape
+    # The attributes read the lean text: the JSON without its two large arrays, exactly.
+    lean = json.loads(est._lean or "null")
+    assert lean == {k: v for k, v in got.items() if k not in ("profile", "distribution")}
 
 
 def test_simulate_equals_cli_truth(cli: pathlib.Path, tmp_path: pathlib.Path) -> None:

@@ -190,7 +190,9 @@ impl Failure {
 
 /// What one estimate returns to Python: the JSON text, the CLI's notes, and the time spent in
 /// the library for them \[s\] (the baseline of benches/python_overhead.py).
-type Estimated = (String, Vec<String>, f64);
+/// An estimate for the Python side: (the CLI's JSON, its lean text without `profile` and
+/// `distribution` (what the attributes read), the notes, the library's time \[s\]).
+type Estimated = (String, String, Vec<String>, f64);
 
 /// One estimate, without Python.
 fn run_one(
@@ -207,9 +209,14 @@ fn run_one(
     let (request, notes) = api::request(o, &problem).map_err(Failure::Input)?;
     let t0 = std::time::Instant::now();
     let run = api::solve(problem, &request, o).map_err(Failure::Solve)?;
-    let json = run.json(t0.elapsed().as_secs_f64()).map_err(|e| Failure::Solve(e.into()))?;
+    let elapsed_s = t0.elapsed().as_secs_f64();
+    let json = run.json(elapsed_s).map_err(|e| Failure::Solve(e.into()))?;
+    let library_s = start.elapsed().as_secs_f64();
+    // The lean text is the bindings' own work: outside the library's time.
+    let lean = run.json_lean(elapsed_s).map_err(|e| Failure::Solve(e.into()))?;
+    let t_lean = std::time::Instant::now();
     drop(run); // freeing the fit's matrices is part of the library's time
-    Ok((json, notes, start.elapsed().as_secs_f64()))
+    Ok((json, lean, notes, library_s + t_lean.elapsed().as_secs_f64()))
 }
 
 /// Estimate the loads of one shape: (the JSON of `rodload estimate`, its notes, the time in

@@ -212,21 +212,33 @@ class Base:
 
 class _JsonResult:
     """A result held as the CLI's JSON text, parsed on first use: what :class:`Estimate` and
-    :class:`TrackedFrame` share."""
+    :class:`TrackedFrame` share. The attributes read a lean text where there is one (the JSON
+    without its large arrays, a few kB), the whole JSON only :meth:`to_dict`, ``[key]`` and
+    :meth:`keys`."""
 
-    __slots__ = ("_text", "_parsed", "library_s")
+    __slots__ = ("_text", "_lean", "_parsed", "_full", "library_s")
 
-    def __init__(self, text: str, library_s: float = float("nan")) -> None:
+    def __init__(self, text: str, library_s: float = float("nan"), lean: Optional[str] = None) -> None:
         self._text = text
+        self._lean = lean
         #: Time the Rust library spent on this result, conversions excluded [s].
         self.library_s = library_s
         self._parsed: Optional[Dict[str, Any]] = None
+        self._full: Optional[Dict[str, Any]] = None
 
     @property
     def _doc(self) -> Dict[str, Any]:
         if self._parsed is None:
-            self._parsed = json.loads(self._text)
+            self._parsed = json.loads(self._text if self._lean is None else self._lean)
         return self._parsed
+
+    @property
+    def _whole(self) -> Dict[str, Any]:
+        if self._lean is None:
+            return self._doc
+        if self._full is None:
+            self._full = json.loads(self._text)
+        return self._full
 
     @property
     def model(self) -> str:
@@ -266,11 +278,11 @@ class _JsonResult:
         return self._text
 
     def __getitem__(self, key: str) -> Any:
-        return copy.deepcopy(self._doc[key])
+        return copy.deepcopy(self._whole[key])
 
     def keys(self) -> List[str]:
         """The JSON's keys."""
-        return list(self._doc)
+        return list(self._whole)
 
 
 class Estimate(_JsonResult):
@@ -278,8 +290,9 @@ class Estimate(_JsonResult):
 
     Attributes hold the main results as numpy arrays (SI units); :meth:`to_dict` is the whole
     JSON, equal to the CLI's for the same input; ``est["key"]`` reads one of its keys. The
-    JSON is parsed on first use (a Fourier estimate's holds its sampled distribution: about
-    0.5 ms), so a call that only keeps the estimate pays nothing for it.
+    attributes parse a lean copy of the JSON on first use (without the fitted rod's profile and a
+    Fourier estimate's sampled distribution: a few kB, tens of µs); the whole JSON (100–200 kB,
+    about 1 ms) is parsed only by :meth:`to_dict`, ``[key]`` and :meth:`keys`.
 
     The loads: point forces for ``model == "dirac"``; for ``"fourier"``, the significant
     lobes of the distributed load (each its integral ∫f ds, at its peak).
@@ -287,8 +300,10 @@ class Estimate(_JsonResult):
 
     __slots__ = ("notes",)
 
-    def __init__(self, text: str, notes: Sequence[str] = (), library_s: float = float("nan")) -> None:
-        super().__init__(text, library_s)
+    def __init__(
+        self, text: str, notes: Sequence[str] = (), library_s: float = float("nan"), lean: Optional[str] = None
+    ) -> None:
+        super().__init__(text, library_s, lean)
         #: The notes the CLI prints on stderr (e.g. the Fourier order the points support).
         self.notes: List[str] = list(notes)
 
@@ -360,13 +375,13 @@ class Estimate(_JsonResult):
     @property
     def distribution_s_m(self) -> Optional[_Array]:
         """Arc lengths of the sampled load distribution f(s) [m], (M,) (Fourier only)."""
-        d = self._doc.get("distribution")
+        d = self._whole.get("distribution")
         return None if d is None else _rows(d, "s_m", 1).reshape(-1)
 
     @property
     def distribution_n_per_m(self) -> Optional[_Array]:
         """The distributed load f(s), world frame [N/m], (M, 3) (Fourier only)."""
-        d = self._doc.get("distribution")
+        d = self._whole.get("distribution")
         return None if d is None else _rows(d, "f_n_per_m", 3)
 
     def __repr__(self) -> str:
@@ -440,8 +455,8 @@ def estimate(
         model, terms, alpha, known_base, tol_m, max_terms, keep_out_m, steps, known_tip,
         roughness_tau, sparsity, prune_z, probe,
     )
-    text, notes, library_s = _native.estimate(_points(points), as_scenario(rod), options, _arc(s_m))
-    return Estimate(text, notes, library_s)
+    text, lean, notes, library_s = _native.estimate(_points(points), as_scenario(rod), options, _arc(s_m))
+    return Estimate(text, notes, library_s, lean)
 
 
 def estimate_many(
@@ -484,7 +499,7 @@ def estimate_many(
     arrays = [_points(p, f"points[{i}]") for i, p in enumerate(points)]
     arcs = None if s_m is None else [_arc(a) for a in s_m]
     results = _native.estimate_many(arrays, as_scenario(rod), options, arcs)
-    return [Estimate(text, notes, library_s) for text, notes, library_s in results]
+    return [Estimate(text, notes, library_s, lean) for text, lean, notes, library_s in results]
 
 
 class TrackedFrame(_JsonResult):
