@@ -131,11 +131,13 @@ impl Tally {
                 *self.reasons.entry(r.name()).or_default() += 1;
             }
         }
-        self.timeline.extend(f.estimate.loads.iter().map(|l| TimelineLoad {
+        let smoothed = f.smoothed.as_deref().filter(|s| s.len() == f.estimate.loads.len());
+        self.timeline.extend(f.estimate.loads.iter().enumerate().map(|(k, l)| TimelineLoad {
             frame,
             s_m: (l.s_m, l.s_sd_m),
             magnitude_n: (l.magnitude_n, l.magnitude_sd_n),
             cold: f.cold.is_some(),
+            smoothed: smoothed.map(|s| ((s[k].s_m, s[k].s_sd_m), (s[k].magnitude_n, s[k].magnitude_sd_n))),
         }));
     }
 

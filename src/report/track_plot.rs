@@ -1,6 +1,7 @@
 //! The timeline of `rodload track` (`track.png`): each load's location and magnitude against
-//! the frame, with ±2σ bars; warm frames filled, cold frames open; the true loads, where
-//! known, as black crosses.
+//! the frame, with ±2σ bars; warm frames filled, cold frames open; the loads smoothed over
+//! time (with `--smooth-*`) in orange beside them; the true loads, where known, as black
+//! crosses.
 
 use std::path::Path;
 
@@ -19,16 +20,20 @@ pub struct TimelineLoad {
     pub magnitude_n: (f64, Option<f64>),
     /// Whether its frame was estimated cold.
     pub cold: bool,
+    /// Its smoothed location and magnitude with their 1-σ (with smoothing).
+    pub smoothed: Option<((f64, Option<f64>), (f64, Option<f64>))>,
 }
 
 /// A true load of a frame: (frame, s \[m\], |F| \[N\]).
 pub type TrueLoad = (u64, f64, f64);
 
-/// One panel: its axis label, the scale from SI to it, and what it plots of a load.
+/// One panel: its axis label, the scale from SI to it, and what it plots of a load (its own
+/// estimate, and its smoothed one).
 struct Panel {
     label: &'static str,
     scale: f64,
     pick: fn(&TimelineLoad) -> (f64, Option<f64>),
+    smoothed: fn(&TimelineLoad) -> Option<(f64, Option<f64>)>,
     truth_of: fn(&TrueLoad) -> f64,
 }
 
@@ -52,10 +57,28 @@ fn draw(
     let (f0, f1) = frames.fold((u64::MAX, 0), |a, f| (a.0.min(f), a.1.max(f)));
     let (f0, f1) = if f0 > f1 { (0.0, 1.0) } else { (f0 as f64 - 0.5, f1 as f64 + 0.5) };
     let panels = [
-        (&top, Panel { label: "location s [mm]", scale: 1e3, pick: |l| l.s_m, truth_of: |t| t.1 }),
-        (&bottom, Panel { label: "magnitude |F| [N]", scale: 1.0, pick: |l| l.magnitude_n, truth_of: |t| t.2 }),
+        (
+            &top,
+            Panel {
+                label: "location s [mm]",
+                scale: 1e3,
+                pick: |l| l.s_m,
+                smoothed: |l| l.smoothed.map(|s| s.0),
+                truth_of: |t| t.1,
+            },
+        ),
+        (
+            &bottom,
+            Panel {
+                label: "magnitude |F| [N]",
+                scale: 1.0,
+                pick: |l| l.magnitude_n,
+                smoothed: |l| l.smoothed.map(|s| s.1),
+                truth_of: |t| t.2,
+            },
+        ),
     ];
-    for (area, Panel { label, scale, pick, truth_of }) in panels {
+    for (area, Panel { label, scale, pick, smoothed, truth_of }) in panels {
         let ys = loads
             .iter()
             .flat_map(|l| {
@@ -112,6 +135,25 @@ fn draw(
             .draw_series(cold)?
             .label("cold frame")
             .legend(move |(x, y)| Circle::new((x + 9, y), 4, red.stroke_width(2)));
+        // The smoothed loads, a quarter frame to the right so that both bars show.
+        let orange = RGBColor(255, 127, 14);
+        let shifted: Vec<(f64, (f64, Option<f64>))> =
+            loads.iter().filter_map(|l| Some((l.frame as f64 + 0.25, smoothed(l)?))).collect();
+        if !shifted.is_empty() {
+            let bars = shifted.iter().filter_map(|&(x, (v, sd))| {
+                let d = 2.0 * sd?;
+                Some(PathElement::new(
+                    vec![(x, (v - d) * scale), (x, (v + d) * scale)],
+                    orange.mix(0.7).stroke_width(1),
+                ))
+            });
+            chart.draw_series(bars)?;
+            let dots = shifted.iter().map(|&(x, (v, _))| Circle::new((x, v * scale), 2, orange.filled()));
+            chart
+                .draw_series(dots)?
+                .label("smoothed (±2σ)")
+                .legend(move |(x, y)| Circle::new((x + 9, y), 2, orange.filled()));
+        }
         if !truth.is_empty() {
             let t = truth.iter().map(|t| Cross::new((t.0 as f64, truth_of(t) * scale), 4, BLACK.stroke_width(1)));
             chart.draw_series(t)?.label("true").legend(|(x, y)| Cross::new((x + 9, y), 4, BLACK.stroke_width(1)));
