@@ -9,19 +9,22 @@ use plotters::prelude::*;
 
 use crate::error::OutputError;
 
+/// A value and its 1-σ, where computed.
+pub type WithSd = (f64, Option<f64>);
+
 /// One estimated load of a frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TimelineLoad {
     /// Frame number.
     pub frame: u64,
     /// Location \[m\] and its 1-σ.
-    pub s_m: (f64, Option<f64>),
+    pub s_m: WithSd,
     /// Magnitude \[N\] and its 1-σ.
-    pub magnitude_n: (f64, Option<f64>),
+    pub magnitude_n: WithSd,
     /// Whether its frame was estimated cold.
     pub cold: bool,
     /// Its smoothed location and magnitude with their 1-σ (with smoothing).
-    pub smoothed: Option<((f64, Option<f64>), (f64, Option<f64>))>,
+    pub smoothed: Option<(WithSd, WithSd)>,
 }
 
 /// A true load of a frame: (frame, s \[m\], |F| \[N\]).
@@ -32,8 +35,8 @@ pub type TrueLoad = (u64, f64, f64);
 struct Panel {
     label: &'static str,
     scale: f64,
-    pick: fn(&TimelineLoad) -> (f64, Option<f64>),
-    smoothed: fn(&TimelineLoad) -> Option<(f64, Option<f64>)>,
+    pick: fn(&TimelineLoad) -> WithSd,
+    smoothed: fn(&TimelineLoad) -> Option<WithSd>,
     truth_of: fn(&TrueLoad) -> f64,
 }
 
@@ -137,7 +140,7 @@ fn draw(
             .legend(move |(x, y)| Circle::new((x + 9, y), 4, red.stroke_width(2)));
         // The smoothed loads, a quarter frame to the right so that both bars show.
         let orange = RGBColor(255, 127, 14);
-        let shifted: Vec<(f64, (f64, Option<f64>))> =
+        let shifted: Vec<(f64, WithSd)> =
             loads.iter().filter_map(|l| Some((l.frame as f64 + 0.25, smoothed(l)?))).collect();
         if !shifted.is_empty() {
             let bars = shifted.iter().filter_map(|&(x, (v, sd))| {
