@@ -1,4 +1,8 @@
-"""Long calls release the GIL: two threads estimating two shapes run in parallel."""
+"""Long calls release the GIL: two threads estimating two shapes run in parallel.
+
+The estimates are point-force fits (`model="dirac"`), which run on one thread inside a call;
+`model="auto"` and Fourier's chosen order fit their independent candidates on every core
+themselves (rayon), so two such calls share the cores rather than each taking one."""
 
 from __future__ import annotations
 
@@ -25,7 +29,7 @@ def test_python_runs_during_an_estimate(shapes: List[np.ndarray]) -> None:
     """Whatever the machine's load: the main thread keeps running Python while another
     thread is inside an estimate."""
     def work() -> None:
-        rodload.estimate(shapes[0], ROD, model="auto")
+        rodload.estimate(shapes[0], ROD, model="dirac")
 
     assert ticks_while(work) > 100
 
@@ -40,7 +44,7 @@ def test_two_threads_take_about_the_time_of_one(shapes: List[np.ndarray]) -> Non
     scenario = rodload.as_scenario(ROD)
 
     def one(p: np.ndarray) -> None:
-        rodload.estimate(p, scenario, model="auto")
+        rodload.estimate(p, scenario, model="dirac")
 
     for p in shapes:  # warm up
         one(p)
@@ -54,7 +58,7 @@ def test_two_threads_take_about_the_time_of_one(shapes: List[np.ndarray]) -> Non
             t2 = time.perf_counter()
             list(pool.map(one, shapes))
             t3 = time.perf_counter()
-            rodload.estimate_many(shapes, scenario, model="auto")
+            rodload.estimate_many(shapes, scenario, model="dirac")
             t4 = time.perf_counter()
             singles.append(max(t1 - t0, t2 - t1))
             threads.append(t3 - t2)
