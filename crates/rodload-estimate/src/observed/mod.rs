@@ -194,11 +194,23 @@ impl ObservedPoints {
             return None;
         }
         c.iter_mut().for_each(|x| *x /= total);
-        let end = self.covered_m.unwrap_or(length_m);
+        let (a, b) = self.chord_range_m(length_m);
         let h = self.spacing_m(length_m);
         let even = self.nominal_s_m(length_m);
-        let far = c.iter().zip(&even).any(|(f, e)| (f * end - e).abs() > 0.5 * h);
+        let far = c.iter().zip(&even).any(|(f, e)| (a + f * (b - a) - e).abs() > 0.5 * h);
         far.then_some(c)
+    }
+
+    /// The even-slot arc lengths of the first and the last kept point \[m\]: the range the
+    /// chord fractions of an uneven density are laid on. (0, S) unless an end point was
+    /// dropped as an outlier: a dropped tip leaves the last kept point at its own slot, short
+    /// of S, not stretched to it.
+    fn chord_range_m(&self, length_m: f64) -> (f64, f64) {
+        let end = self.covered_m.unwrap_or(length_m);
+        let k = self.slot_count();
+        let h = end / (k - 1) as f64;
+        let at = |j: usize| if j + 1 == k { end } else { j as f64 * h };
+        (at(self.slot_of(0)), at(self.slot_of(self.len() - 1)))
     }
 
     /// Whether the nominal arc lengths come from the points' chords (an uneven density)
@@ -299,14 +311,18 @@ impl ObservedPoints {
         }
         let end = self.covered_m.unwrap_or(length_m);
         match self.chord_fraction.as_ref().filter(|c| c.len() == self.len()) {
-            Some(c) => c.windows(2).map(|w| (w[1] - w[0]) * end).fold(f64::INFINITY, f64::min),
+            Some(c) => {
+                let (a, b) = self.chord_range_m(length_m);
+                c.windows(2).map(|w| (w[1] - w[0]) * (b - a)).fold(f64::INFINITY, f64::min)
+            }
             None => end / (self.slot_count() - 1) as f64,
         }
     }
 
     /// Nominal arc lengths s_i* \[m\]: the measured ones when given
     /// ([`ObservedPoints::with_arc_lengths`]); else k_i h on the even slots (the last slot at S
-    /// exactly), or the chord fractions times S for unevenly spaced points.
+    /// exactly), or for unevenly spaced points the chord fractions laid on the kept points'
+    /// range of slots (0 to S unless an end point was dropped: `chord_range_m`).
     pub fn nominal_s_m(&self, length_m: f64) -> Vec<f64> {
         if let Some(g) = &self.given_s_m {
             return g.clone();
@@ -314,7 +330,8 @@ impl ObservedPoints {
         let k = self.slot_count();
         let end = self.covered_m.unwrap_or(length_m);
         if let Some(c) = self.chord_fraction.as_ref().filter(|c| c.len() == self.len()) {
-            return c.iter().map(|f| f * end).collect();
+            let (a, b) = self.chord_range_m(length_m);
+            return c.iter().map(|f| a + f * (b - a)).collect();
         }
         let h = self.spacing_m(length_m);
         (0..self.len()).map(|i| self.slot_of(i)).map(|j| if j + 1 == k { end } else { j as f64 * h }).collect()
@@ -424,5 +441,32 @@ mod tests {
             assert!((x - s(i)).abs() < 0.1 * h, "point {i}: {x} vs {}", s(i));
         }
         assert!(o.spacing_m(0.3) < 1.05 * a, "the smallest gap keeps the offsets in order");
+    }
+
+    /// An outlier at the tip is dropped and the kept points keep their places: evenly spaced,
+    /// the last kept point at its own slot (132 h), not stretched to L (the points are then
+    /// even, not taken for an uneven density); unevenly spaced, the chords are laid on the
+    /// kept points' range, each within a tenth of a spacing of the truth.
+    #[test]
+    fn a_dropped_tip_leaves_the_kept_points_at_their_slots() {
+        let n = 134;
+        let h = 0.3 / (n - 1) as f64;
+        let mut even = arc_points(n, 5e-5, 4, |i| i as f64 * h);
+        even[n - 1] += Vector3::new(0.0, 0.0, 2e-3);
+        let o = ObservedPoints::new(even, 0.3, "t").expect("points");
+        assert_eq!(o.dropped(), &[n - 1]);
+        assert!(!o.is_uneven(), "a dropped tip is not an uneven density");
+        let nominal = o.nominal_s_m(0.3);
+        assert!((nominal[n - 2] - (n - 2) as f64 * h).abs() < 1e-12, "{} vs {}", nominal[n - 2], (n - 2) as f64 * h);
+        let a = 0.3 / ((n - 1) as f64 * 1.5);
+        let s = |i: usize| (0..i).map(|k| a * (1.0 + k as f64 / (n - 2) as f64)).sum::<f64>();
+        let mut uneven = arc_points(n, 5e-5, 5, s);
+        uneven[n - 1] += Vector3::new(0.0, 0.0, 2e-3);
+        let o = ObservedPoints::new(uneven, 0.3, "t").expect("points");
+        assert_eq!(o.dropped(), &[n - 1]);
+        assert!(o.is_uneven());
+        for (i, x) in o.nominal_s_m(0.3).iter().enumerate() {
+            assert!((x - s(i)).abs() < 0.1 * h, "point {i}: {x} vs {}", s(i));
+        }
     }
 }
