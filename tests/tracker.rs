@@ -61,8 +61,11 @@ fn clean(loads: &[(f64, f64)]) -> Vec<Vector3<f64>> {
 }
 
 fn tracker(model: Model, cold: bool) -> Tracker {
-    Tracker::new(Estimator::new(Rod::spring_steel_wire(L)), model, TrackOptions { cold, ..TrackOptions::default() })
-        .expect("tracker")
+    tracker_with(model, TrackOptions { cold, ..TrackOptions::default() })
+}
+
+fn tracker_with(model: Model, options: TrackOptions) -> Tracker {
+    Tracker::new(Estimator::new(Rod::spring_steel_wire(L)), model, options).expect("tracker")
 }
 
 #[test]
@@ -219,8 +222,7 @@ fn a_sliding_load_under_smooth_error_is_followed() {
 /// A tracker smoothing with `motion` and process noise (σ_s, σ_F) per frame.
 fn smoothing_tracker(motion: Motion, location_m: f64, force_n: f64) -> Tracker {
     let smoothing = Some(Smoothing::new(location_m, force_n, motion).expect("smoothing"));
-    let options = TrackOptions { smoothing, ..TrackOptions::default() };
-    Tracker::new(Estimator::new(Rod::spring_steel_wire(L)), Model::dirac(), options).expect("tracker")
+    tracker_with(Model::dirac(), TrackOptions { smoothing, ..TrackOptions::default() })
 }
 
 /// A still load with fresh noise per frame, smoothed without process noise: the filter is

@@ -288,7 +288,7 @@ impl DiracCount {
 }
 
 /// An invalid setting, by its parameter's name.
-fn bad(name: &'static str, value: String, reason: impl Into<String>) -> EstimateError {
+pub(crate) fn bad(name: &'static str, value: String, reason: impl Into<String>) -> EstimateError {
     EstimateError::BadOption { name, value, reason: reason.into() }
 }
 

@@ -99,14 +99,25 @@ pub(crate) fn forces_of(
         .collect();
     out.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
     if !out.is_empty() {
-        let y0 = problem.initial_state(layout, &params.globals, z);
         let s: Vec<f64> = out.iter().map(|f| f.s_m).collect();
-        let states = crate::rod::shooting::sample(&problem.rod, &loads, problem.method, &y0, &s)?;
+        let states = states_at(problem, (layout, params, z), &loads, &s)?;
         for (f, st) in out.iter_mut().zip(&states) {
             f.force_n = st.r * f.local_n;
         }
     }
     Ok(out)
+}
+
+/// The fitted rod's states at the ascending arc lengths `s` of the solution (`layout`,
+/// `params`, its base wrench `z`), integrated from the base under `loads` (its loads).
+pub(crate) fn states_at(
+    problem: &FitProblem,
+    (layout, params, z): (&ParamLayout, &FitParams, &crate::rod::shooting::Vec6),
+    loads: &crate::rod::LoadSet,
+    s: &[f64],
+) -> Result<Vec<crate::rod::RodState>, SolveError> {
+    let y0 = problem.initial_state(layout, &params.globals, z);
+    crate::rod::shooting::sample(&problem.rod, loads, problem.method, &y0, s)
 }
 
 /// The best fit found so far over some start sets, and the last solver error.

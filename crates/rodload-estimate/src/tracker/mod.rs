@@ -183,11 +183,7 @@ impl Tracker {
     pub fn new(estimator: Estimator, model: Model, options: TrackOptions) -> Result<Self, EstimateError> {
         model.check()?;
         if options.max_iterations == 0 {
-            return Err(EstimateError::BadOption {
-                name: "max_iterations",
-                value: "0".into(),
-                reason: "a warm fit needs at least one iteration".into(),
-            });
+            return Err(super::estimator::bad("max_iterations", "0".into(), "a warm fit needs at least one iteration"));
         }
         Ok(Self { estimator, model, options, held: None, filter: None, frames: 0 })
     }

@@ -89,11 +89,8 @@ impl Smoothing {
     pub fn new(location_m: f64, force_n: f64, motion: Motion) -> Result<Self, EstimateError> {
         for (name, value) in [("smooth_location_m", location_m), ("smooth_force_n", force_n)] {
             if !(value.is_finite() && value >= 0.0) {
-                return Err(EstimateError::BadOption {
-                    name,
-                    value: value.to_string(),
-                    reason: "a process noise is a standard deviation: finite and at least 0".into(),
-                });
+                let why = "a process noise is a standard deviation: finite and at least 0";
+                return Err(super::super::estimator::bad(name, value.to_string(), why));
             }
         }
         Ok(Self { location_m, force_n, motion })
@@ -280,10 +277,9 @@ impl Filter {
 
 /// The material frames R(s) of `fit`'s shape at the ascending arc lengths `s`.
 fn material_frames(problem: &FitProblem, fit: &DiracFit, s: &[f64]) -> Option<Vec<Matrix3<f64>>> {
-    let g = &fit.params.globals;
-    let loads = problem.loads(&fit.layout, g).ok()?;
-    let y0 = problem.initial_state(&fit.layout, g, &fit.report.evaluation.z);
-    let states = crate::rod::shooting::sample(&problem.rod, &loads, problem.method, &y0, s).ok()?;
+    let loads = problem.loads(&fit.layout, &fit.params.globals).ok()?;
+    let solution = (&fit.layout, &fit.params, &fit.report.evaluation.z);
+    let states = super::super::dirac::states_at(problem, solution, &loads, s).ok()?;
     (states.len() == s.len()).then(|| states.iter().map(|st| st.r).collect())
 }
 

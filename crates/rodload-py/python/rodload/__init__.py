@@ -884,9 +884,8 @@ def simulate_frames(scenario: ScenarioLike) -> List[Truth]:
     ([0.1, 0.11, 0.12], (98, 3))
     """
     sc = as_scenario(scenario)
-    if sc.frames is None:
-        raise InputError(f"{sc.name}: the scenario has no [motion], so no frames")
-    return [simulate(sc, frame=k) for k in range(sc.frames)]
+    # Without [motion], frame 0 raises the native InputError.
+    return [simulate(sc, frame=k) for k in range(sc.frames or 1)]
 
 
 _ImageLike = Union[npt.ArrayLike, str, "os.PathLike[str]"]
