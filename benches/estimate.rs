@@ -38,7 +38,7 @@ fn estimate(c: &mut Criterion) {
         ("sequential_double_0.3m_134pts_table2_test6", "table2_test6"),
     ] {
         let p = problem(file);
-        let tol = dirac::default_tolerance_m(&p.observed.points_m);
+        let tol = dirac::default_tolerance_m(&p.observed);
         group.bench_function(label, |b| b.iter(|| dirac::sequential(black_box(&p), tol, 6, &opts).expect("fits")));
     }
     // The statistical default (F-test at α = 1%, issue 15) on the same cases and on stress
@@ -63,7 +63,7 @@ fn estimate(c: &mut Criterion) {
     // The same single-force fit with the exact Jacobian and with forward finite differences
     // (stops at the noise level, so both do the same work apart from the derivatives).
     let p = problem("table1_test10");
-    let good = dirac::default_tolerance_m(&p.observed.points_m);
+    let good = dirac::default_tolerance_m(&p.observed);
     group.bench_function("one_force_exact_jacobian", |b| {
         b.iter(|| dirac::fit_n(black_box(&p), 1, good, &opts).expect("fits"))
     });

@@ -17,7 +17,7 @@ use crate::cli::{EstimateArgs, ModelArg, Terms, TrackArgs};
 use crate::estimate::{
     CountRule, DEFAULT_ALPHA, DEFAULT_WARM_ITERATIONS, DiracCount, Estimator, FitProblem, FittedModel, FourierOrder,
     FourierPenalty, LmOptions, Model, Motion, ObservedPoints, Outcome, Probe, REPORTED_PEAKS, Smoothing, TrackOptions,
-    Tracker, default_fourier_order, default_tolerance_m, noise_rms_m, probe,
+    Tracker, default_fourier_order, default_tolerance_m, probe,
 };
 use crate::output;
 use crate::scenario::Scenario;
@@ -51,6 +51,8 @@ pub struct EstimateOptions {
     pub prune_z: f64,
     /// `--probe`.
     pub probe: bool,
+    /// `--noise-sd-m` \[m\] (None: the noise is estimated from the points).
+    pub noise_sd_m: Option<f64>,
 }
 
 impl Default for EstimateOptions {
@@ -69,6 +71,7 @@ impl Default for EstimateOptions {
             sparsity: FourierPenalty::DEFAULT.rho,
             prune_z: FourierPenalty::DEFAULT.prune_z,
             probe: false,
+            noise_sd_m: None,
         }
     }
 }
@@ -89,6 +92,7 @@ impl From<&EstimateArgs> for EstimateOptions {
             sparsity: a.sparsity,
             prune_z: a.prune_z,
             probe: a.probe,
+            noise_sd_m: a.noise_sd_m,
         }
     }
 }
@@ -118,6 +122,20 @@ pub fn observed_points(
     })
 }
 
+/// `observed` with the known noise `noise_sd_m` per coordinate (`--noise-sd-m`), if given
+/// (`ObservedPoints::with_noise_sd_m`).
+pub fn with_known_noise(
+    observed: ObservedPoints,
+    noise_sd_m: Option<f64>,
+    length_m: f64,
+    origin: &str,
+) -> anyhow::Result<ObservedPoints> {
+    Ok(match noise_sd_m {
+        Some(sd) => observed.with_noise_sd_m(sd, length_m, origin)?,
+        None => observed,
+    })
+}
+
 /// The fit problem of `observed` on the rod of `scenario` (its known loads only), after the
 /// checks of the shape; `origin` names the points in messages.
 pub fn problem(
@@ -128,6 +146,7 @@ pub fn problem(
 ) -> anyhow::Result<FitProblem> {
     let l = scenario.rod.length_m;
     crate::limits::check_coordinates(origin, &observed.points_m)?;
+    let observed = with_known_noise(observed, o.noise_sd_m, l, origin)?;
     // Known loads: gravity when the file enables it, the tip wrench on request; never the
     // file's point loads, distributed loads or pegs (those are what is being estimated).
     let setup = scenario.fit_setup(o.known_tip)?;
@@ -222,11 +241,11 @@ pub struct EstimateRun {
 /// Fit `request` to `problem` (and probe it when asked).
 pub fn solve(problem: FitProblem, request: &Model, o: &EstimateOptions) -> anyhow::Result<EstimateRun> {
     let lm = LmOptions::default();
-    let noise_rms_m = noise_rms_m(&problem.observed.points_m);
+    let noise_rms_m = problem.observed.noise().rms_m();
     let outcome = Outcome::of(&problem, request, &lm, REPORTED_PEAKS)?;
     let probe = match &outcome.estimate {
         FittedModel::Dirac(d) if o.probe => {
-            let tol = d.seq.tolerance_m.unwrap_or_else(|| default_tolerance_m(&problem.observed.points_m));
+            let tol = d.seq.tolerance_m.unwrap_or_else(|| default_tolerance_m(&problem.observed));
             Some(probe(&problem, &d.seq.fit, tol, &lm))
         }
         _ => None,
@@ -352,6 +371,8 @@ pub struct TrackerOptions {
     pub smooth_force_n: Option<f64>,
     /// `--smooth-motion`.
     pub smooth_motion: Motion,
+    /// `--noise-sd-m` \[m\] (None: each frame's noise is estimated from its points).
+    pub noise_sd_m: Option<f64>,
 }
 
 impl Default for TrackerOptions {
@@ -370,6 +391,7 @@ impl Default for TrackerOptions {
             smooth_location_m: None,
             smooth_force_n: None,
             smooth_motion: Motion::RandomWalk,
+            noise_sd_m: None,
         }
     }
 }
@@ -390,6 +412,7 @@ impl From<&TrackArgs> for TrackerOptions {
             smooth_location_m: a.smooth_location_m,
             smooth_force_n: a.smooth_force_n,
             smooth_motion: a.smooth_motion.into(),
+            noise_sd_m: a.noise_sd_m,
         }
     }
 }

@@ -242,6 +242,12 @@ pub struct EstimateArgs {
     /// the spread of the solutions within the tolerance).
     #[arg(long)]
     pub probe: bool,
+    /// The sensor's noise, known: each coordinate's 1-σ [m] (an EM tracker's or a camera's
+    /// specification). The count test, the adequacy test and the loads' σ use it instead of
+    /// the noise estimated from the points, which 10-20 points cannot pin down. Not with a
+    /// `sigma_m` column.
+    #[arg(long, allow_negative_numbers = true)]
+    pub noise_sd_m: Option<f64>,
     /// Do not print the human summary (loads ± 1σ, RMS against the noise, verdict) on stderr.
     #[arg(long)]
     pub quiet: bool,
@@ -302,6 +308,12 @@ pub struct TrackArgs {
     /// RK4 steps of the fit's forward model.
     #[arg(long, default_value_t = 100)]
     pub steps: usize,
+    /// The sensor's noise, known: each coordinate's 1-σ [m] (an EM tracker's or a camera's
+    /// specification). The count test, the adequacy test and the loads' σ use it instead of
+    /// the noise estimated from the points, which 10-20 points cannot pin down. Not with a
+    /// `sigma_m` column.
+    #[arg(long, allow_negative_numbers = true)]
+    pub noise_sd_m: Option<f64>,
     /// Iteration budget of a warm fit; one that needs more falls back to a cold estimate.
     #[arg(long, default_value_t = crate::estimate::DEFAULT_WARM_ITERATIONS)]
     pub max_iterations: usize,

@@ -429,7 +429,7 @@ fn sequential_on_default_noise_finds_one_load() {
     assert!((scenario.observation.noise_sd_m - 8e-5).abs() < 1e-18, "default noise 0.08 mm");
     let gt = truth::solve(&scenario).expect("solve");
     let problem = fit_problem(&scenario, &gt.observation.points_m);
-    let tol = dirac::default_tolerance_m(&problem.observed.points_m);
+    let tol = dirac::default_tolerance_m(&problem.observed);
     let seq = dirac::sequential(&problem, tol, 4, &LmOptions::default()).expect("sequential");
     let est: Vec<PointForce> = seq.fit.forces.iter().map(|f| PointForce { s_m: f.s_m, force_n: f.force_n }).collect();
     let truth = true_loads(&gt);

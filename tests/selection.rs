@@ -55,7 +55,7 @@ fn issue_15_f_test_counts_the_paper_loads() {
             let seq = select(&p);
             let counts: Vec<usize> = seq.stages.iter().map(|s| s.terms).collect();
             assert_eq!(seq.fit.forces.len(), 2, "double {t} seed {seed}: stages {counts:?}");
-            let a = seq.fit.report.evaluation.adequacy(&p.observed.points_m, seq.fit.layout.globals_len() as f64);
+            let a = seq.fit.report.evaluation.adequacy(&p.observed.noise(), seq.fit.layout.globals_len() as f64);
             assert!(a.consistent, "double {t} seed {seed}: {a:?}");
             // The JSON contract: one selected stage, the stage before it significant.
             assert_eq!(seq.stages.iter().filter(|s| s.selected).count(), 1);
@@ -75,7 +75,7 @@ fn issue_15_adequacy_rejects_too_few_forces() {
     let opts = LmOptions::default();
     let adequacy = |n: usize| {
         let fit = dirac::fit_n(&p, n, 0.0, &opts).expect("fits");
-        fit.report.evaluation.adequacy(&p.observed.points_m, fit.layout.globals_len() as f64)
+        fit.report.evaluation.adequacy(&p.observed.noise(), fit.layout.globals_len() as f64)
     };
     let one = adequacy(1);
     assert!(!one.consistent && one.rms_over_noise > 1.5, "one force on a double: {one:?}");
@@ -202,7 +202,7 @@ fn issue_15_few_points_lower_the_order_or_refuse() {
     let n = fourier::default_order(&p);
     assert_eq!(n, 11, "N ≤ (0.9 × 60 − 7) / 4");
     let fit = fourier::fit(&p, &rodload::estimate::problem::FourierWeights::NONE, n, &opts).expect("fits");
-    let a = fit.report.evaluation.adequacy(&p.observed.points_m, fit.layout.globals_len() as f64);
+    let a = fit.report.evaluation.adequacy(&p.observed.noise(), fit.layout.globals_len() as f64);
     assert!(a.consistent, "{a:?}");
     let err = dirac::fit_n(&p, 17, 0.0, &opts).expect_err("17 forces need 56 unknowns");
     assert!(err.to_string().contains("use 16 or fewer"), "{err}");

@@ -152,6 +152,7 @@ fn write_fourier(
                 loads: &output::fourier_load_lines(fit, unc),
                 rms_m: fit.report.evaluation.rms_m(),
                 noise_rms_m,
+                noise_known: problem.observed.known_noise_sd_m().is_some(),
                 converged,
                 adequate: Some(c.adequacy.consistent),
             })
@@ -210,6 +211,7 @@ fn write_dirac(
                 loads: &output::dirac_load_lines(fit, d.uncertainty.as_ref()),
                 rms_m: fit.rms_m(),
                 noise_rms_m,
+                noise_known: problem.observed.known_noise_sd_m().is_some(),
                 converged: d.converged,
                 adequate: Some(d.adequacy.consistent),
             })

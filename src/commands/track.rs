@@ -329,7 +329,8 @@ pub fn run(args: &TrackArgs) -> anyhow::Result<bool> {
         };
         let t0 = Instant::now();
         let length_m = scenario.rod.length_m;
-        let observed = crate::api::observed_points(fp.points_m, fp.s_m.as_deref(), length_m, "points");
+        let observed = crate::api::observed_points(fp.points_m, fp.s_m.as_deref(), length_m, "points")
+            .and_then(|o| crate::api::with_known_noise(o, args.noise_sd_m, length_m, "points"));
         let f = match observed.and_then(|o| Ok(tracker.update_observed(o)?)) {
             Ok(f) => f,
             Err(e) => {

@@ -127,6 +127,10 @@ pub(super) struct ObservedJson {
     arc_lengths: &'static str,
     /// The arc length of the first point \[m\]: 0 unless measured (`s_m`).
     first_s_m: f64,
+    /// The known noise per coordinate (`--noise-sd-m`) \[m\], which the tests and σ used in
+    /// place of the estimate; absent when the noise was estimated from the points.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    noise_sd_known_m: Option<f64>,
 }
 
 impl ObservedJson {
@@ -152,6 +156,7 @@ impl ObservedJson {
             weighted: o.sigma_m().is_some(),
             arc_lengths,
             first_s_m: first,
+            noise_sd_known_m: o.known_noise_sd_m(),
         }
     }
 }

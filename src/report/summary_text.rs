@@ -38,8 +38,10 @@ pub struct EstimateText<'a> {
     pub loads: &'a [LoadLine],
     /// RMS residual of the fit \[m\].
     pub rms_m: f64,
-    /// Noise RMS estimated from the data \[m\] (what a correct model's RMS should be).
+    /// Noise RMS estimated from the data, or known \[m\] (what a correct model's RMS should be).
     pub noise_rms_m: f64,
+    /// Whether the noise was known (`--noise-sd-m`) rather than estimated.
+    pub noise_known: bool,
     /// Whether the fit converged.
     pub converged: bool,
     /// Whether the model is adequate (residuals consistent with the noise); None: not tested.
@@ -82,9 +84,10 @@ pub fn estimate_text(e: &EstimateText) -> String {
     if e.noise_rms_m > 0.0 && e.noise_rms_m.is_finite() {
         let _ = writeln!(
             s,
-            "  RMS residual {:.4} mm, {:.2} × the noise estimated from the data ({:.4} mm)",
+            "  RMS residual {:.4} mm, {:.2} × the noise {} ({:.4} mm)",
             e.rms_m * 1e3,
             e.rms_m / e.noise_rms_m,
+            if e.noise_known { "known (--noise-sd-m)" } else { "estimated from the data" },
             e.noise_rms_m * 1e3
         );
     } else {
@@ -195,6 +198,7 @@ mod tests {
             loads: &loads,
             rms_m: 1.1e-4,
             noise_rms_m: 8.5e-5,
+            noise_known: false,
             converged: true,
             adequate: Some(false),
         });

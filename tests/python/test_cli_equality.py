@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import rodload
-from conftest import PAPER, assert_same_json, cli_flags, run_cli, strip_elapsed, write_points_csv
+from conftest import PAPER, ROOT, assert_same_json, cli_flags, run_cli, strip_elapsed, write_points_csv
 
 CASES: List[Dict[str, Any]] = [
     {"case": "table1_test10", "model": "auto"},
@@ -124,3 +124,26 @@ def test_estimate_with_arc_lengths_equals_cli_json(cli: pathlib.Path, tmp_path: 
     assert strip_elapsed(many[1].to_dict()) == strip_elapsed(plain)
     with pytest.raises(rodload.InputError, match="s_m: 1 arrays for 2 shapes"):
         rodload.estimate_many([points, truth.points_m], rod, model="dirac", s_m=[arc])
+
+
+def test_estimate_with_known_noise_equals_cli_json(cli: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    """A tendon robot's 11 points with the sensor noise known (`--noise-sd-m`, issue 28): the
+    same JSON as the CLI, the noise reported as told; the tracker takes it too; a value in
+    millimetres is refused."""
+    rod = ROOT / "scenarios" / "tendon" / "slack_two_weights.toml"
+    points = rodload.simulate(rod).points_m
+    csv = tmp_path / "points.csv"
+    write_points_csv(csv, points)
+    out = tmp_path / "estimate.json"
+    args = ["estimate", "--rod", str(rod), "--points", str(csv), "--out", str(out), "--quiet"]
+    r = run_cli(cli, [*args, "--model", "dirac", "--noise-sd-m", "1e-3"])
+    assert r.returncode == 0, r.stderr
+    expected = json.loads(out.read_text())
+    got = rodload.estimate(points, rod, model="dirac", noise_sd_m=1e-3).to_dict()
+    assert strip_elapsed(expected) == strip_elapsed(got)
+    assert got["observed"]["noise_sd_known_m"] == 1e-3
+    assert "noise_sd_known_m" not in rodload.estimate(points, rod, model="dirac").to_dict()["observed"]
+    frame = rodload.Tracker(rod, noise_sd_m=1e-3).update(points)
+    assert frame.noise_rms_m == pytest.approx(1e-3 * np.sqrt(2), rel=1e-12)
+    with pytest.raises(rodload.InputError, match="millimetres"):
+        rodload.estimate(points, rod, model="dirac", noise_sd_m=1.0)

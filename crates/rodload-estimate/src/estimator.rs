@@ -223,7 +223,7 @@ impl Estimate {
             base_force_sd_n: unc.and_then(|u: &FitUncertainty| u.resultant_sd_n),
             density_n_per_m: density,
             rms_m: report.evaluation.rms_m(),
-            noise_rms_m: selection::noise_rms_m(&o.points_m),
+            noise_rms_m: o.noise().rms_m(),
             adequacy,
             converged,
             selection: outcome.selection,

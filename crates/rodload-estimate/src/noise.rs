@@ -81,6 +81,22 @@ impl NoiseEstimate {
         Self { var_m2, dof, points: n }
     }
 
+    /// A known noise (a sensor's specification, `estimate --noise-sd-m`): every coordinate
+    /// N(0, sd²) independently, so each normal component has variance sd², or only the
+    /// in-plane one for `planar` points (v_1 = 0). Its dof are infinite: the F tests against
+    /// it become χ² tests ([`crate::selection::f_upper_tail`]). With few points (10–20 discs
+    /// of a robot) the fourth differences carry a handful of dof and, at a spacing of a tenth
+    /// of the rod, the shape's own fourth differences as well; a known noise has neither.
+    pub fn known(sd_m: f64, planar: bool, points: usize) -> Self {
+        let v = sd_m * sd_m;
+        Self { var_m2: [if planar { 0.0 } else { v }, v], dof: f64::INFINITY, points }
+    }
+
+    /// Whether the noise is known ([`NoiseEstimate::known`]) rather than estimated.
+    pub fn is_known(&self) -> bool {
+        self.dof.is_infinite()
+    }
+
     /// Expected RMS residual of a correct model, √(v_1 + v_2) \[m\].
     pub fn rms_m(&self) -> f64 {
         (self.var_m2[0] + self.var_m2[1]).sqrt()

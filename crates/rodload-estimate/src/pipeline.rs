@@ -133,7 +133,7 @@ impl FittedModel {
 pub fn dirac(problem: &FitProblem, count: DiracCount, opts: &LmOptions) -> Result<DiracEstimate, EstimateError> {
     let seq = match count {
         DiracCount::Fixed(n) => {
-            let fit = dirac::fit_n(problem, n, dirac::default_tolerance_m(&problem.observed.points_m), opts)?;
+            let fit = dirac::fit_n(problem, n, dirac::default_tolerance_m(&problem.observed), opts)?;
             let rms_by_terms_m = vec![fit.rms_m()];
             let rule = CountRule::FTest { alpha: super::selection::DEFAULT_ALPHA };
             Sequential {

@@ -28,7 +28,7 @@
 
 use nalgebra::Vector3;
 use serde::Serialize;
-use statrs::distribution::{ContinuousCDF, FisherSnedecor, Normal};
+use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor, Normal};
 
 pub use crate::noise::{NoiseEstimate, noise_floor_var_m2, noise_rms_m, normal_frames};
 
@@ -53,6 +53,10 @@ pub fn f_upper_tail(x: f64, d1: f64, d2: f64) -> f64 {
     if !(x.is_finite() && d1 > 0.0 && d2 > 0.0) {
         return if x == f64::INFINITY { 0.0 } else { f64::NAN };
     }
+    if d2.is_infinite() {
+        // A known noise (NoiseEstimate::known): F(d1, ∞) is χ²_d1 / d1.
+        return ChiSquared::new(d1).map_or(f64::NAN, |c| c.sf(d1 * x.max(0.0)));
+    }
     match FisherSnedecor::new(d1, d2) {
         Ok(f) => f.sf(x.max(0.0)),
         Err(_) => f64::NAN,
@@ -61,6 +65,9 @@ pub fn f_upper_tail(x: f64, d1: f64, d2: f64) -> f64 {
 
 /// The critical value of F(d1, d2) at upper-tail probability `alpha`.
 pub fn f_critical(alpha: f64, d1: f64, d2: f64) -> f64 {
+    if d2.is_infinite() {
+        return ChiSquared::new(d1).map_or(f64::INFINITY, |c| c.inverse_cdf(1.0 - alpha) / d1);
+    }
     match FisherSnedecor::new(d1, d2) {
         Ok(f) => f.inverse_cdf(1.0 - alpha),
         Err(_) => f64::INFINITY,
@@ -375,18 +382,6 @@ pub fn adequacy(
     }
 }
 
-/// The adequacy of a finished fit: its residuals and model points against the noise of its
-/// data `points_m`, with `parameters` effective parameters (the globals of a Dirac fit; the hat
-/// matrix's trace of a penalised Fourier fit).
-pub fn fit_adequacy(
-    points_m: &[Vector3<f64>],
-    residuals: &[Vector3<f64>],
-    model_points: &[Vector3<f64>],
-    parameters: f64,
-) -> Adequacy {
-    adequacy(&NoiseEstimate::from_points(points_m), residuals, model_points, parameters)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -415,6 +410,26 @@ mod tests {
             res.push(r);
         }
         (res, clean)
+    }
+
+    /// A known noise's infinite dof: F(d1, ∞) is χ²_d1/d1, the limit of F(d1, d2) (within
+    /// 1e-4 at d2 = 1e7), and the critical value inverts the tail.
+    #[test]
+    fn f_with_infinite_denominator_dof_is_chi_square() {
+        for d1 in [1.0, 3.0, 19.0] {
+            for x in [0.2, 1.0, 2.5, 6.0] {
+                let exact = ChiSquared::new(d1).unwrap().sf(d1 * x);
+                assert!((f_upper_tail(x, d1, f64::INFINITY) - exact).abs() < 1e-14);
+                assert!((f_upper_tail(x, d1, 1e7) - exact).abs() < 1e-4, "d1 {d1}, x {x}");
+            }
+            let c = f_critical(0.01, d1, f64::INFINITY);
+            assert!((f_upper_tail(c, d1, f64::INFINITY) - 0.01).abs() < 1e-10);
+        }
+        let known = NoiseEstimate::known(1e-3, false, 11);
+        assert!(known.is_known() && known.usable());
+        assert_eq!(known.components_per_point(), 2.0);
+        assert!((known.rms_m() - 1e-3 * 2f64.sqrt()).abs() < 1e-18);
+        assert_eq!(NoiseEstimate::known(1e-3, true, 11).components_per_point(), 1.0);
     }
 
     /// White residuals are flagged at about the nominal 1 % (at most 8 of 300 draws: the

@@ -115,7 +115,7 @@ impl PyOptions {
     #[new]
     #[pyo3(signature = (model = "auto", terms = None, tol_m = None, alpha = 0.01, known_base = false,
         max_terms = 6, keep_out_m = None, steps = 100, known_tip = false, roughness_tau = None,
-        sparsity = None, prune_z = None, probe = false))]
+        sparsity = None, prune_z = None, probe = false, noise_sd_m = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -132,6 +132,7 @@ impl PyOptions {
         sparsity: Option<f64>,
         prune_z: Option<f64>,
         probe: bool,
+        noise_sd_m: Option<f64>,
     ) -> PyResult<Self> {
         let model = model_arg(py, model)?;
         let d = EstimateOptions::default();
@@ -150,6 +151,7 @@ impl PyOptions {
                 sparsity: sparsity.unwrap_or(d.sparsity),
                 prune_z: prune_z.unwrap_or(d.prune_z),
                 probe,
+                noise_sd_m,
             },
         })
     }
@@ -332,6 +334,8 @@ struct PyTracker {
     inner: Mutex<rodload::estimate::Tracker>,
     /// The rod length L \[m\] (for the points' measured arc lengths).
     length_m: f64,
+    /// The known noise per coordinate \[m\] (`noise_sd_m`), told with every frame.
+    noise_sd_m: Option<f64>,
 }
 
 impl PyTracker {
@@ -346,7 +350,8 @@ impl PyTracker {
     #[new]
     #[pyo3(signature = (scenario, model = "dirac", terms = None, alpha = 0.01, max_terms = 6,
         known_base = false, known_tip = false, keep_out_m = None, steps = 100, max_iterations = 20,
-        cold = false, smooth_location_m = None, smooth_force_n = None, smooth_motion = "random-walk"))]
+        cold = false, smooth_location_m = None, smooth_force_n = None, smooth_motion = "random-walk",
+        noise_sd_m = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -364,6 +369,7 @@ impl PyTracker {
         smooth_location_m: Option<f64>,
         smooth_force_n: Option<f64>,
         smooth_motion: &str,
+        noise_sd_m: Option<f64>,
     ) -> PyResult<Self> {
         let o = TrackerOptions {
             model: model_arg(py, model)?,
@@ -379,9 +385,10 @@ impl PyTracker {
             smooth_location_m,
             smooth_force_n,
             smooth_motion: motion_of(py, smooth_motion)?,
+            noise_sd_m,
         };
         let t = api::tracker(&scenario.inner, &o).map_err(|e| input_error(py, &e))?;
-        Ok(Self { inner: Mutex::new(t), length_m: scenario.inner.rod.length_m })
+        Ok(Self { inner: Mutex::new(t), length_m: scenario.inner.rod.length_m, noise_sd_m })
     }
 
     /// Estimate the loads of the next frame, numbered `frame`: (the JSON line of
@@ -401,6 +408,7 @@ impl PyTracker {
         py.detach(|| {
             let start = std::time::Instant::now();
             let observed = api::observed_points(p, arc.as_deref(), self.length_m, "points")
+                .and_then(|o| api::with_known_noise(o, self.noise_sd_m, self.length_m, "points"))
                 .map_err(|e| Failure::Input(e.context(format!("frame {frame}"))))?;
             let mut tracker = self.lock();
             let t0 = std::time::Instant::now();

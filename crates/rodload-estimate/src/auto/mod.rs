@@ -364,7 +364,7 @@ pub struct Scored {
 
 /// The score of a fit with evaluation `ev` and `parameters` effective parameters.
 pub fn score(problem: &FitProblem, ev: &super::problem::Evaluation, parameters: f64) -> Scored {
-    let adequacy = ev.adequacy(&problem.observed.points_m, parameters);
+    let adequacy = ev.adequacy(&problem.observed.noise(), parameters);
     Scored { score: bic(adequacy.chi2, parameters, 3 * problem.observed.len()), adequacy, parameters }
 }
 

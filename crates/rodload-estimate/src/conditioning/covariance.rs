@@ -113,6 +113,9 @@ pub(super) struct Reduced {
     pub(super) free: usize,
     /// Wᵀp, the gradient of ½|p|² at the fit (None without a penalty).
     pub(super) penalty_gradient: Option<DVector<f64>>,
+    /// The known noise variance per coordinate \[m²\] (`--noise-sd-m`): the covariance's σ²
+    /// in place of |r̃|²/dof (None: estimated from the residuals).
+    pub(super) known_var_m2: Option<f64>,
 }
 
 pub(super) fn reduce(
@@ -160,7 +163,8 @@ pub(super) fn reduce(
     for (j, dj) in d.iter().enumerate() {
         a.column_mut(j).scale_mut(1.0 / dj);
     }
-    Some(Reduced { jr, directions, observations: 3 * np, a, d, rss, free, penalty_gradient })
+    let known_var_m2 = problem.observed.known_noise_sd_m().map(|s| s * s);
+    Some(Reduced { jr, directions, observations: 3 * np, a, d, rss, free, penalty_gradient, known_var_m2 })
 }
 
 /// Singular values, largest first.
@@ -261,7 +265,7 @@ pub(super) fn covariance_of(red: &Reduced, rinv: Option<DMatrix<f64>>) -> Option
     };
     let n_eff = (red.observations - red.free) as f64;
     let dof = (n_eff - edf).max(1.0);
-    let noise_var = red.rss / dof;
+    let noise_var = red.known_var_m2.unwrap_or(red.rss / dof);
     let form = match form {
         CovarianceForm::Dense(c, h) => CovarianceForm::Dense(c * noise_var, h),
         full => full,
@@ -311,6 +315,7 @@ pub(in crate::conditioning) mod tests {
             rss: 2.0,
             free: 4,
             penalty_gradient: None,
+            known_var_m2: None,
         }
     }
 

@@ -17,6 +17,7 @@ use nalgebra::{DVector, Vector3};
 
 use crate::error::{EstimateError, SolveError};
 use crate::layout::{self, ModelKind, ParamLayout};
+use crate::observed::ObservedPoints;
 use crate::problem::{FitParams, FitProblem};
 use crate::solver::{self, FitReport, LmOptions, Termination};
 
@@ -456,8 +457,8 @@ fn fit_count_from_starts(
 /// effectively independent fourth differences) and of the χ² of 2 N_p residual components
 /// (about 5%) at roughly two standard deviations. Loads that change the RMS by less than
 /// this are not resolved.
-pub fn default_tolerance_m(points: &[Vector3<f64>]) -> f64 {
-    1.3 * crate::noise::noise_rms_m(points)
+pub fn default_tolerance_m(observed: &ObservedPoints) -> f64 {
+    1.3 * observed.noise().rms_m()
 }
 
 /// The non-uniqueness probe of a fit: refits from perturbed starts and the spread of the

@@ -115,7 +115,22 @@ pub(super) fn check_points(points_m: &[Vector3<f64>], length_m: f64) -> Result<f
             gaps[i] / h
         ));
     }
-    Ok(span)
+    Ok(span - noise_stretch_m(points_m, span))
+}
+
+/// How much the points' noise lengthens [`arc_span_m`]'s `span` \[m\]: a chord of length c
+/// between two points whose noise has per-normal-component variances v_1, v_2 (the difference of
+/// two such noises has 2 v_c per component, δ_⊥ normal to the chord) is longer by
+/// E|δ_⊥|²/(2c) = (v_1 + v_2)/c, so the K chords of length span/K by (v_1 + v_2) K²/span, with
+/// v_c of [`crate::noise::NoiseEstimate::from_points`]. Negligible for dense, precise points
+/// (134 points at 0.08 mm: 2e-5 m), it is 10 % of the rod for 21 points at 3 mm, which the
+/// span's range ([`MIN_SPAN_FRACTION`]..=[`MAX_SPAN_FRACTION`]) would refuse. At most half the
+/// span; 0 when the estimate is not finite (coordinates near overflow, refused later by name).
+fn noise_stretch_m(points_m: &[Vector3<f64>], span: f64) -> f64 {
+    let chords = (points_m.len() - 1).min(20) as f64;
+    let v = crate::noise::NoiseEstimate::from_points(points_m).var_m2;
+    let stretch = (v[0] + v[1]) * chords * chords / span.max(f64::MIN_POSITIVE);
+    if stretch.is_finite() { stretch.min(0.5 * span) } else { 0.0 }
 }
 
 /// The points' arc `span` \[m\] against the rod's length: they must run from the clamp to the

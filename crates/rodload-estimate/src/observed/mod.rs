@@ -15,6 +15,7 @@ mod shape;
 use nalgebra::Vector3;
 
 use crate::error::EstimateError;
+use crate::noise::NoiseEstimate;
 
 use self::checks::{check_arc_lengths, check_points, check_span, min_gap};
 
@@ -47,6 +48,8 @@ pub struct ObservedPoints {
     given_s_m: Option<Vec<f64>>,
     /// The plane assumed for points given with two coordinates.
     plane: Option<PlaneAssumed>,
+    /// A known noise per coordinate (1-σ) \[m\] ([`ObservedPoints::with_noise_sd_m`]).
+    known_noise_sd_m: Option<f64>,
 }
 
 /// The plane of points read with two coordinate columns: the third coordinate is zero.
@@ -159,6 +162,7 @@ impl ObservedPoints {
             sigma_m: None,
             given_s_m: None,
             plane: None,
+            known_noise_sd_m: None,
         };
         out.drop_outliers();
         if let Some(g) = given_s {
@@ -274,6 +278,9 @@ impl ObservedPoints {
     /// were dropped), each finite, positive and at most the rod's length (in metres).
     pub fn with_sigma_m(mut self, sigma_all_m: &[f64], length_m: f64, source: &str) -> Result<Self, EstimateError> {
         let bad = |reason: String| EstimateError::BadPoints { origin: source.to_string(), reason };
+        if self.known_noise_sd_m.is_some() {
+            return Err(bad("a `sigma_m` column and a known noise: give one".to_string()));
+        }
         if sigma_all_m.len() != self.slots {
             return Err(bad(format!("{} sigma_m values for {} points", sigma_all_m.len(), self.slots)));
         }
@@ -289,6 +296,50 @@ impl ObservedPoints {
         }
         self.sigma_m = Some(self.slot.iter().map(|&k| sigma_all_m[k]).collect());
         Ok(self)
+    }
+
+    /// The same points with a known noise: each coordinate's 1-σ `sd_m` \[m\] (a sensor's
+    /// specification), which the count test, the adequacy test and the loads' σ then use in
+    /// place of the estimate from the points ([`ObservedPoints::noise`]). Refused with a
+    /// `sigma_m` column (whose σ_i are relative weights).
+    pub fn with_noise_sd_m(mut self, sd_m: f64, length_m: f64, source: &str) -> Result<Self, EstimateError> {
+        let bad = |reason: String| EstimateError::BadPoints { origin: source.to_string(), reason };
+        if !(sd_m.is_finite() && sd_m > 0.0) {
+            return Err(bad(format!("a known noise of {sd_m} m: it must be a positive, finite 1-σ in metres")));
+        }
+        if sd_m > 0.1 * length_m {
+            return Err(bad(format!(
+                "a known noise of {sd_m} m is over a tenth of the rod's length ({length_m} m): is it in millimetres? \
+                 It is each coordinate's 1-σ in metres"
+            )));
+        }
+        if self.sigma_m.is_some() {
+            return Err(bad(
+                "the points have a `sigma_m` column and a known noise: give one (the column's σ are relative weights)"
+                    .to_string(),
+            ));
+        }
+        self.known_noise_sd_m = Some(sd_m);
+        Ok(self)
+    }
+
+    /// The known noise per coordinate \[m\], if given ([`ObservedPoints::with_noise_sd_m`]).
+    pub fn known_noise_sd_m(&self) -> Option<f64> {
+        self.known_noise_sd_m
+    }
+
+    /// The noise of the points: the known one ([`NoiseEstimate::known`]; planar when the points
+    /// were read in a plane or lie in one, their out-of-plane estimate zero) or else the
+    /// estimate from their fourth differences ([`NoiseEstimate::from_points`]).
+    pub fn noise(&self) -> NoiseEstimate {
+        let estimate = NoiseEstimate::from_points(&self.points_m);
+        match self.known_noise_sd_m {
+            Some(sd) => {
+                let planar = self.plane.is_some() || estimate.var_m2[0] <= 1e-12 * estimate.var_m2[1];
+                NoiseEstimate::known(sd, planar, self.len())
+            }
+            None => estimate,
+        }
     }
 
     /// Number of points N_p.
@@ -351,6 +402,24 @@ impl ObservedPoints {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Few noisy points (21 of a 0.3 m arc, 3 mm per normal component): their chords are 7 %
+    /// longer than the arc (10 % on a robot of 0.27 m: refused); less the noise's expected
+    /// lengthening (checks::noise_stretch_m) the span is the arc within 1.5 % on average
+    /// over 40 draws (the noise estimate's scatter: about 12 dof per draw), and every draw is accepted.
+    #[test]
+    fn the_span_check_allows_for_the_noise_of_few_points() {
+        let (mut raw, mut corrected) = (0.0, 0.0);
+        for seed in 0..40 {
+            let pts = crate::noise::tests::noisy_arc(21, [3e-3, 3e-3], seed);
+            raw += arc_span_m(&pts) / 40.0;
+            let span = checks::check_points(&pts, 0.3).expect("accepted");
+            corrected += span / 40.0;
+            assert!(checks::check_span(span, 0.3, false).is_ok(), "seed {seed}: {span}");
+        }
+        assert!(raw > 1.05 * 0.3, "raw {raw}");
+        assert!((corrected - 0.3).abs() < 0.015 * 0.3, "corrected {corrected}");
+    }
 
     /// A quarter circle of radius 0.2/(π/2) sampled at 98 points: the span is the arc.
     #[test]

@@ -75,10 +75,11 @@ struct Shape {
 }
 
 impl Evaluation {
-    /// The adequacy of a fit ending here ([`crate::selection::fit_adequacy`]) against the data
-    /// `points_m`, with `parameters` effective parameters.
-    pub fn adequacy(&self, points_m: &[Vector3<f64>], parameters: f64) -> crate::selection::Adequacy {
-        crate::selection::fit_adequacy(points_m, &self.residuals, &self.model_points, parameters)
+    /// The adequacy of a fit ending here ([`crate::selection::adequacy`]) against the noise of
+    /// its data ([`crate::observed::ObservedPoints::noise`]), with `parameters` effective
+    /// parameters.
+    pub fn adequacy(&self, noise: &crate::noise::NoiseEstimate, parameters: f64) -> crate::selection::Adequacy {
+        crate::selection::adequacy(noise, &self.residuals, &self.model_points, parameters)
     }
 }
 

@@ -131,7 +131,7 @@ impl FitProblem {
         let first = self.observed.points_m[0];
         let off = (first - self.base.position_m).norm();
         let h = self.observed.spacing_m(self.rod.length_m);
-        let sigma = crate::noise::NoiseEstimate::from_points(&self.observed.points_m).rms_m();
+        let sigma = self.observed.noise().rms_m();
         let (_, s0) = self.observed.arc_range_m(self.rod.length_m);
         let limit = s0 + 2.0 * h + 5.0 * sigma;
         if off > limit {

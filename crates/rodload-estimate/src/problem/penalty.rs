@@ -58,7 +58,7 @@ impl FourierWeights {
     /// [`roughness_weight`] with τ, [`sparsity_weight`] with ρ, [`sparsity_epsilon_n_per_m`]),
     /// from the noise RMS estimated from the points ([`crate::noise::noise_rms_m`]).
     pub fn of(problem: &FitProblem, penalty: FourierPenalty) -> Self {
-        let noise = crate::noise::noise_rms_m(&problem.observed.points_m);
+        let noise = problem.observed.noise().rms_m();
         let (rod, n) = (&problem.rod, problem.observed.len());
         Self {
             roughness: roughness_weight(rod, n, noise, penalty.tau),

@@ -44,7 +44,7 @@ use super::loads;
 use super::observed::ObservedPoints;
 use super::pipeline::{self, DiracCount, DiracEstimate, FittedModel, FourierOrder, Model, Outcome};
 use super::problem::{Evaluation, FitParams, FitProblem, FourierPenalty, FourierWeights};
-use super::selection::{self, Adequacy, NoiseEstimate};
+use super::selection::{self, Adequacy};
 use super::solver::{self, LmOptions};
 
 pub mod smoothing;
@@ -427,7 +427,7 @@ fn fresh_probe(problem: &FitProblem, fit: &DiracFit, (rule, max_forces): (CountR
 
 /// Whether lowering `fit`'s Σ|r_i|² by `gain_m2` with one more force passes the F test at `alpha`.
 fn significant_gain(problem: &FitProblem, fit: &DiracFit, gain_m2: f64, alpha: f64) -> bool {
-    let noise = NoiseEstimate::from_points(&problem.observed.points_m).floored(problem.rod.length_m);
+    let noise = problem.observed.noise().floored(problem.rod.length_m);
     let rss = fit.report.evaluation.sum_squares();
     let (_, p) = selection::added_force_test(&noise, rss, rss - gain_m2, selection::PARAMS_PER_FORCE);
     p < alpha

@@ -163,6 +163,7 @@ def _options(
     sparsity: Optional[float],
     prune_z: Optional[float],
     probe: bool,
+    noise_sd_m: Optional[float] = None,
 ) -> _native.Options:
     _count("max_terms", max_terms)
     _count("steps", steps)
@@ -180,6 +181,7 @@ def _options(
         sparsity=_maybe_float("sparsity", sparsity),
         prune_z=_maybe_float("prune_z", prune_z),
         probe=bool(probe),
+        noise_sd_m=_maybe_float("noise_sd_m", noise_sd_m),
     )
 
 
@@ -265,7 +267,7 @@ class _JsonResult:
 
     @property
     def noise_rms_m(self) -> float:
-        """Noise RMS estimated from the points alone [m]: what a correct model reaches."""
+        """Noise RMS estimated from the points alone, or told (``noise_sd_m``) [m]: what a correct model reaches."""
         return float(self._doc["noise_rms_m"])
 
     def to_dict(self) -> Dict[str, Any]:
@@ -410,6 +412,7 @@ def estimate(
     prune_z: Optional[float] = None,
     probe: bool = False,
     s_m: Optional[npt.ArrayLike] = None,
+    noise_sd_m: Optional[float] = None,
 ) -> Estimate:
     """Estimate the loads along the rod from its observed shape (``rodload estimate``).
 
@@ -432,6 +435,9 @@ def estimate(
         probe: point forces: probe non-uniqueness (JSON key ``probe``).
         s_m: (N,) each point's measured arc length from the clamp [m] (the CSV's ``s_m``
             column): the points may then begin past the clamp and end before the tip.
+        noise_sd_m: the sensor's known noise, each coordinate's 1-σ [m] (``--noise-sd-m``):
+            the count test, the adequacy test and σ use it instead of the noise estimated
+            from the points (which 10–20 points cannot pin down).
 
     Returns:
         An :class:`Estimate`; ``converged`` is False (and the CLI would exit 1) when the
@@ -453,7 +459,7 @@ def estimate(
     """
     options = _options(
         model, terms, alpha, known_base, tol_m, max_terms, keep_out_m, steps, known_tip,
-        roughness_tau, sparsity, prune_z, probe,
+        roughness_tau, sparsity, prune_z, probe, noise_sd_m,
     )
     text, lean, notes, library_s = _native.estimate(_points(points), as_scenario(rod), options, _arc(s_m))
     return Estimate(text, notes, library_s, lean)
@@ -477,6 +483,7 @@ def estimate_many(
     prune_z: Optional[float] = None,
     probe: bool = False,
     s_m: Optional[Sequence[Optional[npt.ArrayLike]]] = None,
+    noise_sd_m: Optional[float] = None,
 ) -> List[Estimate]:
     """:func:`estimate` of many shapes of one rod, on every core (Rust threads, rayon).
 
@@ -494,7 +501,7 @@ def estimate_many(
     """
     options = _options(
         model, terms, alpha, known_base, tol_m, max_terms, keep_out_m, steps, known_tip,
-        roughness_tau, sparsity, prune_z, probe,
+        roughness_tau, sparsity, prune_z, probe, noise_sd_m,
     )
     arrays = [_points(p, f"points[{i}]") for i, p in enumerate(points)]
     arcs = None if s_m is None else [_arc(a) for a in s_m]
@@ -651,6 +658,7 @@ class Tracker:
             (the other is then 0); :attr:`TrackedFrame.smoothed` holds the result.
         smooth_motion: ``"random-walk"`` (each parameter wanders) or ``"constant-velocity"``
             (its rate wanders, and the two σ are of the rates' change per frame).
+        noise_sd_m: the sensor's known noise per coordinate [m], as for :func:`estimate`.
 
     Raises:
         InputError: an invalid option or rod (the CLI's message).
@@ -687,6 +695,7 @@ class Tracker:
         smooth_location_m: Optional[float] = None,
         smooth_force_n: Optional[float] = None,
         smooth_motion: str = "random-walk",
+        noise_sd_m: Optional[float] = None,
     ) -> None:
         self._native = _native.Tracker(
             as_scenario(rod),
@@ -703,6 +712,7 @@ class Tracker:
             smooth_location_m=_maybe_float("smooth_location_m", smooth_location_m),
             smooth_force_n=_maybe_float("smooth_force_n", smooth_force_n),
             smooth_motion=str(smooth_motion),
+            noise_sd_m=_maybe_float("noise_sd_m", noise_sd_m),
         )
         self._next = 0
 

@@ -41,6 +41,7 @@ class Options:
         sparsity: Optional[float] = None,
         prune_z: Optional[float] = None,
         probe: bool = False,
+        noise_sd_m: Optional[float] = None,
     ) -> Options: ...
 
 @final
@@ -61,6 +62,7 @@ class Tracker:
         smooth_location_m: Optional[float] = None,
         smooth_force_n: Optional[float] = None,
         smooth_motion: str = "random-walk",
+        noise_sd_m: Optional[float] = None,
     ) -> Tracker: ...
     def update(
         self, points: npt.NDArray[np.float64], frame: int, s_m: Optional[npt.NDArray[np.float64]] = None

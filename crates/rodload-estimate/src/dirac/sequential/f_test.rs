@@ -225,7 +225,17 @@ impl Search<'_> {
             (LmOptions { max_iterations: self.opts.max_iterations, ..self.stage_opts }, STARTS)
         };
         let origin = Origin { from, scan, scan0, extra };
-        let fit = fit_count(self.problem, k, origin, self.tests.good_enough_m(k), &count_opts, count)?;
+        let fit = match fit_count(self.problem, k, origin, self.tests.good_enough_m(k), &count_opts, count) {
+            Ok(fit) => fit,
+            // No start of k forces reached a fit (few, noisy points: each start's solve failed,
+            // or the scan left no place for another force, "no start to fit from"): the data
+            // do not support k forces, as for a count the score test screens out.
+            Err(EstimateError::Solve(_) | EstimateError::BadOption { name: "terms", .. }) if counts.fits[k].is_none() => {
+                counts.elapsed[k] += t_count.elapsed().as_secs_f64();
+                return Ok(None);
+            }
+            Err(e) => return Err(e),
+        };
         keep_better(&mut counts.fits[k], fit);
         counts.screened_rss[k] = None;
         counts.elapsed[k] += t_count.elapsed().as_secs_f64();
@@ -348,7 +358,7 @@ fn finish(problem: &FitProblem, counts: &mut Counts, k: usize, opts: &LmOptions)
 fn exploratory_options(problem: &FitProblem, opts: &LmOptions) -> LmOptions {
     let l = problem.rod.length_m;
     let points = &problem.observed.points_m;
-    let far_m = ABANDON_FACTOR * default_tolerance_m(points).max(selection::noise_floor_var_m2(l).sqrt());
+    let far_m = ABANDON_FACTOR * default_tolerance_m(&problem.observed).max(selection::noise_floor_var_m2(l).sqrt());
     LmOptions {
         abandon: Some((ABANDON_AFTER, far_m)),
         max_iterations: EXPLORE_ITERATIONS.min(opts.max_iterations),
@@ -383,7 +393,7 @@ struct Tests<'a> {
 
 impl<'a> Tests<'a> {
     fn new(problem: &'a FitProblem, alpha: f64) -> Self {
-        let floored = NoiseEstimate::from_points(&problem.observed.points_m).floored(problem.rod.length_m);
+        let floored = problem.observed.noise().floored(problem.rod.length_m);
         let z_alpha = selection::z_two_sided(alpha);
         Self { problem, floored, alpha, z_alpha }
     }

@@ -230,7 +230,7 @@ pub fn sequential(
         fit = next;
     }
     let reached = fit.rms_m() <= tolerance_m;
-    let noise = NoiseEstimate::from_points(&problem.observed.points_m).floored(l);
+    let noise = problem.observed.noise().floored(l);
     let tried: Vec<(usize, f64)> = rms_by_terms_m.iter().enumerate().map(|(k, &r)| (k + 1, r)).collect();
     let stages = stages_of(&noise, &tried, problem.observed.len(), fit.forces.len(), |_| None);
     Ok(Sequential {
