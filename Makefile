@@ -103,6 +103,7 @@ sweep: build
 	$(BIN) sweep --config scenarios/sweeps/segments.toml --out results/sweep/segments --plot
 	$(MAKE) camera-study
 	$(MAKE) track-study
+	$(MAKE) tendon-study
 
 # Issue 25: the camera's error budget on the 24 photographed cases of Tables I and II
 # (scenarios/paper/photographed), the default estimate: one camera term at a time (method,
@@ -151,6 +152,13 @@ baseline: regress-sweep
 regress-sweep: build
 	rm -rf results/sweep/ci
 	$(BIN) sweep --config scenarios/sweeps/ci.toml --out results/sweep/ci
+
+# Issue 28: the point-force estimate of the tendon robots of scenarios/tendon at 11 and 21
+# points, 0.5-3 mm, the noise told or not, the clamp known or not, the tendons at 0.5, 1, 2 x
+# their tension; 10 seeds (3,840 trials, about 5 min on 2 cores). docs/tendons.md. Resumable.
+.PHONY: tendon-study
+tendon-study: build
+	$(BIN) sweep --config scenarios/sweeps/tendon.toml --out results/sweep/tendon
 
 # Issue 24: the sliding Dirac procedure (tolerance rule and F-test) against the errors real
 # sensors make (smooth error, outliers, a missing tip, an uneven density, a scale error) on

@@ -30,6 +30,8 @@ pub struct Score {
     pub resultant_rel: f64,
     /// Whether the number of estimated forces equals the number of true loads.
     pub count_correct: bool,
+    /// Per true load: the index of the estimate matched to it, None when unmatched.
+    pub matched: Vec<Option<usize>>,
 }
 
 fn permutations(n: usize, k: usize) -> Vec<Vec<usize>> {
@@ -59,6 +61,7 @@ pub fn score_point_forces(truth: &[PointForce], estimate: &[PointForce]) -> Scor
     let mut location_err_m = vec![None; truth.len()];
     let mut magnitude_err_n = vec![None; truth.len()];
     let mut magnitude_rel = vec![None; truth.len()];
+    let mut matched = vec![None; truth.len()];
     // Match min(#truth, #estimate) pairs minimising the summed location error.
     let k = truth.len().min(estimate.len());
     let (small, large, truth_small) =
@@ -74,6 +77,7 @@ pub fn score_point_forces(truth: &[PointForce], estimate: &[PointForce]) -> Scor
     for (i, &j) in best.iter().enumerate() {
         let (t, e) = if truth_small { (i, j) } else { (j, i) };
         let (ft, fe) = (&truth[t], &estimate[e]);
+        matched[t] = Some(e);
         location_err_m[t] = Some((ft.s_m - fe.s_m).abs());
         let dm = (fe.force_n.norm() - ft.force_n.norm()).abs();
         magnitude_err_n[t] = Some(dm);
@@ -86,6 +90,7 @@ pub fn score_point_forces(truth: &[PointForce], estimate: &[PointForce]) -> Scor
         resultant_err_n: (re - rt).abs(),
         resultant_rel: (re - rt).abs() / rt.max(1e-300),
         count_correct: truth.len() == estimate.len(),
+        matched,
     }
 }
 

@@ -809,6 +809,18 @@ impl Scenario {
         Ok(distributed)
     }
 
+    /// The same scenario with every tendon's tension × `scale` (the sweep's `tension_scale`,
+    /// issue 28): the truth and the estimator's known actuation both.
+    pub fn with_tension_scale(mut self, scale: f64) -> Result<Self, RodError> {
+        let l = self.rod.length_m;
+        for t in &mut self.tendons {
+            t.tension_n *= scale;
+        }
+        self.loads_without_gravity = self.loads_without_gravity.with_tendons(l, self.tendons.clone())?;
+        let gravity = self.gravity_enabled;
+        Ok(self.with_gravity(gravity))
+    }
+
     /// The same scenario with gravity on or off (no effect without a `[gravity]` table).
     pub fn with_gravity(mut self, enabled: bool) -> Self {
         self.gravity_enabled = enabled && self.gravity_m_s2.is_some();

@@ -106,6 +106,8 @@ pub struct Trial {
     pub fitted: Fitted,
     /// True point loads (contacts and point loads), by arc length.
     pub truth: Vec<PointForce>,
+    /// Each true load's part normal to the true rod at its place \[N\] ([`normal_parts`]).
+    pub truth_normal_n: Vec<Option<f64>>,
     /// Estimated forces by arc length: the point forces, or the highest Fourier peaks (as many
     /// as true loads) with their lobe integrals.
     pub estimate: Vec<PointForce>,
@@ -160,22 +162,44 @@ pub fn truth_forces(gt: &GroundTruth) -> Vec<PointForce> {
     v
 }
 
+/// What a trial's estimator is told beyond the rod file (the sweep's `noise_known` and
+/// `base_known`, issue 28): by default nothing, the scenario's own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Told {
+    /// The observation's iid noise sd, as `estimate --noise-sd-m`.
+    pub noise: bool,
+    /// The clamp's pose is known (`Some(true)`, as `--known-base`) or fitted (`Some(false)`);
+    /// None: the scenario's `[base] known`.
+    pub base: Option<bool>,
+}
+
 /// The fit problem of `observation` before any model's weights: what the pipeline receives
 /// (each Fourier candidate sets its own weights).
-fn observed_problem(scenario: &Scenario, observation: &Observation) -> anyhow::Result<FitProblem> {
+fn observed_problem(scenario: &Scenario, observation: &Observation, told: Told) -> anyhow::Result<FitProblem> {
     let l = scenario.rod.length_m;
     let points = observation.points_m.clone();
-    let observed = match &observation.measured_s_m {
+    let mut observed = match &observation.measured_s_m {
         Some(s) => ObservedPoints::with_arc_lengths(points, s, l, &scenario.name)?,
         None => ObservedPoints::new(points, l, &scenario.name)?,
     };
-    Ok(FitProblem::new(scenario.fit_setup(false)?, observed, FIT_STEPS, KEEP_OUT_FRACTION * l))
+    if told.noise {
+        anyhow::ensure!(
+            observation.measured_s_m.is_none(),
+            "the noise of a photographed observation is not an iid noise the estimator could be told"
+        );
+        observed = observed.with_noise_sd_m(observation.spec.noise_sd_m, l, &scenario.name)?;
+    }
+    let mut setup = scenario.fit_setup(false)?;
+    if let Some(b) = told.base {
+        setup.base_known = b;
+    }
+    Ok(FitProblem::new(setup, observed, FIT_STEPS, KEEP_OUT_FRACTION * l))
 }
 
 /// The fit problem a trial solves for `observation` (for callers that fit it themselves;
 /// a Fourier model's weights: `FourierWeights::of(&problem, penalty)`).
 pub fn fit_problem(scenario: &Scenario, observation: &Observation) -> anyhow::Result<FitProblem> {
-    observed_problem(scenario, observation)
+    observed_problem(scenario, observation, Told::default())
 }
 
 impl Trial {
@@ -197,9 +221,40 @@ pub fn run(
     observation: &Observation,
     model: &TrialModel,
 ) -> anyhow::Result<Trial> {
+    run_told(scenario, gt, observation, model, Told::default())
+}
+
+/// Each true load's part normal to the true rod at its place, |F − t (t · F)| \[N\]: what the
+/// point-force model (forces normal to the rod, eq. 8) estimates. None where the true rod
+/// cannot be sampled there.
+fn normal_parts(scenario: &Scenario, gt: &GroundTruth, truth: &[PointForce]) -> Vec<Option<f64>> {
+    let y0 = gt.solution.initial_state(&scenario.base);
+    let s: Vec<f64> = truth.iter().map(|f| f.s_m).collect();
+    match crate::rod::shooting::sample(&scenario.rod, &gt.loads, scenario.solver.method, &y0, &s) {
+        Ok(states) if states.len() == truth.len() => truth
+            .iter()
+            .zip(&states)
+            .map(|(f, st)| {
+                let t = st.r.column(2).into_owned();
+                Some((f.force_n - t * t.dot(&f.force_n)).norm())
+            })
+            .collect(),
+        _ => vec![None; truth.len()],
+    }
+}
+
+/// [`run`] with the estimator told what `told` says.
+pub fn run_told(
+    scenario: &Scenario,
+    gt: &GroundTruth,
+    observation: &Observation,
+    model: &TrialModel,
+    told: Told,
+) -> anyhow::Result<Trial> {
     let truth = truth_forces(gt);
+    let truth_normal_n = normal_parts(scenario, gt, &truth);
     let t0 = Instant::now();
-    let problem = observed_problem(scenario, observation)?;
+    let problem = observed_problem(scenario, observation, told)?;
     let outcome = Outcome::of(&problem, &model.request(), &LmOptions::default(), truth.len())?;
     let selection = outcome.selection;
     let (fitted, estimate, resultant_n, tolerance_m, unc, adequacy, candidate) = match outcome.estimate {
@@ -258,6 +313,7 @@ pub fn run(
         problem,
         fitted,
         truth,
+        truth_normal_n,
         estimate,
         resultant_n,
         true_resultant_n,

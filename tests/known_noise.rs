@@ -130,3 +130,23 @@ fn a_bad_known_noise_is_refused() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The sweep's `tension_scale` scales the truth's tendons and the estimator's known ones alike,
+/// and its `noise_known` tells the trial's estimator the observation's noise.
+#[test]
+fn the_sweep_axes_reach_the_truth_and_the_estimator() {
+    let sc = scenario("tendon/one_straight.toml");
+    let tau = sc.tendons[0].tension_n;
+    let scaled = sc.clone().with_tension_scale(2.0).expect("scales");
+    assert_eq!(scaled.tendons[0].tension_n, 2.0 * tau);
+    assert_eq!(scaled.loads.tendons()[0].tension_n, 2.0 * tau, "the truth's");
+    assert_eq!(scaled.fit_setup(false).expect("setup").known.tendons()[0].tension_n, 2.0 * tau, "the known");
+    assert_eq!(scaled.loads.point_loads().len(), sc.loads.point_loads().len(), "the discs' weights kept");
+    let gt = truth::solve(&scaled).expect("solves");
+    let told = rodload::trial::Told { noise: true, base: Some(true) };
+    let model = rodload::trial::TrialModel::Dirac { rule: rodload::trial::DEFAULT_COUNT_RULE, max_forces: 6 };
+    let t = rodload::trial::run_told(&scaled, &gt, &gt.observation, &model, told).expect("runs");
+    assert_eq!(t.problem.observed.known_noise_sd_m(), Some(scaled.observation.noise_sd_m));
+    assert!(t.problem.base_known);
+    assert!(t.truth_normal_n[0].is_some_and(|n| n > 0.0 && n <= t.truth[0].force_n.norm()));
+}

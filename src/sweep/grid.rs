@@ -11,7 +11,7 @@ use crate::engine::EngineKind;
 use crate::estimate::{CountRule, FourierPenalty};
 use crate::observe::ObservationSpec;
 use crate::scenario::Scenario;
-use crate::trial::TrialModel;
+use crate::trial::{Told, TrialModel};
 
 /// Models a sweep runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -150,6 +150,18 @@ pub struct SweepSpec {
     /// Numbers of observed points; empty: each scenario's own.
     #[serde(default)]
     pub points: Vec<usize>,
+    /// Scales of every tendon's tension (issue 28: the truth and the known actuation both);
+    /// empty: each scenario's own.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub tension_scale: Vec<f64>,
+    /// Whether the estimator is told the observation's iid noise sd (`estimate
+    /// --noise-sd-m`), a list: `[false, true]` compares both; empty: not told.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub noise_known: Vec<bool>,
+    /// Whether the estimator is told the clamp's pose (`estimate --known-base`), a list;
+    /// empty: each scenario's own (`[base] known`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub base_known: Vec<bool>,
     /// Seeds 1..=seeds.
     #[serde(default = "default_seeds")]
     pub seeds: u64,
@@ -588,6 +600,9 @@ impl Default for SweepSpec {
             tol_m: Vec::new(),
             noise_m: Vec::new(),
             points: Vec::new(),
+            tension_scale: Vec::new(),
+            noise_known: Vec::new(),
+            base_known: Vec::new(),
             seeds: default_seeds(),
             fourier_tau: default_tau(),
             fourier_sparsity: default_rho(),
@@ -650,6 +665,8 @@ pub struct TruthVariant {
     pub friction: Option<f64>,
     /// Rapier segments (None: the scenario's; always None for a cosserat cell).
     pub segments: Option<usize>,
+    /// Every tendon's tension × this (None: the scenario's own).
+    pub tension_scale: Option<f64>,
 }
 
 impl TruthVariant {
@@ -667,11 +684,14 @@ impl TruthVariant {
         if let Some(n) = self.segments {
             s += &format!(";segments={n}");
         }
+        if let Some(k) = self.tension_scale {
+            s += &format!(";tension_scale={}", num(k));
+        }
         s
     }
 
     /// The scenario as this variant solves it.
-    pub fn apply(&self, scenario: &Scenario) -> Scenario {
+    pub fn apply(&self, scenario: &Scenario) -> anyhow::Result<Scenario> {
         let mut sc = scenario.clone();
         if let Some(e) = self.engine {
             sc = sc.with_engine(e);
@@ -684,7 +704,10 @@ impl TruthVariant {
         if let Some(n) = self.segments {
             sc.engine.rapier.segments = n;
         }
-        sc
+        if let Some(k) = self.tension_scale {
+            sc = sc.with_tension_scale(k)?;
+        }
+        Ok(sc)
     }
 }
 
@@ -703,6 +726,8 @@ pub struct Cell {
     pub observation: ErrorModel,
     /// The camera of a photographed scenario (nothing set: the scenario's own).
     pub camera: CameraVariant,
+    /// What the estimator is told beyond the rod file (nothing: the scenario's own).
+    pub told: Told,
 }
 
 /// The model of a cell.
@@ -740,6 +765,19 @@ pub enum CellModel {
         /// The F-test's false-alarm rate α of the point-force candidate.
         alpha: f64,
     },
+}
+
+/// The id suffix of what the estimator is told: empty for nothing (the ids of sweeps without
+/// these axes are what they were), else `;noise_known` and `;base_known=true|false`.
+fn told_id(t: &Told) -> String {
+    let mut s = String::new();
+    if t.noise {
+        s += ";noise_known";
+    }
+    if let Some(b) = t.base {
+        s += &format!(";base_known={b}");
+    }
+    s
 }
 
 fn num(x: f64) -> String {
@@ -780,10 +818,11 @@ impl Cell {
         let noise = self.noise_m.map_or("scenario".into(), num);
         let points = self.points.map_or("scenario".into(), |p| p.to_string());
         format!(
-            "{model};noise_m={noise};points={points}{}{}{}",
+            "{model};noise_m={noise};points={points}{}{}{}{}",
             self.observation.id(),
             self.camera.id(),
-            self.truth.id()
+            self.truth.id(),
+            told_id(&self.told)
         )
     }
 
@@ -826,6 +865,15 @@ impl SweepSpec {
     /// Check the values; a clear message for each bad one.
     pub fn validate(&self) -> anyhow::Result<()> {
         let max = crate::rod::loads::MAX_FOURIER_ORDER;
+        if let Some(k) = self.tension_scale.iter().find(|k| !(k.is_finite() && (0.0..=100.0).contains(*k))) {
+            anyhow::bail!("invalid `tension_scale` {k}: a factor on every tendon's tension, in [0, 100]");
+        }
+        if self.noise_known.contains(&true) && !self.camera_views.iter().all(|&v| v == 0) {
+            anyhow::bail!(
+                "`noise_known` with photographed cells (`camera_views`): a photograph's error is not an iid noise \
+                 the estimator could be told; drop one"
+            );
+        }
         if self.model.fourier() {
             anyhow::ensure!(
                 !self.terms.is_empty(),
@@ -1124,6 +1172,14 @@ impl SweepSpec {
         Ok(())
     }
 
+    /// What the estimator is told, in grid order: `noise_known` × `base_known`.
+    pub fn told_variants(&self) -> Vec<Told> {
+        let noise = if self.noise_known.is_empty() { vec![false] } else { self.noise_known.clone() };
+        let base: Vec<Option<bool>> =
+            if self.base_known.is_empty() { vec![None] } else { self.base_known.iter().map(|&b| Some(b)).collect() };
+        noise.iter().flat_map(|&n| base.iter().map(move |&b| Told { noise: n, base: b })).collect()
+    }
+
     /// The truth variants in grid order: engines × friction × segments. A cosserat variant has
     /// no segments and no μ > 0 (it is frictionless; such cells would only fail).
     pub fn truth_variants(&self) -> Vec<TruthVariant> {
@@ -1138,9 +1194,11 @@ impl SweepSpec {
                 }
                 for segments in axis(&self.segments) {
                     let segments = if engine == Some(EngineKind::Cosserat) { None } else { segments };
-                    let v = TruthVariant { engine, friction, segments };
-                    if !out.iter().any(|o| o.id() == v.id()) {
-                        out.push(v);
+                    for tension_scale in axis(&self.tension_scale) {
+                        let v = TruthVariant { engine, friction, segments, tension_scale };
+                        if !out.iter().any(|o| o.id() == v.id()) {
+                            out.push(v);
+                        }
                     }
                 }
             }
@@ -1217,6 +1275,7 @@ impl SweepSpec {
             if self.points.is_empty() { vec![None] } else { self.points.iter().map(|&x| Some(x)).collect() };
         let errors = self.error_models();
         let cameras = self.camera_variants();
+        let told = self.told_variants();
         let mut cells = Vec::new();
         for truth in self.truth_variants() {
             for &model in &models {
@@ -1226,7 +1285,9 @@ impl SweepSpec {
                             for &camera in &cameras {
                                 let noise_m = e.noise_sd_m.or(noise_m);
                                 let observation = ErrorModel { noise_sd_m: None, ..*e };
-                                cells.push(Cell { model, noise_m, points: p, truth, observation, camera });
+                                for &told in &told {
+                                    cells.push(Cell { model, noise_m, points: p, truth, observation, camera, told });
+                                }
                             }
                         }
                     }
@@ -1566,5 +1627,27 @@ mod tests {
         assert_eq!(back, spec);
         assert_eq!(parse_terms_list("1..2,auto").unwrap(), vec![1.into(), 2.into(), FourierTerms::Auto]);
         assert!(parse_terms_list("5,automatic").unwrap_err().contains("automatic"));
+    }
+
+    /// Issue 28's axes: tension scale × what the estimator is told, with ids that say so (and
+    /// none of it in the ids of sweeps without them); bad values refused by name.
+    #[test]
+    fn tendon_axes_cross_and_name_their_cells() {
+        let plain = SweepSpec { model: SweepModel::Dirac, ..Default::default() };
+        let axes = SweepSpec {
+            tension_scale: vec![0.5, 2.0],
+            noise_known: vec![false, true],
+            base_known: vec![true],
+            ..plain.clone()
+        };
+        assert_eq!(axes.cells().len(), 4 * plain.cells().len());
+        let ids: Vec<String> = axes.cells().iter().map(Cell::id).collect();
+        assert!(ids[0].ends_with(";tension_scale=5e-1;base_known=true"), "{}", ids[0]);
+        assert!(ids.iter().any(|i| i.ends_with(";tension_scale=2e0;noise_known;base_known=true")), "{ids:?}");
+        assert!(plain.cells().iter().all(|c| !c.id().contains("tension") && !c.id().contains("known")));
+        let bad = SweepSpec { tension_scale: vec![-1.0], ..plain.clone() };
+        assert!(bad.validate().unwrap_err().to_string().contains("tension_scale"));
+        let photo = SweepSpec { noise_known: vec![true], camera_views: vec![1], ..plain };
+        assert!(photo.validate().unwrap_err().to_string().contains("noise_known"));
     }
 }

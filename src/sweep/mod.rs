@@ -182,7 +182,7 @@ fn fill_truth_columns(rows: &mut [Row], scenarios: &[(PathBuf, Scenario)]) {
 fn check_friction_engines(cells: &[Cell], scenarios: &[(PathBuf, Scenario)]) -> anyhow::Result<()> {
     for c in cells {
         for (f, sc) in scenarios {
-            let solved = c.truth.apply(sc);
+            let solved = c.truth.apply(sc)?;
             if solved.engine.kind != EngineKind::Cosserat {
                 continue;
             }
@@ -283,7 +283,7 @@ fn run_item(sc: &Scenario, gt: &Result<GroundTruth, String>, cell: &Cell, spec: 
         let base_len = crate::estimate::BaseParams::of(sc.base_known).len();
         let sparse_order = crate::estimate::default_fourier_order_for(obs.points_m.len(), base_len).max(1);
         let model = cell.trial_model(spec, sparse_order, || crate::estimate::noise_rms_m(&obs.points_m));
-        trial::run(sc, gt, &obs, &model)
+        trial::run_told(sc, gt, &obs, &model, cell.told)
     })();
     match outcome {
         Ok(t) => {
@@ -364,7 +364,9 @@ pub fn run(spec: &SweepSpec, opts: &SweepOptions) -> anyhow::Result<SweepReport>
     }
     let rapier = groups
         .iter()
-        .filter(|((si, vi), _)| variants[*vi].apply(&scenarios[*si].1).engine.kind == EngineKind::Rapier)
+        .filter(|((si, vi), _)| {
+            variants[*vi].apply(&scenarios[*si].1).is_ok_and(|sc| sc.engine.kind == EngineKind::Rapier)
+        })
         .count();
     if opts.progress && rapier > 0 {
         eprintln!("sweep: {} truths to solve, {rapier} of them by the rapier engine (seconds each)", groups.len());
@@ -380,8 +382,13 @@ pub fn run(spec: &SweepSpec, opts: &SweepOptions) -> anyhow::Result<SweepReport>
     let warned = Mutex::new(std::collections::BTreeSet::new());
     let written: anyhow::Result<()> = pool.install(|| {
         groups.par_iter().try_for_each(|&((si, vi), ref items)| {
-            let sc = variants[vi].apply(&scenarios[si].1);
-            let gt = truth::solve(&sc).map_err(|e| e.to_string());
+            let (sc, gt) = match variants[vi].apply(&scenarios[si].1) {
+                Ok(sc) => {
+                    let gt = truth::solve(&sc).map_err(|e| e.to_string());
+                    (sc, gt)
+                }
+                Err(e) => (scenarios[si].1.clone(), Err(format!("making the truth variant: {e}"))),
+            };
             if let Ok(gt) = &gt {
                 for w in crate::engine::idle_pegs(&sc, gt) {
                     let line = format!("warning: {}: {w}", sc.name);

@@ -220,8 +220,46 @@ pub struct Row {
     /// Angle of the misregistration rotation about the base \[rad\].
     #[serde(default)]
     pub base_rotation_rad: Option<f64>,
+    /// Every tendon's tension × this (empty: the scenario's own).
+    #[serde(default)]
+    pub tension_scale: Option<f64>,
+    /// Whether the estimator was told the iid noise sd (`--noise-sd-m`).
+    #[serde(default)]
+    pub noise_known: Option<bool>,
+    /// Whether the estimator was told the clamp's pose (empty: the scenario's own).
+    #[serde(default)]
+    pub base_known: Option<bool>,
+    /// The largest |σ_est − σ_true| / σ_s over the matched point forces (a 2σ coverage is
+    /// the fraction of rows at most 2; point-force estimates with σ only).
+    #[serde(default)]
+    pub location_z_max: Option<f64>,
+    /// The largest | |F_est| − |F_true,n| | / σ_F over the matched point forces, F_true,n the
+    /// true force's part normal to the rod (what the model estimates, eq. 8).
+    #[serde(default)]
+    pub magnitude_z_max: Option<f64>,
     /// Wall time of the estimate \[s\] (a timing column: varies run to run).
     pub elapsed_s: Option<f64>,
+}
+
+/// The largest location and magnitude errors in units of their σ over the matched point
+/// forces of `t` (None where no matched force has that σ).
+fn z_max(t: &Trial) -> (Option<f64>, Option<f64>) {
+    let (mut zs, mut zf) = (None::<f64>, None::<f64>);
+    for (k, m) in t.score.matched.iter().enumerate() {
+        let (Some(e), Some(u)) = (*m, m.and_then(|e| t.uncertainties.get(e))) else { continue };
+        let (truth, est) = (&t.truth[k], &t.estimate[e]);
+        if let Some(sd) = u.s_sd_m.filter(|s| *s > 0.0) {
+            let z = (est.s_m - truth.s_m).abs() / sd;
+            zs = Some(zs.map_or(z, |x| x.max(z)));
+        }
+        if let Some(normal) = t.truth_normal_n.get(k).copied().flatten()
+            && u.magnitude_sd_n > 0.0
+        {
+            let z = (est.force_n.norm() - normal).abs() / u.magnitude_sd_n;
+            zf = Some(zf.map_or(z, |x| x.max(z)));
+        }
+    }
+    (zs, zf)
 }
 
 fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
@@ -238,6 +276,9 @@ impl Row {
             seed,
             noise_m: Some(noise_m),
             points: Some(points),
+            tension_scale: cell.truth.tension_scale,
+            noise_known: Some(cell.told.noise),
+            base_known: cell.told.base,
             ..Default::default()
         };
         let penalty = |r: &mut Row, p: crate::estimate::FourierPenalty| {
@@ -315,6 +356,9 @@ impl Row {
             self.effective_parameters = Some(c.effective_parameters);
             self.gcv_m2 = Some(c.gcv_m2);
             self.noise_sd_est_m = Some(c.noise_sd_m);
+        }
+        if point_forces {
+            (self.location_z_max, self.magnitude_z_max) = z_max(t);
         }
         self.location_sd_m = mean(t.uncertainties.iter().filter_map(|u| u.s_sd_m));
         self.magnitude_sd_n = mean(t.uncertainties.iter().map(|u| u.magnitude_sd_n));
@@ -405,7 +449,8 @@ pub fn model_correct(row: &Row, distributed_true: usize) -> Option<f64> {
 /// [`Row::fill_choice_columns`] fills them for such rows. `model_correct` came last (the
 /// sweep fills it from the row's scenario, [`model_correct`]). The error-model columns
 /// (`correlated_sd_m` … `base_rotation_rad`) came after that (issue 24); the sweep fills them
-/// from the scenario (the cells of before them had no error-model axes).
+/// from the scenario (the cells of before them had no error-model axes). `tension_scale`,
+/// `noise_known` and `base_known` came last (issue 28; empty in older rows: not set, not told).
 pub const LATER_COLUMNS: &[&str] = &[
     "engine",
     "friction",
@@ -429,6 +474,11 @@ pub const LATER_COLUMNS: &[&str] = &[
     "density_ratio",
     "scale_error_fraction",
     "base_rotation_rad",
+    "tension_scale",
+    "noise_known",
+    "base_known",
+    "location_z_max",
+    "magnitude_z_max",
 ];
 
 /// The CSV header line of `rows.csv`.

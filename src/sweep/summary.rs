@@ -160,9 +160,14 @@ metrics! {
     /// The truth's largest tangential/normal force ratio.
     TruthTangentialRatio = "truth_tangential_ratio" => |r| r.truth_tangential_ratio,
     /// Fraction of the `--model auto` trials that chose the truth's load class
-    /// ([`super::rows::model_correct`]). Last, so that a summary gains its lines after those of
-    /// the metrics before it.
+    /// ([`super::rows::model_correct`]). New metrics come after it, so that a summary gains
+    /// their lines after those of the metrics before them.
     ModelCorrect = "model_correct" => |r| r.model_correct,
+    /// The 2σ coverage of the point forces' locations: the fraction of rows whose every
+    /// matched force lies within 2 σ_s of the truth (`location_z_max` ≤ 2; issue 28).
+    LocationWithin2Sd = "location_within_2sd" => |r| r.location_z_max.map(|z| if z <= 2.0 { 1.0 } else { 0.0 }),
+    /// The same for the magnitudes, against the true forces' normal parts (`magnitude_z_max`).
+    MagnitudeWithin2Sd = "magnitude_within_2sd" => |r| r.magnitude_z_max.map(|z| if z <= 2.0 { 1.0 } else { 0.0 }),
 }
 
 impl std::fmt::Display for Metric {
@@ -555,12 +560,14 @@ mod tests {
 
     #[test]
     fn the_enums_keep_the_csv_text() {
-        // The metric names and their order, as summary.csv had them as strings.
+        // The metric names and their order, as summary.csv had them as strings (the last two
+        // appended by issue 28).
         let names = "rms_m location_err_m location_err_max_m magnitude_err_n magnitude_rel resultant_err_n \
                      resultant_rel base_position_err_m shape_err_m loads_est count_correct condition_number \
                      condition_number_regularized rank effective_parameters gcv_m2 noise_sd_est_m location_sd_m \
                      magnitude_sd_n resultant_sd_n iterations converged failed adequacy_consistent \
-                     adequacy_p_value truth_tangential_ratio model_correct";
+                     adequacy_p_value truth_tangential_ratio model_correct location_within_2sd \
+                     magnitude_within_2sd";
         assert_eq!(
             Metric::ALL.iter().map(|m| m.name()).collect::<Vec<_>>(),
             names.split_whitespace().collect::<Vec<_>>()
