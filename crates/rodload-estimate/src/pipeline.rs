@@ -4,7 +4,7 @@
 //! call [`crate::estimate::pipeline::estimate`], so that they fit, score and describe a model the same way.
 
 use super::auto::{self, Candidate, FourierCandidate, FourierVariant, Selection};
-use super::conditioning::FitUncertainty;
+use super::conditioning::{FitUncertainty, Numbers};
 use super::dirac::{self, CountRule, Sequential};
 use super::problem::{FitProblem, FourierPenalty};
 use super::selection::Adequacy;
@@ -148,16 +148,17 @@ pub fn dirac(problem: &FitProblem, count: DiracCount, opts: &LmOptions) -> Resul
         }
         DiracCount::Select { rule, max_forces } => dirac::select(problem, rule, max_forces, opts)?,
     };
-    Ok(scored_dirac(problem, seq, count))
+    Ok(scored_dirac(problem, seq, count, Numbers::Compute))
 }
 
 /// The point-force estimate of a finished fit `seq` (its count asked for as `count`): its
-/// convergence, uncertainty, adequacy and score.
-pub fn scored_dirac(problem: &FitProblem, seq: Sequential, count: DiracCount) -> DiracEstimate {
+/// convergence, uncertainty (with its conditioning numbers or not: `numbers`), adequacy and
+/// score.
+pub fn scored_dirac(problem: &FitProblem, seq: Sequential, count: DiracCount, numbers: Numbers) -> DiracEstimate {
     let fit = &seq.fit;
     let load_scale = fit.forces.iter().map(|f| f.force_n.norm()).sum::<f64>() + problem.rod.force_scale_n();
     let converged = fit.report.converged(load_scale) && seq.reached;
-    let uncertainty = FitUncertainty::dirac(problem, fit);
+    let uncertainty = FitUncertainty::dirac_with(problem, fit, numbers);
     let k = fit.layout.globals_len() as f64;
     let scored = auto::score(problem, &fit.report.evaluation, k);
     let sd = uncertainty.as_ref().and_then(|u| u.resultant_sd_n);
@@ -180,10 +181,14 @@ pub fn fourier(
             fourier(problem, FourierOrder::Auto(super::fourier::default_order(problem)), penalty, opts, peaks)
         }
         FourierOrder::Fixed(n) => {
-            Ok((auto::fourier_candidate(problem, (FourierVariant::Sparse, n), penalty, opts, peaks)?, None))
+            let mut c = auto::fourier_candidate(problem, (FourierVariant::Sparse, n), penalty, opts, peaks)?;
+            c.fill_numbers(problem);
+            Ok((c, None))
         }
         FourierOrder::Auto(n) => {
-            let choice = auto::fourier(problem, n, penalty, opts, peaks)?;
+            let mut choice = auto::fourier(problem, n, penalty, opts, peaks)?;
+            // The candidates' conditioning numbers were left out: the chosen one's reported.
+            choice.chosen.fill_numbers(problem);
             Ok((choice.chosen, Some(choice.selection)))
         }
     }

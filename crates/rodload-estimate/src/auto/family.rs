@@ -4,7 +4,7 @@
 use super::{
     Candidate, FourierVariant, SCORE_CHI2_TOLERANCE, SCORE_TAIL_AFTER, SMOOTH_ORDERS, Selection, nested_bias_n, score,
 };
-use crate::conditioning::FitUncertainty;
+use crate::conditioning::{FitUncertainty, Numbers};
 use crate::error::EstimateError;
 use crate::fourier::FourierFit;
 use crate::problem::{FitProblem, FourierPenalty, FourierWeights};
@@ -25,6 +25,17 @@ pub struct FourierCandidate {
     pub adequacy: Adequacy,
     /// Its score.
     pub candidate: Candidate,
+}
+
+impl FourierCandidate {
+    /// Its uncertainty's conditioning numbers, left out by [`scored_fourier`]
+    /// ([`crate::conditioning::Conditioning::fill_numbers`]).
+    pub fn fill_numbers(&mut self, problem: &FitProblem) {
+        let f = &self.fit;
+        if let Some(u) = self.uncertainty.as_mut() {
+            u.conditioning.fill_numbers(problem, &f.layout, &f.weights, &f.params, &f.report.evaluation);
+        }
+    }
 }
 
 /// The Fourier fit chosen by BIC among the family ([`FourierOrder::Auto`](crate::FourierOrder::Auto)).
@@ -85,7 +96,9 @@ pub fn fourier_candidate_options(problem: &FitProblem, opts: &LmOptions) -> LmOp
 }
 
 /// The candidate of a finished Fourier fit (`variant` at `order` with `penalty`): its
-/// uncertainty (`peaks` of them), convergence, adequacy and score.
+/// uncertainty (`peaks` of them), convergence, adequacy and score. The uncertainty's
+/// conditioning numbers are left out ([`Numbers::Skip`]): a candidate that is reported gets
+/// them from [`FourierCandidate::fill_numbers`].
 pub fn scored_fourier(
     p: &FitProblem,
     fit: FourierFit,
@@ -93,7 +106,7 @@ pub fn scored_fourier(
     penalty: FourierPenalty,
     peaks: usize,
 ) -> FourierCandidate {
-    let uncertainty = FitUncertainty::fourier(p, &fit, peaks.min(fit.peaks.len()));
+    let uncertainty = FitUncertainty::fourier_with(p, &fit, peaks.min(fit.peaks.len()), Numbers::Skip);
     let k = FitUncertainty::effective_parameters(uncertainty.as_ref(), &fit.layout);
     let scored = score(p, &fit.report.evaluation, k);
     let converged = fit.report.converged(fit.resultant_n.norm() + p.rod.force_scale_n());

@@ -65,6 +65,7 @@ use super::layout::ParamLayout;
 use super::problem::{Evaluation, FitParams, FitProblem, FourierWeights};
 
 pub use self::covariance::Covariance;
+
 pub use self::report::{
     FitUncertainty, SdOf, dirac_loads, fourier_peaks, fourier_peaks_biased, resultant_bias_n, resultant_sd_n,
 };
@@ -172,6 +173,19 @@ pub fn covariance(
     covariance_of(&red, rinv)
 }
 
+/// Whether [`analyse`] computes the conditioning numbers: the singular values, condition
+/// numbers and rank of [`Conditioning`] (one more QR and two SVDs, about a third of a Fourier
+/// fit's covariance). Only a reported fit needs them; a candidate of a selection, a step of the
+/// count rule or a tracked frame does not ([`Conditioning::fill_numbers`] adds them later).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Numbers {
+    /// Computed.
+    Compute,
+    /// Left out: `singular_values` empty, the condition numbers and `rank_tolerance` NaN,
+    /// `rank` 0. The covariance and everything else are the same.
+    Skip,
+}
+
 /// Conditioning and covariance at an evaluation that carries its Jacobian.
 pub fn analyse(
     problem: &FitProblem,
@@ -180,55 +194,131 @@ pub fn analyse(
     params: &FitParams,
     ev: &Evaluation,
 ) -> Option<Conditioning> {
-    analyse_reduced(problem, layout, weights, params, &reduce(problem, layout, weights, params, ev)?)
+    let red = reduce(problem, layout, weights, params, ev)?;
+    analyse_reduced(problem, layout, weights, params, &red, Numbers::Compute)
 }
 
-/// [`analyse`] of an already reduced system.
+/// The singular values of the column-normalised J̃ and the conditioning numbers of
+/// [`Conditioning`] from them and from `s_all`, those of R (R of the QR of A).
+struct ConditionNumbers {
+    singular_values: Vec<f64>,
+    condition_number: f64,
+    condition_number_regularized: f64,
+    rank: usize,
+    rank_tolerance: f64,
+}
+
+impl ConditionNumbers {
+    fn of(red: &Reduced, s_all: &[f64]) -> Self {
+        let ng = red.jr.ncols();
+        // The data-only conditioning uses its own column norms (a column that only the penalty
+        // sees must not look rank-deficient because of the penalty's scale).
+        let mut data = red.jr.clone();
+        for j in 0..ng {
+            let nrm = data.column(j).norm();
+            if nrm > 0.0 {
+                data.column_mut(j).scale_mut(1.0 / nrm);
+            }
+        }
+        // Tall matrices: QR first, then the SVD of the small triangular factor (same singular
+        // values; A = Q R, R = U_r S Vᵀ gives A = (Q U_r) S Vᵀ).
+        let sv = sorted_singular_values(super::solver::upper_factor(&data));
+        let smax = sv.first().copied().unwrap_or(0.0);
+        let rank_tolerance = red.observations.max(ng) as f64 * f64::EPSILON * smax;
+        let rank = sv.iter().filter(|&&s| s > rank_tolerance).count();
+        // Capped at 1/ε: beyond it the matrix is singular in double precision.
+        let ratio = |v: &[f64]| {
+            let lo = v.last().copied().unwrap_or(0.0);
+            let hi = v.first().copied().unwrap_or(0.0);
+            if lo * MAX_CONDITION > hi { hi / lo } else { MAX_CONDITION }
+        };
+        Self {
+            condition_number: ratio(&sv),
+            condition_number_regularized: ratio(s_all),
+            singular_values: sv,
+            rank,
+            rank_tolerance,
+        }
+    }
+
+    /// The placeholders of [`Numbers::Skip`].
+    fn skipped() -> Self {
+        Self {
+            singular_values: Vec::new(),
+            condition_number: f64::NAN,
+            condition_number_regularized: f64::NAN,
+            rank: 0,
+            rank_tolerance: f64::NAN,
+        }
+    }
+}
+
+impl Conditioning {
+    /// Whether the conditioning numbers were left out ([`Numbers::Skip`]).
+    pub fn numbers_skipped(&self) -> bool {
+        self.rank_tolerance.is_nan()
+    }
+
+    /// Compute the conditioning numbers left out by [`Numbers::Skip`], at the evaluation `ev`
+    /// this conditioning was analysed at (no-op when they are there). The same numbers as
+    /// [`analyse`] gives.
+    pub fn fill_numbers(
+        &mut self,
+        problem: &FitProblem,
+        layout: &ParamLayout,
+        weights: &FourierWeights,
+        params: &FitParams,
+        ev: &Evaluation,
+    ) {
+        if !self.numbers_skipped() {
+            return;
+        }
+        let Some(red) = reduce(problem, layout, weights, params, ev) else { return };
+        let s_all = sorted_singular_values(super::solver::upper_factor(&red.a));
+        self.set_numbers(ConditionNumbers::of(&red, &s_all));
+    }
+
+    fn set_numbers(&mut self, n: ConditionNumbers) {
+        self.singular_values = n.singular_values;
+        self.condition_number = n.condition_number;
+        self.condition_number_regularized = n.condition_number_regularized;
+        self.rank = n.rank;
+        self.rank_tolerance = n.rank_tolerance;
+    }
+}
+
+/// [`analyse`] of an already reduced system, with or without the conditioning numbers.
 fn analyse_reduced(
     problem: &FitProblem,
     layout: &ParamLayout,
     weights: &FourierWeights,
     params: &FitParams,
     red: &Reduced,
+    numbers: Numbers,
 ) -> Option<Conditioning> {
-    let ng = red.jr.ncols();
-    // The data-only conditioning uses its own column norms (a column that only the penalty
-    // sees must not look rank-deficient because of the penalty's scale).
-    let mut data = red.jr.clone();
-    for j in 0..ng {
-        let nrm = data.column(j).norm();
-        if nrm > 0.0 {
-            data.column_mut(j).scale_mut(1.0 / nrm);
-        }
-    }
-    // Tall matrices: QR first, then the SVD of the small triangular factor (same singular
-    // values; A = Q R, R = U_r S Vᵀ gives A = (Q U_r) S Vᵀ).
-    let sv = sorted_singular_values(super::solver::upper_factor(&data));
-    let smax = sv.first().copied().unwrap_or(0.0);
-    let rank_tolerance = red.observations.max(ng) as f64 * f64::EPSILON * smax;
-    let rank = sv.iter().filter(|&&s| s > rank_tolerance).count();
-    // Capped at 1/ε: beyond it the matrix is singular in double precision.
-    let ratio = |v: &[f64]| {
-        let lo = v.last().copied().unwrap_or(0.0);
-        let hi = v.first().copied().unwrap_or(0.0);
-        if lo * MAX_CONDITION > hi { hi / lo } else { MAX_CONDITION }
-    };
-    let condition_number = ratio(&sv);
     let r = super::solver::upper_factor(&red.a);
-    let s_all = sorted_singular_values(r.clone());
-    let condition_number_regularized = ratio(&s_all);
-    let rinv = full_rank_inverse(red, &r, Some(&s_all));
+    // Full rank decided from R's singular values when they are computed anyway, else from
+    // norm bounds of R and R⁻¹ (the same decision: [`full_rank_inverse`]).
+    let (numbers, rinv) = match numbers {
+        Numbers::Compute => {
+            let s_all = sorted_singular_values(r.clone());
+            (ConditionNumbers::of(red, &s_all), full_rank_inverse(red, &r, Some(&s_all)))
+        }
+        Numbers::Skip => (ConditionNumbers::skipped(), full_rank_inverse(red, &r, None)),
+    };
     let cov = covariance_of(red, rinv)?;
     let penalty_bias =
         red.penalty_gradient.as_ref().and_then(|wtp| penalty_bias(problem, layout, weights, params, &cov, wtp));
     let covariance_exact = exact_covariance(problem, layout, weights, params, red, &r, cov.noise_var);
+    let ConditionNumbers { singular_values, condition_number, condition_number_regularized, rank, rank_tolerance } =
+        numbers;
     Some(Conditioning {
-        singular_values: sv,
+        singular_values,
         condition_number,
         condition_number_regularized,
         rank,
         rank_tolerance,
-        parameters: ng,
+        parameters: red.jr.ncols(),
         effective_parameters: cov.effective_parameters,
         noise_sd_m: cov.noise_sd_m,
         gcv_m2: cov.gcv_m2,

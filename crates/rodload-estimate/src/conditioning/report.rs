@@ -5,7 +5,7 @@ use nalgebra::{DVector, Vector3};
 
 use super::covariance::reduce;
 use super::sandwich::{CorrelatedSandwich, ExactCovariance};
-use super::{Conditioning, LoadUncertainty, analyse_reduced, total_sd};
+use super::{Conditioning, LoadUncertainty, Numbers, analyse_reduced, total_sd};
 use crate::fourier::FourierFit;
 use crate::layout::{self, ParamLayout};
 use crate::problem::{Evaluation, FitParams, FitProblem, FourierWeights};
@@ -180,10 +180,15 @@ impl FitUncertainty {
     /// sandwich (gᵀH⁻¹ J̃ᵀ Σ J̃ H⁻¹ g)^½ with Σ that white + AR(1) model ([`CorrelatedSandwich`]),
     /// at least the white σ.
     pub fn dirac(problem: &FitProblem, fit: &crate::dirac::DiracFit) -> Option<Self> {
+        Self::dirac_with(problem, fit, Numbers::Compute)
+    }
+
+    /// [`FitUncertainty::dirac`], the conditioning numbers computed or not (`numbers`).
+    pub fn dirac_with(problem: &FitProblem, fit: &crate::dirac::DiracFit, numbers: Numbers) -> Option<Self> {
         let ev = &fit.report.evaluation;
         let none = FourierWeights::NONE;
         let red = reduce(problem, &fit.layout, &none, &fit.params, ev)?;
-        let c = analyse_reduced(problem, &fit.layout, &none, &fit.params, &red)?;
+        let c = analyse_reduced(problem, &fit.layout, &none, &fit.params, &red, numbers)?;
         let sandwich = CorrelatedSandwich::of(red, ev, &c);
         let sd = |g: &DVector<f64>| sandwich.as_ref().map_or(c.sd(g), |w| w.sd(g).max(c.sd(g)));
         let mut loads = dirac_loads(sd, problem, &fit.layout, &fit.params);
@@ -212,9 +217,14 @@ impl FitUncertainty {
     /// resultant are the sandwich with the penalised H⁻¹ as its bread, at least the white σ,
     /// and (V1)'s σ grows by the same ratio; the penalty biases are unchanged.
     pub fn fourier(problem: &FitProblem, fit: &FourierFit, peaks: usize) -> Option<Self> {
+        Self::fourier_with(problem, fit, peaks, Numbers::Compute)
+    }
+
+    /// [`FitUncertainty::fourier`], the conditioning numbers computed or not (`numbers`).
+    pub fn fourier_with(problem: &FitProblem, fit: &FourierFit, peaks: usize, numbers: Numbers) -> Option<Self> {
         let ev = &fit.report.evaluation;
         let red = reduce(problem, &fit.layout, &fit.weights, &fit.params, ev)?;
-        let c = analyse_reduced(problem, &fit.layout, &fit.weights, &fit.params, &red)?;
+        let c = analyse_reduced(problem, &fit.layout, &fit.weights, &fit.params, &red, numbers)?;
         let sandwich = CorrelatedSandwich::of(red, ev, &c);
         let sd = |g: &DVector<f64>| sandwich.as_ref().map_or(c.sd(g), |w| w.sd(g).max(c.sd(g)));
         // An unpenalised fit has no penalty bias: zero, reported as such.

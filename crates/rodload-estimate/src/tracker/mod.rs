@@ -490,7 +490,8 @@ fn warm_dirac(
         reached: true,
         noise_correlation: None,
     };
-    Ok(pipeline::scored_dirac(problem, seq, count))
+    // A tracked frame reports no conditioning numbers (`Estimate` has none).
+    Ok(pipeline::scored_dirac(problem, seq, count, crate::conditioning::Numbers::Skip))
 }
 
 /// The Fourier series of `prev` (a `variant` candidate of `penalty`) refitted to `problem` from

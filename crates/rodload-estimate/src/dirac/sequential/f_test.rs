@@ -409,7 +409,7 @@ impl<'a> Tests<'a> {
     /// (|F| ≥ z σ_F): the F-test alone accepts a huge, meaningless force where the shape hardly
     /// sees one (next to the clamp, 20 ± 29 N), which lowers the RSS by a noise-sized amount.
     fn distinct(&self, fit: &DiracFit) -> bool {
-        crate::conditioning::FitUncertainty::dirac(self.problem, fit)
+        crate::conditioning::FitUncertainty::dirac_with(self.problem, fit, crate::conditioning::Numbers::Skip)
             .is_none_or(|u| u.loads.iter().all(|l| l.magnitude_n >= self.z_alpha * l.magnitude_sd_n))
     }
 
