@@ -65,13 +65,31 @@ pub trait OdeState: Clone {
     fn set_sum(&mut self, terms: &[(f64, &Self)]);
 }
 
+/// `out = base + Σ cᵢ kᵢ` (base 0 when `None`), summed term by term in order. The first term is
+/// added in the pass that writes `out` (no copy of `base` first): the same sums, so the same bits.
 #[inline(always)]
 fn lincomb_slice(out: &mut [f64], base: Option<&[f64]>, terms: &[(f64, &[f64])]) {
+    debug_assert!(base.is_none_or(|b| b.len() == out.len()) && terms.iter().all(|(_, k)| k.len() == out.len()));
+    let Some(((c0, k0), rest)) = terms.split_first() else {
+        match base {
+            Some(b) => out.copy_from_slice(b),
+            None => out.fill(0.0),
+        }
+        return;
+    };
     match base {
-        Some(b) => out.copy_from_slice(b),
-        None => out.fill(0.0),
+        Some(b) => {
+            for ((o, b), x) in out.iter_mut().zip(b).zip(k0.iter()) {
+                *o = b + c0 * x;
+            }
+        }
+        None => {
+            for (o, x) in out.iter_mut().zip(k0.iter()) {
+                *o = 0.0 + c0 * x;
+            }
+        }
     }
-    for (c, k) in terms {
+    for (c, k) in rest {
         for (o, x) in out.iter_mut().zip(k.iter()) {
             *o += c * x;
         }
