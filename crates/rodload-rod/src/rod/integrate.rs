@@ -77,13 +77,21 @@ fn lincomb_slice(out: &mut [f64], base: Option<&[f64]>, terms: &[(f64, &[f64])])
         }
         return;
     };
-    match base {
-        Some(b) => {
+    match (base, rest) {
+        // RK4's last stage, b + c₀k₀ + c₁k₁ + c₂k₂ + c₃k₃ (left to right, as term by term) in one pass.
+        (Some(b), [(c1, k1), (c2, k2), (c3, k3)]) => {
+            let ks = k0.iter().zip(k1.iter()).zip(k2.iter()).zip(k3.iter());
+            for ((o, b), (((x0, x1), x2), x3)) in out.iter_mut().zip(b).zip(ks) {
+                *o = b + c0 * x0 + c1 * x1 + c2 * x2 + c3 * x3;
+            }
+            return;
+        }
+        (Some(b), _) => {
             for ((o, b), x) in out.iter_mut().zip(b).zip(k0.iter()) {
                 *o = b + c0 * x;
             }
         }
-        None => {
+        (None, _) => {
             for (o, x) in out.iter_mut().zip(k0.iter()) {
                 *o = 0.0 + c0 * x;
             }
