@@ -114,3 +114,33 @@ fn rank_deficient_fit_uses_the_truncated_pseudo_inverse() {
     assert!((cov - cov.transpose()).amax() <= 1e-9 * cov.amax());
     assert!((0..cov.nrows()).all(|i| cov[(i, i)] >= 0.0));
 }
+
+/// The conditioning numbers left out ([`Numbers::Skip`]: the Fourier family's candidates,
+/// tracked frames) and filled in afterwards are those computed at once, and leaving them out
+/// changes nothing else (the covariance bit for bit, the full-rank decision included): on the
+/// rank-deficient unpenalised fit above and on the default sparse fit.
+#[test]
+fn skipped_condition_numbers_filled_in_are_the_computed_ones() {
+    use rodload::estimate::conditioning::Numbers;
+    use rodload::estimate::problem::FourierWeights;
+    let sc = paper("table1_test05");
+    let gt = truth::solve(&sc).expect("solves");
+    let problem = trial::fit_problem(&sc, &gt.observation).expect("problem");
+    for (weights, order) in [(FourierWeights::NONE, 14), (FourierWeights::of(&problem, FourierPenalty::DEFAULT), 21)] {
+        let fit = rodload::estimate::fourier::fit(&problem, &weights, order, &LmOptions::default()).expect("fits");
+        let full = FitUncertainty::fourier(&problem, &fit, 2).expect("jacobian");
+        let mut lean = FitUncertainty::fourier_with(&problem, &fit, 2, Numbers::Skip).expect("jacobian");
+        let (a, b) = (&full.conditioning, &mut lean.conditioning);
+        assert!(!a.numbers_skipped() && b.numbers_skipped());
+        assert!(b.singular_values.is_empty() && b.condition_number.is_nan());
+        assert_eq!(a.covariance, b.covariance, "order {order}");
+        assert_eq!(a.effective_parameters.to_bits(), b.effective_parameters.to_bits());
+        assert_eq!(full.loads, lean.loads);
+        assert_eq!(full.resultant_sd_n, lean.resultant_sd_n);
+        b.fill_numbers(&problem, &fit.layout, &fit.weights, &fit.params, &fit.report.evaluation);
+        assert_eq!(a.singular_values, b.singular_values);
+        assert_eq!(a.condition_number.to_bits(), b.condition_number.to_bits());
+        assert_eq!(a.condition_number_regularized.to_bits(), b.condition_number_regularized.to_bits());
+        assert_eq!((a.rank, a.rank_tolerance.to_bits()), (b.rank, b.rank_tolerance.to_bits()));
+    }
+}
