@@ -13,6 +13,9 @@ use super::equations::{RodOde, StageLoads};
 use super::loads::LineForce;
 use super::state::{self, Y};
 use crate::error::SolveError;
+use lincomb::lincomb_slice;
+
+mod lincomb;
 
 /// Integration method and its step controls.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,19 +66,6 @@ pub trait OdeState: Clone {
     fn set_lincomb(&mut self, base: &Self, terms: &[(f64, &Self)]);
     /// `self = Σ cᵢ kᵢ`.
     fn set_sum(&mut self, terms: &[(f64, &Self)]);
-}
-
-#[inline(always)]
-fn lincomb_slice(out: &mut [f64], base: Option<&[f64]>, terms: &[(f64, &[f64])]) {
-    match base {
-        Some(b) => out.copy_from_slice(b),
-        None => out.fill(0.0),
-    }
-    for (c, k) in terms {
-        for (o, x) in out.iter_mut().zip(k.iter()) {
-            *o += c * x;
-        }
-    }
 }
 
 impl OdeState for Y {
