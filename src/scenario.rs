@@ -51,6 +51,10 @@
 //! tension_n = 3.8                        # at the base end
 //! end_s_m = 0.27                         # where it terminates (optional, default L)
 //! friction = 0.0                         # capstan coefficient (optional, default 0; > 0 refused)
+//! # or, in place of offset_m, angle_deg and angle_rate_deg_per_m, a tabulated routing r(s):
+//! # route = [[0.0, 0.008, 0.0], [0.1, 0.007, 0.002], ...]   # rows [s_m, x_m, y_m], material frame
+//! # route_file = "route.csv"             # or the rows in a CSV (header s_m,x_m,y_m), relative
+//! #                                      #   to this file; C² cubic spline between the rows
 //! [discs]                                # optional: point masses at s_k = k L / count, k = 1 … count,
 //! count = 10                             #   their weights known dead loads while gravity acts
 //! mass_kg = 0.002                        #   (needs [gravity])
@@ -246,12 +250,16 @@ struct GravityTable {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct TendonTable {
-    offset_m: f64,
-    angle_deg: f64,
+    offset_m: Option<f64>,
+    angle_deg: Option<f64>,
     angle_rate_deg_per_m: Option<f64>,
     tension_n: f64,
     end_s_m: Option<f64>,
     friction: Option<f64>,
+    /// A tabulated routing: rows [s_m, x_m, y_m] (material frame), in place of the helix.
+    route: Option<Vec<[f64; 3]>>,
+    /// The same from a CSV file (header `s_m,x_m,y_m`), relative to the scenario file.
+    route_file: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -381,6 +389,31 @@ pub struct Scenario {
     /// when set, the observation is photograph → extract instead of noise on points
     /// ([`crate::render::observe_photographed`]); empty: noise on points.
     pub cameras: Vec<crate::render::CameraSetup>,
+}
+
+/// The rows of a `route_file`: CSV with the header `s_m,x_m,y_m`, one row a line (blank lines
+/// skipped), the path relative to the scenario file's directory.
+fn read_route_file(ck: &Checker, key: &str, file: &str) -> Result<Vec<[f64; 3]>, ScenarioError> {
+    let path = ck.path.parent().unwrap_or(Path::new("")).join(file);
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| ck.invalid(key, file, format!("cannot read {}: {e}", path.display())))?;
+    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let header: Vec<&str> = lines.next().map(|(_, l)| l.split(',').map(str::trim).collect()).unwrap_or_default();
+    if header != ["s_m", "x_m", "y_m"] {
+        return Err(ck.invalid(key, file, "the first line must be the header s_m,x_m,y_m (metres, material frame)"));
+    }
+    let mut rows = Vec::new();
+    for (n, line) in lines {
+        let v: Vec<f64> =
+            line.split(',').map(|c| c.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| {
+                ck.invalid(key, file, format!("line {}: {line:?} is not three numbers s_m,x_m,y_m", n + 1))
+            })?;
+        let [s, x, y] = v[..] else {
+            return Err(ck.invalid(key, file, format!("line {}: {line:?} is not three numbers s_m,x_m,y_m", n + 1)));
+        };
+        rows.push([s, x, y]);
+    }
+    Ok(rows)
 }
 
 fn v3(a: [f64; 3]) -> Vector3<f64> {
@@ -683,33 +716,6 @@ impl Scenario {
         let mut out = Vec::with_capacity(tables.len());
         for (i, t) in tables.iter().enumerate() {
             let key = |k: &str| format!("tendon[{i}].{k}");
-            if !(t.offset_m.is_finite() && t.offset_m > 0.0) {
-                return Err(ck.invalid(key("offset_m"), t.offset_m, "must be a finite positive distance [m]"));
-            }
-            if t.offset_m > 0.2 * length_m {
-                return Err(ck.invalid(
-                    key("offset_m"),
-                    t.offset_m,
-                    format!(
-                        "more than a fifth of the rod's length ({length_m} m): offsets are in metres (8 mm is 0.008)"
-                    ),
-                ));
-            }
-            if !(t.angle_deg.is_finite() && t.angle_deg.abs() <= 720.0) {
-                return Err(ck.invalid(
-                    key("angle_deg"),
-                    t.angle_deg,
-                    "must be a finite angle in degrees, within ±720",
-                ));
-            }
-            let rate = t.angle_rate_deg_per_m.unwrap_or(0.0);
-            if !rate.is_finite() || rate.abs() * length_m > 36_000.0 {
-                return Err(ck.invalid(
-                    key("angle_rate_deg_per_m"),
-                    rate,
-                    "must be finite, at most 100 turns over the rod (degrees per metre)",
-                ));
-            }
             if !(t.tension_n.is_finite() && t.tension_n >= 0.0) {
                 return Err(ck.invalid(key("tension_n"), t.tension_n, "must be a finite tension ≥ 0 [N]"));
             }
@@ -728,15 +734,77 @@ impl Scenario {
                     "capstan friction is not modelled yet (issue 28): give 0 or drop the key",
                 ));
             }
-            out.push(Tendon {
-                offset_m: t.offset_m,
-                angle_rad: t.angle_deg.to_radians(),
-                angle_rate_rad_per_m: rate.to_radians(),
-                tension_n: t.tension_n,
-                end_s_m,
-            });
+            out.push(Self::tendon_routing(ck, i, t, length_m, end_s_m)?);
         }
         Ok(out)
+    }
+
+    /// A tendon's routing: the helix of `offset_m`, `angle_deg`, `angle_rate_deg_per_m`, or a
+    /// table (`route` or `route_file`), which excludes those keys.
+    fn tendon_routing(
+        ck: &Checker,
+        i: usize,
+        t: &TendonTable,
+        length_m: f64,
+        end_s_m: f64,
+    ) -> Result<Tendon, ScenarioError> {
+        let key = |k: &str| format!("tendon[{i}].{k}");
+        let rows = match (&t.route, &t.route_file) {
+            (Some(_), Some(f)) => {
+                return Err(ck.invalid(
+                    key("route_file"),
+                    f,
+                    "give the table either inline (`route`) or in a file, not both",
+                ));
+            }
+            (Some(rows), None) => Some((key("route"), rows.clone())),
+            (None, Some(f)) => Some((key("route_file"), read_route_file(ck, &key("route_file"), f)?)),
+            (None, None) => None,
+        };
+        if let Some((table_key, rows)) = rows {
+            for (k, v) in
+                [("offset_m", t.offset_m), ("angle_deg", t.angle_deg), ("angle_rate_deg_per_m", t.angle_rate_deg_per_m)]
+            {
+                if let Some(v) = v {
+                    return Err(ck.invalid(
+                        key(k),
+                        v,
+                        format!("a route table ({table_key}) gives the routing: drop offset_m, angle_deg and angle_rate_deg_per_m"),
+                    ));
+                }
+            }
+            let table = crate::rod::RouteTable::new(rows)
+                .and_then(|tab| tab.check(end_s_m, length_m).map(|()| tab))
+                .map_err(|e| ck.invalid(table_key, "(table)", e.to_string()))?;
+            return Ok(Tendon::tabulated(table, t.tension_n, end_s_m));
+        }
+        let missing = |k: &str| {
+            ck.invalid(key(k), "(missing)", "give offset_m and angle_deg (a helix), or a table: route or route_file")
+        };
+        let offset_m = t.offset_m.ok_or_else(|| missing("offset_m"))?;
+        let angle_deg = t.angle_deg.ok_or_else(|| missing("angle_deg"))?;
+        if !(offset_m.is_finite() && offset_m > 0.0) {
+            return Err(ck.invalid(key("offset_m"), offset_m, "must be a finite positive distance [m]"));
+        }
+        if offset_m > 0.2 * length_m {
+            return Err(ck.invalid(
+                key("offset_m"),
+                offset_m,
+                format!("more than a fifth of the rod's length ({length_m} m): offsets are in metres (8 mm is 0.008)"),
+            ));
+        }
+        if !(angle_deg.is_finite() && angle_deg.abs() <= 720.0) {
+            return Err(ck.invalid(key("angle_deg"), angle_deg, "must be a finite angle in degrees, within ±720"));
+        }
+        let rate = t.angle_rate_deg_per_m.unwrap_or(0.0);
+        if !rate.is_finite() || rate.abs() * length_m > 36_000.0 {
+            return Err(ck.invalid(
+                key("angle_rate_deg_per_m"),
+                rate,
+                "must be finite, at most 100 turns over the rod (degrees per metre)",
+            ));
+        }
+        Ok(Tendon::helix(offset_m, angle_deg.to_radians(), rate.to_radians(), t.tension_n, end_s_m))
     }
 
     /// `[discs]`: a count of at most 1000, a finite positive mass, and a `[gravity]` table.

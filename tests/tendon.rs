@@ -227,13 +227,7 @@ fn helical_tendon_matches_an_independent_integration() {
     let l = rod.length_m;
     let k = rod.stiffness();
     for (rate_deg_per_m, tension_n) in [(120.0 / 0.27, 2.0), (360.0 / 0.27, 1.0)] {
-        let t = Tendon {
-            offset_m: 0.008,
-            angle_rad: 0.4,
-            angle_rate_rad_per_m: f64::to_radians(rate_deg_per_m),
-            tension_n,
-            end_s_m: l,
-        };
+        let t = Tendon::helix(0.008, 0.4, f64::to_radians(rate_deg_per_m), tension_n, l);
         let c = oracle::Setup {
             k_se: k.k_se,
             k_bt: k.k_bt,
@@ -272,10 +266,7 @@ fn tendon_robot_is_in_equilibrium() {
         position_m: Vector3::new(0.01, -0.02, 0.005),
         rotation: so3::euler_xyz_to_matrix(&Vector3::new(0.2, -0.4, 0.3)),
     };
-    let tendons = vec![
-        Tendon { offset_m: 0.008, angle_rad: 1.49, angle_rate_rad_per_m: 3.0, tension_n: 2.5, end_s_m: l },
-        Tendon::straight(0.006, 3.6, 1.2, 0.6 * l),
-    ];
+    let tendons = vec![Tendon::helix(0.008, 1.49, 3.0, 2.5, l), Tendon::straight(0.006, 3.6, 1.2, 0.6 * l)];
     let pl = |s_m, f: [f64; 3], frame| PointLoad { s_m, force_n: Vector3::from(f), moment_nm: Vector3::zeros(), frame };
     let points = vec![
         pl(0.1, [0.05, -0.02, 0.01], Frame::Global),
@@ -331,10 +322,7 @@ fn shooting_jacobian_with_tendons_matches_central_differences() {
     let l = rod.length_m;
     let base =
         BasePose { position_m: Vector3::zeros(), rotation: so3::euler_xyz_to_matrix(&Vector3::new(0.2, -0.4, 0.3)) };
-    let tendons = vec![
-        Tendon { offset_m: 0.008, angle_rad: 1.49, angle_rate_rad_per_m: 3.0, tension_n: 2.5, end_s_m: l },
-        Tendon::straight(0.006, 3.6, 1.2, 0.6 * l),
-    ];
+    let tendons = vec![Tendon::helix(0.008, 1.49, 3.0, 2.5, l), Tendon::straight(0.006, 3.6, 1.2, 0.6 * l)];
     let pl = |s_m, f: [f64; 3], frame| PointLoad { s_m, force_n: Vector3::from(f), moment_nm: Vector3::zeros(), frame };
     let gravity = DistributedLoad::uniform(0.0, l, Vector3::new(0.0, -0.05, 0.0), Frame::Global);
     let cases = [

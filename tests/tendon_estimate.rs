@@ -123,3 +123,55 @@ fn tendon_scenarios_are_estimated_at_their_loads() {
         assert!((l.magnitude_n - normal).abs() < 3.0 * f_sd, "{rel}");
     }
 }
+
+/// A tabulated routing as a known load: `one_helical.toml`'s helix given as a `route` table of
+/// 55 rows (every 5 mm) estimates the same force from the same points as the helix itself. The
+/// table's shape differs from the helix's by the spline's error (tests/tendon_route.rs: 5e-7 L
+/// at 33 rows and 2e-8 L at 65 for a full turn, so about 1e-8 m here), against 2 mm of noise: the
+/// fits differ by about 1e-8/2e-3 = 5e-6 of their σ, asserted below 1e-4 σ (measured 5e-7 σ).
+#[test]
+fn tabulated_routing_is_a_known_load() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/tendon/one_helical.toml");
+    let text = std::fs::read_to_string(&path).expect("read");
+    let sc = scenario("tendon/one_helical.toml");
+    let helix = sc.loads.tendons()[0].clone();
+    let l = sc.rod.length_m;
+    let rows: Vec<String> = (0..55)
+        .map(|i| {
+            let s = l * i as f64 / 54.0;
+            let r = helix.route(s).r;
+            format!("[{s:e}, {:e}, {:e}]", r.x, r.y)
+        })
+        .collect();
+    let table_text = text
+        .replace("offset_m = 0.008\n", &format!("route = [{}]\n", rows.join(", ")))
+        .replace("angle_deg = 30.0\n", "")
+        .replace("angle_rate_deg_per_m = 1333.3\n", "");
+    let tab = Scenario::from_toml_str(&table_text, &path).expect("the tabulated scenario");
+    assert!(tab.loads.tendons()[0].table.is_some());
+    let gt = truth::solve(&sc).expect("solves");
+    let points = &gt.observation.points_m;
+    let fit = |s: &Scenario| {
+        let e = Estimator::from_setup(s.fit_setup(false).expect("setup"))
+            .estimate(points, &Model::dirac())
+            .expect("estimates");
+        assert_eq!(e.terms, 1);
+        e
+    };
+    let (a, b) = (fit(&sc), fit(&tab));
+    let (la, lb) = (&a.loads[0], &b.loads[0]);
+    let (s_sd, f_sd) = (la.s_sd_m.expect("σ_s"), la.magnitude_sd_n.expect("σ_F"));
+    eprintln!(
+        "helix: {:.2} mm, {:.4} N; table of 55 rows: {:.2} mm, {:.4} N (differences {:.1e} σ_s, {:.1e} σ_F); RMS {:.4} vs {:.4} mm",
+        1e3 * la.s_m,
+        la.magnitude_n,
+        1e3 * lb.s_m,
+        lb.magnitude_n,
+        (la.s_m - lb.s_m).abs() / s_sd,
+        (la.magnitude_n - lb.magnitude_n).abs() / f_sd,
+        1e3 * a.rms_m,
+        1e3 * b.rms_m
+    );
+    assert!((la.s_m - lb.s_m).abs() < 1e-4 * s_sd);
+    assert!((la.magnitude_n - lb.magnitude_n).abs() < 1e-4 * f_sd);
+}

@@ -27,15 +27,44 @@ pub(super) struct EstimateBaseJson {
 /// on the fitted rod's base (−τ t(0) at R r(0), from the fitted base state).
 #[derive(Serialize)]
 pub(super) struct TendonEstimateJson {
-    offset_m: f64,
-    angle_deg: f64,
-    angle_rate_deg_per_m: f64,
+    #[serde(flatten)]
+    routing: RoutingJson,
     tension_n: f64,
     end_s_m: f64,
     /// Its part of the base force n(0) \[N\].
     base_force_n: V3,
     /// Its part of the base moment m(0) about p(0) [N·m].
     base_moment_nm: V3,
+}
+
+/// A tendon's routing in the JSON outputs: `offset_m`, `angle_deg`, `angle_rate_deg_per_m` of a
+/// helix, or `route`, the rows [s_m, x_m, y_m] of a table (material frame).
+#[derive(Serialize)]
+pub(super) struct RoutingJson {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    offset_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    angle_deg: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    angle_rate_deg_per_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    route: Option<Vec<[f64; 3]>>,
+}
+
+impl RoutingJson {
+    pub(super) fn of(t: &crate::rod::Tendon) -> Self {
+        match &t.table {
+            Some(table) => {
+                Self { offset_m: None, angle_deg: None, angle_rate_deg_per_m: None, route: Some(table.rows().to_vec()) }
+            }
+            None => Self {
+                offset_m: Some(t.offset_m),
+                angle_deg: Some(t.angle_rad.to_degrees()),
+                angle_rate_deg_per_m: Some(t.angle_rate_rad_per_m.to_degrees()),
+                route: None,
+            },
+        }
+    }
 }
 
 /// The base wrench without the tendons' pulls: what the external loads carry into the clamp
@@ -66,9 +95,7 @@ pub(super) fn tendons_json(
             f -= ft;
             m -= mt;
             TendonEstimateJson {
-                offset_m: t.offset_m,
-                angle_deg: t.angle_rad.to_degrees(),
-                angle_rate_deg_per_m: t.angle_rate_rad_per_m.to_degrees(),
+                routing: RoutingJson::of(t),
                 tension_n: t.tension_n,
                 end_s_m: t.end_s_m,
                 base_force_n: arr(&ft),

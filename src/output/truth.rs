@@ -169,9 +169,8 @@ struct SolverJson {
 /// One tendon of `tendons` (issue 28): its routing, tension and pull on the base.
 #[derive(Serialize)]
 struct TendonJson {
-    offset_m: f64,
-    angle_deg: f64,
-    angle_rate_deg_per_m: f64,
+    #[serde(flatten)]
+    routing: super::estimate::RoutingJson,
     tension_n: f64,
     end_s_m: f64,
     friction: f64,
@@ -274,9 +273,7 @@ fn tendons_json(scenario: &Scenario, truth: &GroundTruth) -> Vec<TendonJson> {
         .map(|t| {
             let (f, m) = crate::rod::tendon::pull_at(&scenario.rod, t, st0);
             TendonJson {
-                offset_m: t.offset_m,
-                angle_deg: t.angle_rad.to_degrees(),
-                angle_rate_deg_per_m: t.angle_rate_rad_per_m.to_degrees(),
+                routing: super::estimate::RoutingJson::of(t),
                 tension_n: t.tension_n,
                 end_s_m: t.end_s_m,
                 friction: 0.0,

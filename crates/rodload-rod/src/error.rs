@@ -42,6 +42,14 @@ pub enum RodError {
         /// Arc length \[m\].
         s_m: f64,
     },
+    /// A tendon's routing table ([`crate::rod::route_table::RouteTable`]) is unusable.
+    #[error("route table, row {row}: {reason}")]
+    RouteTable {
+        /// The offending row (0-based; 0 for the table as a whole).
+        row: usize,
+        /// What is wrong and the fix.
+        reason: String,
+    },
     /// Gravity requested for a rod without density.
     #[error("gravity needs the rod density: add `density_kg_m3` to [rod]")]
     MissingDensity,

@@ -6,6 +6,7 @@ pub mod integrate;
 pub mod loads;
 pub mod propagate;
 pub mod resultant;
+pub mod route_table;
 pub mod section;
 pub mod shooting;
 pub mod state;
@@ -14,6 +15,7 @@ pub mod tendon;
 
 pub use integrate::{IntegrationStats, Method};
 pub use loads::{ContactLoad, DistributedLoad, FourierSeries, Frame, LoadSet, PointLoad, TipWrench};
+pub use route_table::RouteTable;
 pub use section::{Material, Rod, Section, Stiffness};
 pub use shooting::{BasePose, BaseWrench, CantileverSolution, ShootingOptions, solve_cantilever};
 pub use state::RodState;

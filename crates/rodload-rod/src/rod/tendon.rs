@@ -24,6 +24,9 @@
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
 
+use std::sync::Arc;
+
+use super::route_table::RouteTable;
 use super::section::Rod;
 use super::state::RodState;
 use crate::error::RodError;
@@ -31,8 +34,9 @@ use crate::error::RodError;
 /// Most tendons on one rod.
 pub const MAX_TENDONS: usize = 16;
 
-/// One tendon: a helical routing (straight when the angle rate is 0) at a constant offset.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One tendon: a helical routing (straight when the angle rate is 0) at a constant offset, or
+/// a tabulated routing r(s) ([`RouteTable`]).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Tendon {
     /// Distance ρ of the tendon from the centreline \[m\].
     pub offset_m: f64,
@@ -44,6 +48,9 @@ pub struct Tendon {
     pub tension_n: f64,
     /// Arc length ℓ where the tendon terminates (its disc) \[m\], in (0, L].
     pub end_s_m: f64,
+    /// A tabulated routing in place of the helix (offset, angle and rate are then unused, 0);
+    /// `None`: the helix.
+    pub table: Option<Arc<RouteTable>>,
 }
 
 /// A tendon's position in the cross-section and its first two arc-length derivatives at one s
@@ -61,12 +68,41 @@ pub struct Route {
 impl Tendon {
     /// A straight tendon at `offset_m`, angle `angle_rad`, tension `tension_n`, ending at `end_s_m`.
     pub fn straight(offset_m: f64, angle_rad: f64, tension_n: f64, end_s_m: f64) -> Self {
-        Self { offset_m, angle_rad, angle_rate_rad_per_m: 0.0, tension_n, end_s_m }
+        Self::helix(offset_m, angle_rad, 0.0, tension_n, end_s_m)
     }
 
-    /// r(s) = ρ (cos θ, sin θ, 0), θ = θ0 + θ' s, and its derivatives.
+    /// A helical tendon, θ(s) = `angle_rad` + `angle_rate_rad_per_m` s at `offset_m`.
+    pub fn helix(offset_m: f64, angle_rad: f64, angle_rate_rad_per_m: f64, tension_n: f64, end_s_m: f64) -> Self {
+        Self { offset_m, angle_rad, angle_rate_rad_per_m, tension_n, end_s_m, table: None }
+    }
+
+    /// A tendon routed along `table`.
+    pub fn tabulated(table: RouteTable, tension_n: f64, end_s_m: f64) -> Self {
+        Self {
+            offset_m: 0.0,
+            angle_rad: 0.0,
+            angle_rate_rad_per_m: 0.0,
+            tension_n,
+            end_s_m,
+            table: Some(Arc::new(table)),
+        }
+    }
+
+    /// The largest distance from the centreline \[m\]: ρ, or the table's largest |r|.
+    pub fn largest_offset_m(&self) -> f64 {
+        match &self.table {
+            Some(t) => t.largest_offset_m(),
+            None => self.offset_m,
+        }
+    }
+
+    /// r(s) and its derivatives: the table's spline, or the helix's
+    /// r(s) = ρ (cos θ, sin θ, 0), θ = θ0 + θ' s.
     #[inline]
     pub fn route(&self, s: f64) -> Route {
+        if let Some(t) = &self.table {
+            return t.route(s);
+        }
         let th = self.angle_rad + self.angle_rate_rad_per_m * s;
         let (sn, cs) = th.sin_cos();
         let rho = self.offset_m;
@@ -94,6 +130,9 @@ impl Tendon {
         }
         if !(self.end_s_m.is_finite() && self.end_s_m > 0.0 && self.end_s_m <= length_m) {
             return Err(RodError::OutsideRod { name: "tendon.end_s_m", value: self.end_s_m, length_m });
+        }
+        if let Some(t) = &self.table {
+            t.check(self.end_s_m, length_m)?;
         }
         Ok(())
     }
@@ -376,10 +415,7 @@ mod tests {
     }
 
     fn tendons() -> Vec<Tendon> {
-        vec![
-            Tendon { offset_m: 0.008, angle_rad: 0.3, angle_rate_rad_per_m: 4.0, tension_n: 2.0, end_s_m: 0.3 },
-            Tendon::straight(0.006, 2.0, 1.5, 0.3),
-        ]
+        vec![Tendon::helix(0.008, 0.3, 4.0, 2.0, 0.3), Tendon::straight(0.006, 2.0, 1.5, 0.3)]
     }
 
     /// The blocks of (T5): the solved strain rates satisfy the balance laws with the explicit

@@ -162,7 +162,7 @@ pub struct LoadSet {
     /// Breakpoint index of each tendon's termination.
     tendon_breakpoint: Vec<usize>,
     /// Sorted, unique arc lengths where the integrator must stop: point loads, the ends of
-    /// distributed loads and the tendons' terminations.
+    /// distributed loads, the tendons' terminations and the rows of tabulated routings.
     breakpoints: Vec<f64>,
     /// Summed point loads at each breakpoint (zero where only a distributed load starts or ends).
     jumps: Vec<Jump>,
@@ -258,6 +258,13 @@ impl LoadSet {
         let mut breakpoints: Vec<f64> = point.iter().map(|p| p.s_m).collect();
         breakpoints.extend(contacts.iter().map(|c| c.s_m));
         breakpoints.extend(tendons.iter().map(|t| t.end_s_m));
+        // A tabulated routing's rows: r‴ jumps there (the spline is a cubic between rows), so
+        // the steps stop at them to keep RK4's order (docs/tendons.md).
+        for t in &tendons {
+            if let Some(table) = &t.table {
+                breakpoints.extend(table.rows().iter().map(|r| r[0]).filter(|&s| s > 0.0 && s < t.end_s_m));
+            }
+        }
         for d in &distributed {
             breakpoints.push(d.start_m);
             breakpoints.push(d.end_m);

@@ -35,7 +35,7 @@ pub fn bending_load_parameter(rod: &Rod, loads: &LoadSet) -> f64 {
         return beta;
     }
     // A tendon bends its span by the angle τ ρ ℓ / EI (its section moment τ ρ, T8).
-    beta + loads.tendons().iter().map(|t| t.tension_n * t.offset_m * t.end_s_m).sum::<f64>() / ei
+    beta + loads.tendons().iter().map(|t| t.tension_n * t.largest_offset_m() * t.end_s_m).sum::<f64>() / ei
 }
 
 /// Sum of load magnitudes \[N\] (moments divided by L): the natural scale of the residual.
@@ -52,7 +52,7 @@ pub(super) fn load_size_n(rod: &Rod, loads: &LoadSet) -> f64 {
     if loads.tendons().is_empty() {
         return size;
     }
-    size + loads.tendons().iter().map(|t| t.tension_n * (1.0 + t.offset_m / l)).sum::<f64>()
+    size + loads.tendons().iter().map(|t| t.tension_n * (1.0 + t.largest_offset_m() / l)).sum::<f64>()
 }
 
 /// Initial guess for z: the base wrench that balances all loads acting on the *unloaded*

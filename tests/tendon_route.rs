@@ -1,0 +1,279 @@
+//! Issue 28: a tendon routed along a table r(s) (rows s, x, y; a C² not-a-knot cubic spline,
+//! `rod::RouteTable`) against independent references (docs/tendons.md):
+//!
+//! - a table of a constant position is the straight tendon: the exact arc (T8);
+//! - a table sampled from a helix converges to the helix's solution as the rows get denser, at
+//!   the order the spline's errors predict;
+//! - a routing that is neither (a varying offset and angle): equilibrium (T9) and the shooting
+//!   Jacobian against central differences;
+//! - the `route` and `route_file` keys, and their errors.
+
+use nalgebra::Vector3;
+use rodload::math::so3;
+use rodload::rod::{
+    self, BasePose, DistributedLoad, Frame, LoadSet, Material, PointLoad, Rod, RodState, RouteTable, Section,
+    ShootingOptions, Tendon, TipWrench, resultant,
+};
+
+/// The issue's backbone: 0.27 m, 1 mm, nitinol-like (E = 60 GPa, G = 23 GPa, 6450 kg/m³).
+fn backbone() -> Rod {
+    Rod::new(
+        0.27,
+        Section::Circle { diameter_m: 1e-3 },
+        Material { youngs_modulus_pa: 60e9, shear_modulus_pa: 23e9, density_kg_m3: Some(6450.0) },
+        Vector3::zeros(),
+    )
+    .expect("rod")
+}
+
+fn solve(rod: &Rod, base: &BasePose, loads: &LoadSet, outputs: &[f64]) -> Vec<RodState> {
+    let opts = ShootingOptions::new(rod);
+    let sol = rod::solve_cantilever(rod, base, loads, &opts).expect("shooting");
+    rod::shooting::sample(rod, loads, opts.method, &sol.initial_state(base), outputs).expect("sample")
+}
+
+fn grid(l: f64, n: usize) -> Vec<f64> {
+    (0..=n).map(|i| l * i as f64 / n as f64).collect()
+}
+
+fn tendon_loads(l: f64, t: Tendon) -> LoadSet {
+    LoadSet::none().with_tendons(l, vec![t]).expect("tendon")
+}
+
+/// Largest distance between two solutions' centrelines \[m\].
+fn max_distance(a: &[RodState], b: &[RodState]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x.p_m - y.p_m).norm()).fold(0.0, f64::max)
+}
+
+/// A constant table (uneven rows) is a straight tendon: r' = r'' = 0 exactly, r to rounding. On a
+/// free rod its centreline is the exact arc of T8, p(s) = (v_z/κ)[(1 − cos κs) r̂ + sin(κs) e_z],
+/// κ = τρ/EI, v_z = 1 − τ/EA; and it is the helix code's straight tendon up to the RK4 error
+/// (the table's rows are breakpoints of the steps, so the step partitions differ).
+#[test]
+fn constant_table_bends_the_exact_arc() {
+    let rod = backbone();
+    let l = rod.length_m;
+    let k = rod.stiffness();
+    let (rho, theta, tension_n) = (0.008, f64::to_radians(85.4), 3.8);
+    let (x, y) = (rho * theta.cos(), rho * theta.sin());
+    let rows = [0.0, 0.02, 0.1, 0.13, 0.2, 0.27].map(|s| [s, x, y]).to_vec();
+    let tab = Tendon::tabulated(RouteTable::new(rows).expect("table"), tension_n, l);
+    let rt = tab.route(0.1234);
+    assert_eq!((rt.r_s, rt.r_ss), (Vector3::zeros(), Vector3::zeros()));
+    let s = grid(l, 27);
+    let states = solve(&rod, &BasePose::default(), &tendon_loads(l, tab), &s);
+    let kappa = tension_n * rho / k.k_bt.x;
+    let vz = 1.0 - tension_n / k.k_se.z;
+    let rhat = Vector3::new(theta.cos(), theta.sin(), 0.0);
+    let worst = states
+        .iter()
+        .map(|st| {
+            let exact = (vz / kappa) * ((1.0 - (kappa * st.s_m).cos()) * rhat + (kappa * st.s_m).sin() * Vector3::z());
+            (st.p_m - exact).norm()
+        })
+        .fold(0.0, f64::max);
+    let straight = solve(&rod, &BasePose::default(), &tendon_loads(l, Tendon::straight(rho, theta, tension_n, l)), &s);
+    let same = max_distance(&states, &straight);
+    eprintln!(
+        "constant table, τ = {tension_n} N: bend {:.3} rad, max |p − arc| = {:.2e} L, against the straight tendon {:.2e} L",
+        kappa * l,
+        worst / l,
+        same / l
+    );
+    assert!(worst < 1e-4 * l, "{worst} m");
+    // The same model on two step partitions: they differ by the RK4 error, each being 6e-9 L
+    // from the arc.
+    assert!(same < 1e-8 * l, "{same} m");
+}
+
+/// A table sampled from a helix (n + 1 rows, spacing h = L/n) against the helix itself, on a free
+/// rod. The spline errs by O(h⁴) in r, O(h³) in r', O(h²) in r''; the frictionless tendon's loads
+/// telescope (n + τ t and m + (R r) × τ t are constant between loads, T9), so the section moment
+/// and hence the shape depend on r and r' pointwise, and on r'' only through their integral:
+/// the shape errs by O(h³) at most. Measured: orders 3.9–5.3 (r' errs by h³ with alternating
+/// sign between rows, which the integral averages), down to 6e-10 L at 65 rows for a third of a
+/// turn, where the RK4 error of the 200 steps is reached.
+#[test]
+fn helix_table_converges_to_the_helix() {
+    let rod = backbone();
+    let l = rod.length_m;
+    let s = grid(l, 27);
+    for (turns, tension_n) in [(1.0 / 3.0, 2.0), (1.0, 1.0)] {
+        let rate = turns * std::f64::consts::TAU / l;
+        let helix = Tendon::helix(0.008, 0.4, rate, tension_n, l);
+        let exact = solve(&rod, &BasePose::default(), &tendon_loads(l, helix.clone()), &s);
+        let mut errors = Vec::new();
+        for n in [8, 16, 32, 64] {
+            let rows = grid(l, n)
+                .into_iter()
+                .map(|s| {
+                    let r = helix.route(s).r;
+                    [s, r.x, r.y]
+                })
+                .collect();
+            let tab = Tendon::tabulated(RouteTable::new(rows).expect("table"), tension_n, l);
+            let got = solve(&rod, &BasePose::default(), &tendon_loads(l, tab), &s);
+            errors.push(max_distance(&got, &exact) / l);
+        }
+        let orders: Vec<f64> = errors.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+        eprintln!(
+            "helix of {turns:.2} turns at {tension_n} N, tables of 9, 17, 33, 65 rows: max |p − helix| {} L, \
+             observed orders {:.2?}",
+            errors.iter().map(|e| format!("{e:.2e}")).collect::<Vec<_>>().join(", "),
+            orders
+        );
+        for (i, o) in orders.iter().enumerate() {
+            assert!(*o > 3.0, "order {o} between tables {i} and {}: {errors:?}", i + 1);
+        }
+        assert!(errors[3] < 1e-5, "{errors:?}");
+    }
+}
+
+/// A routing that is neither straight nor helical: the offset and the angle both vary,
+/// ρ(s) = 6 mm (1 + 0.3 sin(2πs/L)), θ(s) = 0.5 + 4 s/L + 3 (s/L)², tabulated at 28 uneven rows.
+fn wavy_table(l: f64) -> RouteTable {
+    let rows = (0..28)
+        .map(|i| {
+            let x = i as f64 / 27.0;
+            let s = l * (x + 0.02 * (std::f64::consts::TAU * x).sin());
+            let rho = 0.006 * (1.0 + 0.3 * (std::f64::consts::TAU * s / l).sin());
+            let th = 0.5 + 4.0 * s / l + 3.0 * (s / l).powi(2);
+            [s, rho * th.cos(), rho * th.sin()]
+        })
+        .collect();
+    RouteTable::new(rows).expect("table")
+}
+
+/// T9 for the tabulated routing: the tendon's loads telescope to its pull where it leaves the
+/// base, whatever r(s): n(0) = Σ F_ext − Σ τ t(0), m(0) = M_ext(p0) − Σ (R r(0)) × τ t(0); with a
+/// straight tendon ending mid-rod, gravity, point loads and a tip wrench, on a tilted clamp.
+#[test]
+fn tabulated_tendon_robot_is_in_equilibrium() {
+    let rod = backbone();
+    let l = rod.length_m;
+    let base = BasePose {
+        position_m: Vector3::new(0.01, -0.02, 0.005),
+        rotation: so3::euler_xyz_to_matrix(&Vector3::new(0.2, -0.4, 0.3)),
+    };
+    let tendons = vec![Tendon::tabulated(wavy_table(l), 2.5, l), Tendon::straight(0.006, 3.6, 1.2, 0.6 * l)];
+    let pl = |s_m, f: [f64; 3], frame| PointLoad { s_m, force_n: Vector3::from(f), moment_nm: Vector3::zeros(), frame };
+    let points = vec![pl(0.1, [0.05, -0.02, 0.01], Frame::Global), pl(0.6 * l, [0.0, 0.03, 0.0], Frame::Local)];
+    let weight = Vector3::new(0.0, 0.0, -9.81 * rod.mass_per_length_kg_m().unwrap_or(0.0));
+    let gravity = DistributedLoad::uniform(0.0, l, weight, Frame::Global);
+    let tip = TipWrench {
+        force_n: Vector3::new(0.01, 0.0, -0.02),
+        moment_nm: Vector3::new(0.0, 1e-4, 0.0),
+        frame: Frame::Global,
+    };
+    let loads =
+        LoadSet::new(l, points, vec![gravity], tip).expect("loads").with_tendons(l, tendons.clone()).expect("tendons");
+    let mut opts = ShootingOptions::new(&rod);
+    opts.method = rod::Method::rk4_steps(l, 400);
+    let sol = rod::solve_cantilever(&rod, &base, &loads, &opts).expect("shooting");
+    let y0 = sol.initial_state(&base);
+    let st0 = RodState::from_y(0.0, &y0);
+    let applied = resultant::applied_loads(&rod, &loads, opts.method, &y0).expect("applied");
+    let (mut f_ext, mut m_ext) = (applied.total_force_n(), applied.total_moment_about_nm(&base.position_m));
+    let k = rod.stiffness();
+    let v = (st0.r.transpose() * st0.n_n).component_mul(&k.k_se_inv) + Vector3::z();
+    let u = (st0.r.transpose() * st0.m_nm).component_mul(&k.k_bt_inv);
+    for t in &tendons {
+        let rt = t.route(0.0);
+        let pull = -t.tension_n * (st0.r * (v + u.cross(&rt.r) + rt.r_s).normalize());
+        f_ext += pull;
+        m_ext += (st0.r * rt.r).cross(&pull);
+    }
+    let scale = 2.5 + 1.2;
+    let (rn, rm) = ((st0.n_n - f_ext).norm() / scale, (st0.m_nm - m_ext).norm() / (scale * l));
+    eprintln!("tabulated routing, equilibrium residual: force {rn:.2e}, moment {rm:.2e} (of τ, τ L)");
+    assert!(rn < 1e-9 && rm < 1e-9, "force {rn:e}, moment {rm:e}");
+    // r' of the table enters t(0): without it the balance is off.
+    assert!(tendons[0].route(0.0).r_s.norm() > 0.01);
+}
+
+/// The shooting Jacobian with the tabulated tendon (its r, r', r'' from the spline in T6)
+/// against central differences of the tip conditions; 400 RK4 steps as in tests/tendon.rs.
+#[test]
+fn shooting_jacobian_with_a_tabulated_tendon_matches_central_differences() {
+    let rod = backbone();
+    let l = rod.length_m;
+    let base =
+        BasePose { position_m: Vector3::zeros(), rotation: so3::euler_xyz_to_matrix(&Vector3::new(0.2, -0.4, 0.3)) };
+    let pl = PointLoad {
+        s_m: 0.1,
+        force_n: Vector3::new(0.05, -0.02, 0.01),
+        moment_nm: Vector3::zeros(),
+        frame: Frame::Global,
+    };
+    let loads = LoadSet::new(l, vec![pl], vec![], TipWrench::default())
+        .expect("loads")
+        .with_tendons(l, vec![Tendon::tabulated(wavy_table(l), 2.5, 0.8 * l)])
+        .expect("tendons");
+    let method = rod::Method::rk4_steps(l, 400);
+    let z = rod::shooting::Vec6::new(0.1, -0.2, -2.5, 0.004, -0.01, 0.002);
+    let (_, jac) = rod::shooting::tip_residual_and_jacobian(&rod, &base, &loads, method, &z).expect("jacobian");
+    let mut worst: f64 = 0.0;
+    for j in 0..6 {
+        let h = 1e-6 * (1.0 + z[j].abs()) * if j < 3 { 1.0 } else { 0.01 };
+        let (mut zp, mut zm) = (z, z);
+        zp[j] += h;
+        zm[j] -= h;
+        let cp = rod::shooting::tip_residual(&rod, &base, &loads, method, &zp).expect("c");
+        let cm = rod::shooting::tip_residual(&rod, &base, &loads, method, &zm).expect("c");
+        worst = worst.max(((cp - cm) / (2.0 * h) - jac.column(j)).norm() / jac.column(j).norm());
+    }
+    eprintln!("tabulated tendon: worst column of ∂c/∂z against central differences {worst:.2e}");
+    assert!(worst < 1e-6, "{worst:e}");
+}
+
+const ROD: &str = "[rod]\nlength_m = 0.27\ndiameter_m = 1e-3\nyoungs_modulus_pa = 60e9\nshear_modulus_pa = 23e9\n";
+
+/// `route` inline and `route_file` give the same tendon; every bad table is refused with its key
+/// and, for a row, the row; never a panic.
+#[test]
+fn route_keys_are_read_and_checked() {
+    let dir = std::env::temp_dir().join(format!("rodload-route-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let toml = dir.join("robot.toml");
+    let parse = |extra: &str| rodload::scenario::Scenario::from_toml_str(&format!("{ROD}{extra}"), &toml);
+    let inline = "[[tendon]]\ntension_n = 2\nend_s_m = 0.2\nroute = [[0, 0.008, 0], [0.1, 0.007, 0.001], [0.15, 0.006, 0.002], [0.25, 0.005, 0.003]]\n";
+    let a = parse(inline).expect("inline table");
+    std::fs::write(
+        dir.join("route.csv"),
+        "s_m,x_m,y_m\n0,0.008,0\n0.1,0.007,0.001\n\n0.15,0.006,0.002\n0.25,0.005,0.003\n",
+    )
+    .expect("write");
+    let b = parse("[[tendon]]\ntension_n = 2\nend_s_m = 0.2\nroute_file = \"route.csv\"\n").expect("route_file");
+    assert_eq!(a.loads.tendons(), b.loads.tendons());
+    let t = &a.loads.tendons()[0];
+    assert_eq!(t.table.as_ref().map(|t| t.rows().len()), Some(4));
+    assert!((t.route(0.1).r - Vector3::new(0.007, 0.001, 0.0)).norm() < 1e-15);
+    std::fs::write(dir.join("header.csv"), "s,x,y\n0,0.008,0\n").expect("write");
+    std::fs::write(dir.join("text.csv"), "s_m,x_m,y_m\n0,0.008,0\n0.1,zero,0\n").expect("write");
+    let row = |rows: &str| format!("[[tendon]]\ntension_n = 2\nroute = [{rows}]\n");
+    let four = "[0, 0.008, 0], [0.1, 0.008, 0], [0.2, 0.008, 0], [0.27, 0.008, 0]";
+    for (extra, needles) in [
+        (format!("{}offset_m = 0.008\n", row(four)), vec!["tendon[0].offset_m", "drop offset_m"]),
+        (format!("{}angle_deg = 3\n", row(four)), vec!["tendon[0].angle_deg"]),
+        (format!("{}route_file = \"route.csv\"\n", row(four)), vec!["tendon[0].route_file", "not both"]),
+        (row("[0, 0.008, 0], [0.1, 0.008, 0], [0.27, 0.008, 0]"), vec!["tendon[0].route", "3 rows"]),
+        (row("[0, 0.008, 0], [0.2, 0.008, 0], [0.1, 0.008, 0], [0.27, 0.008, 0]"), vec!["row 2", "sorted"]),
+        (row("[0, 0.008, 0], [0.1, 0.008, 0], [0.2, 0.008, 0], [0.26, 0.008, 0]"), vec!["cover", "0.27"]),
+        (row("[0.01, 0.008, 0], [0.1, 0.008, 0], [0.2, 0.008, 0], [0.27, 0.008, 0]"), vec!["row 0", "cover"]),
+        (row("[0, 0.008, 0], [0.1, 8, 0], [0.2, 0.008, 0], [0.27, 0.008, 0]"), vec!["row 1", "fifth"]),
+        (row("[0, 0.008, 0], [0.1, 0.008, nan], [0.2, 0.008, 0], [0.27, 0.008, 0]"), vec!["row 1", "finite"]),
+        (
+            "[[tendon]]\ntension_n = 2\nroute_file = \"absent.csv\"\n".into(),
+            vec!["tendon[0].route_file", "cannot read"],
+        ),
+        ("[[tendon]]\ntension_n = 2\nroute_file = \"header.csv\"\n".into(), vec!["header s_m,x_m,y_m"]),
+        ("[[tendon]]\ntension_n = 2\nroute_file = \"text.csv\"\n".into(), vec!["line 3"]),
+        ("[[tendon]]\ntension_n = 2\n".into(), vec!["tendon[0].offset_m", "route_file"]),
+    ] {
+        let err = parse(&extra).expect_err(&extra).to_string();
+        for needle in needles {
+            assert!(err.contains(needle), "{extra}: {err} (wanted {needle})");
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
