@@ -167,8 +167,8 @@ tangent_impls!(
     LineForce,
     |ode: &RodOde, s, s_mid| ode.line_force(s, s_mid),
     |ode: &RodOde, s, lf: &LineForce, y: &Tangent<K>, dy: &mut Tangent<K>| {
-        if lf.tendon_at.is_some() {
-            return tendon_rhs(ode, s, lf, &[], y, dy);
+        if let Some(at) = lf.tendon_at {
+            return tendon_rhs(ode, s, at, lf, &[], y, dy);
         }
         let kin = ode.derivative_with(lf, &y.y, &mut dy.y);
         ode.tangent_derivative(s, &y.y, &kin, &y.d, &mut dy.d);
@@ -181,8 +181,8 @@ tangent_impls!(
     StageLoads,
     |ode: &RodOde, s, s_mid| ode.stage_loads(s, s_mid),
     |ode: &RodOde, _s, point: &StageLoads, y: &DynTangent, dy: &mut DynTangent| {
-        if point.line.tendon_at.is_some() {
-            return tendon_rhs(ode, _s, &point.line, &point.phi, y, dy);
+        if let Some(at) = point.line.tendon_at {
+            return tendon_rhs(ode, _s, at, &point.line, &point.phi, y, dy);
         }
         let kin = ode.derivative_with(&point.line, &y.y, &mut dy.y);
         ode.tangent_derivative_with(&point.phi, &y.y, &kin, &y.d, &mut dy.d);
@@ -192,16 +192,17 @@ tangent_impls!(
 /// The state and tangent derivative at a stage with tendons (kept out of the tendon-free
 /// path): the plain tangent equations plus the tendons' part ([`RodOde::add_tendon_tangents_at`]).
 #[inline(never)]
-fn tendon_rhs<T: TangentParts>(ode: &RodOde, s: f64, lf: &LineForce, phi: &[f64], y: &T, dy: &mut T) {
+fn tendon_rhs<T: TangentParts>(ode: &RodOde, s: f64, at: (f64, f64), lf: &LineForce, phi: &[f64], y: &T, dy: &mut T) {
     let (yy, d) = y.parts();
     let (dyy, dd) = dy.parts_mut();
-    let kin = ode.derivative_with(lf, yy, dyy);
+    // One solve of the stage system (T5) serves the state and the tangent (T6).
+    let (kin, stage) = ode.derivative_with_tendon_stage(at, lf, yy, dyy);
     if phi.is_empty() {
         ode.tangent_derivative(s, yy, &kin, d, dd);
     } else {
         ode.tangent_derivative_with(phi, yy, &kin, d, dd);
     }
-    ode.add_tendon_tangents_at(lf, phi, yy, &kin, d, dd);
+    ode.add_tendon_tangents_at(stage.as_ref(), phi, &kin, d, dd);
 }
 
 /// The tangent columns of a tangent type with `D` columns in storage `S`.

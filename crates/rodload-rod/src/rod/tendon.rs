@@ -22,7 +22,7 @@
 //! (n_b = Rᵀn, m_b = Rᵀm, f_e the external distributed force in the body frame). Friction is
 //! not modelled: the tension is τ_i along the whole tendon.
 
-use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
+use nalgebra::{Cholesky, Matrix3, Matrix6, SMatrix, U6, Vector3, Vector6};
 
 use std::sync::Arc;
 
@@ -251,31 +251,36 @@ fn system(t: &Matrix6<f64>, a: &Vector6<f64>, st: &StageState) -> (Matrix6<f64>,
     (m, d)
 }
 
-/// Solve (T5) at one stage and return the tendon loads, (f_T, l_T) = Σ [a_i; r̂_i a_i] +
-/// (M − diag K) w; `None` if no tendon is active or M is not positive definite (a tension
-/// beyond what the section can carry).
-pub(crate) fn stage_loads(
-    tendons: &[Tendon],
-    lam: f64,
-    s: f64,
-    s_mid: f64,
-    st: &StageState,
-) -> Option<StageTendonLoads> {
+/// The solved stage system (T5): the tendons' part of M, M's Cholesky factor and the loads;
+/// the stage Jacobian ([`stage_jacobian`]) reuses the factor.
+pub(crate) struct StageSolve {
+    t: Matrix6<f64>,
+    chol: Cholesky<f64, U6>,
+    /// The tendon loads and strain rates of the stage.
+    pub loads: StageTendonLoads,
+}
+
+/// Solve (T5) at one stage: the tendon loads, (f_T, l_T) = Σ [a_i; r̂_i a_i] + (M − diag K) w;
+/// `None` if no tendon is active or M is not positive definite (a tension beyond what the
+/// section can carry).
+pub(crate) fn stage_solve(tendons: &[Tendon], lam: f64, s: f64, s_mid: f64, st: &StageState) -> Option<StageSolve> {
     let (t, a) = tendon_blocks(tendons, lam, s, s_mid, st)?;
     let (m, d) = system(&t, &a, st);
-    let w = m.cholesky()?.solve(&d);
+    let chol = m.cholesky()?;
+    let w = chol.solve(&d);
     let fl = a + t * w;
-    Some(StageTendonLoads {
+    let loads = StageTendonLoads {
         force_b: fl.fixed_rows::<3>(0).into_owned(),
         moment_b: fl.fixed_rows::<3>(3).into_owned(),
         strain_rates: w,
-    })
+    };
+    Some(StageSolve { t, chol, loads })
 }
 
 /// The derivatives of the tendon loads at one stage: with respect to the state (δθ, δn_b, δm_b)
 /// as 6 × 9 (rows: δf_T, δl_T in the body frame; columns: δθ, then δn, δm in the **body** frame)
 /// and with respect to the external body-frame force f_e (6 × 3). `f_dead_b` is the dead part of
-/// f_e (λ Rᵀ f_global), which turns with δθ; `w` the stage's strain rates.
+/// f_e (λ Rᵀ f_global), which turns with δθ; `solved` the stage's system ([`stage_solve`]).
 ///
 /// Differentiating the residual E(w, x) = M w − d of (T5) at the solution gives
 /// δw = −M⁻¹ ∂E/∂x δx with ∂E/∂x δx built from δv = K_se⁻¹ δn_b, δu = K_bt⁻¹ δm_b and, per tendon,
@@ -293,11 +298,9 @@ pub(crate) fn stage_jacobian(
     s_mid: f64,
     st: &StageState,
     f_dead_b: &Vector3<f64>,
-    w: &Vector6<f64>,
-) -> Option<(SMatrix<f64, 6, 9>, SMatrix<f64, 6, 3>)> {
-    let (t, a) = tendon_blocks(tendons, lam, s, s_mid, st)?;
-    let (m, _) = system(&t, &a, st);
-    let chol = m.cholesky()?;
+    solved: &StageSolve,
+) -> (SMatrix<f64, 6, 9>, SMatrix<f64, 6, 3>) {
+    let (t, chol, w) = (&solved.t, &solved.chol, &solved.loads.strain_rates);
     let (vs, us) = (w.fixed_rows::<3>(0).into_owned(), w.fixed_rows::<3>(3).into_owned());
     // The directions: δθ, δn_b, δm_b (state, 9) and δf_e (3); their δv, δu, δn_b, δm_b, δf_e.
     let mut dirs = [[Vector3::zeros(); 5]; 12];
@@ -342,7 +345,7 @@ pub(crate) fn stage_jacobian(
     }
     let dw = -chol.solve(&ex);
     let out = sx + t * dw;
-    Some((out.fixed_columns::<9>(0).into_owned(), out.fixed_columns::<3>(9).into_owned()))
+    (out.fixed_columns::<9>(0).into_owned(), out.fixed_columns::<3>(9).into_owned())
 }
 
 /// A tendon's world unit tangent t = R h at a state with strains v, u (T1), at arc length s.
@@ -425,7 +428,7 @@ mod tests {
         let st = state();
         let ts = tendons();
         let (s, s_mid) = (0.1, 0.1);
-        let out = stage_loads(&ts, 1.0, s, s_mid, &st).expect("active");
+        let out = stage_solve(&ts, 1.0, s, s_mid, &st).expect("active").loads;
         let (vs, us) =
             (out.strain_rates.fixed_rows::<3>(0).into_owned(), out.strain_rates.fixed_rows::<3>(3).into_owned());
         let force = |vs: &Vector3<f64>, us: &Vector3<f64>| -> (Vector3<f64>, Vector3<f64>) {
@@ -463,16 +466,16 @@ mod tests {
         }
     }
 
-    /// (T6) against central differences of [`stage_loads`] in the body-frame state and f_e.
+    /// (T6) against central differences of [`stage_solve`] in the body-frame state and f_e.
     #[test]
     fn stage_jacobian_matches_central_differences() {
         let st = state();
         let ts = tendons();
         let f_dead = Vector3::new(0.05, -0.1, 0.2);
-        let w = stage_loads(&ts, 1.0, 0.1, 0.1, &st).expect("active").strain_rates;
-        let (jx, je) = stage_jacobian(&ts, 1.0, 0.1, 0.1, &st, &f_dead, &w).expect("active");
+        let solved = stage_solve(&ts, 1.0, 0.1, 0.1, &st).expect("active");
+        let (jx, je) = stage_jacobian(&ts, 1.0, 0.1, 0.1, &st, &f_dead, &solved);
         let eval = |st: &StageState| {
-            let o = stage_loads(&ts, 1.0, 0.1, 0.1, st).expect("active");
+            let o = stage_solve(&ts, 1.0, 0.1, 0.1, st).expect("active").loads;
             let mut x = Vector6::zeros();
             x.fixed_rows_mut::<3>(0).copy_from(&o.force_b);
             x.fixed_rows_mut::<3>(3).copy_from(&o.moment_b);

@@ -34,7 +34,7 @@ use nalgebra::{Const, Dim, Matrix, Matrix3, SVector, Storage, StorageMut, Vector
 use super::loads::{LineForce, LoadSet, MAX_FOURIER_ORDER};
 use super::section::{Rod, Stiffness};
 use super::state::{self, Block, Y};
-use super::tendon::{self, StageTendonLoads};
+use super::tendon;
 use crate::math::so3;
 
 /// The right-hand side of the rod ODE for one rod under one load set, scaled by `λ`.
@@ -140,6 +140,14 @@ struct TendonJacobian {
     e: nalgebra::SMatrix<f64, 6, 3>,
     force_b: Vector3<f64>,
     moment_b: Vector3<f64>,
+}
+
+/// One stage's tendon system, solved ([`RodOde::derivative_with_tendon_stage`]), for its tangent.
+pub struct TendonStage {
+    at: (f64, f64),
+    st: tendon::StageState,
+    f_dead_b: Vector3<f64>,
+    solved: tendon::StageSolve,
 }
 
 /// From this many tangent columns on, the tangent equations are applied as assembled 3 × 3
@@ -274,22 +282,31 @@ impl<'a> RodOde<'a> {
     /// external load's rates (−(f + a) = −f − a exactly in floating point).
     #[inline(never)]
     fn derivative_with_tendons(&self, at: (f64, f64), lf: &LineForce, y: &Y, dy: &mut Y) -> Kinematics {
-        let kin = self.derivative_without_tendons(lf, y, dy);
-        if let Some((_, loads)) = self.tendon_stage(at, lf, y, &kin) {
-            let (n_s, m_s) = (state::n(dy) - kin.r * loads.force_b, state::m(dy) - kin.r * loads.moment_b);
-            state::set_blocks(dy, &kin.p_s, &state::q(dy), &n_s, &m_s);
-        }
-        kin
+        self.derivative_with_tendon_stage(at, lf, y, dy).0
     }
 
-    /// The tendon stage state and loads (T5) at `at`, `None` where no tendon acts.
-    fn tendon_stage(
+    /// [`RodOde::derivative_with_tendons`], also returning the stage's solved system (T5) for
+    /// the tangent ([`RodOde::add_tendon_tangents_at`]); `None` where no tendon acts.
+    #[inline]
+    pub fn derivative_with_tendon_stage(
         &self,
         at: (f64, f64),
         lf: &LineForce,
         y: &Y,
-        kin: &Kinematics,
-    ) -> Option<(tendon::StageState, StageTendonLoads)> {
+        dy: &mut Y,
+    ) -> (Kinematics, Option<TendonStage>) {
+        let kin = self.derivative_without_tendons(lf, y, dy);
+        let stage = self.tendon_stage(at, lf, y, &kin);
+        if let Some(TendonStage { solved, .. }) = &stage {
+            let loads = &solved.loads;
+            let (n_s, m_s) = (state::n(dy) - kin.r * loads.force_b, state::m(dy) - kin.r * loads.moment_b);
+            state::set_blocks(dy, &kin.p_s, &state::q(dy), &n_s, &m_s);
+        }
+        (kin, stage)
+    }
+
+    /// The tendon stage state and its solved system (T5) at `at`, `None` where no tendon acts.
+    fn tendon_stage(&self, at: (f64, f64), lf: &LineForce, y: &Y, kin: &Kinematics) -> Option<TendonStage> {
         let f_dead_b = kin.r.tr_mul(&(self.load_factor * lf.global_n_per_m));
         let st = self.tendon_stage_state(
             &kin.v,
@@ -298,21 +315,21 @@ impl<'a> RodOde<'a> {
             &kin.r.tr_mul(&state::m(y)),
             &(f_dead_b + kin.f_local),
         );
-        let loads = tendon::stage_loads(self.loads.tendons(), self.load_factor, at.0, at.1, &st)?;
-        Some((st, loads))
+        let solved = tendon::stage_solve(self.loads.tendons(), self.load_factor, at.0, at.1, &st)?;
+        Some(TendonStage { at, st, f_dead_b, solved })
     }
 
-    /// Add the tendons' part of the tangent equations at a stage with tendons (`lf.tendon_at`
-    /// set; nothing otherwise) to the columns `dd` computed by [`RodOde::tangent_derivative`]
-    /// or [`RodOde::tangent_derivative_with`] for the tangent `d` at `y`: the linearised stage
-    /// loads (T6) and, for the Fourier coefficients' columns, the tendons' response to the load.
-    /// `phi`: the Fourier basis at the stage (as there; computed here if empty and needed).
+    /// Add the tendons' part of the tangent equations at a stage with tendons (`stage`, from
+    /// [`RodOde::derivative_with_tendon_stage`]; nothing if `None`) to the columns `dd` computed
+    /// by [`RodOde::tangent_derivative`] or [`RodOde::tangent_derivative_with`] for the tangent
+    /// `d`: the linearised stage loads (T6) and, for the Fourier coefficients' columns, the
+    /// tendons' response to the load. `phi`: the Fourier basis at the stage (as there; computed
+    /// here if empty and needed).
     #[inline(never)]
     pub fn add_tendon_tangents_at<C: Dim, S1, S2>(
         &self,
-        lf: &LineForce,
+        stage: Option<&TendonStage>,
         phi: &[f64],
-        y: &Y,
         kin: &Kinematics,
         d: &Matrix<f64, Const<{ state::TDIM }>, C, S1>,
         dd: &mut Matrix<f64, Const<{ state::TDIM }>, C, S2>,
@@ -320,20 +337,9 @@ impl<'a> RodOde<'a> {
         S1: Storage<f64, Const<{ state::TDIM }>, C>,
         S2: StorageMut<f64, Const<{ state::TDIM }>, C>,
     {
-        let Some(at) = lf.tendon_at else { return };
-        let Some((st, loads)) = self.tendon_stage(at, lf, y, kin) else { return };
-        let f_dead_b = kin.r.tr_mul(&(self.load_factor * lf.global_n_per_m));
-        let Some((x, e)) = tendon::stage_jacobian(
-            self.loads.tendons(),
-            self.load_factor,
-            at.0,
-            at.1,
-            &st,
-            &f_dead_b,
-            &loads.strain_rates,
-        ) else {
-            return;
-        };
+        let Some(TendonStage { at, st, f_dead_b, solved }) = stage else { return };
+        let (x, e) = tendon::stage_jacobian(self.loads.tendons(), self.load_factor, at.0, at.1, st, f_dead_b, solved);
+        let loads = &solved.loads;
         let tj = TendonJacobian { x, e, force_b: loads.force_b, moment_b: loads.moment_b };
         self.add_tendon_tangents(&tj, kin, d, dd);
         if let (Some(first), Some(series)) = (self.series_columns, self.loads.series()) {
