@@ -290,7 +290,10 @@ pub(crate) fn stage_solve(tendons: &[Tendon], lam: f64, s: f64, s_mid: f64, st: 
 /// δ(P y) = −(τ/|ṗ|) [δh (h·y) + h (δh·y)] − P y (h·δṗ)/|ṗ|,   δh = P̂ δṗ/|ṗ|
 /// δc = δu × ṗ + u × δṗ + δu × r'
 /// ```
-/// and then δ(f_T, l_T) = Σ [δ_x f_i; r̂_i δ_x f_i] + (M − diag K) δw.
+/// and then δ(f_T, l_T) = Σ [δ_x f_i; r̂_i δ_x f_i] + (M − diag K) δw. Assembled as matrices in
+/// the nine directions δn_b, δm_b, δf_e (one solve of M for their nine columns); the δθ columns
+/// are their combination, since δθ enters only through δn_b = n_b × δθ, δm_b = m_b × δθ and the
+/// turned dead load δf_e = f_dead × δθ.
 pub(crate) fn stage_jacobian(
     tendons: &[Tendon],
     lam: f64,
@@ -302,50 +305,55 @@ pub(crate) fn stage_jacobian(
 ) -> (SMatrix<f64, 6, 9>, SMatrix<f64, 6, 3>) {
     let (t, chol, w) = (&solved.t, &solved.chol, &solved.loads.strain_rates);
     let (vs, us) = (w.fixed_rows::<3>(0).into_owned(), w.fixed_rows::<3>(3).into_owned());
-    // The directions: δθ, δn_b, δm_b (state, 9) and δf_e (3); their δv, δu, δn_b, δm_b, δf_e.
-    let mut dirs = [[Vector3::zeros(); 5]; 12];
-    for (j, dir) in dirs.iter_mut().enumerate() {
-        let e = Vector3::ith(j % 3, 1.0);
-        let (dth, dnb_in, dmb_in, dfe) = match j / 3 {
-            0 => (e, Vector3::zeros(), Vector3::zeros(), f_dead_b.cross(&e)),
-            1 => (Vector3::zeros(), e, Vector3::zeros(), Vector3::zeros()),
-            2 => (Vector3::zeros(), Vector3::zeros(), e, Vector3::zeros()),
-            _ => (Vector3::zeros(), Vector3::zeros(), Vector3::zeros(), e),
-        };
-        let dnb = st.n_b.cross(&dth) + dnb_in;
-        let dmb = st.m_b.cross(&dth) + dmb_in;
-        *dir = [dnb.component_div(&st.k_se), dmb.component_div(&st.k_bt), dnb, dmb, dfe];
-    }
-    // Σ [δ_x f_i; r̂_i δ_x f_i] per direction.
-    let mut sx = SMatrix::<f64, 6, 12>::zeros();
+    let uh = st.u.cross_matrix();
+    // ∂(Σ f_i; Σ r̂_i f_i)/∂(δv, δu) at fixed w: per tendon δṗ = δv − r̂ δu,
+    // δ(P y) = A δṗ with A = −(τ/|ṗ|²) [(h·y) I + h yᵀ] P̂ − (P y) hᵀ/|ṗ|, δc = û δṗ − hat(ṗ + r') δu,
+    // so δf = B δv − (B r̂ + P hat(ṗ + r')) δu with B = A + P û.
+    let mut s_vu = Matrix6::zeros();
     for l in active(tendons, lam, s, s_mid, st) {
         let y = l.c + vs - l.r.cross(&us);
         let py = l.p * y;
-        for (j, [dv, du, ..]) in dirs.iter().enumerate() {
-            let dpd = dv + du.cross(&l.r);
-            let dh = (dpd - l.h * l.h.dot(&dpd)) / l.len;
-            let dpy = -(dh * l.h.dot(&y) + l.h * dh.dot(&y)) * (l.tau / l.len) - py * (l.h.dot(&dpd) / l.len);
-            let dc = du.cross(&l.p_dot) + st.u.cross(&dpd) + du.cross(&l.r_s);
-            let dfi = dpy + l.p * dc;
-            let dli = l.r.cross(&dfi);
-            for k in 0..3 {
-                sx[(k, j)] += dfi[k];
-                sx[(k + 3, j)] += dli[k];
-            }
-        }
+        let proj = Matrix3::identity() - l.h * l.h.transpose();
+        let hy = Matrix3::from_diagonal_element(l.h.dot(&y)) + l.h * y.transpose();
+        let b = -(hy * proj) * (l.tau / (l.len * l.len)) - py * (l.h.transpose() / l.len) + l.p * uh;
+        let rh = l.r.cross_matrix();
+        let f_u = -(b * rh) - l.p * (l.p_dot + l.r_s).cross_matrix();
+        let mut blk = s_vu.fixed_view_mut::<3, 3>(0, 0);
+        blk += b;
+        let mut blk = s_vu.fixed_view_mut::<3, 3>(0, 3);
+        blk += f_u;
+        let mut blk = s_vu.fixed_view_mut::<3, 3>(3, 0);
+        blk += rh * b;
+        let mut blk = s_vu.fixed_view_mut::<3, 3>(3, 3);
+        blk += rh * f_u;
     }
+    // The columns δn_b, δm_b (δv = K_se⁻¹ δn_b, δu = K_bt⁻¹ δm_b) and δf_e (no direct part).
+    let (kse_inv, kbt_inv) = (st.k_se.map(|k| 1.0 / k), st.k_bt.map(|k| 1.0 / k));
+    let mut sx = SMatrix::<f64, 6, 9>::zeros();
+    sx.fixed_columns_mut::<3>(0).copy_from(&(s_vu.fixed_columns::<3>(0) * Matrix3::from_diagonal(&kse_inv)));
+    sx.fixed_columns_mut::<3>(3).copy_from(&(s_vu.fixed_columns::<3>(3) * Matrix3::from_diagonal(&kbt_inv)));
+    // ∂E/∂x = sx + the balance laws' own terms: δ(u × n_b) + δf_e and δ(u × m_b + v × n_b).
+    let (nh, mh) = (st.n_b.cross_matrix(), st.m_b.cross_matrix());
     let mut ex = sx;
-    for (j, [dv, du, dnb, dmb, dfe]) in dirs.iter().enumerate() {
-        let ev = st.u.cross(dnb) + du.cross(&st.n_b) + dfe;
-        let eu = st.u.cross(dmb) + du.cross(&st.m_b) + st.v.cross(dnb) + dv.cross(&st.n_b);
-        for k in 0..3 {
-            ex[(k, j)] += ev[k];
-            ex[(k + 3, j)] += eu[k];
-        }
-    }
+    let mut add = |r: usize, c: usize, m: Matrix3<f64>| {
+        let mut blk = ex.fixed_view_mut::<3, 3>(r, c);
+        blk += m;
+    };
+    add(0, 0, uh);
+    add(0, 3, -(nh * Matrix3::from_diagonal(&kbt_inv)));
+    add(0, 6, Matrix3::identity());
+    add(3, 0, st.v.cross_matrix() - nh * Matrix3::from_diagonal(&kse_inv));
+    add(3, 3, uh - mh * Matrix3::from_diagonal(&kbt_inv));
     let dw = -chol.solve(&ex);
     let out = sx + t * dw;
-    (out.fixed_columns::<9>(0).into_owned(), out.fixed_columns::<3>(9).into_owned())
+    let (jn, jm, je) = (out.fixed_columns::<3>(0), out.fixed_columns::<3>(3), out.fixed_columns::<3>(6));
+    // δθ turns n_b, m_b and the dead load: δn_b = n_b × δθ, δm_b = m_b × δθ, δf_e = f_dead × δθ.
+    let jth = jn * nh + jm * mh + je * f_dead_b.cross_matrix();
+    let mut x = SMatrix::<f64, 6, 9>::zeros();
+    x.fixed_columns_mut::<3>(0).copy_from(&jth);
+    x.fixed_columns_mut::<3>(3).copy_from(&jn);
+    x.fixed_columns_mut::<3>(6).copy_from(&jm);
+    (x, je.into_owned())
 }
 
 /// A tendon's world unit tangent t = R h at a state with strains v, u (T1), at arc length s.
