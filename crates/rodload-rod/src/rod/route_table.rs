@@ -16,8 +16,19 @@
 
 use nalgebra::Vector3;
 
-use super::tendon::Route;
 use crate::error::RodError;
+
+/// A tendon's position in the cross-section and its first two arc-length derivatives at one s
+/// (material frame): \[m\], \[1\], \[1/m\].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Route {
+    /// r(s).
+    pub r: Vector3<f64>,
+    /// r'(s).
+    pub r_s: Vector3<f64>,
+    /// r''(s).
+    pub r_ss: Vector3<f64>,
+}
 
 /// Fewest rows of a table (the not-a-knot spline through 4 rows is their cubic).
 pub const MIN_ROUTE_ROWS: usize = 4;

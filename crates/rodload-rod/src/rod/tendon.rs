@@ -26,6 +26,7 @@ use nalgebra::{Cholesky, Matrix3, Matrix6, SMatrix, U6, Vector3, Vector6};
 
 use std::sync::Arc;
 
+pub use super::route_table::Route;
 use super::route_table::RouteTable;
 use super::section::Rod;
 use super::state::RodState;
@@ -51,18 +52,6 @@ pub struct Tendon {
     /// A tabulated routing in place of the helix (offset, angle and rate are then unused, 0);
     /// `None`: the helix.
     pub table: Option<Arc<RouteTable>>,
-}
-
-/// A tendon's position in the cross-section and its first two arc-length derivatives at one s
-/// (material frame): \[m\], \[1\], \[1/m\].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Route {
-    /// r(s).
-    pub r: Vector3<f64>,
-    /// r'(s).
-    pub r_s: Vector3<f64>,
-    /// r''(s).
-    pub r_ss: Vector3<f64>,
 }
 
 impl Tendon {
