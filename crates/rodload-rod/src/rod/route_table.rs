@@ -203,7 +203,7 @@ mod tests {
                 assert!((r.r_s[c] - df(x)[c]).abs() < 1e-13, "r' at {x}");
                 assert!((r.r_ss[c] - ddf(x)[c]).abs() < 1e-11, "r'' at {x}");
             }
-            assert_eq!(r.r.z, 0.0);
+            assert!(r.r.z.to_bits() == 0, "z = {}", r.r.z);
         }
         // A non-polynomial table: continuity of r, r', r'' at an interior row.
         let rows: Vec<[f64; 3]> =
