@@ -277,3 +277,52 @@ fn route_keys_are_read_and_checked() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The command line with a `route_file`: `simulate` and `estimate` read it relative to the
+/// scenario, and both JSONs describe the tendon by its rows (`route`, no offset or angle).
+#[test]
+fn tabulated_tendon_through_the_command_line() {
+    let dir = std::env::temp_dir().join(format!("rodload-route-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let rows: Vec<String> = (0..10)
+        .map(|i| {
+            let s = 0.03 * i as f64;
+            format!("{s},{},{}", 0.008 * (1.0 - s), 0.002 * s)
+        })
+        .collect();
+    std::fs::write(dir.join("route.csv"), format!("s_m,x_m,y_m\n{}\n", rows.join("\n"))).expect("write");
+    let scenario = format!(
+        "{ROD}density_kg_m3 = 6450\n[[tendon]]\nroute_file = \"route.csv\"\ntension_n = 1.2\n\
+         [[point_load]]\ns_m = 0.2\nforce_n = [0.0, 0.1, 0.0]\n[observation]\npoints = 15\nnoise_sd_m = 5e-4\n"
+    );
+    std::fs::write(dir.join("robot.toml"), scenario).expect("write");
+    let run = |args: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_rodload")).args(args).output().expect("runs");
+        assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    };
+    let path = |f: &str| dir.join(f).to_string_lossy().into_owned();
+    run(&["simulate", &path("robot.toml"), "--out", &path("sim"), "--no-plot"]);
+    let points = path("sim/points.csv");
+    run(&[
+        "estimate",
+        "--rod",
+        &path("robot.toml"),
+        "--points",
+        &points,
+        "--model",
+        "dirac",
+        "--out",
+        &path("e.json"),
+        "--quiet",
+    ]);
+    for file in ["sim/truth.json", "e.json"] {
+        let doc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join(file)).expect("read")).expect("json");
+        let t = &doc["tendons"][0];
+        assert_eq!(t["route"].as_array().map(Vec::len), Some(10), "{file}: {t}");
+        assert!((t["route"][3][1].as_f64().unwrap_or(f64::NAN) - 0.008 * 0.91).abs() < 1e-15, "{file}: {t}");
+        assert!(t.get("offset_m").is_none() && t.get("angle_deg").is_none(), "{file}: {t}");
+        assert!(t["base_force_n"].is_array(), "{file}: {t}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
