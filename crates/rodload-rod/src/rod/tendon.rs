@@ -22,8 +22,12 @@
 //! (n_b = Rᵀn, m_b = Rᵀm, f_e the external distributed force in the body frame). Friction is
 //! not modelled: the tension is τ_i along the whole tendon.
 
-use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
+use nalgebra::{Cholesky, Matrix3, Matrix6, SMatrix, U6, Vector3, Vector6};
 
+use std::sync::Arc;
+
+pub use super::route_table::Route;
+use super::route_table::RouteTable;
 use super::section::Rod;
 use super::state::RodState;
 use crate::error::RodError;
@@ -31,8 +35,9 @@ use crate::error::RodError;
 /// Most tendons on one rod.
 pub const MAX_TENDONS: usize = 16;
 
-/// One tendon: a helical routing (straight when the angle rate is 0) at a constant offset.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One tendon: a helical routing (straight when the angle rate is 0) at a constant offset, or
+/// a tabulated routing r(s) ([`RouteTable`]).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Tendon {
     /// Distance ρ of the tendon from the centreline \[m\].
     pub offset_m: f64,
@@ -44,29 +49,49 @@ pub struct Tendon {
     pub tension_n: f64,
     /// Arc length ℓ where the tendon terminates (its disc) \[m\], in (0, L].
     pub end_s_m: f64,
-}
-
-/// A tendon's position in the cross-section and its first two arc-length derivatives at one s
-/// (material frame): \[m\], \[1\], \[1/m\].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Route {
-    /// r(s).
-    pub r: Vector3<f64>,
-    /// r'(s).
-    pub r_s: Vector3<f64>,
-    /// r''(s).
-    pub r_ss: Vector3<f64>,
+    /// A tabulated routing in place of the helix (offset, angle and rate are then unused, 0);
+    /// `None`: the helix.
+    pub table: Option<Arc<RouteTable>>,
 }
 
 impl Tendon {
     /// A straight tendon at `offset_m`, angle `angle_rad`, tension `tension_n`, ending at `end_s_m`.
     pub fn straight(offset_m: f64, angle_rad: f64, tension_n: f64, end_s_m: f64) -> Self {
-        Self { offset_m, angle_rad, angle_rate_rad_per_m: 0.0, tension_n, end_s_m }
+        Self::helix(offset_m, angle_rad, 0.0, tension_n, end_s_m)
     }
 
-    /// r(s) = ρ (cos θ, sin θ, 0), θ = θ0 + θ' s, and its derivatives.
+    /// A helical tendon, θ(s) = `angle_rad` + `angle_rate_rad_per_m` s at `offset_m`.
+    pub fn helix(offset_m: f64, angle_rad: f64, angle_rate_rad_per_m: f64, tension_n: f64, end_s_m: f64) -> Self {
+        Self { offset_m, angle_rad, angle_rate_rad_per_m, tension_n, end_s_m, table: None }
+    }
+
+    /// A tendon routed along `table`.
+    pub fn tabulated(table: RouteTable, tension_n: f64, end_s_m: f64) -> Self {
+        Self {
+            offset_m: 0.0,
+            angle_rad: 0.0,
+            angle_rate_rad_per_m: 0.0,
+            tension_n,
+            end_s_m,
+            table: Some(Arc::new(table)),
+        }
+    }
+
+    /// The largest distance from the centreline \[m\]: ρ, or the table's largest |r|.
+    pub fn largest_offset_m(&self) -> f64 {
+        match &self.table {
+            Some(t) => t.largest_offset_m(),
+            None => self.offset_m,
+        }
+    }
+
+    /// r(s) and its derivatives: the table's spline, or the helix's
+    /// r(s) = ρ (cos θ, sin θ, 0), θ = θ0 + θ' s.
     #[inline]
     pub fn route(&self, s: f64) -> Route {
+        if let Some(t) = &self.table {
+            return t.route(s);
+        }
         let th = self.angle_rad + self.angle_rate_rad_per_m * s;
         let (sn, cs) = th.sin_cos();
         let rho = self.offset_m;
@@ -94,6 +119,9 @@ impl Tendon {
         }
         if !(self.end_s_m.is_finite() && self.end_s_m > 0.0 && self.end_s_m <= length_m) {
             return Err(RodError::OutsideRod { name: "tendon.end_s_m", value: self.end_s_m, length_m });
+        }
+        if let Some(t) = &self.table {
+            t.check(self.end_s_m, length_m)?;
         }
         Ok(())
     }
@@ -212,31 +240,36 @@ fn system(t: &Matrix6<f64>, a: &Vector6<f64>, st: &StageState) -> (Matrix6<f64>,
     (m, d)
 }
 
-/// Solve (T5) at one stage and return the tendon loads, (f_T, l_T) = Σ [a_i; r̂_i a_i] +
-/// (M − diag K) w; `None` if no tendon is active or M is not positive definite (a tension
-/// beyond what the section can carry).
-pub(crate) fn stage_loads(
-    tendons: &[Tendon],
-    lam: f64,
-    s: f64,
-    s_mid: f64,
-    st: &StageState,
-) -> Option<StageTendonLoads> {
+/// The solved stage system (T5): the tendons' part of M, M's Cholesky factor and the loads;
+/// the stage Jacobian ([`stage_jacobian`]) reuses the factor.
+pub(crate) struct StageSolve {
+    t: Matrix6<f64>,
+    chol: Cholesky<f64, U6>,
+    /// The tendon loads and strain rates of the stage.
+    pub loads: StageTendonLoads,
+}
+
+/// Solve (T5) at one stage: the tendon loads, (f_T, l_T) = Σ [a_i; r̂_i a_i] + (M − diag K) w;
+/// `None` if no tendon is active or M is not positive definite (a tension beyond what the
+/// section can carry).
+pub(crate) fn stage_solve(tendons: &[Tendon], lam: f64, s: f64, s_mid: f64, st: &StageState) -> Option<StageSolve> {
     let (t, a) = tendon_blocks(tendons, lam, s, s_mid, st)?;
     let (m, d) = system(&t, &a, st);
-    let w = m.cholesky()?.solve(&d);
+    let chol = m.cholesky()?;
+    let w = chol.solve(&d);
     let fl = a + t * w;
-    Some(StageTendonLoads {
+    let loads = StageTendonLoads {
         force_b: fl.fixed_rows::<3>(0).into_owned(),
         moment_b: fl.fixed_rows::<3>(3).into_owned(),
         strain_rates: w,
-    })
+    };
+    Some(StageSolve { t, chol, loads })
 }
 
 /// The derivatives of the tendon loads at one stage: with respect to the state (δθ, δn_b, δm_b)
 /// as 6 × 9 (rows: δf_T, δl_T in the body frame; columns: δθ, then δn, δm in the **body** frame)
 /// and with respect to the external body-frame force f_e (6 × 3). `f_dead_b` is the dead part of
-/// f_e (λ Rᵀ f_global), which turns with δθ; `w` the stage's strain rates.
+/// f_e (λ Rᵀ f_global), which turns with δθ; `solved` the stage's system ([`stage_solve`]).
 ///
 /// Differentiating the residual E(w, x) = M w − d of (T5) at the solution gives
 /// δw = −M⁻¹ ∂E/∂x δx with ∂E/∂x δx built from δv = K_se⁻¹ δn_b, δu = K_bt⁻¹ δm_b and, per tendon,
@@ -246,7 +279,10 @@ pub(crate) fn stage_loads(
 /// δ(P y) = −(τ/|ṗ|) [δh (h·y) + h (δh·y)] − P y (h·δṗ)/|ṗ|,   δh = P̂ δṗ/|ṗ|
 /// δc = δu × ṗ + u × δṗ + δu × r'
 /// ```
-/// and then δ(f_T, l_T) = Σ [δ_x f_i; r̂_i δ_x f_i] + (M − diag K) δw.
+/// and then δ(f_T, l_T) = Σ [δ_x f_i; r̂_i δ_x f_i] + (M − diag K) δw. Assembled as matrices in
+/// the nine directions δn_b, δm_b, δf_e (one solve of M for their nine columns); the δθ columns
+/// are their combination, since δθ enters only through δn_b = n_b × δθ, δm_b = m_b × δθ and the
+/// turned dead load δf_e = f_dead × δθ.
 pub(crate) fn stage_jacobian(
     tendons: &[Tendon],
     lam: f64,
@@ -254,56 +290,59 @@ pub(crate) fn stage_jacobian(
     s_mid: f64,
     st: &StageState,
     f_dead_b: &Vector3<f64>,
-    w: &Vector6<f64>,
-) -> Option<(SMatrix<f64, 6, 9>, SMatrix<f64, 6, 3>)> {
-    let (t, a) = tendon_blocks(tendons, lam, s, s_mid, st)?;
-    let (m, _) = system(&t, &a, st);
-    let chol = m.cholesky()?;
+    solved: &StageSolve,
+) -> (SMatrix<f64, 6, 9>, SMatrix<f64, 6, 3>) {
+    let (t, chol, w) = (&solved.t, &solved.chol, &solved.loads.strain_rates);
     let (vs, us) = (w.fixed_rows::<3>(0).into_owned(), w.fixed_rows::<3>(3).into_owned());
-    // The directions: δθ, δn_b, δm_b (state, 9) and δf_e (3); their δv, δu, δn_b, δm_b, δf_e.
-    let mut dirs = [[Vector3::zeros(); 5]; 12];
-    for (j, dir) in dirs.iter_mut().enumerate() {
-        let e = Vector3::ith(j % 3, 1.0);
-        let (dth, dnb_in, dmb_in, dfe) = match j / 3 {
-            0 => (e, Vector3::zeros(), Vector3::zeros(), f_dead_b.cross(&e)),
-            1 => (Vector3::zeros(), e, Vector3::zeros(), Vector3::zeros()),
-            2 => (Vector3::zeros(), Vector3::zeros(), e, Vector3::zeros()),
-            _ => (Vector3::zeros(), Vector3::zeros(), Vector3::zeros(), e),
-        };
-        let dnb = st.n_b.cross(&dth) + dnb_in;
-        let dmb = st.m_b.cross(&dth) + dmb_in;
-        *dir = [dnb.component_div(&st.k_se), dmb.component_div(&st.k_bt), dnb, dmb, dfe];
-    }
-    // Σ [δ_x f_i; r̂_i δ_x f_i] per direction.
-    let mut sx = SMatrix::<f64, 6, 12>::zeros();
+    let uh = st.u.cross_matrix();
+    // ∂(Σ f_i; Σ r̂_i f_i)/∂(δv, δu) at fixed w: per tendon δṗ = δv − r̂ δu,
+    // δ(P y) = A δṗ with A = −(τ/|ṗ|²) [(h·y) I + h yᵀ] P̂ − (P y) hᵀ/|ṗ|, δc = û δṗ − hat(ṗ + r') δu,
+    // so δf = B δv − (B r̂ + P hat(ṗ + r')) δu with B = A + P û.
+    let mut s_vu = Matrix6::zeros();
     for l in active(tendons, lam, s, s_mid, st) {
         let y = l.c + vs - l.r.cross(&us);
         let py = l.p * y;
-        for (j, [dv, du, ..]) in dirs.iter().enumerate() {
-            let dpd = dv + du.cross(&l.r);
-            let dh = (dpd - l.h * l.h.dot(&dpd)) / l.len;
-            let dpy = -(dh * l.h.dot(&y) + l.h * dh.dot(&y)) * (l.tau / l.len) - py * (l.h.dot(&dpd) / l.len);
-            let dc = du.cross(&l.p_dot) + st.u.cross(&dpd) + du.cross(&l.r_s);
-            let dfi = dpy + l.p * dc;
-            let dli = l.r.cross(&dfi);
-            for k in 0..3 {
-                sx[(k, j)] += dfi[k];
-                sx[(k + 3, j)] += dli[k];
-            }
-        }
+        let proj = Matrix3::identity() - l.h * l.h.transpose();
+        let hy = Matrix3::from_diagonal_element(l.h.dot(&y)) + l.h * y.transpose();
+        let b = -(hy * proj) * (l.tau / (l.len * l.len)) - py * (l.h.transpose() / l.len) + l.p * uh;
+        let rh = l.r.cross_matrix();
+        let f_u = -(b * rh) - l.p * (l.p_dot + l.r_s).cross_matrix();
+        let mut blk = s_vu.fixed_view_mut::<3, 3>(0, 0);
+        blk += b;
+        let mut blk = s_vu.fixed_view_mut::<3, 3>(0, 3);
+        blk += f_u;
+        let mut blk = s_vu.fixed_view_mut::<3, 3>(3, 0);
+        blk += rh * b;
+        let mut blk = s_vu.fixed_view_mut::<3, 3>(3, 3);
+        blk += rh * f_u;
     }
+    // The columns δn_b, δm_b (δv = K_se⁻¹ δn_b, δu = K_bt⁻¹ δm_b) and δf_e (no direct part).
+    let (kse_inv, kbt_inv) = (st.k_se.map(|k| 1.0 / k), st.k_bt.map(|k| 1.0 / k));
+    let mut sx = SMatrix::<f64, 6, 9>::zeros();
+    sx.fixed_columns_mut::<3>(0).copy_from(&(s_vu.fixed_columns::<3>(0) * Matrix3::from_diagonal(&kse_inv)));
+    sx.fixed_columns_mut::<3>(3).copy_from(&(s_vu.fixed_columns::<3>(3) * Matrix3::from_diagonal(&kbt_inv)));
+    // ∂E/∂x = sx + the balance laws' own terms: δ(u × n_b) + δf_e and δ(u × m_b + v × n_b).
+    let (nh, mh) = (st.n_b.cross_matrix(), st.m_b.cross_matrix());
     let mut ex = sx;
-    for (j, [dv, du, dnb, dmb, dfe]) in dirs.iter().enumerate() {
-        let ev = st.u.cross(dnb) + du.cross(&st.n_b) + dfe;
-        let eu = st.u.cross(dmb) + du.cross(&st.m_b) + st.v.cross(dnb) + dv.cross(&st.n_b);
-        for k in 0..3 {
-            ex[(k, j)] += ev[k];
-            ex[(k + 3, j)] += eu[k];
-        }
-    }
+    let mut add = |r: usize, c: usize, m: Matrix3<f64>| {
+        let mut blk = ex.fixed_view_mut::<3, 3>(r, c);
+        blk += m;
+    };
+    add(0, 0, uh);
+    add(0, 3, -(nh * Matrix3::from_diagonal(&kbt_inv)));
+    add(0, 6, Matrix3::identity());
+    add(3, 0, st.v.cross_matrix() - nh * Matrix3::from_diagonal(&kse_inv));
+    add(3, 3, uh - mh * Matrix3::from_diagonal(&kbt_inv));
     let dw = -chol.solve(&ex);
     let out = sx + t * dw;
-    Some((out.fixed_columns::<9>(0).into_owned(), out.fixed_columns::<3>(9).into_owned()))
+    let (jn, jm, je) = (out.fixed_columns::<3>(0), out.fixed_columns::<3>(3), out.fixed_columns::<3>(6));
+    // δθ turns n_b, m_b and the dead load: δn_b = n_b × δθ, δm_b = m_b × δθ, δf_e = f_dead × δθ.
+    let jth = jn * nh + jm * mh + je * f_dead_b.cross_matrix();
+    let mut x = SMatrix::<f64, 6, 9>::zeros();
+    x.fixed_columns_mut::<3>(0).copy_from(&jth);
+    x.fixed_columns_mut::<3>(3).copy_from(&jn);
+    x.fixed_columns_mut::<3>(6).copy_from(&jm);
+    (x, je.into_owned())
 }
 
 /// A tendon's world unit tangent t = R h at a state with strains v, u (T1), at arc length s.
@@ -376,10 +415,7 @@ mod tests {
     }
 
     fn tendons() -> Vec<Tendon> {
-        vec![
-            Tendon { offset_m: 0.008, angle_rad: 0.3, angle_rate_rad_per_m: 4.0, tension_n: 2.0, end_s_m: 0.3 },
-            Tendon::straight(0.006, 2.0, 1.5, 0.3),
-        ]
+        vec![Tendon::helix(0.008, 0.3, 4.0, 2.0, 0.3), Tendon::straight(0.006, 2.0, 1.5, 0.3)]
     }
 
     /// The blocks of (T5): the solved strain rates satisfy the balance laws with the explicit
@@ -389,7 +425,7 @@ mod tests {
         let st = state();
         let ts = tendons();
         let (s, s_mid) = (0.1, 0.1);
-        let out = stage_loads(&ts, 1.0, s, s_mid, &st).expect("active");
+        let out = stage_solve(&ts, 1.0, s, s_mid, &st).expect("active").loads;
         let (vs, us) =
             (out.strain_rates.fixed_rows::<3>(0).into_owned(), out.strain_rates.fixed_rows::<3>(3).into_owned());
         let force = |vs: &Vector3<f64>, us: &Vector3<f64>| -> (Vector3<f64>, Vector3<f64>) {
@@ -427,16 +463,16 @@ mod tests {
         }
     }
 
-    /// (T6) against central differences of [`stage_loads`] in the body-frame state and f_e.
+    /// (T6) against central differences of [`stage_solve`] in the body-frame state and f_e.
     #[test]
     fn stage_jacobian_matches_central_differences() {
         let st = state();
         let ts = tendons();
         let f_dead = Vector3::new(0.05, -0.1, 0.2);
-        let w = stage_loads(&ts, 1.0, 0.1, 0.1, &st).expect("active").strain_rates;
-        let (jx, je) = stage_jacobian(&ts, 1.0, 0.1, 0.1, &st, &f_dead, &w).expect("active");
+        let solved = stage_solve(&ts, 1.0, 0.1, 0.1, &st).expect("active");
+        let (jx, je) = stage_jacobian(&ts, 1.0, 0.1, 0.1, &st, &f_dead, &solved);
         let eval = |st: &StageState| {
-            let o = stage_loads(&ts, 1.0, 0.1, 0.1, st).expect("active");
+            let o = stage_solve(&ts, 1.0, 0.1, 0.1, st).expect("active").loads;
             let mut x = Vector6::zeros();
             x.fixed_rows_mut::<3>(0).copy_from(&o.force_b);
             x.fixed_rows_mut::<3>(3).copy_from(&o.moment_b);
