@@ -230,7 +230,9 @@ impl Search<'_> {
             // No start of k forces reached a fit (few, noisy points: each start's solve failed,
             // or the scan left no place for another force, "no start to fit from"): the data
             // do not support k forces, as for a count the score test screens out.
-            Err(EstimateError::Solve(_) | EstimateError::BadOption { name: "terms", .. }) if counts.fits[k].is_none() => {
+            Err(EstimateError::Solve(_) | EstimateError::BadOption { name: "terms", .. })
+                if counts.fits[k].is_none() =>
+            {
                 counts.elapsed[k] += t_count.elapsed().as_secs_f64();
                 return Ok(None);
             }
