@@ -6,32 +6,12 @@
 //! - equilibrium: n(0) = Σ F_ext − Σ τ_i t_i(0) and the moment with the offsets (T9).
 
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+
+#[path = "support/tendon_robot.rs"]
+mod tendon_robot;
 use rodload::math::so3;
-use rodload::rod::{
-    self, BasePose, DistributedLoad, Frame, LoadSet, Material, PointLoad, Rod, RodState, Section, ShootingOptions,
-    Tendon, TipWrench, resultant,
-};
-
-/// The backbone: 0.27 m, 1 mm, nitinol-like (E = 60 GPa, G = 23 GPa, 6450 kg/m³).
-fn backbone() -> Rod {
-    Rod::new(
-        0.27,
-        Section::Circle { diameter_m: 1e-3 },
-        Material { youngs_modulus_pa: 60e9, shear_modulus_pa: 23e9, density_kg_m3: Some(6450.0) },
-        Vector3::zeros(),
-    )
-    .expect("rod")
-}
-
-fn solve(rod: &Rod, base: &BasePose, loads: &LoadSet, outputs: &[f64]) -> Vec<RodState> {
-    let opts = ShootingOptions::new(rod);
-    let sol = rod::solve_cantilever(rod, base, loads, &opts).expect("shooting");
-    rod::shooting::sample(rod, loads, opts.method, &sol.initial_state(base), outputs).expect("sample")
-}
-
-fn grid(l: f64, n: usize) -> Vec<f64> {
-    (0..=n).map(|i| l * i as f64 / n as f64).collect()
-}
+use rodload::rod::{self, BasePose, DistributedLoad, Frame, LoadSet, Tendon, TipWrench};
+use tendon_robot::{backbone, equilibrium_residuals, grid, point, solve, worst_jacobian_column};
 
 /// A straight frictionless tendon on a free rod. With N = n + τ t = 0 and M = m + (R r) × τ t = 0
 /// (no external load), n_b = −τ e_z and m_b = τ e_z × r solve every equation with constant
@@ -260,55 +240,18 @@ fn helical_tendon_matches_an_independent_integration() {
 /// between and at the discs (where they kink the tendons) and a tip wrench, on a tilted clamp.
 #[test]
 fn tendon_robot_is_in_equilibrium() {
-    let rod = backbone();
-    let l = rod.length_m;
-    let base = BasePose {
-        position_m: Vector3::new(0.01, -0.02, 0.005),
-        rotation: so3::euler_xyz_to_matrix(&Vector3::new(0.2, -0.4, 0.3)),
-    };
+    let l = backbone().length_m;
     let tendons = vec![Tendon::helix(0.008, 1.49, 3.0, 2.5, l), Tendon::straight(0.006, 3.6, 1.2, 0.6 * l)];
-    let pl = |s_m, f: [f64; 3], frame| PointLoad { s_m, force_n: Vector3::from(f), moment_nm: Vector3::zeros(), frame };
     let points = vec![
-        pl(0.1, [0.05, -0.02, 0.01], Frame::Global),
-        pl(0.6 * l, [0.0, 0.03, 0.0], Frame::Local),
-        pl(0.2, [-0.02, 0.0, 0.04], Frame::Global),
+        point(0.1, [0.05, -0.02, 0.01], Frame::Global),
+        point(0.6 * l, [0.0, 0.03, 0.0], Frame::Local),
+        point(0.2, [-0.02, 0.0, 0.04], Frame::Global),
     ];
-    let gravity = DistributedLoad::uniform(
-        0.0,
-        l,
-        Vector3::new(0.0, 0.0, -9.81 * rod.mass_per_length_kg_m().unwrap_or(0.0)),
-        Frame::Global,
-    );
-    let tip = TipWrench {
-        force_n: Vector3::new(0.01, 0.0, -0.02),
-        moment_nm: Vector3::new(0.0, 1e-4, 0.0),
-        frame: Frame::Global,
-    };
-    let loads =
-        LoadSet::new(l, points, vec![gravity], tip).expect("loads").with_tendons(l, tendons.clone()).expect("tendons");
-    let mut opts = ShootingOptions::new(&rod);
-    opts.method = rod::Method::rk4_steps(l, 400);
-    let sol = rod::solve_cantilever(&rod, &base, &loads, &opts).expect("shooting");
-    let y0 = sol.initial_state(&base);
-    let st0 = RodState::from_y(0.0, &y0);
-    let applied = resultant::applied_loads(&rod, &loads, opts.method, &y0).expect("applied");
-    let (mut f_ext, mut m_ext) = (applied.total_force_n(), applied.total_moment_about_nm(&base.position_m));
-    let k = rod.stiffness();
-    let v = (st0.r.transpose() * st0.n_n).component_mul(&k.k_se_inv) + Vector3::z();
-    let u = (st0.r.transpose() * st0.m_nm).component_mul(&k.k_bt_inv);
-    for t in &tendons {
-        let rt = t.route(0.0);
-        let pd = v + u.cross(&rt.r) + rt.r_s;
-        let pull = -t.tension_n * (st0.r * pd.normalize());
-        f_ext += pull;
-        m_ext += (st0.r * rt.r).cross(&pull);
-    }
-    let scale = 2.5 + 1.2;
-    let (rn, rm) = ((st0.n_n - f_ext).norm() / scale, (st0.m_nm - m_ext).norm() / (scale * l));
+    let (rn, rm, without_pulls) = equilibrium_residuals(&tendons, points, 2.5 + 1.2);
     eprintln!("equilibrium residual: force {rn:.2e}, moment {rm:.2e} (of τ, τ L)");
     assert!(rn < 1e-9 && rm < 1e-9, "force {rn:e}, moment {rm:e}");
     // The tendons matter: without their pull the balance is off by about τ.
-    assert!((st0.n_n - applied.total_force_n()).norm() > 0.5);
+    assert!(without_pulls > 0.5);
 }
 
 /// The shooting Jacobian ∂c/∂z with tendons (the stage system's linearisation T6, the
@@ -323,36 +266,23 @@ fn shooting_jacobian_with_tendons_matches_central_differences() {
     let base =
         BasePose { position_m: Vector3::zeros(), rotation: so3::euler_xyz_to_matrix(&Vector3::new(0.2, -0.4, 0.3)) };
     let tendons = vec![Tendon::helix(0.008, 1.49, 3.0, 2.5, l), Tendon::straight(0.006, 3.6, 1.2, 0.6 * l)];
-    let pl = |s_m, f: [f64; 3], frame| PointLoad { s_m, force_n: Vector3::from(f), moment_nm: Vector3::zeros(), frame };
     let gravity = DistributedLoad::uniform(0.0, l, Vector3::new(0.0, -0.05, 0.0), Frame::Global);
     let cases = [
         ("tendons alone", vec![], vec![]),
         ("with gravity", vec![], vec![gravity]),
         (
             "with point loads",
-            vec![pl(0.1, [0.05, -0.02, 0.01], Frame::Global), pl(0.6 * l, [0.0, 0.03, 0.0], Frame::Local)],
+            vec![point(0.1, [0.05, -0.02, 0.01], Frame::Global), point(0.6 * l, [0.0, 0.03, 0.0], Frame::Local)],
             vec![],
         ),
     ];
-    let method = rod::Method::rk4_steps(l, 400);
     for (name, points, distributed) in cases {
         let loads = LoadSet::new(l, points, distributed, TipWrench::default())
             .expect("loads")
             .with_tendons(l, tendons.clone())
             .expect("tendons");
         let z = rod::shooting::Vec6::new(0.1, -0.2, -3.5, 0.004, -0.01, 0.002);
-        let (_, jac) = rod::shooting::tip_residual_and_jacobian(&rod, &base, &loads, method, &z).expect("jacobian");
-        let mut worst: f64 = 0.0;
-        for j in 0..6 {
-            let h = 1e-6 * (1.0 + z[j].abs()) * if j < 3 { 1.0 } else { 0.01 };
-            let (mut zp, mut zm) = (z, z);
-            zp[j] += h;
-            zm[j] -= h;
-            let cp = rod::shooting::tip_residual(&rod, &base, &loads, method, &zp).expect("c");
-            let cm = rod::shooting::tip_residual(&rod, &base, &loads, method, &zm).expect("c");
-            let fd = (cp - cm) / (2.0 * h);
-            worst = worst.max((fd - jac.column(j)).norm() / jac.column(j).norm());
-        }
+        let worst = worst_jacobian_column(&rod, &base, &loads, &z);
         eprintln!("{name}: worst column of ∂c/∂z against central differences {worst:.2e}");
         assert!(worst < 1e-6, "{name}: {worst:e}");
     }
