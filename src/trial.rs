@@ -106,7 +106,7 @@ pub struct Trial {
     pub fitted: Fitted,
     /// True point loads (contacts and point loads), by arc length.
     pub truth: Vec<PointForce>,
-    /// Each true load's part normal to the true rod at its place \[N\] ([`normal_parts`]).
+    /// Each true load's part normal to the true rod at its place \[N\] (`normal_parts`: |F − t (t · F)|).
     pub truth_normal_n: Vec<Option<f64>>,
     /// Estimated forces by arc length: the point forces, or the highest Fourier peaks (as many
     /// as true loads) with their lobe integrals.

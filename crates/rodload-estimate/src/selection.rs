@@ -427,9 +427,9 @@ mod tests {
         }
         let known = NoiseEstimate::known(1e-3, false, 11);
         assert!(known.is_known() && known.usable());
-        assert_eq!(known.components_per_point(), 2.0);
+        assert!((known.components_per_point() - 2.0).abs() < 1e-15);
         assert!((known.rms_m() - 1e-3 * 2f64.sqrt()).abs() < 1e-18);
-        assert_eq!(NoiseEstimate::known(1e-3, true, 11).components_per_point(), 1.0);
+        assert!((NoiseEstimate::known(1e-3, true, 11).components_per_point() - 1.0).abs() < 1e-15);
     }
 
     /// White residuals are flagged at about the nominal 1 % (at most 8 of 300 draws: the

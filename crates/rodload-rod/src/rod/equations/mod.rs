@@ -285,7 +285,7 @@ impl<'a> RodOde<'a> {
         self.derivative_with_tendon_stage(at, lf, y, dy).0
     }
 
-    /// [`RodOde::derivative_with_tendons`], also returning the stage's solved system (T5) for
+    /// `RodOde::derivative_with_tendons`, also returning the stage's solved system (T5) for
     /// the tangent ([`RodOde::add_tendon_tangents_at`]); `None` where no tendon acts.
     #[inline]
     pub fn derivative_with_tendon_stage(
