@@ -106,7 +106,7 @@ pub struct Trial {
     pub fitted: Fitted,
     /// True point loads (contacts and point loads), by arc length.
     pub truth: Vec<PointForce>,
-    /// Each true load's part normal to the true rod at its place \[N\] (`normal_parts`: |F − t (t · F)|).
+    /// Each true load's part normal to the true rod at its place \[N\] ([`normal_parts`]).
     pub truth_normal_n: Vec<Option<f64>>,
     /// Estimated forces by arc length: the point forces, or the highest Fourier peaks (as many
     /// as true loads) with their lobe integrals.
@@ -227,7 +227,7 @@ pub fn run(
 /// Each true load's part normal to the true rod at its place, |F − t (t · F)| \[N\]: what the
 /// point-force model (forces normal to the rod, eq. 8) estimates. None where the true rod
 /// cannot be sampled there.
-fn normal_parts(scenario: &Scenario, gt: &GroundTruth, truth: &[PointForce]) -> Vec<Option<f64>> {
+pub fn normal_parts(scenario: &Scenario, gt: &GroundTruth, truth: &[PointForce]) -> Vec<Option<f64>> {
     let y0 = gt.solution.initial_state(&scenario.base);
     let s: Vec<f64> = truth.iter().map(|f| f.s_m).collect();
     match crate::rod::shooting::sample(&scenario.rod, &gt.loads, scenario.solver.method, &y0, &s) {

@@ -18,6 +18,18 @@ fn scenario(rel: &str) -> Scenario {
     Scenario::from_path(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
+/// The scenario's observation at `seed`: its points with the noise estimated, the same told
+/// the noise they were drawn with, and that noise's sd \[m\].
+fn observed(sc: &Scenario, gt: &truth::GroundTruth, seed: u64) -> (ObservedPoints, ObservedPoints, f64) {
+    let mut spec = sc.observation;
+    spec.seed = seed;
+    let obs = truth::observe(sc, gt, &spec).expect("observes");
+    let l = sc.rod.length_m;
+    let untold = ObservedPoints::new(obs.points_m, l, "points").expect("points");
+    let told = untold.clone().with_noise_sd_m(spec.noise_sd_m, l, "points").expect("told");
+    (untold, told, spec.noise_sd_m)
+}
+
 /// Where the noise estimate is good (134 points of a paper case, 0.08 mm), telling the true
 /// noise changes nothing that matters: the same count, the loads within 0.25 σ, their σ within
 /// the estimate's own scatter (the ratio of the told to the estimated σ within 25 %).
@@ -25,18 +37,13 @@ fn scenario(rel: &str) -> Scenario {
 fn a_known_noise_agrees_with_a_good_estimate() {
     let sc = scenario("paper/table1_test01.toml");
     let gt = truth::solve(&sc).expect("solves");
-    let l = sc.rod.length_m;
     let estimator = Estimator::from_setup(sc.fit_setup(false).expect("setup"));
     for seed in 1..=3u64 {
-        let mut spec = sc.observation;
-        spec.seed = seed;
-        let obs = truth::observe(&sc, &gt, &spec).expect("observes");
-        let untold = ObservedPoints::new(obs.points_m.clone(), l, "points").expect("points");
-        let told = untold.clone().with_noise_sd_m(spec.noise_sd_m, l, "points").expect("told");
+        let (untold, told, sd) = observed(&sc, &gt, seed);
         let a = estimator.estimate_observed(untold, &Model::dirac()).expect("estimates");
         let b = estimator.estimate_observed(told, &Model::dirac()).expect("estimates");
         assert_eq!(a.terms, b.terms, "seed {seed}: the count");
-        assert!((b.noise_rms_m - spec.noise_sd_m * 2f64.sqrt()).abs() < 1e-15, "the told noise is reported");
+        assert!((b.noise_rms_m - sd * 2f64.sqrt()).abs() < 1e-15, "the told noise is reported");
         for (la, lb) in a.loads.iter().zip(&b.loads) {
             let (sa, sb) = (la.s_sd_m.expect("σ_s"), lb.s_sd_m.expect("σ_s"));
             let (fa, fb) = (la.magnitude_sd_n.expect("σ_F"), lb.magnitude_sd_n.expect("σ_F"));
@@ -57,21 +64,16 @@ fn a_known_noise_agrees_with_a_good_estimate() {
 fn a_known_noise_finds_the_loads_few_points_hide() {
     let sc = scenario("tendon/slack_two_weights.toml");
     let gt = truth::solve(&sc).expect("solves");
-    let l = sc.rod.length_m;
     let estimator = Estimator::from_setup(sc.fit_setup(false).expect("setup"));
     let mut untold_none = 0;
     for seed in 1..=6u64 {
-        let mut spec = sc.observation;
-        spec.seed = seed;
-        let obs = truth::observe(&sc, &gt, &spec).expect("observes");
-        let untold = ObservedPoints::new(obs.points_m.clone(), l, "points").expect("points");
-        let told = untold.clone().with_noise_sd_m(spec.noise_sd_m, l, "points").expect("told");
+        let (untold, told, sd) = observed(&sc, &gt, seed);
         let noise = untold.noise();
         // At most 2 × 0.38 × 0.95 × 7 of the 7 fourth differences of 11 points (noise.rs).
         assert!(noise.dof <= 5.06, "seed {seed}: {} dof from 11 points", noise.dof);
         let a = estimator.estimate_observed(untold, &Model::dirac()).expect("estimates");
         let b = estimator.estimate_observed(told.clone(), &Model::dirac()).expect("estimates");
-        let true_rms_m = spec.noise_sd_m * 2f64.sqrt();
+        let true_rms_m = sd * 2f64.sqrt();
         eprintln!(
             "seed {seed}: untold {} loads, RMS {:.2} mm (noise taken for {:.2} mm, {:.1} dof), adequate {}; told {} loads, RMS {:.2} mm",
             a.terms,

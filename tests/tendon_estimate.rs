@@ -8,7 +8,7 @@ use std::path::Path;
 
 use rodload::rod::LoadSet;
 use rodload::scenario::Scenario;
-use rodload::trial::truth_forces;
+use rodload::trial::{normal_parts, truth_forces};
 use rodload::truth;
 use rodload_estimate::{Estimator, Model};
 
@@ -27,10 +27,7 @@ fn known_tendon_recovers_the_external_force() {
     let s_true = truth_loads[0].s_m;
     // The point-force model fits forces normal to the rod: compare with the true force's part
     // normal to the rod there.
-    let y0 = gt.solution.initial_state(&sc.base);
-    let at = rodload::rod::shooting::sample(&sc.rod, &gt.loads, sc.solver.method, &y0, &[s_true]).expect("sample");
-    let tangent = at[0].r.column(2).into_owned();
-    let f_true = (truth_loads[0].force_n - tangent * tangent.dot(&truth_loads[0].force_n)).norm();
+    let f_true = normal_parts(&sc, &gt, &truth_loads)[0].expect("the true rod sampled");
     let setup = sc.fit_setup(false).expect("setup");
     assert_eq!(setup.known.tendons().len(), 1);
     assert_eq!(setup.known.point_loads().len(), 10, "the discs' weights are known");
@@ -100,11 +97,7 @@ fn tendon_scenarios_are_estimated_at_their_loads() {
         let gt = truth::solve(&sc).expect("solves");
         let t = truth_forces(&gt);
         assert_eq!(t.len(), 1, "{rel}");
-        let y0 = gt.solution.initial_state(&sc.base);
-        let at =
-            rodload::rod::shooting::sample(&sc.rod, &gt.loads, sc.solver.method, &y0, &[t[0].s_m]).expect("sample");
-        let tangent = at[0].r.column(2).into_owned();
-        let normal = (t[0].force_n - tangent * tangent.dot(&t[0].force_n)).norm();
+        let normal = normal_parts(&sc, &gt, &t)[0].expect("the true rod sampled");
         let e = Estimator::from_setup(sc.fit_setup(false).expect("setup"))
             .estimate(&gt.observation.points_m, &Model::dirac())
             .expect("estimates");

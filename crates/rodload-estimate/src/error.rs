@@ -49,6 +49,13 @@ pub enum EstimateError {
         /// Their largest deviation from the chord \[m\].
         deviation_m: f64,
     },
+    /// No start of `forces` point forces was tried: the search found no place for one more
+    /// (few, noisy points). The sequential procedure then keeps the count below.
+    #[error("invalid `terms` = {forces}: no start to fit from")]
+    NoStart {
+        /// The number of point forces asked for.
+        forces: usize,
+    },
     /// The forward model failed at the initial guess.
     #[error(transparent)]
     Solve(#[from] SolveError),

@@ -186,11 +186,7 @@ impl Best {
         match (&self.fit, &self.err) {
             (Some(b), _) => Ok(b.clone()),
             (None, Some(e)) => Err(e.clone().into()),
-            (None, None) => Err(EstimateError::BadOption {
-                name: "terms",
-                value: n.to_string(),
-                reason: "no start to fit from".into(),
-            }),
+            (None, None) => Err(EstimateError::NoStart { forces: n }),
         }
     }
 }

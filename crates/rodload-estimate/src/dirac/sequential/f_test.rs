@@ -228,11 +228,9 @@ impl Search<'_> {
         let fit = match fit_count(self.problem, k, origin, self.tests.good_enough_m(k), &count_opts, count) {
             Ok(fit) => fit,
             // No start of k forces reached a fit (few, noisy points: each start's solve failed,
-            // or the scan left no place for another force, "no start to fit from"): the data
-            // do not support k forces, as for a count the score test screens out.
-            Err(EstimateError::Solve(_) | EstimateError::BadOption { name: "terms", .. })
-                if counts.fits[k].is_none() =>
-            {
+            // or the scan left no place for another force): the data do not support k forces,
+            // as for a count the score test screens out.
+            Err(EstimateError::Solve(_) | EstimateError::NoStart { .. }) if counts.fits[k].is_none() => {
                 counts.elapsed[k] += t_count.elapsed().as_secs_f64();
                 return Ok(None);
             }
