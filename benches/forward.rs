@@ -74,7 +74,7 @@ fn fourier_tangent(c: &mut Criterion) {
     group.bench_function("step_propagators", |b| {
         b.iter(|| {
             let mut t = DynTangent { y: y0, d: d0.clone() };
-            propagate::integrate(&ode, max_step_m, &mut t, 0.0, l, black_box(&outputs), |_, _, _, _| {}).unwrap();
+            propagate::integrate(&ode, (max_step_m, 1), &mut t, 0.0, l, black_box(&outputs), |_, _, _, _| {}).unwrap();
             black_box(t.d[(0, ncol - 1)])
         })
     });

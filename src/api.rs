@@ -16,8 +16,8 @@ use nalgebra::Vector3;
 use crate::cli::{EstimateArgs, ModelArg, Terms, TrackArgs};
 use crate::estimate::{
     CountRule, DEFAULT_ALPHA, DEFAULT_WARM_ITERATIONS, DiracCount, Estimator, FitProblem, FittedModel, FourierOrder,
-    FourierPenalty, LmOptions, Model, Motion, ObservedPoints, Outcome, Probe, REPORTED_PEAKS, Smoothing, TrackOptions,
-    Tracker, default_fourier_order, default_tolerance_m, probe,
+    FourierPenalty, LmOptions, Model, Motion, ObservedPoints, Outcome, Probe, REPORTED_PEAKS, Smoothing, StepReport,
+    Steps, TrackOptions, Tracker, default_fourier_order, default_tolerance_m, probe, steps,
 };
 use crate::output;
 use crate::scenario::Scenario;
@@ -39,8 +39,8 @@ pub struct EstimateOptions {
     pub max_terms: usize,
     /// `--keep-out-m` \[m\].
     pub keep_out_m: Option<f64>,
-    /// `--steps`.
-    pub steps: usize,
+    /// `--steps` (`auto`, or a fixed count).
+    pub steps: Steps,
     /// `--known-tip`.
     pub known_tip: bool,
     /// `--roughness-tau`.
@@ -65,7 +65,7 @@ impl Default for EstimateOptions {
             known_base: false,
             max_terms: 6,
             keep_out_m: None,
-            steps: 100,
+            steps: Steps::Auto,
             known_tip: false,
             roughness_tau: FourierPenalty::DEFAULT.tau,
             sparsity: FourierPenalty::DEFAULT.rho,
@@ -100,7 +100,11 @@ impl From<&EstimateArgs> for EstimateOptions {
 /// Check the options that need neither rod nor points (sizes, α).
 pub fn check_options(o: &EstimateOptions) -> anyhow::Result<()> {
     let fixed = o.terms.and_then(Terms::count);
-    crate::limits::check_estimate(o.model == ModelArg::Fourier, fixed, o.max_terms, o.steps)?;
+    let steps = match o.steps {
+        Steps::Fixed(n) => Some(n),
+        Steps::Auto => None,
+    };
+    crate::limits::check_estimate(o.model == ModelArg::Fourier, fixed, o.max_terms, steps)?;
     // Checked for every model, as every flag is (Fourier ignores it, but 7 is a typo either way).
     crate::trial::check_alpha("`--alpha`", o.alpha)?;
     Ok(())
@@ -153,7 +157,7 @@ pub fn problem(
     let known_base = setup.base_known || o.known_base;
     let estimator = Estimator::from_setup(setup).known_base(known_base);
     observed.check_shape(origin, l, estimator.free_straight_rod(), o.tol_m.is_some())?;
-    let mut estimator = estimator.steps(o.steps)?;
+    let mut estimator = estimator.step_rule(o.steps)?;
     if let Some(k) = o.keep_out_m {
         estimator = estimator.keep_out_m(k)?;
     }
@@ -233,6 +237,8 @@ pub struct EstimateRun {
     pub probe: Option<Probe>,
     /// The solver options used.
     pub lm: LmOptions,
+    /// The step count and the discretisation error of the fit (JSON `integration`).
+    pub integration: StepReport,
     /// The fitted rod's n(s), m(s) and bending stress (the JSON's `profile`), or why the
     /// integration failed.
     pub profile: Result<output::Profile, String>,
@@ -242,7 +248,7 @@ pub struct EstimateRun {
 pub fn solve(problem: FitProblem, request: &Model, o: &EstimateOptions) -> anyhow::Result<EstimateRun> {
     let lm = LmOptions::default();
     let noise_rms_m = problem.observed.noise().rms_m();
-    let outcome = Outcome::of(&problem, request, &lm, REPORTED_PEAKS)?;
+    let (problem, outcome, integration) = steps::estimate(&problem, request, &lm, REPORTED_PEAKS, o.steps)?;
     let probe = match &outcome.estimate {
         FittedModel::Dirac(d) if o.probe => {
             let tol = d.seq.tolerance_m.unwrap_or_else(|| default_tolerance_m(&problem.observed));
@@ -260,7 +266,7 @@ pub fn solve(problem: FitProblem, request: &Model, o: &EstimateOptions) -> anyho
         }
     }
     .map_err(|e| e.to_string());
-    Ok(EstimateRun { problem, outcome, noise_rms_m, probe, lm, profile })
+    Ok(EstimateRun { problem, outcome, noise_rms_m, probe, lm, integration, profile })
 }
 
 impl EstimateRun {
@@ -288,6 +294,7 @@ impl EstimateRun {
                 noise_rms_m,
                 elapsed_s,
                 profile,
+                integration: Some(&self.integration),
                 lean,
             }),
             FittedModel::Dirac(d) => output::estimate_json(&output::EstimateSummary {
@@ -306,6 +313,7 @@ impl EstimateRun {
                 selection,
                 noise_correlation: d.seq.noise_correlation.as_ref(),
                 profile,
+                integration: Some(&self.integration),
             }),
         }
     }
@@ -421,7 +429,7 @@ impl From<&TrackArgs> for TrackerOptions {
 pub fn track_model(o: &TrackerOptions) -> anyhow::Result<Model> {
     crate::trial::check_alpha("`--alpha`", o.alpha)?;
     let count = o.terms.and_then(Terms::count);
-    crate::limits::check_estimate(o.model == ModelArg::Fourier, count, o.max_terms, o.steps)?;
+    crate::limits::check_estimate(o.model == ModelArg::Fourier, count, o.max_terms, Some(o.steps))?;
     let rule = CountRule::FTest { alpha: o.alpha };
     let dirac = count.map_or(DiracCount::Select { rule, max_forces: o.max_terms }, DiracCount::Fixed);
     let fourier = count.map_or(FourierOrder::Default, FourierOrder::Fixed);

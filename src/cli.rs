@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
-use crate::estimate::FourierPenalty;
+use crate::estimate::{FourierPenalty, Steps};
 use crate::sweep::grid::{DiracRule, Shard, SweepModel};
 
 /// Load models of `estimate`.
@@ -46,6 +46,14 @@ fn parse_terms(s: &str) -> Result<Terms, String> {
         return Ok(Terms::Auto);
     }
     s.parse::<usize>().map(Terms::Count).map_err(|e| format!("`{s}` is neither `auto` nor a count ({e})"))
+}
+
+/// Parse `--steps`: `auto` or a count.
+fn parse_steps(s: &str) -> Result<Steps, String> {
+    if s.eq_ignore_ascii_case("auto") {
+        return Ok(Steps::Auto);
+    }
+    s.parse::<usize>().map(Steps::Fixed).map_err(|e| format!("`{s}` is neither `auto` nor a step count ({e})"))
 }
 
 /// Physics engines of `simulate`, `run` and `sweep` (override the scenario's `[engine] kind`).
@@ -209,9 +217,11 @@ pub struct EstimateArgs {
     /// to zero there [m]; default 5% of L; 0 switches both off.
     #[arg(long)]
     pub keep_out_m: Option<f64>,
-    /// RK4 steps of the fit's forward model.
-    #[arg(long, default_value_t = 100)]
-    pub steps: usize,
+    /// RK4 steps of the fit's forward model: `auto` (the coarsest whose discretisation error
+    /// moves no estimate by more than 1 % of its σ, checked by step halving; JSON
+    /// `integration`; docs/numerics.md) or a count (≥ 10).
+    #[arg(long, default_value = "auto", value_parser = parse_steps)]
+    pub steps: Steps,
     /// Treat the file's [tip] wrench as known (default: a free tip).
     #[arg(long)]
     pub known_tip: bool,

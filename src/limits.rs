@@ -165,7 +165,12 @@ pub fn check_coordinates(what: &str, points_m: &[nalgebra::Vector3<f64>]) -> any
 }
 
 /// The size flags of `rodload estimate`, checked before anything is read.
-pub fn check_estimate(fourier: bool, terms: Option<usize>, max_terms: usize, steps: usize) -> anyhow::Result<()> {
+pub fn check_estimate(
+    fourier: bool,
+    terms: Option<usize>,
+    max_terms: usize,
+    steps: Option<usize>,
+) -> anyhow::Result<()> {
     match (fourier, terms) {
         (true, Some(n)) => check_fourier_order("--terms", n)?,
         (false, Some(n)) => check_point_forces("--terms", n)?,
@@ -174,7 +179,7 @@ pub fn check_estimate(fourier: bool, terms: Option<usize>, max_terms: usize, ste
     if !fourier {
         check_point_forces("--max-terms", max_terms)?;
     }
-    check_steps("--steps", steps)
+    steps.map_or(Ok(()), |n| check_steps("--steps", n))
 }
 
 #[cfg(test)]

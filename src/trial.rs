@@ -7,8 +7,8 @@ use nalgebra::Vector3;
 
 use crate::estimate::{
     Adequacy, Candidate, Conditioning, CountRule, DEFAULT_ALPHA, DiracCount, FitProblem, FittedModel, FourierFit,
-    FourierOrder, FourierPenalty, LmOptions, LoadUncertainty, Model, ObservedPoints, Outcome, Selection, Sequential,
-    Termination,
+    FourierOrder, FourierPenalty, LmOptions, LoadUncertainty, Model, ObservedPoints, Selection, Sequential, Steps,
+    Termination, steps,
 };
 use crate::metrics::{self, PointForce, Score};
 use crate::observe::Observation;
@@ -18,7 +18,8 @@ use crate::truth::GroundTruth;
 /// Fraction of the rod length kept clear of point forces near the clamp (the Fourier clamp
 /// prior acts there too).
 pub const KEEP_OUT_FRACTION: f64 = 0.05;
-/// RK4 steps of the fit's forward model.
+/// RK4 steps of the fit problem as [`fit_problem`] builds it; a trial's own fit chooses its
+/// count ([`Steps::Auto`], as `rodload estimate` does).
 pub const FIT_STEPS: usize = 100;
 
 /// The load model of a trial.
@@ -255,7 +256,8 @@ pub fn run_told(
     let truth_normal_n = normal_parts(scenario, gt, &truth);
     let t0 = Instant::now();
     let problem = observed_problem(scenario, observation, told)?;
-    let outcome = Outcome::of(&problem, &model.request(), &LmOptions::default(), truth.len())?;
+    let (problem, outcome, _) =
+        steps::estimate(&problem, &model.request(), &LmOptions::default(), truth.len(), Steps::Auto)?;
     let selection = outcome.selection;
     let (fitted, estimate, resultant_n, tolerance_m, unc, adequacy, candidate) = match outcome.estimate {
         FittedModel::Dirac(d) => {

@@ -164,7 +164,7 @@ fn fourier_propagator_matches_the_stagewise_tangent_integration() {
     .unwrap();
     let mut seen: Vec<(state::Y, Cols)> = Vec::new();
     let mut tp = DynTangent { y: y0, d: d0 };
-    propagate::integrate(&ode, max_step_m, &mut tp, 0.0, l, &outputs, |_, _, ys, ds| seen.push((*ys, ds.clone())))
+    propagate::integrate(&ode, (max_step_m, 1), &mut tp, 0.0, l, &outputs, |_, _, ys, ds| seen.push((*ys, ds.clone())))
         .unwrap();
     assert_eq!(seen.len(), outputs.len());
     seen.push((tp.y, tp.d));

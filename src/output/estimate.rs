@@ -129,6 +129,9 @@ pub(super) struct FitHeaderJson {
     pub(super) selection: Option<crate::estimate::Selection>,
     /// What of the input the fit used: the rows dropped as outliers, the arc covered.
     pub(super) observed: Option<ObservedJson>,
+    /// The fit's RK4 step count and discretisation error (`estimate::steps`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) integration: Option<crate::estimate::StepReport>,
 }
 
 /// `observed` of an estimate's JSON (`estimate::observed::ObservedPoints`).
@@ -232,6 +235,7 @@ impl FitHeaderJson {
             adequacy,
             selection: None,
             observed: None,
+            integration: None,
         }
     }
 }
@@ -451,6 +455,8 @@ pub struct EstimateSummary<'a> {
     pub noise_correlation: Option<&'a crate::estimate::CorrelatedNoise>,
     /// The fitted rod's internal loads, if computed.
     pub profile: Option<&'a super::Profile>,
+    /// The step count and discretisation error of the fit.
+    pub integration: Option<&'a crate::estimate::StepReport>,
 }
 
 /// The JSON text of an estimate.
@@ -466,6 +472,7 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
         FitHeaderJson::new("dirac", fit.forces.len(), &fit.report, e.converged, e.elapsed_s, e.noise_rms_m, e.adequacy);
     header.selection = e.selection.cloned();
     header.observed = Some(ObservedJson::of(e.problem));
+    header.integration = e.integration.copied();
     let doc = EstimateJson {
         header,
         tolerance_m: e.tolerance_m,

@@ -86,6 +86,8 @@ pub struct FourierSummary<'a> {
     pub elapsed_s: f64,
     /// The fitted rod's internal loads, if computed.
     pub profile: Option<&'a super::Profile>,
+    /// The step count and discretisation error of the fit.
+    pub integration: Option<&'a crate::estimate::StepReport>,
     /// Leave out the sampled distribution (the lean text the Python bindings read their
     /// attributes from; the CLI's JSON always has it).
     pub lean: bool,
@@ -118,6 +120,7 @@ pub fn fourier_json(e: &FourierSummary) -> Result<String, serde_json::Error> {
         FitHeaderJson::new("fourier", fit.layout.order(), &fit.report, converged, elapsed_s, noise_rms_m, adequacy);
     header.selection = e.selection.cloned();
     header.observed = Some(super::estimate::ObservedJson::of(problem));
+    header.integration = e.integration.copied();
     let doc = FourierJson {
         header,
         roughness_tau: penalty.tau,

@@ -471,7 +471,7 @@ fn distributed_json(scenario: &Scenario, truth: &GroundTruth) -> Vec<Distributed
 /// `solver`: the integrator and the Newton solve of the Cosserat truth.
 fn solver_json(scenario: &Scenario, truth: &GroundTruth) -> SolverJson {
     let (method, max_step_m, tolerance) = match scenario.solver.method {
-        Method::Rk4 { max_step_m } => ("rk4", Some(max_step_m), None),
+        Method::Rk4 { max_step_m } | Method::Rk4Split { max_step_m, .. } => ("rk4", Some(max_step_m), None),
         Method::Dopri5 { rtol, .. } => ("dopri5", None, Some(rtol)),
     };
     SolverJson {

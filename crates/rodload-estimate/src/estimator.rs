@@ -18,8 +18,10 @@ use super::problem::{FitProblem, FitSetup, FourierPenalty};
 use super::rod::{BasePose, BaseWrench, LoadSet, Rod};
 use super::selection::{self, Adequacy};
 use super::solver::LmOptions;
+use super::steps::{self, StepReport, Steps};
 
-/// RK4 steps of the fit's forward model by default.
+/// RK4 steps of the fit's forward model where a fixed count is needed and none was given
+/// (the tracker's frames); a single estimate chooses its own by default ([`Steps::Auto`]).
 pub const DEFAULT_STEPS: usize = 100;
 /// Fewest RK4 steps of the fit's forward model.
 pub const MIN_STEPS: usize = 10;
@@ -36,7 +38,7 @@ pub const REPORTED_PEAKS: usize = usize::MAX;
 #[derive(Debug, Clone)]
 pub struct Estimator {
     setup: FitSetup,
-    steps: usize,
+    steps: Steps,
     keep_out_m: Option<f64>,
     options: LmOptions,
 }
@@ -74,6 +76,9 @@ pub struct Estimate {
     pub dropped_points: Vec<usize>,
     /// The arc covered by the points when they stop short of the tip \[m\].
     pub covered_arc_m: Option<f64>,
+    /// How the fit was integrated, its step count and discretisation error ([`crate::steps`];
+    /// None for a tracked frame, which keeps one fixed count).
+    pub integration: Option<StepReport>,
 }
 
 impl Estimator {
@@ -90,7 +95,7 @@ impl Estimator {
 
     /// From a whole setup (as the app builds it from a rod file).
     pub fn from_setup(setup: FitSetup) -> Self {
-        Self { setup, steps: DEFAULT_STEPS, keep_out_m: None, options: LmOptions::default() }
+        Self { setup, steps: Steps::Auto, keep_out_m: None, options: LmOptions::default() }
     }
 
     /// The clamp's nominal pose: position \[m\] and x-y-z Euler angles \[rad\].
@@ -128,13 +133,34 @@ impl Estimator {
         Ok(self)
     }
 
-    /// RK4 steps of the fit's forward model (at least [`MIN_STEPS`]).
+    /// A fixed count of RK4 steps of the fit's forward model (at least [`MIN_STEPS`]); by
+    /// default the estimate chooses its own ([`Steps::Auto`], [`crate::steps`]).
     pub fn steps(mut self, steps: usize) -> Result<Self, EstimateError> {
         if steps < MIN_STEPS {
             return Err(bad("steps", steps.to_string(), "the fit's forward model needs at least 10 RK4 steps"));
         }
-        self.steps = steps;
+        self.steps = Steps::Fixed(steps);
         Ok(self)
+    }
+
+    /// The step rule: [`Steps::Auto`] (the default) or a fixed count ([`Estimator::steps`]).
+    pub fn step_rule(mut self, steps: Steps) -> Result<Self, EstimateError> {
+        match steps {
+            Steps::Fixed(n) => self.steps(n),
+            Steps::Auto => {
+                self.steps = Steps::Auto;
+                Ok(self)
+            }
+        }
+    }
+
+    /// The step count of a fit that integrates at one count throughout (the tracker's
+    /// frames): the fixed one, else [`DEFAULT_STEPS`].
+    pub fn fixed_steps(&self) -> usize {
+        match self.steps {
+            Steps::Fixed(n) => n,
+            Steps::Auto => DEFAULT_STEPS,
+        }
     }
 
     /// The rod.
@@ -156,7 +182,7 @@ impl Estimator {
     /// The checked fit problem of `observed`: a known base that the first point contradicts is
     /// refused ([`FitProblem::check_known_base`]).
     pub fn problem(&self, observed: ObservedPoints) -> Result<FitProblem, EstimateError> {
-        let problem = FitProblem::new(self.setup.clone(), observed, self.steps, self.keep_out_or_default_m());
+        let problem = FitProblem::new(self.setup.clone(), observed, self.fixed_steps(), self.keep_out_or_default_m());
         problem.check_known_base()?;
         Ok(problem)
     }
@@ -175,8 +201,11 @@ impl Estimator {
     pub fn estimate_observed(&self, observed: ObservedPoints, model: &Model) -> Result<Estimate, EstimateError> {
         model.check()?;
         let problem = self.checked_observed(observed, model)?;
-        let outcome = pipeline::estimate(&problem, model, &self.options, REPORTED_PEAKS)?;
-        Ok(Estimate::of(&problem, outcome))
+        let (problem, outcome, integration) =
+            steps::estimate(&problem, model, &self.options, REPORTED_PEAKS, self.steps)?;
+        let mut estimate = Estimate::of(&problem, outcome);
+        estimate.integration = Some(integration);
+        Ok(estimate)
     }
 
     /// The fit problem of `observed` for `model`, after the shape checks.
@@ -229,6 +258,7 @@ impl Estimate {
             selection: outcome.selection,
             dropped_points: o.dropped().to_vec(),
             covered_arc_m: o.covered_m(),
+            integration: None,
         }
     }
 }

@@ -56,6 +56,7 @@ pub mod prune;
 /// Noise, the force-count test and the adequacy test.
 pub mod selection;
 pub mod solver;
+pub mod steps;
 pub mod tracker;
 
 // The front door.
@@ -83,3 +84,4 @@ pub use pipeline::{DiracEstimate, FittedModel, Outcome};
 pub use problem::{Evaluation, FitParams, FitProblem, FitSetup};
 pub use selection::{Adequacy, CorrelatedNoise, DEFAULT_ALPHA, noise_rms_m, z_two_sided};
 pub use solver::{FitReport, LmOptions, Termination};
+pub use steps::{StepReport, Steps};

@@ -6,7 +6,8 @@
 use super::auto::{self, Candidate, FourierCandidate, FourierVariant, Selection};
 use super::conditioning::{FitUncertainty, Numbers};
 use super::dirac::{self, CountRule, Sequential};
-use super::problem::{FitProblem, FourierPenalty};
+use super::layout::ParamLayout;
+use super::problem::{Evaluation, FitParams, FitProblem, FourierPenalty};
 use super::selection::Adequacy;
 use super::solver::LmOptions;
 use crate::error::EstimateError;
@@ -117,6 +118,14 @@ impl FittedModel {
         match self {
             Self::Dirac(d) => &d.adequacy,
             Self::Fourier(f) => &f.adequacy,
+        }
+    }
+
+    /// Its layout, parameters and final evaluation.
+    pub fn solution(&self) -> (&ParamLayout, &FitParams, &Evaluation) {
+        match self {
+            Self::Dirac(d) => (&d.seq.fit.layout, &d.seq.fit.params, &d.seq.fit.report.evaluation),
+            Self::Fourier(f) => (&f.fit.layout, &f.fit.params, &f.fit.report.evaluation),
         }
     }
 

@@ -20,6 +20,7 @@ use pyo3::types::PyType;
 use rayon::prelude::*;
 use rodload::api::{self, EstimateOptions, TrackerOptions};
 use rodload::cli::{ModelArg, Terms};
+use rodload::estimate::Steps;
 use rodload::scenario::Scenario;
 
 /// The exception class `name` of `rodload._errors`, raised with `message` (`fallback` if the
@@ -114,7 +115,7 @@ struct PyOptions {
 impl PyOptions {
     #[new]
     #[pyo3(signature = (model = "auto", terms = None, tol_m = None, alpha = 0.01, known_base = false,
-        max_terms = 6, keep_out_m = None, steps = 100, known_tip = false, roughness_tau = None,
+        max_terms = 6, keep_out_m = None, steps = None, known_tip = false, roughness_tau = None,
         sparsity = None, prune_z = None, probe = false, noise_sd_m = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -126,7 +127,7 @@ impl PyOptions {
         known_base: bool,
         max_terms: usize,
         keep_out_m: Option<f64>,
-        steps: usize,
+        steps: Option<usize>,
         known_tip: bool,
         roughness_tau: Option<f64>,
         sparsity: Option<f64>,
@@ -145,7 +146,8 @@ impl PyOptions {
                 known_base,
                 max_terms,
                 keep_out_m,
-                steps,
+                // None: the estimate chooses its own (`--steps auto`).
+                steps: steps.map_or(Steps::Auto, Steps::Fixed),
                 known_tip,
                 roughness_tau: roughness_tau.unwrap_or(d.roughness_tau),
                 sparsity: sparsity.unwrap_or(d.sparsity),

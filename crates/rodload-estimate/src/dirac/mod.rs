@@ -110,7 +110,9 @@ pub(crate) fn forces_of(
 }
 
 /// The fitted rod's states at the ascending arc lengths `s` of the solution (`layout`,
-/// `params`, its base wrench `z`), integrated from the base under `loads` (its loads).
+/// `params`, its base wrench `z`), integrated from the base under `loads` (its loads), on the
+/// fit's own partition: the points' comparison arc lengths are stops too, so that the states
+/// are those of the model the fit compared with the points, whatever the step count.
 pub(crate) fn states_at(
     problem: &FitProblem,
     (layout, params, z): (&ParamLayout, &FitParams, &crate::rod::shooting::Vec6),
@@ -118,7 +120,17 @@ pub(crate) fn states_at(
     s: &[f64],
 ) -> Result<Vec<crate::rod::RodState>, SolveError> {
     let y0 = problem.initial_state(layout, &params.globals, z);
-    crate::rod::shooting::sample(&problem.rod, loads, problem.method, &y0, s)
+    let (stops, _) = problem.comparison_arc_lengths(params);
+    let mut all: Vec<f64> = stops.iter().chain(s).copied().collect();
+    all.sort_by(f64::total_cmp);
+    all.dedup();
+    let states = crate::rod::shooting::sample(&problem.rod, loads, problem.method, &y0, &all)?;
+    Ok(s.iter()
+        .map(|si| {
+            let k = all.partition_point(|a| a < si);
+            states[k.min(states.len() - 1)]
+        })
+        .collect())
 }
 
 /// The best fit found so far over some start sets, and the last solver error.

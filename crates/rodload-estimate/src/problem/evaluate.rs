@@ -221,7 +221,7 @@ impl FitProblem {
     }
 
     /// The comparison arc lengths s_i(α_i) of the points and ds_i/dα_i.
-    fn comparison_arc_lengths(&self, params: &FitParams) -> (Vec<f64>, Vec<f64>) {
+    pub(crate) fn comparison_arc_lengths(&self, params: &FitParams) -> (Vec<f64>, Vec<f64>) {
         let l = self.rod.length_m;
         let h = self.observed.spacing_m(l);
         let nominal = self.observed.nominal_s_m(l);

@@ -157,7 +157,7 @@ def _options(
     tol_m: Optional[float],
     max_terms: int,
     keep_out_m: Optional[float],
-    steps: int,
+    steps: Union[int, str, None],
     known_tip: bool,
     roughness_tau: Optional[float],
     sparsity: Optional[float],
@@ -166,7 +166,11 @@ def _options(
     noise_sd_m: Optional[float] = None,
 ) -> _native.Options:
     _count("max_terms", max_terms)
-    _count("steps", steps)
+    # None or "auto": the estimate chooses its own step count (the CLI's `--steps auto`).
+    if isinstance(steps, str) and steps.lower() == "auto":
+        steps = None
+    if steps is not None:
+        _count("steps", steps)
     return _native.Options(
         model=str(model),
         terms=_terms(terms),
@@ -175,7 +179,7 @@ def _options(
         known_base=bool(known_base),
         max_terms=int(max_terms),
         keep_out_m=_maybe_float("keep_out_m", keep_out_m),
-        steps=int(steps),
+        steps=None if steps is None else int(steps),
         known_tip=bool(known_tip),
         roughness_tau=_maybe_float("roughness_tau", roughness_tau),
         sparsity=_maybe_float("sparsity", sparsity),
@@ -405,7 +409,7 @@ def estimate(
     tol_m: Optional[float] = None,
     max_terms: int = 6,
     keep_out_m: Optional[float] = None,
-    steps: int = 100,
+    steps: Union[int, str, None] = "auto",
     known_tip: bool = False,
     roughness_tau: Optional[float] = None,
     sparsity: Optional[float] = None,
@@ -429,7 +433,9 @@ def estimate(
         tol_m: the paper's stopping rule instead: the first count with RMS ≤ tol_m [m].
         max_terms: most point forces the sequential procedure tries.
         keep_out_m: keep point forces this far from the clamp [m] (default 5 % of L).
-        steps: RK4 steps of the fit's forward model.
+        steps: RK4 steps of the fit's forward model: ``"auto"`` (the coarsest whose
+            discretisation error moves no estimate by 1 % of its σ; JSON key ``integration``)
+            or a count ≥ 10.
         known_tip: treat the file's ``[tip]`` wrench as known.
         roughness_tau, sparsity, prune_z: Fourier penalties (``None``: the CLI's defaults).
         probe: point forces: probe non-uniqueness (JSON key ``probe``).
@@ -476,7 +482,7 @@ def estimate_many(
     tol_m: Optional[float] = None,
     max_terms: int = 6,
     keep_out_m: Optional[float] = None,
-    steps: int = 100,
+    steps: Union[int, str, None] = "auto",
     known_tip: bool = False,
     roughness_tau: Optional[float] = None,
     sparsity: Optional[float] = None,
@@ -648,7 +654,7 @@ class Tracker:
         known_base: the clamp pose is known (the file's ``[base]``), not fitted.
         max_terms: most point forces the sequential procedure tries.
         keep_out_m: keep point forces this far from the clamp [m] (default 5 % of L).
-        steps: RK4 steps of the fit's forward model.
+        steps: RK4 steps of the fit's forward model (one count for every frame).
         known_tip: treat the file's ``[tip]`` wrench as known.
         max_iterations: iteration budget of a warm fit; one that needs more goes cold.
         cold: estimate every frame from scratch (the reference for warm starts).

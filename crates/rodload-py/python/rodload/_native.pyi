@@ -35,7 +35,7 @@ class Options:
         known_base: bool = False,
         max_terms: int = 6,
         keep_out_m: Optional[float] = None,
-        steps: int = 100,
+        steps: Optional[int] = None,
         known_tip: bool = False,
         roughness_tau: Optional[float] = None,
         sparsity: Optional[float] = None,

@@ -25,6 +25,15 @@ pub enum Method {
         /// Largest step \[m\].
         max_step_m: f64,
     },
+    /// [`Method::Rk4`]'s steps, each split into `split` equal steps: a refinement of its
+    /// partition whatever the stops (halving `max_step_m` leaves a span shorter than half a
+    /// step as it was). The estimator's step check compares the two ([`Method::refined`]).
+    Rk4Split {
+        /// Largest step before the split \[m\].
+        max_step_m: f64,
+        /// Steps per step of [`Method::Rk4`] (≥ 1).
+        split: usize,
+    },
     /// Dormand–Prince 5(4) with local error control (`rtol`, `atol` relative to the rod's length and
     /// force scales; see [`RodOde::error_norm`]). With `rtol = ∞` every step is accepted and the
     /// method runs with fixed steps of `max_step_m`.
@@ -42,6 +51,24 @@ impl Method {
     /// RK4 with `steps` equal steps over a rod of length `length_m` (more where stops force them).
     pub fn rk4_steps(length_m: f64, steps: usize) -> Self {
         Method::Rk4 { max_step_m: length_m / steps.max(1) as f64 }
+    }
+    /// This RK4 method with every step split into `factor` more (a Dormand–Prince method is
+    /// returned as it is).
+    pub fn refined(self, factor: usize) -> Self {
+        match self {
+            Method::Rk4 { max_step_m } => Method::Rk4Split { max_step_m, split: factor.max(1) },
+            Method::Rk4Split { max_step_m, split } => Method::Rk4Split { max_step_m, split: split * factor.max(1) },
+            m @ Method::Dopri5 { .. } => m,
+        }
+    }
+    /// The RK4 partition's largest step and split ((max step, 1) for [`Method::Rk4`]); None for
+    /// Dormand–Prince.
+    pub fn rk4_partition(self) -> Option<(f64, usize)> {
+        match self {
+            Method::Rk4 { max_step_m } => Some((max_step_m, 1)),
+            Method::Rk4Split { max_step_m, split } => Some((max_step_m, split.max(1))),
+            Method::Dopri5 { .. } => None,
+        }
     }
     /// Dormand–Prince at tolerance `tol` (relative and absolute), steps at most L/20.
     pub fn dopri5(length_m: f64, tol: f64) -> Self {
@@ -345,7 +372,10 @@ where
         }
         let segment = Segment { s, target };
         match method {
-            Method::Rk4 { max_step_m } => rk.advance(sys, y, segment, max_step_m, &mut start, &mut stats)?,
+            Method::Rk4 { max_step_m } => rk.advance(sys, y, segment, (max_step_m, 1), &mut start, &mut stats)?,
+            Method::Rk4Split { max_step_m, split } => {
+                rk.advance(sys, y, segment, (max_step_m, split.max(1)), &mut start, &mut stats)?
+            }
             Method::Dopri5 { rtol, atol, max_step_m } => {
                 dp.advance(sys, y, segment, Dopri5Tolerances { rtol, atol, max_step_m }, &mut stats)?
             }
@@ -366,11 +396,11 @@ pub(crate) fn check_outputs(outputs: &[f64], s0: f64, s1: f64) -> Result<(), Sol
     Ok(())
 }
 
-/// The equal RK4 steps from `s` to `target` (> s) of at most `max_step`: (start, end, h) of
-/// each, the last ending exactly at `target`.
-pub(crate) fn rk4_steps(s: f64, target: f64, max_step: f64) -> impl Iterator<Item = (f64, f64, f64)> {
+/// The equal RK4 steps from `s` to `target` (> s) of at most `max_step`, each split into
+/// `split`: (start, end, h) of each, the last ending exactly at `target`.
+pub(crate) fn rk4_steps(s: f64, target: f64, max_step: f64, split: usize) -> impl Iterator<Item = (f64, f64, f64)> {
     let span = target - s;
-    let n = ((span / max_step) * (1.0 - 1e-12)).ceil().max(1.0) as usize;
+    let n = ((span / max_step) * (1.0 - 1e-12)).ceil().max(1.0) as usize * split.max(1);
     let h = span / n as f64;
     (0..n).map(move |i| {
         let si = s + i as f64 * h;
@@ -427,7 +457,7 @@ impl<S: OdeState> Rk4Work<S> {
         sys: &Sys,
         y: &mut S,
         segment: Segment,
-        max_step: f64,
+        (max_step, split): (f64, usize),
         start: &mut Option<Sys::Point>,
         stats: &mut IntegrationStats,
     ) -> Result<(), SolveError> {
@@ -442,7 +472,7 @@ impl<S: OdeState> Rk4Work<S> {
         let mid = 0.5 * (s + target);
         let mut p0 = start.take().unwrap_or_else(|| sys.point(s, mid));
         let mut n = 0;
-        for (si, end, h) in rk4_steps(s, target, max_step) {
+        for (si, end, h) in rk4_steps(s, target, max_step, split) {
             n += 1;
             sys.rhs_at(si, &p0, y, &mut self.k1);
             let ph = sys.point(si + 0.5 * h, mid);
@@ -513,7 +543,7 @@ impl<S: OdeState> DopriState<S> {
     fn new(method: Method, span: f64, y: &S) -> Self {
         let h = match method {
             Method::Dopri5 { max_step_m, .. } => max_step_m.min(span * 0.01),
-            Method::Rk4 { .. } => 0.0,
+            Method::Rk4 { .. } | Method::Rk4Split { .. } => 0.0,
         };
         Self { h, k: std::array::from_fn(|_| y.clone()), y5: y.clone(), tmp: y.clone(), err: y.clone() }
     }

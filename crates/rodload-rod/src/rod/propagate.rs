@@ -39,7 +39,7 @@ pub fn applies(ode: &RodOde) -> bool {
 /// [`super::integrate::integrate`] with `Method::Rk4`.
 pub fn integrate<F>(
     ode: &RodOde,
-    max_step_m: f64,
+    (max_step_m, split): (f64, usize),
     t: &mut DynTangent,
     s0: f64,
     s1: f64,
@@ -85,7 +85,7 @@ where
         if target > s {
             let mid = 0.5 * (s + target);
             let mut p0 = start.take().unwrap_or_else(|| ode.stage_loads(s, mid));
-            for (si, end, h) in rk4_steps(s, target, max_step_m) {
+            for (si, end, h) in rk4_steps(s, target, max_step_m, split) {
                 p0 = step(ode, y, d, &sources, RkStep { si, end, h, mid }, p0);
             }
             start = Some(p0);

@@ -28,10 +28,8 @@ pub fn integrate_tangents<F>(
 where
     F: FnMut(usize, f64, &Y, &OMatrix<f64, Const<{ state::TDIM }>, Dyn>),
 {
-    match method {
-        Method::Rk4 { max_step_m } if propagate::applies(ode) => {
-            propagate::integrate(ode, max_step_m, t, s0, s1, outputs, observe)
-        }
+    match method.rk4_partition() {
+        Some(partition) if propagate::applies(ode) => propagate::integrate(ode, partition, t, s0, s1, outputs, observe),
         _ => {
             integrate::integrate(ode, method, t, s0, s1, outputs, |i, si, st| observe(i, si, &st.y, &st.d)).map(|_| ())
         }
