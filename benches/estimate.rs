@@ -129,9 +129,34 @@ fn auto(c: &mut Criterion) {
     group.finish();
 }
 
+/// Issue 28's target (an 11-point estimate with one tendon in ≤ 20 ms): the default point-force
+/// estimate of `scenarios/tendon/one_straight.toml` (11 points, 1 mm, the tendon and the discs'
+/// weight known), with the step count chosen (`Steps::Auto`, the default) and at the former
+/// fixed 100 steps.
+fn tendon(c: &mut Criterion) {
+    use rodload::estimate::steps::{self, Steps};
+    use rodload::estimate::{Estimator, Model, REPORTED_PEAKS};
+    let mut group = c.benchmark_group("tendon");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/tendon/one_straight.toml");
+    let sc = Scenario::from_path(&path).expect("bundled scenario");
+    let gt = rodload::truth::solve(&sc).expect("simulates");
+    let observed =
+        ObservedPoints::new(gt.observation.points_m.clone(), sc.rod.length_m, "one_straight").expect("points");
+    let problem = Estimator::from_setup(sc.fit_setup(false).expect("setup")).problem(observed).expect("problem");
+    let opts = LmOptions::default();
+    for (label, rule) in
+        [("one_straight_11pts_auto_steps", Steps::Auto), ("one_straight_11pts_100_steps", Steps::Fixed(100))]
+    {
+        group.bench_function(label, |b| {
+            b.iter(|| steps::estimate(black_box(&problem), &Model::dirac(), &opts, REPORTED_PEAKS, rule).expect("fits"))
+        });
+    }
+    group.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(10).measurement_time(std::time::Duration::from_secs(5));
-    targets = estimate, fourier_fit, auto
+    targets = estimate, fourier_fit, auto, tendon
 }
 criterion_main!(benches);
