@@ -50,7 +50,8 @@
 //! angle_rate_deg_per_m = 0.0             # helix (optional, default 0)
 //! tension_n = 3.8                        # at the base end
 //! end_s_m = 0.27                         # where it terminates (optional, default L)
-//! friction = 0.0                         # capstan coefficient (optional, default 0; > 0 refused)
+//! friction = 0.0                         # capstan μ ≥ 0 (optional, default 0): the tension falls along
+//!                                        #   the path as the tendon wraps (docs/tendons.md, T10)
 //! # or, in place of offset_m, angle_deg and angle_rate_deg_per_m, a tabulated routing r(s):
 //! # route = [[0.0, 0.008, 0.0], [0.1, 0.007, 0.002], ...]   # rows [s_m, x_m, y_m], material frame
 //! # route_file = "route.csv"             # or the rows in a CSV (header s_m,x_m,y_m), relative
@@ -707,7 +708,7 @@ impl Scenario {
         Ok(section)
     }
 
-    /// `[[tendon]]`: each checked (offset, angle, rate, tension, termination; friction refused).
+    /// `[[tendon]]`: each checked (offset, angle, rate, tension, termination, friction μ ≥ 0).
     fn tendons(ck: &Checker, tables: &[TendonTable], length_m: f64) -> Result<Vec<Tendon>, ScenarioError> {
         let max = crate::rod::tendon::MAX_TENDONS;
         if tables.len() > max {
@@ -725,16 +726,9 @@ impl Scenario {
             }
             let friction = t.friction.unwrap_or(0.0);
             if !(friction.is_finite() && friction >= 0.0) {
-                return Err(ck.invalid(key("friction"), friction, "must be a finite coefficient ≥ 0"));
+                return Err(ck.invalid(key("friction"), friction, "must be a finite capstan coefficient ≥ 0"));
             }
-            if friction > 0.0 {
-                return Err(ck.invalid(
-                    key("friction"),
-                    friction,
-                    "capstan friction is not modelled yet (issue 28): give 0 or drop the key",
-                ));
-            }
-            out.push(Self::tendon_routing(ck, i, t, length_m, end_s_m)?);
+            out.push(Self::tendon_routing(ck, i, t, length_m, end_s_m)?.with_friction(friction));
         }
         Ok(out)
     }

@@ -12,9 +12,12 @@ use nalgebra::{Const, Dyn, OMatrix, SMatrix};
 use super::equations::{RodOde, StageLoads};
 use super::loads::LineForce;
 use super::state::{self, Y};
+pub use super::tension::Tensions;
 use crate::error::SolveError;
+use dopri::{Dopri5Tolerances, DopriState};
 use lincomb::lincomb_slice;
 
+mod dopri;
 mod lincomb;
 
 /// Integration method and its step controls.
@@ -66,6 +69,11 @@ pub trait OdeState: Clone {
     fn set_lincomb(&mut self, base: &Self, terms: &[(f64, &Self)]);
     /// `self = Σ cᵢ kᵢ`.
     fn set_sum(&mut self, terms: &[(f64, &Self)]);
+    /// Number of tangent columns carried (0 for a plain state): the δτ columns of the
+    /// [`Tensions`] beside it.
+    fn columns(&self) -> usize {
+        0
+    }
 }
 
 impl OdeState for Y {
@@ -122,6 +130,10 @@ macro_rules! tangent_impls {
                 lincomb_slice(self.y.as_mut_slice(), None, &ty[..terms.len()]);
                 lincomb_slice(self.d.as_mut_slice(), None, &td[..terms.len()]);
             }
+            #[inline]
+            fn columns(&self) -> usize {
+                self.d.ncols()
+            }
         }
 
         impl<$(const $k: usize)?> OdeSystem<$ty> for RodOde<'_> {
@@ -131,14 +143,20 @@ macro_rules! tangent_impls {
                 $make(self, s, s_mid)
             }
             #[inline]
-            fn rhs_at(&self, s: f64, point: &$point, y: &$ty, dy: &mut $ty) {
-                $rhs(self, s, point, y, dy)
+            fn rhs_at(&self, s: f64, point: &$point, y: &$ty, ten: &Tensions, dy: &mut $ty, dten: &mut Tensions) {
+                $rhs(self, s, point, y, ten, dy, dten)
             }
             fn breakpoints(&self) -> &[f64] {
                 self.loads.breakpoints()
             }
-            fn jump(&self, k: usize, y: &mut $ty) {
-                self.apply_jump_with_tangent(k, &mut y.y, &mut y.d);
+            fn jump(&self, k: usize, y: &mut $ty, ten: &mut Tensions) {
+                self.apply_jump_with_tangent(k, &mut y.y, &mut y.d, ten);
+            }
+            fn initial_tensions(&self, columns: usize) -> Tensions {
+                RodOde::initial_tensions(self, columns)
+            }
+            fn tension_error(&self, err: &Tensions, t0: &Tensions, t1: &Tensions, rtol: f64, atol: f64) -> f64 {
+                RodOde::tension_error(self, err, t0, t1, rtol, atol)
             }
             #[inline]
             fn project(&self, y: &mut $ty) {
@@ -156,9 +174,9 @@ tangent_impls!(
     Tangent<K>,
     LineForce,
     |ode: &RodOde, s, s_mid| ode.line_force(s, s_mid),
-    |ode: &RodOde, s, lf: &LineForce, y: &Tangent<K>, dy: &mut Tangent<K>| {
+    |ode: &RodOde, s, lf: &LineForce, y: &Tangent<K>, ten: &Tensions, dy: &mut Tangent<K>, dten: &mut Tensions| {
         if let Some(at) = lf.tendon_at {
-            return tendon_rhs(ode, s, at, lf, &[], y, dy);
+            return tendon_rhs(ode, s, at, lf, &[], (y, ten), (dy, dten));
         }
         let kin = ode.derivative_with(lf, &y.y, &mut dy.y);
         ode.tangent_derivative(s, &y.y, &kin, &y.d, &mut dy.d);
@@ -170,9 +188,9 @@ tangent_impls!(
     DynTangent,
     StageLoads,
     |ode: &RodOde, s, s_mid| ode.stage_loads(s, s_mid),
-    |ode: &RodOde, _s, point: &StageLoads, y: &DynTangent, dy: &mut DynTangent| {
+    |ode: &RodOde, _s, point: &StageLoads, y: &DynTangent, ten: &Tensions, dy: &mut DynTangent, dten: &mut Tensions| {
         if let Some(at) = point.line.tendon_at {
-            return tendon_rhs(ode, _s, at, &point.line, &point.phi, y, dy);
+            return tendon_rhs(ode, _s, at, &point.line, &point.phi, (y, ten), (dy, dten));
         }
         let kin = ode.derivative_with(&point.line, &y.y, &mut dy.y);
         ode.tangent_derivative_with(&point.phi, &y.y, &kin, &y.d, &mut dy.d);
@@ -180,19 +198,28 @@ tangent_impls!(
 );
 
 /// The state and tangent derivative at a stage with tendons (kept out of the tendon-free
-/// path): the plain tangent equations plus the tendons' part ([`RodOde::add_tendon_tangents_at`]).
+/// path): the plain tangent equations plus the tendons' part ([`RodOde::add_tendon_tangents_at`]),
+/// and the tensions' rates where tendons have friction (T10).
 #[inline(never)]
-fn tendon_rhs<T: TangentParts>(ode: &RodOde, s: f64, at: (f64, f64), lf: &LineForce, phi: &[f64], y: &T, dy: &mut T) {
+fn tendon_rhs<T: TangentParts>(
+    ode: &RodOde,
+    s: f64,
+    at: (f64, f64),
+    lf: &LineForce,
+    phi: &[f64],
+    (y, ten): (&T, &Tensions),
+    (dy, dten): (&mut T, &mut Tensions),
+) {
     let (yy, d) = y.parts();
     let (dyy, dd) = dy.parts_mut();
     // One solve of the stage system (T5) serves the state and the tangent (T6).
-    let (kin, stage) = ode.derivative_with_tendon_stage(at, lf, yy, dyy);
+    let (kin, stage) = ode.derivative_with_tendon_stage(at, lf, yy, ten.values(), dyy, Some(dten));
     if phi.is_empty() {
         ode.tangent_derivative(s, yy, &kin, d, dd);
     } else {
         ode.tangent_derivative_with(phi, yy, &kin, d, dd);
     }
-    ode.add_tendon_tangents_at(stage.as_ref(), phi, &kin, d, dd);
+    ode.add_tendon_tangents_at(stage.as_ref(), phi, &kin, (d, ten), (dd, dten));
 }
 
 /// The tangent columns of a tangent type with `D` columns in storage `S`.
@@ -253,18 +280,27 @@ pub trait OdeSystem<S: OdeState> {
     type Point;
     /// The [`OdeSystem::Point`] at `s` for a step whose midpoint is `s_mid`.
     fn point(&self, s: f64, s_mid: f64) -> Self::Point;
-    /// `dy = y'(s)` given the point data at `s`.
-    fn rhs_at(&self, s: f64, point: &Self::Point, y: &S, dy: &mut S);
+    /// `dy = y'(s)` (and the tensions' `dten = τ'`, T10) given the point data at `s`.
+    fn rhs_at(&self, s: f64, point: &Self::Point, y: &S, ten: &Tensions, dy: &mut S, dten: &mut Tensions);
     /// `dy = y'(s)` for a step whose midpoint is `s_mid`.
     #[inline]
-    fn rhs(&self, s: f64, s_mid: f64, y: &S, dy: &mut S) {
+    fn rhs(&self, s: f64, s_mid: f64, y: &S, ten: &Tensions, dy: &mut S, dten: &mut Tensions) {
         let point = self.point(s, s_mid);
-        self.rhs_at(s, &point, y, dy);
+        self.rhs_at(s, &point, y, ten, dy, dten);
     }
     /// Sorted arc lengths where the integration must stop and [`OdeSystem::jump`] applies.
     fn breakpoints(&self) -> &[f64];
     /// Apply the discontinuity at breakpoint `k`.
-    fn jump(&self, k: usize, y: &mut S);
+    fn jump(&self, k: usize, y: &mut S, ten: &mut Tensions);
+    /// The tensions carried beside the state from the start, with `columns` tangent columns
+    /// (none: no tendon with friction).
+    fn initial_tensions(&self, _columns: usize) -> Tensions {
+        Tensions::default()
+    }
+    /// The tensions' part of a local error estimate: the sum of their squared weighted errors.
+    fn tension_error(&self, _err: &Tensions, _t0: &Tensions, _t1: &Tensions, _rtol: f64, _atol: f64) -> f64 {
+        0.0
+    }
     /// Pull the state back onto its manifold after a step (here: |q| = 1).
     fn project(&self, y: &mut S);
     /// Weighted norm of a local error estimate; ≤ 1 means acceptable.
@@ -278,14 +314,24 @@ impl OdeSystem<Y> for RodOde<'_> {
         self.line_force(s, s_mid)
     }
     #[inline]
-    fn rhs_at(&self, _s: f64, point: &LineForce, y: &Y, dy: &mut Y) {
-        self.derivative_with(point, y, dy);
+    fn rhs_at(&self, _s: f64, point: &LineForce, y: &Y, ten: &Tensions, dy: &mut Y, dten: &mut Tensions) {
+        if ten.is_empty() {
+            self.derivative_with(point, y, dy);
+        } else {
+            self.derivative_with_tensions(point, y, ten, dy, dten);
+        }
     }
     fn breakpoints(&self) -> &[f64] {
         self.loads.breakpoints()
     }
-    fn jump(&self, k: usize, y: &mut Y) {
-        self.apply_jump(k, y);
+    fn jump(&self, k: usize, y: &mut Y, ten: &mut Tensions) {
+        self.apply_jump(k, y, ten);
+    }
+    fn initial_tensions(&self, columns: usize) -> Tensions {
+        RodOde::initial_tensions(self, columns)
+    }
+    fn tension_error(&self, err: &Tensions, t0: &Tensions, t1: &Tensions, rtol: f64, atol: f64) -> f64 {
+        RodOde::tension_error(self, err, t0, t1, rtol, atol)
     }
     #[inline]
     fn project(&self, y: &mut Y) {
@@ -298,6 +344,8 @@ impl OdeSystem<Y> for RodOde<'_> {
 
 /// Integrate `y` from `s0` to `s1`, calling `observe(i, outputs[i], &y)` at each requested arc
 /// length (sorted, within [s0, s1]). On return `y` is the state at `s1` after any jump there.
+/// Where tendons have friction, their tensions (T10) are integrated beside `y` from their base
+/// values ([`OdeSystem::initial_tensions`]: an integration with friction starts at the base).
 pub fn integrate<S, Sys, F>(
     sys: &Sys,
     method: Method,
@@ -318,8 +366,9 @@ where
     let mut ib = bps.partition_point(|&b| b < s0);
     let mut io = 0;
     let mut s = s0;
-    let mut dp = DopriState::new(method, s1 - s0, y);
-    let mut rk = Rk4Work::new(y);
+    let mut ten = sys.initial_tensions(y.columns());
+    let mut dp = DopriState::new(method, s1 - s0, y, &ten);
+    let mut rk = Rk4Work::new(y, &ten);
     // The RK4 point data at the current s, carried over from the last stage of the previous
     // segment; dropped at a jump (the loads there may differ on the two sides).
     let mut start: Option<Sys::Point> = None;
@@ -329,7 +378,7 @@ where
             io += 1;
         }
         while ib < bps.len() && bps[ib] <= s {
-            sys.jump(ib, y);
+            sys.jump(ib, y, &mut ten);
             start = None;
             ib += 1;
         }
@@ -345,9 +394,11 @@ where
         }
         let segment = Segment { s, target };
         match method {
-            Method::Rk4 { max_step_m } => rk.advance(sys, y, segment, max_step_m, &mut start, &mut stats)?,
+            Method::Rk4 { max_step_m } => {
+                rk.advance(sys, (y, &mut ten), segment, max_step_m, &mut start, &mut stats)?
+            }
             Method::Dopri5 { rtol, atol, max_step_m } => {
-                dp.advance(sys, y, segment, Dopri5Tolerances { rtol, atol, max_step_m }, &mut stats)?
+                dp.advance(sys, (y, &mut ten), segment, Dopri5Tolerances { rtol, atol, max_step_m }, &mut stats)?
             }
         }
         s = target;
@@ -388,28 +439,20 @@ struct Segment {
     target: f64,
 }
 
-/// The step control of [`Method::Dopri5`].
-#[derive(Debug, Clone, Copy)]
-struct Dopri5Tolerances {
-    /// Relative tolerance.
-    rtol: f64,
-    /// Absolute tolerance.
-    atol: f64,
-    /// Largest step \[m\].
-    max_step_m: f64,
-}
-
 struct Rk4Work<S> {
     k1: S,
     k2: S,
     k3: S,
     k4: S,
     tmp: S,
+    /// The tensions' stages (empty without friction).
+    t: [Tensions; 5],
 }
 
 impl<S: OdeState> Rk4Work<S> {
-    fn new(y: &S) -> Self {
-        Self { k1: y.clone(), k2: y.clone(), k3: y.clone(), k4: y.clone(), tmp: y.clone() }
+    fn new(y: &S, ten: &Tensions) -> Self {
+        let t = std::array::from_fn(|_| ten.clone());
+        Self { k1: y.clone(), k2: y.clone(), k3: y.clone(), k4: y.clone(), tmp: y.clone(), t }
     }
 
     /// Equal RK4 steps of at most `max_step` over the `segment` from `s` to `target`.
@@ -425,7 +468,7 @@ impl<S: OdeState> Rk4Work<S> {
     fn advance<Sys: OdeSystem<S>>(
         &mut self,
         sys: &Sys,
-        y: &mut S,
+        (y, ten): (&mut S, &mut Tensions),
         segment: Segment,
         max_step: f64,
         start: &mut Option<Sys::Point>,
@@ -442,147 +485,31 @@ impl<S: OdeState> Rk4Work<S> {
         let mid = 0.5 * (s + target);
         let mut p0 = start.take().unwrap_or_else(|| sys.point(s, mid));
         let mut n = 0;
+        let [t1, t2, t3, t4, tt] = &mut self.t;
         for (si, end, h) in rk4_steps(s, target, max_step) {
             n += 1;
-            sys.rhs_at(si, &p0, y, &mut self.k1);
+            sys.rhs_at(si, &p0, y, ten, &mut self.k1, t1);
             let ph = sys.point(si + 0.5 * h, mid);
             self.tmp.set_lincomb(y, &[(0.5 * h, &self.k1)]);
-            sys.rhs_at(si + 0.5 * h, &ph, &self.tmp, &mut self.k2);
+            tt.set_lincomb(Some(ten), &[(0.5 * h, t1)]);
+            sys.rhs_at(si + 0.5 * h, &ph, &self.tmp, tt, &mut self.k2, t2);
             self.tmp.set_lincomb(y, &[(0.5 * h, &self.k2)]);
-            sys.rhs_at(si + 0.5 * h, &ph, &self.tmp, &mut self.k3);
+            tt.set_lincomb(Some(ten), &[(0.5 * h, t2)]);
+            sys.rhs_at(si + 0.5 * h, &ph, &self.tmp, tt, &mut self.k3, t3);
             p0 = sys.point(end, mid);
             self.tmp.set_lincomb(y, &[(h, &self.k3)]);
-            sys.rhs_at(end, &p0, &self.tmp, &mut self.k4);
+            tt.set_lincomb(Some(ten), &[(h, t3)]);
+            sys.rhs_at(end, &p0, &self.tmp, tt, &mut self.k4, t4);
             self.tmp
                 .set_lincomb(y, &[(h / 6.0, &self.k1), (h / 3.0, &self.k2), (h / 3.0, &self.k3), (h / 6.0, &self.k4)]);
+            tt.set_lincomb(Some(ten), &[(h / 6.0, t1), (h / 3.0, t2), (h / 3.0, t3), (h / 6.0, t4)]);
             std::mem::swap(y, &mut self.tmp);
+            std::mem::swap(ten, tt);
             sys.project(y);
         }
         *start = Some(p0);
         stats.steps += n;
         stats.evaluations += 4 * n;
-        Ok(())
-    }
-}
-
-// Dormand & Prince (1980) 5(4) tableau, as in Hairer, Nørsett & Wanner, Table II.5.2.
-const C2: f64 = 1.0 / 5.0;
-const C3: f64 = 3.0 / 10.0;
-const C4: f64 = 4.0 / 5.0;
-const C5: f64 = 8.0 / 9.0;
-const A21: f64 = 1.0 / 5.0;
-const A31: f64 = 3.0 / 40.0;
-const A32: f64 = 9.0 / 40.0;
-const A41: f64 = 44.0 / 45.0;
-const A42: f64 = -56.0 / 15.0;
-const A43: f64 = 32.0 / 9.0;
-const A51: f64 = 19372.0 / 6561.0;
-const A52: f64 = -25360.0 / 2187.0;
-const A53: f64 = 64448.0 / 6561.0;
-const A54: f64 = -212.0 / 729.0;
-const A61: f64 = 9017.0 / 3168.0;
-const A62: f64 = -355.0 / 33.0;
-const A63: f64 = 46732.0 / 5247.0;
-const A64: f64 = 49.0 / 176.0;
-const A65: f64 = -5103.0 / 18656.0;
-const B1: f64 = 35.0 / 384.0;
-const B3: f64 = 500.0 / 1113.0;
-const B4: f64 = 125.0 / 192.0;
-const B5: f64 = -2187.0 / 6784.0;
-const B6: f64 = 11.0 / 84.0;
-// E = b(5th order) − b̂(4th order).
-const E1: f64 = 71.0 / 57600.0;
-const E3: f64 = -71.0 / 16695.0;
-const E4: f64 = 71.0 / 1920.0;
-const E5: f64 = -17253.0 / 339200.0;
-const E6: f64 = 22.0 / 525.0;
-const E7: f64 = -1.0 / 40.0;
-
-/// Largest number of accepted plus rejected Dormand–Prince steps in one integration.
-const MAX_ADAPTIVE_STEPS: usize = 1_000_000;
-
-struct DopriState<S> {
-    h: f64,
-    k: [S; 7],
-    y5: S,
-    tmp: S,
-    err: S,
-}
-
-impl<S: OdeState> DopriState<S> {
-    fn new(method: Method, span: f64, y: &S) -> Self {
-        let h = match method {
-            Method::Dopri5 { max_step_m, .. } => max_step_m.min(span * 0.01),
-            Method::Rk4 { .. } => 0.0,
-        };
-        Self { h, k: std::array::from_fn(|_| y.clone()), y5: y.clone(), tmp: y.clone(), err: y.clone() }
-    }
-
-    /// Adaptive steps over the `segment` under the tolerances `tol`.
-    fn advance<Sys: OdeSystem<S>>(
-        &mut self,
-        sys: &Sys,
-        y: &mut S,
-        segment: Segment,
-        tol: Dopri5Tolerances,
-        stats: &mut IntegrationStats,
-    ) -> Result<(), SolveError> {
-        let Segment { s: s_start, target } = segment;
-        let Dopri5Tolerances { rtol, atol, max_step_m: max_step } = tol;
-        if max_step.is_nan() || max_step <= 0.0 {
-            return Err(SolveError::BadStep { step_m: max_step });
-        }
-        let mid = 0.5 * (s_start + target);
-        let min_step = 1e-14 * (target.abs() + 1.0);
-        let mut s = s_start;
-        while s < target {
-            let remaining = target - s;
-            let mut h = self.h.min(max_step);
-            let last = h >= remaining * (1.0 - 1e-10);
-            if last {
-                h = remaining;
-            }
-            let [k1, k2, k3, k4, k5, k6, k7] = &mut self.k;
-            let tmp = &mut self.tmp;
-            sys.rhs(s, mid, y, k1);
-            tmp.set_lincomb(y, &[(h * A21, k1)]);
-            sys.rhs(s + C2 * h, mid, tmp, k2);
-            tmp.set_lincomb(y, &[(h * A31, k1), (h * A32, k2)]);
-            sys.rhs(s + C3 * h, mid, tmp, k3);
-            tmp.set_lincomb(y, &[(h * A41, k1), (h * A42, k2), (h * A43, k3)]);
-            sys.rhs(s + C4 * h, mid, tmp, k4);
-            tmp.set_lincomb(y, &[(h * A51, k1), (h * A52, k2), (h * A53, k3), (h * A54, k4)]);
-            sys.rhs(s + C5 * h, mid, tmp, k5);
-            tmp.set_lincomb(y, &[(h * A61, k1), (h * A62, k2), (h * A63, k3), (h * A64, k4), (h * A65, k5)]);
-            sys.rhs(s + h, mid, tmp, k6);
-            self.y5.set_lincomb(y, &[(h * B1, k1), (h * B3, k3), (h * B4, k4), (h * B5, k5), (h * B6, k6)]);
-            sys.rhs(s + h, mid, &self.y5, k7);
-            // Local error estimate y5 − y4 = h Σ eᵢ kᵢ.
-            self.err.set_sum(&[(h * E1, k1), (h * E3, k3), (h * E4, k4), (h * E5, k5), (h * E6, k6), (h * E7, k7)]);
-            let err_norm = sys.error_norm(&self.err, y, &self.y5, rtol, atol);
-            stats.evaluations += 7;
-            if !err_norm.is_finite() {
-                return Err(SolveError::NonFinite { s_m: s });
-            }
-            let factor = if err_norm == 0.0 { 5.0 } else { (0.9 * err_norm.powf(-0.2)).clamp(0.2, 5.0) };
-            if err_norm <= 1.0 {
-                std::mem::swap(y, &mut self.y5);
-                sys.project(y);
-                stats.steps += 1;
-                s = if last { target } else { s + h };
-                // A step shortened to hit a stop does not shrink the next one.
-                self.h = if last { self.h.max(h * factor) } else { h * factor };
-            } else {
-                stats.rejected += 1;
-                self.h = h * factor.min(1.0);
-                if self.h < min_step {
-                    return Err(SolveError::StepTooSmall { s_m: s, step_m: self.h });
-                }
-            }
-            if stats.steps + stats.rejected > MAX_ADAPTIVE_STEPS {
-                return Err(SolveError::TooManySteps { s_m: s, steps: MAX_ADAPTIVE_STEPS });
-            }
-        }
         Ok(())
     }
 }

@@ -12,6 +12,7 @@ pub mod shooting;
 pub mod state;
 pub mod tangents;
 pub mod tendon;
+pub mod tension;
 
 pub use integrate::{IntegrationStats, Method};
 pub use loads::{ContactLoad, DistributedLoad, FourierSeries, Frame, LoadSet, PointLoad, TipWrench};

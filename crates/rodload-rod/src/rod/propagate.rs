@@ -68,7 +68,7 @@ where
             io += 1;
         }
         while ib < bps.len() && bps[ib] <= s {
-            ode.apply_jump_with_tangent(ib, y, d);
+            ode.apply_jump_with_tangent(ib, y, d, &mut super::tension::Tensions::default());
             start = None;
             ib += 1;
         }

@@ -8,18 +8,20 @@ use super::{ContactColumns, PointColumns, RodOde};
 use crate::math::so3;
 use crate::rod::loads::Jump;
 use crate::rod::state::{self, Block, Y};
+use crate::rod::tension::Tensions;
 
 impl RodOde<'_> {
     /// Apply the jump at breakpoint `k` (point loads and contact force, and on a rod with
-    /// tendons their terminations and kinks, T4 and T7 of docs/tendons.md) to the state.
+    /// tendons their terminations and kinks, T4 and T7 of docs/tendons.md, with the carried
+    /// tensions `ten` of those with friction, T10) to the state.
     #[inline]
-    pub fn apply_jump(&self, k: usize, y: &mut Y) {
+    pub fn apply_jump(&self, k: usize, y: &mut Y, ten: &Tensions) {
         if self.loads.tendons().is_empty() {
             self.apply_external_jump(k, y);
         } else {
             let y_minus = *y;
             self.apply_external_jump(k, y);
-            self.apply_tendon_jump(k, &y_minus, y);
+            self.apply_tendon_jump(k, &y_minus, y, ten.values());
         }
     }
 
@@ -40,12 +42,14 @@ impl RodOde<'_> {
     }
 
     /// The jump at breakpoint `k` applied to the state and to its tangent columns, including
-    /// the columns of the contact's σ and μ when [`RodOde::contact_columns`] names them.
+    /// the columns of the contact's σ and μ when [`RodOde::contact_columns`] names them; with
+    /// friction (T10) the columns' tensions `ten` too (∂τ(σ⁺)/∂σ = τ'(σ⁻) − τ'(σ⁺)).
     pub fn apply_jump_with_tangent<C: Dim, S>(
         &self,
         k: usize,
         y: &mut Y,
         d: &mut Matrix<f64, Const<{ state::TDIM }>, C, S>,
+        ten: &mut Tensions,
     ) where
         S: StorageMut<f64, Const<{ state::TDIM }>, C>,
     {
@@ -57,24 +61,30 @@ impl RodOde<'_> {
         let sigma_columns: Vec<usize> =
             cols.sigma.into_iter().chain(points.iter().filter_map(|(_, c)| c.sigma)).collect();
         if !sigma_columns.is_empty() {
-            let rate = self.tangent_rate(s, s - eps, y);
+            let (rate, trate) = self.tangent_rate_with(s, s - eps, y, ten);
             for &j in &sigma_columns {
                 let mut col = d.column_mut(j);
                 col += rate;
+                for (c, r) in ten.column_mut(j).iter_mut().zip(trate) {
+                    *c += r;
+                }
             }
         }
         let before = (!self.loads.tendons().is_empty())
             .then(|| (*y, nalgebra::DMatrix::from_iterator(state::TDIM, d.ncols(), d.iter().copied())));
         self.add_external_jump_tangent(&jmp, cols, &points, y, d);
-        self.apply_jump(k, y);
+        self.apply_jump(k, y, ten);
         if let Some((y_minus, d_minus)) = &before {
-            self.apply_tendon_jump_tangent(k, y_minus, y, d_minus, d);
+            self.apply_tendon_jump_tangent(k, (y_minus, y), d_minus, d, ten);
         }
         if !sigma_columns.is_empty() {
-            let rate = self.tangent_rate(s, s + eps, y);
+            let (rate, trate) = self.tangent_rate_with(s, s + eps, y, ten);
             for &j in &sigma_columns {
                 let mut col = d.column_mut(j);
                 col -= rate;
+                for (c, r) in ten.column_mut(j).iter_mut().zip(trate) {
+                    *c -= r;
+                }
             }
         }
     }

@@ -25,6 +25,7 @@
 //! derivatives agree with those of the discrete solution to the order of the method
 //! (central differences confirm this in the tests).
 
+mod friction;
 mod jumps;
 mod tangent;
 mod tendon_jumps;
@@ -35,6 +36,7 @@ use super::loads::{LineForce, LoadSet, MAX_FOURIER_ORDER};
 use super::section::{Rod, Stiffness};
 use super::state::{self, Block, Y};
 use super::tendon;
+use super::tension::Tensions;
 use crate::math::so3;
 
 /// The right-hand side of the rod ODE for one rod under one load set, scaled by `λ`.
@@ -143,11 +145,13 @@ struct TendonJacobian {
 }
 
 /// One stage's tendon system, solved ([`RodOde::derivative_with_tendon_stage`]), for its tangent.
-pub struct TendonStage {
+pub struct TendonStage<'t> {
     at: (f64, f64),
     st: tendon::StageState,
     f_dead_b: Vector3<f64>,
     solved: tendon::StageSolve,
+    /// The carried tensions of the tendons with friction (T10); empty without.
+    carried: &'t [f64],
 }
 
 /// From this many tangent columns on, the tangent equations are applied as assembled 3 × 3
@@ -282,31 +286,55 @@ impl<'a> RodOde<'a> {
     /// external load's rates (−(f + a) = −f − a exactly in floating point).
     #[inline(never)]
     fn derivative_with_tendons(&self, at: (f64, f64), lf: &LineForce, y: &Y, dy: &mut Y) -> Kinematics {
-        self.derivative_with_tendon_stage(at, lf, y, dy).0
+        self.derivative_with_tendon_stage(at, lf, y, &[], dy, None).0
     }
 
     /// `RodOde::derivative_with_tendons`, also returning the stage's solved system (T5) for
-    /// the tangent ([`RodOde::add_tendon_tangents_at`]); `None` where no tendon acts.
+    /// the tangent ([`RodOde::add_tendon_tangents_at`]); `None` where no tendon acts. With
+    /// friction, `carried` holds the tensions τ_k (T10; empty: λ τ_i of every tendon) and their
+    /// rates τ_k' are written to `dten`.
     #[inline]
-    pub fn derivative_with_tendon_stage(
+    pub fn derivative_with_tendon_stage<'t>(
         &self,
         at: (f64, f64),
         lf: &LineForce,
         y: &Y,
+        carried: &'t [f64],
         dy: &mut Y,
-    ) -> (Kinematics, Option<TendonStage>) {
+        dten: Option<&mut Tensions>,
+    ) -> (Kinematics, Option<TendonStage<'t>>) {
         let kin = self.derivative_without_tendons(lf, y, dy);
-        let stage = self.tendon_stage(at, lf, y, &kin);
+        let stage = self.tendon_stage(at, lf, y, &kin, carried);
         if let Some(TendonStage { solved, .. }) = &stage {
             let loads = &solved.loads;
             let (n_s, m_s) = (state::n(dy) - kin.r * loads.force_b, state::m(dy) - kin.r * loads.moment_b);
             state::set_blocks(dy, &kin.p_s, &state::q(dy), &n_s, &m_s);
         }
+        if let Some(dten) = dten.filter(|t| !t.is_empty()) {
+            dten.clear();
+            if let Some(stage) = &stage {
+                let n = dten.len();
+                dten.values_mut().copy_from_slice(&stage.solved.tension_rates[..n]);
+            }
+        }
         (kin, stage)
     }
 
+    /// The stage's tensions (T10): the carried ones where given, else λ τ_i.
+    fn stage_tensions<'t>(&'t self, carried: &'t [f64]) -> tendon::StageTensions<'t> {
+        let slots = if carried.is_empty() { &[][..] } else { self.loads.friction_slots() };
+        tendon::StageTensions { lam: self.load_factor, slots, carried }
+    }
+
     /// The tendon stage state and its solved system (T5) at `at`, `None` where no tendon acts.
-    fn tendon_stage(&self, at: (f64, f64), lf: &LineForce, y: &Y, kin: &Kinematics) -> Option<TendonStage> {
+    fn tendon_stage<'t>(
+        &self,
+        at: (f64, f64),
+        lf: &LineForce,
+        y: &Y,
+        kin: &Kinematics,
+        carried: &'t [f64],
+    ) -> Option<TendonStage<'t>> {
         let f_dead_b = kin.r.tr_mul(&(self.load_factor * lf.global_n_per_m));
         let st = self.tendon_stage_state(
             &kin.v,
@@ -315,8 +343,8 @@ impl<'a> RodOde<'a> {
             &kin.r.tr_mul(&state::m(y)),
             &(f_dead_b + kin.f_local),
         );
-        let solved = tendon::stage_solve(self.loads.tendons(), self.load_factor, at.0, at.1, &st)?;
-        Some(TendonStage { at, st, f_dead_b, solved })
+        let solved = tendon::stage_solve(self.loads.tendons(), &self.stage_tensions(carried), at.0, at.1, &st)?;
+        Some(TendonStage { at, st, f_dead_b, solved, carried })
     }
 
     /// Add the tendons' part of the tangent equations at a stage with tendons (`stage`, from
@@ -324,21 +352,27 @@ impl<'a> RodOde<'a> {
     /// by [`RodOde::tangent_derivative`] or [`RodOde::tangent_derivative_with`] for the tangent
     /// `d`: the linearised stage loads (T6) and, for the Fourier coefficients' columns, the
     /// tendons' response to the load. `phi`: the Fourier basis at the stage (as there; computed
-    /// here if empty and needed).
+    /// here if empty and needed). With friction (T10) the columns' tensions `ten` enter, and
+    /// their rates are written to `dten` ([`RodOde::add_friction_tangents`]).
     #[inline(never)]
     pub fn add_tendon_tangents_at<C: Dim, S1, S2>(
         &self,
         stage: Option<&TendonStage>,
         phi: &[f64],
         kin: &Kinematics,
-        d: &Matrix<f64, Const<{ state::TDIM }>, C, S1>,
-        dd: &mut Matrix<f64, Const<{ state::TDIM }>, C, S2>,
+        (d, ten): (&Matrix<f64, Const<{ state::TDIM }>, C, S1>, &Tensions),
+        (dd, dten): (&mut Matrix<f64, Const<{ state::TDIM }>, C, S2>, &mut Tensions),
     ) where
         S1: Storage<f64, Const<{ state::TDIM }>, C>,
         S2: StorageMut<f64, Const<{ state::TDIM }>, C>,
     {
-        let Some(TendonStage { at, st, f_dead_b, solved }) = stage else { return };
-        let (x, e) = tendon::stage_jacobian(self.loads.tendons(), self.load_factor, at.0, at.1, st, f_dead_b, solved);
+        let Some(stage) = stage else { return };
+        if !stage.carried.is_empty() {
+            return self.add_friction_tangents(stage, phi, kin, (d, ten), (dd, dten));
+        }
+        let TendonStage { at, st, f_dead_b, solved, carried } = stage;
+        let tens = self.stage_tensions(carried);
+        let (x, e) = tendon::stage_jacobian(self.loads.tendons(), &tens, at.0, at.1, st, f_dead_b, solved);
         let loads = &solved.loads;
         let tj = TendonJacobian { x, e, force_b: loads.force_b, moment_b: loads.moment_b };
         self.add_tendon_tangents(&tj, kin, d, dd);

@@ -7,6 +7,7 @@ use super::{KINK_ITERATIONS, RodOde};
 use crate::math::so3;
 use crate::rod::state::{self, Block, Y};
 use crate::rod::tendon;
+use crate::rod::tension::Tensions;
 
 impl RodOde<'_> {
     /// The strains v, u and n_b, m_b at a state (eq. 4).
@@ -22,17 +23,18 @@ impl RodOde<'_> {
     /// a tendon terminating here pulls with F_i = −λτ_i t_i(ℓ⁻), L_i = (R r_i) × F_i (T4); one
     /// passing through, whose unit tangent the external jump kinked (the shear and stretch
     /// strains jump with n and m), presses with P_i = λτ_i (t_i⁺ − t_i⁻) and (R r_i) × P_i (T7).
-    /// t_i⁺ depends on n⁺, m⁺: a fixed point, by iteration (contraction ≈ τ/(GA)).
+    /// t_i⁺ depends on n⁺, m⁺: a fixed point, by iteration (contraction ≈ τ/(GA)). The
+    /// tension is the carried τ_i(s) of a tendon with friction (`carried`, T10), else λτ_i.
     #[inline(never)]
-    pub(super) fn apply_tendon_jump(&self, k: usize, y_minus: &Y, y: &mut Y) {
+    pub(super) fn apply_tendon_jump(&self, k: usize, y_minus: &Y, y: &mut Y, carried: &[f64]) {
         let s = self.loads.breakpoints()[k];
-        let lam = self.load_factor;
+        let tens = self.stage_tensions(carried);
         let r = so3::quat_to_matrix(&state::q(y_minus));
         let [v, u, ..] = self.strains(&r, y_minus);
         for (i, t) in self.loads.tendons().iter().enumerate() {
             if self.loads.tendon_breakpoint(i) == k && t.tension_n > 0.0 {
                 let (h, _, rr) = tendon::unit_tangent_b(t, s, &v, &u);
-                let f = -(lam * t.tension_n) * (r * h);
+                let f = -tens.of(i, t).0 * (r * h);
                 state::add_to_n(y, &(-f));
                 state::add_to_m(y, &(-(r * rr).cross(&f)));
             }
@@ -50,7 +52,7 @@ impl RodOde<'_> {
                 if through(i) {
                     let (hm, _, rr) = tendon::unit_tangent_b(t, s, &v, &u);
                     let (hp, _, _) = tendon::unit_tangent_b(t, s, &vp, &up);
-                    let p = (lam * t.tension_n) * (r * (hp - hm));
+                    let p = tens.of(i, t).0 * (r * (hp - hm));
                     state::add_to_n(&mut next, &(-p));
                     state::add_to_m(&mut next, &(-(r * rr).cross(&p)));
                 }
@@ -90,22 +92,23 @@ impl RodOde<'_> {
     /// The tangent of [`RodOde::apply_tendon_jump`]: `d_minus` the columns before the jump,
     /// `d` after the external jump's linearisation (updated in place); `y_minus`, `y` the states.
     ///
-    /// A termination adds δF = −λτ D⁻ x⁻ and δL = hat(F) R hat(r) δθ + hat(R r) δF (x = (δθ, δn,
-    /// δm), D from [`RodOde::tendon_tangent_map`]). A kink's δP = λτ (D⁺ x⁺ − D⁻ x⁻) depends on
-    /// the columns after the jump: with w = (δn⁺, δm⁺), A w = b with
+    /// A termination adds δF = −λτ D⁻ x⁻ − δτ t⁻ and δL = hat(F) R hat(r) δθ + hat(R r) δF (x = (δθ, δn,
+    /// δm), D from [`RodOde::tendon_tangent_map`]; δτ the column's carried tension, T10, else 0). A
+    /// kink's δP = λτ (D⁺ x⁺ − D⁻ x⁻) + δτ (t⁺ − t⁻) depends on the columns after the jump: with
+    /// w = (δn⁺, δm⁺), A w = b with
     /// A = I + Σ [λτ D⁺_n, λτ D⁺_m; hat(R r) λτ D⁺_n, hat(R r) λτ D⁺_m] (one 6 × 6 solve per jump).
     #[inline(never)]
     pub(super) fn apply_tendon_jump_tangent<C: Dim, S2>(
         &self,
         k: usize,
-        y_minus: &Y,
-        y: &Y,
+        (y_minus, y): (&Y, &Y),
         d_minus: &nalgebra::DMatrix<f64>,
         d: &mut Matrix<f64, Const<{ state::TDIM }>, C, S2>,
+        ten: &Tensions,
     ) where
         S2: StorageMut<f64, Const<{ state::TDIM }>, C>,
     {
-        let (maps, kinks) = self.tendon_maps(k, y_minus, y);
+        let (maps, kinks) = self.tendon_maps(k, y_minus, y, ten.values());
         if maps.is_empty() {
             return;
         }
@@ -120,7 +123,7 @@ impl RodOde<'_> {
             let mut col = d.column_mut(j);
             let (b_n, b_m) = known_parts(
                 &maps,
-                &x_minus,
+                (&x_minus, ten.column(j)),
                 state::tangent_block(&col, Block::N),
                 state::tangent_block(&col, Block::M),
             );
@@ -140,9 +143,9 @@ impl RodOde<'_> {
 
     /// The maps of the tendons that terminate at breakpoint `k`, or pass through a kink there
     /// (the external jump took `y_minus` to a different `y`), and whether there is a kink.
-    fn tendon_maps(&self, k: usize, y_minus: &Y, y: &Y) -> (Vec<TendonMap>, bool) {
+    fn tendon_maps(&self, k: usize, y_minus: &Y, y: &Y, carried: &[f64]) -> (Vec<TendonMap>, bool) {
         let s = self.loads.breakpoints()[k];
-        let lam = self.load_factor;
+        let tens = self.stage_tensions(carried);
         let r = so3::quat_to_matrix(&state::q(y_minus));
         let tendons = self.loads.tendons();
         let through = |i: usize| self.loads.tendon_breakpoint(i) > k && tendons[i].tension_n > 0.0;
@@ -158,8 +161,10 @@ impl RodOde<'_> {
                 let (tp, dp, _) = self.tendon_tangent_map(t, s, &r, y);
                 (tp, dp)
             });
+            let (tau, slot) = tens.of(i, t);
             maps.push(TendonMap {
-                tau: lam * t.tension_n,
+                tau,
+                slot,
                 t_minus,
                 d_minus: dm,
                 rr_w: r * rr,
@@ -176,6 +181,8 @@ impl RodOde<'_> {
 /// kink t⁺ and D⁺.
 struct TendonMap {
     tau: f64,
+    /// The slot of the carried tension (friction, T10).
+    slot: Option<usize>,
     t_minus: Vector3<f64>,
     d_minus: nalgebra::SMatrix<f64, 3, 9>,
     rr_w: Vector3<f64>,
@@ -208,25 +215,32 @@ fn kink_system(maps: &[TendonMap]) -> nalgebra::Matrix6<f64> {
 /// The right-hand side b = (b_n, b_m) of one column: its (δn, δm) after the external jump,
 /// `b_n`, `b_m`, less the terminations' δF, δL and the parts of the kinks' δP that do not
 /// depend on w (and P's moment lever term), from the column before the jump `x_minus` =
-/// (δθ, δn, δm).
+/// (δθ, δn, δm), and its carried tensions `dtau` (T10; empty without friction).
 fn known_parts(
     maps: &[TendonMap],
-    x_minus: &SVector<f64, 9>,
+    (x_minus, dtau): (&SVector<f64, 9>, &[f64]),
     mut b_n: Vector3<f64>,
     mut b_m: Vector3<f64>,
 ) -> (Vector3<f64>, Vector3<f64>) {
     let dth = x_minus.fixed_rows::<3>(0).into_owned();
     for m in maps {
         let dt_minus = m.d_minus * x_minus;
+        let dtau_i = m.slot.and_then(|k| dtau.get(k).copied());
         match &m.plus {
             None if m.ends => {
-                let (f, df) = (-m.tau * m.t_minus, -m.tau * dt_minus);
+                let (f, mut df) = (-m.tau * m.t_minus, -m.tau * dt_minus);
+                if let Some(dt) = dtau_i {
+                    df -= dt * m.t_minus;
+                }
                 b_n -= df;
                 b_m -= f.cross_matrix() * m.rh_r * dth + m.rr_w.cross(&df);
             }
             Some((t_plus, dp)) => {
                 let p = m.tau * (t_plus - m.t_minus);
-                let known = m.tau * (dp.fixed_columns::<3>(0) * dth - dt_minus);
+                let mut known = m.tau * (dp.fixed_columns::<3>(0) * dth - dt_minus);
+                if let Some(dt) = dtau_i {
+                    known += dt * (t_plus - m.t_minus);
+                }
                 b_n -= known;
                 b_m -= p.cross_matrix() * m.rh_r * dth + m.rr_w.cross(&known);
             }

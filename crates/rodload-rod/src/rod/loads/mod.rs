@@ -161,6 +161,8 @@ pub struct LoadSet {
     tendons: Vec<Tendon>,
     /// Breakpoint index of each tendon's termination.
     tendon_breakpoint: Vec<usize>,
+    /// Each tendon's slot in the tension state (T10) if it has friction; empty when none has.
+    friction_slot: Vec<Option<usize>>,
     /// Sorted, unique arc lengths where the integrator must stop: point loads, the ends of
     /// distributed loads, the tendons' terminations and the rows of tabulated routings.
     breakpoints: Vec<f64>,
@@ -226,6 +228,25 @@ impl LoadSet {
     /// The tendons, in the order given to [`LoadSet::with_tendons`].
     pub fn tendons(&self) -> &[Tendon] {
         &self.tendons
+    }
+
+    /// Tendon `i`'s slot in the tension state carried beside the rod state (T10): `Some` for
+    /// a tendon with friction (μ > 0), numbered in tendon order.
+    #[inline]
+    pub fn friction_slot(&self, i: usize) -> Option<usize> {
+        self.friction_slot.get(i).copied().flatten()
+    }
+
+    /// The tendons' slots ([`LoadSet::friction_slot`]); empty when no tendon has friction.
+    #[inline]
+    pub fn friction_slots(&self) -> &[Option<usize>] {
+        &self.friction_slot
+    }
+
+    /// How many tendons have friction: the length of the tension state (T10).
+    #[inline]
+    pub fn friction_count(&self) -> usize {
+        self.friction_slot.iter().flatten().count()
     }
 
     /// Breakpoint index of tendon `i`'s termination.
@@ -295,6 +316,16 @@ impl LoadSet {
             }
         }
         let tendon_breakpoint = tendons.iter().map(|t| breakpoints.partition_point(|&b| b < t.end_s_m)).collect();
+        let mut friction_slot = Vec::new();
+        if tendons.iter().any(|t| t.friction > 0.0) {
+            let mut next = 0;
+            for t in &tendons {
+                friction_slot.push((t.friction > 0.0).then(|| {
+                    next += 1;
+                    next - 1
+                }));
+            }
+        }
         Ok(Self {
             point,
             distributed,
@@ -303,6 +334,7 @@ impl LoadSet {
             tip,
             tendons,
             tendon_breakpoint,
+            friction_slot,
             breakpoints,
             jumps,
             point_breakpoint,

@@ -19,8 +19,13 @@
 //! [B          K_bt + H] [u'] = [−u × m_b − v × n_b − Σ r̂_i a_i     ]
 //! A = Σ P_i,  G = −Σ P_i r̂_i,  B = Σ r̂_i P_i,  H = −Σ r̂_i P_i r̂_i,  P_i = τ_i P̂_i/|ṗ_i|,  a_i = P_i c_i
 //! ```
-//! (n_b = Rᵀn, m_b = Rᵀm, f_e the external distributed force in the body frame). Friction is
-//! not modelled: the tension is τ_i along the whole tendon.
+//! (n_b = Rᵀn, m_b = Rᵀm, f_e the external distributed force in the body frame). A tendon with
+//! friction (μ_i > 0) has a tension τ_i(s) carried beside the state (T10, [`friction`]); the
+//! others have τ_i along the whole tendon.
+
+mod friction;
+
+pub(crate) use friction::stage_jacobian as friction_jacobian;
 
 use nalgebra::{Cholesky, Matrix3, Matrix6, SMatrix, U6, Vector3, Vector6};
 
@@ -52,6 +57,9 @@ pub struct Tendon {
     /// A tabulated routing in place of the helix (offset, angle and rate are then unused, 0);
     /// `None`: the helix.
     pub table: Option<Arc<RouteTable>>,
+    /// Capstan coefficient μ ≥ 0 (T10): with μ > 0 the tension falls along the path while the
+    /// actuator pulls; 0: frictionless, the tension is τ along the whole tendon.
+    pub friction: f64,
 }
 
 impl Tendon {
@@ -62,7 +70,13 @@ impl Tendon {
 
     /// A helical tendon, θ(s) = `angle_rad` + `angle_rate_rad_per_m` s at `offset_m`.
     pub fn helix(offset_m: f64, angle_rad: f64, angle_rate_rad_per_m: f64, tension_n: f64, end_s_m: f64) -> Self {
-        Self { offset_m, angle_rad, angle_rate_rad_per_m, tension_n, end_s_m, table: None }
+        Self { offset_m, angle_rad, angle_rate_rad_per_m, tension_n, end_s_m, table: None, friction: 0.0 }
+    }
+
+    /// The same tendon with the capstan coefficient `mu` (T10).
+    pub fn with_friction(mut self, mu: f64) -> Self {
+        self.friction = mu;
+        self
     }
 
     /// A tendon routed along `table`.
@@ -74,6 +88,7 @@ impl Tendon {
             tension_n,
             end_s_m,
             table: Some(Arc::new(table)),
+            friction: 0.0,
         }
     }
 
@@ -111,6 +126,10 @@ impl Tendon {
         finite("tendon.angle_rad", self.angle_rad)?;
         finite("tendon.angle_rate_rad_per_m", self.angle_rate_rad_per_m)?;
         finite("tendon.tension_n", self.tension_n)?;
+        finite("tendon.friction", self.friction)?;
+        if self.friction < 0.0 {
+            return Err(RodError::NotPositive { name: "tendon.friction", value: self.friction });
+        }
         if self.offset_m < 0.0 {
             return Err(RodError::NotPositive { name: "tendon.offset_m", value: self.offset_m });
         }
@@ -141,6 +160,32 @@ pub(crate) struct StageState {
     pub k_bt: Vector3<f64>,
 }
 
+/// The tensions at one stage: λ τ_i of a frictionless tendon, the carried τ_k of one with
+/// friction (T10; `slots` as [`super::loads::LoadSet::friction_slots`], empty when none has).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct StageTensions<'a> {
+    pub lam: f64,
+    pub slots: &'a [Option<usize>],
+    pub carried: &'a [f64],
+}
+
+impl StageTensions<'_> {
+    /// Tendon `i`'s tension and its slot in the carried state.
+    #[inline]
+    pub fn of(&self, i: usize, t: &Tendon) -> (f64, Option<usize>) {
+        match self.slots.get(i).copied().flatten() {
+            Some(k) => (self.carried[k], Some(k)),
+            None => (self.lam * t.tension_n, None),
+        }
+    }
+
+    /// Whether some tendon carries its tension (has friction).
+    #[inline]
+    pub fn with_friction(&self) -> bool {
+        !self.slots.is_empty()
+    }
+}
+
 /// One active tendon's quantities of (T1)–(T3) at one stage.
 #[derive(Debug, Clone, Copy)]
 struct Local {
@@ -153,6 +198,9 @@ struct Local {
     p: Matrix3<f64>,
     c: Vector3<f64>,
     tau: f64,
+    /// The slot of its carried tension and μ, if it has friction.
+    slot: Option<usize>,
+    mu: f64,
 }
 
 fn local(t: &Tendon, tau: f64, s: f64, v: &Vector3<f64>, u: &Vector3<f64>) -> Local {
@@ -162,7 +210,7 @@ fn local(t: &Tendon, tau: f64, s: f64, v: &Vector3<f64>, u: &Vector3<f64>) -> Lo
     let h = p_dot / len;
     let p = (Matrix3::identity() - h * h.transpose()) * (tau / len);
     let c = u.cross(&p_dot) + u.cross(&rt.r_s) + rt.r_ss;
-    Local { r: rt.r, r_s: rt.r_s, p_dot, len, h, p, c, tau }
+    Local { r: rt.r, r_s: rt.r_s, p_dot, len, h, p, c, tau, slot: None, mu: t.friction }
 }
 
 /// The tendon loads of one stage: their sum f_T = Σ f_i and l_T = Σ r_i × f_i (body frame), and
@@ -178,18 +226,18 @@ pub struct StageTendonLoads {
 }
 
 /// The active tendons at a stage: those with s_mid < ℓ_i and a tension, as [`Local`]s with the
-/// tensions scaled by `lam`.
+/// tensions of `tens`.
 fn active<'a>(
     tendons: &'a [Tendon],
-    lam: f64,
+    tens: &'a StageTensions<'a>,
     s: f64,
     s_mid: f64,
     st: &'a StageState,
 ) -> impl Iterator<Item = Local> + 'a {
-    tendons
-        .iter()
-        .filter(move |t| s_mid < t.end_s_m && t.tension_n > 0.0)
-        .map(move |t| local(t, lam * t.tension_n, s, &st.v, &st.u))
+    tendons.iter().enumerate().filter(move |(_, t)| s_mid < t.end_s_m && t.tension_n > 0.0).map(move |(i, t)| {
+        let (tau, slot) = tens.of(i, t);
+        Local { slot, ..local(t, tau, s, &st.v, &st.u) }
+    })
 }
 
 /// The tendons' part of (T5): M − diag(K) = Σ Qᵢᵀ P_i Qᵢ with Qᵢ = [I, −r̂_i] (so M is symmetric
@@ -197,7 +245,7 @@ fn active<'a>(
 /// Σ [a_i; r̂_i a_i], a_i = P_i c_i. `None` if no tendon is active.
 fn tendon_blocks(
     tendons: &[Tendon],
-    lam: f64,
+    tens: &StageTensions,
     s: f64,
     s_mid: f64,
     st: &StageState,
@@ -205,7 +253,7 @@ fn tendon_blocks(
     let mut m = Matrix6::zeros();
     let mut a = Vector6::zeros();
     let mut any = false;
-    for l in active(tendons, lam, s, s_mid, st) {
+    for l in active(tendons, tens, s, s_mid, st) {
         any = true;
         let rh = l.r.cross_matrix();
         let ai = l.p * l.c;
@@ -247,23 +295,38 @@ pub(crate) struct StageSolve {
     chol: Cholesky<f64, U6>,
     /// The tendon loads and strain rates of the stage.
     pub loads: StageTendonLoads,
+    /// The carried tensions' rates τ_k' (T10), by slot; zero without friction.
+    pub tension_rates: [f64; MAX_TENDONS],
 }
 
-/// Solve (T5) at one stage: the tendon loads, (f_T, l_T) = Σ [a_i; r̂_i a_i] + (M − diag K) w;
-/// `None` if no tendon is active or M is not positive definite (a tension beyond what the
-/// section can carry).
-pub(crate) fn stage_solve(tendons: &[Tendon], lam: f64, s: f64, s_mid: f64, st: &StageState) -> Option<StageSolve> {
-    let (t, a) = tendon_blocks(tendons, lam, s, s_mid, st)?;
+/// Solve (T5) at one stage: the tendon loads, (f_T, l_T) = Σ [a_i; r̂_i a_i] + (M − diag K) w
+/// (with friction, T10, plus the friction loads Σ Qᵢᵀ τ_i' h_i, which w depends on:
+/// [`friction::solve`]); `None` if no tendon is active or M is not positive definite (a
+/// tension beyond what the section can carry).
+pub(crate) fn stage_solve(
+    tendons: &[Tendon],
+    tens: &StageTensions,
+    s: f64,
+    s_mid: f64,
+    st: &StageState,
+) -> Option<StageSolve> {
+    let (t, a) = tendon_blocks(tendons, tens, s, s_mid, st)?;
     let (m, d) = system(&t, &a, st);
     let chol = m.cholesky()?;
-    let w = chol.solve(&d);
-    let fl = a + t * w;
+    let mut w = chol.solve(&d);
+    let mut fl = a + t * w;
+    let mut tension_rates = [0.0; MAX_TENDONS];
+    if tens.with_friction() {
+        let (wf, q) = friction::solve(tendons, tens, (s, s_mid), st, &chol, &d, w, &mut tension_rates);
+        w = wf;
+        fl = a + t * w + q;
+    }
     let loads = StageTendonLoads {
         force_b: fl.fixed_rows::<3>(0).into_owned(),
         moment_b: fl.fixed_rows::<3>(3).into_owned(),
         strain_rates: w,
     };
-    Some(StageSolve { t, chol, loads })
+    Some(StageSolve { t, chol, loads, tension_rates })
 }
 
 /// The derivatives of the tendon loads at one stage: with respect to the state (δθ, δn_b, δm_b)
@@ -285,7 +348,7 @@ pub(crate) fn stage_solve(tendons: &[Tendon], lam: f64, s: f64, s_mid: f64, st: 
 /// turned dead load δf_e = f_dead × δθ.
 pub(crate) fn stage_jacobian(
     tendons: &[Tendon],
-    lam: f64,
+    tens: &StageTensions,
     s: f64,
     s_mid: f64,
     st: &StageState,
@@ -299,14 +362,9 @@ pub(crate) fn stage_jacobian(
     // δ(P y) = A δṗ with A = −(τ/|ṗ|²) [(h·y) I + h yᵀ] P̂ − (P y) hᵀ/|ṗ|, δc = û δṗ − hat(ṗ + r') δu,
     // so δf = B δv − (B r̂ + P hat(ṗ + r')) δu with B = A + P û.
     let mut s_vu = Matrix6::zeros();
-    for l in active(tendons, lam, s, s_mid, st) {
-        let y = l.c + vs - l.r.cross(&us);
-        let py = l.p * y;
-        let proj = Matrix3::identity() - l.h * l.h.transpose();
-        let hy = Matrix3::from_diagonal_element(l.h.dot(&y)) + l.h * y.transpose();
-        let b = -(hy * proj) * (l.tau / (l.len * l.len)) - py * (l.h.transpose() / l.len) + l.p * uh;
+    for l in active(tendons, tens, s, s_mid, st) {
+        let (b, f_u, _) = force_partials(&l, &vs, &us, &uh);
         let rh = l.r.cross_matrix();
-        let f_u = -(b * rh) - l.p * (l.p_dot + l.r_s).cross_matrix();
         let mut blk = s_vu.fixed_view_mut::<3, 3>(0, 0);
         blk += b;
         let mut blk = s_vu.fixed_view_mut::<3, 3>(0, 3);
@@ -316,12 +374,42 @@ pub(crate) fn stage_jacobian(
         let mut blk = s_vu.fixed_view_mut::<3, 3>(3, 3);
         blk += rh * f_u;
     }
-    // The columns δn_b, δm_b (δv = K_se⁻¹ δn_b, δu = K_bt⁻¹ δm_b) and δf_e (no direct part).
+    let (sx, ex) = state_columns(&s_vu, st);
+    let dw = -chol.solve(&ex);
+    let out = sx + t * dw;
+    turn_columns(&out, st, f_dead_b)
+}
+
+/// ∂f_i/∂v and ∂f_i/∂u at fixed w = (v', u') (T6), and p̈_i = c_i + v' − r̂_i u' (T3):
+/// δ(P y) = A δṗ with A = −(τ/|ṗ|²) [(h·y) I + h yᵀ] P̂ − (P y) hᵀ/|ṗ|, δc = û δṗ − hat(ṗ + r') δu,
+/// so δf = B δv − (B r̂ + P hat(ṗ + r')) δu with B = A + P û.
+#[inline]
+fn force_partials(
+    l: &Local,
+    vs: &Vector3<f64>,
+    us: &Vector3<f64>,
+    uh: &Matrix3<f64>,
+) -> (Matrix3<f64>, Matrix3<f64>, Vector3<f64>) {
+    let y = l.c + vs - l.r.cross(us);
+    let py = l.p * y;
+    let proj = Matrix3::identity() - l.h * l.h.transpose();
+    let hy = Matrix3::from_diagonal_element(l.h.dot(&y)) + l.h * y.transpose();
+    let b = -(hy * proj) * (l.tau / (l.len * l.len)) - py * (l.h.transpose() / l.len) + l.p * uh;
+    let rh = l.r.cross_matrix();
+    let f_u = -(b * rh) - l.p * (l.p_dot + l.r_s).cross_matrix();
+    (b, f_u, y)
+}
+
+/// From ∂(loads)/∂(v, u) at fixed w, `s_vu`: its columns in δn_b, δm_b (δv = K_se⁻¹ δn_b,
+/// δu = K_bt⁻¹ δm_b) and δf_e (no direct part), `sx`, and ∂E/∂x = sx + the balance laws' own
+/// terms δ(u × n_b) + δf_e and δ(u × m_b + v × n_b), `ex`.
+#[inline]
+fn state_columns(s_vu: &Matrix6<f64>, st: &StageState) -> (SMatrix<f64, 6, 9>, SMatrix<f64, 6, 9>) {
     let (kse_inv, kbt_inv) = (st.k_se.map(|k| 1.0 / k), st.k_bt.map(|k| 1.0 / k));
     let mut sx = SMatrix::<f64, 6, 9>::zeros();
     sx.fixed_columns_mut::<3>(0).copy_from(&(s_vu.fixed_columns::<3>(0) * Matrix3::from_diagonal(&kse_inv)));
     sx.fixed_columns_mut::<3>(3).copy_from(&(s_vu.fixed_columns::<3>(3) * Matrix3::from_diagonal(&kbt_inv)));
-    // ∂E/∂x = sx + the balance laws' own terms: δ(u × n_b) + δf_e and δ(u × m_b + v × n_b).
+    let uh = st.u.cross_matrix();
     let (nh, mh) = (st.n_b.cross_matrix(), st.m_b.cross_matrix());
     let mut ex = sx;
     let mut add = |r: usize, c: usize, m: Matrix3<f64>| {
@@ -333,12 +421,21 @@ pub(crate) fn stage_jacobian(
     add(0, 6, Matrix3::identity());
     add(3, 0, st.v.cross_matrix() - nh * Matrix3::from_diagonal(&kse_inv));
     add(3, 3, uh - mh * Matrix3::from_diagonal(&kbt_inv));
-    let dw = -chol.solve(&ex);
-    let out = sx + t * dw;
+    (sx, ex)
+}
+
+/// Columns (δn_b, δm_b, δf_e) of `out` to (δθ, δn_b, δm_b) and δf_e: δθ turns n_b, m_b and
+/// the dead load, δn_b = n_b × δθ, δm_b = m_b × δθ, δf_e = f_dead × δθ.
+#[inline]
+fn turn_columns<const R: usize>(
+    out: &SMatrix<f64, R, 9>,
+    st: &StageState,
+    f_dead_b: &Vector3<f64>,
+) -> (SMatrix<f64, R, 9>, SMatrix<f64, R, 3>) {
+    let (nh, mh) = (st.n_b.cross_matrix(), st.m_b.cross_matrix());
     let (jn, jm, je) = (out.fixed_columns::<3>(0), out.fixed_columns::<3>(3), out.fixed_columns::<3>(6));
-    // δθ turns n_b, m_b and the dead load: δn_b = n_b × δθ, δm_b = m_b × δθ, δf_e = f_dead × δθ.
     let jth = jn * nh + jm * mh + je * f_dead_b.cross_matrix();
-    let mut x = SMatrix::<f64, 6, 9>::zeros();
+    let mut x = SMatrix::<f64, R, 9>::zeros();
     x.fixed_columns_mut::<3>(0).copy_from(&jth);
     x.fixed_columns_mut::<3>(3).copy_from(&jn);
     x.fixed_columns_mut::<3>(6).copy_from(&jm);
@@ -370,6 +467,10 @@ pub fn pull_at(rod: &Rod, t: &Tendon, st: &RodState) -> (Vector3<f64>, Vector3<f
     let f = -t.tension_n * (st.r * h);
     (f, (st.r * r).cross(&f))
 }
+
+/// The stage tensions of the tests: λ = 1, no friction.
+#[cfg(test)]
+pub(crate) const FRICTIONLESS: StageTensions<'static> = StageTensions { lam: 1.0, slots: &[], carried: &[] };
 
 /// The paper's explicit form of f_i (body frame): −τ (ṗ^×)² p̈ / |ṗ|³ with p̈ from (T3), given
 /// the strain rates; the reference the blocks of (T5) are checked against.
@@ -425,7 +526,7 @@ mod tests {
         let st = state();
         let ts = tendons();
         let (s, s_mid) = (0.1, 0.1);
-        let out = stage_solve(&ts, 1.0, s, s_mid, &st).expect("active").loads;
+        let out = stage_solve(&ts, &FRICTIONLESS, s, s_mid, &st).expect("active").loads;
         let (vs, us) =
             (out.strain_rates.fixed_rows::<3>(0).into_owned(), out.strain_rates.fixed_rows::<3>(3).into_owned());
         let force = |vs: &Vector3<f64>, us: &Vector3<f64>| -> (Vector3<f64>, Vector3<f64>) {
@@ -446,7 +547,7 @@ mod tests {
         let rm = st.k_bt.component_mul(&us) + st.u.cross(&st.m_b) + st.v.cross(&st.n_b) + l;
         assert!(rn.norm() < 1e-12 && rm.norm() < 1e-12, "{rn} {rm}");
         // ∂(f_T, l_T)/∂(v', u') by central differences against A, G, B, H.
-        let (m, _) = tendon_blocks(&ts, 1.0, s, s_mid, &st).expect("active");
+        let (m, _) = tendon_blocks(&ts, &FRICTIONLESS, s, s_mid, &st).expect("active");
         for j in 0..6 {
             let h = 1e-4;
             let mut wp = out.strain_rates;
@@ -469,10 +570,10 @@ mod tests {
         let st = state();
         let ts = tendons();
         let f_dead = Vector3::new(0.05, -0.1, 0.2);
-        let solved = stage_solve(&ts, 1.0, 0.1, 0.1, &st).expect("active");
-        let (jx, je) = stage_jacobian(&ts, 1.0, 0.1, 0.1, &st, &f_dead, &solved);
+        let solved = stage_solve(&ts, &FRICTIONLESS, 0.1, 0.1, &st).expect("active");
+        let (jx, je) = stage_jacobian(&ts, &FRICTIONLESS, 0.1, 0.1, &st, &f_dead, &solved);
         let eval = |st: &StageState| {
-            let o = stage_solve(&ts, 1.0, 0.1, 0.1, st).expect("active").loads;
+            let o = stage_solve(&ts, &FRICTIONLESS, 0.1, 0.1, st).expect("active").loads;
             let mut x = Vector6::zeros();
             x.fixed_rows_mut::<3>(0).copy_from(&o.force_b);
             x.fixed_rows_mut::<3>(3).copy_from(&o.moment_b);
