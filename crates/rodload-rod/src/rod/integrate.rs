@@ -486,25 +486,36 @@ impl<S: OdeState> Rk4Work<S> {
         let mut p0 = start.take().unwrap_or_else(|| sys.point(s, mid));
         let mut n = 0;
         let [t1, t2, t3, t4, tt] = &mut self.t;
+        let fric = !ten.is_empty();
         for (si, end, h) in rk4_steps(s, target, max_step) {
             n += 1;
             sys.rhs_at(si, &p0, y, ten, &mut self.k1, t1);
             let ph = sys.point(si + 0.5 * h, mid);
             self.tmp.set_lincomb(y, &[(0.5 * h, &self.k1)]);
-            tt.set_lincomb(Some(ten), &[(0.5 * h, t1)]);
+            if fric {
+                tt.set_lincomb(Some(ten), &[(0.5 * h, t1)]);
+            }
             sys.rhs_at(si + 0.5 * h, &ph, &self.tmp, tt, &mut self.k2, t2);
             self.tmp.set_lincomb(y, &[(0.5 * h, &self.k2)]);
-            tt.set_lincomb(Some(ten), &[(0.5 * h, t2)]);
+            if fric {
+                tt.set_lincomb(Some(ten), &[(0.5 * h, t2)]);
+            }
             sys.rhs_at(si + 0.5 * h, &ph, &self.tmp, tt, &mut self.k3, t3);
             p0 = sys.point(end, mid);
             self.tmp.set_lincomb(y, &[(h, &self.k3)]);
-            tt.set_lincomb(Some(ten), &[(h, t3)]);
+            if fric {
+                tt.set_lincomb(Some(ten), &[(h, t3)]);
+            }
             sys.rhs_at(end, &p0, &self.tmp, tt, &mut self.k4, t4);
             self.tmp
                 .set_lincomb(y, &[(h / 6.0, &self.k1), (h / 3.0, &self.k2), (h / 3.0, &self.k3), (h / 6.0, &self.k4)]);
-            tt.set_lincomb(Some(ten), &[(h / 6.0, t1), (h / 3.0, t2), (h / 3.0, t3), (h / 6.0, t4)]);
+            if fric {
+                tt.set_lincomb(Some(ten), &[(h / 6.0, t1), (h / 3.0, t2), (h / 3.0, t3), (h / 6.0, t4)]);
+            }
             std::mem::swap(y, &mut self.tmp);
-            std::mem::swap(ten, tt);
+            if fric {
+                std::mem::swap(ten, tt);
+            }
             sys.project(y);
         }
         *start = Some(p0);

@@ -10,7 +10,7 @@ use super::tendon::MAX_TENDONS;
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Tensions {
     n: usize,
-    tau: [f64; MAX_TENDONS],
+    tau: Vec<f64>,
     /// δτ, column-major: column j at `d[j n .. (j + 1) n]`.
     d: Vec<f64>,
 }
@@ -19,9 +19,7 @@ impl Tensions {
     /// The state τ = `values` (at most [`MAX_TENDONS`]) with `columns` tangent columns, δτ = 0.
     pub fn new(values: &[f64], columns: usize) -> Self {
         let n = values.len().min(MAX_TENDONS);
-        let mut tau = [0.0; MAX_TENDONS];
-        tau[..n].copy_from_slice(&values[..n]);
-        Self { n, tau, d: vec![0.0; n * columns] }
+        Self { n, tau: values[..n].to_vec(), d: vec![0.0; n * columns] }
     }
 
     /// Number of tensions carried.

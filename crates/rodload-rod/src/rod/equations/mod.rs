@@ -293,7 +293,7 @@ impl<'a> RodOde<'a> {
     /// the tangent ([`RodOde::add_tendon_tangents_at`]); `None` where no tendon acts. With
     /// friction, `carried` holds the tensions τ_k (T10; empty: λ τ_i of every tendon) and their
     /// rates τ_k' are written to `dten`.
-    #[inline]
+    #[inline(always)]
     pub fn derivative_with_tendon_stage<'t>(
         &self,
         at: (f64, f64),
@@ -304,18 +304,18 @@ impl<'a> RodOde<'a> {
         dten: Option<&mut Tensions>,
     ) -> (Kinematics, Option<TendonStage<'t>>) {
         let kin = self.derivative_without_tendons(lf, y, dy);
-        let stage = self.tendon_stage(at, lf, y, &kin, carried);
+        let rates = match dten {
+            Some(dten) if !dten.is_empty() => {
+                dten.clear();
+                dten.values_mut()
+            }
+            _ => &mut [],
+        };
+        let stage = self.tendon_stage(at, lf, y, &kin, (carried, rates));
         if let Some(TendonStage { solved, .. }) = &stage {
             let loads = &solved.loads;
             let (n_s, m_s) = (state::n(dy) - kin.r * loads.force_b, state::m(dy) - kin.r * loads.moment_b);
             state::set_blocks(dy, &kin.p_s, &state::q(dy), &n_s, &m_s);
-        }
-        if let Some(dten) = dten.filter(|t| !t.is_empty()) {
-            dten.clear();
-            if let Some(stage) = &stage {
-                let n = dten.len();
-                dten.values_mut().copy_from_slice(&stage.solved.tension_rates[..n]);
-            }
         }
         (kin, stage)
     }
@@ -326,14 +326,15 @@ impl<'a> RodOde<'a> {
         tendon::StageTensions { lam: self.load_factor, slots, carried }
     }
 
-    /// The tendon stage state and its solved system (T5) at `at`, `None` where no tendon acts.
+    /// The tendon stage state and its solved system (T5) at `at`, `None` where no tendon acts;
+    /// with the carried tensions and their rates (T10) written to `rates`.
     fn tendon_stage<'t>(
         &self,
         at: (f64, f64),
         lf: &LineForce,
         y: &Y,
         kin: &Kinematics,
-        carried: &'t [f64],
+        (carried, rates): (&'t [f64], &mut [f64]),
     ) -> Option<TendonStage<'t>> {
         let f_dead_b = kin.r.tr_mul(&(self.load_factor * lf.global_n_per_m));
         let st = self.tendon_stage_state(
@@ -343,7 +344,7 @@ impl<'a> RodOde<'a> {
             &kin.r.tr_mul(&state::m(y)),
             &(f_dead_b + kin.f_local),
         );
-        let solved = tendon::stage_solve(self.loads.tendons(), &self.stage_tensions(carried), at.0, at.1, &st)?;
+        let solved = tendon::stage_solve(self.loads.tendons(), &self.stage_tensions(carried), at, &st, rates)?;
         Some(TendonStage { at, st, f_dead_b, solved, carried })
     }
 

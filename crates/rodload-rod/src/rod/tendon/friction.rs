@@ -14,34 +14,41 @@
 use nalgebra::{Cholesky, Matrix3, Matrix6, RowVector3, SMatrix, U6, Vector3, Vector6};
 
 use super::{
-    Local, MAX_TENDONS, StageSolve, StageState, StageTensions, Tendon, active, force_partials, state_columns,
-    turn_columns,
+    Local, MAX_TENDONS, StageSolve, StageState, StageTensions, Tendon, active_with_friction, force_partials,
+    state_columns, turn_columns,
 };
+
+/// An active tendon with friction: its slot, μ and [`Local`].
+#[derive(Debug, Clone, Copy)]
+struct Frictional {
+    slot: usize,
+    mu: f64,
+    l: Local,
+}
 
 /// Most fixed-point iterations of (T11); they stop earlier once w is unchanged to rounding.
 const ITERATIONS: usize = 30;
 
 /// The per-tendon friction rate τ_i' = −μ_i |f_i| with f_i = P_i p̈_i, p̈_i = c_i + v' − r̂_i u'.
 #[inline]
-fn rate(l: &Local, w: &Vector6<f64>) -> (f64, Vector3<f64>) {
+fn rate(l: &Local, mu: f64, w: &Vector6<f64>) -> f64 {
     let (vs, us) = (w.fixed_rows::<3>(0).into_owned(), w.fixed_rows::<3>(3).into_owned());
-    let f = l.p * (l.c + vs - l.r.cross(&us));
-    (-l.mu * f.norm(), f)
+    -mu * (l.p * (l.c + vs - l.r.cross(&us))).norm()
 }
 
 /// The friction loads Σ Qᵢᵀ τ_i' h_i = Σ [τ_i' h_i; r_i × τ_i' h_i] at `w`, and the rates by slot.
-fn loads(ls: &[Option<Local>], w: &Vector6<f64>, rates: &mut [f64; MAX_TENDONS]) -> Vector6<f64> {
+fn loads(ls: &[Option<Frictional>], w: &Vector6<f64>, rates: &mut [f64]) -> Vector6<f64> {
     let mut q = Vector6::zeros();
-    for l in ls.iter().flatten() {
-        if let Some(k) = l.slot {
-            let (g, _) = rate(l, w);
-            rates[k] = g;
-            let qi = g * l.h;
-            let mut top = q.fixed_rows_mut::<3>(0);
-            top += qi;
-            let mut bottom = q.fixed_rows_mut::<3>(3);
-            bottom += l.r.cross(&qi);
+    for Frictional { slot, mu, l } in ls.iter().flatten() {
+        let g = rate(l, *mu, w);
+        if let Some(r) = rates.get_mut(*slot) {
+            *r = g;
         }
+        let qi = g * l.h;
+        let mut top = q.fixed_rows_mut::<3>(0);
+        top += qi;
+        let mut bottom = q.fixed_rows_mut::<3>(3);
+        bottom += l.r.cross(&qi);
     }
     q
 }
@@ -52,26 +59,26 @@ fn frictional(
     tens: &StageTensions,
     s: (f64, f64),
     st: &StageState,
-) -> [Option<Local>; MAX_TENDONS] {
+) -> [Option<Frictional>; MAX_TENDONS] {
     let mut out = [None; MAX_TENDONS];
-    for (slot, l) in out.iter_mut().zip(active(tendons, tens, s.0, s.1, st).filter(|l| l.slot.is_some())) {
-        *slot = Some(l);
+    let with = active_with_friction(tendons, tens, s.0, s.1, st)
+        .filter_map(|(f, l)| f.map(|(slot, mu)| Frictional { slot, mu, l }));
+    for (o, f) in out.iter_mut().zip(with) {
+        *o = Some(f);
     }
     out
 }
 
 /// (T11): w and the friction loads q = Σ Qᵢᵀ τ_i' h_i, from the frictional part's first
-/// iterate `w0` = M⁻¹ d; the rates τ_k' written by slot.
-#[allow(clippy::too_many_arguments)]
+/// iterate `w0` = M⁻¹ d (M's factor `chol`, d of T5); the rates τ_k' written by slot.
 pub(super) fn solve(
     tendons: &[Tendon],
     tens: &StageTensions,
     s: (f64, f64),
     st: &StageState,
-    chol: &Cholesky<f64, U6>,
-    d: &Vector6<f64>,
+    (chol, d): (&Cholesky<f64, U6>, &Vector6<f64>),
     w0: Vector6<f64>,
-    rates: &mut [f64; MAX_TENDONS],
+    rates: &mut [f64],
 ) -> (Vector6<f64>, Vector6<f64>) {
     let ls = frictional(tendons, tens, s, st);
     let mut w = w0;
@@ -146,19 +153,19 @@ fn partials(tendons: &[Tendon], tens: &StageTensions, s: (f64, f64), st: &StageS
         g_w: SMatrix::zeros(),
         g_tau: [0.0; MAX_TENDONS],
     };
-    for l in active(tendons, tens, s.0, s.1, st) {
+    for (friction, l) in active_with_friction(tendons, tens, s.0, s.1, st) {
         let (mut dv, mut du, y) = force_partials(&l, &vs, &us, &uh);
         let rh = l.r.cross_matrix();
-        if let Some(k) = l.slot {
+        if let Some((k, mu)) = friction {
             let f = l.p * y;
             let fnorm = f.norm();
             let fhat: RowVector3<f64> = if fnorm > 0.0 { (f / fnorm).transpose() } else { RowVector3::zeros() };
-            let g = -l.mu * fnorm;
+            let g = -mu * fnorm;
             let proj = (Matrix3::identity() - l.h * l.h.transpose()) / l.len;
-            let (gv, gu) = (-l.mu * (fhat * dv), -l.mu * (fhat * du));
-            let (gwv, gwu) = (-l.mu * (fhat * l.p), l.mu * (fhat * l.p * rh));
+            let (gv, gu) = (-mu * (fhat * dv), -mu * (fhat * du));
+            let (gwv, gwu) = (-mu * (fhat * l.p), mu * (fhat * l.p * rh));
             let f_tilde = proj * y;
-            let gt = -l.mu * f_tilde.norm();
+            let gt = -mu * f_tilde.norm();
             dv += l.h * gv + proj * g;
             du += l.h * gu - proj * rh * g;
             let (qwv, qwu) = (l.h * gwv, l.h * gwu);

@@ -173,6 +173,9 @@ impl StageTensions<'_> {
     /// Tendon `i`'s tension and its slot in the carried state.
     #[inline]
     pub fn of(&self, i: usize, t: &Tendon) -> (f64, Option<usize>) {
+        if self.slots.is_empty() {
+            return (self.lam * t.tension_n, None);
+        }
         match self.slots.get(i).copied().flatten() {
             Some(k) => (self.carried[k], Some(k)),
             None => (self.lam * t.tension_n, None),
@@ -198,9 +201,6 @@ struct Local {
     p: Matrix3<f64>,
     c: Vector3<f64>,
     tau: f64,
-    /// The slot of its carried tension and μ, if it has friction.
-    slot: Option<usize>,
-    mu: f64,
 }
 
 fn local(t: &Tendon, tau: f64, s: f64, v: &Vector3<f64>, u: &Vector3<f64>) -> Local {
@@ -210,7 +210,7 @@ fn local(t: &Tendon, tau: f64, s: f64, v: &Vector3<f64>, u: &Vector3<f64>) -> Lo
     let h = p_dot / len;
     let p = (Matrix3::identity() - h * h.transpose()) * (tau / len);
     let c = u.cross(&p_dot) + u.cross(&rt.r_s) + rt.r_ss;
-    Local { r: rt.r, r_s: rt.r_s, p_dot, len, h, p, c, tau, slot: None, mu: t.friction }
+    Local { r: rt.r, r_s: rt.r_s, p_dot, len, h, p, c, tau }
 }
 
 /// The tendon loads of one stage: their sum f_T = Σ f_i and l_T = Σ r_i × f_i (body frame), and
@@ -234,9 +234,24 @@ fn active<'a>(
     s_mid: f64,
     st: &'a StageState,
 ) -> impl Iterator<Item = Local> + 'a {
+    tendons
+        .iter()
+        .enumerate()
+        .filter(move |(_, t)| s_mid < t.end_s_m && t.tension_n > 0.0)
+        .map(move |(i, t)| local(t, tens.of(i, t).0, s, &st.v, &st.u))
+}
+
+/// [`active`] with each tendon's friction: its slot in the carried state and μ, if it has.
+fn active_with_friction<'a>(
+    tendons: &'a [Tendon],
+    tens: &'a StageTensions<'a>,
+    s: f64,
+    s_mid: f64,
+    st: &'a StageState,
+) -> impl Iterator<Item = (Option<(usize, f64)>, Local)> + 'a {
     tendons.iter().enumerate().filter(move |(_, t)| s_mid < t.end_s_m && t.tension_n > 0.0).map(move |(i, t)| {
         let (tau, slot) = tens.of(i, t);
-        Local { slot, ..local(t, tau, s, &st.v, &st.u) }
+        (slot.map(|k| (k, t.friction)), local(t, tau, s, &st.v, &st.u))
     })
 }
 
@@ -295,29 +310,26 @@ pub(crate) struct StageSolve {
     chol: Cholesky<f64, U6>,
     /// The tendon loads and strain rates of the stage.
     pub loads: StageTendonLoads,
-    /// The carried tensions' rates τ_k' (T10), by slot; zero without friction.
-    pub tension_rates: [f64; MAX_TENDONS],
 }
 
 /// Solve (T5) at one stage: the tendon loads, (f_T, l_T) = Σ [a_i; r̂_i a_i] + (M − diag K) w
 /// (with friction, T10, plus the friction loads Σ Qᵢᵀ τ_i' h_i, which w depends on:
-/// [`friction::solve`]); `None` if no tendon is active or M is not positive definite (a
-/// tension beyond what the section can carry).
+/// [`friction::solve`], its rates τ_k' written to `rates` by slot); `None` if no tendon is
+/// active or M is not positive definite (a tension beyond what the section can carry).
 pub(crate) fn stage_solve(
     tendons: &[Tendon],
     tens: &StageTensions,
-    s: f64,
-    s_mid: f64,
+    (s, s_mid): (f64, f64),
     st: &StageState,
+    rates: &mut [f64],
 ) -> Option<StageSolve> {
     let (t, a) = tendon_blocks(tendons, tens, s, s_mid, st)?;
     let (m, d) = system(&t, &a, st);
     let chol = m.cholesky()?;
     let mut w = chol.solve(&d);
     let mut fl = a + t * w;
-    let mut tension_rates = [0.0; MAX_TENDONS];
     if tens.with_friction() {
-        let (wf, q) = friction::solve(tendons, tens, (s, s_mid), st, &chol, &d, w, &mut tension_rates);
+        let (wf, q) = friction::solve(tendons, tens, (s, s_mid), st, (&chol, &d), w, rates);
         w = wf;
         fl = a + t * w + q;
     }
@@ -326,7 +338,7 @@ pub(crate) fn stage_solve(
         moment_b: fl.fixed_rows::<3>(3).into_owned(),
         strain_rates: w,
     };
-    Some(StageSolve { t, chol, loads, tension_rates })
+    Some(StageSolve { t, chol, loads })
 }
 
 /// The derivatives of the tendon loads at one stage: with respect to the state (δθ, δn_b, δm_b)
@@ -383,7 +395,7 @@ pub(crate) fn stage_jacobian(
 /// ∂f_i/∂v and ∂f_i/∂u at fixed w = (v', u') (T6), and p̈_i = c_i + v' − r̂_i u' (T3):
 /// δ(P y) = A δṗ with A = −(τ/|ṗ|²) [(h·y) I + h yᵀ] P̂ − (P y) hᵀ/|ṗ|, δc = û δṗ − hat(ṗ + r') δu,
 /// so δf = B δv − (B r̂ + P hat(ṗ + r')) δu with B = A + P û.
-#[inline]
+#[inline(always)]
 fn force_partials(
     l: &Local,
     vs: &Vector3<f64>,
@@ -403,7 +415,7 @@ fn force_partials(
 /// From ∂(loads)/∂(v, u) at fixed w, `s_vu`: its columns in δn_b, δm_b (δv = K_se⁻¹ δn_b,
 /// δu = K_bt⁻¹ δm_b) and δf_e (no direct part), `sx`, and ∂E/∂x = sx + the balance laws' own
 /// terms δ(u × n_b) + δf_e and δ(u × m_b + v × n_b), `ex`.
-#[inline]
+#[inline(always)]
 fn state_columns(s_vu: &Matrix6<f64>, st: &StageState) -> (SMatrix<f64, 6, 9>, SMatrix<f64, 6, 9>) {
     let (kse_inv, kbt_inv) = (st.k_se.map(|k| 1.0 / k), st.k_bt.map(|k| 1.0 / k));
     let mut sx = SMatrix::<f64, 6, 9>::zeros();
@@ -426,7 +438,7 @@ fn state_columns(s_vu: &Matrix6<f64>, st: &StageState) -> (SMatrix<f64, 6, 9>, S
 
 /// Columns (δn_b, δm_b, δf_e) of `out` to (δθ, δn_b, δm_b) and δf_e: δθ turns n_b, m_b and
 /// the dead load, δn_b = n_b × δθ, δm_b = m_b × δθ, δf_e = f_dead × δθ.
-#[inline]
+#[inline(always)]
 fn turn_columns<const R: usize>(
     out: &SMatrix<f64, R, 9>,
     st: &StageState,
@@ -526,7 +538,7 @@ mod tests {
         let st = state();
         let ts = tendons();
         let (s, s_mid) = (0.1, 0.1);
-        let out = stage_solve(&ts, &FRICTIONLESS, s, s_mid, &st).expect("active").loads;
+        let out = stage_solve(&ts, &FRICTIONLESS, (s, s_mid), &st, &mut []).expect("active").loads;
         let (vs, us) =
             (out.strain_rates.fixed_rows::<3>(0).into_owned(), out.strain_rates.fixed_rows::<3>(3).into_owned());
         let force = |vs: &Vector3<f64>, us: &Vector3<f64>| -> (Vector3<f64>, Vector3<f64>) {
@@ -570,10 +582,10 @@ mod tests {
         let st = state();
         let ts = tendons();
         let f_dead = Vector3::new(0.05, -0.1, 0.2);
-        let solved = stage_solve(&ts, &FRICTIONLESS, 0.1, 0.1, &st).expect("active");
+        let solved = stage_solve(&ts, &FRICTIONLESS, (0.1, 0.1), &st, &mut []).expect("active");
         let (jx, je) = stage_jacobian(&ts, &FRICTIONLESS, 0.1, 0.1, &st, &f_dead, &solved);
         let eval = |st: &StageState| {
-            let o = stage_solve(&ts, &FRICTIONLESS, 0.1, 0.1, st).expect("active").loads;
+            let o = stage_solve(&ts, &FRICTIONLESS, (0.1, 0.1), st, &mut []).expect("active").loads;
             let mut x = Vector6::zeros();
             x.fixed_rows_mut::<3>(0).copy_from(&o.force_b);
             x.fixed_rows_mut::<3>(3).copy_from(&o.moment_b);
