@@ -276,7 +276,7 @@ fn tendons_json(scenario: &Scenario, truth: &GroundTruth) -> Vec<TendonJson> {
                 routing: super::estimate::RoutingJson::of(t),
                 tension_n: t.tension_n,
                 end_s_m: t.end_s_m,
-                friction: 0.0,
+                friction: t.friction,
                 base_force_n: arr(&f),
                 base_moment_nm: arr(&m),
             }
