@@ -160,6 +160,15 @@ fn tip_state(ode: &RodOde, y0: &state::Y) -> state::Y {
 /// tendon's kink and its tension's rate, ∂τ(σ⁺)/∂σ = τ'(σ⁻) − τ'(σ⁺)).
 #[test]
 fn fit_tangent_with_friction_matches_central_differences() {
+    for mu in [0.0, 0.3] {
+        let worst = worst_fit_tangent_column(mu);
+        eprintln!("fit tangent, μ = {mu} (10 columns, σ and force of a point load): worst column {worst:.2e}");
+        assert!(worst < 1e-5, "μ = {mu}: {worst:e}");
+    }
+}
+
+/// The worst column of the fit's tangent against central differences, relative to its norm.
+fn worst_fit_tangent_column(mu: f64) -> f64 {
     let rod = backbone();
     let l = rod.length_m;
     let base =
@@ -169,7 +178,7 @@ fn fit_tangent_with_friction_matches_central_differences() {
         let p = PointLoad { s_m: sigma, force_n: f, moment_nm: Vector3::zeros(), frame: Frame::Global };
         LoadSet::new(l, vec![p], vec![], TipWrench::default())
             .expect("loads")
-            .with_tendons(l, robot(0.3))
+            .with_tendons(l, robot(mu))
             .expect("tendons")
     };
     let (sigma, f) = (0.13, Vector3::new(0.04, -0.03, 0.02));
@@ -221,11 +230,9 @@ fn fit_tangent_with_friction_matches_central_differences() {
             diff(&RodOde::new(&rod, &lp), &RodOde::new(&rod, &lm), &y0, &y0, h)
         };
         let exact = t.d.column(j).into_owned();
-        let err = (fd - exact).norm() / exact.norm();
-        worst = worst.max(err);
-        assert!(err < 1e-5, "column {j}: {err:e}\n{fd}\n{exact}");
+        worst = worst.max((fd - exact).norm() / exact.norm());
     }
-    eprintln!("fit tangent with friction (10 columns, σ and force of a point load): worst {worst:.2e}");
+    worst
 }
 
 /// (d) μ → 0: the solution converges to the frictionless one, linearly in μ; μ = 0 creates no
