@@ -304,3 +304,24 @@ fn estimator_with_a_friction_tendon_finds_the_force() {
     }
     assert!(right >= 2, "{right} of 3 seeds with one force");
 }
+
+/// The tensions in the adaptive integrator: the capstan arc (a) by Dormand–Prince at 1e-10, the
+/// tension joining its error norm.
+#[test]
+fn capstan_arc_by_dormand_prince() {
+    let rod = backbone();
+    let l = rod.length_m;
+    let (ei, rho, tau0, mu) = (rod.stiffness().k_bt.x, 0.008, 3.8, 0.2);
+    let loads =
+        LoadSet::none().with_tendons(l, vec![Tendon::straight(rho, 0.0, tau0, l).with_friction(mu)]).expect("tendon");
+    let mut opts = rod::ShootingOptions::new(&rod);
+    opts.method = Method::dopri5(l, 1e-10);
+    let base = BasePose::default();
+    let sol = rod::solve_cantilever(&rod, &base, &loads, &opts).expect("shooting");
+    let states = rod::shooting::sample(&rod, &loads, opts.method, &sol.initial_state(&base), &[l]).expect("sample");
+    let d = states[0].r * Vector3::z();
+    let exact = (mu * rho * tau0 * l / ei).ln_1p() / mu;
+    let err = (d.x.atan2(d.z) - exact).abs();
+    eprintln!("capstan arc by Dormand–Prince at 1e-10: tip angle error {err:.2e} rad");
+    assert!(err < 1e-7, "{err:e}");
+}

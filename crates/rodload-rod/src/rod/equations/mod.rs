@@ -354,7 +354,7 @@ impl<'a> RodOde<'a> {
     /// `d`: the linearised stage loads (T6) and, for the Fourier coefficients' columns, the
     /// tendons' response to the load. `phi`: the Fourier basis at the stage (as there; computed
     /// here if empty and needed). With friction (T10) the columns' tensions `ten` enter, and
-    /// their rates are written to `dten` ([`RodOde::add_friction_tangents`]).
+    /// their rates are written to `dten` (T12, `RodOde::add_friction_tangents`).
     #[inline(never)]
     pub fn add_tendon_tangents_at<C: Dim, S1, S2>(
         &self,

@@ -95,41 +95,7 @@ impl<S: OdeState> DopriState<S> {
             if last {
                 h = remaining;
             }
-            let [k1, k2, k3, k4, k5, k6, k7] = &mut self.k;
-            let [t1, t2, t3, t4, t5, t6, t7, t5th, tt, te] = &mut self.t;
-            let tmp = &mut self.tmp;
-            sys.rhs(s, mid, y, ten, k1, t1);
-            tmp.set_lincomb(y, &[(h * A21, k1)]);
-            tt.set_lincomb(Some(ten), &[(h * A21, t1)]);
-            sys.rhs(s + C2 * h, mid, tmp, tt, k2, t2);
-            tmp.set_lincomb(y, &[(h * A31, k1), (h * A32, k2)]);
-            tt.set_lincomb(Some(ten), &[(h * A31, t1), (h * A32, t2)]);
-            sys.rhs(s + C3 * h, mid, tmp, tt, k3, t3);
-            tmp.set_lincomb(y, &[(h * A41, k1), (h * A42, k2), (h * A43, k3)]);
-            tt.set_lincomb(Some(ten), &[(h * A41, t1), (h * A42, t2), (h * A43, t3)]);
-            sys.rhs(s + C4 * h, mid, tmp, tt, k4, t4);
-            tmp.set_lincomb(y, &[(h * A51, k1), (h * A52, k2), (h * A53, k3), (h * A54, k4)]);
-            tt.set_lincomb(Some(ten), &[(h * A51, t1), (h * A52, t2), (h * A53, t3), (h * A54, t4)]);
-            sys.rhs(s + C5 * h, mid, tmp, tt, k5, t5);
-            tmp.set_lincomb(y, &[(h * A61, k1), (h * A62, k2), (h * A63, k3), (h * A64, k4), (h * A65, k5)]);
-            tt.set_lincomb(Some(ten), &[(h * A61, t1), (h * A62, t2), (h * A63, t3), (h * A64, t4), (h * A65, t5)]);
-            sys.rhs(s + h, mid, tmp, tt, k6, t6);
-            self.y5.set_lincomb(y, &[(h * B1, k1), (h * B3, k3), (h * B4, k4), (h * B5, k5), (h * B6, k6)]);
-            t5th.set_lincomb(Some(ten), &[(h * B1, t1), (h * B3, t3), (h * B4, t4), (h * B5, t5), (h * B6, t6)]);
-            sys.rhs(s + h, mid, &self.y5, t5th, k7, t7);
-            // Local error estimate y5 − y4 = h Σ eᵢ kᵢ.
-            self.err.set_sum(&[(h * E1, k1), (h * E3, k3), (h * E4, k4), (h * E5, k5), (h * E6, k6), (h * E7, k7)]);
-            let mut err_norm = sys.error_norm(&self.err, y, &self.y5, rtol, atol);
-            if !ten.is_empty() {
-                te.set_lincomb(
-                    None,
-                    &[(h * E1, t1), (h * E3, t3), (h * E4, t4), (h * E5, t5), (h * E6, t6), (h * E7, t7)],
-                );
-                // The tensions join the RMS: (DIM ‖e_y‖² + Σ e_τ²) / (DIM + n).
-                let dim = crate::rod::state::DIM as f64;
-                let sum = dim * err_norm * err_norm + sys.tension_error(te, ten, t5th, rtol, atol);
-                err_norm = (sum / (dim + ten.len() as f64)).sqrt();
-            }
+            let err_norm = self.trial(sys, (y, ten), (s, h, mid), (rtol, atol));
             stats.evaluations += 7;
             if !err_norm.is_finite() {
                 return Err(SolveError::NonFinite { s_m: s });
@@ -155,5 +121,49 @@ impl<S: OdeState> DopriState<S> {
             }
         }
         Ok(())
+    }
+
+    /// One trial step of `h` from `s` (the seven stages into `self.k`, `self.y5` the 5th-order
+    /// result), and its weighted error norm.
+    fn trial<Sys: OdeSystem<S>>(
+        &mut self,
+        sys: &Sys,
+        (y, ten): (&S, &Tensions),
+        (s, h, mid): (f64, f64, f64),
+        (rtol, atol): (f64, f64),
+    ) -> f64 {
+        let [k1, k2, k3, k4, k5, k6, k7] = &mut self.k;
+        let [t1, t2, t3, t4, t5, t6, t7, t5th, tt, te] = &mut self.t;
+        let tmp = &mut self.tmp;
+        sys.rhs(s, mid, y, ten, k1, t1);
+        tmp.set_lincomb(y, &[(h * A21, k1)]);
+        tt.set_lincomb(Some(ten), &[(h * A21, t1)]);
+        sys.rhs(s + C2 * h, mid, tmp, tt, k2, t2);
+        tmp.set_lincomb(y, &[(h * A31, k1), (h * A32, k2)]);
+        tt.set_lincomb(Some(ten), &[(h * A31, t1), (h * A32, t2)]);
+        sys.rhs(s + C3 * h, mid, tmp, tt, k3, t3);
+        tmp.set_lincomb(y, &[(h * A41, k1), (h * A42, k2), (h * A43, k3)]);
+        tt.set_lincomb(Some(ten), &[(h * A41, t1), (h * A42, t2), (h * A43, t3)]);
+        sys.rhs(s + C4 * h, mid, tmp, tt, k4, t4);
+        tmp.set_lincomb(y, &[(h * A51, k1), (h * A52, k2), (h * A53, k3), (h * A54, k4)]);
+        tt.set_lincomb(Some(ten), &[(h * A51, t1), (h * A52, t2), (h * A53, t3), (h * A54, t4)]);
+        sys.rhs(s + C5 * h, mid, tmp, tt, k5, t5);
+        tmp.set_lincomb(y, &[(h * A61, k1), (h * A62, k2), (h * A63, k3), (h * A64, k4), (h * A65, k5)]);
+        tt.set_lincomb(Some(ten), &[(h * A61, t1), (h * A62, t2), (h * A63, t3), (h * A64, t4), (h * A65, t5)]);
+        sys.rhs(s + h, mid, tmp, tt, k6, t6);
+        self.y5.set_lincomb(y, &[(h * B1, k1), (h * B3, k3), (h * B4, k4), (h * B5, k5), (h * B6, k6)]);
+        t5th.set_lincomb(Some(ten), &[(h * B1, t1), (h * B3, t3), (h * B4, t4), (h * B5, t5), (h * B6, t6)]);
+        sys.rhs(s + h, mid, &self.y5, t5th, k7, t7);
+        // Local error estimate y5 − y4 = h Σ eᵢ kᵢ.
+        self.err.set_sum(&[(h * E1, k1), (h * E3, k3), (h * E4, k4), (h * E5, k5), (h * E6, k6), (h * E7, k7)]);
+        let mut err_norm = sys.error_norm(&self.err, y, &self.y5, rtol, atol);
+        if !ten.is_empty() {
+            te.set_lincomb(None, &[(h * E1, t1), (h * E3, t3), (h * E4, t4), (h * E5, t5), (h * E6, t6), (h * E7, t7)]);
+            // The tensions join the RMS: (DIM ‖e_y‖² + Σ e_τ²) / (DIM + n).
+            let dim = crate::rod::state::DIM as f64;
+            let sum = dim * err_norm * err_norm + sys.tension_error(te, ten, t5th, rtol, atol);
+            err_norm = (sum / (dim + ten.len() as f64)).sqrt();
+        }
+        err_norm
     }
 }
