@@ -14,6 +14,7 @@
 use nalgebra::Vector3;
 
 use crate::cli::{EstimateArgs, ModelArg, Terms, TrackArgs};
+use crate::estimate::dirac::discs::DiscPrior;
 use crate::estimate::{
     CountRule, DEFAULT_ALPHA, DEFAULT_WARM_ITERATIONS, DiracCount, Estimator, FitProblem, FittedModel, FourierOrder,
     FourierPenalty, LmOptions, Model, Motion, ObservedPoints, Outcome, Probe, REPORTED_PEAKS, Smoothing, TrackOptions,
@@ -53,6 +54,8 @@ pub struct EstimateOptions {
     pub probe: bool,
     /// `--noise-sd-m` \[m\] (None: the noise is estimated from the points).
     pub noise_sd_m: Option<f64>,
+    /// `--at-discs`.
+    pub at_discs: bool,
 }
 
 impl Default for EstimateOptions {
@@ -72,6 +75,7 @@ impl Default for EstimateOptions {
             prune_z: FourierPenalty::DEFAULT.prune_z,
             probe: false,
             noise_sd_m: None,
+            at_discs: false,
         }
     }
 }
@@ -93,6 +97,7 @@ impl From<&EstimateArgs> for EstimateOptions {
             prune_z: a.prune_z,
             probe: a.probe,
             noise_sd_m: a.noise_sd_m,
+            at_discs: a.at_discs,
         }
     }
 }
@@ -238,11 +243,50 @@ pub struct EstimateRun {
     pub profile: Result<output::Profile, String>,
 }
 
+/// The discs `--at-discs` places the forces at: the `[discs]` of the rod file (None without
+/// `--at-discs`). Refused without `[discs]`, or with a model other than `--model dirac`.
+pub fn disc_prior(scenario: &Scenario, problem: &FitProblem, o: &EstimateOptions) -> anyhow::Result<Option<DiscPrior>> {
+    if !o.at_discs {
+        return Ok(None);
+    }
+    if o.model != ModelArg::Dirac {
+        anyhow::bail!(
+            "`--at-discs` places point forces at the discs: use it with `--model dirac` (not with the Fourier series \
+             or the model choice of `--model auto`)"
+        );
+    }
+    if o.probe {
+        anyhow::bail!(
+            "`--probe` moves sliding forces; with `--at-discs` the JSON's `prior` says how sure each disc is"
+        );
+    }
+    let Some(discs) = scenario.discs else {
+        anyhow::bail!(
+            "`--at-discs` needs the discs: the rod file {} has no [discs] table (count, mass_kg)",
+            scenario.name
+        );
+    };
+    Ok(Some(DiscPrior::new(problem, &discs.arc_lengths_m(problem.rod.length_m))?))
+}
+
 /// Fit `request` to `problem` (and probe it when asked).
 pub fn solve(problem: FitProblem, request: &Model, o: &EstimateOptions) -> anyhow::Result<EstimateRun> {
+    solve_at(problem, request, None, o)
+}
+
+/// [`solve`], with every point force at a disc of `prior` if given (`--at-discs`).
+pub fn solve_at(
+    problem: FitProblem,
+    request: &Model,
+    prior: Option<&DiscPrior>,
+    o: &EstimateOptions,
+) -> anyhow::Result<EstimateRun> {
     let lm = LmOptions::default();
     let noise_rms_m = problem.observed.noise().rms_m();
-    let outcome = Outcome::of(&problem, request, &lm, REPORTED_PEAKS)?;
+    let outcome = match prior {
+        Some(p) => Outcome::at_discs(&problem, request, p, &lm)?,
+        None => Outcome::of(&problem, request, &lm, REPORTED_PEAKS)?,
+    };
     let probe = match &outcome.estimate {
         FittedModel::Dirac(d) if o.probe => {
             let tol = d.seq.tolerance_m.unwrap_or_else(|| default_tolerance_m(&problem.observed));
@@ -306,6 +350,7 @@ impl EstimateRun {
                 selection,
                 noise_correlation: d.seq.noise_correlation.as_ref(),
                 profile,
+                discs: d.discs.as_ref(),
             }),
         }
     }
@@ -323,7 +368,8 @@ pub fn estimate(
     let observed = observed_points(points_m, None, scenario.rod.length_m, origin)?;
     let problem = problem(scenario, observed, origin, o)?;
     let (request, notes) = request(o, &problem)?;
-    Ok((solve(problem, &request, o)?, notes))
+    let prior = disc_prior(scenario, &problem, o)?;
+    Ok((solve_at(problem, &request, prior.as_ref(), o)?, notes))
 }
 
 /// `rodload simulate` without the files: solve `scenario` (peg contact included) and observe

@@ -248,6 +248,11 @@ pub struct EstimateArgs {
     /// `sigma_m` column.
     #[arg(long, allow_negative_numbers = true)]
     pub noise_sd_m: Option<f64>,
+    /// Dirac: every point force sits at one of the rod file's `[discs]` (s_k = k L / count,
+    /// those beyond the keep-out): the location is chosen among the discs, not fitted; the
+    /// JSON's `prior` says which and how sure (docs/tendons.md). Needs `--model dirac`.
+    #[arg(long)]
+    pub at_discs: bool,
     /// Do not print the human summary (loads ± 1σ, RMS against the noise, verdict) on stderr.
     #[arg(long)]
     pub quiet: bool,

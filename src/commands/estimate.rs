@@ -45,6 +45,7 @@ pub fn run(args: &EstimateArgs) -> anyhow::Result<bool> {
     let observed = ObservedPoints::from_csv(&args.points, scenario.rod.length_m)?;
     let problem = api::problem(&scenario, observed, &args.points.display().to_string(), &o)?;
     let (request, notes) = api::request(&o, &problem)?;
+    let prior = api::disc_prior(&scenario, &problem, &o)?;
     for n in notes {
         eprintln!("{n}");
     }
@@ -75,7 +76,7 @@ pub fn run(args: &EstimateArgs) -> anyhow::Result<bool> {
             );
         }
     }
-    let est = api::solve(problem, &request, &o)?;
+    let est = api::solve_at(problem, &request, prior.as_ref(), &o)?;
     let elapsed_s = t0.elapsed().as_secs_f64();
     let json = est.json(elapsed_s)?;
     let prof = profile(args, &est)?;
@@ -216,6 +217,9 @@ fn write_dirac(
                 adequate: Some(d.adequacy.consistent),
             })
         );
+        if let Some(c) = &d.discs {
+            eprint!("{}", discs_note(c, problem.keep_out_m));
+        }
         if let Some(p) = prof {
             eprint!("{}", p.most_stressed_note(problem.rod.length_m));
         }
@@ -244,4 +248,30 @@ fn write_dirac(
         );
     }
     Ok(())
+}
+
+/// The stderr lines of `--at-discs`: the prior, and per force its disc, that disc's weight and
+/// the next best disc.
+fn discs_note(c: &crate::estimate::dirac::discs::DiscChoice, keep_out_m: f64) -> String {
+    use std::fmt::Write;
+    let mut s = format!(
+        "  prior: every force at a disc (--at-discs): {} of the {} discs are candidates (beyond the keep-out of {:.1} \
+         mm); a location is chosen, not fitted (no σ), {} held fits\n",
+        c.candidates_s_m.len(),
+        c.discs_s_m.len(),
+        keep_out_m * 1e3,
+        c.fits
+    );
+    for (i, f) in c.forces.iter().enumerate() {
+        let next =
+            f.alternatives.iter().filter(|a| a.disc != f.disc).min_by(|a, b| a.delta_chi2.total_cmp(&b.delta_chi2));
+        let _ = write!(s, "  load {} at disc {} ({:.1} mm): weight {:.2}", i + 1, f.disc, f.s_m * 1e3, f.weight);
+        match next {
+            Some(a) => {
+                let _ = writeln!(s, "; next disc {} ({:.1} mm) at Δχ² = {:.1}", a.disc, a.s_m * 1e3, a.delta_chi2);
+            }
+            None => s.push('\n'),
+        }
+    }
+    s
 }

@@ -369,6 +369,21 @@ struct EstimateJson<'a> {
     /// n(s), m(s) and the bending stress of the fitted rod (`output::profile`).
     #[serde(skip_serializing_if = "Option::is_none")]
     profile: Option<super::profile::ProfileJson<'a>>,
+    /// The prior on the loads' locations (`--at-discs`; absent without one).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    prior: Option<PriorJson<'a>>,
+}
+
+/// `prior` of a point-force estimate's JSON: every force at one of the discs
+/// (`estimate::dirac::discs::DiscChoice`: the discs, the candidates beyond the keep-out, each
+/// force's disc and the RSS, Δχ² and likelihood weight of every disc it could sit at).
+#[derive(Serialize)]
+struct PriorJson<'a> {
+    at_discs: bool,
+    /// How the discs were chosen.
+    search: &'static str,
+    #[serde(flatten)]
+    choice: &'a crate::estimate::dirac::discs::DiscChoice,
 }
 
 /// `selection_rule` of an estimate's JSON.
@@ -451,6 +466,8 @@ pub struct EstimateSummary<'a> {
     pub noise_correlation: Option<&'a crate::estimate::CorrelatedNoise>,
     /// The fitted rod's internal loads, if computed.
     pub profile: Option<&'a super::Profile>,
+    /// The discs chosen under `--at-discs` (None without the prior).
+    pub discs: Option<&'a crate::estimate::dirac::discs::DiscChoice>,
 }
 
 /// The JSON text of an estimate.
@@ -507,6 +524,7 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
             correlation_length_m: c.correlation_points() * h,
         }),
         profile: e.profile.map(super::Profile::json),
+        prior: e.discs.map(|choice| PriorJson { at_discs: true, search: "greedy, then coordinate re-choice", choice }),
     };
     serde_json::to_string_pretty(&doc)
 }

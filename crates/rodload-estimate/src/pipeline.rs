@@ -5,6 +5,7 @@
 
 use super::auto::{self, Candidate, FourierCandidate, FourierVariant, Selection};
 use super::conditioning::{FitUncertainty, Numbers};
+use super::dirac::discs::{DiscChoice, DiscPrior};
 use super::dirac::{self, CountRule, Sequential};
 use super::problem::{FitProblem, FourierPenalty};
 use super::selection::Adequacy;
@@ -71,6 +72,8 @@ pub struct DiracEstimate {
     pub converged: bool,
     /// Its score.
     pub candidate: Candidate,
+    /// The discs chosen, when the forces were placed at discs ([`dirac_at_discs`]).
+    pub discs: Option<DiscChoice>,
 }
 
 /// The chosen fit.
@@ -98,6 +101,25 @@ impl Outcome {
     /// [`Estimate`](crate::Estimate).
     pub fn of(problem: &FitProblem, request: &Model, opts: &LmOptions, peaks: usize) -> Result<Self, EstimateError> {
         estimate(problem, request, opts, peaks)
+    }
+
+    /// [`Outcome::of`] with every point force at one of the discs of `prior`
+    /// ([`dirac_at_discs`]); point forces only (`request` a [`Model::Dirac`]).
+    pub fn at_discs(
+        problem: &FitProblem,
+        request: &Model,
+        prior: &DiscPrior,
+        opts: &LmOptions,
+    ) -> Result<Self, EstimateError> {
+        let Model::Dirac(count) = *request else {
+            return Err(EstimateError::BadOption {
+                name: "at discs",
+                value: "a Fourier or automatic model".into(),
+                reason: "forces at discs are point forces: use them with the point-force model (--model dirac)".into(),
+            });
+        };
+        let d = dirac_at_discs(problem, count, prior, opts)?;
+        Ok(Self { estimate: FittedModel::Dirac(Box::new(d)), selection: None })
     }
 }
 
@@ -165,7 +187,33 @@ pub fn scored_dirac(problem: &FitProblem, seq: Sequential, count: DiracCount, nu
     let ev = &fit.report.evaluation;
     let candidate = Candidate::new(("dirac", fit.forces.len(), None), &scored, ev, sd, converged);
     let adequacy = scored.adequacy;
-    DiracEstimate { seq, count, uncertainty, adequacy, converged, candidate }
+    DiracEstimate { seq, count, uncertainty, adequacy, converged, candidate, discs: None }
+}
+
+/// Point forces at the discs of `prior` (`estimate --at-discs`; [`dirac::discs`]): `count`
+/// forces, or the count chosen by its rule with 2 parameters a force. Its σ hold the locations
+/// ([`dirac::discs::HeldFit::uncertainty`]), its adequacy and score count 2 parameters a
+/// force, and `discs` says which discs were chosen and how sure each is.
+pub fn dirac_at_discs(
+    problem: &FitProblem,
+    count: DiracCount,
+    prior: &DiscPrior,
+    opts: &LmOptions,
+) -> Result<DiracEstimate, EstimateError> {
+    if let DiracCount::Select { rule, .. } = count {
+        rule.check()?;
+    }
+    let at = dirac::discs::select_at_discs(problem, prior, count, opts)?;
+    let fit = &at.seq.fit;
+    let load_scale = fit.forces.iter().map(|f| f.force_n.norm()).sum::<f64>() + problem.rod.force_scale_n();
+    let converged = fit.report.converged(load_scale) && at.seq.reached;
+    let uncertainty = at.held.uncertainty(problem);
+    let k = (fit.layout.base_len() + dirac::discs::PARAMS_PER_DISC_FORCE * fit.forces.len()) as f64;
+    let scored = auto::score(problem, &fit.report.evaluation, k);
+    let sd = uncertainty.as_ref().and_then(|u| u.resultant_sd_n);
+    let candidate = Candidate::new(("dirac", fit.forces.len(), None), &scored, &fit.report.evaluation, sd, converged);
+    let adequacy = scored.adequacy;
+    Ok(DiracEstimate { seq: at.seq, count, uncertainty, adequacy, converged, candidate, discs: Some(at.choice) })
 }
 
 /// Fit a Fourier series: `order` fixed (the sparse candidate alone, a fixed order) or chosen.

@@ -21,6 +21,7 @@ use crate::observed::ObservedPoints;
 use crate::problem::{FitParams, FitProblem};
 use crate::solver::{self, FitReport, LmOptions, Termination};
 
+pub mod discs;
 mod incumbent;
 mod scan;
 mod sequential;

@@ -1,0 +1,336 @@
+//! Point forces at known candidate locations: the discs of a tendon-driven robot
+//! (`estimate --at-discs`, issue 28 part 4; docs/tendons.md, "Priors: loads at discs").
+//!
+//! Every point force of eq. (8) sits at one of the discs s_1 … s_D (those at or beyond the
+//! keep-out): its location is a discrete choice, not the fitted σ(β) of eq. (10). The unknowns of
+//! a fit are the registration, the offsets α and the components (c_x, c_y) of each force
+//! ([`fit_held`]); the discs are chosen by a search ([`search`]): greedy addition, then
+//! coordinate re-choice of each force's disc given the others, to a fixed point. Two forces
+//! never share a disc.
+//!
+//! The count: the sequential F-test of each added force as for sliding forces, with q = 2
+//! parameters per force (the location is not a continuous parameter),
+//!
+//! ```text
+//! F = (RSS_{K−1} − RSS_K) / (2 v̂_max)  ~  F(2, ν̂)   under "K − 1 forces suffice"
+//! ```
+//! Choosing the best of the free discs is a selection: the statistic of the best disc is the
+//! largest of D − K + 1 correlated F statistics, so the false-alarm rate exceeds α (measured in
+//! docs/tendons.md). How sure each disc is: for every force the RSS with it at each other free
+//! disc, the others held, as Δχ² = ΔRSS / c (c the noise scale of the adequacy test) and the
+//! likelihood weight w_d = exp(−Δχ²_d / 2) / Σ exp(−Δχ²/2) ([`DiscChoice`]).
+
+mod fit;
+mod search;
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+pub use fit::{HeldFit, fit_held, unloaded};
+pub use search::{MAX_SWEEPS, Searched, brute_force, search};
+
+use super::{CountRule, EXPLORE_CHI2_TOLERANCE, Sequential, Stage};
+use crate::error::EstimateError;
+use crate::layout;
+use crate::pipeline::DiracCount;
+use crate::problem::FitProblem;
+use crate::selection;
+use crate::solver::LmOptions;
+
+/// Parameters per force at a disc: c_x and c_y (the location is chosen, not fitted).
+pub const PARAMS_PER_DISC_FORCE: usize = 2;
+
+/// The search's fits stop once an accepted step after this many iterations lowers the cost by
+/// less than [`EXPLORE_CHI2_TOLERANCE`] χ² units (the held fit is linear in the components to
+/// first order); the selected fit is then finished with the caller's options.
+const SEARCH_TAIL_AFTER: usize = 5;
+
+/// A search fit is given up after this many iterations when its RMS is still above
+/// [`SEARCH_ABANDON_FACTOR`] × the default tolerance (1.3 × the noise RMS).
+const SEARCH_ABANDON_AFTER: usize = 10;
+/// See [`SEARCH_ABANDON_AFTER`].
+const SEARCH_ABANDON_FACTOR: f64 = 4.0;
+
+/// The discs a prior places the forces at.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiscPrior {
+    /// Every disc's arc length, ascending \[m\].
+    pub discs_s_m: Vec<f64>,
+    /// The index in `discs_s_m` of each candidate: the discs at or beyond the keep-out.
+    pub candidates: Vec<usize>,
+}
+
+impl DiscPrior {
+    /// The prior of discs at `discs_s_m` on `problem`'s rod: each finite and in (0, L], sorted
+    /// and distinct; the candidates are those at or beyond `problem.keep_out_m` (the keep-out
+    /// applies as to sliding forces: a force next to the clamp trades against the base pose).
+    pub fn new(problem: &FitProblem, discs_s_m: &[f64]) -> Result<Self, EstimateError> {
+        let l = problem.rod.length_m;
+        let bad = |value: String, reason: String| EstimateError::BadOption { name: "at discs", value, reason };
+        if discs_s_m.is_empty() {
+            return Err(bad(
+                "no discs".into(),
+                "the rod file has no [discs] (count, mass_kg): loads at discs need the discs".into(),
+            ));
+        }
+        let mut s = discs_s_m.to_vec();
+        if let Some(x) = s.iter().find(|x| !(x.is_finite() && **x > 0.0 && **x <= l)) {
+            return Err(bad(format!("a disc at {x} m"), format!("every disc must lie in (0, {l}] m")));
+        }
+        s.sort_by(f64::total_cmp);
+        if s.windows(2).any(|w| w[1] - w[0] <= 1e-9 * l) {
+            return Err(bad("two discs at one place".into(), "the discs must be distinct".into()));
+        }
+        let candidates: Vec<usize> = (0..s.len()).filter(|&i| s[i] >= problem.keep_out_m).collect();
+        if candidates.is_empty() {
+            return Err(bad(
+                format!("{} discs", s.len()),
+                format!(
+                    "every disc lies within the keep-out of {:.4} m from the clamp, where no force is fitted: lower \
+                     `--keep-out-m`",
+                    problem.keep_out_m
+                ),
+            ));
+        }
+        Ok(Self { discs_s_m: s, candidates })
+    }
+
+    /// The candidates' arc lengths \[m\].
+    pub fn candidates_s_m(&self) -> Vec<f64> {
+        self.candidates.iter().map(|&i| self.discs_s_m[i]).collect()
+    }
+}
+
+/// One disc a force could sit at, the other forces held at theirs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DiscAlternative {
+    /// The disc's number k (1-based, in the ascending list of discs).
+    pub disc: usize,
+    /// Its arc length \[m\].
+    pub s_m: f64,
+    /// Σ|r_i|² with the force there \[m²\].
+    pub rss_m2: f64,
+    /// (RSS − the least RSS of this force's discs) / c.
+    pub delta_chi2: f64,
+    /// exp(−Δχ²/2), normalised over this force's discs.
+    pub weight: f64,
+}
+
+/// One force's disc and how sure it is.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ForceAtDisc {
+    /// Its disc's number k (1-based).
+    pub disc: usize,
+    /// Its arc length \[m\].
+    pub s_m: f64,
+    /// The chosen disc's likelihood weight among the force's discs.
+    pub weight: f64,
+    /// Every candidate disc no other force holds (its own included), by arc length.
+    pub alternatives: Vec<DiscAlternative>,
+}
+
+/// What the prior chose.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DiscChoice {
+    /// Every disc's arc length \[m\].
+    pub discs_s_m: Vec<f64>,
+    /// The candidates' arc lengths (beyond the keep-out) \[m\].
+    pub candidates_s_m: Vec<f64>,
+    /// The selected forces by arc length.
+    pub forces: Vec<ForceAtDisc>,
+    /// Held fits the search ran over all counts.
+    pub fits: usize,
+}
+
+/// The fit at discs and how it was chosen.
+#[derive(Debug, Clone)]
+pub struct AtDiscs {
+    /// The selected fit (its evaluation with the full layout's Jacobian) and its stages.
+    pub seq: Sequential,
+    /// The selected fit with its evaluation's held Jacobian (for σ with the locations held).
+    pub held: HeldFit,
+    /// The discs chosen.
+    pub choice: DiscChoice,
+}
+
+/// Fit forces at the discs of `prior`: `count` forces, or the count chosen by its rule
+/// (module docs), with at most one force per candidate disc and no more than the points support
+/// (2 unknowns a force within [`layout::max_globals`]).
+pub fn select_at_discs(
+    problem: &FitProblem,
+    prior: &DiscPrior,
+    count: DiracCount,
+    opts: &LmOptions,
+) -> Result<AtDiscs, EstimateError> {
+    let cands = prior.candidates_s_m();
+    let np = problem.observed.len();
+    let nb = layout::BaseParams::of(problem.base_known).len();
+    let limit = layout::max_globals(np).saturating_sub(nb) / PARAMS_PER_DISC_FORCE;
+    let (wanted, rule) = match count {
+        DiracCount::Fixed(n) => (n, None),
+        DiracCount::Select { rule, max_forces } => (max_forces, Some(rule)),
+    };
+    let most = wanted.min(cands.len()).min(limit);
+    if rule.is_none() && most < wanted || wanted == 0 {
+        return Err(EstimateError::TooLarge {
+            name: "terms",
+            value: wanted,
+            max: most,
+            reason: format!(
+                "forces at distinct discs: {} candidate discs beyond the keep-out, and {np} points support {limit} \
+                 forces at discs ({} unknowns each)",
+                cands.len(),
+                PARAMS_PER_DISC_FORCE
+            ),
+        });
+    }
+    // A search fit still far above the noise after a few iterations cannot be the best disc
+    // (the best is at the noise when the count suffices; ill-conditioned sets near the clamp
+    // creep for tens of iterations).
+    let far_m = SEARCH_ABANDON_FACTOR * super::default_tolerance_m(&problem.observed);
+    let search_opts = LmOptions {
+        max_iterations: super::EXPLORE_ITERATIONS.min(opts.max_iterations),
+        abandon: Some((SEARCH_ABANDON_AFTER, far_m)),
+        tail_tolerance: Some((SEARCH_TAIL_AFTER, selection::chi2_cost_tolerance(EXPLORE_CHI2_TOLERANCE, np))),
+        ..*opts
+    };
+    let t0 = Instant::now();
+    let mut fits = vec![unloaded(problem, opts)?];
+    let mut elapsed = vec![t0.elapsed().as_secs_f64()];
+    let mut searched: Vec<Option<Searched>> = vec![None];
+    let noise = problem.observed.noise().floored(problem.rod.length_m);
+    let test = |k: usize, fits: &[HeldFit]| {
+        selection::added_force_test(&noise, fits[k - 1].rss_m2(), fits[k].rss_m2(), PARAMS_PER_DISC_FORCE)
+    };
+    let (mut selected, mut reached) = (0, true);
+    for k in 1..=most {
+        if let Some(CountRule::Tolerance { rms_m }) = rule
+            && k > 1
+            && fits[k - 1].fit.rms_m() <= rms_m
+        {
+            break;
+        }
+        let t = Instant::now();
+        let s = match search(problem, &cands, &fits[k - 1], &search_opts) {
+            Ok(s) => s,
+            // No fit of one more force: the data do not support it (as a screened count).
+            Err(EstimateError::NoStart { .. } | EstimateError::Solve(_)) if rule.is_some() => break,
+            Err(e) => return Err(e),
+        };
+        fits.push(s.fit.clone());
+        searched.push(Some(s));
+        elapsed.push(t.elapsed().as_secs_f64());
+        let significant = match rule {
+            None => true,
+            Some(CountRule::FTest { alpha }) => test(k, &fits).1 < alpha,
+            Some(CountRule::Tolerance { .. }) => true,
+        };
+        if !significant {
+            break;
+        }
+        selected = k;
+        if k == most && rule.is_some() {
+            // The last count tried was significant (or still above the tolerance): one more could
+            // not be tried.
+            reached = matches!(rule, Some(CountRule::Tolerance { rms_m }) if fits[k].fit.rms_m() <= rms_m);
+        }
+    }
+    if let Some(CountRule::Tolerance { rms_m }) = rule {
+        reached = fits[selected].fit.rms_m() <= rms_m;
+    }
+    let held = finish(problem, &cands, &fits[selected], opts)?;
+    let choice = choice(problem, prior, &held, searched[selected].as_ref(), &searched);
+    let tried = fits.len() - 1;
+    let stages: Vec<Stage> = if rule.is_none() {
+        Vec::new()
+    } else {
+        (0..=tried)
+            .map(|k| {
+                let (statistic, p_value) = if k > 0 { Some(test(k, &fits)).unzip() } else { (None, None) };
+                let rss_m2 = fits[k].rss_m2();
+                let rms_m = (rss_m2 / np as f64).sqrt();
+                let elapsed_s = elapsed[k];
+                Stage {
+                    terms: k,
+                    rms_m,
+                    rss_m2,
+                    statistic,
+                    p_value,
+                    selected: k == selected,
+                    screened: false,
+                    elapsed_s,
+                }
+            })
+            .collect()
+    };
+    let full = held.clone().full_jacobian(problem)?;
+    let rms_by_terms_m =
+        if rule.is_none() { vec![full.fit.rms_m()] } else { fits.iter().skip(1).map(|f| f.fit.rms_m()).collect() };
+    let seq = Sequential {
+        fit: full.fit,
+        rms_by_terms_m,
+        stages,
+        rule: rule.unwrap_or(CountRule::FTest { alpha: selection::DEFAULT_ALPHA }),
+        tolerance_m: match rule {
+            Some(CountRule::Tolerance { rms_m }) => Some(rms_m),
+            _ => None,
+        },
+        reached,
+        noise_correlation: None,
+    };
+    Ok(AtDiscs { seq, held, choice })
+}
+
+/// The selected fit `fit` refitted at its discs with the caller's options (the search's fits
+/// stop at the χ² tail tolerance).
+fn finish(problem: &FitProblem, cands: &[f64], fit: &HeldFit, opts: &LmOptions) -> Result<HeldFit, EstimateError> {
+    if fit.discs.is_empty() {
+        return Ok(fit.clone());
+    }
+    fit_held(problem, cands, &fit.discs, (fit, &fit.components()), opts)
+}
+
+/// The [`DiscChoice`] of the selected fit `held` (`at`: the search that found it, None for no
+/// force; `all`: every count's search, for the number of fits).
+fn choice(
+    problem: &FitProblem,
+    prior: &DiscPrior,
+    held: &HeldFit,
+    at: Option<&Searched>,
+    all: &[Option<Searched>],
+) -> DiscChoice {
+    let c = problem.observed.noise().floored(problem.rod.length_m).scale_m2().max(f64::MIN_POSITIVE);
+    let disc_of = |d: usize| prior.candidates[d];
+    let mut forces: Vec<ForceAtDisc> = held
+        .discs
+        .iter()
+        .enumerate()
+        .map(|(i, &own)| {
+            let row: Vec<(usize, f64)> = at
+                .map(|s| s.rss_m2[i].iter().enumerate().filter_map(|(d, r)| r.map(|r| (d, r))).collect())
+                .unwrap_or_default();
+            let least = row.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
+            let total: f64 = row.iter().map(|&(_, r)| (-(r - least) / (2.0 * c)).exp()).sum();
+            let alternatives: Vec<DiscAlternative> = row
+                .iter()
+                .map(|&(d, r)| {
+                    let delta_chi2 = (r - least) / c;
+                    let weight = (-0.5 * delta_chi2).exp() / total;
+                    let k = disc_of(d);
+                    DiscAlternative { disc: k + 1, s_m: prior.discs_s_m[k], rss_m2: r, delta_chi2, weight }
+                })
+                .collect();
+            let k = disc_of(own);
+            let weight = alternatives.iter().find(|a| a.disc == k + 1).map_or(1.0, |a| a.weight);
+            ForceAtDisc { disc: k + 1, s_m: prior.discs_s_m[k], weight, alternatives }
+        })
+        .collect();
+    forces.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
+    DiscChoice {
+        discs_s_m: prior.discs_s_m.clone(),
+        candidates_s_m: prior.candidates_s_m(),
+        forces,
+        fits: all.iter().flatten().map(|s| s.fits).sum(),
+    }
+}
