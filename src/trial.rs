@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use nalgebra::Vector3;
 
+use crate::estimate::dirac::discs::DiscPrior;
 use crate::estimate::{
     Adequacy, Candidate, Conditioning, CountRule, DEFAULT_ALPHA, DiracCount, FitProblem, FittedModel, FourierFit,
     FourierOrder, FourierPenalty, LmOptions, LoadUncertainty, Model, ObservedPoints, Outcome, Selection, Sequential,
@@ -171,6 +172,8 @@ pub struct Told {
     /// The clamp's pose is known (`Some(true)`, as `--known-base`) or fitted (`Some(false)`);
     /// None: the scenario's `[base] known`.
     pub base: Option<bool>,
+    /// Every point force at one of the scenario's `[discs]` (as `--at-discs`).
+    pub at_discs: bool,
 }
 
 /// The fit problem of `observation` before any model's weights: what the pipeline receives
@@ -255,7 +258,13 @@ pub fn run_told(
     let truth_normal_n = normal_parts(scenario, gt, &truth);
     let t0 = Instant::now();
     let problem = observed_problem(scenario, observation, told)?;
-    let outcome = Outcome::of(&problem, &model.request(), &LmOptions::default(), truth.len())?;
+    let outcome = if told.at_discs {
+        let discs = scenario.discs.ok_or_else(|| anyhow::anyhow!("`at_discs`: the scenario has no [discs] table"))?;
+        let prior = DiscPrior::new(&problem, &discs.arc_lengths_m(scenario.rod.length_m))?;
+        Outcome::at_discs(&problem, &model.request(), &prior, &LmOptions::default())?
+    } else {
+        Outcome::of(&problem, &model.request(), &LmOptions::default(), truth.len())?
+    };
     let selection = outcome.selection;
     let (fitted, estimate, resultant_n, tolerance_m, unc, adequacy, candidate) = match outcome.estimate {
         FittedModel::Dirac(d) => {

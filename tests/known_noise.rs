@@ -145,7 +145,7 @@ fn the_sweep_axes_reach_the_truth_and_the_estimator() {
     assert_eq!(scaled.fit_setup(false).expect("setup").known.tendons()[0].tension_n, 2.0 * tau, "the known");
     assert_eq!(scaled.loads.point_loads().len(), sc.loads.point_loads().len(), "the discs' weights kept");
     let gt = truth::solve(&scaled).expect("solves");
-    let told = rodload::trial::Told { noise: true, base: Some(true) };
+    let told = rodload::trial::Told { noise: true, base: Some(true), at_discs: false };
     let model = rodload::trial::TrialModel::Dirac { rule: rodload::trial::DEFAULT_COUNT_RULE, max_forces: 6 };
     let t = rodload::trial::run_told(&scaled, &gt, &gt.observation, &model, told).expect("runs");
     assert_eq!(t.problem.observed.known_noise_sd_m(), Some(scaled.observation.noise_sd_m));

@@ -162,6 +162,10 @@ pub struct SweepSpec {
     /// empty: each scenario's own (`[base] known`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub base_known: Vec<bool>,
+    /// Whether the point forces are placed at the scenario's `[discs]` (`estimate
+    /// --at-discs`), a list; empty: not (sliding forces). Point-force cells only.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub at_discs: Vec<bool>,
     /// Seeds 1..=seeds.
     #[serde(default = "default_seeds")]
     pub seeds: u64,
@@ -603,6 +607,7 @@ impl Default for SweepSpec {
             tension_scale: Vec::new(),
             noise_known: Vec::new(),
             base_known: Vec::new(),
+            at_discs: Vec::new(),
             seeds: default_seeds(),
             fourier_tau: default_tau(),
             fourier_sparsity: default_rho(),
@@ -768,7 +773,8 @@ pub enum CellModel {
 }
 
 /// The id suffix of what the estimator is told: empty for nothing (the ids of sweeps without
-/// these axes are what they were), else `;noise_known` and `;base_known=true|false`.
+/// these axes are what they were), else `;noise_known`, `;base_known=true|false` and
+/// `;at_discs`.
 fn told_id(t: &Told) -> String {
     let mut s = String::new();
     if t.noise {
@@ -776,6 +782,9 @@ fn told_id(t: &Told) -> String {
     }
     if let Some(b) = t.base {
         s += &format!(";base_known={b}");
+    }
+    if t.at_discs {
+        s += ";at_discs";
     }
     s
 }
@@ -872,6 +881,12 @@ impl SweepSpec {
             anyhow::bail!(
                 "`noise_known` with photographed cells (`camera_views`): a photograph's error is not an iid noise \
                  the estimator could be told; drop one"
+            );
+        }
+        if self.at_discs.contains(&true) && self.model != SweepModel::Dirac {
+            anyhow::bail!(
+                "`at_discs` places point forces at the discs: it needs `model = \"dirac\"` (the Fourier series and \
+                 `auto` have no point forces to place)"
             );
         }
         if self.model.fourier() {
@@ -1172,12 +1187,19 @@ impl SweepSpec {
         Ok(())
     }
 
-    /// What the estimator is told, in grid order: `noise_known` × `base_known`.
+    /// What the estimator is told, in grid order: `noise_known` × `base_known` × `at_discs`.
     pub fn told_variants(&self) -> Vec<Told> {
         let noise = if self.noise_known.is_empty() { vec![false] } else { self.noise_known.clone() };
         let base: Vec<Option<bool>> =
             if self.base_known.is_empty() { vec![None] } else { self.base_known.iter().map(|&b| Some(b)).collect() };
-        noise.iter().flat_map(|&n| base.iter().map(move |&b| Told { noise: n, base: b })).collect()
+        let discs = if self.at_discs.is_empty() { vec![false] } else { self.at_discs.clone() };
+        let mut out = Vec::new();
+        for &noise in &noise {
+            for &base in &base {
+                out.extend(discs.iter().map(|&at_discs| Told { noise, base, at_discs }));
+            }
+        }
+        out
     }
 
     /// The truth variants in grid order: engines × friction × segments. A cosserat variant has
@@ -1647,7 +1669,18 @@ mod tests {
         assert!(plain.cells().iter().all(|c| !c.id().contains("tension") && !c.id().contains("known")));
         let bad = SweepSpec { tension_scale: vec![-1.0], ..plain.clone() };
         assert!(bad.validate().unwrap_err().to_string().contains("tension_scale"));
-        let photo = SweepSpec { noise_known: vec![true], camera_views: vec![1], ..plain };
+        let photo = SweepSpec { noise_known: vec![true], camera_views: vec![1], ..plain.clone() };
         assert!(photo.validate().unwrap_err().to_string().contains("noise_known"));
+        // `at_discs` (issue 28 part 4): one more factor of the told variants, `;at_discs` in the
+        // ids of its cells only; point-force sweeps only; absent from the manifest when unset.
+        let discs = SweepSpec { at_discs: vec![false, true], ..plain.clone() };
+        assert_eq!(discs.cells().len(), 2 * plain.cells().len());
+        let ids: Vec<String> = discs.cells().iter().map(Cell::id).collect();
+        let plain_ids: Vec<String> = plain.cells().iter().map(Cell::id).collect();
+        assert_eq!(ids.iter().filter(|i| i.ends_with(";at_discs")).count(), plain_ids.len());
+        assert!(plain_ids.iter().all(|i| ids.contains(i) && !i.contains("at_discs")), "{ids:?}");
+        assert!(!serde_json::to_string(&plain).unwrap().contains("at_discs"));
+        let fourier = SweepSpec { model: SweepModel::Fourier, at_discs: vec![true], ..Default::default() };
+        assert!(fourier.validate().unwrap_err().to_string().contains("at_discs"));
     }
 }

@@ -237,6 +237,9 @@ pub struct Row {
     /// true force's part normal to the rod (what the model estimates, eq. 8).
     #[serde(default)]
     pub magnitude_z_max: Option<f64>,
+    /// Whether the point forces were placed at the scenario's discs (`--at-discs`).
+    #[serde(default)]
+    pub at_discs: Option<bool>,
     /// Wall time of the estimate \[s\] (a timing column: varies run to run).
     pub elapsed_s: Option<f64>,
 }
@@ -279,6 +282,7 @@ impl Row {
             tension_scale: cell.truth.tension_scale,
             noise_known: Some(cell.told.noise),
             base_known: cell.told.base,
+            at_discs: Some(cell.told.at_discs),
             ..Default::default()
         };
         let penalty = |r: &mut Row, p: crate::estimate::FourierPenalty| {
@@ -450,7 +454,8 @@ pub fn model_correct(row: &Row, distributed_true: usize) -> Option<f64> {
 /// sweep fills it from the row's scenario, [`model_correct`]). The error-model columns
 /// (`correlated_sd_m` … `base_rotation_rad`) came after that (issue 24); the sweep fills them
 /// from the scenario (the cells of before them had no error-model axes). `tension_scale`,
-/// `noise_known` and `base_known` came last (issue 28; empty in older rows: not set, not told).
+/// `noise_known` and `base_known` came later (issue 28; empty in older rows: not set, not told),
+/// `at_discs` last (issue 28 part 4).
 pub const LATER_COLUMNS: &[&str] = &[
     "engine",
     "friction",
@@ -479,6 +484,7 @@ pub const LATER_COLUMNS: &[&str] = &[
     "base_known",
     "location_z_max",
     "magnitude_z_max",
+    "at_discs",
 ];
 
 /// The CSV header line of `rows.csv`.

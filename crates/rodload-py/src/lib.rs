@@ -115,7 +115,7 @@ impl PyOptions {
     #[new]
     #[pyo3(signature = (model = "auto", terms = None, tol_m = None, alpha = 0.01, known_base = false,
         max_terms = 6, keep_out_m = None, steps = 100, known_tip = false, roughness_tau = None,
-        sparsity = None, prune_z = None, probe = false, noise_sd_m = None))]
+        sparsity = None, prune_z = None, probe = false, noise_sd_m = None, at_discs = false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -133,6 +133,7 @@ impl PyOptions {
         prune_z: Option<f64>,
         probe: bool,
         noise_sd_m: Option<f64>,
+        at_discs: bool,
     ) -> PyResult<Self> {
         let model = model_arg(py, model)?;
         let d = EstimateOptions::default();
@@ -152,6 +153,7 @@ impl PyOptions {
                 prune_z: prune_z.unwrap_or(d.prune_z),
                 probe,
                 noise_sd_m,
+                at_discs,
             },
         })
     }
@@ -209,8 +211,9 @@ fn run_one(
     let observed = api::observed_points(points, s_m, s.rod.length_m, origin).map_err(Failure::Input)?;
     let problem = api::problem(s, observed, origin, o).map_err(Failure::Input)?;
     let (request, notes) = api::request(o, &problem).map_err(Failure::Input)?;
+    let prior = api::disc_prior(s, &problem, o).map_err(Failure::Input)?;
     let t0 = std::time::Instant::now();
-    let run = api::solve(problem, &request, o).map_err(Failure::Solve)?;
+    let run = api::solve_at(problem, &request, prior.as_ref(), o).map_err(Failure::Solve)?;
     let elapsed_s = t0.elapsed().as_secs_f64();
     let json = run.json(elapsed_s).map_err(|e| Failure::Solve(e.into()))?;
     let library_s = start.elapsed().as_secs_f64();

@@ -164,6 +164,7 @@ def _options(
     prune_z: Optional[float],
     probe: bool,
     noise_sd_m: Optional[float] = None,
+    at_discs: bool = False,
 ) -> _native.Options:
     _count("max_terms", max_terms)
     _count("steps", steps)
@@ -182,6 +183,7 @@ def _options(
         prune_z=_maybe_float("prune_z", prune_z),
         probe=bool(probe),
         noise_sd_m=_maybe_float("noise_sd_m", noise_sd_m),
+        at_discs=bool(at_discs),
     )
 
 
@@ -413,6 +415,7 @@ def estimate(
     probe: bool = False,
     s_m: Optional[npt.ArrayLike] = None,
     noise_sd_m: Optional[float] = None,
+    at_discs: bool = False,
 ) -> Estimate:
     """Estimate the loads along the rod from its observed shape (``rodload estimate``).
 
@@ -438,6 +441,8 @@ def estimate(
         noise_sd_m: the sensor's known noise, each coordinate's 1-σ [m] (``--noise-sd-m``):
             the count test, the adequacy test and σ use it instead of the noise estimated
             from the points (which 10–20 points cannot pin down).
+        at_discs: point forces (``model="dirac"``): every force at one of the rod's
+            ``[discs]``, chosen among them, not fitted (``--at-discs``; the JSON's ``prior``).
 
     Returns:
         An :class:`Estimate`; ``converged`` is False (and the CLI would exit 1) when the
@@ -459,7 +464,7 @@ def estimate(
     """
     options = _options(
         model, terms, alpha, known_base, tol_m, max_terms, keep_out_m, steps, known_tip,
-        roughness_tau, sparsity, prune_z, probe, noise_sd_m,
+        roughness_tau, sparsity, prune_z, probe, noise_sd_m, at_discs,
     )
     text, lean, notes, library_s = _native.estimate(_points(points), as_scenario(rod), options, _arc(s_m))
     return Estimate(text, notes, library_s, lean)
@@ -484,6 +489,7 @@ def estimate_many(
     probe: bool = False,
     s_m: Optional[Sequence[Optional[npt.ArrayLike]]] = None,
     noise_sd_m: Optional[float] = None,
+    at_discs: bool = False,
 ) -> List[Estimate]:
     """:func:`estimate` of many shapes of one rod, on every core (Rust threads, rayon).
 
@@ -501,7 +507,7 @@ def estimate_many(
     """
     options = _options(
         model, terms, alpha, known_base, tol_m, max_terms, keep_out_m, steps, known_tip,
-        roughness_tau, sparsity, prune_z, probe, noise_sd_m,
+        roughness_tau, sparsity, prune_z, probe, noise_sd_m, at_discs,
     )
     arrays = [_points(p, f"points[{i}]") for i, p in enumerate(points)]
     arcs = None if s_m is None else [_arc(a) for a in s_m]

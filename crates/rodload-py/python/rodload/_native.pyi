@@ -42,6 +42,7 @@ class Options:
         prune_z: Optional[float] = None,
         probe: bool = False,
         noise_sd_m: Optional[float] = None,
+        at_discs: bool = False,
     ) -> Options: ...
 
 @final
