@@ -197,3 +197,31 @@ fn the_prior_checks_its_discs() {
     let pr = DiscPrior::new(&p, &[0.005, 0.1, 0.2]).expect("prior");
     assert_eq!(pr.candidates_s_m(), vec![0.1, 0.2], "the disc within the keep-out is not a candidate");
 }
+
+/// The false-alarm rate on load-free shapes (a tendon, the discs and gravity, no external
+/// force; 11 points, 1 mm, the noise told so that the count test is the χ² test): every force
+/// found is a false alarm. The test is at α = 1 % per step; taking the best of the ten discs is
+/// a selection, whose rate the Bonferroni bound D α = 10 % caps whatever the discs'
+/// correlation. On 50 fresh seeds (101–150; the study's are 1–100) at most 5 false alarms (the
+/// bound's mean): the study measured 1 in 400.
+#[test]
+fn the_false_alarm_rate_on_load_free_shapes_is_bounded() {
+    let path = root().join("scenarios/sweeps/at_discs/unloaded_straight.toml");
+    let sc = Scenario::from_path(&path).expect("scenario");
+    let gt = truth::solve(&sc).expect("solves");
+    let model = rodload::trial::TrialModel::Dirac { rule: CountRule::FTest { alpha: 0.01 }, max_forces: 6 };
+    let told = rodload::trial::Told { noise: true, base: None, at_discs: true };
+    let mut alarms = 0;
+    for seed in 101..=150u64 {
+        let mut spec = sc.observation;
+        spec.seed = seed;
+        let obs = truth::observe(&sc, &gt, &spec).expect("observes");
+        let t = rodload::trial::run_told(&sc, &gt, &obs, &model, told).expect("estimates");
+        if !t.estimate.is_empty() {
+            alarms += 1;
+            eprintln!("seed {seed}: {} forces", t.estimate.len());
+        }
+    }
+    eprintln!("{alarms} false alarms in 50");
+    assert!(alarms <= 5, "{alarms} false alarms in 50 load-free shapes");
+}
