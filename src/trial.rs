@@ -258,13 +258,7 @@ pub fn run_told(
     let truth_normal_n = normal_parts(scenario, gt, &truth);
     let t0 = Instant::now();
     let problem = observed_problem(scenario, observation, told)?;
-    let outcome = if told.at_discs {
-        let discs = scenario.discs.ok_or_else(|| anyhow::anyhow!("`at_discs`: the scenario has no [discs] table"))?;
-        let prior = DiscPrior::new(&problem, &discs.arc_lengths_m(scenario.rod.length_m))?;
-        Outcome::at_discs(&problem, &model.request(), &prior, &LmOptions::default())?
-    } else {
-        Outcome::of(&problem, &model.request(), &LmOptions::default(), truth.len())?
-    };
+    let outcome = outcome(scenario, &problem, model, told, truth.len())?;
     let selection = outcome.selection;
     let (fitted, estimate, resultant_n, tolerance_m, unc, adequacy, candidate) = match outcome.estimate {
         FittedModel::Dirac(d) => {
@@ -339,6 +333,24 @@ pub fn run_told(
         selection,
         candidate,
     })
+}
+
+/// The estimate of a trial: `model`, its point forces at the scenario's discs if `told` says so
+/// (`--at-discs`); `peaks`: Fourier peaks with uncertainties.
+fn outcome(
+    scenario: &Scenario,
+    problem: &FitProblem,
+    model: &TrialModel,
+    told: Told,
+    peaks: usize,
+) -> anyhow::Result<Outcome> {
+    let lm = LmOptions::default();
+    if !told.at_discs {
+        return Ok(Outcome::of(problem, &model.request(), &lm, peaks)?);
+    }
+    let discs = scenario.discs.ok_or_else(|| anyhow::anyhow!("`at_discs`: the scenario has no [discs] table"))?;
+    let prior = DiscPrior::new(problem, &discs.arc_lengths_m(scenario.rod.length_m))?;
+    Ok(Outcome::at_discs(problem, &model.request(), &prior, &lm)?)
 }
 
 /// A one-line reason for a failed trial (for the sweep's failure rows).

@@ -164,109 +164,18 @@ pub fn select_at_discs(
     opts: &LmOptions,
 ) -> Result<AtDiscs, EstimateError> {
     let cands = prior.candidates_s_m();
-    let np = problem.observed.len();
-    let nb = layout::BaseParams::of(problem.base_known).len();
-    let limit = layout::max_globals(np).saturating_sub(nb) / PARAMS_PER_DISC_FORCE;
-    let (wanted, rule) = match count {
-        DiracCount::Fixed(n) => (n, None),
-        DiracCount::Select { rule, max_forces } => (max_forces, Some(rule)),
-    };
-    let most = wanted.min(cands.len()).min(limit);
-    if rule.is_none() && most < wanted || wanted == 0 {
-        return Err(EstimateError::TooLarge {
-            name: "terms",
-            value: wanted,
-            max: most,
-            reason: format!(
-                "forces at distinct discs: {} candidate discs beyond the keep-out, and {np} points support {limit} \
-                 forces at discs ({} unknowns each)",
-                cands.len(),
-                PARAMS_PER_DISC_FORCE
-            ),
-        });
-    }
-    // A search fit still far above the noise after a few iterations cannot be the best disc
-    // (the best is at the noise when the count suffices; ill-conditioned sets near the clamp
-    // creep for tens of iterations).
-    let far_m = SEARCH_ABANDON_FACTOR * super::default_tolerance_m(&problem.observed);
-    let search_opts = LmOptions {
-        max_iterations: super::EXPLORE_ITERATIONS.min(opts.max_iterations),
-        abandon: Some((SEARCH_ABANDON_AFTER, far_m)),
-        tail_tolerance: Some((SEARCH_TAIL_AFTER, selection::chi2_cost_tolerance(EXPLORE_CHI2_TOLERANCE, np))),
-        ..*opts
-    };
-    let t0 = Instant::now();
-    let mut fits = vec![unloaded(problem, opts)?];
-    let mut elapsed = vec![t0.elapsed().as_secs_f64()];
-    let mut searched: Vec<Option<Searched>> = vec![None];
-    let noise = problem.observed.noise().floored(problem.rod.length_m);
-    let test = |k: usize, fits: &[HeldFit]| {
-        selection::added_force_test(&noise, fits[k - 1].rss_m2(), fits[k].rss_m2(), PARAMS_PER_DISC_FORCE)
-    };
-    let (mut selected, mut reached) = (0, true);
-    for k in 1..=most {
-        if let Some(CountRule::Tolerance { rms_m }) = rule
-            && k > 1
-            && fits[k - 1].fit.rms_m() <= rms_m
-        {
-            break;
-        }
-        let t = Instant::now();
-        let s = match search(problem, &cands, &fits[k - 1], &search_opts) {
-            Ok(s) => s,
-            // No fit of one more force: the data do not support it (as a screened count).
-            Err(EstimateError::NoStart { .. } | EstimateError::Solve(_)) if rule.is_some() => break,
-            Err(e) => return Err(e),
-        };
-        fits.push(s.fit.clone());
-        searched.push(Some(s));
-        elapsed.push(t.elapsed().as_secs_f64());
-        let significant = match rule {
-            None => true,
-            Some(CountRule::FTest { alpha }) => test(k, &fits).1 < alpha,
-            Some(CountRule::Tolerance { .. }) => true,
-        };
-        if !significant {
-            break;
-        }
-        selected = k;
-        if k == most && rule.is_some() {
-            // The last count tried was significant (or still above the tolerance): one more could
-            // not be tried.
-            reached = matches!(rule, Some(CountRule::Tolerance { rms_m }) if fits[k].fit.rms_m() <= rms_m);
-        }
-    }
-    if let Some(CountRule::Tolerance { rms_m }) = rule {
-        reached = fits[selected].fit.rms_m() <= rms_m;
-    }
-    let held = finish(problem, &cands, &fits[selected], opts)?;
-    let choice = choice(problem, prior, &held, searched[selected].as_ref(), &searched);
-    let tried = fits.len() - 1;
-    let stages: Vec<Stage> = if rule.is_none() {
-        Vec::new()
-    } else {
-        (0..=tried)
-            .map(|k| {
-                let (statistic, p_value) = if k > 0 { Some(test(k, &fits)).unzip() } else { (None, None) };
-                let rss_m2 = fits[k].rss_m2();
-                let rms_m = (rss_m2 / np as f64).sqrt();
-                let elapsed_s = elapsed[k];
-                Stage {
-                    terms: k,
-                    rms_m,
-                    rss_m2,
-                    statistic,
-                    p_value,
-                    selected: k == selected,
-                    screened: false,
-                    elapsed_s,
-                }
-            })
-            .collect()
-    };
+    let (rule, most) = limits(problem, cands.len(), count)?;
+    let grown = grow(problem, &cands, (rule, most), opts)?;
+    let selected = grown.selected;
+    let held = finish(problem, &cands, &grown.fits[selected], opts)?;
+    let choice = choice(problem, prior, &held, grown.searched[selected].as_ref(), &grown.searched);
+    let stages = if rule.is_none() { Vec::new() } else { grown.stages(problem) };
     let full = held.clone().full_jacobian(problem)?;
-    let rms_by_terms_m =
-        if rule.is_none() { vec![full.fit.rms_m()] } else { fits.iter().skip(1).map(|f| f.fit.rms_m()).collect() };
+    let rms_by_terms_m = if rule.is_none() {
+        vec![full.fit.rms_m()]
+    } else {
+        grown.fits.iter().skip(1).map(|f| f.fit.rms_m()).collect()
+    };
     let seq = Sequential {
         fit: full.fit,
         rms_by_terms_m,
@@ -276,10 +185,139 @@ pub fn select_at_discs(
             Some(CountRule::Tolerance { rms_m }) => Some(rms_m),
             _ => None,
         },
-        reached,
+        reached: grown.reached,
         noise_correlation: None,
     };
     Ok(AtDiscs { seq, held, choice })
+}
+
+/// The rule of `count` (None: a fixed count) and the most forces to try: no more than the
+/// candidates, the points support, or `count` asks; a fixed count beyond that is refused.
+fn limits(
+    problem: &FitProblem,
+    candidates: usize,
+    count: DiracCount,
+) -> Result<(Option<CountRule>, usize), EstimateError> {
+    let np = problem.observed.len();
+    let nb = layout::BaseParams::of(problem.base_known).len();
+    let limit = layout::max_globals(np).saturating_sub(nb) / PARAMS_PER_DISC_FORCE;
+    let (wanted, rule) = match count {
+        DiracCount::Fixed(n) => (n, None),
+        DiracCount::Select { rule, max_forces } => (max_forces, Some(rule)),
+    };
+    let most = wanted.min(candidates).min(limit);
+    if (rule.is_none() && most < wanted) || wanted == 0 {
+        return Err(EstimateError::TooLarge {
+            name: "terms",
+            value: wanted,
+            max: most,
+            reason: format!(
+                "forces at distinct discs: {candidates} candidate discs beyond the keep-out, and {np} points support \
+                 {limit} forces at discs ({PARAMS_PER_DISC_FORCE} unknowns each)"
+            ),
+        });
+    }
+    Ok((rule, most))
+}
+
+/// The options of the search's fits: a fit still far above the noise after a few iterations
+/// cannot be the best disc (the best is at the noise when the count suffices; ill-conditioned
+/// sets near the clamp creep for tens of iterations).
+fn search_options(problem: &FitProblem, opts: &LmOptions) -> LmOptions {
+    let np = problem.observed.len();
+    let far_m = SEARCH_ABANDON_FACTOR * super::default_tolerance_m(&problem.observed);
+    LmOptions {
+        max_iterations: super::EXPLORE_ITERATIONS.min(opts.max_iterations),
+        abandon: Some((SEARCH_ABANDON_AFTER, far_m)),
+        tail_tolerance: Some((SEARCH_TAIL_AFTER, selection::chi2_cost_tolerance(EXPLORE_CHI2_TOLERANCE, np))),
+        ..*opts
+    }
+}
+
+/// The counts grown by [`grow`]: each count's best fit (0 = unloaded) and search, its wall
+/// time, the selected count and whether the rule finished.
+struct Grown {
+    fits: Vec<HeldFit>,
+    searched: Vec<Option<Searched>>,
+    elapsed: Vec<f64>,
+    selected: usize,
+    reached: bool,
+}
+
+impl Grown {
+    /// The F-test of count k against k − 1 (statistic, p-value), q = 2.
+    fn test(&self, problem: &FitProblem, k: usize) -> (f64, f64) {
+        let noise = problem.observed.noise().floored(problem.rod.length_m);
+        let (before, after) = (self.fits[k - 1].rss_m2(), self.fits[k].rss_m2());
+        selection::added_force_test(&noise, before, after, PARAMS_PER_DISC_FORCE)
+    }
+
+    /// Every count tried, tested against the one before.
+    fn stages(&self, problem: &FitProblem) -> Vec<Stage> {
+        let np = problem.observed.len();
+        (0..self.fits.len())
+            .map(|k| {
+                let (statistic, p_value) = if k > 0 { Some(self.test(problem, k)).unzip() } else { (None, None) };
+                let rss_m2 = self.fits[k].rss_m2();
+                Stage {
+                    terms: k,
+                    rms_m: (rss_m2 / np as f64).sqrt(),
+                    rss_m2,
+                    statistic,
+                    p_value,
+                    selected: k == self.selected,
+                    screened: false,
+                    elapsed_s: self.elapsed[k],
+                }
+            })
+            .collect()
+    }
+}
+
+/// Counts 0, 1, … up to `most` searched in turn (each from the one before) until the rule
+/// (None: a fixed count, every count up to `most`) stops.
+fn grow(
+    problem: &FitProblem,
+    cands: &[f64],
+    (rule, most): (Option<CountRule>, usize),
+    opts: &LmOptions,
+) -> Result<Grown, EstimateError> {
+    let search_opts = search_options(problem, opts);
+    let t0 = Instant::now();
+    let fits = vec![unloaded(problem, opts)?];
+    let mut g =
+        Grown { fits, searched: vec![None], elapsed: vec![t0.elapsed().as_secs_f64()], selected: 0, reached: true };
+    let tolerance = match rule {
+        Some(CountRule::Tolerance { rms_m }) => Some(rms_m),
+        _ => None,
+    };
+    for k in 1..=most {
+        if tolerance.is_some_and(|t| k > 1 && g.fits[k - 1].fit.rms_m() <= t) {
+            break;
+        }
+        let t = Instant::now();
+        let s = match search(problem, cands, &g.fits[k - 1], &search_opts) {
+            Ok(s) => s,
+            // No fit of one more force: the data do not support it (as a screened count).
+            Err(EstimateError::NoStart { .. } | EstimateError::Solve(_)) if rule.is_some() => break,
+            Err(e) => return Err(e),
+        };
+        g.fits.push(s.fit.clone());
+        g.searched.push(Some(s));
+        g.elapsed.push(t.elapsed().as_secs_f64());
+        if let Some(CountRule::FTest { alpha }) = rule
+            && g.test(problem, k).1 >= alpha
+        {
+            break;
+        }
+        g.selected = k;
+        // The last count was significant and one more cannot be tried.
+        g.reached = !(k == most && matches!(rule, Some(CountRule::FTest { .. })));
+    }
+    if let Some(t) = tolerance {
+        g.reached = g.fits[g.selected].fit.rms_m() <= t;
+    }
+    Ok(g)
 }
 
 /// The selected fit `fit` refitted at its discs with the caller's options (the search's fits
