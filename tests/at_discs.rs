@@ -104,7 +104,7 @@ fn the_search_equals_brute_force_for_two_forces() {
             let p = problem(&sc, &gt, seed);
             let pr = prior(&sc, &p);
             let cands = pr.candidates_s_m();
-            let at = select_at_discs(&p, &pr, DiracCount::Fixed(2), &opts).expect("searches");
+            let at = select_at_discs(&p, &pr, (None, 2), &opts).expect("searches");
             let brute = brute_force(&p, &cands, 2, &opts).expect("brute force");
             let mut got = at.held.discs.clone();
             let mut want = brute.discs.clone();

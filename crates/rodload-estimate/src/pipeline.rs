@@ -203,7 +203,11 @@ pub fn dirac_at_discs(
     if let DiracCount::Select { rule, .. } = count {
         rule.check()?;
     }
-    let at = dirac::discs::select_at_discs(problem, prior, count, opts)?;
+    let asked = match count {
+        DiracCount::Fixed(n) => (None, n),
+        DiracCount::Select { rule, max_forces } => (Some(rule), max_forces),
+    };
+    let at = dirac::discs::select_at_discs(problem, prior, asked, opts)?;
     let fit = &at.seq.fit;
     let load_scale = fit.forces.iter().map(|f| f.force_n.norm()).sum::<f64>() + problem.rod.force_scale_n();
     let converged = fit.report.converged(load_scale) && at.seq.reached;

@@ -33,7 +33,6 @@ pub use search::{MAX_SWEEPS, Searched, brute_force, search};
 use super::{CountRule, EXPLORE_CHI2_TOLERANCE, Sequential, Stage};
 use crate::error::EstimateError;
 use crate::layout;
-use crate::pipeline::DiracCount;
 use crate::problem::FitProblem;
 use crate::selection;
 use crate::solver::LmOptions;
@@ -154,17 +153,17 @@ pub struct AtDiscs {
     pub choice: DiscChoice,
 }
 
-/// Fit forces at the discs of `prior`: `count` forces, or the count chosen by its rule
-/// (module docs), with at most one force per candidate disc and no more than the points support
+/// Fit forces at the discs of `prior`: `forces` forces (`rule` None), or at most `forces`, the
+/// count chosen by `rule` (module docs), with at most one force per candidate disc and no more than the points support
 /// (2 unknowns a force within [`layout::max_globals`]).
 pub fn select_at_discs(
     problem: &FitProblem,
     prior: &DiscPrior,
-    count: DiracCount,
+    (rule, forces): (Option<CountRule>, usize),
     opts: &LmOptions,
 ) -> Result<AtDiscs, EstimateError> {
     let cands = prior.candidates_s_m();
-    let (rule, most) = limits(problem, cands.len(), count)?;
+    let most = limits(problem, cands.len(), rule, forces)?;
     let grown = grow(problem, &cands, (rule, most), opts)?;
     let selected = grown.selected;
     let held = finish(problem, &cands, &grown.fits[selected], opts)?;
@@ -191,20 +190,17 @@ pub fn select_at_discs(
     Ok(AtDiscs { seq, held, choice })
 }
 
-/// The rule of `count` (None: a fixed count) and the most forces to try: no more than the
-/// candidates, the points support, or `count` asks; a fixed count beyond that is refused.
+/// The most forces to try: no more than the candidates, the points support, or `wanted`; a
+/// fixed count (`rule` None) beyond that is refused.
 fn limits(
     problem: &FitProblem,
     candidates: usize,
-    count: DiracCount,
-) -> Result<(Option<CountRule>, usize), EstimateError> {
+    rule: Option<CountRule>,
+    wanted: usize,
+) -> Result<usize, EstimateError> {
     let np = problem.observed.len();
     let nb = layout::BaseParams::of(problem.base_known).len();
     let limit = layout::max_globals(np).saturating_sub(nb) / PARAMS_PER_DISC_FORCE;
-    let (wanted, rule) = match count {
-        DiracCount::Fixed(n) => (n, None),
-        DiracCount::Select { rule, max_forces } => (max_forces, Some(rule)),
-    };
     let most = wanted.min(candidates).min(limit);
     if (rule.is_none() && most < wanted) || wanted == 0 {
         return Err(EstimateError::TooLarge {
@@ -217,7 +213,7 @@ fn limits(
             ),
         });
     }
-    Ok((rule, most))
+    Ok(most)
 }
 
 /// The options of the search's fits: a fit still far above the noise after a few iterations
