@@ -5,10 +5,11 @@ use std::time::Instant;
 
 use nalgebra::Vector3;
 
+use crate::estimate::dirac::discs::DiscPrior;
 use crate::estimate::{
     Adequacy, Candidate, Conditioning, CountRule, DEFAULT_ALPHA, DiracCount, FitProblem, FittedModel, FourierFit,
-    FourierOrder, FourierPenalty, LmOptions, LoadUncertainty, Model, ObservedPoints, Selection, Sequential, Steps,
-    Termination, steps,
+    FourierOrder, FourierPenalty, LmOptions, LoadUncertainty, Model, ObservedPoints, Outcome, Selection, Sequential,
+    Steps, Termination, steps,
 };
 use crate::metrics::{self, PointForce, Score};
 use crate::observe::Observation;
@@ -172,6 +173,8 @@ pub struct Told {
     /// The clamp's pose is known (`Some(true)`, as `--known-base`) or fitted (`Some(false)`);
     /// None: the scenario's `[base] known`.
     pub base: Option<bool>,
+    /// Every point force at one of the scenario's `[discs]` (as `--at-discs`).
+    pub at_discs: bool,
 }
 
 /// The fit problem of `observation` before any model's weights: what the pipeline receives
@@ -256,8 +259,7 @@ pub fn run_told(
     let truth_normal_n = normal_parts(scenario, gt, &truth);
     let t0 = Instant::now();
     let problem = observed_problem(scenario, observation, told)?;
-    let (problem, outcome, _) =
-        steps::estimate(&problem, &model.request(), &LmOptions::default(), truth.len(), Steps::Auto)?;
+    let (problem, outcome) = outcome(scenario, &problem, model, told, truth.len())?;
     let selection = outcome.selection;
     let (fitted, estimate, resultant_n, tolerance_m, unc, adequacy, candidate) = match outcome.estimate {
         FittedModel::Dirac(d) => {
@@ -332,6 +334,26 @@ pub fn run_told(
         selection,
         candidate,
     })
+}
+
+/// The estimate of a trial and the problem as integrated: `model` with the step count chosen
+/// ([`Steps::Auto`]), or its point forces at the scenario's discs if `told` says so
+/// (`--at-discs`, at the problem's fixed count); `peaks`: Fourier peaks with uncertainties.
+fn outcome(
+    scenario: &Scenario,
+    problem: &FitProblem,
+    model: &TrialModel,
+    told: Told,
+    peaks: usize,
+) -> anyhow::Result<(FitProblem, Outcome)> {
+    let lm = LmOptions::default();
+    if !told.at_discs {
+        let (problem, outcome, _) = steps::estimate(problem, &model.request(), &lm, peaks, Steps::Auto)?;
+        return Ok((problem, outcome));
+    }
+    let discs = scenario.discs.ok_or_else(|| anyhow::anyhow!("`at_discs`: the scenario has no [discs] table"))?;
+    let prior = DiscPrior::new(problem, &discs.arc_lengths_m(scenario.rod.length_m))?;
+    Ok((problem.clone(), Outcome::at_discs(problem, &model.request(), &prior, &lm)?))
 }
 
 /// A one-line reason for a failed trial (for the sweep's failure rows).

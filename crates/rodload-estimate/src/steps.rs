@@ -81,6 +81,17 @@ pub fn discretisation_error_m(problem: &FitProblem, model: &FittedModel) -> Opti
     Some(16.0 / 15.0 * ss.sqrt())
 }
 
+/// The step report of a fit `model` of `problem` at its own fixed method (a fit this module's
+/// rule did not choose, as under the `--at-discs` prior): its count, its error and the bound.
+pub fn report(problem: &FitProblem, model: &FittedModel) -> StepReport {
+    let bound = bound_m(problem);
+    let error = discretisation_error_m(problem, model);
+    let (max_step_m, split) = problem.method.rk4_partition().unwrap_or((problem.rod.length_m, 1));
+    let steps = (problem.rod.length_m / max_step_m).round() as usize;
+    let within_bound = error.is_some_and(|e| e <= bound);
+    StepReport { rule: "fixed", steps, split, discretisation_error_m: error, bound_m: bound, within_bound, refits: 0 }
+}
+
 /// ε σ of `problem`'s points \[m\].
 pub fn bound_m(problem: &FitProblem) -> f64 {
     let noise = problem.observed.noise().floored(problem.rod.length_m);
