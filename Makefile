@@ -104,6 +104,7 @@ sweep: build
 	$(MAKE) camera-study
 	$(MAKE) track-study
 	$(MAKE) tendon-study
+	$(MAKE) at-discs-study
 
 # Issue 25: the camera's error budget on the 24 photographed cases of Tables I and II
 # (scenarios/paper/photographed), the default estimate: one camera term at a time (method,
@@ -159,6 +160,14 @@ regress-sweep: build
 .PHONY: tendon-study
 tendon-study: build
 	$(BIN) sweep --config scenarios/sweeps/tendon.toml --out results/sweep/tendon
+
+# Issue 28: what the `--at-discs` prior buys, and costs where it is false (the tendon robots at
+# 11 points, 1 and 3 mm, with and without the prior: 720 trials), and its false-alarm rate on
+# load-free shapes. docs/tendons.md, "Priors: loads at discs". Resumable.
+.PHONY: at-discs-study
+at-discs-study: build
+	$(BIN) sweep --config scenarios/sweeps/at_discs.toml --out results/sweep/at_discs
+	$(BIN) sweep --config scenarios/sweeps/at_discs_false_alarm.toml --out results/sweep/at_discs_false_alarm
 
 # Issue 24: the sliding Dirac procedure (tolerance rule and F-test) against the errors real
 # sensors make (smooth error, outliers, a missing tip, an uneven density, a scale error) on
