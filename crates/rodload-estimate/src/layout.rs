@@ -197,6 +197,10 @@ impl ParamLayout {
     pub fn free_alpha(&self) -> Range<usize> {
         1..self.points
     }
+    /// Per point, whether its offset is free ([`ParamLayout::free_alpha`]).
+    pub fn free_offsets(&self) -> Vec<bool> {
+        (0..self.points).map(|i| self.free_alpha().contains(&i)).collect()
+    }
 }
 
 /// The most global unknowns a fit of `points` observed points may have: 90% of its 2 N_p normal

@@ -96,6 +96,14 @@ impl FitProblem {
         }
     }
 
+    /// The box of the arc-length offsets at `params`: each point within half a spacing of its
+    /// nominal arc length, and in [0, L].
+    pub(crate) fn offset_box(&self, params: &FitParams) -> crate::least_squares::OffsetBox {
+        let l = self.rod.length_m;
+        let h = self.observed.spacing_m(l);
+        crate::least_squares::OffsetBox::new(self.observed.nominal_s_m(l), h, (0.0, l), &params.alpha)
+    }
+
     /// The parameter layout of `model` for this problem (base fitted unless known).
     pub fn layout(&self, model: ModelKind) -> ParamLayout {
         ParamLayout { points: self.observed.len(), model, base: layout::BaseParams::of(self.base_known) }

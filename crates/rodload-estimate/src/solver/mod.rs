@@ -105,12 +105,11 @@ impl LeastSquares for Fit<'_> {
     }
 
     fn offset_box(&self, params: &FitParams) -> OffsetBox {
-        let l = self.problem.rod.length_m;
-        OffsetBox::new(self.problem.observed.nominal_s_m(l), self.spacing_m(), (0.0, l), &params.alpha)
+        self.problem.offset_box(params)
     }
 
     fn free_offsets(&self) -> Vec<bool> {
-        (0..self.layout.points).map(|i| self.layout.free_alpha().contains(&i)).collect()
+        self.layout.free_offsets()
     }
 
     fn spacing_m(&self) -> f64 {

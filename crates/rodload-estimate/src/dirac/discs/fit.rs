@@ -94,11 +94,7 @@ impl HeldFit {
             })
             .collect();
         loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
-        let resultant_sd_n = ev.dz_dglobals.as_ref().map(|dz| {
-            let n0 = crate::rod::BaseWrench::from_z(&ev.z).force_n;
-            let u = n0.try_normalize(0.0).unwrap_or_default();
-            c.sd(&(dz.rows(0, 3).transpose() * u))
-        });
+        let resultant_sd_n = conditioning::resultant_sd_n(&c, ev);
         Some(FitUncertainty {
             conditioning: c,
             loads,
@@ -169,12 +165,11 @@ impl LeastSquares for Held<'_> {
     }
 
     fn offset_box(&self, params: &FitParams) -> OffsetBox {
-        let l = self.problem.rod.length_m;
-        OffsetBox::new(self.problem.observed.nominal_s_m(l), self.spacing_m(), (0.0, l), &params.alpha)
+        self.problem.offset_box(params)
     }
 
     fn free_offsets(&self) -> Vec<bool> {
-        (0..self.layout.points).map(|i| self.layout.free_alpha().contains(&i)).collect()
+        self.layout.free_offsets()
     }
 
     fn spacing_m(&self) -> f64 {
