@@ -98,8 +98,8 @@ pub fn check_steps(flag: &str, n: usize) -> anyhow::Result<()> {
             flag,
             n,
             MAX_STEPS,
-            "the fit's time is linear in the steps (10 000 steps: 0.4 s for one force), and the default 100 already \
-             puts the model error far below the noise",
+            "the fit's time is linear in the steps (10 000 steps: 0.4 s for one force), and the default `auto` \
+             already keeps the model error within 1 % of the noise",
         ));
     }
     Ok(())
