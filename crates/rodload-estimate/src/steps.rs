@@ -15,13 +15,14 @@
 //!
 //! `Auto` fits point forces at [`AUTO_START_STEPS`] and a Fourier series (or both models) at
 //! [`FOURIER_START_STEPS`], the fixed count of earlier versions: its distributed load varies
-//! on the scale of L/N. Where the bound fails, it refits once with every step split into the
-//! k the O(h⁴) law asks for (× 1.25 margin, k ≥ 2; [`Method::refined`]), and checks again; at
-//! most twice, and at most [`AUTO_MAX_STEPS`] steps over the rod. The observed points and the
-//! loads' breakpoints are stops of every integration: with ~100 points on the rod they set the
-//! partition whatever the count, so the check splits each step rather than halving the count
-//! (which would leave a span shorter than half a step as it was); with the 10–20 points of a
-//! robot the count is the cost of every integration.
+//! on the scale of L/N. Where the bound fails, it refits with every step split into the k the
+//! O(h⁴) law asks for (× 1.25 margin, k ≥ 2; [`Method::refined`]) and checks again, at most
+//! twice and within [`AUTO_MAX_STEPS`] steps over the rod; a refit that fails leaves the last
+//! fit standing, reported outside its bound. The observed points and the loads' breakpoints
+//! are stops of every integration: with ~100 points on the rod they set the partition whatever
+//! the count, so the check splits each step rather than halving the count (which would leave a
+//! span shorter than half a step as it was); with the 10–20 points of a robot the count is the
+//! cost of every integration.
 
 use serde::Serialize;
 
@@ -132,24 +133,31 @@ pub fn estimate(
     let mut p = problem.clone();
     p.method = Method::rk4_steps(problem.rod.length_m, n);
     let (mut split, mut refits) = (1, 0);
+    // The last fit and its report, kept should a refit fail: then it stands, outside its bound.
+    let mut previous: Option<(FitProblem, Outcome, StepReport)> = None;
     loop {
-        let outcome = pipeline::estimate(&p, request, opts, peaks)?;
+        let outcome = match (pipeline::estimate(&p, request, opts, peaks), previous.take()) {
+            (Ok(o), _) => o,
+            (Err(_), Some(last)) => return Ok(last),
+            (Err(e), None) => return Err(e),
+        };
         let error = discretisation_error_m(&p, &outcome.estimate);
         let within = error.is_some_and(|e| e <= bound);
         // A failed finer integration says nothing of the error: refine as if it were 16× over.
         let k = predicted_split(n, split, error.unwrap_or(16.0 * bound), bound);
+        let report = StepReport {
+            rule,
+            steps: n,
+            split,
+            discretisation_error_m: error,
+            bound_m: bound,
+            within_bound: within,
+            refits,
+        };
         if steps != Steps::Auto || within || refits == 2 || k < 2 {
-            let report = StepReport {
-                rule,
-                steps: n,
-                split,
-                discretisation_error_m: error,
-                bound_m: bound,
-                within_bound: within,
-                refits,
-            };
             return Ok((p, outcome, report));
         }
+        previous = Some((p.clone(), outcome, report));
         p.method = p.method.refined(k);
         split *= k;
         refits += 1;
