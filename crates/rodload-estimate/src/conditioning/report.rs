@@ -194,14 +194,20 @@ impl FitUncertainty {
         let mut loads = dirac_loads(sd, problem, &fit.layout, &fit.params);
         loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
         let resultant_sd_n = resultant_gradient(ev).map(|(_, g)| sd(&g));
-        Some(Self {
-            conditioning: c,
+        Some(Self::unpenalised(c, loads, resultant_sd_n))
+    }
+
+    /// The uncertainty of an unpenalised fit (point forces): no penalty bias, and σ where
+    /// (V1)'s exact σ would be.
+    pub fn unpenalised(conditioning: Conditioning, loads: Vec<LoadUncertainty>, resultant_sd_n: Option<f64>) -> Self {
+        Self {
+            conditioning,
             loads,
             resultant_sd_n,
             resultant_bias_n: None,
             resultant_model_bias_n: None,
             resultant_sd_exact_n: None,
-        })
+        }
     }
 
     /// (σ_e² + b² + b_model²)^½ of |n0| \[N\], a bound of its RMS error: σ_e of (V1) (σ where

@@ -95,14 +95,7 @@ impl HeldFit {
             .collect();
         loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
         let resultant_sd_n = conditioning::resultant_sd_n(&c, ev);
-        Some(FitUncertainty {
-            conditioning: c,
-            loads,
-            resultant_sd_n,
-            resultant_bias_n: None,
-            resultant_model_bias_n: None,
-            resultant_sd_exact_n: None,
-        })
+        Some(FitUncertainty::unpenalised(c, loads, resultant_sd_n))
     }
 }
 
