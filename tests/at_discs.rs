@@ -124,7 +124,8 @@ fn rodload() -> Command {
 
 /// The CLI: refused without `[discs]` and with a model other than `dirac`; with them, the
 /// JSON says the prior was used (`prior`: the discs, each force's disc and the weights of every
-/// disc it could sit at, summing to 1), has no location σ, and stderr says so. Without the
+/// disc it could sit at, summing to 1, and the spreads of the location and the magnitude over
+/// them), has no location σ and a magnitude σ at least that spread, and stderr says so. Without the
 /// flag there is no `prior`.
 #[test]
 fn the_cli_refuses_and_reports() {
@@ -169,12 +170,33 @@ fn the_cli_refuses_and_reports() {
         let alts = f["alternatives"].as_array().expect("alternatives");
         let total: f64 = alts.iter().map(|a| a["weight"].as_f64().expect("weight")).sum();
         assert!((total - 1.0).abs() < 1e-12, "{total}");
-        for k in ["disc", "s_m", "rss_m2", "delta_chi2", "weight"] {
+        for k in ["disc", "s_m", "rss_m2", "delta_chi2", "weight", "magnitude_n"] {
             assert!(alts.iter().all(|a| !a[k].is_null()), "{k}");
         }
+        // The spreads over the discs, Σ w_d (x_d − x)² / Σ w_d about the chosen disc's s and |c| …
+        let own = alts.iter().find(|a| a["disc"] == f["disc"]).expect("its own disc");
+        // … over the discs within the location's 95 % profile-likelihood set (Δχ² ≤ 3.84).
+        let set: Vec<&serde_json::Value> =
+            alts.iter().filter(|a| a["delta_chi2"].as_f64().unwrap_or(f64::INFINITY) <= 3.8415).collect();
+        let mass: f64 = set.iter().map(|a| a["weight"].as_f64().unwrap_or(0.0)).sum();
+        let spread = |k: &str, at: f64| {
+            (set.iter()
+                .map(|a| a["weight"].as_f64().unwrap_or(0.0) * (a[k].as_f64().unwrap_or(0.0) - at).powi(2))
+                .sum::<f64>()
+                / mass)
+                .sqrt()
+        };
+        let m = own["magnitude_n"].as_f64().expect("|c|");
+        assert!((m - l["magnitude_n"].as_f64().expect("|F|")).abs() <= 1e-9 * m, "the own disc's |c| is the load's");
+        let ms = f["magnitude_spread_n"].as_f64().expect("spread");
+        assert!((spread("magnitude_n", m) - ms).abs() <= 1e-12 + 1e-9 * ms);
+        assert!((spread("s_m", s) - f["s_spread_m"].as_f64().expect("s spread")).abs() <= 1e-12);
     }
-    for l in v["conditioning"]["loads"].as_array().expect("σ") {
-        assert!(l["s_sd_m"].is_null() && l["magnitude_sd_n"].as_f64().is_some());
+    // The magnitude's σ is the held one widened by the spread over the discs: at least the
+    // spread; the location has none (a choice).
+    for (l, f) in v["conditioning"]["loads"].as_array().expect("σ").iter().zip(forces) {
+        let sd = l["magnitude_sd_n"].as_f64().expect("σ");
+        assert!(l["s_sd_m"].is_null() && sd >= f["magnitude_spread_n"].as_f64().expect("spread"), "{sd}");
     }
     let plain = dir("plain.json");
     let ok = est(&tendon, "tendon", &["--model", "dirac", "--out", &plain]);
@@ -224,4 +246,36 @@ fn the_false_alarm_rate_on_load_free_shapes_is_bounded() {
     }
     eprintln!("{alarms} false alarms in 50");
     assert!(alarms <= 5, "{alarms} false alarms in 50 load-free shapes");
+}
+
+/// The magnitude's σ at discs includes the doubt about the disc (`DiscChoice::averaged`). Where
+/// the prior is false (`one_straight`: the force between discs 6 and 7, 11 points at 1 mm, the
+/// noise estimated), the force goes to a disc and its magnitude moves to keep the moment: the
+/// held σ (the location held) covered 13 % of the study's seeds. If σ² is the second moment of
+/// the error about the estimate, Chebyshev bounds the coverage of ±2σ below by 75 %; on 10
+/// fresh seeds (101–110; the study's are 1–30) a binomial test of that bound at a 1 % false
+/// alarm rate refuses at 3 covered or fewer (P = 0.35 %).
+#[test]
+fn the_magnitude_sigma_covers_the_doubt_about_the_disc() {
+    let sc = Scenario::from_path(&root().join("scenarios/tendon/one_straight.toml")).expect("scenario");
+    let gt = truth::solve(&sc).expect("solves");
+    let model = rodload::trial::TrialModel::Dirac { rule: CountRule::FTest { alpha: 0.01 }, max_forces: 6 };
+    let told = rodload::trial::Told { noise: false, base: None, at_discs: true };
+    let (mut covered, mut matched) = (0, 0);
+    for seed in 101..=110u64 {
+        let mut spec = sc.observation;
+        spec.seed = seed;
+        let obs = truth::observe(&sc, &gt, &spec).expect("observes");
+        let t = rodload::trial::run_told(&sc, &gt, &obs, &model, told).expect("estimates");
+        let (Some(Some(e)), Some(Some(normal))) = (t.score.matched.first(), t.truth_normal_n.first()) else {
+            continue;
+        };
+        matched += 1;
+        let (err, sd) = ((t.estimate[*e].force_n.norm() - normal).abs(), t.uncertainties[*e].magnitude_sd_n);
+        eprintln!("seed {seed}: |F̂| − F_n = {:.1} mN, σ = {:.1} mN", err * 1e3, sd * 1e3);
+        covered += usize::from(err <= 2.0 * sd);
+    }
+    eprintln!("{covered} of {matched} within 2σ");
+    assert!(matched >= 8, "the force was matched on {matched} of 10 seeds");
+    assert!(covered > 3, "{covered} of {matched} within 2σ");
 }

@@ -220,7 +220,7 @@ pub fn dirac_at_discs(
     let fit = &at.seq.fit;
     let load_scale = fit.forces.iter().map(|f| f.force_n.norm()).sum::<f64>() + problem.rod.force_scale_n();
     let converged = fit.report.converged(load_scale) && at.seq.reached;
-    let uncertainty = at.held.uncertainty(problem);
+    let uncertainty = at.held.uncertainty(problem).map(|u| at.choice.averaged(u));
     let k = (fit.layout.base_len() + dirac::discs::PARAMS_PER_DISC_FORCE * fit.forces.len()) as f64;
     let scored = auto::score(problem, &fit.report.evaluation, k);
     let sd = uncertainty.as_ref().and_then(|u| u.resultant_sd_n);

@@ -31,6 +31,7 @@ pub use fit::{HeldFit, fit_held, unloaded};
 pub use search::{MAX_SWEEPS, Searched, brute_force, search};
 
 use super::{CountRule, EXPLORE_CHI2_TOLERANCE, Sequential, Stage};
+use crate::conditioning::FitUncertainty;
 use crate::error::EstimateError;
 use crate::layout;
 use crate::problem::FitProblem;
@@ -50,6 +51,10 @@ const SEARCH_TAIL_AFTER: usize = 5;
 const SEARCH_ABANDON_AFTER: usize = 10;
 /// See [`SEARCH_ABANDON_AFTER`].
 const SEARCH_ABANDON_FACTOR: f64 = 4.0;
+
+/// The spreads of [`ForceAtDisc`] run over the discs within the location's profile-likelihood
+/// confidence set at this level: Δχ² ≤ χ²₁(1 − α), 3.84 at α = 5 %.
+pub const DISC_SET_ALPHA: f64 = 0.05;
 
 /// The discs a prior places the forces at.
 #[derive(Debug, Clone, PartialEq)]
@@ -114,6 +119,8 @@ pub struct DiscAlternative {
     pub delta_chi2: f64,
     /// exp(−Δχ²/2), normalised over this force's discs.
     pub weight: f64,
+    /// The force's |c| with it there \[N\].
+    pub magnitude_n: f64,
 }
 
 /// One force's disc and how sure it is.
@@ -127,6 +134,13 @@ pub struct ForceAtDisc {
     pub weight: f64,
     /// Every candidate disc no other force holds (its own included), by arc length.
     pub alternatives: Vec<DiscAlternative>,
+    /// (Σ_d w_d (s_d − s)² / Σ_d w_d)^½ over the alternatives within the location's 95 %
+    /// profile-likelihood set (Δχ² ≤ 3.84, [`DISC_SET_ALPHA`]): the spread of the location over
+    /// the discs \[m\].
+    pub s_spread_m: f64,
+    /// (Σ_d w_d (|c_d| − |c|)² / Σ_d w_d)^½ over the same discs \[N\]: the part of the
+    /// magnitude's 1-σ from the doubt about the disc ([`DiscChoice::averaged`]).
+    pub magnitude_spread_n: f64,
 }
 
 /// What the prior chose.
@@ -140,6 +154,30 @@ pub struct DiscChoice {
     pub forces: Vec<ForceAtDisc>,
     /// Held fits the search ran over all counts.
     pub fits: usize,
+}
+
+impl DiscChoice {
+    /// The loads' uncertainty `held` (the locations held, [`HeldFit::uncertainty`]) averaged
+    /// over each force's discs by their weights w_d (a mixture over the discs, each with the
+    /// chosen disc's σ), about the reported magnitude |c|:
+    ///
+    /// ```text
+    /// σ_|c|² = σ_held² + Σ_d w_d (|c_d| − |c|)² / Σ_d w_d      (ForceAtDisc::magnitude_spread_n)
+    /// ```
+    /// with |c_d| the force's magnitude fitted at disc d, the others held, over the discs of
+    /// the location's 95 % profile-likelihood set (Δχ²_d ≤ χ²₁(0.95) = 3.84): a disc the data
+    /// reject can still hold a weight of 10⁻³ and, next to the clamp where the base pose
+    /// absorbs most of its effect, a force of newtons that would swamp the σ. Where one disc has
+    /// all the weight it is the held σ; where neighbouring discs share it, the doubt about the
+    /// disc enters (docs/tendons.md, "Priors: loads at discs"). The location keeps no σ
+    /// (`s_sd_m` None: it is a choice); its spread over the discs is
+    /// [`ForceAtDisc::s_spread_m`].
+    pub fn averaged(&self, mut held: FitUncertainty) -> FitUncertainty {
+        for (load, force) in held.loads.iter_mut().zip(&self.forces) {
+            load.magnitude_sd_n = load.magnitude_sd_n.hypot(force.magnitude_spread_n);
+        }
+        held
+    }
 }
 
 /// The fit at discs and how it was chosen.
@@ -336,28 +374,49 @@ fn choice(
 ) -> DiscChoice {
     let c = problem.observed.noise().floored(problem.rod.length_m).scale_m2().max(f64::MIN_POSITIVE);
     let disc_of = |d: usize| prior.candidates[d];
+    let components = held.components();
+    // χ²₁(1 − α) = F(1, ∞)'s critical value.
+    let set_chi2 = selection::f_critical(DISC_SET_ALPHA, 1.0, f64::INFINITY);
     let mut forces: Vec<ForceAtDisc> = held
         .discs
         .iter()
         .enumerate()
         .map(|(i, &own)| {
-            let row: Vec<(usize, f64)> = at
-                .map(|s| s.rss_m2[i].iter().enumerate().filter_map(|(d, r)| r.map(|r| (d, r))).collect())
+            // The force's own disc at the final fit's magnitude; the others at the search's.
+            let magnitude = components[i].0.hypot(components[i].1);
+            let row: Vec<(usize, f64, f64)> = at
+                .map(|s| {
+                    let at_disc = |d: usize, r: Option<f64>| {
+                        let m = if d == own { Some(magnitude) } else { s.magnitude_n[i][d] };
+                        r.zip(m).map(|(r, m)| (d, r, m))
+                    };
+                    s.rss_m2[i].iter().enumerate().filter_map(|(d, r)| at_disc(d, *r)).collect()
+                })
                 .unwrap_or_default();
             let least = row.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
-            let total: f64 = row.iter().map(|&(_, r)| (-(r - least) / (2.0 * c)).exp()).sum();
+            let total: f64 = row.iter().map(|&(_, r, _)| (-(r - least) / (2.0 * c)).exp()).sum();
             let alternatives: Vec<DiscAlternative> = row
                 .iter()
-                .map(|&(d, r)| {
+                .map(|&(d, r, magnitude_n)| {
                     let delta_chi2 = (r - least) / c;
                     let weight = (-0.5 * delta_chi2).exp() / total;
                     let k = disc_of(d);
-                    DiscAlternative { disc: k + 1, s_m: prior.discs_s_m[k], rss_m2: r, delta_chi2, weight }
+                    DiscAlternative { disc: k + 1, s_m: prior.discs_s_m[k], rss_m2: r, delta_chi2, weight, magnitude_n }
                 })
                 .collect();
             let k = disc_of(own);
+            let s_m = prior.discs_s_m[k];
             let weight = alternatives.iter().find(|a| a.disc == k + 1).map_or(1.0, |a| a.weight);
-            ForceAtDisc { disc: k + 1, s_m: prior.discs_s_m[k], weight, alternatives }
+            // Over the discs of the location's 95 % profile-likelihood set, their weights
+            // renormalised (a disc beyond it, next to the clamp, can carry a force of newtons).
+            let set: Vec<&DiscAlternative> = alternatives.iter().filter(|a| a.delta_chi2 <= set_chi2).collect();
+            let mass: f64 = set.iter().map(|a| a.weight).sum();
+            let spread = |x: &dyn Fn(&DiscAlternative) -> f64| {
+                (set.iter().map(|a| a.weight * x(a) * x(a)).sum::<f64>() / mass.max(f64::MIN_POSITIVE)).sqrt()
+            };
+            let s_spread_m = spread(&|a| a.s_m - s_m);
+            let magnitude_spread_n = spread(&|a| a.magnitude_n - magnitude);
+            ForceAtDisc { disc: k + 1, s_m, weight, alternatives, s_spread_m, magnitude_spread_n }
         })
         .collect();
     forces.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));

@@ -29,15 +29,17 @@ pub const MAX_SWEEPS: usize = 8;
 /// tolerance, not a better disc).
 const MOVE_GAIN: f64 = 1e-6;
 
-/// The outcome of [`search`]: the fit, and per force (layout order) the RSS \[m²\] with that
-/// force at each candidate disc and the others held (None: a disc another force holds, or a
-/// fit that failed).
+/// The outcome of [`search`]: the fit, and per force (layout order) the RSS \[m²\] and that
+/// force's magnitude with it at each candidate disc and the others held (None: a disc another
+/// force holds, or a fit that failed).
 #[derive(Debug, Clone)]
 pub struct Searched {
     /// The best fit found.
     pub fit: HeldFit,
     /// `rss_m2[i][d]`: force i at candidate d.
     pub rss_m2: Vec<Vec<Option<f64>>>,
+    /// `magnitude_n[i][d]`: |c| of force i at candidate d \[N\].
+    pub magnitude_n: Vec<Vec<Option<f64>>>,
     /// Held fits run.
     pub fits: usize,
     /// Re-choice sweeps run.
@@ -57,8 +59,8 @@ pub fn search(
     let mut fits = 0;
     let (best, new_row) = add_one(problem, cands, from, opts, &mut fits)?;
     let mut best = best.ok_or(EstimateError::NoStart { forces: k })?;
-    let mut rss_m2 = vec![vec![None; cands.len()]; k];
-    rss_m2[k - 1] = new_row;
+    let mut rows = vec![vec![None; cands.len()]; k];
+    rows[k - 1] = new_row;
     let mut sweeps = 0;
     // The first sweep skips the new force: its row is the greedy step's, against the same others.
     let mut skip = Some(k - 1);
@@ -78,7 +80,7 @@ pub fn search(
                     best = b;
                     moved = true;
                 }
-                None => rss_m2[i] = row,
+                None => rows[i] = row,
             }
             i += 1;
         }
@@ -87,16 +89,20 @@ pub fn search(
             break;
         }
     }
-    // The RSS at each force's own disc is the fit's.
+    // The RSS and magnitude at each force's own disc are the fit's.
+    let own = best.components();
     for (i, &d) in best.discs.iter().enumerate() {
-        rss_m2[i][d] = Some(best.rss_m2());
+        rows[i][d] = Some((best.rss_m2(), own[i].0.hypot(own[i].1)));
     }
-    Ok(Searched { fit: best, rss_m2, fits, sweeps })
+    let column = |pick: fn(&(f64, f64)) -> f64| -> Vec<Vec<Option<f64>>> {
+        rows.iter().map(|row| row.iter().map(|x| x.as_ref().map(pick)).collect()).collect()
+    };
+    Ok(Searched { rss_m2: column(|x| x.0), magnitude_n: column(|x| x.1), fit: best, fits, sweeps })
 }
 
 /// Force `i` of `at` re-chosen: `at` refitted without it, then the force added back at every
 /// disc the others leave free but its own ([`add_one`]). The best such fit, in `at`'s order
-/// of forces but force i last, and each disc's RSS.
+/// of forces but force i last, and each disc's RSS and the force's magnitude there.
 fn rechoose(
     problem: &FitProblem,
     cands: &[f64],
@@ -104,7 +110,7 @@ fn rechoose(
     i: usize,
     opts: &LmOptions,
     fits: &mut usize,
-) -> Result<(Option<HeldFit>, Vec<Option<f64>>), EstimateError> {
+) -> Result<(Option<HeldFit>, Row), EstimateError> {
     let mut discs = at.discs.clone();
     let own = discs.remove(i);
     let mut components = at.components();
@@ -121,20 +127,23 @@ fn rechoose(
     Ok((best, row))
 }
 
+/// Per candidate disc, (RSS \[m²\], the added force's |c| \[N\]) of the fit with the force there.
+type Row = Vec<Option<(f64, f64)>>;
+
 /// A new force at every disc `from` leaves free: the best fit (None if every fit failed) and
-/// each disc's RSS.
+/// each disc's RSS and magnitude.
 fn add_one(
     problem: &FitProblem,
     cands: &[f64],
     from: &HeldFit,
     opts: &LmOptions,
     fits: &mut usize,
-) -> Result<(Option<HeldFit>, Vec<Option<f64>>), EstimateError> {
+) -> Result<(Option<HeldFit>, Row), EstimateError> {
     add_among(problem, cands, from, &from.discs, opts, fits)
 }
 
 /// A new force added to `from` at every disc not in `taken`, from zero (the others from
-/// `from`'s components): the best fit and each disc's RSS.
+/// `from`'s components): the best fit and each disc's RSS and the new force's magnitude.
 fn add_among(
     problem: &FitProblem,
     cands: &[f64],
@@ -142,7 +151,7 @@ fn add_among(
     taken: &[usize],
     opts: &LmOptions,
     fits: &mut usize,
-) -> Result<(Option<HeldFit>, Vec<Option<f64>>), EstimateError> {
+) -> Result<(Option<HeldFit>, Row), EstimateError> {
     let mut row = vec![None; cands.len()];
     let mut best: Option<HeldFit> = None;
     let components = from.components();
@@ -156,7 +165,8 @@ fn add_among(
             Err(EstimateError::Solve(_)) => continue,
             Err(e) => return Err(e),
         };
-        row[d] = Some(fit.rss_m2());
+        let added = fit.components().last().map_or(0.0, |c| c.0.hypot(c.1));
+        row[d] = Some((fit.rss_m2(), added));
         if best.as_ref().is_none_or(|b| fit.rss_m2() < b.rss_m2()) {
             best = Some(fit);
         }
