@@ -66,6 +66,10 @@ pub struct RodOde<'a> {
     /// Line forces recorded by an earlier integration over the same step partition
     /// ([`LineCache`]); `None`: evaluated at every stage.
     pub line_cache: Option<&'a LineCache>,
+    /// Tangent column of ∂/∂φ, φ = ln κ the log of a scale κ of every tendon's tension (T13 of
+    /// docs/tendons.md: τ_i = κ τ_i,file); `None` when not differentiated. Frictionless tendons
+    /// only (the estimator refuses friction with it).
+    pub tension_column: Option<usize>,
 }
 
 /// The line forces of one integration, in the order the integrator asked for them, replayed by
@@ -225,6 +229,7 @@ impl<'a> RodOde<'a> {
             point_columns: &[],
             series_columns: None,
             line_cache: None,
+            tension_column: None,
         }
     }
 
@@ -377,6 +382,13 @@ impl<'a> RodOde<'a> {
         let loads = &solved.loads;
         let tj = TendonJacobian { x, e, force_b: loads.force_b, moment_b: loads.moment_b };
         self.add_tendon_tangents(&tj, kin, d, dd);
+        if let Some(j) = self.tension_column {
+            // (T13) ∂(f_T, l_T)/∂φ = diag(K) M⁻¹ (f_T, l_T); δn' = −R δf_T, δm' = −R δl_T.
+            let src = tendon::scale_response(solved, st);
+            let mut out = dd.column_mut(j);
+            state::add_to_tangent_block(&mut out, Block::N, &(-(kin.r * src.fixed_rows::<3>(0))));
+            state::add_to_tangent_block(&mut out, Block::M, &(-(kin.r * src.fixed_rows::<3>(3))));
+        }
         if let (Some(first), Some(series)) = (self.series_columns, self.loads.series()) {
             let mut own = [0.0; 2 * MAX_FOURIER_ORDER + 1];
             let phi = if phi.is_empty() {

@@ -121,9 +121,10 @@ impl RodOde<'_> {
                 }
             }
             let mut col = d.column_mut(j);
+            let scale = self.tension_column == Some(j);
             let (b_n, b_m) = known_parts(
                 &maps,
-                (&x_minus, ten.column(j)),
+                (&x_minus, ten.column(j), scale),
                 state::tangent_block(&col, Block::N),
                 state::tangent_block(&col, Block::M),
             );
@@ -215,17 +216,18 @@ fn kink_system(maps: &[TendonMap]) -> nalgebra::Matrix6<f64> {
 /// The right-hand side b = (b_n, b_m) of one column: its (δn, δm) after the external jump,
 /// `b_n`, `b_m`, less the terminations' δF, δL and the parts of the kinks' δP that do not
 /// depend on w (and P's moment lever term), from the column before the jump `x_minus` =
-/// (δθ, δn, δm), and its carried tensions `dtau` (T10; empty without friction).
+/// (δθ, δn, δm), and its carried tensions `dtau` (T10; empty without friction). The tension
+/// scale's column (`scale`, T13: φ = ln κ) has δτ_i = τ_i for every tendon: δF = F, δP = P.
 fn known_parts(
     maps: &[TendonMap],
-    (x_minus, dtau): (&SVector<f64, 9>, &[f64]),
+    (x_minus, dtau, scale): (&SVector<f64, 9>, &[f64], bool),
     mut b_n: Vector3<f64>,
     mut b_m: Vector3<f64>,
 ) -> (Vector3<f64>, Vector3<f64>) {
     let dth = x_minus.fixed_rows::<3>(0).into_owned();
     for m in maps {
         let dt_minus = m.d_minus * x_minus;
-        let dtau_i = m.slot.and_then(|k| dtau.get(k).copied());
+        let dtau_i = if scale { Some(m.tau) } else { m.slot.and_then(|k| dtau.get(k).copied()) };
         match &m.plus {
             None if m.ends => {
                 let (f, mut df) = (-m.tau * m.t_minus, -m.tau * dt_minus);

@@ -344,6 +344,26 @@ pub(crate) fn stage_solve(
     Some(StageSolve { t, chol, loads })
 }
 
+/// The response of a stage's tendon loads to a common scale κ of the tensions (T13 of
+/// docs/tendons.md), per unit φ = ln κ: every tendon term of (T5) is linear in τ, so with
+/// E(w, φ) = M w − d, ∂E/∂φ = (M − diag K) w + Σ [a_i; r̂_i a_i] = (f_T, l_T), δw = −M⁻¹ (f_T, l_T)
+/// and δ(f_T, l_T) = (f_T, l_T) + (M − diag K) δw = diag(K) M⁻¹ (f_T, l_T) (body frame).
+/// Frictionless tendons only (with friction the carried tensions scale too).
+pub(crate) fn scale_response(solved: &StageSolve, st: &StageState) -> Vector6<f64> {
+    let loads = &solved.loads;
+    let fl = Vector6::new(
+        loads.force_b.x,
+        loads.force_b.y,
+        loads.force_b.z,
+        loads.moment_b.x,
+        loads.moment_b.y,
+        loads.moment_b.z,
+    );
+    let x = solved.chol.solve(&fl);
+    let k = Vector6::new(st.k_se.x, st.k_se.y, st.k_se.z, st.k_bt.x, st.k_bt.y, st.k_bt.z);
+    x.component_mul(&k)
+}
+
 /// A tendon's world unit tangent t = R h at a state with strains v, u (T1), at arc length s.
 #[inline]
 pub(crate) fn unit_tangent_b(
