@@ -56,6 +56,8 @@ pub struct EstimateOptions {
     pub noise_sd_m: Option<f64>,
     /// `--at-discs`.
     pub at_discs: bool,
+    /// `--fit-tension`.
+    pub fit_tension: bool,
 }
 
 impl Default for EstimateOptions {
@@ -76,6 +78,7 @@ impl Default for EstimateOptions {
             probe: false,
             noise_sd_m: None,
             at_discs: false,
+            fit_tension: false,
         }
     }
 }
@@ -98,6 +101,7 @@ impl From<&EstimateArgs> for EstimateOptions {
             probe: a.probe,
             noise_sd_m: a.noise_sd_m,
             at_discs: a.at_discs,
+            fit_tension: a.fit_tension,
         }
     }
 }
@@ -162,7 +166,13 @@ pub fn problem(
     let known_base = setup.base_known || o.known_base;
     let estimator = Estimator::from_setup(setup).known_base(known_base);
     observed.check_shape(origin, l, estimator.free_straight_rod(), o.tol_m.is_some())?;
-    let mut estimator = estimator.step_rule(o.steps)?;
+    if o.fit_tension && o.at_discs {
+        anyhow::bail!(
+            "`--fit-tension` with `--at-discs` is not supported: the held disc fit has no tension scale (use one \
+             of them)"
+        );
+    }
+    let mut estimator = estimator.step_rule(o.steps)?.fit_tension(o.fit_tension);
     if let Some(k) = o.keep_out_m {
         estimator = estimator.keep_out_m(k)?;
     }

@@ -266,6 +266,12 @@ pub struct EstimateArgs {
     /// Do not print the human summary (loads ± 1σ, RMS against the noise, verdict) on stderr.
     #[arg(long)]
     pub quiet: bool,
+    /// Fit a common scale κ of the rod file's tendon tensions with the loads: each `[[tendon]]`'s
+    /// `tension_n` is the actuator's command, its tension κ × command (docs/tendons.md, T13).
+    /// The JSON's `tension_scale` gives κ, its 1-σ and its correlations with the loads. Needs
+    /// frictionless tendons; not with `--at-discs`.
+    #[arg(long)]
+    pub fit_tension: bool,
 }
 
 /// The options of `rodload track`.

@@ -82,6 +82,7 @@ fn fit_problem(scenario: &Scenario, points: &[Vector3<f64>]) -> FitProblem {
         method: Method::rk4_steps(l, 100),
         keep_out_m: 0.01,
         base_known: false,
+        fit_tension: false,
     }
 }
 

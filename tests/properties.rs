@@ -112,7 +112,7 @@ fn random_layout(rng: &mut ChaCha8Rng) -> ParamLayout {
     } else {
         ModelKind::Fourier { order: rng.random_range(0..41) }
     };
-    ParamLayout { points, model, base: BaseParams::of(rng.random::<bool>()) }
+    ParamLayout { points, model, base: BaseParams::of(rng.random::<bool>()), tension: false }
 }
 
 /// Every column of the global vector belongs to exactly one named slice, the slices are in the

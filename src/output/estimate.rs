@@ -29,7 +29,13 @@ pub(super) struct EstimateBaseJson {
 pub(super) struct TendonEstimateJson {
     #[serde(flatten)]
     routing: RoutingJson,
+    /// The tension \[N\]: the file's, or κ × the command under `--fit-tension`.
     tension_n: f64,
+    /// Under `--fit-tension`: the command, the file's `tension_n` \[N\] (absent otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    command_n: Option<f64>,
+    /// Capstan μ (T10).
+    friction: f64,
     end_s_m: f64,
     /// Its part of the base force n(0) \[N\].
     base_force_n: V3,
@@ -82,21 +88,27 @@ pub(super) fn tendons_json(
     globals: &nalgebra::DVector<f64>,
     ev: &crate::estimate::Evaluation,
 ) -> (Vec<TendonEstimateJson>, Option<ExternalBaseJson>) {
-    let tendons = problem.known.tendons();
-    if tendons.is_empty() {
+    if problem.known.tendons().is_empty() {
         return (Vec::new(), None);
     }
+    // The fitted tensions (κ × command under `--fit-tension`), whose pulls the fit balanced.
+    let tendons = problem.tendons(layout, globals);
+    let commands = problem.known.tendons();
+    let fitted = layout.tension_scale().is_some();
     let st0 = crate::rod::RodState::from_y(0.0, &problem.initial_state(layout, globals, &ev.z));
     let (mut f, mut m) = (st0.n_n, st0.m_nm);
     let each = tendons
         .iter()
-        .map(|t| {
+        .zip(commands)
+        .map(|(t, command)| {
             let (ft, mt) = crate::rod::tendon::pull_at(&problem.rod, t, &st0);
             f -= ft;
             m -= mt;
             TendonEstimateJson {
                 routing: RoutingJson::of(t),
                 tension_n: t.tension_n,
+                command_n: fitted.then_some(command.tension_n),
+                friction: t.friction,
                 end_s_m: t.end_s_m,
                 base_force_n: arr(&ft),
                 base_moment_nm: arr(&mt),
@@ -104,6 +116,41 @@ pub(super) fn tendons_json(
         })
         .collect();
     (each, Some(ExternalBaseJson { force_n: arr(&f), moment_nm: arr(&m) }))
+}
+
+/// `tension_scale` of an estimate's JSON (`--fit-tension`; absent without): κ, its 1-σ and its
+/// correlations (`estimate::conditioning::tension_scale`).
+#[derive(Serialize)]
+pub(super) struct TensionScaleJson {
+    /// κ: the fitted tensions are κ × the command (each tendon's `command_n`).
+    value: f64,
+    /// 1-σ of κ (null without the fit's uncertainty).
+    sd: Option<f64>,
+    correlation: TensionCorrelationJson,
+}
+
+/// κ's correlations: with the base force |n(0)| and, per point force as `loads` lists them, with
+/// its location, magnitude and local components.
+#[derive(Serialize)]
+pub(super) struct TensionCorrelationJson {
+    base_force: Option<f64>,
+    loads: Vec<crate::estimate::conditioning::LoadCorrelation>,
+}
+
+/// The `tension_scale` of a fit (None unless it fits one).
+pub(super) fn tension_scale_json(
+    problem: &crate::estimate::FitProblem,
+    layout: &crate::estimate::ParamLayout,
+    params: &crate::estimate::problem::FitParams,
+    ev: &crate::estimate::Evaluation,
+    unc: Option<&crate::estimate::FitUncertainty>,
+) -> Option<TensionScaleJson> {
+    let t = crate::estimate::conditioning::tension_scale(problem, layout, params, ev, unc)?;
+    Some(TensionScaleJson {
+        value: t.value,
+        sd: t.sd,
+        correlation: TensionCorrelationJson { base_force: t.base_force, loads: t.loads },
+    })
 }
 
 /// The keys every estimate starts with.
@@ -362,6 +409,9 @@ struct EstimateJson<'a> {
     /// The base wrench less the tendons' pulls (absent without tendons).
     #[serde(skip_serializing_if = "Option::is_none")]
     external_base: Option<ExternalBaseJson>,
+    /// The fitted tension scale (`--fit-tension`; absent without).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    tension_scale: Option<TensionScaleJson>,
     /// Fitted arc length of every observed point \[m\].
     point_s_m: Vec<f64>,
     conditioning: Option<ConditioningJson>,
@@ -511,6 +561,7 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
         base: fitted_base_json(e.problem, &fit.layout, &fit.params.globals, ev),
         tendons,
         external_base,
+        tension_scale: tension_scale_json(e.problem, &fit.layout, &fit.params, ev, e.uncertainty),
         point_s_m: (0..nominal.len())
             .map(|i| crate::estimate::s_of_alpha(nominal[i], fit.params.alpha[i], h, l).0)
             .collect(),

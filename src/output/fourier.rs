@@ -61,6 +61,9 @@ struct FourierJson<'a> {
     /// The base wrench less the tendons' pulls (absent without tendons).
     #[serde(skip_serializing_if = "Option::is_none")]
     external_base: Option<ExternalBaseJson>,
+    /// The fitted tension scale (`--fit-tension`; absent without; no per-load correlations).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    tension_scale: Option<super::estimate::TensionScaleJson>,
     /// Absent only from the lean text of [`FourierSummary::lean`].
     #[serde(skip_serializing_if = "Option::is_none")]
     distribution: Option<Vec<SampleJson>>,
@@ -144,6 +147,7 @@ pub fn fourier_json(e: &FourierSummary) -> Result<String, serde_json::Error> {
         base: fitted_base_json(problem, &fit.layout, &fit.params.globals, ev),
         tendons: tendons_json(problem, &fit.layout, &fit.params.globals, ev).0,
         external_base: tendons_json(problem, &fit.layout, &fit.params.globals, ev).1,
+        tension_scale: super::estimate::tension_scale_json(problem, &fit.layout, &fit.params, ev, uncertainty),
         distribution: (!e.lean)
             .then(|| fit.distribution.iter().map(|(s, f)| SampleJson { s_m: *s, f_n_per_m: arr(f) }).collect()),
         coefficients: fit

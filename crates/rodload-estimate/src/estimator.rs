@@ -41,6 +41,7 @@ pub struct Estimator {
     steps: Steps,
     keep_out_m: Option<f64>,
     options: LmOptions,
+    fit_tension: bool,
 }
 
 /// An estimate: the loads, the clamp's fitted pose and wrench, and how well the model explains
@@ -79,6 +80,9 @@ pub struct Estimate {
     /// How the fit was integrated, its step count and discretisation error ([`crate::steps`];
     /// None for a tracked frame, which keeps one fixed count).
     pub integration: Option<StepReport>,
+    /// The fitted tension scale κ (`fit_tension`, T13 of docs/tendons.md), its 1-σ and its
+    /// correlations with the loads; None unless fitted.
+    pub tension_scale: Option<crate::conditioning::TensionScale>,
 }
 
 impl Estimator {
@@ -95,7 +99,7 @@ impl Estimator {
 
     /// From a whole setup (as the app builds it from a rod file).
     pub fn from_setup(setup: FitSetup) -> Self {
-        Self { setup, steps: Steps::Auto, keep_out_m: None, options: LmOptions::default() }
+        Self { setup, steps: Steps::Auto, keep_out_m: None, options: LmOptions::default(), fit_tension: false }
     }
 
     /// The clamp's nominal pose: position \[m\] and x-y-z Euler angles \[rad\].
@@ -180,11 +184,26 @@ impl Estimator {
     }
 
     /// The checked fit problem of `observed`: a known base that the first point contradicts is
-    /// refused ([`FitProblem::check_known_base`]).
+    /// refused ([`FitProblem::check_known_base`]), and so is a tension scale without tendons.
     pub fn problem(&self, observed: ObservedPoints) -> Result<FitProblem, EstimateError> {
-        let problem = FitProblem::new(self.setup.clone(), observed, self.fixed_steps(), self.keep_out_or_default_m());
+        let mut problem =
+            FitProblem::new(self.setup.clone(), observed, self.fixed_steps(), self.keep_out_or_default_m());
         problem.check_known_base()?;
+        if self.fit_tension {
+            check_fit_tension(problem.known.tendons())?;
+            problem.fit_tension = true;
+        }
         Ok(problem)
+    }
+
+    /// Fit a common scale κ > 0 of the known tendons' tensions with the loads (`--fit-tension`,
+    /// T13 of docs/tendons.md): each tendon's `tension_n` is then the actuator's command, and its
+    /// tension κ × command. The fit's unknown is φ = ln κ (start 0, κ = 1: the command). Needs
+    /// frictionless tendons among the known loads ([`Estimator::known`]); checked when the
+    /// problem is built.
+    pub fn fit_tension(mut self, on: bool) -> Self {
+        self.fit_tension = on;
+        self
     }
 
     /// Estimate the loads from `points_m` (global frame, ordered from the clamp to the tip
@@ -259,6 +278,7 @@ impl Estimate {
             dropped_points: o.dropped().to_vec(),
             covered_arc_m: o.covered_m(),
             integration: None,
+            tension_scale: crate::conditioning::tension_scale(problem, layout, params, &report.evaluation, unc),
         }
     }
 }
@@ -318,6 +338,30 @@ impl DiracCount {
 }
 
 /// An invalid setting, by its parameter's name.
+/// `--fit-tension` needs tendons, all frictionless (the tangent of a scale of the carried
+/// tensions, T12, is not built).
+pub(crate) fn check_fit_tension(tendons: &[crate::rod::Tendon]) -> Result<(), EstimateError> {
+    if tendons.iter().all(|t| t.tension_n <= 0.0) {
+        return Err(bad(
+            "--fit-tension",
+            "on".into(),
+            "the rod file has no `[[tendon]]` with a tension: there is no tension to scale",
+        ));
+    }
+    if let Some(i) = tendons.iter().position(|t| t.friction > 0.0) {
+        return Err(bad(
+            "--fit-tension",
+            "on".into(),
+            format!(
+                "`[[tendon]]` {} has `friction` > 0: a tension scale with capstan friction is not supported yet \
+                 (give friction = 0, or fit without --fit-tension)",
+                i + 1
+            ),
+        ));
+    }
+    Ok(())
+}
+
 pub(crate) fn bad(name: &'static str, value: String, reason: impl Into<String>) -> EstimateError {
     EstimateError::BadOption { name, value, reason: reason.into() }
 }

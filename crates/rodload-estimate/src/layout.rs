@@ -5,6 +5,8 @@
 //! globals g = [ p0 (3) | θx θy (2) | model parameters q ]     (g = q when the base is known)
 //!     Dirac (eq. 10):   q = [ c_x (N) | c_y (N) | β (N) ]      σ_k = s_lo + (L − s_lo)(1 + sin β_k)/2
 //!     Fourier (eq. 9):  q = [ a_x0..a_xN | a_y0..a_yN | b_x1..b_xN | b_y1..b_yN ]   (4N + 2)
+//! with `--fit-tension` one more global at the end: φ = ln κ, κ > 0 a common scale of the tendons'
+//! tensions (τ_i = κ τ_i,file; T13 of docs/tendons.md), start φ = 0 (κ = 1, the command)
 //! offsets α = [ α_1 … α_Np ],  s_i = s_i* + (h/2) sin α_i,  clamped to [0, L]
 //! ```
 //! Gauge fixing (two exactly flat directions): the base roll θz about the rod axis is held at
@@ -15,6 +17,8 @@
 //! the tip conditions (eq. 5) by shooting, so the constraints hold exactly along the way.
 
 use std::ops::Range;
+
+use nalgebra::DVector;
 
 /// Which load model the fit uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -62,6 +66,7 @@ impl BaseParams {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct TangentColumns {
     model_len: usize,
+    tension: bool,
 }
 
 impl TangentColumns {
@@ -72,11 +77,15 @@ impl TangentColumns {
 
     /// Number of columns.
     pub fn count(&self) -> usize {
-        Self::WRENCH.end + self.model_len
+        Self::WRENCH.end + self.model_len + usize::from(self.tension)
     }
     /// The model's columns.
     pub fn model(&self) -> Range<usize> {
-        Self::WRENCH.end..self.count()
+        Self::WRENCH.end..Self::WRENCH.end + self.model_len
+    }
+    /// The column of the tension scale φ = ln κ (after the model's), if fitted.
+    pub fn tension_scale(&self) -> Option<usize> {
+        self.tension.then_some(Self::WRENCH.end + self.model_len)
     }
     /// Point force k's (c_x, c_y, σ) columns.
     pub fn force(&self, k: usize) -> [usize; 3] {
@@ -99,12 +108,14 @@ pub struct ParamLayout {
     pub model: ModelKind,
     /// Whether the base pose is fitted.
     pub base: BaseParams,
+    /// Whether the tendons' tension scale φ = ln κ is fitted (`--fit-tension`; the last global).
+    pub tension: bool,
 }
 
 impl ParamLayout {
     /// A layout with the base pose fitted.
     pub fn fitted_base(points: usize, model: ModelKind) -> Self {
-        Self { points, model, base: BaseParams::Fitted }
+        Self { points, model, base: BaseParams::Fitted, tension: false }
     }
     /// Number of base parameters: 5 (p0, θx, θy) when fitted, else 0.
     pub fn base_len(&self) -> usize {
@@ -141,7 +152,7 @@ impl ParamLayout {
     }
     /// The columns of the tangent integration for this model.
     pub fn tangent_columns(&self) -> TangentColumns {
-        TangentColumns { model_len: self.model_len() }
+        TangentColumns { model_len: self.model_len(), tension: self.tension }
     }
     /// Number of model parameters.
     pub fn model_len(&self) -> usize {
@@ -152,7 +163,12 @@ impl ParamLayout {
     }
     /// Length of the global vector.
     pub fn globals_len(&self) -> usize {
-        self.base_len() + self.model_len()
+        self.base_len() + self.model_len() + usize::from(self.tension)
+    }
+    /// The global of the tension scale φ = ln κ (κ = e^φ multiplies every tendon's file
+    /// tension, T13), after the model's; `None` unless fitted.
+    pub fn tension_scale(&self) -> Option<usize> {
+        self.tension.then_some(self.base_len() + self.model_len())
     }
     /// Number of point forces (0 for the Fourier model).
     pub fn forces(&self) -> usize {
@@ -196,6 +212,13 @@ impl ParamLayout {
     /// Offsets that are free (all but the first, the slide gauge).
     pub fn free_alpha(&self) -> Range<usize> {
         1..self.points
+    }
+    /// Copy the tension scale φ of `from` (a fit of another model, its globals `from_g`) into
+    /// `g` when both fit it: a refit starts from the scale found (κ = 1 otherwise).
+    pub fn carry_tension(&self, from: &ParamLayout, from_g: &DVector<f64>, g: &mut DVector<f64>) {
+        if let (Some(j), Some(k)) = (self.tension_scale(), from.tension_scale()) {
+            g[j] = from_g[k];
+        }
     }
     /// Per point, whether its offset is free ([`ParamLayout::free_alpha`]).
     pub fn free_offsets(&self) -> Vec<bool> {

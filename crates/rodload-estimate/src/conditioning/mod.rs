@@ -56,6 +56,7 @@
 mod covariance;
 mod report;
 mod sandwich;
+mod tension;
 
 use nalgebra::{DMatrix, DVector};
 
@@ -70,6 +71,7 @@ pub use self::report::{
     FitUncertainty, SdOf, dirac_loads, fourier_peaks, fourier_peaks_biased, resultant_bias_n, resultant_sd_n,
 };
 pub use self::sandwich::{CorrelatedSandwich, ExactCovariance, sparse_hessian_correction};
+pub use self::tension::{LoadCorrelation, TensionScale, tension_scale};
 
 /// The largest reported condition number, 1/ε: a matrix at it is numerically singular.
 pub const MAX_CONDITION: f64 = 1.0 / f64::EPSILON;

@@ -11,12 +11,17 @@ use crate::layout::{self, ParamLayout};
 use crate::problem::{Evaluation, FitParams, FitProblem, FourierWeights};
 
 /// The gradient of |n0| (the base force, = the resultant for a free tip) and its value.
-fn resultant_gradient(ev: &Evaluation) -> Option<(f64, DVector<f64>)> {
+pub(super) fn resultant_gradient(ev: &Evaluation) -> Option<(f64, DVector<f64>)> {
     let dz = ev.dz_dglobals.as_ref()?;
     let n0 = crate::rod::BaseWrench::from_z(&ev.z).force_n;
     let mag = n0.norm();
     let u = if mag > 0.0 { n0 / mag } else { Vector3::zeros() };
     Some((mag, dz.rows(0, 3).transpose() * u))
+}
+
+/// The unit vector e_j of `n` globals.
+fn unit(n: usize, j: usize) -> DVector<f64> {
+    DVector::from_fn(n, |i, _| if i == j { 1.0 } else { 0.0 })
 }
 
 /// 1-σ of the resultant |n0| \[N\].
@@ -163,6 +168,9 @@ pub struct FitUncertainty {
     /// 1-σ of |n0| by (V1), with the penalty's exact Hessian \[N\] (`resultant_sd_n` where
     /// the fit has no penalty; None for point forces).
     pub resultant_sd_exact_n: Option<f64>,
+    /// 1-σ of the tension scale's φ = ln κ (`--fit-tension`, T13; None when not fitted), by the
+    /// same rule as the loads' σ.
+    pub tension_scale_sd: Option<f64>,
 }
 
 impl FitUncertainty {
@@ -194,7 +202,8 @@ impl FitUncertainty {
         let mut loads = dirac_loads(sd, problem, &fit.layout, &fit.params);
         loads.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
         let resultant_sd_n = resultant_gradient(ev).map(|(_, g)| sd(&g));
-        Some(Self::unpenalised(c, loads, resultant_sd_n))
+        let tension_scale_sd = fit.layout.tension_scale().map(|j| sd(&unit(fit.params.globals.len(), j)));
+        Some(Self { tension_scale_sd, ..Self::unpenalised(c, loads, resultant_sd_n) })
     }
 
     /// The uncertainty of an unpenalised fit (point forces): no penalty bias, and σ where
@@ -207,6 +216,7 @@ impl FitUncertainty {
             resultant_bias_n: None,
             resultant_model_bias_n: None,
             resultant_sd_exact_n: None,
+            tension_scale_sd: None,
         }
     }
 
@@ -253,6 +263,7 @@ impl FitUncertainty {
             (Some(e), Some(g)) => Some(e(g)),
             _ => resultant_sd_n,
         };
+        let tension_scale_sd = fit.layout.tension_scale().map(|j| sd(&unit(fit.params.globals.len(), j)));
         Some(Self {
             conditioning: c,
             loads,
@@ -260,6 +271,7 @@ impl FitUncertainty {
             resultant_bias_n,
             resultant_model_bias_n: None,
             resultant_sd_exact_n,
+            tension_scale_sd,
         })
     }
 }

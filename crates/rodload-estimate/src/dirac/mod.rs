@@ -167,6 +167,7 @@ impl Best {
             if let Some(prev) = previous {
                 let nb = layout.base_len();
                 params.globals.rows_mut(0, nb).copy_from(&prev.params.globals.rows(0, nb));
+                layout.carry_tension(&prev.layout, &prev.params.globals, &mut params.globals);
                 params.alpha.copy_from(&prev.params.alpha);
             }
             let z_guess = previous.map(|p| p.report.evaluation.z);
@@ -516,6 +517,7 @@ pub fn probe(problem: &FitProblem, fit: &DiracFit, tolerance_m: f64, opts: &LmOp
         let mut params = start_params(problem, &fit.layout, s);
         let nb = fit.layout.base_len();
         params.globals.rows_mut(0, nb).copy_from(&fit.params.globals.rows(0, nb));
+        fit.layout.carry_tension(&fit.layout, &fit.params.globals, &mut params.globals);
         params.alpha.copy_from(&fit.params.alpha);
         let Ok(report) = solver::solve(problem, &fit.layout, crate::problem::FourierWeights::none(), &mut params, opts)
         else {

@@ -206,6 +206,7 @@ fn linear_scan_with_basis(
     if let Some(fit) = previous {
         let nb = layout.base_len();
         params.globals.rows_mut(0, nb).copy_from(&fit.params.globals.rows(0, nb));
+        layout.carry_tension(&fit.layout, &fit.params.globals, &mut params.globals);
         params.alpha.copy_from(&fit.params.alpha);
     }
     let ev = problem.evaluate(&layout, &params, previous.map(|f| f.report.evaluation.z), true)?;
@@ -227,6 +228,7 @@ fn linear_scan_with_basis(
     }
     // Columns always in the model: p0, θ and every component of the existing forces.
     let mut base_cols: Vec<usize> = (0..layout.base_len()).collect();
+    base_cols.extend(layout.tension_scale());
     for k in 0..n_prev {
         base_cols.extend([layout.cx().start + k, layout.cy().start + k, layout.beta().start + k]);
     }

@@ -167,6 +167,7 @@ impl FitProblem {
         if matches!(layout.model, ModelKind::Fourier { .. }) {
             ode.series_columns = Some(tc.model().start);
         }
+        ode.tension_column = tc.tension_scale();
         let shape = match kind {
             EvaluationKind::Linearised => self.linearised_shape(&ode, layout, g, &base, y0, &s, tc.count())?,
             EvaluationKind::Trial | EvaluationKind::Residuals => self.shape(&ode, y0, at_stops, &s)?,
@@ -337,7 +338,7 @@ impl FitProblem {
         let tc = layout.tangent_columns();
         debug_assert_eq!(p_rows.ncols(), tc.count());
         // Columns w (everything but z): θx, θy, model columns.
-        let w_cols: Vec<usize> = TangentColumns::TILT.chain(tc.model()).collect();
+        let w_cols: Vec<usize> = TangentColumns::TILT.chain(tc.model()).chain(tc.tension_scale()).collect();
         let cz = c_rows.fixed_columns::<6>(TangentColumns::WRENCH.start).into_owned();
         let cw = DMatrix::from_fn(6, w_cols.len(), |i, j| c_rows[(i, w_cols[j])]);
         let lu = cz.lu();
@@ -364,6 +365,10 @@ impl FitProblem {
             let tilt = tc.folded(TangentColumns::TILT.start);
             jac.columns_mut(layout.theta().start, 2).copy_from(&jw.columns(tilt, 2));
             dzg.columns_mut(layout.theta().start, 2).copy_from(&dz.columns(tilt, 2));
+        }
+        if let (Some(j), Some(c)) = (layout.tension_scale(), tc.tension_scale()) {
+            jac.column_mut(j).copy_from(&jw.column(tc.folded(c)));
+            dzg.column_mut(j).copy_from(&dz.column(tc.folded(c)));
         }
         if let ModelKind::Fourier { .. } = layout.model {
             let (q, n) = (tc.folded(tc.model().start), layout.model_len());

@@ -73,6 +73,9 @@ pub struct FitProblem {
     pub keep_out_m: f64,
     /// The clamp's pose is known (`base` exactly): the fit has no base parameters.
     pub base_known: bool,
+    /// `--fit-tension`: a common scale κ of the tendons' tensions is fitted (T13; the known
+    /// tendons' `tension_n` are then the command). Off by default ([`FitProblem::new`]).
+    pub fit_tension: bool,
 }
 
 /// The current unknowns (the solver's: the globals named by [`ParamLayout`], p0, θx, θy, q,
@@ -93,6 +96,7 @@ impl FitProblem {
             method: Method::rk4_steps(l, steps),
             keep_out_m,
             base_known: setup.base_known,
+            fit_tension: false,
         }
     }
 
@@ -106,7 +110,12 @@ impl FitProblem {
 
     /// The parameter layout of `model` for this problem (base fitted unless known).
     pub fn layout(&self, model: ModelKind) -> ParamLayout {
-        ParamLayout { points: self.observed.len(), model, base: layout::BaseParams::of(self.base_known) }
+        ParamLayout {
+            points: self.observed.len(),
+            model,
+            base: layout::BaseParams::of(self.base_known),
+            tension: self.fit_tension,
+        }
     }
 
     /// Write the start of the base parameters into `g` (nothing when the base is known): the
@@ -208,6 +217,24 @@ impl FitProblem {
         self.base_pose(layout, g).initial_state_of(&crate::rod::BaseWrench::from_z(z))
     }
 
+    /// The tension scale κ = e^φ of the parameters (T13): 1 unless fitted.
+    pub fn tension_scale(&self, layout: &ParamLayout, g: &DVector<f64>) -> f64 {
+        layout.tension_scale().map_or(1.0, |j| g[j].exp())
+    }
+
+    /// The known tendons at the parameters: each `tension_n` times the tension scale κ when it
+    /// is fitted (T13), else as given.
+    pub fn tendons(&self, layout: &ParamLayout, g: &DVector<f64>) -> Vec<crate::rod::Tendon> {
+        let mut tendons = self.known.tendons().to_vec();
+        if layout.tension_scale().is_some() {
+            let kappa = self.tension_scale(layout, g);
+            for t in &mut tendons {
+                t.tension_n *= kappa;
+            }
+        }
+        tendons
+    }
+
     /// The model's point forces (local frame, the paper's eq. 8) plus the known loads.
     pub fn loads(&self, layout: &ParamLayout, g: &DVector<f64>) -> Result<LoadSet, SolveError> {
         let l = self.rod.length_m;
@@ -223,7 +250,7 @@ impl FitProblem {
             });
         }
         let loads = LoadSet::new(l, points, self.known.distributed_loads().to_vec(), *self.known.tip())?
-            .with_tendons(l, self.known.tendons().to_vec())?;
+            .with_tendons(l, self.tendons(layout, g))?;
         Ok(match layout.model {
             ModelKind::Fourier { order } => loads.with_series(FourierSeries {
                 order,
