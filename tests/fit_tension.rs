@@ -124,3 +124,160 @@ fn tension_scale_column_matches_central_differences() {
         assert_eq!(others, 0.0, "the other columns changed by {others:e}");
     }
 }
+
+use std::path::Path;
+
+use rodload::estimate::layout;
+use rodload::estimate::observed::ObservedPoints;
+use rodload::estimate::problem::FitParams;
+use rodload::estimate::solver::LmOptions;
+use rodload::scenario::Scenario;
+use rodload::trial::{normal_parts, truth_forces};
+use rodload::truth;
+use rodload_estimate::{Estimator, Model, problem::FitSetup};
+
+fn scenario(rel: &str) -> Scenario {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(rel);
+    Scenario::from_path(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The fit setup of `sc` with every tendon's tension multiplied by `command_scale`: what the
+/// estimator is told when the actuator's command is off.
+fn told(sc: &Scenario, command_scale: f64) -> FitSetup {
+    let mut setup = sc.fit_setup(false).expect("setup");
+    let l = sc.rod.length_m;
+    let mut tendons = setup.known.tendons().to_vec();
+    tendons.iter_mut().for_each(|t| t.tension_n *= command_scale);
+    let k = &setup.known;
+    setup.known = rodload::rod::LoadSet::new(l, k.point_loads().to_vec(), k.distributed_loads().to_vec(), *k.tip())
+        .expect("loads")
+        .with_tendons(l, tendons)
+        .expect("tendons");
+    setup
+}
+
+/// Noise-free points of the fit's own model (one normal force at 0.17 m, the tension 1.25 × the
+/// command): the fit from κ = 1 recovers κ to 1e-6 relative.
+#[test]
+fn noise_free_points_give_the_tension_scale() {
+    let sc = scenario("tendon/one_straight.toml");
+    let gt = truth::solve(&sc).expect("solves");
+    let obs = truth::observe(&sc, &gt, &sc.observation).expect("observes");
+    let l = sc.rod.length_m;
+    let est = Estimator::from_setup(told(&sc, 0.8)).fit_tension(true);
+    let seed_problem = est.problem(ObservedPoints::new(obs.points_m.clone(), l, "t").expect("points")).expect("ok");
+    let lay = seed_problem.layout(layout::ModelKind::Dirac { forces: 1 });
+    let mut g = nalgebra::DVector::zeros(lay.globals_len());
+    seed_problem.set_base_start(&lay, &mut g);
+    g[lay.cx().start] = 0.02;
+    g[lay.cy().start] = 0.13;
+    g[lay.beta().start] = layout::beta_of_sigma(0.17, seed_problem.keep_out_m, l);
+    let kappa_true: f64 = 1.25;
+    g[lay.tension_scale().expect("fitted")] = kappa_true.ln();
+    let params = FitParams { globals: g, alpha: nalgebra::DVector::zeros(obs.points_m.len()) };
+    let ev = seed_problem.evaluate(&lay, &params, None, false).expect("evaluates");
+    let problem = est.problem(ObservedPoints::new(ev.model_points.clone(), l, "model").expect("points")).expect("ok");
+    let fit = rodload::estimate::dirac::fit_n(&problem, 1, 0.0, &LmOptions::default()).expect("fits");
+    let kappa = problem.tension_scale(&fit.layout, &fit.params.globals);
+    eprintln!("noise-free: κ = {kappa:.9} (true {kappa_true}), RMS {:.2e} m", fit.rms_m());
+    assert!((kappa / kappa_true - 1.0).abs() < 1e-6, "κ {kappa}");
+}
+
+/// Over seeds 1–10 of `one_straight.toml` (11 points, 1 mm), the estimator told `command_scale`
+/// × the true tension with `--fit-tension`: how often κ is within 2σ of 1/command_scale, and the
+/// errors of the one force's location and normal magnitude with and without the flag.
+fn seeds_study(command_scale: f64) -> (usize, usize, [f64; 4]) {
+    let sc = scenario("tendon/one_straight.toml");
+    let gt = truth::solve(&sc).expect("solves");
+    let truth_loads = truth_forces(&gt);
+    let (s_true, f_true) = (truth_loads[0].s_m, normal_parts(&sc, &gt, &truth_loads)[0].expect("sampled"));
+    let kappa_true = 1.0 / command_scale;
+    let (mut covered, mut n) = (0, 0);
+    let mut err = [0.0; 4]; // Σ|Δs| with, Σ|ΔF| with, Σ|Δs| without, Σ|ΔF| without
+    for seed in 1..=10u64 {
+        let mut spec = sc.observation;
+        spec.seed = seed;
+        let obs = truth::observe(&sc, &gt, &spec).expect("observes");
+        let with = Estimator::from_setup(told(&sc, command_scale)).fit_tension(true);
+        let e = with.estimate(&obs.points_m, &Model::dirac()).expect("estimates");
+        let ts = e.tension_scale.as_ref().expect("fitted");
+        let sd = ts.sd.expect("σ");
+        n += 1;
+        covered += usize::from((ts.value - kappa_true).abs() <= 2.0 * sd);
+        let b = Estimator::from_setup(told(&sc, command_scale)).estimate(&obs.points_m, &Model::dirac()).expect("ok");
+        let nearest = |loads: &[rodload_estimate::Load]| {
+            loads
+                .iter()
+                .min_by(|a, c| (a.s_m - s_true).abs().total_cmp(&(c.s_m - s_true).abs()))
+                .map(|l| ((l.s_m - s_true).abs(), (l.magnitude_n - f_true).abs()))
+        };
+        let (ds, df) = nearest(&e.loads).unwrap_or((l_missing(), f_true));
+        let (bs, bf) = nearest(&b.loads).unwrap_or((l_missing(), f_true));
+        err[0] += ds / 10.0;
+        err[1] += df / 10.0;
+        err[2] += bs / 10.0;
+        err[3] += bf / 10.0;
+        eprintln!(
+            "command × {command_scale}, seed {seed}: κ = {:.3} ± {sd:.3} (true {kappa_true:.3}); with: {} forces, Δs {:.1} mm, ΔF {:.3} N; without: {} forces, Δs {:.1} mm, ΔF {:.3} N",
+            ts.value,
+            e.terms,
+            1e3 * ds,
+            df,
+            b.terms,
+            1e3 * bs,
+            bf
+        );
+    }
+    (covered, n, err)
+}
+
+/// A missing force counts as an error of the rod's length (0.27 m).
+fn l_missing() -> f64 {
+    0.27
+}
+
+/// The command 20 % low (the estimator told 1.2 N of the true 1.5 N): κ within 2σ of 1.25 on at
+/// least 8 of 10 seeds. Rule: were the 2σ interval's coverage the nominal 95.4 %, 7 or fewer of
+/// 10 would happen with probability 1.0 % (binomial), the test's false-alarm rate. The mean
+/// location and magnitude errors with and without the flag are printed (docs/tendons.md).
+#[test]
+fn tension_scale_recovered_with_the_command_off() {
+    let (covered, n, err) = seeds_study(0.8);
+    eprintln!(
+        "command × 0.8: κ within 2σ on {covered} of {n}; mean |Δs| {:.1} mm with, {:.1} mm without; mean |ΔF| {:.3} N with, {:.3} N without",
+        1e3 * err[0],
+        1e3 * err[2],
+        err[1],
+        err[3]
+    );
+    assert!(covered >= 8, "{covered} of {n}");
+}
+
+/// The command right: κ within 2σ of 1 on at least 8 of 10 seeds (the rule above).
+#[test]
+fn tension_scale_is_one_with_the_command_right() {
+    let (covered, n, _) = seeds_study(1.0);
+    assert!(covered >= 8, "{covered} of {n}");
+}
+
+/// Bad use is refused with the flag's name: no tendon in the rod file, friction, `--at-discs`.
+#[test]
+fn fit_tension_refused_where_it_cannot_apply() {
+    let sc = scenario("tendon/one_straight.toml");
+    let gt = truth::solve(&sc).expect("solves");
+    let obs = truth::observe(&sc, &gt, &sc.observation).expect("observes");
+    let plain = Estimator::new(sc.rod.clone()).fit_tension(true);
+    let msg = plain.estimate(&obs.points_m, &Model::dirac()).expect_err("no tendons").to_string();
+    assert!(msg.contains("--fit-tension") && msg.contains("[[tendon]]"), "{msg}");
+    let fr = scenario("tendon/one_straight_friction.toml");
+    let msg = Estimator::from_setup(fr.fit_setup(false).expect("setup"))
+        .fit_tension(true)
+        .estimate(&obs.points_m, &Model::dirac())
+        .expect_err("friction")
+        .to_string();
+    assert!(msg.contains("--fit-tension") && msg.contains("friction"), "{msg}");
+    let o = rodload::api::EstimateOptions { fit_tension: true, at_discs: true, ..Default::default() };
+    let observed = ObservedPoints::new(obs.points_m.clone(), sc.rod.length_m, "t").expect("points");
+    let msg = rodload::api::problem(&sc, observed, "t", &o).expect_err("at discs").to_string();
+    assert!(msg.contains("--fit-tension") && msg.contains("--at-discs"), "{msg}");
+}
