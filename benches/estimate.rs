@@ -151,6 +151,16 @@ fn tendon(c: &mut Criterion) {
             b.iter(|| steps::estimate(black_box(&problem), &Model::dirac(), &opts, REPORTED_PEAKS, rule).expect("fits"))
         });
     }
+    // `--fit-tension` (docs/tendons.md, T13): the same points with the tension scale fitted.
+    let fitted = Estimator::from_setup(sc.fit_setup(false).expect("setup"))
+        .fit_tension(true)
+        .problem(ObservedPoints::new(gt.observation.points_m.clone(), sc.rod.length_m, "one_straight").expect("points"))
+        .expect("problem");
+    group.bench_function("one_straight_11pts_auto_steps_fit_tension", |b| {
+        b.iter(|| {
+            steps::estimate(black_box(&fitted), &Model::dirac(), &opts, REPORTED_PEAKS, Steps::Auto).expect("fits")
+        })
+    });
     group.finish();
 }
 

@@ -183,18 +183,39 @@ fn noise_free_points_give_the_tension_scale() {
     assert!((kappa / kappa_true - 1.0).abs() < 1e-6, "κ {kappa}");
 }
 
-/// Over seeds 1–10 of `one_straight.toml` (11 points, 1 mm), the estimator told `command_scale`
-/// × the true tension with `--fit-tension`: how often κ is within 2σ of 1/command_scale, and the
-/// errors of the one force's location and normal magnitude with and without the flag.
-fn seeds_study(command_scale: f64) -> (usize, usize, [f64; 4]) {
-    let sc = scenario("tendon/one_straight.toml");
+/// What a seeds study measures ([`study`]): κ's coverage and bias, its correlations, and the one
+/// external force's errors with and without `--fit-tension`.
+#[derive(Debug, Default)]
+struct Study {
+    seeds: usize,
+    /// Seeds whose κ lies within 2σ of the truth.
+    covered: usize,
+    /// Mean κ/κ_true − 1.
+    bias: f64,
+    /// Mean correlations of κ with the nearest force's magnitude, location, and the base force.
+    corr: [f64; 3],
+    /// Mean |Δs| \[m\] and |ΔF| \[N\] of the force nearest the true one, with and without the flag.
+    with: [f64; 2],
+    without: [f64; 2],
+}
+
+/// The force nearest `s_true` of `loads`: its |Δs| and |ΔF| against the true normal part `f_true`
+/// (a missing force counts as L and `f_true`).
+fn nearest(loads: &[rodload_estimate::Load], s_true: f64, f_true: f64, l: f64) -> (f64, f64, Option<usize>) {
+    let k = (0..loads.len()).min_by(|&a, &c| (loads[a].s_m - s_true).abs().total_cmp(&(loads[c].s_m - s_true).abs()));
+    k.map_or((l, f_true, None), |k| ((loads[k].s_m - s_true).abs(), (loads[k].magnitude_n - f_true).abs(), Some(k)))
+}
+
+/// `seeds` of the scenario `rel` (one external force), the estimator told `command_scale` × the
+/// true tensions: with `--fit-tension` against without.
+fn study(rel: &str, command_scale: f64, seeds: std::ops::RangeInclusive<u64>) -> Study {
+    let sc = scenario(rel);
     let gt = truth::solve(&sc).expect("solves");
     let truth_loads = truth_forces(&gt);
     let (s_true, f_true) = (truth_loads[0].s_m, normal_parts(&sc, &gt, &truth_loads)[0].expect("sampled"));
-    let kappa_true = 1.0 / command_scale;
-    let (mut covered, mut n) = (0, 0);
-    let mut err = [0.0; 4]; // Σ|Δs| with, Σ|ΔF| with, Σ|Δs| without, Σ|ΔF| without
-    for seed in 1..=10u64 {
+    let (kappa_true, l) = (1.0 / command_scale, sc.rod.length_m);
+    let mut st = Study::default();
+    for seed in seeds {
         let mut spec = sc.observation;
         spec.seed = seed;
         let obs = truth::observe(&sc, &gt, &spec).expect("observes");
@@ -202,23 +223,23 @@ fn seeds_study(command_scale: f64) -> (usize, usize, [f64; 4]) {
         let e = with.estimate(&obs.points_m, &Model::dirac()).expect("estimates");
         let ts = e.tension_scale.as_ref().expect("fitted");
         let sd = ts.sd.expect("σ");
-        n += 1;
-        covered += usize::from((ts.value - kappa_true).abs() <= 2.0 * sd);
         let b = Estimator::from_setup(told(&sc, command_scale)).estimate(&obs.points_m, &Model::dirac()).expect("ok");
-        let nearest = |loads: &[rodload_estimate::Load]| {
-            loads
-                .iter()
-                .min_by(|a, c| (a.s_m - s_true).abs().total_cmp(&(c.s_m - s_true).abs()))
-                .map(|l| ((l.s_m - s_true).abs(), (l.magnitude_n - f_true).abs()))
-        };
-        let (ds, df) = nearest(&e.loads).unwrap_or((l_missing(), f_true));
-        let (bs, bf) = nearest(&b.loads).unwrap_or((l_missing(), f_true));
-        err[0] += ds / 10.0;
-        err[1] += df / 10.0;
-        err[2] += bs / 10.0;
-        err[3] += bf / 10.0;
+        let (ds, df, k) = nearest(&e.loads, s_true, f_true, l);
+        let (bs, bf, _) = nearest(&b.loads, s_true, f_true, l);
+        st.seeds += 1;
+        st.covered += usize::from((ts.value - kappa_true).abs() <= 2.0 * sd);
+        st.bias += ts.value / kappa_true - 1.0;
+        if let Some(c) = k.and_then(|k| ts.loads.get(k)) {
+            st.corr[0] += c.magnitude;
+            st.corr[1] += c.location;
+        }
+        st.corr[2] += ts.base_force.unwrap_or(f64::NAN);
+        st.with[0] += ds;
+        st.with[1] += df;
+        st.without[0] += bs;
+        st.without[1] += bf;
         eprintln!(
-            "command × {command_scale}, seed {seed}: κ = {:.3} ± {sd:.3} (true {kappa_true:.3}); with: {} forces, Δs {:.1} mm, ΔF {:.3} N; without: {} forces, Δs {:.1} mm, ΔF {:.3} N",
+            "{rel}, command × {command_scale}, seed {seed}: κ = {:.3} ± {sd:.3} (true {kappa_true:.3}); with: {} forces, Δs {:.1} mm, ΔF {:.3} N; without: {} forces, Δs {:.1} mm, ΔF {:.3} N",
             ts.value,
             e.terms,
             1e3 * ds,
@@ -228,36 +249,57 @@ fn seeds_study(command_scale: f64) -> (usize, usize, [f64; 4]) {
             bf
         );
     }
-    (covered, n, err)
-}
-
-/// A missing force counts as an error of the rod's length (0.27 m).
-fn l_missing() -> f64 {
-    0.27
+    let n = st.seeds as f64;
+    st.bias /= n;
+    st.corr.iter_mut().for_each(|c| *c /= n);
+    st.with.iter_mut().chain(st.without.iter_mut()).for_each(|x| *x /= n);
+    eprintln!("{rel}, command × {command_scale}: {st:?}");
+    st
 }
 
 /// The command 20 % low (the estimator told 1.2 N of the true 1.5 N): κ within 2σ of 1.25 on at
 /// least 8 of 10 seeds. Rule: were the 2σ interval's coverage the nominal 95.4 %, 7 or fewer of
-/// 10 would happen with probability 1.0 % (binomial), the test's false-alarm rate. The mean
-/// location and magnitude errors with and without the flag are printed (docs/tendons.md).
+/// 10 would happen with probability 1.0 % (binomial), the test's false-alarm rate. Without the
+/// flag the wrong command biases the force: its mean location error is larger than with it.
 #[test]
 fn tension_scale_recovered_with_the_command_off() {
-    let (covered, n, err) = seeds_study(0.8);
-    eprintln!(
-        "command × 0.8: κ within 2σ on {covered} of {n}; mean |Δs| {:.1} mm with, {:.1} mm without; mean |ΔF| {:.3} N with, {:.3} N without",
-        1e3 * err[0],
-        1e3 * err[2],
-        err[1],
-        err[3]
-    );
-    assert!(covered >= 8, "{covered} of {n}");
+    let st = study("tendon/one_straight.toml", 0.8, 1..=10);
+    assert!(st.covered >= 8, "{st:?}");
+    assert!(st.without[0] > st.with[0], "{st:?}");
 }
 
 /// The command right: κ within 2σ of 1 on at least 8 of 10 seeds (the rule above).
 #[test]
 fn tension_scale_is_one_with_the_command_right() {
-    let (covered, n, _) = seeds_study(1.0);
-    assert!(covered >= 8, "{covered} of {n}");
+    let st = study("tendon/one_straight.toml", 1.0, 1..=10);
+    assert!(st.covered >= 8, "{st:?}");
+}
+
+/// The study of docs/tendons.md: 30 seeds of `one_straight.toml` and `two_tendons.toml`, the
+/// command off by −20 %, 0 and +20 % (`cargo test --release --test fit_tension -- --ignored
+/// --nocapture`; about a minute).
+#[test]
+#[ignore = "the study of docs/tendons.md"]
+fn tension_scale_study() {
+    for rel in ["tendon/one_straight.toml", "tendon/two_tendons.toml"] {
+        for scale in [0.8, 1.0, 1.2] {
+            let st = study(rel, scale, 1..=30);
+            println!(
+                "| {rel} | {:+.0} % | {:+.3} | {}/{} | {:.2} | {:.2} | {:.2} | {:.1} / {:.1} | {:.3} / {:.3} |",
+                100.0 * (scale - 1.0),
+                st.bias,
+                st.covered,
+                st.seeds,
+                st.corr[0],
+                st.corr[1],
+                st.corr[2],
+                1e3 * st.with[0],
+                1e3 * st.without[0],
+                st.with[1],
+                st.without[1]
+            );
+        }
+    }
 }
 
 /// Bad use is refused with the flag's name: no tendon in the rod file, friction, `--at-discs`.

@@ -147,3 +147,28 @@ def test_estimate_with_known_noise_equals_cli_json(cli: pathlib.Path, tmp_path: 
     assert frame.noise_rms_m == pytest.approx(1e-3 * np.sqrt(2), rel=1e-12)
     with pytest.raises(rodload.InputError, match="millimetres"):
         rodload.estimate(points, rod, model="dirac", noise_sd_m=1.0)
+
+
+def test_fit_tension_equals_cli_json(cli: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    """`fit_tension=True` is `--fit-tension`: the same JSON, with `tension_scale` and each
+    tendon's `command_n`; `estimate_many` gives the same; without it neither key exists."""
+    rod = ROOT / "scenarios" / "tendon" / "one_straight.toml"
+    points = rodload.simulate(rod).points_m
+    csv = tmp_path / "points.csv"
+    write_points_csv(csv, points)
+    out = tmp_path / "estimate.json"
+    r = run_cli(cli, ["estimate", "--rod", str(rod), "--points", str(csv), "--out", str(out), "--quiet",
+                      "--model", "dirac", "--fit-tension"])
+    assert r.returncode in (0, 1) and out.exists(), r.stderr
+    expected = json.loads(out.read_text())
+    est = rodload.estimate(points, rod, model="dirac", fit_tension=True)
+    got = est.to_dict()
+    assert strip_elapsed(expected) == strip_elapsed(got)
+    ts = got["tension_scale"]
+    assert ts["value"] > 0 and ts["sd"] > 0 and len(ts["correlation"]["loads"]) == len(got["loads"])
+    t = got["tendons"][0]
+    assert t["command_n"] == 1.5 and t["tension_n"] == ts["value"] * 1.5
+    many = rodload.estimate_many([points], rod, model="dirac", fit_tension=True)
+    assert strip_elapsed(many[0].to_dict()) == strip_elapsed(got)
+    plain = rodload.estimate(points, rod, model="dirac").to_dict()
+    assert "tension_scale" not in plain and "command_n" not in plain["tendons"][0]

@@ -116,7 +116,8 @@ impl PyOptions {
     #[new]
     #[pyo3(signature = (model = "auto", terms = None, tol_m = None, alpha = 0.01, known_base = false,
         max_terms = 6, keep_out_m = None, steps = None, known_tip = false, roughness_tau = None,
-        sparsity = None, prune_z = None, probe = false, noise_sd_m = None, at_discs = false))]
+        sparsity = None, prune_z = None, probe = false, noise_sd_m = None, at_discs = false,
+        fit_tension = false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -135,6 +136,7 @@ impl PyOptions {
         probe: bool,
         noise_sd_m: Option<f64>,
         at_discs: bool,
+        fit_tension: bool,
     ) -> PyResult<Self> {
         let model = model_arg(py, model)?;
         let d = EstimateOptions::default();
@@ -156,6 +158,7 @@ impl PyOptions {
                 probe,
                 noise_sd_m,
                 at_discs,
+                fit_tension,
             },
         })
     }

@@ -165,6 +165,7 @@ def _options(
     probe: bool,
     noise_sd_m: Optional[float] = None,
     at_discs: bool = False,
+    fit_tension: bool = False,
 ) -> _native.Options:
     _count("max_terms", max_terms)
     # None or "auto": the estimate chooses its own step count (the CLI's `--steps auto`).
@@ -188,6 +189,7 @@ def _options(
         probe=bool(probe),
         noise_sd_m=_maybe_float("noise_sd_m", noise_sd_m),
         at_discs=bool(at_discs),
+        fit_tension=bool(fit_tension),
     )
 
 
@@ -420,6 +422,7 @@ def estimate(
     s_m: Optional[npt.ArrayLike] = None,
     noise_sd_m: Optional[float] = None,
     at_discs: bool = False,
+    fit_tension: bool = False,
 ) -> Estimate:
     """Estimate the loads along the rod from its observed shape (``rodload estimate``).
 
@@ -449,6 +452,9 @@ def estimate(
             from the points (which 10–20 points cannot pin down).
         at_discs: point forces (``model="dirac"``): every force at one of the rod's
             ``[discs]``, chosen among them, not fitted (``--at-discs``; the JSON's ``prior``).
+        fit_tension: fit a common scale κ of the rod's ``[[tendon]]`` tensions with the loads,
+            each ``tension_n`` being the actuator's command (``--fit-tension``; the JSON's
+            ``tension_scale``: κ, its 1-σ and its correlations with the loads).
 
     Returns:
         An :class:`Estimate`; ``converged`` is False (and the CLI would exit 1) when the
@@ -470,7 +476,7 @@ def estimate(
     """
     options = _options(
         model, terms, alpha, known_base, tol_m, max_terms, keep_out_m, steps, known_tip,
-        roughness_tau, sparsity, prune_z, probe, noise_sd_m, at_discs,
+        roughness_tau, sparsity, prune_z, probe, noise_sd_m, at_discs, fit_tension,
     )
     text, lean, notes, library_s = _native.estimate(_points(points), as_scenario(rod), options, _arc(s_m))
     return Estimate(text, notes, library_s, lean)
@@ -496,6 +502,7 @@ def estimate_many(
     s_m: Optional[Sequence[Optional[npt.ArrayLike]]] = None,
     noise_sd_m: Optional[float] = None,
     at_discs: bool = False,
+    fit_tension: bool = False,
 ) -> List[Estimate]:
     """:func:`estimate` of many shapes of one rod, on every core (Rust threads, rayon).
 
@@ -513,7 +520,7 @@ def estimate_many(
     """
     options = _options(
         model, terms, alpha, known_base, tol_m, max_terms, keep_out_m, steps, known_tip,
-        roughness_tau, sparsity, prune_z, probe, noise_sd_m, at_discs,
+        roughness_tau, sparsity, prune_z, probe, noise_sd_m, at_discs, fit_tension,
     )
     arrays = [_points(p, f"points[{i}]") for i, p in enumerate(points)]
     arcs = None if s_m is None else [_arc(a) for a in s_m]
