@@ -158,6 +158,7 @@ fn write_fourier(
                 adequate: Some(c.adequacy.consistent),
             })
         );
+        eprint!("{}", tension_note(problem, (&fit.layout, &fit.params), &fit.report.evaluation, unc));
         if let Some(p) = prof {
             eprint!("{}", p.most_stressed_note(problem.rod.length_m));
         }
@@ -184,6 +185,23 @@ fn write_fourier(
         );
     }
     Ok(())
+}
+
+/// The summary's line on the fitted tension scale (`--fit-tension`; empty without).
+fn tension_note(
+    problem: &FitProblem,
+    (layout, params): (&crate::estimate::ParamLayout, &crate::estimate::problem::FitParams),
+    ev: &crate::estimate::Evaluation,
+    unc: Option<&crate::estimate::FitUncertainty>,
+) -> String {
+    let Some(t) = crate::estimate::conditioning::tension_scale(problem, layout, params, ev, unc) else {
+        return String::new();
+    };
+    format!(
+        "  tension scale κ = {}: the tendons pull with κ × their command (JSON `tension_scale`; correlation with the base force {:.2})\n",
+        summary_text::plus_minus(t.value, t.sd),
+        t.base_force.unwrap_or(f64::NAN)
+    )
 }
 
 /// The JSON, plot and summary of a point-force estimate.
@@ -216,6 +234,10 @@ fn write_dirac(
                 converged: d.converged,
                 adequate: Some(d.adequacy.consistent),
             })
+        );
+        eprint!(
+            "{}",
+            tension_note(problem, (&fit.layout, &fit.params), &fit.report.evaluation, d.uncertainty.as_ref())
         );
         if let Some(c) = &d.discs {
             eprint!("{}", discs_note(c, problem.keep_out_m));
