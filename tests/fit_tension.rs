@@ -2,9 +2,11 @@
 //! loads (T13 of docs/tendons.md), against independent references:
 //!
 //! - the tangent column of φ = ln κ (the stage system's response, the terminations and the
-//!   kinks) against central differences of the tip state in φ;
-//! - the estimator on `scenarios/tendon/one_straight.toml`: noise-free points from the file's
-//!   tension give κ to 1e-6 when told a command 20 % low; noisy seeds (below).
+//!   kinks) against central differences of the tip state in φ, and the fit's Jacobian column
+//!   (folded with the tip conditions) against central differences of the residuals;
+//! - the estimator on `scenarios/tendon/one_straight.toml`: noise-free points of the fit's own
+//!   model give κ to 1e-6 from a command 20 % low; noisy seeds with the binomial rule below; the
+//!   refusals; and the study of docs/tendons.md (ignored: 30 seeds, two scenarios).
 
 use nalgebra::{Const, Dyn, OMatrix, Vector3};
 
@@ -322,4 +324,61 @@ fn fit_tension_refused_where_it_cannot_apply() {
     let observed = ObservedPoints::new(obs.points_m.clone(), sc.rod.length_m, "t").expect("points");
     let msg = rodload::api::problem(&sc, observed, "t", &o).expect_err("at discs").to_string();
     assert!(msg.contains("--fit-tension") && msg.contains("--at-discs"), "{msg}");
+}
+
+/// The fit's Jacobian column of φ (the tangent column folded with the shooting's tip conditions,
+/// `TangentColumns::folded`) against central differences of the residuals and of the solved base
+/// wrench z in φ (step 1e-4: truncation ~1e-8, the shooting's tolerance over 2h below it), on
+/// `one_straight.toml`'s points with one force. Asserted 1e-5 relative; the other columns are
+/// printed for comparison (the forward differences of `evaluate_finite_differences`, step 1e-7,
+/// are 2e-5–2e-4 off for every column but p0's: the shooting's tolerance over h).
+#[test]
+fn fit_jacobian_column_matches_central_differences() {
+    let sc = scenario("tendon/one_straight.toml");
+    let gt = truth::solve(&sc).expect("solves");
+    let obs = truth::observe(&sc, &gt, &sc.observation).expect("observes");
+    let l = sc.rod.length_m;
+    let est = Estimator::from_setup(told(&sc, 0.8)).fit_tension(true);
+    let problem = est.problem(ObservedPoints::new(obs.points_m.clone(), l, "t").expect("points")).expect("ok");
+    let lay = problem.layout(layout::ModelKind::Dirac { forces: 1 });
+    let mut g = nalgebra::DVector::zeros(lay.globals_len());
+    problem.set_base_start(&lay, &mut g);
+    g[lay.cx().start] = 0.03;
+    g[lay.cy().start] = 0.12;
+    g[lay.beta().start] = layout::beta_of_sigma(0.17, problem.keep_out_m, l);
+    let jt = lay.tension_scale().expect("fitted");
+    g[jt] = 0.2;
+    let params = FitParams { globals: g, alpha: nalgebra::DVector::zeros(obs.points_m.len()) };
+    let exact = problem.evaluate(&lay, &params, None, true).expect("evaluates");
+    let (je, ze) = (exact.jacobian.as_ref().expect("J"), exact.dz_dglobals.as_ref().expect("dz"));
+    let central = |j: usize| {
+        let h = 1e-4 * (1.0 + params.globals[j].abs());
+        let at = |sign: f64| {
+            let mut p = params.clone();
+            p.globals[j] += sign * h;
+            problem.evaluate(&lay, &p, Some(exact.z), false).expect("evaluates")
+        };
+        let (a, b) = (at(1.0), at(-1.0));
+        let dr = nalgebra::DVector::from_iterator(
+            3 * a.residuals.len(),
+            a.residuals
+                .iter()
+                .zip(&b.residuals)
+                .flat_map(|(x, y)| ((x - y) / (2.0 * h)).iter().copied().collect::<Vec<_>>()),
+        );
+        (dr, (a.z - b.z) / (2.0 * h))
+    };
+    let mut worst_other: f64 = 0.0;
+    for j in 0..lay.globals_len() {
+        let (dr, dz) = central(j);
+        let err = (je.column(j) - &dr).norm() / je.column(j).norm();
+        let zerr = (ze.column(j) - dz).norm() / ze.column(j).norm().max(1e-300);
+        eprintln!("column {j}{}: ∂r {err:.2e}, ∂z {zerr:.2e}", if j == jt { " (φ)" } else { "" });
+        if j == jt {
+            assert!(err < 1e-5 && zerr < 1e-5, "φ: {err:e} {zerr:e}");
+        } else {
+            worst_other = worst_other.max(err);
+        }
+    }
+    eprintln!("worst other column: {worst_other:.2e}");
 }
