@@ -26,6 +26,7 @@ fn problem(file: &str) -> FitProblem {
         method: Method::rk4_steps(l, 100),
         keep_out_m: 0.05 * l,
         base_known: false,
+        direction: None,
     }
 }
 

@@ -56,6 +56,8 @@ pub struct EstimateOptions {
     pub noise_sd_m: Option<f64>,
     /// `--at-discs`.
     pub at_discs: bool,
+    /// `--direction` (world frame, any length; None: the local components of eq. 8).
+    pub direction: Option<[f64; 3]>,
 }
 
 impl Default for EstimateOptions {
@@ -76,6 +78,7 @@ impl Default for EstimateOptions {
             probe: false,
             noise_sd_m: None,
             at_discs: false,
+            direction: None,
         }
     }
 }
@@ -98,6 +101,7 @@ impl From<&EstimateArgs> for EstimateOptions {
             probe: a.probe,
             noise_sd_m: a.noise_sd_m,
             at_discs: a.at_discs,
+            direction: a.direction,
         }
     }
 }
@@ -112,6 +116,25 @@ pub fn check_options(o: &EstimateOptions) -> anyhow::Result<()> {
     crate::limits::check_estimate(o.model == ModelArg::Fourier, fixed, o.max_terms, steps)?;
     // Checked for every model, as every flag is (Fourier ignores it, but 7 is a typo either way).
     crate::trial::check_alpha("`--alpha`", o.alpha)?;
+    check_direction(o)?;
+    Ok(())
+}
+
+/// `--direction`: three finite components, not all zero, with `--model dirac` and without
+/// `--at-discs`.
+fn check_direction(o: &EstimateOptions) -> anyhow::Result<()> {
+    let Some(d) = o.direction else { return Ok(()) };
+    let text = format!("{},{},{}", d[0], d[1], d[2]);
+    crate::cli::parse_direction(&text).map_err(anyhow::Error::msg)?;
+    if o.model != ModelArg::Dirac {
+        anyhow::bail!(
+            "`--direction` is a prior on point forces: use it with `--model dirac` (not with the Fourier series or \
+             the model choice of `--model auto`)"
+        );
+    }
+    if o.at_discs {
+        anyhow::bail!("`--direction` and `--at-discs` do not combine: the disc fit has local force components");
+    }
     Ok(())
 }
 
@@ -165,6 +188,9 @@ pub fn problem(
     let mut estimator = estimator.step_rule(o.steps)?;
     if let Some(k) = o.keep_out_m {
         estimator = estimator.keep_out_m(k)?;
+    }
+    if let Some(d) = o.direction {
+        estimator = estimator.direction(Vector3::from(d))?;
     }
     Ok(estimator.problem(observed)?)
 }

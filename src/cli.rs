@@ -56,6 +56,26 @@ fn parse_steps(s: &str) -> Result<Steps, String> {
     s.parse::<usize>().map(Steps::Fixed).map_err(|e| format!("`{s}` is neither `auto` nor a step count ({e})"))
 }
 
+/// Parse `--direction`: three finite numbers `x,y,z`, not all zero (a world-frame direction,
+/// normalised by the estimator).
+pub fn parse_direction(s: &str) -> Result<[f64; 3], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(format!("`--direction {s}`: give three components x,y,z (e.g. 0,0,-1), not {}", parts.len()));
+    }
+    let mut d = [0.0; 3];
+    for (v, p) in d.iter_mut().zip(&parts) {
+        *v = p.parse::<f64>().map_err(|e| format!("`--direction {s}`: `{p}` is not a number ({e})"))?;
+        if !v.is_finite() {
+            return Err(format!("`--direction {s}`: every component must be finite"));
+        }
+    }
+    if d.iter().all(|&v| v == 0.0) {
+        return Err(format!("`--direction {s}`: the zero vector has no direction"));
+    }
+    Ok(d)
+}
+
 /// Physics engines of `simulate`, `run` and `sweep` (override the scenario's `[engine] kind`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum EngineArg {
@@ -266,6 +286,11 @@ pub struct EstimateArgs {
     /// Do not print the human summary (loads ± 1σ, RMS against the noise, verdict) on stderr.
     #[arg(long)]
     pub quiet: bool,
+    /// Every point force along this known world direction `x,y,z` (normalised; e.g. `0,0,-1`
+    /// for weights hung by ropes): F = a d with a signed magnitude a, 2 unknowns per force
+    /// instead of 3; each load's `along_n` is a. Needs `--model dirac`; not with `--at-discs`.
+    #[arg(long, value_parser = parse_direction, allow_hyphen_values = true, value_name = "X,Y,Z")]
+    pub direction: Option<[f64; 3]>,
 }
 
 /// The options of `rodload track`.

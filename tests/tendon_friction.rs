@@ -183,7 +183,7 @@ fn worst_fit_tangent_column(mu: f64) -> f64 {
     };
     let (sigma, f) = (0.13, Vector3::new(0.04, -0.03, 0.02));
     let loads = loads_at(sigma, f);
-    let columns = [PointColumns { sigma: Some(6), force: [Some(7), Some(8), Some(9)] }];
+    let columns = [PointColumns { sigma: Some(6), force: [Some(7), Some(8), Some(9)], along: None }];
     let mut ode = RodOde::new(&rod, &loads);
     ode.point_columns = &columns;
     let mut d0 = OMatrix::<f64, Const<TDIM>, Dyn>::zeros(10);

@@ -11,8 +11,12 @@ struct EstimatedLoadJson {
     s_m: f64,
     force_n: V3,
     magnitude_n: f64,
-    /// (c_x, c_y, 0) in the material frame R(σ) \[N\].
+    /// (c_x, c_y, 0) in the material frame R(σ) \[N\] (Rᵀ a d for a directed force).
     local_force_n: V3,
+    /// The signed magnitude a along the known direction d, F = a d \[N\] (`--direction`
+    /// only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    along_n: Option<f64>,
 }
 
 #[derive(Serialize)]
@@ -376,6 +380,19 @@ struct EstimateJson<'a> {
     /// The prior on the loads' locations (`--at-discs`; absent without one).
     #[serde(skip_serializing_if = "Option::is_none")]
     prior: Option<PriorJson<'a>>,
+    /// The prior on the loads' direction (`--direction`; absent without one).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    direction: Option<DirectionJson>,
+}
+
+/// `direction` of a point-force estimate's JSON: every force F = a d along the known unit
+/// direction d (world frame), a signed (each load's `along_n`); 2 unknowns per force.
+#[derive(Serialize)]
+struct DirectionJson {
+    /// d, normalised \[1\].
+    unit: V3,
+    /// Unknowns per force: a and the location.
+    parameters_per_force: usize,
 }
 
 /// `prior` of a point-force estimate's JSON: every force at one of the discs
@@ -505,6 +522,7 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
                 force_n: arr(&f.force_n),
                 magnitude_n: f.force_n.norm(),
                 local_force_n: arr(&f.local_n),
+                along_n: e.problem.direction.map(|d| f.force_n.dot(&d)),
             })
             .collect(),
         resultant: ForceJson { force_n: arr(&total), magnitude_n: total.norm() },
@@ -532,6 +550,7 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
         }),
         profile: e.profile.map(super::Profile::json),
         prior: e.discs.map(|choice| PriorJson { at_discs: true, search: "greedy, then coordinate re-choice", choice }),
+        direction: e.problem.direction.map(|d| DirectionJson { unit: arr(&d), parameters_per_force: 2 }),
     };
     serde_json::to_string_pretty(&doc)
 }

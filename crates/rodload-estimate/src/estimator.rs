@@ -41,6 +41,7 @@ pub struct Estimator {
     steps: Steps,
     keep_out_m: Option<f64>,
     options: LmOptions,
+    direction: Option<Vector3<f64>>,
 }
 
 /// An estimate: the loads, the clamp's fitted pose and wrench, and how well the model explains
@@ -95,7 +96,7 @@ impl Estimator {
 
     /// From a whole setup (as the app builds it from a rod file).
     pub fn from_setup(setup: FitSetup) -> Self {
-        Self { setup, steps: Steps::Auto, keep_out_m: None, options: LmOptions::default() }
+        Self { setup, steps: Steps::Auto, keep_out_m: None, options: LmOptions::default(), direction: None }
     }
 
     /// The clamp's nominal pose: position \[m\] and x-y-z Euler angles \[rad\].
@@ -143,6 +144,26 @@ impl Estimator {
         Ok(self)
     }
 
+    /// Every point force along one known world direction (a rope, a hung weight: `0, 0, −1`):
+    /// F_k = a_k d with d = `direction` / |`direction`| and a signed magnitude a_k, so each force
+    /// has 2 unknowns (a_k, σ_k) instead of 3 ([`crate::layout::ModelKind::Directed`]); unlike
+    /// the local components of eq. (8), such a force may have an axial part. Point forces only
+    /// ([`Model::Dirac`]); refused for a zero or non-finite vector.
+    pub fn direction(mut self, direction: Vector3<f64>) -> Result<Self, EstimateError> {
+        let norm = direction.norm();
+        if !(direction.iter().all(|c| c.is_finite()) && norm > 1e-12) {
+            let v = format!("{}, {}, {}", direction.x, direction.y, direction.z);
+            return Err(bad("direction", v, "must be a finite, non-zero vector (x, y, z), world frame"));
+        }
+        self.direction = Some(direction / norm);
+        Ok(self)
+    }
+
+    /// The known direction of the point forces (unit, world frame), if set.
+    pub fn known_direction(&self) -> Option<Vector3<f64>> {
+        self.direction
+    }
+
     /// The step rule: [`Steps::Auto`] (the default) or a fixed count ([`Estimator::steps`]).
     pub fn step_rule(mut self, steps: Steps) -> Result<Self, EstimateError> {
         match steps {
@@ -182,7 +203,9 @@ impl Estimator {
     /// The checked fit problem of `observed`: a known base that the first point contradicts is
     /// refused ([`FitProblem::check_known_base`]).
     pub fn problem(&self, observed: ObservedPoints) -> Result<FitProblem, EstimateError> {
-        let problem = FitProblem::new(self.setup.clone(), observed, self.fixed_steps(), self.keep_out_or_default_m());
+        let mut problem =
+            FitProblem::new(self.setup.clone(), observed, self.fixed_steps(), self.keep_out_or_default_m());
+        problem.direction = self.direction;
         problem.check_known_base()?;
         Ok(problem)
     }
@@ -200,6 +223,7 @@ impl Estimator {
     /// ([`ObservedPoints::with_sigma_m`]).
     pub fn estimate_observed(&self, observed: ObservedPoints, model: &Model) -> Result<Estimate, EstimateError> {
         model.check()?;
+        self.check_direction(model)?;
         let problem = self.checked_observed(observed, model)?;
         let (problem, outcome, integration) =
             steps::estimate(&problem, model, &self.options, REPORTED_PEAKS, self.steps)?;
@@ -217,6 +241,19 @@ impl Estimator {
         let l = self.setup.rod.length_m;
         observed.check_shape("points", l, self.free_straight_rod(), model.tolerance_rule())?;
         self.problem(observed)
+    }
+
+    /// A known direction is a prior on point forces: refused with another model.
+    pub fn check_direction(&self, model: &Model) -> Result<(), EstimateError> {
+        match (self.direction, model) {
+            (Some(d), Model::Fourier(..) | Model::Auto { .. }) => Err(bad(
+                "direction",
+                format!("{}, {}, {}", d.x, d.y, d.z),
+                "a known load direction applies to point forces only (the Dirac model), not to the Fourier series \
+                 or the model choice",
+            )),
+            _ => Ok(()),
+        }
     }
 
     /// The solver's settings.

@@ -5,6 +5,7 @@
 //! globals g = [ p0 (3) | θx θy (2) | model parameters q ]     (g = q when the base is known)
 //!     Dirac (eq. 10):   q = [ c_x (N) | c_y (N) | β (N) ]      σ_k = s_lo + (L − s_lo)(1 + sin β_k)/2
 //!     Fourier (eq. 9):  q = [ a_x0..a_xN | a_y0..a_yN | b_x1..b_xN | b_y1..b_yN ]   (4N + 2)
+//!     Directed:         q = [ a (N) | β (N) ]                 F_k = a_k d  (world frame, d known)
 //! offsets α = [ α_1 … α_Np ],  s_i = s_i* + (h/2) sin α_i,  clamped to [0, L]
 //! ```
 //! Gauge fixing (two exactly flat directions): the base roll θz about the rod axis is held at
@@ -28,6 +29,13 @@ pub enum ModelKind {
     Fourier {
         /// Order N.
         order: usize,
+    },
+    /// `forces` sliding point forces along one known world direction d (a rope, a hung
+    /// weight: `--direction`): F_k = a_k d with a signed magnitude a_k, 2 unknowns per force.
+    /// The direction is the problem's ([`crate::problem::FitProblem::direction`]).
+    Directed {
+        /// Number of point forces N.
+        forces: usize,
     },
 }
 
@@ -57,8 +65,9 @@ impl BaseParams {
 
 /// The columns of the forward model's tangent integration (`FitProblem::evaluate`): the base
 /// tilt θx, θy, the shooting's base wrench z = (n0, m0), then the model's unknowns, per point
-/// force (c_x, c_y, σ) or the Fourier coefficients in the layout's order. Folding the tip
-/// conditions into the rows removes the wrench's six: [`TangentColumns::folded`].
+/// force (c_x, c_y, σ), per directed force (a, σ), or the Fourier coefficients in the layout's
+/// order. Folding the tip conditions into the rows removes the wrench's six:
+/// [`TangentColumns::folded`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct TangentColumns {
     model_len: usize,
@@ -82,6 +91,11 @@ impl TangentColumns {
     pub fn force(&self, k: usize) -> [usize; 3] {
         let c = Self::WRENCH.end + 3 * k;
         [c, c + 1, c + 2]
+    }
+    /// Directed force k's (a, σ) columns ([`ModelKind::Directed`]).
+    pub fn directed(&self, k: usize) -> [usize; 2] {
+        let c = Self::WRENCH.end + 2 * k;
+        [c, c + 1]
     }
     /// The index of a column other than the wrench's once those are folded out (the tilt, then
     /// the model).
@@ -136,7 +150,7 @@ impl ParamLayout {
             ModelKind::Fourier { order } => {
                 Some(self.model().start + crate::rod::FourierSeries::index_of(order, dir, b))
             }
-            ModelKind::Dirac { .. } => None,
+            ModelKind::Dirac { .. } | ModelKind::Directed { .. } => None,
         }
     }
     /// The columns of the tangent integration for this model.
@@ -148,6 +162,7 @@ impl ParamLayout {
         match self.model {
             ModelKind::Dirac { forces } => 3 * forces,
             ModelKind::Fourier { order } => 4 * order + 2,
+            ModelKind::Directed { forces } => 2 * forces,
         }
     }
     /// Length of the global vector.
@@ -157,24 +172,48 @@ impl ParamLayout {
     /// Number of point forces (0 for the Fourier model).
     pub fn forces(&self) -> usize {
         match self.model {
-            ModelKind::Dirac { forces } => forces,
+            ModelKind::Dirac { forces } | ModelKind::Directed { forces } => forces,
             ModelKind::Fourier { .. } => 0,
         }
     }
-    /// Dirac: local x components c_x \[N\].
+    /// Dirac: local x components c_x \[N\] (empty for directed forces).
     pub fn cx(&self) -> Range<usize> {
         let b = self.base_len();
-        b..b + self.forces()
+        if self.directed() { b..b } else { b..b + self.forces() }
     }
-    /// Dirac: local y components c_y \[N\].
+    /// Dirac: local y components c_y \[N\] (empty for directed forces).
     pub fn cy(&self) -> Range<usize> {
         let b = self.base_len();
-        b + self.forces()..b + 2 * self.forces()
+        if self.directed() { b..b } else { b + self.forces()..b + 2 * self.forces() }
     }
-    /// Dirac: location parameters β \[rad\].
+    /// Dirac and directed forces: location parameters β \[rad\].
     pub fn beta(&self) -> Range<usize> {
+        let (b, n) = (self.base_len(), self.forces());
+        if self.directed() { b + n..b + 2 * n } else { b + 2 * n..b + 3 * n }
+    }
+    /// Directed forces: the signed magnitudes a along the known direction \[N\] (empty
+    /// otherwise).
+    pub fn magnitude(&self) -> Range<usize> {
         let b = self.base_len();
-        b + 2 * self.forces()..b + 3 * self.forces()
+        if self.directed() { b..b + self.forces() } else { b..b }
+    }
+    /// Whether the point forces are directed ([`ModelKind::Directed`]).
+    pub fn directed(&self) -> bool {
+        matches!(self.model, ModelKind::Directed { .. })
+    }
+    /// The columns of point force k's components: (c_x, Some(c_y)), or (a, None) for a
+    /// directed force.
+    pub fn component_columns(&self, k: usize) -> (usize, Option<usize>) {
+        if self.directed() {
+            (self.magnitude().start + k, None)
+        } else {
+            (self.cx().start + k, Some(self.cy().start + k))
+        }
+    }
+    /// Point force k's components in `g`: (c_x, c_y), or (a, 0) for a directed force.
+    pub fn components(&self, g: &nalgebra::DVector<f64>, k: usize) -> (f64, f64) {
+        let (first, second) = self.component_columns(k);
+        (g[first], second.map_or(0.0, |j| g[j]))
     }
     /// Fourier: the constant and sine coefficients a (2N + 2) [N/m].
     pub fn a(&self) -> Range<usize> {
@@ -190,7 +229,7 @@ impl ParamLayout {
     pub fn order(&self) -> usize {
         match self.model {
             ModelKind::Fourier { order } => order,
-            ModelKind::Dirac { .. } => 0,
+            ModelKind::Dirac { .. } | ModelKind::Directed { .. } => 0,
         }
     }
     /// Offsets that are free (all but the first, the slide gauge).

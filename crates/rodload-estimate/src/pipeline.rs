@@ -119,6 +119,15 @@ impl Outcome {
                 reason: "forces at discs are point forces: use them with the point-force model (--model dirac)".into(),
             });
         };
+        if problem.direction.is_some() {
+            return Err(EstimateError::BadOption {
+                name: "direction",
+                value: "with forces at discs".into(),
+                reason: "a known load direction is a prior on sliding point forces; it does not combine with forces \
+                         at discs"
+                    .into(),
+            });
+        }
         let d = dirac_at_discs(problem, count, prior, opts)?;
         Ok(Self { estimate: FittedModel::Dirac(Box::new(d)), selection: None })
     }
@@ -262,6 +271,13 @@ pub fn estimate(
     opts: &LmOptions,
     peaks: usize,
 ) -> Result<Outcome, EstimateError> {
+    if problem.direction.is_some() && !matches!(request, Model::Dirac(_)) {
+        return Err(EstimateError::BadOption {
+            name: "direction",
+            value: "with a Fourier or automatic model".into(),
+            reason: "a known load direction applies to point forces only (the Dirac model)".into(),
+        });
+    }
     match *request {
         Model::Dirac(count) => {
             Ok(Outcome { estimate: FittedModel::Dirac(Box::new(dirac(problem, count, opts)?)), selection: None })

@@ -116,7 +116,7 @@ impl PyOptions {
     #[new]
     #[pyo3(signature = (model = "auto", terms = None, tol_m = None, alpha = 0.01, known_base = false,
         max_terms = 6, keep_out_m = None, steps = None, known_tip = false, roughness_tau = None,
-        sparsity = None, prune_z = None, probe = false, noise_sd_m = None, at_discs = false))]
+        sparsity = None, prune_z = None, probe = false, noise_sd_m = None, at_discs = false, direction = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -135,8 +135,18 @@ impl PyOptions {
         probe: bool,
         noise_sd_m: Option<f64>,
         at_discs: bool,
+        direction: Option<Vec<f64>>,
     ) -> PyResult<Self> {
         let model = model_arg(py, model)?;
+        let direction = match direction.as_deref() {
+            None => None,
+            Some(&[x, y, z]) => Some([x, y, z]),
+            Some(v) => {
+                let e =
+                    anyhow::anyhow!("`direction`: give three components [x, y, z] (e.g. [0, 0, -1]), not {}", v.len());
+                return Err(input_error(py, &e));
+            }
+        };
         let d = EstimateOptions::default();
         Ok(Self {
             inner: EstimateOptions {
@@ -156,6 +166,7 @@ impl PyOptions {
                 probe,
                 noise_sd_m,
                 at_discs,
+                direction,
             },
         })
     }

@@ -41,16 +41,19 @@ pub fn dirac_loads(
     let g = &params.globals;
     (0..layout.forces())
         .map(|k| {
-            let (jx, jy, jb) = (layout.cx().start + k, layout.cy().start + k, layout.beta().start + k);
+            let ((jx, jy), jb) = (layout.component_columns(k), layout.beta().start + k);
             let (s, dsig) = layout::sigma_of_beta(g[jb], problem.keep_out_m, l);
             let mut gs = DVector::zeros(g.len());
             gs[jb] = dsig;
-            let (cx, cy) = (g[jx], g[jy]);
+            // |F| = |c| (|a| for a directed force: ∂|a|/∂a = sign a).
+            let (cx, cy) = layout.components(g, k);
             let mag = cx.hypot(cy);
             let mut gm = DVector::zeros(g.len());
             if mag > 0.0 {
                 gm[jx] = cx / mag;
-                gm[jy] = cy / mag;
+                if let Some(jy) = jy {
+                    gm[jy] = cy / mag;
+                }
             }
             LoadUncertainty {
                 s_m: s,

@@ -35,7 +35,8 @@ impl Incumbent<'_> {
         let mut f: Vec<(f64, f64, f64)> = (0..lay.forces())
             .map(|k| {
                 let (s, _) = layout::sigma_of_beta(g[lay.beta().start + k], self.problem.keep_out_m, l);
-                (s, g[lay.cx().start + k], g[lay.cy().start + k])
+                let (c1, c2) = lay.components(g, k);
+                (s, c1, c2)
             })
             .collect();
         f.sort_by(|a, b| a.0.total_cmp(&b.0));

@@ -40,7 +40,8 @@ pub use sequential::{
 pub struct EstimatedForce {
     /// Arc length σ \[m\].
     pub s_m: f64,
-    /// Force in the local frame R(σ): (c_x, c_y, 0) \[N\].
+    /// Force in the local frame R(σ): (c_x, c_y, 0) \[N\] (Rᵀ a d, with its axial part, for
+    /// a directed force).
     pub local_n: Vector3<f64>,
     /// Force in the global frame R(σ) c \[N\].
     pub force_n: Vector3<f64>,
@@ -69,14 +70,18 @@ impl DiracFit {
 /// Starts tried for each new force.
 const STARTS: usize = 3;
 
-/// Parameters of a start: nominal base pose, zero offsets, the given forces (σ, c_x, c_y).
+/// Parameters of a start: nominal base pose, zero offsets, the given forces (σ, c_x, c_y),
+/// or (σ, a, ·) for directed forces.
 fn start_params(problem: &FitProblem, layout: &ParamLayout, forces: &[(f64, f64, f64)]) -> FitParams {
     let l = problem.rod.length_m;
     let mut g = DVector::zeros(layout.globals_len());
     problem.set_base_start(layout, &mut g);
     for (k, &(s, cx, cy)) in forces.iter().enumerate() {
-        g[layout.cx().start + k] = cx;
-        g[layout.cy().start + k] = cy;
+        let (first, second) = layout.component_columns(k);
+        g[first] = cx;
+        if let Some(j) = second {
+            g[j] = cy;
+        }
         g[layout.beta().start + k] = layout::beta_of_sigma(s, problem.keep_out_m, l);
     }
     FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) }
@@ -95,8 +100,11 @@ pub(crate) fn forces_of(
     let mut out: Vec<EstimatedForce> = (0..forces)
         .map(|k| {
             let (s, _) = layout::sigma_of_beta(params.globals[layout.beta().start + k], problem.keep_out_m, l);
-            let c = Vector3::new(params.globals[layout.cx().start + k], params.globals[layout.cy().start + k], 0.0);
-            EstimatedForce { s_m: s, local_n: c, force_n: c }
+            let (c1, c2) = layout.components(&params.globals, k);
+            match (layout.directed(), problem.direction) {
+                (true, Some(d)) => EstimatedForce { s_m: s, local_n: c1 * d, force_n: c1 * d },
+                _ => EstimatedForce { s_m: s, local_n: Vector3::new(c1, c2, 0.0), force_n: Vector3::new(c1, c2, 0.0) },
+            }
         })
         .collect();
     out.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
@@ -104,10 +112,23 @@ pub(crate) fn forces_of(
         let s: Vec<f64> = out.iter().map(|f| f.s_m).collect();
         let states = states_at(problem, (layout, params, z), &loads, &s)?;
         for (f, st) in out.iter_mut().zip(&states) {
-            f.force_n = st.r * f.local_n;
+            if layout.directed() {
+                f.local_n = st.r.tr_mul(&f.force_n);
+            } else {
+                f.force_n = st.r * f.local_n;
+            }
         }
     }
     Ok(out)
+}
+
+/// The start of an estimated force: (σ, c_x, c_y), or (σ, a, 0) along the problem's known
+/// direction (a = F · d).
+pub(crate) fn guess_of(problem: &FitProblem, f: &EstimatedForce) -> ForceGuess {
+    match problem.direction {
+        Some(d) => (f.s_m, f.force_n.dot(&d), 0.0),
+        None => (f.s_m, f.local_n.x, f.local_n.y),
+    }
 }
 
 /// The fitted rod's states at the ascending arc lengths `s` of the solution (`layout`,
@@ -226,7 +247,7 @@ pub fn fit_one_more(
     new: ForceGuess,
     opts: &LmOptions,
 ) -> Result<DiracFit, EstimateError> {
-    let mut start: Vec<ForceGuess> = previous.forces.iter().map(|f| (f.s_m, f.local_n.x, f.local_n.y)).collect();
+    let mut start: Vec<ForceGuess> = previous.forces.iter().map(|f| guess_of(problem, f)).collect();
     start.push(new);
     best_of(problem, start.len(), &[start], Some(previous), 0.0, opts)
 }
@@ -295,7 +316,7 @@ fn fit_unloaded(problem: &FitProblem, opts: &LmOptions) -> Result<DiracFit, Esti
 fn split_starts(problem: &FitProblem, fit: &DiracFit) -> Vec<Vec<ForceGuess>> {
     let l = problem.rod.length_m;
     let (lo, d) = (problem.keep_out_m, 0.03 * l);
-    let base: Vec<ForceGuess> = fit.forces.iter().map(|f| (f.s_m, f.local_n.x, f.local_n.y)).collect();
+    let base: Vec<ForceGuess> = fit.forces.iter().map(|f| guess_of(problem, f)).collect();
     (0..base.len())
         .map(|j| {
             let mut s = base.clone();
@@ -363,7 +384,7 @@ fn retry_starts(
     scan: &LazyScan<'_>,
 ) -> Result<Vec<Vec<ForceGuess>>, EstimateError> {
     let l = problem.rod.length_m;
-    let kept: Vec<ForceGuess> = from.forces.iter().map(|f| (f.s_m, f.local_n.x, f.local_n.y)).collect();
+    let kept: Vec<ForceGuess> = from.forces.iter().map(|f| guess_of(problem, f)).collect();
     let with = |new: ForceGuess| {
         let mut f = kept.clone();
         f.push(new);
@@ -492,7 +513,7 @@ pub struct Probe {
 pub fn probe(problem: &FitProblem, fit: &DiracFit, tolerance_m: f64, opts: &LmOptions) -> Probe {
     let l = problem.rod.length_m;
     let (lo, n) = (problem.keep_out_m, fit.forces.len());
-    let base: Vec<ForceGuess> = fit.forces.iter().map(|f| (f.s_m, f.local_n.x, f.local_n.y)).collect();
+    let base: Vec<ForceGuess> = fit.forces.iter().map(|f| guess_of(problem, f)).collect();
     let mut starts: Vec<Vec<ForceGuess>> = Vec::new();
     let shift = |v: &mut ForceGuess, d: f64| v.0 = (v.0 + d).clamp(lo, l);
     for k in 0..n {

@@ -3,7 +3,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix2};
 
-use super::{DiracFit, ForceGuess, STARTS, start_params};
+use super::{DiracFit, ForceGuess, STARTS, guess_of, start_params};
 use crate::error::EstimateError;
 use crate::layout::ModelKind;
 use crate::problem::FitProblem;
@@ -35,15 +35,23 @@ pub(super) struct Scan {
 }
 
 impl Scan {
-    /// Least-squares fit of the residual with the given candidates' columns: (cost, magnitudes).
+    /// Columns per candidate: 2 (c_x, c_y), or 1 (a) along a known direction.
+    fn width(&self) -> usize {
+        self.cols.first().map_or(2, |c| c.ncols())
+    }
+
+    /// Least-squares fit of the residual with the given candidates' columns: (cost, magnitudes;
+    /// (a, 0) for a directed candidate).
     fn fit(&self, which: &[usize]) -> Option<(f64, Vec<(f64, f64)>)> {
-        let c = DMatrix::from_fn(self.r_perp.len(), 2 * which.len(), |i, j| self.cols[which[j / 2]][(i, j % 2)]);
+        let w = self.width();
+        let c = DMatrix::from_fn(self.r_perp.len(), w * which.len(), |i, j| self.cols[which[j / w]][(i, j % w)]);
         let qr = c.clone().qr();
         let mut rhs = -self.r_perp.clone();
         qr.q_tr_mul(&mut rhs);
-        let coef = qr.r().solve_upper_triangular(&rhs.rows(0, 2 * which.len()).into_owned())?;
+        let coef = qr.r().solve_upper_triangular(&rhs.rows(0, w * which.len()).into_owned())?;
         let cost = (&c * &coef + &self.r_perp).norm_squared();
-        Some((cost, (0..which.len()).map(|k| (coef[2 * k], coef[2 * k + 1])).collect()))
+        let second = |k: usize| if w == 2 { coef[2 * k + 1] } else { 0.0 };
+        Some((cost, (0..which.len()).map(|k| (coef[w * k], second(k))).collect()))
     }
 
     /// The largest decrease of the residual's squared norm one candidate achieves (linearised).
@@ -121,6 +129,9 @@ impl Scan {
     /// planes nearly share a direction (smallest eigenvalue of I − MᵀM, sin² of the smallest
     /// principal angle, below 1e-4, where this loses digits) take [`Scan::fit`] itself.
     fn pair_costs(&self, min_gap_m: f64) -> Vec<(f64, usize, usize)> {
+        if self.width() != 2 {
+            return self.pair_costs_by_fit(min_gap_m);
+        }
         let n = self.cand.len();
         let mut q = DMatrix::zeros(self.r_perp.len(), 2 * n);
         let mut full_rank = vec![true; n];
@@ -155,6 +166,22 @@ impl Scan {
                     },
                 };
                 out.push((cost, j, k));
+            }
+        }
+        out
+    }
+
+    /// [`Scan::pair_costs`] by a small QR per pair (directed candidates: one column each).
+    fn pair_costs_by_fit(&self, min_gap_m: f64) -> Vec<(f64, usize, usize)> {
+        let n = self.cand.len();
+        let mut out = Vec::with_capacity(n * n.saturating_sub(1) / 2);
+        for j in 0..n {
+            for k in j + 1..n {
+                if self.cand[k] - self.cand[j] >= min_gap_m
+                    && let Some((cost, _)) = self.fit(&[j, k])
+                {
+                    out.push((cost, j, k));
+                }
             }
         }
         out
@@ -196,7 +223,7 @@ fn linear_scan_with_basis(
     let l = problem.rod.length_m;
     let lo = problem.keep_out_m;
     let kept: Vec<(f64, f64, f64)> =
-        previous.map(|fit| fit.forces.iter().map(|f| (f.s_m, f.local_n.x, f.local_n.y)).collect()).unwrap_or_default();
+        previous.map(|fit| fit.forces.iter().map(|f| guess_of(problem, f)).collect()).unwrap_or_default();
     let n_prev = kept.len();
     let mut all = kept.clone();
     let cand: Vec<f64> = (0..CANDIDATES).map(|j| lo + (l - lo) * (j as f64 + 0.5) / CANDIDATES as f64).collect();
@@ -228,7 +255,9 @@ fn linear_scan_with_basis(
     // Columns always in the model: p0, θ and every component of the existing forces.
     let mut base_cols: Vec<usize> = (0..layout.base_len()).collect();
     for k in 0..n_prev {
-        base_cols.extend([layout.cx().start + k, layout.cy().start + k, layout.beta().start + k]);
+        let (first, second) = layout.component_columns(k);
+        base_cols.extend([first, layout.beta().start + k]);
+        base_cols.extend(second);
     }
     let b = DMatrix::from_fn(3 * np, base_cols.len(), |i, j| jp[(i, base_cols[j])]);
     let qb = b.qr().q();
@@ -236,10 +265,11 @@ fn linear_scan_with_basis(
     let r_perp = perp(&r);
     let cols = (0..cand.len())
         .map(|j| {
-            let k = n_prev + j;
-            let cx = perp(&jp.column(layout.cx().start + k).into_owned());
-            let cy = perp(&jp.column(layout.cy().start + k).into_owned());
-            DMatrix::from_columns(&[cx, cy])
+            // Two columns (c_x, c_y) per candidate; one (a) along a known direction.
+            let (first, second) = layout.component_columns(n_prev + j);
+            let cols: Vec<DVector<f64>> =
+                std::iter::once(first).chain(second).map(|c| perp(&jp.column(c).into_owned())).collect();
+            DMatrix::from_columns(&cols)
         })
         .collect();
     Ok((Scan { cand, cols, r_perp, kept }, qb))

@@ -229,14 +229,22 @@ impl FitProblem {
     }
 
     /// The tangent columns of the point loads: none for the known loads, (c_x, c_y, σ) for each
-    /// fitted force.
+    /// fitted force, (a, σ) for a directed one (its magnitude's column along d, world frame).
     fn point_columns(&self, layout: &ParamLayout, tc: &TangentColumns) -> Vec<PointColumns> {
         let n_known = self.known.point_loads().len();
         let forces = layout.forces();
         let mut point_columns = vec![PointColumns::default(); n_known + forces];
         for k in 0..forces {
-            let [cx, cy, sigma] = tc.force(k);
-            point_columns[n_known + k] = PointColumns { sigma: Some(sigma), force: [Some(cx), Some(cy), None] };
+            point_columns[n_known + k] = match (layout.directed(), self.direction) {
+                (true, Some(d)) => {
+                    let [a, sigma] = tc.directed(k);
+                    PointColumns { sigma: Some(sigma), force: [None; 3], along: Some((a, d)) }
+                }
+                _ => {
+                    let [cx, cy, sigma] = tc.force(k);
+                    PointColumns { sigma: Some(sigma), force: [Some(cx), Some(cy), None], along: None }
+                }
+            };
         }
         point_columns
     }
@@ -371,9 +379,22 @@ impl FitProblem {
             dzg.columns_mut(layout.model().start, n).copy_from(&dz.columns(q, n));
             return (jac, dzg);
         }
-        // Model columns are ordered (c_x, c_y, σ) per force in the tangent; map to the layout.
+        // Model columns are ordered (c_x, c_y, σ) per force in the tangent (a, σ if directed);
+        // map to the layout.
         let forces = layout.forces();
         let l = self.rod.length_m;
+        if layout.directed() {
+            for k in 0..forces {
+                let (_, dsig) = layout::sigma_of_beta(g[layout.beta().start + k], self.keep_out_m, l);
+                let [a, sigma] = tc.directed(k).map(|c| tc.folded(c));
+                let (ja, jb) = (layout.magnitude().start + k, layout.beta().start + k);
+                jac.column_mut(ja).copy_from(&jw.column(a));
+                jac.column_mut(jb).copy_from(&(jw.column(sigma) * dsig));
+                dzg.column_mut(ja).copy_from(&dz.column(a));
+                dzg.column_mut(jb).copy_from(&(dz.column(sigma) * dsig));
+            }
+            return (jac, dzg);
+        }
         for k in 0..forces {
             let (_, dsig) = layout::sigma_of_beta(g[layout.beta().start + k], self.keep_out_m, l);
             let [cx, cy, sigma] = tc.force(k).map(|c| tc.folded(c));

@@ -73,6 +73,10 @@ pub struct FitProblem {
     pub keep_out_m: f64,
     /// The clamp's pose is known (`base` exactly): the fit has no base parameters.
     pub base_known: bool,
+    /// A known direction of every point force (world frame, unit; `--direction`): the point
+    /// forces are F_k = a_k d ([`ModelKind::Directed`]), 2 unknowns each. None: the paper's
+    /// local components (eq. 8).
+    pub direction: Option<Vector3<f64>>,
 }
 
 /// The current unknowns (the solver's: the globals named by [`ParamLayout`], p0, θx, θy, q,
@@ -93,7 +97,13 @@ impl FitProblem {
             method: Method::rk4_steps(l, steps),
             keep_out_m,
             base_known: setup.base_known,
+            direction: None,
         }
+    }
+
+    /// The unknowns of one point force: 3 (c_x, c_y, σ), or 2 (a, σ) along a known direction.
+    pub fn params_per_force(&self) -> usize {
+        if self.direction.is_some() { 2 } else { 3 }
     }
 
     /// The box of the arc-length offsets at `params`: each point within half a spacing of its
@@ -104,8 +114,14 @@ impl FitProblem {
         crate::least_squares::OffsetBox::new(self.observed.nominal_s_m(l), h, (0.0, l), &params.alpha)
     }
 
-    /// The parameter layout of `model` for this problem (base fitted unless known).
+    /// The parameter layout of `model` for this problem (base fitted unless known). With a
+    /// known direction ([`FitProblem::direction`]) the point forces of `ModelKind::Dirac` are
+    /// directed ([`ModelKind::Directed`]).
     pub fn layout(&self, model: ModelKind) -> ParamLayout {
+        let model = match (model, self.direction) {
+            (ModelKind::Dirac { forces }, Some(_)) => ModelKind::Directed { forces },
+            (m, _) => m,
+        };
         ParamLayout { points: self.observed.len(), model, base: layout::BaseParams::of(self.base_known) }
     }
 
@@ -208,19 +224,20 @@ impl FitProblem {
         self.base_pose(layout, g).initial_state_of(&crate::rod::BaseWrench::from_z(z))
     }
 
-    /// The model's point forces (local frame, the paper's eq. 8) plus the known loads.
+    /// The model's point forces (local frame, the paper's eq. 8; or a_k d in the world frame
+    /// along a known direction) plus the known loads.
     pub fn loads(&self, layout: &ParamLayout, g: &DVector<f64>) -> Result<LoadSet, SolveError> {
         let l = self.rod.length_m;
         let forces = layout.forces();
         let mut points = self.known.point_loads().to_vec();
         for k in 0..forces {
             let (sigma, _) = layout::sigma_of_beta(g[layout.beta().start + k], self.keep_out_m, l);
-            points.push(PointLoad {
-                s_m: sigma,
-                force_n: Vector3::new(g[layout.cx().start + k], g[layout.cy().start + k], 0.0),
-                moment_nm: Vector3::zeros(),
-                frame: Frame::Local,
-            });
+            let (c1, c2) = layout.components(g, k);
+            let (force_n, frame) = match (layout.directed(), self.direction) {
+                (true, Some(d)) => (c1 * d, Frame::Global),
+                _ => (Vector3::new(c1, c2, 0.0), Frame::Local),
+            };
+            points.push(PointLoad { s_m: sigma, force_n, moment_nm: Vector3::zeros(), frame });
         }
         let loads = LoadSet::new(l, points, self.known.distributed_loads().to_vec(), *self.known.tip())?
             .with_tendons(l, self.known.tendons().to_vec())?;
@@ -230,7 +247,7 @@ impl FitProblem {
                 length_m: l,
                 coefficients: g.rows(layout.model().start, layout.model_len()).iter().copied().collect(),
             })?,
-            ModelKind::Dirac { .. } => loads,
+            ModelKind::Dirac { .. } | ModelKind::Directed { .. } => loads,
         })
     }
 }

@@ -185,6 +185,10 @@ impl Tracker {
         if options.max_iterations == 0 {
             return Err(super::estimator::bad("max_iterations", "0".into(), "a warm fit needs at least one iteration"));
         }
+        if let Some(d) = estimator.known_direction() {
+            let v = format!("{}, {}, {}", d.x, d.y, d.z);
+            return Err(super::estimator::bad("direction", v, "the tracker fits forces in the local frame only"));
+        }
         Ok(Self { estimator, model, options, held: None, filter: None, frames: 0 })
     }
 

@@ -165,6 +165,7 @@ def _options(
     probe: bool,
     noise_sd_m: Optional[float] = None,
     at_discs: bool = False,
+    direction: Optional[Sequence[float]] = None,
 ) -> _native.Options:
     _count("max_terms", max_terms)
     # None or "auto": the estimate chooses its own step count (the CLI's `--steps auto`).
@@ -188,7 +189,16 @@ def _options(
         probe=bool(probe),
         noise_sd_m=_maybe_float("noise_sd_m", noise_sd_m),
         at_discs=bool(at_discs),
+        direction=_direction(direction),
     )
+
+
+def _direction(d: Any) -> Optional[List[float]]:
+    if d is None:
+        return None
+    if isinstance(d, (str, bytes)) or not hasattr(d, "__len__"):
+        raise InputError(f"invalid direction = {d!r}: give three components [x, y, z], e.g. [0, 0, -1]")
+    return [_float("direction", c) for c in np.asarray(d, dtype=object).ravel()]
 
 
 def _vec(x: Any) -> _Array:
@@ -420,6 +430,7 @@ def estimate(
     s_m: Optional[npt.ArrayLike] = None,
     noise_sd_m: Optional[float] = None,
     at_discs: bool = False,
+    direction: Optional[Sequence[float]] = None,
 ) -> Estimate:
     """Estimate the loads along the rod from its observed shape (``rodload estimate``).
 
@@ -449,6 +460,9 @@ def estimate(
             from the points (which 10–20 points cannot pin down).
         at_discs: point forces (``model="dirac"``): every force at one of the rod's
             ``[discs]``, chosen among them, not fitted (``--at-discs``; the JSON's ``prior``).
+        direction: point forces (``model="dirac"``): every force along this known world
+            direction ``[x, y, z]`` (normalised), F = a d with a signed a (``--direction``; each
+            load's ``along_n``, the JSON's ``direction``).
 
     Returns:
         An :class:`Estimate`; ``converged`` is False (and the CLI would exit 1) when the
@@ -470,7 +484,7 @@ def estimate(
     """
     options = _options(
         model, terms, alpha, known_base, tol_m, max_terms, keep_out_m, steps, known_tip,
-        roughness_tau, sparsity, prune_z, probe, noise_sd_m, at_discs,
+        roughness_tau, sparsity, prune_z, probe, noise_sd_m, at_discs, direction,
     )
     text, lean, notes, library_s = _native.estimate(_points(points), as_scenario(rod), options, _arc(s_m))
     return Estimate(text, notes, library_s, lean)
@@ -496,6 +510,7 @@ def estimate_many(
     s_m: Optional[Sequence[Optional[npt.ArrayLike]]] = None,
     noise_sd_m: Optional[float] = None,
     at_discs: bool = False,
+    direction: Optional[Sequence[float]] = None,
 ) -> List[Estimate]:
     """:func:`estimate` of many shapes of one rod, on every core (Rust threads, rayon).
 
@@ -513,7 +528,7 @@ def estimate_many(
     """
     options = _options(
         model, terms, alpha, known_base, tol_m, max_terms, keep_out_m, steps, known_tip,
-        roughness_tau, sparsity, prune_z, probe, noise_sd_m, at_discs,
+        roughness_tau, sparsity, prune_z, probe, noise_sd_m, at_discs, direction,
     )
     arrays = [_points(p, f"points[{i}]") for i, p in enumerate(points)]
     arcs = None if s_m is None else [_arc(a) for a in s_m]

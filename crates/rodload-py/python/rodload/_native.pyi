@@ -43,6 +43,7 @@ class Options:
         probe: bool = False,
         noise_sd_m: Optional[float] = None,
         at_discs: bool = False,
+        direction: Optional[Sequence[float]] = None,
     ) -> Options: ...
 
 @final

@@ -58,7 +58,8 @@ pub fn sequential_test(
     finish(problem, &mut counts, selected, opts)?;
     let selected = wald_guard(problem, &search.tests, &mut counts, selected, &search.stage_opts, opts)?;
     let fit = counts.fits[selected].clone().expect("the selected count was fitted");
-    let (stages, rms_by_terms_m) = counts.stages(&search.tests.floored, problem.observed.len(), tried, selected);
+    let (stages, rms_by_terms_m) =
+        counts.stages(&search.tests.floored, (problem.observed.len(), problem.params_per_force()), tried, selected);
     let ev = &fit.report.evaluation;
     let noise_correlation = Some(CorrelatedNoise::from_residuals(&ev.residuals, &ev.model_points));
     Ok(Sequential {
@@ -185,7 +186,7 @@ impl Search<'_> {
         let tests = &self.tests;
         let gain =
             if added == 2 { scan.best_pair_gain_m2(self.problem.rod.length_m) } else { scan.best_single_gain_m2() };
-        let q = selection::PARAMS_PER_FORCE * added;
+        let q = self.problem.params_per_force() * added;
         let stat = gain / (q as f64 * tests.floored.max_var_m2());
         if stat < SCREEN_FRACTION * tests.critical(q) {
             counts.screened_rss[k] = Some((rss(from) - gain).max(0.0));
@@ -405,7 +406,7 @@ impl<'a> Tests<'a> {
 
     /// The RMS a correct model with k forces leaves on average: c ν / N_p.
     fn good_enough_m(&self, k: usize) -> f64 {
-        let p = (5 + selection::PARAMS_PER_FORCE * k) as f64;
+        let p = (5 + self.problem.params_per_force() * k) as f64;
         (self.floored.scale_m2() * self.floored.residual_dof(p) / self.problem.observed.len() as f64).sqrt()
     }
 
@@ -433,7 +434,7 @@ impl<'a> Tests<'a> {
     fn step(&self, from: &DiracFit, to: &DiracFit) -> Step {
         let (ev_to, ev_from) = (&to.report.evaluation, &from.report.evaluation);
         let change: Vec<_> = ev_to.model_points.iter().zip(&ev_from.model_points).map(|(a, b)| a - b).collect();
-        let q = selection::PARAMS_PER_FORCE * (to.forces.len() - from.forces.len());
+        let q = self.problem.params_per_force() * (to.forces.len() - from.forces.len());
         // `against`'s third value: Some(saturated) when the residuals are correlated.
         let (var_to, dof_to, to_correlated) = self.against(to, &change);
         let p_to = selection::added_force_test_against(var_to, dof_to, rss(from), rss(to), q).1;
@@ -505,8 +506,14 @@ impl Counts {
     }
 
     /// The stages of the counts up to `tried` (each tested against the one before) and the
-    /// RMS of each count ≥ 1.
-    fn stages(&self, floored: &NoiseEstimate, np: usize, tried: usize, selected: usize) -> (Vec<Stage>, Vec<f64>) {
+    /// RMS of each count ≥ 1 (`per_force`: the unknowns of one force).
+    fn stages(
+        &self,
+        floored: &NoiseEstimate,
+        (np, per_force): (usize, usize),
+        tried: usize,
+        selected: usize,
+    ) -> (Vec<Stage>, Vec<f64>) {
         let rms_of = |j: usize| match (&self.fits[j], self.screened_rss[j]) {
             (Some(f), _) => f.rms_m(),
             (None, Some(r)) => (r / np as f64).sqrt(),
@@ -516,7 +523,7 @@ impl Counts {
             (0..=tried).filter(|&j| self.fits[j].is_some() || self.screened_rss[j].is_some()).collect();
         let listed: Vec<(usize, f64)> = counts.iter().map(|&j| (j, rms_of(j))).collect();
         // The noise its last test measured a count against (from the count selected then).
-        let mut stages = stages_of(floored, &listed, np, selected, |t| self.against[t]);
+        let mut stages = stages_of(floored, (&listed, per_force), np, selected, |t| self.against[t]);
         for st in &mut stages {
             st.screened = self.fits[st.terms].is_none();
             st.elapsed_s = self.elapsed[st.terms];

@@ -104,10 +104,11 @@ pub struct Sequential {
 
 /// The stages of a list of fits (counts in order), each tested against the one before with the
 /// floored noise estimate ([`NoiseEstimate::floored`]), or with the noise variance and dof
-/// `against(terms)` that the test of the step to `terms` used; `selected` the chosen count.
+/// `against(terms)` that the test of the step to `terms` used; `selected` the chosen count;
+/// `per_force` the unknowns of one force ([`FitProblem::params_per_force`]).
 fn stages_of(
     noise: &NoiseEstimate,
-    fits: &[(usize, f64)],
+    (fits, per_force): (&[(usize, f64)], usize),
     np: usize,
     selected: usize,
     against: impl Fn(usize) -> Option<(f64, f64)>,
@@ -119,14 +120,10 @@ fn stages_of(
             Some((before, rms_b)) => {
                 let rss_b = rms_b * rms_b * np as f64;
                 let (f, p) = match against(terms) {
-                    Some((var, dof)) => selection::added_force_test_against(
-                        var,
-                        dof,
-                        rss_b,
-                        rss_m2,
-                        selection::PARAMS_PER_FORCE * (terms - before),
-                    ),
-                    None => added_force_test(noise, rss_b, rss_m2, terms - before),
+                    Some((var, dof)) => {
+                        selection::added_force_test_against(var, dof, rss_b, rss_m2, per_force * (terms - before))
+                    }
+                    None => selection::added_force_test(noise, rss_b, rss_m2, per_force * (terms - before)),
                 };
                 (Some(f), Some(p))
             }
@@ -144,11 +141,6 @@ fn stages_of(
         });
     }
     out
-}
-
-/// [`selection::added_force_test`] for `added_forces` more forces.
-fn added_force_test(noise: &NoiseEstimate, rss_before_m2: f64, rss_after_m2: f64, added_forces: usize) -> (f64, f64) {
-    selection::added_force_test(noise, rss_before_m2, rss_after_m2, selection::PARAMS_PER_FORCE * added_forces)
 }
 
 /// Iterations after which an exploratory stage still above [`ABANDON_FACTOR`] × the tolerance
@@ -232,7 +224,8 @@ pub fn sequential(
     let reached = fit.rms_m() <= tolerance_m;
     let noise = problem.observed.noise().floored(l);
     let tried: Vec<(usize, f64)> = rms_by_terms_m.iter().enumerate().map(|(k, &r)| (k + 1, r)).collect();
-    let stages = stages_of(&noise, &tried, problem.observed.len(), fit.forces.len(), |_| None);
+    let stages =
+        stages_of(&noise, (&tried, problem.params_per_force()), problem.observed.len(), fit.forces.len(), |_| None);
     Ok(Sequential {
         fit,
         rms_by_terms_m,

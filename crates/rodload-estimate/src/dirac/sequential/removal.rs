@@ -1,7 +1,7 @@
 //! The starts of the removal refits of [`super::sequential_test`]: a fit with forces left out,
 //! and near-coincident opposing pairs merged.
 
-use super::super::{DiracFit, ForceGuess};
+use super::super::{DiracFit, ForceGuess, guess_of};
 use crate::problem::FitProblem;
 
 /// Starts for `fit.forces.len() − removed` forces: `fit` with each choice of `removed` (1 or 2)
@@ -14,7 +14,7 @@ use crate::problem::FitProblem;
 /// moment about the clamp (σ* = Σ c_k σ_k / Σ c_k, kept within [`PAIR_SPAN`] × L of the pair and
 /// within [keep-out, L]), from which the fit with one force fewer finds that location.
 pub(super) fn removal_starts(problem: &FitProblem, fit: &DiracFit, removed: usize) -> Vec<Vec<ForceGuess>> {
-    let all: Vec<ForceGuess> = fit.forces.iter().map(|f| (f.s_m, f.local_n.x, f.local_n.y)).collect();
+    let all: Vec<ForceGuess> = fit.forces.iter().map(|f| guess_of(problem, f)).collect();
     let n = all.len();
     let keep = |skip: &[usize]| all.iter().enumerate().filter(|(i, _)| !skip.contains(i)).map(|(_, f)| *f).collect();
     match removed {

@@ -95,14 +95,14 @@ impl RodOde<'_> {
         (0..self.point_columns.len())
             .filter(here)
             .map(|i| (i, self.point_columns[i]))
-            .filter(|(_, c)| c.sigma.is_some() || c.force.iter().any(Option::is_some))
+            .filter(|(_, c)| c.sigma.is_some() || c.force.iter().any(Option::is_some) || c.along.is_some())
             .collect()
     }
 
     /// The external jump `jmp` linearised at the state `y` before it, added to the columns `d`:
     /// the follower loads' δn⁺ = δn⁻ − λ R (δθ × F_l) (m likewise), the contact's
     /// −μ ∂ν/∂p δp and its magnitude's column −ν (`cols`), and the point forces' components'
-    /// columns −λ e (R e for a follower).
+    /// columns −λ e (R e for a follower), a directed force's magnitude column −λ d.
     fn add_external_jump_tangent<C: Dim, S>(
         &self,
         jmp: &Jump,
@@ -140,16 +140,19 @@ impl RodOde<'_> {
         }
         for (i, pc) in points {
             let frame = self.loads.point_loads()[*i].frame;
+            let world = |e: Vector3<f64>| match frame {
+                crate::rod::loads::Frame::Global => e,
+                crate::rod::loads::Frame::Local => r * e,
+            };
             for (c, j) in pc.force.iter().enumerate() {
                 if let Some(j) = j {
-                    let e = Vector3::ith(c, 1.0);
-                    let dir = match frame {
-                        crate::rod::loads::Frame::Global => e,
-                        crate::rod::loads::Frame::Local => r * e,
-                    };
                     let mut col = d.column_mut(*j);
-                    state::add_to_tangent_block(&mut col, Block::N, &(-lam * dir));
+                    state::add_to_tangent_block(&mut col, Block::N, &(-lam * world(Vector3::ith(c, 1.0))));
                 }
+            }
+            if let Some((j, dir)) = pc.along {
+                let mut col = d.column_mut(j);
+                state::add_to_tangent_block(&mut col, Block::N, &(-lam * world(dir)));
             }
         }
     }

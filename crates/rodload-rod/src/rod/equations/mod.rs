@@ -106,12 +106,15 @@ impl LineCache {
 
 /// Which tangent columns carry the derivatives with respect to one point load's arc length
 /// σ and its force components (in the load's own frame).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PointColumns {
     /// Column of ∂/∂σ.
     pub sigma: Option<usize>,
     /// Columns of ∂/∂F_x, ∂/∂F_y, ∂/∂F_z.
     pub force: [Option<usize>; 3],
+    /// A force along a fixed unit direction d (in the load's frame), F = a d: the column of
+    /// ∂/∂a and d. The jump n⁺ = n⁻ − λ a d gives δn⁺ = δn⁻ − λ d δa (R d for a follower).
+    pub along: Option<(usize, Vector3<f64>)>,
 }
 
 /// Which tangent columns carry the derivatives with respect to one contact's arc length σ
