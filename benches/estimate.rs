@@ -27,6 +27,7 @@ fn problem(file: &str) -> FitProblem {
         keep_out_m: 0.05 * l,
         base_known: false,
         direction: None,
+        max_force_n: None,
     }
 }
 

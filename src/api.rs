@@ -58,6 +58,8 @@ pub struct EstimateOptions {
     pub at_discs: bool,
     /// `--direction` (world frame, any length; None: the local components of eq. 8).
     pub direction: Option<[f64; 3]>,
+    /// `--max-force-n` \[N\] (None: unbounded).
+    pub max_force_n: Option<f64>,
 }
 
 impl Default for EstimateOptions {
@@ -79,6 +81,7 @@ impl Default for EstimateOptions {
             noise_sd_m: None,
             at_discs: false,
             direction: None,
+            max_force_n: None,
         }
     }
 }
@@ -102,6 +105,7 @@ impl From<&EstimateArgs> for EstimateOptions {
             noise_sd_m: a.noise_sd_m,
             at_discs: a.at_discs,
             direction: a.direction,
+            max_force_n: a.max_force_n,
         }
     }
 }
@@ -117,6 +121,7 @@ pub fn check_options(o: &EstimateOptions) -> anyhow::Result<()> {
     // Checked for every model, as every flag is (Fourier ignores it, but 7 is a typo either way).
     crate::trial::check_alpha("`--alpha`", o.alpha)?;
     check_direction(o)?;
+    check_max_force(o)?;
     Ok(())
 }
 
@@ -134,6 +139,24 @@ fn check_direction(o: &EstimateOptions) -> anyhow::Result<()> {
     }
     if o.at_discs {
         anyhow::bail!("`--direction` and `--at-discs` do not combine: the disc fit has local force components");
+    }
+    Ok(())
+}
+
+/// `--max-force-n`: finite and > 0, with `--model dirac` and without `--at-discs`.
+fn check_max_force(o: &EstimateOptions) -> anyhow::Result<()> {
+    let Some(f) = o.max_force_n else { return Ok(()) };
+    if !(f.is_finite() && f > 0.0) {
+        anyhow::bail!("invalid `--max-force-n` = {f}: a bound on each force's magnitude must be finite and > 0 [N]");
+    }
+    if o.model != ModelArg::Dirac {
+        anyhow::bail!(
+            "`--max-force-n` bounds point forces: use it with `--model dirac` (not with the Fourier series or the \
+             model choice of `--model auto`)"
+        );
+    }
+    if o.at_discs {
+        anyhow::bail!("`--max-force-n` and `--at-discs` do not combine: the disc fit is not bounded");
     }
     Ok(())
 }
@@ -191,6 +214,9 @@ pub fn problem(
     }
     if let Some(d) = o.direction {
         estimator = estimator.direction(Vector3::from(d))?;
+    }
+    if let Some(f) = o.max_force_n {
+        estimator = estimator.max_force_n(f)?;
     }
     Ok(estimator.problem(observed)?)
 }

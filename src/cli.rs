@@ -291,6 +291,11 @@ pub struct EstimateArgs {
     /// instead of 3; each load's `along_n` is a. Needs `--model dirac`; not with `--at-discs`.
     #[arg(long, value_parser = parse_direction, allow_hyphen_values = true, value_name = "X,Y,Z")]
     pub direction: Option<[f64; 3]>,
+    /// Every point force's magnitude at most F [N] (> 0): a constraint of the fit (each step
+    /// projected onto |F_k| ≤ F); each load's `at_bound` says whether it sits on it (its σ then
+    /// from the free directions only). Needs `--model dirac`; not with `--at-discs`.
+    #[arg(long, value_name = "F")]
+    pub max_force_n: Option<f64>,
 }
 
 /// The options of `rodload track`.

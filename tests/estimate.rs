@@ -83,6 +83,7 @@ fn fit_problem(scenario: &Scenario, points: &[Vector3<f64>]) -> FitProblem {
         keep_out_m: 0.01,
         base_known: false,
         direction: None,
+        max_force_n: None,
     }
 }
 
@@ -504,6 +505,7 @@ fn fourier_recovers_a_smooth_distributed_load_and_the_registration() {
         keep_out_m: 0.0,
         base_known: false,
         direction: None,
+        max_force_n: None,
     };
     let fit = fourier::fit(&problem, &FourierWeights::NONE, order, &LmOptions::default()).unwrap();
     let got = fit.params.globals.rows(fit.layout.model().start, fit.layout.model_len()).into_owned();

@@ -107,10 +107,10 @@ fn hat_and_quaternion_rate_match_nalgebra() {
 
 fn random_layout(rng: &mut ChaCha8Rng) -> ParamLayout {
     let points = rng.random_range(2..200);
-    let model = if rng.random::<bool>() {
-        ModelKind::Dirac { forces: rng.random_range(0..8) }
-    } else {
-        ModelKind::Fourier { order: rng.random_range(0..41) }
+    let model = match rng.random_range(0..3) {
+        0 => ModelKind::Dirac { forces: rng.random_range(0..8) },
+        1 => ModelKind::Directed { forces: rng.random_range(0..8) },
+        _ => ModelKind::Fourier { order: rng.random_range(0..41) },
     };
     ParamLayout { points, model, base: BaseParams::of(rng.random::<bool>()) }
 }
@@ -125,6 +125,7 @@ fn layout_slices_partition_the_columns() {
         let named = match l.model {
             ModelKind::Dirac { .. } => vec![l.p0(), l.theta(), l.cx(), l.cy(), l.beta()],
             ModelKind::Fourier { .. } => vec![l.p0(), l.theta(), l.a(), l.b()],
+            ModelKind::Directed { .. } => vec![l.p0(), l.theta(), l.magnitude(), l.beta()],
         };
         let mut next = 0;
         for r in named.iter().filter(|r| !r.is_empty()) {
@@ -150,6 +151,15 @@ fn layout_slices_partition_the_columns() {
                 assert_eq!((l.a().len(), l.b().len(), l.order()), (2 * order + 2, 2 * order, order));
                 assert_eq!(l.model_len(), 4 * order + 2);
             }
+            ModelKind::Directed { forces } => {
+                assert_eq!((l.magnitude().len(), l.beta().len(), l.forces()), (forces, forces, forces));
+                assert_eq!((l.cx().len(), l.cy().len(), l.model_len()), (0, 0, 2 * forces));
+                // Force k's columns, by name: (a, β) = base + (k, N + k).
+                for k in 0..forces {
+                    assert_eq!(l.component_columns(k), (l.base_len() + k, None));
+                    assert_eq!(l.beta().start + k, l.base_len() + forces + k);
+                }
+            }
         }
         assert_eq!(l.free_alpha(), 1..l.points);
     }
@@ -169,6 +179,10 @@ fn tangent_columns_partition_and_fold() {
         assert_eq!((tilt.len(), wrench.len(), model.len()), (2, 6, l.model_len()), "{l:?}");
         if let ModelKind::Dirac { forces } = l.model {
             let all: Vec<usize> = (0..forces).flat_map(|k| tc.force(k)).collect();
+            assert_eq!(all, model.clone().collect::<Vec<_>>(), "{l:?}");
+        }
+        if let ModelKind::Directed { forces } = l.model {
+            let all: Vec<usize> = (0..forces).flat_map(|k| tc.directed(k)).collect();
             assert_eq!(all, model.clone().collect::<Vec<_>>(), "{l:?}");
         }
         let kept: Vec<usize> = tilt.chain(model).map(|c| tc.folded(c)).collect();

@@ -17,6 +17,10 @@ struct EstimatedLoadJson {
     /// only).
     #[serde(skip_serializing_if = "Option::is_none")]
     along_n: Option<f64>,
+    /// Whether |F| is at the bound `--max-force-n` (its magnitude held there; `--max-force-n`
+    /// only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    at_bound: Option<bool>,
 }
 
 #[derive(Serialize)]
@@ -383,6 +387,9 @@ struct EstimateJson<'a> {
     /// The prior on the loads' direction (`--direction`; absent without one).
     #[serde(skip_serializing_if = "Option::is_none")]
     direction: Option<DirectionJson>,
+    /// The bound on every force's magnitude \[N\] (`--max-force-n`; absent without one).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    max_force_n: Option<f64>,
 }
 
 /// `direction` of a point-force estimate's JSON: every force F = a d along the known unit
@@ -523,6 +530,7 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
                 magnitude_n: f.force_n.norm(),
                 local_force_n: arr(&f.local_n),
                 along_n: e.problem.direction.map(|d| f.force_n.dot(&d)),
+                at_bound: e.problem.max_force_n.map(|b| f.force_n.norm() >= b * (1.0 - 1e-9)),
             })
             .collect(),
         resultant: ForceJson { force_n: arr(&total), magnitude_n: total.norm() },
@@ -551,6 +559,7 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
         profile: e.profile.map(super::Profile::json),
         prior: e.discs.map(|choice| PriorJson { at_discs: true, search: "greedy, then coordinate re-choice", choice }),
         direction: e.problem.direction.map(|d| DirectionJson { unit: arr(&d), parameters_per_force: 2 }),
+        max_force_n: e.problem.max_force_n,
     };
     serde_json::to_string_pretty(&doc)
 }

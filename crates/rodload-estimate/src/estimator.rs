@@ -42,6 +42,7 @@ pub struct Estimator {
     keep_out_m: Option<f64>,
     options: LmOptions,
     direction: Option<Vector3<f64>>,
+    max_force_n: Option<f64>,
 }
 
 /// An estimate: the loads, the clamp's fitted pose and wrench, and how well the model explains
@@ -96,7 +97,14 @@ impl Estimator {
 
     /// From a whole setup (as the app builds it from a rod file).
     pub fn from_setup(setup: FitSetup) -> Self {
-        Self { setup, steps: Steps::Auto, keep_out_m: None, options: LmOptions::default(), direction: None }
+        Self {
+            setup,
+            steps: Steps::Auto,
+            keep_out_m: None,
+            options: LmOptions::default(),
+            direction: None,
+            max_force_n: None,
+        }
     }
 
     /// The clamp's nominal pose: position \[m\] and x-y-z Euler angles \[rad\].
@@ -159,6 +167,23 @@ impl Estimator {
         Ok(self)
     }
 
+    /// Every point force's magnitude at most `max_force_n` \[N\] (> 0): |F_k| ≤ F_max, a
+    /// constraint of the fit (each Levenberg–Marquardt step projected onto it,
+    /// [`FitProblem::project_forces`]); a force on the bound has its σ from the free
+    /// directions only. Point forces only ([`Model::Dirac`]).
+    pub fn max_force_n(mut self, max_force_n: f64) -> Result<Self, EstimateError> {
+        if !(max_force_n.is_finite() && max_force_n > 0.0) {
+            return Err(bad("max_force_n", max_force_n.to_string(), "must be finite and > 0 [N]"));
+        }
+        self.max_force_n = Some(max_force_n);
+        Ok(self)
+    }
+
+    /// Whether a magnitude bound is set ([`Estimator::max_force_n`]).
+    pub fn has_force_bound(&self) -> bool {
+        self.max_force_n.is_some()
+    }
+
     /// The known direction of the point forces (unit, world frame), if set.
     pub fn known_direction(&self) -> Option<Vector3<f64>> {
         self.direction
@@ -206,6 +231,7 @@ impl Estimator {
         let mut problem =
             FitProblem::new(self.setup.clone(), observed, self.fixed_steps(), self.keep_out_or_default_m());
         problem.direction = self.direction;
+        problem.max_force_n = self.max_force_n;
         problem.check_known_base()?;
         Ok(problem)
     }
@@ -245,6 +271,9 @@ impl Estimator {
 
     /// A known direction is a prior on point forces: refused with another model.
     pub fn check_direction(&self, model: &Model) -> Result<(), EstimateError> {
+        if let (Some(f), Model::Fourier(..) | Model::Auto { .. }) = (self.max_force_n, model) {
+            return Err(bad("max_force_n", f.to_string(), "a magnitude bound applies to point forces only"));
+        }
         match (self.direction, model) {
             (Some(d), Model::Fourier(..) | Model::Auto { .. }) => Err(bad(
                 "direction",

@@ -119,12 +119,12 @@ impl Outcome {
                 reason: "forces at discs are point forces: use them with the point-force model (--model dirac)".into(),
             });
         };
-        if problem.direction.is_some() {
+        if problem.direction.is_some() || problem.max_force_n.is_some() {
             return Err(EstimateError::BadOption {
-                name: "direction",
+                name: "direction or max_force_n",
                 value: "with forces at discs".into(),
-                reason: "a known load direction is a prior on sliding point forces; it does not combine with forces \
-                         at discs"
+                reason: "a known load direction and a magnitude bound are priors on sliding point forces; they do \
+                         not combine with forces at discs"
                     .into(),
             });
         }
@@ -271,11 +271,11 @@ pub fn estimate(
     opts: &LmOptions,
     peaks: usize,
 ) -> Result<Outcome, EstimateError> {
-    if problem.direction.is_some() && !matches!(request, Model::Dirac(_)) {
+    if (problem.direction.is_some() || problem.max_force_n.is_some()) && !matches!(request, Model::Dirac(_)) {
         return Err(EstimateError::BadOption {
-            name: "direction",
+            name: "direction or max_force_n",
             value: "with a Fourier or automatic model".into(),
-            reason: "a known load direction applies to point forces only (the Dirac model)".into(),
+            reason: "a known load direction or magnitude bound applies to point forces only (the Dirac model)".into(),
         });
     }
     match *request {

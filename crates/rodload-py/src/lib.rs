@@ -116,7 +116,7 @@ impl PyOptions {
     #[new]
     #[pyo3(signature = (model = "auto", terms = None, tol_m = None, alpha = 0.01, known_base = false,
         max_terms = 6, keep_out_m = None, steps = None, known_tip = false, roughness_tau = None,
-        sparsity = None, prune_z = None, probe = false, noise_sd_m = None, at_discs = false, direction = None))]
+        sparsity = None, prune_z = None, probe = false, noise_sd_m = None, at_discs = false, direction = None, max_force_n = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -136,6 +136,7 @@ impl PyOptions {
         noise_sd_m: Option<f64>,
         at_discs: bool,
         direction: Option<Vec<f64>>,
+        max_force_n: Option<f64>,
     ) -> PyResult<Self> {
         let model = model_arg(py, model)?;
         let direction = match direction.as_deref() {
@@ -167,6 +168,7 @@ impl PyOptions {
                 noise_sd_m,
                 at_discs,
                 direction,
+                max_force_n,
             },
         })
     }

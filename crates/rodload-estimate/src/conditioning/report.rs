@@ -30,8 +30,64 @@ pub fn resultant_bias_n(c: &Conditioning, ev: &Evaluation) -> Option<f64> {
 }
 
 /// Uncertainties of the sliding point forces (in layout order, not sorted); `sd` gives the
-/// 1-σ of a quantity from its gradient with respect to the globals.
+/// 1-σ of a quantity from its gradient with respect to the globals. A force at the magnitude
+/// bound (`--max-force-n`, [`FitProblem::at_force_bound`]) has its magnitude held there: every
+/// σ is then that of the free directions only ([`held_sd`]), its own magnitude's 0.
 pub fn dirac_loads(
+    sd: impl Fn(&DVector<f64>) -> f64,
+    problem: &FitProblem,
+    layout: &ParamLayout,
+    params: &FitParams,
+) -> Vec<LoadUncertainty> {
+    let g = &params.globals;
+    let held: Vec<DVector<f64>> = (0..layout.forces())
+        .filter(|&k| problem.at_force_bound(layout, g, k))
+        .map(|k| magnitude_gradient(layout, g, k))
+        .collect();
+    if held.is_empty() {
+        return free_dirac_loads(sd, problem, layout, params);
+    }
+    free_dirac_loads(|v| held_sd(&sd, v, &held), problem, layout, params)
+}
+
+/// The gradient of |F_k| = |c_k| (|a_k| for a directed force) with respect to the globals.
+fn magnitude_gradient(layout: &ParamLayout, g: &DVector<f64>, k: usize) -> DVector<f64> {
+    let (jx, jy) = layout.component_columns(k);
+    let (cx, cy) = layout.components(g, k);
+    let mag = cx.hypot(cy);
+    let mut gm = DVector::zeros(g.len());
+    if mag > 0.0 {
+        gm[jx] = cx / mag;
+        if let Some(jy) = jy {
+            gm[jy] = cy / mag;
+        }
+    }
+    gm
+}
+
+/// The 1-σ of a quantity with gradient `v` given the linear functions `held` (gradients u_j)
+/// fixed: the conditional variance
+///
+/// ```text
+/// var = vᵀΣv − bᵀ M⁻¹ b,   M_ij = u_iᵀ Σ u_j,   b_i = u_iᵀ Σ v
+/// ```
+/// of the fit's covariance Σ, each product from `sd` alone by polarisation
+/// (xᵀΣy = (sd(x + y)² − sd(x − y)²) / 4): the covariance of the fit with those directions
+/// held, to first order.
+pub fn held_sd(sd: &impl Fn(&DVector<f64>) -> f64, v: &DVector<f64>, held: &[DVector<f64>]) -> f64 {
+    let dot = |x: &DVector<f64>, y: &DVector<f64>| (sd(&(x + y)).powi(2) - sd(&(x - y)).powi(2)) / 4.0;
+    let n = held.len();
+    let m = nalgebra::DMatrix::from_fn(n, n, |i, j| dot(&held[i], &held[j]));
+    let b = DVector::from_fn(n, |i, _| dot(&held[i], v));
+    let reduced = match m.clone().cholesky() {
+        Some(c) => b.dot(&c.solve(&b)),
+        None => m.pseudo_inverse(1e-12).map_or(0.0, |p| b.dot(&(p * &b))),
+    };
+    (sd(v).powi(2) - reduced).max(0.0).sqrt()
+}
+
+/// [`dirac_loads`] with the σ of `sd` as given.
+fn free_dirac_loads(
     sd: impl Fn(&DVector<f64>) -> f64,
     problem: &FitProblem,
     layout: &ParamLayout,
@@ -41,20 +97,14 @@ pub fn dirac_loads(
     let g = &params.globals;
     (0..layout.forces())
         .map(|k| {
-            let ((jx, jy), jb) = (layout.component_columns(k), layout.beta().start + k);
+            let jb = layout.beta().start + k;
             let (s, dsig) = layout::sigma_of_beta(g[jb], problem.keep_out_m, l);
             let mut gs = DVector::zeros(g.len());
             gs[jb] = dsig;
             // |F| = |c| (|a| for a directed force: ∂|a|/∂a = sign a).
             let (cx, cy) = layout.components(g, k);
             let mag = cx.hypot(cy);
-            let mut gm = DVector::zeros(g.len());
-            if mag > 0.0 {
-                gm[jx] = cx / mag;
-                if let Some(jy) = jy {
-                    gm[jy] = cy / mag;
-                }
-            }
+            let gm = magnitude_gradient(layout, g, k);
             LoadUncertainty {
                 s_m: s,
                 s_sd_m: Some(sd(&gs)),

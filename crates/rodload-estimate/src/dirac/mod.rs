@@ -84,6 +84,10 @@ fn start_params(problem: &FitProblem, layout: &ParamLayout, forces: &[(f64, f64,
         }
         g[layout.beta().start + k] = layout::beta_of_sigma(s, problem.keep_out_m, l);
     }
+    // A start beyond the magnitude bound (`--max-force-n`) starts on it.
+    if let Some(feasible) = problem.project_forces(layout, &g) {
+        g = feasible;
+    }
     FitParams { globals: g, alpha: DVector::zeros(problem.observed.len()) }
 }
 

@@ -240,8 +240,9 @@ impl<P: LeastSquares> Driver<'_, P> {
         inner: Option<&P::Penalty>,
     ) -> Option<Proposal<P::Start>> {
         let src = st.held.as_ref().unwrap_or(&st.ev);
-        let jac = src.jacobian()?;
         let res = st.ev.residuals();
+        let held_active = self.fit.hold_active(&params.globals, src.jacobian()?, res);
+        let jac = held_active.as_ref().map_or(src.jacobian()?, |j| j);
         // A problem without offsets: every block held, its rate zero.
         let (mut no_rates, mut free) = (Vec::new(), self.fit.free_offsets());
         let rates = match src.rates() {
@@ -260,6 +261,9 @@ impl<P: LeastSquares> Driver<'_, P> {
         if let Some(model) = inner {
             let tolerance = HELD_MODEL_TOLERANCE * self.opts.cost_tolerance * cost;
             step = minimise_held_model(&damped, params, step, &mut st.factors, model, tolerance);
+        }
+        if let Some(feasible) = self.fit.project(&(&params.globals + &step.dg)) {
+            step.dg = feasible - &params.globals;
         }
         let jdg = jac * &step.dg;
         let linear: f64 =

@@ -188,6 +188,21 @@ pub trait LeastSquares {
     fn merged(&self, _params: &FitParams, _rss_m2: f64) -> bool {
         false
     }
+    /// The projection of the global parameters `g` onto their feasible set, if they are
+    /// constrained and `g` lies outside it (None: feasible, or no constraint; the fit's: each
+    /// point force's magnitude at most a bound). The solver projects every step's end point
+    /// g + δg and takes the projected step (a projected Levenberg–Marquardt step).
+    fn project(&self, _g: &DVector<f64>) -> Option<DVector<f64>> {
+        None
+    }
+    /// The Jacobian `jac` at `g` (residuals `res`) with the directions of the active
+    /// constraints held, if any: J (I − u uᵀ) for each unit direction u of a constraint that `g`
+    /// sits on and whose cost gradient points out of the feasible set (uᵀJᵀr < 0: moving
+    /// inwards would raise the cost), so that the damped step moves along the bound, not
+    /// against it (the active set of a projected Gauss–Newton step). None: nothing held.
+    fn hold_active(&self, _g: &DVector<f64>, _jac: &DMatrix<f64>, _res: &[Vector3<f64>]) -> Option<DMatrix<f64>> {
+        None
+    }
 }
 
 /// A rule that ends a solve early: the iterate `params` (its Σ|r_i|² `rss_m2`) has entered the

@@ -77,6 +77,9 @@ pub struct FitProblem {
     /// forces are F_k = a_k d ([`ModelKind::Directed`]), 2 unknowns each. None: the paper's
     /// local components (eq. 8).
     pub direction: Option<Vector3<f64>>,
+    /// A bound on every point force's magnitude, |F_k| ≤ F_max \[N\] (`--max-force-n`): a
+    /// constraint of the fit ([`FitProblem::project_forces`]). None: unbounded.
+    pub max_force_n: Option<f64>,
 }
 
 /// The current unknowns (the solver's: the globals named by [`ParamLayout`], p0, θx, θy, q,
@@ -98,7 +101,68 @@ impl FitProblem {
             keep_out_m,
             base_known: setup.base_known,
             direction: None,
+            max_force_n: None,
         }
+    }
+
+    /// `g` with every point force's components projected onto |F_k| ≤ F_max
+    /// ([`FitProblem::max_force_n`]): (c_x, c_y) scaled onto the disc of radius F_max, a directed
+    /// force's a clamped to [−F_max, F_max]; None when there is no bound or `g` satisfies it.
+    pub fn project_forces(&self, layout: &ParamLayout, g: &DVector<f64>) -> Option<DVector<f64>> {
+        let bound = self.max_force_n?;
+        let mut out: Option<DVector<f64>> = None;
+        for k in 0..layout.forces() {
+            let (c1, c2) = layout.components(g, k);
+            let magnitude = c1.hypot(c2);
+            if magnitude > bound {
+                let scale = bound / magnitude;
+                let (first, second) = layout.component_columns(k);
+                let p = out.get_or_insert_with(|| g.clone());
+                p[first] = c1 * scale;
+                if let Some(j) = second {
+                    p[j] = c2 * scale;
+                }
+            }
+        }
+        out
+    }
+
+    /// `jac` with the magnitude direction u of every force at its bound held, J ← J − (J u) uᵀ,
+    /// where the cost would rather grow the force (uᵀJᵀr < 0, `res` the residuals r): u is
+    /// (c_x, c_y)/|c| on its two columns, sign(a) on a directed force's. None: nothing held.
+    pub fn hold_bound_forces(
+        &self,
+        layout: &ParamLayout,
+        g: &DVector<f64>,
+        jac: &nalgebra::DMatrix<f64>,
+        res: &[Vector3<f64>],
+    ) -> Option<nalgebra::DMatrix<f64>> {
+        self.max_force_n?;
+        let mut out: Option<nalgebra::DMatrix<f64>> = None;
+        for k in (0..layout.forces()).filter(|&k| self.at_force_bound(layout, g, k)) {
+            let (c1, c2) = layout.components(g, k);
+            let mag = c1.hypot(c2);
+            let (first, second) = layout.component_columns(k);
+            let cols: Vec<(usize, f64)> =
+                std::iter::once((first, c1 / mag)).chain(second.map(|j| (j, c2 / mag))).collect();
+            let j = out.as_ref().unwrap_or(jac);
+            let ju = cols.iter().fold(DVector::zeros(j.nrows()), |acc, &(c, w)| acc + j.column(c) * w);
+            let outward: f64 = res.iter().enumerate().map(|(i, r)| r.dot(&ju.fixed_rows::<3>(3 * i))).sum();
+            if outward < 0.0 {
+                let m = out.get_or_insert_with(|| jac.clone());
+                for &(c, w) in &cols {
+                    let mut col = m.column_mut(c);
+                    col.axpy(-w, &ju, 1.0);
+                }
+            }
+        }
+        out
+    }
+
+    /// Whether point force k of `g` is at the bound F_max (to 1e-9 of it).
+    pub fn at_force_bound(&self, layout: &ParamLayout, g: &DVector<f64>, k: usize) -> bool {
+        let (c1, c2) = layout.components(g, k);
+        self.max_force_n.is_some_and(|b| c1.hypot(c2) >= b * (1.0 - 1e-9))
     }
 
     /// The unknowns of one point force: 3 (c_x, c_y, σ), or 2 (a, σ) along a known direction.

@@ -8,7 +8,7 @@
 //! z + (∂z/∂g) δg, with the linearisation's ∂c/∂z for Newton's first step (saves a tangent
 //! integration). The Fourier penalties are the solver's penalty rows.
 
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector, Vector3};
 
 use super::layout::ParamLayout;
 use super::problem::{Evaluation, EvaluationKind, FitProblem, FourierWeights, PenaltyModel};
@@ -118,6 +118,14 @@ impl LeastSquares for Fit<'_> {
 
     fn merged(&self, params: &FitParams, rss_m2: f64) -> bool {
         self.merge.is_some_and(|m| m.merged(params, rss_m2))
+    }
+
+    fn project(&self, g: &DVector<f64>) -> Option<DVector<f64>> {
+        self.problem.project_forces(self.layout, g)
+    }
+
+    fn hold_active(&self, g: &DVector<f64>, jac: &DMatrix<f64>, res: &[Vector3<f64>]) -> Option<DMatrix<f64>> {
+        self.problem.hold_bound_forces(self.layout, g, jac, res)
     }
 }
 

@@ -189,6 +189,9 @@ impl Tracker {
             let v = format!("{}, {}, {}", d.x, d.y, d.z);
             return Err(super::estimator::bad("direction", v, "the tracker fits forces in the local frame only"));
         }
+        if estimator.has_force_bound() {
+            return Err(super::estimator::bad("max_force_n", "set".into(), "the tracker's forces are not bounded"));
+        }
         Ok(Self { estimator, model, options, held: None, filter: None, frames: 0 })
     }
 

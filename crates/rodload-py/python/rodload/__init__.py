@@ -166,6 +166,7 @@ def _options(
     noise_sd_m: Optional[float] = None,
     at_discs: bool = False,
     direction: Optional[Sequence[float]] = None,
+    max_force_n: Optional[float] = None,
 ) -> _native.Options:
     _count("max_terms", max_terms)
     # None or "auto": the estimate chooses its own step count (the CLI's `--steps auto`).
@@ -190,6 +191,7 @@ def _options(
         noise_sd_m=_maybe_float("noise_sd_m", noise_sd_m),
         at_discs=bool(at_discs),
         direction=_direction(direction),
+        max_force_n=_maybe_float("max_force_n", max_force_n),
     )
 
 
@@ -431,6 +433,7 @@ def estimate(
     noise_sd_m: Optional[float] = None,
     at_discs: bool = False,
     direction: Optional[Sequence[float]] = None,
+    max_force_n: Optional[float] = None,
 ) -> Estimate:
     """Estimate the loads along the rod from its observed shape (``rodload estimate``).
 
@@ -463,6 +466,8 @@ def estimate(
         direction: point forces (``model="dirac"``): every force along this known world
             direction ``[x, y, z]`` (normalised), F = a d with a signed a (``--direction``; each
             load's ``along_n``, the JSON's ``direction``).
+        max_force_n: point forces (``model="dirac"``): every force's magnitude at most this
+            [N] (> 0), a constraint of the fit (``--max-force-n``; each load's ``at_bound``).
 
     Returns:
         An :class:`Estimate`; ``converged`` is False (and the CLI would exit 1) when the
@@ -484,7 +489,7 @@ def estimate(
     """
     options = _options(
         model, terms, alpha, known_base, tol_m, max_terms, keep_out_m, steps, known_tip,
-        roughness_tau, sparsity, prune_z, probe, noise_sd_m, at_discs, direction,
+        roughness_tau, sparsity, prune_z, probe, noise_sd_m, at_discs, direction, max_force_n,
     )
     text, lean, notes, library_s = _native.estimate(_points(points), as_scenario(rod), options, _arc(s_m))
     return Estimate(text, notes, library_s, lean)
@@ -511,6 +516,7 @@ def estimate_many(
     noise_sd_m: Optional[float] = None,
     at_discs: bool = False,
     direction: Optional[Sequence[float]] = None,
+    max_force_n: Optional[float] = None,
 ) -> List[Estimate]:
     """:func:`estimate` of many shapes of one rod, on every core (Rust threads, rayon).
 
@@ -528,7 +534,7 @@ def estimate_many(
     """
     options = _options(
         model, terms, alpha, known_base, tol_m, max_terms, keep_out_m, steps, known_tip,
-        roughness_tau, sparsity, prune_z, probe, noise_sd_m, at_discs, direction,
+        roughness_tau, sparsity, prune_z, probe, noise_sd_m, at_discs, direction, max_force_n,
     )
     arrays = [_points(p, f"points[{i}]") for i, p in enumerate(points)]
     arcs = None if s_m is None else [_arc(a) for a in s_m]

@@ -44,6 +44,7 @@ class Options:
         noise_sd_m: Optional[float] = None,
         at_discs: bool = False,
         direction: Optional[Sequence[float]] = None,
+        max_force_n: Optional[float] = None,
     ) -> Options: ...
 
 @final
