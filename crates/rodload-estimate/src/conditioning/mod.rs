@@ -66,6 +66,7 @@ use super::problem::{Evaluation, FitParams, FitProblem, FourierWeights};
 
 pub use self::covariance::Covariance;
 
+pub use self::report::held_sd;
 pub use self::report::{
     FitUncertainty, SdOf, dirac_loads, fourier_peaks, fourier_peaks_biased, resultant_bias_n, resultant_sd_n,
 };
