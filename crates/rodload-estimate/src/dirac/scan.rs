@@ -255,9 +255,11 @@ fn linear_scan_with_basis(
     // Columns always in the model: p0, θ and every component of the existing forces.
     let mut base_cols: Vec<usize> = (0..layout.base_len()).collect();
     for k in 0..n_prev {
+        // (c_x, c_y, β), or (a, β): the order of the basis's QR.
         let (first, second) = layout.component_columns(k);
-        base_cols.extend([first, layout.beta().start + k]);
+        base_cols.push(first);
         base_cols.extend(second);
+        base_cols.push(layout.beta().start + k);
     }
     let b = DMatrix::from_fn(3 * np, base_cols.len(), |i, j| jp[(i, base_cols[j])]);
     let qb = b.qr().q();
