@@ -218,3 +218,120 @@ fn bad_directions_and_combinations_are_refused() {
     let out = rodload().args(["track", "--direction", "0,0,-1"]).output().expect("runs");
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--direction"));
 }
+
+/// The true loads of `gt` (point loads, not the discs'), by arc length: (σ \[m\], F \[N\]).
+fn true_forces(gt: &truth::GroundTruth) -> Vec<(f64, Vector3<f64>)> {
+    gt.loads.point_loads().iter().map(|p| (p.s_m, p.force_n)).collect()
+}
+
+/// The fewest of `n` draws that a 2σ interval (coverage 95.45 %) may cover before the binomial
+/// tail P(X < k) exceeds `alpha` (a false alarm of the coverage test at rate `alpha`).
+fn binomial_floor(n: usize, alpha: f64) -> usize {
+    let p: f64 = 0.9545;
+    let ln_choose = |k: usize| (1..=k).map(|i| ((n + 1 - i) as f64 / i as f64).ln()).sum::<f64>();
+    let pmf = |k: usize| (ln_choose(k) + k as f64 * p.ln() + (n - k) as f64 * (1.0 - p).ln()).exp();
+    let mut tail = 0.0;
+    for k in 0..=n {
+        if tail + pmf(k) > alpha {
+            return k;
+        }
+        tail += pmf(k);
+    }
+    n
+}
+
+/// Over 30 seeds of `one_straight` (0.15 N along +y at 0.17 m, its axial part included) at 1 mm,
+/// the noise estimated, one force: along the true direction (0, 1, 0) the median error of the
+/// force against the true full force is no larger than the sliding force's (whose model has no
+/// axial part), and the 2σ interval of its magnitude covers the true |F| on at least the
+/// binomial floor of 30 draws at a false-alarm rate of 1e-3 (the location's median error is
+/// printed, not asserted: 5.0 mm both here, with the fit's 100 steps).
+#[test]
+fn along_the_true_direction_the_force_is_no_worse_than_sliding() {
+    let sc = tendon("one_straight", 1e-3);
+    let gt = truth::solve(&sc).expect("solves");
+    let (s_true, f_true) = true_forces(&gt)[0];
+    let opts = LmOptions::default();
+    let (mut err, mut loc, mut covered) = ([Vec::new(), Vec::new()], [Vec::new(), Vec::new()], 0);
+    for seed in 1..=30 {
+        for (i, d) in [None, Some(Vector3::y())].into_iter().enumerate() {
+            let p = problem(&sc, &gt, seed, d);
+            let e = dirac(&p, DiracCount::Fixed(1), &opts).expect("fits");
+            let f = &e.seq.fit.forces[0];
+            err[i].push((f.force_n - f_true).norm());
+            loc[i].push((f.s_m - s_true).abs());
+            if i == 1 {
+                let u = &e.uncertainty.as_ref().expect("σ").loads[0];
+                covered += usize::from((u.magnitude_n - f_true.norm()).abs() <= 2.0 * u.magnitude_sd_n);
+            }
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        0.5 * (v[v.len() / 2 - 1] + v[v.len() / 2])
+    };
+    let (e_slide, e_dir) = (median(&mut err[0]), median(&mut err[1]));
+    let (l_slide, l_dir) = (median(&mut loc[0]), median(&mut loc[1]));
+    let floor = binomial_floor(30, 1e-3);
+    eprintln!(
+        "|F − F_true| median: sliding {:.1} mN, directed {:.1} mN; location median: sliding {:.1} mm, directed \
+         {:.1} mm; 2σ coverage of |F| {covered}/30 (floor {floor})",
+        1e3 * e_slide,
+        1e3 * e_dir,
+        1e3 * l_slide,
+        1e3 * l_dir
+    );
+    assert!(e_dir <= e_slide, "{e_dir} > {e_slide}");
+    assert!(covered >= floor, "{covered} < {floor}");
+}
+
+/// Over 30 seeds of the two hung weights at 1 mm (the noise estimated, the count by the F-test:
+/// 11 points resolve one force, rarely two), the directed fit's resultant ΣF̂ is no farther from
+/// the true 0.15 N (straight down, full vectors) than the sliding fit's, in the median.
+#[test]
+fn hung_weights_resultant_is_no_worse_along_the_true_direction() {
+    let sc = tendon("slack_two_weights", 1e-3);
+    let gt = truth::solve(&sc).expect("solves");
+    let total: Vector3<f64> = true_forces(&gt).iter().map(|f| f.1).sum();
+    let opts = LmOptions::default();
+    let mut err = [Vec::new(), Vec::new()];
+    for seed in 1..=30 {
+        for (i, d) in [None, Some(-Vector3::z())].into_iter().enumerate() {
+            let p = problem(&sc, &gt, seed, d);
+            let e = dirac(&p, DiracCount::DEFAULT, &opts).expect("fits");
+            let sum: Vector3<f64> = e.seq.fit.forces.iter().map(|f| f.force_n).sum();
+            err[i].push((sum - total).norm());
+        }
+    }
+    for v in &mut err {
+        v.sort_by(f64::total_cmp);
+    }
+    let (slide, dir) = (err[0][14] + err[0][15], err[1][14] + err[1][15]);
+    eprintln!("|ΣF − ΣF_true| median: sliding {:.1} mN, directed {:.1} mN", 500.0 * slide, 500.0 * dir);
+    assert!(dir <= slide, "{dir} > {slide}");
+}
+
+/// A false direction (0, 0, −1 for `one_straight`'s force along +y) cannot explain the shape:
+/// over 10 seeds at 1 mm, one force, its RMS is more than twice the sliding fit's on every
+/// seed. (The fit runs to large forces near the clamp and slowly; the bound `max_force_n` =
+/// 1 N keeps it quick.)
+#[test]
+fn a_false_direction_raises_the_shape_error() {
+    let sc = tendon("one_straight", 1e-3);
+    let gt = truth::solve(&sc).expect("solves");
+    let opts = LmOptions::default();
+    let mut flagged = 0;
+    for seed in 1..=10 {
+        let rms_of = |d: Option<Vector3<f64>>| {
+            let mut p = problem(&sc, &gt, seed, d);
+            p.max_force_n = d.map(|_| 1.0);
+            let e = dirac(&p, DiracCount::Fixed(1), &opts).expect("fits");
+            (e.seq.fit.rms_m(), e.adequacy.consistent)
+        };
+        let ((slide, _), (wrong, consistent)) = (rms_of(None), rms_of(Some(-Vector3::z())));
+        flagged += usize::from(!consistent);
+        eprintln!("seed {seed}: RMS sliding {:.2} mm, false direction {:.2} mm", 1e3 * slide, 1e3 * wrong);
+        assert!(wrong > 2.0 * slide, "seed {seed}: {wrong} against {slide}");
+    }
+    eprintln!("the adequacy test flagged {flagged} of 10 false-direction fits");
+}
