@@ -147,3 +147,29 @@ def test_estimate_with_known_noise_equals_cli_json(cli: pathlib.Path, tmp_path: 
     assert frame.noise_rms_m == pytest.approx(1e-3 * np.sqrt(2), rel=1e-12)
     with pytest.raises(rodload.InputError, match="millimetres"):
         rodload.estimate(points, rod, model="dirac", noise_sd_m=1.0)
+
+
+def test_estimate_with_direction_and_bound_equals_cli_json(cli: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    """Two hung weights' 11 points with the load direction known and the magnitude bounded
+    (`--direction 0,0,-1 --max-force-n 0.06`, issue 28): the same JSON as the CLI, each load
+    along -z with its `along_n`, `at_bound` where |F| reached the bound; a direction with two
+    components and a bound of 0 are refused."""
+    rod = ROOT / "scenarios" / "tendon" / "slack_two_weights.toml"
+    points = rodload.simulate(rod).points_m
+    csv = tmp_path / "points.csv"
+    write_points_csv(csv, points)
+    out = tmp_path / "estimate.json"
+    args = ["estimate", "--rod", str(rod), "--points", str(csv), "--out", str(out), "--quiet", "--model", "dirac"]
+    r = run_cli(cli, [*args, "--direction", "0,0,-2", "--max-force-n", "0.06"])
+    assert r.returncode in (0, 1), r.stderr
+    expected = json.loads(out.read_text())
+    got = rodload.estimate(points, rod, model="dirac", direction=[0, 0, -2], max_force_n=0.06).to_dict()
+    assert strip_elapsed(expected) == strip_elapsed(got)
+    assert got["direction"]["unit"] == [0.0, 0.0, -1.0] and got["max_force_n"] == 0.06
+    for load in got["loads"]:
+        assert load["force_n"][:2] == [0.0, 0.0] and load["along_n"] == pytest.approx(-load["force_n"][2])
+        assert load["at_bound"] == (abs(load["along_n"]) >= 0.06 * (1 - 1e-9))
+    with pytest.raises(rodload.InputError, match="direction"):
+        rodload.estimate(points, rod, model="dirac", direction=[0, 1])
+    with pytest.raises(rodload.InputError, match="max-force-n"):
+        rodload.estimate(points, rod, model="dirac", max_force_n=0.0)
