@@ -27,6 +27,8 @@ fn problem(file: &str) -> FitProblem {
         keep_out_m: 0.05 * l,
         base_known: false,
         fit_tension: false,
+        direction: None,
+        max_force_n: None,
     }
 }
 

@@ -78,7 +78,7 @@ fn kappa_column_error(with_points: bool, kappa: f64) -> (f64, f64) {
             .expect("tendons")
     };
     let loads = loads_at(kappa);
-    let mut columns = vec![PointColumns { sigma: Some(6), force: [Some(7), Some(8), Some(9)] }];
+    let mut columns = vec![PointColumns { sigma: Some(6), force: [Some(7), Some(8), Some(9)], along: None }];
     columns.resize(loads.point_loads().len(), PointColumns::default());
     let mut ode = RodOde::new(&rod, &loads);
     ode.point_columns = &columns;
@@ -334,17 +334,38 @@ fn fit_tension_refused_where_it_cannot_apply() {
 /// are 2e-5–2e-4 off for every column but p0's: the shooting's tolerance over h).
 #[test]
 fn fit_jacobian_column_matches_central_differences() {
+    jacobian_against_central_differences(None);
+}
+
+/// The same with the force along a known direction (`--direction`, a directed force's columns
+/// a and σ): every column, the φ column's included, within 1e-5 of central differences.
+#[test]
+fn fit_jacobian_with_a_known_direction_matches_central_differences() {
+    let worst = jacobian_against_central_differences(Some(nalgebra::Vector3::new(0.0, 1.0, 0.0)));
+    assert!(worst < 1e-5, "{worst:e}");
+}
+
+/// The check of [`fit_jacobian_column_matches_central_differences`] (the φ column asserted),
+/// the force sliding or along `direction`; returns the worst relative error of the other columns.
+fn jacobian_against_central_differences(direction: Option<nalgebra::Vector3<f64>>) -> f64 {
     let sc = scenario("tendon/one_straight.toml");
     let gt = truth::solve(&sc).expect("solves");
     let obs = truth::observe(&sc, &gt, &sc.observation).expect("observes");
     let l = sc.rod.length_m;
-    let est = Estimator::from_setup(told(&sc, 0.8)).fit_tension(true);
+    let mut est = Estimator::from_setup(told(&sc, 0.8)).fit_tension(true);
+    if let Some(d) = direction {
+        est = est.direction(d).expect("a direction");
+    }
     let problem = est.problem(ObservedPoints::new(obs.points_m.clone(), l, "t").expect("points")).expect("ok");
     let lay = problem.layout(layout::ModelKind::Dirac { forces: 1 });
     let mut g = nalgebra::DVector::zeros(lay.globals_len());
     problem.set_base_start(&lay, &mut g);
-    g[lay.cx().start] = 0.03;
-    g[lay.cy().start] = 0.12;
+    if lay.directed() {
+        g[lay.magnitude().start] = 0.12;
+    } else {
+        g[lay.cx().start] = 0.03;
+        g[lay.cy().start] = 0.12;
+    }
     g[lay.beta().start] = layout::beta_of_sigma(0.17, problem.keep_out_m, l);
     let jt = lay.tension_scale().expect("fitted");
     g[jt] = 0.2;
@@ -381,4 +402,5 @@ fn fit_jacobian_column_matches_central_differences() {
         }
     }
     eprintln!("worst other column: {worst_other:.2e}");
+    worst_other
 }

@@ -82,7 +82,7 @@ const SAMPLES: usize = 401;
 /// to the highest order the observed points support ([`crate::estimate::layout::max_fourier_order`];
 /// 0 when they support none, which the fit refuses with its reason).
 pub fn default_order(problem: &FitProblem) -> usize {
-    default_order_for(problem.observed.len(), crate::estimate::layout::BaseParams::of(problem.base_known).len())
+    default_order_for(problem.observed.len(), problem.fixed_unknowns())
 }
 
 /// [`default_order`] for `points` observed points and `base_len` base parameters.
@@ -105,7 +105,7 @@ pub fn fit(
 /// The layout of order `order` and the start of a fit: zero load, the nominal base pose.
 pub(crate) fn start(problem: &FitProblem, order: usize) -> Result<(ParamLayout, FitParams), EstimateError> {
     let np = problem.observed.len();
-    let base = problem.layout(ModelKind::Fourier { order: 1 }).base_len();
+    let base = problem.fixed_unknowns();
     let max = crate::estimate::layout::max_fourier_order(np, base);
     let bad = |reason: String| EstimateError::BadOption { name: "terms", value: order.to_string(), reason };
     if max == 0 {

@@ -76,6 +76,13 @@ pub struct FitProblem {
     /// `--fit-tension`: a common scale κ of the tendons' tensions is fitted (T13; the known
     /// tendons' `tension_n` are then the command). Off by default ([`FitProblem::new`]).
     pub fit_tension: bool,
+    /// A known direction of every point force (world frame, unit; `--direction`): the point
+    /// forces are F_k = a_k d ([`ModelKind::Directed`]), 2 unknowns each. None: the paper's
+    /// local components (eq. 8).
+    pub direction: Option<Vector3<f64>>,
+    /// A bound on every point force's magnitude, |F_k| ≤ F_max \[N\] (`--max-force-n`): a
+    /// constraint of the fit ([`FitProblem::project_forces`]). None: unbounded.
+    pub max_force_n: Option<f64>,
 }
 
 /// The current unknowns (the solver's: the globals named by [`ParamLayout`], p0, θx, θy, q,
@@ -97,7 +104,74 @@ impl FitProblem {
             keep_out_m,
             base_known: setup.base_known,
             fit_tension: false,
+            direction: None,
+            max_force_n: None,
         }
+    }
+
+    /// `g` with every point force's components projected onto |F_k| ≤ F_max
+    /// ([`FitProblem::max_force_n`]): (c_x, c_y) scaled onto the disc of radius F_max, a directed
+    /// force's a clamped to [−F_max, F_max]; None when there is no bound or `g` satisfies it.
+    pub fn project_forces(&self, layout: &ParamLayout, g: &DVector<f64>) -> Option<DVector<f64>> {
+        let bound = self.max_force_n?;
+        let mut out: Option<DVector<f64>> = None;
+        for k in 0..layout.forces() {
+            let (c1, c2) = layout.components(g, k);
+            let magnitude = c1.hypot(c2);
+            if magnitude > bound {
+                let scale = bound / magnitude;
+                let (first, second) = layout.component_columns(k);
+                let p = out.get_or_insert_with(|| g.clone());
+                p[first] = c1 * scale;
+                if let Some(j) = second {
+                    p[j] = c2 * scale;
+                }
+            }
+        }
+        out
+    }
+
+    /// `jac` with the magnitude direction u of every force at its bound held, J ← J − (J u) uᵀ,
+    /// where the cost would rather grow the force (uᵀJᵀr < 0, `res` the residuals r): u is
+    /// (c_x, c_y)/|c| on its two columns, sign(a) on a directed force's. None: nothing held.
+    pub fn hold_bound_forces(
+        &self,
+        layout: &ParamLayout,
+        g: &DVector<f64>,
+        jac: &nalgebra::DMatrix<f64>,
+        res: &[Vector3<f64>],
+    ) -> Option<nalgebra::DMatrix<f64>> {
+        self.max_force_n?;
+        let mut out: Option<nalgebra::DMatrix<f64>> = None;
+        for k in (0..layout.forces()).filter(|&k| self.at_force_bound(layout, g, k)) {
+            let (c1, c2) = layout.components(g, k);
+            let mag = c1.hypot(c2);
+            let (first, second) = layout.component_columns(k);
+            let cols: Vec<(usize, f64)> =
+                std::iter::once((first, c1 / mag)).chain(second.map(|j| (j, c2 / mag))).collect();
+            let j = out.as_ref().unwrap_or(jac);
+            let ju = cols.iter().fold(DVector::zeros(j.nrows()), |acc, &(c, w)| acc + j.column(c) * w);
+            let outward: f64 = res.iter().enumerate().map(|(i, r)| r.dot(&ju.fixed_rows::<3>(3 * i))).sum();
+            if outward < 0.0 {
+                let m = out.get_or_insert_with(|| jac.clone());
+                for &(c, w) in &cols {
+                    let mut col = m.column_mut(c);
+                    col.axpy(-w, &ju, 1.0);
+                }
+            }
+        }
+        out
+    }
+
+    /// Whether point force k of `g` is at the bound F_max (to 1e-9 of it).
+    pub fn at_force_bound(&self, layout: &ParamLayout, g: &DVector<f64>, k: usize) -> bool {
+        let (c1, c2) = layout.components(g, k);
+        self.max_force_n.is_some_and(|b| c1.hypot(c2) >= b * (1.0 - 1e-9))
+    }
+
+    /// The unknowns of one point force: 3 (c_x, c_y, σ), or 2 (a, σ) along a known direction.
+    pub fn params_per_force(&self) -> usize {
+        if self.direction.is_some() { 2 } else { 3 }
     }
 
     /// The box of the arc-length offsets at `params`: each point within half a spacing of its
@@ -108,8 +182,14 @@ impl FitProblem {
         crate::least_squares::OffsetBox::new(self.observed.nominal_s_m(l), h, (0.0, l), &params.alpha)
     }
 
-    /// The parameter layout of `model` for this problem (base fitted unless known).
+    /// The parameter layout of `model` for this problem (base fitted unless known). With a
+    /// known direction ([`FitProblem::direction`]) the point forces of `ModelKind::Dirac` are
+    /// directed ([`ModelKind::Directed`]).
     pub fn layout(&self, model: ModelKind) -> ParamLayout {
+        let model = match (model, self.direction) {
+            (ModelKind::Dirac { forces }, Some(_)) => ModelKind::Directed { forces },
+            (m, _) => m,
+        };
         ParamLayout {
             points: self.observed.len(),
             model,
@@ -217,6 +297,13 @@ impl FitProblem {
         self.base_pose(layout, g).initial_state_of(&crate::rod::BaseWrench::from_z(z))
     }
 
+    /// The unknowns besides the load model's: the base pose's (5, or 0 when known) and the
+    /// tension scale φ with `--fit-tension`. What the points' budget of unknowns
+    /// ([`layout::max_forces`], [`layout::max_fourier_order`]) leaves the loads is counted after them.
+    pub fn fixed_unknowns(&self) -> usize {
+        layout::BaseParams::of(self.base_known).len() + usize::from(self.fit_tension)
+    }
+
     /// The tension scale κ = e^φ of the parameters (T13): 1 unless fitted.
     pub fn tension_scale(&self, layout: &ParamLayout, g: &DVector<f64>) -> f64 {
         layout.tension_scale().map_or(1.0, |j| g[j].exp())
@@ -235,19 +322,20 @@ impl FitProblem {
         tendons
     }
 
-    /// The model's point forces (local frame, the paper's eq. 8) plus the known loads.
+    /// The model's point forces (local frame, the paper's eq. 8; or a_k d in the world frame
+    /// along a known direction) plus the known loads.
     pub fn loads(&self, layout: &ParamLayout, g: &DVector<f64>) -> Result<LoadSet, SolveError> {
         let l = self.rod.length_m;
         let forces = layout.forces();
         let mut points = self.known.point_loads().to_vec();
         for k in 0..forces {
             let (sigma, _) = layout::sigma_of_beta(g[layout.beta().start + k], self.keep_out_m, l);
-            points.push(PointLoad {
-                s_m: sigma,
-                force_n: Vector3::new(g[layout.cx().start + k], g[layout.cy().start + k], 0.0),
-                moment_nm: Vector3::zeros(),
-                frame: Frame::Local,
-            });
+            let (c1, c2) = layout.components(g, k);
+            let (force_n, frame) = match (layout.directed(), self.direction) {
+                (true, Some(d)) => (c1 * d, Frame::Global),
+                _ => (Vector3::new(c1, c2, 0.0), Frame::Local),
+            };
+            points.push(PointLoad { s_m: sigma, force_n, moment_nm: Vector3::zeros(), frame });
         }
         let loads = LoadSet::new(l, points, self.known.distributed_loads().to_vec(), *self.known.tip())?
             .with_tendons(l, self.tendons(layout, g))?;
@@ -257,7 +345,7 @@ impl FitProblem {
                 length_m: l,
                 coefficients: g.rows(layout.model().start, layout.model_len()).iter().copied().collect(),
             })?,
-            ModelKind::Dirac { .. } => loads,
+            ModelKind::Dirac { .. } | ModelKind::Directed { .. } => loads,
         })
     }
 }
