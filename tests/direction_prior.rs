@@ -8,6 +8,8 @@ use std::path::Path;
 use std::process::Command;
 
 use nalgebra::{Const, DVector, Dyn, OMatrix, Vector3};
+#[path = "support/tendon_robot.rs"]
+mod tendon_robot;
 use rodload::math::so3;
 use rodload::rod::equations::{PointColumns, RodOde};
 use rodload::rod::integrate::{self, DynTangent};
@@ -51,22 +53,6 @@ fn tip_state(ode: &RodOde, y0: &state::Y) -> state::Y {
     y
 }
 
-/// (y₊ − y₋) / 2h in tangent coordinates (δR = R hat(δθ), R the tip's rotation of `y_at`).
-fn central(a: &state::Y, b: &state::Y, y_at: &state::Y, h: f64) -> nalgebra::SVector<f64, TDIM> {
-    let (ra, rb) = (so3::quat_to_matrix(&state::q(a)), so3::quat_to_matrix(&state::q(b)));
-    let w = so3::quat_to_matrix(&state::q(y_at)).transpose() * (ra - rb) / (2.0 * h);
-    let dth = Vector3::new(w[(2, 1)] - w[(1, 2)], w[(0, 2)] - w[(2, 0)], w[(1, 0)] - w[(0, 1)]) / 2.0;
-    let mut out = nalgebra::SVector::<f64, TDIM>::zeros();
-    state::set_tangent_blocks(
-        &mut out,
-        &((state::p(a) - state::p(b)) / (2.0 * h)),
-        &dth,
-        &((state::n(a) - state::n(b)) / (2.0 * h)),
-        &((state::m(a) - state::m(b)) / (2.0 * h)),
-    );
-    out
-}
-
 /// The rod-level columns of a directed force F = a d (world frame, with an axial part at σ):
 /// ∂y(L)/∂a (the jump δn = −d δa) and ∂y(L)/∂σ (y'(σ⁻) − y'(σ⁺) across the jump), integrated
 /// with the state, against central differences of the tip state, under gravity and a second,
@@ -104,8 +90,12 @@ fn directed_force_columns_match_central_differences() {
                 .iter()
                 .enumerate()
         {
-            let fd =
-                central(&tip_state(&RodOde::new(&rod, plus), &y0), &tip_state(&RodOde::new(&rod, minus), &y0), &t.y, h);
+            let fd = tendon_robot::state_difference(
+                &tip_state(&RodOde::new(&rod, plus), &y0),
+                &tip_state(&RodOde::new(&rod, minus), &y0),
+                &so3::quat_to_matrix(&state::q(&t.y)),
+                h,
+            );
             let exact = t.d.column(j).into_owned();
             let rel = (fd - exact).norm() / exact.norm();
             eprintln!("d = {d:?}: column {} relative error {rel:.2e}", ["σ", "a"][j]);

@@ -34,23 +34,6 @@ fn tip_state(ode: &RodOde, y0: &state::Y) -> state::Y {
     y
 }
 
-/// The central difference of the tip state between two integrations, in tangent coordinates
-/// (δR = R hat(δθ) at `r_tip`).
-fn tip_difference(a: &state::Y, b: &state::Y, r_tip: &nalgebra::Matrix3<f64>, h: f64) -> nalgebra::SVector<f64, TDIM> {
-    let mut out = nalgebra::SVector::<f64, TDIM>::zeros();
-    let (ra, rb) = (so3::quat_to_matrix(&state::q(a)), so3::quat_to_matrix(&state::q(b)));
-    let w = r_tip.transpose() * (ra - rb) / (2.0 * h);
-    let dth = Vector3::new(w[(2, 1)] - w[(1, 2)], w[(0, 2)] - w[(2, 0)], w[(1, 0)] - w[(0, 1)]) / 2.0;
-    state::set_tangent_blocks(
-        &mut out,
-        &((state::p(a) - state::p(b)) / (2.0 * h)),
-        &dth,
-        &((state::n(a) - state::n(b)) / (2.0 * h)),
-        &((state::m(a) - state::m(b)) / (2.0 * h)),
-    );
-    out
-}
-
 /// The φ = ln κ column of the many-column tangent (the fit's: wrench, a sliding point load's σ
 /// and force, κ) against central differences of the tip state in φ, with and without point
 /// loads (kinks, T7) and the termination at 0.6 L (T4). Returns the relative error of the κ
@@ -93,8 +76,12 @@ fn kappa_column_error(with_points: bool, kappa: f64) -> (f64, f64) {
     let r_tip = so3::quat_to_matrix(&state::q(&t.y));
     let h: f64 = 1e-6;
     let (lp, lm) = (loads_at(kappa * h.exp()), loads_at(kappa * (-h).exp()));
-    let fd =
-        tip_difference(&tip_state(&RodOde::new(&rod, &lp), &y0), &tip_state(&RodOde::new(&rod, &lm), &y0), &r_tip, h);
+    let fd = tendon_robot::state_difference(
+        &tip_state(&RodOde::new(&rod, &lp), &y0),
+        &tip_state(&RodOde::new(&rod, &lm), &y0),
+        &r_tip,
+        h,
+    );
     let exact = t.d.column(10).into_owned();
     let kappa_err = (fd - exact).norm() / exact.norm();
     // The other columns must not see the κ column: the same tangent without it.

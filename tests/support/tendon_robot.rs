@@ -1,6 +1,7 @@
 //! The tendon robot of tests/tendon.rs and tests/tendon_route.rs: the backbone, and the
 //! two checks both files make of a routing: equilibrium (T9) and the shooting Jacobian against
-//! central differences.
+//! central differences; and the central difference of two rod states in tangent coordinates
+//! (tests/fit_tension.rs, tests/direction_prior.rs).
 #![allow(dead_code)]
 
 use nalgebra::Vector3;
@@ -95,4 +96,27 @@ pub fn worst_jacobian_column(rod: &Rod, base: &BasePose, loads: &LoadSet, z: &ro
         worst = worst.max(((cp - cm) / (2.0 * h) - jac.column(j)).norm() / jac.column(j).norm());
     }
     worst
+}
+
+/// The central difference (a − b) / 2h of two rod states in tangent coordinates: position,
+/// rotation as δR = R hat(δθ) at `r_at`, n and m.
+pub fn state_difference(
+    a: &rod::state::Y,
+    b: &rod::state::Y,
+    r_at: &nalgebra::Matrix3<f64>,
+    h: f64,
+) -> nalgebra::SVector<f64, { rod::state::TDIM }> {
+    use rod::state;
+    let mut out = nalgebra::SVector::<f64, { state::TDIM }>::zeros();
+    let (ra, rb) = (so3::quat_to_matrix(&state::q(a)), so3::quat_to_matrix(&state::q(b)));
+    let w = r_at.transpose() * (ra - rb) / (2.0 * h);
+    let dth = Vector3::new(w[(2, 1)] - w[(1, 2)], w[(0, 2)] - w[(2, 0)], w[(1, 0)] - w[(0, 1)]) / 2.0;
+    state::set_tangent_blocks(
+        &mut out,
+        &((state::p(a) - state::p(b)) / (2.0 * h)),
+        &dth,
+        &((state::n(a) - state::n(b)) / (2.0 * h)),
+        &((state::m(a) - state::m(b)) / (2.0 * h)),
+    );
+    out
 }
