@@ -214,6 +214,40 @@ fn true_forces(gt: &truth::GroundTruth) -> Vec<(f64, Vector3<f64>)> {
     gt.loads.point_loads().iter().map(|p| (p.s_m, p.force_n)).collect()
 }
 
+/// The stderr summary names both priors: the direction told (normalised) and how many forces
+/// sit on the bound, by the JSON's own `at_bound`; without them neither line is printed.
+#[test]
+fn the_summary_names_the_priors() {
+    let scratch = std::env::temp_dir().join(format!("rodload_direction_summary_{}", std::process::id()));
+    let rod = root().join("scenarios/tendon/slack_two_weights.toml");
+    let sim = rodload().arg("simulate").arg(&rod).arg("--out").arg(&scratch).arg("--no-plot").output().expect("runs");
+    assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
+    let json = scratch.join("est.json");
+    let run = |extra: &[&str]| {
+        let out = rodload()
+            .args(["estimate", "--rod"])
+            .arg(&rod)
+            .arg("--points")
+            .arg(scratch.join("points.csv"))
+            .args(["--model", "dirac", "--out"])
+            .arg(&json)
+            .args(extra)
+            .output()
+            .expect("runs");
+        assert!(out.status.code().is_some_and(|c| c <= 1), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let err = run(&["--direction", "0,0,-2", "--max-force-n", "0.06"]);
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("reads")).expect("JSON");
+    let loads = v["loads"].as_array().expect("loads");
+    let at = loads.iter().filter(|l| l["at_bound"] == true).count();
+    assert!(err.contains("prior: every force along (0.000, 0.000, -1.000) (--direction)"), "{err}");
+    assert!(err.contains(&format!("{at} of {} forces at the bound", loads.len())), "{err}");
+    let plain = run(&[]);
+    assert!(!plain.contains("--direction") && !plain.contains("--max-force-n"), "{plain}");
+    let _ = std::fs::remove_dir_all(&scratch);
+}
+
 /// The fewest of `n` draws that a 2σ interval (coverage 95.45 %) may cover before the binomial
 /// tail P(X < k) exceeds `alpha` (a false alarm of the coverage test at rate `alpha`).
 fn binomial_floor(n: usize, alpha: f64) -> usize {

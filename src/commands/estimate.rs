@@ -242,6 +242,7 @@ fn write_dirac(
         if let Some(c) = &d.discs {
             eprint!("{}", discs_note(c, problem.keep_out_m));
         }
+        eprint!("{}", priors_note(problem, &fit.forces));
         if let Some(p) = prof {
             eprint!("{}", p.most_stressed_note(problem.rod.length_m));
         }
@@ -270,6 +271,28 @@ fn write_dirac(
         );
     }
     Ok(())
+}
+
+/// The stderr lines of `--direction` and `--max-force-n` (nothing without them): the direction
+/// told, and how many forces sit on the bound (the same test as the JSON's `at_bound`).
+fn priors_note(problem: &FitProblem, forces: &[crate::estimate::dirac::EstimatedForce]) -> String {
+    let mut s = String::new();
+    if let Some(d) = problem.direction {
+        s += &format!(
+            "  prior: every force along ({:.3}, {:.3}, {:.3}) (--direction): F = a d with a signed a, 2 unknowns a \
+             force (each load's `along_n`)\n",
+            d.x, d.y, d.z
+        );
+    }
+    if let Some(b) = problem.max_force_n {
+        let at = forces.iter().filter(|f| f.force_n.norm() >= b * (1.0 - 1e-9)).count();
+        s += &format!(
+            "  bound: every |F| ≤ {b} N (--max-force-n): {at} of {} forces at the bound (their magnitude held \
+             there: σ 0)\n",
+            forces.len()
+        );
+    }
+    s
 }
 
 /// The stderr lines of `--at-discs`: the prior, and per force its disc, that disc's weight and
