@@ -285,7 +285,7 @@ fn priors_note(problem: &FitProblem, forces: &[crate::estimate::dirac::Estimated
         );
     }
     if let Some(b) = problem.max_force_n {
-        let at = forces.iter().filter(|f| f.force_n.norm() >= b * (1.0 - 1e-9)).count();
+        let at = forces.iter().filter(|f| output::at_bound(b, &f.force_n)).count();
         s += &format!(
             "  bound: every |F| ≤ {b} N (--max-force-n): {at} of {} forces at the bound (their magnitude held \
              there: σ 0)\n",

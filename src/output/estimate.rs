@@ -550,6 +550,12 @@ pub struct EstimateSummary<'a> {
     pub discs: Option<&'a crate::estimate::dirac::discs::DiscChoice>,
 }
 
+/// Whether a force `force_n` sits on the bound `bound_n` of `--max-force-n` (|F| within 1e-9 of
+/// it): each load's `at_bound`, and the stderr summary's count.
+pub fn at_bound(bound_n: f64, force_n: &Vector3<f64>) -> bool {
+    force_n.norm() >= bound_n * (1.0 - 1e-9)
+}
+
 /// The JSON text of an estimate.
 pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
     let fit = e.fit;
@@ -580,7 +586,7 @@ pub fn estimate_json(e: &EstimateSummary) -> Result<String, serde_json::Error> {
                 magnitude_n: f.force_n.norm(),
                 local_force_n: arr(&f.local_n),
                 along_n: e.problem.direction.map(|d| f.force_n.dot(&d)),
-                at_bound: e.problem.max_force_n.map(|b| f.force_n.norm() >= b * (1.0 - 1e-9)),
+                at_bound: e.problem.max_force_n.map(|b| at_bound(b, &f.force_n)),
             })
             .collect(),
         resultant: ForceJson { force_n: arr(&total), magnitude_n: total.norm() },

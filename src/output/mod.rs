@@ -28,7 +28,7 @@ mod track;
 mod truth;
 
 pub use crate::report::pictures::{fitted_picture, shape_picture};
-pub use estimate::{EstimateSummary, estimate_json};
+pub use estimate::{EstimateSummary, at_bound, estimate_json};
 pub use files::{write_points_csv, write_points_truth_csv, write_points_with_arc_csv, write_shape_csv, write_xyz_csv};
 pub use fourier::{FourierSummary, fourier_json};
 pub use lobes::{
