@@ -56,7 +56,7 @@ pub fn dirac_loads(
 }
 
 /// The gradient of |F_k| = |c_k| (|a_k| for a directed force) with respect to the globals.
-fn magnitude_gradient(layout: &ParamLayout, g: &DVector<f64>, k: usize) -> DVector<f64> {
+pub(super) fn magnitude_gradient(layout: &ParamLayout, g: &DVector<f64>, k: usize) -> DVector<f64> {
     let (jx, jy) = layout.component_columns(k);
     let (cx, cy) = layout.components(g, k);
     let mag = cx.hypot(cy);

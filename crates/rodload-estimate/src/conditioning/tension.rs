@@ -24,10 +24,10 @@ pub struct LoadCorrelation {
     pub location: f64,
     /// With its magnitude |c|.
     pub magnitude: f64,
-    /// With its local x component c_x.
+    /// With its local x component c_x (a directed force: its signed magnitude a).
     pub local_x: f64,
-    /// With its local y component c_y.
-    pub local_y: f64,
+    /// With its local y component c_y (None for a directed force, which has one component).
+    pub local_y: Option<f64>,
 }
 
 /// The fitted tension scale and its uncertainty.
@@ -66,21 +66,14 @@ pub fn tension_scale(
     let l = problem.rod.length_m;
     let mut loads: Vec<LoadCorrelation> = (0..layout.forces())
         .map(|k| {
-            let (jx, jy, jb) = (layout.cx().start + k, layout.cy().start + k, layout.beta().start + k);
+            let ((jx, jy), jb) = (layout.component_columns(k), layout.beta().start + k);
             let (s_m, dsig) = layout::sigma_of_beta(g[jb], problem.keep_out_m, l);
-            let (cx, cy) = (g[jx], g[jy]);
-            let mag = cx.hypot(cy);
-            let mut gm = DVector::zeros(g.len());
-            if mag > 0.0 {
-                gm[jx] = cx / mag;
-                gm[jy] = cy / mag;
-            }
             LoadCorrelation {
                 s_m,
                 location: corr(&(unit(jb) * dsig)),
-                magnitude: corr(&gm),
+                magnitude: corr(&super::report::magnitude_gradient(layout, g, k)),
                 local_x: corr(&unit(jx)),
-                local_y: corr(&unit(jy)),
+                local_y: jy.map(|j| corr(&unit(j))),
             }
         })
         .collect();

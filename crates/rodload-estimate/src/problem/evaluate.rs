@@ -75,6 +75,17 @@ struct Shape {
 }
 
 impl Evaluation {
+    /// The shooting's start at a trial step `dg` of the globals from `current`, predicted by
+    /// this linearisation: z + (∂z/∂g) dg (its error second order in the step; `current`'s z
+    /// without ∂z/∂g), with this ∂c/∂z as the first Newton Jacobian.
+    pub fn shooting_start(&self, current: &Evaluation, dg: &DVector<f64>) -> (Vec6, Option<shooting::Mat6>) {
+        let z = match &self.dz_dglobals {
+            Some(dz) => current.z + dz * dg,
+            None => current.z,
+        };
+        (z, self.dc_dz)
+    }
+
     /// The adequacy of a fit ending here ([`crate::selection::adequacy`]) against the noise of
     /// its data ([`crate::observed::ObservedPoints::noise`]), with `parameters` effective
     /// parameters.

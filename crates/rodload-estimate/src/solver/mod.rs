@@ -93,11 +93,7 @@ impl LeastSquares for Fit<'_> {
     }
 
     fn trial_start(&self, current: &Evaluation, linearised: &Evaluation, dg: &DVector<f64>) -> Self::Start {
-        let z_guess = match &linearised.dz_dglobals {
-            Some(dz) => current.z + dz * dg,
-            None => current.z,
-        };
-        (z_guess, linearised.dc_dz)
+        linearised.shooting_start(current, dg)
     }
 
     fn penalty(&self) -> Option<PenaltyModel> {

@@ -150,11 +150,7 @@ impl LeastSquares for Held<'_> {
     }
 
     fn trial_start(&self, current: &Evaluation, linearised: &Evaluation, dg: &DVector<f64>) -> Self::Start {
-        let z = match &linearised.dz_dglobals {
-            Some(dz) => current.z + dz * dg,
-            None => current.z,
-        };
-        (z, linearised.dc_dz)
+        linearised.shooting_start(current, dg)
     }
 
     fn offset_box(&self, params: &FitParams) -> OffsetBox {
