@@ -144,7 +144,7 @@ fn fourier_propagator_matches_the_stagewise_tangent_integration() {
     assert!(!loads.breakpoints().is_empty());
     let mut ode = RodOde::new(&rod, &loads);
     ode.series_columns = Some(8);
-    assert!(propagate::applies(&ode));
+    assert!(propagate::applies(&ode, 8 + FourierSeries::len_for(order)));
     let ncol = 8 + FourierSeries::len_for(order);
     let mut d0 = OMatrix::<f64, Const<{ state::TDIM }>, Dyn>::zeros(ncol);
     for j in 0..8 {

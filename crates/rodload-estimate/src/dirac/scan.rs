@@ -141,7 +141,8 @@ impl Scan {
             full_rank[j] = r[(0, 0)] != 0.0 && r[(1, 1)] != 0.0;
             q.columns_mut(2 * j, 2).copy_from(&qr.q());
         }
-        let gram = q.tr_mul(&q);
+        // Qᵀ Q by a matrix product (`tr_mul` takes a dot product per entry).
+        let gram = q.transpose() * &q;
         let a = q.tr_mul(&self.r_perp);
         let r2 = self.r_perp.norm_squared();
         let mut out = Vec::with_capacity(n * (n - 1) / 2);
@@ -265,17 +266,20 @@ fn linear_scan_with_basis(
     }
     let b = DMatrix::from_fn(3 * np, base_cols.len(), |i, j| jp[(i, base_cols[j])]);
     let qb = b.qr().q();
-    let perp = |v: &DVector<f64>| v - &qb * (qb.transpose() * v);
-    let r_perp = perp(&r);
-    let cols = (0..cand.len())
-        .map(|j| {
-            // Two columns (c_x, c_y) per candidate; one (a) along a known direction.
+    let qbt = qb.transpose();
+    let r_perp = &r - &qb * (&qbt * &r);
+    // Two columns (c_x, c_y) per candidate; one (a) along a known direction. All at once:
+    // C − Q_b (Q_bᵀ C) by two matrix products.
+    let candidate_cols: Vec<usize> = (0..cand.len())
+        .flat_map(|j| {
             let (first, second) = layout.component_columns(n_prev + j);
-            let cols: Vec<DVector<f64>> =
-                std::iter::once(first).chain(second).map(|c| perp(&jp.column(c).into_owned())).collect();
-            DMatrix::from_columns(&cols)
+            std::iter::once(first).chain(second)
         })
         .collect();
+    let w = candidate_cols.len() / cand.len().max(1);
+    let c = DMatrix::from_fn(3 * np, candidate_cols.len(), |i, j| jp[(i, candidate_cols[j])]);
+    let c_perp = &c - &qb * (&qbt * &c);
+    let cols = (0..cand.len()).map(|j| c_perp.columns(w * j, w).into_owned()).collect();
     Ok((Scan { cand, cols, r_perp, kept }, qb))
 }
 

@@ -29,7 +29,9 @@ where
     F: FnMut(usize, f64, &Y, &OMatrix<f64, Const<{ state::TDIM }>, Dyn>),
 {
     match method.rk4_partition() {
-        Some(partition) if propagate::applies(ode) => propagate::integrate(ode, partition, t, s0, s1, outputs, observe),
+        Some(partition) if propagate::applies(ode, t.d.ncols()) => {
+            propagate::integrate(ode, partition, t, s0, s1, outputs, observe)
+        }
         _ => {
             integrate::integrate(ode, method, t, s0, s1, outputs, |i, si, st| observe(i, si, &st.y, &st.d)).map(|_| ())
         }

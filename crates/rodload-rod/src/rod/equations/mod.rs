@@ -27,8 +27,11 @@
 
 mod friction;
 mod jumps;
+mod stage_tangent;
 mod tangent;
 mod tendon_jumps;
+
+pub use stage_tangent::{INPUT_ROW, StageTangent};
 
 use nalgebra::{Const, Dim, Matrix, Matrix3, SVector, Storage, StorageMut, Vector3};
 
@@ -379,33 +382,24 @@ impl<'a> RodOde<'a> {
         if !stage.carried.is_empty() {
             return self.add_friction_tangents(stage, phi, kin, (d, ten), (dd, dten));
         }
-        let TendonStage { at, st, f_dead_b, solved, carried } = stage;
-        let tens = self.stage_tensions(carried);
-        let (x, e) = tendon::stage_jacobian(self.loads.tendons(), &tens, at.0, at.1, st, f_dead_b, solved);
-        let loads = &solved.loads;
-        let tj = TendonJacobian { x, e, force_b: loads.force_b, moment_b: loads.moment_b };
+        let tj = self.tendon_jacobian(stage);
         self.add_tendon_tangents(&tj, kin, d, dd);
         if let Some(j) = self.tension_column {
-            // (T13) ∂(f_T, l_T)/∂φ = diag(K) M⁻¹ (f_T, l_T); δn' = −R δf_T, δm' = −R δl_T.
-            let src = tendon::scale_response(solved, st);
+            let (tn, tm) = stage_tangent::tendon_scale_source(stage, kin);
             let mut out = dd.column_mut(j);
-            state::add_to_tangent_block(&mut out, Block::N, &(-(kin.r * src.fixed_rows::<3>(0))));
-            state::add_to_tangent_block(&mut out, Block::M, &(-(kin.r * src.fixed_rows::<3>(3))));
+            state::add_to_tangent_block(&mut out, Block::N, &tn);
+            state::add_to_tangent_block(&mut out, Block::M, &tm);
         }
         if let (Some(first), Some(series)) = (self.series_columns, self.loads.series()) {
             let mut own = [0.0; 2 * MAX_FOURIER_ORDER + 1];
             let phi = if phi.is_empty() {
-                series.basis(at.0, &mut own);
+                series.basis(stage.at.0, &mut own);
                 &own[..]
             } else {
                 phi
             };
             let m = 2 * series.order + 1;
-            for dir in 0..2 {
-                // ∂(n', m')_T/∂a = −R J_e λ e_dir φ(s).
-                let de = tj.e.column(dir) * self.load_factor;
-                let tn = -(kin.r * Vector3::new(de[0], de[1], de[2]));
-                let tm = -(kin.r * Vector3::new(de[3], de[4], de[5]));
+            for (dir, (tn, tm)) in self.tendon_series_sources(&tj, kin).into_iter().enumerate() {
                 for (b, p) in phi[..m].iter().enumerate() {
                     let j = first + series.coefficient_index(dir, b);
                     let mut out = dd.column_mut(j);
