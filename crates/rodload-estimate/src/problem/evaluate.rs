@@ -49,6 +49,29 @@ pub struct Evaluation {
     pub constraint_n: f64,
     /// Model point positions p(s_i) \[m\].
     pub model_points: Vec<Vector3<f64>>,
+    /// The parameters at which `z` solves the shooting to its tolerance, if it does.
+    pub solved_at: Option<SolvedAt>,
+}
+
+/// Where an evaluation's base wrench z solves the shooting to its tolerance, |c(z)| ≤ tol by
+/// the plain integration on its stops: the globals (the base and the loads), the stops (the
+/// comparison arc lengths) and the integration. A relinearisation there
+/// ([`FitProblem::linearise_near`]) would find z converged at its first integration, so it
+/// skips that integration (the same z, bit for bit).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolvedAt {
+    globals: DVector<f64>,
+    stops: Vec<f64>,
+    method: crate::rod::Method,
+}
+
+/// Where the shooting of an evaluation starts.
+#[derive(Debug, Clone, Copy)]
+enum Start<'a> {
+    /// From a guess (None: the small-deflection guess), with ∂c/∂z near it if known.
+    Guess(Option<Vec6>, Option<&'a shooting::Mat6>),
+    /// At a base wrench known to solve the shooting at these parameters ([`SolvedAt`]).
+    Solved(Vec6),
 }
 
 /// What [`FitProblem::evaluate_from`] computes.
@@ -159,6 +182,43 @@ impl FitProblem {
         dc_dz: Option<&shooting::Mat6>,
         kind: EvaluationKind,
     ) -> Result<Evaluation, SolveError> {
+        self.evaluate_start(layout, params, Start::Guess(z_guess, dc_dz), kind)
+    }
+
+    /// [`FitProblem::evaluate`] with the Jacobian, the shooting started from `near` (an earlier
+    /// evaluation): where `near` solved it at exactly these parameters ([`Evaluation::solved_at`],
+    /// an accepted trial point), its z is taken without the shooting's check integration.
+    pub fn linearise_near(
+        &self,
+        layout: &ParamLayout,
+        params: &FitParams,
+        near: &Evaluation,
+    ) -> Result<Evaluation, SolveError> {
+        let here = self.solved_at(params);
+        let start = if near.solved_at.as_ref() == Some(&here) {
+            Start::Solved(near.z)
+        } else {
+            Start::Guess(Some(near.z), None)
+        };
+        self.evaluate_start(layout, params, start, EvaluationKind::Linearised)
+    }
+
+    /// The key of a shooting solved at `params` ([`SolvedAt`]).
+    fn solved_at(&self, params: &FitParams) -> SolvedAt {
+        self.solved_key(&params.globals, self.comparison_arc_lengths(params).0)
+    }
+
+    fn solved_key(&self, globals: &DVector<f64>, stops: Vec<f64>) -> SolvedAt {
+        SolvedAt { globals: globals.clone(), stops, method: self.method }
+    }
+
+    fn evaluate_start(
+        &self,
+        layout: &ParamLayout,
+        params: &FitParams,
+        start: Start,
+        kind: EvaluationKind,
+    ) -> Result<Evaluation, SolveError> {
         let g = &params.globals;
         let base = self.base_pose(layout, g);
         let loads = self.loads(layout, g)?;
@@ -167,10 +227,19 @@ impl FitProblem {
         // Shoot on the step partition of the integration below (it stops at every s_i), so that
         // the tip conditions hold to the shooting tolerance for the residuals' discretisation.
         // Without the Jacobian, the shape at the s_i is that of the shooting's last integration.
-        let (sol, at_stops) =
-            shooting::solve_cantilever_with_stops(&self.rod, &base, &loads, &shoot, z_guess, dc_dz, &s)?;
-        let z = sol.z();
-        let y0 = sol.initial_state(&base);
+        let (z, y0, at_stops, residual_n) = match start {
+            Start::Guess(z_guess, dc_dz) => {
+                let (sol, at_stops) =
+                    shooting::solve_cantilever_with_stops(&self.rod, &base, &loads, &shoot, z_guess, dc_dz, &s)?;
+                (sol.z(), sol.initial_state(&base), at_stops, sol.residual_n)
+            }
+            Start::Solved(z) => {
+                let w = shooting::BaseWrench::from_z(&z);
+                (z, base.initial_state(&w.force_n, &w.moment_nm), None, 0.0)
+            }
+        };
+        let tol = shoot.tolerance * shooting::residual_scale_n(&self.rod, &loads);
+        let solved_at = (residual_n <= tol).then(|| self.solved_key(g, s.clone()));
         let tc = layout.tangent_columns();
         let point_columns = self.point_columns(layout, &tc);
         let mut ode = RodOde::new(&self.rod, &loads);
@@ -215,6 +284,7 @@ impl FitProblem {
             z,
             constraint_n: tip_c.norm(),
             model_points,
+            solved_at,
         })
     }
 

@@ -85,10 +85,10 @@ impl LeastSquares for Fit<'_> {
     /// shooting started from `near`'s base wrench (at first, from `z_first`).
     fn linearise(&self, params: &FitParams, near: Option<&Evaluation>) -> Result<Evaluation, SolveError> {
         let z = near.map_or(self.z_first, |e| Some(e.z));
-        if self.finite_differences {
-            self.problem.evaluate_finite_differences(self.layout, params, z)
-        } else {
-            self.problem.evaluate(self.layout, params, z, true)
+        match near {
+            _ if self.finite_differences => self.problem.evaluate_finite_differences(self.layout, params, z),
+            Some(e) => self.problem.linearise_near(self.layout, params, e),
+            None => self.problem.evaluate(self.layout, params, z, true),
         }
     }
 

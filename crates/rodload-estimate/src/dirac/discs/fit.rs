@@ -145,8 +145,12 @@ impl LeastSquares for Held<'_> {
     }
 
     fn linearise(&self, params: &FitParams, near: Option<&Evaluation>) -> Result<Evaluation, SolveError> {
-        let z = near.map_or(self.z_first, |e| Some(e.z));
-        Ok(self.held(self.problem.evaluate(&self.layout, &self.full(params), z, true)?))
+        let full = self.full(params);
+        let ev = match near {
+            Some(e) => self.problem.linearise_near(&self.layout, &full, e)?,
+            None => self.problem.evaluate(&self.layout, &full, self.z_first, true)?,
+        };
+        Ok(self.held(ev))
     }
 
     fn trial_start(&self, current: &Evaluation, linearised: &Evaluation, dg: &DVector<f64>) -> Self::Start {

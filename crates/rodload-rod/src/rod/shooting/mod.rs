@@ -357,7 +357,7 @@ pub fn solve_cantilever_with_stops(
     stops: &[f64],
 ) -> Result<(CantileverSolution, Option<StopStates>), SolveError> {
     let recorded = RefCell::new(None);
-    let scale = rod.force_scale_n().max(load_size_n(rod, loads));
+    let scale = residual_scale_n(rod, loads);
     let tol = opts.tolerance * scale;
     let cache = LineCache::default();
     let mut newton = newton(rod, base, loads, opts.method);
@@ -371,6 +371,12 @@ pub fn solve_cantilever_with_stops(
     let z = sol.z();
     let same = |st: &StopStates| st.z.iter().zip(z.iter()).all(|(a, b)| a.to_bits() == b.to_bits());
     Ok((sol, recorded.into_inner().filter(same)))
+}
+
+/// The scale of the shooting's residual |c| \[N\]: the larger of the rod's force scale and the
+/// loads' size. A solve stops at |c| ≤ [`ShootingOptions::tolerance`] × this.
+pub fn residual_scale_n(rod: &Rod, loads: &LoadSet) -> f64 {
+    rod.force_scale_n().max(load_size_n(rod, loads))
 }
 
 /// The solve of [`solve_cantilever_with_stops`] with its configured `newton`: from `warm` =
