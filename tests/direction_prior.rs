@@ -45,6 +45,24 @@ fn problem(sc: &Scenario, gt: &truth::GroundTruth, seed: u64, direction: Option<
     p
 }
 
+/// The budget of unknowns (`layout::max_forces`: at most 0.9 × 2 N_p = 19 globals on 11 points,
+/// 5 of them the base's) counts three per sliding force (c_x, c_y, β) and two per directed one
+/// (a, β): 14 / 3 = 4 and 14 / 2 = 7 forces. The refusal names the limit before any fit.
+#[test]
+fn the_budget_counts_two_unknowns_a_directed_force() {
+    let sc = tendon("one_straight", 1e-3);
+    let gt = truth::solve(&sc).expect("solves");
+    for (direction, max) in [(None, 4), (Some(Vector3::new(0.0, 1.0, 0.0)), 7)] {
+        let p = problem(&sc, &gt, 1, direction);
+        assert_eq!(p.unknowns_per_force(), if direction.is_some() { 2 } else { 3 });
+        let Err(err) = dirac(&p, DiracCount::Fixed(max + 1), &LmOptions::default()) else {
+            panic!("{} forces are over the budget", max + 1)
+        };
+        let msg = err.to_string();
+        assert!(msg.contains(&format!("({max} forces)")), "{msg}");
+    }
+}
+
 /// The tip state of `ode` from `y0` (RK4, 400 steps).
 fn tip_state(ode: &RodOde, y0: &state::Y) -> state::Y {
     let mut y = *y0;

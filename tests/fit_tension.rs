@@ -311,6 +311,18 @@ fn fit_tension_refused_where_it_cannot_apply() {
     let observed = ObservedPoints::new(obs.points_m.clone(), sc.rod.length_m, "t").expect("points");
     let msg = rodload::api::problem(&sc, observed, "t", &o).expect_err("at discs").to_string();
     assert!(msg.contains("--fit-tension") && msg.contains("--at-discs"), "{msg}");
+    // The library refuses the pair too, not only the CLI and the API.
+    let problem = Estimator::from_setup(sc.fit_setup(false).expect("setup"))
+        .fit_tension(true)
+        .problem(ObservedPoints::new(obs.points_m.clone(), sc.rod.length_m, "t").expect("points"))
+        .expect("problem");
+    let discs: Vec<f64> = (1..=10).map(|i| sc.rod.length_m * i as f64 / 10.0).collect();
+    let prior = rodload_estimate::dirac::discs::DiscPrior::new(&problem, &discs).expect("prior");
+    let outcome =
+        rodload_estimate::pipeline::Outcome::at_discs(&problem, &Model::dirac(), &prior, &LmOptions::default());
+    let Err(err) = outcome else { panic!("fit_tension with forces at discs must be refused") };
+    let msg = err.to_string();
+    assert!(msg.contains("fit_tension") && msg.contains("discs"), "{msg}");
 }
 
 /// The fit's Jacobian column of φ (the tangent column folded with the shooting's tip conditions,

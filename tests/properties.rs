@@ -199,9 +199,11 @@ fn layout_size_limits_are_consistent() {
                 assert!(base + 4 * n + 2 <= layout::max_globals(points));
             }
             assert!(base + 4 * (n + 1) + 2 > layout::max_globals(points));
-            let k = layout::max_forces(points, base);
-            assert!(base + 3 * k <= layout::max_globals(points) || k == 0);
-            assert!(base + 3 * (k + 1) > layout::max_globals(points));
+            for per_force in [2, 3] {
+                let k = layout::max_forces(points, base, per_force);
+                assert!(base + per_force * k <= layout::max_globals(points) || k == 0);
+                assert!(base + per_force * (k + 1) > layout::max_globals(points));
+            }
         }
     }
 }

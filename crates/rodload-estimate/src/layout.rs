@@ -279,9 +279,10 @@ pub fn max_fourier_order(points: usize, base_len: usize) -> usize {
     max_globals(points).saturating_sub(base_len + 2) / 4
 }
 
-/// The most point forces (3 unknowns each) within [`max_globals`].
-pub fn max_forces(points: usize, base_len: usize) -> usize {
-    max_globals(points).saturating_sub(base_len) / 3
+/// The most point forces (`per_force` unknowns each: 3, or 2 along a known direction) within
+/// [`max_globals`].
+pub fn max_forces(points: usize, base_len: usize, per_force: usize) -> usize {
+    max_globals(points).saturating_sub(base_len) / per_force.max(1)
 }
 
 /// σ(β) on [s_lo, L] and dσ/dβ (paper §II-C2 with a keep-out s_lo near the clamp).

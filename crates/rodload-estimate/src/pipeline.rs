@@ -128,6 +128,15 @@ impl Outcome {
                     .into(),
             });
         }
+        if problem.fit_tension {
+            return Err(EstimateError::BadOption {
+                name: "fit_tension",
+                value: "with forces at discs".into(),
+                reason: "the held disc fit has no tension scale: fit the tension scale or place the forces at \
+                         discs, not both"
+                    .into(),
+            });
+        }
         let d = dirac_at_discs(problem, count, prior, opts)?;
         Ok(Self { estimate: FittedModel::Dirac(Box::new(d)), selection: None })
     }

@@ -287,7 +287,7 @@ pub fn fit_n(problem: &FitProblem, n: usize, good_enough_m: f64, opts: &LmOption
     }
     let np = problem.observed.len();
     let wanted = problem.layout(ModelKind::Dirac { forces: n });
-    let max = layout::max_forces(np, problem.fixed_unknowns());
+    let max = layout::max_forces(np, problem.fixed_unknowns(), problem.unknowns_per_force());
     if n > max {
         return Err(EstimateError::TooLarge {
             name: "terms",

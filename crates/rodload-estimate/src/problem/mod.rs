@@ -304,6 +304,11 @@ impl FitProblem {
         layout::BaseParams::of(self.base_known).len() + usize::from(self.fit_tension)
     }
 
+    /// The unknowns of one point force: (c_x, c_y, β), or (a, β) along a known direction.
+    pub fn unknowns_per_force(&self) -> usize {
+        self.layout(ModelKind::Dirac { forces: 1 }).model_len()
+    }
+
     /// The tension scale κ = e^φ of the parameters (T13): 1 unless fitted.
     pub fn tension_scale(&self, layout: &ParamLayout, g: &DVector<f64>) -> f64 {
         layout.tension_scale().map_or(1.0, |j| g[j].exp())

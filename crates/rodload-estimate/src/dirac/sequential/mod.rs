@@ -247,12 +247,13 @@ pub fn select(
 ) -> Result<Sequential, EstimateError> {
     // No more forces than the points support (layout::max_forces).
     let base = problem.fixed_unknowns();
-    let max_forces = max_forces.min(layout::max_forces(problem.observed.len(), base));
+    let per_force = problem.unknowns_per_force();
+    let max_forces = max_forces.min(layout::max_forces(problem.observed.len(), base, per_force));
     if max_forces == 0 {
         return Err(EstimateError::BadOption {
             name: "points",
             value: problem.observed.len().to_string(),
-            reason: format!("too few observed points for one point force ({} unknowns)", base + 3),
+            reason: format!("too few observed points for one point force ({} unknowns)", base + per_force),
         });
     }
     match rule {
