@@ -178,8 +178,17 @@ enum Source {
     Tension,
 }
 
+/// The source of each tangent column, and which kinds occur.
+struct ColumnSources {
+    of: Vec<Source>,
+    /// Some column is a Fourier coefficient's.
+    series: bool,
+    /// Some column is the tension scale's.
+    tension: bool,
+}
+
 /// The source of each tangent column.
-fn column_sources(ode: &RodOde, columns: usize) -> Vec<Source> {
+fn column_sources(ode: &RodOde, columns: usize) -> ColumnSources {
     let mut out = vec![Source::None; columns];
     if let (Some(first), Some(series)) = (ode.series_columns, ode.loads.series()) {
         for dir in 0..2 {
@@ -193,7 +202,9 @@ fn column_sources(ode: &RodOde, columns: usize) -> Vec<Source> {
     if let Some(slot) = ode.tension_column.and_then(|j| out.get_mut(j)) {
         *slot = Source::Tension;
     }
-    out
+    let series = out.iter().any(|s| matches!(s, Source::Series(..)));
+    let tension = out.contains(&Source::Tension);
+    ColumnSources { of: out, series, tension }
 }
 
 /// The sources' responses of one step: `g[dir]` = (g_1, g_2 + g_3, g_4) and the basis at
@@ -298,12 +309,6 @@ fn stage(ode: &RodOde, lf: &super::loads::LineForce, y: &Y, dy: &mut Y) -> Stage
     }
 }
 
-/// Which kinds of source the columns carry: (Fourier coefficients, the tension scale).
-fn kinds(sources: &[Source]) -> (bool, bool) {
-    let series = sources.iter().any(|s| matches!(s, Source::Series(..)));
-    (series, sources.contains(&Source::Tension))
-}
-
 /// One RK4 step of the state and the tangent over `at` (loads `p0` at its start); returns the
 /// loads at its end.
 #[inline]
@@ -311,7 +316,7 @@ fn step(
     ode: &RodOde,
     y: &mut Y,
     d: &mut OMatrix<f64, Const<TDIM>, Dyn>,
-    sources: &[Source],
+    sources: &ColumnSources,
     at: RkStep,
     p0: StageLoads,
 ) -> StageLoads {
@@ -344,9 +349,9 @@ fn step(
             nj[r] = (h / 6.0) * (k[0][j][r] + 2.0 * k[1][j][r] + 2.0 * k[2][j][r] + k[3][j][r]);
         }
     }
-    let (series, tension) = kinds(sources);
+    let ColumnSources { of: sources, series, tension } = sources;
     let mut g = [[[0.0; TDIM]; 3]; 2];
-    if series {
+    if *series {
         for (dir, gd) in g.iter_mut().enumerate() {
             let resp: [[f64; TDIM]; 4] = std::array::from_fn(|st| source_response(&a, h, st, &stages[st].series[dir]));
             gd[0] = resp[0];
@@ -357,7 +362,7 @@ fn step(
         }
     }
     let mut scale = [0.0; TDIM];
-    if tension {
+    if *tension {
         for (st, t) in stages.iter().enumerate() {
             let resp = source_response(&a, h, st, &t.tension);
             for r in 0..TDIM {
