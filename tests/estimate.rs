@@ -354,6 +354,42 @@ fn jacobian_matches_central_differences_for_every_block() {
     assert!(!lay.free_alpha().contains(&0));
 }
 
+/// A relinearisation at a point whose shooting is solved (`Evaluation::solved_at`), which
+/// takes its base wrench without the check integration, is the same evaluation, bit for bit,
+/// as one that solves the shooting from that wrench; elsewhere (other parameters, another
+/// integration) the key does not match and it solves as usual.
+#[test]
+fn linearising_at_a_solved_point_is_the_same_as_solving_there() {
+    let (scenario, gt) = noise_free(paper("table1_test01"), [0.0; 3], [0.0; 3]);
+    let problem = fit_problem(&scenario, &gt.observation.points_m);
+    let np = problem.observed.len();
+    let lay = ParamLayout::fitted_base(np, ModelKind::Dirac { forces: 1 });
+    let mut g = DVector::zeros(lay.globals_len());
+    g[lay.cx().start] = 1.5;
+    g[lay.cy().start] = -0.4;
+    g[lay.beta().start] = layout::beta_of_sigma(0.11, problem.keep_out_m, problem.rod.length_m);
+    let params = FitParams { globals: g, alpha: DVector::zeros(np) };
+    let trial = problem.evaluate(&lay, &params, None, false).expect("evaluates");
+    assert!(trial.solved_at.is_some(), "a converged shooting records where it is solved");
+    let skipped = problem.linearise_near(&lay, &params, &trial).expect("linearises");
+    let solved = problem.evaluate(&lay, &params, Some(trial.z), true).expect("linearises");
+    assert_eq!(skipped.z, solved.z);
+    assert_eq!(skipped.residuals, solved.residuals);
+    assert_eq!(skipped.jacobian, solved.jacobian);
+    assert_eq!(skipped.solved_at, solved.solved_at);
+    // Elsewhere the key does not match: the shooting is solved from the wrench as a guess.
+    let mut moved = params.clone();
+    moved.globals[lay.cx().start] += 0.1;
+    let near = problem.linearise_near(&lay, &moved, &trial).expect("linearises");
+    let fresh = problem.evaluate(&lay, &moved, Some(trial.z), true).expect("linearises");
+    assert_eq!(near.z, fresh.z);
+    assert_ne!(near.z, trial.z);
+    let mut finer = problem.clone();
+    finer.method = problem.method.refined(2);
+    let other = finer.linearise_near(&lay, &params, &trial).expect("linearises");
+    assert_eq!(other.z, finer.evaluate(&lay, &params, Some(trial.z), true).expect("linearises").z);
+}
+
 // ---------------------------------------------------------------------------------------------
 // The fit never reads truth: same answer from the full scenario and from [rod] + [base] only.
 

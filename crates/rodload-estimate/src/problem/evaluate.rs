@@ -54,12 +54,13 @@ pub struct Evaluation {
 }
 
 /// Where an evaluation's base wrench z solves the shooting to its tolerance, |c(z)| ≤ tol by
-/// the plain integration on its stops: the globals (the base and the loads), the stops (the
-/// comparison arc lengths) and the integration. A relinearisation there
+/// the plain integration on its stops: the load model and its globals (the base and the loads),
+/// the stops (the comparison arc lengths) and the integration. A relinearisation there
 /// ([`FitProblem::linearise_near`]) would find z converged at its first integration, so it
 /// skips that integration (the same z, bit for bit).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SolvedAt {
+    model: ModelKind,
     globals: DVector<f64>,
     stops: Vec<f64>,
     method: crate::rod::Method,
@@ -194,7 +195,7 @@ impl FitProblem {
         params: &FitParams,
         near: &Evaluation,
     ) -> Result<Evaluation, SolveError> {
-        let here = self.solved_at(params);
+        let here = self.solved_at(layout, params);
         let start = if near.solved_at.as_ref() == Some(&here) {
             Start::Solved(near.z)
         } else {
@@ -204,12 +205,12 @@ impl FitProblem {
     }
 
     /// The key of a shooting solved at `params` ([`SolvedAt`]).
-    fn solved_at(&self, params: &FitParams) -> SolvedAt {
-        self.solved_key(&params.globals, self.comparison_arc_lengths(params).0)
+    fn solved_at(&self, layout: &ParamLayout, params: &FitParams) -> SolvedAt {
+        self.solved_key(layout, &params.globals, self.comparison_arc_lengths(params).0)
     }
 
-    fn solved_key(&self, globals: &DVector<f64>, stops: Vec<f64>) -> SolvedAt {
-        SolvedAt { globals: globals.clone(), stops, method: self.method }
+    fn solved_key(&self, layout: &ParamLayout, globals: &DVector<f64>, stops: Vec<f64>) -> SolvedAt {
+        SolvedAt { model: layout.model, globals: globals.clone(), stops, method: self.method }
     }
 
     fn evaluate_start(
@@ -239,7 +240,7 @@ impl FitProblem {
             }
         };
         let tol = shoot.tolerance * shooting::residual_scale_n(&self.rod, &loads);
-        let solved_at = (residual_n <= tol).then(|| self.solved_key(g, s.clone()));
+        let solved_at = (residual_n <= tol).then(|| self.solved_key(layout, g, s.clone()));
         let tc = layout.tangent_columns();
         let point_columns = self.point_columns(layout, &tc);
         let mut ode = RodOde::new(&self.rod, &loads);
