@@ -403,7 +403,6 @@ impl DiracCount {
     }
 }
 
-/// An invalid setting, by its parameter's name.
 /// `--fit-tension` needs tendons, all frictionless (the tangent of a scale of the carried
 /// tensions, T12, is not built).
 pub(crate) fn check_fit_tension(tendons: &[crate::rod::Tendon]) -> Result<(), EstimateError> {
@@ -428,6 +427,7 @@ pub(crate) fn check_fit_tension(tendons: &[crate::rod::Tendon]) -> Result<(), Es
     Ok(())
 }
 
+/// An invalid setting, by its parameter's name.
 pub(crate) fn bad(name: &'static str, value: String, reason: impl Into<String>) -> EstimateError {
     EstimateError::BadOption { name, value, reason: reason.into() }
 }

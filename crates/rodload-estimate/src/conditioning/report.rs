@@ -20,7 +20,7 @@ pub(super) fn resultant_gradient(ev: &Evaluation) -> Option<(f64, DVector<f64>)>
 }
 
 /// The unit vector e_j of `n` globals.
-fn unit(n: usize, j: usize) -> DVector<f64> {
+pub(super) fn unit(n: usize, j: usize) -> DVector<f64> {
     DVector::from_fn(n, |i, _| if i == j { 1.0 } else { 0.0 })
 }
 

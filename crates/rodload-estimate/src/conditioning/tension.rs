@@ -62,7 +62,7 @@ pub fn tension_scale(
         let d = c[(j, j)] * q.dot(&cq);
         if d > 0.0 { cq[j] / d.sqrt() } else { f64::NAN }
     };
-    let unit = |k: usize| DVector::from_fn(g.len(), |i, _| if i == k { 1.0 } else { 0.0 });
+    let unit = |k: usize| super::report::unit(g.len(), k);
     let l = problem.rod.length_m;
     let mut loads: Vec<LoadCorrelation> = (0..layout.forces())
         .map(|k| {
