@@ -13,13 +13,16 @@
 //! sequential procedure the same scan runs on the residual deflection of the fit with k − 1
 //! forces, and the earlier forces start where they were.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use nalgebra::{DVector, Vector3};
 
+use crate::ahead::Ahead;
 use crate::error::{EstimateError, SolveError};
 use crate::layout::{self, ModelKind, ParamLayout};
 use crate::observed::ObservedPoints;
 use crate::problem::{FitParams, FitProblem};
-use crate::solver::{self, FitReport, LmOptions, Termination};
+use crate::solver::{self, FitReport, LmOptions, Merge, Termination};
 
 pub mod discs;
 mod incumbent;
@@ -161,15 +164,38 @@ pub(crate) fn states_at(
 
 /// The best fit found so far over some start sets, and the last solver error.
 #[derive(Default)]
-struct Best {
+struct Best<'c> {
     fit: Option<DiracFit>,
     err: Option<SolveError>,
     /// Run every start to its end: no start stops in the basin of the best so far
     /// ([`Incumbent`]), as for the reference multi-start of [`fit_from_starts`].
     independent: bool,
+    /// A run ahead's cancellation ([`crate::ahead::Ahead`]): once set, the remaining starts
+    /// are skipped and the running one stops at its next iteration (the result is discarded).
+    cancel: Option<&'c AtomicBool>,
+    /// Whether some start stopped at the iteration limit.
+    capped: bool,
 }
 
-impl Best {
+/// A start's [`Merge`] hook: the basin of the best so far, or a cancelled run ahead.
+struct Watch<'a> {
+    incumbent: Option<Incumbent<'a>>,
+    cancel: Option<&'a AtomicBool>,
+}
+
+impl Merge for Watch<'_> {
+    fn merged(&self, params: &FitParams, rss_m2: f64) -> bool {
+        self.cancel.is_some_and(|c| c.load(Ordering::Acquire))
+            || self.incumbent.as_ref().is_some_and(|i| i.merged(params, rss_m2))
+    }
+}
+
+impl Best<'_> {
+    /// Whether a run ahead was cancelled.
+    fn cancelled(&self) -> bool {
+        self.cancel.is_some_and(|c| c.load(Ordering::Acquire))
+    }
+
     /// Fit `n`-force models from each start set in turn, keeping the lowest RMS; stops once the
     /// best reaches `good_enough_m` (a start at the noise level is as good as the global optimum).
     fn run(
@@ -183,7 +209,7 @@ impl Best {
     ) -> Result<(), EstimateError> {
         let layout = problem.layout(ModelKind::Dirac { forces: n });
         for forces in starts {
-            if self.reached(good_enough_m) {
+            if self.reached(good_enough_m) || self.cancelled() {
                 break;
             }
             let mut params = start_params(problem, &layout, forces);
@@ -201,9 +227,11 @@ impl Best {
                 self.fit.as_ref().filter(|b| !self.independent && b.report.termination.converged()).map(|b| {
                     Incumbent { problem, layout: &layout, params: &b.params, rss_m2: b.report.evaluation.sum_squares() }
                 });
-            let merge = incumbent.as_ref().map(|i| i as &dyn solver::Merge);
+            let watch = Watch { incumbent, cancel: self.cancel };
+            let merge = (watch.incumbent.is_some() || watch.cancel.is_some()).then_some(&watch as &dyn Merge);
             match solver::solve_merging(problem, &layout, &mut params, z_guess, merge, opts) {
                 Ok(report) => {
+                    self.capped |= report.termination == Termination::MaxIterations;
                     if self.fit.as_ref().is_none_or(|b| report.evaluation.rms_m() < b.rms_m()) {
                         let forces = forces_of(problem, &layout, &params, &report.evaluation.z)?;
                         self.fit = Some(DiracFit { layout, params, report, forces });
@@ -305,7 +333,8 @@ pub fn fit_n(problem: &FitProblem, n: usize, good_enough_m: f64, opts: &LmOption
     let mut fit = fit_unloaded(problem, opts)?;
     for k in 1..=n {
         let scan = (k > 1).then(|| LazyScan::new(problem, Some(fit.clone())));
-        let origin = Origin { from: &fit, scan: scan.as_ref().unwrap_or(&scan0), scan0: &scan0, extra: None };
+        let origin =
+            Origin { from: &fit, scan: scan.as_ref().unwrap_or(&scan0), scan0: &scan0, extra: None, pairs: None };
         fit = fit_count(problem, k, origin, stage(k), opts, STARTS)?;
     }
     Ok(fit)
@@ -334,13 +363,73 @@ fn split_starts(problem: &FitProblem, fit: &DiracFit) -> Vec<Vec<ForceGuess>> {
 }
 
 /// Where [`fit_count`] starts from: the fit `from`, its linearised scan, the unloaded model's,
-/// and a fit with k − 1 forces to grow greedily, if one exists.
+/// a fit with k − 1 forces to grow greedily, if one exists, and the fits from the unloaded
+/// model's pairs run ahead, if they were.
 #[derive(Clone, Copy)]
 struct Origin<'a, 'p> {
     from: &'a DiracFit,
     scan: &'a LazyScan<'p>,
     scan0: &'a LazyScan<'p>,
     extra: Option<&'a DiracFit>,
+    pairs: Option<&'a PairsAhead>,
+}
+
+/// The best two-force fit and last error from the unloaded model's best pairs (`scan0`), the
+/// first start set of a thorough two-force count without greedy growth ([`fit_count`]), and
+/// whether a start stopped at the iteration limit.
+type PairFits = Result<(Option<DiracFit>, Option<SolveError>, bool), EstimateError>;
+
+/// [`PairFits`] of a problem.
+fn pair_fits(
+    problem: &FitProblem,
+    scan0: &scan::Scan,
+    good_enough_m: f64,
+    opts: &LmOptions,
+    cancel: Option<&AtomicBool>,
+) -> PairFits {
+    let mut best = Best { cancel, ..Best::default() };
+    best.run(problem, 2, &scan0.pair_starts(problem.rod.length_m, STARTS), None, good_enough_m, opts)?;
+    Ok((best.fit, best.err, best.capped))
+}
+
+/// [`PairFits`] run ahead on another core ([`Ahead`]) with these options, while the one-force
+/// count is fitted and screened: the two-force count is often fitted next, from these starts
+/// first. They serve a fit with a higher iteration limit too when no start stopped at theirs
+/// (every start then ran as it would have with the higher limit).
+struct PairsAhead {
+    cell: Ahead<PairFits>,
+    good_enough_m: f64,
+    opts: LmOptions,
+}
+
+impl PairsAhead {
+    fn new(good_enough_m: f64, opts: LmOptions) -> Self {
+        Self { cell: Ahead::default(), good_enough_m, opts }
+    }
+
+    /// Run them (on a [`rayon::Scope`]'s thread).
+    fn run(&self, problem: &FitProblem, scan0: &scan::Scan) {
+        self.cell.run(|cancel| pair_fits(problem, scan0, self.good_enough_m, &self.opts, Some(cancel)));
+    }
+
+    /// Not wanted.
+    fn cancel(&self) {
+        self.cell.cancel();
+    }
+
+    /// The fits, if they are the ones wanted (`opts`, `good_enough_m`); else None (cancelled,
+    /// or run with a lower iteration limit that a start reached).
+    fn take(&self, problem: &FitProblem, scan0: &scan::Scan, good_enough_m: f64, opts: &LmOptions) -> Option<PairFits> {
+        let same = LmOptions { max_iterations: self.opts.max_iterations, ..*opts } == self.opts;
+        let exact = good_enough_m.to_bits() == self.good_enough_m.to_bits();
+        if !exact || !same || opts.max_iterations < self.opts.max_iterations {
+            self.cancel();
+            return None;
+        }
+        let fits = self.cell.take(|_| pair_fits(problem, scan0, good_enough_m, &self.opts, None))?;
+        let capped = matches!(fits, Ok((_, _, true)));
+        (opts.max_iterations == self.opts.max_iterations || !capped).then_some(fits)
+    }
 }
 
 /// The best fit with `k` forces found from the fit `from` (j < k forces, its linearised scan
@@ -415,7 +504,7 @@ fn fit_count_from_starts(
     opts: &LmOptions,
     count: usize,
 ) -> Result<DiracFit, EstimateError> {
-    let Origin { from, scan, scan0, extra } = origin;
+    let Origin { from, scan, scan0, extra, pairs } = origin;
     let l = problem.rod.length_m;
     let j = from.forces.len();
     let thorough = count >= STARTS;
@@ -443,7 +532,20 @@ fn fit_count_from_starts(
         best.run(problem, k, &capped(starts_after(problem, Some(p))?), Some(p), good_enough_m, opts)?;
     }
     if thorough && k == 2 {
-        best.run(problem, 2, &scan0.get()?.pair_starts(l, STARTS), None, good_enough_m, opts)?;
+        // From the fits run ahead if they were (the same computation: no start set before).
+        let scan0 = scan0.get()?;
+        let ahead = match pairs {
+            Some(p) if extra.is_none() => p.take(problem, scan0, good_enough_m, opts),
+            Some(p) => {
+                p.cancel();
+                None
+            }
+            None => None,
+        };
+        match ahead {
+            Some(fits) => (best.fit, best.err, best.capped) = fits?,
+            None => best.run(problem, 2, &scan0.pair_starts(l, STARTS), None, good_enough_m, opts)?,
+        }
     }
     if best.reached(good_enough_m) {
         return best.result(k);

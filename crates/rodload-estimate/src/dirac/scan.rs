@@ -195,12 +195,17 @@ impl Scan {
 pub(super) struct LazyScan<'a> {
     problem: &'a FitProblem,
     from: Option<DiracFit>,
-    scan: std::cell::OnceCell<Scan>,
+    scan: std::sync::OnceLock<Scan>,
 }
 
 impl<'a> LazyScan<'a> {
     pub(super) fn new(problem: &'a FitProblem, from: Option<DiracFit>) -> Self {
-        Self { problem, from, scan: std::cell::OnceCell::new() }
+        Self { problem, from, scan: std::sync::OnceLock::new() }
+    }
+
+    /// The scan of `from` already computed ([`linear_scan`]).
+    pub(super) fn computed(problem: &'a FitProblem, from: Option<DiracFit>, scan: Scan) -> Self {
+        Self { problem, from, scan: std::sync::OnceLock::from(scan) }
     }
 
     pub(super) fn get(&self) -> Result<&Scan, EstimateError> {

@@ -1,8 +1,10 @@
 //! The F-test rule of the sequential procedure ([`sequential_test`]): the counts grown, the
 //! score-test screen, the removal refits and the Wald guard.
 
-use super::super::scan::LazyScan;
-use super::super::{DiracFit, Origin, STARTS, best_of, default_tolerance_m, fit_count, fit_unloaded, forces_of};
+use super::super::scan::{LazyScan, linear_scan};
+use super::super::{
+    DiracFit, Origin, PairsAhead, STARTS, best_of, default_tolerance_m, fit_count, fit_unloaded, forces_of,
+};
 use super::removal::removal_starts;
 use super::{ABANDON_AFTER, ABANDON_FACTOR, CountRule, Sequential, Stage, stages_of};
 use crate::error::EstimateError;
@@ -44,17 +46,36 @@ pub fn sequential_test(
     max_forces: usize,
     opts: &LmOptions,
 ) -> Result<Sequential, EstimateError> {
-    let search =
-        Search { problem, tests: Tests::new(problem, alpha), stage_opts: exploratory_options(problem, opts), opts };
-    // Every run needs the unloaded model's scan (the one-force starts): computed before the
-    // clock of any stage starts, as it always was.
-    let scan0 = LazyScan::new(problem, None);
-    scan0.get()?;
+    let tests = Tests::new(problem, alpha);
+    let stage_opts = exploratory_options(problem, opts);
+    // Every run needs the unloaded model's scan (the one-force starts) and its fit: one on
+    // each core (rayon); the scan outside the clock of any stage, as it always was.
+    let (scan0, unloaded) = rayon::join(
+        || linear_scan(problem, None),
+        || {
+            let t0 = std::time::Instant::now();
+            (fit_unloaded(problem, opts), t0.elapsed().as_secs_f64())
+        },
+    );
+    let scan0 = LazyScan::computed(problem, None, scan0?);
     let mut counts = Counts::new(max_forces);
-    let t0 = std::time::Instant::now();
-    counts.fits[0] = Some(fit_unloaded(problem, opts)?);
-    counts.elapsed[0] = t0.elapsed().as_secs_f64();
-    let (tried, reached, selected) = search.grow(&scan0, &mut counts, max_forces)?;
+    counts.fits[0] = Some(unloaded.0?);
+    counts.elapsed[0] = unloaded.1;
+    // The two-force count's first starts run ahead on the other core while the one-force count
+    // is fitted and screened (with the exploratory options: `Search::fit_next`); taken if that
+    // is what follows, else cancelled.
+    let pairs = PairsAhead::new(tests.good_enough_m(2), stage_opts);
+    let search = Search { problem, tests, stage_opts, opts, pairs: (max_forces >= 2).then_some(&pairs) };
+    let scan0_done = scan0.get()?;
+    let grown = rayon::scope(|s| {
+        if search.pairs.is_some() {
+            s.spawn(|_| pairs.run(problem, scan0_done));
+        }
+        let grown = search.grow(&scan0, &mut counts, max_forces);
+        pairs.cancel();
+        grown
+    });
+    let (tried, reached, selected) = grown?;
     finish(problem, &mut counts, selected, opts)?;
     let selected = wald_guard(problem, &search.tests, &mut counts, selected, &search.stage_opts, opts)?;
     let fit = counts.fits[selected].clone().expect("the selected count was fitted");
@@ -81,6 +102,8 @@ struct Search<'a> {
     stage_opts: LmOptions,
     /// The caller's options.
     opts: &'a LmOptions,
+    /// The two-force count's fits from the unloaded model's pairs, run ahead (`sequential_test`).
+    pairs: Option<&'a PairsAhead>,
 }
 
 /// What one tried count decides ([`Search::try_count`]).
@@ -120,7 +143,11 @@ impl Search<'_> {
                     current = Some(LazyScan::new(self.problem, Some(from.clone())));
                 }
                 let scan = current.as_ref().unwrap_or(scan0);
-                match self.try_count(counts, selected, added, (&from, scan, scan0), t_count)? {
+                let next = self.try_count(counts, selected, added, (&from, scan, scan0), t_count)?;
+                if k == 1 && !matches!(next, Next::Select(1)) {
+                    self.pairs.inspect(|p| p.cancel());
+                }
+                match next {
                     Next::Stay { refitted } => {
                         if refitted {
                             current = None;
@@ -213,8 +240,15 @@ impl Search<'_> {
         if adequate && counts.fits[k].is_none() {
             match self.screen(counts, k, added, from, scan, t_count)? {
                 Some(significant) => lin_significant = significant,
-                None => return Ok(None),
+                None => {
+                    self.pairs.filter(|_| k == 2).inspect(|p| p.cancel());
+                    return Ok(None);
+                }
             }
+        }
+        if k == 2 && !lin_significant {
+            // The probe from the scan's best pair only: not the thorough starts run ahead.
+            self.pairs.inspect(|p| p.cancel());
         }
         let extra = counts.fits[k - 1].as_ref().filter(|_| k - 1 > selected);
         // An adequate fit's extension is probably spurious: probe it with the cap, from the
@@ -225,7 +259,7 @@ impl Search<'_> {
         } else {
             (LmOptions { max_iterations: self.opts.max_iterations, ..self.stage_opts }, STARTS)
         };
-        let origin = Origin { from, scan, scan0, extra };
+        let origin = Origin { from, scan, scan0, extra, pairs: self.pairs };
         let fit = match fit_count(self.problem, k, origin, self.tests.good_enough_m(k), &count_opts, count) {
             Ok(fit) => fit,
             // No start of k forces reached a fit (few, noisy points: each start's solve failed,

@@ -76,7 +76,9 @@ pub struct Stage {
     /// Not fitted: the RSS is the linearised scan's (the score test showed the count cannot be
     /// significant; [`sequential_test`]).
     pub screened: bool,
-    /// Wall time spent on this count (its fits and scans) \[s\].
+    /// Wall time spent on this count (its fits and scans) \[s\], on the estimate's own thread:
+    /// fits run ahead on another core (the two-force count's pair starts) count only where it
+    /// waited for them.
     pub elapsed_s: f64,
 }
 

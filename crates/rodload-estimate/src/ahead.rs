@@ -1,0 +1,147 @@
+//! Work started ahead on another core ([`Ahead`]): a pure computation that a later step may
+//! need, run speculatively while the current step runs, and either taken when needed or
+//! cancelled when not.
+//!
+//! The result never depends on the timing: the consumer either receives the value the
+//! computation returned uncancelled or, when it has not started yet, runs the same
+//! computation itself. A cancelled run is discarded; it is cancelled only once it is known
+//! not to be wanted. So a run on one thread, on two, or with the pool busy gives the same
+//! numbers, bit for bit.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Condvar, Mutex, PoisonError};
+
+/// A computation that may run ahead (see the module documentation). Spawn [`Ahead::run`] on a
+/// [`rayon::Scope`]; later call [`Ahead::take`] (wanted) or [`Ahead::cancel`] (not wanted)
+/// exactly once, and always [`Ahead::cancel`] before the scope ends, so a run that is no
+/// longer wanted stops at its next check instead of holding the scope.
+pub struct Ahead<T> {
+    state: Mutex<State<T>>,
+    done: Condvar,
+    cancelled: AtomicBool,
+}
+
+enum State<T> {
+    /// Not started: whoever claims it first runs it.
+    Pending,
+    /// Running on another thread.
+    Running,
+    /// Finished uncancelled, not yet taken.
+    Done(T),
+    /// Taken, or cancelled before it started.
+    Closed,
+}
+
+impl<T> Default for Ahead<T> {
+    fn default() -> Self {
+        Self { state: Mutex::new(State::Pending), done: Condvar::new(), cancelled: AtomicBool::new(false) }
+    }
+}
+
+impl<T> Ahead<T> {
+    /// Run `work` ahead, unless it was already claimed (taken inline or cancelled). `work`
+    /// receives the cancellation flag, to check at its natural steps: once set, its result is
+    /// discarded, so it may return anything.
+    pub fn run(&self, work: impl FnOnce(&AtomicBool) -> T) {
+        {
+            let mut s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
+            if !matches!(*s, State::Pending) {
+                return;
+            }
+            *s = State::Running;
+        }
+        let value = work(&self.cancelled);
+        let mut s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
+        *s = if self.cancelled.load(Ordering::Acquire) { State::Closed } else { State::Done(value) };
+        self.done.notify_all();
+    }
+
+    /// The result: the run ahead's if it finished, waiting for it while it runs on another
+    /// thread; else (not started) `work` run here, never cancelled. None if already taken or
+    /// cancelled (a caller's logic error; it then computes the value itself).
+    pub fn take(&self, work: impl FnOnce(&AtomicBool) -> T) -> Option<T> {
+        let mut s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
+        loop {
+            match std::mem::replace(&mut *s, State::Closed) {
+                State::Pending => {
+                    drop(s);
+                    return Some(work(&AtomicBool::new(false)));
+                }
+                State::Running => {
+                    *s = State::Running;
+                    s = self.done.wait(s).unwrap_or_else(PoisonError::into_inner);
+                }
+                State::Done(value) => return Some(value),
+                State::Closed => return None,
+            }
+        }
+    }
+
+    /// Not wanted: a run not yet started never starts, a running one is told to stop, a
+    /// finished one is dropped. A no-op once taken.
+    pub fn cancel(&self) {
+        let mut s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
+        match *s {
+            State::Pending | State::Done(_) => *s = State::Closed,
+            State::Running => self.cancelled.store(true, Ordering::Release),
+            State::Closed => {}
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn taken_before_it_starts_it_runs_inline_and_never_again() {
+        let a = Ahead::default();
+        assert_eq!(a.take(|_| 7), Some(7));
+        let mut ran = false;
+        a.run(|_| {
+            ran = true;
+            9
+        });
+        assert!(!ran);
+        assert_eq!(a.take(|_| 8), None);
+    }
+
+    #[test]
+    fn a_run_on_another_thread_is_waited_for_and_its_value_taken() {
+        let a = Ahead::default();
+        let got = rayon::scope(|s| {
+            s.spawn(|_| {
+                a.run(|_| {
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                    41
+                })
+            });
+            // Whichever thread runs it, the value is the computation's.
+            a.take(|_| 41)
+        });
+        assert_eq!(got, Some(41));
+    }
+
+    #[test]
+    fn a_cancelled_run_stops_at_its_check_and_is_discarded() {
+        let a = Ahead::<u32>::default();
+        let started = AtomicBool::new(false);
+        rayon::scope(|s| {
+            s.spawn(|_| {
+                a.run(|cancel| {
+                    started.store(true, Ordering::Release);
+                    while !cancel.load(Ordering::Acquire) {
+                        std::thread::yield_now();
+                    }
+                    1
+                })
+            });
+            // Cancel while it runs (if it started on another thread) or before it starts.
+            while rayon::current_num_threads() > 1 && !started.load(Ordering::Acquire) {
+                std::thread::yield_now();
+            }
+            a.cancel();
+        });
+        assert_eq!(a.take(|_| 2), None);
+    }
+}
