@@ -375,7 +375,7 @@ struct Origin<'a, 'p> {
 }
 
 /// The best two-force fit and last error from the unloaded model's best pairs (`scan0`), the
-/// first start set of a thorough two-force count without greedy growth ([`fit_count`]), and
+/// first start set of a thorough two-force count ([`fit_count`]), and
 /// whether a start stopped at the iteration limit.
 type PairFits = Result<(Option<DiracFit>, Option<SolveError>, bool), EstimateError>;
 
@@ -434,10 +434,10 @@ impl PairsAhead {
 
 /// The best fit with `k` forces found from the fit `from` (j < k forces, its linearised scan
 /// `scan`; `scan0` is the unloaded model's): for two forces the jointly fitted pairs of the
-/// unloaded scan (a double bend that neither load explains alone); for one more force the
+/// unloaded scan first (a double bend that neither load explains alone), then greedy growth
+/// from `extra` (a fit with k − 1 forces, if one exists); for one more force the
 /// previous optimum with a zero force, the scan's best new locations, and splits of each force;
-/// for two more, the scan's best pairs added to `from`; greedy growth from `extra` (a fit with
-/// k − 1 forces, if one exists) goes first. Remaining starts are skipped once one reaches
+/// for two more, the scan's best pairs added to `from`. Remaining starts are skipped once one reaches
 /// `good_enough_m`. With `count` below [`STARTS`], only `count` locations (or pairs) of the scan
 /// and the previous optimum are tried (no splits, no unloaded pairs, no growth from `extra`):
 /// the probe of whether an adequate fit's best extension can be significant at all.
@@ -528,24 +528,19 @@ fn fit_count_from_starts(
         starts
     };
     let mut best = Best::default();
-    if thorough && let Some(p) = extra {
-        best.run(problem, k, &capped(starts_after(problem, Some(p))?), Some(p), good_enough_m, opts)?;
-    }
     if thorough && k == 2 {
-        // From the fits run ahead if they were (the same computation: no start set before).
+        // From the fits run ahead if they were (the same computation: the first start set).
         let scan0 = scan0.get()?;
-        let ahead = match pairs {
-            Some(p) if extra.is_none() => p.take(problem, scan0, good_enough_m, opts),
-            Some(p) => {
-                p.cancel();
-                None
-            }
-            None => None,
-        };
-        match ahead {
+        match pairs.and_then(|p| p.take(problem, scan0, good_enough_m, opts)) {
             Some(fits) => (best.fit, best.err, best.capped) = fits?,
             None => best.run(problem, 2, &scan0.pair_starts(l, STARTS), None, good_enough_m, opts)?,
         }
+    }
+    if thorough
+        && !best.reached(good_enough_m)
+        && let Some(p) = extra
+    {
+        best.run(problem, k, &capped(starts_after(problem, Some(p))?), Some(p), good_enough_m, opts)?;
     }
     if best.reached(good_enough_m) {
         return best.result(k);

@@ -143,11 +143,7 @@ impl Search<'_> {
                     current = Some(LazyScan::new(self.problem, Some(from.clone())));
                 }
                 let scan = current.as_ref().unwrap_or(scan0);
-                let next = self.try_count(counts, selected, added, (&from, scan, scan0), t_count)?;
-                if k == 1 && !matches!(next, Next::Select(1)) {
-                    self.pairs.inspect(|p| p.cancel());
-                }
-                match next {
+                match self.try_count(counts, selected, added, (&from, scan, scan0), t_count)? {
                     Next::Stay { refitted } => {
                         if refitted {
                             current = None;
