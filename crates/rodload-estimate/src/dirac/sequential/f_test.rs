@@ -67,17 +67,20 @@ pub fn sequential_test(
     let pairs = PairsAhead::new(tests.good_enough_m(2), stage_opts);
     let search = Search { problem, tests, stage_opts, opts, pairs: (max_forces >= 2).then_some(&pairs) };
     let scan0_done = scan0.get()?;
+    // The scope waits for a cancelled run to reach its next check: the selected fit is
+    // finished meanwhile.
     let grown = rayon::scope(|s| {
         if search.pairs.is_some() {
             s.spawn(|_| pairs.run(problem, scan0_done));
         }
         let grown = search.grow(&scan0, &mut counts, max_forces);
         pairs.cancel();
-        grown
+        let (tried, reached, selected) = grown?;
+        finish(problem, &mut counts, selected, opts)?;
+        let selected = wald_guard(problem, &search.tests, &mut counts, selected, &search.stage_opts, opts)?;
+        Ok::<_, EstimateError>((tried, reached, selected))
     });
     let (tried, reached, selected) = grown?;
-    finish(problem, &mut counts, selected, opts)?;
-    let selected = wald_guard(problem, &search.tests, &mut counts, selected, &search.stage_opts, opts)?;
     let fit = counts.fits[selected].clone().expect("the selected count was fitted");
     let (stages, rms_by_terms_m) =
         counts.stages(&search.tests.floored, (problem.observed.len(), problem.params_per_force()), tried, selected);
