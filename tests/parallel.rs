@@ -1,7 +1,8 @@
 //! The sequential procedure runs some fits ahead on the other core (the unloaded model's scan
-//! beside its fit; the two-force count's pair starts beside the one-force count): the numbers
-//! must not depend on it. The same estimate on a pool of one thread (everything inline, in
-//! order) and of two (run ahead, taken or cancelled) agrees bit for bit.
+//! beside its fit; the two-force count's pair starts beside the one-force count; a significant
+//! step's larger fit scanned and finished beside the retest): the numbers must not depend on
+//! it. The same estimate with every fit in place (`sequential_test_with(.., false)`) and with
+//! work run ahead on a pool of one thread and of two agrees bit for bit.
 
 use std::path::Path;
 
@@ -34,16 +35,18 @@ fn numbers(seq: &dirac::Sequential) -> String {
     )
 }
 
-fn on_threads(threads: usize, p: &rodload::estimate::problem::FitProblem) -> String {
+fn on_threads(threads: usize, p: &rodload::estimate::problem::FitProblem, run_ahead: bool) -> String {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a pool");
-    let seq = pool.install(|| dirac::sequential_test(p, 0.01, 6, &LmOptions::default())).expect("estimates");
+    let opts = LmOptions::default();
+    let seq = pool.install(|| dirac::sequential_test_with(p, 0.01, 6, &opts, run_ahead)).expect("estimates");
     numbers(&seq)
 }
 
 #[test]
-fn one_thread_and_two_give_the_same_estimate_bit_for_bit() {
+fn run_ahead_or_in_place_on_one_thread_or_two_the_estimate_is_the_same_bit_for_bit() {
     // Seed 4: the two-force fit of both comes from the pairs run ahead (fitting them with one
-    // start fewer there changes these estimates, and 2 of the 120 paper estimates at seeds 1–5);
+    // start fewer there changes these estimates, and 2 of the 120 paper estimates at seeds 1–5;
+    // finishing the fit ahead with a looser limit changes the doubles);
     // the default seeds: a single load (the pairs run ahead are cancelled) and two loads whose
     // one-force count is not significant (the look-ahead grows from it: cancelled).
     let cases = [
@@ -54,9 +57,10 @@ fn one_thread_and_two_give_the_same_estimate_bit_for_bit() {
     ];
     for (case, seed) in cases {
         let p = problem(case, seed);
-        let one = on_threads(1, &p);
+        let in_place = on_threads(2, &p, false);
+        assert_eq!(on_threads(1, &p, true), in_place, "{case} at seed {seed}, one thread");
         for _ in 0..2 {
-            assert_eq!(on_threads(2, &p), one, "{case} at seed {seed}");
+            assert_eq!(on_threads(2, &p, true), in_place, "{case} at seed {seed}, two threads");
         }
     }
 }

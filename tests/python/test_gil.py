@@ -1,6 +1,7 @@
 """Long calls release the GIL: two threads estimating two shapes run in parallel.
 
-The estimates are point-force fits (`model="dirac"`), which run on one thread inside a call;
+The estimates are point-force fits (`model="dirac"`). One alone in the process runs some fits
+ahead on the second core (`rodload_estimate::ahead`); two at once keep one core each.
 `model="auto"` and Fourier's chosen order fit their independent candidates on every core
 themselves (rayon), so two such calls share the cores rather than each taking one."""
 
@@ -27,9 +28,12 @@ def shapes() -> List[np.ndarray]:
 
 def test_python_runs_during_an_estimate(shapes: List[np.ndarray]) -> None:
     """Whatever the machine's load: the main thread keeps running Python while another
-    thread is inside an estimate."""
+    thread is inside an estimate. Five estimates (about 40 ms): a lone estimate may keep
+    both cores busy, and the main thread then runs only in the slices the OS gives it; with
+    the GIL held it would run only between the calls (a few ticks)."""
     def work() -> None:
-        rodload.estimate(shapes[0], ROD, model="dirac")
+        for _ in range(5):
+            rodload.estimate(shapes[0], ROD, model="dirac")
 
     assert ticks_while(work) > 100
 

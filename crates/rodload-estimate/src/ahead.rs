@@ -8,13 +8,46 @@
 //! not to be wanted. So a run on one thread, on two, or with the pool busy gives the same
 //! numbers, bit for bit.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Condvar, Mutex, PoisonError};
 
+/// Estimates running in this process ([`Alone`]).
+static RUNNING: AtomicUsize = AtomicUsize::new(0);
+
+/// Held while an estimate runs. Work runs ahead only in an estimate that started alone (and on
+/// a pool of more than one thread), so that it takes a core nobody else wants; it gives up
+/// once another estimate starts ([`Alone::contended`]): concurrent estimates (a sweep, Python
+/// threads, a caller's threads) then each keep one core. This decides scheduling only, never
+/// the numbers.
+pub struct Alone {
+    /// Whether this estimate may run work ahead.
+    pub alone: bool,
+}
+
+impl Alone {
+    /// Count this estimate in.
+    pub fn enter() -> Self {
+        let before = RUNNING.fetch_add(1, Ordering::AcqRel);
+        Self { alone: before == 0 && rayon::current_num_threads() > 1 }
+    }
+
+    /// Whether another estimate is running too.
+    pub fn contended() -> bool {
+        RUNNING.load(Ordering::Acquire) > 1
+    }
+}
+
+impl Drop for Alone {
+    fn drop(&mut self) {
+        RUNNING.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
 /// A computation that may run ahead (see the module documentation). Spawn [`Ahead::run`] on a
-/// [`rayon::Scope`]; later call [`Ahead::take`] (wanted) or [`Ahead::cancel`] (not wanted)
-/// exactly once, and always [`Ahead::cancel`] before the scope ends, so a run that is no
-/// longer wanted stops at its next check instead of holding the scope.
+/// [`rayon::Scope`]; later call [`Ahead::take`] when it is wanted or [`Ahead::cancel`] as
+/// soon as it is known not to be (idempotent, and a no-op once taken). Always cancel before
+/// the scope ends, so that a run no longer wanted stops at its next check instead of holding
+/// the scope.
 pub struct Ahead<T> {
     state: Mutex<State<T>>,
     done: Condvar,
@@ -30,6 +63,8 @@ enum State<T> {
     Done(T),
     /// Taken, or cancelled before it started.
     Closed,
+    /// Ran but gave up or was cancelled: whoever takes it computes it.
+    Abandoned,
 }
 
 impl<T> Default for Ahead<T> {
@@ -41,8 +76,9 @@ impl<T> Default for Ahead<T> {
 impl<T> Ahead<T> {
     /// Run `work` ahead, unless it was already claimed (taken inline or cancelled). `work`
     /// receives the cancellation flag, to check at its natural steps: once set, its result is
-    /// discarded, so it may return anything.
-    pub fn run(&self, work: impl FnOnce(&AtomicBool) -> T) {
+    /// discarded, so it may return anything. It returns None when it gave up by itself; the
+    /// value is then computed where it is taken.
+    pub fn run(&self, work: impl FnOnce(&AtomicBool) -> Option<T>) {
         {
             let mut s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
             if !matches!(*s, State::Pending) {
@@ -52,18 +88,22 @@ impl<T> Ahead<T> {
         }
         let value = work(&self.cancelled);
         let mut s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
-        *s = if self.cancelled.load(Ordering::Acquire) { State::Closed } else { State::Done(value) };
+        *s = match value {
+            _ if self.cancelled.load(Ordering::Acquire) => State::Closed,
+            Some(v) => State::Done(v),
+            None => State::Abandoned,
+        };
         self.done.notify_all();
     }
 
     /// The result: the run ahead's if it finished, waiting for it while it runs on another
-    /// thread; else (not started) `work` run here, never cancelled. None if already taken or
-    /// cancelled (a caller's logic error; it then computes the value itself).
+    /// thread; else (not started, or given up) `work` run here, never cancelled. None if
+    /// already taken or cancelled (the caller then computes the value itself).
     pub fn take(&self, work: impl FnOnce(&AtomicBool) -> T) -> Option<T> {
         let mut s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
         loop {
             match std::mem::replace(&mut *s, State::Closed) {
-                State::Pending => {
+                State::Pending | State::Abandoned => {
                     drop(s);
                     return Some(work(&AtomicBool::new(false)));
                 }
@@ -82,7 +122,7 @@ impl<T> Ahead<T> {
     pub fn cancel(&self) {
         let mut s = self.state.lock().unwrap_or_else(PoisonError::into_inner);
         match *s {
-            State::Pending | State::Done(_) => *s = State::Closed,
+            State::Pending | State::Done(_) | State::Abandoned => *s = State::Closed,
             State::Running => self.cancelled.store(true, Ordering::Release),
             State::Closed => {}
         }
@@ -100,7 +140,7 @@ mod tests {
         let mut ran = false;
         a.run(|_| {
             ran = true;
-            9
+            Some(9)
         });
         assert!(!ran);
         assert_eq!(a.take(|_| 8), None);
@@ -113,13 +153,20 @@ mod tests {
             s.spawn(|_| {
                 a.run(|_| {
                     std::thread::sleep(std::time::Duration::from_millis(20));
-                    41
+                    Some(41)
                 })
             });
             // Whichever thread runs it, the value is the computation's.
             a.take(|_| 41)
         });
         assert_eq!(got, Some(41));
+    }
+
+    #[test]
+    fn a_run_that_gives_up_is_computed_where_it_is_taken() {
+        let a = Ahead::default();
+        a.run(|_| None);
+        assert_eq!(a.take(|_| 5), Some(5));
     }
 
     #[test]
@@ -133,7 +180,7 @@ mod tests {
                     while !cancel.load(Ordering::Acquire) {
                         std::thread::yield_now();
                     }
-                    1
+                    Some(1)
                 })
             });
             // Cancel while it runs (if it started on another thread) or before it starts.

@@ -28,7 +28,7 @@ use rodload_rod::math;
 /// The rod model ([`rodload_rod::rod`]): the rod, its loads, the forward solve.
 pub use rodload_rod::rod;
 
-mod ahead;
+pub mod ahead;
 pub mod error;
 pub mod estimator;
 pub mod limits;

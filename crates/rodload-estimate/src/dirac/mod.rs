@@ -17,7 +17,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use nalgebra::{DVector, Vector3};
 
-use crate::ahead::Ahead;
+use crate::ahead::{Ahead, Alone};
 use crate::error::{EstimateError, SolveError};
 use crate::layout::{self, ModelKind, ParamLayout};
 use crate::observed::ObservedPoints;
@@ -35,7 +35,7 @@ pub use scan::OneMoreForce;
 use scan::{LazyScan, starts_after};
 pub use sequential::{
     CountRule, EXPLORE_CHI2_TOLERANCE, EXPLORE_ITERATIONS, SCREEN_FRACTION, Sequential, Stage, WALD_BAND, select,
-    sequential, sequential_test, step_significant,
+    sequential, sequential_test, sequential_test_with, step_significant,
 };
 
 /// An estimated point force.
@@ -185,15 +185,20 @@ struct Watch<'a> {
 
 impl Merge for Watch<'_> {
     fn merged(&self, params: &FitParams, rss_m2: f64) -> bool {
-        self.cancel.is_some_and(|c| c.load(Ordering::Acquire))
-            || self.incumbent.as_ref().is_some_and(|i| i.merged(params, rss_m2))
+        stops(self.cancel) || self.incumbent.as_ref().is_some_and(|i| i.merged(params, rss_m2))
     }
 }
 
+/// Whether a run ahead (its cancellation flag) stops: cancelled, or another estimate started
+/// ([`Alone::contended`]).
+fn stops(cancel: Option<&AtomicBool>) -> bool {
+    cancel.is_some_and(|c| c.load(Ordering::Acquire) || Alone::contended())
+}
+
 impl Best<'_> {
-    /// Whether a run ahead was cancelled.
+    /// Whether a run ahead stopped ([`stops`]).
     fn cancelled(&self) -> bool {
-        self.cancel.is_some_and(|c| c.load(Ordering::Acquire))
+        stops(self.cancel)
     }
 
     /// Fit `n`-force models from each start set in turn, keeping the lowest RMS; stops once the
@@ -409,7 +414,10 @@ impl PairsAhead {
 
     /// Run them (on a [`rayon::Scope`]'s thread).
     fn run(&self, problem: &FitProblem, scan0: &scan::Scan) {
-        self.cell.run(|cancel| pair_fits(problem, scan0, self.good_enough_m, &self.opts, Some(cancel)));
+        self.cell.run(|cancel| {
+            let fits = pair_fits(problem, scan0, self.good_enough_m, &self.opts, Some(cancel));
+            (!stops(Some(cancel))).then_some(fits)
+        });
     }
 
     /// Not wanted.

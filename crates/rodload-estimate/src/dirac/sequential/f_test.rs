@@ -1,7 +1,11 @@
 //! The F-test rule of the sequential procedure ([`sequential_test`]): the counts grown, the
 //! score-test screen, the removal refits and the Wald guard.
 
-use super::super::scan::{LazyScan, linear_scan};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use crate::ahead::Alone;
+
+use super::super::scan::{LazyScan, Scan, linear_scan};
 use super::super::{
     DiracFit, Origin, PairsAhead, STARTS, best_of, default_tolerance_m, fit_count, fit_unloaded, forces_of,
 };
@@ -40,23 +44,48 @@ use crate::solver::{self, LmOptions};
 /// the default tolerance after `ABANDON_AFTER` iterations, or once a step lowers the cost by
 /// less than [`EXPLORE_CHI2_TOLERANCE`]; the selected fit is then finished. The linearised scan
 /// of a fit is computed once, and only when a count needs it (`LazyScan`).
+///
+/// Some fits run ahead on the other core when this estimate runs alone in the process
+/// ([`sequential_test_with`], [`crate::ahead::Alone`]); the numbers are the same as with every
+/// fit in place.
 pub fn sequential_test(
     problem: &FitProblem,
     alpha: f64,
     max_forces: usize,
     opts: &LmOptions,
 ) -> Result<Sequential, EstimateError> {
+    let running = Alone::enter();
+    sequential_test_with(problem, alpha, max_forces, opts, running.alone)
+}
+
+/// [`sequential_test`], with (`run_ahead`) or without work run ahead on another core: the
+/// unloaded model's scan beside its fit; the two-force count's pair starts beside the
+/// one-force count (`PairsAhead`); a significant step's larger fit scanned and finished
+/// beside the retest at the optimum (`After`). Each is a pure computation used only where
+/// the procedure in place would compute the same thing from the same inputs, so both give the
+/// same numbers, bit for bit (tests/parallel.rs). Without: every fit in place, in order, on
+/// the calling thread.
+pub fn sequential_test_with(
+    problem: &FitProblem,
+    alpha: f64,
+    max_forces: usize,
+    opts: &LmOptions,
+    run_ahead: bool,
+) -> Result<Sequential, EstimateError> {
     let tests = Tests::new(problem, alpha);
     let stage_opts = exploratory_options(problem, opts);
     // Every run needs the unloaded model's scan (the one-force starts) and its fit: one on
     // each core (rayon); the scan outside the clock of any stage, as it always was.
-    let (scan0, unloaded) = rayon::join(
-        || linear_scan(problem, None),
-        || {
-            let t0 = std::time::Instant::now();
-            (fit_unloaded(problem, opts), t0.elapsed().as_secs_f64())
-        },
-    );
+    let unloaded = || {
+        let t0 = std::time::Instant::now();
+        (fit_unloaded(problem, opts), t0.elapsed().as_secs_f64())
+    };
+    let (scan0, unloaded) = if run_ahead {
+        rayon::join(|| linear_scan(problem, None), unloaded)
+    } else {
+        let scan0 = linear_scan(problem, None);
+        (scan0, unloaded())
+    };
     let scan0 = LazyScan::computed(problem, None, scan0?);
     let mut counts = Counts::new(max_forces);
     counts.fits[0] = Some(unloaded.0?);
@@ -65,21 +94,27 @@ pub fn sequential_test(
     // is fitted and screened (with the exploratory options: `Search::fit_next`); taken if that
     // is what follows, else cancelled.
     let pairs = PairsAhead::new(tests.good_enough_m(2), stage_opts);
-    let search = Search { problem, tests, stage_opts, opts, pairs: (max_forces >= 2).then_some(&pairs) };
+    let search =
+        Search { problem, tests, stage_opts, opts, pairs: (run_ahead && max_forces >= 2).then_some(&pairs), run_ahead };
     let scan0_done = scan0.get()?;
-    // The scope waits for a cancelled run to reach its next check: the selected fit is
-    // finished meanwhile.
-    let grown = rayon::scope(|s| {
-        if search.pairs.is_some() {
-            s.spawn(|_| pairs.run(problem, scan0_done));
-        }
-        let grown = search.grow(&scan0, &mut counts, max_forces);
+    let grow_and_finish = |counts: &mut Counts| {
+        let grown = search.grow(&scan0, counts, max_forces);
         pairs.cancel();
         let (tried, reached, selected) = grown?;
-        finish(problem, &mut counts, selected, opts)?;
-        let selected = wald_guard(problem, &search.tests, &mut counts, selected, &search.stage_opts, opts)?;
+        finish(problem, counts, selected, opts)?;
+        let selected = wald_guard(problem, &search.tests, counts, selected, &search.stage_opts, opts)?;
         Ok::<_, EstimateError>((tried, reached, selected))
-    });
+    };
+    // The scope waits for a cancelled run to reach its next check: the selected fit is
+    // finished meanwhile.
+    let grown = if let Some(ahead) = search.pairs {
+        rayon::scope(|s| {
+            s.spawn(|_| ahead.run(problem, scan0_done));
+            grow_and_finish(&mut counts)
+        })
+    } else {
+        grow_and_finish(&mut counts)
+    };
     let (tried, reached, selected) = grown?;
     let fit = counts.fits[selected].clone().expect("the selected count was fitted");
     let (stages, rms_by_terms_m) =
@@ -107,6 +142,8 @@ struct Search<'a> {
     opts: &'a LmOptions,
     /// The two-force count's fits from the unloaded model's pairs, run ahead (`sequential_test`).
     pairs: Option<&'a PairsAhead>,
+    /// Whether work runs ahead ([`sequential_test_with`]).
+    run_ahead: bool,
 }
 
 /// What one tried count decides ([`Search::try_count`]).
@@ -143,7 +180,10 @@ impl Search<'_> {
                 let t_count = std::time::Instant::now();
                 let from = counts.fits[selected].clone().expect("the selected count was fitted");
                 if selected > 0 && current.is_none() {
-                    current = Some(LazyScan::new(self.problem, Some(from.clone())));
+                    current = Some(match counts.after.as_mut().and_then(|a| a.scan_of(&from)) {
+                        Some(scan) => LazyScan::computed(self.problem, Some(from.clone()), scan),
+                        None => LazyScan::new(self.problem, Some(from.clone())),
+                    });
                 }
                 let scan = current.as_ref().unwrap_or(scan0);
                 match self.try_count(counts, selected, added, (&from, scan, scan0), t_count)? {
@@ -185,9 +225,28 @@ impl Search<'_> {
         if !self.tests.significant(from, &to, &step) {
             return Ok(Next::Stay { refitted: false });
         }
-        // Significant: make sure the count it is tested against is at its optimum.
-        if selected > 0 && self.retest_at_optimum(counts, selected, added, from, &to)? == Some(false) {
-            return Ok(Next::Stay { refitted: true });
+        // Significant: make sure the count it is tested against is at its optimum. Meanwhile,
+        // on the other core, what follows if `to` stays selected: its scan and its finish.
+        if selected > 0 && !self.run_ahead {
+            if self.retest_at_optimum(counts, selected, added, from, &to)? == Some(false) {
+                return Ok(Next::Stay { refitted: true });
+            }
+        } else if selected > 0 {
+            let stays = AtomicBool::new(true);
+            let (retest, after) = rayon::join(
+                || {
+                    let r = self.retest_at_optimum(counts, selected, added, from, &to);
+                    if matches!(r, Ok(Some(false))) {
+                        stays.store(false, Ordering::Release);
+                    }
+                    r
+                },
+                || stays.load(Ordering::Acquire).then(|| After::of(self.problem, &to, self.opts)),
+            );
+            counts.after = after;
+            if retest? == Some(false) {
+                return Ok(Next::Stay { refitted: true });
+            }
         }
         if added == 2 && self.count_between_suffices(counts, selected, &to)? {
             return Ok(Next::Select(selected + 1));
@@ -378,12 +437,55 @@ fn finish(problem: &FitProblem, counts: &mut Counts, k: usize, opts: &LmOptions)
     }
     let t = std::time::Instant::now();
     let fit = counts.fits[k].as_ref().expect("the count was fitted");
+    let done = match counts.after.as_mut().and_then(|a| a.finished_of(fit)) {
+        Some(done) => done,
+        None => finished(problem, fit, opts)?,
+    };
+    counts.fits[k] = Some(done);
+    counts.elapsed[k] += t.elapsed().as_secs_f64();
+    Ok(())
+}
+
+/// `fit` finished with the caller's options ([`finish`]).
+fn finished(problem: &FitProblem, fit: &DiracFit, opts: &LmOptions) -> Result<DiracFit, EstimateError> {
     let mut params = fit.params.clone();
     let report = solver::solve_near(problem, &fit.layout, &mut params, Some(fit.report.evaluation.z), opts)?;
     let forces = forces_of(problem, &fit.layout, &params, &report.evaluation.z)?;
-    counts.fits[k] = Some(DiracFit { layout: fit.layout, params, report, forces });
-    counts.elapsed[k] += t.elapsed().as_secs_f64();
-    Ok(())
+    Ok(DiracFit { layout: fit.layout, params, report, forces })
+}
+
+/// What follows a significant step if its larger fit stays selected, computed beside the
+/// retest at the optimum ([`Search::try_count`]): the fit's linearised scan (the next count's
+/// screen) and the fit finished with the caller's options (if it is the one selected in the
+/// end). Each is used only for that same fit (the same layout, parameters and base wrench, bit
+/// for bit), so the numbers are those computed in place. An error is left to recur there.
+struct After {
+    fit: DiracFit,
+    scan: Option<Scan>,
+    finished: Option<DiracFit>,
+}
+
+impl After {
+    fn of(problem: &FitProblem, fit: &DiracFit, opts: &LmOptions) -> Self {
+        let scan = linear_scan(problem, Some(fit)).ok();
+        let finished = finished(problem, fit, opts).ok();
+        Self { fit: fit.clone(), scan, finished }
+    }
+
+    fn is_for(&self, fit: &DiracFit) -> bool {
+        let (a, b) = (&self.fit, fit);
+        a.layout == b.layout && a.params == b.params && a.report.evaluation.z == b.report.evaluation.z
+    }
+
+    /// The scan, if computed for `fit` (once).
+    fn scan_of(&mut self, fit: &DiracFit) -> Option<Scan> {
+        if self.is_for(fit) { self.scan.take() } else { None }
+    }
+
+    /// The finished fit, if computed for `fit` (once).
+    fn finished_of(&mut self, fit: &DiracFit) -> Option<DiracFit> {
+        if self.is_for(fit) { self.finished.take() } else { None }
+    }
 }
 
 /// The options of [`sequential_test`]'s exploratory fits: given up when still far above the
@@ -526,6 +628,8 @@ struct Counts {
     screened_rss: Vec<Option<f64>>,
     against: Vec<Option<(f64, f64)>>,
     elapsed: Vec<f64>,
+    /// The scan and finish of the last significant step's larger fit, computed ahead.
+    after: Option<After>,
 }
 
 impl Counts {
@@ -535,6 +639,7 @@ impl Counts {
             screened_rss: vec![None; max_forces + 1],
             against: vec![None; max_forces + 1],
             elapsed: vec![0.0; max_forces + 1],
+            after: None,
         }
     }
 

@@ -14,7 +14,8 @@ use crate::selection::{self, CorrelatedNoise, NoiseEstimate};
 use crate::solver::{LmOptions, Termination};
 
 pub use self::f_test::{
-    EXPLORE_CHI2_TOLERANCE, EXPLORE_ITERATIONS, SCREEN_FRACTION, WALD_BAND, sequential_test, step_significant,
+    EXPLORE_CHI2_TOLERANCE, EXPLORE_ITERATIONS, SCREEN_FRACTION, WALD_BAND, sequential_test, sequential_test_with,
+    step_significant,
 };
 
 /// How the sequential procedure decides the number of point forces.
