@@ -232,16 +232,22 @@ impl Search<'_> {
                 return Ok(Next::Stay { refitted: true });
             }
         } else if selected > 0 {
-            let stays = AtomicBool::new(true);
+            // `done`: the retest is over (the work after it then runs here, in order, and the
+            // finish is left to be computed where it is needed).
+            let (stays, done) = (AtomicBool::new(true), AtomicBool::new(false));
             let (retest, after) = rayon::join(
                 || {
                     let r = self.retest_at_optimum(counts, selected, added, from, &to);
                     if matches!(r, Ok(Some(false))) {
                         stays.store(false, Ordering::Release);
                     }
+                    done.store(true, Ordering::Release);
                     r
                 },
-                || stays.load(Ordering::Acquire).then(|| After::of(self.problem, &to, self.opts)),
+                || {
+                    let beside = !done.load(Ordering::Acquire);
+                    stays.load(Ordering::Acquire).then(|| After::of(self.problem, &to, self.opts, beside))
+                },
             );
             counts.after = after;
             if retest? == Some(false) {
@@ -466,9 +472,10 @@ struct After {
 }
 
 impl After {
-    fn of(problem: &FitProblem, fit: &DiracFit, opts: &LmOptions) -> Self {
+    /// `finish`: the finish too (it may not be needed: only on a core that would be idle).
+    fn of(problem: &FitProblem, fit: &DiracFit, opts: &LmOptions, finish: bool) -> Self {
         let scan = linear_scan(problem, Some(fit)).ok();
-        let finished = finished(problem, fit, opts).ok();
+        let finished = if finish { finished(problem, fit, opts).ok() } else { None };
         Self { fit: fit.clone(), scan, finished }
     }
 
