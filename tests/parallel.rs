@@ -1,7 +1,7 @@
 //! The sequential procedure runs some fits ahead on the other core (the unloaded model's scan
 //! beside its fit; the two-force count's pair starts beside the one-force count; a significant
-//! step's larger fit scanned and finished beside the retest): the numbers must not depend on
-//! it. The same estimate with every fit in place (`sequential_test_with(.., false)`) and with
+//! step's larger fit scanned and finished beside the retest; a multi-start's next start beside
+//! the current one): the numbers must not depend on it. The same estimate with every fit in place (`sequential_test_with(.., false)`) and with
 //! work run ahead on a pool of one thread and of two agrees bit for bit.
 
 use std::path::Path;
@@ -48,8 +48,14 @@ fn run_ahead_or_in_place_on_one_thread_or_two_the_estimate_is_the_same_bit_for_b
     // start fewer there changes these estimates, and 2 of the 120 paper estimates at seeds 1–5;
     // finishing the fit ahead with a looser limit changes the doubles);
     // the default seeds: a single load (the pairs run ahead are cancelled) and two loads whose
-    // one-force count is not significant (the look-ahead grows from it: cancelled).
+    // one-force count is not significant (the look-ahead grows from it: cancelled). Table II
+    // tests 1 at seed 2 and 5 at seeds 2 and 3: a start run beside the one before it that, in
+    // turn, would have entered the basin of the new best (keeping such a run as it ended, or
+    // running it with the old incumbent only, changes them).
     let cases = [
+        ("paper/table2_test1.toml", 2),
+        ("paper/table2_test5.toml", 2),
+        ("paper/table2_test5.toml", 3),
         ("paper/table2_test1.toml", 4),
         ("paper/table1_test03.toml", 4),
         ("paper/table1_test10.toml", 1),

@@ -24,6 +24,7 @@ use crate::observed::ObservedPoints;
 use crate::problem::{FitParams, FitProblem};
 use crate::solver::{self, FitReport, LmOptions, Merge, Termination};
 
+mod beside;
 pub mod discs;
 mod incumbent;
 mod scan;
@@ -175,6 +176,8 @@ struct Best<'c> {
     cancel: Option<&'c AtomicBool>,
     /// Whether some start stopped at the iteration limit.
     capped: bool,
+    /// Run two starts at a time where another thread is free ([`beside`]).
+    speculate: bool,
 }
 
 /// A start's [`Merge`] hook: the basin of the best so far, or a cancelled run ahead.
@@ -203,6 +206,8 @@ impl Best<'_> {
 
     /// Fit `n`-force models from each start set in turn, keeping the lowest RMS; stops once the
     /// best reaches `good_enough_m` (a start at the noise level is as good as the global optimum).
+    /// With `speculate`, two starts at a time where another thread is free ([`beside`]; the
+    /// same numbers).
     fn run(
         &mut self,
         problem: &FitProblem,
@@ -213,39 +218,151 @@ impl Best<'_> {
         opts: &LmOptions,
     ) -> Result<(), EstimateError> {
         let layout = problem.layout(ModelKind::Dirac { forces: n });
-        for forces in starts {
+        let mut i = 0;
+        while let Some(forces) = starts.get(i) {
             if self.reached(good_enough_m) || self.cancelled() {
                 break;
             }
-            let mut params = start_params(problem, &layout, forces);
-            // Start from the previous fit's registration, offsets and base wrench (the first
-            // shooting solve from it: the start only perturbs that fit's loads).
-            if let Some(prev) = previous {
-                let nb = layout.base_len();
-                params.globals.rows_mut(0, nb).copy_from(&prev.params.globals.rows(0, nb));
-                layout.carry_tension(&prev.layout, &prev.params.globals, &mut params.globals);
-                params.alpha.copy_from(&prev.params.alpha);
-            }
-            let z_guess = previous.map(|p| p.report.evaluation.z);
-            // A start that runs into the basin of the best solution so far stops there.
-            let incumbent =
-                self.fit.as_ref().filter(|b| !self.independent && b.report.termination.converged()).map(|b| {
-                    Incumbent { problem, layout: &layout, params: &b.params, rss_m2: b.report.evaluation.sum_squares() }
-                });
-            let watch = Watch { incumbent, cancel: self.cancel };
-            let merge = (watch.incumbent.is_some() || watch.cancel.is_some()).then_some(&watch as &dyn Merge);
-            match solver::solve_merging(problem, &layout, &mut params, z_guess, merge, opts) {
-                Ok(report) => {
-                    self.capped |= report.termination == Termination::MaxIterations;
-                    if self.fit.as_ref().is_none_or(|b| report.evaluation.rms_m() < b.rms_m()) {
-                        let forces = forces_of(problem, &layout, &params, &report.evaluation.z)?;
-                        self.fit = Some(DiracFit { layout, params, report, forces });
-                    }
+            match starts.get(i + 1).filter(|_| self.speculate && self.cancel.is_none()) {
+                Some(next) => {
+                    self.two_at_once(problem, &layout, [forces, next], previous, good_enough_m, opts)?;
+                    i += 2;
                 }
-                Err(e) => self.err = Some(e),
+                None => {
+                    let run = self.solve_start(problem, &layout, forces, previous, opts, None);
+                    self.keep(problem, &layout, run)?;
+                    i += 1;
+                }
             }
         }
         Ok(())
+    }
+
+    /// The incumbent of the next start: the best fit so far, if converged (none for
+    /// independent starts).
+    fn incumbent<'a>(&'a self, problem: &'a FitProblem, layout: &'a ParamLayout) -> Option<Incumbent<'a>> {
+        self.fit.as_ref().filter(|b| !self.independent && b.report.termination.converged()).map(|b| Incumbent {
+            problem,
+            layout,
+            params: &b.params,
+            rss_m2: b.report.evaluation.sum_squares(),
+        })
+    }
+
+    /// Solve from one start set; `beside`: the merge hook of a start run beside the one before
+    /// it ([`beside::Beside`]), else the incumbent's (and a run ahead's cancellation).
+    fn solve_start(
+        &self,
+        problem: &FitProblem,
+        layout: &ParamLayout,
+        forces: &[ForceGuess],
+        previous: Option<&DiracFit>,
+        opts: &LmOptions,
+        beside: Option<&beside::Beside<'_>>,
+    ) -> (FitParams, Result<FitReport, SolveError>) {
+        let mut params = start_params(problem, layout, forces);
+        // Start from the previous fit's registration, offsets and base wrench (the first
+        // shooting solve from it: the start only perturbs that fit's loads).
+        if let Some(prev) = previous {
+            let nb = layout.base_len();
+            params.globals.rows_mut(0, nb).copy_from(&prev.params.globals.rows(0, nb));
+            layout.carry_tension(&prev.layout, &prev.params.globals, &mut params.globals);
+            params.alpha.copy_from(&prev.params.alpha);
+        }
+        let z_guess = previous.map(|p| p.report.evaluation.z);
+        let report = match beside {
+            Some(b) => solver::solve_merging(problem, layout, &mut params, z_guess, Some(b), opts),
+            None => {
+                // A start that runs into the basin of the best solution so far stops there.
+                let watch = Watch { incumbent: self.incumbent(problem, layout), cancel: self.cancel };
+                let merge = (watch.incumbent.is_some() || watch.cancel.is_some()).then_some(&watch as &dyn Merge);
+                solver::solve_merging(problem, layout, &mut params, z_guess, merge, opts)
+            }
+        };
+        (params, report)
+    }
+
+    /// Keep a start's fit if it is the best so far.
+    fn keep(
+        &mut self,
+        problem: &FitProblem,
+        layout: &ParamLayout,
+        (params, report): (FitParams, Result<FitReport, SolveError>),
+    ) -> Result<(), EstimateError> {
+        match report {
+            Ok(report) => {
+                self.capped |= report.termination == Termination::MaxIterations;
+                if self.fit.as_ref().is_none_or(|b| report.evaluation.rms_m() < b.rms_m()) {
+                    let forces = forces_of(problem, layout, &params, &report.evaluation.z)?;
+                    self.fit = Some(DiracFit { layout: *layout, params, report, forces });
+                }
+            }
+            Err(e) => self.err = Some(e),
+        }
+        Ok(())
+    }
+
+    /// How a start's run would leave the best fit, for the start after it ([`beside::Resolution`]).
+    fn resolution(
+        &self,
+        (params, report): &(FitParams, Result<FitReport, SolveError>),
+        good_enough_m: f64,
+    ) -> beside::Resolution {
+        match report {
+            Ok(r) if self.fit.as_ref().is_none_or(|b| r.evaluation.rms_m() < b.rms_m()) => {
+                if r.evaluation.rms_m() <= good_enough_m {
+                    beside::Resolution::Reached
+                } else {
+                    let converged = !self.independent && r.termination.converged();
+                    beside::Resolution::New(
+                        converged.then(|| beside::Basin { params: params.clone(), rss_m2: r.evaluation.sum_squares() }),
+                    )
+                }
+            }
+            _ => beside::Resolution::Same,
+        }
+    }
+
+    /// Two starts: the second beside the first when another thread takes it, kept only where
+    /// it is the run in turn ([`beside`]); else in turn after the first.
+    fn two_at_once(
+        &mut self,
+        problem: &FitProblem,
+        layout: &ParamLayout,
+        [first, second]: [&Vec<ForceGuess>; 2],
+        previous: Option<&DiracFit>,
+        good_enough_m: f64,
+        opts: &LmOptions,
+    ) -> Result<(), EstimateError> {
+        let (run, ran, verdict) = {
+            let this = &*self;
+            let beside = beside::Beside::new(problem, layout, this.incumbent(problem, layout));
+            let (run, ran) = rayon::join_context(
+                |_| {
+                    let run = this.solve_start(problem, layout, first, previous, opts, None);
+                    beside.resolve(this.resolution(&run, good_enough_m));
+                    run
+                },
+                |ctx| {
+                    (ctx.migrated() && !beside.unwanted())
+                        .then(|| this.solve_start(problem, layout, second, previous, opts, Some(&beside)))
+                },
+            );
+            let verdict = beside.verdict(ran.is_some());
+            (run, ran, verdict)
+        };
+        self.keep(problem, layout, run)?;
+        if self.reached(good_enough_m) {
+            return Ok(());
+        }
+        match (verdict, ran) {
+            (beside::Verdict::Keep, Some(run)) => self.keep(problem, layout, run),
+            (beside::Verdict::Merged, _) => Ok(()),
+            _ => {
+                let run = self.solve_start(problem, layout, second, previous, opts, None);
+                self.keep(problem, layout, run)
+            }
+        }
     }
 
     /// Whether the best fit is at most `rms_m`.
@@ -272,7 +389,20 @@ fn best_of(
     good_enough_m: f64,
     opts: &LmOptions,
 ) -> Result<DiracFit, EstimateError> {
-    let mut best = Best::default();
+    best_of_with(problem, n, starts, previous, (good_enough_m, false), opts)
+}
+
+/// [`best_of`], with two starts at a time where another thread is free (`speculate`:
+/// [`beside`]; the same numbers).
+fn best_of_with(
+    problem: &FitProblem,
+    n: usize,
+    starts: &[Vec<ForceGuess>],
+    previous: Option<&DiracFit>,
+    (good_enough_m, speculate): (f64, bool),
+    opts: &LmOptions,
+) -> Result<DiracFit, EstimateError> {
+    let mut best = Best { speculate, ..Best::default() };
     best.run(problem, n, starts, previous, good_enough_m, opts)?;
     best.result(n)
 }
@@ -338,8 +468,14 @@ pub fn fit_n(problem: &FitProblem, n: usize, good_enough_m: f64, opts: &LmOption
     let mut fit = fit_unloaded(problem, opts)?;
     for k in 1..=n {
         let scan = (k > 1).then(|| LazyScan::new(problem, Some(fit.clone())));
-        let origin =
-            Origin { from: &fit, scan: scan.as_ref().unwrap_or(&scan0), scan0: &scan0, extra: None, pairs: None };
+        let origin = Origin {
+            from: &fit,
+            scan: scan.as_ref().unwrap_or(&scan0),
+            scan0: &scan0,
+            extra: None,
+            pairs: None,
+            speculate: false,
+        };
         fit = fit_count(problem, k, origin, stage(k), opts, STARTS)?;
     }
     Ok(fit)
@@ -377,6 +513,8 @@ struct Origin<'a, 'p> {
     scan0: &'a LazyScan<'p>,
     extra: Option<&'a DiracFit>,
     pairs: Option<&'a PairsAhead>,
+    /// Run two starts at a time where another thread is free ([`beside`]).
+    speculate: bool,
 }
 
 /// The best two-force fit and last error from the unloaded model's best pairs (`scan0`), the
@@ -473,7 +611,7 @@ fn fit_count(
     if !failed || k != from.forces.len() + 1 {
         return fit;
     }
-    let mut best = Best { fit: fit.ok(), ..Best::default() };
+    let mut best = Best { fit: fit.ok(), speculate: origin.speculate, ..Best::default() };
     let starts = retry_starts(problem, from, origin.scan)?;
     best.run(problem, k, &starts, Some(from), good_enough_m, &LmOptions { abandon: None, ..*opts })?;
     best.result(k)
@@ -512,7 +650,7 @@ fn fit_count_from_starts(
     opts: &LmOptions,
     count: usize,
 ) -> Result<DiracFit, EstimateError> {
-    let Origin { from, scan, scan0, extra, pairs } = origin;
+    let Origin { from, scan, scan0, extra, pairs, speculate } = origin;
     let l = problem.rod.length_m;
     let j = from.forces.len();
     let thorough = count >= STARTS;
@@ -535,7 +673,7 @@ fn fit_count_from_starts(
         }
         starts
     };
-    let mut best = Best::default();
+    let mut best = Best { speculate, ..Best::default() };
     if thorough && k == 2 {
         // From the fits run ahead if they were (the same computation: the first start set).
         let scan0 = scan0.get()?;

@@ -7,7 +7,8 @@ use crate::ahead::Alone;
 
 use super::super::scan::{LazyScan, Scan, linear_scan};
 use super::super::{
-    DiracFit, Origin, PairsAhead, STARTS, best_of, default_tolerance_m, fit_count, fit_unloaded, forces_of,
+    DiracFit, Origin, PairsAhead, STARTS, best_of, best_of_with, default_tolerance_m, fit_count, fit_unloaded,
+    forces_of,
 };
 use super::removal::removal_starts;
 use super::{ABANDON_AFTER, ABANDON_FACTOR, CountRule, Sequential, Stage, stages_of};
@@ -323,7 +324,7 @@ impl Search<'_> {
         } else {
             (LmOptions { max_iterations: self.opts.max_iterations, ..self.stage_opts }, STARTS)
         };
-        let origin = Origin { from, scan, scan0, extra, pairs: self.pairs };
+        let origin = Origin { from, scan, scan0, extra, pairs: self.pairs, speculate: self.run_ahead };
         let fit = match fit_count(self.problem, k, origin, self.tests.good_enough_m(k), &count_opts, count) {
             Ok(fit) => fit,
             // No start of k forces reached a fit (few, noisy points: each start's solve failed,
@@ -354,7 +355,7 @@ impl Search<'_> {
     ) -> Result<Option<bool>, EstimateError> {
         let t_refit = std::time::Instant::now();
         let starts = removal_starts(self.problem, to, added);
-        let refit = best_of(self.problem, selected, &starts, Some(to), 0.0, &self.stage_opts)?;
+        let refit = best_of_with(self.problem, selected, &starts, Some(to), (0.0, self.run_ahead), &self.stage_opts)?;
         counts.elapsed[selected] += t_refit.elapsed().as_secs_f64();
         if refit.rms_m() < from.rms_m() {
             counts.fits[selected] = Some(refit);
@@ -380,7 +381,8 @@ impl Search<'_> {
         let (mid, k) = (selected + 1, selected + 2);
         let tests = &self.tests;
         let t_refit = std::time::Instant::now();
-        let refit = best_of(self.problem, mid, &removal_starts(self.problem, to, 1), Some(to), 0.0, &self.stage_opts)?;
+        let starts = removal_starts(self.problem, to, 1);
+        let refit = best_of_with(self.problem, mid, &starts, Some(to), (0.0, self.run_ahead), &self.stage_opts)?;
         counts.elapsed[mid] += t_refit.elapsed().as_secs_f64();
         if !counts.fits[mid].as_ref().is_none_or(|f| refit.rms_m() < f.rms_m()) {
             return Ok(false);
