@@ -1,8 +1,9 @@
 //! The sequential procedure runs some fits ahead on the other core (the unloaded model's scan
 //! beside its fit; the two-force count's pair starts beside the one-force count; a significant
 //! step's larger fit scanned and finished beside the retest; a multi-start's next start beside
-//! the current one): the numbers must not depend on it. The same estimate with every fit in place (`sequential_test_with(.., false)`) and with
-//! work run ahead on a pool of one thread and of two agrees bit for bit.
+//! the current one): the numbers must not depend on it. The same estimate with every fit in
+//! place (`sequential_test_with(.., false)`) and with work run ahead on a pool of one thread
+//! and of two agrees bit for bit.
 
 use std::path::Path;
 

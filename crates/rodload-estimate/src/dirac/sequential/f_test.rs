@@ -62,10 +62,11 @@ pub fn sequential_test(
 /// [`sequential_test`], with (`run_ahead`) or without work run ahead on another core: the
 /// unloaded model's scan beside its fit; the two-force count's pair starts beside the
 /// one-force count (`PairsAhead`); a significant step's larger fit scanned and finished
-/// beside the retest at the optimum (`After`). Each is a pure computation used only where
-/// the procedure in place would compute the same thing from the same inputs, so both give the
-/// same numbers, bit for bit (tests/parallel.rs). Without: every fit in place, in order, on
-/// the calling thread.
+/// beside the retest at the optimum (`After`); a multi-start's next start beside the current
+/// one, kept only where it is the run in turn (`dirac/beside.rs`). Each is a pure computation
+/// used only where the procedure in place would compute the same thing from the same inputs,
+/// so both give the same numbers, bit for bit (tests/parallel.rs). Without: every fit in
+/// place, in order, on the calling thread.
 pub fn sequential_test_with(
     problem: &FitProblem,
     alpha: f64,
